@@ -1,0 +1,25 @@
+"""Errors that the command line turns into one-line messages and a non-zero exit."""
+
+
+class BallbotError(Exception):
+    """Base class: the message is shown to the user as one line, without a traceback."""
+
+    exit_code = 2
+
+
+class RecordingError(BallbotError):
+    """A recording is missing, malformed or physically implausible."""
+
+
+class FitError(BallbotError):
+    """A fit cannot be done on the given data (and the message says why)."""
+
+
+class ReportError(BallbotError):
+    """A fit report or other JSON artefact is malformed."""
+
+
+class HardwareError(BallbotError):
+    """A bus or motor problem (fault bit, watchdog, limit) that stopped an experiment."""
+
+    exit_code = 3

@@ -1,0 +1,24 @@
+"""Friction and actuator models, each defined once for CasADi, numpy and MJCF export."""
+
+from ._backend import CASADI, MATH, NUMPY
+from ._model import RotorModel
+from ._parameter import Parameter
+from ._stepping import decay_gain, friction_step, shrink
+from .bench import BenchSimulator, BenchTrace, SensorSpec, ThermalSpec
+from .coulomb_viscous import CoulombViscous
+
+__all__ = [
+    "CASADI",
+    "MATH",
+    "NUMPY",
+    "BenchSimulator",
+    "BenchTrace",
+    "CoulombViscous",
+    "Parameter",
+    "RotorModel",
+    "SensorSpec",
+    "ThermalSpec",
+    "decay_gain",
+    "friction_step",
+    "shrink",
+]
