@@ -91,13 +91,13 @@ class Recording:
         return f"{self.source} (motor {self.motor})"
 
     def slice(self, start: int, stop: int) -> "Recording":
-        """Samples [start, stop) as a new recording sharing metadata."""
+        """Samples [start, stop) as a new recording (arrays copied, metadata shared by value)."""
         def cut(a):
-            return None if a is None else a[start:stop]
+            return None if a is None else a[start:stop].copy()
 
         return Recording(
-            t=self.t[start:stop], tau_cmd=self.tau_cmd[start:stop], q=self.q[start:stop],
-            qd=self.qd[start:stop], tau_meas=cut(self.tau_meas), temp_c=cut(self.temp_c),
+            t=cut(self.t), tau_cmd=cut(self.tau_cmd), q=cut(self.q),
+            qd=cut(self.qd), tau_meas=cut(self.tau_meas), temp_c=cut(self.temp_c),
             t_device=cut(self.t_device), motor=self.motor, meta=dict(self.meta),
             source=self.source, sha256=self.sha256,
         )
