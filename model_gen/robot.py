@@ -1,0 +1,277 @@
+"""Full asRoBallet model built with ``mujoco.MjSpec``: floating torso, free ball, three
+roller-level omni-wheels, 2-DoF head and two 4-DoF arms on position servos.
+
+World frame: z up, the floor at z = 0, the ball resting on it. The torso frame
+has its origin at the ball centre (site ``B``), so B is rigidly attached to the
+torso as the paper's velocimeter frame. Contact is only through explicit pairs:
+ball-floor (condim 6, slide/torsion/roll friction, rubber solimp) and every
+roller-ball pair (condim 3, rubber solimp); all geoms have contype = conaffinity = 0.
+
+Names are a contract (docs/model-gen.md); nothing is looked up by index.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .omniwheel import _quat_from_axes, add_omniwheel, roller_geom_names
+from .params import ModelGenError, RobotParams
+
+ARM_SIDES = ("left", "right")
+HEAD_JOINTS = ("head_yaw", "head_pitch")
+PROVENANCE_TEXT = "ballbot_provenance"
+
+_CONE = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+_SOLVER = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG, "pgs": mujoco.mjtSolver.mjSOL_PGS}
+_INTEGRATOR = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT, "rk4": mujoco.mjtIntegrator.mjINT_RK4}
+
+
+def wheel_names() -> list[str]:
+    return [f"wheel_{i}" for i in range(3)]
+
+
+def servo_joint_names() -> list[str]:
+    return [*HEAD_JOINTS, *(f"arm_{s}_{k}" for s in ARM_SIDES for k in range(1, 5))]
+
+
+def wheel_geometry(p: RobotParams) -> list[dict[str, np.ndarray]]:
+    """Per wheel (torso frame, origin at the ball centre): contact normal n, drive direction e, axis a, centre c.
+
+    The contact point is at ``zenith`` from the top and azimuth 0/120/240 deg (+ azimuth0);
+    the wheel drives along the horizontal azimuthal direction e, its axis is a = n x e.
+    Rolling without slip gives wheel rate w_i = -(r_ball/R_wheel) a_i . omega_ball (torso at rest).
+    """
+    out = []
+    al = p.wheel.zenith
+    dist = p.ball.radius + p.wheel.radius - p.wheel.preload
+    for i in range(3):
+        ph = p.wheel.azimuth0 + 2.0 * math.pi * i / 3.0
+        n = np.array([math.sin(al) * math.cos(ph), math.sin(al) * math.sin(ph), math.cos(al)])
+        e = np.array([-math.sin(ph), math.cos(ph), 0.0])
+        a = np.cross(n, e)
+        out.append({"n": n, "e": e, "a": a, "c": dist * n})
+    return out
+
+
+def ik_matrix(p: RobotParams) -> np.ndarray:
+    """3x3 map from ball angular velocity (world, torso upright and still) [rad/s] to wheel rates [rad/s]."""
+    k = p.ball.radius / p.wheel.radius
+    return np.array([-k * g["a"] for g in wheel_geometry(p)])
+
+
+def wheel_rates_for_ball_velocity(p: RobotParams, vx: float, vy: float, yaw_rate: float = 0.0) -> np.ndarray:
+    """Wheel rates [rad/s] that roll the ball at (vx, vy) [m/s] without slip (plus a ball yaw rate [rad/s])."""
+    v = np.array([vx, vy, 0.0])
+    omega = np.cross([0.0, 0.0, 1.0], v) / p.ball.radius + np.array([0.0, 0.0, yaw_rate])
+    return ik_matrix(p) @ omega
+
+
+def apply_options(spec: mujoco.MjSpec, p: RobotParams) -> None:
+    """The paper's solver settings."""
+    s = p.solver
+    o = spec.option
+    o.timestep = s.timestep
+    o.cone = _CONE[s.cone]
+    o.impratio = s.impratio
+    o.solver = _SOLVER[s.solver]
+    o.noslip_iterations = s.noslip_iterations
+    o.iterations = s.iterations
+    o.ls_iterations = s.ls_iterations
+    o.integrator = _INTEGRATOR[s.integrator]
+    spec.add_numeric(name="control_frame_skip", data=[float(s.frame_skip)], size=1)
+
+
+def _add_servo_joint(body: mujoco.MjsBody, name: str, axis: list[float], rng: tuple[float, float], p: RobotParams) -> None:
+    m = p.servo_motor
+    body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis, range=list(rng), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                   damping=m.damping, frictionloss=m.frictionloss, armature=m.armature)
+
+
+def _link_geom(body: mujoco.MjsBody, link, direction: np.ndarray) -> None:
+    """Capsule of the link's mass from the joint along ``direction`` (visual, no collision)."""
+    end = np.asarray(direction, float) * link.length
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                  fromto=[0, 0, 0, *end], size=[link.radius, 0, 0], mass=link.mass,
+                  contype=0, conaffinity=0, rgba=[0.75, 0.75, 0.78, 1])
+
+
+def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, smooth_wheels: bool = False,
+                     primitive: str = "ellipsoid", provenance: dict[str, Any] | None = None) -> mujoco.MjSpec:
+    """Return the MjSpec of the full robot (not compiled).
+
+    ``virtual_joint``: connect ball and torso with the low-damped ball joint
+    ``virtual_ball_joint`` (training only) instead of giving the ball its own
+    free joint. ``smooth_wheels``: replace each wheel's rollers by one smooth
+    cylinder (speed-benchmark reference only; not an omni-wheel).
+    """
+    p = p or RobotParams()
+    spec = mujoco.MjSpec()
+    spec.modelname = "asRoBallet"
+    spec.compiler.degree = False
+    apply_options(spec, p)
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 720
+    spec.stat.extent = 1.5
+    spec.stat.center = [0, 0, 0.6]
+
+    world = spec.worldbody
+    world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=0, conaffinity=0,
+                   rgba=[0.55, 0.6, 0.65, 1])
+    rb = p.ball.radius
+    z0 = rb  # ball centre height at rest
+
+    # --- torso (floating base); origin at the ball centre --------------------------------------------------
+    torso = world.add_body(name="torso", pos=[0, 0, z0])
+    torso.add_freejoint(name="torso_free")
+    body = p.body
+    m_wheels = 3 * (p.wheel.hub_mass + sum((p.roller.fat_mass if (k % 2 == 0 or not p.wheel.alternating) else p.roller.thin_mass)
+                                             for k in range(p.wheel.n_rollers)))
+    m_links = sum(l.mass for l in body.head) + 2 * sum(l.mass for l in body.arm)
+    m_torso = body.total_mass - p.ball.mass - m_wheels - m_links
+    if m_torso <= 0.5:
+        raise ModelGenError(f"body.total_mass={body.total_mass:g} kg leaves {m_torso:.3g} kg for the torso "
+                            "after ball, wheels, head and arms; it must be larger")
+    torso.explicitinertial = True
+    torso.mass = m_torso
+    torso.ipos = [0, 0, body.torso_com_height]
+    torso.inertia = list(body.torso_inertia)
+    torso.add_geom(name="torso_frame", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.06, 0.09, 0.22],
+                   pos=[0, 0, 0.50], contype=0, conaffinity=0, rgba=[0.3, 0.3, 0.35, 1])
+    torso.add_geom(name="t_bar", type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, -body.shoulder_offset, body.shoulder_height,
+                   0, body.shoulder_offset, body.shoulder_height], size=[0.03, 0, 0], contype=0, conaffinity=0,
+                   rgba=[0.3, 0.3, 0.35, 1])
+    torso.add_geom(name="wheel_plate", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.13, 0.006, 0], pos=[0, 0, 0.20],
+                   contype=0, conaffinity=0, rgba=[0.3, 0.3, 0.35, 1])
+    torso.add_site(name="B", pos=[0, 0, 0], size=[0.01, 0, 0])
+    torso.add_site(name="imu", pos=list(body.imu_pos), size=[0.01, 0, 0])
+    torso.add_site(name="iphone", pos=list(body.iphone_pos), size=[0.01, 0, 0])
+
+    # --- omni-wheels ----------------------------------------------------------------------------------------
+    for i, g in enumerate(wheel_geometry(p)):
+        x = -g["n"]  # roller 0 points at the ball at q = 0
+        z = g["a"]
+        q = _quat_from_axes(x, np.cross(z, x), z)
+        add_omniwheel(torso, i, g["c"], q, p.wheel, p.roller, primitive, smooth=smooth_wheels)
+
+    # --- head: yaw then pitch -------------------------------------------------------------------------------
+    h1 = torso.add_body(name="head_yaw", pos=[0, 0, body.neck_height])
+    _add_servo_joint(h1, "head_yaw", [0, 0, 1], (-3.14, 3.14), p)
+    _link_geom(h1, body.head[0], np.array([0, 0, 1.0]))
+    h2 = h1.add_body(name="head_pitch", pos=[0, 0, 0.052])
+    _add_servo_joint(h2, "head_pitch", [0, 1, 0], (-1.5, 1.5), p)
+    _link_geom(h2, body.head[1], np.array([0.45, 0, 0.9]))
+
+    # --- arms: shoulder pitch (y), roll (x), yaw (z), elbow (y) ------------------------------------------------
+    from .params import ARM_RANGES
+    for side in ARM_SIDES:
+        sy = 1.0 if side == "left" else -1.0
+        parent = torso
+        offsets = [[0, sy * body.shoulder_offset, body.shoulder_height], [0, sy * 0.052, 0], [0, 0, -0.134], [0, 0, -0.125]]
+        axes = [[0, 1, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]]
+        dirs = [np.array([0, sy, 0.0]), np.array([0, 0, -1.0]), np.array([0, 0, -1.0]), np.array([1.0, 0, 0])]
+        for k in range(4):
+            lo, hi = ARM_RANGES[k]
+            if side == "left" and k == 1:
+                lo, hi = -hi, -lo  # mirrored roll range
+            link = parent.add_body(name=f"arm_{side}_{k + 1}", pos=offsets[k])
+            _add_servo_joint(link, f"arm_{side}_{k + 1}", axes[k], (lo, hi), p)
+            _link_geom(link, body.arm[k], dirs[k])
+            parent = link
+
+    # --- ball ------------------------------------------------------------------------------------------------
+    if virtual_joint:
+        ball = torso.add_body(name="ball", pos=[0, 0, 0])
+        ball.add_joint(name="virtual_ball_joint", type=mujoco.mjtJoint.mjJNT_BALL, damping=p.virtual_joint_damping)
+    else:
+        ball = world.add_body(name="ball", pos=[0, 0, z0])
+        ball.add_freejoint(name="ball_free")
+    ball.add_geom(name="ball", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rb, 0, 0], mass=p.ball.mass,
+                  typeinertia=(mujoco.mjtGeomInertia.mjINERTIA_SHELL if p.ball.shell else mujoco.mjtGeomInertia.mjINERTIA_VOLUME),
+                  contype=0, conaffinity=0, rgba=list(p.ball.rgba))
+    ball.add_geom(name="ball_marker", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.3 * rb, 0.02 * rb, 1.01 * rb * 0.3],
+                  pos=[0, 0, 0.72 * rb], mass=0, density=0, contype=0, conaffinity=0, rgba=[0.9, 0.8, 0.1, 1])
+
+    # --- contact pairs ----------------------------------------------------------------------------------------
+    solimp = [*p.ball.rubber_solimp, 0.5, 2.0]
+    sl, tor, roll = p.solver.floor_friction
+    spec.add_pair(name="ball_floor", geomname1="floor", geomname2="ball", condim=6,
+                  friction=[sl, sl, tor, roll, roll], solimp=solimp)
+    if not smooth_wheels:
+        for i in range(3):
+            for g in roller_geom_names(i, p.wheel):
+                spec.add_pair(name=f"ball_{g}", geomname1=g, geomname2="ball", condim=3,
+                              friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4], solimp=solimp)
+    else:
+        for i in range(3):
+            spec.add_pair(name=f"ball_wheel_{i}_rim", geomname1=f"wheel_{i}_rim", geomname2="ball", condim=3,
+                          friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4], solimp=solimp)
+
+    # --- wheel joints' friction and actuators ----------------------------------------------------------------------
+    wm = p.wheel_motor
+    for name in wheel_names():
+        j = spec.joint(name)
+        j.damping[0] = wm.damping
+        j.frictionloss = wm.frictionloss
+        j.armature = wm.armature
+        a = spec.add_actuator(name=f"{name}_motor", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.set_to_motor()
+        a.gear[0] = 1.0
+        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.ctrlrange = [-wm.torque_limit, wm.torque_limit]
+        a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.forcerange = [-wm.torque_limit, wm.torque_limit]
+    sm = p.servo_motor
+    for name in servo_joint_names():
+        j = spec.joint(name)
+        a = spec.add_actuator(name=f"{name}_servo", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.set_to_position(kp=p.servo.kp, dampratio=p.servo.dampratio)
+        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.ctrlrange = list(j.range)
+        a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.forcerange = [-sm.torque_limit, sm.torque_limit]
+
+    # --- sensors ----------------------------------------------------------------------------------------------
+    S, O = mujoco.mjtSensor, mujoco.mjtObj
+    spec.add_sensor(name="imu_gyro", type=S.mjSENS_GYRO, objtype=O.mjOBJ_SITE, objname="imu")
+    spec.add_sensor(name="imu_quat", type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_SITE, objname="imu")
+    spec.add_sensor(name="imu_acc", type=S.mjSENS_ACCELEROMETER, objtype=O.mjOBJ_SITE, objname="imu")
+    spec.add_sensor(name="B_vel", type=S.mjSENS_VELOCIMETER, objtype=O.mjOBJ_SITE, objname="B")
+    spec.add_sensor(name="iphone_pos", type=S.mjSENS_FRAMEPOS, objtype=O.mjOBJ_SITE, objname="iphone")
+    spec.add_sensor(name="iphone_quat", type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_SITE, objname="iphone")
+    for name in wheel_names():
+        spec.add_sensor(name=f"{name}_pos", type=S.mjSENS_JOINTPOS, objtype=O.mjOBJ_JOINT, objname=name)
+        spec.add_sensor(name=f"{name}_vel", type=S.mjSENS_JOINTVEL, objtype=O.mjOBJ_JOINT, objname=name)
+        spec.add_sensor(name=f"{name}_torque", type=S.mjSENS_JOINTACTFRC, objtype=O.mjOBJ_JOINT, objname=name)
+
+    # --- rest pose keyframe and provenance --------------------------------------------------------------------
+    set_provenance(spec, {"generator": "model_gen.robot", "kind": "robot", "virtual_joint": bool(virtual_joint),
+                          "smooth_wheels": bool(smooth_wheels), "roller_primitive": primitive,
+                          "params": p.to_json(), **(provenance or {})})
+    return spec
+
+
+def set_provenance(spec: mujoco.MjSpec, info: dict[str, Any]) -> None:
+    """Store ``info`` as JSON in ``<custom><text name="ballbot_provenance">`` (replacing an earlier one)."""
+    data = json.dumps(info, sort_keys=True, default=str)
+    existing = spec.text(PROVENANCE_TEXT)
+    if existing is not None:
+        existing.data = data
+    else:
+        spec.add_text(name=PROVENANCE_TEXT, data=data)
+
+
+def read_provenance(model: mujoco.MjModel) -> dict[str, Any]:
+    """The provenance JSON stored in a compiled model (empty dict when absent)."""
+    tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXT, PROVENANCE_TEXT)
+    if tid < 0:
+        return {}
+    adr, size = model.text_adr[tid], model.text_size[tid]
+    raw = bytes(model.text_data[adr:adr + size]).split(b"\0", 1)[0].decode()
+    return json.loads(raw)
