@@ -30,9 +30,15 @@ Segment = tuple[Recording, int, int]  # recording, first sample, one past the la
 MIN_FIT_SAMPLES = 200
 
 
-def _segment_arrays(segments: Sequence[Segment]) -> dict[str, np.ndarray]:
-    """Concatenate segments into step inputs; sample k's prediction is compared with sample k+1."""
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("tau", "h", "reset", "v0", "q0", "t", "temp", "y", "w")}
+def _segment_arrays(segments: Sequence[Segment], n_lags: int = 0) -> dict[str, np.ndarray]:
+    """Concatenate segments into step inputs; sample k's prediction is compared with sample k+1.
+
+    ``lags`` holds tau_cmd[k - j] for j = 0..n_lags (earlier samples of the same
+    recording where they exist, else its first command).
+    """
+    keys = ("h", "reset", "v0", "q", "t", "temp", "y", "w", "vmeas")
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+    lag_cols: list[np.ndarray] = []
     for rec, a, b in segments:
         n = b - a
         if n < 2:
@@ -40,7 +46,7 @@ def _segment_arrays(segments: Sequence[Segment]) -> dict[str, np.ndarray]:
         t = rec.t[a:b]
         h = np.empty(n)
         h[:-1] = np.diff(t)
-        h[-1] = h[-2] if n > 1 else rec.dt
+        h[-1] = h[-2]
         reset = np.zeros(n)
         reset[0] = 1.0
         y_next = np.empty(n)
@@ -48,25 +54,32 @@ def _segment_arrays(segments: Sequence[Segment]) -> dict[str, np.ndarray]:
         y_next[-1] = 0.0
         w = np.ones(n)
         w[-1] = 0.0  # the last step predicts past the segment
-        sat = np.abs(y_next) >= 0.995 * rec.limits["qd_range"]
-        w[sat] = 0.0
-        temp = rec.temp_c[a:b] if rec.temp_c is not None else np.full(n, 25.0)
-        cols["tau"].append(rec.tau_cmd[a:b])
+        w[np.abs(y_next) >= 0.995 * rec.limits["qd_range"]] = 0.0
+        idx = np.arange(a, b)
+        lag_cols.append(np.vstack([rec.tau_cmd[np.maximum(idx - j, 0)] for j in range(n_lags + 1)]))
         cols["h"].append(h)
         cols["reset"].append(reset)
         cols["v0"].append(np.full(n, rec.qd[a]))
-        cols["q0"].append(np.full(n, rec.q[a]))
+        cols["q"].append(rec.q[a:b])
         cols["t"].append(t)
-        cols["temp"].append(temp)
+        cols["temp"].append(rec.temp_c[a:b] if rec.temp_c is not None else np.full(n, 25.0))
         cols["y"].append(y_next)
         cols["w"].append(w)
-    if not cols["tau"]:
+        cols["vmeas"].append(rec.qd[a:b])
+    if not lag_cols:
         raise FitError("no segment with at least two samples to fit")
-    return {k: np.concatenate(v) for k, v in cols.items()}
+    out = {k: np.concatenate(v) for k, v in cols.items()}
+    out["lags"] = np.hstack(lag_cols)
+    return out
 
 
 class OutputErrorProblem:
-    """Free-run velocity residuals of ``model`` over ``segments`` as a CasADi function of the free parameters."""
+    """Free-run velocity residuals of ``model`` over ``segments`` as a CasADi function of the free parameters.
+
+    The velocity (and any internal friction state) is simulated; the measured
+    wheel angle is used as an input for position-dependent terms (it is measured
+    to 16 bits, far better than a simulated angle would track it).
+    """
 
     def __init__(self, model: RotorModel, segments: Sequence[Segment], free: Sequence[str], fixed: Mapping[str, float]):
         import casadi as ca
@@ -78,57 +91,86 @@ class OutputErrorProblem:
         if missing:
             raise FitError(f"parameters {', '.join(missing)} are neither fitted nor fixed")
         self.scale = np.array([model.parameter(n).scale for n in self.free])
-        self.data = _segment_arrays(segments)
+        h_min = min(float(np.min(np.diff(r.t[a:b]))) for r, a, b in segments if b - a > 1)
+        n_lags = int(math.ceil(model.max_delay / h_min)) + 1 if model.max_delay > 0 else 0
+        self.data = _segment_arrays(segments, n_lags)
         self.n = int(self.data["y"].size)
 
         k = len(self.free)
+        ns = 1 + model.n_extra_states
         theta = ca.SX.sym("theta", k)
         p = dict(self.fixed)
         for i, name in enumerate(self.free):
             p[name] = theta[i] * float(self.scale[i])
-        x = ca.SX.sym("x", 2)  # velocity [rad/s], angle [rad]
-        u = ca.SX.sym("u", 7)  # tau, h, reset, v0, q0, t, temp
-        tau, h, reset, v0, q0, t, temp = (u[i] for i in range(7))
-        xi = ca.SX.sym("xi", 2)  # state entering the step (after a possible reset)
-        tau_app = model.applied_torque(p, tau, CASADI)
-        v_out = model.step(p, xi[0], xi[1], tau_app, h, t, temp, CASADI)
-        x_out_i = ca.vertcat(v_out, xi[1] + 0.5 * h * (xi[0] + v_out))
-        # Forward sensitivities dx/dtheta carried along the simulation (exact, by AD of one step).
-        S = ca.SX.sym("S", 2, k)
-        S_out_i = ca.jacobian(x_out_i, xi) @ ((1 - reset) * S) + ca.jacobian(x_out_i, theta)
-        x_in = ca.vertcat(reset * v0 + (1 - reset) * x[0], reset * q0 + (1 - reset) * x[1])
-        x_out = ca.substitute(x_out_i, xi, x_in)
-        S_out = ca.substitute(S_out_i, xi, x_in)
-        step = ca.Function("step", [x, u, theta], [x_out])
-        step_sens = ca.Function("step_sens", [ca.vertcat(x, ca.vec(S)), u, theta],
-                                [ca.vertcat(x_out, ca.vec(S_out))])
-
+        x = ca.SX.sym("x", ns)  # velocity [rad/s], internal states
+        lags = ca.SX.sym("lags", n_lags + 1)
+        u = ca.SX.sym("u", 6)  # h, reset, v0, q, t, temp
+        h, reset, v0, q, t, temp = (u[i] for i in range(6))
+        xi = ca.SX.sym("xi", ns)  # state entering the step (after a possible reset)
+        tau_app = model.applied_torque(p, model.delayed_command(p, [lags[j] for j in range(n_lags + 1)], h, CASADI), CASADI)
+        v_out, extra = model.step_state(p, xi[0], tuple(xi[i] for i in range(1, ns)), q, tau_app, h, t, temp, CASADI)
+        x_out_i = ca.vertcat(v_out, *extra)
+        x0 = ca.vertcat(v0, *model.initial_extra())
+        x_in = reset * x0 + (1 - reset) * x
+        uu = ca.vertcat(lags, u)
+        self._sym = (x, xi, x_out_i, x_in, reset, uu, theta, ns, k)
+        step = ca.Function("step", [x, uu, theta], [ca.substitute(x_out_i, xi, x_in)])
+        self._step = step
         th = ca.MX.sym("theta", k)
-        U = ca.DM(np.vstack([self.data[key] for key in ("tau", "h", "reset", "v0", "q0", "t", "temp")]))
-        TH = ca.repmat(th, 1, self.n)
-        v_sim = step.mapaccum("sim", self.n)(ca.DM.zeros(2), U, TH)[0, :].T
-        XS = step_sens.mapaccum("sim_sens", self.n)(ca.DM.zeros(2 + 2 * k), U, TH)
-        jac = XS[2::2, :].T  # d v_sim / d theta, n x k
-        y = ca.DM(self.data["y"])
+        self._U = ca.DM(np.vstack([self.data["lags"]] + [self.data[key] for key in ("h", "reset", "v0", "q", "t", "temp")]))
+        v_sim = step.mapaccum("sim", self.n)(ca.DM.zeros(ns), self._U, ca.repmat(th, 1, self.n))[0, :].T
         self.sim_fn = ca.Function("v_sim", [th], [v_sim])
-        self.res_jac = ca.Function("res_jac", [th], [XS[0, :].T - y, jac])
         self.wsum = float(np.sum(self.data["w"]))
         if self.wsum < k + 1:
             raise FitError("too few usable samples to fit (all saturated or too short)")
+        self._nlp_built = False
+
+    def _build_nlp(self) -> None:
+        """Sensitivity simulation, gradient, Gauss-Newton Hessian and the NLP (built on first use)."""
+        import casadi as ca
+
+        if self._nlp_built:
+            return
+        x, xi, x_out_i, x_in, reset, uu, theta, ns, k = self._sym
+        # Forward sensitivities dx/dtheta carried along the simulation (exact, by AD of one step).
+        S = ca.SX.sym("S", ns, k)
+        S_out_i = ca.jacobian(x_out_i, xi) @ ((1 - reset) * S) + ca.jacobian(x_out_i, theta)
+        x_out = ca.substitute(x_out_i, xi, x_in)
+        S_out = ca.substitute(S_out_i, xi, x_in)
+        step_sens = ca.Function("step_sens", [ca.vertcat(x, ca.vec(S)), uu, theta],
+                                [ca.vertcat(x_out, ca.vec(S_out))])
+        th = ca.MX.sym("theta", k)
+        XS = step_sens.mapaccum("sim_sens", self.n)(ca.DM.zeros(ns + ns * k), self._U, ca.repmat(th, 1, self.n))
+        jac = XS[ns::ns, :].T  # d v_sim / d theta, n x k
+        y = ca.DM(self.data["y"])
+        r_s = XS[0, :].T - y
+        self.res_jac = ca.Function("res_jac", [th], [r_s, jac])
         w = ca.DM(self.data["w"])
-        r = v_sim - y
-        f = 0.5 * ca.dot(w * r, r) / self.wsum
-        lam_f = ca.MX.sym("lam_f")
-        H = lam_f * (jac.T @ (jac * ca.repmat(w, 1, k))) / self.wsum
+        r = self.sim_fn(th) - y
         self.grad_f = ca.Function(
             "nlp_grad_f", [th, ca.MX.sym("p", 0)],
-            [0.5 * ca.dot(w * (XS[0, :].T - y), XS[0, :].T - y) / self.wsum,
-             jac.T @ (w * (XS[0, :].T - y)) / self.wsum],
+            [0.5 * ca.dot(w * r_s, r_s) / self.wsum, jac.T @ (w * r_s) / self.wsum],
         )
+        lam_f = ca.MX.sym("lam_f")
+        H = lam_f * (jac.T @ (jac * ca.repmat(w, 1, k))) / self.wsum
         self.hess_lag = ca.Function(
             "nlp_hess_l", [th, ca.MX.sym("p", 0), lam_f, ca.MX.sym("lam_g", 0)], [ca.triu(H)]
         )
-        self.nlp = {"x": th, "f": f}
+        self.nlp = {"x": th, "f": 0.5 * ca.dot(w * r, r) / self.wsum}
+        self._nlp_built = True
+
+    def one_step(self, values: Mapping[str, float]) -> np.ndarray:
+        """One-step-ahead velocity prediction from each measured sample (internal states start at 0)."""
+        import casadi as ca
+
+        ns = 1 + self.model.n_extra_states
+        X = np.zeros((ns, self.n))
+        X[0] = self.data["vmeas"]
+        U = np.array(self._U)
+        U_reset = U.copy()
+        U_reset[-5] = 0.0  # no reset: feed the measured state directly
+        th = ca.repmat(ca.DM(self.to_scaled(values)), 1, self.n)
+        return np.asarray(self._step.map(self.n)(ca.DM(X), ca.DM(U_reset), th))[0]
 
     def to_scaled(self, values: Mapping[str, float]) -> np.ndarray:
         return np.array([values[n] for n in self.free]) / self.scale
@@ -141,6 +183,7 @@ class OutputErrorProblem:
     def solve(self, initial: Mapping[str, float], max_iter: int = 100) -> tuple[dict[str, float], dict]:
         import casadi as ca
 
+        self._build_nlp()
         lbx = [self.model.parameter(n).lower / s for n, s in zip(self.free, self.scale)]
         ubx = [self.model.parameter(n).upper / s for n, s in zip(self.free, self.scale)]
         x0 = np.clip(self.to_scaled(initial), lbx, ubx)
@@ -166,6 +209,7 @@ class OutputErrorProblem:
         return self.to_values(np.asarray(sol["x"]).ravel()), info
 
     def residuals(self, values: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        self._build_nlp()
         r, J = self.res_jac(self.to_scaled(values))
         return np.asarray(r).ravel(), np.asarray(J)
 

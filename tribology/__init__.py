@@ -6,8 +6,34 @@ from ._parameter import Parameter
 from ._stepping import decay_gain, friction_step, shrink
 from .bench import BenchSimulator, BenchTrace, SensorSpec, ThermalSpec
 from .coulomb_viscous import CoulombViscous
+from .effects import (
+    EFFECT_NAMES,
+    Cogging,
+    ComposedModel,
+    CoulombAsymmetry,
+    Deadzone,
+    Effect,
+    FrictionDrift,
+    Latency,
+    LuGre,
+    PositionDependentFriction,
+    Stribeck,
+    effect_by_name,
+)
 
 __all__ = [
+    "EFFECT_NAMES",
+    "Cogging",
+    "ComposedModel",
+    "CoulombAsymmetry",
+    "Deadzone",
+    "Effect",
+    "FrictionDrift",
+    "Latency",
+    "LuGre",
+    "PositionDependentFriction",
+    "Stribeck",
+    "effect_by_name",
     "CASADI",
     "MATH",
     "NUMPY",

@@ -20,39 +20,57 @@ from ._parameter import Parameter
 from ._stepping import friction_step
 
 
+class _either:
+    """Method usable on the class (acting on a default instance) or on an instance.
+
+    Composed models have per-instance parameter lists, while ``CoulombViscous.nominal()``
+    should keep working on the class.
+    """
+
+    def __init__(self, fn):
+        self.fn = fn
+        self.__doc__ = fn.__doc__
+
+    def __get__(self, obj, cls):
+        target = obj if obj is not None else cls()
+        return self.fn.__get__(target, cls)
+
+
 class RotorModel:
     """A rotor model: named parameters plus the physics hooks."""
 
     name: str = "rotor"
     parameters: tuple[Parameter, ...] = ()
+    n_extra_states: int = 0  # internal states besides velocity (e.g. LuGre bristle deflection)
+    max_delay: float = 0.0  # largest command delay the model can express [s] (sizes the fit's lag stack)
 
     # -- parameters -----------------------------------------------------------------
-    @classmethod
-    def parameter(cls, name: str) -> Parameter:
-        for p in cls.parameters:
+    @_either
+    def parameter(self, name: str) -> Parameter:
+        for p in self.parameters:
             if p.name == name:
                 return p
-        raise KeyError(f"model {cls.name} has no parameter {name!r}")
+        raise KeyError(f"model {self.name} has no parameter {name!r}")
 
-    @classmethod
-    def parameter_names(cls) -> tuple[str, ...]:
-        return tuple(p.name for p in cls.parameters)
+    @_either
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
 
-    @classmethod
-    def nominal(cls, **overrides: float) -> dict[str, float]:
+    @_either
+    def nominal(self, **overrides: float) -> dict[str, float]:
         """Nominal parameter dict, with ``overrides`` checked against the bounds."""
-        values = {p.name: p.nominal for p in cls.parameters}
+        values = {p.name: p.nominal for p in self.parameters}
         for key, value in overrides.items():
-            values[key] = cls.parameter(key).check(value)
+            values[key] = self.parameter(key).check(value)
         return values
 
-    @classmethod
-    def check(cls, values: Mapping[str, float]) -> dict[str, float]:
+    @_either
+    def check(self, values: Mapping[str, float]) -> dict[str, float]:
         """Validate a complete parameter dict (every name present and in range)."""
-        missing = [n for n in cls.parameter_names() if n not in values]
+        missing = [n for n in self.parameter_names() if n not in values]
         if missing:
-            raise ValueError(f"model {cls.name} needs parameters {', '.join(missing)}")
-        return {p.name: p.check(values[p.name]) for p in cls.parameters}
+            raise ValueError(f"model {self.name} needs parameters {', '.join(missing)}")
+        return {p.name: p.check(values[p.name]) for p in self.parameters}
 
     # -- physics hooks (override as needed) --------------------------------------------
     def command_delay(self, p: Mapping[str, Any]) -> Any:
@@ -71,6 +89,20 @@ class RotorModel:
         """Dry-friction magnitudes (F_pos, F_neg) [N m] opposing +/- motion."""
         raise NotImplementedError
 
+    def delayed_command(self, p: Mapping[str, Any], tau_lags: Any, h: Any, xp=NUMPY) -> Any:
+        """Mean command acting over a step, from the lag stack tau_lags[j] = tau_cmd[k - j].
+
+        With a zero-order-hold command delayed by d = (m + f)*h, the step sees
+        tau[k-m] for (1-f)*h and tau[k-m-1] for f*h, i.e. weights
+        w_j = max(0, 1 - |d/h - j|). Used by the fit; the bench simulator applies
+        the delay exactly from its command history instead.
+        """
+        d = self.command_delay(p)
+        if isinstance(d, (int, float)) and d == 0.0:
+            return tau_lags[0]
+        x = d / h
+        return sum(xp.fmax(0.0, 1.0 - xp.fabs(x - j)) * tau_lags[j] for j in range(len(tau_lags)))
+
     def inertia(self, p: Mapping[str, Any]) -> Any:
         return p["J"]
 
@@ -82,6 +114,14 @@ class RotorModel:
         """Velocity [rad/s] after ``h`` seconds under the applied torque ``tau`` [N m]."""
         F_pos, F_neg = self.dry_friction(p, v, q, t, temp, xp)
         return friction_step(v, self.drive_torque(p, tau, q, xp), h, self.inertia(p), self.viscous(p), F_pos, F_neg, xp)
+
+    def step_state(self, p: Mapping[str, Any], v: Any, extra: tuple, q: Any, tau: Any, h: float, t: Any = 0.0,
+                   temp: Any = 25.0, xp=NUMPY) -> tuple[Any, tuple]:
+        """(velocity, extra states) after one step; models with internal states override this."""
+        return self.step(p, v, q, tau, h, t, temp, xp), extra
+
+    def initial_extra(self) -> tuple:
+        return (0.0,) * self.n_extra_states
 
     def friction_torque(self, p: Mapping[str, Any], v: Any, q: Any = 0.0, t: Any = 0.0, temp: Any = 25.0, xp=NUMPY) -> Any:
         """Steady sliding friction torque at velocity ``v`` [N m] (the tau-vs-qd curve)."""

@@ -125,6 +125,7 @@ class BenchSimulator:
         self.qd = float(qd0)
         self.temp_c = self.thermal.ambient_c
         self.tau_applied = 0.0
+        self.extra = self.model.initial_extra()
         self._cmd_t: list[float] = [-math.inf]
         self._cmd_v: list[float] = [0.0]
 
@@ -150,7 +151,7 @@ class BenchSimulator:
         for _ in range(n):
             t_mid = self.t + 0.5 * h
             tau = float(model.applied_torque(p, self._command_at(t_mid - delay), xp))
-            v_new = model.step(p, self.qd, self.q, tau, h, self.t, self.temp_c, xp)
+            v_new, self.extra = model.step_state(p, self.qd, self.extra, self.q, tau, h, self.t, self.temp_c, xp)
             self.q += 0.5 * h * (self.qd + v_new)
             self.qd = v_new
             self.t += h

@@ -139,6 +139,8 @@ class EmulatedMotor:
         }
         self._overtemp_fired = False
         self._frozen: tuple[float, float, float, float] | None = None
+        self._z = np.empty(0)
+        self._z_i = 0
         self.replies_dropped = 0
 
     # -- physics ---------------------------------------------------------------------
@@ -180,14 +182,33 @@ class EmulatedMotor:
         self.mode = P.Mode.RESET
         self.sim.command(0.0)
 
+    def _noise(self) -> float:
+        """Next standard-normal sample (drawn 4096 at a time: numpy scalar draws cost ~10 us each)."""
+        if self._z_i >= self._z.size:
+            self._z = self.rng.standard_normal(4096)
+            self._z_i = 0
+        z = self._z[self._z_i]
+        self._z_i += 1
+        return float(z)
+
     def _reading(self) -> tuple[float, float, float, float]:
+        """(q, qd, tau, temp) before the u16 encoding, which does the quantisation.
+
+        Same noise model as :class:`tribology.SensorSpec` (Gaussian on qd and
+        tau); the protocol codec then rounds to the RobStride u16 grid and 0.1 degC.
+        """
+        s = self.sim
         if self.faults & P.Fault.ENCODER:
             if self._frozen is None:
-                self._frozen = self.sim.measure(self.rng)
-            q, qd, tau, temp = self._frozen
-            return q, qd, tau, self.sim.measure(self.rng)[3]
+                self._frozen = (s.q, s.qd, s.tau_applied, s.temp_c)
+            q, qd, tau, _ = self._frozen
+            return q, qd, tau, s.temp_c
         self._frozen = None
-        return self.sim.measure(self.rng)
+        spec = s.sensor
+        qd = s.qd + (spec.qd_noise * self._noise() if spec.qd_noise else 0.0)
+        tau = s.tau_applied + (spec.tau_noise * self._noise() if spec.tau_noise else 0.0)
+        q = s.q + (spec.q_noise * self._noise() if spec.q_noise else 0.0)
+        return q, qd, tau, s.temp_c
 
     def feedback(self) -> can.Message:
         q, qd, tau, temp = self._reading()

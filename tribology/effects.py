@@ -1,0 +1,320 @@
+"""Candidate physics beyond Coulomb + viscous + inertia, composable onto the nominal model.
+
+Each :class:`Effect` has named SI parameters and changes one hook of the rotor
+model (the command path, the drive torque, the dry friction or the whole step).
+``ComposedModel([Stribeck(), Latency()])`` is a :class:`~tribology.RotorModel`
+usable for simulation, fitting and MJCF export like the nominal model. The
+``mjcf`` text of every effect says how it lands in a MuJoCo model; the table that
+applies it lives in ``model_gen.mjcf_mapping``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from ._backend import NUMPY
+from ._model import RotorModel
+from ._parameter import Parameter
+from ._stepping import shrink
+from .coulomb_viscous import CoulombViscous
+
+
+LUGRE_MAX_STEP = 2.5e-4  # [s] longest step integrated in one linearly implicit LuGre update
+LUGRE_SUBSTEPS = 10
+
+
+class Effect:
+    """One piece of physics; override only the hooks it changes."""
+
+    name: str = "effect"
+    parameters: tuple[Parameter, ...] = ()
+    replaces: tuple[str, ...] = ()  # nominal parameters this effect supersedes
+    integer: tuple[str, ...] = ()  # parameters held fixed at integer values during a fit
+    max_delay: float = 0.0
+    n_extra_states: int = 0
+    mjcf: str = ""
+    description: str = ""
+
+    def delay(self, p: Mapping[str, Any], d: Any) -> Any:
+        return d
+
+    def applied(self, p: Mapping[str, Any], tau: Any, xp) -> Any:
+        return tau
+
+    def drive(self, p: Mapping[str, Any], tau: Any, q: Any, xp) -> Any:
+        return tau
+
+    def dry(self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, F_pos: Any, F_neg: Any, xp) -> tuple[Any, Any]:
+        return F_pos, F_neg
+
+    def null(self, nominal: Mapping[str, float]) -> dict[str, float]:
+        """Parameter values at which the effect vanishes (the nominal model)."""
+        return {}
+
+    def magnitude(self, p: Mapping[str, float]) -> str:
+        """Short human-readable statement of the fitted effect."""
+        return ", ".join(f"{q.name}={p[q.name]:.4g} {q.units}" for q in self.parameters if q.name in p)
+
+
+class Stribeck(Effect):
+    """Friction falls from Ds at rest to Dc when sliding: F(v) = Dc + (Ds - Dc)*exp(-(v/ws)^2)."""
+
+    name = "stribeck"
+    parameters = (
+        Parameter("Ds", "N m", 0.12, 0.0, 5.5, "static (breakaway) friction torque", "dcmotor/@lugre static", 0.1),
+        Parameter("ws", "rad/s", 1.0, 0.01, 50.0, "Stribeck velocity", "dcmotor/@lugre stribeck", 1.0),
+    )
+    mjcf = "dcmotor lugre='stiffness damping coulomb=Dc static=Ds stribeck=ws'"
+
+    def dry(self, p, v, q, t, temp, F_pos, F_neg, xp):
+        bump = (p["Ds"] - p["Dc"]) * xp.exp(-(v / p["ws"]) ** 2)
+        return F_pos + bump, F_neg + bump
+
+    def null(self, nominal):
+        return {"Ds": nominal["Dc"], "ws": 1.0}
+
+
+class CoulombAsymmetry(Effect):
+    """Different dry friction in the two directions: Dc_pos for qd > 0, Dc_neg for qd < 0."""
+
+    name = "coulomb_asymmetry"
+    parameters = (
+        Parameter("Dc_pos", "N m", 0.1, 0.0, 5.5, "Coulomb friction for positive velocity", "no native element", 0.1),
+        Parameter("Dc_neg", "N m", 0.1, 0.0, 5.5, "Coulomb friction for negative velocity", "no native element", 0.1),
+    )
+    replaces = ("Dc",)
+    mjcf = ("no native asymmetric frictionloss: frictionloss=(Dc_pos+Dc_neg)/2 and a constant actuator bias "
+            "(Dc_neg-Dc_pos)/2 only while moving is not expressible; written as frictionloss=mean with the asymmetry in "
+            "the provenance")
+
+    def dry(self, p, v, q, t, temp, F_pos, F_neg, xp):
+        return p["Dc_pos"], p["Dc_neg"]
+
+    def null(self, nominal):
+        return {"Dc_pos": nominal["Dc"], "Dc_neg": nominal["Dc"]}
+
+
+class Cogging(Effect):
+    """Position-periodic torque ripple: tau_cog = amplitude*sin(harmonic*q + phase)."""
+
+    name = "cogging"
+    parameters = (
+        Parameter("amplitude", "N m", 0.01, 0.0, 2.0, "cogging torque amplitude", "dcmotor/@cogging amplitude", 0.01),
+        Parameter("harmonic", "1/rev", 12.0, 1.0, 200.0, "cycles per wheel revolution", "dcmotor/@cogging poles", 10.0),
+        Parameter("phase", "rad", 0.0, -10.0, 10.0, "phase at q = 0", "dcmotor/@cogging phase", 1.0),
+    )
+    integer = ("harmonic",)
+    mjcf = "dcmotor cogging='amplitude harmonic phase'"
+
+    def drive(self, p, tau, q, xp):
+        return tau + p["amplitude"] * xp.sin(p["harmonic"] * q + p["phase"])
+
+    def null(self, nominal):
+        return {"amplitude": 0.0, "harmonic": 1.0, "phase": 0.0}
+
+
+class Latency(Effect):
+    """Transport delay between command and applied torque [s]."""
+
+    name = "latency"
+    parameters = (Parameter("delay", "s", 0.005, 0.0, 0.05, "command-to-torque delay", "actuator/@delay", 0.01),)
+    max_delay = 0.05
+    mjcf = "actuator delay='delay' (nsample = ceil(delay/timestep) + 1)"
+
+    def delay(self, p, d):
+        return d + p["delay"]
+
+    def null(self, nominal):
+        return {"delay": 0.0}
+
+
+class Deadzone(Effect):
+    """Driver dead band: commands with |tau| <= width give no torque; beyond, tau - sign(tau)*width."""
+
+    name = "deadzone"
+    parameters = (Parameter("width", "N m", 0.02, 0.0, 1.0, "half-width of the driver's dead band", "no native element", 0.01),)
+    mjcf = "no native dead band: applied in the controller/command path (ctrl shrink by width)"
+
+    def applied(self, p, tau, xp):
+        return shrink(tau, p["width"], p["width"], xp)
+
+    def null(self, nominal):
+        return {"width": 0.0}
+
+
+class FrictionDrift(Effect):
+    """Coulomb friction drifting linearly with time (``driver='time'``) or winding temperature."""
+
+    name = "friction_drift"
+
+    def __init__(self, driver: str = "time"):
+        if driver not in ("time", "temperature"):
+            raise ValueError("friction_drift driver must be 'time' or 'temperature'")
+        self.driver = driver
+        if driver == "time":
+            self.parameters = (Parameter("Dc_rate", "N m/s", 0.0, -0.05, 0.05, "dDc/dt", "no native element", 1e-3),)
+        else:
+            self.parameters = (Parameter("Dc_temp", "N m/K", 0.0, -0.05, 0.05, "dDc/dT (T - 25 degC)", "no native element", 1e-3),)
+        self.mjcf = ("frictionloss set to Dc at the operating point; drift is logged in provenance "
+                     "(MuJoCo frictionloss is constant)")
+
+    def dry(self, p, v, q, t, temp, F_pos, F_neg, xp):
+        d = p["Dc_rate"] * t if self.driver == "time" else p["Dc_temp"] * (temp - 25.0)
+        return xp.fmax(F_pos + d, 0.0), xp.fmax(F_neg + d, 0.0)
+
+    def null(self, nominal):
+        return {self.parameters[0].name: 0.0}
+
+
+class PositionDependentFriction(Effect):
+    """Coulomb friction varying over the wheel angle: Dc + periodic piecewise-linear offsets at K knots."""
+
+    name = "position_dependent_friction"
+
+    def __init__(self, knots: int = 12):
+        if knots < 3:
+            raise ValueError("position_dependent_friction needs at least 3 knots")
+        self.knots = knots
+        self.parameters = tuple(
+            Parameter(f"dDc_{i}", "N m", 0.0, -1.0, 1.0, f"friction offset at q = {2 * math.pi * i / knots:.3f} rad",
+                      "no native element", 0.01)
+            for i in range(knots)
+        )
+        self.mjcf = "no native element (frictionloss is constant); mean offset folded into frictionloss"
+
+    def offset(self, p, q, xp):
+        k = self.knots
+        x = (q / (2 * math.pi)) * k
+        total = 0.0
+        for i in range(k):
+            # periodic hat function centred on knot i
+            d = x - i - k * xp.floor((x - i) / k + 0.5)
+            total = total + p[f"dDc_{i}"] * xp.fmax(0.0, 1.0 - xp.fabs(d))
+        return total
+
+    def dry(self, p, v, q, t, temp, F_pos, F_neg, xp):
+        off = self.offset(p, q, xp)
+        return xp.fmax(F_pos + off, 0.0), xp.fmax(F_neg + off, 0.0)
+
+    def null(self, nominal):
+        return {f"dDc_{i}": 0.0 for i in range(self.knots)}
+
+
+class LuGre(Effect):
+    """LuGre bristle friction (pre-sliding), replacing the set-valued Coulomb term.
+
+    F = sigma0*z + sigma1*dz/dt + Dv*v,  dz/dt = v - sigma0*|v|*z/g(v),
+    g(v) = Dc + (Fs - Dc)*exp(-(v/vs)^2), sigma1 = 2*sqrt(J*sigma0) (critically damped bristles).
+    Integrated with a linearly implicit step, stable at the fit's 2 ms step.
+    """
+
+    name = "lugre"
+    parameters = (
+        Parameter("sigma0", "N m/rad", 50.0, 0.1, 1e5, "bristle stiffness", "dcmotor/@lugre stiffness", 50.0),
+        Parameter("Fs", "N m", 0.12, 0.0, 5.5, "static friction", "dcmotor/@lugre static", 0.1),
+        Parameter("vs", "rad/s", 1.0, 0.01, 50.0, "Stribeck velocity", "dcmotor/@lugre stribeck", 1.0),
+    )
+    n_extra_states = 1
+    mjcf = "dcmotor lugre='sigma0 2*sqrt(J*sigma0) Dc Fs vs'"
+
+    def null(self, nominal):
+        return {"sigma0": 1e5, "Fs": nominal["Dc"], "vs": 1.0}
+
+
+class ComposedModel(RotorModel):
+    """Coulomb + viscous + inertia plus any :class:`Effect` list."""
+
+    def __init__(self, effects: Sequence[Effect] = ()):
+        self.effects = tuple(effects)
+        names = [e.name for e in self.effects]
+        if len(set(names)) != len(names):
+            raise ValueError(f"effect listed twice: {names}")
+        replaced = {r for e in self.effects for r in e.replaces}
+        base = [p for p in CoulombViscous.parameters if p.name not in replaced]
+        self.parameters = tuple(base) + tuple(p for e in self.effects for p in e.parameters)
+        self.name = "+".join(["coulomb_viscous", *names])
+        self.max_delay = max([0.0] + [e.max_delay for e in self.effects])
+        self.n_extra_states = sum(e.n_extra_states for e in self.effects)
+        self._lugre = next((e for e in self.effects if isinstance(e, LuGre)), None)
+
+    def effect(self, name: str) -> Effect:
+        for e in self.effects:
+            if e.name == name:
+                return e
+        raise KeyError(name)
+
+    def command_delay(self, p):
+        d = 0.0
+        for e in self.effects:
+            d = e.delay(p, d)
+        return d
+
+    def applied_torque(self, p, tau_cmd, xp=NUMPY):
+        for e in self.effects:
+            tau_cmd = e.applied(p, tau_cmd, xp)
+        return tau_cmd
+
+    def drive_torque(self, p, tau, q, xp=NUMPY):
+        for e in self.effects:
+            tau = e.drive(p, tau, q, xp)
+        return tau
+
+    def dry_friction(self, p, v, q, t, temp, xp=NUMPY):
+        F_pos = p.get("Dc", 0.0) if "Dc" in p else 0.0
+        F_neg = F_pos
+        for e in self.effects:
+            F_pos, F_neg = e.dry(p, v, q, t, temp, F_pos, F_neg, xp)
+        return F_pos, F_neg
+
+    def step_state(self, p, v, extra, q, tau, h, t=0.0, temp=25.0, xp=NUMPY):
+        if self._lugre is None:
+            return self.step(p, v, q, tau, h, t, temp, xp), extra
+        # The bristle dynamics are fast: steps longer than LUGRE_MAX_STEP (the fit's 2 ms
+        # samples, or a symbolic h) are split into LUGRE_SUBSTEPS linearly implicit substeps.
+        numeric_short = isinstance(h, (int, float)) and h <= LUGRE_MAX_STEP
+        n_sub = 1 if numeric_short else LUGRE_SUBSTEPS
+        z = extra[0]
+        drive = self.drive_torque(p, tau, q, xp)
+        for _ in range(n_sub):
+            v, z = self._lugre_substep(p, v, z, drive, h / n_sub, xp)
+        return v, (z,)
+
+    @staticmethod
+    def _lugre_substep(p, v, z, drive, h, xp):
+        J, Dv = p["J"], p["Dv"]
+        s0, Fs, vs, Fc = p["sigma0"], p["Fs"], p["vs"], p["Dc"]
+        s1 = 2.0 * xp.sqrt(J * s0)
+        g = xp.fmax(Fc + (Fs - Fc) * xp.exp(-(v / vs) ** 2), 1e-6)
+        alpha = 1.0 / (1.0 + h * s0 * xp.fabs(v) / g)
+        v_new = (J * v + h * drive - (h * s0 * alpha + s1 * (alpha - 1.0)) * z) / (J + h * Dv + alpha * h * (h * s0 + s1))
+        return v_new, alpha * (z + h * v_new)
+
+    def friction_torque(self, p, v, q=0.0, t=0.0, temp=25.0, xp=NUMPY):
+        if self._lugre is None:
+            return super().friction_torque(p, v, q, t, temp, xp)
+        g = p["Dc"] + (p["Fs"] - p["Dc"]) * xp.exp(-(v / p["vs"]) ** 2)
+        return p["Dv"] * v + g * xp.sign(v)
+
+    def breakaway(self, p):
+        if self._lugre is not None:
+            return float(p["Fs"]), float(p["Fs"])
+        return super().breakaway(p)
+
+
+def effect_by_name(name: str, **kwargs) -> Effect:
+    """Build a candidate effect from its public name."""
+    table = {
+        "stribeck": Stribeck, "coulomb_asymmetry": CoulombAsymmetry, "cogging": Cogging, "latency": Latency,
+        "deadzone": Deadzone, "friction_drift": FrictionDrift, "position_dependent_friction": PositionDependentFriction,
+        "lugre": LuGre,
+    }
+    try:
+        return table[name](**kwargs)
+    except KeyError:
+        raise ValueError(f"unknown effect {name!r}; choose from {', '.join(table)}") from None
+
+
+EFFECT_NAMES = ("stribeck", "coulomb_asymmetry", "cogging", "latency", "deadzone", "friction_drift",
+                "lugre", "position_dependent_friction")
