@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from typing import Any
 
 import mujoco
@@ -275,3 +276,43 @@ def read_provenance(model: mujoco.MjModel) -> dict[str, Any]:
     adr, size = model.text_adr[tid], model.text_size[tid]
     raw = bytes(model.text_data[adr:adr + size]).split(b"\0", 1)[0].decode()
     return json.loads(raw)
+
+
+def measure_speed(model: mujoco.MjModel, seconds: float = 2.0, seed: int = 0, torque: float = 0.2,
+                  reset_every: float = 0.5, settle: float = 0.1) -> dict[str, float]:
+    """Physics steps per second of ``model`` on this core (wall time of ``mj_step`` only).
+
+    Protocol: settle ``settle`` s from the initial pose, then step ``seconds`` of
+    simulated time with uniform random wheel torques in [-torque, torque] N m
+    changed every control period (frame_skip steps), restoring the settled state
+    every ``reset_every`` s so an unbalanced robot stays on its ball (contacts
+    are counted; the mean is returned).
+    """
+    rng = np.random.default_rng(seed)
+    d = mujoco.MjData(model)
+    wheels = [i for i in (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"wheel_{k}_motor") for k in range(3)) if i >= 0]
+    h = model.opt.timestep
+    for _ in range(int(round(settle / h))):
+        mujoco.mj_step(model, d)
+    spec_state = mujoco.mjtState.mjSTATE_INTEGRATION
+    size = mujoco.mj_stateSize(model, spec_state)
+    saved = np.empty(size)
+    mujoco.mj_getState(model, d, saved, spec_state)
+    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "control_frame_skip")
+    skip = int(model.numeric_data[model.numeric_adr[nid]]) if nid >= 0 else 5
+    n = int(round(seconds / h))
+    reset_n = max(1, int(round(reset_every / h)))
+    contacts = 0
+    elapsed = 0.0
+    for k in range(n):
+        if k % reset_n == 0:
+            mujoco.mj_setState(model, d, saved, spec_state)
+        if k % skip == 0:
+            for a in wheels:
+                d.ctrl[a] = rng.uniform(-torque, torque)
+        t0 = time.perf_counter()
+        mujoco.mj_step(model, d)
+        elapsed += time.perf_counter() - t0
+        contacts += d.ncon
+    sps = n / elapsed
+    return {"steps_per_s": sps, "realtime_factor": sps * h, "mean_contacts": contacts / n, "steps": n}

@@ -1,0 +1,328 @@
+"""Identified values in the model: read fit reports, apply them through the mapping table,
+tune the softness of MuJoCo's dry friction, and generate MJCF files with provenance.
+
+MuJoCo's joint ``frictionloss`` is a soft constraint: below breakaway it can
+creep. :func:`tune_friction_softness` measures, on the bench rig with the
+target model's own solver options, (a) the creep velocity under a steady torque
+of 0.8*Dc and (b) the breakaway torque of a ramp replay read with the same
+detector as the fit (``sysid.breakaway``), and picks the softest
+``solreffriction``/``solimpfriction`` on a fixed ladder that creeps no more than
+the recording does (or than the encoder can resolve) and breaks away within
+tolerance of the fitted breakaway.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from sysid.errors import BallbotError, ReportError
+from sysid.provenance import now_utc, sha256_file, tool_version
+from tribology import CoulombViscous
+
+from .bench_rig import build_bench_spec, wheel_own_inertia
+from .mjcf_mapping import MappingError, Target, apply_model
+from .params import ModelGenError, RobotParams
+from .replay import as_recording, replay_torque
+from .robot import build_robot_spec, measure_speed, set_provenance, wheel_names
+
+UNITS = {p.name: p.units for p in CoulombViscous.parameters}
+CREEP_TORQUE_FRACTION = 0.8
+# Encoder resolution of the RobStride angle field (+-4 pi over 16 bits) [rad].
+Q_STEP = 8.0 * math.pi / 65535.0
+
+
+@dataclass
+class WheelFit:
+    """Identified values for one motor, with where they came from."""
+
+    motor: str
+    model: str
+    values: dict[str, float]
+    breakaway: dict[str, float | None]
+    report_path: str
+    report_sha256: str
+    recordings: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _check_block(path: str, prefix: str, block: dict) -> tuple[str, dict[str, float], dict[str, float | None]]:
+    if not isinstance(block, dict):
+        raise ReportError(f"{path}: field '{prefix.rstrip('.') or 'report'}' must be an object")
+    model = block.get("model", "coulomb_viscous")
+    if not isinstance(model, str) or not model.startswith("coulomb_viscous"):
+        raise ReportError(f"{path}: field '{prefix}model' is {model!r}; expected coulomb_viscous[+effects]")
+    params = block.get("params")
+    if not isinstance(params, dict):
+        raise ReportError(f"{path}: field '{prefix}params' is missing or not an object")
+    values: dict[str, float] = {}
+    for name, entry in params.items():
+        f = f"{prefix}params.{name}"
+        if not isinstance(entry, dict) or "value" not in entry:
+            raise ReportError(f"{path}: field '{f}.value' is missing")
+        v = entry["value"]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ReportError(f"{path}: field '{f}.value' is not a finite number ({v!r})")
+        units = entry.get("units")
+        if name in UNITS and units is not None and units != UNITS[name]:
+            raise ReportError(f"{path}: field '{f}.units' is {units!r}, expected {UNITS[name]!r} (unit mistake?)")
+        values[name] = float(v)
+    for name in UNITS:
+        if name not in values:
+            raise ReportError(f"{path}: field '{prefix}params.{name}.value' is missing")
+        try:
+            CoulombViscous.parameter(name).check(values[name])
+        except ValueError as exc:
+            raise ReportError(f"{path}: field '{prefix}params.{name}.value': {exc}") from None
+    brk: dict[str, float | None] = {"pos": None, "neg": None}
+    b = block.get("breakaway")
+    if isinstance(b, dict):
+        for d in ("pos", "neg"):
+            tau = (b.get(d) or {}).get("tau") if isinstance(b.get(d), dict) else None
+            if tau is not None:
+                if not isinstance(tau, (int, float)) or not math.isfinite(tau) or tau < 0:
+                    raise ReportError(f"{path}: field '{prefix}breakaway.{d}.tau' is not a non-negative number ({tau!r})")
+                brk[d] = float(tau)
+    return model, values, brk
+
+
+def load_fits(paths: Sequence[str | Path]) -> list[WheelFit]:
+    """Read and check fit reports; one :class:`WheelFit` per motor block, in file then motor order."""
+    from sysid.report import read_report
+
+    fits: list[WheelFit] = []
+    for raw in paths:
+        report = read_report(raw)  # schema, params.{J,Dc,Dv}.value; adds sha256 and path
+        path = str(report["path"])
+        prov = report.get("provenance") if isinstance(report.get("provenance"), dict) else {}
+        inputs = prov.get("inputs") if isinstance(prov.get("inputs"), list) else []
+        motors = report.get("motors")
+        if isinstance(motors, dict) and motors:
+            blocks = [(str(mid), f"motors.{mid}.", blk) for mid, blk in motors.items()]
+        else:
+            blocks = [(str(report.get("motor", "1")), "", report)]
+        for mid, prefix, blk in blocks:
+            model, values, brk = _check_block(path, prefix, blk)
+            recs = [{"path": i.get("path"), "sha256": i.get("sha256"), "motor": i.get("motor")}
+                    for i in inputs if isinstance(i, dict) and str(i.get("motor", mid)) == mid]
+            fits.append(WheelFit(mid, model, values, brk, path, str(report["sha256"]), recs))
+    return fits
+
+
+def assign_wheels(fits: list[WheelFit], n_wheels: int = 3) -> list[WheelFit]:
+    """One fit for every wheel: a single motor block is used for all wheels, three blocks map to wheel_0..2 in order."""
+    if len(fits) == 1:
+        return fits * n_wheels
+    if len(fits) == n_wheels:
+        return fits
+    raise ModelGenError(f"--fit gave {len(fits)} motor fits; give one (used for every wheel) or {n_wheels} "
+                        "(wheel_0, wheel_1, wheel_2 in order)")
+
+
+# --- creep of the recording -----------------------------------------------------------------------------------------
+def recording_creep(recordings: Sequence[Any], breakaway: float) -> dict[str, float]:
+    """Largest drift rate [rad/s] of the wheel angle while |tau_cmd| stays below 0.8*breakaway.
+
+    Uses the second half of every such stretch longer than 0.5 s (the first half
+    lets a coasting wheel stop). The encoder's resolution over that stretch is
+    reported as the floor of what can be told apart from zero.
+    """
+    worst, floor, n = 0.0, math.inf, 0
+    for rec in recordings:
+        mask = np.abs(rec.tau_cmd) < CREEP_TORQUE_FRACTION * breakaway
+        d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+            if rec.t[b - 1] - rec.t[a] < 0.5:
+                continue
+            mid = (a + b) // 2
+            T = float(rec.t[b - 1] - rec.t[mid])
+            worst = max(worst, abs(float(rec.q[b - 1] - rec.q[mid])) / T)
+            floor = min(floor, Q_STEP / T)
+            n += 1
+    if n == 0:
+        return {"creep": math.nan, "resolution": math.nan, "windows": 0}
+    return {"creep": worst, "resolution": floor, "windows": n}
+
+
+def allowed_creep(fit: WheelFit) -> dict[str, Any]:
+    """Creep [rad/s] the model may show: the recording's (or the encoder resolution when the recording is not found)."""
+    from sysid.io import load_recordings
+
+    tau_b = fit.breakaway.get("pos") or fit.values["Dc"]
+    recs = []
+    for r in fit.recordings:
+        p = r.get("path")
+        if p and Path(p).exists() and (not r.get("sha256") or sha256_file(p) == r["sha256"]):
+            recs += [x for x in load_recordings(p) if str(x.motor) == str(fit.motor) or len(fit.recordings) == 1]
+    if recs:
+        c = recording_creep(recs, tau_b)
+        if c["windows"]:
+            return {"allowed": max(c["creep"], c["resolution"]), "source": "recording", **c}
+    return {"allowed": Q_STEP / 1.0, "source": "encoder resolution over 1 s (recording not available)",
+            "creep": math.nan, "resolution": Q_STEP, "windows": 0}
+
+
+# --- softness tuning ------------------------------------------------------------------------------------------------
+SOFTNESS_LADDER: tuple[tuple[float, float], ...] = (
+    (0.9, 0.02), (0.95, 0.02), (0.99, 0.02), (0.99, -4.0), (0.99, -2.0), (0.995, -2.0), (0.999, -2.0),
+)
+"""(impedance d, time constant [s]; negative = multiples of the time step), softest first."""
+
+
+def _bench_model(p: RobotParams, values: dict[str, float], model_name: str, solref: list[float] | None,
+                 solimp: list[float] | None) -> mujoco.MjModel:
+    spec = build_bench_spec(p)
+    own = wheel_own_inertia(spec)
+    apply_model(model_name, Target(spec, "wheel_0", "wheel_0_motor", p.solver.timestep, own, values.get("J")), values)
+    if solref is not None:
+        j = spec.joint("wheel_0")
+        j.solref_friction = solref
+        j.solimp_friction = solimp
+    return spec.compile()
+
+
+def measure_creep(model: mujoco.MjModel, torque: float, settle: float = 0.5, duration: float = 2.0) -> float:
+    """Mean |velocity| [rad/s] of the bench wheel under a constant ``torque`` [N m] after ``settle`` s."""
+    dt = 0.002
+    n = int(round((settle + duration) / dt))
+    tr = replay_torque(model, np.arange(n) * dt, np.full(n, torque))
+    k = int(round(settle / dt))
+    return abs(float(tr.q[-1] - tr.q[k])) / duration
+
+
+def measure_breakaway(model: mujoco.MjModel, peak: float, rate: float = 0.1) -> dict[str, float | None]:
+    """Breakaway torques [N m] of a ramp replay (0 -> +-peak at ``rate`` N m/s), read with sysid's detector."""
+    from sysid.breakaway import detect_breakaway
+    from sysid.experiments import RampExperiment
+
+    tau = RampExperiment(rate=rate, peak=peak).profile(500.0)
+    tr = replay_torque(model, np.arange(tau.size) / 500.0, tau)
+    try:
+        b = detect_breakaway([as_recording(tr)])
+    except BallbotError:
+        return {"pos": None, "neg": None}
+    return {"pos": b["pos"]["tau"], "neg": b["neg"]["tau"]}
+
+
+def tune_friction_softness(p: RobotParams, fit: WheelFit, creep_limit: float | None = None) -> dict[str, Any]:
+    """Pick ``solreffriction``/``solimpfriction`` for the wheel joint (see module docstring); returns the measurements."""
+    Dc = fit.values["Dc"]
+    target = fit.breakaway.get("pos") or Dc
+    limit = creep_limit if creep_limit is not None else allowed_creep(fit)["allowed"]
+    tol = max(0.05 * target, 0.003)
+    dt = p.solver.timestep
+    tried = []
+    best = None
+    for d, tc in SOFTNESS_LADDER:
+        tc_s = -tc * dt if tc < 0 else tc
+        solref, solimp = [tc_s, 1.0], [d, d, 0.001, 0.5, 2.0]
+        m = _bench_model(p, fit.values, fit.model, solref, solimp)
+        creep = measure_creep(m, CREEP_TORQUE_FRACTION * Dc)
+        brk = measure_breakaway(m, peak=max(2.0 * target, 0.05))
+        b_pos = brk["pos"]
+        ok = creep <= limit and b_pos is not None and abs(b_pos - target) <= tol
+        row = {"solreffriction": solref, "solimpfriction": solimp, "creep": creep, "breakaway_pos": b_pos,
+               "breakaway_neg": brk["neg"], "ok": bool(ok)}
+        tried.append(row)
+        if ok:
+            best = row
+            break
+    if best is None:
+        best = min(tried, key=lambda r: r["creep"])
+    return {**best, "creep_limit": limit, "breakaway_target": target, "breakaway_tolerance": tol,
+            "torque_for_creep": CREEP_TORQUE_FRACTION * Dc, "tried": len(tried)}
+
+
+# --- generation -------------------------------------------------------------------------------------------------------
+def apply_identified(spec: mujoco.MjSpec, p: RobotParams, fits: list[WheelFit], joints: Sequence[str],
+                     tune: bool = True) -> dict[str, Any]:
+    """Write every fit into its wheel joint/actuator of ``spec``; returns provenance (values, notes, tuning)."""
+    own = wheel_own_inertia(spec, joints[0])
+    out: dict[str, Any] = {"wheels": {}}
+    tuned: dict[tuple[str, str], dict[str, Any]] = {}
+    for joint, fit in zip(joints, fits):
+        try:
+            notes = apply_model(fit.model, Target(spec, joint, f"{joint}_motor", p.solver.timestep, own, fit.values.get("J")),
+                                fit.values)
+        except MappingError as exc:
+            field_ = "params.J.value" if "J=" in str(exc) else "model"
+            raise ReportError(f"{fit.report_path}: field '{field_}': {exc}") from None
+        entry: dict[str, Any] = {"motor": fit.motor, "model": fit.model, "values": fit.values, "notes": notes,
+                                 "fit_report": {"path": fit.report_path, "sha256": fit.report_sha256},
+                                 "recordings": fit.recordings, "breakaway_fit": fit.breakaway}
+        if tune:
+            key = (fit.report_sha256, fit.motor)
+            if key not in tuned:
+                tuned[key] = tune_friction_softness(p, fit)
+            t = tuned[key]
+            j = spec.joint(joint)
+            j.solref_friction = t["solreffriction"]
+            j.solimp_friction = t["solimpfriction"]
+            entry["friction_softness"] = t
+        out["wheels"][joint] = entry
+    return out
+
+
+def generate(fit: str | Path | Sequence[str | Path] | None = None, kind: str = "robot", virtual_joint: bool = False,
+             out: str | Path = "model.xml", params: RobotParams | None = None, primitive: str = "ellipsoid",
+             speed_seconds: float = 1.0, tune: bool = True) -> tuple[Path, dict[str, Any]]:
+    """Generate the robot (``kind="robot"``) or bench-rig (``kind="bench"``) MJCF, optionally from fit reports.
+
+    Returns the written path and ``info`` with nq, nv, nu, n_bodies, n_hinges,
+    mass [kg], steps_per_s (measured physics steps per second on this core),
+    realtime_factor, the file's sha256 and the identification provenance.
+    """
+    if kind not in ("robot", "bench"):
+        raise ModelGenError(f"kind={kind!r} must be 'robot' or 'bench'")
+    p = params or RobotParams()
+    paths = [] if fit is None else ([fit] if isinstance(fit, (str, Path)) else list(fit))
+    fits = load_fits(paths) if paths else []
+    if kind == "robot":
+        spec = build_robot_spec(p, virtual_joint=virtual_joint, primitive=primitive)
+        joints = wheel_names()
+    else:
+        if virtual_joint:
+            raise ModelGenError("--virtual-joint applies to the robot, not to the bench rig")
+        spec = build_bench_spec(p, primitive=primitive)
+        joints = ["wheel_0"]
+    ident: dict[str, Any] = {}
+    if fits:
+        wheel_fits = assign_wheels(fits, len(joints)) if kind == "robot" else fits[:1]
+        if kind == "bench" and len(fits) > 1:
+            raise ModelGenError(f"the bench rig has one wheel; --fit gave {len(fits)} motor fits")
+        ident = apply_identified(spec, p, wheel_fits, joints, tune=tune)
+    prov = {"generator": f"model_gen ({kind})", "kind": kind, "tool": "ballbot-sysid", "version": tool_version(),
+            "time": now_utc(), "virtual_joint": bool(virtual_joint), "roller_primitive": primitive,
+            "params": p.to_json(), "fit_reports": [{"path": str(x), "sha256": sha256_file(x)} for x in paths],
+            "identified": ident}
+    set_provenance(spec, prov)
+    lines = [f"generated by ballbot-sysid {tool_version()} model_gen ({kind}) at {prov['time']}"]
+    for x in prov["fit_reports"]:
+        lines.append(f"fit report {x['path']} sha256 {x['sha256']}")
+    for joint, e in ident.get("wheels", {}).items():
+        v = e["values"]
+        lines.append(f"{joint}: J={v['J']:.6g} Dc={v['Dc']:.6g} Dv={v['Dv']:.6g} from motor {e['motor']} "
+                     f"(report sha256 {e['fit_report']['sha256'][:16]}..., recordings "
+                     + ", ".join(f"{r['path']} sha256 {str(r['sha256'])[:16]}..." for r in e["recordings"]) + ")")
+    spec.comment = "\n".join(lines)
+    model = spec.compile()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(spec.to_xml())
+    n_hinge = int(np.sum(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE))
+    speed = measure_speed(model, seconds=speed_seconds) if speed_seconds > 0 else {}
+    info = {"path": str(out), "sha256": sha256_file(out), "kind": kind, "nq": int(model.nq), "nv": int(model.nv),
+            "nu": int(model.nu), "n_bodies": int(model.nbody), "n_hinges": n_hinge,
+            "mass": float(model.body_subtreemass[0]), **speed, "identified": ident}
+    return out, info
+
+
+def info_json(info: dict[str, Any]) -> str:
+    return json.dumps(info, indent=2, default=str)
