@@ -1,0 +1,233 @@
+"""Fixed-gain discrete LQR around upright on the reduced 10-state model (see docs/lqr.md).
+
+Design: z[k+1] = A z[k] + B u[k] at 100 Hz (from :func:`rl.linearize.linearize`),
+u = -K z with K from ``scipy.linalg.solve_discrete_are`` and diagonal Q, R.
+
+Use in the benchmark:
+- station keeping: z is the error to the goal (position in the heading frame, yaw
+  error wrapped to [-pi, pi), tilt, velocity, rates); the position error is clamped to
+  ``pos_clamp`` so a 0.5 m reset offset does not saturate the motors;
+- velocity tracking: integral action. The position and yaw slots of z hold the time
+  integrals of the velocity and yaw-rate errors (heading frame, clamped, i.e.
+  anti-windup), the velocity slots hold v - v_cmd and wz - wz_cmd. This removes the
+  steady-state error that the wheels' Coulomb friction and the floor's torsional
+  friction would otherwise leave.
+
+The design model is linearized with the wheel/roller ``frictionloss`` set to zero: the
+Coulomb dead zone is not differentiable at rest (mjd_transitionFD would see the soft
+creep regime of the friction constraint), so it stays in the simulation as an
+unmodelled disturbance, exactly as on the robot.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import scipy.linalg
+
+from sysid.errors import BallbotError
+
+from .linearize import REDUCED_STATE, Linearization, RobotIndex, euler_zyx, linearize, mat_from_quat, rot_z, wrap_angle
+from .scenarios import Calibration, Observation, TrialSpec
+
+# Bryson-style maxima: Q_ii = 1 / z_max^2, R_jj = 1 / u_max^2 (SI units)
+DEFAULT_Q_MAX = {"px": 0.15, "py": 0.15, "roll": 0.05, "pitch": 0.05, "yaw": 0.3,
+                 "vx": 0.3, "vy": 0.3, "wx": 0.6, "wy": 0.6, "wz": 0.6}
+DEFAULT_R_MAX = 1.5  # N m per wheel
+
+
+class LQRError(BallbotError):
+    """The Riccati equation has no stabilizing solution for the given weights."""
+
+
+def parse_weights(text: str | None, names: tuple[str, ...], default: dict[str, float] | float) -> np.ndarray:
+    """Weights from 'a,b,c,...' (all values, in state order) or 'name=value,...' (overrides)."""
+    if isinstance(default, dict):
+        w = np.array([1.0 / default[n] ** 2 for n in names])
+    else:
+        w = np.full(len(names), 1.0 / float(default) ** 2)
+    if not text:
+        return w
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    try:
+        if all("=" in p for p in parts):
+            for p in parts:
+                k, v = p.split("=", 1)
+                if k.strip() not in names:
+                    raise BallbotError(f"unknown weight name {k.strip()!r} (names: {', '.join(names)})")
+                w[names.index(k.strip())] = float(v)
+        elif len(parts) == len(names):
+            w = np.array([float(p) for p in parts])
+        elif len(parts) == 1:
+            w = np.full(len(names), float(parts[0]))
+        else:
+            raise BallbotError(f"expected {len(names)} weights or name=value pairs, got {text!r}")
+    except ValueError:
+        raise BallbotError(f"weights must be numbers: {text!r}") from None
+    if (w < 0).any() or not np.isfinite(w).all():
+        raise BallbotError(f"weights must be finite and non-negative: {text!r}")
+    return w
+
+
+@dataclass
+class LQRDesign:
+    """Gains and the facts about them (all SI)."""
+
+    K: np.ndarray  # 3 x 10, u = -K z [N m]
+    Q: np.ndarray
+    R: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    dt: float
+    eig_open: np.ndarray
+    eig_closed: np.ndarray
+    controllable: bool
+    residual: np.ndarray
+    ctrlrange: np.ndarray
+    z_eq: np.ndarray
+    model_path: str = ""
+    meta: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        c = lambda e: [[float(x.real), float(x.imag)] for x in e]  # noqa: E731
+        return {
+            "schema": "ballbot-sysid/lqr/1",
+            "model": self.model_path,
+            "dt_s": self.dt,
+            "state": list(REDUCED_STATE),
+            "input": ["wheel_0_motor", "wheel_1_motor", "wheel_2_motor"],
+            "K": self.K.tolist(),
+            "Q_diag": np.diag(self.Q).tolist(),
+            "R_diag": np.diag(self.R).tolist(),
+            "A": self.A.tolist(),
+            "B": self.B.tolist(),
+            "eig_open": c(self.eig_open),
+            "eig_closed": c(self.eig_closed),
+            "spectral_radius_closed": float(np.abs(self.eig_closed).max()),
+            "controllable": self.controllable,
+            "equilibrium_residual": self.residual.tolist(),
+            "balance_tilt_rad": [float(self.z_eq[2]), float(self.z_eq[3])],
+            "ctrlrange_Nm": self.ctrlrange.tolist(),
+            **self.meta,
+        }
+
+
+def design_model(m: mujoco.MjModel) -> mujoco.MjModel:
+    """Copy of ``m`` used for linearization: wheel and roller frictionloss removed (dead zone)."""
+    out = copy.deepcopy(m)
+    idx = RobotIndex.from_model(out)
+    out.dof_frictionloss[list(idx.passive_dofs)] = 0.0
+    return out
+
+
+def solve_lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    try:
+        P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise LQRError(f"discrete Riccati equation has no stabilizing solution ({exc})") from None
+    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+
+
+def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_path: str = "",
+           lin: Linearization | None = None) -> LQRDesign:
+    """Linearize ``m`` (friction-free design copy) and compute the LQR gains."""
+    lin = lin or linearize(design_model(m))
+    Q = np.diag(parse_weights(q, REDUCED_STATE, DEFAULT_Q_MAX))
+    R = np.diag(parse_weights(r, ("wheel_0", "wheel_1", "wheel_2"), DEFAULT_R_MAX))
+    K = solve_lqr(lin.A, lin.B, Q, R)
+    eig_cl = np.linalg.eigvals(lin.A - lin.B @ K)
+    if np.abs(eig_cl).max() >= 1.0:
+        raise LQRError(f"closed loop is not stable (spectral radius {np.abs(eig_cl).max():.4f})")
+    ok, _ = lin.controllability()
+    idx = RobotIndex.from_model(m)
+    meta = {"wheel_frictionloss_Nm": [float(m.dof_frictionloss[i]) for i in idx.wheel_dofs],
+            "wheel_damping_Nms": [float(m.dof_damping[i]) for i in idx.wheel_dofs],
+            "wheel_armature_kgm2": [float(m.dof_armature[i]) for i in idx.wheel_dofs]}
+    return LQRDesign(K=K, Q=Q, R=R, A=lin.A, B=lin.B, dt=lin.dt, eig_open=np.linalg.eigvals(lin.A),
+                     eig_closed=eig_cl, controllable=ok, residual=lin.residual, ctrlrange=lin.ctrlrange, z_eq=lin.z_eq,
+                     model_path=model_path, meta=meta)
+
+
+@dataclass
+class LQRController:
+    """The benchmark's LQR (implements rl.scenarios.Controller). Picklable."""
+
+    K: np.ndarray
+    tilt_ref: tuple[float, float] = (0.0, 0.0)  # rad, balance (roll, pitch) of the nominal robot
+    pos_clamp: float = 0.25  # m, station-keeping position error clamp
+    int_clamp: float = 0.3  # m (and rad), velocity-tracking integral clamp
+    name: str = "lqr"
+    _spec: TrialSpec | None = None
+    _cal: Calibration | None = None
+    _ip: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    _iy: float = 0.0
+
+    @classmethod
+    def from_design(cls, d: LQRDesign, **kw) -> "LQRController":
+        return cls(K=np.asarray(d.K, float), tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])), **kw)
+
+    def reset(self, spec: TrialSpec, calib: Calibration) -> None:
+        self._spec, self._cal = spec, calib
+        self._ip = np.zeros(2)
+        self._iy = 0.0
+
+    def state(self, obs: Observation) -> np.ndarray:
+        """Reduced error state estimated from the (noisy) sensors."""
+        cal = self._cal
+        assert cal is not None and self._spec is not None, "reset() first"
+        R_imu = mat_from_quat(obs.imu_quat)
+        Rt = R_imu @ cal.R_imu_torso
+        roll, pitch, yaw = euler_zyx(Rt)
+        roll, pitch = roll - self.tilt_ref[0], pitch - self.tilt_ref[1]
+        Rh = rot_z(yaw)
+        v_h = Rh.T @ (Rt @ cal.R_B_torso.T @ obs.v_B)
+        w_h = Rh.T @ (R_imu @ obs.gyro)
+        if self._spec.task == "station":
+            p = obs.p_iphone - Rt @ cal.iphone_offset
+            e = Rh.T @ np.array([p[0] - obs.goal[0], p[1] - obs.goal[1], 0.0])
+            n = math.hypot(e[0], e[1])
+            if n > self.pos_clamp:
+                e *= self.pos_clamp / n
+            return np.array([e[0], e[1], roll, pitch, wrap_angle(yaw - obs.goal[2]),
+                             v_h[0], v_h[1], w_h[0], w_h[1], w_h[2]])
+        c = obs.command
+        ev = v_h[:2] - c[:2]
+        ew = w_h[2] - c[2]
+        self._ip = np.clip(self._ip + cal.dt * ev, -self.int_clamp, self.int_clamp)
+        self._iy = float(np.clip(self._iy + cal.dt * ew, -self.int_clamp, self.int_clamp))
+        return np.array([self._ip[0], self._ip[1], roll, pitch, self._iy, ev[0], ev[1], w_h[0], w_h[1], ew])
+
+    def act(self, obs: Observation) -> np.ndarray:
+        return -self.K @ self.state(obs)
+
+
+def format_design(d: LQRDesign) -> str:
+    """Human-readable gains, eigenvalues and checks."""
+    lines = [f"LQR around upright, dt {d.dt * 1e3:.1f} ms, state {', '.join(REDUCED_STATE)}",
+             f"controllable: {'yes' if d.controllable else 'NO'}",
+             f"balance tilt (roll, pitch): {math.degrees(d.z_eq[2]):.3f}, {math.degrees(d.z_eq[3]):.3f} deg; "
+             f"equilibrium drift over one period: {np.array2string(d.residual, precision=5)}",
+             "K [N m per state unit] (rows wheel_0..2):"]
+    lines.append("  " + " ".join(f"{n:>9s}" for n in REDUCED_STATE))
+    for row in d.K:
+        lines.append("  " + " ".join(f"{x:9.3f}" for x in row))
+    ol = sorted(d.eig_open, key=lambda e: -abs(e))
+    cl = sorted(d.eig_closed, key=lambda e: -abs(e))
+    lines.append("open-loop eigenvalues |z|: " + " ".join(f"{abs(e):.4f}" for e in ol))
+    lines.append("closed-loop eigenvalues: " + " ".join(f"{e.real:.4f}{e.imag:+.4f}j" for e in cl))
+    lines.append(f"closed-loop spectral radius {np.abs(d.eig_closed).max():.4f} "
+                 f"(slowest time constant {-d.dt / math.log(np.abs(d.eig_closed).max()):.2f} s)")
+    return "\n".join(lines)
+
+
+def write_json(d: LQRDesign, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(d.to_json(), indent=2) + "\n")
+    return path
