@@ -8,7 +8,6 @@
 from __future__ import annotations
 
 import argparse
-import inspect
 import sys
 from pathlib import Path
 
@@ -57,8 +56,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--watchdog", type=float, default=d.watchdog_s, help=f"abort when a motor is silent this long [s] (default {d.watchdog_s:g})")
 
     g = p.add_argument_group("emulated motors (--interface virtual)")
-    g.add_argument("--emulate-model", default="coulomb_viscous",
-                   help="tribology rotor model of the emulated motors, by name (default coulomb_viscous)")
+    g.add_argument("--emulate-effect", action="append", default=[], metavar="NAME",
+                   help="extra tribology effect on top of Coulomb + viscous + inertia (e.g. stribeck, cogging, "
+                        "latency, deadzone); repeatable")
     g.add_argument("--emulate-J", type=float, help="emulated inertia [kg m^2]")
     g.add_argument("--emulate-Dc", type=float, help="emulated Coulomb friction [N m]")
     g.add_argument("--emulate-Dv", type=float, help="emulated viscous friction [N m s/rad]")
@@ -75,18 +75,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--note", default="", help="operator note stored in the recording metadata")
     g.add_argument("--dry-run", action="store_true", help="print the planned profile and limits; touch no bus")
     g.add_argument("--quiet", action="store_true", help="no live progress line")
-
-
-def rotor_models() -> dict[str, type]:
-    """Every concrete tribology.RotorModel subclass, by its ``name`` and class name (lower case)."""
-    import tribology
-
-    out = {}
-    for obj in vars(tribology).values():
-        if inspect.isclass(obj) and issubclass(obj, tribology.RotorModel) and obj is not tribology.RotorModel and obj.parameters:
-            out[obj.name.lower()] = obj
-            out[obj.__name__.lower()] = obj
-    return out
 
 
 def _experiment(args: argparse.Namespace):
@@ -109,12 +97,18 @@ def _experiment(args: argparse.Namespace):
 def _emulator_config(args: argparse.Namespace):
     from .can.emulator import EmulatorConfig, FaultInjection
 
-    models = rotor_models()
-    cls = models.get(args.emulate_model.lower())
-    if cls is None:
-        names = sorted({c.name for c in models.values()})
-        raise BallbotError(f"unknown --emulate-model {args.emulate_model!r}; choose from {', '.join(names)}")
-    rotor = cls()
+    import tribology
+
+    if args.emulate_effect:
+        unknown = [e for e in args.emulate_effect if e not in tribology.EFFECT_NAMES]
+        if unknown:
+            raise BallbotError(f"unknown --emulate-effect {', '.join(unknown)}; choose from {', '.join(tribology.EFFECT_NAMES)}")
+        try:
+            rotor = tribology.ComposedModel([tribology.effect_by_name(e) for e in args.emulate_effect])
+        except ValueError as exc:
+            raise BallbotError(f"bad --emulate-effect: {exc}") from None
+    else:
+        rotor = tribology.CoulombViscous()
     values = {"J": args.emulate_J, "Dc": args.emulate_Dc, "Dv": args.emulate_Dv}
     overrides = {k: v for k, v in values.items() if v is not None and k in rotor.parameter_names()}
     for item in args.emulate_param:
@@ -129,7 +123,7 @@ def _emulator_config(args: argparse.Namespace):
         params = rotor.nominal(**overrides)
         faults = tuple(FaultInjection.parse(f) for f in args.emulate_fault)
     except (KeyError, ValueError) as exc:
-        raise BallbotError(f"bad emulator option: {str(exc).strip(chr(34) + chr(39))}") from None
+        raise BallbotError(f"bad emulator option: {exc.args[0] if exc.args else exc}") from None
     kwargs = {}
     if args.emulate_qd_noise is not None:
         kwargs["qd_noise"] = args.emulate_qd_noise
