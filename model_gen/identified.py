@@ -320,7 +320,7 @@ def generate(fit: str | Path | Sequence[str | Path] | None = None, kind: str = "
     speed = measure_speed(model, seconds=speed_seconds) if speed_seconds > 0 else {}
     info = {"path": str(out), "sha256": sha256_file(out), "kind": kind, "nq": int(model.nq), "nv": int(model.nv),
             "nu": int(model.nu), "n_bodies": int(model.nbody), "n_hinges": n_hinge,
-            "mass": float(model.body_subtreemass[0]), **speed, "identified": ident}
+            "mass": float(model.body("world").subtreemass[0]), **speed, "identified": ident}
     return out, info
 
 

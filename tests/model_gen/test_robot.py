@@ -60,10 +60,10 @@ def test_actuators_and_limits(model):
 
 def test_total_mass(model):
     m, _ = model
-    assert abs(m.body_subtreemass[0] - RobotParams().body.total_mass) <= 0.05 * RobotParams().body.total_mass
+    assert abs(m.body("world").subtreemass[0] - RobotParams().body.total_mass) <= 0.05 * RobotParams().body.total_mass
     assert abs(m.body("ball").mass[0] - 3.02) < 1e-9
     heavier = build_robot_spec(RobotParams(body=RobotParams().body.__class__(total_mass=20.0))).compile()
-    assert abs(heavier.body_subtreemass[0] - 20.0) < 1.0
+    assert abs(heavier.body("world").subtreemass[0] - 20.0) < 1.0
 
 
 def test_sensors_and_sites(model):
