@@ -1,0 +1,107 @@
+"""The tribology -> MJCF table: native rows set the right elements and behave as the tribology model says."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from model_gen import EFFECTS, MappingError, RobotParams, apply_model, build_bench_spec, wheel_own_inertia
+from model_gen.mjcf_mapping import Target, apply_effect
+
+NOMINAL = dict(J=6e-4, Dc=0.1, Dv=0.005)
+
+
+def _target():
+    spec = build_bench_spec(RobotParams())
+    return Target(spec, "wheel_0", "wheel_0_motor", 0.002, wheel_own_inertia(spec), NOMINAL["J"])
+
+
+def test_every_tribology_effect_has_a_row():
+    from tribology import effects
+
+    names = {c.name for c in vars(effects).values() if isinstance(c, type) and issubclass(c, effects.Effect)
+             and c is not effects.Effect}
+    assert names <= set(EFFECTS), names - set(EFFECTS)
+    assert "coulomb_viscous" in EFFECTS
+
+
+def test_coulomb_viscous_row():
+    t = _target()
+    apply_model("coulomb_viscous", t, NOMINAL)
+    m = t.spec.compile()
+    dof = m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "wheel_0")]
+    assert m.dof_frictionloss[dof] == pytest.approx(0.1)
+    assert m.dof_damping[dof] == pytest.approx(0.005)
+    assert m.dof_armature[dof] == pytest.approx(6e-4 - t.own_inertia)
+
+
+def test_cogging_row_matches_tribology_sign():
+    t = _target()
+    apply_model("coulomb_viscous+cogging", t, {**NOMINAL, "amplitude": 0.03, "harmonic": 12.0, "phase": 0.4})
+    m = t.spec.compile()
+    d = mujoco.MjData(m)
+    jq = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "wheel_0")]
+    aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "wheel_0_motor")
+    for q in (0.0, 0.05, 0.2, 1.0):
+        d.qpos[jq] = q
+        d.ctrl[aid] = 0.1
+        mujoco.mj_forward(m, d)
+        assert d.actuator_force[aid] == pytest.approx(0.1 + 0.03 * math.sin(12 * q + 0.4), abs=1e-9)
+    with pytest.raises(MappingError, match="harmonic"):
+        apply_effect("cogging", _target(), {"amplitude": 0.01, "harmonic": 2.5, "phase": 0.0})
+
+
+def test_latency_row_delays_the_command():
+    t = _target()
+    apply_model("coulomb_viscous+latency", t, {**NOMINAL, "delay": 0.01})
+    m = t.spec.compile()
+    d = mujoco.MjData(m)
+    aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "wheel_0_motor")
+    onset = None
+    for k in range(20):
+        d.ctrl[aid] = 0.5
+        mujoco.mj_step(m, d)
+        if onset is None and abs(d.actuator_force[aid]) > 0.25:
+            onset = (k + 1) * m.opt.timestep
+    assert onset is not None and 0.009 <= onset <= 0.013, onset
+
+
+def test_stribeck_and_lugre_rows_compile_to_dcmotor():
+    for model, extra in (("coulomb_viscous+stribeck", {"Ds": 0.12, "ws": 1.0}),
+                         ("coulomb_viscous+lugre", {"sigma0": 20.0, "Fs": 0.12, "vs": 1.0})):
+        t = _target()
+        apply_model(model, t, {**NOMINAL, **extra})
+        m = t.spec.compile()
+        aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "wheel_0_motor")
+        assert m.actuator_gaintype[aid] == mujoco.mjtGain.mjGAIN_DCMOTOR
+        assert m.na == 1  # the LuGre bristle state
+        dof = m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "wheel_0")]
+        assert m.dof_frictionloss[dof] == 0.0
+
+
+@pytest.mark.parametrize("name,values", [
+    ("coulomb_asymmetry", {"Dc_pos": 0.12, "Dc_neg": 0.08}),
+    ("deadzone", {"width": 0.02}),
+    ("friction_drift", {"Dc_rate": 1e-3}),
+    ("position_dependent_friction", {"dDc_0": 0.01, "dDc_1": -0.01, "dDc_2": 0.0}),
+])
+def test_non_native_rows_say_so(name, values):
+    assert not EFFECTS[name].native
+    with pytest.raises(MappingError, match="no native MuJoCo element"):
+        apply_effect(name, _target(), values)
+
+
+def test_asymmetry_approximation_is_recorded():
+    t = _target()
+    apply_model("coulomb_viscous", t, NOMINAL)
+    notes = apply_effect("coulomb_asymmetry", t, {"Dc_pos": 0.12, "Dc_neg": 0.08}, approximate=True)
+    assert notes[0].startswith("APPROXIMATION")
+    assert t.spec.joint("wheel_0").frictionloss == pytest.approx(0.10)
+
+
+def test_J_smaller_than_wheel_is_an_error():
+    with pytest.raises(MappingError, match="own inertia"):
+        apply_model("coulomb_viscous", _target(), {**NOMINAL, "J": 1e-5})
