@@ -65,7 +65,7 @@ class RunResult:
     path: Path
     reason: str
     message: str
-    cycles: int
+    cycles: int  # poll cycles run (profile samples sent; the rest were skipped as overruns)
     duration_s: float
     commands: int  # torque commands sent during the experiment (per motor, summed)
     replies: int  # feedback replies received for them (on time or late)
@@ -370,7 +370,9 @@ class Runner:
                 t = self._t()
                 try:
                     if phase == "zero":
-                        self._defer(self.rec.command, m, seq, t, 0.0, 0.0, "shutdown")
+                        tau_q = P.u16_to_float(P.split_id(msg.arbitration_id)[1], -self.scale.torque_max,
+                                               self.scale.torque_max)  # zero is half a u16 step away
+                        self._defer(self.rec.command, m, seq, t, tau_q, 0.0, "shutdown")
                     self._defer(self.rec.frame, t, msg, "tx")
                 except Exception:
                     pass
@@ -412,6 +414,7 @@ class Runner:
         period = 1.0 / self.rate_hz
         reason, message, abort_t, abort_motor, error = "completed", "", None, None, None
         k = -1
+        n_cycles = 0
         last_send = None
         next_progress = 0.0
         frames_at_progress, t_at_progress = 0, 0.0
@@ -435,6 +438,7 @@ class Runner:
                         break
                     self.overruns += max(0, slot - k - 1)
                     k = slot
+                    n_cycles += 1
                     if self.fail_after is not None and k >= self.fail_after:
                         raise RuntimeError(f"injected exception at cycle {k}")
                     # drain anything already received, then the watchdog and missed replies
@@ -498,7 +502,7 @@ class Runner:
                 self._shutdown(k + 1)
                 duration = self._t()
                 result = RunResult(
-                    path=out_path, reason=reason, message=message, cycles=k + 1, duration_s=duration,
+                    path=out_path, reason=reason, message=message, cycles=n_cycles, duration_s=duration,
                     commands=self.n_cmd, replies=self.n_fb, lost=max(self.n_cmd - self.n_fb, 0), drops=self.drops,
                     extra_replies=self.extra, overruns=self.overruns, period_p50_s=hist.quantile(0.5),
                     period_p99_s=hist.quantile(0.99), period_max_s=hist.max, max_abs_qd=self.max_qd,
