@@ -119,10 +119,29 @@ class LQRDesign:
 
 
 def design_model(m: mujoco.MjModel) -> mujoco.MjModel:
-    """Copy of ``m`` used for linearization: wheel and roller frictionloss removed (dead zone)."""
+    """Copy of ``m`` used for linearization, without the dry-friction terms that stick at rest.
+
+    Removed: wheel and roller ``frictionloss`` (the Coulomb dead zone) and the ball-floor
+    rolling friction. At rest both sit inside their friction cones, so a finite-difference
+    linearization sees them as stiff constraints (a stuck wheel, a ball that does not
+    roll) although their torque bound is tiny (rolling: mu_roll * N ~ 0.02 N m).
+    The torsional ball-floor friction stays: it is the "ball does not spin" assumption.
+    The noslip post-processor is switched off: it projects tiny slips exactly onto the
+    friction cone, so finite differences of size eps ~ 1e-6 see rolling "stuck" (ball
+    velocity decaying 17 % per step where the simulation at 1 cm/s loses 1 %).
+    """
+    from .scenarios import ball_floor_geoms
+
     out = copy.deepcopy(m)
     idx = RobotIndex.from_model(out)
     out.dof_frictionloss[list(idx.passive_dofs)] = 0.0
+    out.opt.noslip_iterations = 0
+    pairs, floor = ball_floor_geoms(out, idx)
+    for p in pairs:
+        out.pair_friction[p, 3:5] = 0.0
+    if not pairs:
+        for g in (*idx.ball_geoms, *floor):
+            out.geom_friction[g, 2] = 0.0
     return out
 
 
@@ -160,6 +179,7 @@ class LQRController:
 
     K: np.ndarray
     tilt_ref: tuple[float, float] = (0.0, 0.0)  # rad, balance (roll, pitch) of the nominal robot
+    torque_limit: float = 2.5  # N m, traction limit: mu * N * r_wheel ~ 1.0 * 62 N * 0.05 m = 3.1 N m
     pos_clamp: float = 0.25  # m, station-keeping position error clamp
     int_clamp: float = 0.3  # m (and rad), velocity-tracking integral clamp
     name: str = "lqr"
@@ -204,7 +224,8 @@ class LQRController:
         return np.array([self._ip[0], self._ip[1], roll, pitch, self._iy, ev[0], ev[1], w_h[0], w_h[1], ew])
 
     def act(self, obs: Observation) -> np.ndarray:
-        return -self.K @ self.state(obs)
+        u = -self.K @ self.state(obs)
+        return np.clip(u, -self.torque_limit, self.torque_limit)
 
 
 def format_design(d: LQRDesign) -> str:

@@ -172,8 +172,8 @@ def generated_robot(tmp_dir: Path) -> Path:
         gen = None
     out = tmp_dir / "robot.xml"
     if gen is not None:
-        gen(None, kind="robot", virtual_joint=False, out=out)
-        return out
+        path, _info = gen(None, kind="robot", virtual_joint=False, out=out, speed_seconds=0.05)
+        return Path(path)
     return write_standin(out)
 
 

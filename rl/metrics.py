@@ -1,0 +1,87 @@
+"""Benchmark metrics of the paper's Table (see docs/benchmark.md for the definitions).
+
+Velocity tracking (per axis vx, vy [cm/s] and wz [1e-2 rad/s]):
+- success rate [%]: trials with |roll| and |pitch| <= 20 deg over the whole horizon;
+- MAE: mean of |e| over every recorded step of every successful trial, where
+  e = measured - commanded, measured = true body-frame velocity of frame B
+  (velocimeter x, y) and true torso yaw rate (body z);
+- STD: standard deviation (population, ddof 0) of the signed e over the same samples.
+
+Station keeping (steady-state window = the last ``window_s`` seconds, default 10 s of 20):
+- success rate [%]: as above;
+- range [cm]: per trial, the diameter of the ball-centre xy trajectory in the window
+  (largest distance between any two positions), averaged over successful trials;
+- speed [cm/s]: per trial, the mean horizontal ball-centre speed in the window,
+  averaged over successful trials.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+VEL_SCALE = np.array([100.0, 100.0, 100.0])  # m/s -> cm/s, rad/s -> 1e-2 rad/s
+STATION_WINDOW_S = 10.0
+
+
+def tracking_errors(v_body: np.ndarray, wz_body: np.ndarray, command: Sequence[float]) -> np.ndarray:
+    """(n, 3) signed errors [cm/s, cm/s, 1e-2 rad/s] of one trial."""
+    c = np.asarray(command, float)
+    e = np.column_stack([np.asarray(v_body, float)[:, 0] - c[0], np.asarray(v_body, float)[:, 1] - c[1],
+                         np.asarray(wz_body, float) - c[2]])
+    return e * VEL_SCALE
+
+
+def xy_range(pos: np.ndarray) -> float:
+    """Diameter [same units as pos] of a set of xy points: max pairwise distance."""
+    p = np.asarray(pos, float).reshape(-1, 2)
+    if len(p) < 2:
+        return 0.0
+    try:
+        from scipy.spatial import ConvexHull
+
+        hull = p[ConvexHull(p).vertices] if len(p) >= 3 else p
+    except Exception:  # collinear or degenerate points: use them all
+        hull = p
+    diff = hull[:, None, :] - hull[None, :, :]
+    return float(np.sqrt((diff ** 2).sum(-1)).max())
+
+
+def velocity_metrics(trials: Sequence) -> dict:
+    """Success rate [%], MAE and STD per axis over successful trials (TrialResult-like objects)."""
+    n = len(trials)
+    ok = [t for t in trials if t.success]
+    out = {"task": "velocity", "trials": n, "successes": len(ok), "success_rate": 100.0 * len(ok) / n if n else 0.0,
+           "axes": ["vx [cm/s]", "vy [cm/s]", "wz [1e-2 rad/s]"]}
+    if ok:
+        e = np.concatenate([tracking_errors(t.v_body, t.wz_body, t.spec.command) for t in ok])
+        out["mae"] = np.abs(e).mean(0).tolist()
+        out["std"] = e.std(0).tolist()
+        out["samples"] = int(len(e))
+    else:
+        out["mae"] = out["std"] = None
+        out["samples"] = 0
+    return out
+
+
+def station_metrics(trials: Sequence, window_s: float = STATION_WINDOW_S, dt: float = 0.01) -> dict:
+    """Success rate [%], steady-state range [cm] and residual speed [cm/s] over successful trials."""
+    n = len(trials)
+    ok = [t for t in trials if t.success]
+    k = int(round(window_s / dt))
+    out = {"task": "station", "trials": n, "successes": len(ok), "success_rate": 100.0 * len(ok) / n if n else 0.0,
+           "window_s": window_s}
+    if ok:
+        ranges = [100.0 * xy_range(t.pos[-k:]) for t in ok]
+        speeds = [100.0 * float(np.linalg.norm(np.asarray(t.vel)[-k:], axis=1).mean()) for t in ok]
+        finals = [100.0 * float(np.linalg.norm(np.asarray(t.pos)[-1] - np.asarray(t.spec.goal[:2]))) for t in ok]
+        out.update(range_cm=float(np.mean(ranges)), speed_cm_s=float(np.mean(speeds)),
+                   range_cm_per_trial=ranges, speed_cm_s_per_trial=speeds, final_error_cm=float(np.mean(finals)))
+    else:
+        out.update(range_cm=None, speed_cm_s=None)
+    return out
+
+
+def task_metrics(task: str, trials: Sequence) -> dict:
+    return velocity_metrics(trials) if task == "velocity" else station_metrics(trials)
