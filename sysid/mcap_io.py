@@ -216,8 +216,8 @@ def read_mcap_raw(path: str | Path) -> dict[str, Any]:
     read up to its last complete chunk. Raises :class:`RecordingError` for a
     missing file, a non-MCAP file, a CRC mismatch or a file with no data.
     """
-    from mcap.exceptions import InvalidMagic, McapError
-    from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+    from mcap.exceptions import EndOfFile, InvalidMagic
+    from mcap.records import Channel, Footer, Message, Metadata, Schema
     from mcap.stream_reader import CRCValidationError, StreamReader
 
     path = Path(path)
@@ -233,7 +233,6 @@ def read_mcap_raw(path: str | Path) -> dict[str, Any]:
     metadata: dict[str, dict[str, Any]] = {}
     footer = False
     truncated_reason = ""
-    n_chunks = 0
     with open(path, "rb") as f:
         reader = StreamReader(f, validate_crcs=True)
         try:
@@ -252,8 +251,6 @@ def read_mcap_raw(path: str | Path) -> dict[str, Any]:
                         raise RecordingError(f"{path}: corrupt MCAP (message on {ch.topic} is not JSON)") from None
                 elif isinstance(rec, Metadata):
                     metadata[rec.name] = _json_meta(rec.metadata)
-                elif isinstance(rec, Chunk):
-                    n_chunks += 1
                 elif isinstance(rec, Footer):
                     footer = True
         except InvalidMagic:
@@ -262,16 +259,17 @@ def read_mcap_raw(path: str | Path) -> dict[str, Any]:
             raise RecordingError(f"{path}: corrupt MCAP ({exc})") from None
         except RecordingError:
             raise
-        except (McapError, struct.error, EOFError, ValueError, KeyError, IndexError, MemoryError) as exc:
-            # A record cut off mid-write (SIGKILL, full disk, copy cut short).
-            truncated_reason = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'cut off'}"
-        except Exception as exc:  # zstd/lz4 errors on a cut-off chunk have their own types
-            truncated_reason = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'cut off'}"
+        except (EndOfFile, struct.error, EOFError):
+            # A record cut off mid-write (SIGKILL, full disk, copy cut short): keep what came before.
+            truncated_reason = f"last record cut off at byte {path.stat().st_size}"
+        except Exception as exc:  # decompression errors, absurd record lengths, bad JSON: damaged, not cut off
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            raise RecordingError(f"{path}: corrupt MCAP ({type(exc).__name__}: {first[:120]})") from None
     if not footer and not truncated_reason:
         truncated_reason = "no footer (file cut off after a complete record)"
     return {
         "channels": channels, "schemas": schemas, "messages": messages, "metadata": metadata,
-        "truncated": bool(truncated_reason), "truncated_reason": truncated_reason, "chunks": n_chunks,
+        "truncated": bool(truncated_reason), "truncated_reason": truncated_reason,
     }
 
 
