@@ -19,7 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(SI units; default Bryson weights, see docs/lqr.md)")
     p.add_argument("--r", default=None, metavar="W",
                    help="input weights R (diagonal, per wheel torque [1/(N m)^2]): 3 values, one value, or "
-                        "wheel_0=... overrides (default 1/1.5^2)")
+                        "wheel_0=... overrides (default 3, i.e. 1/0.577^2)")
     p.add_argument("--json", default=None, metavar="OUT", help="write gains, A, B, eigenvalues and checks as JSON")
 
 

@@ -39,7 +39,7 @@ from .scenarios import Calibration, Observation, TrialSpec
 # Bryson-style maxima: Q_ii = 1 / z_max^2, R_jj = 1 / u_max^2 (SI units)
 DEFAULT_Q_MAX = {"px": 0.15, "py": 0.15, "roll": 0.05, "pitch": 0.05, "yaw": 0.3,
                  "vx": 0.3, "vy": 0.3, "wx": 0.6, "wy": 0.6, "wz": 0.6}
-DEFAULT_R_MAX = 1.5  # N m per wheel
+DEFAULT_R_MAX = 0.577  # N m per wheel (R = 3 / (N m)^2)
 
 
 class LQRError(BallbotError):
@@ -175,18 +175,35 @@ def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_
 
 @dataclass
 class LQRController:
-    """The benchmark's LQR (implements rl.scenarios.Controller). Picklable."""
+    """The benchmark's LQR (implements rl.scenarios.Controller). Picklable.
+
+    A reference generator keeps the fixed-gain LQR inside its linear, traction-limited
+    envelope: the reference velocity starts at the measured velocity and moves to its
+    target with at most ``accel_max`` [m/s^2] (``yaw_accel_max`` [rad/s^2] for the yaw
+    rate). Station keeping: the reference position starts at the measured position,
+    integrates the reference velocity, and is steered to the goal at up to
+    ``approach_speed`` [m/s] (gain ``approach_gain`` [1/s]); the LQR regulates the
+    error to that reference. Velocity tracking: the target is the command and the
+    position/yaw slots hold the integrated errors (integral action, clamped).
+    """
 
     K: np.ndarray
     tilt_ref: tuple[float, float] = (0.0, 0.0)  # rad, balance (roll, pitch) of the nominal robot
     torque_limit: float = 2.5  # N m, traction limit: mu * N * r_wheel ~ 1.0 * 62 N * 0.05 m = 3.1 N m
-    pos_clamp: float = 0.25  # m, station-keeping position error clamp
+    pos_clamp: float = 0.25  # m, position error clamp
     int_clamp: float = 0.3  # m (and rad), velocity-tracking integral clamp
+    accel_max: float = 0.5  # m/s^2
+    yaw_accel_max: float = 1.0  # rad/s^2
+    approach_speed: float = 0.15  # m/s
+    approach_gain: float = 0.5  # 1/s
     name: str = "lqr"
     _spec: TrialSpec | None = None
     _cal: Calibration | None = None
     _ip: np.ndarray = field(default_factory=lambda: np.zeros(2))
     _iy: float = 0.0
+    _pref: np.ndarray | None = None
+    _vref: np.ndarray | None = None
+    _wref: float | None = None
 
     @classmethod
     def from_design(cls, d: LQRDesign, **kw) -> "LQRController":
@@ -196,31 +213,54 @@ class LQRController:
         self._spec, self._cal = spec, calib
         self._ip = np.zeros(2)
         self._iy = 0.0
+        self._pref = self._vref = self._wref = None
+
+    @staticmethod
+    def _toward(x: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
+        d = target - x
+        n = float(np.linalg.norm(d))
+        return target.copy() if n <= step else x + d * (step / n)
 
     def state(self, obs: Observation) -> np.ndarray:
         """Reduced error state estimated from the (noisy) sensors."""
         cal = self._cal
         assert cal is not None and self._spec is not None, "reset() first"
+        dt = cal.dt
         R_imu = mat_from_quat(obs.imu_quat)
         Rt = R_imu @ cal.R_imu_torso
         roll, pitch, yaw = euler_zyx(Rt)
         roll, pitch = roll - self.tilt_ref[0], pitch - self.tilt_ref[1]
         Rh = rot_z(yaw)
-        v_h = Rh.T @ (Rt @ cal.R_B_torso.T @ obs.v_B)
+        v_w = Rt @ cal.R_B_torso.T @ obs.v_B
+        v_h = Rh.T @ v_w
         w_h = Rh.T @ (R_imu @ obs.gyro)
         if self._spec.task == "station":
             p = obs.p_iphone - Rt @ cal.iphone_offset
-            e = Rh.T @ np.array([p[0] - obs.goal[0], p[1] - obs.goal[1], 0.0])
+            if self._pref is None:
+                self._pref, self._vref = p[:2].copy(), v_w[:2].copy()
+            to_goal = obs.goal[:2] - self._pref
+            v_des = self.approach_gain * to_goal
+            n = float(np.linalg.norm(v_des))
+            if n > self.approach_speed:
+                v_des *= self.approach_speed / n
+            self._vref = self._toward(self._vref, v_des, self.accel_max * dt)
+            self._pref = self._pref + self._vref * dt
+            e = Rh.T @ np.array([p[0] - self._pref[0], p[1] - self._pref[1], 0.0])
             n = math.hypot(e[0], e[1])
             if n > self.pos_clamp:
                 e *= self.pos_clamp / n
+            ev = Rh.T @ np.array([*(v_w[:2] - self._vref), 0.0])
             return np.array([e[0], e[1], roll, pitch, wrap_angle(yaw - obs.goal[2]),
-                             v_h[0], v_h[1], w_h[0], w_h[1], w_h[2]])
-        c = obs.command
-        ev = v_h[:2] - c[:2]
-        ew = w_h[2] - c[2]
-        self._ip = np.clip(self._ip + cal.dt * ev, -self.int_clamp, self.int_clamp)
-        self._iy = float(np.clip(self._iy + cal.dt * ew, -self.int_clamp, self.int_clamp))
+                             ev[0], ev[1], w_h[0], w_h[1], w_h[2]])
+        c = np.asarray(obs.command, float)
+        if self._vref is None:
+            self._vref, self._wref = v_h[:2].copy(), float(w_h[2])
+        self._vref = self._toward(self._vref, c[:2], self.accel_max * dt)
+        self._wref = float(self._toward(np.array([self._wref]), c[2:3], self.yaw_accel_max * dt)[0])
+        ev = v_h[:2] - self._vref
+        ew = w_h[2] - self._wref
+        self._ip = np.clip(self._ip + dt * ev, -self.int_clamp, self.int_clamp)
+        self._iy = float(np.clip(self._iy + dt * ew, -self.int_clamp, self.int_clamp))
         return np.array([self._ip[0], self._ip[1], roll, pitch, self._iy, ev[0], ev[1], w_h[0], w_h[1], ew])
 
     def act(self, obs: Observation) -> np.ndarray:
