@@ -185,3 +185,9 @@ def standin_xml(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def robot_xml(tmp_path_factory) -> Path:
     return generated_robot(tmp_path_factory.mktemp("robot"))
+
+
+@pytest.fixture(scope="session")
+def standin_no_motors_xml(tmp_path_factory) -> Path:
+    """Stand-in that follows the name contract except for the wheel motors."""
+    return write_standin(tmp_path_factory.mktemp("standin") / "no_motors.xml", wheel_motors=False)

@@ -1,0 +1,111 @@
+"""LQR: balance from a 3 deg tilt, linearization vs nonlinear rollout, one-line errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from rl.linearize import (ModelInterfaceError, RobotIndex, UncontrollableError, balance_tilt, linearize,
+                          reduced_state, upright_data)
+from rl.lqr import LQRController, design, design_model, parse_weights
+from rl.scenarios import make_trials, run_trial
+from sysid.cli import main
+
+
+@pytest.fixture(scope="module")
+def robot(robot_xml):
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    return m, design(m)
+
+
+def test_design_is_controllable_and_stable(robot):
+    _, d = robot
+    assert d.controllable
+    assert np.abs(d.eig_closed).max() < 1.0
+    assert np.abs(d.eig_open).max() > 1.0  # the upright ballbot is open-loop unstable
+    assert d.K.shape == (3, 10)
+
+
+def test_lqr_keeps_robot_upright_10s_from_3deg_tilt(robot):
+    m, d = robot
+    spec = make_trials("station", 1, 1, 0, m)[0]
+    spec = dataclasses.replace(spec, xy=(0.0, 0.0), v=(0.0, 0.0), w=(0.0, 0.0, 0.0), yaw=0.0,
+                               roll=math.radians(3.0), pitch=0.0, horizon=1000)  # 10 s at 100 Hz, gyro noise on
+    r = run_trial(m, spec, LQRController.from_design(d))
+    assert r.success and r.steps == 1000
+    tilt = np.degrees(np.abs(r.tilt - np.array(d.z_eq[2:4])).max(axis=1))
+    assert tilt[-200:].max() < 1.5  # settled within 1.5 deg of the balance tilt over the last 2 s
+    assert np.linalg.norm(r.pos[-1]) < 0.3
+
+
+def test_linearization_matches_nonlinear_rollout(robot_xml):
+    m0 = mujoco.MjModel.from_xml_path(str(robot_xml))
+    m = design_model(m0)
+    idx = RobotIndex.from_model(m)
+    d0 = upright_data(m, idx, tilt=balance_tilt(m, idx))
+    lin = linearize(m, d0)
+    z_eq = reduced_state(m, d0, idx)
+    cases = {"tilt": (np.r_[0, 0, 0.0087, -0.0052, 0, 0, 0, 0, 0, 0], np.zeros(3)),
+             "velocity": (np.r_[0, 0, 0, 0, 0, 0.02, -0.01, 0, 0, 0.02], np.zeros(3)),
+             "torque": (np.zeros(10), np.array([0.2, -0.1, 0.05]))}
+    for name, (z0, u) in cases.items():
+        d = mujoco.MjData(m)
+        mujoco.mj_copyData(d, m, d0)
+        dx = lin.L @ z0
+        mujoco.mj_integratePos(m, d.qpos, dx[:m.nv], 1.0)
+        d.qvel[:] += dx[m.nv:2 * m.nv]
+        d.ctrl[list(idx.wheel_actuators)] = u
+        zl = z0.copy()
+        for k in range(5):  # 50 ms
+            for _ in range(lin.n_substeps):
+                mujoco.mj_step(m, d)
+            zl = lin.A @ zl + lin.B @ u
+            mujoco.mj_forward(m, d)
+            zn = reduced_state(m, d, idx) - z_eq
+            err = np.linalg.norm(zn - zl) / np.linalg.norm(zn)
+            assert err < (0.1 if k == 0 else 0.25), f"{name}: step {k + 1} relative error {err:.2f}"
+
+
+def test_missing_names_one_line_error(standin_no_motors_xml, capsys):
+    m = mujoco.MjModel.from_xml_path(str(standin_no_motors_xml))
+    with pytest.raises(ModelInterfaceError) as exc:
+        RobotIndex.from_model(m)
+    msg = str(exc.value)
+    assert "\n" not in msg and "actuator 'wheel_0_motor'" in msg and "actuator 'wheel_2_motor'" in msg
+    assert main(["lqr", "--model", str(standin_no_motors_xml)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "wheel_1_motor" in err
+
+
+def test_uncontrollable_one_line_error(robot_xml):
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    idx = RobotIndex.from_model(m)
+    m.actuator_gear[list(idx.wheel_actuators), 0] = 0.0  # motors disconnected: B = 0
+    with pytest.raises(UncontrollableError) as exc:
+        linearize(design_model(m))
+    msg = str(exc.value)
+    assert "\n" not in msg and "uncontrollable" in msg and "B is zero" in msg
+
+
+def test_weights_parsing():
+    w = parse_weights("px=5,roll=7", ("px", "roll"), {"px": 1.0, "roll": 0.5})
+    assert w == pytest.approx([5.0, 7.0])
+    assert parse_weights(None, ("a", "b"), 0.5) == pytest.approx([4.0, 4.0])
+    from sysid.errors import BallbotError
+
+    with pytest.raises(BallbotError, match="unknown weight"):
+        parse_weights("zz=1", ("px",), 1.0)
+
+
+def test_cli_lqr_json(robot_xml, tmp_path, capsys):
+    out = tmp_path / "lqr.json"
+    assert main(["lqr", "--model", str(robot_xml), "--r", "3", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "controllable: yes" in text and "closed-loop eigenvalues" in text
+    j = json.loads(out.read_text())
+    assert np.array(j["K"]).shape == (3, 10) and j["spectral_radius_closed"] < 1.0 and j["controllable"]
