@@ -73,6 +73,77 @@ def _segment_arrays(segments: Sequence[Segment], n_lags: int = 0) -> dict[str, n
     return out
 
 
+def _callback_base():
+    import casadi as ca
+
+    return ca.Callback
+
+
+class _GradF(_callback_base()):
+    """Ipopt's grad_f: (x, p) -> (f, grad f), from the cached Gauss-Newton evaluation."""
+
+    def __init__(self, owner: "OutputErrorProblem", k: int):
+        import casadi as ca
+
+        ca.Callback.__init__(self)
+        self.owner, self.k = owner, k
+        self.construct("nlp_grad_f", {})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 2
+
+    def get_sparsity_in(self, i):
+        import casadi as ca
+
+        return ca.Sparsity.dense(self.k, 1) if i == 0 else ca.Sparsity.dense(0, 1)
+
+    def get_sparsity_out(self, i):
+        import casadi as ca
+
+        return ca.Sparsity.dense(1, 1) if i == 0 else ca.Sparsity.dense(self.k, 1)
+
+    def eval(self, arg):
+        f, g, _ = self.owner._gauss_newton(np.asarray(arg[0]).ravel())
+        return [f, g]
+
+
+class _HessGN(_callback_base()):
+    """Ipopt's hess_lag: (x, p, lam_f, lam_g) -> triu(lam_f * J'WJ / sum w)."""
+
+    def __init__(self, owner: "OutputErrorProblem", k: int):
+        import casadi as ca
+
+        ca.Callback.__init__(self)
+        self.owner, self.k = owner, k
+        self.construct("nlp_hess_l", {})
+
+    def get_n_in(self):
+        return 4
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        import casadi as ca
+
+        return [ca.Sparsity.dense(self.k, 1), ca.Sparsity.dense(0, 1), ca.Sparsity.dense(1, 1),
+                ca.Sparsity.dense(0, 1)][i]
+
+    def get_sparsity_out(self, i):
+        import casadi as ca
+
+        return ca.Sparsity.upper(self.k)
+
+    def eval(self, arg):
+        import casadi as ca
+
+        _, _, H = self.owner._gauss_newton(np.asarray(arg[0]).ravel())
+        return [ca.triu(ca.DM(float(arg[2]) * H))]
+
+
 class OutputErrorProblem:
     """Free-run velocity residuals of ``model`` over ``segments`` as a CasADi function of the free parameters.
 
@@ -93,6 +164,8 @@ class OutputErrorProblem:
         self.scale = np.array([model.parameter(n).scale for n in self.free])
         h_min = min(float(np.min(np.diff(r.t[a:b]))) for r, a, b in segments if b - a > 1)
         n_lags = int(math.ceil(model.max_delay / h_min)) + 1 if model.max_delay > 0 else 0
+        h_max = max(float(np.max(np.diff(r.t[a:b]))) for r, a, b in segments if b - a > 1)
+        first_lag = min(max(int(math.floor(model.min_delay / h_max)) - 1, 0), n_lags)
         self.data = _segment_arrays(segments, n_lags)
         self.n = int(self.data["y"].size)
 
@@ -107,7 +180,7 @@ class OutputErrorProblem:
         u = ca.SX.sym("u", 6)  # h, reset, v0, q, t, temp
         h, reset, v0, q, t, temp = (u[i] for i in range(6))
         xi = ca.SX.sym("xi", ns)  # state entering the step (after a possible reset)
-        tau_app = model.applied_torque(p, model.delayed_command(p, [lags[j] for j in range(n_lags + 1)], h, CASADI), CASADI)
+        tau_app = model.applied_torque(p, model.delayed_command(p, [lags[j] for j in range(n_lags + 1)], h, CASADI, first_lag), CASADI)
         v_out, extra = model.step_state(p, xi[0], tuple(xi[i] for i in range(1, ns)), q, tau_app, h, t, temp, CASADI)
         x_out_i = ca.vertcat(v_out, *extra)
         x0 = ca.vertcat(v0, *model.initial_extra())
@@ -147,17 +220,24 @@ class OutputErrorProblem:
         self.res_jac = ca.Function("res_jac", [th], [r_s, jac])
         w = ca.DM(self.data["w"])
         r = self.sim_fn(th) - y
-        self.grad_f = ca.Function(
-            "nlp_grad_f", [th, ca.MX.sym("p", 0)],
-            [0.5 * ca.dot(w * r_s, r_s) / self.wsum, jac.T @ (w * r_s) / self.wsum],
-        )
-        lam_f = ca.MX.sym("lam_f")
-        H = lam_f * (jac.T @ (jac * ca.repmat(w, 1, k))) / self.wsum
-        self.hess_lag = ca.Function(
-            "nlp_hess_l", [th, ca.MX.sym("p", 0), lam_f, ca.MX.sym("lam_g", 0)], [ca.triu(H)]
-        )
+        # Ipopt asks for the gradient and the Hessian at the same points: one sensitivity
+        # simulation serves both (cached callbacks around res_jac).
+        self._cache: tuple[bytes, float, np.ndarray, np.ndarray] | None = None
+        self.grad_f = _GradF(self, k)
+        self.hess_lag = _HessGN(self, k)
         self.nlp = {"x": th, "f": 0.5 * ca.dot(w * r, r) / self.wsum}
         self._nlp_built = True
+
+    def _gauss_newton(self, theta_s: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """(f, gradient, Gauss-Newton Hessian) of the scaled objective, cached per point."""
+        key = np.asarray(theta_s, float).tobytes()
+        if self._cache is None or self._cache[0] != key:
+            r, J = self.res_jac(theta_s)
+            r, J = np.asarray(r).ravel(), np.asarray(J)
+            w = self.data["w"]
+            wr = w * r
+            self._cache = (key, 0.5 * float(wr @ r) / self.wsum, J.T @ wr / self.wsum, (J.T * w) @ J / self.wsum)
+        return self._cache[1], self._cache[2], self._cache[3]
 
     def one_step(self, values: Mapping[str, float]) -> np.ndarray:
         """One-step-ahead velocity prediction from each measured sample (internal states start at 0)."""
@@ -180,7 +260,7 @@ class OutputErrorProblem:
         out.update({n: float(v * s) for n, v, s in zip(self.free, theta_s, self.scale)})
         return out
 
-    def solve(self, initial: Mapping[str, float], max_iter: int = 100) -> tuple[dict[str, float], dict]:
+    def solve(self, initial: Mapping[str, float], max_iter: int = 100, tol: float = 1e-10) -> tuple[dict[str, float], dict]:
         import casadi as ca
 
         self._build_nlp()
@@ -191,8 +271,8 @@ class OutputErrorProblem:
             "hess_lag": self.hess_lag,
             "grad_f": self.grad_f,
             "print_time": False,
-            "ipopt": {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-10,
-                      "acceptable_tol": 1e-7, "mu_strategy": "adaptive"},
+            "ipopt": {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": tol,
+                      "acceptable_tol": 1e3 * tol, "acceptable_iter": 5, "mu_strategy": "adaptive"},
         }
         solver = ca.nlpsol("fit", "ipopt", self.nlp, opts)
         t0 = time.perf_counter()
@@ -248,8 +328,12 @@ class OutputErrorProblem:
         return D @ cov @ D, math.sqrt(s2)
 
 
-def equation_error_guess(recordings: Sequence[Recording], model: RotorModel) -> dict[str, float]:
-    """Initial J, Dv, Dc from linear least squares tau = J*qdd + Dv*qd + Dc*sign(qd) on moving samples."""
+def equation_error_guess(recordings: Sequence[Recording], model: RotorModel, min_speed_fraction: float = 0.0) -> dict[str, float]:
+    """Initial J, Dv, Dc from linear least squares tau = J*qdd + Dv*qd + Dc*sign(qd) on moving samples.
+
+    ``min_speed_fraction`` > 0 keeps only samples faster than that fraction of the
+    top speed (away from low-speed effects such as Stribeck friction).
+    """
     rows, rhs = [], []
     for rec in recordings:
         if rec.n < 31:
@@ -259,6 +343,8 @@ def equation_error_guess(recordings: Sequence[Recording], model: RotorModel) -> 
         sigma = noise_level(rec.qd)
         moving = np.abs(qd_s) > max(8.0 * sigma, 0.2)
         moving &= np.abs(rec.qd) < 0.95 * rec.limits["qd_range"]
+        if min_speed_fraction > 0:
+            moving &= np.abs(qd_s) > min_speed_fraction * np.max(np.abs(qd_s))
         rows.append(np.column_stack([qdd[moving], qd_s[moving], np.sign(qd_s[moving])]))
         rhs.append(rec.tau_cmd[moving])
     guess = model.nominal()

@@ -43,6 +43,7 @@ class RotorModel:
     parameters: tuple[Parameter, ...] = ()
     n_extra_states: int = 0  # internal states besides velocity (e.g. LuGre bristle deflection)
     max_delay: float = 0.0  # largest command delay the model can express [s] (sizes the fit's lag stack)
+    min_delay: float = 0.0  # smallest command delay [s] (lags below it are skipped)
 
     # -- parameters -----------------------------------------------------------------
     @_either
@@ -89,19 +90,20 @@ class RotorModel:
         """Dry-friction magnitudes (F_pos, F_neg) [N m] opposing +/- motion."""
         raise NotImplementedError
 
-    def delayed_command(self, p: Mapping[str, Any], tau_lags: Any, h: Any, xp=NUMPY) -> Any:
+    def delayed_command(self, p: Mapping[str, Any], tau_lags: Any, h: Any, xp=NUMPY, first_lag: int = 0) -> Any:
         """Mean command acting over a step, from the lag stack tau_lags[j] = tau_cmd[k - j].
 
         With a zero-order-hold command delayed by d = (m + f)*h, the step sees
         tau[k-m] for (1-f)*h and tau[k-m-1] for f*h, i.e. weights
         w_j = max(0, 1 - |d/h - j|). Used by the fit; the bench simulator applies
-        the delay exactly from its command history instead.
+        the delay exactly from its command history instead. Lags below ``first_lag``
+        are known to carry zero weight (delay >= min_delay) and are skipped.
         """
         d = self.command_delay(p)
         if isinstance(d, (int, float)) and d == 0.0:
             return tau_lags[0]
         x = d / h
-        return sum(xp.fmax(0.0, 1.0 - xp.fabs(x - j)) * tau_lags[j] for j in range(len(tau_lags)))
+        return sum(xp.fmax(0.0, 1.0 - xp.fabs(x - j)) * tau_lags[j] for j in range(first_lag, len(tau_lags)))
 
     def inertia(self, p: Mapping[str, Any]) -> Any:
         return p["J"]

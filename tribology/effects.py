@@ -33,6 +33,7 @@ class Effect:
     replaces: tuple[str, ...] = ()  # nominal parameters this effect supersedes
     integer: tuple[str, ...] = ()  # parameters held fixed at integer values during a fit
     max_delay: float = 0.0
+    min_delay: float = 0.0
     n_extra_states: int = 0
     mjcf: str = ""
     description: str = ""
@@ -64,13 +65,13 @@ class Stribeck(Effect):
     name = "stribeck"
     parameters = (
         Parameter("Ds", "N m", 0.12, 0.0, 5.5, "static (breakaway) friction torque", "dcmotor/@lugre static", 0.1),
-        Parameter("ws", "rad/s", 1.0, 0.01, 50.0, "Stribeck velocity", "dcmotor/@lugre stribeck", 1.0),
+        Parameter("ws", "rad/s", 1.0, 0.01, 10.0, "Stribeck velocity", "dcmotor/@lugre stribeck", 1.0),
     )
     mjcf = "dcmotor lugre='stiffness damping coulomb=Dc static=Ds stribeck=ws'"
 
     def dry(self, p, v, q, t, temp, F_pos, F_neg, xp):
-        bump = (p["Ds"] - p["Dc"]) * xp.exp(-(v / p["ws"]) ** 2)
-        return F_pos + bump, F_neg + bump
+        e = xp.exp(-(v / p["ws"]) ** 2)
+        return F_pos + (p["Ds"] - F_pos) * e, F_neg + (p["Ds"] - F_neg) * e
 
     def null(self, nominal):
         return {"Ds": nominal["Dc"], "ws": 1.0}
@@ -116,18 +117,27 @@ class Cogging(Effect):
 
 
 class Latency(Effect):
-    """Transport delay between command and applied torque [s]."""
+    """Transport delay between command and applied torque [s].
+
+    ``lower``/``upper`` bound the delay; the fit's lag stack spans only that range,
+    so a narrow bracket (after a coarse search) keeps the fit cheap.
+    """
 
     name = "latency"
-    parameters = (Parameter("delay", "s", 0.005, 0.0, 0.05, "command-to-torque delay", "actuator/@delay", 0.01),)
-    max_delay = 0.05
     mjcf = "actuator delay='delay' (nsample = ceil(delay/timestep) + 1)"
+
+    def __init__(self, lower: float = 0.0, upper: float = 0.05):
+        if not 0.0 <= lower < upper:
+            raise ValueError("latency bounds need 0 <= lower < upper")
+        nominal = min(max(0.005, lower), upper)
+        self.parameters = (Parameter("delay", "s", nominal, lower, upper, "command-to-torque delay", "actuator/@delay", 0.01),)
+        self.min_delay, self.max_delay = lower, upper
 
     def delay(self, p, d):
         return d + p["delay"]
 
     def null(self, nominal):
-        return {"delay": 0.0}
+        return {"delay": self.min_delay}
 
 
 class Deadzone(Effect):
@@ -169,7 +179,7 @@ class FrictionDrift(Effect):
 
 
 class PositionDependentFriction(Effect):
-    """Coulomb friction varying over the wheel angle: Dc + periodic piecewise-linear offsets at K knots."""
+    """Coulomb friction varying over the wheel angle: Dc + a zero-mean periodic piecewise-linear profile at K knots."""
 
     name = "position_dependent_friction"
 
@@ -185,13 +195,15 @@ class PositionDependentFriction(Effect):
         self.mjcf = "no native element (frictionloss is constant); mean offset folded into frictionloss"
 
     def offset(self, p, q, xp):
+        """Zero-mean friction offset at angle q [N m] (the mean is Dc's business)."""
         k = self.knots
+        mean = sum(p[f"dDc_{i}"] for i in range(k)) / k
         x = (q / (2 * math.pi)) * k
         total = 0.0
         for i in range(k):
             # periodic hat function centred on knot i
             d = x - i - k * xp.floor((x - i) / k + 0.5)
-            total = total + p[f"dDc_{i}"] * xp.fmax(0.0, 1.0 - xp.fabs(d))
+            total = total + (p[f"dDc_{i}"] - mean) * xp.fmax(0.0, 1.0 - xp.fabs(d))
         return total
 
     def dry(self, p, v, q, t, temp, F_pos, F_neg, xp):
@@ -236,6 +248,7 @@ class ComposedModel(RotorModel):
         self.parameters = tuple(base) + tuple(p for e in self.effects for p in e.parameters)
         self.name = "+".join(["coulomb_viscous", *names])
         self.max_delay = max([0.0] + [e.max_delay for e in self.effects])
+        self.min_delay = sum(getattr(e, "min_delay", 0.0) for e in self.effects)
         self.n_extra_states = sum(e.n_extra_states for e in self.effects)
         self._lugre = next((e for e in self.effects if isinstance(e, LuGre)), None)
 

@@ -1,0 +1,83 @@
+"""Confirm a diagnosis in MuJoCo: write the improved bench-rig model and replay the recording through it."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tribology import ComposedModel, CoulombViscous
+
+from .metrics import nrmse
+
+
+def _fit_like_report(model_name: str, values: dict[str, float], model, source: dict[str, Any]) -> dict:
+    params = {}
+    for name, v in values.items():
+        try:
+            units = model.parameter(name).units
+        except KeyError:
+            units = ""
+        params[name] = {"value": float(v), "units": units}
+    return {"schema": "ballbot-sysid/fit/1", "motor": "1", "model": model_name, "params": params,
+            "provenance": {"inputs": [source], "generator": "ballbot diagnose"}}
+
+
+def mujoco_confirmation(diag, recordings, out_xml: str | Path | None) -> dict[str, Any]:
+    """Replay the held-out part of each recording on the MuJoCo bench rig, nominal vs improved.
+
+    Only effects with native MuJoCo elements are written; the others are named in
+    ``not_native`` and the model keeps the refitted nominal values for them.
+    """
+    import mujoco
+
+    from model_gen import EFFECTS, generate
+    from model_gen.replay import replay_torque
+
+    final = diag.final
+    native = [e for e in final.effects if EFFECTS[e.name].native]
+    skipped = [e.name for e in final.effects if not EFFECTS[e.name].native]
+    improved_model = ComposedModel(native) if native else CoulombViscous()
+    names = improved_model.parameter_names()
+    values = {k: final.values[k] for k in names if k in final.values}
+    if "Dc" in names and "Dc" not in values:  # e.g. asymmetry dropped: use the mean of the two directions
+        values["Dc"] = 0.5 * (final.values.get("Dc_pos", 0.0) + final.values.get("Dc_neg", 0.0))
+    base_vals = diag.report["baseline"]["params"]
+    src = {"path": recordings[0].source, "sha256": recordings[0].sha256, "motor": recordings[0].motor}
+    with tempfile.TemporaryDirectory() as tmp:
+        reports = {}
+        for key, name, vals, mdl in (("nominal", "coulomb_viscous", base_vals, CoulombViscous()),
+                                     ("improved", improved_model.name, values, improved_model)):
+            path = Path(tmp) / f"{key}.json"
+            path.write_text(json.dumps(_fit_like_report(name, vals, mdl, src)))
+            reports[key] = path
+        out_nom = Path(tmp) / "nominal.xml"
+        generate(reports["nominal"], kind="bench", out=out_nom, speed_seconds=0, tune=False)
+        target = Path(out_xml) if out_xml else Path(tmp) / "improved.xml"
+        generate(reports["improved"], kind="bench", out=target, speed_seconds=0, tune=False)
+        m_nom = mujoco.MjModel.from_xml_path(str(out_nom))
+        m_imp = mujoco.MjModel.from_xml_path(str(target))
+    y, s_nom, s_imp = [], [], []
+    split = diag.report["holdout_fraction"]
+    for rec in recordings:
+        a = int(round(rec.n * (1.0 - split)))
+        t = rec.t[a:] - rec.t[a]
+        for mdl, acc in ((m_nom, s_nom), (m_imp, s_imp)):
+            tr = replay_torque(mdl, t, rec.tau_cmd[a:], float(rec.q[a]), float(rec.qd[a]))
+            acc.append(tr.qd[1:])
+        y.append(rec.qd[a + 1:])
+    y = np.concatenate(y)
+    keep = np.abs(y) < 0.995 * recordings[0].limits["qd_range"]
+    before = nrmse(y[keep], np.concatenate(s_nom)[keep])
+    after = nrmse(y[keep], np.concatenate(s_imp)[keep])
+    return {
+        "model": str(out_xml) if out_xml else None,
+        "written_effects": [e.name for e in native],
+        "not_native": skipped,
+        "heldout_nrmse_nominal": before,
+        "heldout_nrmse_improved": after,
+        "confirmed": bool(after < before) if native else None,
+    }
