@@ -48,6 +48,7 @@ EXPLAINED_EXCESS = 0.25  # remaining excess variance (fraction of noise variance
 STRUCTURED_EXCESS = 0.15  # baseline excess variance above which a residual counts as structured
 DETECTABLE_SNR = 25.0  # sum(dv^2)/sigma^2 a typical-size effect must reach to be testable
 MAX_EFFECTS = 3
+MIN_RELATIVE_GAIN = 0.02  # an accepted effect must cut the held-out residual energy by at least 2 %
 
 
 # ----------------------------------------------------------------------------------------
@@ -380,6 +381,7 @@ def coverage(recordings: Sequence[Recording], sigma: float) -> dict:
         "command_rate_p99": float(np.percentile(dtau_all, 99)),
         "temperature_range_c": temp_range,
         "direction_changes": reversals,
+        "peak_torque": float(max(np.max(np.abs(r.tau_cmd)) for r in recordings)),
         "opposing_command_samples": opposing,
     }
 
@@ -388,8 +390,9 @@ def _probe(effect: Effect, base: Mapping[str, float], cov: dict) -> dict[str, fl
     """Parameters of a typical-size effect, used to decide testability."""
     Dc = base["Dc"]
     name = effect.name
+    headroom = max(cov.get("peak_torque", 2 * Dc) - Dc, 0.0)  # the probe must still let the wheel break away
     if name == "stribeck":
-        return {"Ds": 1.3 * Dc, "ws": 0.5}
+        return {"Ds": Dc + min(0.3 * Dc, 0.5 * headroom), "ws": 0.5}
     if name == "coulomb_asymmetry":
         return {"Dc_pos": 1.1 * Dc, "Dc_neg": 0.9 * Dc}
     if name == "cogging":
@@ -402,7 +405,7 @@ def _probe(effect: Effect, base: Mapping[str, float], cov: dict) -> dict[str, fl
         span = max(cov["duration_s"], 1e-3) if effect.parameters[0].name == "Dc_rate" else max(cov["temperature_range_c"], 1e-3)
         return {effect.parameters[0].name: 0.1 * Dc / span}
     if name == "lugre":
-        return {"sigma0": 20.0, "Fs": 1.2 * Dc, "vs": 0.5}
+        return {"sigma0": 20.0, "Fs": Dc + min(0.2 * Dc, 0.5 * headroom), "vs": 0.5}
     if name == "position_dependent_friction":
         return {p.name: (0.15 * Dc if i % 2 == 0 else -0.15 * Dc) for i, p in enumerate(effect.parameters)}
     return effect.null(base)
@@ -430,8 +433,14 @@ def _coverage_reason(effect: Effect, cov: dict) -> str:
     return ""
 
 
-def testability(effect: Effect, base: Mapping[str, float], split: Split, sigma: float, cov: dict) -> tuple[bool, str, float]:
-    """(testable, reason, SNR): would a typical-size effect change the prediction beyond the noise?"""
+def testability(effect: Effect, base: Mapping[str, float], split: Split, sigma: float, cov: dict,
+                nominal_jac: np.ndarray) -> tuple[bool, str, float]:
+    """(testable, reason, SNR): would a typical-size effect change the prediction beyond the noise?
+
+    The change a typical-size effect makes to the free-run prediction is projected
+    onto what a re-fit of J, Dc, Dv cannot absorb (the complement of the nominal
+    sensitivities ``nominal_jac``); its energy over the noise variance is the SNR.
+    """
     model = _model([effect])
     probe = {**base, **{k: v for k, v in _probe(effect, base, cov).items()}}
     if "Dc" in effect.replaces:
@@ -442,6 +451,8 @@ def testability(effect: Effect, base: Mapping[str, float], split: Split, sigma: 
     base_prob = OutputErrorProblem(CoulombViscous(), split.full, [], base)
     w = prob.data["w"] > 0
     dv = (prob.simulate(values) - base_prob.simulate(base))[w]
+    Jn = nominal_jac[w]
+    dv = dv - Jn @ np.linalg.lstsq(Jn, dv, rcond=None)[0]
     snr = float(np.sum(dv**2) / sigma**2)
     reason = _coverage_reason(effect, cov)
     if snr < DETECTABLE_SNR:
@@ -589,18 +600,23 @@ def _starts(effect: Effect, base: Mapping[str, float], ee: _EE) -> list[dict]:
     return _ee_starts(effect, ee, base) + grid
 
 
-def _presliding_evidence(res: Residuals, sigma: float, dt: float) -> float:
-    """t-statistic of measured velocity against command rate while the model says stuck (LuGre pre-sliding)."""
+def _presliding_evidence(res: Residuals, sigma: float, dt: float) -> tuple[float, float]:
+    """LuGre pre-sliding: while the model says stuck, a bristle of stiffness sigma0 moves at v = (dtau/dt)/sigma0.
+
+    Returns the t-statistic of the regression of measured velocity on the command
+    rate over the stuck samples, and the implied sigma0 [N m/rad].
+    """
     stuck = res.w & (res.sim == 0)
     if np.count_nonzero(stuck) < 200:
-        return 0.0
+        return 0.0, 50.0
     rate = np.gradient(res.tau, dt)[stuck]
     v = res.v[stuck]
     if np.std(rate) == 0:
-        return 0.0
+        return 0.0, 50.0
     slope = float(rate @ v / (rate @ rate))
     se = sigma / math.sqrt(float(rate @ rate))
-    return slope / se
+    sigma0 = float(np.clip(1.0 / slope, 0.5, 1e4)) if slope > 0 else 50.0
+    return slope / se, sigma0
 
 
 # ----------------------------------------------------------------------------------------
@@ -618,11 +634,12 @@ class Diagnosis:
 
 
 def _accept(new: Candidate, old: Candidate) -> tuple[bool, float, float]:
-    """BIC gain on training data and a held-out likelihood-ratio gain penalised like BIC."""
+    """BIC gain on training data, a held-out likelihood-ratio gain penalised like BIC, and a 2 % practical gain."""
     d_bic = new.bic - old.bic
     dk = max(new.k - old.k, 1)
     ho_gain = new.n_test * math.log(old.rss_test / max(new.rss_test, 1e-300)) - dk * math.log(new.n_test)
-    return (d_bic < -BIC_MARGIN and ho_gain > BIC_MARGIN), d_bic, ho_gain
+    relevant = new.rss_test < (1.0 - MIN_RELATIVE_GAIN) * old.rss_test
+    return (d_bic < -BIC_MARGIN and ho_gain > BIC_MARGIN and relevant), d_bic, ho_gain
 
 
 def _effect_params(effect: Effect, values: Mapping[str, float]) -> dict[str, float]:
@@ -684,19 +701,26 @@ def diagnose(
     mismatch = locate(res0, sigma, dt)
     cov = coverage(recordings, sigma)
 
+    full_base = OutputErrorProblem(CoulombViscous(), split.full, ["J", "Dc", "Dv"], {})
+    nominal_jac = full_base.residuals(base_vals)[1]
     tested, not_tested, fitted = [], [], []
+    by_name: dict[str, Candidate] = {}
     for effect in _candidate_effects(effects, recordings):
-        ok, why, snr = testability(effect, base_vals, split, sigma, cov)
+        ok, why, snr = testability(effect, base_vals, split, sigma, cov, nominal_jac)
         if not ok:
             not_tested.append({"effect": effect.name, "reason": why, **({"variant": effect.driver} if hasattr(effect, "driver") else {})})
             continue
+        starts = _starts(effect, base_vals, ee)
         if effect.name == "lugre":
-            tstat = _presliding_evidence(res0, sigma, dt)
+            tstat, sigma0 = _presliding_evidence(res0, sigma, dt)
             if tstat < 6.0:
                 tested.append({"effect": "lugre", "accepted": False,
                                "reason": f"no pre-sliding motion while stuck (t = {tstat:.1f} < 6); not fitted"})
                 continue
-        starts = _starts(effect, base_vals, ee)
+            if "stribeck" in by_name:
+                sv = by_name["stribeck"].values
+                starts = [{**sv, "Fs": sv["Ds"], "vs": sv["ws"], "sigma0": s0}
+                          for s0 in (sigma0, 0.5 * sigma0, 2 * sigma0)] + starts
         if effect.name == "latency":
             d0 = starts[0]["delay"] if starts else 0.0
             effect = type(effect)(max(0.0, d0 - 0.004), d0 + 0.004)
@@ -708,6 +732,7 @@ def diagnose(
         say(f"  {cand.name:<30} held-out NRMSE {cand.nrmse_test:.4f}  dBIC {d_bic:9.1f}  held-out gain {ho_gain:9.1f}"
             f"{'  accepted' if accepted else ''}  ({cand.fit_time_s:.1f} s, {cand.iterations} it)")
         fitted.append(cand)
+        by_name[effect.name] = cand
         tested.append({"effect": effect.name, "accepted": accepted, "heldout_nrmse": cand.nrmse_test,
                        "delta_bic": d_bic, "heldout_gain": ho_gain, "snr_typical": snr,
                        **({"variant": effect.driver} if hasattr(effect, "driver") else {})})

@@ -224,15 +224,15 @@ class LuGre(Effect):
 
     name = "lugre"
     parameters = (
-        Parameter("sigma0", "N m/rad", 50.0, 0.1, 1e5, "bristle stiffness", "dcmotor/@lugre stiffness", 50.0),
+        Parameter("sigma0", "N m/rad", 50.0, 0.1, 2000.0, "bristle stiffness", "dcmotor/@lugre stiffness", 50.0),
         Parameter("Fs", "N m", 0.12, 0.0, 5.5, "static friction", "dcmotor/@lugre static", 0.1),
-        Parameter("vs", "rad/s", 1.0, 0.01, 50.0, "Stribeck velocity", "dcmotor/@lugre stribeck", 1.0),
+        Parameter("vs", "rad/s", 1.0, 0.01, 10.0, "Stribeck velocity", "dcmotor/@lugre stribeck", 1.0),
     )
     n_extra_states = 1
     mjcf = "dcmotor lugre='sigma0 2*sqrt(J*sigma0) Dc Fs vs'"
 
     def null(self, nominal):
-        return {"sigma0": 1e5, "Fs": nominal["Dc"], "vs": 1.0}
+        return {"sigma0": 2000.0, "Fs": nominal["Dc"], "vs": 1.0}
 
 
 class ComposedModel(RotorModel):
