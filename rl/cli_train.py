@@ -1,0 +1,69 @@
+"""``ballbot train``: PPO (stable-baselines3) for velocity tracking or station keeping, the paper's setup."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from sysid.errors import BallbotError
+
+ABLATIONS = ("arm-obs", "tanh-reward", "exp-reward", "w/o-imu-noise", "w/o-friction-randomization")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--task", required=True, choices=("velocity", "station"))
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--model", default=None, metavar="MODEL.xml",
+                     help="model_gen robot; the training twin with the virtual ball joint is regenerated from it")
+    src.add_argument("--fit", default=None, metavar="FIT.json",
+                     help="fit report: models generated from it, wheel Coulomb range from its Dc and ci95")
+    p.add_argument("--steps", type=int, default=4_000_000, help="total environment steps (default 4e6, the paper's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, metavar="DIR", help="run directory (policy, normalization, config, logs)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out up to --steps in total")
+    p.add_argument("--envs", type=int, default=None, help="parallel environments (default 8, the paper's)")
+    p.add_argument("--ablation", action="append", default=[], choices=ABLATIONS,
+                   help="paper ablation switch (repeatable)")
+    p.add_argument("--sigma", type=float, default=None, help="tracking reward width (track-sigma ablation)")
+    p.add_argument("--checkpoint-every", type=int, default=200_000, metavar="STEPS")
+    p.add_argument("--time-limit", type=float, default=None, metavar="S",
+                   help="stop this session after S seconds of wall time and save (for a fixed time budget)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def overrides_for(task: str, ablations: list[str], sigma: float | None) -> dict:
+    """EnvConfig overrides for the paper's ablation names."""
+    o: dict = {}
+    for a in ablations:
+        if a == "arm-obs":
+            o["arm_obs"] = True
+        elif a == "tanh-reward":
+            o["kernel"] = "tanh"
+        elif a == "exp-reward":
+            o["kernel"] = "exp"
+        elif a == "w/o-imu-noise":
+            o["gyro_noise"] = 0.0
+        elif a == "w/o-friction-randomization":
+            o["friction"] = None
+    if sigma is not None:
+        o["sigma"] = sigma
+    return o
+
+
+def run(args: argparse.Namespace) -> int:
+    from .train import train
+
+    if not args.resume and not (args.model or args.fit):
+        raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
+    cfg = train(args.task, args.out, model=args.model, fit=args.fit, steps=args.steps, seed=args.seed,
+                resume=args.resume, n_envs=args.envs, progress=not args.no_progress,
+                overrides=overrides_for(args.task, args.ablation, args.sigma), checkpoint_every=args.checkpoint_every,
+                time_limit=args.time_limit)
+    s = cfg["sessions"][-1]
+    print(f"trained {cfg['task']}: {cfg['steps_done']} steps in total, this session {s['steps']} steps in "
+          f"{s['wall_s']:.0f} s ({s['steps'] / max(s['wall_s'], 1e-9):.0f} steps/s, {s['n_envs']} envs), "
+          f"peak RSS {s['peak_rss_gib']:.2f} GiB")
+    print(f"friction randomization: {cfg['friction_randomization']}")
+    print(f"wrote {args.out}/policy.zip, vecnormalize.pkl, config.json, learning_curve.png")
+    print(json.dumps({k: cfg['provenance'][k] for k in ('train_model', 'eval_model', 'fit_report')}))
+    return 0

@@ -1,0 +1,185 @@
+"""Load a trained PPO policy directory and run it as a benchmark :class:`rl.scenarios.Controller`.
+
+A policy directory (``ballbot train --out DIR``) holds ``policy.zip``, ``vecnormalize.pkl`` and
+``config.json``. :func:`load_policy` refuses, with one line, a directory whose task, observation
+size, action size or torque scaling does not match what the caller asks, or that lacks its
+normalization file. The controller builds the same observation vector as the training env
+(:func:`rl.envs.build_obs`) from the benchmark's sensors, normalizes it with the saved statistics
+and applies the deterministic (mean) action scaled to the training torque limit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from sysid.errors import BallbotError
+
+from .envs import OBS_DIM, build_obs, obs_dim
+from .linearize import ARM_JOINTS, euler_zyx, mat_from_quat, wrap_angle
+from .scenarios import Calibration, Observation, TrialSpec
+from .train import CONFIG_FILE, NORM_FILE, POLICY_FILE
+
+
+class PolicyError(BallbotError):
+    """A policy directory is missing a file or does not fit the task or model."""
+
+
+@dataclass
+class LoadedPolicy:
+    """Actor network (torch), observation statistics and the training config."""
+
+    config: dict[str, Any]
+    actor: Any  # callable: normalized obs (1, n) tensor -> mean action (1, 3)
+    obs_mean: np.ndarray
+    obs_var: np.ndarray
+    clip_obs: float
+    epsilon: float
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs)
+
+    def action(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic action in [-1, 1] for a raw observation."""
+        import torch
+
+        with torch.no_grad():
+            x = torch.as_tensor(self.normalize(obs), dtype=torch.float32).reshape(1, -1)
+            return np.clip(self.actor(x).numpy().reshape(-1), -1.0, 1.0)
+
+
+def _resolve(path: str | Path) -> Path:
+    p = Path(path)
+    if p.is_file() and p.name == POLICY_FILE:
+        p = p.parent
+    if not p.is_dir():
+        raise PolicyError(f"{p}: not a policy directory (expected {POLICY_FILE}, {NORM_FILE}, {CONFIG_FILE})")
+    return p
+
+
+def load_policy(path: str | Path, task: str | None = None, model: mujoco.MjModel | None = None) -> LoadedPolicy:
+    """Load ``path`` (directory or its policy.zip); check it against ``task`` and ``model``."""
+    import torch
+
+    d = _resolve(path)
+    for f in (POLICY_FILE, NORM_FILE, CONFIG_FILE):
+        if not (d / f).exists():
+            what = "observation normalization file" if f == NORM_FILE else "file"
+            raise PolicyError(f"{d}: missing {what} {f}; the policy cannot be used without it")
+    try:
+        cfg = json.loads((d / CONFIG_FILE).read_text())
+    except json.JSONDecodeError as exc:
+        raise PolicyError(f"{d / CONFIG_FILE}: not valid JSON ({exc.msg})") from None
+    ptask = cfg.get("task")
+    if task is not None and ptask != task:
+        raise PolicyError(f"{d}: policy was trained for task {ptask!r}, not {task!r}")
+    arm_obs = bool(cfg.get("env", {}).get("arm_obs", False))
+    want_obs = obs_dim(ptask, arm_obs) if ptask in OBS_DIM else None
+    from stable_baselines3 import PPO
+
+    try:
+        agent = PPO.load(str(d / POLICY_FILE), device="cpu")
+    except Exception as exc:  # zip/pickle errors come in many types
+        raise PolicyError(f"{d / POLICY_FILE}: cannot be loaded as an SB3 PPO policy ({type(exc).__name__})") from None
+    n_obs = int(np.prod(agent.observation_space.shape))
+    n_act = int(np.prod(agent.action_space.shape))
+    if want_obs is None or n_obs != want_obs or cfg.get("obs_dim") != n_obs:
+        raise PolicyError(f"{d}: policy observation size {n_obs} does not match task {ptask!r} "
+                          f"({want_obs} expected{', arm-obs' if arm_obs else ''})")
+    if n_act != 3 or cfg.get("action_dim") != 3:
+        raise PolicyError(f"{d}: policy action size {n_act}, the robot has 3 wheel motors")
+    try:
+        with (d / NORM_FILE).open("rb") as fh:
+            norm = pickle.load(fh)
+        mean, var = np.asarray(norm.obs_rms.mean, float), np.asarray(norm.obs_rms.var, float)
+    except Exception as exc:
+        raise PolicyError(f"{d / NORM_FILE}: not a VecNormalize file ({type(exc).__name__})") from None
+    if mean.shape != (n_obs,):
+        raise PolicyError(f"{d / NORM_FILE}: normalization of size {mean.size}, policy observation size {n_obs}")
+    if model is not None:
+        check_model(cfg, model, d)
+    pol = agent.policy
+    pol.set_training_mode(False)
+
+    def actor(x: torch.Tensor) -> torch.Tensor:
+        feat = pol.extract_features(x, pol.pi_features_extractor)
+        return pol.action_net(pol.mlp_extractor.forward_actor(feat))
+
+    return LoadedPolicy(config=cfg, actor=actor, obs_mean=mean, obs_var=var, clip_obs=float(norm.clip_obs),
+                        epsilon=float(norm.epsilon))
+
+
+def check_model(cfg: dict[str, Any], m: mujoco.MjModel, where: Path | str = "policy") -> None:
+    """Refuse a model whose wheel motors or arm joints do not match the policy's action/observation."""
+    A = mujoco.mjtObj.mjOBJ_ACTUATOR
+    wheels = [mujoco.mj_name2id(m, A, f"wheel_{w}_motor") for w in range(3)]
+    if min(wheels) < 0:
+        raise PolicyError(f"{where}: model lacks wheel_0_motor..wheel_2_motor for the policy's 3 actions")
+    tau = float(cfg.get("torque_limit", 0.0))
+    hi = np.abs(m.actuator_ctrlrange[wheels]).min() if all(m.actuator_ctrllimited[wheels]) else math.inf
+    if tau <= 0 or tau > hi + 1e-9:
+        raise PolicyError(f"{where}: policy torque limit {tau} N m exceeds the model's wheel ctrlrange {hi} N m")
+    if cfg.get("env", {}).get("arm_obs"):
+        J = mujoco.mjtObj.mjOBJ_JOINT
+        if any(mujoco.mj_name2id(m, J, n) < 0 for n in ARM_JOINTS):
+            raise PolicyError(f"{where}: arm-obs policy needs all of {', '.join(ARM_JOINTS)} in the model")
+
+
+class PolicyController:
+    """A trained PPO policy behind the benchmark's Controller protocol (wheel torques in N m)."""
+
+    def __init__(self, policy: LoadedPolicy, model: mujoco.MjModel | None = None) -> None:
+        self.policy = policy
+        self.task = policy.config["task"]
+        self.tau = float(policy.config["torque_limit"])
+        self.arm_obs = bool(policy.config["env"].get("arm_obs", False))
+        self.name = f"ppo-{self.task}"
+        self._arm_qadr: list[int] = []
+        self._model = model
+        self._data: mujoco.MjData | None = None
+        if model is not None and self.arm_obs:
+            J = mujoco.mjtObj.mjOBJ_JOINT
+            self._arm_qadr = [int(model.jnt_qposadr[mujoco.mj_name2id(model, J, n)]) for n in ARM_JOINTS]
+
+    def reset(self, spec: TrialSpec, calib: Calibration) -> None:
+        if spec.task != self.task:
+            raise PolicyError(f"policy trained for {self.task!r} cannot run a {spec.task!r} trial")
+        self.spec, self.calib = spec, calib
+        self.arms = np.asarray(spec.arm_targets if spec.arm_targets is not None else np.zeros(len(ARM_JOINTS)))
+
+    def observation(self, obs: Observation) -> np.ndarray:
+        """The training observation vector from the benchmark's sensors."""
+        R = mat_from_quat(obs.imu_quat) @ self.calib.R_imu_torso  # torso orientation in the world
+        roll, pitch, yaw = euler_zyx(R)
+        prev = np.asarray(obs.prev_action, float) / self.tau
+        extra = self.arms if self.arm_obs else obs.com_B  # servos hold their targets
+        ball = obs.p_iphone - R @ self.calib.iphone_offset
+        return build_obs(self.task, obs.v_B, (roll, pitch), extra, obs.gyro, prev, command=obs.command,
+                         pos_err=ball[:2] - obs.goal[:2], yaw_err=wrap_angle(yaw - float(obs.goal[2])))
+
+    def act(self, obs: Observation) -> np.ndarray:
+        return self.policy.action(self.observation(obs)) * self.tau
+
+
+@dataclass(frozen=True)
+class PolicyFactory:
+    """Picklable factory: each benchmark worker loads the policy once."""
+
+    path: str
+    task: str
+
+    def __call__(self, m: mujoco.MjModel) -> PolicyController:
+        return PolicyController(load_policy(self.path, self.task, m), m)
+
+
+def controller_factory(path: str | Path, task: str, model: mujoco.MjModel) -> PolicyFactory:
+    """For ``ballbot eval --controller PATH``: check the policy now (one-line errors), load it per worker."""
+    load_policy(path, task, model)
+    return PolicyFactory(str(_resolve(path)), task)
