@@ -25,6 +25,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ablation", action="append", default=[], choices=ABLATIONS,
                    help="paper ablation switch (repeatable)")
     p.add_argument("--sigma", type=float, default=None, help="tracking reward width (track-sigma ablation)")
+    p.add_argument("--n-steps", type=int, default=None,
+                   help="rollout steps per env and update (default 2048, the paper's)")
+    p.add_argument("--log-std-init", type=float, default=None,
+                   help="initial log std of the Gaussian policy (default 0, SB3's)")
+    p.add_argument("--settle-steps", type=int, default=None, help="physics steps to settle contacts at reset")
     p.add_argument("--checkpoint-every", type=int, default=200_000, metavar="STEPS")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="stop this session after S seconds of wall time and save (for a fixed time budget)")
@@ -50,6 +55,16 @@ def overrides_for(task: str, ablations: list[str], sigma: float | None) -> dict:
     return o
 
 
+def ppo_overrides(args: argparse.Namespace) -> dict:
+    """PPO settings that differ from the paper's setup (recorded in config.json)."""
+    o: dict = {}
+    if args.n_steps is not None:
+        o["n_steps"] = args.n_steps
+    if args.log_std_init is not None:
+        o["log_std_init"] = args.log_std_init
+    return o
+
+
 def run(args: argparse.Namespace) -> int:
     from .train import train
 
@@ -57,7 +72,9 @@ def run(args: argparse.Namespace) -> int:
         raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
     cfg = train(args.task, args.out, model=args.model, fit=args.fit, steps=args.steps, seed=args.seed,
                 resume=args.resume, n_envs=args.envs, progress=not args.no_progress,
-                overrides=overrides_for(args.task, args.ablation, args.sigma), checkpoint_every=args.checkpoint_every,
+                overrides={**overrides_for(args.task, args.ablation, args.sigma),
+                           **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {})},
+                ppo=ppo_overrides(args), checkpoint_every=args.checkpoint_every,
                 time_limit=args.time_limit)
     s = cfg["sessions"][-1]
     print(f"trained {cfg['task']}: {cfg['steps_done']} steps in total, this session {s['steps']} steps in "
