@@ -26,9 +26,13 @@ def _fit_like_report(model_name: str, values: dict[str, float], model, source: d
             "provenance": {"inputs": [source], "generator": "ballbot diagnose"}}
 
 
-def mujoco_confirmation(diag, recordings, out_xml: str | Path | None) -> dict[str, Any]:
+def mujoco_confirmation(diag, recordings, out_xml: str | Path | None, window_s: float = 0.25) -> dict[str, Any]:
     """Replay the held-out part of each recording on the MuJoCo bench rig, nominal vs improved.
 
+    The replay restarts from the measured angle and velocity every ``window_s``
+    seconds (a k-step-ahead prediction, the same for both models): a free run
+    over many seconds lets the simulated angle drift from the measured one, which
+    scrambles any angle-dependent torque such as cogging regardless of the model.
     Only effects with native MuJoCo elements are written; the others are named in
     ``not_native`` and the model keeps the refitted nominal values for them.
     """
@@ -64,11 +68,16 @@ def mujoco_confirmation(diag, recordings, out_xml: str | Path | None) -> dict[st
     split = diag.report["holdout_fraction"]
     for rec in recordings:
         a = int(round(rec.n * (1.0 - split)))
-        t = rec.t[a:] - rec.t[a]
-        for mdl, acc in ((m_nom, s_nom), (m_imp, s_imp)):
-            tr = replay_torque(mdl, t, rec.tau_cmd[a:], float(rec.q[a]), float(rec.qd[a]))
-            acc.append(tr.qd[1:])
-        y.append(rec.qd[a + 1:])
+        starts = [a]
+        while starts[-1] < rec.n - 2:
+            nxt = int(np.searchsorted(rec.t, rec.t[starts[-1]] + window_s))
+            starts.append(min(max(nxt, starts[-1] + 2), rec.n - 1))
+        for i0, i1 in zip(starts[:-1], starts[1:]):
+            t = rec.t[i0:i1 + 1] - rec.t[i0]
+            for mdl, acc in ((m_nom, s_nom), (m_imp, s_imp)):
+                tr = replay_torque(mdl, t, rec.tau_cmd[i0:i1 + 1], float(rec.q[i0]), float(rec.qd[i0]))
+                acc.append(tr.qd[1:])
+            y.append(rec.qd[i0 + 1:i1 + 1])
     y = np.concatenate(y)
     keep = np.abs(y) < 0.995 * recordings[0].limits["qd_range"]
     before = nrmse(y[keep], np.concatenate(s_nom)[keep])
@@ -80,4 +89,5 @@ def mujoco_confirmation(diag, recordings, out_xml: str | Path | None) -> dict[st
         "heldout_nrmse_nominal": before,
         "heldout_nrmse_improved": after,
         "confirmed": bool(after < before) if native else None,
+        "method": f"held-out k-step-ahead replay, restarted from the measured state every {window_s:g} s",
     }

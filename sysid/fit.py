@@ -361,10 +361,17 @@ def equation_error_guess(recordings: Sequence[Recording], model: RotorModel, min
 
 
 def noise_level(qd: np.ndarray) -> float:
-    """Robust white-noise std of a velocity signal from its first differences [rad/s]."""
-    d = np.diff(np.asarray(qd, float))
+    """Robust white-noise std of a velocity signal [rad/s], model-free.
+
+    Median absolute third difference: for white noise var(d3) = 20*sigma^2, while a
+    smooth motion (ramps, a chirp of a few Hz at 500 Hz) barely contributes and
+    isolated kinks (breakaway, stops) are ignored by the median.
+    """
+    d = np.diff(np.asarray(qd, float), n=3)
+    if d.size == 0:
+        return 1e-6
     mad = float(np.median(np.abs(d - np.median(d))))
-    return max(1.4826 * mad / math.sqrt(2.0), 1e-6)
+    return max(1.4826 * mad / math.sqrt(20.0), 1e-6)
 
 
 @dataclass

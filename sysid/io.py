@@ -27,11 +27,11 @@ def load_recordings(paths: str | Path | list[str | Path]) -> list[Recording]:
         elif suffix == ".mcap":
             from .mcap_io import read_mcap
 
-            out.extend(read_mcap(path))
+            out.extend(r.prefer_device_time() for r in read_mcap(path))
         elif suffix in CAN_LOG_SUFFIXES:
             from .can.importer import import_can_log
 
-            out.extend(import_can_log(path))
+            out.extend(r.prefer_device_time() for r in import_can_log(path))
         else:
             raise RecordingError(
                 f"{path}: unknown recording type {suffix or '(no suffix)'}; expected .csv, .mcap or "

@@ -31,12 +31,14 @@ class Recording:
     """Samples of one motor under a torque command (SI units, radians).
 
     Attributes:
-      t: sample time [s], strictly increasing (host receive time when logged).
+      t: sample time [s], strictly increasing; for logged data the device clock when
+        it is usable (see :meth:`prefer_device_time`), else host receive time.
       tau_cmd: commanded torque [N m], held from t[k] until t[k+1].
       q: unwrapped wheel angle [rad]; qd: wheel velocity [rad/s].
       tau_meas: torque the motor reports [N m] (optional); temp_c: winding
         temperature [degC] (optional).
-      t_device: device-side timestamps [s] when the source had them.
+      t_device: device-side timestamps [s] when the source had them; t_host: host
+        receive times [s] (kept when ``t`` was switched to the device clock).
       motor: motor identifier (CAN id as text for logged data).
       meta: free-form metadata (motor model, experiment, synthetic truth...).
       source: file the samples came from; sha256: hash of that file.
@@ -49,13 +51,14 @@ class Recording:
     tau_meas: np.ndarray | None = None
     temp_c: np.ndarray | None = None
     t_device: np.ndarray | None = None
+    t_host: np.ndarray | None = None
     motor: str = "1"
     meta: dict[str, Any] = field(default_factory=dict)
     source: str = "<memory>"
     sha256: str = ""
 
     def __post_init__(self) -> None:
-        for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c", "t_device"):
+        for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c", "t_device", "t_host"):
             value = getattr(self, name)
             if value is not None:
                 setattr(self, name, np.asarray(value, dtype=float))
@@ -98,9 +101,30 @@ class Recording:
         return Recording(
             t=cut(self.t), tau_cmd=cut(self.tau_cmd), q=cut(self.q),
             qd=cut(self.qd), tau_meas=cut(self.tau_meas), temp_c=cut(self.temp_c),
-            t_device=cut(self.t_device), motor=self.motor, meta=dict(self.meta),
+            t_device=cut(self.t_device), t_host=cut(self.t_host), motor=self.motor, meta=dict(self.meta),
             source=self.source, sha256=self.sha256,
         )
+
+    def prefer_device_time(self) -> "Recording":
+        """Use the device/interface clock as ``t`` when it is strictly increasing and spans
+        the same duration as the host clock (within 5 %); keep host times in ``t_host``.
+
+        Host receive times jitter with scheduling (milliseconds under load), while the
+        interface stamps when the reply arrived on the bus: integrating the dynamics on
+        host time puts the simulated angle out of step with the measured one.
+        """
+        td = self.t_device
+        if td is None or td.size != self.t.size or td.size < 2 or not np.all(np.diff(td) > 0):
+            self.meta["time_base"] = "host"
+            return self
+        span_host, span_dev = self.t[-1] - self.t[0], td[-1] - td[0]
+        if span_host <= 0 or abs(span_dev / span_host - 1.0) > 0.05:
+            self.meta["time_base"] = "host"
+            return self
+        self.t_host = self.t
+        self.t = td - td[0] + self.t[0]
+        self.meta["time_base"] = "device"
+        return self
 
     # -- validation ---------------------------------------------------------------------
     def validate(self, min_samples: int = 50) -> list[str]:

@@ -41,6 +41,21 @@ def friction_step(v: Any, tau: Any, h: float, J: Any, Dv: Any, F_pos: Any, F_neg
 
     ``F_pos``/``F_neg`` are the dry-friction magnitudes [N m] opposing positive
     and negative motion (equal for symmetric Coulomb friction).
+
+    When the wheel would come to rest inside the step (a reversal or a stop), the
+    stopping time ``t_s = J/Dv * log1p(Dv*|v| / (F - s*tau))`` is solved exactly
+    and the rest of the step restarts from rest, so stick-slip events are resolved
+    within the step instead of at its end.
     """
     a, b = decay_gain(h, J, Dv, xp)
-    return shrink(a * v + b * tau, b * F_pos, b * F_neg, xp)
+    plain = shrink(a * v + b * tau, b * F_pos, b * F_neg, xp)
+    s = xp.sign(v)
+    F_dir = xp.where(v > 0, F_pos, F_neg)  # friction opposing the current motion
+    slide = a * v + b * (tau - s * F_dir)  # solution if the direction were kept
+    crosses = (s * slide) < 0  # the wheel stops inside the step (false when v = 0)
+    den = xp.where(crosses, F_dir - s * tau, 1.0)  # > 0 whenever crosses
+    arg = xp.fmax(Dv * s * v / den, 0.0)
+    t_stop = xp.fmin(J / Dv * xp.log1p(arg), h)
+    a2, b2 = decay_gain(xp.fmax(h - t_stop, 1e-12), J, Dv, xp)
+    restart = shrink(b2 * tau, b2 * F_pos, b2 * F_neg, xp)
+    return xp.where(crosses, restart, plain)
