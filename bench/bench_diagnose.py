@@ -1,0 +1,59 @@
+"""Diagnosis speed and memory on a 40 s, 500 Hz recording with a concealed effect.
+
+    python bench/bench_diagnose.py [--effect cogging|stribeck|latency|none]
+
+Prints the wall time of ``sysid.diagnose.diagnose`` (target < 30 s), the peak
+resident memory of the process (target < 2 GB), and the ratio against the nominal
+Coulomb-viscous fit of the same data run in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import time
+
+from sysid.diagnose import diagnose
+from sysid.experiments import ChirpExperiment, RampExperiment
+from sysid.fit import fit_recordings
+from sysid.synthetic import synthetic_recording
+from tribology import Cogging, ComposedModel, CoulombViscous, Latency, SensorSpec, Stribeck
+
+NOM = {"J": 6e-4, "Dc": 0.1, "Dv": 0.005}
+CASES = {
+    "cogging": (ComposedModel([Cogging()]), {"amplitude": 0.015, "harmonic": 12, "phase": 0.4},
+                RampExperiment(rate=0.05, peak=0.15, cycles=3, rest=0.9)),
+    "stribeck": (ComposedModel([Stribeck()]), {"Ds": 0.13, "ws": 0.7}, RampExperiment(rate=0.1, peak=0.2, cycles=4, rest=0.95)),
+    "latency": (ComposedModel([Latency()]), {"delay": 0.006}, ChirpExperiment(amplitude=0.22, f0=0.3, f1=5, duration=39.0)),
+    "none": (CoulombViscous(), {}, RampExperiment(rate=0.1, peak=0.2, cycles=4, rest=0.95)),
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--effect", choices=list(CASES), default="cogging")
+    args = ap.parse_args()
+    model, extra, exp = CASES[args.effect]
+    params = {k: v for k, v in {**NOM, **extra}.items() if k in model.parameter_names()}
+    rec = synthetic_recording(params, exp, model=model, sensor=SensorSpec(qd_noise=0.03), seed=3)
+    rec.meta = {"motor_model": "rs05"}
+    print(f"recording: {rec.duration:.1f} s, {rec.n} samples, concealed effect: {args.effect}; "
+          f"cpus {os.cpu_count()}, load {os.getloadavg()[0]:.2f}")
+    t0 = time.perf_counter()
+    fit_recordings([rec])
+    t_fit = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    report = diagnose([rec]).report
+    t_diag = time.perf_counter() - t0
+    rss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+    print(f"nominal fit (incl. hold-out): {t_fit:.2f} s")
+    print(f"diagnosis: {t_diag:.1f} s (target < 30 s), {t_diag / t_fit:.1f}x the nominal fit")
+    print(f"peak RSS: {rss_gb:.2f} GB (target < 2 GB)")
+    print(f"verdict {report['verdict']}; findings "
+          + ", ".join(f"{f['effect']} {f['params'] if f['effect'] != 'position_dependent_friction' else ''}"
+                      for f in report["findings"]))
+
+
+if __name__ == "__main__":
+    main()
