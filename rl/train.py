@@ -263,6 +263,18 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     except ImportError:
         pass
     agent.set_logger(configure(str(out / "tb" / f"run_{int(time.time())}"), fmt))
+    tau_max = BallbotEnv(task, env_cfg).tau_max
+
+    def make_config(steps_done: int, wall_s: float, sessions: list[dict[str, Any]]) -> dict[str, Any]:
+        return {"schema": "ballbot-sysid/rl-policy/1", "task": task, "env_id": ENV_IDS[task],
+                "obs_dim": obs_dim(task, env_cfg.arm_obs), "action_dim": 3, "env": env_cfg.to_json(),
+                "torque_limit": tau_max, "ppo": setup, "seed": seed, "steps_done": steps_done, "wall_s": wall_s,
+                "sessions": sessions,
+                "friction_randomization": env_cfg.friction.source if env_cfg.friction else "off",
+                "provenance": models, "tool": tool_version(), "library_versions": _versions()}
+
+    if not resume:  # written now so that checkpoints are usable with it before the run ends
+        cfg_path.write_text(json.dumps(make_config(0, 0.0, []), indent=2) + "\n")
     remaining = steps - int(agent.num_timesteps)
     mem = PeakMemory()
     mem.start()
@@ -276,15 +288,10 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     venv.save(str(out / NORM_FILE))
     venv.close()
     progress_rows = collect_progress(out)
-    config = {"schema": "ballbot-sysid/rl-policy/1", "task": task, "env_id": ENV_IDS[task],
-              "obs_dim": obs_dim(task, env_cfg.arm_obs), "action_dim": 3, "env": env_cfg.to_json(),
-              "torque_limit": BallbotEnv(task, env_cfg).tau_max, "ppo": setup, "seed": seed,
-              "steps_done": int(agent.num_timesteps),
-              "wall_s": (prev["wall_s"] if prev else 0.0) + wall, "sessions": (prev.get("sessions", []) if prev else [])
-              + [{"time": now_utc(), "steps": int(max(remaining, 0)), "wall_s": wall, "peak_rss_gib": peak, "time_limit_s": time_limit,
-                  "n_envs": n, "cpus": os.cpu_count()}],
-              "friction_randomization": env_cfg.friction.source if env_cfg.friction else "off",
-              "provenance": models, "tool": tool_version(), "library_versions": _versions()}
+    config = make_config(int(agent.num_timesteps), (prev["wall_s"] if prev else 0.0) + wall,
+                         (prev.get("sessions", []) if prev else [])
+                         + [{"time": now_utc(), "steps": int(max(remaining, 0)), "wall_s": wall, "peak_rss_gib": peak,
+                             "time_limit_s": time_limit, "n_envs": n, "cpus": os.cpu_count()}])
     cfg_path.write_text(json.dumps(config, indent=2) + "\n")
     plot_learning_curve(progress_rows, out / "learning_curve.png", f"PPO {task}")
     return config
