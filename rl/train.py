@@ -139,21 +139,28 @@ class PeakMemory(threading.Thread):
         self.peak_kb = 0
         self._stop = threading.Event()
 
-    def _children(self, pid: int) -> list[int]:
-        out = []
+    @staticmethod
+    def descendants(pid: int) -> list[int]:
+        """All processes below ``pid`` (SubprocVecEnv workers hang below a forkserver child)."""
+        parent: dict[int, int] = {}
         for p in Path("/proc").iterdir():
             if p.name.isdigit():
                 try:
-                    if int((p / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                        out.append(int(p.name))
+                    parent[int(p.name)] = int((p / "stat").read_text().rsplit(")", 1)[1].split()[1])
                 except (OSError, IndexError, ValueError):
                     pass
+        out, todo = [], [pid]
+        while todo:
+            q = todo.pop()
+            kids = [c for c, pp in parent.items() if pp == q]
+            out += kids
+            todo += kids
         return out
 
     def run(self) -> None:
         me = os.getpid()
         while not self._stop.wait(1.0):
-            self.peak_kb = max(self.peak_kb, _rss_kb(me) + sum(_rss_kb(c) for c in self._children(me)))
+            self.peak_kb = max(self.peak_kb, _rss_kb(me) + sum(_rss_kb(c) for c in self.descendants(me)))
 
     def stop(self) -> float:
         self._stop.set()
