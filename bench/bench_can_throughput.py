@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from sysid.can.emulator import EmulatorConfig
-from sysid.can.runner import run_emulated
+from sysid.can.runner import Limits, run_emulated
 from sysid.experiments import ChirpExperiment
 
 
@@ -31,7 +31,7 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def bench(rate: float, seconds: float, motors: int, out: Path) -> dict:
+def bench(rate: float, seconds: float, motors: int, out: Path, watchdog_s: float = 0.02) -> dict:
     exp = ChirpExperiment(amplitude=0.2, offset=0.0, f0=0.1, f1=5.0, duration=seconds, lead=0.0)
     samples: list[tuple[float, float]] = []
     stop = threading.Event()
@@ -45,7 +45,8 @@ def bench(rate: float, seconds: float, motors: int, out: Path) -> dict:
     rss0 = rss_mb()
     th.start()
     t = time.perf_counter()
-    res = run_emulated(out, motors=list(range(1, motors + 1)), experiment=exp, rate_hz=rate, config=EmulatorConfig())
+    res = run_emulated(out, motors=list(range(1, motors + 1)), experiment=exp, rate_hz=rate, config=EmulatorConfig(),
+                       limits=Limits(watchdog_s=watchdog_s))
     wall = time.perf_counter() - t
     stop.set()
     th.join()
@@ -69,12 +70,14 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--motors", type=int, default=3)
     ap.add_argument("--keep", help="directory to keep the MCAP files in")
+    ap.add_argument("--watchdog", type=float, default=0.02, metavar="S",
+                    help="watchdog [s] (default 0.02; a loaded machine can stall the in-process emulator longer)")
     args = ap.parse_args()
     tmp = Path(args.keep or tempfile.mkdtemp(prefix="bench-can-"))
     tmp.mkdir(parents=True, exist_ok=True)
     print(f"load average before: {os.getloadavg()}, cpus: {os.cpu_count()}")
     for rate in (float(r) for r in args.rates.split(",")):
-        r = bench(rate, args.seconds, args.motors, tmp / f"bench_{int(rate)}hz.mcap")
+        r = bench(rate, args.seconds, args.motors, tmp / f"bench_{int(rate)}hz.mcap", args.watchdog)
         print(f"{r['motors']} motors @ {r['rate']:g} Hz for {r['seconds']:g} s (wall {r['wall']:.1f} s): "
               f"cycles {r['cycles']} run, {r['skipped']} skipped; commands {r['commands']}, replies {r['replies']}, "
               f"lost {r['lost']}, late {r['late']} ({100 * r['late'] / max(r['commands'], 1):.3f} %); "

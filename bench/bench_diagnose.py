@@ -43,12 +43,12 @@ def main() -> None:
     t0 = time.perf_counter()
     fit_recordings([rec])
     t_fit = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     report = diagnose([rec]).report
-    t_diag = time.perf_counter() - t0
+    t_diag, c_diag = time.perf_counter() - t0, time.process_time() - c0
     rss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
     print(f"nominal fit (incl. hold-out): {t_fit:.2f} s")
-    print(f"diagnosis: {t_diag:.1f} s (target < 30 s), {t_diag / t_fit:.1f}x the nominal fit")
+    print(f"diagnosis: {t_diag:.1f} s wall, {c_diag:.1f} s CPU (target < 30 s), {t_diag / t_fit:.1f}x the nominal fit")
     print(f"peak RSS: {rss_gb:.2f} GB (target < 2 GB)")
     print(f"verdict {report['verdict']}; findings "
           + ", ".join(f"{f['effect']} {f['params'] if f['effect'] != 'position_dependent_friction' else ''}"

@@ -21,6 +21,7 @@ Pipeline (``diagnose``):
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -48,6 +49,7 @@ EXPLAINED_EXCESS = 0.25  # remaining excess variance (fraction of noise variance
 STRUCTURED_EXCESS = 0.15  # baseline excess variance above which a residual counts as structured
 DETECTABLE_SNR = 25.0  # sum(dv^2)/sigma^2 a typical-size effect must reach to be testable
 MAX_EFFECTS = 3
+CANDIDATE_TOL = 1e-7  # Ipopt tolerance of the candidate fits (scores compare residual energies)
 MIN_RELATIVE_GAIN = 0.02  # an accepted effect must cut the held-out residual energy by at least 2 %
 
 
@@ -117,7 +119,7 @@ def _n(problem: OutputErrorProblem) -> int:
 
 
 def _score(effects: Sequence[Effect], starts: Sequence[Mapping[str, float]], split: Split, n_fit: int = 2,
-           max_iter: int = 100) -> Candidate:
+           max_iter: int = 100, tol: float = 1e-9) -> Candidate:
     """Screen the starts by simulation, fit the ``n_fit`` best on the training part, score the winner on the held-out part."""
     t0 = time.perf_counter()
     model = _model(effects)
@@ -138,7 +140,7 @@ def _score(effects: Sequence[Effect], starts: Sequence[Mapping[str, float]], spl
     iters = 0
     for s in ranked[:n_fit]:
         prob = problem(s)
-        values, info = prob.solve(s, max_iter=max_iter, tol=1e-9)
+        values, info = prob.solve(s, max_iter=max_iter, tol=tol)
         iters += info["iterations"]
         rss = _rss(prob, values)
         if best is None or rss < best[0]:
@@ -150,6 +152,26 @@ def _score(effects: Sequence[Effect], starts: Sequence[Mapping[str, float]], spl
     rss_test = float(np.sum((v - test.data["y"])[w] ** 2))
     return Candidate(tuple(effects), values, rss_train, _n(prob), len(free), rss_test, int(np.count_nonzero(w)),
                      nrmse(test.data["y"][w], v[w]), time.perf_counter() - t0, iters)
+
+
+def _job(args) -> Candidate:
+    effect, starts, n_fit, max_iter, _snr, split = args
+    return _score([effect], starts, split, n_fit=n_fit, max_iter=max_iter, tol=CANDIDATE_TOL)
+
+
+def _run_jobs(jobs: list, split: Split, workers: int) -> list[Candidate]:
+    """Fit the candidates, on ``workers`` processes (fork) when there is more than one."""
+    args = [(*job, split) for job in jobs]
+    if workers <= 1 or len(jobs) < 2:
+        return [_job(a) for a in args]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    # the heaviest first, so the two workers finish together
+    order = sorted(range(len(args)), key=lambda i: -len(args[i][0].parameters) * args[i][2])
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+        done = dict(zip(order, pool.map(_job, [args[i] for i in order])))
+    return [done[i] for i in range(len(args))]
 
 
 def _clip(model: RotorModel, values: Mapping[str, float]) -> dict[str, float]:
@@ -434,7 +456,7 @@ def _coverage_reason(effect: Effect, cov: dict) -> str:
 
 
 def testability(effect: Effect, base: Mapping[str, float], split: Split, sigma: float, cov: dict,
-                nominal_jac: np.ndarray) -> tuple[bool, str, float]:
+                nominal_jac: np.ndarray, base_sim: np.ndarray) -> tuple[bool, str, float]:
     """(testable, reason, SNR): would a typical-size effect change the prediction beyond the noise?
 
     The change a typical-size effect makes to the free-run prediction is projected
@@ -448,9 +470,8 @@ def testability(effect: Effect, base: Mapping[str, float], split: Split, sigma: 
     values = {n: probe.get(n, model.parameter(n).nominal) for n in model.parameter_names()}
     values = _clip(model, values)
     prob = OutputErrorProblem(model, split.full, [], values)
-    base_prob = OutputErrorProblem(CoulombViscous(), split.full, [], base)
     w = prob.data["w"] > 0
-    dv = (prob.simulate(values) - base_prob.simulate(base))[w]
+    dv = (prob.simulate(values) - base_sim)[w]
     Jn = nominal_jac[w]
     dv = dv - Jn @ np.linalg.lstsq(Jn, dv, rcond=None)[0]
     snr = float(np.sum(dv**2) / sigma**2)
@@ -600,13 +621,15 @@ def _starts(effect: Effect, base: Mapping[str, float], ee: _EE) -> list[dict]:
     return _ee_starts(effect, ee, base) + grid
 
 
-def _presliding_evidence(res: Residuals, sigma: float, dt: float) -> tuple[float, float]:
+def _presliding_evidence(res: Residuals, sigma: float, dt: float, Dc: float) -> tuple[float, float]:
     """LuGre pre-sliding: while the model says stuck, a bristle of stiffness sigma0 moves at v = (dtau/dt)/sigma0.
 
     Returns the t-statistic of the regression of measured velocity on the command
-    rate over the stuck samples, and the implied sigma0 [N m/rad].
+    rate over the stuck samples with |tau| < 0.7*Dc (well below breakaway, so an
+    early or late breakaway of another cause does not count), and the implied
+    sigma0 [N m/rad].
     """
-    stuck = res.w & (res.sim == 0)
+    stuck = res.w & (res.sim == 0) & (np.abs(res.tau) < 0.7 * Dc)
     if np.count_nonzero(stuck) < 200:
         return 0.0, 50.0
     rate = np.gradient(res.tau, dt)[stuck]
@@ -682,10 +705,12 @@ def diagnose(
     holdout: float = 0.3,
     effects: Sequence[str] = EFFECT_NAMES,
     log=None,
+    workers: int | None = None,
 ) -> Diagnosis:
     """Diagnose one motor's recordings; see the module docstring for the method."""
     t_start = time.perf_counter()
     say = log or (lambda msg: None)
+    workers = min(os.cpu_count() or 1, 2) if workers is None else workers
     recordings = list(recordings)
     if not recordings:
         raise FitError("no recordings to diagnose")
@@ -703,31 +728,38 @@ def diagnose(
 
     full_base = OutputErrorProblem(CoulombViscous(), split.full, ["J", "Dc", "Dv"], {})
     nominal_jac = full_base.residuals(base_vals)[1]
+    base_sim = full_base.simulate(base_vals)
     tested, not_tested, fitted = [], [], []
     by_name: dict[str, Candidate] = {}
+    # plan: testability, then starting points for every testable candidate
+    jobs: list[tuple[Effect, list[dict], int, int, float]] = []
+    lugre_job = None
     for effect in _candidate_effects(effects, recordings):
-        ok, why, snr = testability(effect, base_vals, split, sigma, cov, nominal_jac)
+        ok, why, snr = testability(effect, base_vals, split, sigma, cov, nominal_jac, base_sim)
         if not ok:
             not_tested.append({"effect": effect.name, "reason": why, **({"variant": effect.driver} if hasattr(effect, "driver") else {})})
             continue
         starts = _starts(effect, base_vals, ee)
         if effect.name == "lugre":
-            tstat, sigma0 = _presliding_evidence(res0, sigma, dt)
+            tstat, sigma0 = _presliding_evidence(res0, sigma, dt, base_vals["Dc"])
             if tstat < 6.0:
                 tested.append({"effect": "lugre", "accepted": False,
                                "reason": f"no pre-sliding motion while stuck (t = {tstat:.1f} < 6); not fitted"})
-                continue
-            if "stribeck" in by_name:
-                sv = by_name["stribeck"].values
-                starts = [{**sv, "Fs": sv["Ds"], "vs": sv["ws"], "sigma0": s0}
-                          for s0 in (sigma0, 0.5 * sigma0, 2 * sigma0)] + starts
+            else:
+                lugre_job = (effect, starts, sigma0, snr)
+            continue
         if effect.name == "latency":
             d0 = starts[0]["delay"] if starts else 0.0
             effect = type(effect)(max(0.0, d0 - 0.004), d0 + 0.004)
             starts = [{**st, "delay": min(max(st["delay"] + dd, effect.min_delay), effect.max_delay)}
                       for st in starts[:1] + [{**base_vals, "delay": d0}] for dd in (-0.001, 0.0, 0.001)]
-        heavy = effect.name in ("lugre", "position_dependent_friction")
-        cand = _score([effect], starts, split, n_fit=1 if heavy else 2, max_iter=40 if heavy else 100)
+        # one fit from the best screened start where the equation-error scan already pins the
+        # nonlinear parameter (harmonic, knot profile); two elsewhere
+        single = effect.name in ("position_dependent_friction", "cogging")
+        jobs.append((effect, starts, 1 if single else 2, 40 if single else 100, snr))
+
+    def record(cand: Candidate, snr: float) -> None:
+        effect = cand.effects[0]
         accepted, d_bic, ho_gain = _accept(cand, baseline)
         say(f"  {cand.name:<30} held-out NRMSE {cand.nrmse_test:.4f}  dBIC {d_bic:9.1f}  held-out gain {ho_gain:9.1f}"
             f"{'  accepted' if accepted else ''}  ({cand.fit_time_s:.1f} s, {cand.iterations} it)")
@@ -737,6 +769,16 @@ def diagnose(
                        "delta_bic": d_bic, "heldout_gain": ho_gain, "snr_typical": snr,
                        **({"variant": effect.driver} if hasattr(effect, "driver") else {})})
         cand.accepted = accepted  # type: ignore[attr-defined]
+
+    for cand, job in zip(_run_jobs(jobs, split, workers), jobs):
+        record(cand, job[4])
+    if lugre_job is not None:  # started from the Stribeck fit, so it runs after the others
+        effect, starts, sigma0, snr = lugre_job
+        if "stribeck" in by_name:
+            sv = by_name["stribeck"].values
+            starts = [{**sv, "Fs": sv["Ds"], "vs": sv["ws"], "sigma0": s0}
+                      for s0 in (sigma0, 0.5 * sigma0, 2 * sigma0)] + starts
+        record(_score([effect], starts, split, n_fit=1, max_iter=30, tol=CANDIDATE_TOL), snr)
 
     # greedy forward selection among accepted single effects
     singles = sorted([c for c in fitted if getattr(c, "accepted", False)], key=lambda c: c.rss_test)
@@ -754,7 +796,7 @@ def diagnose(
                 continue
             effs = list(current.effects) + list(cand.effects)
             start = {**current.values, **{k: v for k, v in cand.values.items() if k not in current.values}}
-            combo = _score(effs, [start], split)
+            combo = _score(effs, [start], split, n_fit=1, tol=CANDIDATE_TOL)
         ok, _, _ = _accept(combo, current)
         if ok:
             steps.append((current, combo))
