@@ -234,7 +234,7 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
         prev = json.loads(cfg_path.read_text())
         if prev["task"] != task:
             raise TrainError(f"--resume: {out} holds a {prev['task']} policy, not {task}")
-        env_cfg = EnvConfig.from_json(prev["env"])
+        env_cfg = replace(EnvConfig.from_json(prev["env"]), **(overrides or {})).resolved()  # e.g. a sigma curriculum
         models = prev["provenance"]
         setup = {**prev["ppo"], **({"n_envs": n_envs} if n_envs else {})}
     else:
@@ -298,7 +298,9 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     config = make_config(int(agent.num_timesteps), (prev["wall_s"] if prev else 0.0) + wall,
                          (prev.get("sessions", []) if prev else [])
                          + [{"time": now_utc(), "steps": int(max(remaining, 0)), "wall_s": wall, "peak_rss_gib": peak,
-                             "time_limit_s": time_limit, "n_envs": n, "cpus": os.cpu_count()}])
+                             "time_limit_s": time_limit, "n_envs": n, "cpus": os.cpu_count(),
+                             "env_overrides": {k: (v if not hasattr(v, "__dataclass_fields__") else str(v))
+                                               for k, v in (overrides or {}).items()}}])
     cfg_path.write_text(json.dumps(config, indent=2) + "\n")
     plot_learning_curve(progress_rows, out / "learning_curve.png", f"PPO {task}")
     return config
