@@ -328,12 +328,8 @@ class OutputErrorProblem:
         return D @ cov @ D, math.sqrt(s2)
 
 
-def equation_error_guess(recordings: Sequence[Recording], model: RotorModel, min_speed_fraction: float = 0.0) -> dict[str, float]:
-    """Initial J, Dv, Dc from linear least squares tau = J*qdd + Dv*qd + Dc*sign(qd) on moving samples.
-
-    ``min_speed_fraction`` > 0 keeps only samples faster than that fraction of the
-    top speed (away from low-speed effects such as Stribeck friction).
-    """
+def equation_error_guess(recordings: Sequence[Recording], model: RotorModel) -> dict[str, float]:
+    """Initial J, Dv, Dc from linear least squares tau = J*qdd + Dv*qd + Dc*sign(qd) on moving samples."""
     rows, rhs = [], []
     for rec in recordings:
         if rec.n < 31:
@@ -343,8 +339,6 @@ def equation_error_guess(recordings: Sequence[Recording], model: RotorModel, min
         sigma = noise_level(rec.qd)
         moving = np.abs(qd_s) > max(8.0 * sigma, 0.2)
         moving &= np.abs(rec.qd) < 0.95 * rec.limits["qd_range"]
-        if min_speed_fraction > 0:
-            moving &= np.abs(qd_s) > min_speed_fraction * np.max(np.abs(qd_s))
         rows.append(np.column_stack([qdd[moving], qd_s[moving], np.sign(qd_s[moving])]))
         rhs.append(rec.tau_cmd[moving])
     guess = model.nominal()

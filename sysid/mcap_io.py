@@ -115,14 +115,17 @@ class McapRecorder:
     def __init__(self, path: str | Path, motors: list[int], metadata: Mapping[str, Any],
                  chunk_size: int = 32 * 1024, flush_interval: float = 0.25, raw_frames: bool = True,
                  start_unix_ns: int | None = None):
-        from mcap.writer import CompressionType, Writer
+        from mcap.writer import CompressionType, IndexType, Writer
 
         self.path = Path(path)
         self.start_unix_ns = int(time.time_ns() if start_unix_ns is None else start_unix_ns)
         self.flush_interval = float(flush_interval)
         self.raw_frames = raw_frames
         self._file: BinaryIO = open(self.path, "wb")
-        self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        # Chunk and metadata indexes only: per-message indexes would grow the summary the writer
+        # keeps in memory until close (about twice as fast); readers seek by chunk.
+        self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                         index_types=IndexType.CHUNK | IndexType.METADATA | IndexType.ATTACHMENT)
         self._w.start(profile="", library="ballbot-sysid")
         meta = {"start_unix_ns": self.start_unix_ns, **metadata}
         self._w.add_metadata(RECORDING_METADATA, {k: json.dumps(v) for k, v in meta.items()})
