@@ -10,6 +10,18 @@ from scipy import signal
 from .plots import _pyplot
 
 
+def _binned(x: np.ndarray, y: np.ndarray, bins: int = 48) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of y in equal-width bins of x (empty bins dropped)."""
+    if x.size == 0:
+        return x, y
+    edges = np.linspace(x.min(), x.max() + 1e-12, bins + 1)
+    k = np.clip(np.digitize(x, edges) - 1, 0, bins - 1)
+    counts = np.bincount(k, minlength=bins)
+    sums = np.bincount(k, y, minlength=bins)
+    keep = counts > 5
+    return (0.5 * (edges[:-1] + edges[1:]))[keep], sums[keep] / counts[keep]
+
+
 def diagnosis_plots(diag, out_dir: str | Path, dt: float) -> list[Path]:
     plt = _pyplot()
     out = Path(out_dir)
@@ -24,14 +36,17 @@ def diagnosis_plots(diag, out_dir: str | Path, dt: float) -> list[Path]:
     ax[0].plot(r0.t[w], r0.free_run[w], lw=0.5, color="C0", label=label0)
     ax[0].plot(r1.t[w], r1.free_run[w], lw=0.5, color="C3", label=label1)
     ax[0].set_xlabel("t [s]"); ax[0].set_ylabel("free-run residual [rad/s]"); ax[0].legend(fontsize=8)
-    ax[1].plot(r0.v[w], r0.torque[w], ",", color="C0", alpha=0.5, label=label0)
-    ax[1].plot(r1.v[w], r1.torque[w], ",", color="C3", alpha=0.5, label=label1)
-    ax[1].set_xlabel("qd [rad/s]"); ax[1].set_ylabel("one-step residual torque [N m]")
     m = r0.moving
     qw = np.mod(r0.q, 2 * np.pi)
-    ax[2].plot(qw[m], r0.torque[m], ",", color="C0", alpha=0.5, label=label0)
-    ax[2].plot(qw[m], r1.torque[m], ",", color="C3", alpha=0.5, label=label1)
-    ax[2].set_xlabel("wheel angle mod 2 pi [rad]"); ax[2].set_ylabel("one-step residual torque [N m]")
+    for axis, x, mask, xlabel in ((ax[1], r0.v, w, "qd [rad/s]"), (ax[2], qw, m, "wheel angle mod 2 pi [rad]")):
+        for r, lab, c in ((r0, label0, "C0"), (r1, label1, "C3")):
+            axis.plot(x[mask], r.torque[mask], ",", color=c, alpha=0.3)
+            centres, means = _binned(x[mask], r.torque[mask])
+            axis.plot(centres, means, "-", color=c, lw=1.5, label=f"{lab}, bin mean")
+        axis.axhline(0, color="k", lw=0.5)
+        axis.set_xlabel(xlabel); axis.set_ylabel("one-step residual torque [N m]"); axis.legend(fontsize=8)
+        spread = np.percentile(np.abs(r0.torque[mask]), 99) if np.any(mask) else 1.0
+        axis.set_ylim(-1.2 * spread, 1.2 * spread)
     fig.tight_layout()
     paths.append(out / "diagnose_residuals.png"); fig.savefig(paths[-1], dpi=110); plt.close(fig)
 
