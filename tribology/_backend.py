@@ -31,7 +31,7 @@ NUMPY = SimpleNamespace(
 
 
 def _scalar_sign(x: float) -> float:
-    return (x > 0.0) - (x < 0.0)
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
 MATH = SimpleNamespace(

@@ -66,3 +66,8 @@ def test_parameter_bounds_are_enforced():
         CoulombViscous.check({"J": 6e-4, "Dc": -0.1, "Dv": 0.005})
     with pytest.raises(ValueError, match="needs parameters"):
         CoulombViscous.check({"J": 6e-4})
+
+
+def test_scalar_backend_accepts_numpy_scalars():
+    v = friction_step(np.float64(2.0), np.float64(0.0), 0.002, P["J"], P["Dv"], P["Dc"], P["Dc"], MATH)
+    assert 0.0 < v < 2.0
