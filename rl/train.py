@@ -282,7 +282,8 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
 
     if not resume:  # written now so that checkpoints are usable with it before the run ends
         cfg_path.write_text(json.dumps(make_config(0, 0.0, []), indent=2) + "\n")
-    remaining = steps - int(agent.num_timesteps)
+    start_steps = int(agent.num_timesteps)
+    remaining = steps - start_steps
     mem = PeakMemory()
     mem.start()
     t0 = time.perf_counter()
@@ -297,7 +298,7 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     progress_rows = collect_progress(out)
     config = make_config(int(agent.num_timesteps), (prev["wall_s"] if prev else 0.0) + wall,
                          (prev.get("sessions", []) if prev else [])
-                         + [{"time": now_utc(), "steps": int(max(remaining, 0)), "wall_s": wall, "peak_rss_gib": peak,
+                         + [{"time": now_utc(), "steps": int(agent.num_timesteps) - start_steps, "wall_s": wall, "peak_rss_gib": peak,
                              "time_limit_s": time_limit, "n_envs": n, "cpus": os.cpu_count(),
                              "env_overrides": {k: (v if not hasattr(v, "__dataclass_fields__") else str(v))
                                                for k, v in (overrides or {}).items()}}])
