@@ -37,7 +37,7 @@ class LoadedPolicy:
     """Actor network (torch), observation statistics and the training config."""
 
     config: dict[str, Any]
-    actor: Any  # callable: normalized obs (1, n) tensor -> mean action (1, 3)
+    layers: list[tuple[np.ndarray, np.ndarray]] | None  # actor MLP (W, b); tanh between, linear output
     obs_mean: np.ndarray
     obs_var: np.ndarray
     clip_obs: float
@@ -47,12 +47,17 @@ class LoadedPolicy:
         return np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs)
 
     def action(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic action in [-1, 1] for a raw observation."""
-        import torch
+        """Deterministic (mean) action in [-1, 1] for a raw observation.
 
-        with torch.no_grad():
-            x = torch.as_tensor(self.normalize(obs), dtype=torch.float32).reshape(1, -1)
-            return np.clip(self.actor(x).numpy().reshape(-1), -1.0, 1.0)
+        Plain numpy: benchmark workers are forked from a parent that loaded torch, and torch
+        must not run in a forked child (its thread pools deadlock there).
+        """
+        x = self.normalize(np.asarray(obs, float).reshape(-1))
+        for k, (W, b) in enumerate(self.layers):
+            x = W @ x + b
+            if k < len(self.layers) - 1:
+                x = np.tanh(x)
+        return np.clip(x, -1.0, 1.0)
 
 
 def _resolve(path: str | Path) -> Path:
@@ -106,13 +111,14 @@ def load_policy(path: str | Path, task: str | None = None, model: mujoco.MjModel
     if model is not None:
         check_model(cfg, model, d)
     pol = agent.policy
-    pol.set_training_mode(False)
-
-    def actor(x: torch.Tensor) -> torch.Tensor:
-        feat = pol.extract_features(x, pol.pi_features_extractor)
-        return pol.action_net(pol.mlp_extractor.forward_actor(feat))
-
-    return LoadedPolicy(config=cfg, actor=actor, obs_mean=mean, obs_var=var, clip_obs=float(norm.clip_obs),
+    layers = []
+    mods = list(pol.mlp_extractor.policy_net) + [pol.action_net]
+    for mod in mods:
+        if isinstance(mod, torch.nn.Linear):
+            layers.append((mod.weight.detach().numpy().astype(float), mod.bias.detach().numpy().astype(float)))
+        elif not isinstance(mod, torch.nn.Tanh):
+            raise PolicyError(f"{d / POLICY_FILE}: actor layer {type(mod).__name__} is not the 64-64 tanh MLP")
+    return LoadedPolicy(config=cfg, layers=layers, obs_mean=mean, obs_var=var, clip_obs=float(norm.clip_obs),
                         epsilon=float(norm.epsilon))
 
 
@@ -170,16 +176,17 @@ class PolicyController:
 
 @dataclass(frozen=True)
 class PolicyFactory:
-    """Picklable factory: each benchmark worker loads the policy once."""
+    """Picklable factory holding the loaded (numpy) policy; workers never touch torch."""
 
     path: str
     task: str
+    policy: LoadedPolicy
 
     def __call__(self, m: mujoco.MjModel) -> PolicyController:
-        return PolicyController(load_policy(self.path, self.task, m), m)
+        check_model(self.policy.config, m, self.path)
+        return PolicyController(self.policy, m)
 
 
 def controller_factory(path: str | Path, task: str, model: mujoco.MjModel) -> PolicyFactory:
-    """For ``ballbot eval --controller PATH``: check the policy now (one-line errors), load it per worker."""
-    load_policy(path, task, model)
-    return PolicyFactory(str(_resolve(path)), task)
+    """For ``ballbot eval --controller PATH``: load and check the policy once (one-line errors)."""
+    return PolicyFactory(str(_resolve(path)), task, load_policy(path, task, model))

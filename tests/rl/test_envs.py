@@ -171,7 +171,7 @@ def test_observation_map_matches_benchmark_sensors(robot_xml):
             mujoco.mj_step(m, d)
         prev = np.array([0.5, -1.0, 2.0])
         o = observe(m, d, idx, spec, np.random.default_rng(0), prev)
-        pc = PolicyController(LoadedPolicy({"task": task, "torque_limit": 5.5, "env": {}}, None, np.zeros(1),
+        pc = PolicyController(LoadedPolicy({"task": task, "torque_limit": 5.5, "env": {}}, [], np.zeros(1),
                                            np.ones(1), 10.0, 1e-8))
         pc.reset(spec, calib)
         env = BallbotEnv(task, EnvConfig(task=task, model_path=str(robot_xml), gyro_noise=0.0))

@@ -100,11 +100,11 @@ def test_model_torque_limit_mismatch_refused(policies, tmp_path, robot_xml):
 
 def test_cli_eval_runs_policy_and_refuses_mismatch(policies, robot_xml, tmp_path, capsys):
     out = tmp_path / "e.json"
-    rc = main(["eval", "--controller", str(policies / "station"), "--task", "station", "--level", "1", "--trials", "1",
-               "--model", str(robot_xml), "--json", str(out), "--no-progress", "--workers", "1"])
+    rc = main(["eval", "--controller", str(policies / "station"), "--task", "station", "--level", "1", "--trials", "2",
+               "--model", str(robot_xml), "--json", str(out), "--no-progress", "--workers", "2"])
     assert rc == 0
     cell = json.loads(out.read_text())["cells"]["station/1"]
-    assert cell["trials"] == 1 and len(cell["per_trial"]) == 1
+    assert cell["trials"] == 2 and len(cell["per_trial"]) == 2  # forked workers run the numpy actor
     capsys.readouterr()
     rc = main(["eval", "--controller", str(policies / "station"), "--task", "velocity", "--level", "1",
                "--model", str(robot_xml)])
@@ -116,3 +116,15 @@ def test_cli_train_needs_a_model(tmp_path, capsys):
     rc = main(["train", "--task", "velocity", "--out", str(tmp_path / "x"), "--steps", "10"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc != 0 and len(err) == 1 and "--model" in err[0]
+
+
+def test_numpy_actor_matches_sb3_predict(policies):
+    from stable_baselines3 import PPO
+
+    pol = load_policy(policies / "velocity", "velocity")
+    agent = PPO.load(str(policies / "velocity" / "policy.zip"), device="cpu")
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        obs = rng.normal(0, 1, 16).astype(np.float32)
+        ref, _ = agent.predict(pol.normalize(obs).astype(np.float32), deterministic=True)
+        assert pol.action(obs) == pytest.approx(np.clip(ref, -1, 1), abs=1e-5)
