@@ -32,7 +32,7 @@ from gymnasium import spaces
 
 from sysid.errors import BallbotError
 
-from .linearize import ARM_JOINTS, euler_zyx, mat_from_quat, quat_from_mat, rot_from_euler_zyx, wrap_angle
+from .linearize import ARM_JOINTS, euler_zyx, match_passive_rates, mat_from_quat, quat_from_mat, rot_from_euler_zyx, wrap_angle
 from .scenarios import (COMMAND_RANGE, GYRO_NOISE_STD, HORIZON, TASKS, TILT_LIMIT, masked_command_update,
                         set_ball_floor_friction)
 
@@ -500,28 +500,7 @@ def reset_state(m: mujoco.MjModel, n: Names, arms: np.ndarray, xy: np.ndarray, r
 
 def _match_wheel_rates(m: mujoco.MjModel, d: mujoco.MjData, n: Names) -> None:
     """Least-squares wheel/roller rates that zero the relative velocity at every wheel-ball contact."""
-    bg = set(n.ball_geoms)
-    rows = []
-    for i in range(d.ncon):
-        c = d.contact[i]
-        g1, g2 = int(c.geom[0]), int(c.geom[1])
-        if (g1 in bg) == (g2 in bg):
-            continue
-        other = g2 if g1 in bg else g1
-        if m.geom_bodyid[other] == 0:
-            continue
-        ja, jb = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        mujoco.mj_jac(m, d, ja, None, c.pos, n.ball)
-        mujoco.mj_jac(m, d, jb, None, c.pos, int(m.geom_bodyid[other]))
-        rows.append(jb - ja)
-    if not rows:
-        return
-    Jrel = np.vstack(rows)
-    pas = list(n.passive_dofs)
-    qv = d.qvel.copy()
-    qv[pas] = 0.0
-    sol, *_ = np.linalg.lstsq(Jrel[:, pas], -Jrel @ qv, rcond=None)
-    d.qvel[pas] = sol
+    d.qvel[:] = match_passive_rates(m, d, n.ball, n.ball_geoms, n.passive_dofs, d.qvel)
 
 
 def register_envs() -> None:

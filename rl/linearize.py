@@ -204,20 +204,32 @@ def _set_rigid_pose(m: mujoco.MjModel, q: np.ndarray, idx: RobotIndex, dp: np.nd
     return q
 
 
-def _wheel_contacts(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> list[tuple[int, int, np.ndarray]]:
-    """(body_a, body_b, point) for every contact between the ball and the robot (not the floor)."""
-    out = []
-    bg = set(idx.ball_geoms)
+def match_passive_rates(m: mujoco.MjModel, d: mujoco.MjData, ball: int, ball_geoms, passive_dofs,
+                        qvel: np.ndarray) -> np.ndarray:
+    """``qvel`` with the passive (wheel/roller) joint rates set, by least squares, so that the
+    relative velocity is zero at every contact between the ball and the robot (no slip)."""
+    qv = np.array(qvel, dtype=float)
+    pas = list(passive_dofs)
+    bg = set(ball_geoms)
+    rows = []
     for i in range(d.ncon):
         c = d.contact[i]
         g1, g2 = int(c.geom[0]), int(c.geom[1])
         if (g1 in bg) == (g2 in bg):
             continue
         other = g2 if g1 in bg else g1
-        if m.geom_bodyid[other] == 0:
+        if m.geom_bodyid[other] == 0:  # the floor
             continue
-        out.append((idx.ball, int(m.geom_bodyid[other]), c.pos.copy()))
-    return out
+        ja, jb = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        mujoco.mj_jac(m, d, ja, None, c.pos, ball)
+        mujoco.mj_jac(m, d, jb, None, c.pos, int(m.geom_bodyid[other]))
+        rows.append(jb - ja)
+    if not rows or not pas:
+        return qv
+    Jrel = np.vstack(rows)
+    qv[pas] = 0.0
+    qv[pas] = np.linalg.lstsq(Jrel[:, pas], -Jrel @ qv, rcond=None)[0]
+    return qv
 
 
 def lift_velocity(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, zv: np.ndarray) -> np.ndarray:
@@ -239,19 +251,7 @@ def lift_velocity(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, zv: np.n
     qv[idx.ball_dadr + 3:idx.ball_dadr + 6] = Rb.T @ wb
     qv[idx.torso_dadr:idx.torso_dadr + 3] = v + np.cross(wt, d.xpos[idx.torso] - c)
     qv[idx.torso_dadr + 3:idx.torso_dadr + 6] = Rt.T @ wt
-    contacts = _wheel_contacts(m, d, idx)
-    if contacts and idx.passive_dofs:
-        rows = []
-        for ba, bb, p in contacts:
-            ja, jb = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-            mujoco.mj_jac(m, d, ja, None, p, ba)
-            mujoco.mj_jac(m, d, jb, None, p, bb)
-            rows.append(jb - ja)
-        Jrel = np.vstack(rows)
-        pas = list(idx.passive_dofs)
-        S = Jrel[:, pas]
-        w, *_ = np.linalg.lstsq(S, -Jrel @ qv, rcond=None)
-        qv[pas] = w
+    qv = match_passive_rates(m, d, idx.ball, idx.ball_geoms, idx.passive_dofs, qv)
     return qv
 
 
