@@ -145,7 +145,9 @@ def test_injected_fault_aborts_in_time_and_keeps_the_recording(tmp_path, name, f
         if name == "encoder":
             assert faulted["motor"] == 2
     else:
-        last_ok = max(s["t_host"] for s in states if s["t_device"] < fault.at)
+        # the watchdog fires on the motor whose last reply is oldest: measure from that motor's
+        # last reply (the other motor's may be up to one poll period later)
+        last_ok = max(s["t_host"] for s in states if s["t_device"] < fault.at and s["motor"] == res.abort_motor)
         assert abort_t - last_ok <= limits.watchdog_s + PERIOD + SLACK
         assert abort_t - last_ok >= limits.watchdog_s
     # the recording up to the abort is intact: every command the runner sent is in the file, and every
