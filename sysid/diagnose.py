@@ -193,7 +193,6 @@ class Residuals:
     torque: np.ndarray  # one-step residual as a torque, J/h * one_step [N m]
     moving: np.ndarray
     w: np.ndarray
-    source: list[str]
     sim: np.ndarray
 
 
@@ -204,14 +203,13 @@ def residuals(model: RotorModel, values: Mapping[str, float], segments: Sequence
     d = prob.data
     y = d["y"]
     w = d["w"] > 0
-    src = [r.label for r, a, b in segments for _ in range(b - a)]
     t_next = np.concatenate([np.append(r.t[a + 1:b], r.t[b - 1]) for r, a, b in segments])
     one = y - pred
     thr = max(5.0 * noise_level(y), 0.05)
     return Residuals(
         t=t_next, v=y, q=d["q"], tau=d["lags"][0], free_run=y - sim, one_step=one,
         torque=values["J"] / d["h"] * one, moving=(np.abs(d["vmeas"]) > thr) & (np.abs(y) > thr) & w, w=w,
-        source=src, sim=sim,
+        sim=sim,
     )
 
 
@@ -728,7 +726,7 @@ def diagnose(
 
     full_base = OutputErrorProblem(CoulombViscous(), split.full, ["J", "Dc", "Dv"], {})
     nominal_jac = full_base.residuals(base_vals)[1]
-    base_sim = full_base.simulate(base_vals)
+    base_sim = res0.sim  # the same free run of the baseline over all data
     tested, not_tested, fitted = [], [], []
     by_name: dict[str, Candidate] = {}
     # plan: testability, then starting points for every testable candidate
