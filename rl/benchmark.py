@@ -53,11 +53,12 @@ class LQRFactory:
 
     K: tuple[tuple[float, ...], ...]
     tilt_ref: tuple[float, float]
+    options: tuple[tuple[str, Any], ...] = ()  # LQRController fields, e.g. (("static", True),)
 
     def __call__(self, m: mujoco.MjModel) -> Controller:
         from .lqr import LQRController
 
-        return LQRController(K=np.asarray(self.K, float), tilt_ref=self.tilt_ref)
+        return LQRController(K=np.asarray(self.K, float), tilt_ref=self.tilt_ref, **dict(self.options))
 
 
 def lqr_factory(m: mujoco.MjModel, q: str | None = None, r: str | None = None) -> LQRFactory:

@@ -33,6 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint-every", type=int, default=200_000, metavar="STEPS")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="stop this session after S seconds of wall time and save (for a fixed time budget)")
+    p.add_argument("--warm-start", choices=("lqr",), default=None,
+                   help="first imitate the memoryless LQR of the evaluation model (DAgger), then PPO (not the paper's)")
+    p.add_argument("--warm-start-iterations", type=int, default=None, metavar="N", help="DAgger iterations (default 3)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -65,6 +68,19 @@ def ppo_overrides(args: argparse.Namespace) -> dict:
     return o
 
 
+def warm_start_options(args: argparse.Namespace) -> dict | None:
+    if not args.warm_start:
+        return None
+    if args.resume:
+        raise BallbotError("--warm-start starts a new run; it cannot be combined with --resume")
+    o: dict = {"teacher": "lqr-static"}
+    if args.warm_start_iterations is not None:
+        if args.warm_start_iterations < 1:
+            raise BallbotError("--warm-start-iterations must be at least 1")
+        o["iterations"] = args.warm_start_iterations
+    return o
+
+
 def run(args: argparse.Namespace) -> int:
     from .train import train
 
@@ -75,12 +91,16 @@ def run(args: argparse.Namespace) -> int:
                 overrides={**overrides_for(args.task, args.ablation, args.sigma),
                            **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {})},
                 ppo=ppo_overrides(args), checkpoint_every=args.checkpoint_every,
-                time_limit=args.time_limit)
+                time_limit=args.time_limit, warm_start=warm_start_options(args))
     s = cfg["sessions"][-1]
     print(f"trained {cfg['task']}: {cfg['steps_done']} steps in total, this session {s['steps']} steps in "
           f"{s['wall_s']:.0f} s ({s['steps'] / max(s['wall_s'], 1e-9):.0f} steps/s, {s['n_envs']} envs), "
           f"peak RSS {s['peak_rss_gib']:.2f} GiB")
     print(f"friction randomization: {cfg['friction_randomization']}")
+    if cfg.get("warm_start"):
+        w = cfg["warm_start"]
+        print(f"warm start: DAgger from the static LQR, {w['env_steps']} env steps in {w['wall_s']:.0f} s; "
+              f"{cfg['env_steps_total']} env steps in total")
     print(f"wrote {args.out}/policy.zip, vecnormalize.pkl, config.json, learning_curve.png")
     print(json.dumps({k: cfg['provenance'][k] for k in ('train_model', 'eval_model', 'fit_report')}))
     return 0

@@ -196,6 +196,8 @@ class LQRController:
     yaw_accel_max: float = 1.0  # rad/s^2
     approach_speed: float = 0.15  # m/s
     approach_gain: float = 0.5  # 1/s
+    static: bool = False  # memoryless variant (imitation teacher): no reference generator, no integrals
+    vel_clamp: float = 0.25  # m/s, static variant: velocity error clamp
     name: str = "lqr"
     _spec: TrialSpec | None = None
     _cal: Calibration | None = None
@@ -234,6 +236,8 @@ class LQRController:
         v_w = Rt @ cal.R_B_torso.T @ obs.v_B
         v_h = Rh.T @ v_w
         w_h = Rh.T @ (R_imu @ obs.gyro)
+        if self.static:  # a function of the current sensors only, so that a feed-forward policy can imitate it
+            return self._static_state(obs, roll, pitch, yaw, v_h, w_h, Rh, Rt)
         if self._spec.task == "station":
             p = obs.p_iphone - Rt @ cal.iphone_offset
             if self._pref is None:
@@ -262,6 +266,24 @@ class LQRController:
         self._ip = np.clip(self._ip + dt * ev, -self.int_clamp, self.int_clamp)
         self._iy = float(np.clip(self._iy + dt * ew, -self.int_clamp, self.int_clamp))
         return np.array([self._ip[0], self._ip[1], roll, pitch, self._iy, ev[0], ev[1], w_h[0], w_h[1], ew])
+
+    def _static_state(self, obs: Observation, roll: float, pitch: float, yaw: float, v_h: np.ndarray,
+                      w_h: np.ndarray, Rh: np.ndarray, Rt: np.ndarray) -> np.ndarray:
+        """Error state with clamped position/velocity errors instead of references and integrals."""
+        def clamp(x: np.ndarray, r: float) -> np.ndarray:
+            n = float(np.linalg.norm(x))
+            return x * (r / n) if n > r else x
+
+        if self._spec.task == "station":
+            p = obs.p_iphone - Rt @ self._cal.iphone_offset
+            e = clamp((Rh.T @ np.array([p[0] - obs.goal[0], p[1] - obs.goal[1], 0.0]))[:2], self.pos_clamp)
+            ev = clamp(v_h[:2], self.vel_clamp)
+            return np.array([e[0], e[1], roll, pitch, wrap_angle(yaw - obs.goal[2]), ev[0], ev[1],
+                             w_h[0], w_h[1], w_h[2]])
+        c = np.asarray(obs.command, float)
+        ev = clamp(v_h[:2] - c[:2], self.vel_clamp)
+        ew = float(np.clip(w_h[2] - c[2], -self.vel_clamp, self.vel_clamp))
+        return np.array([0.0, 0.0, roll, pitch, 0.0, ev[0], ev[1], w_h[0], w_h[1], ew])
 
     def act(self, obs: Observation) -> np.ndarray:
         u = -self.K @ self.state(obs)

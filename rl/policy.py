@@ -138,30 +138,21 @@ def check_model(cfg: dict[str, Any], m: mujoco.MjModel, where: Path | str = "pol
             raise PolicyError(f"{where}: arm-obs policy needs all of {', '.join(ARM_JOINTS)} in the model")
 
 
-class PolicyController:
-    """A trained PPO policy behind the benchmark's Controller protocol (wheel torques in N m)."""
+class ObservationMap:
+    """The training observation vector from the benchmark's sensors (for policies and their teachers).
 
-    def __init__(self, policy: LoadedPolicy, model: mujoco.MjModel | None = None) -> None:
-        self.policy = policy
-        self.task = policy.config["task"]
-        self.tau = float(policy.config["torque_limit"])
-        self.arm_obs = bool(policy.config["env"].get("arm_obs", False))
-        self.name = f"ppo-{self.task}"
-        self._arm_qadr: list[int] = []
-        self._model = model
-        self._data: mujoco.MjData | None = None
-        if model is not None and self.arm_obs:
-            J = mujoco.mjtObj.mjOBJ_JOINT
-            self._arm_qadr = [int(model.jnt_qposadr[mujoco.mj_name2id(model, J, n)]) for n in ARM_JOINTS]
+    task: "velocity" or "station"; tau: torque [N m] of a normalized action 1; arm_obs: the
+    arm-obs ablation (servo targets instead of x_COM).
+    """
+
+    def __init__(self, task: str, tau: float, arm_obs: bool = False) -> None:
+        self.task, self.tau, self.arm_obs = task, float(tau), bool(arm_obs)
 
     def reset(self, spec: TrialSpec, calib: Calibration) -> None:
-        if spec.task != self.task:
-            raise PolicyError(f"policy trained for {self.task!r} cannot run a {spec.task!r} trial")
         self.spec, self.calib = spec, calib
         self.arms = np.asarray(spec.arm_targets if spec.arm_targets is not None else np.zeros(len(ARM_JOINTS)))
 
-    def observation(self, obs: Observation) -> np.ndarray:
-        """The training observation vector from the benchmark's sensors."""
+    def __call__(self, obs: Observation) -> np.ndarray:
         R = mat_from_quat(obs.imu_quat) @ self.calib.R_imu_torso  # torso orientation in the world
         roll, pitch, yaw = euler_zyx(R)
         prev = np.asarray(obs.prev_action, float) / self.tau
@@ -169,6 +160,26 @@ class PolicyController:
         ball = obs.p_iphone - R @ self.calib.iphone_offset
         return build_obs(self.task, obs.v_B, (roll, pitch), extra, obs.gyro, prev, command=obs.command,
                          pos_err=ball[:2] - obs.goal[:2], yaw_err=wrap_angle(yaw - float(obs.goal[2])))
+
+
+class PolicyController:
+    """A trained PPO policy behind the benchmark's Controller protocol (wheel torques in N m)."""
+
+    def __init__(self, policy: LoadedPolicy, model: mujoco.MjModel | None = None) -> None:
+        self.policy = policy
+        self.task = policy.config["task"]
+        self.tau = float(policy.config["torque_limit"])
+        self.obs_map = ObservationMap(self.task, self.tau, bool(policy.config["env"].get("arm_obs", False)))
+        self.name = f"ppo-{self.task}"
+
+    def reset(self, spec: TrialSpec, calib: Calibration) -> None:
+        if spec.task != self.task:
+            raise PolicyError(f"policy trained for {self.task!r} cannot run a {spec.task!r} trial")
+        self.obs_map.reset(spec, calib)
+
+    def observation(self, obs: Observation) -> np.ndarray:
+        """The training observation vector from the benchmark's sensors."""
+        return self.obs_map(obs)
 
     def act(self, obs: Observation) -> np.ndarray:
         return self.policy.action(self.observation(obs)) * self.tau

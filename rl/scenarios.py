@@ -269,6 +269,8 @@ class Controller(Protocol):
     def act(self, obs: Observation) -> np.ndarray:
         """Wheel torques [N m], shape (3,), in the order wheel_0..2 (clipped to the motor limits)."""
 
+    # Optional: ``trial_extra() -> dict`` is stored in ``TrialResult.extra`` after the trial.
+
 
 def calibrate(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Calibration:
     Rt = d.xmat[idx.torso].reshape(3, 3)
@@ -392,7 +394,8 @@ def run_trial(m: mujoco.MjModel, spec: TrialSpec, controller: Controller) -> Tri
             success = False
             break
     arr = {k: np.asarray(v, float) for k, v in rec.items()}
+    extra = controller.trial_extra() if hasattr(controller, "trial_extra") else {}  # e.g. imitation data
     return TrialResult(spec=spec, success=success, steps=steps, t=arr["t"], v_body=arr["vb"].reshape(-1, 2),
                        wz_body=arr["wz"], pos=arr["pos"].reshape(-1, 2), vel=arr["vel"].reshape(-1, 2),
                        yaw=arr["yaw"], tilt=arr["tilt"].reshape(-1, 2), torque=arr["u"].reshape(-1, 3),
-                       wall_s=_time.perf_counter() - t0)
+                       wall_s=_time.perf_counter() - t0, extra=extra)

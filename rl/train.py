@@ -167,7 +167,8 @@ class PeakMemory(threading.Thread):
         return self.peak_kb / 1024**2  # GiB
 
 
-def _callbacks(out: Path, n_envs: int, checkpoint_every: int, progress: bool, time_limit: float | None = None):
+def _callbacks(out: Path, n_envs: int, checkpoint_every: int, progress: bool, time_limit: float | None = None,
+               freeze_actor_rollouts: int = 0):
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, ProgressBarCallback
 
     class RewardTerms(BaseCallback):
@@ -197,8 +198,30 @@ def _callbacks(out: Path, n_envs: int, checkpoint_every: int, progress: bool, ti
         def _on_step(self) -> bool:
             return time_limit is None or time.perf_counter() - self.t0 < time_limit
 
+    class CriticWarmup(BaseCallback):
+        """Keeps the (imitation-initialized) actor fixed for the first rollouts so that the
+        fresh critic learns the actor's values before policy gradients use them."""
+
+        def _on_training_start(self) -> None:
+            from .imitation import actor_parameters
+
+            self.params, self.rollouts = actor_parameters(self.model), 0
+            for q in self.params:
+                q.requires_grad_(freeze_actor_rollouts <= 0)
+
+        def _on_rollout_start(self) -> None:
+            self.rollouts += 1
+            if self.rollouts == freeze_actor_rollouts + 1:
+                for q in self.params:
+                    q.requires_grad_(True)
+
+        def _on_step(self) -> bool:
+            return True
+
     cbs = [RewardTerms(), TimeLimit(), CheckpointCallback(save_freq=max(1, checkpoint_every // n_envs), save_path=str(out / "checkpoints"),
                                              name_prefix="ppo", save_vecnormalize=True)]
+    if freeze_actor_rollouts > 0:
+        cbs.append(CriticWarmup())
     if progress:
         cbs.append(ProgressBarCallback())
     return CallbackList(cbs)
@@ -208,10 +231,13 @@ def _callbacks(out: Path, n_envs: int, checkpoint_every: int, progress: bool, ti
 def train(task: str, out: str | Path, model: str | None = None, fit: str | None = None, steps: int = 4_000_000,
           seed: int = 0, resume: bool = False, n_envs: int | None = None, progress: bool = True,
           overrides: dict[str, Any] | None = None, ppo: dict[str, Any] | None = None,
-          checkpoint_every: int = 200_000, subproc: bool = True, time_limit: float | None = None) -> dict[str, Any]:
+          checkpoint_every: int = 200_000, subproc: bool = True, time_limit: float | None = None,
+          warm_start: dict[str, Any] | None = None) -> dict[str, Any]:
     """Train (or resume) PPO on ``task``; returns the saved config dict.
 
-    ``steps`` is the total target; ``time_limit`` [s] stops this session early (saved as usual).
+    ``steps`` is the total of PPO steps; ``time_limit`` [s] stops this session early (saved as
+    usual). ``warm_start`` (new runs only, see :data:`WARM_START` for the keys) first imitates
+    the static LQR teacher (rl.imitation); its environment steps are recorded separately.
     """
     import torch
     from stable_baselines3 import PPO
@@ -271,24 +297,39 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
         pass
     agent.set_logger(configure(str(out / "tb" / f"run_{int(time.time())}"), fmt))
     tau_max = BallbotEnv(task, env_cfg).tau_max
+    ws_record = prev.get("warm_start") if prev else None
+    if warm_start and not resume:
+        ws_record = _warm_start(agent, venv, task, models["eval_model"]["path"], tau_max,
+                                {**WARM_START, **warm_start}, progress)
 
     def make_config(steps_done: int, wall_s: float, sessions: list[dict[str, Any]]) -> dict[str, Any]:
         return {"schema": "ballbot-sysid/rl-policy/1", "task": task, "env_id": ENV_IDS[task],
                 "obs_dim": obs_dim(task, env_cfg.arm_obs), "action_dim": 3, "env": env_cfg.to_json(),
                 "torque_limit": tau_max, "ppo": setup, "seed": seed, "steps_done": steps_done, "wall_s": wall_s,
-                "sessions": sessions,
+                "sessions": sessions, "warm_start": ws_record,
+                "env_steps_total": steps_done + (ws_record["env_steps"] if ws_record else 0),
                 "friction_randomization": env_cfg.friction.source if env_cfg.friction else "off",
                 "provenance": models, "tool": tool_version(), "library_versions": _versions()}
 
     if not resume:  # written now so that checkpoints are usable with it before the run ends
         cfg_path.write_text(json.dumps(make_config(0, 0.0, []), indent=2) + "\n")
+        if ws_record:  # the imitation-only policy, evaluable on its own (ballbot eval --controller DIR/warm_start)
+            wdir = out / "warm_start"
+            wdir.mkdir(exist_ok=True)
+            agent.save(str(wdir / POLICY_FILE))
+            venv.save(str(wdir / NORM_FILE))
+            (wdir / CONFIG_FILE).write_text(json.dumps(make_config(0, 0.0, []), indent=2) + "\n")
+    freeze = 0
+    if ws_record and int(agent.num_timesteps) == 0:
+        freeze = int(ws_record.get("critic_warmup_rollouts", 0))
     start_steps = int(agent.num_timesteps)
     remaining = steps - start_steps
     mem = PeakMemory()
     mem.start()
     t0 = time.perf_counter()
     if remaining > 0:
-        agent.learn(total_timesteps=remaining, callback=_callbacks(out, n, checkpoint_every, progress, time_limit),
+        agent.learn(total_timesteps=remaining,
+                    callback=_callbacks(out, n, checkpoint_every, progress, time_limit, freeze),
                     reset_num_timesteps=not resume, progress_bar=False)
     wall = time.perf_counter() - t0
     peak = mem.stop()
@@ -305,6 +346,34 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     cfg_path.write_text(json.dumps(config, indent=2) + "\n")
     plot_learning_curve(progress_rows, out / "learning_curve.png", f"PPO {task}")
     return config
+
+
+# ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
+WARM_START: dict[str, Any] = {"teacher": "lqr-static", "iterations": 3, "trials_per_level": 12,
+                              "levels": [1, 2, 3, 4], "horizon": 1000, "critic_warmup_rollouts": 3}
+
+
+def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, opts: dict[str, Any],
+                progress: bool) -> dict[str, Any]:
+    """Imitate the static LQR of ``eval_model`` and load the result into ``agent`` and ``venv``."""
+    import dataclasses
+
+    import mujoco
+
+    from .benchmark import lqr_factory
+    from .imitation import DAGGER_SEED, dagger, load_into_ppo
+
+    if opts["teacher"] != "lqr-static":
+        raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
+    m = mujoco.MjModel.from_xml_path(str(eval_model))
+    teacher = dataclasses.replace(lqr_factory(m), options=(("static", True),))
+    log = (lambda line: print(line, flush=True)) if progress else None
+    ws = dagger(task, eval_model, teacher, tau, iterations=int(opts["iterations"]),
+                trials_per_level=int(opts["trials_per_level"]), levels=tuple(opts["levels"]),
+                horizon=opts.get("horizon"), progress=progress, log=log)
+    load_into_ppo(agent, ws, venv)
+    return {**opts, **ws.record(), "seed": DAGGER_SEED, "model": str(eval_model),
+            "teacher_gains": [list(r) for r in teacher.K], "teacher_tilt_ref": list(teacher.tilt_ref)}
 
 
 def _versions() -> dict[str, str]:

@@ -1,0 +1,123 @@
+"""Warm start (rl.imitation): the static LQR is memoryless, DAgger labels are the teacher's
+torques, the fitted actor reproduces its data, and PPO receives it unchanged."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from rl.benchmark import lqr_factory, run_trials
+from rl.imitation import DAggerFactory, dagger, fit_actor, load_into_ppo
+from rl.policy import load_policy
+from rl.scenarios import calibrate, make_trials, observe, reset_trial
+from rl.linearize import RobotIndex
+from rl.train import train
+
+TAU = 5.5
+
+
+@pytest.fixture(scope="module")
+def teacher(robot_xml):
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    return m, dataclasses.replace(lqr_factory(m), options=(("static", True),))
+
+
+def test_static_lqr_is_a_function_of_the_current_sensors(teacher):
+    m, fac = teacher
+    for task in ("velocity", "station"):
+        spec = make_trials(task, 1, 1, 3, m)[0]
+        d = reset_trial(m, spec)
+        idx = RobotIndex.from_model(m)
+        cal = calibrate(m, d, idx)
+        obs = observe(m, d, idx, spec, np.random.default_rng(0), np.zeros(3))
+        other = dataclasses.replace(obs, v_B=obs.v_B + 0.3, gyro=obs.gyro - 0.2, p_iphone=obs.p_iphone + 0.1)
+        static, ramped = fac(m), dataclasses.replace(fac, options=())(m)
+        for c in (static, ramped):
+            c.reset(spec, cal)
+        first = static.act(obs)
+        for _ in range(20):  # history that would move references and integrals
+            static.act(other)
+        np.testing.assert_allclose(static.act(obs), first, atol=1e-12)
+        r1 = ramped.act(obs)
+        for _ in range(20):
+            ramped.act(other)
+        assert np.abs(ramped.act(obs) - r1).max() > 1e-6  # the benchmark LQR has memory
+
+
+def test_dagger_labels_are_the_teachers_torques(teacher, robot_xml):
+    m, fac = teacher
+    specs = [dataclasses.replace(s, horizon=40) for s in make_trials("velocity", 1, 2, 11, m)]
+    res = run_trials(robot_xml, specs, DAggerFactory(fac, "velocity", TAU, None, 1.0), workers=1, progress=False)
+    for r in res:
+        assert r.extra["teacher_drives"]
+        assert r.extra["obs"].shape == (r.steps, 16) and r.extra["action"].shape == (r.steps, 3)
+        np.testing.assert_allclose(r.extra["action"] * TAU, r.torque, atol=1e-5)  # teacher drove: applied = label
+
+
+def test_fit_actor_reproduces_a_smooth_map():
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(4000, 6)) * [1, 2, 0.5, 3, 1, 1] + [0, 1, 0, -2, 0, 0]
+    Wt = rng.normal(size=(3, 6)) * 0.2
+    Y = np.tanh(((X - [0, 1, 0, -2, 0, 0]) / [1, 2, 0.5, 3, 1, 1]) @ Wt.T)
+    layers, mean, var, mse = fit_actor(X, Y, epochs=60, seed=0)
+    assert mse < 0.02 * float(np.var(Y)), mse  # within 2 % of the target variance
+    np.testing.assert_allclose(mean, X.mean(0))
+    assert len(layers) == 3 and layers[0][0].shape == (64, 6) and layers[-1][0].shape == (3, 64)
+
+
+def test_dagger_student_imitates_the_teacher(teacher, robot_xml):
+    m, fac = teacher
+    ws = dagger("station", robot_xml, fac, TAU, iterations=2, trials_per_level=2, levels=(1,), horizon=150,
+                workers=1, epochs=60)
+    h = ws.history
+    assert [r["beta"] for r in h] == [1.0, 0.0] and h[0]["teacher_success"] == 1.0
+    assert ws.samples == ws.env_steps == sum(r["new_samples"] for r in h)
+    # the teacher's own data is fitted closely; in iteration 1 the student drives into states the
+    # teacher never visited, and refitting on the aggregated labels removes most of that error
+    assert h[0]["fit_mse"] < 0.01, h[0]
+    assert h[1]["student_success"] is not None and h[1]["label_mse_before_refit"] is not None
+    assert h[1]["fit_mse"] < 0.2 * h[1]["label_mse_before_refit"], h[1]
+
+
+def test_warm_started_training_keeps_the_actor_during_critic_warmup(tmp_path, robot_xml):
+    out = tmp_path / "run"
+    easy = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10)
+    cfg = train("velocity", out, model=str(robot_xml), steps=256, seed=0, n_envs=2, progress=False, subproc=False,
+                overrides=easy, ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0),
+                warm_start=dict(iterations=1, trials_per_level=1, levels=[1], horizon=60, critic_warmup_rollouts=1))
+    w = cfg["warm_start"]
+    assert w["teacher"] == "lqr-static" and w["env_steps"] == 60 and cfg["env_steps_total"] == cfg["steps_done"] + 60
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["warm_start"]["history"][0]["new_samples"] == 60
+    before, after = load_policy(out / "warm_start", "velocity"), load_policy(out, "velocity")
+    # one rollout = the whole run, and it was the critic's: the actor is the imitation one
+    for (W0, b0), (W1, b1) in zip(before.layers, after.layers):
+        np.testing.assert_array_equal(W0, W1)
+        np.testing.assert_array_equal(b0, b1)
+
+
+def test_load_into_ppo_matches_the_numpy_student(tmp_path, robot_xml, teacher):
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from rl.envs import BallbotEnv, EnvConfig
+
+    m, fac = teacher
+    ws = dagger("velocity", robot_xml, fac, TAU, iterations=1, trials_per_level=1, levels=(1,), horizon=50,
+                workers=1, epochs=5)
+    venv = VecNormalize(DummyVecEnv([lambda: BallbotEnv("velocity", EnvConfig(settle_steps=5))]))
+    agent = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu",
+                policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=torch.nn.Tanh))
+    load_into_ppo(agent, ws, venv, log_std=-1.5)
+    student = ws.as_policy("velocity", TAU)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x = (ws.obs_mean + np.sqrt(ws.obs_var) * rng.normal(size=16)).astype(np.float32)
+        a_sb3, _ = agent.predict(venv.normalize_obs(x[None]), deterministic=True)
+        np.testing.assert_allclose(np.clip(a_sb3[0], -1, 1), student.action(x), atol=1e-5)
+    assert float(agent.policy.log_std.detach().mean()) == pytest.approx(-1.5)
