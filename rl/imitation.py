@@ -20,6 +20,7 @@ from typing import Any, Callable, Sequence
 
 import mujoco
 import numpy as np
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 
 from .policy import LoadedPolicy, ObservationMap
 from .scenarios import Calibration, Controller, Observation, TrialSpec, make_trials
@@ -194,12 +195,29 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
     return ws
 
 
-def load_into_ppo(agent: Any, ws: WarmStart, venv: Any, log_std: float | None = None) -> None:
-    """Copy the imitation actor into an SB3 PPO agent and its VecNormalize observation statistics.
+class FrozenRunningMeanStd(RunningMeanStd):
+    """Observation statistics that PPO's rollouts do not update (the actor was fitted on them).
 
-    The running statistics keep the imitation data's count, so PPO's own rollouts move them
-    gradually.
+    VecNormalize updates its running statistics on every step; for an imitation-initialized
+    actor that silently changes the policy (in a first run the tracking reward fell by 45 %
+    over three rollouts with the actor's weights frozen). Same attributes as SB3's
+    RunningMeanStd; ``update`` does nothing.
     """
+
+    def __init__(self, mean: np.ndarray, var: np.ndarray, count: float) -> None:
+        super().__init__(shape=np.shape(mean))
+        self.mean, self.var, self.count = np.asarray(mean, float).copy(), np.asarray(var, float).copy(), float(count)
+
+    def update(self, arr: np.ndarray) -> None:  # noqa: ARG002 - fixed on purpose
+        return None
+
+    def copy(self) -> "FrozenRunningMeanStd":
+        return FrozenRunningMeanStd(self.mean, self.var, self.count)
+
+
+def load_into_ppo(agent: Any, ws: WarmStart, venv: Any, log_std: float | None = None) -> None:
+    """Copy the imitation actor into an SB3 PPO agent and fix its VecNormalize observation
+    statistics to the imitation data's (see :class:`FrozenRunningMeanStd`)."""
     import torch
 
     lin = [m for m in list(agent.policy.mlp_extractor.policy_net) + [agent.policy.action_net]
@@ -214,9 +232,7 @@ def load_into_ppo(agent: Any, ws: WarmStart, venv: Any, log_std: float | None = 
             mod.bias.copy_(torch.as_tensor(b, dtype=mod.bias.dtype))
         if log_std is not None:
             agent.policy.log_std.fill_(float(log_std))
-    venv.obs_rms.mean = ws.obs_mean.copy()
-    venv.obs_rms.var = ws.obs_var.copy()
-    venv.obs_rms.count = float(ws.samples)
+    venv.obs_rms = FrozenRunningMeanStd(ws.obs_mean, ws.obs_var, ws.samples)
 
 
 def actor_parameters(agent: Any) -> list[Any]:

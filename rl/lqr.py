@@ -173,6 +173,13 @@ def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_
                      model_path=model_path, meta=meta)
 
 
+def balance_tilt(com_B: np.ndarray) -> tuple[float, float]:
+    """(roll, pitch) [rad] that put a CoM at ``com_B`` (torso frame, from the ball centre) above the ball centre."""
+    cx, cy, cz = (float(c) for c in com_B)
+    roll = math.atan2(cy, cz)
+    return roll, -math.atan2(cx, math.hypot(cy, cz))
+
+
 @dataclass
 class LQRController:
     """The benchmark's LQR (implements rl.scenarios.Controller). Picklable.
@@ -198,6 +205,7 @@ class LQRController:
     approach_gain: float = 0.5  # 1/s
     static: bool = False  # memoryless variant (imitation teacher): no reference generator, no integrals
     vel_clamp: float = 0.25  # m/s, static variant: velocity error clamp
+    com_tilt: bool = False  # balance tilt from the measured x_COM instead of the nominal tilt_ref
     name: str = "lqr"
     _spec: TrialSpec | None = None
     _cal: Calibration | None = None
@@ -231,7 +239,8 @@ class LQRController:
         R_imu = mat_from_quat(obs.imu_quat)
         Rt = R_imu @ cal.R_imu_torso
         roll, pitch, yaw = euler_zyx(Rt)
-        roll, pitch = roll - self.tilt_ref[0], pitch - self.tilt_ref[1]
+        r0, p0 = balance_tilt(obs.com_B) if self.com_tilt else self.tilt_ref
+        roll, pitch = roll - r0, pitch - p0
         Rh = rot_z(yaw)
         v_w = Rt @ cal.R_B_torso.T @ obs.v_B
         v_h = Rh.T @ v_w

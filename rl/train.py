@@ -349,6 +349,9 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
 
 
 # ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
+# The teacher: the LQR of the evaluation model without memory (clamped errors, no references or
+# integrals) and balancing about the tilt that puts the measured x_COM over the ball (random arms).
+TEACHER_OPTIONS = (("static", True), ("com_tilt", True))
 WARM_START: dict[str, Any] = {"teacher": "lqr-static", "iterations": 3, "trials_per_level": 12,
                               "levels": [1, 2, 3, 4], "horizon": 1000, "critic_warmup_rollouts": 3}
 
@@ -366,14 +369,14 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
     if opts["teacher"] != "lqr-static":
         raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
     m = mujoco.MjModel.from_xml_path(str(eval_model))
-    teacher = dataclasses.replace(lqr_factory(m), options=(("static", True),))
+    teacher = dataclasses.replace(lqr_factory(m), options=TEACHER_OPTIONS)
     log = (lambda line: print(line, flush=True)) if progress else None
     ws = dagger(task, eval_model, teacher, tau, iterations=int(opts["iterations"]),
                 trials_per_level=int(opts["trials_per_level"]), levels=tuple(opts["levels"]),
                 horizon=opts.get("horizon"), progress=progress, log=log)
     load_into_ppo(agent, ws, venv)
     return {**opts, **ws.record(), "seed": DAGGER_SEED, "model": str(eval_model),
-            "teacher_gains": [list(r) for r in teacher.K], "teacher_tilt_ref": list(teacher.tilt_ref)}
+            "teacher_gains": [list(r) for r in teacher.K], "teacher_options": dict(TEACHER_OPTIONS)}
 
 
 def _versions() -> dict[str, str]:

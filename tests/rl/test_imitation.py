@@ -15,7 +15,9 @@ from rl.imitation import DAggerFactory, dagger, fit_actor, load_into_ppo
 from rl.policy import load_policy
 from rl.scenarios import calibrate, make_trials, observe, reset_trial
 from rl.linearize import RobotIndex
-from rl.train import train
+from rl.lqr import balance_tilt
+from rl.scenarios import com_in_body
+from rl.train import TEACHER_OPTIONS, train
 
 TAU = 5.5
 
@@ -23,7 +25,7 @@ TAU = 5.5
 @pytest.fixture(scope="module")
 def teacher(robot_xml):
     m = mujoco.MjModel.from_xml_path(str(robot_xml))
-    return m, dataclasses.replace(lqr_factory(m), options=(("static", True),))
+    return m, dataclasses.replace(lqr_factory(m), options=TEACHER_OPTIONS)
 
 
 def test_static_lqr_is_a_function_of_the_current_sensors(teacher):
@@ -46,6 +48,17 @@ def test_static_lqr_is_a_function_of_the_current_sensors(teacher):
         for _ in range(20):
             ramped.act(other)
         assert np.abs(ramped.act(obs) - r1).max() > 1e-6  # the benchmark LQR has memory
+
+
+def test_balance_tilt_from_com_is_the_linearization_equilibrium(teacher):
+    m, fac = teacher
+    spec = dataclasses.replace(make_trials("velocity", 1, 1, 0, m)[0], yaw=0.0, roll=0.0, pitch=0.0)
+    d = reset_trial(m, spec)
+    roll, pitch = balance_tilt(com_in_body(m, d, RobotIndex.from_model(m)))
+    assert roll == pytest.approx(fac.tilt_ref[0], abs=2e-4) and pitch == pytest.approx(fac.tilt_ref[1], abs=2e-4)
+    assert abs(fac.tilt_ref[1]) > 1e-3  # the nominal CoM is off the axis, so this is not 0 == 0
+    # a CoM 1 cm forward of the axis at 0.5 m height needs the torso pitched back by ~1.15 deg
+    assert balance_tilt(np.array([0.01, 0.0, 0.5]))[1] == pytest.approx(-np.arctan(0.02), rel=1e-9)
 
 
 def test_dagger_labels_are_the_teachers_torques(teacher, robot_xml):
@@ -94,6 +107,9 @@ def test_warm_started_training_keeps_the_actor_during_critic_warmup(tmp_path, ro
     saved = json.loads((out / "config.json").read_text())
     assert saved["warm_start"]["history"][0]["new_samples"] == 60
     before, after = load_policy(out / "warm_start", "velocity"), load_policy(out, "velocity")
+    # the observation statistics the actor was fitted on stay fixed while PPO collects data
+    np.testing.assert_array_equal(before.obs_mean, after.obs_mean)
+    np.testing.assert_array_equal(before.obs_var, after.obs_var)
     # one rollout = the whole run, and it was the critic's: the actor is the imitation one
     for (W0, b0), (W1, b1) in zip(before.layers, after.layers):
         np.testing.assert_array_equal(W0, W1)
