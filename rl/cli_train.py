@@ -29,6 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="rollout steps per env and update (default 2048, the paper's)")
     p.add_argument("--log-std-init", type=float, default=None,
                    help="initial log std of the Gaussian policy (default 0, SB3's)")
+    p.add_argument("--learning-rate", type=float, default=None,
+                   help="Adam step size (default 3e-4, the paper's / SB3's; lower for fine-tuning a warm start)")
     p.add_argument("--settle-steps", type=int, default=None, help="physics steps to settle contacts at reset")
     p.add_argument("--checkpoint-every", type=int, default=200_000, metavar="STEPS")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
@@ -65,6 +67,10 @@ def ppo_overrides(args: argparse.Namespace) -> dict:
         o["n_steps"] = args.n_steps
     if args.log_std_init is not None:
         o["log_std_init"] = args.log_std_init
+    if args.learning_rate is not None:
+        if not args.learning_rate > 0:
+            raise BallbotError(f"--learning-rate must be positive (got {args.learning_rate})")
+        o["learning_rate"] = args.learning_rate
     return o
 
 

@@ -173,6 +173,27 @@ def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_
                      model_path=model_path, meta=meta)
 
 
+def friction_feedforward(m: mujoco.MjModel) -> tuple[float, ...]:
+    """(J (3x5, row-major), Dc (3), Dv (3)) for ``LQRController.friction_ff``.
+
+    J maps the reduced velocity (vx, vy, wx, wy, wz) in the heading frame to the three wheel
+    rates [rad/s] (ball rolling without slip, upright, nominal arms: ``lift_velocity``);
+    Dc, Dv are the wheel joints' frictionloss [N m] and damping [N m s/rad] of ``m`` (the
+    identified values when the model was generated from a fit).
+    """
+    from .linearize import lift_velocity, upright_data
+
+    idx = RobotIndex.from_model(m)
+    d = upright_data(m, idx)
+    J = np.zeros((3, 5))
+    for k in range(5):
+        z = np.zeros(5)
+        z[k] = 1.0
+        J[:, k] = lift_velocity(m, d, idx, z)[list(idx.wheel_dofs)]
+    dofs = list(idx.wheel_dofs)
+    return tuple(float(x) for x in (*J.ravel(), *m.dof_frictionloss[dofs], *m.dof_damping[dofs]))
+
+
 def balance_tilt(com_B: np.ndarray) -> tuple[float, float]:
     """(roll, pitch) [rad] that put a CoM at ``com_B`` (torso frame, from the ball centre) above the ball centre."""
     cx, cy, cz = (float(c) for c in com_B)
@@ -206,6 +227,8 @@ class LQRController:
     static: bool = False  # memoryless variant (imitation teacher): no reference generator, no integrals
     vel_clamp: float = 0.25  # m/s, static variant: velocity error clamp
     com_tilt: bool = False  # balance tilt from the measured x_COM instead of the nominal tilt_ref
+    friction_ff: tuple[float, ...] = ()  # wheel friction feed-forward (friction_feedforward(m)); () = off
+    ff_eps: float = 0.5  # rad/s, wheel speed over which the Coulomb feed-forward reaches its value (tanh)
     name: str = "lqr"
     _spec: TrialSpec | None = None
     _cal: Calibration | None = None
@@ -294,8 +317,24 @@ class LQRController:
         ew = float(np.clip(w_h[2] - c[2], -self.vel_clamp, self.vel_clamp))
         return np.array([0.0, 0.0, roll, pitch, 0.0, ev[0], ev[1], w_h[0], w_h[1], ew])
 
+    def wheel_friction(self, obs: Observation) -> np.ndarray:
+        """Feed-forward [N m] that cancels the identified wheel friction at the wheel rates implied by
+        the measured motion (ball rolling, torso rotating): Dc tanh(w / eps) + Dv w."""
+        J = np.asarray(self.friction_ff[:15], float).reshape(3, 5)
+        dc, dv = np.asarray(self.friction_ff[15:18], float), np.asarray(self.friction_ff[18:21], float)
+        cal = self._cal
+        R_imu = mat_from_quat(obs.imu_quat)
+        Rt = R_imu @ cal.R_imu_torso
+        Rh = rot_z(euler_zyx(Rt)[2])
+        v_h = Rh.T @ (Rt @ cal.R_B_torso.T @ obs.v_B)
+        w_h = Rh.T @ (R_imu @ obs.gyro)
+        rate = J @ np.array([v_h[0], v_h[1], *w_h])
+        return dc * np.tanh(rate / self.ff_eps) + dv * rate
+
     def act(self, obs: Observation) -> np.ndarray:
         u = -self.K @ self.state(obs)
+        if self.friction_ff:
+            u = u + self.wheel_friction(obs)
         return np.clip(u, -self.torque_limit, self.torque_limit)
 
 

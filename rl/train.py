@@ -350,7 +350,8 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
 
 # ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
 # The teacher: the LQR of the evaluation model without memory (clamped errors, no references or
-# integrals) and balancing about the tilt that puts the measured x_COM over the ball (random arms).
+# integrals), balancing about the tilt that puts the measured x_COM over the ball (random arms),
+# plus a feed-forward of the model's (identified) wheel friction (``friction_feedforward``).
 TEACHER_OPTIONS = (("static", True), ("com_tilt", True))
 WARM_START: dict[str, Any] = {"teacher": "lqr-static", "iterations": 3, "trials_per_level": 12,
                               "levels": [1, 2, 3, 4], "horizon": 1000, "critic_warmup_rollouts": 3}
@@ -369,14 +370,21 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
     if opts["teacher"] != "lqr-static":
         raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
     m = mujoco.MjModel.from_xml_path(str(eval_model))
-    teacher = dataclasses.replace(lqr_factory(m), options=TEACHER_OPTIONS)
+    teacher = dataclasses.replace(lqr_factory(m), options=teacher_options(m))
     log = (lambda line: print(line, flush=True)) if progress else None
     ws = dagger(task, eval_model, teacher, tau, iterations=int(opts["iterations"]),
                 trials_per_level=int(opts["trials_per_level"]), levels=tuple(opts["levels"]),
                 horizon=opts.get("horizon"), progress=progress, log=log)
     load_into_ppo(agent, ws, venv)
     return {**opts, **ws.record(), "seed": DAGGER_SEED, "model": str(eval_model),
-            "teacher_gains": [list(r) for r in teacher.K], "teacher_options": dict(TEACHER_OPTIONS)}
+            "teacher_gains": [list(r) for r in teacher.K], "teacher_options": dict(teacher.options)}
+
+
+def teacher_options(m: Any) -> tuple[tuple[str, Any], ...]:
+    """LQRController options of the warm-start teacher for model ``m``."""
+    from .lqr import friction_feedforward
+
+    return TEACHER_OPTIONS + (("friction_ff", friction_feedforward(m)),)
 
 
 def _versions() -> dict[str, str]:
@@ -394,10 +402,12 @@ def collect_progress(out: Path) -> list[dict[str, float]]:
         with f.open() as fh:
             for r in csv.DictReader(fh):
                 try:
-                    rows.append({"timesteps": float(r["time/total_timesteps"]),
-                                 "ep_rew_mean": float(r.get("rollout/ep_rew_mean") or "nan"),
-                                 "ep_len_mean": float(r.get("rollout/ep_len_mean") or "nan"),
-                                 "time_elapsed": float(r.get("time/time_elapsed") or "nan")})
+                    row = {"timesteps": float(r["time/total_timesteps"]),
+                           "ep_rew_mean": float(r.get("rollout/ep_rew_mean") or "nan"),
+                           "ep_len_mean": float(r.get("rollout/ep_len_mean") or "nan"),
+                           "time_elapsed": float(r.get("time/time_elapsed") or "nan")}
+                    row.update({k: float(v) for k, v in r.items() if k.startswith("reward_terms/") and v})
+                    rows.append(row)
                 except (KeyError, ValueError):
                     continue
     rows.sort(key=lambda r: r["timesteps"])
@@ -419,11 +429,17 @@ def plot_learning_curve(rows: list[dict[str, float]], path: Path, title: str) ->
     import matplotlib.pyplot as plt
 
     t = np.array([r["timesteps"] for r in rows])
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
+    terms = sorted({k for r in rows for k in r if k.startswith("reward_terms/")})
+    fig, ax = plt.subplots(1, 3 if terms else 2, figsize=(15 if terms else 10, 3.5))
     ax[0].plot(t, [r["ep_rew_mean"] for r in rows])
     ax[0].set(xlabel="environment steps", ylabel="mean episode reward", title=title)
     ax[1].plot(t, [r["ep_len_mean"] for r in rows])
     ax[1].set(xlabel="environment steps", ylabel="mean episode length [steps]", title="episode length")
+    for k in terms:  # weighted per-step means over each rollout
+        ax[2].plot(t, [r.get(k, np.nan) for r in rows], label=k.split("/", 1)[1])
+    if terms:
+        ax[2].set(xlabel="environment steps", ylabel="weighted term per step", title="reward terms")
+        ax[2].legend(fontsize=7, ncol=2)
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()

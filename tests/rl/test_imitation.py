@@ -17,7 +17,7 @@ from rl.scenarios import calibrate, make_trials, observe, reset_trial
 from rl.linearize import RobotIndex
 from rl.lqr import balance_tilt
 from rl.scenarios import com_in_body
-from rl.train import TEACHER_OPTIONS, train
+from rl.train import teacher_options, train
 
 TAU = 5.5
 
@@ -25,7 +25,7 @@ TAU = 5.5
 @pytest.fixture(scope="module")
 def teacher(robot_xml):
     m = mujoco.MjModel.from_xml_path(str(robot_xml))
-    return m, dataclasses.replace(lqr_factory(m), options=TEACHER_OPTIONS)
+    return m, dataclasses.replace(lqr_factory(m), options=teacher_options(m))
 
 
 def test_static_lqr_is_a_function_of_the_current_sensors(teacher):
@@ -137,3 +137,27 @@ def test_load_into_ppo_matches_the_numpy_student(tmp_path, robot_xml, teacher):
         a_sb3, _ = agent.predict(venv.normalize_obs(x[None]), deterministic=True)
         np.testing.assert_allclose(np.clip(a_sb3[0], -1, 1), student.action(x), atol=1e-5)
     assert float(agent.policy.log_std.detach().mean()) == pytest.approx(-1.5)
+
+
+def test_friction_feedforward_uses_the_wheel_rates_of_the_measured_motion(teacher):
+    m, fac = teacher
+    from rl.lqr import friction_feedforward
+
+    ff = friction_feedforward(m)
+    J = np.asarray(ff[:15]).reshape(3, 5)
+    idx = RobotIndex.from_model(m)
+    dofs = list(idx.wheel_dofs)
+    np.testing.assert_allclose(ff[15:18], m.dof_frictionloss[dofs])
+    # three wheels at 120 deg: a pure yaw turns them equally, a translation not at all on average
+    assert np.ptp(J[:, 4]) < 1e-3 * np.abs(J[:, 4]).max() and np.abs(J[:, 4]).min() > 0.5
+    assert abs(J[:, 0].sum()) < 1e-3 * np.abs(J[:, 0]).max() and abs(J[:, 1].sum()) < 1e-3 * np.abs(J[:, 1]).max()
+    spec = dataclasses.replace(make_trials("velocity", 1, 1, 5, m)[0], yaw=0.4, roll=0.0, pitch=0.0,
+                               v=(0.3, -0.2), w=(0.0, 0.0, 0.5), gyro_noise=0.0)
+    d = reset_trial(m, spec)
+    ctrl = fac(m)
+    ctrl.reset(spec, calibrate(m, d, idx))
+    obs = observe(m, d, idx, spec, np.random.default_rng(0), np.zeros(3))
+    rate = d.qvel[dofs]  # the simulator's wheel rates for this rolling, turning state
+    dc, dv = np.asarray(ff[15:18]), np.asarray(ff[18:21])
+    want = dc * np.tanh(rate / ctrl.ff_eps) + dv * rate
+    np.testing.assert_allclose(ctrl.wheel_friction(obs), want, atol=0.01 * dc.max())
