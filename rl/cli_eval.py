@@ -13,8 +13,9 @@ from .scenarios import LEVELS, TASKS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", required=True, metavar="lqr|PATH_TO_POLICY",
-                   help="'lqr' for the fixed-gain baseline, or the path of a trained policy (issue 7)")
+    p.add_argument("--controller", required=True, metavar="lqr|lqr-teacher|PATH_TO_POLICY",
+                   help="'lqr' for the fixed-gain baseline, 'lqr-teacher' for the memoryless LQR that "
+                        "ballbot train --warm-start imitates, or the path of a trained policy (issue 7)")
     p.add_argument("--task", required=True, choices=TASKS)
     p.add_argument("--level", required=True, type=int, choices=LEVELS,
                    help="1 fixed arms, 2 + random ball-floor torsional friction, 3 + random initial tilt, "
@@ -48,13 +49,20 @@ def run(args: argparse.Namespace) -> int:
 
     if args.trials < 1:
         raise BallbotError(f"--trials must be at least 1 (got {args.trials})")
-    if args.controller != "lqr" and not Path(args.controller).exists():
-        raise BallbotError(f"--controller {args.controller}: neither 'lqr' nor an existing policy file")
+    if args.controller not in ("lqr", "lqr-teacher") and not Path(args.controller).exists():
+        raise BallbotError(f"--controller {args.controller}: neither 'lqr', 'lqr-teacher' nor an existing policy file")
     t0 = time.perf_counter()
     model_path = default_model(args.model)
     m = mujoco.MjModel.from_xml_path(str(model_path))
     if args.controller == "lqr":
         factory, name, paper = lqr_factory(m, args.q, args.r), "lqr", "lqr"
+    elif args.controller == "lqr-teacher":
+        import dataclasses
+
+        from .train import teacher_options
+
+        factory = dataclasses.replace(lqr_factory(m, args.q, args.r), options=teacher_options(m, args.task))
+        name, paper = "lqr-teacher", "lqr"
     else:
         factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"
     table = evaluate(model_path, factory, [args.task], [args.level], args.trials, args.seed, args.workers,

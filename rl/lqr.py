@@ -36,6 +36,8 @@ from sysid.errors import BallbotError
 from .linearize import REDUCED_STATE, Linearization, RobotIndex, euler_zyx, linearize, mat_from_quat, rot_z, wrap_angle
 from .scenarios import Calibration, Observation, TrialSpec
 
+GRAVITY = 9.81  # m/s^2
+
 # Bryson-style maxima: Q_ii = 1 / z_max^2, R_jj = 1 / u_max^2 (SI units)
 DEFAULT_Q_MAX = {"px": 0.15, "py": 0.15, "roll": 0.05, "pitch": 0.05, "yaw": 0.3,
                  "vx": 0.3, "vy": 0.3, "wx": 0.6, "wy": 0.6, "wz": 0.6}
@@ -229,6 +231,7 @@ class LQRController:
     com_tilt: bool = False  # balance tilt from the measured x_COM instead of the nominal tilt_ref
     friction_ff: tuple[float, ...] = ()  # wheel friction feed-forward (friction_feedforward(m)); () = off
     ff_eps: float = 0.5  # rad/s, wheel speed over which the Coulomb feed-forward reaches its value (tanh)
+    turn_lean: bool = False  # velocity tracking: lean into the centripetal acceleration wz x v of the command
     name: str = "lqr"
     _spec: TrialSpec | None = None
     _cal: Calibration | None = None
@@ -263,6 +266,12 @@ class LQRController:
         Rt = R_imu @ cal.R_imu_torso
         roll, pitch, yaw = euler_zyx(Rt)
         r0, p0 = balance_tilt(obs.com_B) if self.com_tilt else self.tilt_ref
+        if self.turn_lean and self._spec.task == "velocity":
+            # a body-frame command (vx, vy) held while turning at wz needs a = wz (-vy, vx) in the heading frame;
+            # the CoM leads the ball by h a / g, i.e. pitch + a_x / g and roll - a_y / g (small angles)
+            c = np.asarray(obs.command, float)
+            ax, ay = -c[2] * c[1], c[2] * c[0]
+            r0, p0 = r0 - ay / GRAVITY, p0 + ax / GRAVITY
         roll, pitch = roll - r0, pitch - p0
         Rh = rot_z(yaw)
         v_w = Rt @ cal.R_B_torso.T @ obs.v_B

@@ -353,6 +353,9 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
 # integrals), balancing about the tilt that puts the measured x_COM over the ball (random arms),
 # plus a feed-forward of the model's (identified) wheel friction (``friction_feedforward``).
 TEACHER_OPTIONS = (("static", True), ("com_tilt", True))
+# velocity tracking also leans into the commanded turn and allows a larger velocity error
+# (faster transients: level-1 MAE 4.5 / 6.4 -> 3.2 / 4.8 cm/s, level-3 success 95 -> 80 %, 20 trials)
+TEACHER_OPTIONS_TASK = {"velocity": (("turn_lean", True), ("vel_clamp", 0.35)), "station": ()}
 WARM_START: dict[str, Any] = {"teacher": "lqr-static", "iterations": 3, "trials_per_level": 12,
                               "levels": [1, 2, 3, 4], "horizon": 1000, "critic_warmup_rollouts": 3}
 
@@ -370,7 +373,7 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
     if opts["teacher"] != "lqr-static":
         raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
     m = mujoco.MjModel.from_xml_path(str(eval_model))
-    teacher = dataclasses.replace(lqr_factory(m), options=teacher_options(m))
+    teacher = dataclasses.replace(lqr_factory(m), options=teacher_options(m, task))
     log = (lambda line: print(line, flush=True)) if progress else None
     ws = dagger(task, eval_model, teacher, tau, iterations=int(opts["iterations"]),
                 trials_per_level=int(opts["trials_per_level"]), levels=tuple(opts["levels"]),
@@ -380,11 +383,11 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
             "teacher_gains": [list(r) for r in teacher.K], "teacher_options": dict(teacher.options)}
 
 
-def teacher_options(m: Any) -> tuple[tuple[str, Any], ...]:
-    """LQRController options of the warm-start teacher for model ``m``."""
+def teacher_options(m: Any, task: str) -> tuple[tuple[str, Any], ...]:
+    """LQRController options of the warm-start teacher for model ``m`` and ``task``."""
     from .lqr import friction_feedforward
 
-    return TEACHER_OPTIONS + (("friction_ff", friction_feedforward(m)),)
+    return TEACHER_OPTIONS + TEACHER_OPTIONS_TASK[task] + (("friction_ff", friction_feedforward(m)),)
 
 
 def _versions() -> dict[str, str]:

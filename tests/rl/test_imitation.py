@@ -25,7 +25,7 @@ TAU = 5.5
 @pytest.fixture(scope="module")
 def teacher(robot_xml):
     m = mujoco.MjModel.from_xml_path(str(robot_xml))
-    return m, dataclasses.replace(lqr_factory(m), options=teacher_options(m))
+    return m, dataclasses.replace(lqr_factory(m), options=teacher_options(m, "station"))
 
 
 def test_static_lqr_is_a_function_of_the_current_sensors(teacher):
@@ -161,3 +161,19 @@ def test_friction_feedforward_uses_the_wheel_rates_of_the_measured_motion(teache
     dc, dv = np.asarray(ff[15:18]), np.asarray(ff[18:21])
     want = dc * np.tanh(rate / ctrl.ff_eps) + dv * rate
     np.testing.assert_allclose(ctrl.wheel_friction(obs), want, atol=0.01 * dc.max())
+
+
+def test_turn_lean_tilts_into_the_centripetal_acceleration(teacher):
+    m, fac = teacher
+    idx = RobotIndex.from_model(m)
+    spec = dataclasses.replace(make_trials("velocity", 1, 1, 2, m)[0], command=(0.4, 0.0, 0.5), gyro_noise=0.0)
+    d = reset_trial(m, spec)
+    cal = calibrate(m, d, idx)
+    obs = observe(m, d, idx, spec, np.random.default_rng(0), np.zeros(3))
+    plain, lean = fac(m), dataclasses.replace(fac, options=fac.options + (("turn_lean", True),))(m)
+    for c in (plain, lean):
+        c.reset(spec, cal)
+    dz = lean.state(obs) - plain.state(obs)
+    # vx 0.4 m/s held while turning at 0.5 rad/s: a_y = 0.2 m/s^2 -> lean 0.2 / 9.81 rad towards +y (roll < 0)
+    np.testing.assert_allclose(dz[2:4], [0.2 / 9.81, 0.0], atol=1e-12)
+    assert np.abs(np.delete(dz, [2, 3])).max() == 0.0
