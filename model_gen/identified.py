@@ -32,7 +32,7 @@ from .bench_rig import build_bench_spec, wheel_own_inertia
 from .mjcf_mapping import MappingError, Target, apply_model
 from .params import ModelGenError, RobotParams
 from .replay import as_recording, replay_torque
-from .robot import build_robot_spec, measure_speed, set_provenance, wheel_names
+from .robot import build_robot_spec, settled_ball_offset, measure_speed, set_provenance, wheel_names
 
 UNITS = {p.name: p.units for p in CoulombViscous.parameters}
 CREEP_TORQUE_FRACTION = 0.8
@@ -285,7 +285,8 @@ def generate(fit: str | Path | Sequence[str | Path] | None = None, kind: str = "
     paths = [] if fit is None else ([fit] if isinstance(fit, (str, Path)) else list(fit))
     fits = load_fits(paths) if paths else []
     if kind == "robot":
-        spec = build_robot_spec(p, virtual_joint=virtual_joint, primitive=primitive)
+        offset = settled_ball_offset(p, primitive) if virtual_joint else None
+        spec = build_robot_spec(p, virtual_joint=virtual_joint, primitive=primitive, ball_offset=offset)
         joints = wheel_names()
     else:
         if virtual_joint:
@@ -300,6 +301,7 @@ def generate(fit: str | Path | Sequence[str | Path] | None = None, kind: str = "
         ident = apply_identified(spec, p, wheel_fits, joints, tune=tune)
     prov = {"generator": f"model_gen ({kind})", "kind": kind, "tool": "ballbot-sysid", "version": tool_version(),
             "time": now_utc(), "virtual_joint": bool(virtual_joint), "roller_primitive": primitive,
+            **({"virtual_joint_ball_offset": [float(x) for x in offset]} if kind == "robot" and virtual_joint else {}),
             "params": p.to_json(), "fit_reports": [{"path": str(x), "sha256": sha256_file(x)} for x in paths],
             "identified": ident}
     set_provenance(spec, prov)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from typing import Any
+from typing import Any, Sequence
 
 import mujoco
 import numpy as np
@@ -103,12 +103,15 @@ def _link_geom(body: mujoco.MjsBody, link, direction: np.ndarray) -> None:
 
 
 def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, smooth_wheels: bool = False,
-                     primitive: str = "ellipsoid", provenance: dict[str, Any] | None = None) -> mujoco.MjSpec:
+                     primitive: str = "ellipsoid", provenance: dict[str, Any] | None = None,
+                     ball_offset: Sequence[float] | None = None) -> mujoco.MjSpec:
     """Return the MjSpec of the full robot (not compiled).
 
     ``virtual_joint``: connect ball and torso with the low-damped ball joint
     ``virtual_ball_joint`` (training only) instead of giving the ball its own
-    free joint. ``smooth_wheels``: replace each wheel's rollers by one smooth
+    free joint; ``ball_offset`` [m] is the ball centre in the torso frame there (default
+    the nominal (0, 0, 0); ``generate`` passes the free robot's settled offset, see
+    :func:`settled_ball_offset`). ``smooth_wheels``: replace each wheel's rollers by one smooth
     cylinder (speed-benchmark reference only; not an omni-wheel).
     """
     p = p or RobotParams()
@@ -188,7 +191,7 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
 
     # --- ball ------------------------------------------------------------------------------------------------
     if virtual_joint:
-        ball = torso.add_body(name="ball", pos=[0, 0, 0])
+        ball = torso.add_body(name="ball", pos=list(ball_offset) if ball_offset is not None else [0, 0, 0])
         ball.add_joint(name="virtual_ball_joint", type=mujoco.mjtJoint.mjJNT_BALL, damping=p.virtual_joint_damping)
     else:
         ball = world.add_body(name="ball", pos=[0, 0, z0])
@@ -316,3 +319,68 @@ def measure_speed(model: mujoco.MjModel, seconds: float = 2.0, seed: int = 0, to
         contacts += d.ncon
     sps = n / elapsed
     return {"steps_per_s": sps, "realtime_factor": sps * h, "mean_contacts": contacts / n, "steps": n}
+
+
+
+def wheel_ball_normal_force(m: mujoco.MjModel, d: mujoco.MjData) -> float:
+    """Sum of the normal forces [N] of all wheel-roller / ball contacts in ``d`` (after mj_forward)."""
+    ball = m.body("ball").id
+    f6 = np.zeros(6)
+    total = 0.0
+    for i in range(d.ncon):
+        c = d.contact[i]
+        b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+        if ball in (b1, b2) and 0 not in (b1, b2):
+            mujoco.mj_contactForce(m, d, i, f6)
+            total += f6[0]
+    return total
+
+
+def settled_ball_offset(p: RobotParams | None = None, primitive: str = "ellipsoid", seconds: float = 1.5,
+                        tol: float = 0.01) -> np.ndarray:
+    """Ball centre in the torso frame [m] for the virtual-joint twin, so that its wheel-ball normal
+    forces at rest equal those of the free robot settled upright on its ball.
+
+    The free robot rests its weight on the wheel-ball contacts (about 178 N in total for the
+    default robot). The virtual-joint twin fixes the ball to the torso; at the nominal offset its
+    wheels touch the ball only with the geometric preload (about 19 N), so its traction limit is
+    several times lower than the free robot's, and a policy trained on it learns to use that
+    model's physics (it falls on the free robot). The offset is found by a secant search on the
+    vertical position (MuJoCo's soft-contact force for a given overlap depends on the
+    constraint's effective mass, which differs between the two trees), to ``tol`` relative force.
+    """
+    m = build_robot_spec(p, virtual_joint=False, primitive=primitive).compile()
+    d = mujoco.MjData(m)
+    J = mujoco.mjtObj.mjOBJ_JOINT
+    tq = int(m.jnt_qposadr[mujoco.mj_name2id(m, J, "torso_free")])
+    td = int(m.jnt_dofadr[mujoco.mj_name2id(m, J, "torso_free")])
+    bq = int(m.jnt_qposadr[mujoco.mj_name2id(m, J, "ball_free")])
+    bd = int(m.jnt_dofadr[mujoco.mj_name2id(m, J, "ball_free")])
+    xy_t, xy_b = d.qpos[tq:tq + 2].copy(), d.qpos[bq:bq + 2].copy()
+    for _ in range(int(seconds / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        d.qpos[tq:tq + 2], d.qpos[bq:bq + 2] = xy_t, xy_b  # held upright and in place; free vertically
+        d.qpos[tq + 3:tq + 7] = d.qpos[bq + 3:bq + 7] = (1.0, 0.0, 0.0, 0.0)
+        vz_t, vz_b = d.qvel[td + 2], d.qvel[bd + 2]
+        d.qvel[:] = 0.0
+        d.qvel[td + 2], d.qvel[bd + 2] = vz_t, vz_b
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    target = wheel_ball_normal_force(m, d)
+
+    def force(z: float) -> float:
+        mv = build_robot_spec(p, virtual_joint=True, primitive=primitive, ball_offset=(0.0, 0.0, z)).compile()
+        dv = mujoco.MjData(mv)
+        mujoco.mj_forward(mv, dv)
+        return wheel_ball_normal_force(mv, dv) - target
+
+    z0, z1 = 0.0, 0.001
+    f0, f1 = force(z0), force(z1)
+    for _ in range(12):
+        if abs(f1) <= tol * target or f1 == f0:
+            break
+        z0, z1, f0 = z1, z1 - f1 * (z1 - z0) / (f1 - f0), f1
+        f1 = force(z1)
+    if abs(f1) > tol * target:
+        raise ModelGenError(f"virtual joint: no ball offset gives the free robot's wheel-ball force {target:.1f} N")
+    return np.array([0.0, 0.0, z1])

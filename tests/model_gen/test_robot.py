@@ -116,3 +116,40 @@ def test_no_lookup_by_index():
     for f in SRC.glob("*.py"):
         for n, line in enumerate(f.read_text().splitlines(), 1):
             assert not pattern.search(line), f"{f.name}:{n}: {line.strip()}"
+
+
+def test_virtual_joint_twin_presses_the_wheels_on_the_ball_like_the_free_robot(tmp_path):
+    """The training twin carries the free robot's wheel-ball normal force (traction), not just the preload."""
+    from model_gen.robot import wheel_ball_normal_force
+
+    free = build_robot_spec(RobotParams(), virtual_joint=False).compile()
+    d = mujoco.MjData(free)
+    J = mujoco.mjtObj.mjOBJ_JOINT
+    tq = int(free.jnt_qposadr[mujoco.mj_name2id(free, J, "torso_free")])
+    bq = int(free.jnt_qposadr[mujoco.mj_name2id(free, J, "ball_free")])
+    for _ in range(1000):  # settle upright (tilt and horizontal motion removed each step)
+        mujoco.mj_step(free, d)
+        d.qpos[tq + 3:tq + 7] = d.qpos[bq + 3:bq + 7] = (1, 0, 0, 0)
+        d.qpos[tq:tq + 2] = d.qpos[bq:bq + 2] = 0.0
+        vz = d.qvel.copy()
+        d.qvel[:] = 0.0
+        d.qvel[int(free.jnt_dofadr[mujoco.mj_name2id(free, J, "torso_free")]) + 2] = vz[
+            int(free.jnt_dofadr[mujoco.mj_name2id(free, J, "torso_free")]) + 2]
+        d.qvel[int(free.jnt_dofadr[mujoco.mj_name2id(free, J, "ball_free")]) + 2] = vz[
+            int(free.jnt_dofadr[mujoco.mj_name2id(free, J, "ball_free")]) + 2]
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(free, d)
+    f_free = wheel_ball_normal_force(free, d)
+    # the torso's weight share on the wheels, along the 45 deg contact normals
+    m_torso = float(free.body("torso").subtreemass[0])
+    assert f_free == pytest.approx(m_torso * 9.81 / np.cos(np.radians(45)), rel=0.1)
+    path, _ = generate(None, kind="robot", virtual_joint=True, out=tmp_path / "vj.xml", speed_seconds=0.0)
+    vj = mujoco.MjModel.from_xml_path(str(path))
+    dv = mujoco.MjData(vj)
+    mujoco.mj_forward(vj, dv)
+    assert wheel_ball_normal_force(vj, dv) == pytest.approx(f_free, rel=0.05)
+    nominal = build_robot_spec(RobotParams(), virtual_joint=True).compile()  # the old twin: preload only
+    dn = mujoco.MjData(nominal)
+    mujoco.mj_forward(nominal, dn)
+    assert wheel_ball_normal_force(nominal, dn) < 0.2 * f_free
+    assert read_provenance(vj)["virtual_joint_ball_offset"][2] > 0.0
