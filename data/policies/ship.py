@@ -1,0 +1,61 @@
+"""Copy a run (or one of its checkpoints) into data/policies/<task>/ with repo-relative paths.
+
+python data/policies/ship.py RUN_DIR TASK [STEP]   (STEP: a checkpoint's step count; default the final policy)
+"""
+import json, shutil, sys
+from pathlib import Path
+
+run, task = Path(sys.argv[1]), sys.argv[2]
+step = sys.argv[3] if len(sys.argv) > 3 else None
+dst = Path("data/policies") / task
+if dst.exists():
+    shutil.rmtree(dst)
+(dst / "warm_start").mkdir(parents=True)
+cfg = json.loads((run / "config.json").read_text())
+if not (run / "learning_curve.png").exists():  # a run stopped from outside: rebuild from its TensorBoard csv
+    sys.path.insert(0, ".")
+    from rl.train import collect_progress, plot_learning_curve
+    plot_learning_curve(collect_progress(run), run / "learning_curve.png", f"PPO {task} (fine-tuning, discarded)")
+if step == "ws":
+    shutil.copy(run / "warm_start" / "policy.zip", dst / "policy.zip")
+    shutil.copy(run / "warm_start" / "vecnormalize.pkl", dst / "vecnormalize.pkl")
+    cfg = json.loads((run / "warm_start" / "config.json").read_text())
+    cfg["selected_checkpoint"] = {"steps": 0, "file": "warm_start/policy.zip",
+                                  "how": "validation seed 1, levels 1 and 3 (data/policies/validate.sh): every PPO checkpoint "
+                                         "was worse than the imitation policy it started from (docs/results.md)",
+                                  "ppo_steps_tried": int(sys.argv[4]) if len(sys.argv) > 4 else None}
+elif step:
+    shutil.copy(run / "checkpoints" / f"ppo_{step}_steps.zip", dst / "policy.zip")
+    shutil.copy(run / "checkpoints" / f"ppo_vecnormalize_{step}_steps.pkl", dst / "vecnormalize.pkl")
+    cfg["selected_checkpoint"] = {"steps": int(step), "of_run_steps": cfg["steps_done"],
+                                  "file": f"checkpoints/ppo_{step}_steps.zip",
+                                  "how": "validation seed 1, levels 1 and 3 (data/policies/validate.sh); evaluation seed 0"}
+    cfg["env_steps_total"] = int(step) + cfg["warm_start"]["env_steps"]
+    cfg["steps_done"] = int(step)
+else:
+    shutil.copy(run / "policy.zip", dst / "policy.zip")
+    shutil.copy(run / "vecnormalize.pkl", dst / "vecnormalize.pkl")
+for f in ("learning_curve.png", "progress.csv"):
+    shutil.copy(run / f, dst / f)
+shutil.copy(run / "models" / "train_vj.xml", dst / "train_model.xml")
+shutil.copy(run / "models" / "eval.xml", dst / "eval_model.xml")
+shutil.copy(cfg["provenance"]["fit_report"]["path"], dst / "fit_report.json")
+for f in ("policy.zip", "vecnormalize.pkl"):
+    shutil.copy(run / "warm_start" / f, dst / "warm_start" / f)
+
+
+def relocate(c):
+    c["env"]["model_path"] = str(dst / "train_model.xml")
+    c["provenance"]["train_model"]["path"] = str(dst / "train_model.xml")
+    c["provenance"]["eval_model"]["path"] = str(dst / "eval_model.xml")
+    c["provenance"]["fit_report"]["path"] = str(dst / "fit_report.json")
+    if c.get("warm_start"):
+        c["warm_start"]["model"] = str(dst / "eval_model.xml")
+    c["run_dir"] = str(run)
+    return c
+
+
+(dst / "config.json").write_text(json.dumps(relocate(cfg), indent=2) + "\n")
+wcfg = json.loads((run / "warm_start" / "config.json").read_text())
+(dst / "warm_start" / "config.json").write_text(json.dumps(relocate(wcfg), indent=2) + "\n")
+print("shipped", run, step or "final", "->", dst)
