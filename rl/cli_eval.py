@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.controller == "lqr-teacher":
         import dataclasses
 
-        from .train import teacher_options
+        from .lqr import teacher_options
 
         factory = dataclasses.replace(lqr_factory(m, args.q, args.r), options=teacher_options(m, args.task))
         name, paper = "lqr-teacher", "lqr"

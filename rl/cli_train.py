@@ -62,7 +62,11 @@ def overrides_for(task: str, ablations: list[str], sigma: float | None) -> dict:
 
 def ppo_overrides(args: argparse.Namespace) -> dict:
     """PPO settings that differ from the paper's setup (recorded in config.json)."""
+    from .train import WARM_START_LOG_STD
+
     o: dict = {}
+    if getattr(args, "warm_start", None) and args.log_std_init is None:
+        o["log_std_init"] = WARM_START_LOG_STD  # std 1 would drown the imitated policy in noise
     if args.n_steps is not None:
         o["n_steps"] = args.n_steps
     if args.log_std_init is not None:
@@ -76,6 +80,8 @@ def ppo_overrides(args: argparse.Namespace) -> dict:
 
 def warm_start_options(args: argparse.Namespace) -> dict | None:
     if not args.warm_start:
+        if args.warm_start_iterations is not None:
+            raise BallbotError("--warm-start-iterations needs --warm-start lqr")
         return None
     if args.resume:
         raise BallbotError("--warm-start starts a new run; it cannot be combined with --resume")

@@ -69,9 +69,11 @@ class DAggerFactory:
     tau: float
     student: LoadedPolicy | None
     beta: float
+    arm_obs: bool = False
 
     def __call__(self, m: mujoco.MjModel) -> DAggerController:
-        return DAggerController(self.teacher(m), ObservationMap(self.task, self.tau), self.student, self.beta)
+        return DAggerController(self.teacher(m), ObservationMap(self.task, self.tau, self.arm_obs), self.student,
+                                self.beta)
 
 
 @dataclass
@@ -140,13 +142,15 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
            iterations: int = 3, trials_per_level: int = 12, levels: Sequence[int] = (1, 2, 3, 4),
            horizon: int | None = None, betas: Sequence[float] | None = None, seed: int = DAGGER_SEED,
            workers: int | None = None, progress: bool = False, epochs: int = 40,
-           log: Callable[[str], None] | None = None) -> WarmStart:
+           log: Callable[[str], None] | None = None, arm_obs: bool = False,
+           gyro_noise: float | None = None) -> WarmStart:
     """DAgger: iteration 0 the teacher drives, later iterations the current student drives
     (each trial driven by the teacher with probability beta_i); every state is labelled by
     the teacher and the student is refitted on all data so far.
 
     Trials follow the benchmark's levels and protocol on ``model_path`` (free ball), with
-    seeds ``seed + iteration``; ``horizon`` shortens them (control steps).
+    seeds ``seed + iteration``; ``horizon`` shortens them (control steps). ``arm_obs`` and
+    ``gyro_noise`` [rad/s] follow the training env's config (ablations).
     """
     from .benchmark import run_trials
 
@@ -165,8 +169,10 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
             specs += make_trials(task, lv, trials_per_level, seed + it, m)
         if horizon:
             specs = [replace(s, horizon=int(horizon)) for s in specs]
+        if gyro_noise is not None:
+            specs = [replace(s, gyro_noise=float(gyro_noise)) for s in specs]
         beta = betas[min(it, len(betas) - 1)]
-        res = run_trials(model_path, specs, DAggerFactory(teacher, task, tau, student, beta), workers, progress,
+        res = run_trials(model_path, specs, DAggerFactory(teacher, task, tau, student, beta, arm_obs), workers, progress,
                          desc=f"dagger {task} it{it}")
         new_x = [r.extra["obs"] for r in res if len(r.extra["obs"])]
         new_y = [r.extra["action"] for r in res if len(r.extra["action"])]

@@ -175,6 +175,20 @@ def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_
                      model_path=model_path, meta=meta)
 
 
+# The teacher: the LQR of the evaluation model without memory (clamped errors, no references or
+# integrals), balancing about the tilt that puts the measured x_COM over the ball (random arms),
+# plus a feed-forward of the model's (identified) wheel friction (``friction_feedforward``).
+TEACHER_OPTIONS: tuple[tuple[str, object], ...] = (("static", True), ("com_tilt", True))
+# velocity tracking also leans into the commanded turn and allows a larger velocity error
+# (faster transients: level-1 MAE 4.5 / 6.4 -> 3.2 / 4.8 cm/s, level-3 success 95 -> 80 %, 20 trials)
+TEACHER_OPTIONS_TASK = {"velocity": (("turn_lean", True), ("vel_clamp", 0.35)), "station": ()}
+
+
+def teacher_options(m: mujoco.MjModel, task: str) -> tuple[tuple[str, object], ...]:
+    """LQRController options of the warm-start teacher (``ballbot eval --controller lqr-teacher``)."""
+    return TEACHER_OPTIONS + TEACHER_OPTIONS_TASK[task] + (("friction_ff", friction_feedforward(m)),)
+
+
 def friction_feedforward(m: mujoco.MjModel) -> tuple[float, ...]:
     """(J (3x5, row-major), Dc (3), Dv (3)) for ``LQRController.friction_ff``.
 

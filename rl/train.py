@@ -300,7 +300,7 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     ws_record = prev.get("warm_start") if prev else None
     if warm_start and not resume:
         ws_record = _warm_start(agent, venv, task, models["eval_model"]["path"], tau_max,
-                                {**WARM_START, **warm_start}, progress)
+                                {**WARM_START, **warm_start}, progress, env_cfg)
 
     def make_config(steps_done: int, wall_s: float, sessions: list[dict[str, Any]]) -> dict[str, Any]:
         return {"schema": "ballbot-sysid/rl-policy/1", "task": task, "env_id": ENV_IDS[task],
@@ -349,19 +349,13 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
 
 
 # ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
-# The teacher: the LQR of the evaluation model without memory (clamped errors, no references or
-# integrals), balancing about the tilt that puts the measured x_COM over the ball (random arms),
-# plus a feed-forward of the model's (identified) wheel friction (``friction_feedforward``).
-TEACHER_OPTIONS = (("static", True), ("com_tilt", True))
-# velocity tracking also leans into the commanded turn and allows a larger velocity error
-# (faster transients: level-1 MAE 4.5 / 6.4 -> 3.2 / 4.8 cm/s, level-3 success 95 -> 80 %, 20 trials)
-TEACHER_OPTIONS_TASK = {"velocity": (("turn_lean", True), ("vel_clamp", 0.35)), "station": ()}
 WARM_START: dict[str, Any] = {"teacher": "lqr-static", "iterations": 3, "trials_per_level": 12,
                               "levels": [1, 2, 3, 4], "horizon": 1000, "critic_warmup_rollouts": 3}
+WARM_START_LOG_STD = -2.3  # initial log std after a warm start unless --log-std-init says otherwise (sigma 0.1)
 
 
 def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, opts: dict[str, Any],
-                progress: bool) -> dict[str, Any]:
+                progress: bool, env_cfg: EnvConfig) -> dict[str, Any]:
     """Imitate the static LQR of ``eval_model`` and load the result into ``agent`` and ``venv``."""
     import dataclasses
 
@@ -369,6 +363,7 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
 
     from .benchmark import lqr_factory
     from .imitation import DAGGER_SEED, dagger, load_into_ppo
+    from .lqr import teacher_options
 
     if opts["teacher"] != "lqr-static":
         raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
@@ -377,17 +372,11 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
     log = (lambda line: print(line, flush=True)) if progress else None
     ws = dagger(task, eval_model, teacher, tau, iterations=int(opts["iterations"]),
                 trials_per_level=int(opts["trials_per_level"]), levels=tuple(opts["levels"]),
-                horizon=opts.get("horizon"), progress=progress, log=log)
+                horizon=opts.get("horizon"), progress=progress, log=log, arm_obs=env_cfg.arm_obs,
+                gyro_noise=env_cfg.gyro_noise)
     load_into_ppo(agent, ws, venv)
     return {**opts, **ws.record(), "seed": DAGGER_SEED, "model": str(eval_model),
             "teacher_gains": [list(r) for r in teacher.K], "teacher_options": dict(teacher.options)}
-
-
-def teacher_options(m: Any, task: str) -> tuple[tuple[str, Any], ...]:
-    """LQRController options of the warm-start teacher for model ``m`` and ``task``."""
-    from .lqr import friction_feedforward
-
-    return TEACHER_OPTIONS + TEACHER_OPTIONS_TASK[task] + (("friction_ff", friction_feedforward(m)),)
 
 
 def _versions() -> dict[str, str]:

@@ -1,4 +1,5 @@
 # The 50-trial evaluation of the shipped policies (seed 0), JSON + level-1 plots into docs/results/.
+set -o pipefail
 #   bash data/policies/evaluate.sh TASK [CONTROLLER_DIR] [PREFIX]
 T=$1; C=${2:-data/policies/$T}; P=${3:-rl}
 for level in 1 2 3 4; do

@@ -8,6 +8,12 @@ from pathlib import Path
 run, task = Path(sys.argv[1]), sys.argv[2]
 step = sys.argv[3] if len(sys.argv) > 3 else None
 dst = Path("data/policies") / task
+need = [run / "config.json", run / "models" / "train_vj.xml", run / "models" / "eval.xml", run / "warm_start" / "policy.zip"]
+if step and step != "ws":
+    need.append(run / "checkpoints" / f"ppo_{step}_steps.zip")
+missing = [str(f) for f in need if not f.exists()]
+if missing:  # check everything before the shipped copy is replaced
+    sys.exit("ship.py: missing " + ", ".join(missing))
 if dst.exists():
     shutil.rmtree(dst)
 (dst / "warm_start").mkdir(parents=True)

@@ -1,4 +1,5 @@
 #!/bin/bash
+set -eo pipefail
 # Checkpoint selection on validation seed 1 (the reported evaluation uses seed 0):
 #   bash data/policies/validate.sh RUN_DIR TASK TRIALS STEP...   (STEP = ws for the imitation-only policy)
 RUN=$1; T=$2; N=$3; shift 3

@@ -17,7 +17,8 @@ from rl.scenarios import calibrate, make_trials, observe, reset_trial
 from rl.linearize import RobotIndex
 from rl.lqr import balance_tilt
 from rl.scenarios import com_in_body
-from rl.train import teacher_options, train
+from rl.lqr import teacher_options
+from rl.train import train
 
 TAU = 5.5
 
@@ -177,3 +178,24 @@ def test_turn_lean_tilts_into_the_centripetal_acceleration(teacher):
     # vx 0.4 m/s held while turning at 0.5 rad/s: a_y = 0.2 m/s^2 -> lean 0.2 / 9.81 rad towards +y (roll < 0)
     np.testing.assert_allclose(dz[2:4], [0.2 / 9.81, 0.0], atol=1e-12)
     assert np.abs(np.delete(dz, [2, 3])).max() == 0.0
+
+
+def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imitation(tmp_path, robot_xml):
+    out = tmp_path / "run"
+    easy = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10, arm_obs=True)
+    cfg = train("station", out, model=str(robot_xml), steps=512, seed=0, n_envs=2, progress=False, subproc=False,
+                overrides=easy, ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0),
+                warm_start=dict(iterations=1, trials_per_level=1, levels=[4], horizon=60, critic_warmup_rollouts=1))
+    assert cfg["obs_dim"] == 24 and cfg["steps_done"] >= 512  # two rollouts: one critic-only, one PPO
+    before, after = load_policy(out / "warm_start", "station"), load_policy(out, "station")
+    assert before.layers[0][0].shape == (64, 24)
+    assert max(np.abs(W1 - W0).max() for (W0, _), (W1, _) in zip(before.layers, after.layers)) > 0.0
+
+
+def test_cli_refuses_warm_start_options_without_warm_start(tmp_path, capsys):
+    from sysid.cli import main
+
+    rc = main(["train", "--task", "velocity", "--fit", "x.json", "--out", str(tmp_path / "r"),
+               "--warm-start-iterations", "2"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--warm-start-iterations needs --warm-start lqr" in err and "Traceback" not in err
