@@ -271,14 +271,24 @@ class LQRController:
         n = float(np.linalg.norm(d))
         return target.copy() if n <= step else x + d * (step / n)
 
+    def _motion(self, obs: Observation) -> tuple:
+        """(Rt, roll, pitch, yaw, Rh, v_w, v_h, w_h): torso attitude, heading frame Rh = Rz(yaw),
+        velocimeter velocity in the world (v_w) and heading frame (v_h) [m/s], gyro rate in the
+        heading frame (w_h) [rad/s]."""
+        cal = self._cal
+        R_imu = mat_from_quat(obs.imu_quat)
+        Rt = R_imu @ cal.R_imu_torso
+        roll, pitch, yaw = euler_zyx(Rt)
+        Rh = rot_z(yaw)
+        v_w = Rt @ cal.R_B_torso.T @ obs.v_B
+        return Rt, roll, pitch, yaw, Rh, v_w, Rh.T @ v_w, Rh.T @ (R_imu @ obs.gyro)
+
     def state(self, obs: Observation) -> np.ndarray:
         """Reduced error state estimated from the (noisy) sensors."""
         cal = self._cal
         assert cal is not None and self._spec is not None, "reset() first"
         dt = cal.dt
-        R_imu = mat_from_quat(obs.imu_quat)
-        Rt = R_imu @ cal.R_imu_torso
-        roll, pitch, yaw = euler_zyx(Rt)
+        Rt, roll, pitch, yaw, Rh, v_w, v_h, w_h = self._motion(obs)
         r0, p0 = balance_tilt(obs.com_B) if self.com_tilt else self.tilt_ref
         if self.turn_lean and self._spec.task == "velocity":
             # a body-frame command (vx, vy) held while turning at wz needs a = wz (-vy, vx) in the heading frame;
@@ -287,10 +297,6 @@ class LQRController:
             ax, ay = -c[2] * c[1], c[2] * c[0]
             r0, p0 = r0 - ay / GRAVITY, p0 + ax / GRAVITY
         roll, pitch = roll - r0, pitch - p0
-        Rh = rot_z(yaw)
-        v_w = Rt @ cal.R_B_torso.T @ obs.v_B
-        v_h = Rh.T @ v_w
-        w_h = Rh.T @ (R_imu @ obs.gyro)
         if self.static:  # a function of the current sensors only, so that a feed-forward policy can imitate it
             return self._static_state(obs, roll, pitch, yaw, v_h, w_h, Rh, Rt)
         if self._spec.task == "station":
@@ -345,12 +351,7 @@ class LQRController:
         the measured motion (ball rolling, torso rotating): Dc tanh(w / eps) + Dv w."""
         J = np.asarray(self.friction_ff[:15], float).reshape(3, 5)
         dc, dv = np.asarray(self.friction_ff[15:18], float), np.asarray(self.friction_ff[18:21], float)
-        cal = self._cal
-        R_imu = mat_from_quat(obs.imu_quat)
-        Rt = R_imu @ cal.R_imu_torso
-        Rh = rot_z(euler_zyx(Rt)[2])
-        v_h = Rh.T @ (Rt @ cal.R_B_torso.T @ obs.v_B)
-        w_h = Rh.T @ (R_imu @ obs.gyro)
+        *_, v_h, w_h = self._motion(obs)
         rate = J @ np.array([v_h[0], v_h[1], *w_h])
         return dc * np.tanh(rate / self.ff_eps) + dv * rate
 

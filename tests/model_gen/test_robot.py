@@ -125,18 +125,16 @@ def test_virtual_joint_twin_presses_the_wheels_on_the_ball_like_the_free_robot(t
     free = build_robot_spec(RobotParams(), virtual_joint=False).compile()
     d = mujoco.MjData(free)
     J = mujoco.mjtObj.mjOBJ_JOINT
-    tq = int(free.jnt_qposadr[mujoco.mj_name2id(free, J, "torso_free")])
-    bq = int(free.jnt_qposadr[mujoco.mj_name2id(free, J, "ball_free")])
+    joints = [mujoco.mj_name2id(free, J, n) for n in ("torso_free", "ball_free")]
+    tq, bq = (int(free.jnt_qposadr[j]) for j in joints)
+    vertical = [int(free.jnt_dofadr[j]) + 2 for j in joints]  # z velocity of torso and ball
     for _ in range(1000):  # settle upright (tilt and horizontal motion removed each step)
         mujoco.mj_step(free, d)
         d.qpos[tq + 3:tq + 7] = d.qpos[bq + 3:bq + 7] = (1, 0, 0, 0)
         d.qpos[tq:tq + 2] = d.qpos[bq:bq + 2] = 0.0
-        vz = d.qvel.copy()
+        vz = d.qvel[vertical].copy()
         d.qvel[:] = 0.0
-        d.qvel[int(free.jnt_dofadr[mujoco.mj_name2id(free, J, "torso_free")]) + 2] = vz[
-            int(free.jnt_dofadr[mujoco.mj_name2id(free, J, "torso_free")]) + 2]
-        d.qvel[int(free.jnt_dofadr[mujoco.mj_name2id(free, J, "ball_free")]) + 2] = vz[
-            int(free.jnt_dofadr[mujoco.mj_name2id(free, J, "ball_free")]) + 2]
+        d.qvel[vertical] = vz
     d.qvel[:] = 0.0
     mujoco.mj_forward(free, d)
     f_free = wheel_ball_normal_force(free, d)
