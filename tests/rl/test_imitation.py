@@ -192,10 +192,16 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     assert max(np.abs(W1 - W0).max() for (W0, _), (W1, _) in zip(before.layers, after.layers)) > 0.0
 
 
-def test_cli_refuses_warm_start_options_without_warm_start(tmp_path, capsys):
+@pytest.mark.parametrize("extra, message", [
+    (["--warm-start-iterations", "2"], "--warm-start-iterations needs --warm-start lqr"),
+    (["--warm-start", "lqr", "--resume"], "cannot be combined with --resume"),
+    (["--warm-start", "lqr", "--warm-start-iterations", "0"], "--warm-start-iterations must be at least 1"),
+    (["--learning-rate", "0"], "--learning-rate must be positive"),
+])
+def test_cli_refuses_bad_warm_start_and_ppo_options(tmp_path, capsys, extra, message):
     from sysid.cli import main
 
-    rc = main(["train", "--task", "velocity", "--fit", "x.json", "--out", str(tmp_path / "r"),
-               "--warm-start-iterations", "2"])
+    rc = main(["train", "--task", "velocity", "--fit", "x.json", "--out", str(tmp_path / "r"), *extra])
     err = capsys.readouterr().err
-    assert rc == 2 and "--warm-start-iterations needs --warm-start lqr" in err and "Traceback" not in err
+    assert rc == 2 and message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r").exists()  # refused before anything was written
