@@ -68,6 +68,15 @@ def lqr_factory(m: mujoco.MjModel, q: str | None = None, r: str | None = None) -
     return LQRFactory(K=tuple(map(tuple, d.K.tolist())), tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])))
 
 
+def teacher_factory(m: mujoco.MjModel, task: str, q: str | None = None, r: str | None = None) -> LQRFactory:
+    """The warm-start teacher (``rl.lqr.TEACHER_OPTIONS``) designed on ``m``; ``q`` replaces ``TEACHER_Q``."""
+    import dataclasses
+
+    from .lqr import TEACHER_Q, teacher_options
+
+    return dataclasses.replace(lqr_factory(m, q if q else TEACHER_Q, r), options=teacher_options(m, task))
+
+
 # --------------------------------------------------------------------------- worker side
 _W: dict[str, Any] = {}
 

@@ -57,11 +57,9 @@ def run(args: argparse.Namespace) -> int:
     if args.controller == "lqr":
         factory, name, paper = lqr_factory(m, args.q, args.r), "lqr", "lqr"
     elif args.controller == "lqr-teacher":
-        import dataclasses
+        from .benchmark import teacher_factory
 
-        from .lqr import teacher_options
-
-        factory = dataclasses.replace(lqr_factory(m, args.q, args.r), options=teacher_options(m, args.task))
+        factory = teacher_factory(m, args.task, args.q, args.r)
         name, paper = "lqr-teacher", "lqr"
     else:
         factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"

@@ -31,6 +31,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="initial log std of the Gaussian policy (default 0, SB3's)")
     p.add_argument("--learning-rate", type=float, default=None,
                    help="Adam step size (default 3e-4, the paper's / SB3's; lower for fine-tuning a warm start)")
+    p.add_argument("--target-kl", type=float, default=None,
+                   help="stop a PPO update's epochs early once the KL divergence to the rollout policy exceeds "
+                        "1.5 x this (default: off, the paper's setup)")
+    p.add_argument("--gamma", type=float, default=None, help="discount factor (default 0.99, the paper's)")
     p.add_argument("--settle-steps", type=int, default=None, help="physics steps to settle contacts at reset")
     p.add_argument("--checkpoint-every", type=int, default=200_000, metavar="STEPS")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
@@ -75,6 +79,14 @@ def ppo_overrides(args: argparse.Namespace) -> dict:
         if not args.learning_rate > 0:
             raise BallbotError(f"--learning-rate must be positive (got {args.learning_rate})")
         o["learning_rate"] = args.learning_rate
+    if getattr(args, "target_kl", None) is not None:
+        if not args.target_kl > 0:
+            raise BallbotError(f"--target-kl must be positive (got {args.target_kl})")
+        o["target_kl"] = args.target_kl
+    if getattr(args, "gamma", None) is not None:
+        if not 0 < args.gamma <= 1:
+            raise BallbotError(f"--gamma must be in (0, 1] (got {args.gamma})")
+        o["gamma"] = args.gamma
     return o
 
 

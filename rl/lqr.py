@@ -178,10 +178,20 @@ def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_
 # The teacher: the LQR of the evaluation model without memory (clamped errors, no references or
 # integrals), balancing about the tilt that puts the measured x_COM over the ball (random arms),
 # plus a feed-forward of the model's (identified) wheel friction (``friction_feedforward``).
-TEACHER_OPTIONS: tuple[tuple[str, object], ...] = (("static", True), ("com_tilt", True))
+# Saturation keeps the balancing (differential) wheel torques and gives yaw what is left, at 2.2 N m
+# per wheel: per-wheel clipping at 2.5 N m turned saturated balance torques into a spin and lost
+# 35 % of the 5-deg-tilt trials; above ~2.3 N m a lightly loaded wheel (random arms) climbs off the
+# ball (validation seed 1, docs/rl.md "Teacher").
+TEACHER_OPTIONS: tuple[tuple[str, object], ...] = (("static", True), ("com_tilt", True),
+                                                   ("saturation", "balance_first"), ("torque_limit", 2.2))
 # velocity tracking also leans into the commanded turn and allows a larger velocity error
-# (faster transients: level-1 MAE 4.5 / 6.4 -> 3.2 / 4.8 cm/s, level-3 success 95 -> 80 %, 20 trials)
-TEACHER_OPTIONS_TASK = {"velocity": (("turn_lean", True), ("vel_clamp", 0.35)), "station": ()}
+# (faster transients: level-1 MAE 4.5 / 6.4 -> 3.2 / 4.8 cm/s, level-3 success 95 -> 80 %, 20 trials);
+# station keeping clamps the position error at 0.4 m instead of 0.25 m (returns at ~0.15 m/s
+# instead of ~0.1 m/s after a 1 m excursion, so the 10-s range window sees the robot at the goal)
+TEACHER_OPTIONS_TASK = {"velocity": (("turn_lean", True), ("vel_clamp", 0.35)), "station": (("pos_clamp", 0.4),)}
+# Q overrides of the teacher's design (names of REDUCED_STATE, raw Q values): a stiffer yaw-rate
+# loop (wz max 0.08 rad/s instead of 0.6) against the floor's torsional friction
+TEACHER_Q = "wz=150"
 
 
 def teacher_options(m: mujoco.MjModel, task: str) -> tuple[tuple[str, object], ...]:
@@ -246,6 +256,7 @@ class LQRController:
     friction_ff: tuple[float, ...] = ()  # wheel friction feed-forward (friction_feedforward(m)); () = off
     ff_eps: float = 0.5  # rad/s, wheel speed over which the Coulomb feed-forward reaches its value (tanh)
     turn_lean: bool = False  # velocity tracking: lean into the centripetal acceleration wz x v of the command
+    saturation: str = "clip"  # "clip" each wheel; "balance_first": keep the tilt (differential) torques, yaw gets the rest
     name: str = "lqr"
     _spec: TrialSpec | None = None
     _cal: Calibration | None = None
@@ -359,7 +370,23 @@ class LQRController:
         u = -self.K @ self.state(obs)
         if self.friction_ff:
             u = u + self.wheel_friction(obs)
+        if self.saturation == "balance_first":
+            return saturate_balance_first(u, self.torque_limit)
         return np.clip(u, -self.torque_limit, self.torque_limit)
+
+
+def saturate_balance_first(u: np.ndarray, limit: float) -> np.ndarray:
+    """Wheel torques within +-limit [N m] that keep the differential part of ``u`` (what tilts and
+    drives the ball; scaled down uniformly if it alone exceeds the limit) and give the common part
+    (equal torque on the three wheels, which turns the robot about its axis) what is left."""
+    u = np.asarray(u, float)
+    c = float(u.mean())
+    diff = u - c
+    peak = float(np.abs(diff).max())
+    if peak >= limit:
+        return diff * (limit / peak)
+    lo, hi = float((-limit - diff).max()), float((limit - diff).min())
+    return diff + min(max(c, lo), hi)
 
 
 def format_design(d: LQRDesign) -> str:

@@ -26,7 +26,8 @@ from .envs import ENV_IDS, BallbotEnv, EnvConfig, FrictionRanges, friction_from_
 # The paper's PPO setup (Learning Algorithm & Training Setup); the rest are SB3 defaults.
 PPO_SETUP: dict[str, Any] = {"n_envs": 8, "n_steps": 2048, "batch_size": 512, "n_epochs": 10, "net_arch": [64, 64],
                              "activation": "tanh", "learning_rate": 3e-4, "gamma": 0.99, "gae_lambda": 0.95,
-                             "clip_range": 0.2, "ent_coef": 0.0, "log_std_init": 0.0, "norm_reward": True}
+                             "clip_range": 0.2, "ent_coef": 0.0, "log_std_init": 0.0, "norm_reward": True,
+                             "target_kl": None}
 POLICY_FILE, NORM_FILE, CONFIG_FILE = "policy.zip", "vecnormalize.pkl", "config.json"
 
 
@@ -285,6 +286,7 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
         agent = PPO("MlpPolicy", venv, n_steps=setup["n_steps"], batch_size=setup["batch_size"],
                     n_epochs=setup["n_epochs"], learning_rate=setup["learning_rate"], gamma=setup["gamma"],
                     gae_lambda=setup["gae_lambda"], clip_range=setup["clip_range"], ent_coef=setup["ent_coef"],
+                    target_kl=setup.get("target_kl"),
                     policy_kwargs=dict(net_arch=dict(pi=list(setup["net_arch"]), vf=list(setup["net_arch"])),
                                        activation_fn=torch.nn.Tanh, log_std_init=setup["log_std_init"]),
                     seed=seed, device="cpu", verbose=0)
@@ -357,18 +359,16 @@ WARM_START_LOG_STD = -2.3  # initial log std after a warm start unless --log-std
 def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, opts: dict[str, Any],
                 progress: bool, env_cfg: EnvConfig) -> dict[str, Any]:
     """Imitate the static LQR of ``eval_model`` and load the result into ``agent`` and ``venv``."""
-    import dataclasses
-
     import mujoco
 
-    from .benchmark import lqr_factory
+    from .benchmark import teacher_factory
     from .imitation import DAGGER_SEED, dagger, load_into_ppo
-    from .lqr import teacher_options
+    from .lqr import TEACHER_Q
 
     if opts["teacher"] != "lqr-static":
         raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
     m = mujoco.MjModel.from_xml_path(str(eval_model))
-    teacher = dataclasses.replace(lqr_factory(m), options=teacher_options(m, task))
+    teacher = teacher_factory(m, task)
     log = (lambda line: print(line, flush=True)) if progress else None
     ws = dagger(task, eval_model, teacher, tau, iterations=int(opts["iterations"]),
                 trials_per_level=int(opts["trials_per_level"]), levels=tuple(opts["levels"]),
@@ -376,7 +376,8 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
                 gyro_noise=env_cfg.gyro_noise)
     load_into_ppo(agent, ws, venv)
     return {**opts, **ws.record(), "seed": DAGGER_SEED, "model": str(eval_model),
-            "teacher_gains": [list(r) for r in teacher.K], "teacher_options": dict(teacher.options)}
+            "teacher_q": TEACHER_Q, "teacher_gains": [list(r) for r in teacher.K],
+            "teacher_options": dict(teacher.options)}
 
 
 def _versions() -> dict[str, str]:

@@ -17,7 +17,7 @@ from rl.scenarios import calibrate, make_trials, observe, reset_trial
 from rl.linearize import RobotIndex
 from rl.lqr import balance_tilt
 from rl.scenarios import com_in_body
-from rl.lqr import teacher_options
+from rl.benchmark import teacher_factory
 from rl.train import train
 
 TAU = 5.5
@@ -26,7 +26,7 @@ TAU = 5.5
 @pytest.fixture(scope="module")
 def teacher(robot_xml):
     m = mujoco.MjModel.from_xml_path(str(robot_xml))
-    return m, dataclasses.replace(lqr_factory(m), options=teacher_options(m, "station"))
+    return m, teacher_factory(m, "station")
 
 
 def test_static_lqr_is_a_function_of_the_current_sensors(teacher):
@@ -184,9 +184,14 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     out = tmp_path / "run"
     easy = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10, arm_obs=True)
     cfg = train("station", out, model=str(robot_xml), steps=512, seed=0, n_envs=2, progress=False, subproc=False,
-                overrides=easy, ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0),
+                overrides=easy, ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0, target_kl=0.02,
+                                         gamma=0.995),
                 warm_start=dict(iterations=1, trials_per_level=1, levels=[4], horizon=60, critic_warmup_rollouts=1))
     assert cfg["obs_dim"] == 24 and cfg["steps_done"] >= 512  # two rollouts: one critic-only, one PPO
+    from stable_baselines3 import PPO
+
+    agent = PPO.load(str(out / "policy.zip"), device="cpu")
+    assert agent.target_kl == 0.02 and agent.gamma == 0.995  # --target-kl / --gamma reach SB3
     before, after = load_policy(out / "warm_start", "station"), load_policy(out, "station")
     assert before.layers[0][0].shape == (64, 24)
     assert max(np.abs(W1 - W0).max() for (W0, _), (W1, _) in zip(before.layers, after.layers)) > 0.0
@@ -197,6 +202,8 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     (["--warm-start", "lqr", "--resume"], "cannot be combined with --resume"),
     (["--warm-start", "lqr", "--warm-start-iterations", "0"], "--warm-start-iterations must be at least 1"),
     (["--learning-rate", "0"], "--learning-rate must be positive"),
+    (["--target-kl", "-0.01"], "--target-kl must be positive"),
+    (["--gamma", "1.5"], "--gamma must be in (0, 1]"),
 ])
 def test_cli_refuses_bad_warm_start_and_ppo_options(tmp_path, capsys, extra, message):
     from sysid.cli import main

@@ -109,3 +109,49 @@ def test_cli_lqr_json(robot_xml, tmp_path, capsys):
     assert "controllable: yes" in text and "closed-loop eigenvalues" in text
     j = json.loads(out.read_text())
     assert np.array(j["K"]).shape == (3, 10) and j["spectral_radius_closed"] < 1.0 and j["controllable"]
+
+
+def test_balance_first_saturation_keeps_the_balancing_torques():
+    from rl.lqr import saturate_balance_first
+
+    lim = 2.2
+    # within the limit: untouched
+    u = np.array([0.5, -1.0, 0.3])
+    assert np.allclose(saturate_balance_first(u, lim), u)
+    # differential part fits, common (yaw) part does not: the differential part is kept exactly and
+    # the common part is cut to what the most loaded wheel allows
+    u = np.array([1.5, -0.5, 3.0])  # mean 1.333, differential (0.167, -1.833, 1.667)
+    out = saturate_balance_first(u, lim)
+    assert np.abs(out).max() <= lim + 1e-12
+    assert np.allclose(out - out.mean(), u - u.mean())
+    assert math.isclose(out.max(), lim)  # as much yaw torque as the limit leaves
+    # per-wheel clipping would have changed the balancing direction
+    clipped = np.clip(u, -lim, lim)
+    assert not np.allclose(clipped - clipped.mean(), u - u.mean())
+    # differential part alone over the limit: scaled as a whole (same direction), no yaw torque
+    u = np.array([-6.0, 3.0, 4.0])
+    out = saturate_balance_first(u, lim)
+    d = u - u.mean()
+    assert math.isclose(np.abs(out).max(), lim)
+    assert math.isclose(out.mean(), 0.0, abs_tol=1e-12)
+    assert np.allclose(np.cross(out, d), 0.0, atol=1e-9)  # parallel
+    assert float(out @ d) > 0
+
+
+def test_balance_first_saturation_recovers_tilts_that_per_wheel_clipping_loses(robot):
+    """Closed loop, the teacher at 2.5 N m: three 5-deg-level trials (initial tilt 3.6-4.8 deg, 0.5 m/s)
+    fall within 1.6 s when each wheel is clipped (the cut-off balance torque turns into a spin) and
+    stay up for 3 s when the yaw share is given up first."""
+    from rl.benchmark import teacher_factory
+
+    m, _ = robot
+    fac = teacher_factory(m, "velocity")
+    opts = {**dict(fac.options), "torque_limit": 2.5}
+    first = dataclasses.replace(fac, options=tuple(opts.items()))
+    clip = dataclasses.replace(fac, options=tuple({**opts, "saturation": "clip"}.items()))
+    specs = make_trials("velocity", 3, 10, 0, m)
+    for t in (0, 4, 9):
+        spec = dataclasses.replace(specs[t], horizon=300)
+        a, b = run_trial(m, spec, first(m)), run_trial(m, spec, clip(m))
+        assert a.success and a.steps == 300, t
+        assert not b.success and b.steps < 160, (t, b.steps)
