@@ -42,6 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warm-start", choices=("lqr",), default=None,
                    help="first imitate the memoryless LQR of the evaluation model (DAgger), then PPO (not the paper's)")
     p.add_argument("--warm-start-iterations", type=int, default=None, metavar="N", help="DAgger iterations (default 3)")
+    p.add_argument("--critic-warmup-rollouts", type=int, default=None, metavar="N",
+                   help="with --warm-start: rollouts in which only the critic learns (default 3)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -94,6 +96,8 @@ def warm_start_options(args: argparse.Namespace) -> dict | None:
     if not args.warm_start:
         if args.warm_start_iterations is not None:
             raise BallbotError("--warm-start-iterations needs --warm-start lqr")
+        if getattr(args, "critic_warmup_rollouts", None) is not None:
+            raise BallbotError("--critic-warmup-rollouts needs --warm-start lqr")
         return None
     if args.resume:
         raise BallbotError("--warm-start starts a new run; it cannot be combined with --resume")
@@ -102,6 +106,10 @@ def warm_start_options(args: argparse.Namespace) -> dict | None:
         if args.warm_start_iterations < 1:
             raise BallbotError("--warm-start-iterations must be at least 1")
         o["iterations"] = args.warm_start_iterations
+    if getattr(args, "critic_warmup_rollouts", None) is not None:
+        if args.critic_warmup_rollouts < 0:
+            raise BallbotError("--critic-warmup-rollouts must be 0 or more")
+        o["critic_warmup_rollouts"] = args.critic_warmup_rollouts
     return o
 
 

@@ -184,11 +184,12 @@ def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_
 # ball (validation seed 1, docs/rl.md "Teacher").
 TEACHER_OPTIONS: tuple[tuple[str, object], ...] = (("static", True), ("com_tilt", True),
                                                    ("saturation", "balance_first"), ("torque_limit", 2.2))
-# velocity tracking also leans into the commanded turn and allows a larger velocity error
-# (faster transients: level-1 MAE 4.5 / 6.4 -> 3.2 / 4.8 cm/s, level-3 success 95 -> 80 %, 20 trials);
+# velocity tracking also leans into the commanded turn and allows a larger velocity error, 0.45 m/s
+# (faster transients; with per-wheel clipping 0.35 m/s already cost level-3 success, 95 -> 80 %;
+# with the balance-first saturation 0.45 m/s keeps 100 % on levels 1-4, 0.6 m/s drops level 4 to 90 %);
 # station keeping clamps the position error at 0.4 m instead of 0.25 m (returns at ~0.15 m/s
 # instead of ~0.1 m/s after a 1 m excursion, so the 10-s range window sees the robot at the goal)
-TEACHER_OPTIONS_TASK = {"velocity": (("turn_lean", True), ("vel_clamp", 0.35)), "station": (("pos_clamp", 0.4),)}
+TEACHER_OPTIONS_TASK = {"velocity": (("turn_lean", True), ("vel_clamp", 0.45)), "station": (("pos_clamp", 0.4),)}
 # Q overrides of the teacher's design (names of REDUCED_STATE, raw Q values): a stiffer yaw-rate
 # loop (wz max 0.08 rad/s instead of 0.6) against the floor's torsional friction
 TEACHER_Q = "wz=150"

@@ -25,10 +25,12 @@ if not (run / "learning_curve.png").exists():  # a run stopped from outside: reb
 if step == "ws":
     shutil.copy(run / "warm_start" / "policy.zip", dst / "policy.zip")
     shutil.copy(run / "warm_start" / "vecnormalize.pkl", dst / "vecnormalize.pkl")
+    run_cfg = cfg
     cfg = json.loads((run / "warm_start" / "config.json").read_text())
+    cfg["ppo_run"] = {k: run_cfg.get(k) for k in ("steps_done", "wall_s", "sessions", "ppo")}  # the PPO stage, discarded
     cfg["selected_checkpoint"] = {"steps": 0, "file": "warm_start/policy.zip",
-                                  "how": "validation seed 1, levels 1 and 3 (data/policies/validate.sh): every PPO checkpoint "
-                                         "was worse than the imitation policy it started from (docs/results.md)",
+                                  "how": "validation seed 1, levels 1 and 3 (data/policies/validate.sh): no PPO checkpoint "
+                                         "validated better than the imitation policy it started from (docs/results.md)",
                                   "ppo_steps_tried": int(sys.argv[4]) if len(sys.argv) > 4 else None}
 elif step:
     shutil.copy(run / "checkpoints" / f"ppo_{step}_steps.zip", dst / "policy.zip")
@@ -61,6 +63,20 @@ def relocate(c):
     return c
 
 
+def validation(run):
+    """Every validation cell of data/policies/validate.sh in RUN/val/<step>/val_L<level>.json."""
+    out = {}
+    for f in sorted((run / "val").glob("*/val_L*.json")):
+        t = json.loads(f.read_text())
+        for key, c in t["cells"].items():
+            row = {"trials": t["trials"], "seed": t["seed"], "success_rate": c["success_rate"]}
+            row.update({k: c[k] for k in ("mae", "std", "range_cm", "speed_cm_s", "final_error_cm") if k in c})
+            out.setdefault(f.parent.name, {})[key] = row
+    return out
+
+
+if "selected_checkpoint" in cfg:
+    cfg["selected_checkpoint"]["validation"] = validation(run)
 (dst / "config.json").write_text(json.dumps(relocate(cfg), indent=2) + "\n")
 wcfg = json.loads((run / "warm_start" / "config.json").read_text())
 (dst / "warm_start" / "config.json").write_text(json.dumps(relocate(wcfg), indent=2) + "\n")

@@ -203,6 +203,8 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     (["--warm-start", "lqr", "--warm-start-iterations", "0"], "--warm-start-iterations must be at least 1"),
     (["--learning-rate", "0"], "--learning-rate must be positive"),
     (["--target-kl", "-0.01"], "--target-kl must be positive"),
+    (["--critic-warmup-rollouts", "5"], "--critic-warmup-rollouts needs --warm-start lqr"),
+    (["--warm-start", "lqr", "--critic-warmup-rollouts", "-1"], "--critic-warmup-rollouts must be 0 or more"),
     (["--gamma", "1.5"], "--gamma must be in (0, 1]"),
 ])
 def test_cli_refuses_bad_warm_start_and_ppo_options(tmp_path, capsys, extra, message):
