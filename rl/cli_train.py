@@ -89,6 +89,9 @@ def ppo_overrides(args: argparse.Namespace) -> dict:
         if not 0 < args.gamma <= 1:
             raise BallbotError(f"--gamma must be in (0, 1] (got {args.gamma})")
         o["gamma"] = args.gamma
+    if o and getattr(args, "resume", False) and not getattr(args, "warm_start", None):
+        raise BallbotError("--resume continues with the run's own PPO settings; drop "
+                           + ", ".join("--" + k.replace("_", "-") for k in o))
     return o
 
 

@@ -267,6 +267,12 @@ class LQRController:
     _vref: np.ndarray | None = None
     _wref: float | None = None
 
+    def __post_init__(self) -> None:
+        if self.saturation not in ("clip", "balance_first"):
+            raise LQRError(f"saturation must be 'clip' or 'balance_first', not {self.saturation!r}")
+        if not self.torque_limit > 0:
+            raise LQRError(f"torque_limit must be positive (got {self.torque_limit})")
+
     @classmethod
     def from_design(cls, d: LQRDesign, **kw) -> "LQRController":
         return cls(K=np.asarray(d.K, float), tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])), **kw)
@@ -379,13 +385,14 @@ class LQRController:
 def saturate_balance_first(u: np.ndarray, limit: float) -> np.ndarray:
     """Wheel torques within +-limit [N m] that keep the differential part of ``u`` (what tilts and
     drives the ball; scaled down uniformly if it alone exceeds the limit) and give the common part
-    (equal torque on the three wheels, which turns the robot about its axis) what is left."""
+    (equal torque on the three wheels, which turns the robot about its axis) what is left.
+    Continuous in ``u``; equals ``u`` inside the limits."""
     u = np.asarray(u, float)
     c = float(u.mean())
     diff = u - c
     peak = float(np.abs(diff).max())
-    if peak >= limit:
-        return diff * (limit / peak)
+    if peak > limit:
+        diff = diff * (limit / peak)
     lo, hi = float((-limit - diff).max()), float((limit - diff).min())
     return diff + min(max(c, lo), hi)
 

@@ -1,16 +1,29 @@
 """Copy a run (or one of its checkpoints) into data/policies/<task>/ with repo-relative paths.
 
-python data/policies/ship.py RUN_DIR TASK [STEP]   (STEP: a checkpoint's step count; default the final policy)
+python data/policies/ship.py RUN_DIR TASK [STEP]   (STEP: a checkpoint's step count or ws; default the final policy)
+
+STEP must be what data/policies/choose_checkpoint.py picks from RUN_DIR/val/.
 """
 import json, shutil, sys
 from pathlib import Path
 
 run, task = Path(sys.argv[1]), sys.argv[2]
 step = sys.argv[3] if len(sys.argv) > 3 else None
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from choose_checkpoint import choose  # noqa: E402
+
+rule_rows, rule_choice = choose(run, task)
+if step is not None and step != rule_choice:  # the shipped policy is the one the selection rule picks
+    sys.exit(f"ship.py: the selection rule (choose_checkpoint.py) picks {rule_choice!r} for {run}, not {step!r}")
 dst = Path("data/policies") / task
-need = [run / "config.json", run / "models" / "train_vj.xml", run / "models" / "eval.xml", run / "warm_start" / "policy.zip"]
+need = [run / "config.json", run / "models" / "train_vj.xml", run / "models" / "eval.xml"]
+need += [run / "warm_start" / f for f in ("policy.zip", "vecnormalize.pkl", "config.json")]
 if step and step != "ws":
-    need.append(run / "checkpoints" / f"ppo_{step}_steps.zip")
+    need += [run / "checkpoints" / f"ppo_{step}_steps.zip", run / "checkpoints" / f"ppo_vecnormalize_{step}_steps.pkl"]
+elif not step:
+    need += [run / "policy.zip", run / "vecnormalize.pkl"]
+if (run / "config.json").exists():
+    need.append(Path(json.loads((run / "config.json").read_text())["provenance"]["fit_report"]["path"]))
 missing = [str(f) for f in need if not f.exists()]
 if missing:  # check everything before the shipped copy is replaced
     sys.exit("ship.py: missing " + ", ".join(missing))
@@ -31,7 +44,7 @@ if step == "ws":
     cfg["selected_checkpoint"] = {"steps": 0, "file": "warm_start/policy.zip",
                                   "how": "validation seed 1, levels 1 and 3 (data/policies/validate.sh): no PPO checkpoint "
                                          "validated better than the imitation policy it started from (docs/results.md)",
-                                  "ppo_steps_tried": int(sys.argv[4]) if len(sys.argv) > 4 else None}
+                                  "ppo_steps_tried": int(run_cfg.get("steps_done", 0))}
 elif step:
     shutil.copy(run / "checkpoints" / f"ppo_{step}_steps.zip", dst / "policy.zip")
     shutil.copy(run / "checkpoints" / f"ppo_vecnormalize_{step}_steps.pkl", dst / "vecnormalize.pkl")
@@ -44,7 +57,8 @@ else:
     shutil.copy(run / "policy.zip", dst / "policy.zip")
     shutil.copy(run / "vecnormalize.pkl", dst / "vecnormalize.pkl")
 for f in ("learning_curve.png", "progress.csv"):
-    shutil.copy(run / f, dst / f)
+    if (run / f).exists():  # progress.csv is written when a run ends by itself
+        shutil.copy(run / f, dst / f)
 shutil.copy(run / "models" / "train_vj.xml", dst / "train_model.xml")
 shutil.copy(run / "models" / "eval.xml", dst / "eval_model.xml")
 shutil.copy(cfg["provenance"]["fit_report"]["path"], dst / "fit_report.json")
@@ -77,6 +91,8 @@ def validation(run):
 
 if "selected_checkpoint" in cfg:
     cfg["selected_checkpoint"]["validation"] = validation(run)
+    cfg["selected_checkpoint"]["rule"] = {"script": "data/policies/choose_checkpoint.py", "choice": rule_choice,
+                                          "scores": {r["step"]: r.get("score") for r in rule_rows if r["ok"]}}
 (dst / "config.json").write_text(json.dumps(relocate(cfg), indent=2) + "\n")
 wcfg = json.loads((run / "warm_start" / "config.json").read_text())
 (dst / "warm_start" / "config.json").write_text(json.dumps(relocate(wcfg), indent=2) + "\n")

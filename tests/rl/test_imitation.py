@@ -206,6 +206,9 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     (["--critic-warmup-rollouts", "5"], "--critic-warmup-rollouts needs --warm-start lqr"),
     (["--warm-start", "lqr", "--critic-warmup-rollouts", "-1"], "--critic-warmup-rollouts must be 0 or more"),
     (["--gamma", "1.5"], "--gamma must be in (0, 1]"),
+    (["--gamma", "0"], "--gamma must be in (0, 1]"),
+    (["--target-kl", "0"], "--target-kl must be positive"),
+    (["--resume", "--target-kl", "0.01", "--learning-rate", "1e-4"], "drop --learning-rate, --target-kl"),
 ])
 def test_cli_refuses_bad_warm_start_and_ppo_options(tmp_path, capsys, extra, message):
     from sysid.cli import main

@@ -128,30 +128,50 @@ def test_balance_first_saturation_keeps_the_balancing_torques():
     # per-wheel clipping would have changed the balancing direction
     clipped = np.clip(u, -lim, lim)
     assert not np.allclose(clipped - clipped.mean(), u - u.mean())
-    # differential part alone over the limit: scaled as a whole (same direction), no yaw torque
-    u = np.array([-6.0, 3.0, 4.0])
+    # differential part alone over the limit: scaled as a whole (same direction); the common part
+    # gets the headroom left on the other side
+    u = np.array([-6.0, 3.0, 4.0]) + 0.5
     out = saturate_balance_first(u, lim)
     d = u - u.mean()
-    assert math.isclose(np.abs(out).max(), lim)
-    assert math.isclose(out.mean(), 0.0, abs_tol=1e-12)
-    assert np.allclose(np.cross(out, d), 0.0, atol=1e-9)  # parallel
-    assert float(out @ d) > 0
+    assert np.abs(out).max() <= lim + 1e-12
+    assert np.allclose(np.cross(out - out.mean(), d), 0.0, atol=1e-9) and float((out - out.mean()) @ d) > 0
+    assert math.isclose(np.abs(out - out.mean()).max(), lim)
+    assert 0.0 < out.mean() <= u.mean() + 1e-12  # the requested common torque, as far as the headroom allows
+    big = saturate_balance_first(np.array([-6.0, 3.0, 4.0]) + 5.0, lim)  # too much common torque: cut, not dropped
+    assert np.abs(big).max() <= lim + 1e-12 and math.isclose(big.max(), lim) and big.mean() > 0
+    # continuous where the differential peak crosses the limit
+    base = np.array([lim, -lim / 2, -lim / 2]) - 1.0
+    outs = [saturate_balance_first(base * (1 + e), lim) for e in (-1e-6, 0.0, 1e-6)]
+    assert max(np.abs(a - b).max() for a, b in zip(outs, outs[1:])) < 1e-5
+
+
+def test_unknown_saturation_or_bad_torque_limit_is_refused():
+    from rl.lqr import LQRController, LQRError
+
+    with pytest.raises(LQRError, match="saturation"):
+        LQRController(K=np.zeros((3, 10)), saturation="balance-first")
+    with pytest.raises(LQRError, match="torque_limit"):
+        LQRController(K=np.zeros((3, 10)), torque_limit=0.0)
 
 
 def test_balance_first_saturation_recovers_tilts_that_per_wheel_clipping_loses(robot):
-    """Closed loop, the teacher at 2.5 N m: three 5-deg-level trials (initial tilt 3.6-4.8 deg, 0.5 m/s)
-    fall within 1.6 s when each wheel is clipped (the cut-off balance torque turns into a spin) and
-    stay up for 3 s when the yaw share is given up first."""
-    from rl.benchmark import teacher_factory
+    """Closed loop, a memoryless friction-compensated LQR at 2.5 N m per wheel (options pinned here,
+    not the tuned teacher's): on 12 level-3 trials (initial tilt up to 5 deg, 0.5 m/s) every robot
+    stays up for 3 s when the yaw share is given up first; with each wheel clipped the cut-off
+    balance torque turns into a spin and several fall (4 of 12 when this test was written)."""
+    from rl.benchmark import lqr_factory
+    from rl.lqr import friction_feedforward
 
     m, _ = robot
-    fac = teacher_factory(m, "velocity")
-    opts = {**dict(fac.options), "torque_limit": 2.5}
-    first = dataclasses.replace(fac, options=tuple(opts.items()))
+    opts = {"static": True, "com_tilt": True, "turn_lean": True, "vel_clamp": 0.45, "torque_limit": 2.5,
+            "friction_ff": friction_feedforward(m)}
+    fac = lqr_factory(m, "wz=150")
+    first = dataclasses.replace(fac, options=tuple({**opts, "saturation": "balance_first"}.items()))
     clip = dataclasses.replace(fac, options=tuple({**opts, "saturation": "clip"}.items()))
-    specs = make_trials("velocity", 3, 10, 0, m)
-    for t in (0, 4, 9):
-        spec = dataclasses.replace(specs[t], horizon=300)
-        a, b = run_trial(m, spec, first(m)), run_trial(m, spec, clip(m))
-        assert a.success and a.steps == 300, t
-        assert not b.success and b.steps < 160, (t, b.steps)
+    up_first = up_clip = 0
+    for spec in make_trials("velocity", 3, 12, 0, m):
+        spec = dataclasses.replace(spec, horizon=300)
+        up_first += run_trial(m, spec, first(m)).success
+        up_clip += run_trial(m, spec, clip(m)).success
+    assert up_first == 12
+    assert up_clip <= 10
