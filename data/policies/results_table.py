@@ -1,0 +1,26 @@
+"""The PPO table of docs/results.md from the evaluation JSON files in docs/results/ (run from the repository root)."""
+import json, sys
+sys.path.insert(0, ".")
+from rl.benchmark import PAPER
+from rl.scenarios import LEVEL_NAMES
+R = "docs/results"
+def cell(prefix, task, lv):
+    try:
+        return json.load(open(f"{R}/{prefix}_{task}_L{lv}.json"))["cells"][f"{task}/{lv}"]
+    except FileNotFoundError:
+        return None
+f1 = lambda xs: " ".join(f"{x:.1f}" for x in xs)
+def vt(c): return ("", "", "") if c is None else (f"{c['success_rate']:.0f}", f1(c["mae"]), f1(c["std"]))
+def sk(c): return ("", "", "", "") if c is None else (f"{c['success_rate']:.0f}", f"{c['range_cm']:.1f}", f"{c['speed_cm_s']:.1f}", f"{c['final_error_cm']:.1f}")
+rows = [("**shipped: velocity PPO checkpoint, station imitation**", "rl", "rl"),
+        ("velocity imitation only (0 PPO steps)", "rl_imitation", None),
+        ("LQR teacher", "lqr_teacher", "lqr_teacher"),
+        ("LQR (this repo, issue 6)", "lqr", "lqr")]
+print("| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD | SK success (%) | SK range (cm) | SK speed (cm/s) | SK final error (cm) |")
+print("|---|---|---|---|---|---|---|---|---|")
+for lv in (1, 2, 3, 4):
+    for name, pv, ps in rows:
+        v = vt(cell(pv, "velocity", lv)); s = sk(cell(ps, "station", lv)) if ps else ("(same)", "", "", "")
+        print(f"| {name} | {LEVEL_NAMES[lv]} | {' | '.join(v)} | {' | '.join(s)} |")
+    p = PAPER["rl"][lv]
+    print(f"| RL (paper) | {LEVEL_NAMES[lv]} | {p['velocity'][0]} | {f1(p['velocity'][1])} | {f1(p['velocity'][2])} | {p['station'][0]} | {p['station'][1]} | {p['station'][2]} | / |")
