@@ -180,8 +180,8 @@ def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_
 # plus a feed-forward of the model's (identified) wheel friction (``friction_feedforward``).
 # Saturation keeps the balancing (differential) wheel torques and gives yaw what is left, at 2.2 N m
 # per wheel: per-wheel clipping at 2.5 N m turned saturated balance torques into a spin and lost
-# 35 % of the 5-deg-tilt trials; above ~2.3 N m a lightly loaded wheel (random arms) climbs off the
-# ball (validation seed 1, docs/rl.md "Teacher").
+# 35-45 % of the 5-deg-tilt trials; at 2.5 N m a lightly loaded wheel (random arms) climbed off the
+# ball in 2 of 20 trials, at 2.2 N m in none (validation seed 1, docs/rl.md "Teacher").
 TEACHER_OPTIONS: tuple[tuple[str, object], ...] = (("static", True), ("com_tilt", True),
                                                    ("saturation", "balance_first"), ("torque_limit", 2.2))
 # velocity tracking also leans into the commanded turn and allows a larger velocity error, 0.45 m/s
