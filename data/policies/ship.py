@@ -13,8 +13,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from choose_checkpoint import choose  # noqa: E402
 
 rule_rows, rule_choice = choose(run, task)
-if step is not None and step != rule_choice:  # the shipped policy is the one the selection rule picks
-    sys.exit(f"ship.py: the selection rule (choose_checkpoint.py) picks {rule_choice!r} for {run}, not {step!r}")
+if (step or "final") != rule_choice:  # the shipped policy is the one the selection rule picks
+    sys.exit(f"ship.py: the selection rule (choose_checkpoint.py) picks {rule_choice!r} for {run}, not {step or 'final'!r}")
+step = None if step == "final" else step  # validate.sh's name for the run's last policy
 dst = Path("data/policies") / task
 need = [run / "config.json", run / "models" / "train_vj.xml", run / "models" / "eval.xml"]
 need += [run / "warm_start" / f for f in ("policy.zip", "vecnormalize.pkl", "config.json")]

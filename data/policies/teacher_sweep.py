@@ -22,6 +22,7 @@ import numpy as np
 from rl.benchmark import run_trials, teacher_factory
 from rl.metrics import task_metrics
 from rl.scenarios import make_trials
+from sysid.errors import BallbotError
 
 
 def main() -> int:
@@ -41,9 +42,17 @@ def main() -> int:
     except (json.JSONDecodeError, AssertionError):
         print(f"options must be a JSON object, got {a.options!r}", file=sys.stderr)
         return 2
+    if a.trials < 1:
+        print(f"--trials must be at least 1 (got {a.trials})", file=sys.stderr)
+        return 2
     m = mujoco.MjModel.from_xml_path(a.model)
     fac = teacher_factory(m, a.task, a.q)
     fac = dataclasses.replace(fac, options=tuple({**dict(fac.options), **opts}.items()))
+    try:
+        fac(m)  # unknown or bad LQRController fields fail here, in one line
+    except (TypeError, BallbotError) as exc:
+        print(f"options {a.options}: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     res = run_trials(a.model, make_trials(a.task, a.level, a.trials, a.seed, m), fac, a.workers, False, desc="")
     met = task_metrics(a.task, res)
