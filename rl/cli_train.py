@@ -42,6 +42,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warm-start", choices=("lqr",), default=None,
                    help="first imitate the memoryless LQR of the evaluation model (DAgger), then PPO (not the paper's)")
     p.add_argument("--warm-start-iterations", type=int, default=None, metavar="N", help="DAgger iterations (default 3)")
+    p.add_argument("--warm-start-trials", type=int, default=None, metavar="N",
+                   help="DAgger trials per level and iteration, full length (default 12)")
+    p.add_argument("--warm-start-transient-trials", type=int, default=None, metavar="N",
+                   help="more DAgger trials per level and iteration that run only the first 1.5 s, "
+                        "the recovery from the initial state (default 0)")
+    p.add_argument("--warm-start-epochs", type=int, default=None, metavar="N",
+                   help="epochs of each DAgger refit (default 40)")
     p.add_argument("--critic-warmup-rollouts", type=int, default=None, metavar="N",
                    help="with --warm-start: rollouts in which only the critic learns (default 3)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -99,8 +106,10 @@ def warm_start_options(args: argparse.Namespace) -> dict | None:
     if not args.warm_start:
         if args.warm_start_iterations is not None:
             raise BallbotError("--warm-start-iterations needs --warm-start lqr")
-        if getattr(args, "critic_warmup_rollouts", None) is not None:
-            raise BallbotError("--critic-warmup-rollouts needs --warm-start lqr")
+        for name in ("critic_warmup_rollouts", "warm_start_trials", "warm_start_transient_trials",
+                     "warm_start_epochs"):
+            if getattr(args, name, None) is not None:
+                raise BallbotError(f"--{name.replace('_', '-')} needs --warm-start lqr")
         return None
     if args.resume:
         raise BallbotError("--warm-start starts a new run; it cannot be combined with --resume")
@@ -113,6 +122,14 @@ def warm_start_options(args: argparse.Namespace) -> dict | None:
         if args.critic_warmup_rollouts < 0:
             raise BallbotError("--critic-warmup-rollouts must be 0 or more")
         o["critic_warmup_rollouts"] = args.critic_warmup_rollouts
+    for name, key, least in (("warm_start_trials", "trials_per_level", 1),
+                             ("warm_start_transient_trials", "transient_trials_per_level", 0),
+                             ("warm_start_epochs", "epochs", 1)):
+        value = getattr(args, name, None)
+        if value is not None:
+            if value < least:
+                raise BallbotError(f"--{name.replace('_', '-')} must be at least {least} (got {value})")
+            o[key] = value
     return o
 
 

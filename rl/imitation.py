@@ -143,7 +143,8 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
            horizon: int | None = None, betas: Sequence[float] | None = None, seed: int = DAGGER_SEED,
            workers: int | None = None, progress: bool = False, epochs: int = 40,
            log: Callable[[str], None] | None = None, arm_obs: bool = False,
-           gyro_noise: float | None = None) -> WarmStart:
+           gyro_noise: float | None = None, transient_trials_per_level: int = 0,
+           transient_horizon: int = 150) -> WarmStart:
     """DAgger: iteration 0 the teacher drives, later iterations the current student drives
     (each trial driven by the teacher with probability beta_i); every state is labelled by
     the teacher and the student is refitted on all data so far.
@@ -151,6 +152,10 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
     Trials follow the benchmark's levels and protocol on ``model_path`` (free ball), with
     seeds ``seed + iteration``; ``horizon`` shortens them (control steps). ``arm_obs`` and
     ``gyro_noise`` [rad/s] follow the training env's config (ablations).
+
+    ``transient_trials_per_level`` more trials per level and iteration run only the first
+    ``transient_horizon`` control steps: the recovery from the random initial state, where
+    the teacher saturates, is one short stretch of a full trial and otherwise rare in the data.
     """
     from .benchmark import run_trials
 
@@ -166,9 +171,12 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
     for it in range(iterations):
         specs: list[TrialSpec] = []
         for lv in levels:
-            specs += make_trials(task, lv, trials_per_level, seed + it, m)
-        if horizon:
-            specs = [replace(s, horizon=int(horizon)) for s in specs]
+            lv_specs = make_trials(task, lv, trials_per_level + transient_trials_per_level, seed + it, m)
+            if horizon:
+                lv_specs[:trials_per_level] = [replace(s, horizon=int(horizon)) for s in lv_specs[:trials_per_level]]
+            lv_specs[trials_per_level:] = [replace(s, horizon=int(transient_horizon))
+                                           for s in lv_specs[trials_per_level:]]
+            specs += lv_specs
         if gyro_noise is not None:
             specs = [replace(s, gyro_noise=float(gyro_noise)) for s in specs]
         beta = betas[min(it, len(betas) - 1)]

@@ -2,10 +2,10 @@
 
     python data/policies/choose_checkpoint.py RUN_DIR TASK
 
-Candidates: every RUN_DIR/val/<step>/ with val_L1.json and val_L3.json, both validated with the
-largest trial count found and the same seed and model, and 100 % success on both. Score, lower is
-better: velocity, the sum over levels 1 and 3 and vx, vy, wz of MAE / the paper's RL MAE; station,
-the mean range [cm] over levels 1 and 3. Prints every step and why it is or is not a candidate, and
+Candidates: every RUN_DIR/val/<step>/ with val_L1.json, val_L3.json and val_L4.json, all validated
+with the largest trial count found and the same seed and model, and 100 % success on each. Score,
+lower is better: velocity, the sum over levels 1, 3 and 4 and vx, vy, wz of MAE / the paper's RL
+MAE; station, the mean range [cm] over levels 1, 3 and 4. Prints every step and why it is or is not a candidate, and
 the choice ("ws" is the imitation-only policy). data/policies/ship.py applies the same rule.
 """
 from __future__ import annotations
@@ -18,7 +18,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from rl.benchmark import PAPER  # noqa: E402
 
-LEVELS = (1, 3)
+LEVELS = (1, 3, 4)
+LEVEL_NAMES = "levels 1, 3 and 4"
 
 
 def choose(run: Path, task: str) -> tuple[list[dict], str | None]:
@@ -27,7 +28,7 @@ def choose(run: Path, task: str) -> tuple[list[dict], str | None]:
     for d in sorted(p for p in (run / "val").iterdir() if p.is_dir()) if (run / "val").is_dir() else []:
         files = [d / f"val_L{lv}.json" for lv in LEVELS]
         if not all(f.exists() for f in files):
-            rows.append({"step": d.name, "ok": False, "why": "levels 1 and 3 not both validated"})
+            rows.append({"step": d.name, "ok": False, "why": f"{LEVEL_NAMES} not all validated"})
             continue
         tables = [json.loads(f.read_text()) for f in files]
         cells = [t["cells"].get(f"{task}/{lv}") for t, lv in zip(tables, LEVELS)]

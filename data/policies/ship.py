@@ -10,7 +10,7 @@ from pathlib import Path
 run, task = Path(sys.argv[1]), sys.argv[2]
 step = sys.argv[3] if len(sys.argv) > 3 else None
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from choose_checkpoint import choose  # noqa: E402
+from choose_checkpoint import LEVEL_NAMES, choose  # noqa: E402
 
 rule_rows, rule_choice = choose(run, task)
 if (step or "final") != rule_choice:  # the shipped policy is the one the selection rule picks
@@ -43,7 +43,7 @@ if step == "ws":
     cfg = json.loads((run / "warm_start" / "config.json").read_text())
     cfg["ppo_run"] = {k: run_cfg.get(k) for k in ("steps_done", "wall_s", "sessions", "ppo")}  # the PPO stage, discarded
     cfg["selected_checkpoint"] = {"steps": 0, "file": "warm_start/policy.zip",
-                                  "how": "validation seed 1, levels 1 and 3 (data/policies/validate.sh): no PPO checkpoint "
+                                  "how": f"validation seed 1, {LEVEL_NAMES} (data/policies/validate.sh): no PPO checkpoint "
                                          "validated better than the imitation policy it started from (docs/results.md)",
                                   "ppo_steps_tried": int(run_cfg.get("steps_done", 0))}
 elif step:
@@ -51,7 +51,7 @@ elif step:
     shutil.copy(run / "checkpoints" / f"ppo_vecnormalize_{step}_steps.pkl", dst / "vecnormalize.pkl")
     cfg["selected_checkpoint"] = {"steps": int(step), "of_run_steps": cfg["steps_done"],
                                   "file": f"checkpoints/ppo_{step}_steps.zip",
-                                  "how": "validation seed 1, levels 1 and 3 (data/policies/validate.sh); evaluation seed 0"}
+                                  "how": f"validation seed 1, {LEVEL_NAMES} (data/policies/validate.sh); evaluation seed 0"}
     cfg["env_steps_total"] = int(step) + cfg["warm_start"]["env_steps"]
     cfg["steps_done"] = int(step)
 else:

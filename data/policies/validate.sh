@@ -8,7 +8,7 @@ for S in "$@"; do
   if [ "$S" = ws ]; then cp $RUN/warm_start/* $D/
   elif [ "$S" = final ]; then cp $RUN/policy.zip $RUN/vecnormalize.pkl $RUN/config.json $D/
   else cp $RUN/checkpoints/ppo_${S}_steps.zip $D/policy.zip; cp $RUN/checkpoints/ppo_vecnormalize_${S}_steps.pkl $D/vecnormalize.pkl; cp $RUN/config.json $D/; fi
-  for L in 1 3; do
+  for L in 1 3 4; do
     ballbot eval --controller $D --task $T --level $L --trials $N --seed 1 --model $RUN/models/eval.xml \
       --json $D/val_L$L.json --no-progress --workers 2 2>&1 | grep "this model" | sed "s/^/$S L$L /"
   done

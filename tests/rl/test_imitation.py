@@ -97,6 +97,14 @@ def test_dagger_student_imitates_the_teacher(teacher, robot_xml):
     assert h[1]["fit_mse"] < 0.2 * h[1]["label_mse_before_refit"], h[1]
 
 
+def test_transient_trials_add_the_first_steps_of_more_initial_states(teacher, robot_xml):
+    m, fac = teacher
+    ws = dagger("station", robot_xml, fac, TAU, iterations=1, trials_per_level=1, levels=(1, 3), horizon=40,
+                workers=1, epochs=1, transient_trials_per_level=2, transient_horizon=15)
+    # per level: one trial of 40 steps and two of 15 (the teacher survives all of them)
+    assert ws.history[0]["trials"] == 6 and ws.env_steps == ws.samples == 2 * (40 + 2 * 15)
+
+
 def test_warm_started_training_keeps_the_actor_during_critic_warmup(tmp_path, robot_xml):
     out = tmp_path / "run"
     easy = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10)
@@ -209,6 +217,12 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     (["--gamma", "0"], "--gamma must be in (0, 1]"),
     (["--target-kl", "0"], "--target-kl must be positive"),
     (["--resume", "--target-kl", "0.01", "--learning-rate", "1e-4"], "drop --learning-rate, --target-kl"),
+    (["--warm-start-trials", "4"], "--warm-start-trials needs --warm-start lqr"),
+    (["--warm-start-transient-trials", "4"], "--warm-start-transient-trials needs --warm-start lqr"),
+    (["--warm-start-epochs", "10"], "--warm-start-epochs needs --warm-start lqr"),
+    (["--warm-start", "lqr", "--warm-start-trials", "0"], "--warm-start-trials must be at least 1"),
+    (["--warm-start", "lqr", "--warm-start-transient-trials", "-1"], "--warm-start-transient-trials must be at least 0"),
+    (["--warm-start", "lqr", "--warm-start-epochs", "0"], "--warm-start-epochs must be at least 1"),
 ])
 def test_cli_refuses_bad_warm_start_and_ppo_options(tmp_path, capsys, extra, message):
     from sysid.cli import main
