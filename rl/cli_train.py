@@ -51,6 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="epochs of each DAgger refit (default 40)")
     p.add_argument("--critic-warmup-rollouts", type=int, default=None, metavar="N",
                    help="with --warm-start: rollouts in which only the critic learns (default 3)")
+    p.add_argument("--free-ball", action="store_true",
+                   help="PPO on the free-ball evaluation model instead of the virtual-joint twin "
+                        "(for fine-tuning a --warm-start; not the paper's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -138,11 +141,13 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.resume and not (args.model or args.fit):
         raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
+    if args.resume and args.free_ball:
+        raise BallbotError("--free-ball chooses the training model of a new run; --resume keeps the run's own")
     cfg = train(args.task, args.out, model=args.model, fit=args.fit, steps=args.steps, seed=args.seed,
                 resume=args.resume, n_envs=args.envs, progress=not args.no_progress,
                 overrides={**overrides_for(args.task, args.ablation, args.sigma),
                            **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {})},
-                ppo=ppo_overrides(args), checkpoint_every=args.checkpoint_every,
+                ppo=ppo_overrides(args), checkpoint_every=args.checkpoint_every, free_ball=args.free_ball,
                 time_limit=args.time_limit, warm_start=warm_start_options(args))
     s = cfg["sessions"][-1]
     print(f"trained {cfg['task']}: {cfg['steps_done']} steps in total, this session {s['steps']} steps in "

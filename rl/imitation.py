@@ -159,6 +159,9 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
     """
     from .benchmark import run_trials
 
+    if transient_trials_per_level < 0 or transient_horizon < 1:
+        raise ValueError(f"transient trials need a count >= 0 and a horizon >= 1 step "
+                         f"(got {transient_trials_per_level}, {transient_horizon})")
     t0 = time.perf_counter()
     m = mujoco.MjModel.from_xml_path(str(model_path))
     betas = list(betas) if betas is not None else [1.0] + [0.0] * (iterations - 1)
@@ -198,6 +201,9 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
                "teacher_success": float(np.mean([r.success for r in res if r.extra["teacher_drives"]]))
                if len(drove) < len(res) else None,
                "student_success": float(np.mean([r.success for r in drove])) if drove else None,
+               "transient_trials": int(sum(r.spec.trial >= trials_per_level for r in res)),
+               "student_success_full_trials": float(np.mean([r.success for r in drove if r.spec.trial < trials_per_level]))
+               if any(r.spec.trial < trials_per_level for r in drove) else None,
                "label_mse_before_refit": pre_mse, "fit_mse": mse}
         history.append(row)
         if log:

@@ -6,6 +6,9 @@ Velocity tracking (per axis vx, vy [cm/s] and wz [1e-2 rad/s]):
   e = measured - commanded, measured = true body-frame velocity of frame B
   (velocimeter x, y) and true torso yaw rate (body z);
 - STD: standard deviation (population, ddof 0) of the signed e over the same samples.
+- also (not in the paper): ``mae_settled`` / ``std_settled``, the same over the samples from
+  ``SETTLED_FROM_S`` (1 s) after the reset on, without the recovery from the random initial
+  velocity that dominates the STD.
 
 Station keeping (steady-state window = the last ``window_s`` seconds, default 10 s of 20):
 - success rate [%]: as above;
@@ -23,6 +26,7 @@ import numpy as np
 
 VEL_SCALE = np.array([100.0, 100.0, 100.0])  # m/s -> cm/s, rad/s -> 1e-2 rad/s
 STATION_WINDOW_S = 10.0
+SETTLED_FROM_S = 1.0
 
 
 def tracking_errors(v_body: np.ndarray, wz_body: np.ndarray, command: Sequence[float]) -> np.ndarray:
@@ -48,20 +52,29 @@ def xy_range(pos: np.ndarray) -> float:
     return float(np.sqrt((diff ** 2).sum(-1)).max())
 
 
-def velocity_metrics(trials: Sequence) -> dict:
-    """Success rate [%], MAE and STD per axis over successful trials (TrialResult-like objects)."""
+def velocity_metrics(trials: Sequence, dt: float = 0.01, settled_from_s: float = SETTLED_FROM_S) -> dict:
+    """Success rate [%], MAE and STD per axis over successful trials (TrialResult-like objects,
+    one sample after each control step of ``dt`` [s], as rl.scenarios.CONTROL_DT); also over the
+    samples from ``settled_from_s`` on (the first of them recorded at settled_from_s + dt)."""
     n = len(trials)
     ok = [t for t in trials if t.success]
     out = {"task": "velocity", "trials": n, "successes": len(ok), "success_rate": 100.0 * len(ok) / n if n else 0.0,
            "axes": ["vx [cm/s]", "vy [cm/s]", "wz [1e-2 rad/s]"]}
     if ok:
-        e = np.concatenate([tracking_errors(t.v_body, t.wz_body, t.spec.command) for t in ok])
+        per_trial = [tracking_errors(t.v_body, t.wz_body, t.spec.command) for t in ok]
+        e = np.concatenate(per_trial)
         out["mae"] = np.abs(e).mean(0).tolist()
         out["std"] = e.std(0).tolist()
         out["samples"] = int(len(e))
+        k0 = int(round(settled_from_s / dt))
+        late = np.concatenate([x[k0:] for x in per_trial]) if any(len(x) > k0 for x in per_trial) else None
+        out["settled_from_s"] = float(settled_from_s)
+        out["mae_settled"] = np.abs(late).mean(0).tolist() if late is not None else None
+        out["std_settled"] = late.std(0).tolist() if late is not None else None
     else:
         out["mae"] = out["std"] = None
         out["samples"] = 0
+        out["settled_from_s"], out["mae_settled"], out["std_settled"] = float(settled_from_s), None, None
     return out
 
 

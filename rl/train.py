@@ -233,8 +233,12 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
           seed: int = 0, resume: bool = False, n_envs: int | None = None, progress: bool = True,
           overrides: dict[str, Any] | None = None, ppo: dict[str, Any] | None = None,
           checkpoint_every: int = 200_000, subproc: bool = True, time_limit: float | None = None,
-          warm_start: dict[str, Any] | None = None) -> dict[str, Any]:
+          warm_start: dict[str, Any] | None = None, free_ball: bool = False) -> dict[str, Any]:
     """Train (or resume) PPO on ``task``; returns the saved config dict.
+
+    ``free_ball`` (new runs only): PPO steps the evaluation model (free ball) instead of its
+    virtual-joint twin; meant for fine-tuning a warm start (the paper needs the virtual joint
+    for exploration from a random policy). Recorded as ``train_model_kind`` in the config.
 
     ``steps`` is the total of PPO steps; ``time_limit`` [s] stops this session early (saved as
     usual). ``warm_start`` (new runs only, see :data:`WARM_START` for the keys) first imitates
@@ -249,6 +253,8 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
         raise TrainError(f"unknown task {task!r} (velocity or station)")
     if steps < 1:
         raise TrainError(f"--steps must be positive (got {steps})")
+    if resume and free_ball:
+        raise TrainError("--free-ball chooses the training model of a new run; --resume keeps the run's own")
     out = Path(out)
     setup = {**PPO_SETUP, **(ppo or {})}
     if n_envs:
@@ -269,7 +275,8 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
             raise TrainError("give --model MODEL.xml or --fit FIT.json")
         out.mkdir(parents=True, exist_ok=True)
         info = prepare_models(out, model, fit)
-        env_cfg = replace(EnvConfig(task=task, model_path=info["train_model"]["path"], friction=info["friction"]),
+        train_model = info["eval_model" if free_ball else "train_model"]["path"]
+        env_cfg = replace(EnvConfig(task=task, model_path=train_model, friction=info["friction"]),
                           **(overrides or {})).resolved()
         models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
     torch.set_num_threads(1)
@@ -307,6 +314,8 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     def make_config(steps_done: int, wall_s: float, sessions: list[dict[str, Any]]) -> dict[str, Any]:
         return {"schema": "ballbot-sysid/rl-policy/1", "task": task, "env_id": ENV_IDS[task],
                 "obs_dim": obs_dim(task, env_cfg.arm_obs), "action_dim": 3, "env": env_cfg.to_json(),
+                "train_model_kind": ("free ball (evaluation model)"
+                                     if env_cfg.model_path == models["eval_model"]["path"] else "virtual joint"),
                 "torque_limit": tau_max, "ppo": setup, "seed": seed, "steps_done": steps_done, "wall_s": wall_s,
                 "sessions": sessions, "warm_start": ws_record,
                 "env_steps_total": steps_done + (ws_record["env_steps"] if ws_record else 0),

@@ -12,8 +12,8 @@ def cell(prefix, task, lv):
 f1 = lambda xs: " ".join(f"{x:.1f}" for x in xs)
 def vt(c): return ("", "", "") if c is None else (f"{c['success_rate']:.0f}", f1(c["mae"]), f1(c["std"]))
 def sk(c): return ("", "", "", "") if c is None else (f"{c['success_rate']:.0f}", f"{c['range_cm']:.1f}", f"{c['speed_cm_s']:.1f}", f"{c['final_error_cm']:.1f}")
-rows = [("**shipped: velocity PPO checkpoint, station imitation**", "rl", "rl"),
-        ("velocity imitation only (0 PPO steps)", "rl_imitation", None),
+rows = [("**shipped: imitation with transient trials**", "rl", "rl"),
+        ("previous (velocity PPO checkpoint, station imitation)", "rl_prev", "rl_prev"),
         ("LQR teacher", "lqr_teacher", "lqr_teacher"),
         ("LQR (this repo, issue 6)", "lqr", "lqr")]
 print("| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD | SK success (%) | SK range (cm) | SK speed (cm/s) | SK final error (cm) |")

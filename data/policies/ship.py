@@ -42,9 +42,12 @@ if step == "ws":
     run_cfg = cfg
     cfg = json.loads((run / "warm_start" / "config.json").read_text())
     cfg["ppo_run"] = {k: run_cfg.get(k) for k in ("steps_done", "wall_s", "sessions", "ppo")}  # the PPO stage, discarded
+    others = [r["step"] for r in rule_rows if r["step"] != "ws" and "trials" in r]
+    why = (f"no PPO checkpoint of the run ({', '.join(others)}) validated better than the imitation policy it started "
+           "from" if others else "the imitation policy; no PPO checkpoint of this run was validated")
     cfg["selected_checkpoint"] = {"steps": 0, "file": "warm_start/policy.zip",
-                                  "how": f"validation seed 1, {LEVEL_NAMES} (data/policies/validate.sh): no PPO checkpoint "
-                                         "validated better than the imitation policy it started from (docs/results.md)",
+                                  "how": f"validation seed 1, {LEVEL_NAMES} (data/policies/validate.sh): {why} "
+                                         "(docs/results.md)",
                                   "ppo_steps_tried": int(run_cfg.get("steps_done", 0))}
 elif step:
     shutil.copy(run / "checkpoints" / f"ppo_{step}_steps.zip", dst / "policy.zip")
@@ -68,7 +71,8 @@ for f in ("policy.zip", "vecnormalize.pkl"):
 
 
 def relocate(c):
-    c["env"]["model_path"] = str(dst / "train_model.xml")
+    free_ball = c["env"]["model_path"] == c["provenance"]["eval_model"]["path"]  # ballbot train --free-ball
+    c["env"]["model_path"] = str(dst / ("eval_model.xml" if free_ball else "train_model.xml"))
     c["provenance"]["train_model"]["path"] = str(dst / "train_model.xml")
     c["provenance"]["eval_model"]["path"] = str(dst / "eval_model.xml")
     c["provenance"]["fit_report"]["path"] = str(dst / "fit_report.json")

@@ -103,6 +103,10 @@ def test_transient_trials_add_the_first_steps_of_more_initial_states(teacher, ro
                 workers=1, epochs=1, transient_trials_per_level=2, transient_horizon=15)
     # per level: one trial of 40 steps and two of 15 (the teacher survives all of them)
     assert ws.history[0]["trials"] == 6 and ws.env_steps == ws.samples == 2 * (40 + 2 * 15)
+    assert ws.history[0]["transient_trials"] == 4
+    with pytest.raises(ValueError, match="horizon >= 1"):
+        dagger("station", robot_xml, fac, TAU, iterations=1, trials_per_level=1, levels=(1,), workers=1,
+               transient_trials_per_level=1, transient_horizon=0)
 
 
 def test_warm_started_training_keeps_the_actor_during_critic_warmup(tmp_path, robot_xml):
@@ -112,6 +116,7 @@ def test_warm_started_training_keeps_the_actor_during_critic_warmup(tmp_path, ro
                 overrides=easy, ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0),
                 warm_start=dict(iterations=1, trials_per_level=1, levels=[1], horizon=60, critic_warmup_rollouts=1))
     w = cfg["warm_start"]
+    assert cfg["train_model_kind"] == "virtual joint"
     assert w["teacher"] == "lqr-static" and w["env_steps"] == 60 and cfg["env_steps_total"] == cfg["steps_done"] + 60
     saved = json.loads((out / "config.json").read_text())
     assert saved["warm_start"]["history"][0]["new_samples"] == 60
@@ -217,6 +222,7 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     (["--gamma", "0"], "--gamma must be in (0, 1]"),
     (["--target-kl", "0"], "--target-kl must be positive"),
     (["--resume", "--target-kl", "0.01", "--learning-rate", "1e-4"], "drop --learning-rate, --target-kl"),
+    (["--resume", "--free-ball"], "--resume keeps the run's own"),
     (["--warm-start-trials", "4"], "--warm-start-trials needs --warm-start lqr"),
     (["--warm-start-transient-trials", "4"], "--warm-start-transient-trials needs --warm-start lqr"),
     (["--warm-start-epochs", "10"], "--warm-start-epochs needs --warm-start lqr"),
@@ -231,3 +237,22 @@ def test_cli_refuses_bad_warm_start_and_ppo_options(tmp_path, capsys, extra, mes
     err = capsys.readouterr().err
     assert rc == 2 and message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists()  # refused before anything was written
+
+
+def test_free_ball_training_steps_the_evaluation_model(tmp_path, robot_xml):
+    out = tmp_path / "run"
+    easy = dict(horizon=50, tilt_deg=0.0, random_arms=False, settle_steps=10)
+    cfg = train("station", out, model=str(robot_xml), steps=64, seed=0, n_envs=1, progress=False, subproc=False,
+                overrides=easy, ppo=dict(n_steps=64, batch_size=32, n_epochs=1), free_ball=True)
+    assert cfg["train_model_kind"] == "free ball (evaluation model)"
+    assert cfg["env"]["model_path"] == cfg["provenance"]["eval_model"]["path"]
+    m_path = cfg["env"]["model_path"]
+    m = mujoco.MjModel.from_xml_path(m_path)
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "virtual_ball_joint") < 0
+    assert cfg["steps_done"] >= 64
+    # a resumed run keeps its own training model
+    from rl.train import TrainError
+    with pytest.raises(TrainError, match="--resume keeps the run's own"):
+        train("station", out, steps=128, resume=True, n_envs=1, progress=False, subproc=False, free_ball=True)
+    cfg2 = train("station", out, steps=128, resume=True, n_envs=1, progress=False, subproc=False)
+    assert cfg2["train_model_kind"] == "free ball (evaluation model)" and cfg2["env"]["model_path"] == m_path

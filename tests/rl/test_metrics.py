@@ -32,9 +32,21 @@ def test_velocity_mae_std_pooled_over_successful_trials():
     assert out["std"] == pytest.approx([np.sqrt(50.0), 2.5, np.std([0, 0, 1, 3])])
 
 
+def test_settled_metrics_drop_the_first_second():
+    # 1 s of a 1 m/s transient (100 steps at 100 Hz), then 1 s at +-1 cm/s
+    v = [[1.0, 0.0]] * 100 + [[0.01, 0.0], [-0.01, 0.0]] * 50
+    out = velocity_metrics([_vt(v, [0.0] * 200, (0.0, 0.0, 0.0))])
+    assert out["mae"][0] == pytest.approx(50.5) and out["std"][0] > 49.0
+    assert out["settled_from_s"] == 1.0
+    assert out["mae_settled"] == pytest.approx([1.0, 0.0, 0.0]) and out["std_settled"] == pytest.approx([1.0, 0.0, 0.0])
+    # trials shorter than the settling time leave no settled samples
+    assert velocity_metrics([_vt([[0.1, 0.0]] * 50, [0.0] * 50, (0, 0, 0))])["mae_settled"] is None
+
+
 def test_velocity_metrics_all_failed():
     out = velocity_metrics([_vt([[1.0, 0.0]], [0.0], (0, 0, 0), success=False)])
     assert out["success_rate"] == 0.0 and out["mae"] is None
+    assert out["mae_settled"] is None and out["std_settled"] is None  # same keys as with successes
 
 
 def test_xy_range_is_the_diameter():
