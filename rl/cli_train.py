@@ -41,12 +41,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop this session after S seconds of wall time and save (for a fixed time budget)")
     p.add_argument("--warm-start", choices=("lqr",), default=None,
                    help="first imitate the memoryless LQR of the evaluation model (DAgger), then PPO (not the paper's)")
-    p.add_argument("--warm-start-iterations", type=int, default=None, metavar="N", help="DAgger iterations (default 3)")
+    p.add_argument("--warm-start-iterations", type=int, default=None, metavar="N", help="DAgger iterations (default 6)")
     p.add_argument("--warm-start-trials", type=int, default=None, metavar="N",
                    help="DAgger trials per level and iteration, full length (default 12)")
     p.add_argument("--warm-start-transient-trials", type=int, default=None, metavar="N",
                    help="more DAgger trials per level and iteration that run only the first 1.5 s, "
-                        "the recovery from the initial state (default 0)")
+                        "the recovery from the initial state (default 36)")
     p.add_argument("--warm-start-epochs", type=int, default=None, metavar="N",
                    help="epochs of each DAgger refit (default 40)")
     p.add_argument("--critic-warmup-rollouts", type=int, default=None, metavar="N",

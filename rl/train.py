@@ -360,9 +360,10 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
 
 
 # ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
-WARM_START: dict[str, Any] = {"teacher": "lqr-static", "iterations": 3, "trials_per_level": 12,
+# The DAgger defaults are those of the shipped policies (docs/rl.md, "Warm start").
+WARM_START: dict[str, Any] = {"teacher": "lqr-static", "iterations": 6, "trials_per_level": 12,
                               "levels": [1, 2, 3, 4], "horizon": 1000, "critic_warmup_rollouts": 3,
-                              "transient_trials_per_level": 0, "transient_horizon": 150, "epochs": 40}
+                              "transient_trials_per_level": 36, "transient_horizon": 150, "epochs": 40}
 WARM_START_LOG_STD = -2.3  # initial log std after a warm start unless --log-std-init says otherwise (sigma 0.1)
 
 
@@ -383,9 +384,9 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
     ws = dagger(task, eval_model, teacher, tau, iterations=int(opts["iterations"]),
                 trials_per_level=int(opts["trials_per_level"]), levels=tuple(opts["levels"]),
                 horizon=opts.get("horizon"), progress=progress, log=log, arm_obs=env_cfg.arm_obs,
-                gyro_noise=env_cfg.gyro_noise, epochs=int(opts.get("epochs", 40)),
-                transient_trials_per_level=int(opts.get("transient_trials_per_level", 0)),
-                transient_horizon=int(opts.get("transient_horizon", 150)))
+                gyro_noise=env_cfg.gyro_noise, epochs=int(opts["epochs"]),
+                transient_trials_per_level=int(opts["transient_trials_per_level"]),
+                transient_horizon=int(opts["transient_horizon"]))
     load_into_ppo(agent, ws, venv)
     return {**opts, **ws.record(), "seed": DAGGER_SEED, "model": str(eval_model),
             "teacher_q": TEACHER_Q, "teacher_gains": [list(r) for r in teacher.K],

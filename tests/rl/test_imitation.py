@@ -114,7 +114,8 @@ def test_warm_started_training_keeps_the_actor_during_critic_warmup(tmp_path, ro
     easy = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10)
     cfg = train("velocity", out, model=str(robot_xml), steps=256, seed=0, n_envs=2, progress=False, subproc=False,
                 overrides=easy, ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0),
-                warm_start=dict(iterations=1, trials_per_level=1, levels=[1], horizon=60, critic_warmup_rollouts=1))
+                warm_start=dict(iterations=1, trials_per_level=1, levels=[1], horizon=60, critic_warmup_rollouts=1,
+                                transient_trials_per_level=0))
     w = cfg["warm_start"]
     assert cfg["train_model_kind"] == "virtual joint"
     assert w["teacher"] == "lqr-static" and w["env_steps"] == 60 and cfg["env_steps_total"] == cfg["steps_done"] + 60
@@ -199,7 +200,8 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     cfg = train("station", out, model=str(robot_xml), steps=512, seed=0, n_envs=2, progress=False, subproc=False,
                 overrides=easy, ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0, target_kl=0.02,
                                          gamma=0.995),
-                warm_start=dict(iterations=1, trials_per_level=1, levels=[4], horizon=60, critic_warmup_rollouts=1))
+                warm_start=dict(iterations=1, trials_per_level=1, levels=[4], horizon=60, critic_warmup_rollouts=1,
+                                transient_trials_per_level=0))
     assert cfg["obs_dim"] == 24 and cfg["steps_done"] >= 512  # two rollouts: one critic-only, one PPO
     from stable_baselines3 import PPO
 
