@@ -21,6 +21,7 @@ from rl.benchmark import teacher_factory  # noqa: E402
 from rl.metrics import tracking_errors  # noqa: E402
 from rl.policy import PolicyController, load_policy  # noqa: E402
 from rl.scenarios import make_trials, run_trial  # noqa: E402
+from sysid.errors import BallbotError  # noqa: E402
 
 
 def main() -> int:
@@ -34,9 +35,13 @@ def main() -> int:
     if a.trials < 1:
         print("transient_analysis.py: --trials must be at least 1", file=sys.stderr)
         return 2
-    m = mujoco.MjModel.from_xml_path(a.model)
-    c = (teacher_factory(m, "velocity")(m) if a.controller == "lqr-teacher"
-         else PolicyController(load_policy(a.controller, "velocity", m), m))
+    try:
+        m = mujoco.MjModel.from_xml_path(a.model)
+        c = (teacher_factory(m, "velocity")(m) if a.controller == "lqr-teacher"
+             else PolicyController(load_policy(a.controller, "velocity", m), m))
+    except (BallbotError, ValueError) as exc:  # a missing or wrong policy directory, an unloadable model
+        print(f"transient_analysis.py: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
     sq, n, results = np.zeros(1000), np.zeros(1000), []
     for spec in make_trials("velocity", a.level, a.trials, a.seed, m):
         r = run_trial(m, spec, c)
