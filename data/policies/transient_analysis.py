@@ -19,7 +19,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from rl.benchmark import teacher_factory  # noqa: E402
 from rl.metrics import tracking_errors  # noqa: E402
-from rl.policy import PolicyController, load_policy  # noqa: E402
+from rl.policy import controller_factory  # noqa: E402
 from rl.scenarios import make_trials, run_trial  # noqa: E402
 from sysid.errors import BallbotError  # noqa: E402
 
@@ -38,7 +38,7 @@ def main() -> int:
     try:
         m = mujoco.MjModel.from_xml_path(a.model)
         c = (teacher_factory(m, "velocity")(m) if a.controller == "lqr-teacher"
-             else PolicyController(load_policy(a.controller, "velocity", m), m))
+             else controller_factory(a.controller, "velocity", m)(m))
     except (BallbotError, ValueError) as exc:  # a missing or wrong policy directory, an unloadable model
         print(f"transient_analysis.py: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
