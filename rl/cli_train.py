@@ -141,8 +141,6 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.resume and not (args.model or args.fit):
         raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
-    if args.resume and args.free_ball:
-        raise BallbotError("--free-ball chooses the training model of a new run; --resume keeps the run's own")
     cfg = train(args.task, args.out, model=args.model, fit=args.fit, steps=args.steps, seed=args.seed,
                 resume=args.resume, n_envs=args.envs, progress=not args.no_progress,
                 overrides={**overrides_for(args.task, args.ablation, args.sigma),
