@@ -132,15 +132,16 @@ def run_trials(model_path: str | Path, specs: Sequence[TrialSpec], factory: Call
 # --------------------------------------------------------------------------- evaluation
 def evaluate(model_path: str | Path, factory: Callable[[mujoco.MjModel], Controller], tasks: Sequence[str],
              levels: Sequence[int], trials: int, seed: int = 0, workers: int | None = None, progress: bool = True,
-             controller_name: str = "lqr") -> dict:
-    """Run every (task, level) cell; return the JSON-able result table (with per-trial summaries)."""
+             controller_name: str = "lqr", velocity_reset: str = "rolling") -> dict:
+    """Run every (task, level) cell; return the JSON-able result table (with per-trial summaries).
+    ``velocity_reset``: how the trials' initial velocities are set (rl.scenarios.VELOCITY_RESETS)."""
     m = mujoco.MjModel.from_xml_path(str(model_path))
     cells: dict[str, dict] = {}
     all_results: dict[tuple[str, int], list[TrialResult]] = {}
     t0 = time.perf_counter()
     for level in levels:
         for task in tasks:
-            specs = make_trials(task, level, trials, seed, m)
+            specs = make_trials(task, level, trials, seed, m, velocity_reset=velocity_reset)
             t1 = time.perf_counter()
             res = run_trials(model_path, specs, factory, workers, progress, desc=f"{task} L{level}")
             met = task_metrics(task, res)
@@ -149,7 +150,8 @@ def evaluate(model_path: str | Path, factory: Callable[[mujoco.MjModel], Control
             cells[f"{task}/{level}"] = met
             all_results[(task, level)] = res
     out = {"schema": "ballbot-sysid/benchmark/1", "controller": controller_name, "model": str(model_path),
-           "trials": trials, "seed": seed, "workers": workers or os.cpu_count(), "cells": cells,
+           "trials": trials, "seed": seed, "velocity_reset": velocity_reset,
+           "workers": workers or os.cpu_count(), "cells": cells,
            "wall_s": time.perf_counter() - t0}
     out["_results"] = all_results  # removed before writing JSON
     return out
@@ -169,12 +171,14 @@ def markdown_table(table: dict, paper_rows: str | None = None) -> str:
             "SK success (%) | SK range (cm) | SK speed (cm/s) |\n|---|---|---|---|---|---|---|---|")
     rows = [head]
     levels = sorted({c["level"] for c in table["cells"].values()})
+    reset = table.get("velocity_reset", "rolling")
+    where = "this model" if reset == "rolling" else f"this model, {reset} reset"
     for level in levels:
         v = table["cells"].get(f"velocity/{level}")
         s = table["cells"].get(f"station/{level}")
         vt = (_fmt(v["success_rate"], 0), _fmt(v["mae"]), _fmt(v["std"])) if v else ("-", "-", "-")
         sk = (_fmt(s["success_rate"], 0), _fmt(s.get("range_cm")), _fmt(s.get("speed_cm_s"))) if s else ("-", "-", "-")
-        rows.append(f"| {table['controller']} (this model) | {LEVEL_NAMES[level]} | {' | '.join(vt)} | {' | '.join(sk)} |")
+        rows.append(f"| {table['controller']} ({where}) | {LEVEL_NAMES[level]} | {' | '.join(vt)} | {' | '.join(sk)} |")
         if paper_rows:
             p = PAPER[paper_rows][level]
             pv, ps = p["velocity"], p["station"]

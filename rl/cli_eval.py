@@ -9,7 +9,7 @@ from pathlib import Path
 
 from sysid.errors import BallbotError
 
-from .scenarios import LEVELS, TASKS
+from .scenarios import LEVELS, TASKS, VELOCITY_RESETS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,6 +22,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "4 random arm configurations")
     p.add_argument("--trials", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--velocity-reset", default="rolling", choices=VELOCITY_RESETS,
+                   help="initial velocities of the trials: 'rolling' (default; the training reset, ball rolling "
+                        "at v ~ U(-0.5, 0.5) m/s per axis, torso turning at w ~ U(-0.1, 0.1) rad/s), 'torso' (the "
+                        "same v, w on the torso alone, ball and wheels at rest: the public implementation's "
+                        "reset) or 'rest' (v = w = 0); docs/benchmark.md")
     p.add_argument("--model", default=None, metavar="MODEL.xml",
                    help="robot MJCF (default: a freshly generated robot, no fit, no virtual joint)")
     p.add_argument("--json", default=None, metavar="OUT", help="write the result table (and per-trial summaries)")
@@ -65,11 +70,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"
     table = evaluate(model_path, factory, [args.task], [args.level], args.trials, args.seed, args.workers,
-                     progress=not args.no_progress, controller_name=name)
+                     progress=not args.no_progress, controller_name=name, velocity_reset=args.velocity_reset)
     md = write_outputs(table, args.json, args.markdown, args.plot, paper_rows=paper)
     print(md)
     c = table["cells"][f"{args.task}/{args.level}"]
-    print(f"{args.trials} trials, seed {args.seed}, model {model_path}, wall {time.perf_counter() - t0:.1f} s "
+    print(f"{args.trials} trials, seed {args.seed}, velocity reset {args.velocity_reset}, model {model_path}, wall {time.perf_counter() - t0:.1f} s "
           f"(trials {c['wall_s']:.1f} s on {table['workers']} workers)")
     for w in ("json", "markdown", "plot"):
         if getattr(args, w):

@@ -35,6 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop a PPO update's epochs early once the KL divergence to the rollout policy exceeds "
                         "1.5 x this (default: off, the paper's setup)")
     p.add_argument("--gamma", type=float, default=None, help="discount factor (default 0.99, the paper's)")
+    p.add_argument("--torque-limit", type=float, default=None, metavar="N_M",
+                   help="wheel torque [N m] of action 1 (default: the motors' ctrlrange, 5.5 N m); with "
+                        "--warm-start lqr, 2.2 is the teacher's own limit")
     p.add_argument("--settle-steps", type=int, default=None, help="physics steps to settle contacts at reset")
     p.add_argument("--checkpoint-every", type=int, default=200_000, metavar="STEPS")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
@@ -139,12 +142,15 @@ def warm_start_options(args: argparse.Namespace) -> dict | None:
 def run(args: argparse.Namespace) -> int:
     from .train import train
 
+    if args.torque_limit is not None and not args.torque_limit > 0:
+        raise BallbotError(f"--torque-limit must be positive (got {args.torque_limit})")
     if not args.resume and not (args.model or args.fit):
         raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
     cfg = train(args.task, args.out, model=args.model, fit=args.fit, steps=args.steps, seed=args.seed,
                 resume=args.resume, n_envs=args.envs, progress=not args.no_progress,
                 overrides={**overrides_for(args.task, args.ablation, args.sigma),
-                           **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {})},
+                           **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {}),
+                           **({"torque_limit": args.torque_limit} if args.torque_limit is not None else {})},
                 ppo=ppo_overrides(args), checkpoint_every=args.checkpoint_every, free_ball=args.free_ball,
                 time_limit=args.time_limit, warm_start=warm_start_options(args))
     s = cfg["sessions"][-1]

@@ -342,7 +342,10 @@ class BallbotEnv(gym.Env):
         if abs(self.model.opt.timestep * cfg.frame_skip - 0.01) > 1e-9:
             raise EnvError(f"timestep {self.model.opt.timestep} s x frame_skip {cfg.frame_skip} is not 0.01 s")
         ctrl = self.model.actuator_ctrlrange[list(self.n.wheel_actuators)]
-        self.tau_max = float(cfg.torque_limit or np.min(np.abs(ctrl)))
+        motor = float(np.min(np.abs(ctrl)))
+        if cfg.torque_limit is not None and not 0 < cfg.torque_limit <= motor:
+            raise EnvError(f"torque limit {cfg.torque_limit} N m must be in (0, {motor:g}] (the wheel motors' ctrlrange)")
+        self.tau_max = float(cfg.torque_limit or motor)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         dim = obs_dim(task, cfg.arm_obs)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)

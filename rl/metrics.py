@@ -6,6 +6,7 @@ Velocity tracking (per axis vx, vy [cm/s] and wz [1e-2 rad/s]):
   e = measured - commanded, measured = true body-frame velocity of frame B
   (velocimeter x, y) and true torso yaw rate (body z);
 - STD: standard deviation (population, ddof 0) of the signed e over the same samples.
+- also (not in the paper): ``mean``, the signed mean of e (STD^2 + mean^2 = mean of e^2);
 - also (not in the paper): ``mae_settled`` / ``std_settled``, the same over the samples from
   ``SETTLED_FROM_S`` (1 s) after the reset on, without the recovery from the random initial
   velocity that dominates the STD.
@@ -65,6 +66,7 @@ def velocity_metrics(trials: Sequence, dt: float = 0.01, settled_from_s: float =
         e = np.concatenate(per_trial)
         out["mae"] = np.abs(e).mean(0).tolist()
         out["std"] = e.std(0).tolist()
+        out["mean"] = e.mean(0).tolist()
         out["samples"] = int(len(e))
         k0 = int(round(settled_from_s / dt))
         late = np.concatenate([x[k0:] for x in per_trial]) if any(len(x) > k0 for x in per_trial) else None
@@ -72,7 +74,7 @@ def velocity_metrics(trials: Sequence, dt: float = 0.01, settled_from_s: float =
         out["mae_settled"] = np.abs(late).mean(0).tolist() if late is not None else None
         out["std_settled"] = late.std(0).tolist() if late is not None else None
     else:
-        out["mae"] = out["std"] = None
+        out["mae"] = out["std"] = out["mean"] = None
         out["samples"] = 0
         out["settled_from_s"], out["mae_settled"], out["std_settled"] = float(settled_from_s), None, None
     return out

@@ -29,6 +29,20 @@ HORIZON = {"velocity": 1000, "station": 2000}  # control steps
 TILT_LIMIT = math.radians(20.0)  # rad, roll or pitch beyond this ends a trial as a failure
 COMMAND_RANGE = (-0.5, 0.5)  # V_min, V_max for vx [m/s], vy [m/s], wz [rad/s]
 GYRO_NOISE_STD = 0.009  # rad/s, N(0, 0.009) per axis, every step
+VELOCITY_RESETS = ("rolling", "torso", "rest")
+"""How the initial velocities enter the state (``TrialSpec.velocity_reset``):
+
+- ``rolling`` (this benchmark's default, the paper's training reset): v ~ U(-0.5, 0.5) m/s per
+  axis and w ~ U(-0.1, 0.1) rad/s; the ball rolls without slip at v, the torso moves with it and
+  turns at w about the ball centre, wheel and roller rates match the wheel-ball contacts;
+- ``torso`` (the public implementation's reset, which sets only the floating base's qvel): the
+  same v and w on the torso alone (v at the ball centre); ball, wheels and rollers start at
+  rest, so the contacts share the momentum in the first steps;
+- ``rest``: v = 0 and w = 0, the robot starts at rest (only the command is a step). The paper's
+  evaluation list perturbs the initial state only at level 3 (tilt) and does not say whether its
+  trials keep the training reset's velocities; this is the other reading.
+Every mode draws the same random numbers, so the trials differ only in their initial velocities.
+"""
 LEVEL_NAMES = {
     1: "Fixed home position P0",
     2: "Fixed P0 & random friction",
@@ -80,6 +94,7 @@ class TrialSpec:
     torsion: float | None  # ball-floor torsional friction [m], None = model value
     gyro_noise: float = GYRO_NOISE_STD
     horizon: int = 0
+    velocity_reset: str = "rolling"  # one of VELOCITY_RESETS: how v and w enter the initial state
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -117,8 +132,14 @@ def arm_ranges(m: mujoco.MjModel, idx: RobotIndex) -> np.ndarray:
     return np.asarray(out, dtype=float).reshape(-1, 2)
 
 
-def make_trials(task: str, level: int, n: int, seed: int, m: mujoco.MjModel | None = None) -> list[TrialSpec]:
-    """The n trials of (task, level) for ``seed``; ``m`` is needed for level 4 (arm ranges)."""
+def make_trials(task: str, level: int, n: int, seed: int, m: mujoco.MjModel | None = None,
+                velocity_reset: str = "rolling") -> list[TrialSpec]:
+    """The n trials of (task, level) for ``seed``; ``m`` is needed for level 4 (arm ranges).
+
+    ``velocity_reset`` (one of VELOCITY_RESETS) changes only how the same sampled v and w
+    enter the initial state, so both resets share every random draw."""
+    if velocity_reset not in VELOCITY_RESETS:
+        raise ScenarioError(f"unknown velocity reset {velocity_reset!r} (choose from {', '.join(VELOCITY_RESETS)})")
     if task not in TASKS:
         raise ScenarioError(f"unknown task {task!r} (choose from {', '.join(TASKS)})")
     if level not in LEVEL_SPECS:
@@ -146,12 +167,15 @@ def make_trials(task: str, level: int, n: int, seed: int, m: mujoco.MjModel | No
         roll, pitch = (rng.uniform(-tilt, tilt, size=2) if lv.tilt_range_deg > 0 else (0.0, 0.0))
         v = tuple(float(a) for a in rng.uniform(-0.5, 0.5, size=2))
         w = tuple(float(a) for a in rng.uniform(-0.1, 0.1, size=3))
+        if velocity_reset == "rest":
+            v, w = (0.0, 0.0), (0.0, 0.0, 0.0)
         arms = tuple(float(rng.uniform(lo, hi)) for lo, hi in ranges) if ranges is not None else None
         torsion = float(rng.uniform(*lv.torsion_range)) if lv.torsion_range else None
         trials.append(TrialSpec(task=task, level=level, trial=k, seed=int(rng.integers(2**31 - 1)),
                                 command=tuple(float(c) for c in commands[k]), goal=(0.0, 0.0, 0.0),
                                 yaw=float(yaw), roll=float(roll), pitch=float(pitch), xy=xy, v=v, w=w,
-                                arm_targets=arms, torsion=torsion, horizon=HORIZON[task]))
+                                arm_targets=arms, torsion=torsion, horizon=HORIZON[task],
+                                velocity_reset=velocity_reset))
     return trials
 
 
@@ -306,8 +330,9 @@ def reset_trial(m: mujoco.MjModel, spec: TrialSpec, idx: RobotIndex | None = Non
 
     Arms/head at their targets, contacts settled upright; then yaw, roll and pitch
     (R = Rz(yaw) Ry(pitch) Rx(roll), about the ball centre), the xy offset, and the
-    velocities: the ball rolls without slip at v, the torso turns at w (body frame) about
-    the ball centre, wheel and roller rates satisfy the wheel-ball contacts.
+    velocities as ``spec.velocity_reset`` says (VELOCITY_RESETS): by default the ball rolls
+    without slip at v, the torso turns at w (body frame) about the ball centre, wheel and
+    roller rates satisfy the wheel-ball contacts.
     """
     idx = idx or RobotIndex.from_model(m)
     arms = np.asarray(spec.arm_targets) if spec.arm_targets is not None else np.zeros(len(idx.arm_joints))
@@ -319,11 +344,27 @@ def reset_trial(m: mujoco.MjModel, spec: TrialSpec, idx: RobotIndex | None = Non
     mujoco.mj_forward(m, d)
     Rt = d.xmat[idx.torso].reshape(3, 3)
     w_world = Rt @ np.asarray(spec.w, float)
-    d.qvel[:] = lift_velocity(m, d, idx, np.array([spec.v[0], spec.v[1], *w_world]))
+    if spec.velocity_reset == "torso":
+        d.qvel[:] = torso_only_velocity(m, d, idx, np.array([spec.v[0], spec.v[1], 0.0]), np.asarray(spec.w, float))
+    else:
+        d.qvel[:] = lift_velocity(m, d, idx, np.array([spec.v[0], spec.v[1], *w_world]))
     for a, target in zip(idx.arm_actuators, arms):
         d.ctrl[a] = target
     mujoco.mj_forward(m, d)
     return d
+
+
+def torso_only_velocity(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, v: np.ndarray,
+                        w_body: np.ndarray) -> np.ndarray:
+    """Full qvel with only the torso moving: its point at the ball centre at ``v`` [m/s, world]
+    and angular velocity ``w_body`` [rad/s, torso frame]; every other dof (ball, wheels,
+    rollers, arms) at rest."""
+    qv = np.zeros(m.nv)
+    Rt = d.xmat[idx.torso].reshape(3, 3)
+    w_world = Rt @ w_body
+    qv[idx.torso_dadr:idx.torso_dadr + 3] = v + np.cross(w_world, d.xpos[idx.torso] - d.xpos[idx.ball])
+    qv[idx.torso_dadr + 3:idx.torso_dadr + 6] = w_body
+    return qv
 
 
 @dataclass

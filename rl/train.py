@@ -267,6 +267,9 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
         prev = json.loads(cfg_path.read_text())
         if prev["task"] != task:
             raise TrainError(f"--resume: {out} holds a {prev['task']} policy, not {task}")
+        if "torque_limit" in (overrides or {}) and overrides["torque_limit"] != prev["env"].get("torque_limit"):
+            raise TrainError(f"--resume keeps the run's action scale (torque limit {prev['env'].get('torque_limit')}); "
+                             "drop --torque-limit")
         env_cfg = replace(EnvConfig.from_json(prev["env"]), **(overrides or {})).resolved()  # e.g. a sigma curriculum
         models = prev["provenance"]
         setup = {**prev["ppo"], **({"n_envs": n_envs} if n_envs else {})}
@@ -280,6 +283,7 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
                           **(overrides or {})).resolved()
         models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
     torch.set_num_threads(1)
+    tau_max = BallbotEnv(task, env_cfg).tau_max  # a torque limit beyond the motors' fails here, in one line
     n = int(setup["n_envs"])
     mon = out / "monitor"
     mon.mkdir(parents=True, exist_ok=True)
@@ -305,7 +309,6 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     except ImportError:
         pass
     agent.set_logger(configure(str(out / "tb" / f"run_{int(time.time())}"), fmt))
-    tau_max = BallbotEnv(task, env_cfg).tau_max
     ws_record = prev.get("warm_start") if prev else None
     if warm_start and not resume:
         ws_record = _warm_start(agent, venv, task, models["eval_model"]["path"], tau_max,

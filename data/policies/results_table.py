@@ -1,6 +1,14 @@
-"""The PPO table of docs/results.md from the evaluation JSON files in docs/results/ (run from the repository root)."""
+"""The PPO tables of docs/results.md from the evaluation JSON files in docs/results/ (run from the repository root).
+
+    python data/policies/results_table.py          # the benchmark's default (rolling) reset, both tasks
+    python data/policies/results_table.py rest     # velocity tracking with --velocity-reset rest (*_rest_* files)
+"""
 import json, sys
 sys.path.insert(0, ".")
+if sys.argv[1:] not in ([], ["rest"]):
+    print("usage: results_table.py [rest]", file=sys.stderr)
+    sys.exit(2)
+REST = sys.argv[1:] == ["rest"]
 from rl.benchmark import PAPER
 from rl.scenarios import LEVEL_NAMES
 R = "docs/results"
@@ -12,6 +20,17 @@ def cell(prefix, task, lv):
 f1 = lambda xs: " ".join(f"{x:.1f}" for x in xs)
 def vt(c): return ("", "", "") if c is None else (f"{c['success_rate']:.0f}", f1(c["mae"]), f1(c["std"]))
 def sk(c): return ("", "", "", "") if c is None else (f"{c['success_rate']:.0f}", f"{c['range_cm']:.1f}", f"{c['speed_cm_s']:.1f}", f"{c['final_error_cm']:.1f}")
+if REST:
+    rows = [("**shipped policy**, rest reset", "rl_rest", None), ("LQR teacher, rest reset", "lqr_teacher_rest", None),
+            ("LQR (issue 6), rest reset", "lqr_rest", None)]
+    print("| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD |")
+    print("|---|---|---|---|---|")
+    for lv in (1, 2, 3, 4):
+        for name, pv, _ in rows:
+            print(f"| {name} | {LEVEL_NAMES[lv]} | {' | '.join(vt(cell(pv, 'velocity', lv)))} |")
+        p = PAPER["rl"][lv]
+        print(f"| RL (paper) | {LEVEL_NAMES[lv]} | {p['velocity'][0]} | {f1(p['velocity'][1])} | {f1(p['velocity'][2])} |")
+    sys.exit(0)
 rows = [("**shipped: imitation with transient trials**", "rl", "rl"),
         ("previous (velocity PPO checkpoint, station imitation)", "rl_prev", "rl_prev"),
         ("LQR teacher", "lqr_teacher", "lqr_teacher"),

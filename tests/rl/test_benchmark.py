@@ -68,3 +68,16 @@ def test_cli_eval_bad_model_one_line(tmp_path, capsys):
 def test_demo_hook(robot_xml):
     cell = lqr_station_demo(robot_xml, trials=1, seed=0)
     assert cell["trials_run"] == 1 and "success_rate" in cell and "markdown" in cell
+
+
+def test_cli_eval_rest_reset_is_recorded(robot_xml, tmp_path, capsys):
+    out = tmp_path / "r.json"
+    rc = main(["eval", "--controller", "lqr", "--task", "velocity", "--level", "1", "--trials", "2", "--seed", "4",
+               "--model", str(robot_xml), "--velocity-reset", "rest", "--json", str(out), "--no-progress"])
+    assert rc == 0
+    j = json.loads(out.read_text())
+    assert j["velocity_reset"] == "rest"
+    cell = j["cells"]["velocity/1"]
+    assert cell["success_rate"] == 100.0
+    assert sum(s ** 2 + m ** 2 for s, m in zip(cell["std"], cell["mean"])) > 0  # STD^2 + mean^2 = mean square
+    assert "(this model, rest reset)" in capsys.readouterr().out

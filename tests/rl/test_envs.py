@@ -178,3 +178,16 @@ def test_observation_map_matches_benchmark_sensors(robot_xml):
         env.data, env.command, env.prev_a = d, np.asarray(spec.command), prev / 5.5
         expect = env._obs(env._state(np.zeros(3)))
         assert pc.observation(o) == pytest.approx(expect, abs=1e-3)
+
+
+def test_torque_limit_scales_actions_and_is_bounded_by_the_motors(vj_xml):
+    from rl.envs import EnvError
+
+    env = BallbotEnv("velocity", EnvConfig(task="velocity", model_path=vj_xml, torque_limit=2.2, settle_steps=5))
+    env.reset(seed=0)
+    env.step(np.array([1.0, -0.5, 0.25]))
+    assert env.tau_max == 2.2
+    assert env.data.ctrl[list(env.n.wheel_actuators)] == pytest.approx([2.2, -1.1, 0.55])
+    assert BallbotEnv("velocity", EnvConfig(task="velocity", model_path=vj_xml)).tau_max == 5.5  # RobStride 05
+    with pytest.raises(EnvError, match=r"torque limit 9.0 N m must be in \(0, 5.5\]"):
+        BallbotEnv("velocity", EnvConfig(task="velocity", model_path=vj_xml, torque_limit=9.0))

@@ -231,6 +231,7 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     (["--warm-start", "lqr", "--warm-start-trials", "0"], "--warm-start-trials must be at least 1"),
     (["--warm-start", "lqr", "--warm-start-transient-trials", "-1"], "--warm-start-transient-trials must be at least 0"),
     (["--warm-start", "lqr", "--warm-start-epochs", "0"], "--warm-start-epochs must be at least 1"),
+    (["--torque-limit", "0"], "--torque-limit must be positive"),
 ])
 def test_cli_refuses_bad_warm_start_and_ppo_options(tmp_path, capsys, extra, message):
     from sysid.cli import main

@@ -30,6 +30,7 @@ def test_velocity_mae_std_pooled_over_successful_trials():
     # vx errors [-10, 10, 0, 0]: MAE 5, STD sqrt(50); vy [0, 0, 5, 5]: MAE 2.5, STD 2.5; wz [0, 0, 1, 3]
     assert out["mae"] == pytest.approx([5.0, 2.5, 1.0])
     assert out["std"] == pytest.approx([np.sqrt(50.0), 2.5, np.std([0, 0, 1, 3])])
+    assert out["mean"] == pytest.approx([0.0, 2.5, 1.0])  # signed: STD^2 + mean^2 = mean square (vy: 6.25 + 6.25)
 
 
 def test_settled_metrics_drop_the_first_second():
@@ -45,7 +46,7 @@ def test_settled_metrics_drop_the_first_second():
 
 def test_velocity_metrics_all_failed():
     out = velocity_metrics([_vt([[1.0, 0.0]], [0.0], (0, 0, 0), success=False)])
-    assert out["success_rate"] == 0.0 and out["mae"] is None
+    assert out["success_rate"] == 0.0 and out["mae"] is None and out["mean"] is None
     assert out["mae_settled"] is None and out["std_settled"] is None  # same keys as with successes
 
 

@@ -116,3 +116,36 @@ def test_uncontrolled_robot_falls_and_trial_ends_at_20_deg(robot_xml):
     assert not r.success and r.steps < s.horizon
     assert np.degrees(np.abs(r.tilt[-1]).max()) > 20.0
     assert np.degrees(np.abs(r.tilt[:-1]).max()) <= 20.0
+
+
+def test_velocity_resets_share_every_draw_but_the_velocities(robot_xml):
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    rolling = make_trials("velocity", 3, 4, 5, m)
+    rest = make_trials("velocity", 3, 4, 5, m, velocity_reset="rest")
+    torso = make_trials("velocity", 3, 4, 5, m, velocity_reset="torso")
+    for a, b, c in zip(rolling, rest, torso):
+        assert (a.yaw, a.roll, a.pitch, a.command, a.seed) == (b.yaw, b.roll, b.pitch, b.command, b.seed)
+        assert b.v == (0.0, 0.0) and b.w == (0.0, 0.0, 0.0) and b.velocity_reset == "rest"
+        assert (c.v, c.w) == (a.v, a.w) and a.velocity_reset == "rolling"
+    assert any(abs(x) > 0.05 for s in rolling for x in s.v)
+    with pytest.raises(ScenarioError, match="unknown velocity reset 'still'"):
+        make_trials("velocity", 1, 1, 0, m, velocity_reset="still")
+
+
+def test_torso_reset_moves_only_the_torso_and_rolling_rolls_the_ball(robot_xml):
+    import dataclasses
+
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    idx = RobotIndex.from_model(m)
+    base = make_trials("velocity", 1, 1, 2, m)[0]
+    spec = dataclasses.replace(base, v=(0.3, -0.2), w=(0.0, 0.05, 0.1))
+    d = reset_trial(m, dataclasses.replace(spec, velocity_reset="torso"), idx)
+    w_world = d.xmat[idx.torso].reshape(3, 3) @ np.array(spec.w)
+    lin = d.qvel[idx.torso_dadr:idx.torso_dadr + 3] + np.cross(w_world, d.xpos[idx.ball] - d.xpos[idx.torso])
+    assert lin[:2] == pytest.approx(spec.v, abs=1e-9) and lin[2] == pytest.approx(0.0, abs=1e-9)
+    assert d.qvel[idx.torso_dadr + 3:idx.torso_dadr + 6] == pytest.approx(spec.w, abs=1e-12)
+    others = np.delete(d.qvel, np.arange(idx.torso_dadr, idx.torso_dadr + 6))
+    assert np.abs(others).max() == 0.0  # ball, wheels, rollers and arms at rest
+    d = reset_trial(m, spec, idx)  # rolling: the ball carries v and the wheels turn
+    assert d.qvel[idx.ball_dadr:idx.ball_dadr + 2] == pytest.approx(spec.v, abs=1e-9)
+    assert np.abs(d.qvel[list(idx.wheel_dofs)]).max() > 0.1

@@ -1,0 +1,113 @@
+"""Wheel-ball normal forces of the LQR teacher, sampled at every physics step (docs/results.md, "The STD gap").
+
+    python data/policies/wheel_contact.py --command 0.5 [OPTIONS]            # from rest, constant vx command
+    python data/policies/wheel_contact.py --trial 17 [--level 1 --seed 1] [OPTIONS]   # a benchmark trial
+
+OPTIONS is a JSON object of LQRController fields to replace (as in teacher_sweep.py), e.g.
+'{"vel_clamp": 0.8, "torque_limit": 3.0}'. With --command, the first 1.5 s are skipped and the
+next 1.5 s recorded; with --trial, the first 1 s (or up to the fall). Prints, per wheel, the
+mean / min / max normal force [N] over the ball's contacts with that wheel's rollers, the share
+of physics steps in which that wheel does not touch the ball (zero normal force), and the mean
+vertical force the wheels put on the ball against the torso's weight.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from rl.benchmark import teacher_factory  # noqa: E402
+from rl.linearize import RobotIndex, euler_zyx  # noqa: E402
+from rl.scenarios import TILT_LIMIT, calibrate, make_trials, observe, reset_trial, trial_model  # noqa: E402
+from sysid.errors import BallbotError  # noqa: E402
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--command", type=float, help="constant vx command [m/s], start at rest, level 1")
+    g.add_argument("--trial", type=int, help="index of a velocity-tracking benchmark trial")
+    p.add_argument("options", nargs="?", default="{}")
+    p.add_argument("--level", type=int, default=1, choices=(1, 2, 3, 4))
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--model", default="data/policies/velocity/eval_model.xml")
+    a = p.parse_args()
+    try:
+        opts = json.loads(a.options)
+        assert isinstance(opts, dict)
+        m = mujoco.MjModel.from_xml_path(a.model)
+        c = dataclasses.replace(teacher_factory(m, "velocity")(m), **opts)
+    except (json.JSONDecodeError, AssertionError):
+        print(f"wheel_contact.py: options must be a JSON object, got {a.options!r}", file=sys.stderr)
+        return 2
+    except (TypeError, ValueError, BallbotError) as exc:
+        print(f"wheel_contact.py: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    if a.trial is not None and a.trial < 0:
+        print("wheel_contact.py: --trial must be 0 or more", file=sys.stderr)
+        return 2
+    idx = RobotIndex.from_model(m)
+    if a.command is not None:
+        base = make_trials("velocity", 1, 1, 0, m, velocity_reset="rest")[0]
+        spec, skip, steps = dataclasses.replace(base, yaw=0.0, command=(a.command, 0.0, 0.0)), 150, 300
+    else:
+        spec, skip, steps = make_trials("velocity", a.level, a.trial + 1, a.seed, m)[a.trial], 0, 100
+    ball = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ball")
+    wheel_of = {}
+    for gid in range(m.ngeom):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, gid) or ""
+        if name.startswith("roller_"):
+            wheel_of[gid] = int(name.split("_")[1])
+    if ball < 0 or not wheel_of:
+        print("wheel_contact.py: the model has no 'ball' geom or no 'roller_*' geoms", file=sys.stderr)
+        return 2
+    mt = trial_model(m, spec)
+    d = reset_trial(mt, spec, idx)
+    c.reset(spec, calibrate(mt, d, idx))
+    rng, prev, frc = np.random.default_rng(spec.seed), np.zeros(3), np.zeros(6)
+    normal, vertical, fell = [], [], None
+    for k in range(steps):
+        u = np.asarray(c.act(observe(mt, d, idx, spec, rng, prev)), float)
+        d.ctrl[list(idx.wheel_actuators)] = u
+        prev = u
+        for _ in range(5):
+            mujoco.mj_step(mt, d)
+            if k < skip:
+                continue
+            f, fz = np.zeros(3), 0.0
+            for i in range(d.ncon):
+                con = d.contact[i]
+                if ball not in (con.geom1, con.geom2):
+                    continue
+                other = con.geom2 if con.geom1 == ball else con.geom1
+                if other in wheel_of:
+                    mujoco.mj_contactForce(mt, d, i, frc)
+                    f[wheel_of[other]] += frc[0]
+                    fz += abs((con.frame.reshape(3, 3).T @ frc[:3])[2])
+            normal.append(f)
+            vertical.append(fz)
+        roll, pitch, _ = euler_zyx(d.xmat[idx.torso].reshape(3, 3))
+        if abs(roll) > TILT_LIMIT or abs(pitch) > TILT_LIMIT:
+            fell = k + 1
+            break
+    F = np.asarray(normal)
+    what = f"command vx {a.command} m/s from rest" if a.command is not None else \
+        f"trial {a.trial} (level {a.level}, seed {a.seed})"
+    print(f"{what}, teacher {opts or 'as shipped'}: {len(F)} physics steps recorded"
+          + (f", fell after {fell} control steps" if fell else ""))
+    print(f"  normal force per wheel [N]: mean {F.mean(0).round(1)}, min {F.min(0).round(1)}, max {F.max(0).round(0)}")
+    print(f"  share of physics steps without contact, per wheel: {(F <= 0).mean(0).round(3)}")
+    print(f"  mean vertical wheel force on the ball {np.mean(vertical):.1f} N "
+          f"(torso and arms weigh {m.body_subtreemass[idx.torso] * 9.81:.1f} N)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
