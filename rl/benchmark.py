@@ -69,12 +69,12 @@ def lqr_factory(m: mujoco.MjModel, q: str | None = None, r: str | None = None) -
 
 
 def teacher_factory(m: mujoco.MjModel, task: str, q: str | None = None, r: str | None = None) -> LQRFactory:
-    """The warm-start teacher (``rl.lqr.TEACHER_OPTIONS``) designed on ``m``; ``q`` replaces ``TEACHER_Q``."""
+    """The warm-start teacher (``rl.lqr.TEACHER_OPTIONS``) designed on ``m``; ``q`` replaces ``teacher_q(task)``."""
     import dataclasses
 
-    from .lqr import TEACHER_Q, teacher_options
+    from .lqr import teacher_options, teacher_q
 
-    return dataclasses.replace(lqr_factory(m, q if q else TEACHER_Q, r), options=teacher_options(m, task))
+    return dataclasses.replace(lqr_factory(m, q if q else teacher_q(task), r), options=teacher_options(m, task))
 
 
 # --------------------------------------------------------------------------- worker side

@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", default=None, metavar="OUT.png", help="trajectory plot of the first few trials")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--q", default=None, help="LQR state weights (see ballbot lqr --help); for lqr-teacher they "
-                                              "replace the teacher's rl.lqr.TEACHER_Q")
+                                              "replace the teacher's rl.lqr.teacher_q(task)")
     p.add_argument("--r", default=None, help="LQR input weights (see ballbot lqr --help)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 

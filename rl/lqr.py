@@ -191,8 +191,17 @@ TEACHER_OPTIONS: tuple[tuple[str, object], ...] = (("static", True), ("com_tilt"
 # instead of ~0.1 m/s after a 1 m excursion, so the 10-s range window sees the robot at the goal)
 TEACHER_OPTIONS_TASK = {"velocity": (("turn_lean", True), ("vel_clamp", 0.45)), "station": (("pos_clamp", 0.4),)}
 # Q overrides of the teacher's design (names of REDUCED_STATE, raw Q values): a stiffer yaw-rate
-# loop (wz max 0.08 rad/s instead of 0.6) against the floor's torsional friction
+# loop (wz max 0.08 rad/s instead of 0.6) against the floor's torsional friction; velocity tracking
+# stiffer still, wz max 0.05 rad/s (validation seed 1, 50 trials, levels 1 / 3 / 4: yaw-rate MAE
+# 1.56 / 1.70 / 1.53 -> 1.28 / 1.45 / 1.28e-2 rad/s, vx and vy unchanged, 100 % success;
+# docs/rl.md "Teacher")
 TEACHER_Q = "wz=150"
+TEACHER_Q_TASK = {"velocity": "wz=400", "station": TEACHER_Q}
+
+
+def teacher_q(task: str) -> str:
+    """Q overrides of the warm-start teacher of ``task`` (``ballbot eval --controller lqr-teacher``)."""
+    return TEACHER_Q_TASK[task]
 
 
 def teacher_options(m: mujoco.MjModel, task: str) -> tuple[tuple[str, object], ...]:

@@ -377,7 +377,7 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
 
     from .benchmark import teacher_factory
     from .imitation import DAGGER_SEED, dagger, load_into_ppo
-    from .lqr import TEACHER_Q
+    from .lqr import teacher_q
 
     if opts["teacher"] != "lqr-static":
         raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
@@ -392,7 +392,7 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
                 transient_horizon=int(opts["transient_horizon"]))
     load_into_ppo(agent, ws, venv)
     return {**opts, **ws.record(), "seed": DAGGER_SEED, "model": str(eval_model),
-            "teacher_q": TEACHER_Q, "teacher_gains": [list(r) for r in teacher.K],
+            "teacher_q": teacher_q(task), "teacher_gains": [list(r) for r in teacher.K],
             "teacher_options": dict(teacher.options)}
 
 

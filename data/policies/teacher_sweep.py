@@ -21,7 +21,7 @@ import numpy as np
 
 from rl.benchmark import run_trials, teacher_factory
 from rl.metrics import task_metrics
-from rl.scenarios import make_trials
+from rl.scenarios import VELOCITY_RESETS, make_trials
 from sysid.errors import BallbotError
 
 
@@ -30,11 +30,12 @@ def main() -> int:
     p.add_argument("task", choices=("velocity", "station"))
     p.add_argument("level", type=int, choices=(1, 2, 3, 4))
     p.add_argument("options", nargs="?", default="{}", help="JSON object of LQRController fields to replace")
-    p.add_argument("--q", default=None, help="teacher Q overrides (default rl.lqr.TEACHER_Q)")
+    p.add_argument("--q", default=None, help="teacher Q overrides (default rl.lqr.teacher_q(TASK))")
     p.add_argument("--trials", type=int, default=20)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--model", default="data/policies/velocity/eval_model.xml")
+    p.add_argument("--velocity-reset", default="rolling", choices=VELOCITY_RESETS)
     a = p.parse_args()
     try:
         opts = json.loads(a.options)
@@ -54,11 +55,11 @@ def main() -> int:
         print(f"options {a.options}: {exc}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    res = run_trials(a.model, make_trials(a.task, a.level, a.trials, a.seed, m), fac, a.workers, False, desc="")
+    res = run_trials(a.model, make_trials(a.task, a.level, a.trials, a.seed, m, velocity_reset=a.velocity_reset), fac, a.workers, False, desc="")
     met = task_metrics(a.task, res)
     keys = ("success_rate", "mae", "std", "range_cm", "speed_cm_s", "final_error_cm")
     show = {k: (np.round(met[k], 2).tolist() if met.get(k) is not None else None) for k in keys if k in met}
-    print(f"{a.task} L{a.level} q={a.q or 'TEACHER_Q'} {json.dumps(opts)}: {show} ({time.perf_counter() - t0:.0f} s)")
+    print(f"{a.task} L{a.level} q={a.q or 'teacher_q'} {json.dumps(opts)}: {show} ({time.perf_counter() - t0:.0f} s)")
     for r in res:
         if not r.success:
             print(f"  failed trial {r.spec.trial}: {r.steps} steps, tilt {np.degrees([r.spec.roll, r.spec.pitch]).round(1)} "

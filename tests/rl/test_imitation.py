@@ -259,3 +259,13 @@ def test_free_ball_training_steps_the_evaluation_model(tmp_path, robot_xml):
         train("station", out, steps=128, resume=True, n_envs=1, progress=False, subproc=False, free_ball=True)
     cfg2 = train("station", out, steps=128, resume=True, n_envs=1, progress=False, subproc=False)
     assert cfg2["train_model_kind"] == "free ball (evaluation model)" and cfg2["env"]["model_path"] == m_path
+
+
+def test_teacher_yaw_weight_is_per_task(robot_xml):
+    from rl.lqr import teacher_q
+
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    kv, ks = np.array(teacher_factory(m, "velocity").K), np.array(teacher_factory(m, "station").K)
+    assert (teacher_q("velocity"), teacher_q("station")) == ("wz=400", "wz=150")
+    assert np.abs(kv[:, 9]).sum() > 1.3 * np.abs(ks[:, 9]).sum()  # stiffer yaw-rate loop for tracking
+    assert np.abs(kv[:, :9] - ks[:, :9]).max() < 0.05 * np.abs(ks[:, :9]).max()  # the rest nearly as is
