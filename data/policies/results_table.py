@@ -25,24 +25,16 @@ if REST:
             ("previous velocity policy (5.5 N m action scale, yaw weight 150), rest reset", "rl_prev_rest", None),
             ("LQR teacher, rest reset", "lqr_teacher_rest", None),
             ("LQR (issue 6), rest reset", "lqr_rest", None)]
-    print("| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD | SK success (%) | SK range (cm) | SK speed (cm/s) | SK final error (cm) |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for lv in (1, 2, 3, 4):
-        for name, pv, ps in rows:
-            v = vt(cell(pv, "velocity", lv)); k = sk(cell(ps, "station", lv)) if ps else ("", "", "", "")
-            print(f"| {name} | {LEVEL_NAMES[lv]} | {' | '.join(v)} | {' | '.join(k)} |")
-        p = PAPER["rl"][lv]
-        print(f"| RL (paper) | {LEVEL_NAMES[lv]} | {p['velocity'][0]} | {f1(p['velocity'][1])} | {f1(p['velocity'][2])} | {p['station'][0]} | {p['station'][1]} | {p['station'][2]} | / |")
-    sys.exit(0)
-rows = [("**shipped: imitation with transient trials** (velocity: 2.2 N m action scale, yaw weight 400)", "rl", "rl"),
-        ("previous (velocity: 5.5 N m action scale, yaw weight 150; station: without transient trials)", "rl_prev", "rl_prev"),
-        ("LQR teacher", "lqr_teacher", "lqr_teacher"),
-        ("LQR (this repo, issue 6)", "lqr", "lqr")]
+else:
+    rows = [("**shipped: imitation with transient trials** (velocity: 2.2 N m action scale, yaw weight 400)", "rl", "rl"),
+            ("previous (velocity: 5.5 N m action scale, yaw weight 150; station: without transient trials)", "rl_prev", "rl_prev"),
+            ("LQR teacher", "lqr_teacher", "lqr_teacher"),
+            ("LQR (this repo, issue 6)", "lqr", "lqr")]
 print("| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD | SK success (%) | SK range (cm) | SK speed (cm/s) | SK final error (cm) |")
 print("|---|---|---|---|---|---|---|---|---|")
 for lv in (1, 2, 3, 4):
     for name, pv, ps in rows:
-        v = vt(cell(pv, "velocity", lv)); s = sk(cell(ps, "station", lv)) if ps else ("(same)", "", "", "")
-        print(f"| {name} | {LEVEL_NAMES[lv]} | {' | '.join(v)} | {' | '.join(s)} |")
+        v = vt(cell(pv, "velocity", lv)); k = sk(cell(ps, "station", lv)) if ps else ("", "", "", "")
+        print(f"| {name} | {LEVEL_NAMES[lv]} | {' | '.join(v)} | {' | '.join(k)} |")
     p = PAPER["rl"][lv]
     print(f"| RL (paper) | {LEVEL_NAMES[lv]} | {p['velocity'][0]} | {f1(p['velocity'][1])} | {f1(p['velocity'][2])} | {p['station'][0]} | {p['station'][1]} | {p['station'][2]} | / |")
