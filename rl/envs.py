@@ -341,11 +341,14 @@ class BallbotEnv(gym.Env):
         self.n = Names.from_model(self.model)
         if abs(self.model.opt.timestep * cfg.frame_skip - 0.01) > 1e-9:
             raise EnvError(f"timestep {self.model.opt.timestep} s x frame_skip {cfg.frame_skip} is not 0.01 s")
-        ctrl = self.model.actuator_ctrlrange[list(self.n.wheel_actuators)]
-        motor = float(np.min(np.abs(ctrl)))
+        wheels = list(self.n.wheel_actuators)
+        limited = bool(np.all(self.model.actuator_ctrllimited[wheels]))
+        motor = float(np.min(np.abs(self.model.actuator_ctrlrange[wheels]))) if limited else math.inf
         if cfg.torque_limit is not None and not 0 < cfg.torque_limit <= motor:
             raise EnvError(f"torque limit {cfg.torque_limit} N m must be in (0, {motor:g}] (the wheel motors' ctrlrange)")
-        self.tau_max = float(cfg.torque_limit or motor)
+        if cfg.torque_limit is None and not limited:
+            raise EnvError("the wheel motors have no ctrlrange: give a torque limit for action 1")
+        self.tau_max = float(cfg.torque_limit if cfg.torque_limit is not None else motor)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         dim = obs_dim(task, cfg.arm_obs)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)

@@ -1,14 +1,16 @@
 """Wheel-ball normal forces of the LQR teacher, sampled at every physics step (docs/results.md, "The STD gap").
 
-    python data/policies/wheel_contact.py --command 0.5 [OPTIONS]            # from rest, constant vx command
-    python data/policies/wheel_contact.py --trial 17 [--level 1 --seed 1] [OPTIONS]   # a benchmark trial
+    python data/policies/wheel_contact.py --command 0.5 [OPTIONS] [--q Q]            # from rest, constant vx command
+    python data/policies/wheel_contact.py --trial 17 [--level 1 --seed 1] [OPTIONS] [--q Q]   # a benchmark trial
 
 OPTIONS is a JSON object of LQRController fields to replace (as in teacher_sweep.py), e.g.
-'{"vel_clamp": 0.8, "torque_limit": 3.0}'. With --command, the first 1.5 s are skipped and the
-next 1.5 s recorded; with --trial, the first 1 s (or up to the fall). Prints, per wheel, the
+'{"vel_clamp": 0.8, "torque_limit": 3.0}'; --q replaces the teacher's Q overrides
+(rl.lqr.teacher_q("velocity")). The torques are clipped to the wheel ctrlrange and held for the
+control period, as in rl.scenarios.run_trial. With --command, the first 1.5 s are skipped and
+the next 1.5 s recorded; with --trial, the first 1 s (or up to the fall). Prints, per wheel, the
 mean / min / max normal force [N] over the ball's contacts with that wheel's rollers, the share
 of physics steps in which that wheel does not touch the ball (zero normal force), and the mean
-vertical force the wheels put on the ball against the torso's weight.
+downward force the wheels put on the ball against the torso's weight.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from rl.benchmark import teacher_factory  # noqa: E402
 from rl.linearize import RobotIndex, euler_zyx  # noqa: E402
-from rl.scenarios import TILT_LIMIT, calibrate, make_trials, observe, reset_trial, trial_model  # noqa: E402
+from rl.scenarios import CONTROL_DT, TILT_LIMIT, calibrate, make_trials, observe, reset_trial, trial_model  # noqa: E402
 from sysid.errors import BallbotError  # noqa: E402
 
 
@@ -38,12 +40,13 @@ def main() -> int:
     p.add_argument("--level", type=int, default=1, choices=(1, 2, 3, 4))
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--model", default="data/policies/velocity/eval_model.xml")
+    p.add_argument("--q", default=None, help="teacher Q overrides (default rl.lqr.teacher_q('velocity'))")
     a = p.parse_args()
     try:
         opts = json.loads(a.options)
         assert isinstance(opts, dict)
         m = mujoco.MjModel.from_xml_path(a.model)
-        c = dataclasses.replace(teacher_factory(m, "velocity")(m), **opts)
+        c = dataclasses.replace(teacher_factory(m, "velocity", a.q)(m), **opts)
     except (json.JSONDecodeError, AssertionError):
         print(f"wheel_contact.py: options must be a JSON object, got {a.options!r}", file=sys.stderr)
         return 2
@@ -71,13 +74,16 @@ def main() -> int:
     mt = trial_model(m, spec)
     d = reset_trial(mt, spec, idx)
     c.reset(spec, calibrate(mt, d, idx))
+    calib = calibrate(mt, d, idx)
+    lo, hi = calib.wheel_ctrlrange[:, 0], calib.wheel_ctrlrange[:, 1]
+    nsub = max(1, int(round(CONTROL_DT / mt.opt.timestep)))
     rng, prev, frc = np.random.default_rng(spec.seed), np.zeros(3), np.zeros(6)
-    normal, vertical, fell = [], [], None
+    normal, down, fell = [], [], None
     for k in range(steps):
-        u = np.asarray(c.act(observe(mt, d, idx, spec, rng, prev)), float)
+        u = np.clip(np.asarray(c.act(observe(mt, d, idx, spec, rng, prev)), float).reshape(3), lo, hi)
         d.ctrl[list(idx.wheel_actuators)] = u
         prev = u
-        for _ in range(5):
+        for _ in range(nsub):
             mujoco.mj_step(mt, d)
             if k < skip:
                 continue
@@ -90,21 +96,27 @@ def main() -> int:
                 if other in wheel_of:
                     mujoco.mj_contactForce(mt, d, i, frc)
                     f[wheel_of[other]] += frc[0]
-                    fz += abs((con.frame.reshape(3, 3).T @ frc[:3])[2])
+                    # contact-frame force of geom1 on geom2, in world axes; the ball's share by its side
+                    on_ball = (con.frame.reshape(3, 3).T @ frc[:3]) * (1.0 if con.geom2 == ball else -1.0)
+                    fz -= on_ball[2]
             normal.append(f)
-            vertical.append(fz)
+            down.append(fz)
         roll, pitch, _ = euler_zyx(d.xmat[idx.torso].reshape(3, 3))
         if abs(roll) > TILT_LIMIT or abs(pitch) > TILT_LIMIT:
             fell = k + 1
             break
+    if not normal:
+        print(f"wheel_contact.py: the robot fell after {fell} control steps, before the recorded window",
+              file=sys.stderr)
+        return 1
     F = np.asarray(normal)
     what = f"command vx {a.command} m/s from rest" if a.command is not None else \
         f"trial {a.trial} (level {a.level}, seed {a.seed})"
-    print(f"{what}, teacher {opts or 'as shipped'}: {len(F)} physics steps recorded"
+    print(f"{what}, teacher {opts or 'as shipped'}{f', Q {a.q}' if a.q else ''}: {len(F)} physics steps recorded"
           + (f", fell after {fell} control steps" if fell else ""))
     print(f"  normal force per wheel [N]: mean {F.mean(0).round(1)}, min {F.min(0).round(1)}, max {F.max(0).round(0)}")
     print(f"  share of physics steps without contact, per wheel: {(F <= 0).mean(0).round(3)}")
-    print(f"  mean vertical wheel force on the ball {np.mean(vertical):.1f} N "
+    print(f"  mean downward wheel force on the ball {np.mean(down):.1f} N "
           f"(torso and arms weigh {m.body_subtreemass[idx.torso] * 9.81:.1f} N)")
     return 0
 

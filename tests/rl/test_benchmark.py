@@ -76,8 +76,24 @@ def test_cli_eval_rest_reset_is_recorded(robot_xml, tmp_path, capsys):
                "--model", str(robot_xml), "--velocity-reset", "rest", "--json", str(out), "--no-progress"])
     assert rc == 0
     j = json.loads(out.read_text())
-    assert j["velocity_reset"] == "rest"
-    cell = j["cells"]["velocity/1"]
-    assert cell["success_rate"] == 100.0
-    assert sum(s ** 2 + m ** 2 for s, m in zip(cell["std"], cell["mean"])) > 0  # STD^2 + mean^2 = mean square
+    assert j["velocity_reset"] == "rest" and j["cells"]["velocity/1"]["success_rate"] == 100.0
     assert "(this model, rest reset)" in capsys.readouterr().out
+
+
+def test_evaluate_runs_the_trials_of_the_chosen_reset(robot_xml):
+    import numpy as np
+
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    f = lqr_factory(m)
+    rest = evaluate(robot_xml, f, ["velocity"], [1], trials=2, seed=4, workers=1, progress=False, velocity_reset="rest")
+    roll = evaluate(robot_xml, f, ["velocity"], [1], trials=2, seed=4, workers=1, progress=False)
+    r_rest, r_roll = rest["_results"][("velocity", 1)], roll["_results"][("velocity", 1)]
+    assert all(r.spec.v == (0.0, 0.0) and r.spec.velocity_reset == "rest" for r in r_rest)
+    assert all(r.spec.velocity_reset == "rolling" for r in r_roll) and any(abs(x) > 0.05 for r in r_roll for x in r.spec.v)
+    # the first recorded velocity follows the reset: near rest versus the sampled initial velocity
+    v0_rest = max(float(np.abs(r.v_body[0]).max()) for r in r_rest)
+    v0_roll = max(float(np.abs(r.v_body[0]).max()) for r in r_roll)
+    assert v0_rest < 0.05 < v0_roll
+    c = rest["cells"]["velocity/1"]
+    e = np.concatenate([(r.v_body - np.asarray(r.spec.command[:2])) * 100.0 for r in r_rest])
+    assert np.array(c["std"][:2]) ** 2 + np.array(c["mean"][:2]) ** 2 == pytest.approx((e ** 2).mean(0), rel=1e-9)

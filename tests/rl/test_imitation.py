@@ -269,3 +269,15 @@ def test_teacher_yaw_weight_is_per_task(robot_xml):
     assert (teacher_q("velocity"), teacher_q("station")) == ("wz=400", "wz=150")
     assert np.abs(kv[:, 9]).sum() > 1.3 * np.abs(ks[:, 9]).sum()  # stiffer yaw-rate loop for tracking
     assert np.abs(kv[:, :9] - ks[:, :9]).max() < 0.05 * np.abs(ks[:, :9]).max()  # the rest nearly as is
+
+
+def test_resume_refuses_a_new_torque_limit(tmp_path):
+    from rl.train import TrainError
+
+    run = tmp_path / "run"
+    run.mkdir()
+    for f in ("policy.zip", "vecnormalize.pkl"):
+        (run / f).write_bytes(b"")
+    (run / "config.json").write_text(json.dumps({"task": "velocity", "env": {"task": "velocity", "torque_limit": None}}))
+    with pytest.raises(TrainError, match="keeps the run's action scale"):
+        train("velocity", run, resume=True, overrides={"torque_limit": 2.2}, steps=10)

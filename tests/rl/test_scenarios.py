@@ -118,15 +118,19 @@ def test_uncontrolled_robot_falls_and_trial_ends_at_20_deg(robot_xml):
     assert np.degrees(np.abs(r.tilt[:-1]).max()) <= 20.0
 
 
-def test_velocity_resets_share_every_draw_but_the_velocities(robot_xml):
+@pytest.mark.parametrize("task,level", [("velocity", 2), ("velocity", 3), ("velocity", 4), ("station", 3)])
+def test_velocity_resets_share_every_draw_but_the_velocities(robot_xml, task, level):
+    import dataclasses
+
     m = mujoco.MjModel.from_xml_path(str(robot_xml))
-    rolling = make_trials("velocity", 3, 4, 5, m)
-    rest = make_trials("velocity", 3, 4, 5, m, velocity_reset="rest")
-    torso = make_trials("velocity", 3, 4, 5, m, velocity_reset="torso")
+    rolling = make_trials(task, level, 4, 5, m)
+    rest = make_trials(task, level, 4, 5, m, velocity_reset="rest")
+    torso = make_trials(task, level, 4, 5, m, velocity_reset="torso")
     for a, b, c in zip(rolling, rest, torso):
-        assert (a.yaw, a.roll, a.pitch, a.command, a.seed) == (b.yaw, b.roll, b.pitch, b.command, b.seed)
+        same = dict(v=a.v, w=a.w, velocity_reset="rolling")
+        assert dataclasses.replace(b, **same) == a and dataclasses.replace(c, **same) == a
         assert b.v == (0.0, 0.0) and b.w == (0.0, 0.0, 0.0) and b.velocity_reset == "rest"
-        assert (c.v, c.w) == (a.v, a.w) and a.velocity_reset == "rolling"
+        assert (c.v, c.w) == (a.v, a.w) and c.velocity_reset == "torso" and a.velocity_reset == "rolling"
     assert any(abs(x) > 0.05 for s in rolling for x in s.v)
     with pytest.raises(ScenarioError, match="unknown velocity reset 'still'"):
         make_trials("velocity", 1, 1, 0, m, velocity_reset="still")
