@@ -137,7 +137,7 @@ def make_trials(task: str, level: int, n: int, seed: int, m: mujoco.MjModel | No
     """The n trials of (task, level) for ``seed``; ``m`` is needed for level 4 (arm ranges).
 
     ``velocity_reset`` (one of VELOCITY_RESETS) changes only how the same sampled v and w
-    enter the initial state, so both resets share every random draw."""
+    enter the initial state, so every mode shares every random draw."""
     if velocity_reset not in VELOCITY_RESETS:
         raise ScenarioError(f"unknown velocity reset {velocity_reset!r} (choose from {', '.join(VELOCITY_RESETS)})")
     if task not in TASKS:
