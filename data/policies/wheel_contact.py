@@ -9,8 +9,9 @@ OPTIONS is a JSON object of LQRController fields to replace (as in teacher_sweep
 control period, as in rl.scenarios.run_trial. With --command, the first 1.5 s are skipped and
 the next 1.5 s recorded; with --trial, the first 1 s (or up to the fall). Prints, per wheel, the
 mean / min / max normal force [N] over the ball's contacts with that wheel's rollers, the share
-of physics steps in which that wheel does not touch the ball (zero normal force), and the mean
-downward force the wheels put on the ball against the torso's weight.
+of physics steps in which that wheel does not touch the ball (zero normal force), the wheel
+torques over the same window, and the mean downward force the wheels put on the ball against
+the torso's weight.
 """
 
 from __future__ import annotations
@@ -78,11 +79,13 @@ def main() -> int:
     lo, hi = calib.wheel_ctrlrange[:, 0], calib.wheel_ctrlrange[:, 1]
     nsub = max(1, int(round(CONTROL_DT / mt.opt.timestep)))
     rng, prev, frc = np.random.default_rng(spec.seed), np.zeros(3), np.zeros(6)
-    normal, down, fell = [], [], None
+    normal, down, torque, fell = [], [], [], None
     for k in range(steps):
         u = np.clip(np.asarray(c.act(observe(mt, d, idx, spec, rng, prev)), float).reshape(3), lo, hi)
         d.ctrl[list(idx.wheel_actuators)] = u
         prev = u
+        if k >= skip:
+            torque.append(u)
         for _ in range(nsub):
             mujoco.mj_step(mt, d)
             if k < skip:
@@ -116,6 +119,8 @@ def main() -> int:
           + (f", fell after {fell} control steps" if fell else ""))
     print(f"  normal force per wheel [N]: mean {F.mean(0).round(1)}, min {F.min(0).round(1)}, max {F.max(0).round(0)}")
     print(f"  share of physics steps without contact, per wheel: {(F <= 0).mean(0).round(3)}")
+    U = np.asarray(torque)
+    print(f"  wheel torque [N m]: mean {U.mean(0).round(3)}, mean |u| {np.abs(U).mean():.3f}, max |u| {np.abs(U).max():.2f}")
     print(f"  mean downward wheel force on the ball {np.mean(down):.1f} N "
           f"(torso and arms weigh {m.body_subtreemass[idx.torso] * 9.81:.1f} N)")
     return 0
