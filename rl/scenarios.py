@@ -342,11 +342,10 @@ def reset_trial(m: mujoco.MjModel, spec: TrialSpec, idx: RobotIndex | None = Non
     d.qpos[:] = q
     d.qvel[:] = 0.0
     mujoco.mj_forward(m, d)
-    Rt = d.xmat[idx.torso].reshape(3, 3)
-    w_world = Rt @ np.asarray(spec.w, float)
     if spec.velocity_reset == "torso":
         d.qvel[:] = torso_only_velocity(m, d, idx, np.array([spec.v[0], spec.v[1], 0.0]), np.asarray(spec.w, float))
     else:
+        w_world = d.xmat[idx.torso].reshape(3, 3) @ np.asarray(spec.w, float)
         d.qvel[:] = lift_velocity(m, d, idx, np.array([spec.v[0], spec.v[1], *w_world]))
     for a, target in zip(idx.arm_actuators, arms):
         d.ctrl[a] = target

@@ -74,8 +74,8 @@ def main() -> int:
         return 2
     mt = trial_model(m, spec)
     d = reset_trial(mt, spec, idx)
-    c.reset(spec, calibrate(mt, d, idx))
     calib = calibrate(mt, d, idx)
+    c.reset(spec, calib)
     lo, hi = calib.wheel_ctrlrange[:, 0], calib.wheel_ctrlrange[:, 1]
     nsub = max(1, int(round(CONTROL_DT / mt.opt.timestep)))
     rng, prev, frc = np.random.default_rng(spec.seed), np.zeros(3), np.zeros(6)
