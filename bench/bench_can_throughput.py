@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from sysid.can.emulator import EmulatorConfig
-from sysid.can.runner import Limits, run_emulated
-from sysid.experiments import ChirpExperiment
+from sysid.experiment.profiles import ChirpExperiment
+from sysid.experiment.runner import Limits, run_emulated
 
 
 def rss_mb() -> float:

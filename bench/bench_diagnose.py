@@ -14,10 +14,10 @@ import os
 import resource
 import time
 
-from sysid.diagnose import diagnose
-from sysid.experiments import ChirpExperiment, RampExperiment
-from sysid.fit import fit_recordings
-from sysid.synthetic import synthetic_recording
+from sysid.diagnosis.selection import diagnose
+from sysid.experiment.profiles import ChirpExperiment, RampExperiment
+from sysid.experiment.synthetic import synthetic_recording
+from sysid.fit.problem import fit_recordings
 from tribology import Cogging, ComposedModel, CoulombViscous, Latency, SensorSpec, Stribeck
 
 NOM = {"J": 6e-4, "Dc": 0.1, "Dv": 0.005}

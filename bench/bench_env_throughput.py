@@ -19,7 +19,8 @@ import time
 
 import numpy as np
 
-from rl.envs import BallbotEnv, EnvConfig, default_model_path
+from rl.envs.config import EnvConfig
+from rl.envs.env import BallbotEnv, default_model_path
 
 
 def _policy(obs: np.ndarray, task: str, rng: np.random.Generator, random: bool) -> np.ndarray:
@@ -48,7 +49,7 @@ def bench_single(task: str, seconds: float, random: bool, model: str) -> dict:
 def bench_vec(task: str, seconds: float, n_envs: int, random: bool, model: str) -> dict:
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    from rl.train import EnvFactory
+    from rl.training.ppo import EnvFactory
 
     cfg = EnvConfig(task=task, model_path=model).to_json()
     venv = SubprocVecEnv([EnvFactory(cfg, 1000 * k) for k in range(n_envs)])

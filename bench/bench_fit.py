@@ -16,9 +16,9 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 
-from sysid.experiments import RampExperiment
-from sysid.fit import OutputErrorProblem, equation_error_guess, fit_recordings
-from sysid.synthetic import synthetic_recording
+from sysid.experiment.profiles import RampExperiment
+from sysid.experiment.synthetic import synthetic_recording
+from sysid.fit.problem import OutputErrorProblem, equation_error_guess, fit_recordings
 from tribology import MATH, CoulombViscous, SensorSpec
 
 TRUTH = {"J": 6e-4, "Dc": 0.1, "Dv": 0.005}

@@ -9,14 +9,29 @@ Public API (implementation in the private-by-convention submodules):
 * :func:`replay_torque` - replay a torque command on the bench rig.
 """
 
-from .bench_rig import build_bench_spec, wheel_own_inertia
-from .identified import generate, load_fits, tune_friction_softness
-from .mjcf_mapping import EFFECTS, MappingError, apply_model
-from .omniwheel import rolling_radius_profile
-from .params import (BallParams, BodyParams, ModelGenError, MotorParams, RobotParams, RollerParams, ServoParams,
-                     SolverParams, WheelParams)
-from .replay import replay_recording, replay_torque
-from .robot import build_robot_spec, ik_matrix, measure_speed, read_provenance, wheel_rates_for_ball_velocity
+from model_gen.bench_rig import build_bench_spec, wheel_own_inertia
+from model_gen.identified import generate, load_fits, tune_friction_softness
+from model_gen.mjcf_mapping import EFFECTS, MappingError, apply_model
+from model_gen.omniwheel import rolling_radius_profile
+from model_gen.params import (
+    BallParams,
+    BodyParams,
+    ModelGenError,
+    MotorParams,
+    RobotParams,
+    RollerParams,
+    ServoParams,
+    SolverParams,
+    WheelParams,
+)
+from model_gen.replay import replay_recording, replay_torque
+from model_gen.robot import (
+    build_robot_spec,
+    ik_matrix,
+    measure_speed,
+    read_provenance,
+    wheel_rates_for_ball_velocity,
+)
 
 __all__ = [
     "EFFECTS", "BallParams", "BodyParams", "MappingError", "ModelGenError", "MotorParams", "RobotParams",

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,17 +23,16 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from model_gen import names as N
+from model_gen.bench_rig import build_bench_spec, wheel_own_inertia
+from model_gen.mjcf_mapping import MappingError, Target, apply_model
+from model_gen.params import ModelGenError, RobotParams
+from model_gen.replay import as_recording, replay_torque
+from model_gen.robot import build_robot_spec, measure_speed, set_provenance, settled_ball_offset, wheel_names
 from sysid.errors import BallbotError, ReportError
+from sysid.fit.report import read_report, report_blocks
 from sysid.provenance import now_utc, sha256_file, tool_version
-from tribology import CoulombViscous
 
-from .bench_rig import build_bench_spec, wheel_own_inertia
-from .mjcf_mapping import MappingError, Target, apply_model
-from .params import ModelGenError, RobotParams
-from .replay import as_recording, replay_torque
-from .robot import build_robot_spec, settled_ball_offset, measure_speed, set_provenance, wheel_names
-
-UNITS = {p.name: p.units for p in CoulombViscous.parameters}
 CREEP_TORQUE_FRACTION = 0.8
 # Encoder resolution of the RobStride angle field (+-4 pi over 16 bits) [rad].
 Q_STEP = 8.0 * math.pi / 65535.0
@@ -53,66 +51,15 @@ class WheelFit:
     recordings: list[dict[str, Any]] = field(default_factory=list)
 
 
-def _check_block(path: str, prefix: str, block: dict) -> tuple[str, dict[str, float], dict[str, float | None]]:
-    if not isinstance(block, dict):
-        raise ReportError(f"{path}: field '{prefix.rstrip('.') or 'report'}' must be an object")
-    model = block.get("model", "coulomb_viscous")
-    if not isinstance(model, str) or not model.startswith("coulomb_viscous"):
-        raise ReportError(f"{path}: field '{prefix}model' is {model!r}; expected coulomb_viscous[+effects]")
-    params = block.get("params")
-    if not isinstance(params, dict):
-        raise ReportError(f"{path}: field '{prefix}params' is missing or not an object")
-    values: dict[str, float] = {}
-    for name, entry in params.items():
-        f = f"{prefix}params.{name}"
-        if not isinstance(entry, dict) or "value" not in entry:
-            raise ReportError(f"{path}: field '{f}.value' is missing")
-        v = entry["value"]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ReportError(f"{path}: field '{f}.value' is not a finite number ({v!r})")
-        units = entry.get("units")
-        if name in UNITS and units is not None and units != UNITS[name]:
-            raise ReportError(f"{path}: field '{f}.units' is {units!r}, expected {UNITS[name]!r} (unit mistake?)")
-        values[name] = float(v)
-    for name in UNITS:
-        if name not in values:
-            raise ReportError(f"{path}: field '{prefix}params.{name}.value' is missing")
-        try:
-            CoulombViscous.parameter(name).check(values[name])
-        except ValueError as exc:
-            raise ReportError(f"{path}: field '{prefix}params.{name}.value': {exc}") from None
-    brk: dict[str, float | None] = {"pos": None, "neg": None}
-    b = block.get("breakaway")
-    if isinstance(b, dict):
-        for d in ("pos", "neg"):
-            tau = (b.get(d) or {}).get("tau") if isinstance(b.get(d), dict) else None
-            if tau is not None:
-                if not isinstance(tau, (int, float)) or not math.isfinite(tau) or tau < 0:
-                    raise ReportError(f"{path}: field '{prefix}breakaway.{d}.tau' is not a non-negative number ({tau!r})")
-                brk[d] = float(tau)
-    return model, values, brk
-
-
-def load_fits(paths: Sequence[str | Path]) -> list[WheelFit]:
-    """Read and check fit reports; one :class:`WheelFit` per motor block, in file then motor order."""
-    from sysid.report import read_report
-
+def load_fits(reports: Sequence[str | Path | dict]) -> list[WheelFit]:
+    """Fit reports (paths, or reports already read with :func:`sysid.fit.report.read_report`) as one
+    :class:`WheelFit` per motor block, in report then motor order."""
     fits: list[WheelFit] = []
-    for raw in paths:
-        report = read_report(raw)  # schema, params.{J,Dc,Dv}.value; adds sha256 and path
-        path = str(report["path"])
-        prov = report.get("provenance") if isinstance(report.get("provenance"), dict) else {}
-        inputs = prov.get("inputs") if isinstance(prov.get("inputs"), list) else []
-        motors = report.get("motors")
-        if isinstance(motors, dict) and motors:
-            blocks = [(str(mid), f"motors.{mid}.", blk) for mid, blk in motors.items()]
-        else:
-            blocks = [(str(report.get("motor", "1")), "", report)]
-        for mid, prefix, blk in blocks:
-            model, values, brk = _check_block(path, prefix, blk)
-            recs = [{"path": i.get("path"), "sha256": i.get("sha256"), "motor": i.get("motor")}
-                    for i in inputs if isinstance(i, dict) and str(i.get("motor", mid)) == mid]
-            fits.append(WheelFit(mid, model, values, brk, path, str(report["sha256"]), recs))
+    for raw in reports:
+        report = raw if isinstance(raw, dict) else read_report(raw)
+        for block in report_blocks(report):
+            fits.append(WheelFit(block.motor, block.model, block.values, block.breakaway, str(report["path"]),
+                                 str(report["sha256"]), block.recordings))
     return fits
 
 
@@ -153,7 +100,7 @@ def recording_creep(recordings: Sequence[Any], breakaway: float) -> dict[str, fl
 
 def allowed_creep(fit: WheelFit) -> dict[str, Any]:
     """Creep [rad/s] the model may show: the recording's (or the encoder resolution when the recording is not found)."""
-    from sysid.io import load_recordings
+    from sysid.recording.load import load_recordings
 
     tau_b = fit.breakaway.get("pos") or fit.values["Dc"]
     recs = []
@@ -180,9 +127,9 @@ def _bench_model(p: RobotParams, values: dict[str, float], model_name: str, solr
                  solimp: list[float] | None) -> mujoco.MjModel:
     spec = build_bench_spec(p)
     own = wheel_own_inertia(spec)
-    apply_model(model_name, Target(spec, "wheel_0", "wheel_0_motor", p.solver.timestep, own, values.get("J")), values)
+    apply_model(model_name, Target(spec, N.wheel_joint(0), N.wheel_actuator(0), p.solver.timestep, own, values.get("J")), values)
     if solref is not None:
-        j = spec.joint("wheel_0")
+        j = spec.joint(N.wheel_joint(0))
         j.solref_friction = solref
         j.solimp_friction = solimp
     return spec.compile()
@@ -199,8 +146,8 @@ def measure_creep(model: mujoco.MjModel, torque: float, settle: float = 0.5, dur
 
 def measure_breakaway(model: mujoco.MjModel, peak: float, rate: float = 0.1) -> dict[str, float | None]:
     """Breakaway torques [N m] of a ramp replay (0 -> +-peak at ``rate`` N m/s), read with sysid's detector."""
-    from sysid.breakaway import detect_breakaway
-    from sysid.experiments import RampExperiment
+    from sysid.experiment.profiles import RampExperiment
+    from sysid.fit.breakaway import detect_breakaway
 
     tau = RampExperiment(rate=rate, peak=peak).profile(500.0)
     tr = replay_torque(model, np.arange(tau.size) / 500.0, tau)
@@ -270,10 +217,11 @@ def apply_identified(spec: mujoco.MjSpec, p: RobotParams, fits: list[WheelFit], 
     return out
 
 
-def generate(fit: str | Path | Sequence[str | Path] | None = None, kind: str = "robot", virtual_joint: bool = False,
+def generate(fit: str | Path | dict | Sequence[str | Path | dict] | None = None, kind: str = "robot", virtual_joint: bool = False,
              out: str | Path = "model.xml", params: RobotParams | None = None, primitive: str = "ellipsoid",
              speed_seconds: float = 1.0, tune: bool = True) -> tuple[Path, dict[str, Any]]:
-    """Generate the robot (``kind="robot"``) or bench-rig (``kind="bench"``) MJCF, optionally from fit reports.
+    """Generate the robot (``kind="robot"``) or bench-rig (``kind="bench"``) MJCF, optionally from fit reports
+    (paths, or reports checked by :func:`sysid.fit.report.check_report`).
 
     Returns the written path and ``info`` with nq, nv, nu, n_bodies, n_hinges,
     mass [kg], steps_per_s (measured physics steps per second on this core),
@@ -282,8 +230,9 @@ def generate(fit: str | Path | Sequence[str | Path] | None = None, kind: str = "
     if kind not in ("robot", "bench"):
         raise ModelGenError(f"kind={kind!r} must be 'robot' or 'bench'")
     p = params or RobotParams()
-    paths = [] if fit is None else ([fit] if isinstance(fit, (str, Path)) else list(fit))
-    fits = load_fits(paths) if paths else []
+    items = [] if fit is None else ([fit] if isinstance(fit, (str, Path, dict)) else list(fit))
+    reports = [x if isinstance(x, dict) else read_report(x) for x in items]
+    fits = load_fits(reports)
     if kind == "robot":
         offset = settled_ball_offset(p, primitive) if virtual_joint else None
         spec = build_robot_spec(p, virtual_joint=virtual_joint, primitive=primitive, ball_offset=offset)
@@ -292,7 +241,7 @@ def generate(fit: str | Path | Sequence[str | Path] | None = None, kind: str = "
         if virtual_joint:
             raise ModelGenError("--virtual-joint applies to the robot, not to the bench rig")
         spec = build_bench_spec(p, primitive=primitive)
-        joints = ["wheel_0"]
+        joints = [N.wheel_joint(0)]
     ident: dict[str, Any] = {}
     if fits:
         wheel_fits = assign_wheels(fits, len(joints)) if kind == "robot" else fits[:1]
@@ -302,7 +251,7 @@ def generate(fit: str | Path | Sequence[str | Path] | None = None, kind: str = "
     prov = {"generator": f"model_gen ({kind})", "kind": kind, "tool": "ballbot-sysid", "version": tool_version(),
             "time": now_utc(), "virtual_joint": bool(virtual_joint), "roller_primitive": primitive,
             **({"virtual_joint_ball_offset": [float(x) for x in offset]} if kind == "robot" and virtual_joint else {}),
-            "params": p.to_json(), "fit_reports": [{"path": str(x), "sha256": sha256_file(x)} for x in paths],
+            "params": p.to_json(), "fit_reports": [{"path": r["path"], "sha256": r["sha256"]} for r in reports],
             "identified": ident}
     set_provenance(spec, prov)
     lines = [f"generated by ballbot-sysid {tool_version()} model_gen ({kind}) at {prov['time']}"]

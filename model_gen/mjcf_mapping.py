@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 
-from .params import ModelGenError
+from model_gen.params import ModelGenError
 
 
 class MappingError(ModelGenError):

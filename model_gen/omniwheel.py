@@ -31,7 +31,9 @@ import mujoco
 import numpy as np
 from scipy.optimize import minimize
 
-from .params import ModelGenError, RollerParams, WheelParams
+from model_gen import names
+from model_gen.params import ModelGenError, RollerParams, WheelParams
+from model_gen.rotations import quat_from_axes
 
 PRIMITIVES = ("ellipsoid", "capsule", "sphere")
 
@@ -103,14 +105,6 @@ def design_rollers(wheel: WheelParams, roller: RollerParams, primitive: str = "e
     return shapes
 
 
-def _quat_from_axes(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Unit quaternion of the rotation whose columns are the body axes x, y, z (in the parent frame)."""
-    mat = np.column_stack([x, y, z]).reshape(-1)
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, mat)
-    return q
-
-
 def add_omniwheel(
     parent: mujoco.MjsBody,
     index: int,
@@ -129,15 +123,15 @@ def add_omniwheel(
     Collision filtering is left to explicit contact pairs: every geom here has
     contype = conaffinity = 0.
     """
-    body = parent.add_body(name=f"wheel_{index}", pos=list(pos), quat=list(quat))
-    body.add_joint(name=f"wheel_{index}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
-    body.add_geom(name=f"wheel_{index}_hub", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+    body = parent.add_body(name=names.wheel_joint(index), pos=list(pos), quat=list(quat))
+    body.add_joint(name=names.wheel_joint(index), type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
+    body.add_geom(name=names.wheel_hub(index), type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                   size=[wheel.hub_radius, wheel.hub_halfwidth, 0], mass=wheel.hub_mass,
                   contype=0, conaffinity=0, group=1, rgba=list(wheel.rgba))
     shapes = design_rollers(wheel, roller, primitive)
     if smooth:
         total = sum(s.mass for s in shapes)
-        body.add_geom(name=f"wheel_{index}_rim", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        body.add_geom(name=names.wheel_rim(index), type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                       size=[wheel.radius, roller.fat_radius, 0], mass=total,
                       contype=0, conaffinity=0, rgba=[0.9, 0.5, 0.1, 1])
         return body
@@ -146,25 +140,25 @@ def add_omniwheel(
         th = 2.0 * math.pi * r / N
         radial = np.array([math.cos(th), math.sin(th), 0.0])
         tangent = np.array([-math.sin(th), math.cos(th), 0.0])
-        q = _quat_from_axes(radial, np.cross(tangent, radial), tangent)  # local z = roller axis
-        rb = body.add_body(name=f"roller_{index}_{r}", pos=list(s.d * radial), quat=list(q))
-        rb.add_joint(name=f"roller_{index}_{r}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
+        q = quat_from_axes(radial, np.cross(tangent, radial), tangent)  # local z = roller axis
+        rb = body.add_body(name=names.roller(index, r), pos=list(s.d * radial), quat=list(q))
+        rb.add_joint(name=names.roller(index, r), type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
                      damping=roller.damping, armature=roller.armature)
         rgba = [0.85, 0.2, 0.1, 1] if s.fat else [0.2, 0.3, 0.85, 1]
         if primitive == "ellipsoid":
-            rb.add_geom(name=f"roller_{index}_{r}", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=[s.b, s.b, s.a],
+            rb.add_geom(name=names.roller(index, r), type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=[s.b, s.b, s.a],
                         mass=s.mass, contype=0, conaffinity=0, rgba=rgba)
         elif primitive == "capsule":
-            rb.add_geom(name=f"roller_{index}_{r}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[s.b, max(s.a, 1e-4), 0],
+            rb.add_geom(name=names.roller(index, r), type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[s.b, max(s.a, 1e-4), 0],
                         mass=s.mass, contype=0, conaffinity=0, rgba=rgba)
         else:
-            rb.add_geom(name=f"roller_{index}_{r}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[s.b, 0, 0],
+            rb.add_geom(name=names.roller(index, r), type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[s.b, 0, 0],
                         mass=s.mass, contype=0, conaffinity=0, rgba=rgba)
     return body
 
 
 def roller_geom_names(index: int, wheel: WheelParams) -> list[str]:
-    return [f"roller_{index}_{r}" for r in range(wheel.n_rollers)]
+    return [names.roller(index, r) for r in range(wheel.n_rollers)]
 
 
 def rolling_radius_profile(wheel: WheelParams | None = None, roller: RollerParams | None = None,
@@ -188,7 +182,7 @@ def rolling_radius_profile(wheel: WheelParams | None = None, roller: RollerParam
                             pos=[D, 0, 0], contype=0, conaffinity=0)
     m = spec.compile()
     d = mujoco.MjData(m)
-    jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "wheel_0")
+    jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, names.wheel_joint(0))
     probe = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "probe")
     rollers = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in roller_geom_names(0, wheel)]
     angles = np.linspace(0.0, 4.0 * math.pi / wheel.n_rollers, n)

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from model_gen import names as N
+
 
 @dataclass
 class ReplayTrace:
@@ -26,7 +28,7 @@ class ReplayTrace:
 
 
 def replay_torque(model: mujoco.MjModel, t: np.ndarray, tau_cmd: np.ndarray, q0: float = 0.0, qd0: float = 0.0,
-                  joint: str = "wheel_0", actuator: str = "wheel_0_motor") -> ReplayTrace:
+                  joint: str = N.wheel_joint(0), actuator: str = N.wheel_actuator(0)) -> ReplayTrace:
     """Run ``tau_cmd`` [N m] (held from t[k] to t[k+1]) on ``model`` and sample the wheel at ``t`` [s]."""
     t = np.asarray(t, float)
     tau_cmd = np.asarray(tau_cmd, float)
@@ -61,7 +63,7 @@ def replay_recording(model: mujoco.MjModel, recording) -> ReplayTrace:
 
 def as_recording(trace: ReplayTrace, source: str = "<mujoco bench replay>", motor: str = "1"):
     """Wrap a replay as a noise-free :class:`sysid.recording.Recording` (for breakaway detection etc.)."""
-    from sysid.recording import Recording
+    from sysid.recording.base import Recording
 
     return Recording(t=trace.t, tau_cmd=trace.tau_cmd, q=trace.q, qd=trace.qd, motor=motor,
                      meta={"synthetic": True, "generator": "model_gen.replay"}, source=source)

@@ -20,11 +20,13 @@ from typing import Any, Sequence
 import mujoco
 import numpy as np
 
-from .omniwheel import _quat_from_axes, add_omniwheel, roller_geom_names
-from .params import ModelGenError, RobotParams
+from model_gen import names as N
+from model_gen.index import RobotIndex
+from model_gen.omniwheel import add_omniwheel, roller_geom_names
+from model_gen.params import ModelGenError, RobotParams
+from model_gen.rotations import quat_from_axes
+from model_gen.settle import Hold, settle_held
 
-ARM_SIDES = ("left", "right")
-HEAD_JOINTS = ("head_yaw", "head_pitch")
 PROVENANCE_TEXT = "ballbot_provenance"
 
 _CONE = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
@@ -34,11 +36,11 @@ _INTEGRATOR = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicitfast": mujoco
 
 
 def wheel_names() -> list[str]:
-    return [f"wheel_{i}" for i in range(3)]
+    return list(N.WHEEL_JOINTS)
 
 
 def servo_joint_names() -> list[str]:
-    return [*HEAD_JOINTS, *(f"arm_{s}_{k}" for s in ARM_SIDES for k in range(1, 5))]
+    return list(N.ARM_JOINTS)
 
 
 def wheel_geometry(p: RobotParams) -> list[dict[str, np.ndarray]]:
@@ -51,8 +53,8 @@ def wheel_geometry(p: RobotParams) -> list[dict[str, np.ndarray]]:
     out = []
     al = p.wheel.zenith
     dist = p.ball.radius + p.wheel.radius - p.wheel.preload
-    for i in range(3):
-        ph = p.wheel.azimuth0 + 2.0 * math.pi * i / 3.0
+    for i in range(N.N_WHEELS):
+        ph = p.wheel.azimuth0 + 2.0 * math.pi * i / N.N_WHEELS
         n = np.array([math.sin(al) * math.cos(ph), math.sin(al) * math.sin(ph), math.cos(al)])
         e = np.array([-math.sin(ph), math.cos(ph), 0.0])
         a = np.cross(n, e)
@@ -126,14 +128,14 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
 
     world = spec.worldbody
     world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=0, conaffinity=0,
+    world.add_geom(name=N.FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=0, conaffinity=0,
                    rgba=[0.55, 0.6, 0.65, 1])
     rb = p.ball.radius
     z0 = rb  # ball centre height at rest
 
     # --- torso (floating base); origin at the ball centre --------------------------------------------------
-    torso = world.add_body(name="torso", pos=[0, 0, z0])
-    torso.add_freejoint(name="torso_free")
+    torso = world.add_body(name=N.TORSO, pos=[0, 0, z0])
+    torso.add_freejoint(name=N.TORSO_JOINT)
     body = p.body
     m_wheels = 3 * (p.wheel.hub_mass + sum((p.roller.fat_mass if (k % 2 == 0 or not p.wheel.alternating) else p.roller.thin_mass)
                                              for k in range(p.wheel.n_rollers)))
@@ -153,28 +155,29 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
                    rgba=[0.3, 0.3, 0.35, 1])
     torso.add_geom(name="wheel_plate", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.13, 0.006, 0], pos=[0, 0, 0.20],
                    contype=0, conaffinity=0, rgba=[0.3, 0.3, 0.35, 1])
-    torso.add_site(name="B", pos=[0, 0, 0], size=[0.01, 0, 0])
-    torso.add_site(name="imu", pos=list(body.imu_pos), size=[0.01, 0, 0])
-    torso.add_site(name="iphone", pos=list(body.iphone_pos), size=[0.01, 0, 0])
+    torso.add_site(name=N.SITE_B, pos=[0, 0, 0], size=[0.01, 0, 0])
+    torso.add_site(name=N.SITE_IMU, pos=list(body.imu_pos), size=[0.01, 0, 0])
+    torso.add_site(name=N.SITE_IPHONE, pos=list(body.iphone_pos), size=[0.01, 0, 0])
 
     # --- omni-wheels ----------------------------------------------------------------------------------------
     for i, g in enumerate(wheel_geometry(p)):
         x = -g["n"]  # roller 0 points at the ball at q = 0
         z = g["a"]
-        q = _quat_from_axes(x, np.cross(z, x), z)
+        q = quat_from_axes(x, np.cross(z, x), z)
         add_omniwheel(torso, i, g["c"], q, p.wheel, p.roller, primitive, smooth=smooth_wheels)
 
     # --- head: yaw then pitch -------------------------------------------------------------------------------
-    h1 = torso.add_body(name="head_yaw", pos=[0, 0, body.neck_height])
-    _add_servo_joint(h1, "head_yaw", [0, 0, 1], (-3.14, 3.14), p)
+    head_yaw, head_pitch = N.HEAD_JOINTS
+    h1 = torso.add_body(name=head_yaw, pos=[0, 0, body.neck_height])
+    _add_servo_joint(h1, head_yaw, [0, 0, 1], (-3.14, 3.14), p)
     _link_geom(h1, body.head[0], np.array([0, 0, 1.0]))
-    h2 = h1.add_body(name="head_pitch", pos=[0, 0, 0.052])
-    _add_servo_joint(h2, "head_pitch", [0, 1, 0], (-1.5, 1.5), p)
+    h2 = h1.add_body(name=head_pitch, pos=[0, 0, 0.052])
+    _add_servo_joint(h2, head_pitch, [0, 1, 0], (-1.5, 1.5), p)
     _link_geom(h2, body.head[1], np.array([0.45, 0, 0.9]))
 
     # --- arms: shoulder pitch (y), roll (x), yaw (z), elbow (y) ------------------------------------------------
-    from .params import ARM_RANGES
-    for side in ARM_SIDES:
+    from model_gen.params import ARM_RANGES
+    for side in N.ARM_SIDES:
         sy = 1.0 if side == "left" else -1.0
         parent = torso
         offsets = [[0, sy * body.shoulder_offset, body.shoulder_height], [0, sy * 0.052, 0], [0, 0, -0.134], [0, 0, -0.125]]
@@ -191,12 +194,12 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
 
     # --- ball ------------------------------------------------------------------------------------------------
     if virtual_joint:
-        ball = torso.add_body(name="ball", pos=list(ball_offset) if ball_offset is not None else [0, 0, 0])
-        ball.add_joint(name="virtual_ball_joint", type=mujoco.mjtJoint.mjJNT_BALL, damping=p.virtual_joint_damping)
+        ball = torso.add_body(name=N.BALL, pos=list(ball_offset) if ball_offset is not None else [0, 0, 0])
+        ball.add_joint(name=N.VIRTUAL_BALL_JOINT, type=mujoco.mjtJoint.mjJNT_BALL, damping=p.virtual_joint_damping)
     else:
-        ball = world.add_body(name="ball", pos=[0, 0, z0])
-        ball.add_freejoint(name="ball_free")
-    ball.add_geom(name="ball", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rb, 0, 0], mass=p.ball.mass,
+        ball = world.add_body(name=N.BALL, pos=[0, 0, z0])
+        ball.add_freejoint(name=N.BALL_JOINT)
+    ball.add_geom(name=N.BALL, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rb, 0, 0], mass=p.ball.mass,
                   typeinertia=(mujoco.mjtGeomInertia.mjINERTIA_SHELL if p.ball.shell else mujoco.mjtGeomInertia.mjINERTIA_VOLUME),
                   contype=0, conaffinity=0, rgba=list(p.ball.rgba))
     ball.add_geom(name="ball_marker", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.3 * rb, 0.02 * rb, 1.01 * rb * 0.3],
@@ -205,26 +208,26 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
     # --- contact pairs ----------------------------------------------------------------------------------------
     solimp = [*p.ball.rubber_solimp, 0.5, 2.0]
     sl, tor, roll = p.solver.floor_friction
-    spec.add_pair(name="ball_floor", geomname1="floor", geomname2="ball", condim=6,
+    spec.add_pair(name=N.BALL_FLOOR_PAIR, geomname1=N.FLOOR, geomname2=N.BALL, condim=6,
                   friction=[sl, sl, tor, roll, roll], solimp=solimp)
     if not smooth_wheels:
-        for i in range(3):
+        for i in range(N.N_WHEELS):
             for g in roller_geom_names(i, p.wheel):
-                spec.add_pair(name=f"ball_{g}", geomname1=g, geomname2="ball", condim=3,
+                spec.add_pair(name=f"ball_{g}", geomname1=g, geomname2=N.BALL, condim=3,
                               friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4], solimp=solimp)
     else:
-        for i in range(3):
-            spec.add_pair(name=f"ball_wheel_{i}_rim", geomname1=f"wheel_{i}_rim", geomname2="ball", condim=3,
+        for i in range(N.N_WHEELS):
+            spec.add_pair(name=f"ball_{N.wheel_rim(i)}", geomname1=N.wheel_rim(i), geomname2=N.BALL, condim=3,
                           friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4], solimp=solimp)
 
     # --- wheel joints' friction and actuators ----------------------------------------------------------------------
     wm = p.wheel_motor
-    for name in wheel_names():
+    for k, name in enumerate(N.WHEEL_JOINTS):
         j = spec.joint(name)
         j.damping[0] = wm.damping
         j.frictionloss = wm.frictionloss
         j.armature = wm.armature
-        a = spec.add_actuator(name=f"{name}_motor", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a = spec.add_actuator(name=N.wheel_actuator(k), target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         a.set_to_motor()
         a.gear[0] = 1.0
         a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -234,7 +237,7 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
     sm = p.servo_motor
     for name in servo_joint_names():
         j = spec.joint(name)
-        a = spec.add_actuator(name=f"{name}_servo", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a = spec.add_actuator(name=N.servo_actuator(name), target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         a.set_to_position(kp=p.servo.kp, dampratio=p.servo.dampratio)
         a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.ctrlrange = list(j.range)
@@ -243,16 +246,17 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
 
     # --- sensors ----------------------------------------------------------------------------------------------
     S, O = mujoco.mjtSensor, mujoco.mjtObj
-    spec.add_sensor(name="imu_gyro", type=S.mjSENS_GYRO, objtype=O.mjOBJ_SITE, objname="imu")
-    spec.add_sensor(name="imu_quat", type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_SITE, objname="imu")
-    spec.add_sensor(name="imu_acc", type=S.mjSENS_ACCELEROMETER, objtype=O.mjOBJ_SITE, objname="imu")
-    spec.add_sensor(name="B_vel", type=S.mjSENS_VELOCIMETER, objtype=O.mjOBJ_SITE, objname="B")
-    spec.add_sensor(name="iphone_pos", type=S.mjSENS_FRAMEPOS, objtype=O.mjOBJ_SITE, objname="iphone")
-    spec.add_sensor(name="iphone_quat", type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_SITE, objname="iphone")
-    for name in wheel_names():
-        spec.add_sensor(name=f"{name}_pos", type=S.mjSENS_JOINTPOS, objtype=O.mjOBJ_JOINT, objname=name)
-        spec.add_sensor(name=f"{name}_vel", type=S.mjSENS_JOINTVEL, objtype=O.mjOBJ_JOINT, objname=name)
-        spec.add_sensor(name=f"{name}_torque", type=S.mjSENS_JOINTACTFRC, objtype=O.mjOBJ_JOINT, objname=name)
+    spec.add_sensor(name=N.SENSOR_GYRO, type=S.mjSENS_GYRO, objtype=O.mjOBJ_SITE, objname=N.SITE_IMU)
+    spec.add_sensor(name=N.SENSOR_IMU_QUAT, type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_SITE, objname=N.SITE_IMU)
+    spec.add_sensor(name=N.SENSOR_ACC, type=S.mjSENS_ACCELEROMETER, objtype=O.mjOBJ_SITE, objname=N.SITE_IMU)
+    spec.add_sensor(name=N.SENSOR_B_VEL, type=S.mjSENS_VELOCIMETER, objtype=O.mjOBJ_SITE, objname=N.SITE_B)
+    spec.add_sensor(name=N.SENSOR_IPHONE_POS, type=S.mjSENS_FRAMEPOS, objtype=O.mjOBJ_SITE, objname=N.SITE_IPHONE)
+    spec.add_sensor(name=N.SENSOR_IPHONE_QUAT, type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_SITE, objname=N.SITE_IPHONE)
+    for name in N.WHEEL_JOINTS:
+        s_pos, s_vel, s_tau = N.joint_sensors(name)
+        spec.add_sensor(name=s_pos, type=S.mjSENS_JOINTPOS, objtype=O.mjOBJ_JOINT, objname=name)
+        spec.add_sensor(name=s_vel, type=S.mjSENS_JOINTVEL, objtype=O.mjOBJ_JOINT, objname=name)
+        spec.add_sensor(name=s_tau, type=S.mjSENS_JOINTACTFRC, objtype=O.mjOBJ_JOINT, objname=name)
 
     # --- rest pose keyframe and provenance --------------------------------------------------------------------
     set_provenance(spec, {"generator": "model_gen.robot", "kind": "robot", "virtual_joint": bool(virtual_joint),
@@ -293,7 +297,7 @@ def measure_speed(model: mujoco.MjModel, seconds: float = 2.0, seed: int = 0, to
     """
     rng = np.random.default_rng(seed)
     d = mujoco.MjData(model)
-    wheels = [i for i in (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"wheel_{k}_motor") for k in range(3)) if i >= 0]
+    wheels = [i for i in (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in N.WHEEL_ACTUATORS) if i >= 0]
     h = model.opt.timestep
     for _ in range(int(round(settle / h))):
         mujoco.mj_step(model, d)
@@ -324,7 +328,7 @@ def measure_speed(model: mujoco.MjModel, seconds: float = 2.0, seed: int = 0, to
 
 def wheel_ball_normal_force(m: mujoco.MjModel, d: mujoco.MjData) -> float:
     """Sum of the normal forces [N] of all wheel-roller / ball contacts in ``d`` (after mj_forward)."""
-    ball = m.body("ball").id
+    ball = m.body(N.BALL).id
     f6 = np.zeros(6)
     total = 0.0
     for i in range(d.ncon):
@@ -351,19 +355,12 @@ def settled_ball_offset(p: RobotParams | None = None, primitive: str = "ellipsoi
     """
     m = build_robot_spec(p, virtual_joint=False, primitive=primitive).compile()
     d = mujoco.MjData(m)
-    J = mujoco.mjtObj.mjOBJ_JOINT
-    tq = int(m.jnt_qposadr[mujoco.mj_name2id(m, J, "torso_free")])
-    td = int(m.jnt_dofadr[mujoco.mj_name2id(m, J, "torso_free")])
-    bq = int(m.jnt_qposadr[mujoco.mj_name2id(m, J, "ball_free")])
-    bd = int(m.jnt_dofadr[mujoco.mj_name2id(m, J, "ball_free")])
-    xy_t, xy_b = d.qpos[tq:tq + 2].copy(), d.qpos[bq:bq + 2].copy()
-    for _ in range(int(seconds / m.opt.timestep)):
-        mujoco.mj_step(m, d)
-        d.qpos[tq:tq + 2], d.qpos[bq:bq + 2] = xy_t, xy_b  # held upright and in place; free vertically
-        d.qpos[tq + 3:tq + 7] = d.qpos[bq + 3:bq + 7] = (1.0, 0.0, 0.0, 0.0)
-        vz_t, vz_b = d.qvel[td + 2], d.qvel[bd + 2]
-        d.qvel[:] = 0.0
-        d.qvel[td + 2], d.qvel[bd + 2] = vz_t, vz_b
+    idx = RobotIndex.from_model(m)
+    upright = np.array([1.0, 0.0, 0.0, 0.0])
+    holds = [Hold(idx.torso_qadr, d.qpos[idx.torso_qadr:idx.torso_qadr + 2].copy(), upright),
+             Hold(idx.ball_qadr, d.qpos[idx.ball_qadr:idx.ball_qadr + 2].copy(), upright)]
+    # held upright and in place; free vertically
+    settle_held(m, d, int(seconds / m.opt.timestep), holds, {idx.torso_dadr + 2: 1.0, idx.ball_dadr + 2: 1.0})
     d.qvel[:] = 0.0
     mujoco.mj_forward(m, d)
     target = wheel_ball_normal_force(m, d)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sysid.experiments import RampExperiment
-from sysid.synthetic import synthetic_recording
+from sysid.experiment.profiles import RampExperiment
+from sysid.experiment.synthetic import synthetic_recording
 from tribology import SensorSpec
 
 TRUTH = {"J": 6.0e-4, "Dc": 0.10, "Dv": 0.005}

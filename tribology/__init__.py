@@ -1,12 +1,11 @@
 """Friction and actuator models, each defined once for CasADi, numpy and MJCF export."""
 
-from ._backend import CASADI, MATH, NUMPY
-from ._model import RotorModel
-from ._parameter import Parameter
-from ._stepping import decay_gain, friction_step, shrink
-from .bench import BenchSimulator, BenchTrace, SensorSpec, ThermalSpec
-from .coulomb_viscous import CoulombViscous
-from .effects import (
+from tribology._backend import CASADI, MATH, NUMPY
+from tribology._model import RotorModel
+from tribology._parameter import Parameter
+from tribology._stepping import decay_gain, friction_step, shrink
+from tribology.coulomb_viscous import CoulombViscous
+from tribology.effects import (
     EFFECT_NAMES,
     Cogging,
     ComposedModel,
@@ -20,6 +19,7 @@ from .effects import (
     Stribeck,
     effect_by_name,
 )
+from tribology.simulator import BenchSimulator, BenchTrace, SensorSpec, ThermalSpec
 
 __all__ = [
     "EFFECT_NAMES",

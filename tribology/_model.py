@@ -15,9 +15,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from ._backend import NUMPY
-from ._parameter import Parameter
-from ._stepping import friction_step
+from tribology._backend import NUMPY
+from tribology._parameter import Parameter
+from tribology._stepping import friction_step
 
 
 class _either:

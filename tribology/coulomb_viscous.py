@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from ._backend import NUMPY
-from ._model import RotorModel
-from ._parameter import Parameter
+from tribology._backend import NUMPY
+from tribology._model import RotorModel
+from tribology._parameter import Parameter
 
 J = Parameter(
     "J", "kg m^2", 6e-4, 1e-6, 1.0,

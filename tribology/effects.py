@@ -14,12 +14,11 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from ._backend import NUMPY
-from ._model import RotorModel
-from ._parameter import Parameter
-from ._stepping import shrink
-from .coulomb_viscous import CoulombViscous
-
+from tribology._backend import NUMPY
+from tribology._model import RotorModel
+from tribology._parameter import Parameter
+from tribology._stepping import shrink
+from tribology.coulomb_viscous import CoulombViscous
 
 LUGRE_MAX_STEP = 2.5e-4  # [s] longest step integrated in one linearly implicit LuGre update
 LUGRE_SUBSTEPS = 10

@@ -1,5 +1,5 @@
-"""CAN side of the toolkit: RobStride protocol codec, emulated motors, experiment runner, log import."""
+"""CAN side of the toolkit: the RobStride protocol codec and emulated motors on python-can's virtual bus."""
 
-from .protocol import SCALES, CommType, Fault, Mode, ScaleTable, scale_for
+from sysid.can.protocol import SCALES, CommType, Fault, Mode, ScaleTable, scale_for
 
 __all__ = ["SCALES", "CommType", "Fault", "Mode", "ScaleTable", "scale_for"]

@@ -31,9 +31,8 @@ from dataclasses import dataclass, field
 import can
 import numpy as np
 
+from sysid.can import protocol as P
 from tribology import BenchSimulator, CoulombViscous, RotorModel, SensorSpec, ThermalSpec
-
-from . import protocol as P
 
 FAULT_KINDS = ("overtemp", "encoder", "drop", "latency")
 

@@ -5,19 +5,18 @@ from __future__ import annotations
 from dataclasses import replace
 
 import mujoco
-import numpy as np
 import pytest
 
+from ballbot.cli import main
 from model_gen import RobotParams, build_bench_spec, generate, load_fits, wheel_own_inertia
 from model_gen.identified import measure_breakaway, measure_creep, recording_creep
 from model_gen.mjcf_mapping import Target, apply_model
 from model_gen.params import SolverParams
 from model_gen.replay import replay_recording, replay_torque
-from sysid.cli import main
-from sysid.experiments import RampExperiment
-from sysid.io_csv import write_csv
-from sysid.metrics import nrmse
-from sysid.synthetic import synthetic_recording
+from sysid.experiment.profiles import RampExperiment
+from sysid.experiment.synthetic import synthetic_recording
+from sysid.fit.metrics import nrmse
+from sysid.recording.csv_file import write_csv
 from tribology import BenchSimulator, CoulombViscous
 
 TRUTH = dict(J=6e-4, Dc=0.1, Dv=0.005)

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from sysid.cli import main
+from ballbot.cli import main
 
 GOOD = {"schema": "ballbot-sysid/fit/1", "motor": "1", "model": "coulomb_viscous",
         "params": {"J": {"value": 6e-4, "units": "kg m^2"}, "Dc": {"value": 0.1, "units": "N m"},

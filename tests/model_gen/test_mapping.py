@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import mujoco
-import numpy as np
 import pytest
 
 from model_gen import EFFECTS, MappingError, RobotParams, apply_model, build_bench_spec, wheel_own_inertia

@@ -1,0 +1,1 @@
+"""The ``ballbot`` command line: the dispatcher (:mod:`ballbot.cli`) and one module per subcommand."""

@@ -1,0 +1,113 @@
+"""``ballbot demo``: the whole pipeline on bundled and emulated data, start to finish.
+
+1. fit the bundled synthetic example recordings (CSV);
+2. run the paper's ramp experiment on an emulated RobStride 05 over python-can's
+   virtual bus, record it to MCAP and fit it;
+3. regenerate the roller-level robot MJCF from that fit (size and speed);
+4. diagnose an emulated motor with a concealed effect (held-out fit before/after,
+   MuJoCo confirmation, plots);
+5. a short LQR station-keeping run on the regenerated model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from functools import partial
+from pathlib import Path
+
+from ballbot.cli import warn
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+EMULATED_TRUTH = {"J": 5.5e-4, "Dc": 0.095, "Dv": 0.006}
+CONCEALED_COGGING = {"amplitude": 0.015, "harmonic": 12.0, "phase": 0.7}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default="ballbot-demo", metavar="DIR", help="where reports, plots and models go (default ./ballbot-demo)")
+    p.add_argument("--skip-lqr", action="store_true", help="leave out the LQR station-keeping stage")
+
+
+def _stage(title: str) -> None:
+    print(f"\n== {title} ==", flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    from sysid.experiment.profiles import RampExperiment
+    from sysid.experiment.runner import Limits, run_emulated_experiment
+    from sysid.fit.batch import fit_files, tables
+    from sysid.fit.plots import fit_plots
+    from sysid.fit.report import write_report
+    from tribology import Cogging, ComposedModel, CoulombViscous
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    say = partial(warn, "ballbot demo")
+
+    _stage("1. fit the bundled example recordings (synthetic; truth in data/recordings/README.md)")
+    recordings = sorted((DATA / "recordings").glob("ramp_synthetic_*.csv"))
+    results, report = fit_files(recordings, warn=say)
+    print(tables(results))
+    fit_json = write_report(report, out / "fit_examples.json")
+    plots = []
+    for motor, (result, _) in results.items():
+        plots += fit_plots(result, CoulombViscous(), out / "plots", prefix=f"fit_motor{motor}")
+    print(f"fit report: {fit_json}; {len(plots)} plots in {out / 'plots'}")
+
+    _stage("2. emulated ramp experiment over virtual CAN -> MCAP -> fit")
+    # The emulator shares this process and CPU with the logger, so a busy machine can stall
+    # its replies; the demo allows 250 ms before the watchdog trips (a real bus keeps 20 ms).
+    limits = Limits(watchdog_s=0.25)
+    mcap = out / "emulated_ramp.mcap"
+    t0 = time.perf_counter()
+    run_emulated_experiment(mcap, motors=(1,), emulate_params=EMULATED_TRUTH,
+                            experiment=RampExperiment(rate=0.1, peak=0.2, cycles=1), seed=1, limits=limits)
+    print(f"recorded {mcap} in {time.perf_counter() - t0:.1f} s (emulator truth {EMULATED_TRUTH})")
+    results, report = fit_files([mcap], warn=say)
+    print(tables(results))
+    fit_mcap = write_report(report, out / "fit_emulated.json")
+    dc = report["params"]["Dc"]["value"]
+    print(f"fit report: {fit_mcap}; Dc {dc:.5f} N m vs emulated {EMULATED_TRUTH['Dc']} "
+          f"({100 * (dc / EMULATED_TRUTH['Dc'] - 1):+.2f} %)")
+
+    _stage("3. regenerate the roller-level robot from the fit")
+    from model_gen import generate
+
+    model_xml, info = generate(fit_mcap, kind="robot", out=out / "robot_identified.xml", speed_seconds=1.0)
+    print(f"model {model_xml}: nq {info['nq']}, nv {info['nv']}, nu {info['nu']}, bodies {info['n_bodies']}, "
+          f"hinges {info['n_hinges']}, mass {info['mass']:.2f} kg")
+    print(f"physics speed: {info['steps_per_s']:.0f} steps/s on one core = {info['realtime_factor']:.1f}x real time")
+
+    _stage("4. diagnosis: an emulated motor with a concealed effect (the tool is not told which)")
+    from ballbot.diagnose import format_report
+    from model_gen.confirm import mujoco_confirmation
+    from sysid.diagnosis.plots import diagnosis_plots
+    from sysid.diagnosis.selection import diagnose
+    from sysid.output import jsonable
+    from sysid.recording.load import load_recordings
+
+    hidden = out / "emulated_concealed.mcap"
+    run_emulated_experiment(hidden, motors=(1,), emulate_params={**EMULATED_TRUTH, **CONCEALED_COGGING},
+                            model=ComposedModel([Cogging()]),
+                            experiment=RampExperiment(rate=0.05, peak=0.15, cycles=1, rest=0.8), seed=2,
+                            limits=limits)
+    recs = load_recordings([hidden])
+    diag = diagnose(recs)
+    diag.report["mujoco"] = mujoco_confirmation(diag, recs, out / "bench_improved.xml")
+    print(format_report(diag.report))
+    (out / "diagnosis.json").write_text(json.dumps(jsonable(diag.report), indent=2) + "\n")
+    paths = diagnosis_plots(diag, out / "plots", recs[0].dt)
+    print(f"(concealed truth: cogging {CONCEALED_COGGING}); report {out / 'diagnosis.json'}; "
+          f"plots {', '.join(p.name for p in paths)}")
+
+    if not args.skip_lqr:
+        _stage("5. LQR station keeping on the regenerated model (3 trials, level 1)")
+        from rl.benchmark.evaluate import lqr_station_demo
+
+        cell = lqr_station_demo(model_xml, trials=3, seed=0)
+        print(cell["markdown"])
+
+    print(f"\ndemo finished in {time.perf_counter() - t_start:.1f} s; outputs in {out}/")
+    return 0

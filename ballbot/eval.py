@@ -1,0 +1,81 @@
+"""``ballbot eval``: the paper's benchmark protocol on the LQR baseline or a trained policy."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import time
+from pathlib import Path
+
+from rl.tasks import LEVELS, TASKS, VELOCITY_RESETS
+from sysid.errors import BallbotError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", required=True, metavar="lqr|lqr-teacher|PATH_TO_POLICY",
+                   help="'lqr' for the fixed-gain baseline, 'lqr-teacher' for the memoryless LQR that "
+                        "ballbot train --warm-start imitates, or the path of a trained policy")
+    p.add_argument("--task", required=True, choices=TASKS)
+    p.add_argument("--level", required=True, type=int, choices=LEVELS,
+                   help="1 fixed arms, 2 + random ball-floor torsional friction, 3 + random initial tilt, "
+                        "4 random arm configurations")
+    p.add_argument("--trials", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--velocity-reset", default="rolling", choices=VELOCITY_RESETS,
+                   help="initial velocities of the trials: 'rolling' (default; the training reset, ball rolling "
+                        "at v ~ U(-0.5, 0.5) m/s per axis, torso turning at w ~ U(-0.1, 0.1) rad/s), 'torso' (the "
+                        "same v, w on the torso alone, ball and wheels at rest: the public implementation's "
+                        "reset) or 'rest' (v = w = 0); docs/benchmark.md")
+    p.add_argument("--model", default=None, metavar="MODEL.xml",
+                   help="robot MJCF (default: a freshly generated robot, no fit, no virtual joint)")
+    p.add_argument("--json", default=None, metavar="OUT", help="write the result table (and per-trial summaries)")
+    p.add_argument("--markdown", default=None, metavar="OUT.md", help="write the Markdown table")
+    p.add_argument("--plot", default=None, metavar="OUT.png", help="trajectory plot of the first few trials")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--q", default=None, help="LQR state weights (see ballbot lqr --help); for lqr-teacher they "
+                                              "replace the teacher's rl.lqr.teacher_q(task)")
+    p.add_argument("--r", default=None, help="LQR input weights (see ballbot lqr --help)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def policy_factory(path: Path, task: str, model):
+    """Controller factory for a trained policy (needs the ``rl`` extra: gymnasium, stable-baselines3, torch)."""
+    if importlib.util.find_spec("stable_baselines3") is None:
+        raise BallbotError("policy evaluation needs the RL extra: pip install -e '.[rl]'")
+    from rl.policy.loading import controller_factory
+
+    return controller_factory(path, task, model)
+
+
+def run(args: argparse.Namespace) -> int:
+    import mujoco
+
+    from rl.benchmark.evaluate import default_model, evaluate, lqr_factory, write_outputs
+
+    if args.trials < 1:
+        raise BallbotError(f"--trials must be at least 1 (got {args.trials})")
+    if args.controller not in ("lqr", "lqr-teacher") and not Path(args.controller).exists():
+        raise BallbotError(f"--controller {args.controller}: neither 'lqr', 'lqr-teacher' nor an existing policy file")
+    t0 = time.perf_counter()
+    model_path = default_model(args.model)
+    m = mujoco.MjModel.from_xml_path(str(model_path))
+    if args.controller == "lqr":
+        factory, name, paper = lqr_factory(m, args.q, args.r), "lqr", "lqr"
+    elif args.controller == "lqr-teacher":
+        from rl.benchmark.evaluate import teacher_factory
+
+        factory = teacher_factory(m, args.task, args.q, args.r)
+        name, paper = "lqr-teacher", "lqr"
+    else:
+        factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"
+    table = evaluate(model_path, factory, [args.task], [args.level], args.trials, args.seed, args.workers,
+                     progress=not args.no_progress, controller_name=name, velocity_reset=args.velocity_reset)
+    md = write_outputs(table, args.json, args.markdown, args.plot, paper_rows=paper)
+    print(md)
+    c = table["cells"][f"{args.task}/{args.level}"]
+    print(f"{args.trials} trials, seed {args.seed}, velocity reset {args.velocity_reset}, model {model_path}, wall {time.perf_counter() - t0:.1f} s "
+          f"(trials {c['wall_s']:.1f} s on {table['workers']} workers)")
+    for w in ("json", "markdown", "plot"):
+        if getattr(args, w):
+            print(f"wrote {getattr(args, w)}")
+    return 0

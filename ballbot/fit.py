@@ -1,0 +1,39 @@
+"""``ballbot fit RECORDING... [--json OUT] [--plots DIR]``."""
+
+from __future__ import annotations
+
+import argparse
+from functools import partial
+
+from ballbot.cli import warn
+from sysid.fit.batch import fit_files, tables
+from sysid.fit.report import write_report
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("recordings", nargs="+", metavar="RECORDING", help="CSV or MCAP recording(s) of one or more motors")
+    p.add_argument("--json", metavar="OUT", help="write the fit report (JSON) here")
+    p.add_argument("--plots", metavar="DIR", help="write PNG plots (velocity, residual, friction curve) here")
+    p.add_argument("--motor", help="fit only this motor id (default: every motor, one fit each)")
+    p.add_argument("--holdout", type=float, default=0.3, metavar="FRACTION",
+                   help="last fraction of each recording held out for validation (default 0.3; 0 disables)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from sysid.errors import FitError
+
+    if not 0.0 <= args.holdout < 0.9:
+        raise FitError(f"--holdout must be in [0, 0.9), got {args.holdout}")
+    results, report = fit_files(args.recordings, args.motor, args.holdout, warn=partial(warn, "ballbot fit"))
+    print(tables(results))
+    if args.json:
+        path = write_report(report, args.json)
+        print(f"fit report: {path}")
+    if args.plots:
+        from sysid.fit.plots import fit_plots
+        from tribology import CoulombViscous
+
+        for motor, (result, _) in results.items():
+            paths = fit_plots(result, CoulombViscous(), args.plots, prefix=f"fit_motor{motor}")
+            print("plots: " + ", ".join(str(p) for p in paths))
+    return 0

@@ -1,0 +1,225 @@
+"""``ballbot log``: run a torque experiment on RobStride motors over CAN (or emulated) into MCAP.
+
+    ballbot log --interface socketcan --channel can0 --motors 1,2,3 --model rs05 \\
+        --experiment ramp --ramp-rate 0.1 --peak 0.3 --out REC.mcap --i-understand-motors-will-move
+    ballbot log --interface virtual --motors 1 --emulate-Dc 0.12 --out REC.mcap   # no hardware
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from sysid.errors import BallbotError
+
+ACK_FLAG = "--i-understand-motors-will-move"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from sysid.experiment.runner import INTERFACES, Limits
+
+    d = Limits()
+    g = p.add_argument_group("bus and motors")
+    g.add_argument("--interface", default="virtual", choices=INTERFACES,
+                   help="python-can interface (virtual = emulated motors, no hardware; default virtual)")
+    g.add_argument("--channel", help="interface channel, e.g. can0, /dev/ttyACM0@1000000, PCAN_USBBUS1 (virtual: any name)")
+    g.add_argument("--bitrate", type=int, default=1_000_000, help="CAN bitrate for real interfaces (default 1000000)")
+    g.add_argument("--motors", required=True, help="motor CAN ids, e.g. 1,2,3 or 1-3")
+    g.add_argument("--model", default="rs05", choices=("rs05", "rs01"), help="motor model: selects the u16 scaling (default rs05)")
+    g.add_argument("--host-id", type=lambda s: int(s, 0), default=0xFD, help="host CAN id (default 0xFD)")
+    g.add_argument("--set-zero", action="store_true", help="set the current position as zero before the run")
+    g.add_argument(ACK_FLAG, dest="ack", action="store_true",
+                   help="required for any non-virtual interface: the motors will turn")
+
+    g = p.add_argument_group("experiment")
+    g.add_argument("--experiment", default="ramp", choices=("ramp", "hold", "chirp"), help="torque profile (default ramp)")
+    g.add_argument("--rate", type=float, default=500.0, help="poll rate [Hz]: one command and one reply per motor per period (default 500)")
+    g.add_argument("--ramp-rate", type=float, help="ramp: torque slope [N m/s] (default 0.1)")
+    g.add_argument("--peak", type=float, help="ramp: peak torque [N m] (default 0.2)")
+    g.add_argument("--hold", type=float, help="ramp/hold: hold time at peak / each level [s]")
+    g.add_argument("--rest", type=float, help="ramp/hold: rest at zero after each phase [s]")
+    g.add_argument("--directions", choices=("pos", "neg", "both"), help="ramp: directions (default both)")
+    g.add_argument("--cycles", type=int, help="ramp: repetitions (default 1)")
+    g.add_argument("--lead", type=float, help="zero-torque lead-in [s] (default 0.5)")
+    g.add_argument("--levels", help="hold: comma-separated torque levels [N m]")
+    g.add_argument("--amplitude", type=float, help="chirp: amplitude [N m]")
+    g.add_argument("--offset", type=float, help="chirp: offset [N m]")
+    g.add_argument("--f0", type=float, help="chirp: start frequency [Hz]")
+    g.add_argument("--f1", type=float, help="chirp: end frequency [Hz]")
+    g.add_argument("--duration", type=float, help="chirp: sweep duration [s]")
+
+    g = p.add_argument_group("safety limits")
+    g.add_argument("--max-torque", type=float, default=d.max_torque, help=f"hard torque limit [N m] (default {d.max_torque:g})")
+    g.add_argument("--max-speed", type=float, default=d.max_speed, help=f"abort above this |qd| [rad/s] (default {d.max_speed:g})")
+    g.add_argument("--max-temp", type=float, default=d.max_temp_c, help=f"abort above this temperature [degC] (default {d.max_temp_c:g})")
+    g.add_argument("--watchdog", type=float, default=d.watchdog_s, help=f"abort when a motor is silent this long [s] (default {d.watchdog_s:g})")
+
+    g = p.add_argument_group("emulated motors (--interface virtual)")
+    g.add_argument("--emulate-effect", action="append", default=[], metavar="NAME",
+                   help="extra tribology effect on top of Coulomb + viscous + inertia (e.g. stribeck, cogging, "
+                        "latency, deadzone); repeatable")
+    g.add_argument("--emulate-J", type=float, help="emulated inertia [kg m^2]")
+    g.add_argument("--emulate-Dc", type=float, help="emulated Coulomb friction [N m]")
+    g.add_argument("--emulate-Dv", type=float, help="emulated viscous friction [N m s/rad]")
+    g.add_argument("--emulate-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="any other parameter of the emulated model (repeatable)")
+    g.add_argument("--emulate-fault", action="append", default=[], metavar="KIND@T[:VALUE][/MOTOR]",
+                   help="inject a fault: overtemp, encoder, drop (VALUE = duration s), latency (VALUE = delay s); repeatable")
+    g.add_argument("--emulate-seed", type=int, default=0, help="noise seed of the emulated sensors")
+    g.add_argument("--emulate-qd-noise", type=float, help="velocity noise std [rad/s] (default 0.02)")
+
+    g = p.add_argument_group("output")
+    g.add_argument("--out", help="MCAP file to write (required unless --dry-run)")
+    g.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    g.add_argument("--note", default="", help="operator note stored in the recording metadata")
+    g.add_argument("--dry-run", action="store_true", help="print the planned profile and limits; touch no bus")
+    g.add_argument("--quiet", action="store_true", help="no live progress line")
+
+
+def _experiment(args: argparse.Namespace):
+    from sysid.experiment.profiles import make_experiment
+
+    opts = {"rate": args.ramp_rate, "peak": args.peak, "hold": args.hold, "rest": args.rest, "directions": args.directions,
+            "cycles": args.cycles, "lead": args.lead, "amplitude": args.amplitude, "offset": args.offset,
+            "f0": args.f0, "f1": args.f1, "duration": args.duration}
+    if args.levels:
+        try:
+            opts["levels"] = tuple(float(x) for x in args.levels.split(","))
+        except ValueError:
+            raise BallbotError(f"bad --levels {args.levels!r}; expected numbers like 0.05,0.15,-0.05") from None
+    try:
+        return make_experiment(args.experiment, **opts)
+    except (ValueError, TypeError) as exc:
+        raise BallbotError(f"bad experiment options: {exc}") from None
+
+
+def _emulator_config(args: argparse.Namespace):
+    import tribology
+    from sysid.can.emulator import EmulatorConfig, FaultInjection
+
+    if args.emulate_effect:
+        unknown = [e for e in args.emulate_effect if e not in tribology.EFFECT_NAMES]
+        if unknown:
+            raise BallbotError(f"unknown --emulate-effect {', '.join(unknown)}; choose from {', '.join(tribology.EFFECT_NAMES)}")
+        try:
+            rotor = tribology.ComposedModel([tribology.effect_by_name(e) for e in args.emulate_effect])
+        except ValueError as exc:
+            raise BallbotError(f"bad --emulate-effect: {exc}") from None
+    else:
+        rotor = tribology.CoulombViscous()
+    values = {"J": args.emulate_J, "Dc": args.emulate_Dc, "Dv": args.emulate_Dv}
+    overrides = {k: v for k, v in values.items() if v is not None and k in rotor.parameter_names()}
+    for item in args.emulate_param:
+        name, sep, value = item.partition("=")
+        try:
+            overrides[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise BallbotError(f"bad --emulate-param {item!r}; expected NAME=VALUE")
+    try:
+        params = rotor.nominal(**overrides)
+        faults = tuple(FaultInjection.parse(f) for f in args.emulate_fault)
+    except (KeyError, ValueError) as exc:
+        raise BallbotError(f"bad emulator option: {exc.args[0] if exc.args else exc}") from None
+    kwargs = {}
+    if args.emulate_qd_noise is not None:
+        kwargs["qd_noise"] = args.emulate_qd_noise
+    return EmulatorConfig(motor_model=args.model, rotor=rotor, params=params, faults=faults, seed=args.emulate_seed,
+                          host_id=args.host_id, **kwargs)
+
+
+class _Progress:
+    """Live progress line on stderr: carriage-return updates on a terminal, a line every 2 s otherwise."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+        self.next_line = 0.0
+
+    def __call__(self, s: dict) -> None:
+        text = (f"elapsed {s['elapsed']:6.1f}/{s['duration']:.1f} s  frames/s {s['frames_per_s']:6.0f}  "
+                f"drops {s['drops']}  max|qd| {s['max_abs_qd']:.2f} rad/s")
+        if self.tty:
+            sys.stderr.write("\r" + text)
+            sys.stderr.flush()
+        elif s["elapsed"] >= self.next_line:
+            sys.stderr.write(text + "\n")
+            self.next_line = s["elapsed"] + 2.0
+
+    def end(self) -> None:
+        if self.tty:
+            sys.stderr.write("\n")
+
+
+def run(args: argparse.Namespace) -> int:
+    from sysid.can.protocol import scale_for
+    from sysid.experiment.runner import Limits, Runner, describe_profile, open_bus, parse_motors
+
+    motors = parse_motors(args.motors)
+    experiment = _experiment(args)
+    if not 1.0 <= args.rate <= 2000.0:
+        raise BallbotError(f"--rate {args.rate:g} Hz outside 1..2000 Hz")
+    limits = Limits(args.max_torque, args.max_speed, args.max_temp, args.watchdog)
+    limits.check(scale_for(args.model))
+    profile = experiment.profile(args.rate)
+    emulated = args.interface == "virtual"
+    if not emulated and (args.emulate_fault or args.emulate_param or any(
+            v is not None for v in (args.emulate_J, args.emulate_Dc, args.emulate_Dv))):
+        raise BallbotError("--emulate-* options apply only to --interface virtual")
+    config = _emulator_config(args) if emulated else None
+    if args.dry_run:
+        print(describe_profile(profile, args.rate, motors, limits, experiment.describe()))
+        if emulated:
+            print(f"emulated motors: {config.rotor.name} {config.motor_params(motors[0])}, "
+                  f"faults: {', '.join(f'{f.kind}@{f.at:g}' for f in config.faults) or 'none'}")
+        print("dry run: no frames sent")
+        return 0
+    if not emulated and not args.ack:
+        raise BallbotError(f"refusing to drive real motors on {args.interface} without {ACK_FLAG}")
+    if not emulated and not args.channel:
+        raise BallbotError(f"--channel is required for --interface {args.interface}")
+    if not args.out:
+        raise BallbotError("--out REC.mcap is required (or use --dry-run)")
+    out = Path(args.out)
+    if out.suffix.lower() != ".mcap":
+        raise BallbotError(f"--out {out} should end in .mcap")
+    if out.exists() and not args.force:
+        raise BallbotError(f"{out} exists; pass --force to overwrite")
+    if not out.parent.is_dir():
+        raise BallbotError(f"directory {out.parent} does not exist")
+    # Refuse a profile beyond the limit before opening anything.
+    peak = float(abs(profile).max())
+    if peak > limits.max_torque:
+        raise BallbotError(f"the planned profile reaches {peak:g} N m, above --max-torque {limits.max_torque:g}")
+
+    progress = None if args.quiet else _Progress()
+    meta = {"interface": args.interface, "channel": args.channel, "emulated": emulated,
+            "experiment": experiment.describe(), "note": args.note, "command_line": " ".join(sys.argv)}
+    if emulated:
+        from sysid.experiment.runner import run_emulated
+
+        try:
+            result = run_emulated(out, motors, experiment, args.rate, config, limits, args.note, progress,
+                                  extra_metadata={"command_line": meta["command_line"]})
+        finally:
+            if progress:
+                progress.end()
+    else:
+        bus = open_bus(args.interface, args.channel, args.bitrate)
+        try:
+            runner = Runner(bus, motors, profile, rate_hz=args.rate, motor_model=args.model, limits=limits,
+                            host_id=args.host_id, set_zero=args.set_zero, progress=progress)
+            result = runner.run(out, meta)
+        finally:
+            bus.shutdown()
+            if progress:
+                progress.end()
+    summary = (f"{len(motors)} motor(s) x {result.cycles} cycles ({result.duration_s:.1f} s) -> {out}: "
+               f"{result.lost} lost, {result.drops} late, loop period p50 {result.period_p50_s * 1e3:.3f} ms "
+               f"p99 {result.period_p99_s * 1e3:.3f} ms, max |qd| {result.max_abs_qd:.2f} rad/s")
+    if result.reason == "interrupted":
+        sys.stderr.write(f"ballbot log: {result.message}; motors stopped, recording closed: {summary}\n")
+        return 130
+    print(f"recorded {summary}")
+    return 0

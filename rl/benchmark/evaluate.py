@@ -1,0 +1,279 @@
+"""Run the benchmark protocol: N trials per (task, level) on all cores, tables and plots.
+
+Trials run in a ``concurrent.futures.ProcessPoolExecutor``; each worker loads the
+model once and builds the controller from a picklable factory, so the LQR gains are
+designed once in the parent and a PPO policy loads once per worker.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from rl.benchmark.metrics import task_metrics
+from rl.benchmark.trials import TrialResult, make_trials, run_trial
+from rl.tasks import LEVEL_NAMES, Controller, TrialSpec
+from sysid.errors import BallbotError
+
+# The paper's Table tab:Results_Benchmark (simulation, 50 trials each).
+PAPER = {
+    "lqr": {
+        1: {"velocity": (100, (7.7, 6.0, 10.5), (9.5, 9.8, 12.7)), "station": (100, 8.7, 3.1)},
+        2: {"velocity": (96, (8.0, 6.2, 10.4), (9.8, 10.1, 12.7)), "station": (18, 8.1, 2.9)},
+        3: {"velocity": (56, (7.5, 5.9, 10.5), (9.1, 9.6, 12.7)), "station": (0, None, None)},
+        4: {"velocity": (86, (23.1, 23.0, 10.8), (28.7, 27.7, 12.1)), "station": (6, 8.4, 3.3)},
+    },
+    "rl": {
+        1: {"velocity": (100, (4.0, 3.8, 1.9), (7.1, 7.4, 2.4)), "station": (100, 4.5, 3.0)},
+        2: {"velocity": (92, (3.8, 4.0, 1.9), (6.9, 7.4, 2.4)), "station": (100, 4.5, 2.9)},
+        3: {"velocity": (100, (4.1, 3.8, 1.9), (7.2, 7.0, 2.4)), "station": (100, 4.3, 2.4)},
+        4: {"velocity": (100, (6.6, 6.2, 1.7), (8.8, 8.9, 2.1)), "station": (100, 5.0, 3.1)},
+    },
+}
+
+
+class BenchmarkError(BallbotError):
+    """A benchmark run cannot be done as asked."""
+
+
+@dataclass(frozen=True)
+class LQRFactory:
+    """Picklable controller factory: builds an LQRController from stored gains."""
+
+    K: tuple[tuple[float, ...], ...]
+    tilt_ref: tuple[float, float]
+    options: tuple[tuple[str, Any], ...] = ()  # LQRController fields, e.g. (("static", True),)
+
+    def __call__(self, m: mujoco.MjModel) -> Controller:
+        from rl.control.lqr import LQRController
+
+        return LQRController(K=np.asarray(self.K, float), tilt_ref=self.tilt_ref, **dict(self.options))
+
+
+def lqr_factory(m: mujoco.MjModel, q: str | None = None, r: str | None = None) -> LQRFactory:
+    from rl.control.lqr import design
+
+    d = design(m, q=q, r=r)
+    return LQRFactory(K=tuple(map(tuple, d.K.tolist())), tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])))
+
+
+def teacher_factory(m: mujoco.MjModel, task: str, q: str | None = None, r: str | None = None) -> LQRFactory:
+    """The warm-start teacher (``rl.lqr.TEACHER_OPTIONS``) designed on ``m``; ``q`` replaces ``teacher_q(task)``."""
+    import dataclasses
+
+    from rl.control.lqr import teacher_options, teacher_q
+
+    return dataclasses.replace(lqr_factory(m, q if q else teacher_q(task), r), options=teacher_options(m, task))
+
+
+# --------------------------------------------------------------------------- worker side
+_W: dict[str, Any] = {}
+
+
+def _init_worker(model_path: str, factory: Callable[[mujoco.MjModel], Controller]) -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    m = mujoco.MjModel.from_xml_path(model_path)
+    _W["model"] = m
+    _W["controller"] = factory(m)
+
+
+def _run(spec: TrialSpec) -> TrialResult:
+    return run_trial(_W["model"], spec, _W["controller"])
+
+
+def _progress(total: int, desc: str):
+    try:
+        from tqdm import tqdm
+
+        return tqdm(total=total, desc=desc, unit="trial", file=sys.stderr, disable=None)
+    except ImportError:  # pragma: no cover - tqdm is in the rl extra
+        class _P:
+            def update(self, n: int = 1) -> None: ...
+            def close(self) -> None: ...
+        return _P()
+
+
+def run_trials(model_path: str | Path, specs: Sequence[TrialSpec], factory: Callable[[mujoco.MjModel], Controller],
+               workers: int | None = None, progress: bool = True, desc: str = "trials") -> list[TrialResult]:
+    """Run ``specs`` on ``workers`` processes (default: all cores); results in spec order."""
+    workers = workers or os.cpu_count() or 1
+    model_path = str(model_path)
+    bar = _progress(len(specs), desc) if progress else None
+    results: list[TrialResult] = []
+    if workers <= 1 or len(specs) == 1:
+        _init_worker(model_path, factory)
+        for s in specs:
+            results.append(_run(s))
+            if bar:
+                bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers, len(specs)), initializer=_init_worker,
+                                 initargs=(model_path, factory)) as ex:
+            for r in ex.map(_run, specs, chunksize=1):
+                results.append(r)
+                if bar:
+                    bar.update(1)
+    if bar:
+        bar.close()
+    return results
+
+
+# --------------------------------------------------------------------------- evaluation
+def evaluate(model_path: str | Path, factory: Callable[[mujoco.MjModel], Controller], tasks: Sequence[str],
+             levels: Sequence[int], trials: int, seed: int = 0, workers: int | None = None, progress: bool = True,
+             controller_name: str = "lqr", velocity_reset: str = "rolling") -> dict:
+    """Run every (task, level) cell; return the JSON-able result table (with per-trial summaries).
+    ``velocity_reset``: how the trials' initial velocities are set (rl.scenarios.VELOCITY_RESETS)."""
+    m = mujoco.MjModel.from_xml_path(str(model_path))
+    cells: dict[str, dict] = {}
+    all_results: dict[tuple[str, int], list[TrialResult]] = {}
+    t0 = time.perf_counter()
+    for level in levels:
+        for task in tasks:
+            specs = make_trials(task, level, trials, seed, m, velocity_reset=velocity_reset)
+            t1 = time.perf_counter()
+            res = run_trials(model_path, specs, factory, workers, progress, desc=f"{task} L{level}")
+            met = task_metrics(task, res)
+            met.update(level=level, level_name=LEVEL_NAMES[level], wall_s=time.perf_counter() - t1,
+                       per_trial=[r.summary() for r in res])
+            cells[f"{task}/{level}"] = met
+            all_results[(task, level)] = res
+    out = {"schema": "ballbot-sysid/benchmark/1", "controller": controller_name, "model": str(model_path),
+           "trials": trials, "seed": seed, "velocity_reset": velocity_reset,
+           "workers": workers or os.cpu_count(), "cells": cells,
+           "wall_s": time.perf_counter() - t0}
+    out["_results"] = all_results  # removed before writing JSON
+    return out
+
+
+def _fmt(x: Any, nd: int = 1) -> str:
+    if x is None:
+        return "/"
+    if isinstance(x, (list, tuple)):
+        return " ".join(_fmt(v, nd) for v in x)
+    return f"{x:.{nd}f}"
+
+
+def markdown_table(table: dict, paper_rows: str | None = None) -> str:
+    """The paper's layout: one row per level, velocity (success, MAE, STD) and station (success, range, speed)."""
+    head = ("| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD | "
+            "SK success (%) | SK range (cm) | SK speed (cm/s) |\n|---|---|---|---|---|---|---|---|")
+    rows = [head]
+    levels = sorted({c["level"] for c in table["cells"].values()})
+    reset = table.get("velocity_reset", "rolling")
+    where = "this model" if reset == "rolling" else f"this model, {reset} reset"
+    for level in levels:
+        v = table["cells"].get(f"velocity/{level}")
+        s = table["cells"].get(f"station/{level}")
+        vt = (_fmt(v["success_rate"], 0), _fmt(v["mae"]), _fmt(v["std"])) if v else ("-", "-", "-")
+        sk = (_fmt(s["success_rate"], 0), _fmt(s.get("range_cm")), _fmt(s.get("speed_cm_s"))) if s else ("-", "-", "-")
+        rows.append(f"| {table['controller']} ({where}) | {LEVEL_NAMES[level]} | {' | '.join(vt)} | {' | '.join(sk)} |")
+        if paper_rows:
+            p = PAPER[paper_rows][level]
+            pv, ps = p["velocity"], p["station"]
+            rows.append(f"| {paper_rows.upper()} (paper) | {LEVEL_NAMES[level]} | {pv[0]} | {_fmt(pv[1])} | {_fmt(pv[2])} | "
+                        f"{ps[0]} | {_fmt(ps[1])} | {_fmt(ps[2])} |")
+    return "\n".join(rows)
+
+
+def plot_trials(results: dict[tuple[str, int], list[TrialResult]], path: str | Path, n: int = 4) -> Path | None:
+    """PNG of a few trials per cell: velocity vs command (velocity task), xy path (station task), tilt."""
+    from sysid.output import pyplot
+
+    plt = pyplot()
+
+    keys = sorted(results)
+    if not keys:
+        return None
+    fig, axes = plt.subplots(len(keys), 2, figsize=(11, 3.0 * len(keys)), squeeze=False)
+    for row, key in enumerate(keys):
+        task, level = key
+        a0, a1 = axes[row]
+        for r in results[key][:n]:
+            t = r.t - r.t[0] if len(r.t) else r.t
+            if task == "velocity":
+                (ln,) = a0.plot(t, r.v_body[:, 0], lw=0.8, label=f"trial {r.spec.trial} vx")
+                a0.axhline(r.spec.command[0], color=ln.get_color(), ls="--", lw=0.8)
+                a0.plot(t, r.v_body[:, 1], lw=0.8, color=ln.get_color(), alpha=0.5)
+                a0.axhline(r.spec.command[1], color=ln.get_color(), ls=":", lw=0.8)
+            else:
+                a0.plot(100 * r.pos[:, 0], 100 * r.pos[:, 1], lw=0.8, label=f"trial {r.spec.trial}")
+                a0.plot(100 * r.pos[0, 0], 100 * r.pos[0, 1], "o", ms=3)
+            a1.plot(t, np.degrees(np.abs(r.tilt).max(axis=1)), lw=0.8, label=f"trial {r.spec.trial}{'' if r.success else ' (fell)'}")
+        if task == "velocity":
+            a0.set(xlabel="t [s]", ylabel="v_B x (solid), y (faded) [m/s]", title=f"velocity tracking, level {level}")
+        else:
+            a0.set(xlabel="x [cm]", ylabel="y [cm]", title=f"station keeping, level {level}")
+            a0.plot(0, 0, "k+", ms=10)
+            a0.set_aspect("equal", adjustable="datalim")
+        a1.axhline(20, color="r", lw=0.8)
+        a1.set(xlabel="t [s]", ylabel="max(|roll|, |pitch|) [deg]", title="tilt")
+        a0.legend(fontsize=6)
+        a1.legend(fontsize=6)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_outputs(table: dict, json_path: str | Path | None = None, md_path: str | Path | None = None,
+                  plot_path: str | Path | None = None, paper_rows: str | None = None) -> str:
+    """Write JSON / Markdown / PNG as asked; return the Markdown table."""
+    results = table.pop("_results", {})
+    md = markdown_table(table, paper_rows)
+    if json_path:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps({**table, "markdown": md}, indent=2) + "\n")
+    if md_path:
+        Path(md_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(md_path).write_text(md + "\n")
+    if plot_path and results:
+        plot_trials(results, plot_path)
+    table["_results"] = results
+    return md
+
+
+def default_model(path: str | Path | None = None, out_dir: str | Path | None = None) -> Path:
+    """``path`` if given (must exist), else a freshly generated robot (no virtual joint, no fit)."""
+    if path:
+        p = Path(path)
+        if not p.exists():
+            raise BenchmarkError(f"{p}: no such model file")
+        return p
+    import tempfile
+
+    import model_gen
+
+    out = Path(out_dir or tempfile.mkdtemp(prefix="ballbot_eval_")) / "robot.xml"
+    written, _ = model_gen.generate(None, kind="robot", virtual_joint=False, out=out, speed_seconds=0.05)
+    return Path(written)
+
+
+def lqr_station_demo(model_path: str | Path, trials: int = 3, seed: int = 0, level: int = 1,
+                     workers: int | None = None, progress: bool = False) -> dict:
+    """Short LQR station-keeping run for ``ballbot demo``: design on the model, ``trials`` trials.
+
+    Returns the station-keeping metrics dict (success_rate [%], range_cm, speed_cm_s,
+    final_error_cm, wall_s, per_trial) plus ``"markdown"``, a one-row table.
+    """
+    model_path = Path(model_path)
+    m = mujoco.MjModel.from_xml_path(str(model_path))
+    factory = lqr_factory(m)
+    table = evaluate(model_path, factory, ["station"], [level], trials, seed, workers, progress)
+    results = table.pop("_results")
+    cell = table["cells"][f"station/{level}"]
+    cell["markdown"] = markdown_table(table)
+    cell["trials_run"] = len(results[("station", level)])
+    return cell

@@ -1,0 +1,319 @@
+"""Linearization of the roller-level ballbot around upright, reduced to a controllable state.
+
+The full MuJoCo state in tangent space has ``2*nv + na`` entries (about 122 for the
+robot: two free joints, three wheels, 36 rollers, 10 servo joints).  Most of it is not
+a state a balancing controller can or should act on: roller angles/rates are slaved to
+the ball by contact, wheel angles are cyclic, the ball's vertical position is fixed by the
+floor, the ball's orientation is irrelevant (a sphere), servo joints are held.
+
+We therefore linearize the full transition with :func:`mujoco.mjd_transitionFD` (one
+physics step, tangent space, free joints through ``mj_differentiatePos``/
+``mj_integratePos``), compose it over one control period (5 physics steps = 0.01 s),
+and reduce it to the 10-dimensional state (heading frame, SI units)
+
+    z = [px, py, roll, pitch, yaw, vx, vy, wx, wy, wz]
+
+(ball-centre position [m], torso ZYX Euler roll/pitch/yaw [rad], ball-centre velocity
+[m/s], torso angular velocity [rad/s]) with an explicit lift ``L`` (reduced -> full,
+built from rigid motions of the robot about the ball centre, no-slip ball rolling and
+the wheel/roller velocities that satisfy every wheel-ball contact) and a projection
+``P`` (full -> reduced, the Jacobian of the reduced-state map), so that
+``A_r = P A^N L`` and ``B_r = P (sum_k A^k) B_wheels``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from model_gen.index import RobotIndex
+from model_gen.names import FREE_ANG, FREE_QUAT, at
+from model_gen.rotations import euler_zyx, mat_from_quat, quat_from_mat, rot_from_euler_zyx, rot_z, wrap_angle
+from model_gen.settle import Hold, settle_held
+from sysid.errors import BallbotError
+
+REDUCED_STATE = ("px", "py", "roll", "pitch", "yaw", "vx", "vy", "wx", "wy", "wz")
+
+
+REDUCED_UNITS = ("m", "m", "rad", "rad", "rad", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+
+
+class UncontrollableError(BallbotError):
+    """The reduced linearization is not controllable from the wheel torques."""
+
+
+def reduced_state(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex,
+                  goal: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """True reduced state (see REDUCED_STATE) in the heading frame, relative to ``goal``.
+
+    Needs ``d.xpos/xmat`` and ``d.cvel`` (after mj_forward or mj_step).
+    """
+    R = d.xmat[idx.torso].reshape(3, 3)
+    roll, pitch, yaw = euler_zyx(R)
+    Rh = rot_z(yaw)
+    p = d.xpos[idx.ball]
+    v6 = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, idx.ball, v6, 0)
+    w6 = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, idx.torso, w6, 0)
+    e_p = Rh.T @ np.array([p[0] - goal[0], p[1] - goal[1], 0.0])
+    v_h = Rh.T @ v6[3:]
+    w_h = Rh.T @ w6[:3]
+    return np.array([e_p[0], e_p[1], roll, pitch, wrap_angle(yaw - goal[2]), v_h[0], v_h[1], w_h[0], w_h[1], w_h[2]])
+
+
+def set_rigid_pose(m: mujoco.MjModel, q: np.ndarray, idx: RobotIndex, dp: np.ndarray, Rd: np.ndarray) -> np.ndarray:
+    """Return qpos with the whole robot translated by dp and the torso rotated by Rd about the ball centre."""
+    q = q.copy()
+    c = q[idx.ball_qadr:idx.ball_qadr + 3].copy()
+    pt = q[idx.torso_qadr:idx.torso_qadr + 3]
+    Rt = mat_from_quat(q[at(idx.torso_qadr, FREE_QUAT)])
+    q[idx.torso_qadr:idx.torso_qadr + 3] = c + dp + Rd @ (pt - c)
+    q[at(idx.torso_qadr, FREE_QUAT)] = quat_from_mat(Rd @ Rt)
+    q[idx.ball_qadr:idx.ball_qadr + 3] = c + dp
+    return q
+
+
+def match_passive_rates(m: mujoco.MjModel, d: mujoco.MjData, ball: int, ball_geoms, passive_dofs,
+                        qvel: np.ndarray) -> np.ndarray:
+    """``qvel`` with the passive (wheel/roller) joint rates set, by least squares, so that the
+    relative velocity is zero at every contact between the ball and the robot (no slip)."""
+    qv = np.array(qvel, dtype=float)
+    pas = list(passive_dofs)
+    bg = set(ball_geoms)
+    rows = []
+    for i in range(d.ncon):
+        c = d.contact[i]
+        g1, g2 = int(c.geom[0]), int(c.geom[1])
+        if (g1 in bg) == (g2 in bg):
+            continue
+        other = g2 if g1 in bg else g1
+        if m.geom_bodyid[other] == 0:  # the floor
+            continue
+        ja, jb = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        mujoco.mj_jac(m, d, ja, None, c.pos, ball)
+        mujoco.mj_jac(m, d, jb, None, c.pos, int(m.geom_bodyid[other]))
+        rows.append(jb - ja)
+    if not rows or not pas:
+        return qv
+    Jrel = np.vstack(rows)
+    qv[pas] = 0.0
+    qv[pas] = np.linalg.lstsq(Jrel[:, pas], -Jrel @ qv, rcond=None)[0]
+    return qv
+
+
+def lift_velocity(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, zv: np.ndarray) -> np.ndarray:
+    """Full qvel (length nv) for reduced velocity ``zv = [vx, vy, wx, wy, wz]`` (world frame at yaw 0).
+
+    Ball rolls on the floor without slip and without spin, the torso moves with the
+    ball and rotates about its centre, and the wheel/roller rates are the least-squares
+    (minimum-norm) solution that zeros the relative velocity of every wheel-ball contact.
+    """
+    v = np.array([zv[0], zv[1], 0.0])
+    wt = np.array([zv[2], zv[3], zv[4]])
+    r = idx.ball_radius
+    qv = np.zeros(m.nv)
+    Rb = d.xmat[idx.ball].reshape(3, 3)
+    Rt = d.xmat[idx.torso].reshape(3, 3)
+    wb = np.cross([0.0, 0.0, 1.0], v) / r
+    c = d.xpos[idx.ball]
+    qv[idx.ball_dadr:idx.ball_dadr + 3] = v
+    qv[at(idx.ball_dadr, FREE_ANG)] = Rb.T @ wb
+    qv[idx.torso_dadr:idx.torso_dadr + 3] = v + np.cross(wt, d.xpos[idx.torso] - c)
+    qv[at(idx.torso_dadr, FREE_ANG)] = Rt.T @ wt
+    qv = match_passive_rates(m, d, idx.ball, idx.ball_geoms, idx.passive_dofs, qv)
+    return qv
+
+
+def lift_matrix(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, delta: float = 1e-6) -> np.ndarray:
+    """L: (2nv+na) x 10 tangent-space perturbation for a unit reduced-state perturbation."""
+    nx = 2 * m.nv + m.na
+    L = np.zeros((nx, 10))
+    q0 = d.qpos.copy()
+    dq = np.zeros(m.nv)
+    for j in range(5):
+        z = np.zeros(5)
+        z[j] = delta
+        q1 = set_rigid_pose(m, q0, idx, np.array([z[0], z[1], 0.0]), rot_from_euler_zyx(z[2], z[3], z[4]))
+        mujoco.mj_differentiatePos(m, dq, delta, q0, q1)
+        L[:m.nv, j] = dq
+    for j in range(5):
+        e = np.zeros(5)
+        e[j] = 1.0
+        L[m.nv:2 * m.nv, 5 + j] = lift_velocity(m, d, idx, e)
+    return L
+
+
+def projection_matrix(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, delta: float = 1e-6) -> np.ndarray:
+    """P: 10 x (2nv+na), the Jacobian of :func:`reduced_state` in tangent space (central differences)."""
+    nx = 2 * m.nv + m.na
+    P = np.zeros((10, nx))
+    dd = mujoco.MjData(m)
+    q0, v0 = d.qpos.copy(), d.qvel.copy()
+
+    def f(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        dd.qpos[:] = q
+        dd.qvel[:] = v
+        mujoco.mj_kinematics(m, dd)
+        mujoco.mj_comPos(m, dd)
+        mujoco.mj_comVel(m, dd)
+        return reduced_state(m, dd, idx)
+
+    for i in range(m.nv):
+        e = np.zeros(m.nv)
+        e[i] = delta
+        qp, qm = q0.copy(), q0.copy()
+        mujoco.mj_integratePos(m, qp, e, 1.0)
+        mujoco.mj_integratePos(m, qm, -e, 1.0)
+        zp, zm = f(qp, v0), f(qm, v0)
+        dz = zp - zm
+        dz[4] = wrap_angle(dz[4])
+        P[:, i] = dz / (2 * delta)
+        P[:, m.nv + i] = (f(q0, v0 + e) - f(q0, v0 - e)) / (2 * delta)
+    return P
+
+
+def upright_data(m: mujoco.MjModel, idx: RobotIndex | None = None, settle_steps: int = 400,
+                 arm_targets: np.ndarray | None = None, tilt: tuple[float, float] = (0.0, 0.0)) -> mujoco.MjData:
+    """MjData at rest at the origin, yaw 0, torso at ``tilt`` = (roll, pitch) [rad], contacts settled.
+
+    The robot is stepped with the wheel torques at zero while the torso and ball are
+    held in place (their horizontal motion and rotation reset every step), so that
+    only contact penetration, servo sag and roller rest angles settle.
+    """
+    idx = idx or RobotIndex.from_model(m).require_free_ball()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    q = d.qpos
+    c = np.array([0.0, 0.0, q[idx.ball_qadr + 2]])
+    off = q[idx.torso_qadr:idx.torso_qadr + 3] - q[idx.ball_qadr:idx.ball_qadr + 3]
+    Rt = rot_from_euler_zyx(tilt[0], tilt[1], 0.0)
+    qt = quat_from_mat(Rt)
+    off = Rt @ off
+    if arm_targets is not None:
+        for k, (j, a) in enumerate(zip(idx.arm_joints, idx.arm_actuators)):
+            q[m.jnt_qposadr[j]] = arm_targets[k]
+            d.ctrl[a] = arm_targets[k]
+    q[idx.ball_qadr:idx.ball_qadr + 3] = [0.0, 0.0, c[2]]
+    q[at(idx.ball_qadr, FREE_QUAT)] = [1, 0, 0, 0]
+    q[idx.torso_qadr:idx.torso_qadr + 3] = [off[0], off[1], c[2] + off[2]]
+    q[at(idx.torso_qadr, FREE_QUAT)] = qt
+    holds = [Hold(idx.ball_qadr, np.zeros(2), np.array([1.0, 0.0, 0.0, 0.0])), Hold(idx.torso_qadr, off[:2].copy(), qt)]
+    keep = {idx.ball_dadr + 2: 0.5, idx.torso_dadr + 2: 0.5, **{int(m.jnt_dofadr[j]): 0.5 for j in idx.arm_joints}}
+    settle_held(m, d, settle_steps, holds, keep)
+    d.qvel[:] = 0.0
+    d.time = 0.0
+    mujoco.mj_forward(m, d)
+    return d
+
+
+def balance_tilt(m: mujoco.MjModel, idx: RobotIndex | None = None, arm_targets: np.ndarray | None = None,
+                 iterations: int = 2) -> tuple[float, float]:
+    """(roll, pitch) [rad] that puts the CoM of everything above the ball over the ball centre.
+
+    At this tilt the robot is in equilibrium with zero wheel torque (gravity passes through
+    the ball centre); the LQR is linearized here and regulates the tilt to it.
+    """
+    idx = idx or RobotIndex.from_model(m).require_free_ball()
+    roll = pitch = 0.0
+    for _ in range(iterations):
+        d = upright_data(m, idx, arm_targets=arm_targets, tilt=(roll, pitch), settle_steps=200)
+        R = d.xmat[idx.torso].reshape(3, 3)
+        c = R.T @ (d.subtree_com[idx.torso] - d.xpos[idx.ball])
+        roll = math.atan2(c[1], c[2])
+        pitch = math.atan2(-c[0], math.hypot(c[1], c[2]))
+    return roll, pitch
+
+
+@dataclass
+class Linearization:
+    """Reduced discrete model z[k+1] = A z[k] + B u[k] at the control period ``dt`` [s]."""
+
+    A: np.ndarray  # 10 x 10
+    B: np.ndarray  # 10 x 3, input = wheel torques [N m]
+    dt: float
+    physics_dt: float
+    n_substeps: int
+    L: np.ndarray
+    P: np.ndarray
+    A_full: np.ndarray  # one physics step, tangent space
+    B_full: np.ndarray  # one physics step, wheel columns only
+    residual: np.ndarray  # reduced drift at u = 0 over one control period (equilibrium check)
+    ctrlrange: np.ndarray  # 3 x 2 wheel torque limits [N m]
+    z_eq: np.ndarray  # reduced state at the linearization point (roll/pitch = balance tilt)
+    state_names: tuple[str, ...] = REDUCED_STATE
+
+    def controllability(self, tol: float = 1e-8) -> tuple[bool, list[str]]:
+        """PBH test on every eigenvalue; returns (controllable, descriptions of uncontrollable modes)."""
+        return controllability(self.A, self.B, tol)
+
+
+def controllability(A: np.ndarray, B: np.ndarray, tol: float = 1e-8) -> tuple[bool, list[str]]:
+    """Popov-Belevitch-Hautus test of (A, B) with a relative tolerance.
+
+    An eigenvalue lambda is uncontrollable when the smallest singular value of
+    [A - lambda I, B] is below ``tol`` times the norm of [A, B]; the description names
+    the reduced states that dominate its left eigenvector.
+    """
+    n = A.shape[0]
+    scale = max(np.linalg.norm(np.hstack([A, B]), 2), 1e-300)
+    lam, W = np.linalg.eig(A.T)
+    bad = []
+    for k, lk in enumerate(lam):
+        M = np.hstack([A - lk * np.eye(n), B])
+        smin = np.linalg.svd(M, compute_uv=False)[-1]
+        if smin < tol * scale:
+            w = np.abs(W[:, k])
+            names = [REDUCED_STATE[i] for i in np.argsort(w)[::-1][:3] if w[i] > 0.2 * w.max()]
+            bad.append(f"eigenvalue {lk.real:.4f}{lk.imag:+.4f}j in {'/'.join(names)}")
+    return (not bad), bad
+
+
+def linearize(m: mujoco.MjModel, d0: mujoco.MjData | None = None, control_dt: float = 0.01,
+              eps: float = 1e-6, centered: bool = True, check: bool = True) -> Linearization:
+    """Linearize ``m`` around upright (or around ``d0``) and reduce it; see the module docstring.
+
+    Raises ModelInterfaceError for missing names, UncontrollableError when (A_r, B_r)
+    fails the PBH test.
+    """
+    idx = RobotIndex.from_model(m).require_free_ball()
+    d = d0 if d0 is not None else upright_data(m, idx, tilt=balance_tilt(m, idx))
+    nsub = max(1, int(round(control_dt / m.opt.timestep)))
+    nx = 2 * m.nv + m.na
+    A = np.zeros((nx, nx))
+    Bf = np.zeros((nx, m.nu))
+    dd = mujoco.MjData(m)
+    mujoco.mj_copyData(dd, m, d)
+    mujoco.mjd_transitionFD(m, dd, eps, centered, A, Bf, None, None)
+    Bw = Bf[:, list(idx.wheel_actuators)]
+    L = lift_matrix(m, d, idx)
+    P = projection_matrix(m, d, idx)
+    AN = np.eye(nx)
+    BN = np.zeros_like(Bw)
+    for _ in range(nsub):
+        BN = A @ BN + Bw
+        AN = A @ AN
+    Ar = P @ AN @ L
+    Br = P @ BN
+    # equilibrium drift: reduced state change over one period from d at u = 0
+    dd = mujoco.MjData(m)
+    mujoco.mj_copyData(dd, m, d)
+    dd.ctrl[list(idx.wheel_actuators)] = 0.0
+    z0 = reduced_state(m, dd, idx)
+    for _ in range(nsub):
+        mujoco.mj_step(m, dd)
+    res = reduced_state(m, dd, idx) - z0
+    ctrlrange = np.array([m.actuator_ctrlrange[a] if m.actuator_ctrllimited[a] else [-np.inf, np.inf]
+                          for a in idx.wheel_actuators], dtype=float)
+    lin = Linearization(A=Ar, B=Br, dt=nsub * m.opt.timestep, physics_dt=float(m.opt.timestep), n_substeps=nsub,
+                        L=L, P=P, A_full=A, B_full=Bw, residual=res, ctrlrange=ctrlrange, z_eq=z0)
+    if check:
+        ok, bad = lin.controllability()
+        if not ok:
+            hint = " (wheel torques do not reach the ball: B is zero)" if np.abs(Br).max() < 1e-12 else ""
+            raise UncontrollableError(f"linearization around upright is uncontrollable from the wheel torques{hint}: "
+                                      + "; ".join(bad[:4]))
+    return lin

@@ -1,0 +1,1 @@
+"""Gymnasium environments of the paper's two tasks (velocity tracking, station keeping)."""

@@ -1,0 +1,111 @@
+"""Domain randomization of the robot model: one config and one pure function of (model, rng, ranges)."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from model_gen.index import RobotIndex
+from model_gen.names import N_WHEELS
+from sysid.fit.report import read_report
+
+
+def ball_floor_geoms(m: mujoco.MjModel, idx: RobotIndex) -> tuple[list[int], list[int]]:
+    """(explicit contact pairs, floor geoms) through which the ball touches the world body."""
+    bg = set(idx.ball_geoms)
+    pairs = [p for p in range(m.npair)
+             if (m.pair_geom1[p] in bg and m.geom_bodyid[m.pair_geom2[p]] == 0)
+             or (m.pair_geom2[p] in bg and m.geom_bodyid[m.pair_geom1[p]] == 0)]
+    floor = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0 and m.geom_contype[g] | m.geom_conaffinity[g]]
+    return pairs, floor
+
+
+def set_ball_floor_friction(m: mujoco.MjModel, idx: RobotIndex, slide: float | None = None,
+                            torsion: float | None = None) -> None:
+    """Set the ball-floor sliding / torsional friction in place.
+
+    With explicit pairs their friction is set; otherwise the ball and floor geoms get the
+    value (MuJoCo mixes geom friction by maximum, so the contact then has exactly this
+    value; torsion only acts in condim >= 4 contacts, i.e. ball-floor).
+    """
+    pairs, floor = ball_floor_geoms(m, idx)
+    if pairs:
+        for p in pairs:
+            if slide is not None:
+                m.pair_friction[p, 0:2] = slide
+            if torsion is not None:
+                m.pair_friction[p, 2] = torsion
+        return
+    for g in (*idx.ball_geoms, *floor):
+        if slide is not None:
+            m.geom_friction[g, 0] = slide
+        if torsion is not None:
+            m.geom_friction[g, 1] = torsion
+
+
+@dataclass(frozen=True)
+class DomainRandomization:
+    """Domain randomization ranges (uniform); None switches a channel off.
+
+    floor_slide: ball-floor tangential friction coefficient; wheel_coulomb: wheel joint
+    frictionloss [N m], drawn per wheel; torsion: ball-floor torsional friction [m].
+    source: where the ranges come from ("paper", or the fit report they were taken from).
+    """
+
+    floor_slide: tuple[float, float] | None = (0.6, 1.2)
+    wheel_coulomb: tuple[float, float] | None = (0.08, 0.12)
+    torsion: tuple[float, float] | None = None
+    source: str = "paper"
+
+
+def sample_randomization(rng: np.random.Generator, dr: DomainRandomization | None) -> dict[str, Any]:
+    """Draw the friction values of one episode (floor slide, per-wheel Coulomb [N m], torsion [m])."""
+    if dr is None:
+        return {}
+    out: dict[str, Any] = {}
+    if dr.floor_slide:
+        out["floor_slide"] = float(rng.uniform(*dr.floor_slide))
+    if dr.wheel_coulomb:
+        out["wheel_coulomb"] = rng.uniform(*dr.wheel_coulomb, size=N_WHEELS).tolist()
+    if dr.torsion:
+        out["torsion"] = float(rng.uniform(*dr.torsion))
+    return out
+
+
+def apply_randomization(m: mujoco.MjModel, idx: RobotIndex, values: dict[str, Any]) -> None:
+    """Write sampled friction values into ``m`` in place."""
+    set_ball_floor_friction(m, idx, slide=values.get("floor_slide"), torsion=values.get("torsion"))
+    if "wheel_coulomb" in values:
+        m.dof_frictionloss[list(idx.wheel_dofs)] = values["wheel_coulomb"]
+
+
+def domain_randomize(m: mujoco.MjModel, rng: np.random.Generator,
+                     dr: DomainRandomization | None = DomainRandomization()) -> mujoco.MjModel:
+    """A randomized copy of ``m`` (``m`` is untouched): a pure function of (model, rng, ranges), either robot variant."""
+    out = copy.deepcopy(m)
+    apply_randomization(out, RobotIndex.from_model(out), sample_randomization(rng, dr))
+    return out
+
+
+def ranges_from_fit(report_path: str | Path, floor_frac: float = 0.2) -> DomainRandomization:
+    """Wheel Coulomb range from a fit report: the Dc ci95, widened to at least +-floor_frac*Dc.
+
+    The synthetic and bench fits give ci95 of a few 1e-6 N m, which would switch the
+    randomization off; the floor (paper: 0.08-0.12 around 0.1, i.e. +-20 %) keeps it, and
+    ``source`` says which of the two set the range.
+    """
+    r = read_report(report_path)
+    dc = r["params"]["Dc"]
+    v = float(dc["value"])
+    ci = dc.get("ci95")
+    half_ci = (float(ci[1]) - float(ci[0])) / 2 if ci else 0.0
+    half = max(half_ci, floor_frac * abs(v))
+    which = "ci95" if half_ci >= floor_frac * abs(v) else f"ci95 (+-{half_ci:.2g} N m) widened to +-{floor_frac:.0%} of Dc"
+    return DomainRandomization(wheel_coulomb=(max(0.0, v - half), v + half),
+                               source=f"fit report {Path(report_path).name} sha256 {r['sha256'][:16]}: "
+                                      f"Dc {v:.4g} N m, {which}")

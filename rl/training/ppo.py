@@ -1,0 +1,470 @@
+"""PPO training with the paper's setup (stable-baselines3): models, vec envs, callbacks, provenance.
+
+A run directory holds ``policy.zip`` (SB3 PPO), ``vecnormalize.pkl`` (observation statistics),
+``config.json`` (task, env config, PPO settings, steps, wall time, peak memory, provenance:
+sha256 of the training and evaluation models and of the fit report), ``progress.csv`` and
+``learning_curve.png``; ``checkpoints/`` and ``tb/`` (TensorBoard) are kept there too.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from model_gen import names as N
+from rl.envs.config import EnvConfig
+from rl.envs.env import ENV_IDS, BallbotEnv
+from rl.envs.observation import obs_dim
+from rl.policy.artefacts import (
+    CHECKPOINT_DIR,
+    CONFIG_FILE,
+    LEARNING_CURVE_FILE,
+    MODELS_DIR,
+    NORM_FILE,
+    POLICY_FILE,
+    PROGRESS_FILE,
+    TENSORBOARD_DIR,
+    WARM_START_DIR,
+)
+from rl.randomization import DomainRandomization, ranges_from_fit
+from sysid.errors import BallbotError
+from sysid.provenance import now_utc, sha256_file, tool_version
+
+# The paper's PPO setup (Learning Algorithm & Training Setup); the rest are SB3 defaults.
+PPO_SETUP: dict[str, Any] = {"n_envs": 8, "n_steps": 2048, "batch_size": 512, "n_epochs": 10, "net_arch": [64, 64],
+                             "activation": "tanh", "learning_rate": 3e-4, "gamma": 0.99, "gae_lambda": 0.95,
+                             "clip_range": 0.2, "ent_coef": 0.0, "log_std_init": 0.0, "norm_reward": True,
+                             "target_kl": None}
+
+
+class TrainError(BallbotError):
+    """A training run cannot be started or resumed as asked."""
+
+
+# --------------------------------------------------------------------------- models
+def prepare_models(out: Path, model: str | None = None, fit: str | None = None) -> dict[str, Any]:
+    """Training model (virtual ball joint) and evaluation model (free ball) plus provenance.
+
+    --fit: both generated from the fit report; the wheel Coulomb range comes from its Dc.
+    --model: a model_gen robot; its twin with the other ball joint is regenerated from the
+    provenance stored in the file (default parameters and the same fit reports).
+    """
+    import mujoco
+
+    import model_gen
+    from model_gen import RobotParams
+
+    mdir = out / MODELS_DIR
+    mdir.mkdir(parents=True, exist_ok=True)
+    info: dict[str, Any] = {"fit_report": None}
+    fits: list[str] = []
+    friction = DomainRandomization()
+    if fit:
+        friction = ranges_from_fit(fit)
+        fits = [fit]
+        info["fit_report"] = {"path": str(fit), "sha256": sha256_file(fit)}
+    elif model:
+        p = Path(model)
+        if not p.exists():
+            raise TrainError(f"--model {p}: no such file")
+        try:
+            m = mujoco.MjModel.from_xml_path(str(p))
+        except Exception as exc:  # mujoco raises ValueError with a multi-line message
+            raise TrainError(f"--model {p}: not a loadable MJCF ({str(exc).splitlines()[0]})") from None
+        prov = model_gen.read_provenance(m)
+        if not prov or prov.get("kind") != "robot":
+            raise TrainError(f"--model {p}: no model_gen robot provenance, so its training twin with the virtual "
+                             "ball joint cannot be built (generate it with ballbot gen, or use --fit)")
+        if json.loads(json.dumps(prov.get("params"))) != json.loads(json.dumps(RobotParams().to_json())):
+            raise TrainError(f"--model {p}: built with non-default RobotParams; train from --fit or regenerate it")
+        for r in prov.get("fit_reports", []):
+            if not Path(r["path"]).exists() or sha256_file(r["path"]) != r["sha256"]:
+                raise TrainError(f"--model {p}: its fit report {r['path']} is missing or changed")
+            fits.append(r["path"])
+        if fits:
+            friction = ranges_from_fit(fits[0])
+            info["fit_report"] = {"path": fits[0], "sha256": sha256_file(fits[0])}
+    train_path, _ = model_gen.generate(fits or None, kind="robot", virtual_joint=True, out=mdir / "train_vj.xml",
+                                       speed_seconds=0.0)
+    if model:
+        eval_path = Path(model)
+        m = mujoco.MjModel.from_xml_path(str(eval_path))
+        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, N.VIRTUAL_BALL_JOINT) >= 0:
+            train_path, eval_path = eval_path, mdir / "eval.xml"
+            model_gen.generate(fits or None, kind="robot", virtual_joint=False, out=eval_path, speed_seconds=0.0)
+    else:
+        eval_path, _ = model_gen.generate(fits or None, kind="robot", virtual_joint=False, out=mdir / "eval.xml",
+                                          speed_seconds=0.0)
+    info.update(train_model={"path": str(train_path), "sha256": sha256_file(train_path)},
+                eval_model={"path": str(eval_path), "sha256": sha256_file(eval_path)},
+                friction=friction)
+    return info
+
+
+# --------------------------------------------------------------------------- env factory (picklable)
+class EnvFactory:
+    """Builds one Monitor-wrapped BallbotEnv in a worker (SubprocVecEnv pickles this)."""
+
+    def __init__(self, cfg: dict[str, Any], seed: int, log_file: str | None = None) -> None:
+        self.cfg, self.seed, self.log_file = cfg, seed, log_file
+
+    def __call__(self):
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+        from stable_baselines3.common.monitor import Monitor
+
+        cfg = EnvConfig.from_json(self.cfg)
+        env = BallbotEnv(cfg.task, cfg)
+        env.reset(seed=self.seed)
+        env.action_space.seed(self.seed)
+        return Monitor(env, self.log_file)
+
+
+def make_vec_env(cfg: EnvConfig, n_envs: int, seed: int, log_dir: Path | None, subproc: bool = True):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns = [EnvFactory(cfg.to_json(), seed + 1000 * k, str(log_dir / f"monitor_{k}") if log_dir else None)
+           for k in range(n_envs)]
+    return SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
+
+
+# --------------------------------------------------------------------------- memory and callbacks
+def _rss_kb(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+class PeakMemory(threading.Thread):
+    """Samples the summed RSS of this process and its children every second (Linux /proc)."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.peak_kb = 0
+        self._stop = threading.Event()
+
+    @staticmethod
+    def descendants(pid: int) -> list[int]:
+        """All processes below ``pid`` (SubprocVecEnv workers hang below a forkserver child)."""
+        parent: dict[int, int] = {}
+        for p in Path("/proc").iterdir():
+            if p.name.isdigit():
+                try:
+                    parent[int(p.name)] = int((p / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                except (OSError, IndexError, ValueError):
+                    pass
+        out, todo = [], [pid]
+        while todo:
+            q = todo.pop()
+            kids = [c for c, pp in parent.items() if pp == q]
+            out += kids
+            todo += kids
+        return out
+
+    def run(self) -> None:
+        me = os.getpid()
+        while not self._stop.wait(1.0):
+            self.peak_kb = max(self.peak_kb, _rss_kb(me) + sum(_rss_kb(c) for c in self.descendants(me)))
+
+    def stop(self) -> float:
+        self._stop.set()
+        return self.peak_kb / 1024**2  # GiB
+
+
+def _callbacks(out: Path, n_envs: int, checkpoint_every: int, progress: bool, time_limit: float | None = None,
+               freeze_actor_rollouts: int = 0):
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, ProgressBarCallback
+
+    class RewardTerms(BaseCallback):
+        """Logs the mean of every named reward term over each rollout (reward_terms/<name>)."""
+
+        def _on_rollout_start(self) -> None:
+            self.sums: dict[str, float] = {}
+            self.count = 0
+
+        def _on_step(self) -> bool:
+            for info in self.locals.get("infos", []):
+                for k, v in info.get("reward_terms", {}).items():
+                    self.sums[k] = self.sums.get(k, 0.0) + float(v)
+                self.count += 1
+            return True
+
+        def _on_rollout_end(self) -> None:
+            for k, v in self.sums.items():
+                self.logger.record(f"reward_terms/{k}", v / max(1, self.count))
+
+    class TimeLimit(BaseCallback):
+        """Stops learning after ``time_limit`` seconds of wall time (the run is then saved as usual)."""
+
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return time_limit is None or time.perf_counter() - self.t0 < time_limit
+
+    class CriticWarmup(BaseCallback):
+        """Keeps the (imitation-initialized) actor fixed for the first rollouts so that the
+        fresh critic learns the actor's values before policy gradients use them."""
+
+        def _on_training_start(self) -> None:
+            from rl.training.imitation import actor_parameters
+
+            self.params, self.rollouts = actor_parameters(self.model), 0
+            for q in self.params:
+                q.requires_grad_(freeze_actor_rollouts <= 0)
+
+        def _on_rollout_start(self) -> None:
+            self.rollouts += 1
+            if self.rollouts == freeze_actor_rollouts + 1:
+                for q in self.params:
+                    q.requires_grad_(True)
+
+        def _on_step(self) -> bool:
+            return True
+
+    cbs = [RewardTerms(), TimeLimit(), CheckpointCallback(save_freq=max(1, checkpoint_every // n_envs), save_path=str(out / CHECKPOINT_DIR),
+                                             name_prefix="ppo", save_vecnormalize=True)]
+    if freeze_actor_rollouts > 0:
+        cbs.append(CriticWarmup())
+    if progress:
+        cbs.append(ProgressBarCallback())
+    return CallbackList(cbs)
+
+
+# --------------------------------------------------------------------------- training
+def train(task: str, out: str | Path, model: str | None = None, fit: str | None = None, steps: int = 4_000_000,
+          seed: int = 0, resume: bool = False, n_envs: int | None = None, progress: bool = True,
+          overrides: dict[str, Any] | None = None, ppo: dict[str, Any] | None = None,
+          checkpoint_every: int = 200_000, subproc: bool = True, time_limit: float | None = None,
+          warm_start: dict[str, Any] | None = None, free_ball: bool = False) -> dict[str, Any]:
+    """Train (or resume) PPO on ``task``; returns the saved config dict.
+
+    ``free_ball`` (new runs only): PPO steps the evaluation model (free ball) instead of its
+    virtual-joint twin; meant for fine-tuning a warm start (the paper needs the virtual joint
+    for exploration from a random policy). Recorded as ``train_model_kind`` in the config.
+
+    ``steps`` is the total of PPO steps; ``time_limit`` [s] stops this session early (saved as
+    usual). ``warm_start`` (new runs only, see :data:`WARM_START` for the keys) first imitates
+    the static LQR teacher (rl.imitation); its environment steps are recorded separately.
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if task not in ENV_IDS:
+        raise TrainError(f"unknown task {task!r} (velocity or station)")
+    if steps < 1:
+        raise TrainError(f"--steps must be positive (got {steps})")
+    if resume and free_ball:
+        raise TrainError("--free-ball chooses the training model of a new run; --resume keeps the run's own")
+    out = Path(out)
+    setup = {**PPO_SETUP, **(ppo or {})}
+    if n_envs:
+        setup["n_envs"] = n_envs
+    cfg_path = out / CONFIG_FILE
+    prev: dict[str, Any] | None = None
+    if resume:
+        if not (out / POLICY_FILE).exists() or not (out / NORM_FILE).exists() or not cfg_path.exists():
+            raise TrainError(f"--resume: {out} has no {POLICY_FILE}, {NORM_FILE} and {CONFIG_FILE} to resume from")
+        prev = json.loads(cfg_path.read_text())
+        if prev["task"] != task:
+            raise TrainError(f"--resume: {out} holds a {prev['task']} policy, not {task}")
+        if "torque_limit" in (overrides or {}) and overrides["torque_limit"] != prev["env"].get("torque_limit"):
+            raise TrainError(f"--resume keeps the run's action scale (torque limit {prev['env'].get('torque_limit')}); "
+                             "drop --torque-limit")
+        env_cfg = replace(EnvConfig.from_json(prev["env"]), **(overrides or {})).resolved()  # e.g. a sigma curriculum
+        models = prev["provenance"]
+        setup = {**prev["ppo"], **({"n_envs": n_envs} if n_envs else {})}
+    else:
+        if not model and not fit:
+            raise TrainError("give --model MODEL.xml or --fit FIT.json")
+        out.mkdir(parents=True, exist_ok=True)
+        info = prepare_models(out, model, fit)
+        train_model = info["eval_model" if free_ball else "train_model"]["path"]
+        env_cfg = replace(EnvConfig(task=task, model_path=train_model, friction=info["friction"]),
+                          **(overrides or {})).resolved()
+        models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
+    torch.set_num_threads(1)
+    tau_max = BallbotEnv(task, env_cfg).tau_max  # a torque limit beyond the motors' fails here, in one line
+    n = int(setup["n_envs"])
+    mon = out / "monitor"
+    mon.mkdir(parents=True, exist_ok=True)
+    venv = make_vec_env(env_cfg, n, seed + (prev["steps_done"] if prev else 0), mon, subproc)
+    if resume:
+        venv = VecNormalize.load(str(out / NORM_FILE), venv)
+        venv.training = True
+        agent = PPO.load(str(out / POLICY_FILE), env=venv, device="cpu")
+    else:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=bool(setup["norm_reward"]), gamma=setup["gamma"])
+        agent = PPO("MlpPolicy", venv, n_steps=setup["n_steps"], batch_size=setup["batch_size"],
+                    n_epochs=setup["n_epochs"], learning_rate=setup["learning_rate"], gamma=setup["gamma"],
+                    gae_lambda=setup["gae_lambda"], clip_range=setup["clip_range"], ent_coef=setup["ent_coef"],
+                    target_kl=setup.get("target_kl"),
+                    policy_kwargs=dict(net_arch=dict(pi=list(setup["net_arch"]), vf=list(setup["net_arch"])),
+                                       activation_fn=torch.nn.Tanh, log_std_init=setup["log_std_init"]),
+                    seed=seed, device="cpu", verbose=0)
+    fmt = ["csv"]
+    try:
+        import tensorboard  # noqa: F401
+
+        fmt.append("tensorboard")
+    except ImportError:
+        pass
+    agent.set_logger(configure(str(out / TENSORBOARD_DIR / f"run_{int(time.time())}"), fmt))
+    ws_record = prev.get("warm_start") if prev else None
+    if warm_start and not resume:
+        ws_record = _warm_start(agent, venv, task, models["eval_model"]["path"], tau_max,
+                                {**WARM_START, **warm_start}, progress, env_cfg)
+
+    def make_config(steps_done: int, wall_s: float, sessions: list[dict[str, Any]]) -> dict[str, Any]:
+        return {"schema": "ballbot-sysid/rl-policy/1", "task": task, "env_id": ENV_IDS[task],
+                "obs_dim": obs_dim(task, env_cfg.arm_obs), "action_dim": 3, "env": env_cfg.to_json(),
+                "train_model_kind": ("free ball (evaluation model)"
+                                     if env_cfg.model_path == models["eval_model"]["path"] else "virtual joint"),
+                "torque_limit": tau_max, "ppo": setup, "seed": seed, "steps_done": steps_done, "wall_s": wall_s,
+                "sessions": sessions, "warm_start": ws_record,
+                "env_steps_total": steps_done + (ws_record["env_steps"] if ws_record else 0),
+                "friction_randomization": env_cfg.friction.source if env_cfg.friction else "off",
+                "provenance": models, "tool": tool_version(), "library_versions": _versions()}
+
+    if not resume:  # written now so that checkpoints are usable with it before the run ends
+        cfg_path.write_text(json.dumps(make_config(0, 0.0, []), indent=2) + "\n")
+        if ws_record:  # the imitation-only policy, evaluable on its own (ballbot eval --controller DIR/warm_start)
+            wdir = out / WARM_START_DIR
+            wdir.mkdir(exist_ok=True)
+            agent.save(str(wdir / POLICY_FILE))
+            venv.save(str(wdir / NORM_FILE))
+            (wdir / CONFIG_FILE).write_text(json.dumps(make_config(0, 0.0, []), indent=2) + "\n")
+    freeze = 0
+    if ws_record and int(agent.num_timesteps) == 0:
+        freeze = int(ws_record.get("critic_warmup_rollouts", 0))
+    start_steps = int(agent.num_timesteps)
+    remaining = steps - start_steps
+    mem = PeakMemory()
+    mem.start()
+    t0 = time.perf_counter()
+    if remaining > 0:
+        agent.learn(total_timesteps=remaining,
+                    callback=_callbacks(out, n, checkpoint_every, progress, time_limit, freeze),
+                    reset_num_timesteps=not resume, progress_bar=False)
+    wall = time.perf_counter() - t0
+    peak = mem.stop()
+    agent.save(str(out / POLICY_FILE))
+    venv.save(str(out / NORM_FILE))
+    venv.close()
+    progress_rows = collect_progress(out)
+    config = make_config(int(agent.num_timesteps), (prev["wall_s"] if prev else 0.0) + wall,
+                         (prev.get("sessions", []) if prev else [])
+                         + [{"time": now_utc(), "steps": int(agent.num_timesteps) - start_steps, "wall_s": wall, "peak_rss_gib": peak,
+                             "time_limit_s": time_limit, "n_envs": n, "cpus": os.cpu_count(),
+                             "env_overrides": {k: (v if not hasattr(v, "__dataclass_fields__") else str(v))
+                                               for k, v in (overrides or {}).items()}}])
+    cfg_path.write_text(json.dumps(config, indent=2) + "\n")
+    plot_learning_curve(progress_rows, out / LEARNING_CURVE_FILE, f"PPO {task}")
+    return config
+
+
+# ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
+# The DAgger defaults are those of the shipped policies (docs/rl.md, "Warm start").
+WARM_START: dict[str, Any] = {"teacher": "lqr-static", "iterations": 6, "trials_per_level": 12,
+                              "levels": [1, 2, 3, 4], "horizon": 1000, "critic_warmup_rollouts": 3,
+                              "transient_trials_per_level": 36, "transient_horizon": 150, "epochs": 40}
+WARM_START_LOG_STD = -2.3  # initial log std after a warm start unless --log-std-init says otherwise (sigma 0.1)
+
+
+def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, opts: dict[str, Any],
+                progress: bool, env_cfg: EnvConfig) -> dict[str, Any]:
+    """Imitate the static LQR of ``eval_model`` and load the result into ``agent`` and ``venv``."""
+    import mujoco
+
+    from rl.benchmark.evaluate import teacher_factory
+    from rl.control.lqr import teacher_q
+    from rl.training.imitation import DAGGER_SEED, dagger, load_into_ppo
+
+    if opts["teacher"] != "lqr-static":
+        raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
+    m = mujoco.MjModel.from_xml_path(str(eval_model))
+    teacher = teacher_factory(m, task)
+    log = (lambda line: print(line, flush=True)) if progress else None
+    ws = dagger(task, eval_model, teacher, tau, iterations=int(opts["iterations"]),
+                trials_per_level=int(opts["trials_per_level"]), levels=tuple(opts["levels"]),
+                horizon=opts.get("horizon"), progress=progress, log=log, arm_obs=env_cfg.arm_obs,
+                gyro_noise=env_cfg.gyro_noise, epochs=int(opts["epochs"]),
+                transient_trials_per_level=int(opts["transient_trials_per_level"]),
+                transient_horizon=int(opts["transient_horizon"]))
+    load_into_ppo(agent, ws, venv)
+    return {**opts, **ws.record(), "seed": DAGGER_SEED, "model": str(eval_model),
+            "teacher_q": teacher_q(task), "teacher_gains": [list(r) for r in teacher.K],
+            "teacher_options": {k: (v.to_json() if hasattr(v, "to_json") else v)
+                                for k, v in teacher.options}}
+
+
+def _versions() -> dict[str, str]:
+    from importlib import metadata
+
+    return {p: metadata.version(p) for p in ("stable-baselines3", "gymnasium", "mujoco", "torch")}
+
+
+def collect_progress(out: Path) -> list[dict[str, float]]:
+    """(timesteps, ep_rew_mean, ep_len_mean, time) rows from every session's progress.csv, merged."""
+    import csv
+
+    rows = []
+    for f in sorted((out / TENSORBOARD_DIR).glob(f"run_*/{PROGRESS_FILE}")):
+        with f.open() as fh:
+            for r in csv.DictReader(fh):
+                try:
+                    row = {"timesteps": float(r["time/total_timesteps"]),
+                           "ep_rew_mean": float(r.get("rollout/ep_rew_mean") or "nan"),
+                           "ep_len_mean": float(r.get("rollout/ep_len_mean") or "nan"),
+                           "time_elapsed": float(r.get("time/time_elapsed") or "nan")}
+                    row.update({k: float(v) for k, v in r.items() if k.startswith("reward_terms/") and v})
+                    rows.append(row)
+                except (KeyError, ValueError):
+                    continue
+    rows.sort(key=lambda r: r["timesteps"])
+    if rows:
+        with (out / PROGRESS_FILE).open("w") as fh:
+            fh.write("timesteps,ep_rew_mean,ep_len_mean,time_elapsed\n")
+            for r in rows:
+                fh.write(f"{r['timesteps']:.0f},{r['ep_rew_mean']:.4f},{r['ep_len_mean']:.1f},{r['time_elapsed']:.1f}\n")
+    return rows
+
+
+def plot_learning_curve(rows: list[dict[str, float]], path: Path, title: str) -> Path | None:
+    """Mean episode reward and length against environment steps."""
+    if not rows:
+        return None
+    from sysid.output import pyplot
+
+    plt = pyplot()
+
+    t = np.array([r["timesteps"] for r in rows])
+    terms = sorted({k for r in rows for k in r if k.startswith("reward_terms/")})
+    fig, ax = plt.subplots(1, 3 if terms else 2, figsize=(15 if terms else 10, 3.5))
+    ax[0].plot(t, [r["ep_rew_mean"] for r in rows])
+    ax[0].set(xlabel="environment steps", ylabel="mean episode reward", title=title)
+    ax[1].plot(t, [r["ep_len_mean"] for r in rows])
+    ax[1].set(xlabel="environment steps", ylabel="mean episode length [steps]", title="episode length")
+    for k in terms:  # weighted per-step means over each rollout
+        ax[2].plot(t, [r.get(k, np.nan) for r in rows], label=k.split("/", 1)[1])
+    if terms:
+        ax[2].set(xlabel="environment steps", ylabel="weighted term per step", title="reward terms")
+        ax[2].legend(fontsize=7, ncol=2)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,74 @@
+"""Checkpoint selection rule over the validation runs of scripts/validate.sh (seed 1).
+
+    python scripts/choose_checkpoint.py RUN_DIR TASK
+
+Candidates: every RUN_DIR/val/<step>/ with val_L1.json, val_L3.json and val_L4.json, all validated
+with the largest trial count found and the same seed and model, and 100 % success on each. Score,
+lower is better: velocity, the sum over levels 1, 3 and 4 and vx, vy, wz of MAE / the paper's RL
+MAE; station, the mean range [cm] over levels 1, 3 and 4. Prints every step and why it is or is not a candidate, and
+the choice ("ws" is the imitation-only policy). scripts/ship.py applies the same rule.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+from rl.benchmark.evaluate import PAPER
+
+LEVELS = (1, 3, 4)
+LEVEL_NAMES = "levels 1, 3 and 4"
+
+
+def choose(run: Path, task: str) -> tuple[list[dict], str | None]:
+    """(rows, chosen step); each row: step, trials, seed, model, ok, why, score."""
+    rows = []
+    for d in sorted(p for p in (run / "val").iterdir() if p.is_dir()) if (run / "val").is_dir() else []:
+        files = [d / f"val_L{lv}.json" for lv in LEVELS]
+        if not all(f.exists() for f in files):
+            rows.append({"step": d.name, "ok": False, "why": f"{LEVEL_NAMES} not all validated"})
+            continue
+        tables = [json.loads(f.read_text()) for f in files]
+        cells = [t["cells"].get(f"{task}/{lv}") for t, lv in zip(tables, LEVELS)]
+        if any(c is None for c in cells):
+            rows.append({"step": d.name, "ok": False, "why": f"no {task} cells"})
+            continue
+        row = {"step": d.name, "trials": min(t["trials"] for t in tables), "seed": {t["seed"] for t in tables},
+               "model": {hashlib.sha256(Path(t["model"]).read_bytes()).hexdigest() if Path(t["model"]).exists()
+                         else t["model"] for t in tables}, "ok": all(c["success_rate"] == 100.0 for c in cells)}
+        row["why"] = "" if row["ok"] else "not 100 % success"
+        if row["ok"]:
+            if task == "velocity":
+                row["score"] = sum(m / p for lv, c in zip(LEVELS, cells)
+                                   for m, p in zip(c["mae"], PAPER["rl"][lv]["velocity"][1]))
+            else:
+                row["score"] = sum(c["range_cm"] for c in cells) / len(cells)
+        rows.append(row)
+    valid = [r for r in rows if "trials" in r]
+    if valid:
+        n = max(r["trials"] for r in valid)
+        for r in valid:
+            if r["trials"] < n:
+                r["ok"], r["why"] = False, f"{r['trials']} trials, fewer than {n}"
+            elif len(r["seed"]) > 1 or len(r["model"]) > 1 or r["seed"] != valid[0]["seed"]:
+                r["ok"], r["why"] = False, "levels validated on different seeds or models"
+    best = min((r for r in rows if r["ok"]), key=lambda r: r["score"], default=None)
+    return rows, (best["step"] if best else None)
+
+
+def main() -> int:
+    if len(sys.argv) != 3 or sys.argv[2] not in ("velocity", "station"):
+        print("usage: choose_checkpoint.py RUN_DIR velocity|station", file=sys.stderr)
+        return 2
+    rows, best = choose(Path(sys.argv[1]), sys.argv[2])
+    for r in rows:
+        score = f"score {r['score']:.3f}, " if "score" in r else ""
+        trials = f"{r['trials']} trials, " if "trials" in r else ""
+        print(f"{r['step']:>8}: {score}{trials}{'candidate' if r['ok'] else 'excluded: ' + r['why']}")
+    print("selected:", best or "none")
+    return 0 if best else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""Residuals of a fitted model and where they live: time windows, motion regimes, wheel angle, frequency, lagged input."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from sysid.diagnosis.thresholds import TWO_PI
+from sysid.fit.metrics import cross_correlation
+from sysid.fit.problem import OutputErrorProblem, Segment, noise_level
+from tribology import (
+    RotorModel,
+)
+
+
+@dataclass
+class Residuals:
+    t: np.ndarray
+    v: np.ndarray  # measured velocity at the predicted sample
+    q: np.ndarray  # measured angle at the step
+    tau: np.ndarray  # command at the step
+    free_run: np.ndarray  # measured - simulated (free run)
+    one_step: np.ndarray  # measured - one-step-ahead prediction
+    torque: np.ndarray  # one-step residual as a torque, J/h * one_step [N m]
+    moving: np.ndarray
+    w: np.ndarray
+    sim: np.ndarray
+
+
+def residuals(model: RotorModel, values: Mapping[str, float], segments: Sequence[Segment]) -> Residuals:
+    prob = OutputErrorProblem(model, segments, [], values)
+    sim = prob.simulate(values)
+    pred = prob.one_step(values)
+    d = prob.data
+    y = d["y"]
+    w = d["w"] > 0
+    t_next = np.concatenate([np.append(r.t[a + 1:b], r.t[b - 1]) for r, a, b in segments])
+    one = y - pred
+    thr = max(5.0 * noise_level(y), 0.05)
+    return Residuals(
+        t=t_next, v=y, q=d["q"], tau=d["lags"][0], free_run=y - sim, one_step=one,
+        torque=values["J"] / d["h"] * one, moving=(np.abs(d["vmeas"]) > thr) & (np.abs(y) > thr) & w, w=w,
+        sim=sim,
+    )
+
+
+def _ranges(t: np.ndarray, mask: np.ndarray, min_gap: float = 0.2, min_len: float = 0.0, limit: int = 12) -> list[list[float]]:
+    """Merge the True samples of ``mask`` into [t0, t1] ranges."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return []
+    out = [[float(t[idx[0]]), float(t[idx[0]])]]
+    for i in idx[1:]:
+        if t[i] - out[-1][1] > min_gap or t[i] < out[-1][1]:
+            out.append([float(t[i]), float(t[i])])
+        else:
+            out[-1][1] = float(t[i])
+    out = [r for r in out if r[1] - r[0] >= min_len]
+    if len(out) > limit:  # keep the longest
+        out = sorted(sorted(out, key=lambda r: r[1] - r[0], reverse=True)[:limit])
+    return [[round(a, 4), round(b, 4)] for a, b in out]
+
+
+def _fourier_power(e: np.ndarray, q: np.ndarray, n_max: int) -> np.ndarray:
+    """Normalised power of e projected on exp(i n q): ~Exp(1) for white e, n = 1..n_max."""
+    e = e - e.mean()
+    var = float(np.var(e))
+    if e.size < 50 or var <= 0:
+        return np.zeros(n_max)
+    n = np.arange(1, n_max + 1)[:, None]
+    z = np.exp(-1j * n * q[None, :]) @ e
+    return (np.abs(z) ** 2 / (e.size * var)).ravel()
+
+
+def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
+    """Where the baseline residual departs from noise: time, state, angle, frequency, lagged input."""
+    out: list[dict] = []
+    w = res.w
+    fr, os_, tq = res.free_run, res.one_step, res.torque
+    sig_tq = float(np.std(tq[w])) if np.any(w) else 1.0
+    # --- time windows: rolling RMS of the free-run residual
+    win = max(int(round(0.25 / dt)), 5)
+    rms = np.sqrt(np.convolve(np.where(w, fr, 0.0) ** 2, np.ones(win) / win, mode="same"))
+    big = (rms > 3.0 * sigma) & w
+    if np.any(big):
+        out.append({"kind": "time", "t_ranges": _ranges(res.t, big), "peak_rms": float(rms[big].max()),
+                    "noise": sigma, "detail": "free-run residual RMS over 0.25 s windows above 3x the noise"})
+    # --- state regimes on the one-step residual torque
+    v = res.v
+    vmax = float(np.max(np.abs(v[w]))) if np.any(w) else 0.0
+    acc = np.gradient(signal.savgol_filter(v, 31, 3) if v.size > 31 else v, dt)
+    sgn = np.sign(signal.savgol_filter(v, 31, 3) if v.size > 31 else v)
+    moving = res.moving & (np.abs(v) > 3 * sigma)
+    flips = np.flatnonzero(np.diff(sgn) != 0)
+    near_rev = np.zeros(v.size, bool)
+    for i in flips:
+        near_rev[max(0, i - int(0.1 / dt)):i + int(0.1 / dt)] = True
+    regimes = {
+        "stuck": w & (np.abs(res.sim) == 0),
+        "near_zero_velocity": moving & (np.abs(v) < max(1.0, 0.05 * vmax)),
+        "reversal": w & near_rev,
+        "high_speed": moving & (np.abs(v) > 0.7 * vmax),
+        "acceleration": moving & (np.abs(acc) > 0.5 * np.max(np.abs(acc[moving]))) if np.any(moving) else moving,
+    }
+    for kind, m in regimes.items():
+        if np.count_nonzero(m) < 50:
+            continue
+        ratio = float(np.sqrt(np.mean(fr[m] ** 2))) / sigma
+        bias = float(np.mean(tq[m])) / (sig_tq / math.sqrt(np.count_nonzero(m)))
+        if ratio > 2.0 or abs(bias) > 6.0:
+            out.append({"kind": kind, "t_ranges": _ranges(res.t, m & (np.abs(fr) > 2 * sigma)),
+                        "rms_ratio": ratio, "torque_bias_t": bias,
+                        "detail": f"free-run residual {ratio:.1f}x noise in this regime"})
+    # --- direction: friction-like residual differing between directions
+    pos, neg = moving & (v > 0), moving & (v < 0)
+    if np.count_nonzero(pos) > 100 and np.count_nonzero(neg) > 100:
+        mp, mn = float(np.mean(tq[pos])), float(np.mean(-tq[neg]))
+        se = sig_tq * math.sqrt(1 / np.count_nonzero(pos) + 1 / np.count_nonzero(neg))
+        if abs(mp - mn) > 6 * se:
+            out.append({"kind": "direction", "t_ranges": _ranges(res.t, pos if abs(mp) > abs(mn) else neg),
+                        "torque_offset": {"pos": mp, "neg": mn},
+                        "detail": "one-step residual torque differs between the two directions"})
+    # --- time trend of friction-like residual
+    if np.count_nonzero(moving) > 200:
+        f_like = tq[moving] * np.sign(v[moving])
+        tt = res.t[moving]
+        A = np.column_stack([np.ones(tt.size), tt - tt.mean()])
+        coef, *_ = np.linalg.lstsq(A, f_like, rcond=None)
+        se = float(np.std(f_like - A @ coef)) / (math.sqrt(tt.size) * float(np.std(tt)) + 1e-12)
+        if abs(coef[1]) > 6 * se:
+            out.append({"kind": "time_trend", "t_ranges": [[float(tt.min()), float(tt.max())]],
+                        "slope_torque_per_s": float(-coef[1]),
+                        "detail": "friction-like residual changes steadily with time"})
+    # --- position: periodic in the wheel angle, and localized arcs
+    if np.count_nonzero(moving) > 200:
+        qw = np.mod(res.q[moving], TWO_PI)
+        power = _fourier_power(tq[moving], res.q[moving], 64)
+        n_best = int(np.argmax(power)) + 1
+        if power[n_best - 1] > 30.0:
+            out.append({"kind": "position_periodic", "harmonic": n_best, "q_range": [0.0, TWO_PI],
+                        "power": float(power[n_best - 1]),
+                        "t_ranges": _ranges(res.t, moving & (np.abs(fr) > 2 * sigma)),
+                        "detail": f"residual torque periodic in the wheel angle, {n_best} cycles/rev"})
+        f_like = tq[moving] * np.sign(v[moving])
+        bins = 36
+        k = np.minimum((qw / TWO_PI * bins).astype(int), bins - 1)
+        counts = np.bincount(k, minlength=bins)
+        if np.all(counts >= 10):
+            means = np.bincount(k, f_like, bins) / counts
+            se = np.std(f_like) / np.sqrt(counts)
+            hot = np.abs(means - np.median(means)) > 5 * se
+            if np.any(hot) and not np.all(hot):
+                # contiguous runs of hot bins (circular)
+                edges = TWO_PI * np.arange(bins + 1) / bins
+                runs, start = [], None
+                for i in range(bins):
+                    if hot[i] and start is None:
+                        start = i
+                    if start is not None and (not hot[i] or i == bins - 1):
+                        stop = i if not hot[i] else i + 1
+                        runs.append([float(edges[start]), float(edges[stop])])
+                        start = None
+                for lo, hi in runs:
+                    in_arc = moving.copy()
+                    in_arc[moving] = (qw >= lo) & (qw < hi)
+                    out.append({"kind": "position_arc", "q_range": [round(lo, 4), round(hi, 4)],
+                                "t_ranges": _ranges(res.t, in_arc),
+                                "detail": "friction-like residual localized to this arc of the wheel angle"})
+    # --- frequency: peaks of the free-run residual spectrum
+    if np.count_nonzero(w) > 512:
+        f, pxx = signal.welch(np.where(w, fr, 0.0), fs=1.0 / dt, nperseg=1024)
+        floor = np.median(pxx[1:])
+        peaks, _ = signal.find_peaks(pxx, height=20 * floor)
+        peaks = [p for p in peaks if f[p] > 0.05]
+        for p in sorted(peaks, key=lambda p: -pxx[p])[:3]:
+            out.append({"kind": "frequency", "freq_hz": float(f[p]), "power_ratio": float(pxx[p] / floor),
+                        "t_ranges": _ranges(res.t, big) if np.any(big) else [],
+                        "detail": "spectral peak of the free-run residual"})
+    # --- lagged input: residual vs command increments (as MATLAB resid)
+    du = np.diff(res.tau, prepend=res.tau[0])
+    if np.any(du != 0) and np.count_nonzero(w) > 200:
+        max_lag = int(min(0.05 / dt, 50))
+        cc = cross_correlation(np.where(w, os_, 0.0), du, max_lag)
+        band = 2.58 / math.sqrt(np.count_nonzero(w))
+        k = int(np.argmax(np.abs(cc)))
+        if abs(cc[k]) > 2 * band and k > 0:
+            out.append({"kind": "input_lag", "lag_s": k * dt, "xcorr": float(cc[k]), "band": band,
+                        "t_ranges": _ranges(res.t, np.abs(du) > np.percentile(np.abs(du), 99)),
+                        "detail": f"one-step residual correlates with the command {k} samples earlier"})
+    return out

@@ -1,0 +1,56 @@
+"""High-level fit of recordings grouped by motor: validation, breakaway, fit, report, plots."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from sysid.errors import FitError
+from sysid.fit.breakaway import detect_breakaway
+from sysid.fit.problem import MIN_FIT_SAMPLES, FitResult, fit_recordings
+from sysid.fit.report import build_report, format_table
+from sysid.recording.base import Recording
+from sysid.recording.load import load_recordings
+from tribology import CoulombViscous
+
+
+def group_by_motor(recordings: Sequence[Recording]) -> dict[str, list[Recording]]:
+    groups: dict[str, list[Recording]] = {}
+    for rec in recordings:
+        groups.setdefault(rec.motor, []).append(rec)
+    return groups
+
+
+def fit_motor_recordings(
+    recordings: Sequence[Recording],
+    motor: str | None = None,
+    holdout_fraction: float = 0.3,
+    warn: Callable[[str], None] | None = None,
+) -> tuple[dict[str, tuple[FitResult, dict]], dict]:
+    """Validate and fit every motor (or only ``motor``); returns results and the JSON report."""
+    for rec in recordings:
+        for message in rec.validate(min_samples=MIN_FIT_SAMPLES // 4):
+            if warn:
+                warn(message)
+    groups = group_by_motor(recordings)
+    if motor is not None:
+        if motor not in groups:
+            raise FitError(f"no recording of motor {motor!r} (found {', '.join(groups)})")
+        groups = {motor: groups[motor]}
+    results = {}
+    for m, recs in groups.items():
+        breakaway = detect_breakaway(recs)
+        results[m] = (fit_recordings(recs, CoulombViscous(), holdout_fraction=holdout_fraction), breakaway)
+    options = {"model": "coulomb_viscous", "holdout_fraction": holdout_fraction, "motor": motor}
+    used = [r for recs in groups.values() for r in recs]
+    return results, build_report(results, used, options)
+
+
+def fit_files(paths: Sequence[str | Path], motor: str | None = None, holdout_fraction: float = 0.3,
+              warn: Callable[[str], None] | None = None) -> tuple[dict[str, tuple[FitResult, dict]], dict]:
+    """Load recordings from files and fit them (see :func:`fit_motor_recordings`)."""
+    return fit_motor_recordings(load_recordings(list(paths)), motor, holdout_fraction, warn)
+
+
+def tables(results: dict[str, tuple[FitResult, dict]]) -> str:
+    return "\n\n".join(format_table(m, r, b) for m, (r, b) in results.items())

@@ -1,0 +1,349 @@
+"""MCAP recordings of motor experiments: a streaming writer and the reader.
+
+Layout (documented in ``docs/recording-format.md``):
+
+- ``/motor/<id>/command`` (schema ``ballbot.MotorCommand``): every command sent;
+- ``/motor/<id>/state`` (schema ``ballbot.MotorState``): every feedback reply,
+  with host receive time ``t_host`` and device time ``t_device`` kept apart;
+- ``/can/raw`` (schema ``ballbot.CanFrame``): every frame sent and received, so
+  a recording can be decoded again (:func:`read_mcap` with ``from_raw=True``);
+- ``/events`` (schema ``ballbot.Event``): start, abort, interrupt, end;
+- metadata record ``ballbot.recording`` (written first) and
+  ``ballbot.run_end`` (written on a clean close).
+
+Messages are JSON. ``log_time`` = ``start_unix_ns`` + ``t_host`` in ns. The
+writer streams: chunks of at most ``chunk_size`` bytes, and at least every
+``flush_interval`` seconds the open chunk is closed and the file flushed, so a
+process killed with SIGKILL leaves a file readable up to its last flushed chunk.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from sysid.errors import RecordingError
+from sysid.provenance import sha256_file
+from sysid.recording.base import Recording
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "ballbot.MotorCommand": {
+        "title": "ballbot.MotorCommand",
+        "description": "Operation-control (type 1) command sent to one motor. SI units.",
+        "type": "object",
+        "properties": {
+            "seq": {"type": "integer", "description": "poll cycle number; the state reply with the same seq answers it"},
+            "t_host": {"type": "number", "description": "host monotonic send time [s] since the recording start"},
+            "motor": {"type": "integer", "description": "CAN id of the motor"},
+            "tau": {"type": "number", "description": "torque feed-forward as encoded (u16-quantised) [N m]"},
+            "tau_requested": {"type": "number", "description": "torque the profile asked for, before limits [N m]"},
+            "angle": {"type": "number", "description": "position set-point [rad] (0: torque mode)"},
+            "velocity": {"type": "number", "description": "velocity set-point [rad/s] (0: torque mode)"},
+            "kp": {"type": "number", "description": "position gain [N m/rad] (0: torque mode)"},
+            "kd": {"type": "number", "description": "velocity gain [N m s/rad] (0: torque mode)"},
+            "phase": {"type": "string", "enum": ["experiment", "shutdown"]},
+        },
+        "required": ["seq", "t_host", "motor", "tau"],
+    },
+    "ballbot.MotorState": {
+        "title": "ballbot.MotorState",
+        "description": "Feedback (type 2) reply of one motor, decoded with the motor's scaling table.",
+        "type": "object",
+        "properties": {
+            "seq": {"type": "integer", "description": "seq of the command this reply answers"},
+            "t_host": {"type": "number", "description": "host monotonic receive time [s] since the recording start"},
+            "t_device": {"type": ["number", "null"],
+                         "description": "interface/device timestamp of the frame [s] on its own clock (python-can Message.timestamp)"},
+            "motor": {"type": "integer"},
+            "q": {"type": "number", "description": "unwrapped cumulative angle [rad]"},
+            "angle": {"type": "number", "description": "raw wrapped angle field [rad], +-4*pi"},
+            "qd": {"type": "number", "description": "velocity [rad/s]"},
+            "tau": {"type": "number", "description": "measured torque [N m]"},
+            "temp_c": {"type": "number", "description": "winding temperature [degC]"},
+            "mode": {"type": "integer", "description": "0 reset, 1 calibration, 2 run"},
+            "faults": {"type": "integer", "description": "fault bits: 1 undervoltage, 2 overcurrent, 4 overtemperature, 8 encoder, 16 stall, 32 uncalibrated"},
+        },
+        "required": ["seq", "t_host", "motor", "q", "qd", "tau", "temp_c", "mode", "faults"],
+    },
+    "ballbot.CanFrame": {
+        "title": "ballbot.CanFrame",
+        "description": "One raw CAN frame as sent (tx) or received (rx) by the host.",
+        "type": "object",
+        "properties": {
+            "t_host": {"type": "number", "description": "host monotonic time [s] since the recording start"},
+            "t_device": {"type": ["number", "null"], "description": "python-can Message.timestamp [s] (rx only)"},
+            "dir": {"type": "string", "enum": ["tx", "rx"]},
+            "id": {"type": "integer", "description": "arbitration id"},
+            "ext": {"type": "boolean", "description": "29-bit extended id"},
+            "data": {"type": "string", "description": "payload, hex"},
+        },
+        "required": ["t_host", "dir", "id", "ext", "data"],
+    },
+    "ballbot.Event": {
+        "title": "ballbot.Event",
+        "description": "Runner event: start, abort (with reason), interrupt, end, warning.",
+        "type": "object",
+        "properties": {
+            "t_host": {"type": "number"},
+            "kind": {"type": "string"},
+            "motor": {"type": ["integer", "null"]},
+            "message": {"type": "string"},
+        },
+        "required": ["t_host", "kind", "message"],
+    },
+}
+
+RECORDING_METADATA = "ballbot.recording"
+END_METADATA = "ballbot.run_end"
+_DUMPS = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+
+
+class McapRecorder:
+    """Streaming MCAP writer for one experiment (see the module docstring for the layout).
+
+    ``metadata`` values are stored as JSON strings under the ``ballbot.recording``
+    record. Call :meth:`maybe_flush` regularly (the runner does, every cycle) and
+    :meth:`close` once; after :meth:`close` further calls are ignored.
+    """
+
+    def __init__(self, path: str | Path, motors: list[int], metadata: Mapping[str, Any],
+                 chunk_size: int = 32 * 1024, flush_interval: float = 0.25, raw_frames: bool = True,
+                 start_unix_ns: int | None = None):
+        from mcap.writer import CompressionType, IndexType, Writer
+
+        self.path = Path(path)
+        self.start_unix_ns = int(time.time_ns() if start_unix_ns is None else start_unix_ns)
+        self.flush_interval = float(flush_interval)
+        self.raw_frames = raw_frames
+        self._file: BinaryIO = open(self.path, "wb")
+        # Chunk and metadata indexes only: per-message indexes would grow the summary the writer
+        # keeps in memory until close (about twice as fast); readers seek by chunk.
+        self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                         index_types=IndexType.CHUNK | IndexType.METADATA | IndexType.ATTACHMENT)
+        self._w.start(profile="", library="ballbot-sysid")
+        meta = {"start_unix_ns": self.start_unix_ns, **metadata}
+        self._w.add_metadata(RECORDING_METADATA, {k: json.dumps(v) for k, v in meta.items()})
+        sid = {name: self._w.register_schema(name, "jsonschema", json.dumps(s).encode()) for name, s in SCHEMAS.items()}
+        self._cmd: dict[int, int] = {}
+        self._state: dict[int, int] = {}
+        for m in motors:
+            self._cmd[m] = self._w.register_channel(f"/motor/{m}/command", "json", sid["ballbot.MotorCommand"], {"motor": str(m)})
+            self._state[m] = self._w.register_channel(f"/motor/{m}/state", "json", sid["ballbot.MotorState"], {"motor": str(m)})
+        self._raw = self._w.register_channel("/can/raw", "json", sid["ballbot.CanFrame"])
+        self._events = self._w.register_channel("/events", "json", sid["ballbot.Event"])
+        self._last_flush = time.perf_counter()
+        self._closed = False
+        self.messages = 0
+
+    def _add(self, channel: int, t_host: float, payload: dict) -> None:
+        if self._closed:
+            return
+        ns = self.start_unix_ns + int(t_host * 1e9)
+        self._w.add_message(channel, ns, _DUMPS(payload).encode(), ns)
+        self.messages += 1
+
+    def command(self, motor: int, seq: int, t_host: float, tau: float, tau_requested: float,
+                phase: str = "experiment", angle: float = 0.0, velocity: float = 0.0,
+                kp: float = 0.0, kd: float = 0.0) -> None:
+        self._add(self._cmd[motor], t_host, {
+            "seq": seq, "t_host": t_host, "motor": motor, "tau": tau, "tau_requested": tau_requested,
+            "angle": angle, "velocity": velocity, "kp": kp, "kd": kd, "phase": phase})
+
+    def state(self, motor: int, seq: int, t_host: float, t_device: float | None, q: float, angle: float,
+              qd: float, tau: float, temp_c: float, mode: int, faults: int) -> None:
+        self._add(self._state[motor], t_host, {
+            "seq": seq, "t_host": t_host, "t_device": t_device, "motor": motor, "q": q, "angle": angle,
+            "qd": qd, "tau": tau, "temp_c": temp_c, "mode": mode, "faults": faults})
+
+    def frame(self, t_host: float, msg, direction: str) -> None:
+        """Raw CAN frame (a ``can.Message``) sent ("tx") or received ("rx")."""
+        if self.raw_frames:
+            self._add(self._raw, t_host, {
+                "t_host": t_host, "t_device": msg.timestamp if direction == "rx" else None, "dir": direction,
+                "id": msg.arbitration_id, "ext": msg.is_extended_id, "data": bytes(msg.data).hex()})
+
+    def event(self, t_host: float, kind: str, message: str, motor: int | None = None) -> None:
+        self._add(self._events, t_host, {"t_host": t_host, "kind": kind, "motor": motor, "message": message})
+
+    def maybe_flush(self, now: float | None = None) -> None:
+        """Close the open chunk and flush the file if ``flush_interval`` has passed."""
+        now = time.perf_counter() if now is None else now
+        if not self._closed and now - self._last_flush >= self.flush_interval:
+            self.flush(now)
+
+    def flush(self, now: float | None = None) -> None:
+        if self._closed:
+            return
+        self._w.flush()
+        self._last_flush = time.perf_counter() if now is None else now
+
+    def close(self, end: Mapping[str, Any] | None = None) -> None:
+        """Write the ``ballbot.run_end`` metadata and the summary; close the file."""
+        if self._closed:
+            return
+        try:
+            self._w.flush()
+            if end is not None:
+                self._w.add_metadata(END_METADATA, {k: json.dumps(v) for k, v in end.items()})
+            self._w.finish()
+        finally:
+            self._closed = True
+            self._file.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+
+# -- reading ------------------------------------------------------------------------------
+def _json_meta(data: Mapping[str, str]) -> dict[str, Any]:
+    out = {}
+    for k, v in data.items():
+        try:
+            out[k] = json.loads(v)
+        except (TypeError, ValueError):
+            out[k] = v
+    return out
+
+
+def read_mcap_raw(path: str | Path) -> dict[str, Any]:
+    """Low-level read: channels, decoded JSON messages per topic, metadata, truncation flag.
+
+    Reads record by record (no summary needed), so a file cut off mid-write is
+    read up to its last complete chunk. Raises :class:`RecordingError` for a
+    missing file, a non-MCAP file, a CRC mismatch or a file with no data.
+    """
+    from mcap.exceptions import EndOfFile, InvalidMagic
+    from mcap.records import Channel, Footer, Message, Metadata, Schema
+    from mcap.stream_reader import CRCValidationError, StreamReader
+
+    path = Path(path)
+    if not path.exists():
+        raise RecordingError(f"{path}: no such file")
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, expected an MCAP file")
+    if path.stat().st_size < 8:
+        raise RecordingError(f"{path}: empty or truncated MCAP (under 8 bytes)")
+    channels: dict[int, Channel] = {}
+    schemas: dict[int, Schema] = {}
+    messages: dict[str, list[dict]] = {}
+    metadata: dict[str, dict[str, Any]] = {}
+    footer = False
+    truncated_reason = ""
+    with open(path, "rb") as f:
+        reader = StreamReader(f, validate_crcs=True)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Message):
+                    ch = channels.get(rec.channel_id)
+                    if ch is None:
+                        raise RecordingError(f"{path}: corrupt MCAP (message on unknown channel {rec.channel_id})")
+                    try:
+                        messages.setdefault(ch.topic, []).append(json.loads(rec.data))
+                    except ValueError:
+                        raise RecordingError(f"{path}: corrupt MCAP (message on {ch.topic} is not JSON)") from None
+                elif isinstance(rec, Metadata):
+                    metadata[rec.name] = _json_meta(rec.metadata)
+                elif isinstance(rec, Footer):
+                    footer = True
+        except InvalidMagic:
+            raise RecordingError(f"{path}: not an MCAP file (bad magic bytes)") from None
+        except CRCValidationError as exc:
+            raise RecordingError(f"{path}: corrupt MCAP ({exc})") from None
+        except RecordingError:
+            raise
+        except (EndOfFile, struct.error, EOFError):
+            # A record cut off mid-write (SIGKILL, full disk, copy cut short): keep what came before.
+            truncated_reason = f"last record cut off at byte {path.stat().st_size}"
+        except Exception as exc:  # decompression errors, absurd record lengths, bad JSON: damaged, not cut off
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            raise RecordingError(f"{path}: corrupt MCAP ({type(exc).__name__}: {first[:120]})") from None
+    if not footer and not truncated_reason:
+        truncated_reason = "no footer (file cut off after a complete record)"
+    return {
+        "channels": channels, "schemas": schemas, "messages": messages, "metadata": metadata,
+        "truncated": bool(truncated_reason), "truncated_reason": truncated_reason,
+    }
+
+
+def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
+    """One :class:`Recording` per motor from a ``ballbot log`` MCAP file.
+
+    Sample k: ``t`` = host receive time of the k-th state reply [s], ``tau_cmd`` =
+    torque of the command it answers (held until the next reply), ``q`` the
+    unwrapped angle, ``t_device`` the device/interface stamp. ``from_raw=True``
+    decodes the raw ``/can/raw`` frames again with the recorded scaling table
+    instead of using the decoded channels. A cut-off file is read up to its last
+    complete chunk and marked ``meta['truncated'] = True``.
+    """
+    path = Path(path)
+    raw = read_mcap_raw(path)
+    meta0 = raw["metadata"].get(RECORDING_METADATA)
+    if meta0 is None:
+        if raw["truncated"] and not raw["messages"]:
+            raise RecordingError(f"{path}: truncated MCAP with no complete data ({raw['truncated_reason']})")
+        raise RecordingError(f"{path}: MCAP has no '{RECORDING_METADATA}' metadata; not a ballbot log recording")
+    state_topics = sorted(t for t in raw["messages"] if t.startswith("/motor/") and t.endswith("/state"))
+    if not state_topics:
+        what = "truncated before the first flushed data chunk" if raw["truncated"] else "no motor state channels"
+        raise RecordingError(f"{path}: {what}; nothing to read")
+    digest = sha256_file(path)
+    base_meta = dict(meta0)
+    base_meta["truncated"] = raw["truncated"]
+    if raw["truncated"]:
+        base_meta["truncated_reason"] = raw["truncated_reason"]
+    if END_METADATA in raw["metadata"]:
+        base_meta["run_end"] = raw["metadata"][END_METADATA]
+    base_meta["events"] = raw["messages"].get("/events", [])
+    motor_model = str(base_meta.get("motor_model", "rs05"))
+    base_meta["motor_model"] = motor_model
+
+    if from_raw:
+        from sysid.can.protocol import ScaleTable
+        from sysid.recording.can_log import frames_to_recordings
+
+        scale_json = base_meta.get("scaling")
+        scale = ScaleTable(**scale_json) if isinstance(scale_json, dict) else None
+        frames = [(m["t_host"], m.get("t_device"), m["id"], bytes.fromhex(m["data"]), m["dir"] == "tx")
+                  for m in raw["messages"].get("/can/raw", []) if m.get("ext")]
+        if not frames:
+            raise RecordingError(f"{path}: no raw CAN frames recorded (logged with raw frames off?)")
+        recs = frames_to_recordings(frames, motor_model, scale=scale, source=str(path), sha256=digest,
+                                    meta={**base_meta, "decoded_from": "raw"})
+        if not recs:
+            raise RecordingError(f"{path}: no command/feedback pairs in the raw CAN frames")
+        return recs
+
+    out = []
+    for topic in state_topics:
+        motor = topic.split("/")[2]
+        states = raw["messages"][topic]
+        cmds = {c["seq"]: c["tau"] for c in raw["messages"].get(f"/motor/{motor}/command", [])}
+        states = [s for s in states if s["seq"] in cmds]
+        if not states:
+            continue
+        states.sort(key=lambda s: s["t_host"])
+        col = {k: np.array([s[k] for s in states], dtype=float) for k in ("t_host", "q", "qd", "tau", "temp_c")}
+        t_dev = [s.get("t_device") for s in states]
+        meta = dict(base_meta)
+        meta["motor_id"] = int(motor)
+        meta["faults_seen"] = int(np.bitwise_or.reduce(np.array([s["faults"] for s in states], dtype=np.int64)))
+        out.append(Recording(
+            t=col["t_host"], tau_cmd=np.array([cmds[s["seq"]] for s in states], dtype=float),
+            q=col["q"], qd=col["qd"], tau_meas=col["tau"], temp_c=col["temp_c"],
+            t_device=None if any(v is None for v in t_dev) else np.array(t_dev, dtype=float),
+            motor=motor, meta=meta, source=str(path), sha256=digest,
+        ))
+    if not out:
+        raise RecordingError(f"{path}: state replies found but no matching commands; nothing to read")
+    return out

@@ -1,0 +1,162 @@
+"""Benchmark protocol: commands, resets, levels, domain randomization, termination."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from model_gen.index import RobotIndex
+from model_gen.rotations import euler_zyx
+from rl.benchmark.trials import (
+    command_sequence,
+    make_trials,
+    masked_command_update,
+    reset_trial,
+    run_trial,
+)
+from rl.randomization import DomainRandomization, ball_floor_geoms, domain_randomize
+from rl.tasks import HORIZON, ScenarioError, TrialSpec
+
+
+class _Zero:
+    name = "zero"
+
+    def reset(self, spec, calib):
+        pass
+
+    def act(self, obs):
+        return np.zeros(3)
+
+
+def test_masked_update_rule_matches_formula():
+    rng = np.random.default_rng(3)
+    x = np.array([0.2, -0.3, 0.4])
+    for _ in range(200):
+        state = rng.bit_generator.state
+        y = rng.uniform(-0.5, 0.5, size=3)
+        z = rng.random(3) < 0.5
+        w = rng.random(3) < 0.5
+        rng.bit_generator.state = state
+        nxt = masked_command_update(x, rng)
+        expected = np.where(w, np.where(z, y, 0.0), x)  # hold, zero or replace
+        assert nxt == pytest.approx(expected)
+        x = nxt
+
+
+def test_command_sequence_statistics():
+    c = command_sequence(4000, np.random.default_rng(0))
+    assert np.all(np.abs(c) <= 0.5)
+    zero = np.mean(c == 0.0, axis=0)
+    assert np.all(np.abs(zero - 0.5) < 0.05)  # stationary P(zero) = 1/2
+    held = np.mean(c[1:] == c[:-1], axis=0)
+    assert np.all(held > 0.5)  # held (w = 0) half of the time, plus zero -> zero
+
+
+def test_trials_are_deterministic_and_within_ranges(robot_xml):
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    for task in ("velocity", "station"):
+        for level in (1, 2, 3, 4):
+            a = make_trials(task, level, 12, 7, m)
+            assert a == make_trials(task, level, 12, 7, m)
+            assert a != make_trials(task, level, 12, 8, m)
+            for s in a:
+                assert s.horizon == HORIZON[task]
+                assert all(abs(v) <= 0.5 for v in s.v) and all(abs(w) <= 0.1 for w in s.w)
+                if task == "velocity":
+                    assert abs(s.yaw) <= math.pi and s.xy == (0.0, 0.0)
+                    assert all(abs(c) <= 0.5 for c in s.command)
+                else:
+                    assert abs(s.yaw) <= math.pi / 6 and all(abs(x) <= 0.5 for x in s.xy)
+                    assert s.command == (0.0, 0.0, 0.0)
+                tilt = math.radians(5) if level == 3 else 0.0
+                assert abs(s.roll) <= tilt and abs(s.pitch) <= tilt
+                assert (s.torsion is not None) == (level == 2)
+                if level == 2:
+                    assert 0.01 <= s.torsion <= 0.5
+                assert (s.arm_targets is not None) == (level == 4)
+    rng = RobotIndex.from_model(m).arm_ranges
+    for s in make_trials("station", 4, 5, 0, m):
+        assert np.all((np.array(s.arm_targets) >= rng[:, 0]) & (np.array(s.arm_targets) <= rng[:, 1]))
+    with pytest.raises(ScenarioError, match="level"):
+        make_trials("station", 5, 1, 0, m)
+
+
+def test_domain_randomization_is_pure(robot_xml):
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    idx = RobotIndex.from_model(m)
+    pairs, _ = ball_floor_geoms(m, idx)
+    before = (m.pair_friction.copy(), m.geom_friction.copy(), m.dof_frictionloss.copy())
+    a = domain_randomize(m, np.random.default_rng(5))
+    b = domain_randomize(m, np.random.default_rng(5))
+    assert np.array_equal(m.pair_friction, before[0]) and np.array_equal(m.dof_frictionloss, before[2])
+    assert np.array_equal(a.pair_friction, b.pair_friction) and np.array_equal(a.dof_frictionloss, b.dof_frictionloss)
+    wd = list(idx.wheel_dofs)
+    assert np.all((a.dof_frictionloss[wd] >= 0.08) & (a.dof_frictionloss[wd] <= 0.12))
+    if pairs:
+        assert 0.6 <= a.pair_friction[pairs[0], 0] <= 1.2
+    c = domain_randomize(m, np.random.default_rng(6), DomainRandomization(floor_slide=None, torsion=(0.01, 0.5)))
+    if pairs:
+        assert 0.01 <= c.pair_friction[pairs[0], 2] <= 0.5
+
+
+def test_reset_realizes_the_spec(robot_xml):
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    idx = RobotIndex.from_model(m)
+    s = TrialSpec(task="station", level=3, trial=0, seed=1, command=(0, 0, 0), goal=(0, 0, 0), yaw=0.4,
+                  roll=math.radians(3), pitch=math.radians(-2), xy=(0.2, -0.1), v=(0.3, -0.2), w=(0.0, 0.0, 0.05),
+                  arm_targets=None, torsion=None, horizon=10)
+    d = reset_trial(m, s, idx)
+    roll, pitch, yaw = euler_zyx(d.xmat[idx.torso].reshape(3, 3))
+    assert (roll, pitch, yaw) == pytest.approx((s.roll, s.pitch, s.yaw), abs=1e-6)
+    assert d.xpos[idx.ball][:2] == pytest.approx(s.xy, abs=1e-6)
+    assert d.qvel[idx.ball_dadr:idx.ball_dadr + 2] == pytest.approx(s.v, abs=1e-9)
+    assert d.ncon >= 4  # ball on the floor and on every wheel
+
+
+def test_uncontrolled_robot_falls_and_trial_ends_at_20_deg(robot_xml):
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    s = make_trials("station", 3, 1, 2, m)[0]
+    r = run_trial(m, s, _Zero())
+    assert not r.success and r.steps < s.horizon
+    assert np.degrees(np.abs(r.tilt[-1]).max()) > 20.0
+    assert np.degrees(np.abs(r.tilt[:-1]).max()) <= 20.0
+
+
+@pytest.mark.parametrize("task,level", [("velocity", 2), ("velocity", 3), ("velocity", 4), ("station", 3)])
+def test_velocity_resets_share_every_draw_but_the_velocities(robot_xml, task, level):
+    import dataclasses
+
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    rolling = make_trials(task, level, 4, 5, m)
+    rest = make_trials(task, level, 4, 5, m, velocity_reset="rest")
+    torso = make_trials(task, level, 4, 5, m, velocity_reset="torso")
+    for a, b, c in zip(rolling, rest, torso):
+        same = dict(v=a.v, w=a.w, velocity_reset="rolling")
+        assert dataclasses.replace(b, **same) == a and dataclasses.replace(c, **same) == a
+        assert b.v == (0.0, 0.0) and b.w == (0.0, 0.0, 0.0) and b.velocity_reset == "rest"
+        assert (c.v, c.w) == (a.v, a.w) and c.velocity_reset == "torso" and a.velocity_reset == "rolling"
+    assert any(abs(x) > 0.05 for s in rolling for x in s.v)
+    with pytest.raises(ScenarioError, match="unknown velocity reset 'still'"):
+        make_trials("velocity", 1, 1, 0, m, velocity_reset="still")
+
+
+def test_torso_reset_moves_only_the_torso_and_rolling_rolls_the_ball(robot_xml):
+    import dataclasses
+
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    idx = RobotIndex.from_model(m)
+    base = make_trials("velocity", 1, 1, 2, m)[0]
+    spec = dataclasses.replace(base, v=(0.3, -0.2), w=(0.0, 0.05, 0.1))
+    d = reset_trial(m, dataclasses.replace(spec, velocity_reset="torso"), idx)
+    w_world = d.xmat[idx.torso].reshape(3, 3) @ np.array(spec.w)
+    lin = d.qvel[idx.torso_dadr:idx.torso_dadr + 3] + np.cross(w_world, d.xpos[idx.ball] - d.xpos[idx.torso])
+    assert lin[:2] == pytest.approx(spec.v, abs=1e-9) and lin[2] == pytest.approx(0.0, abs=1e-9)
+    assert d.qvel[idx.torso_dadr + 3:idx.torso_dadr + 6] == pytest.approx(spec.w, abs=1e-12)
+    others = np.delete(d.qvel, np.arange(idx.torso_dadr, idx.torso_dadr + 6))
+    assert np.abs(others).max() == 0.0  # ball, wheels, rollers and arms at rest
+    d = reset_trial(m, spec, idx)  # rolling: the ball carries v and the wheels turn
+    assert d.qvel[idx.ball_dadr:idx.ball_dadr + 2] == pytest.approx(spec.v, abs=1e-9)
+    assert np.abs(d.qvel[list(idx.wheel_dofs)]).max() > 0.1
