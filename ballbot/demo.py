@@ -25,7 +25,12 @@ CONCEALED_COGGING = {"amplitude": 0.015, "harmonic": 12.0, "phase": 0.7}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", default="ballbot-demo", metavar="DIR", help="where reports, plots and models go (default ./ballbot-demo)")
+    p.add_argument(
+        "--out",
+        default="ballbot-demo",
+        metavar="DIR",
+        help="where reports, plots and models go (default ./ballbot-demo)",
+    )
     p.add_argument("--skip-lqr", action="store_true", help="leave out the LQR station-keeping stage")
 
 
@@ -62,22 +67,32 @@ def run(args: argparse.Namespace) -> int:
     limits = Limits(watchdog_s=0.25)
     mcap = out / "emulated_ramp.mcap"
     t0 = time.perf_counter()
-    run_emulated_experiment(mcap, motors=(1,), emulate_params=EMULATED_TRUTH,
-                            experiment=RampExperiment(rate=0.1, peak=0.2, cycles=1), seed=1, limits=limits)
+    run_emulated_experiment(
+        mcap,
+        motors=(1,),
+        emulate_params=EMULATED_TRUTH,
+        experiment=RampExperiment(rate=0.1, peak=0.2, cycles=1),
+        seed=1,
+        limits=limits,
+    )
     print(f"recorded {mcap} in {time.perf_counter() - t0:.1f} s (emulator truth {EMULATED_TRUTH})")
     results, report = fit_files([mcap], warn=say)
     print(tables(results))
     fit_mcap = write_report(report, out / "fit_emulated.json")
     dc = report["params"]["Dc"]["value"]
-    print(f"fit report: {fit_mcap}; Dc {dc:.5f} N m vs emulated {EMULATED_TRUTH['Dc']} "
-          f"({100 * (dc / EMULATED_TRUTH['Dc'] - 1):+.2f} %)")
+    print(
+        f"fit report: {fit_mcap}; Dc {dc:.5f} N m vs emulated {EMULATED_TRUTH['Dc']} "
+        f"({100 * (dc / EMULATED_TRUTH['Dc'] - 1):+.2f} %)"
+    )
 
     _stage("3. regenerate the roller-level robot from the fit")
     from model_gen import generate
 
     model_xml, info = generate(fit_mcap, kind="robot", out=out / "robot_identified.xml", speed_seconds=1.0)
-    print(f"model {model_xml}: nq {info['nq']}, nv {info['nv']}, nu {info['nu']}, bodies {info['n_bodies']}, "
-          f"hinges {info['n_hinges']}, mass {info['mass']:.2f} kg")
+    print(
+        f"model {model_xml}: nq {info['nq']}, nv {info['nv']}, nu {info['nu']}, bodies {info['n_bodies']}, "
+        f"hinges {info['n_hinges']}, mass {info['mass']:.2f} kg"
+    )
     print(f"physics speed: {info['steps_per_s']:.0f} steps/s on one core = {info['realtime_factor']:.1f}x real time")
 
     _stage("4. diagnosis: an emulated motor with a concealed effect (the tool is not told which)")
@@ -89,18 +104,25 @@ def run(args: argparse.Namespace) -> int:
     from sysid.recording.load import load_recordings
 
     hidden = out / "emulated_concealed.mcap"
-    run_emulated_experiment(hidden, motors=(1,), emulate_params={**EMULATED_TRUTH, **CONCEALED_COGGING},
-                            model=ComposedModel([Cogging()]),
-                            experiment=RampExperiment(rate=0.05, peak=0.15, cycles=1, rest=0.8), seed=2,
-                            limits=limits)
+    run_emulated_experiment(
+        hidden,
+        motors=(1,),
+        emulate_params={**EMULATED_TRUTH, **CONCEALED_COGGING},
+        model=ComposedModel([Cogging()]),
+        experiment=RampExperiment(rate=0.05, peak=0.15, cycles=1, rest=0.8),
+        seed=2,
+        limits=limits,
+    )
     recs = load_recordings([hidden])
     diag = diagnose(recs)
     diag.report["mujoco"] = mujoco_confirmation(diag, recs, out / "bench_improved.xml")
     print(format_report(diag.report))
     (out / "diagnosis.json").write_text(json.dumps(jsonable(diag.report), indent=2) + "\n")
     paths = diagnosis_plots(diag, out / "plots", recs[0].dt)
-    print(f"(concealed truth: cogging {CONCEALED_COGGING}); report {out / 'diagnosis.json'}; "
-          f"plots {', '.join(p.name for p in paths)}")
+    print(
+        f"(concealed truth: cogging {CONCEALED_COGGING}); report {out / 'diagnosis.json'}; "
+        f"plots {', '.join(p.name for p in paths)}"
+    )
 
     if not args.skip_lqr:
         _stage("5. LQR station keeping on the regenerated model (3 trials, level 1)")

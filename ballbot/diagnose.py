@@ -14,7 +14,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fit", metavar="FIT.json", help="fit report whose J, Dc, Dv start the baseline")
     p.add_argument("--json", metavar="REPORT", help="write the diagnosis report (JSON) here")
     p.add_argument("--plots", metavar="DIR", help="write PNG plots here")
-    p.add_argument("--write-model", metavar="OUT.xml", help="write the improved bench-rig MJCF and confirm it in MuJoCo")
+    p.add_argument(
+        "--write-model", metavar="OUT.xml", help="write the improved bench-rig MJCF and confirm it in MuJoCo"
+    )
     p.add_argument("--motor", help="diagnose this motor (default: the only one)")
     p.add_argument("--holdout", type=float, default=0.3, metavar="FRACTION", help="time-split hold-out (default 0.3)")
 
@@ -22,22 +24,35 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def format_report(r: dict) -> str:
     lines = [f"verdict: {r['verdict']}"]
     b = r["baseline"]
-    lines.append(f"baseline coulomb_viscous: J={b['params']['J']:.4g} Dc={b['params']['Dc']:.4g} "
-                 f"Dv={b['params']['Dv']:.4g}  held-out NRMSE {b['heldout_nrmse']:.4f}  (noise {r['noise_qd']:.3g} rad/s)")
+    lines.append(
+        f"baseline coulomb_viscous: J={b['params']['J']:.4g} Dc={b['params']['Dc']:.4g} "
+        f"Dv={b['params']['Dv']:.4g}  held-out NRMSE {b['heldout_nrmse']:.4f}  (noise {r['noise_qd']:.3g} rad/s)"
+    )
     for i, f in enumerate(r["findings"], 1):
-        params = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in f["params"].items()
-                           if not isinstance(v, list))
-        lines.append(f"finding {i}: {f['effect']} ({params})  held-out NRMSE {f['heldout_nrmse_before']:.4f} -> "
-                     f"{f['heldout_nrmse_after']:.4f}")
+        params = ", ".join(
+            f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+            for k, v in f["params"].items()
+            if not isinstance(v, list)
+        )
+        lines.append(
+            f"finding {i}: {f['effect']} ({params})  held-out NRMSE {f['heldout_nrmse_before']:.4f} -> "
+            f"{f['heldout_nrmse_after']:.4f}"
+        )
         lines.append(f"    in MJCF: {f['mjcf']}")
     for f in r.get("partial", []):
-        lines.append(f"partial (does not explain the residual): {f['effect']}  held-out NRMSE "
-                     f"{f['heldout_nrmse_before']:.4f} -> {f['heldout_nrmse_after']:.4f}")
+        lines.append(
+            f"partial (does not explain the residual): {f['effect']}  held-out NRMSE "
+            f"{f['heldout_nrmse_before']:.4f} -> {f['heldout_nrmse_after']:.4f}"
+        )
     for m in r["mismatch"]:
         where = []
         if "t_ranges" in m and m["t_ranges"]:
-            where.append("t " + ", ".join(f"{a:.2f}-{b:.2f}" for a, b in m["t_ranges"][:4])
-                         + (" ..." if len(m["t_ranges"]) > 4 else "") + " s")
+            where.append(
+                "t "
+                + ", ".join(f"{a:.2f}-{b:.2f}" for a, b in m["t_ranges"][:4])
+                + (" ..." if len(m["t_ranges"]) > 4 else "")
+                + " s"
+            )
         if "q_range" in m:
             where.append(f"q {m['q_range'][0]:.2f}..{m['q_range'][1]:.2f} rad")
         if "freq_hz" in m:
@@ -51,10 +66,12 @@ def format_report(r: dict) -> str:
         lines.append(f"not tested: {n['effect']}{' (' + n['variant'] + ')' if 'variant' in n else ''}: {n['reason']}")
     mj = r.get("mujoco")
     if mj:
-        lines.append(f"MuJoCo bench replay (held-out): NRMSE {mj['heldout_nrmse_nominal']:.4f} nominal -> "
-                     f"{mj['heldout_nrmse_improved']:.4f} improved"
-                     + (f"; not expressible natively: {', '.join(mj['not_native'])}" if mj["not_native"] else "")
-                     + (f"; model {mj['model']}" if mj.get("model") else ""))
+        lines.append(
+            f"MuJoCo bench replay (held-out): NRMSE {mj['heldout_nrmse_nominal']:.4f} nominal -> "
+            f"{mj['heldout_nrmse_improved']:.4f} improved"
+            + (f"; not expressible natively: {', '.join(mj['not_native'])}" if mj["not_native"] else "")
+            + (f"; model {mj['model']}" if mj.get("model") else "")
+        )
     lines.append(f"diagnosis took {r['time_s']:.1f} s")
     return "\n".join(lines)
 

@@ -12,28 +12,49 @@ from sysid.errors import BallbotError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", required=True, metavar="lqr|lqr-teacher|PATH_TO_POLICY",
-                   help="'lqr' for the fixed-gain baseline, 'lqr-teacher' for the memoryless LQR that "
-                        "ballbot train --warm-start imitates, or the path of a trained policy")
+    p.add_argument(
+        "--controller",
+        required=True,
+        metavar="lqr|lqr-teacher|PATH_TO_POLICY",
+        help="'lqr' for the fixed-gain baseline, 'lqr-teacher' for the memoryless LQR that "
+        "ballbot train --warm-start imitates, or the path of a trained policy",
+    )
     p.add_argument("--task", required=True, choices=TASKS)
-    p.add_argument("--level", required=True, type=int, choices=LEVELS,
-                   help="1 fixed arms, 2 + random ball-floor torsional friction, 3 + random initial tilt, "
-                        "4 random arm configurations")
+    p.add_argument(
+        "--level",
+        required=True,
+        type=int,
+        choices=LEVELS,
+        help="1 fixed arms, 2 + random ball-floor torsional friction, 3 + random initial tilt, "
+        "4 random arm configurations",
+    )
     p.add_argument("--trials", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--velocity-reset", default="rolling", choices=VELOCITY_RESETS,
-                   help="initial velocities of the trials: 'rolling' (default; the training reset, ball rolling "
-                        "at v ~ U(-0.5, 0.5) m/s per axis, torso turning at w ~ U(-0.1, 0.1) rad/s), 'torso' (the "
-                        "same v, w on the torso alone, ball and wheels at rest: the public implementation's "
-                        "reset) or 'rest' (v = w = 0); docs/benchmark.md")
-    p.add_argument("--model", default=None, metavar="MODEL.xml",
-                   help="robot MJCF (default: a freshly generated robot, no fit, no virtual joint)")
+    p.add_argument(
+        "--velocity-reset",
+        default="rolling",
+        choices=VELOCITY_RESETS,
+        help="initial velocities of the trials: 'rolling' (default; the training reset, ball rolling "
+        "at v ~ U(-0.5, 0.5) m/s per axis, torso turning at w ~ U(-0.1, 0.1) rad/s), 'torso' (the "
+        "same v, w on the torso alone, ball and wheels at rest: the public implementation's "
+        "reset) or 'rest' (v = w = 0); docs/benchmark.md",
+    )
+    p.add_argument(
+        "--model",
+        default=None,
+        metavar="MODEL.xml",
+        help="robot MJCF (default: a freshly generated robot, no fit, no virtual joint)",
+    )
     p.add_argument("--json", default=None, metavar="OUT", help="write the result table (and per-trial summaries)")
     p.add_argument("--markdown", default=None, metavar="OUT.md", help="write the Markdown table")
     p.add_argument("--plot", default=None, metavar="OUT.png", help="trajectory plot of the first few trials")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    p.add_argument("--q", default=None, help="LQR state weights (see ballbot lqr --help); for lqr-teacher they "
-                                              "replace the teacher's rl.lqr.teacher_q(task)")
+    p.add_argument(
+        "--q",
+        default=None,
+        help="LQR state weights (see ballbot lqr --help); for lqr-teacher they "
+        "replace the teacher's rl.lqr.teacher_q(task)",
+    )
     p.add_argument("--r", default=None, help="LQR input weights (see ballbot lqr --help)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -68,13 +89,26 @@ def run(args: argparse.Namespace) -> int:
         name, paper = "lqr-teacher", "lqr"
     else:
         factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"
-    table = evaluate(model_path, factory, [args.task], [args.level], args.trials, args.seed, args.workers,
-                     progress=not args.no_progress, controller_name=name, velocity_reset=args.velocity_reset)
+    table = evaluate(
+        model_path,
+        factory,
+        [args.task],
+        [args.level],
+        args.trials,
+        args.seed,
+        args.workers,
+        progress=not args.no_progress,
+        controller_name=name,
+        velocity_reset=args.velocity_reset,
+    )
     md = write_outputs(table, args.json, args.markdown, args.plot, paper_rows=paper)
     print(md)
     c = table["cells"][f"{args.task}/{args.level}"]
-    print(f"{args.trials} trials, seed {args.seed}, velocity reset {args.velocity_reset}, model {model_path}, wall {time.perf_counter() - t0:.1f} s "
-          f"(trials {c['wall_s']:.1f} s on {table['workers']} workers)")
+    print(
+        f"{args.trials} trials, seed {args.seed}, velocity reset {args.velocity_reset}, model {model_path}, "
+        f"wall {time.perf_counter() - t0:.1f} s "
+        f"(trials {c['wall_s']:.1f} s on {table['workers']} workers)"
+    )
     for w in ("json", "markdown", "plot"):
         if getattr(args, w):
             print(f"wrote {getattr(args, w)}")

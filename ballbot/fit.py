@@ -15,8 +15,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", metavar="OUT", help="write the fit report (JSON) here")
     p.add_argument("--plots", metavar="DIR", help="write PNG plots (velocity, residual, friction curve) here")
     p.add_argument("--motor", help="fit only this motor id (default: every motor, one fit each)")
-    p.add_argument("--holdout", type=float, default=0.3, metavar="FRACTION",
-                   help="last fraction of each recording held out for validation (default 0.3; 0 disables)")
+    p.add_argument(
+        "--holdout",
+        type=float,
+        default=0.3,
+        metavar="FRACTION",
+        help="last fraction of each recording held out for validation (default 0.3; 0 disables)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -21,20 +21,36 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     d = Limits()
     g = p.add_argument_group("bus and motors")
-    g.add_argument("--interface", default="virtual", choices=INTERFACES,
-                   help="python-can interface (virtual = emulated motors, no hardware; default virtual)")
-    g.add_argument("--channel", help="interface channel, e.g. can0, /dev/ttyACM0@1000000, PCAN_USBBUS1 (virtual: any name)")
+    g.add_argument(
+        "--interface",
+        default="virtual",
+        choices=INTERFACES,
+        help="python-can interface (virtual = emulated motors, no hardware; default virtual)",
+    )
+    g.add_argument(
+        "--channel", help="interface channel, e.g. can0, /dev/ttyACM0@1000000, PCAN_USBBUS1 (virtual: any name)"
+    )
     g.add_argument("--bitrate", type=int, default=1_000_000, help="CAN bitrate for real interfaces (default 1000000)")
     g.add_argument("--motors", required=True, help="motor CAN ids, e.g. 1,2,3 or 1-3")
-    g.add_argument("--model", default="rs05", choices=("rs05", "rs01"), help="motor model: selects the u16 scaling (default rs05)")
+    g.add_argument(
+        "--model", default="rs05", choices=("rs05", "rs01"), help="motor model: selects the u16 scaling (default rs05)"
+    )
     g.add_argument("--host-id", type=lambda s: int(s, 0), default=0xFD, help="host CAN id (default 0xFD)")
     g.add_argument("--set-zero", action="store_true", help="set the current position as zero before the run")
-    g.add_argument(ACK_FLAG, dest="ack", action="store_true",
-                   help="required for any non-virtual interface: the motors will turn")
+    g.add_argument(
+        ACK_FLAG, dest="ack", action="store_true", help="required for any non-virtual interface: the motors will turn"
+    )
 
     g = p.add_argument_group("experiment")
-    g.add_argument("--experiment", default="ramp", choices=("ramp", "hold", "chirp"), help="torque profile (default ramp)")
-    g.add_argument("--rate", type=float, default=500.0, help="poll rate [Hz]: one command and one reply per motor per period (default 500)")
+    g.add_argument(
+        "--experiment", default="ramp", choices=("ramp", "hold", "chirp"), help="torque profile (default ramp)"
+    )
+    g.add_argument(
+        "--rate",
+        type=float,
+        default=500.0,
+        help="poll rate [Hz]: one command and one reply per motor per period (default 500)",
+    )
     g.add_argument("--ramp-rate", type=float, help="ramp: torque slope [N m/s] (default 0.1)")
     g.add_argument("--peak", type=float, help="ramp: peak torque [N m] (default 0.2)")
     g.add_argument("--hold", type=float, help="ramp/hold: hold time at peak / each level [s]")
@@ -50,22 +66,51 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--duration", type=float, help="chirp: sweep duration [s]")
 
     g = p.add_argument_group("safety limits")
-    g.add_argument("--max-torque", type=float, default=d.max_torque, help=f"hard torque limit [N m] (default {d.max_torque:g})")
-    g.add_argument("--max-speed", type=float, default=d.max_speed, help=f"abort above this |qd| [rad/s] (default {d.max_speed:g})")
-    g.add_argument("--max-temp", type=float, default=d.max_temp_c, help=f"abort above this temperature [degC] (default {d.max_temp_c:g})")
-    g.add_argument("--watchdog", type=float, default=d.watchdog_s, help=f"abort when a motor is silent this long [s] (default {d.watchdog_s:g})")
+    g.add_argument(
+        "--max-torque", type=float, default=d.max_torque, help=f"hard torque limit [N m] (default {d.max_torque:g})"
+    )
+    g.add_argument(
+        "--max-speed", type=float, default=d.max_speed, help=f"abort above this |qd| [rad/s] (default {d.max_speed:g})"
+    )
+    g.add_argument(
+        "--max-temp",
+        type=float,
+        default=d.max_temp_c,
+        help=f"abort above this temperature [degC] (default {d.max_temp_c:g})",
+    )
+    g.add_argument(
+        "--watchdog",
+        type=float,
+        default=d.watchdog_s,
+        help=f"abort when a motor is silent this long [s] (default {d.watchdog_s:g})",
+    )
 
     g = p.add_argument_group("emulated motors (--interface virtual)")
-    g.add_argument("--emulate-effect", action="append", default=[], metavar="NAME",
-                   help="extra tribology effect on top of Coulomb + viscous + inertia (e.g. stribeck, cogging, "
-                        "latency, deadzone); repeatable")
+    g.add_argument(
+        "--emulate-effect",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="extra tribology effect on top of Coulomb + viscous + inertia (e.g. stribeck, cogging, "
+        "latency, deadzone); repeatable",
+    )
     g.add_argument("--emulate-J", type=float, help="emulated inertia [kg m^2]")
     g.add_argument("--emulate-Dc", type=float, help="emulated Coulomb friction [N m]")
     g.add_argument("--emulate-Dv", type=float, help="emulated viscous friction [N m s/rad]")
-    g.add_argument("--emulate-param", action="append", default=[], metavar="NAME=VALUE",
-                   help="any other parameter of the emulated model (repeatable)")
-    g.add_argument("--emulate-fault", action="append", default=[], metavar="KIND@T[:VALUE][/MOTOR]",
-                   help="inject a fault: overtemp, encoder, drop (VALUE = duration s), latency (VALUE = delay s); repeatable")
+    g.add_argument(
+        "--emulate-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="any other parameter of the emulated model (repeatable)",
+    )
+    g.add_argument(
+        "--emulate-fault",
+        action="append",
+        default=[],
+        metavar="KIND@T[:VALUE][/MOTOR]",
+        help="inject a fault: overtemp, encoder, drop (VALUE = duration s), latency (VALUE = delay s); repeatable",
+    )
     g.add_argument("--emulate-seed", type=int, default=0, help="noise seed of the emulated sensors")
     g.add_argument("--emulate-qd-noise", type=float, help="velocity noise std [rad/s] (default 0.02)")
 
@@ -80,9 +125,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _experiment(args: argparse.Namespace):
     from sysid.experiment.profiles import make_experiment
 
-    opts = {"rate": args.ramp_rate, "peak": args.peak, "hold": args.hold, "rest": args.rest, "directions": args.directions,
-            "cycles": args.cycles, "lead": args.lead, "amplitude": args.amplitude, "offset": args.offset,
-            "f0": args.f0, "f1": args.f1, "duration": args.duration}
+    opts = {
+        "rate": args.ramp_rate,
+        "peak": args.peak,
+        "hold": args.hold,
+        "rest": args.rest,
+        "directions": args.directions,
+        "cycles": args.cycles,
+        "lead": args.lead,
+        "amplitude": args.amplitude,
+        "offset": args.offset,
+        "f0": args.f0,
+        "f1": args.f1,
+        "duration": args.duration,
+    }
     if args.levels:
         try:
             opts["levels"] = tuple(float(x) for x in args.levels.split(","))
@@ -101,7 +157,9 @@ def _emulator_config(args: argparse.Namespace):
     if args.emulate_effect:
         unknown = [e for e in args.emulate_effect if e not in tribology.EFFECT_NAMES]
         if unknown:
-            raise BallbotError(f"unknown --emulate-effect {', '.join(unknown)}; choose from {', '.join(tribology.EFFECT_NAMES)}")
+            raise BallbotError(
+                f"unknown --emulate-effect {', '.join(unknown)}; choose from {', '.join(tribology.EFFECT_NAMES)}"
+            )
         try:
             rotor = tribology.ComposedModel([tribology.effect_by_name(e) for e in args.emulate_effect])
         except ValueError as exc:
@@ -126,8 +184,15 @@ def _emulator_config(args: argparse.Namespace):
     kwargs = {}
     if args.emulate_qd_noise is not None:
         kwargs["qd_noise"] = args.emulate_qd_noise
-    return EmulatorConfig(motor_model=args.model, rotor=rotor, params=params, faults=faults, seed=args.emulate_seed,
-                          host_id=args.host_id, **kwargs)
+    return EmulatorConfig(
+        motor_model=args.model,
+        rotor=rotor,
+        params=params,
+        faults=faults,
+        seed=args.emulate_seed,
+        host_id=args.host_id,
+        **kwargs,
+    )
 
 
 class _Progress:
@@ -138,8 +203,10 @@ class _Progress:
         self.next_line = 0.0
 
     def __call__(self, s: dict) -> None:
-        text = (f"elapsed {s['elapsed']:6.1f}/{s['duration']:.1f} s  frames/s {s['frames_per_s']:6.0f}  "
-                f"drops {s['drops']}  max|qd| {s['max_abs_qd']:.2f} rad/s")
+        text = (
+            f"elapsed {s['elapsed']:6.1f}/{s['duration']:.1f} s  frames/s {s['frames_per_s']:6.0f}  "
+            f"drops {s['drops']}  max|qd| {s['max_abs_qd']:.2f} rad/s"
+        )
         if self.tty:
             sys.stderr.write("\r" + text)
             sys.stderr.flush()
@@ -164,15 +231,20 @@ def run(args: argparse.Namespace) -> int:
     limits.check(scale_for(args.model))
     profile = experiment.profile(args.rate)
     emulated = args.interface == "virtual"
-    if not emulated and (args.emulate_fault or args.emulate_param or any(
-            v is not None for v in (args.emulate_J, args.emulate_Dc, args.emulate_Dv))):
+    if not emulated and (
+        args.emulate_fault
+        or args.emulate_param
+        or any(v is not None for v in (args.emulate_J, args.emulate_Dc, args.emulate_Dv))
+    ):
         raise BallbotError("--emulate-* options apply only to --interface virtual")
     config = _emulator_config(args) if emulated else None
     if args.dry_run:
         print(describe_profile(profile, args.rate, motors, limits, experiment.describe()))
         if emulated:
-            print(f"emulated motors: {config.rotor.name} {config.motor_params(motors[0])}, "
-                  f"faults: {', '.join(f'{f.kind}@{f.at:g}' for f in config.faults) or 'none'}")
+            print(
+                f"emulated motors: {config.rotor.name} {config.motor_params(motors[0])}, "
+                f"faults: {', '.join(f'{f.kind}@{f.at:g}' for f in config.faults) or 'none'}"
+            )
         print("dry run: no frames sent")
         return 0
     if not emulated and not args.ack:
@@ -194,30 +266,56 @@ def run(args: argparse.Namespace) -> int:
         raise BallbotError(f"the planned profile reaches {peak:g} N m, above --max-torque {limits.max_torque:g}")
 
     progress = None if args.quiet else _Progress()
-    meta = {"interface": args.interface, "channel": args.channel, "emulated": emulated,
-            "experiment": experiment.describe(), "note": args.note, "command_line": " ".join(sys.argv)}
+    meta = {
+        "interface": args.interface,
+        "channel": args.channel,
+        "emulated": emulated,
+        "experiment": experiment.describe(),
+        "note": args.note,
+        "command_line": " ".join(sys.argv),
+    }
     if emulated:
         from sysid.experiment.runner import run_emulated
 
         try:
-            result = run_emulated(out, motors, experiment, args.rate, config, limits, args.note, progress,
-                                  extra_metadata={"command_line": meta["command_line"]})
+            result = run_emulated(
+                out,
+                motors,
+                experiment,
+                args.rate,
+                config,
+                limits,
+                args.note,
+                progress,
+                extra_metadata={"command_line": meta["command_line"]},
+            )
         finally:
             if progress:
                 progress.end()
     else:
         bus = open_bus(args.interface, args.channel, args.bitrate)
         try:
-            runner = Runner(bus, motors, profile, rate_hz=args.rate, motor_model=args.model, limits=limits,
-                            host_id=args.host_id, set_zero=args.set_zero, progress=progress)
+            runner = Runner(
+                bus,
+                motors,
+                profile,
+                rate_hz=args.rate,
+                motor_model=args.model,
+                limits=limits,
+                host_id=args.host_id,
+                set_zero=args.set_zero,
+                progress=progress,
+            )
             result = runner.run(out, meta)
         finally:
             bus.shutdown()
             if progress:
                 progress.end()
-    summary = (f"{len(motors)} motor(s) x {result.cycles} cycles ({result.duration_s:.1f} s) -> {out}: "
-               f"{result.lost} lost, {result.drops} late, loop period p50 {result.period_p50_s * 1e3:.3f} ms "
-               f"p99 {result.period_p99_s * 1e3:.3f} ms, max |qd| {result.max_abs_qd:.2f} rad/s")
+    summary = (
+        f"{len(motors)} motor(s) x {result.cycles} cycles ({result.duration_s:.1f} s) -> {out}: "
+        f"{result.lost} lost, {result.drops} late, loop period p50 {result.period_p50_s * 1e3:.3f} ms "
+        f"p99 {result.period_p99_s * 1e3:.3f} ms, max |qd| {result.max_abs_qd:.2f} rad/s"
+    )
     if result.reason == "interrupted":
         sys.stderr.write(f"ballbot log: {result.message}; motors stopped, recording closed: {summary}\n")
         return 130

@@ -10,15 +10,27 @@ from sysid.errors import BallbotError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", required=True, metavar="MODEL.xml",
-                   help="generated robot MJCF (ballbot gen --robot), without the virtual joint")
-    p.add_argument("--q", default=None, metavar="W",
-                   help="state weights Q (diagonal): 10 comma-separated values in the order "
-                        f"{','.join(REDUCED_STATE)}, or name=value overrides such as 'px=50,roll=400' "
-                        "(SI units; default Bryson weights, see docs/lqr.md)")
-    p.add_argument("--r", default=None, metavar="W",
-                   help="input weights R (diagonal, per wheel torque [1/(N m)^2]): 3 values, one value, or "
-                        "wheel_0=... overrides (default 3, i.e. 1/0.577^2)")
+    p.add_argument(
+        "--model",
+        required=True,
+        metavar="MODEL.xml",
+        help="generated robot MJCF (ballbot gen --robot), without the virtual joint",
+    )
+    p.add_argument(
+        "--q",
+        default=None,
+        metavar="W",
+        help="state weights Q (diagonal): 10 comma-separated values in the order "
+        f"{','.join(REDUCED_STATE)}, or name=value overrides such as 'px=50,roll=400' "
+        "(SI units; default Bryson weights, see docs/lqr.md)",
+    )
+    p.add_argument(
+        "--r",
+        default=None,
+        metavar="W",
+        help="input weights R (diagonal, per wheel torque [1/(N m)^2]): 3 values, one value, or "
+        "wheel_0=... overrides (default 3, i.e. 1/0.577^2)",
+    )
     p.add_argument("--json", default=None, metavar="OUT", help="write gains, A, B, eigenvalues and checks as JSON")
 
 

@@ -13,50 +13,102 @@ ABLATIONS = ("arm-obs", "tanh-reward", "exp-reward", "w/o-imu-noise", "w/o-frict
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", required=True, choices=("velocity", "station"))
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--model", default=None, metavar="MODEL.xml",
-                     help="model_gen robot; the training twin with the virtual ball joint is regenerated from it")
-    src.add_argument("--fit", default=None, metavar="FIT.json",
-                     help="fit report: models generated from it, wheel Coulomb range from its Dc and ci95")
+    src.add_argument(
+        "--model",
+        default=None,
+        metavar="MODEL.xml",
+        help="model_gen robot; the training twin with the virtual ball joint is regenerated from it",
+    )
+    src.add_argument(
+        "--fit",
+        default=None,
+        metavar="FIT.json",
+        help="fit report: models generated from it, wheel Coulomb range from its Dc and ci95",
+    )
     p.add_argument("--steps", type=int, default=4_000_000, help="total environment steps (default 4e6, the paper's)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, metavar="DIR", help="run directory (policy, normalization, config, logs)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out up to --steps in total")
     p.add_argument("--envs", type=int, default=None, help="parallel environments (default 8, the paper's)")
-    p.add_argument("--ablation", action="append", default=[], choices=ABLATIONS,
-                   help="paper ablation switch (repeatable)")
+    p.add_argument(
+        "--ablation", action="append", default=[], choices=ABLATIONS, help="paper ablation switch (repeatable)"
+    )
     p.add_argument("--sigma", type=float, default=None, help="tracking reward width (track-sigma ablation)")
-    p.add_argument("--n-steps", type=int, default=None,
-                   help="rollout steps per env and update (default 2048, the paper's)")
-    p.add_argument("--log-std-init", type=float, default=None,
-                   help="initial log std of the Gaussian policy (default 0, SB3's)")
-    p.add_argument("--learning-rate", type=float, default=None,
-                   help="Adam step size (default 3e-4, the paper's / SB3's; lower for fine-tuning a warm start)")
-    p.add_argument("--target-kl", type=float, default=None,
-                   help="stop a PPO update's epochs early once the KL divergence to the rollout policy exceeds "
-                        "1.5 x this (default: off, the paper's setup)")
+    p.add_argument(
+        "--n-steps", type=int, default=None, help="rollout steps per env and update (default 2048, the paper's)"
+    )
+    p.add_argument(
+        "--log-std-init", type=float, default=None, help="initial log std of the Gaussian policy (default 0, SB3's)"
+    )
+    p.add_argument(
+        "--learning-rate",
+        type=float,
+        default=None,
+        help="Adam step size (default 3e-4, the paper's / SB3's; lower for fine-tuning a warm start)",
+    )
+    p.add_argument(
+        "--target-kl",
+        type=float,
+        default=None,
+        help="stop a PPO update's epochs early once the KL divergence to the rollout policy exceeds "
+        "1.5 x this (default: off, the paper's setup)",
+    )
     p.add_argument("--gamma", type=float, default=None, help="discount factor (default 0.99, the paper's)")
-    p.add_argument("--torque-limit", type=float, default=None, metavar="N_M",
-                   help="wheel torque [N m] of action 1 (default: the motors' ctrlrange, 5.5 N m); with "
-                        "--warm-start lqr, 2.2 is the teacher's own limit")
+    p.add_argument(
+        "--torque-limit",
+        type=float,
+        default=None,
+        metavar="N_M",
+        help="wheel torque [N m] of action 1 (default: the motors' ctrlrange, 5.5 N m); with "
+        "--warm-start lqr, 2.2 is the teacher's own limit",
+    )
     p.add_argument("--settle-steps", type=int, default=None, help="physics steps to settle contacts at reset")
     p.add_argument("--checkpoint-every", type=int, default=200_000, metavar="STEPS")
-    p.add_argument("--time-limit", type=float, default=None, metavar="S",
-                   help="stop this session after S seconds of wall time and save (for a fixed time budget)")
-    p.add_argument("--warm-start", choices=("lqr",), default=None,
-                   help="first imitate the memoryless LQR of the evaluation model (DAgger), then PPO (not the paper's)")
+    p.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop this session after S seconds of wall time and save (for a fixed time budget)",
+    )
+    p.add_argument(
+        "--warm-start",
+        choices=("lqr",),
+        default=None,
+        help="first imitate the memoryless LQR of the evaluation model (DAgger), then PPO (not the paper's)",
+    )
     p.add_argument("--warm-start-iterations", type=int, default=None, metavar="N", help="DAgger iterations (default 6)")
-    p.add_argument("--warm-start-trials", type=int, default=None, metavar="N",
-                   help="DAgger trials per level and iteration, full length (default 12)")
-    p.add_argument("--warm-start-transient-trials", type=int, default=None, metavar="N",
-                   help="more DAgger trials per level and iteration that run only the first 1.5 s, "
-                        "the recovery from the initial state (default 36)")
-    p.add_argument("--warm-start-epochs", type=int, default=None, metavar="N",
-                   help="epochs of each DAgger refit (default 40)")
-    p.add_argument("--critic-warmup-rollouts", type=int, default=None, metavar="N",
-                   help="with --warm-start: rollouts in which only the critic learns (default 3)")
-    p.add_argument("--free-ball", action="store_true",
-                   help="PPO on the free-ball evaluation model instead of the virtual-joint twin "
-                        "(for fine-tuning a --warm-start; not the paper's)")
+    p.add_argument(
+        "--warm-start-trials",
+        type=int,
+        default=None,
+        metavar="N",
+        help="DAgger trials per level and iteration, full length (default 12)",
+    )
+    p.add_argument(
+        "--warm-start-transient-trials",
+        type=int,
+        default=None,
+        metavar="N",
+        help="more DAgger trials per level and iteration that run only the first 1.5 s, "
+        "the recovery from the initial state (default 36)",
+    )
+    p.add_argument(
+        "--warm-start-epochs", type=int, default=None, metavar="N", help="epochs of each DAgger refit (default 40)"
+    )
+    p.add_argument(
+        "--critic-warmup-rollouts",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --warm-start: rollouts in which only the critic learns (default 3)",
+    )
+    p.add_argument(
+        "--free-ball",
+        action="store_true",
+        help="PPO on the free-ball evaluation model instead of the virtual-joint twin "
+        "(for fine-tuning a --warm-start; not the paper's)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -103,8 +155,10 @@ def ppo_overrides(args: argparse.Namespace) -> dict:
             raise BallbotError(f"--gamma must be in (0, 1] (got {args.gamma})")
         o["gamma"] = args.gamma
     if o and getattr(args, "resume", False) and not getattr(args, "warm_start", None):
-        raise BallbotError("--resume continues with the run's own PPO settings; drop "
-                           + ", ".join("--" + k.replace("_", "-") for k in o))
+        raise BallbotError(
+            "--resume continues with the run's own PPO settings; drop "
+            + ", ".join("--" + k.replace("_", "-") for k in o)
+        )
     return o
 
 
@@ -112,8 +166,7 @@ def warm_start_options(args: argparse.Namespace) -> dict | None:
     if not args.warm_start:
         if args.warm_start_iterations is not None:
             raise BallbotError("--warm-start-iterations needs --warm-start lqr")
-        for name in ("critic_warmup_rollouts", "warm_start_trials", "warm_start_transient_trials",
-                     "warm_start_epochs"):
+        for name in ("critic_warmup_rollouts", "warm_start_trials", "warm_start_transient_trials", "warm_start_epochs"):
             if getattr(args, name, None) is not None:
                 raise BallbotError(f"--{name.replace('_', '-')} needs --warm-start lqr")
         return None
@@ -128,9 +181,11 @@ def warm_start_options(args: argparse.Namespace) -> dict | None:
         if args.critic_warmup_rollouts < 0:
             raise BallbotError("--critic-warmup-rollouts must be 0 or more")
         o["critic_warmup_rollouts"] = args.critic_warmup_rollouts
-    for name, key, least in (("warm_start_trials", "trials_per_level", 1),
-                             ("warm_start_transient_trials", "transient_trials_per_level", 0),
-                             ("warm_start_epochs", "epochs", 1)):
+    for name, key, least in (
+        ("warm_start_trials", "trials_per_level", 1),
+        ("warm_start_transient_trials", "transient_trials_per_level", 0),
+        ("warm_start_epochs", "epochs", 1),
+    ):
         value = getattr(args, name, None)
         if value is not None:
             if value < least:
@@ -146,22 +201,40 @@ def run(args: argparse.Namespace) -> int:
         raise BallbotError(f"--torque-limit must be positive (got {args.torque_limit})")
     if not args.resume and not (args.model or args.fit):
         raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
-    cfg = train(args.task, args.out, model=args.model, fit=args.fit, steps=args.steps, seed=args.seed,
-                resume=args.resume, n_envs=args.envs, progress=not args.no_progress,
-                overrides={**overrides_for(args.task, args.ablation, args.sigma),
-                           **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {}),
-                           **({"torque_limit": args.torque_limit} if args.torque_limit is not None else {})},
-                ppo=ppo_overrides(args), checkpoint_every=args.checkpoint_every, free_ball=args.free_ball,
-                time_limit=args.time_limit, warm_start=warm_start_options(args))
+    cfg = train(
+        args.task,
+        args.out,
+        model=args.model,
+        fit=args.fit,
+        steps=args.steps,
+        seed=args.seed,
+        resume=args.resume,
+        n_envs=args.envs,
+        progress=not args.no_progress,
+        overrides={
+            **overrides_for(args.task, args.ablation, args.sigma),
+            **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {}),
+            **({"torque_limit": args.torque_limit} if args.torque_limit is not None else {}),
+        },
+        ppo=ppo_overrides(args),
+        checkpoint_every=args.checkpoint_every,
+        free_ball=args.free_ball,
+        time_limit=args.time_limit,
+        warm_start=warm_start_options(args),
+    )
     s = cfg["sessions"][-1]
-    print(f"trained {cfg['task']}: {cfg['steps_done']} steps in total, this session {s['steps']} steps in "
-          f"{s['wall_s']:.0f} s ({s['steps'] / max(s['wall_s'], 1e-9):.0f} steps/s, {s['n_envs']} envs), "
-          f"peak RSS {s['peak_rss_gib']:.2f} GiB")
+    print(
+        f"trained {cfg['task']}: {cfg['steps_done']} steps in total, this session {s['steps']} steps in "
+        f"{s['wall_s']:.0f} s ({s['steps'] / max(s['wall_s'], 1e-9):.0f} steps/s, {s['n_envs']} envs), "
+        f"peak RSS {s['peak_rss_gib']:.2f} GiB"
+    )
     print(f"friction randomization: {cfg['friction_randomization']}")
     if cfg.get("warm_start"):
         w = cfg["warm_start"]
-        print(f"warm start: DAgger from the static LQR, {w['env_steps']} env steps in {w['wall_s']:.0f} s; "
-              f"{cfg['env_steps_total']} env steps in total")
+        print(
+            f"warm start: DAgger from the static LQR, {w['env_steps']} env steps in {w['wall_s']:.0f} s; "
+            f"{cfg['env_steps_total']} env steps in total"
+        )
     print(f"wrote {args.out}/policy.zip, vecnormalize.pkl, config.json, learning_curve.png")
-    print(json.dumps({k: cfg['provenance'][k] for k in ('train_model', 'eval_model', 'fit_report')}))
+    print(json.dumps({k: cfg["provenance"][k] for k in ("train_model", "eval_model", "fit_report")}))
     return 0

@@ -22,10 +22,21 @@ from tribology import Cogging, ComposedModel, CoulombViscous, Latency, SensorSpe
 
 NOM = {"J": 6e-4, "Dc": 0.1, "Dv": 0.005}
 CASES = {
-    "cogging": (ComposedModel([Cogging()]), {"amplitude": 0.015, "harmonic": 12, "phase": 0.4},
-                RampExperiment(rate=0.05, peak=0.15, cycles=3, rest=0.9)),
-    "stribeck": (ComposedModel([Stribeck()]), {"Ds": 0.13, "ws": 0.7}, RampExperiment(rate=0.1, peak=0.2, cycles=4, rest=0.95)),
-    "latency": (ComposedModel([Latency()]), {"delay": 0.006}, ChirpExperiment(amplitude=0.22, f0=0.3, f1=5, duration=39.0)),
+    "cogging": (
+        ComposedModel([Cogging()]),
+        {"amplitude": 0.015, "harmonic": 12, "phase": 0.4},
+        RampExperiment(rate=0.05, peak=0.15, cycles=3, rest=0.9),
+    ),
+    "stribeck": (
+        ComposedModel([Stribeck()]),
+        {"Ds": 0.13, "ws": 0.7},
+        RampExperiment(rate=0.1, peak=0.2, cycles=4, rest=0.95),
+    ),
+    "latency": (
+        ComposedModel([Latency()]),
+        {"delay": 0.006},
+        ChirpExperiment(amplitude=0.22, f0=0.3, f1=5, duration=39.0),
+    ),
     "none": (CoulombViscous(), {}, RampExperiment(rate=0.1, peak=0.2, cycles=4, rest=0.95)),
 }
 
@@ -38,8 +49,10 @@ def main() -> None:
     params = {k: v for k, v in {**NOM, **extra}.items() if k in model.parameter_names()}
     rec = synthetic_recording(params, exp, model=model, sensor=SensorSpec(qd_noise=0.03), seed=3)
     rec.meta = {"motor_model": "rs05"}
-    print(f"recording: {rec.duration:.1f} s, {rec.n} samples, concealed effect: {args.effect}; "
-          f"cpus {os.cpu_count()}, load {os.getloadavg()[0]:.2f}")
+    print(
+        f"recording: {rec.duration:.1f} s, {rec.n} samples, concealed effect: {args.effect}; "
+        f"cpus {os.cpu_count()}, load {os.getloadavg()[0]:.2f}"
+    )
     t0 = time.perf_counter()
     fit_recordings([rec])
     t_fit = time.perf_counter() - t0
@@ -50,9 +63,13 @@ def main() -> None:
     print(f"nominal fit (incl. hold-out): {t_fit:.2f} s")
     print(f"diagnosis: {t_diag:.1f} s wall, {c_diag:.1f} s CPU (target < 30 s), {t_diag / t_fit:.1f}x the nominal fit")
     print(f"peak RSS: {rss_gb:.2f} GB (target < 2 GB)")
-    print(f"verdict {report['verdict']}; findings "
-          + ", ".join(f"{f['effect']} {f['params'] if f['effect'] != 'position_dependent_friction' else ''}"
-                      for f in report["findings"]))
+    print(
+        f"verdict {report['verdict']}; findings "
+        + ", ".join(
+            f"{f['effect']} {f['params'] if f['effect'] != 'position_dependent_friction' else ''}"
+            for f in report["findings"]
+        )
+    )
 
 
 if __name__ == "__main__":

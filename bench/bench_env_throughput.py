@@ -80,8 +80,10 @@ def main() -> None:
     print(f"cpus {os.cpu_count()}, model {model}, actions {'uniform [-1, 1]' if a.random else 'N(0, 0.1)'}")
     for task in tasks:
         s = bench_single(task, a.seconds, a.random, model)
-        print(f"{task:8s} 1 process : {s['steps_per_s']:7.0f} env steps/s ({s['steps']} steps, {s['resets']} resets, "
-              f"mean episode {s['mean_episode']:.0f} steps)")
+        print(
+            f"{task:8s} 1 process : {s['steps_per_s']:7.0f} env steps/s ({s['steps']} steps, {s['resets']} resets, "
+            f"mean episode {s['mean_episode']:.0f} steps)"
+        )
         v = bench_vec(task, a.seconds, n_envs, a.random, model)
         print(f"{task:8s} {n_envs} envs    : {v['steps_per_s']:7.0f} env steps/s (SubprocVecEnv, {v['steps']} steps)")
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")

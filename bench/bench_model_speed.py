@@ -36,12 +36,16 @@ def main() -> int:
         runs = [measure_speed(m, seconds=args.seconds, seed=i) for i in range(args.repeat)]
         best = max(runs, key=lambda r: r["steps_per_s"])
         res[name] = best
-        print(f"{name:<42} nv {m.nv:3d}: {best['steps_per_s']:8.0f} steps/s  {best['realtime_factor']:5.1f}x real time  "
-              f"{best['mean_contacts']:.1f} contacts  (runs: " + ", ".join("%.0f" % r["steps_per_s"] for r in runs) + ")")
+        print(
+            f"{name:<42} nv {m.nv:3d}: {best['steps_per_s']:8.0f} steps/s  {best['realtime_factor']:5.1f}x real time  "
+            f"{best['mean_contacts']:.1f} contacts  (runs: " + ", ".join(f"{r['steps_per_s']:.0f}" for r in runs) + ")"
+        )
     full = res["rollers (36 roller hinges, ellipsoids)"]["steps_per_s"]
     smooth = res["smooth wheels (no rollers)"]["steps_per_s"]
-    print(f"ratio smooth/rollers: {smooth / full:.2f}; rollers target 4500 steps/s (9x): "
-          f"{'met' if full >= 4500 else 'NOT met'}")
+    print(
+        f"ratio smooth/rollers: {smooth / full:.2f}; rollers target 4500 steps/s (9x): "
+        f"{'met' if full >= 4500 else 'NOT met'}"
+    )
     return 0
 
 

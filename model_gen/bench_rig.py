@@ -15,7 +15,7 @@ import numpy as np
 from model_gen import names as N
 from model_gen.omniwheel import add_omniwheel
 from model_gen.params import RobotParams
-from model_gen.robot import apply_options, set_provenance
+from model_gen.robot import add_joint_sensors, apply_options, set_provenance
 from model_gen.rotations import quat_from_axes
 
 BENCH_HEIGHT = 0.25  # m, wheel axis above the floor
@@ -23,8 +23,9 @@ BENCH_HEIGHT = 0.25  # m, wheel axis above the floor
 WHEEL = N.wheel_joint(0)  # the rig has one wheel: wheel 0 of the robot's name contract
 
 
-def build_bench_spec(p: RobotParams | None = None, primitive: str = "ellipsoid",
-                     provenance: dict[str, Any] | None = None) -> mujoco.MjSpec:
+def build_bench_spec(
+    p: RobotParams | None = None, primitive: str = "ellipsoid", provenance: dict[str, Any] | None = None
+) -> mujoco.MjSpec:
     """MjSpec of the bench: a static stand and ``wheel_0`` with its axis horizontal (world x)."""
     p = p or RobotParams()
     spec = mujoco.MjSpec()
@@ -33,10 +34,25 @@ def build_bench_spec(p: RobotParams | None = None, primitive: str = "ellipsoid",
     world = spec.worldbody
     world.add_light(name="sun", pos=[0, 0, 2], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     world.add_geom(name=N.FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.5, 0.5, 0.05], contype=0, conaffinity=0)
-    world.add_geom(name="stand", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03, 0.06, BENCH_HEIGHT / 2],
-                   pos=[-0.07, 0, BENCH_HEIGHT / 2], contype=0, conaffinity=0, rgba=[0.4, 0.4, 0.45, 1])
-    world.add_geom(name="motor", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.04, 0.02, 0], pos=[-0.03, 0, BENCH_HEIGHT],
-                   quat=[0.7071068, 0, 0.7071068, 0], contype=0, conaffinity=0, rgba=[0.1, 0.1, 0.1, 1])
+    world.add_geom(
+        name="stand",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.03, 0.06, BENCH_HEIGHT / 2],
+        pos=[-0.07, 0, BENCH_HEIGHT / 2],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.4, 0.4, 0.45, 1],
+    )
+    world.add_geom(
+        name="motor",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.04, 0.02, 0],
+        pos=[-0.03, 0, BENCH_HEIGHT],
+        quat=[0.7071068, 0, 0.7071068, 0],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.1, 0.1, 0.1, 1],
+    )
     q = quat_from_axes(np.array([0, 0, -1.0]), np.array([0, 1.0, 0]), np.array([1.0, 0, 0]))
     add_omniwheel(world, 0, np.array([0.0, 0.0, BENCH_HEIGHT]), q, p.wheel, p.roller, primitive)
     wm = p.wheel_motor
@@ -50,13 +66,17 @@ def build_bench_spec(p: RobotParams | None = None, primitive: str = "ellipsoid",
     a.ctrlrange = [-wm.torque_limit, wm.torque_limit]
     a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
     a.forcerange = [-wm.torque_limit, wm.torque_limit]
-    S, O = mujoco.mjtSensor, mujoco.mjtObj
-    s_pos, s_vel, s_tau = N.joint_sensors(WHEEL)
-    spec.add_sensor(name=s_pos, type=S.mjSENS_JOINTPOS, objtype=O.mjOBJ_JOINT, objname=WHEEL)
-    spec.add_sensor(name=s_vel, type=S.mjSENS_JOINTVEL, objtype=O.mjOBJ_JOINT, objname=WHEEL)
-    spec.add_sensor(name=s_tau, type=S.mjSENS_JOINTACTFRC, objtype=O.mjOBJ_JOINT, objname=WHEEL)
-    set_provenance(spec, {"generator": "model_gen.bench_rig", "kind": "bench", "roller_primitive": primitive,
-                          "params": p.to_json(), **(provenance or {})})
+    add_joint_sensors(spec, WHEEL)
+    set_provenance(
+        spec,
+        {
+            "generator": "model_gen.bench_rig",
+            "kind": "bench",
+            "roller_primitive": primitive,
+            "params": p.to_json(),
+            **(provenance or {}),
+        },
+    )
     return spec
 
 

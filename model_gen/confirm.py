@@ -27,8 +27,13 @@ def _fit_like_report(model_name: str, values: dict[str, float], model, source: d
         except KeyError:
             units = ""
         params[name] = {"value": float(v), "units": units}
-    report = {"schema": SCHEMA, "motor": "1", "model": model_name, "params": params,
-              "provenance": {"inputs": [source], "generator": "ballbot diagnose"}}
+    report = {
+        "schema": SCHEMA,
+        "motor": "1",
+        "model": model_name,
+        "params": params,
+        "provenance": {"inputs": [source], "generator": "ballbot diagnose"},
+    }
     digest = hashlib.sha256(json.dumps(report, sort_keys=True).encode()).hexdigest()
     return check_report(report, f"diagnosis of {source['path']} ({model_name})", digest)
 
@@ -73,11 +78,11 @@ def mujoco_confirmation(diag, recordings, out_xml: str | Path | None, window_s: 
             nxt = int(np.searchsorted(rec.t, rec.t[starts[-1]] + window_s))
             starts.append(min(max(nxt, starts[-1] + 2), rec.n - 1))
         for i0, i1 in zip(starts[:-1], starts[1:]):
-            t = rec.t[i0:i1 + 1] - rec.t[i0]
+            t = rec.t[i0 : i1 + 1] - rec.t[i0]
             for mdl, acc in ((m_nom, s_nom), (m_imp, s_imp)):
-                tr = replay_torque(mdl, t, rec.tau_cmd[i0:i1 + 1], float(rec.q[i0]), float(rec.qd[i0]))
+                tr = replay_torque(mdl, t, rec.tau_cmd[i0 : i1 + 1], float(rec.q[i0]), float(rec.qd[i0]))
                 acc.append(tr.qd[1:])
-            y.append(rec.qd[i0 + 1:i1 + 1])
+            y.append(rec.qd[i0 + 1 : i1 + 1])
     y = np.concatenate(y)
     keep = np.abs(y) < 0.995 * recordings[0].limits["qd_range"]
     before = nrmse(y[keep], np.concatenate(s_nom)[keep])

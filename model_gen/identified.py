@@ -58,8 +58,17 @@ def load_fits(reports: Sequence[str | Path | dict]) -> list[WheelFit]:
     for raw in reports:
         report = raw if isinstance(raw, dict) else read_report(raw)
         for block in report_blocks(report):
-            fits.append(WheelFit(block.motor, block.model, block.values, block.breakaway, str(report["path"]),
-                                 str(report["sha256"]), block.recordings))
+            fits.append(
+                WheelFit(
+                    block.motor,
+                    block.model,
+                    block.values,
+                    block.breakaway,
+                    str(report["path"]),
+                    str(report["sha256"]),
+                    block.recordings,
+                )
+            )
     return fits
 
 
@@ -69,8 +78,10 @@ def assign_wheels(fits: list[WheelFit], n_wheels: int = 3) -> list[WheelFit]:
         return fits * n_wheels
     if len(fits) == n_wheels:
         return fits
-    raise ModelGenError(f"--fit gave {len(fits)} motor fits; give one (used for every wheel) or {n_wheels} "
-                        "(wheel_0, wheel_1, wheel_2 in order)")
+    raise ModelGenError(
+        f"--fit gave {len(fits)} motor fits; give one (used for every wheel) or {n_wheels} "
+        "(wheel_0, wheel_1, wheel_2 in order)"
+    )
 
 
 # --- creep of the recording -----------------------------------------------------------------------------------------
@@ -112,22 +123,36 @@ def allowed_creep(fit: WheelFit) -> dict[str, Any]:
         c = recording_creep(recs, tau_b)
         if c["windows"]:
             return {"allowed": max(c["creep"], c["resolution"]), "source": "recording", **c}
-    return {"allowed": Q_STEP / 1.0, "source": "encoder resolution over 1 s (recording not available)",
-            "creep": math.nan, "resolution": Q_STEP, "windows": 0}
+    return {
+        "allowed": Q_STEP / 1.0,
+        "source": "encoder resolution over 1 s (recording not available)",
+        "creep": math.nan,
+        "resolution": Q_STEP,
+        "windows": 0,
+    }
 
 
 # --- softness tuning ------------------------------------------------------------------------------------------------
 SOFTNESS_LADDER: tuple[tuple[float, float], ...] = (
-    (0.9, 0.02), (0.95, 0.02), (0.99, 0.02), (0.99, -4.0), (0.99, -2.0), (0.995, -2.0), (0.999, -2.0),
+    (0.9, 0.02),
+    (0.95, 0.02),
+    (0.99, 0.02),
+    (0.99, -4.0),
+    (0.99, -2.0),
+    (0.995, -2.0),
+    (0.999, -2.0),
 )
 """(impedance d, time constant [s]; negative = multiples of the time step), softest first."""
 
 
-def _bench_model(p: RobotParams, values: dict[str, float], model_name: str, solref: list[float] | None,
-                 solimp: list[float] | None) -> mujoco.MjModel:
+def _bench_model(
+    p: RobotParams, values: dict[str, float], model_name: str, solref: list[float] | None, solimp: list[float] | None
+) -> mujoco.MjModel:
     spec = build_bench_spec(p)
     own = wheel_own_inertia(spec)
-    apply_model(model_name, Target(spec, N.wheel_joint(0), N.wheel_actuator(0), p.solver.timestep, own, values.get("J")), values)
+    apply_model(
+        model_name, Target(spec, N.wheel_joint(0), N.wheel_actuator(0), p.solver.timestep, own, values.get("J")), values
+    )
     if solref is not None:
         j = spec.joint(N.wheel_joint(0))
         j.solref_friction = solref
@@ -159,7 +184,7 @@ def measure_breakaway(model: mujoco.MjModel, peak: float, rate: float = 0.1) -> 
 
 
 def tune_friction_softness(p: RobotParams, fit: WheelFit, creep_limit: float | None = None) -> dict[str, Any]:
-    """Pick ``solreffriction``/``solimpfriction`` for the wheel joint (see module docstring); returns the measurements."""
+    """Pick ``solreffriction``/``solimpfriction`` for the wheel joint (module docstring); returns the measurements."""
     Dc = fit.values["Dc"]
     target = fit.breakaway.get("pos") or Dc
     limit = creep_limit if creep_limit is not None else allowed_creep(fit)["allowed"]
@@ -175,35 +200,57 @@ def tune_friction_softness(p: RobotParams, fit: WheelFit, creep_limit: float | N
         brk = measure_breakaway(m, peak=max(2.0 * target, 0.05))
         b_pos = brk["pos"]
         ok = creep <= limit and b_pos is not None and abs(b_pos - target) <= tol
-        row = {"solreffriction": solref, "solimpfriction": solimp, "creep": creep, "breakaway_pos": b_pos,
-               "breakaway_neg": brk["neg"], "ok": bool(ok)}
+        row = {
+            "solreffriction": solref,
+            "solimpfriction": solimp,
+            "creep": creep,
+            "breakaway_pos": b_pos,
+            "breakaway_neg": brk["neg"],
+            "ok": bool(ok),
+        }
         tried.append(row)
         if ok:
             best = row
             break
     if best is None:
         best = min(tried, key=lambda r: r["creep"])
-    return {**best, "creep_limit": limit, "breakaway_target": target, "breakaway_tolerance": tol,
-            "torque_for_creep": CREEP_TORQUE_FRACTION * Dc, "tried": len(tried)}
+    return {
+        **best,
+        "creep_limit": limit,
+        "breakaway_target": target,
+        "breakaway_tolerance": tol,
+        "torque_for_creep": CREEP_TORQUE_FRACTION * Dc,
+        "tried": len(tried),
+    }
 
 
 # --- generation -------------------------------------------------------------------------------------------------------
-def apply_identified(spec: mujoco.MjSpec, p: RobotParams, fits: list[WheelFit], joints: Sequence[str],
-                     tune: bool = True) -> dict[str, Any]:
+def apply_identified(
+    spec: mujoco.MjSpec, p: RobotParams, fits: list[WheelFit], joints: Sequence[str], tune: bool = True
+) -> dict[str, Any]:
     """Write every fit into its wheel joint/actuator of ``spec``; returns provenance (values, notes, tuning)."""
     own = wheel_own_inertia(spec, joints[0])
     out: dict[str, Any] = {"wheels": {}}
     tuned: dict[tuple[str, str], dict[str, Any]] = {}
     for joint, fit in zip(joints, fits):
         try:
-            notes = apply_model(fit.model, Target(spec, joint, f"{joint}_motor", p.solver.timestep, own, fit.values.get("J")),
-                                fit.values)
+            notes = apply_model(
+                fit.model,
+                Target(spec, joint, f"{joint}_motor", p.solver.timestep, own, fit.values.get("J")),
+                fit.values,
+            )
         except MappingError as exc:
             field_ = "params.J.value" if "J=" in str(exc) else "model"
             raise ReportError(f"{fit.report_path}: field '{field_}': {exc}") from None
-        entry: dict[str, Any] = {"motor": fit.motor, "model": fit.model, "values": fit.values, "notes": notes,
-                                 "fit_report": {"path": fit.report_path, "sha256": fit.report_sha256},
-                                 "recordings": fit.recordings, "breakaway_fit": fit.breakaway}
+        entry: dict[str, Any] = {
+            "motor": fit.motor,
+            "model": fit.model,
+            "values": fit.values,
+            "notes": notes,
+            "fit_report": {"path": fit.report_path, "sha256": fit.report_sha256},
+            "recordings": fit.recordings,
+            "breakaway_fit": fit.breakaway,
+        }
         if tune:
             key = (fit.report_sha256, fit.motor)
             if key not in tuned:
@@ -217,9 +264,16 @@ def apply_identified(spec: mujoco.MjSpec, p: RobotParams, fits: list[WheelFit], 
     return out
 
 
-def generate(fit: str | Path | dict | Sequence[str | Path | dict] | None = None, kind: str = "robot", virtual_joint: bool = False,
-             out: str | Path = "model.xml", params: RobotParams | None = None, primitive: str = "ellipsoid",
-             speed_seconds: float = 1.0, tune: bool = True) -> tuple[Path, dict[str, Any]]:
+def generate(
+    fit: str | Path | dict | Sequence[str | Path | dict] | None = None,
+    kind: str = "robot",
+    virtual_joint: bool = False,
+    out: str | Path = "model.xml",
+    params: RobotParams | None = None,
+    primitive: str = "ellipsoid",
+    speed_seconds: float = 1.0,
+    tune: bool = True,
+) -> tuple[Path, dict[str, Any]]:
     """Generate the robot (``kind="robot"``) or bench-rig (``kind="bench"``) MJCF, optionally from fit reports
     (paths, or reports checked by :func:`sysid.fit.report.check_report`).
 
@@ -248,20 +302,31 @@ def generate(fit: str | Path | dict | Sequence[str | Path | dict] | None = None,
         if kind == "bench" and len(fits) > 1:
             raise ModelGenError(f"the bench rig has one wheel; --fit gave {len(fits)} motor fits")
         ident = apply_identified(spec, p, wheel_fits, joints, tune=tune)
-    prov = {"generator": f"model_gen ({kind})", "kind": kind, "tool": "ballbot-sysid", "version": tool_version(),
-            "time": now_utc(), "virtual_joint": bool(virtual_joint), "roller_primitive": primitive,
-            **({"virtual_joint_ball_offset": [float(x) for x in offset]} if kind == "robot" and virtual_joint else {}),
-            "params": p.to_json(), "fit_reports": [{"path": r["path"], "sha256": r["sha256"]} for r in reports],
-            "identified": ident}
+    prov = {
+        "generator": f"model_gen ({kind})",
+        "kind": kind,
+        "tool": "ballbot-sysid",
+        "version": tool_version(),
+        "time": now_utc(),
+        "virtual_joint": bool(virtual_joint),
+        "roller_primitive": primitive,
+        **({"virtual_joint_ball_offset": [float(x) for x in offset]} if kind == "robot" and virtual_joint else {}),
+        "params": p.to_json(),
+        "fit_reports": [{"path": r["path"], "sha256": r["sha256"]} for r in reports],
+        "identified": ident,
+    }
     set_provenance(spec, prov)
     lines = [f"generated by ballbot-sysid {tool_version()} model_gen ({kind}) at {prov['time']}"]
     for x in prov["fit_reports"]:
         lines.append(f"fit report {x['path']} sha256 {x['sha256']}")
     for joint, e in ident.get("wheels", {}).items():
         v = e["values"]
-        lines.append(f"{joint}: J={v['J']:.6g} Dc={v['Dc']:.6g} Dv={v['Dv']:.6g} from motor {e['motor']} "
-                     f"(report sha256 {e['fit_report']['sha256'][:16]}..., recordings "
-                     + ", ".join(f"{r['path']} sha256 {str(r['sha256'])[:16]}..." for r in e["recordings"]) + ")")
+        lines.append(
+            f"{joint}: J={v['J']:.6g} Dc={v['Dc']:.6g} Dv={v['Dv']:.6g} from motor {e['motor']} "
+            f"(report sha256 {e['fit_report']['sha256'][:16]}..., recordings "
+            + ", ".join(f"{r['path']} sha256 {str(r['sha256'])[:16]}..." for r in e["recordings"])
+            + ")"
+        )
     spec.comment = "\n".join(lines)
     model = spec.compile()
     out = Path(out)
@@ -269,9 +334,19 @@ def generate(fit: str | Path | dict | Sequence[str | Path | dict] | None = None,
     out.write_text(spec.to_xml())
     n_hinge = int(np.sum(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE))
     speed = measure_speed(model, seconds=speed_seconds) if speed_seconds > 0 else {}
-    info = {"path": str(out), "sha256": sha256_file(out), "kind": kind, "nq": int(model.nq), "nv": int(model.nv),
-            "nu": int(model.nu), "n_bodies": int(model.nbody), "n_hinges": n_hinge,
-            "mass": float(model.body("world").subtreemass[0]), **speed, "identified": ident}
+    info = {
+        "path": str(out),
+        "sha256": sha256_file(out),
+        "kind": kind,
+        "nq": int(model.nq),
+        "nv": int(model.nv),
+        "nu": int(model.nu),
+        "n_bodies": int(model.nbody),
+        "n_hinges": n_hinge,
+        "mass": float(model.body("world").subtreemass[0]),
+        **speed,
+        "identified": ident,
+    }
     return out, info
 
 

@@ -56,8 +56,13 @@ class RobotIndex:
     def from_model(cls, m: mujoco.MjModel) -> RobotIndex:
         """Look everything up by name; one ModelInterfaceError lists all that is missing."""
         missing: list[str] = []
-        B, J, A, S, SE = (mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_ACTUATOR,
-                          mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_SENSOR)
+        B, J, A, S, SE = (
+            mujoco.mjtObj.mjOBJ_BODY,
+            mujoco.mjtObj.mjOBJ_JOINT,
+            mujoco.mjtObj.mjOBJ_ACTUATOR,
+            mujoco.mjtObj.mjOBJ_SITE,
+            mujoco.mjtObj.mjOBJ_SENSOR,
+        )
 
         def need(objtype: mujoco.mjtObj, name: str, kind: str) -> int:
             i = mujoco.mj_name2id(m, objtype, name)
@@ -106,24 +111,43 @@ class RobotIndex:
             raise ModelInterfaceError(f"model lacks a geom on body '{N.BALL}'")
         sph = [g for g in ball_geoms if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
         r = float(m.geom_size[sph[0], 0]) if sph else float(m.geom_rbound[ball_geoms[0]])
-        return cls(torso=torso, ball=ball, torso_qadr=int(m.jnt_qposadr[jt]), torso_dadr=int(m.jnt_dofadr[jt]),
-                   ball_joint=jb, virtual=jv >= 0, ball_qadr=int(m.jnt_qposadr[jb]), ball_dadr=int(m.jnt_dofadr[jb]),
-                   ball_geoms=ball_geoms, wheel_joints=tuple(wj), wheel_dofs=tuple(int(m.jnt_dofadr[j]) for j in wj),
-                   wheel_actuators=tuple(wa), passive_dofs=tuple(passive), arm_joints=tuple(arm_j),
-                   arm_actuators=tuple(arm_a), arm_qadr=tuple(int(m.jnt_qposadr[j]) for j in arm_j),
-                   arm_dadr=tuple(int(m.jnt_dofadr[j]) for j in arm_j), arm_ranges=_arm_ranges(m, arm_j, arm_a),
-                   site_B=sB, site_imu=sI, site_iphone=sP, ball_radius=r, sensors=sensors)
+        return cls(
+            torso=torso,
+            ball=ball,
+            torso_qadr=int(m.jnt_qposadr[jt]),
+            torso_dadr=int(m.jnt_dofadr[jt]),
+            ball_joint=jb,
+            virtual=jv >= 0,
+            ball_qadr=int(m.jnt_qposadr[jb]),
+            ball_dadr=int(m.jnt_dofadr[jb]),
+            ball_geoms=ball_geoms,
+            wheel_joints=tuple(wj),
+            wheel_dofs=tuple(int(m.jnt_dofadr[j]) for j in wj),
+            wheel_actuators=tuple(wa),
+            passive_dofs=tuple(passive),
+            arm_joints=tuple(arm_j),
+            arm_actuators=tuple(arm_a),
+            arm_qadr=tuple(int(m.jnt_qposadr[j]) for j in arm_j),
+            arm_dadr=tuple(int(m.jnt_dofadr[j]) for j in arm_j),
+            arm_ranges=_arm_ranges(m, arm_j, arm_a),
+            site_B=sB,
+            site_imu=sI,
+            site_iphone=sP,
+            ball_radius=r,
+            sensors=sensors,
+        )
 
     def require_free_ball(self) -> RobotIndex:
         """This index, or a ModelInterfaceError when the ball sits on the virtual joint (benchmark, LQR)."""
         if self.virtual:
-            raise ModelInterfaceError(f"joint '{N.BALL_JOINT}' must be a free joint "
-                                      "(evaluate without the virtual ball joint)")
+            raise ModelInterfaceError(
+                f"joint '{N.BALL_JOINT}' must be a free joint (evaluate without the virtual ball joint)"
+            )
         return self
 
     def sensor(self, d: mujoco.MjData, name: str) -> np.ndarray:
         adr, dim = self.sensors[name]
-        return d.sensordata[adr:adr + dim]
+        return d.sensordata[adr : adr + dim]
 
 
 def _arm_ranges(m: mujoco.MjModel, joints: list[int], actuators: list[int]) -> np.ndarray:

@@ -90,9 +90,13 @@ def _to_dcmotor(t: Target, **attrs: list[float]) -> None:
     t.dcmotor.update(attrs)
     a = _actuator(t)
     ctrlrange, forcerange = list(a.ctrlrange), list(a.forcerange)
-    a.set_to_dcmotor(motorconst=[DCMOTOR_K, DCMOTOR_K], resistance=DCMOTOR_R,
-                     cogging=t.dcmotor.get("cogging", [0.0, 0.0, 0.0]),
-                     lugre=t.dcmotor.get("lugre", [0.0] * 5), ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_FF))
+    a.set_to_dcmotor(
+        motorconst=[DCMOTOR_K, DCMOTOR_K],
+        resistance=DCMOTOR_R,
+        cogging=t.dcmotor.get("cogging", [0.0, 0.0, 0.0]),
+        lugre=t.dcmotor.get("lugre", [0.0] * 5),
+        ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_FF),
+    )
     a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
     a.ctrlrange = ctrlrange
     a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -105,15 +109,18 @@ def apply_coulomb_viscous(t: Target, v: Mapping[str, float], approximate: bool =
     if J <= t.own_inertia:
         raise MappingError(
             f"J={J:.4g} kg m^2 is not larger than the wheel's own inertia {t.own_inertia:.4g} kg m^2 about the motor "
-            "axis (J is rotor + wheel; unit mistake, e.g. g cm^2?)")
+            "axis (J is rotor + wheel; unit mistake, e.g. g cm^2?)"
+        )
     if Dc < 0 or Dv < 0:
         raise MappingError(f"Dc={Dc:g} N m and Dv={Dv:g} N m s/rad must be non-negative")
     j = _joint(t)
     j.armature = J - t.own_inertia
     j.frictionloss = Dc
     j.damping[0] = Dv
-    return [f"{t.joint}: armature={J - t.own_inertia:.6g} (J {J:.6g} - wheel {t.own_inertia:.6g}) kg m^2, "
-            f"frictionloss={Dc:.6g} N m, damping={Dv:.6g} N m s/rad"]
+    return [
+        f"{t.joint}: armature={J - t.own_inertia:.6g} (J {J:.6g} - wheel {t.own_inertia:.6g}) kg m^2, "
+        f"frictionloss={Dc:.6g} N m, damping={Dv:.6g} N m s/rad"
+    ]
 
 
 def lugre_stiffness(J: float, timestep: float) -> float:
@@ -128,8 +135,10 @@ def apply_stribeck(t: Target, v: Mapping[str, float], approximate: bool = False)
     s1 = 2.0 * math.sqrt(J * s0)
     _to_dcmotor(t, lugre=[s0, s1, Dc, Ds, ws])
     _joint(t).frictionloss = 0.0  # LuGre replaces the set-valued Coulomb term
-    return [f"{t.actuator}: dcmotor lugre=({s0:.4g} {s1:.4g} {Dc:.4g} {Ds:.4g} {ws:.4g}) with a stiff bristle "
-            f"(sqrt(sigma0/J) = 0.3/dt); joint frictionloss set to 0"]
+    return [
+        f"{t.actuator}: dcmotor lugre=({s0:.4g} {s1:.4g} {Dc:.4g} {Ds:.4g} {ws:.4g}) with a stiff bristle "
+        f"(sqrt(sigma0/J) = 0.3/dt); joint frictionloss set to 0"
+    ]
 
 
 def apply_lugre(t: Target, v: Mapping[str, float], approximate: bool = False) -> list[str]:
@@ -139,8 +148,10 @@ def apply_lugre(t: Target, v: Mapping[str, float], approximate: bool = False) ->
     s1 = 2.0 * math.sqrt(J * s0)
     _to_dcmotor(t, lugre=[s0, s1, Dc, Fs, vs])
     _joint(t).frictionloss = 0.0
-    return [f"{t.actuator}: dcmotor lugre=({s0:.4g} {s1:.4g} {Dc:.4g} {Fs:.4g} {vs:.4g}), sigma1 = 2 sqrt(J sigma0); "
-            "viscous Dv stays on joint damping; joint frictionloss set to 0"]
+    return [
+        f"{t.actuator}: dcmotor lugre=({s0:.4g} {s1:.4g} {Dc:.4g} {Fs:.4g} {vs:.4g}), sigma1 = 2 sqrt(J sigma0); "
+        "viscous Dv stays on joint damping; joint frictionloss set to 0"
+    ]
 
 
 def apply_cogging(t: Target, v: Mapping[str, float], approximate: bool = False) -> list[str]:
@@ -168,14 +179,17 @@ def _not_native(effect: str, reason: str, approx: Callable[[Target, Mapping[str,
         if approximate and approx is not None:
             return [f"APPROXIMATION ({effect}): " + n for n in approx(t, v)]
         raise MappingError(f"effect {effect} has no native MuJoCo element: {reason}")
+
     return apply
 
 
 def _approx_asymmetry(t: Target, v: Mapping[str, float]) -> list[str]:
     pos, neg = _value(v, "Dc_pos", "coulomb_asymmetry"), _value(v, "Dc_neg", "coulomb_asymmetry")
     _joint(t).frictionloss = 0.5 * (pos + neg)
-    return [f"{t.joint}: frictionloss = mean(Dc_pos, Dc_neg) = {0.5 * (pos + neg):.4g} N m; asymmetry "
-            f"{pos - neg:+.4g} N m dropped"]
+    return [
+        f"{t.joint}: frictionloss = mean(Dc_pos, Dc_neg) = {0.5 * (pos + neg):.4g} N m; asymmetry "
+        f"{pos - neg:+.4g} N m dropped"
+    ]
 
 
 def _approx_pdf(t: Target, v: Mapping[str, float]) -> list[str]:
@@ -192,41 +206,76 @@ def _approx_drift(t: Target, v: Mapping[str, float]) -> list[str]:
 
 EFFECTS: dict[str, Mapping_] = {
     "coulomb_viscous": Mapping_(
-        "coulomb_viscous", ("J", "Dc", "Dv"),
+        "coulomb_viscous",
+        ("J", "Dc", "Dv"),
         "joint armature = J - wheel own inertia; joint frictionloss = Dc (+ solreffriction/solimpfriction tuned by "
-        "model_gen.identified); joint damping = Dv", True, apply_coulomb_viscous),
+        "model_gen.identified); joint damping = Dv",
+        True,
+        apply_coulomb_viscous,
+    ),
     "stribeck": Mapping_(
-        "stribeck", ("Dc", "Ds", "ws"),
-        "actuator -> dcmotor input=ff, lugre='sigma0 sigma1 Dc Ds ws' with a stiff bristle; frictionloss 0", True,
-        apply_stribeck, "Stribeck curve through LuGre's g(v); pre-sliding compliance added by the bristle"),
+        "stribeck",
+        ("Dc", "Ds", "ws"),
+        "actuator -> dcmotor input=ff, lugre='sigma0 sigma1 Dc Ds ws' with a stiff bristle; frictionloss 0",
+        True,
+        apply_stribeck,
+        "Stribeck curve through LuGre's g(v); pre-sliding compliance added by the bristle",
+    ),
     "lugre": Mapping_(
-        "lugre", ("sigma0", "Fs", "vs", "Dc"),
+        "lugre",
+        ("sigma0", "Fs", "vs", "Dc"),
         "actuator -> dcmotor input=ff, lugre='sigma0 2*sqrt(J*sigma0) Dc Fs vs'; Dv on joint damping; frictionloss 0",
-        True, apply_lugre),
+        True,
+        apply_lugre,
+    ),
     "cogging": Mapping_(
-        "cogging", ("amplitude", "harmonic", "phase"),
-        "actuator -> dcmotor input=ff, cogging='amplitude harmonic phase' (poles = harmonic, integer)", True,
-        apply_cogging),
+        "cogging",
+        ("amplitude", "harmonic", "phase"),
+        "actuator -> dcmotor input=ff, cogging='amplitude harmonic phase' (poles = harmonic, integer)",
+        True,
+        apply_cogging,
+    ),
     "latency": Mapping_(
-        "latency", ("delay",), "actuator delay=delay, nsample=ceil(delay/timestep)+1, interp=zoh", True, apply_latency),
+        "latency", ("delay",), "actuator delay=delay, nsample=ceil(delay/timestep)+1, interp=zoh", True, apply_latency
+    ),
     "coulomb_asymmetry": Mapping_(
-        "coulomb_asymmetry", ("Dc_pos", "Dc_neg"),
-        "none: joint frictionloss is symmetric", False,
-        _not_native("coulomb_asymmetry", "joint frictionloss is symmetric (one value for both directions)",
-                    _approx_asymmetry),
-        "approximation: frictionloss = mean; a constant bias torque would act at rest too, so it is not used"),
+        "coulomb_asymmetry",
+        ("Dc_pos", "Dc_neg"),
+        "none: joint frictionloss is symmetric",
+        False,
+        _not_native(
+            "coulomb_asymmetry", "joint frictionloss is symmetric (one value for both directions)", _approx_asymmetry
+        ),
+        "approximation: frictionloss = mean; a constant bias torque would act at rest too, so it is not used",
+    ),
     "deadzone": Mapping_(
-        "deadzone", ("width",), "none: no dead band on actuator input", False,
-        _not_native("deadzone", "MuJoCo actuators have no dead band on ctrl; apply it in the controller's command path"),
-        "must be applied in the controller/command path (shrink ctrl by width)"),
+        "deadzone",
+        ("width",),
+        "none: no dead band on actuator input",
+        False,
+        _not_native(
+            "deadzone", "MuJoCo actuators have no dead band on ctrl; apply it in the controller's command path"
+        ),
+        "must be applied in the controller/command path (shrink ctrl by width)",
+    ),
     "friction_drift": Mapping_(
-        "friction_drift", ("Dc_rate | Dc_temp",), "none: frictionloss is constant", False,
+        "friction_drift",
+        ("Dc_rate | Dc_temp",),
+        "none: frictionloss is constant",
+        False,
         _not_native("friction_drift", "joint frictionloss is constant in time and temperature", _approx_drift),
-        "approximation: Dc at the operating point"),
+        "approximation: Dc at the operating point",
+    ),
     "position_dependent_friction": Mapping_(
-        "position_dependent_friction", ("dDc_0..dDc_{K-1}",), "none: frictionloss does not depend on q", False,
-        _not_native("position_dependent_friction", "joint frictionloss does not depend on the joint angle", _approx_pdf),
-        "approximation: mean offset folded into frictionloss"),
+        "position_dependent_friction",
+        ("dDc_0..dDc_{K-1}",),
+        "none: frictionloss does not depend on q",
+        False,
+        _not_native(
+            "position_dependent_friction", "joint frictionloss does not depend on the joint angle", _approx_pdf
+        ),
+        "approximation: mean offset folded into frictionloss",
+    ),
 }
 
 

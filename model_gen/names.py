@@ -28,8 +28,14 @@ SENSOR_ACC = "imu_acc"  # accelerometer, imu frame [m/s^2]
 SENSOR_B_VEL = "B_vel"  # velocimeter at site B, frame B [m/s]
 SENSOR_IPHONE_POS = "iphone_pos"  # world position of the localisation phone [m]
 SENSOR_IPHONE_QUAT = "iphone_quat"
-SENSOR_DIMS = {SENSOR_GYRO: 3, SENSOR_IMU_QUAT: 4, SENSOR_ACC: 3, SENSOR_B_VEL: 3, SENSOR_IPHONE_POS: 3,
-               SENSOR_IPHONE_QUAT: 4}
+SENSOR_DIMS = {
+    SENSOR_GYRO: 3,
+    SENSOR_IMU_QUAT: 4,
+    SENSOR_ACC: 3,
+    SENSOR_B_VEL: 3,
+    SENSOR_IPHONE_POS: 3,
+    SENSOR_IPHONE_QUAT: 4,
+}
 
 # head and arm servos
 HEAD_JOINTS = ("head_yaw", "head_pitch")

@@ -60,8 +60,9 @@ def _support(primitive: str, d: float, b: float, a: float, phi: np.ndarray) -> n
     return np.where(c > 0.0, h, -np.inf)
 
 
-def envelope(primitive: str, wheel: WheelParams, roller: RollerParams, a_fat: float, a_thin: float,
-             n: int = 1201) -> tuple[np.ndarray, np.ndarray]:
+def envelope(
+    primitive: str, wheel: WheelParams, roller: RollerParams, a_fat: float, a_thin: float, n: int = 1201
+) -> tuple[np.ndarray, np.ndarray]:
     """Analytic support function of the roller ring over two roller pitches: (angles [rad], radius [m])."""
     N = wheel.n_rollers
     phi = np.linspace(0.0, 4.0 * math.pi / N, n)
@@ -82,6 +83,7 @@ def design_rollers(wheel: WheelParams, roller: RollerParams, primitive: str = "e
     if primitive == "sphere":
         a_fat = a_thin = 0.0
     else:
+
         def ripple(x: np.ndarray) -> float:
             _, h = envelope(primitive, wheel, roller, abs(x[0]), abs(x[-1]), n=601)
             return float(h.max() - h.min()) / R
@@ -93,8 +95,9 @@ def design_rollers(wheel: WheelParams, roller: RollerParams, primitive: str = "e
             x0 = [0.4 * half, 0.4 * half]
         if not wheel.alternating:
             x0 = x0[:1]
-        best = minimize(ripple, np.array(x0), method="Nelder-Mead",
-                        options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 400})
+        best = minimize(
+            ripple, np.array(x0), method="Nelder-Mead", options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 400}
+        )
         a_fat, a_thin = abs(float(best.x[0])), abs(float(best.x[-1]))
     shapes = []
     for k in range(N):
@@ -125,15 +128,28 @@ def add_omniwheel(
     """
     body = parent.add_body(name=names.wheel_joint(index), pos=list(pos), quat=list(quat))
     body.add_joint(name=names.wheel_joint(index), type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
-    body.add_geom(name=names.wheel_hub(index), type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                  size=[wheel.hub_radius, wheel.hub_halfwidth, 0], mass=wheel.hub_mass,
-                  contype=0, conaffinity=0, group=1, rgba=list(wheel.rgba))
+    body.add_geom(
+        name=names.wheel_hub(index),
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[wheel.hub_radius, wheel.hub_halfwidth, 0],
+        mass=wheel.hub_mass,
+        contype=0,
+        conaffinity=0,
+        group=1,
+        rgba=list(wheel.rgba),
+    )
     shapes = design_rollers(wheel, roller, primitive)
     if smooth:
         total = sum(s.mass for s in shapes)
-        body.add_geom(name=names.wheel_rim(index), type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                      size=[wheel.radius, roller.fat_radius, 0], mass=total,
-                      contype=0, conaffinity=0, rgba=[0.9, 0.5, 0.1, 1])
+        body.add_geom(
+            name=names.wheel_rim(index),
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[wheel.radius, roller.fat_radius, 0],
+            mass=total,
+            contype=0,
+            conaffinity=0,
+            rgba=[0.9, 0.5, 0.1, 1],
+        )
         return body
     N = wheel.n_rollers
     for r, s in enumerate(shapes):
@@ -142,18 +158,44 @@ def add_omniwheel(
         tangent = np.array([-math.sin(th), math.cos(th), 0.0])
         q = quat_from_axes(radial, np.cross(tangent, radial), tangent)  # local z = roller axis
         rb = body.add_body(name=names.roller(index, r), pos=list(s.d * radial), quat=list(q))
-        rb.add_joint(name=names.roller(index, r), type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                     damping=roller.damping, armature=roller.armature)
+        rb.add_joint(
+            name=names.roller(index, r),
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 0, 1],
+            damping=roller.damping,
+            armature=roller.armature,
+        )
         rgba = [0.85, 0.2, 0.1, 1] if s.fat else [0.2, 0.3, 0.85, 1]
         if primitive == "ellipsoid":
-            rb.add_geom(name=names.roller(index, r), type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=[s.b, s.b, s.a],
-                        mass=s.mass, contype=0, conaffinity=0, rgba=rgba)
+            rb.add_geom(
+                name=names.roller(index, r),
+                type=mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+                size=[s.b, s.b, s.a],
+                mass=s.mass,
+                contype=0,
+                conaffinity=0,
+                rgba=rgba,
+            )
         elif primitive == "capsule":
-            rb.add_geom(name=names.roller(index, r), type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[s.b, max(s.a, 1e-4), 0],
-                        mass=s.mass, contype=0, conaffinity=0, rgba=rgba)
+            rb.add_geom(
+                name=names.roller(index, r),
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                size=[s.b, max(s.a, 1e-4), 0],
+                mass=s.mass,
+                contype=0,
+                conaffinity=0,
+                rgba=rgba,
+            )
         else:
-            rb.add_geom(name=names.roller(index, r), type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[s.b, 0, 0],
-                        mass=s.mass, contype=0, conaffinity=0, rgba=rgba)
+            rb.add_geom(
+                name=names.roller(index, r),
+                type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                size=[s.b, 0, 0],
+                mass=s.mass,
+                contype=0,
+                conaffinity=0,
+                rgba=rgba,
+            )
     return body
 
 
@@ -161,9 +203,13 @@ def roller_geom_names(index: int, wheel: WheelParams) -> list[str]:
     return [names.roller(index, r) for r in range(wheel.n_rollers)]
 
 
-def rolling_radius_profile(wheel: WheelParams | None = None, roller: RollerParams | None = None,
-                           primitive: str = "ellipsoid", ball_radius: float = 0.110,
-                           n: int = 721) -> dict[str, float | np.ndarray]:
+def rolling_radius_profile(
+    wheel: WheelParams | None = None,
+    roller: RollerParams | None = None,
+    primitive: str = "ellipsoid",
+    ball_radius: float = 0.110,
+    n: int = 721,
+) -> dict[str, float | np.ndarray]:
     """Measure the rolling radius [m] over two roller pitches with MuJoCo's collision code.
 
     A wheel (hinge angle set directly) faces a sphere of ``ball_radius``; for
@@ -178,8 +224,14 @@ def rolling_radius_profile(wheel: WheelParams | None = None, roller: RollerParam
     spec = mujoco.MjSpec()
     D = ball_radius + wheel.radius + 0.01
     add_omniwheel(spec.worldbody, 0, np.zeros(3), np.array([1.0, 0, 0, 0]), wheel, roller, primitive)
-    spec.worldbody.add_geom(name="probe", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[ball_radius, 0, 0],
-                            pos=[D, 0, 0], contype=0, conaffinity=0)
+    spec.worldbody.add_geom(
+        name="probe",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[ball_radius, 0, 0],
+        pos=[D, 0, 0],
+        contype=0,
+        conaffinity=0,
+    )
     m = spec.compile()
     d = mujoco.MjData(m)
     jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, names.wheel_joint(0))

@@ -35,7 +35,9 @@ def _check(owner: str, name: str, value: float, lo: float, hi: float, units: str
         raise ModelGenError(f"{owner}.{name}={value!r} must be finite")
     if not (lo <= v <= hi):
         extra = f" ({hint})" if hint else ""
-        raise ModelGenError(f"{owner}.{name}={v:g} {units} is outside the physical range [{lo:g}, {hi:g}] {units}{extra}")
+        raise ModelGenError(
+            f"{owner}.{name}={v:g} {units} is outside the physical range [{lo:g}, {hi:g}] {units}{extra}"
+        )
     return v
 
 
@@ -118,7 +120,9 @@ class WheelParams:
         _positive("wheel", "hub_halfwidth", self.hub_halfwidth, 1e-3, 0.2, "m")
         _check("wheel", "preload", self.preload, 0.0, 0.005, "m")
         if self.hub_radius >= self.radius:
-            raise ModelGenError(f"wheel.hub_radius={self.hub_radius:g} m must be smaller than wheel.radius={self.radius:g} m")
+            raise ModelGenError(
+                f"wheel.hub_radius={self.hub_radius:g} m must be smaller than wheel.radius={self.radius:g} m"
+            )
 
 
 @dataclass(frozen=True)
@@ -141,14 +145,16 @@ class MotorParams:
 
 def robstride05(**kw: float) -> MotorParams:
     """Wheel motor: RobStride 05, +-5.5 N m, +-50 rad/s; friction defaults = public model (Dv 0.007, Dc 0.1)."""
-    return MotorParams(**{"torque_limit": 5.5, "velocity_limit": 50.0, "damping": 0.007, "frictionloss": 0.1,
-                          "armature": 3.0e-4, **kw})
+    return MotorParams(
+        **{"torque_limit": 5.5, "velocity_limit": 50.0, "damping": 0.007, "frictionloss": 0.1, "armature": 3.0e-4, **kw}
+    )
 
 
 def robstride01(**kw: float) -> MotorParams:
     """Head/arm servo: RobStride 01, +-17 N m, +-44 rad/s."""
-    return MotorParams(**{"torque_limit": 17.0, "velocity_limit": 44.0, "damping": 0.01, "frictionloss": 0.1,
-                          "armature": 0.005, **kw})
+    return MotorParams(
+        **{"torque_limit": 17.0, "velocity_limit": 44.0, "damping": 0.01, "frictionloss": 0.1, "armature": 0.005, **kw}
+    )
 
 
 @dataclass(frozen=True)
@@ -266,17 +272,20 @@ class RobotParams:
         if self.roller.fat_radius >= self.wheel.radius or self.roller.thin_radius >= self.wheel.radius:
             raise ModelGenError(
                 f"roller radii ({self.roller.fat_radius:g}, {self.roller.thin_radius:g} m) must be smaller than "
-                f"wheel.radius={self.wheel.radius:g} m")
+                f"wheel.radius={self.wheel.radius:g} m"
+            )
         _check("robot", "virtual_joint_damping", self.virtual_joint_damping, 0.0, 10.0, "N m s/rad")
 
     def to_json(self) -> dict[str, Any]:
         """Plain-dict form (for provenance)."""
+
         def conv(obj: Any) -> Any:
             if hasattr(obj, "__dataclass_fields__"):
                 return {f.name: conv(getattr(obj, f.name)) for f in fields(obj)}
             if isinstance(obj, (tuple, list)):
                 return [conv(v) for v in obj]
             return obj
+
         return conv(self)
 
 
@@ -295,7 +304,15 @@ def with_overrides(params: RobotParams, overrides: dict[str, Any]) -> RobotParam
         groups.setdefault(group, {})[name] = value
     for group, kw in groups.items():
         sub = getattr(params, group)
-        kw = {k: (type(getattr(sub, k))(v) if isinstance(getattr(sub, k), (int, float)) and not isinstance(getattr(sub, k), bool) and isinstance(v, str) else v)
-              for k, v in kw.items()}
+        kw = {
+            k: (
+                type(getattr(sub, k))(v)
+                if isinstance(getattr(sub, k), (int, float))
+                and not isinstance(getattr(sub, k), bool)
+                and isinstance(v, str)
+                else v
+            )
+            for k, v in kw.items()
+        }
         params = replace(params, **{group: replace(sub, **kw)})
     return params

@@ -27,8 +27,15 @@ class ReplayTrace:
     steps_per_sample: int
 
 
-def replay_torque(model: mujoco.MjModel, t: np.ndarray, tau_cmd: np.ndarray, q0: float = 0.0, qd0: float = 0.0,
-                  joint: str = N.wheel_joint(0), actuator: str = N.wheel_actuator(0)) -> ReplayTrace:
+def replay_torque(
+    model: mujoco.MjModel,
+    t: np.ndarray,
+    tau_cmd: np.ndarray,
+    q0: float = 0.0,
+    qd0: float = 0.0,
+    joint: str = N.wheel_joint(0),
+    actuator: str = N.wheel_actuator(0),
+) -> ReplayTrace:
     """Run ``tau_cmd`` [N m] (held from t[k] to t[k+1]) on ``model`` and sample the wheel at ``t`` [s]."""
     t = np.asarray(t, float)
     tau_cmd = np.asarray(tau_cmd, float)
@@ -58,12 +65,21 @@ def replay_torque(model: mujoco.MjModel, t: np.ndarray, tau_cmd: np.ndarray, q0:
 
 def replay_recording(model: mujoco.MjModel, recording) -> ReplayTrace:
     """Replay a :class:`sysid.recording.Recording` from its first measured state."""
-    return replay_torque(model, recording.t - recording.t[0], recording.tau_cmd, float(recording.q[0]), float(recording.qd[0]))
+    return replay_torque(
+        model, recording.t - recording.t[0], recording.tau_cmd, float(recording.q[0]), float(recording.qd[0])
+    )
 
 
 def as_recording(trace: ReplayTrace, source: str = "<mujoco bench replay>", motor: str = "1"):
     """Wrap a replay as a noise-free :class:`sysid.recording.Recording` (for breakaway detection etc.)."""
     from sysid.recording.base import Recording
 
-    return Recording(t=trace.t, tau_cmd=trace.tau_cmd, q=trace.q, qd=trace.qd, motor=motor,
-                     meta={"synthetic": True, "generator": "model_gen.replay"}, source=source)
+    return Recording(
+        t=trace.t,
+        tau_cmd=trace.tau_cmd,
+        q=trace.q,
+        qd=trace.qd,
+        motor=motor,
+        meta={"synthetic": True, "generator": "model_gen.replay"},
+        source=source,
+    )

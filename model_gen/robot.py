@@ -7,7 +7,7 @@ torso as the paper's velocimeter frame. Contact is only through explicit pairs:
 ball-floor (condim 6, slide/torsion/roll friction, rubber solimp) and every
 roller-ball pair (condim 3, rubber solimp); all geoms have contype = conaffinity = 0.
 
-Names are a contract (docs/model-gen.md); nothing is looked up by index.
+Names are a contract (model_gen/names.py, docs/model-gen.md); nothing is looked up by index.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ from __future__ import annotations
 import json
 import math
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -31,8 +32,12 @@ PROVENANCE_TEXT = "ballbot_provenance"
 
 _CONE = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
 _SOLVER = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG, "pgs": mujoco.mjtSolver.mjSOL_PGS}
-_INTEGRATOR = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT, "rk4": mujoco.mjtIntegrator.mjINT_RK4}
+_INTEGRATOR = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
 
 
 def wheel_names() -> list[str]:
@@ -90,23 +95,44 @@ def apply_options(spec: mujoco.MjSpec, p: RobotParams) -> None:
     spec.add_numeric(name="control_frame_skip", data=[float(s.frame_skip)], size=1)
 
 
-def _add_servo_joint(body: mujoco.MjsBody, name: str, axis: list[float], rng: tuple[float, float], p: RobotParams) -> None:
+def _add_servo_joint(
+    body: mujoco.MjsBody, name: str, axis: list[float], rng: tuple[float, float], p: RobotParams
+) -> None:
     m = p.servo_motor
-    body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis, range=list(rng), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                   damping=m.damping, frictionloss=m.frictionloss, armature=m.armature)
+    body.add_joint(
+        name=name,
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=axis,
+        range=list(rng),
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        damping=m.damping,
+        frictionloss=m.frictionloss,
+        armature=m.armature,
+    )
 
 
 def _link_geom(body: mujoco.MjsBody, link, direction: np.ndarray) -> None:
     """Capsule of the link's mass from the joint along ``direction`` (visual, no collision)."""
     end = np.asarray(direction, float) * link.length
-    body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                  fromto=[0, 0, 0, *end], size=[link.radius, 0, 0], mass=link.mass,
-                  contype=0, conaffinity=0, rgba=[0.75, 0.75, 0.78, 1])
+    body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, 0, 0, *end],
+        size=[link.radius, 0, 0],
+        mass=link.mass,
+        contype=0,
+        conaffinity=0,
+        rgba=[0.75, 0.75, 0.78, 1],
+    )
 
 
-def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, smooth_wheels: bool = False,
-                     primitive: str = "ellipsoid", provenance: dict[str, Any] | None = None,
-                     ball_offset: Sequence[float] | None = None) -> mujoco.MjSpec:
+def build_robot_spec(
+    p: RobotParams | None = None,
+    virtual_joint: bool = False,
+    smooth_wheels: bool = False,
+    primitive: str = "ellipsoid",
+    provenance: dict[str, Any] | None = None,
+    ball_offset: Sequence[float] | None = None,
+) -> mujoco.MjSpec:
     """Return the MjSpec of the full robot (not compiled).
 
     ``virtual_joint``: connect ball and torso with the low-damped ball joint
@@ -128,8 +154,14 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
 
     world = spec.worldbody
     world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    world.add_geom(name=N.FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=0, conaffinity=0,
-                   rgba=[0.55, 0.6, 0.65, 1])
+    world.add_geom(
+        name=N.FLOOR,
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0, 0, 0.05],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.55, 0.6, 0.65, 1],
+    )
     rb = p.ball.radius
     z0 = rb  # ball centre height at rest
 
@@ -137,24 +169,51 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
     torso = world.add_body(name=N.TORSO, pos=[0, 0, z0])
     torso.add_freejoint(name=N.TORSO_JOINT)
     body = p.body
-    m_wheels = 3 * (p.wheel.hub_mass + sum((p.roller.fat_mass if (k % 2 == 0 or not p.wheel.alternating) else p.roller.thin_mass)
-                                             for k in range(p.wheel.n_rollers)))
+    m_wheels = 3 * (
+        p.wheel.hub_mass
+        + sum(
+            (p.roller.fat_mass if (k % 2 == 0 or not p.wheel.alternating) else p.roller.thin_mass)
+            for k in range(p.wheel.n_rollers)
+        )
+    )
     m_links = sum(l.mass for l in body.head) + 2 * sum(l.mass for l in body.arm)
     m_torso = body.total_mass - p.ball.mass - m_wheels - m_links
     if m_torso <= 0.5:
-        raise ModelGenError(f"body.total_mass={body.total_mass:g} kg leaves {m_torso:.3g} kg for the torso "
-                            "after ball, wheels, head and arms; it must be larger")
+        raise ModelGenError(
+            f"body.total_mass={body.total_mass:g} kg leaves {m_torso:.3g} kg for the torso "
+            "after ball, wheels, head and arms; it must be larger"
+        )
     torso.explicitinertial = True
     torso.mass = m_torso
     torso.ipos = [0, 0, body.torso_com_height]
     torso.inertia = list(body.torso_inertia)
-    torso.add_geom(name="torso_frame", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.06, 0.09, 0.22],
-                   pos=[0, 0, 0.50], contype=0, conaffinity=0, rgba=[0.3, 0.3, 0.35, 1])
-    torso.add_geom(name="t_bar", type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, -body.shoulder_offset, body.shoulder_height,
-                   0, body.shoulder_offset, body.shoulder_height], size=[0.03, 0, 0], contype=0, conaffinity=0,
-                   rgba=[0.3, 0.3, 0.35, 1])
-    torso.add_geom(name="wheel_plate", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.13, 0.006, 0], pos=[0, 0, 0.20],
-                   contype=0, conaffinity=0, rgba=[0.3, 0.3, 0.35, 1])
+    torso.add_geom(
+        name="torso_frame",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.06, 0.09, 0.22],
+        pos=[0, 0, 0.50],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.3, 0.3, 0.35, 1],
+    )
+    torso.add_geom(
+        name="t_bar",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, -body.shoulder_offset, body.shoulder_height, 0, body.shoulder_offset, body.shoulder_height],
+        size=[0.03, 0, 0],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.3, 0.3, 0.35, 1],
+    )
+    torso.add_geom(
+        name="wheel_plate",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.13, 0.006, 0],
+        pos=[0, 0, 0.20],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.3, 0.3, 0.35, 1],
+    )
     torso.add_site(name=N.SITE_B, pos=[0, 0, 0], size=[0.01, 0, 0])
     torso.add_site(name=N.SITE_IMU, pos=list(body.imu_pos), size=[0.01, 0, 0])
     torso.add_site(name=N.SITE_IPHONE, pos=list(body.iphone_pos), size=[0.01, 0, 0])
@@ -177,10 +236,16 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
 
     # --- arms: shoulder pitch (y), roll (x), yaw (z), elbow (y) ------------------------------------------------
     from model_gen.params import ARM_RANGES
+
     for side in N.ARM_SIDES:
         sy = 1.0 if side == "left" else -1.0
         parent = torso
-        offsets = [[0, sy * body.shoulder_offset, body.shoulder_height], [0, sy * 0.052, 0], [0, 0, -0.134], [0, 0, -0.125]]
+        offsets = [
+            [0, sy * body.shoulder_offset, body.shoulder_height],
+            [0, sy * 0.052, 0],
+            [0, 0, -0.134],
+            [0, 0, -0.125],
+        ]
         axes = [[0, 1, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]]
         dirs = [np.array([0, sy, 0.0]), np.array([0, 0, -1.0]), np.array([0, 0, -1.0]), np.array([1.0, 0, 0])]
         for k in range(4):
@@ -199,26 +264,60 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
     else:
         ball = world.add_body(name=N.BALL, pos=[0, 0, z0])
         ball.add_freejoint(name=N.BALL_JOINT)
-    ball.add_geom(name=N.BALL, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rb, 0, 0], mass=p.ball.mass,
-                  typeinertia=(mujoco.mjtGeomInertia.mjINERTIA_SHELL if p.ball.shell else mujoco.mjtGeomInertia.mjINERTIA_VOLUME),
-                  contype=0, conaffinity=0, rgba=list(p.ball.rgba))
-    ball.add_geom(name="ball_marker", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.3 * rb, 0.02 * rb, 1.01 * rb * 0.3],
-                  pos=[0, 0, 0.72 * rb], mass=0, density=0, contype=0, conaffinity=0, rgba=[0.9, 0.8, 0.1, 1])
+    ball.add_geom(
+        name=N.BALL,
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[rb, 0, 0],
+        mass=p.ball.mass,
+        typeinertia=(mujoco.mjtGeomInertia.mjINERTIA_SHELL if p.ball.shell else mujoco.mjtGeomInertia.mjINERTIA_VOLUME),
+        contype=0,
+        conaffinity=0,
+        rgba=list(p.ball.rgba),
+    )
+    ball.add_geom(
+        name="ball_marker",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.3 * rb, 0.02 * rb, 1.01 * rb * 0.3],
+        pos=[0, 0, 0.72 * rb],
+        mass=0,
+        density=0,
+        contype=0,
+        conaffinity=0,
+        rgba=[0.9, 0.8, 0.1, 1],
+    )
 
     # --- contact pairs ----------------------------------------------------------------------------------------
     solimp = [*p.ball.rubber_solimp, 0.5, 2.0]
     sl, tor, roll = p.solver.floor_friction
-    spec.add_pair(name=N.BALL_FLOOR_PAIR, geomname1=N.FLOOR, geomname2=N.BALL, condim=6,
-                  friction=[sl, sl, tor, roll, roll], solimp=solimp)
+    spec.add_pair(
+        name=N.BALL_FLOOR_PAIR,
+        geomname1=N.FLOOR,
+        geomname2=N.BALL,
+        condim=6,
+        friction=[sl, sl, tor, roll, roll],
+        solimp=solimp,
+    )
     if not smooth_wheels:
         for i in range(N.N_WHEELS):
             for g in roller_geom_names(i, p.wheel):
-                spec.add_pair(name=f"ball_{g}", geomname1=g, geomname2=N.BALL, condim=3,
-                              friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4], solimp=solimp)
+                spec.add_pair(
+                    name=f"ball_{g}",
+                    geomname1=g,
+                    geomname2=N.BALL,
+                    condim=3,
+                    friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4],
+                    solimp=solimp,
+                )
     else:
         for i in range(N.N_WHEELS):
-            spec.add_pair(name=f"ball_{N.wheel_rim(i)}", geomname1=N.wheel_rim(i), geomname2=N.BALL, condim=3,
-                          friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4], solimp=solimp)
+            spec.add_pair(
+                name=f"ball_{N.wheel_rim(i)}",
+                geomname1=N.wheel_rim(i),
+                geomname2=N.BALL,
+                condim=3,
+                friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4],
+                solimp=solimp,
+            )
 
     # --- wheel joints' friction and actuators ----------------------------------------------------------------------
     wm = p.wheel_motor
@@ -253,16 +352,31 @@ def build_robot_spec(p: RobotParams | None = None, virtual_joint: bool = False, 
     spec.add_sensor(name=N.SENSOR_IPHONE_POS, type=S.mjSENS_FRAMEPOS, objtype=O.mjOBJ_SITE, objname=N.SITE_IPHONE)
     spec.add_sensor(name=N.SENSOR_IPHONE_QUAT, type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_SITE, objname=N.SITE_IPHONE)
     for name in N.WHEEL_JOINTS:
-        s_pos, s_vel, s_tau = N.joint_sensors(name)
-        spec.add_sensor(name=s_pos, type=S.mjSENS_JOINTPOS, objtype=O.mjOBJ_JOINT, objname=name)
-        spec.add_sensor(name=s_vel, type=S.mjSENS_JOINTVEL, objtype=O.mjOBJ_JOINT, objname=name)
-        spec.add_sensor(name=s_tau, type=S.mjSENS_JOINTACTFRC, objtype=O.mjOBJ_JOINT, objname=name)
+        add_joint_sensors(spec, name)
 
     # --- rest pose keyframe and provenance --------------------------------------------------------------------
-    set_provenance(spec, {"generator": "model_gen.robot", "kind": "robot", "virtual_joint": bool(virtual_joint),
-                          "smooth_wheels": bool(smooth_wheels), "roller_primitive": primitive,
-                          "params": p.to_json(), **(provenance or {})})
+    set_provenance(
+        spec,
+        {
+            "generator": "model_gen.robot",
+            "kind": "robot",
+            "virtual_joint": bool(virtual_joint),
+            "smooth_wheels": bool(smooth_wheels),
+            "roller_primitive": primitive,
+            "params": p.to_json(),
+            **(provenance or {}),
+        },
+    )
     return spec
+
+
+def add_joint_sensors(spec: mujoco.MjSpec, joint: str) -> None:
+    """Position, velocity and actuator-torque sensors of ``joint``, named by :func:`model_gen.names.joint_sensors`."""
+    S, O = mujoco.mjtSensor, mujoco.mjtObj
+    s_pos, s_vel, s_tau = N.joint_sensors(joint)
+    spec.add_sensor(name=s_pos, type=S.mjSENS_JOINTPOS, objtype=O.mjOBJ_JOINT, objname=joint)
+    spec.add_sensor(name=s_vel, type=S.mjSENS_JOINTVEL, objtype=O.mjOBJ_JOINT, objname=joint)
+    spec.add_sensor(name=s_tau, type=S.mjSENS_JOINTACTFRC, objtype=O.mjOBJ_JOINT, objname=joint)
 
 
 def set_provenance(spec: mujoco.MjSpec, info: dict[str, Any]) -> None:
@@ -281,12 +395,18 @@ def read_provenance(model: mujoco.MjModel) -> dict[str, Any]:
     if tid < 0:
         return {}
     adr, size = model.text_adr[tid], model.text_size[tid]
-    raw = bytes(model.text_data[adr:adr + size]).split(b"\0", 1)[0].decode()
+    raw = bytes(model.text_data[adr : adr + size]).split(b"\0", 1)[0].decode()
     return json.loads(raw)
 
 
-def measure_speed(model: mujoco.MjModel, seconds: float = 2.0, seed: int = 0, torque: float = 0.2,
-                  reset_every: float = 0.5, settle: float = 0.1) -> dict[str, float]:
+def measure_speed(
+    model: mujoco.MjModel,
+    seconds: float = 2.0,
+    seed: int = 0,
+    torque: float = 0.2,
+    reset_every: float = 0.5,
+    settle: float = 0.1,
+) -> dict[str, float]:
     """Physics steps per second of ``model`` on this core (wall time of ``mj_step`` only).
 
     Protocol: settle ``settle`` s from the initial pose, then step ``seconds`` of
@@ -297,7 +417,9 @@ def measure_speed(model: mujoco.MjModel, seconds: float = 2.0, seed: int = 0, to
     """
     rng = np.random.default_rng(seed)
     d = mujoco.MjData(model)
-    wheels = [i for i in (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in N.WHEEL_ACTUATORS) if i >= 0]
+    wheels = [
+        i for i in (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in N.WHEEL_ACTUATORS) if i >= 0
+    ]
     h = model.opt.timestep
     for _ in range(int(round(settle / h))):
         mujoco.mj_step(model, d)
@@ -325,7 +447,6 @@ def measure_speed(model: mujoco.MjModel, seconds: float = 2.0, seed: int = 0, to
     return {"steps_per_s": sps, "realtime_factor": sps * h, "mean_contacts": contacts / n, "steps": n}
 
 
-
 def wheel_ball_normal_force(m: mujoco.MjModel, d: mujoco.MjData) -> float:
     """Sum of the normal forces [N] of all wheel-roller / ball contacts in ``d`` (after mj_forward)."""
     ball = m.body(N.BALL).id
@@ -340,8 +461,9 @@ def wheel_ball_normal_force(m: mujoco.MjModel, d: mujoco.MjData) -> float:
     return total
 
 
-def settled_ball_offset(p: RobotParams | None = None, primitive: str = "ellipsoid", seconds: float = 1.5,
-                        tol: float = 0.01) -> np.ndarray:
+def settled_ball_offset(
+    p: RobotParams | None = None, primitive: str = "ellipsoid", seconds: float = 1.5, tol: float = 0.01
+) -> np.ndarray:
     """Ball centre in the torso frame [m] for the virtual-joint twin, so that its wheel-ball normal
     forces at rest equal those of the free robot settled upright on its ball.
 
@@ -357,8 +479,10 @@ def settled_ball_offset(p: RobotParams | None = None, primitive: str = "ellipsoi
     d = mujoco.MjData(m)
     idx = RobotIndex.from_model(m)
     upright = np.array([1.0, 0.0, 0.0, 0.0])
-    holds = [Hold(idx.torso_qadr, d.qpos[idx.torso_qadr:idx.torso_qadr + 2].copy(), upright),
-             Hold(idx.ball_qadr, d.qpos[idx.ball_qadr:idx.ball_qadr + 2].copy(), upright)]
+    holds = [
+        Hold(idx.torso_qadr, d.qpos[idx.torso_qadr : idx.torso_qadr + 2].copy(), upright),
+        Hold(idx.ball_qadr, d.qpos[idx.ball_qadr : idx.ball_qadr + 2].copy(), upright),
+    ]
     # held upright and in place; free vertically
     settle_held(m, d, int(seconds / m.opt.timestep), holds, {idx.torso_dadr + 2: 1.0, idx.ball_dadr + 2: 1.0})
     d.qvel[:] = 0.0

@@ -20,8 +20,9 @@ class Hold:
     quat: np.ndarray
 
 
-def settle_held(m: mujoco.MjModel, d: mujoco.MjData, steps: int, holds: Sequence[Hold],
-                keep: Mapping[int, float]) -> None:
+def settle_held(
+    m: mujoco.MjModel, d: mujoco.MjData, steps: int, holds: Sequence[Hold], keep: Mapping[int, float]
+) -> None:
     """Step ``d`` ``steps`` times; after each step re-impose every hold and zero every velocity except ``keep``.
 
     ``keep`` maps a dof address to the factor its velocity is multiplied by each step (1.0 keeps it,
@@ -33,7 +34,7 @@ def settle_held(m: mujoco.MjModel, d: mujoco.MjData, steps: int, holds: Sequence
         mujoco.mj_step(m, d)
         kept = factors * d.qvel[keep_dofs]
         for h in holds:
-            d.qpos[h.qadr:h.qadr + 2] = h.xy
+            d.qpos[h.qadr : h.qadr + 2] = h.xy
             d.qpos[at(h.qadr, FREE_QUAT)] = h.quat
         d.qvel[:] = 0.0
         d.qvel[keep_dofs] = kept

@@ -18,15 +18,19 @@ from sysid.fit.report import read_report
 def ball_floor_geoms(m: mujoco.MjModel, idx: RobotIndex) -> tuple[list[int], list[int]]:
     """(explicit contact pairs, floor geoms) through which the ball touches the world body."""
     bg = set(idx.ball_geoms)
-    pairs = [p for p in range(m.npair)
-             if (m.pair_geom1[p] in bg and m.geom_bodyid[m.pair_geom2[p]] == 0)
-             or (m.pair_geom2[p] in bg and m.geom_bodyid[m.pair_geom1[p]] == 0)]
+    pairs = [
+        p
+        for p in range(m.npair)
+        if (m.pair_geom1[p] in bg and m.geom_bodyid[m.pair_geom2[p]] == 0)
+        or (m.pair_geom2[p] in bg and m.geom_bodyid[m.pair_geom1[p]] == 0)
+    ]
     floor = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0 and m.geom_contype[g] | m.geom_conaffinity[g]]
     return pairs, floor
 
 
-def set_ball_floor_friction(m: mujoco.MjModel, idx: RobotIndex, slide: float | None = None,
-                            torsion: float | None = None) -> None:
+def set_ball_floor_friction(
+    m: mujoco.MjModel, idx: RobotIndex, slide: float | None = None, torsion: float | None = None
+) -> None:
     """Set the ball-floor sliding / torsional friction in place.
 
     With explicit pairs their friction is set; otherwise the ball and floor geoms get the
@@ -84,9 +88,10 @@ def apply_randomization(m: mujoco.MjModel, idx: RobotIndex, values: dict[str, An
         m.dof_frictionloss[list(idx.wheel_dofs)] = values["wheel_coulomb"]
 
 
-def domain_randomize(m: mujoco.MjModel, rng: np.random.Generator,
-                     dr: DomainRandomization | None = DomainRandomization()) -> mujoco.MjModel:
-    """A randomized copy of ``m`` (``m`` is untouched): a pure function of (model, rng, ranges), either robot variant."""
+def domain_randomize(
+    m: mujoco.MjModel, rng: np.random.Generator, dr: DomainRandomization | None = DomainRandomization()
+) -> mujoco.MjModel:
+    """A randomized copy of ``m`` (``m`` untouched): a pure function of (model, rng, ranges), either robot variant."""
     out = copy.deepcopy(m)
     apply_randomization(out, RobotIndex.from_model(out), sample_randomization(rng, dr))
     return out
@@ -105,7 +110,10 @@ def ranges_from_fit(report_path: str | Path, floor_frac: float = 0.2) -> DomainR
     ci = dc.get("ci95")
     half_ci = (float(ci[1]) - float(ci[0])) / 2 if ci else 0.0
     half = max(half_ci, floor_frac * abs(v))
-    which = "ci95" if half_ci >= floor_frac * abs(v) else f"ci95 (+-{half_ci:.2g} N m) widened to +-{floor_frac:.0%} of Dc"
-    return DomainRandomization(wheel_coulomb=(max(0.0, v - half), v + half),
-                               source=f"fit report {Path(report_path).name} sha256 {r['sha256'][:16]}: "
-                                      f"Dc {v:.4g} N m, {which}")
+    which = (
+        "ci95" if half_ci >= floor_frac * abs(v) else f"ci95 (+-{half_ci:.2g} N m) widened to +-{floor_frac:.0%} of Dc"
+    )
+    return DomainRandomization(
+        wheel_coulomb=(max(0.0, v - half), v + half),
+        source=f"fit report {Path(report_path).name} sha256 {r['sha256'][:16]}: Dc {v:.4g} N m, {which}",
+    )

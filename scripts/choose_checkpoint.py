@@ -8,6 +8,7 @@ lower is better: velocity, the sum over levels 1, 3 and 4 and vx, vy, wz of MAE 
 MAE; station, the mean range [cm] over levels 1, 3 and 4. Prints every step and why it is or is not a candidate, and
 the choice ("ws" is the imitation-only policy). scripts/ship.py applies the same rule.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -34,14 +35,22 @@ def choose(run: Path, task: str) -> tuple[list[dict], str | None]:
         if any(c is None for c in cells):
             rows.append({"step": d.name, "ok": False, "why": f"no {task} cells"})
             continue
-        row = {"step": d.name, "trials": min(t["trials"] for t in tables), "seed": {t["seed"] for t in tables},
-               "model": {hashlib.sha256(Path(t["model"]).read_bytes()).hexdigest() if Path(t["model"]).exists()
-                         else t["model"] for t in tables}, "ok": all(c["success_rate"] == 100.0 for c in cells)}
+        row = {
+            "step": d.name,
+            "trials": min(t["trials"] for t in tables),
+            "seed": {t["seed"] for t in tables},
+            "model": {
+                hashlib.sha256(Path(t["model"]).read_bytes()).hexdigest() if Path(t["model"]).exists() else t["model"]
+                for t in tables
+            },
+            "ok": all(c["success_rate"] == 100.0 for c in cells),
+        }
         row["why"] = "" if row["ok"] else "not 100 % success"
         if row["ok"]:
             if task == "velocity":
-                row["score"] = sum(m / p for lv, c in zip(LEVELS, cells)
-                                   for m, p in zip(c["mae"], PAPER["rl"][lv]["velocity"][1]))
+                row["score"] = sum(
+                    m / p for lv, c in zip(LEVELS, cells) for m, p in zip(c["mae"], PAPER["rl"][lv]["velocity"][1])
+                )
             else:
                 row["score"] = sum(c["range_cm"] for c in cells) / len(cells)
         rows.append(row)

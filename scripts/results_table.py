@@ -1,7 +1,7 @@
 """The PPO tables of docs/results.md from the evaluation JSON files in docs/results/ (run from the repository root).
 
-    python scripts/results_table.py          # the benchmark's default (rolling) reset, both tasks
-    python scripts/results_table.py rest     # with --velocity-reset rest (*_rest_* files)
+python scripts/results_table.py          # the benchmark's default (rolling) reset, both tasks
+python scripts/results_table.py rest     # with --velocity-reset rest (*_rest_* files)
 """
 
 from __future__ import annotations
@@ -14,15 +14,22 @@ from rl.benchmark.evaluate import PAPER
 from rl.tasks import LEVEL_NAMES
 
 RESULTS = Path("docs/results")
-ROWS = [("**shipped: imitation with transient trials** (velocity: 2.2 N m action scale, yaw weight 400)", "rl", "rl"),
-        ("previous (velocity: 5.5 N m action scale, yaw weight 150; station: without transient trials)", "rl_prev",
-         "rl_prev"),
-        ("LQR teacher", "lqr_teacher", "lqr_teacher"),
-        ("LQR (`--controller lqr`)", "lqr", "lqr")]
-ROWS_REST = [("**shipped policy**, rest reset", "rl_rest", "rl_rest"),
-             ("previous velocity policy (5.5 N m action scale, yaw weight 150), rest reset", "rl_prev_rest", None),
-             ("LQR teacher, rest reset", "lqr_teacher_rest", None),
-             ("LQR (`--controller lqr`), rest reset", "lqr_rest", None)]
+ROWS = [
+    ("**shipped: imitation with transient trials** (velocity: 2.2 N m action scale, yaw weight 400)", "rl", "rl"),
+    (
+        "previous (velocity: 5.5 N m action scale, yaw weight 150; station: without transient trials)",
+        "rl_prev",
+        "rl_prev",
+    ),
+    ("LQR teacher", "lqr_teacher", "lqr_teacher"),
+    ("LQR (`--controller lqr`)", "lqr", "lqr"),
+]
+ROWS_REST = [
+    ("**shipped policy**, rest reset", "rl_rest", "rl_rest"),
+    ("previous velocity policy (5.5 N m action scale, yaw weight 150), rest reset", "rl_prev_rest", None),
+    ("LQR teacher, rest reset", "lqr_teacher_rest", None),
+    ("LQR (`--controller lqr`), rest reset", "lqr_rest", None),
+]
 
 
 def cell(prefix: str, task: str, level: int) -> dict | None:
@@ -52,8 +59,10 @@ def main() -> int:
         print("usage: results_table.py [rest]", file=sys.stderr)
         return 2
     rows = ROWS_REST if sys.argv[1:] == ["rest"] else ROWS
-    print("| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD "
-          "| SK success (%) | SK range (cm) | SK speed (cm/s) | SK final error (cm) |")
+    print(
+        "| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD "
+        "| SK success (%) | SK range (cm) | SK speed (cm/s) | SK final error (cm) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for lv in (1, 2, 3, 4):
         for name, pv, ps in rows:
@@ -61,8 +70,10 @@ def main() -> int:
             k = station_columns(cell(ps, "station", lv)) if ps else ("", "", "", "")
             print(f"| {name} | {LEVEL_NAMES[lv]} | {' | '.join(v)} | {' | '.join(k)} |")
         p = PAPER["rl"][lv]
-        print(f"| RL (paper) | {LEVEL_NAMES[lv]} | {p['velocity'][0]} | {one_decimal(p['velocity'][1])} "
-              f"| {one_decimal(p['velocity'][2])} | {p['station'][0]} | {p['station'][1]} | {p['station'][2]} | / |")
+        print(
+            f"| RL (paper) | {LEVEL_NAMES[lv]} | {p['velocity'][0]} | {one_decimal(p['velocity'][1])} "
+            f"| {one_decimal(p['velocity'][2])} | {p['station'][0]} | {p['station'][1]} | {p['station'][2]} | / |"
+        )
     return 0
 
 

@@ -4,6 +4,7 @@ python scripts/ship.py RUN_DIR TASK [STEP]   (STEP: a checkpoint's step count or
 
 STEP must be what scripts/choose_checkpoint.py picks from RUN_DIR/val/.
 """
+
 import json
 import shutil
 import sys
@@ -52,13 +53,19 @@ def main() -> int:
 
     rule_rows, rule_choice = choose(run, task)
     if (step or "final") != rule_choice:  # the shipped policy is the one the selection rule picks
-        return fail(f"ship.py: the selection rule (choose_checkpoint.py) picks {rule_choice!r} for {run}, not {step or 'final'!r}")
+        return fail(
+            f"ship.py: the selection rule (choose_checkpoint.py) picks {rule_choice!r} for {run}, "
+            f"not {step or 'final'!r}"
+        )
     step = None if step == "final" else step  # validate.sh's name for the run's last policy
     dst = Path("data/policies") / task
     need = [run / "config.json", run / "models" / "train_vj.xml", run / "models" / "eval.xml"]
     need += [run / "warm_start" / f for f in ("policy.zip", "vecnormalize.pkl", "config.json")]
     if step and step != "ws":
-        need += [run / "checkpoints" / f"ppo_{step}_steps.zip", run / "checkpoints" / f"ppo_vecnormalize_{step}_steps.pkl"]
+        need += [
+            run / "checkpoints" / f"ppo_{step}_steps.zip",
+            run / "checkpoints" / f"ppo_vecnormalize_{step}_steps.pkl",
+        ]
     elif not step:
         need += [run / "policy.zip", run / "vecnormalize.pkl"]
     if (run / "config.json").exists():
@@ -77,20 +84,31 @@ def main() -> int:
         shutil.copy(run / "warm_start" / "vecnormalize.pkl", dst / "vecnormalize.pkl")
         run_cfg = cfg
         cfg = json.loads((run / "warm_start" / "config.json").read_text())
-        cfg["ppo_run"] = {k: run_cfg.get(k) for k in ("steps_done", "wall_s", "sessions", "ppo")}  # the PPO stage, discarded
+        cfg["ppo_run"] = {
+            k: run_cfg.get(k) for k in ("steps_done", "wall_s", "sessions", "ppo")
+        }  # the PPO stage, discarded
         others = [r["step"] for r in rule_rows if r["step"] != "ws" and "trials" in r]
-        why = (f"no PPO checkpoint of the run ({', '.join(others)}) validated better than the imitation policy it started "
-               "from" if others else "the imitation policy; no PPO checkpoint of this run was validated")
-        cfg["selected_checkpoint"] = {"steps": 0, "file": "warm_start/policy.zip",
-                                      "how": f"validation seed 1, {LEVEL_NAMES} (scripts/validate.sh): {why} "
-                                             "(docs/results.md)",
-                                      "ppo_steps_tried": int(run_cfg.get("steps_done", 0))}
+        why = (
+            f"no PPO checkpoint of the run ({', '.join(others)}) validated better than the imitation policy it started "
+            "from"
+            if others
+            else "the imitation policy; no PPO checkpoint of this run was validated"
+        )
+        cfg["selected_checkpoint"] = {
+            "steps": 0,
+            "file": "warm_start/policy.zip",
+            "how": f"validation seed 1, {LEVEL_NAMES} (scripts/validate.sh): {why} (docs/results.md)",
+            "ppo_steps_tried": int(run_cfg.get("steps_done", 0)),
+        }
     elif step:
         shutil.copy(run / "checkpoints" / f"ppo_{step}_steps.zip", dst / "policy.zip")
         shutil.copy(run / "checkpoints" / f"ppo_vecnormalize_{step}_steps.pkl", dst / "vecnormalize.pkl")
-        cfg["selected_checkpoint"] = {"steps": int(step), "of_run_steps": cfg["steps_done"],
-                                      "file": f"checkpoints/ppo_{step}_steps.zip",
-                                      "how": f"validation seed 1, {LEVEL_NAMES} (scripts/validate.sh); evaluation seed 0"}
+        cfg["selected_checkpoint"] = {
+            "steps": int(step),
+            "of_run_steps": cfg["steps_done"],
+            "file": f"checkpoints/ppo_{step}_steps.zip",
+            "how": f"validation seed 1, {LEVEL_NAMES} (scripts/validate.sh); evaluation seed 0",
+        }
         cfg["env_steps_total"] = int(step) + cfg["warm_start"]["env_steps"]
         cfg["steps_done"] = int(step)
     else:
@@ -105,11 +123,13 @@ def main() -> int:
     for f in ("policy.zip", "vecnormalize.pkl"):
         shutil.copy(run / "warm_start" / f, dst / "warm_start" / f)
 
-
     if "selected_checkpoint" in cfg:
         cfg["selected_checkpoint"]["validation"] = validation(run)
-        cfg["selected_checkpoint"]["rule"] = {"script": "scripts/choose_checkpoint.py", "choice": rule_choice,
-                                              "scores": {r["step"]: r.get("score") for r in rule_rows if r["ok"]}}
+        cfg["selected_checkpoint"]["rule"] = {
+            "script": "scripts/choose_checkpoint.py",
+            "choice": rule_choice,
+            "scores": {r["step"]: r.get("score") for r in rule_rows if r["ok"]},
+        }
     (dst / "config.json").write_text(json.dumps(relocate(cfg, dst, run), indent=2) + "\n")
     wcfg = json.loads((run / "warm_start" / "config.json").read_text())
     (dst / "warm_start" / "config.json").write_text(json.dumps(relocate(wcfg, dst, run), indent=2) + "\n")

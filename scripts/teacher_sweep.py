@@ -56,15 +56,25 @@ def main() -> int:
         print(f"options {a.options}: {exc}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    res = run_trials(a.model, make_trials(a.task, a.level, a.trials, a.seed, m, velocity_reset=a.velocity_reset), fac, a.workers, False, desc="")
+    res = run_trials(
+        a.model,
+        make_trials(a.task, a.level, a.trials, a.seed, m, velocity_reset=a.velocity_reset),
+        fac,
+        a.workers,
+        False,
+        desc="",
+    )
     met = task_metrics(a.task, res)
     keys = ("success_rate", "mae", "std", "range_cm", "speed_cm_s", "final_error_cm")
     show = {k: (np.round(met[k], 2).tolist() if met.get(k) is not None else None) for k in keys if k in met}
     print(f"{a.task} L{a.level} q={a.q or 'teacher_q'} {json.dumps(opts)}: {show} ({time.perf_counter() - t0:.0f} s)")
     for r in res:
         if not r.success:
-            print(f"  failed trial {r.spec.trial}: {r.steps} steps, tilt {np.degrees([r.spec.roll, r.spec.pitch]).round(1)} "
-                  f"deg, v {np.round(r.spec.v, 2)} m/s")
+            print(
+                f"  failed trial {r.spec.trial}: {r.steps} steps, "
+                f"tilt {np.degrees([r.spec.roll, r.spec.pitch]).round(1)} "
+                f"deg, v {np.round(r.spec.v, 2)} m/s"
+            )
     return 0
 
 

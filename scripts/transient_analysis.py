@@ -7,6 +7,7 @@ level on data/policies/velocity/eval_model.xml and prints the share of the summe
 tracking error in the first 0.05-2 s, the mean error norm at a few times after the reset, and the
 share of the first 0.5 s in which a wheel torque is within 1 % of its largest value in the trials.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,8 +36,11 @@ def main() -> int:
         return 2
     try:
         m = mujoco.MjModel.from_xml_path(a.model)
-        c = (teacher_factory(m, "velocity")(m) if a.controller == "lqr-teacher"
-             else controller_factory(a.controller, "velocity", m)(m))
+        c = (
+            teacher_factory(m, "velocity")(m)
+            if a.controller == "lqr-teacher"
+            else controller_factory(a.controller, "velocity", m)(m)
+        )
     except (BallbotError, ValueError) as exc:  # a missing or wrong policy directory, an unloadable model
         print(f"transient_analysis.py: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
@@ -46,8 +50,8 @@ def main() -> int:
         if not r.success:
             continue
         e = tracking_errors(r.v_body, r.wz_body, spec.command)[:, :2]
-        sq[:len(e)] += (e ** 2).sum(1)
-        n[:len(e)] += 1
+        sq[: len(e)] += (e**2).sum(1)
+        n[: len(e)] += 1
         results.append(r)
     if not results:
         print("transient_analysis.py: no successful trial", file=sys.stderr)
@@ -56,12 +60,16 @@ def main() -> int:
     print(f"{a.controller}, level {a.level}, {len(results)} of {a.trials} trials successful, seed {a.seed}")
     for k in (5, 10, 20, 30, 50, 100, 200):
         print(f"  first {k / 100:.2f} s: {100 * cum[k - 1]:.0f} % of the summed squared vx, vy error")
-    print("  mean |(ex, ey)| [cm/s] at 0.01 / 0.1 / 0.2 / 0.3 / 0.5 s:",
-          " / ".join(f"{np.sqrt(sq[k] / n[k]):.1f}" for k in (0, 9, 19, 29, 49)))
+    print(
+        "  mean |(ex, ey)| [cm/s] at 0.01 / 0.1 / 0.2 / 0.3 / 0.5 s:",
+        " / ".join(f"{np.sqrt(sq[k] / n[k]):.1f}" for k in (0, 9, 19, 29, 49)),
+    )
     tmax = max(float(np.abs(r.torque).max()) for r in results)
     share = [float((np.abs(r.torque[:50]) > 0.99 * tmax).any(1).mean()) for r in results]
-    print(f"  largest wheel torque {tmax:.2f} N m; share of the first 0.5 s at it, per trial:",
-          " ".join(f"{x:.2f}" for x in share))
+    print(
+        f"  largest wheel torque {tmax:.2f} N m; share of the first 0.5 s at it, per trial:",
+        " ".join(f"{x:.2f}" for x in share),
+    )
     return 0
 
 

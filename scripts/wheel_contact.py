@@ -6,7 +6,7 @@
 OPTIONS is a JSON object of LQRController fields to replace (as in teacher_sweep.py), e.g.
 '{"vel_clamp": 0.8, "torque_limit": 3.0}'; --q replaces the teacher's Q overrides
 (rl.lqr.teacher_q("velocity")). The torques are clipped to the wheel ctrlrange and held for the
-control period, as in rl.scenarios.run_trial. With --command, the first 1.5 s are skipped and
+control period, as in rl.benchmark.trials.run_trial. With --command, the first 1.5 s are skipped and
 the next 1.5 s recorded; with --trial, the first 1 s (or up to the fall). Prints, per wheel, the
 mean / min / max normal force [N] over the ball's contacts with that wheel's rollers, the share
 of physics steps in which that wheel does not touch the ball (zero normal force), the wheel
@@ -110,20 +110,31 @@ def main() -> int:
             fell = k + 1
             break
     if not normal:
-        print(f"wheel_contact.py: the robot fell after {fell} control steps, before the recorded window",
-              file=sys.stderr)
+        print(
+            f"wheel_contact.py: the robot fell after {fell} control steps, before the recorded window", file=sys.stderr
+        )
         return 1
     F = np.asarray(normal)
-    what = f"command vx {a.command} m/s from rest" if a.command is not None else \
-        f"trial {a.trial} (level {a.level}, seed {a.seed})"
-    print(f"{what}, teacher {opts or 'as shipped'}{f', Q {a.q}' if a.q else ''}: {len(F)} physics steps recorded"
-          + (f", fell after {fell} control steps" if fell else ""))
+    what = (
+        f"command vx {a.command} m/s from rest"
+        if a.command is not None
+        else f"trial {a.trial} (level {a.level}, seed {a.seed})"
+    )
+    print(
+        f"{what}, teacher {opts or 'as shipped'}{f', Q {a.q}' if a.q else ''}: {len(F)} physics steps recorded"
+        + (f", fell after {fell} control steps" if fell else "")
+    )
     print(f"  normal force per wheel [N]: mean {F.mean(0).round(1)}, min {F.min(0).round(1)}, max {F.max(0).round(0)}")
     print(f"  share of physics steps without contact, per wheel: {(F <= 0).mean(0).round(3)}")
     U = np.asarray(torque)
-    print(f"  wheel torque [N m]: mean {U.mean(0).round(3)}, mean |u| {np.abs(U).mean():.3f}, max |u| {np.abs(U).max():.2f}")
-    print(f"  mean downward wheel force on the ball {np.mean(down):.1f} N "
-          f"(torso and arms weigh {m.body_subtreemass[idx.torso] * 9.81:.1f} N)")
+    print(
+        f"  wheel torque [N m]: mean {U.mean(0).round(3)}, mean |u| {np.abs(U).mean():.3f}, "
+        f"max |u| {np.abs(U).max():.2f}"
+    )
+    print(
+        f"  mean downward wheel force on the ball {np.mean(down):.1f} N "
+        f"(torso and arms weigh {m.body_subtreemass[idx.torso] * 9.81:.1f} N)"
+    )
     return 0
 
 

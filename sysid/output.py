@@ -1,4 +1,4 @@
-"""Writing artefacts: JSON-safe values and a headless matplotlib (shared by every layer that writes reports or plots)."""
+"""Writing artefacts: JSON-safe values and a headless matplotlib (for every layer that writes reports or plots)."""
 
 from __future__ import annotations
 

@@ -15,7 +15,9 @@ TRUTH = {"J": 6.0e-4, "Dc": 0.10, "Dv": 0.005}
 @pytest.fixture(scope="session")
 def ramp_recording():
     """A clean 2-cycle synthetic ramp recording with known parameters."""
-    return synthetic_recording(TRUTH, RampExperiment(rate=0.1, peak=0.2, cycles=2), sensor=SensorSpec(qd_noise=0.03), seed=3)
+    return synthetic_recording(
+        TRUTH, RampExperiment(rate=0.1, peak=0.2, cycles=2), sensor=SensorSpec(qd_noise=0.03), seed=3
+    )
 
 
 @pytest.fixture()

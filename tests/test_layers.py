@@ -71,7 +71,7 @@ def find_cycle(graph: Mapping[str, set[str]]) -> list[str] | None:
         stack.append(n)
         for m in sorted(graph.get(n, ())):
             if state.get(m) == 1:
-                return stack[stack.index(m):] + [m]
+                return stack[stack.index(m) :] + [m]
             if m not in state and (c := visit(m)):
                 return c
         stack.pop()
@@ -126,20 +126,26 @@ def test_the_tree_follows_the_import_rule():
 
 def test_every_subpackage_has_a_place_in_its_order():
     for pkg, order in SUBLAYERS.items():
-        present = {p.name if p.is_dir() else p.stem for p in (ROOT / pkg).iterdir()
-                   if (p.is_dir() and (p / "__init__.py").exists()) or (p.suffix == ".py" and p.stem != "__init__")}
+        present = {
+            p.name if p.is_dir() else p.stem
+            for p in (ROOT / pkg).iterdir()
+            if (p.is_dir() and (p / "__init__.py").exists()) or (p.suffix == ".py" and p.stem != "__init__")
+        }
         assert present <= set(order), f"{pkg}: {sorted(present - set(order))} missing from SUBLAYERS"
 
 
-@pytest.mark.parametrize("path, line, expect", [
-    ("sysid/fit/problem.py", "from rl import benchmark", "sysid imports rl"),
-    ("sysid/recording/base.py", "    from rl.benchmark.evaluate import PAPER", "sysid imports rl.benchmark"),
-    ("model_gen/robot.py", "import ballbot.cli", "model_gen imports ballbot"),
-    ("sysid/can/protocol.py", "from sysid.fit.report import SCHEMA", "sysid.can imports sysid.fit"),
-    ("rl/control/lqr.py", "from ..training import ppo", "rl.control imports rl.training"),
-    ("sysid/fit/problem.py", "from sysid.fit.report import SCHEMA", "import cycle in sysid"),
-    ("model_gen/names.py", "from model_gen import robot", "import cycle in model_gen"),
-])
+@pytest.mark.parametrize(
+    "path, line, expect",
+    [
+        ("sysid/fit/problem.py", "from rl import benchmark", "sysid imports rl"),
+        ("sysid/recording/base.py", "    from rl.benchmark.evaluate import PAPER", "sysid imports rl.benchmark"),
+        ("model_gen/robot.py", "import ballbot.cli", "model_gen imports ballbot"),
+        ("sysid/can/protocol.py", "from sysid.fit.report import SCHEMA", "sysid.can imports sysid.fit"),
+        ("rl/control/lqr.py", "from ..training import ppo", "rl.control imports rl.training"),
+        ("sysid/fit/problem.py", "from sysid.fit.report import SCHEMA", "import cycle in sysid"),
+        ("model_gen/names.py", "from model_gen import robot", "import cycle in model_gen"),
+    ],
+)
 def test_an_upward_import_is_reported(path, line, expect):
     sources = tree_sources()
     sources[path] = sources[path] + f"\n\ndef _probe():\n{line if line.startswith(' ') else '    ' + line}\n"

@@ -112,20 +112,34 @@ class RotorModel:
         return p["Dv"]
 
     # -- derived ---------------------------------------------------------------------
-    def step(self, p: Mapping[str, Any], v: Any, q: Any, tau: Any, h: float, t: Any = 0.0, temp: Any = 25.0, xp=NUMPY) -> Any:
+    def step(
+        self, p: Mapping[str, Any], v: Any, q: Any, tau: Any, h: float, t: Any = 0.0, temp: Any = 25.0, xp=NUMPY
+    ) -> Any:
         """Velocity [rad/s] after ``h`` seconds under the applied torque ``tau`` [N m]."""
         F_pos, F_neg = self.dry_friction(p, v, q, t, temp, xp)
         return friction_step(v, self.drive_torque(p, tau, q, xp), h, self.inertia(p), self.viscous(p), F_pos, F_neg, xp)
 
-    def step_state(self, p: Mapping[str, Any], v: Any, extra: tuple, q: Any, tau: Any, h: float, t: Any = 0.0,
-                   temp: Any = 25.0, xp=NUMPY) -> tuple[Any, tuple]:
+    def step_state(
+        self,
+        p: Mapping[str, Any],
+        v: Any,
+        extra: tuple,
+        q: Any,
+        tau: Any,
+        h: float,
+        t: Any = 0.0,
+        temp: Any = 25.0,
+        xp=NUMPY,
+    ) -> tuple[Any, tuple]:
         """(velocity, extra states) after one step; models with internal states override this."""
         return self.step(p, v, q, tau, h, t, temp, xp), extra
 
     def initial_extra(self) -> tuple:
         return (0.0,) * self.n_extra_states
 
-    def friction_torque(self, p: Mapping[str, Any], v: Any, q: Any = 0.0, t: Any = 0.0, temp: Any = 25.0, xp=NUMPY) -> Any:
+    def friction_torque(
+        self, p: Mapping[str, Any], v: Any, q: Any = 0.0, t: Any = 0.0, temp: Any = 25.0, xp=NUMPY
+    ) -> Any:
         """Steady sliding friction torque at velocity ``v`` [N m] (the tau-vs-qd curve)."""
         F_pos, F_neg = self.dry_friction(p, v, q, t, temp, xp)
         return self.viscous(p) * v + xp.where(v > 0, F_pos, 0.0) - xp.where(v < 0, F_neg, 0.0)

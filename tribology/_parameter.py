@@ -31,9 +31,7 @@ class Parameter:
 
     def __post_init__(self) -> None:
         if not (self.lower <= self.nominal <= self.upper):
-            raise ValueError(
-                f"parameter {self.name}: nominal {self.nominal} outside [{self.lower}, {self.upper}]"
-            )
+            raise ValueError(f"parameter {self.name}: nominal {self.nominal} outside [{self.lower}, {self.upper}]")
         if self.scale == 0.0:
             object.__setattr__(self, "scale", abs(self.nominal) or 1.0)
 

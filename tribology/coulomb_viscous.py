@@ -10,19 +10,31 @@ from tribology._model import RotorModel
 from tribology._parameter import Parameter
 
 J = Parameter(
-    "J", "kg m^2", 6e-4, 1e-6, 1.0,
+    "J",
+    "kg m^2",
+    6e-4,
+    1e-6,
+    1.0,
     description="rotor + wheel inertia about the motor axis",
     mjcf="joint/@armature (plus the wheel body's own inertia)",
     scale=1e-3,
 )
 DC = Parameter(
-    "Dc", "N m", 0.10, 0.0, 5.5,
+    "Dc",
+    "N m",
+    0.10,
+    0.0,
+    5.5,
     description="Coulomb (dry) friction torque; also the breakaway torque",
     mjcf="joint/@frictionloss",
     scale=0.1,
 )
 DV = Parameter(
-    "Dv", "N m s/rad", 0.005, 1e-7, 1.0,
+    "Dv",
+    "N m s/rad",
+    0.005,
+    1e-7,
+    1.0,
     description="viscous friction coefficient",
     mjcf="joint/@damping",
     scale=0.01,

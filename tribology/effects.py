@@ -46,7 +46,9 @@ class Effect:
     def drive(self, p: Mapping[str, Any], tau: Any, q: Any, xp) -> Any:
         return tau
 
-    def dry(self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, F_pos: Any, F_neg: Any, xp) -> tuple[Any, Any]:
+    def dry(
+        self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, F_pos: Any, F_neg: Any, xp
+    ) -> tuple[Any, Any]:
         return F_pos, F_neg
 
     def null(self, nominal: Mapping[str, float]) -> dict[str, float]:
@@ -69,7 +71,7 @@ class Stribeck(Effect):
     mjcf = "dcmotor lugre='stiffness damping coulomb=Dc static=Ds stribeck=ws'"
 
     def dry(self, p, v, q, t, temp, F_pos, F_neg, xp):
-        e = xp.exp(-(v / p["ws"]) ** 2)
+        e = xp.exp(-((v / p["ws"]) ** 2))
         return F_pos + (p["Ds"] - F_pos) * e, F_neg + (p["Ds"] - F_neg) * e
 
     def null(self, nominal):
@@ -85,9 +87,11 @@ class CoulombAsymmetry(Effect):
         Parameter("Dc_neg", "N m", 0.1, 0.0, 5.5, "Coulomb friction for negative velocity", "no native element", 0.1),
     )
     replaces = ("Dc",)
-    mjcf = ("no native asymmetric frictionloss: frictionloss=(Dc_pos+Dc_neg)/2 and a constant actuator bias "
-            "(Dc_neg-Dc_pos)/2 only while moving is not expressible; written as frictionloss=mean with the asymmetry in "
-            "the provenance")
+    mjcf = (
+        "no native asymmetric frictionloss: frictionloss=(Dc_pos+Dc_neg)/2 and a constant actuator bias "
+        "(Dc_neg-Dc_pos)/2 only while moving is not expressible; written as frictionloss=mean with the asymmetry in "
+        "the provenance"
+    )
 
     def dry(self, p, v, q, t, temp, F_pos, F_neg, xp):
         return p["Dc_pos"], p["Dc_neg"]
@@ -129,7 +133,9 @@ class Latency(Effect):
         if not 0.0 <= lower < upper:
             raise ValueError("latency bounds need 0 <= lower < upper")
         nominal = min(max(0.005, lower), upper)
-        self.parameters = (Parameter("delay", "s", nominal, lower, upper, "command-to-torque delay", "actuator/@delay", 0.01),)
+        self.parameters = (
+            Parameter("delay", "s", nominal, lower, upper, "command-to-torque delay", "actuator/@delay", 0.01),
+        )
         self.min_delay, self.max_delay = lower, upper
 
     def delay(self, p, d):
@@ -143,7 +149,9 @@ class Deadzone(Effect):
     """Driver dead band: commands with |tau| <= width give no torque; beyond, tau - sign(tau)*width."""
 
     name = "deadzone"
-    parameters = (Parameter("width", "N m", 0.02, 0.0, 1.0, "half-width of the driver's dead band", "no native element", 0.01),)
+    parameters = (
+        Parameter("width", "N m", 0.02, 0.0, 1.0, "half-width of the driver's dead band", "no native element", 0.01),
+    )
     mjcf = "no native dead band: applied in the controller/command path (ctrl shrink by width)"
 
     def applied(self, p, tau, xp):
@@ -165,9 +173,13 @@ class FrictionDrift(Effect):
         if driver == "time":
             self.parameters = (Parameter("Dc_rate", "N m/s", 0.0, -0.05, 0.05, "dDc/dt", "no native element", 1e-3),)
         else:
-            self.parameters = (Parameter("Dc_temp", "N m/K", 0.0, -0.05, 0.05, "dDc/dT (T - 25 degC)", "no native element", 1e-3),)
-        self.mjcf = ("frictionloss set to Dc at the operating point; drift is logged in provenance "
-                     "(MuJoCo frictionloss is constant)")
+            self.parameters = (
+                Parameter("Dc_temp", "N m/K", 0.0, -0.05, 0.05, "dDc/dT (T - 25 degC)", "no native element", 1e-3),
+            )
+        self.mjcf = (
+            "frictionloss set to Dc at the operating point; drift is logged in provenance "
+            "(MuJoCo frictionloss is constant)"
+        )
 
     def dry(self, p, v, q, t, temp, F_pos, F_neg, xp):
         d = p["Dc_rate"] * t if self.driver == "time" else p["Dc_temp"] * (temp - 25.0)
@@ -187,8 +199,16 @@ class PositionDependentFriction(Effect):
             raise ValueError("position_dependent_friction needs at least 3 knots")
         self.knots = knots
         self.parameters = tuple(
-            Parameter(f"dDc_{i}", "N m", 0.0, -1.0, 1.0, f"friction offset at q = {2 * math.pi * i / knots:.3f} rad",
-                      "no native element", 0.01)
+            Parameter(
+                f"dDc_{i}",
+                "N m",
+                0.0,
+                -1.0,
+                1.0,
+                f"friction offset at q = {2 * math.pi * i / knots:.3f} rad",
+                "no native element",
+                0.01,
+            )
             for i in range(knots)
         )
         self.mjcf = "no native element (frictionloss is constant); mean offset folded into frictionloss"
@@ -298,15 +318,17 @@ class ComposedModel(RotorModel):
         J, Dv = p["J"], p["Dv"]
         s0, Fs, vs, Fc = p["sigma0"], p["Fs"], p["vs"], p["Dc"]
         s1 = 2.0 * xp.sqrt(J * s0)
-        g = xp.fmax(Fc + (Fs - Fc) * xp.exp(-(v / vs) ** 2), 1e-6)
+        g = xp.fmax(Fc + (Fs - Fc) * xp.exp(-((v / vs) ** 2)), 1e-6)
         alpha = 1.0 / (1.0 + h * s0 * xp.fabs(v) / g)
-        v_new = (J * v + h * drive - (h * s0 * alpha + s1 * (alpha - 1.0)) * z) / (J + h * Dv + alpha * h * (h * s0 + s1))
+        v_new = (J * v + h * drive - (h * s0 * alpha + s1 * (alpha - 1.0)) * z) / (
+            J + h * Dv + alpha * h * (h * s0 + s1)
+        )
         return v_new, alpha * (z + h * v_new)
 
     def friction_torque(self, p, v, q=0.0, t=0.0, temp=25.0, xp=NUMPY):
         if self._lugre is None:
             return super().friction_torque(p, v, q, t, temp, xp)
-        g = p["Dc"] + (p["Fs"] - p["Dc"]) * xp.exp(-(v / p["vs"]) ** 2)
+        g = p["Dc"] + (p["Fs"] - p["Dc"]) * xp.exp(-((v / p["vs"]) ** 2))
         return p["Dv"] * v + g * xp.sign(v)
 
     def breakaway(self, p):
@@ -318,8 +340,13 @@ class ComposedModel(RotorModel):
 def effect_by_name(name: str, **kwargs) -> Effect:
     """Build a candidate effect from its public name."""
     table = {
-        "stribeck": Stribeck, "coulomb_asymmetry": CoulombAsymmetry, "cogging": Cogging, "latency": Latency,
-        "deadzone": Deadzone, "friction_drift": FrictionDrift, "position_dependent_friction": PositionDependentFriction,
+        "stribeck": Stribeck,
+        "coulomb_asymmetry": CoulombAsymmetry,
+        "cogging": Cogging,
+        "latency": Latency,
+        "deadzone": Deadzone,
+        "friction_drift": FrictionDrift,
+        "position_dependent_friction": PositionDependentFriction,
         "lugre": LuGre,
     }
     try:
@@ -328,5 +355,13 @@ def effect_by_name(name: str, **kwargs) -> Effect:
         raise ValueError(f"unknown effect {name!r}; choose from {', '.join(table)}") from None
 
 
-EFFECT_NAMES = ("stribeck", "coulomb_asymmetry", "cogging", "latency", "deadzone", "friction_drift",
-                "lugre", "position_dependent_friction")
+EFFECT_NAMES = (
+    "stribeck",
+    "coulomb_asymmetry",
+    "cogging",
+    "latency",
+    "deadzone",
+    "friction_drift",
+    "lugre",
+    "position_dependent_friction",
+)

@@ -68,7 +68,9 @@ class SensorSpec:
         return quantize(tau, self.tau_range, self.bits)
 
     def measure_temp(self, temp: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        temp = np.asarray(temp, dtype=float) + (rng.normal(0.0, self.temp_noise, np.shape(temp)) if self.temp_noise else 0.0)
+        temp = np.asarray(temp, dtype=float) + (
+            rng.normal(0.0, self.temp_noise, np.shape(temp)) if self.temp_noise else 0.0
+        )
         return np.round(temp * 10.0) / 10.0
 
 

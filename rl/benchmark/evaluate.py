@@ -97,14 +97,22 @@ def _progress(total: int, desc: str):
 
         return tqdm(total=total, desc=desc, unit="trial", file=sys.stderr, disable=None)
     except ImportError:  # pragma: no cover - tqdm is in the rl extra
+
         class _P:
             def update(self, n: int = 1) -> None: ...
             def close(self) -> None: ...
+
         return _P()
 
 
-def run_trials(model_path: str | Path, specs: Sequence[TrialSpec], factory: Callable[[mujoco.MjModel], Controller],
-               workers: int | None = None, progress: bool = True, desc: str = "trials") -> list[TrialResult]:
+def run_trials(
+    model_path: str | Path,
+    specs: Sequence[TrialSpec],
+    factory: Callable[[mujoco.MjModel], Controller],
+    workers: int | None = None,
+    progress: bool = True,
+    desc: str = "trials",
+) -> list[TrialResult]:
     """Run ``specs`` on ``workers`` processes (default: all cores); results in spec order."""
     workers = workers or os.cpu_count() or 1
     model_path = str(model_path)
@@ -117,8 +125,9 @@ def run_trials(model_path: str | Path, specs: Sequence[TrialSpec], factory: Call
             if bar:
                 bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(specs)), initializer=_init_worker,
-                                 initargs=(model_path, factory)) as ex:
+        with ProcessPoolExecutor(
+            max_workers=min(workers, len(specs)), initializer=_init_worker, initargs=(model_path, factory)
+        ) as ex:
             for r in ex.map(_run, specs, chunksize=1):
                 results.append(r)
                 if bar:
@@ -129,11 +138,20 @@ def run_trials(model_path: str | Path, specs: Sequence[TrialSpec], factory: Call
 
 
 # --------------------------------------------------------------------------- evaluation
-def evaluate(model_path: str | Path, factory: Callable[[mujoco.MjModel], Controller], tasks: Sequence[str],
-             levels: Sequence[int], trials: int, seed: int = 0, workers: int | None = None, progress: bool = True,
-             controller_name: str = "lqr", velocity_reset: str = "rolling") -> dict:
+def evaluate(
+    model_path: str | Path,
+    factory: Callable[[mujoco.MjModel], Controller],
+    tasks: Sequence[str],
+    levels: Sequence[int],
+    trials: int,
+    seed: int = 0,
+    workers: int | None = None,
+    progress: bool = True,
+    controller_name: str = "lqr",
+    velocity_reset: str = "rolling",
+) -> dict:
     """Run every (task, level) cell; return the JSON-able result table (with per-trial summaries).
-    ``velocity_reset``: how the trials' initial velocities are set (rl.scenarios.VELOCITY_RESETS)."""
+    ``velocity_reset``: how the trials' initial velocities are set (rl.tasks.VELOCITY_RESETS)."""
     m = mujoco.MjModel.from_xml_path(str(model_path))
     cells: dict[str, dict] = {}
     all_results: dict[tuple[str, int], list[TrialResult]] = {}
@@ -144,14 +162,25 @@ def evaluate(model_path: str | Path, factory: Callable[[mujoco.MjModel], Control
             t1 = time.perf_counter()
             res = run_trials(model_path, specs, factory, workers, progress, desc=f"{task} L{level}")
             met = task_metrics(task, res)
-            met.update(level=level, level_name=LEVEL_NAMES[level], wall_s=time.perf_counter() - t1,
-                       per_trial=[r.summary() for r in res])
+            met.update(
+                level=level,
+                level_name=LEVEL_NAMES[level],
+                wall_s=time.perf_counter() - t1,
+                per_trial=[r.summary() for r in res],
+            )
             cells[f"{task}/{level}"] = met
             all_results[(task, level)] = res
-    out = {"schema": "ballbot-sysid/benchmark/1", "controller": controller_name, "model": str(model_path),
-           "trials": trials, "seed": seed, "velocity_reset": velocity_reset,
-           "workers": workers or os.cpu_count(), "cells": cells,
-           "wall_s": time.perf_counter() - t0}
+    out = {
+        "schema": "ballbot-sysid/benchmark/1",
+        "controller": controller_name,
+        "model": str(model_path),
+        "trials": trials,
+        "seed": seed,
+        "velocity_reset": velocity_reset,
+        "workers": workers or os.cpu_count(),
+        "cells": cells,
+        "wall_s": time.perf_counter() - t0,
+    }
     out["_results"] = all_results  # removed before writing JSON
     return out
 
@@ -166,8 +195,10 @@ def _fmt(x: Any, nd: int = 1) -> str:
 
 def markdown_table(table: dict, paper_rows: str | None = None) -> str:
     """The paper's layout: one row per level, velocity (success, MAE, STD) and station (success, range, speed)."""
-    head = ("| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD | "
-            "SK success (%) | SK range (cm) | SK speed (cm/s) |\n|---|---|---|---|---|---|---|---|")
+    head = (
+        "| Method | Arm configuration | VT success (%) | VT MAE vx vy wz (cm/s, 1e-2 rad/s) | VT STD | "
+        "SK success (%) | SK range (cm) | SK speed (cm/s) |\n|---|---|---|---|---|---|---|---|"
+    )
     rows = [head]
     levels = sorted({c["level"] for c in table["cells"].values()})
     reset = table.get("velocity_reset", "rolling")
@@ -181,8 +212,10 @@ def markdown_table(table: dict, paper_rows: str | None = None) -> str:
         if paper_rows:
             p = PAPER[paper_rows][level]
             pv, ps = p["velocity"], p["station"]
-            rows.append(f"| {paper_rows.upper()} (paper) | {LEVEL_NAMES[level]} | {pv[0]} | {_fmt(pv[1])} | {_fmt(pv[2])} | "
-                        f"{ps[0]} | {_fmt(ps[1])} | {_fmt(ps[2])} |")
+            rows.append(
+                f"| {paper_rows.upper()} (paper) | {LEVEL_NAMES[level]} | {pv[0]} | {_fmt(pv[1])} | {_fmt(pv[2])} | "
+                f"{ps[0]} | {_fmt(ps[1])} | {_fmt(ps[2])} |"
+            )
     return "\n".join(rows)
 
 
@@ -209,7 +242,12 @@ def plot_trials(results: dict[tuple[str, int], list[TrialResult]], path: str | P
             else:
                 a0.plot(100 * r.pos[:, 0], 100 * r.pos[:, 1], lw=0.8, label=f"trial {r.spec.trial}")
                 a0.plot(100 * r.pos[0, 0], 100 * r.pos[0, 1], "o", ms=3)
-            a1.plot(t, np.degrees(np.abs(r.tilt).max(axis=1)), lw=0.8, label=f"trial {r.spec.trial}{'' if r.success else ' (fell)'}")
+            a1.plot(
+                t,
+                np.degrees(np.abs(r.tilt).max(axis=1)),
+                lw=0.8,
+                label=f"trial {r.spec.trial}{'' if r.success else ' (fell)'}",
+            )
         if task == "velocity":
             a0.set(xlabel="t [s]", ylabel="v_B x (solid), y (faded) [m/s]", title=f"velocity tracking, level {level}")
         else:
@@ -228,8 +266,13 @@ def plot_trials(results: dict[tuple[str, int], list[TrialResult]], path: str | P
     return path
 
 
-def write_outputs(table: dict, json_path: str | Path | None = None, md_path: str | Path | None = None,
-                  plot_path: str | Path | None = None, paper_rows: str | None = None) -> str:
+def write_outputs(
+    table: dict,
+    json_path: str | Path | None = None,
+    md_path: str | Path | None = None,
+    plot_path: str | Path | None = None,
+    paper_rows: str | None = None,
+) -> str:
     """Write JSON / Markdown / PNG as asked; return the Markdown table."""
     results = table.pop("_results", {})
     md = markdown_table(table, paper_rows)
@@ -261,8 +304,14 @@ def default_model(path: str | Path | None = None, out_dir: str | Path | None = N
     return Path(written)
 
 
-def lqr_station_demo(model_path: str | Path, trials: int = 3, seed: int = 0, level: int = 1,
-                     workers: int | None = None, progress: bool = False) -> dict:
+def lqr_station_demo(
+    model_path: str | Path,
+    trials: int = 3,
+    seed: int = 0,
+    level: int = 1,
+    workers: int | None = None,
+    progress: bool = False,
+) -> dict:
     """Short LQR station-keeping run for ``ballbot demo``: design on the model, ``trials`` trials.
 
     Returns the station-keeping metrics dict (success_rate [%], range_cm, speed_cm_s,

@@ -33,8 +33,13 @@ SETTLED_FROM_S = 1.0
 def tracking_errors(v_body: np.ndarray, wz_body: np.ndarray, command: Sequence[float]) -> np.ndarray:
     """(n, 3) signed errors [cm/s, cm/s, 1e-2 rad/s] of one trial."""
     c = np.asarray(command, float)
-    e = np.column_stack([np.asarray(v_body, float)[:, 0] - c[0], np.asarray(v_body, float)[:, 1] - c[1],
-                         np.asarray(wz_body, float) - c[2]])
+    e = np.column_stack(
+        [
+            np.asarray(v_body, float)[:, 0] - c[0],
+            np.asarray(v_body, float)[:, 1] - c[1],
+            np.asarray(wz_body, float) - c[2],
+        ]
+    )
     return e * VEL_SCALE
 
 
@@ -50,17 +55,22 @@ def xy_range(pos: np.ndarray) -> float:
     except Exception:  # collinear or degenerate points: use them all
         hull = p
     diff = hull[:, None, :] - hull[None, :, :]
-    return float(np.sqrt((diff ** 2).sum(-1)).max())
+    return float(np.sqrt((diff**2).sum(-1)).max())
 
 
 def velocity_metrics(trials: Sequence, dt: float = 0.01, settled_from_s: float = SETTLED_FROM_S) -> dict:
     """Success rate [%], MAE and STD per axis over successful trials (TrialResult-like objects,
-    one sample after each control step of ``dt`` [s], as rl.scenarios.CONTROL_DT); also over the
+    one sample after each control step of ``dt`` [s], as rl.tasks.CONTROL_DT); also over the
     samples from ``settled_from_s`` on (the first of them recorded at settled_from_s + dt)."""
     n = len(trials)
     ok = [t for t in trials if t.success]
-    out = {"task": "velocity", "trials": n, "successes": len(ok), "success_rate": 100.0 * len(ok) / n if n else 0.0,
-           "axes": ["vx [cm/s]", "vy [cm/s]", "wz [1e-2 rad/s]"]}
+    out = {
+        "task": "velocity",
+        "trials": n,
+        "successes": len(ok),
+        "success_rate": 100.0 * len(ok) / n if n else 0.0,
+        "axes": ["vx [cm/s]", "vy [cm/s]", "wz [1e-2 rad/s]"],
+    }
     if ok:
         per_trial = [tracking_errors(t.v_body, t.wz_body, t.spec.command) for t in ok]
         e = np.concatenate(per_trial)
@@ -85,14 +95,24 @@ def station_metrics(trials: Sequence, window_s: float = STATION_WINDOW_S, dt: fl
     n = len(trials)
     ok = [t for t in trials if t.success]
     k = int(round(window_s / dt))
-    out = {"task": "station", "trials": n, "successes": len(ok), "success_rate": 100.0 * len(ok) / n if n else 0.0,
-           "window_s": window_s}
+    out = {
+        "task": "station",
+        "trials": n,
+        "successes": len(ok),
+        "success_rate": 100.0 * len(ok) / n if n else 0.0,
+        "window_s": window_s,
+    }
     if ok:
         ranges = [100.0 * xy_range(t.pos[-k:]) for t in ok]
         speeds = [100.0 * float(np.linalg.norm(np.asarray(t.vel)[-k:], axis=1).mean()) for t in ok]
         finals = [100.0 * float(np.linalg.norm(np.asarray(t.pos)[-1] - np.asarray(t.spec.goal[:2]))) for t in ok]
-        out.update(range_cm=float(np.mean(ranges)), speed_cm_s=float(np.mean(speeds)),
-                   range_cm_per_trial=ranges, speed_cm_s_per_trial=speeds, final_error_cm=float(np.mean(finals)))
+        out.update(
+            range_cm=float(np.mean(ranges)),
+            speed_cm_s=float(np.mean(speeds)),
+            range_cm_per_trial=ranges,
+            speed_cm_s_per_trial=speeds,
+            final_error_cm=float(np.mean(finals)),
+        )
     else:
         out.update(range_cm=None, speed_cm_s=None)
     return out

@@ -38,8 +38,9 @@ from rl.tasks import (
 )
 
 
-def masked_command_update(x: np.ndarray, rng: np.random.Generator,
-                          vrange: tuple[float, float] = COMMAND_RANGE) -> np.ndarray:
+def masked_command_update(
+    x: np.ndarray, rng: np.random.Generator, vrange: tuple[float, float] = COMMAND_RANGE
+) -> np.ndarray:
     """The paper's rule x_{k+1} = x_k - w (.) (x_k - z (.) y), y ~ U(Vmin, Vmax)^3, z, w ~ Bernoulli(0.5)^3."""
     y = rng.uniform(vrange[0], vrange[1], size=3)
     z = rng.random(3) < 0.5
@@ -57,8 +58,9 @@ def command_sequence(n: int, rng: np.random.Generator, vrange: tuple[float, floa
     return out
 
 
-def make_trials(task: str, level: int, n: int, seed: int, m: mujoco.MjModel | None = None,
-                velocity_reset: str = "rolling") -> list[TrialSpec]:
+def make_trials(
+    task: str, level: int, n: int, seed: int, m: mujoco.MjModel | None = None, velocity_reset: str = "rolling"
+) -> list[TrialSpec]:
     """The n trials of (task, level) for ``seed``; ``m`` is needed for level 4 (arm ranges).
 
     ``velocity_reset`` (one of VELOCITY_RESETS) changes only how the same sampled v and w
@@ -89,18 +91,33 @@ def make_trials(task: str, level: int, n: int, seed: int, m: mujoco.MjModel | No
             yaw = rng.uniform(-math.pi / 6, math.pi / 6)
             xy = tuple(float(a) for a in rng.uniform(-0.5, 0.5, size=2))
         tilt = np.radians(lv.tilt_range_deg)
-        roll, pitch = (rng.uniform(-tilt, tilt, size=2) if lv.tilt_range_deg > 0 else (0.0, 0.0))
+        roll, pitch = rng.uniform(-tilt, tilt, size=2) if lv.tilt_range_deg > 0 else (0.0, 0.0)
         v = tuple(float(a) for a in rng.uniform(-0.5, 0.5, size=2))
         w = tuple(float(a) for a in rng.uniform(-0.1, 0.1, size=3))
         if velocity_reset == "rest":
             v, w = (0.0, 0.0), (0.0, 0.0, 0.0)
         arms = tuple(float(rng.uniform(lo, hi)) for lo, hi in ranges) if ranges is not None else None
         torsion = float(rng.uniform(*lv.torsion_range)) if lv.torsion_range else None
-        trials.append(TrialSpec(task=task, level=level, trial=k, seed=int(rng.integers(2**31 - 1)),
-                                command=tuple(float(c) for c in commands[k]), goal=(0.0, 0.0, 0.0),
-                                yaw=float(yaw), roll=float(roll), pitch=float(pitch), xy=xy, v=v, w=w,
-                                arm_targets=arms, torsion=torsion, horizon=HORIZON[task],
-                                velocity_reset=velocity_reset))
+        trials.append(
+            TrialSpec(
+                task=task,
+                level=level,
+                trial=k,
+                seed=int(rng.integers(2**31 - 1)),
+                command=tuple(float(c) for c in commands[k]),
+                goal=(0.0, 0.0, 0.0),
+                yaw=float(yaw),
+                roll=float(roll),
+                pitch=float(pitch),
+                xy=xy,
+                v=v,
+                w=w,
+                arm_targets=arms,
+                torsion=torsion,
+                horizon=HORIZON[task],
+                velocity_reset=velocity_reset,
+            )
+        )
     return trials
 
 
@@ -117,21 +134,37 @@ def calibrate(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Calibrati
     Ri = d.site_xmat[idx.site_imu].reshape(3, 3)
     RB = d.site_xmat[idx.site_B].reshape(3, 3)
     off = Rt.T @ (d.site_xpos[idx.site_iphone] - d.xpos[idx.ball])
-    rng = np.array([m.actuator_ctrlrange[a] if m.actuator_ctrllimited[a] else [-np.inf, np.inf]
-                    for a in idx.wheel_actuators], dtype=float)
-    return Calibration(R_imu_torso=Ri.T @ Rt, R_B_torso=RB.T @ Rt, iphone_offset=off, wheel_ctrlrange=rng,
-                       dt=CONTROL_DT)
+    rng = np.array(
+        [m.actuator_ctrlrange[a] if m.actuator_ctrllimited[a] else [-np.inf, np.inf] for a in idx.wheel_actuators],
+        dtype=float,
+    )
+    return Calibration(
+        R_imu_torso=Ri.T @ Rt, R_B_torso=RB.T @ Rt, iphone_offset=off, wheel_ctrlrange=rng, dt=CONTROL_DT
+    )
 
 
-def observe(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, spec: TrialSpec, rng: np.random.Generator,
-            prev_action: np.ndarray) -> Observation:
+def observe(
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    idx: RobotIndex,
+    spec: TrialSpec,
+    rng: np.random.Generator,
+    prev_action: np.ndarray,
+) -> Observation:
     gyro = idx.sensor(d, N.SENSOR_GYRO).copy()
     if spec.gyro_noise > 0:
         gyro += rng.normal(0.0, spec.gyro_noise, size=3)
-    return Observation(t=float(d.time), gyro=gyro, imu_quat=idx.sensor(d, N.SENSOR_IMU_QUAT).copy(),
-                       v_B=idx.sensor(d, N.SENSOR_B_VEL).copy(), p_iphone=idx.sensor(d, N.SENSOR_IPHONE_POS).copy(),
-                       com_B=com_in_torso(m, d, idx), command=np.asarray(spec.command, float),
-                       goal=np.asarray(spec.goal, float), prev_action=np.asarray(prev_action, float).copy())
+    return Observation(
+        t=float(d.time),
+        gyro=gyro,
+        imu_quat=idx.sensor(d, N.SENSOR_IMU_QUAT).copy(),
+        v_B=idx.sensor(d, N.SENSOR_B_VEL).copy(),
+        p_iphone=idx.sensor(d, N.SENSOR_IPHONE_POS).copy(),
+        com_B=com_in_torso(m, d, idx),
+        command=np.asarray(spec.command, float),
+        goal=np.asarray(spec.goal, float),
+        prev_action=np.asarray(prev_action, float).copy(),
+    )
 
 
 def reset_trial(m: mujoco.MjModel, spec: TrialSpec, idx: RobotIndex | None = None) -> mujoco.MjData:
@@ -146,8 +179,9 @@ def reset_trial(m: mujoco.MjModel, spec: TrialSpec, idx: RobotIndex | None = Non
     idx = idx or RobotIndex.from_model(m).require_free_ball()
     arms = np.asarray(spec.arm_targets) if spec.arm_targets is not None else np.zeros(len(idx.arm_joints))
     d = upright_data(m, idx, arm_targets=arms)
-    q = set_rigid_pose(m, d.qpos, idx, np.array([spec.xy[0], spec.xy[1], 0.0]),
-                        rot_from_euler_zyx(spec.roll, spec.pitch, spec.yaw))
+    q = set_rigid_pose(
+        m, d.qpos, idx, np.array([spec.xy[0], spec.xy[1], 0.0]), rot_from_euler_zyx(spec.roll, spec.pitch, spec.yaw)
+    )
     d.qpos[:] = q
     d.qvel[:] = 0.0
     mujoco.mj_forward(m, d)
@@ -162,15 +196,16 @@ def reset_trial(m: mujoco.MjModel, spec: TrialSpec, idx: RobotIndex | None = Non
     return d
 
 
-def torso_only_velocity(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, v: np.ndarray,
-                        w_body: np.ndarray) -> np.ndarray:
+def torso_only_velocity(
+    m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, v: np.ndarray, w_body: np.ndarray
+) -> np.ndarray:
     """Full qvel with only the torso moving: its point at the ball centre at ``v`` [m/s, world]
     and angular velocity ``w_body`` [rad/s, torso frame]; every other dof (ball, wheels,
     rollers, arms) at rest."""
     qv = np.zeros(m.nv)
     Rt = d.xmat[idx.torso].reshape(3, 3)
     w_world = Rt @ w_body
-    qv[idx.torso_dadr:idx.torso_dadr + 3] = v + np.cross(w_world, d.xpos[idx.torso] - d.xpos[idx.ball])
+    qv[idx.torso_dadr : idx.torso_dadr + 3] = v + np.cross(w_world, d.xpos[idx.torso] - d.xpos[idx.ball])
     qv[at(idx.torso_dadr, FREE_ANG)] = w_body
     return qv
 
@@ -194,8 +229,13 @@ class TrialResult:
     extra: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
-        return {"trial": self.spec.trial, "success": self.success, "steps": self.steps, "wall_s": self.wall_s,
-                "command": list(self.spec.command)}
+        return {
+            "trial": self.spec.trial,
+            "success": self.success,
+            "steps": self.steps,
+            "wall_s": self.wall_s,
+            "command": list(self.spec.command),
+        }
 
 
 def run_trial(m: mujoco.MjModel, spec: TrialSpec, controller: Controller) -> TrialResult:
@@ -244,7 +284,18 @@ def run_trial(m: mujoco.MjModel, spec: TrialSpec, controller: Controller) -> Tri
             break
     arr = {k: np.asarray(v, float) for k, v in rec.items()}
     extra = controller.trial_extra() if hasattr(controller, "trial_extra") else {}  # e.g. imitation data
-    return TrialResult(spec=spec, success=success, steps=steps, t=arr["t"], v_body=arr["vb"].reshape(-1, 2),
-                       wz_body=arr["wz"], pos=arr["pos"].reshape(-1, 2), vel=arr["vel"].reshape(-1, 2),
-                       yaw=arr["yaw"], tilt=arr["tilt"].reshape(-1, 2), torque=arr["u"].reshape(-1, 3),
-                       wall_s=_time.perf_counter() - t0, extra=extra)
+    return TrialResult(
+        spec=spec,
+        success=success,
+        steps=steps,
+        t=arr["t"],
+        v_body=arr["vb"].reshape(-1, 2),
+        wz_body=arr["wz"],
+        pos=arr["pos"].reshape(-1, 2),
+        vel=arr["vel"].reshape(-1, 2),
+        yaw=arr["yaw"],
+        tilt=arr["tilt"].reshape(-1, 2),
+        torque=arr["u"].reshape(-1, 3),
+        wall_s=_time.perf_counter() - t0,
+        extra=extra,
+    )

@@ -1,1 +1,1 @@
-"""Model-based control of the robot: linearization around upright and the LQR (with the friction-compensated teacher)."""
+"""Model-based control: linearization around upright and the LQR (with the friction-compensated teacher)."""

@@ -45,8 +45,9 @@ class UncontrollableError(BallbotError):
     """The reduced linearization is not controllable from the wheel torques."""
 
 
-def reduced_state(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex,
-                  goal: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+def reduced_state(
+    m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, goal: tuple[float, float, float] = (0.0, 0.0, 0.0)
+) -> np.ndarray:
     """True reduced state (see REDUCED_STATE) in the heading frame, relative to ``goal``.
 
     Needs ``d.xpos/xmat`` and ``d.cvel`` (after mj_forward or mj_step).
@@ -68,17 +69,18 @@ def reduced_state(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex,
 def set_rigid_pose(m: mujoco.MjModel, q: np.ndarray, idx: RobotIndex, dp: np.ndarray, Rd: np.ndarray) -> np.ndarray:
     """Return qpos with the whole robot translated by dp and the torso rotated by Rd about the ball centre."""
     q = q.copy()
-    c = q[idx.ball_qadr:idx.ball_qadr + 3].copy()
-    pt = q[idx.torso_qadr:idx.torso_qadr + 3]
+    c = q[idx.ball_qadr : idx.ball_qadr + 3].copy()
+    pt = q[idx.torso_qadr : idx.torso_qadr + 3]
     Rt = mat_from_quat(q[at(idx.torso_qadr, FREE_QUAT)])
-    q[idx.torso_qadr:idx.torso_qadr + 3] = c + dp + Rd @ (pt - c)
+    q[idx.torso_qadr : idx.torso_qadr + 3] = c + dp + Rd @ (pt - c)
     q[at(idx.torso_qadr, FREE_QUAT)] = quat_from_mat(Rd @ Rt)
-    q[idx.ball_qadr:idx.ball_qadr + 3] = c + dp
+    q[idx.ball_qadr : idx.ball_qadr + 3] = c + dp
     return q
 
 
-def match_passive_rates(m: mujoco.MjModel, d: mujoco.MjData, ball: int, ball_geoms, passive_dofs,
-                        qvel: np.ndarray) -> np.ndarray:
+def match_passive_rates(
+    m: mujoco.MjModel, d: mujoco.MjData, ball: int, ball_geoms, passive_dofs, qvel: np.ndarray
+) -> np.ndarray:
     """``qvel`` with the passive (wheel/roller) joint rates set, by least squares, so that the
     relative velocity is zero at every contact between the ball and the robot (no slip)."""
     qv = np.array(qvel, dtype=float)
@@ -120,9 +122,9 @@ def lift_velocity(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, zv: np.n
     Rt = d.xmat[idx.torso].reshape(3, 3)
     wb = np.cross([0.0, 0.0, 1.0], v) / r
     c = d.xpos[idx.ball]
-    qv[idx.ball_dadr:idx.ball_dadr + 3] = v
+    qv[idx.ball_dadr : idx.ball_dadr + 3] = v
     qv[at(idx.ball_dadr, FREE_ANG)] = Rb.T @ wb
-    qv[idx.torso_dadr:idx.torso_dadr + 3] = v + np.cross(wt, d.xpos[idx.torso] - c)
+    qv[idx.torso_dadr : idx.torso_dadr + 3] = v + np.cross(wt, d.xpos[idx.torso] - c)
     qv[at(idx.torso_dadr, FREE_ANG)] = Rt.T @ wt
     qv = match_passive_rates(m, d, idx.ball, idx.ball_geoms, idx.passive_dofs, qv)
     return qv
@@ -139,11 +141,11 @@ def lift_matrix(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, delta: flo
         z[j] = delta
         q1 = set_rigid_pose(m, q0, idx, np.array([z[0], z[1], 0.0]), rot_from_euler_zyx(z[2], z[3], z[4]))
         mujoco.mj_differentiatePos(m, dq, delta, q0, q1)
-        L[:m.nv, j] = dq
+        L[: m.nv, j] = dq
     for j in range(5):
         e = np.zeros(5)
         e[j] = 1.0
-        L[m.nv:2 * m.nv, 5 + j] = lift_velocity(m, d, idx, e)
+        L[m.nv : 2 * m.nv, 5 + j] = lift_velocity(m, d, idx, e)
     return L
 
 
@@ -176,8 +178,13 @@ def projection_matrix(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex, delt
     return P
 
 
-def upright_data(m: mujoco.MjModel, idx: RobotIndex | None = None, settle_steps: int = 400,
-                 arm_targets: np.ndarray | None = None, tilt: tuple[float, float] = (0.0, 0.0)) -> mujoco.MjData:
+def upright_data(
+    m: mujoco.MjModel,
+    idx: RobotIndex | None = None,
+    settle_steps: int = 400,
+    arm_targets: np.ndarray | None = None,
+    tilt: tuple[float, float] = (0.0, 0.0),
+) -> mujoco.MjData:
     """MjData at rest at the origin, yaw 0, torso at ``tilt`` = (roll, pitch) [rad], contacts settled.
 
     The robot is stepped with the wheel torques at zero while the torso and ball are
@@ -189,7 +196,7 @@ def upright_data(m: mujoco.MjModel, idx: RobotIndex | None = None, settle_steps:
     mujoco.mj_resetData(m, d)
     q = d.qpos
     c = np.array([0.0, 0.0, q[idx.ball_qadr + 2]])
-    off = q[idx.torso_qadr:idx.torso_qadr + 3] - q[idx.ball_qadr:idx.ball_qadr + 3]
+    off = q[idx.torso_qadr : idx.torso_qadr + 3] - q[idx.ball_qadr : idx.ball_qadr + 3]
     Rt = rot_from_euler_zyx(tilt[0], tilt[1], 0.0)
     qt = quat_from_mat(Rt)
     off = Rt @ off
@@ -197,9 +204,9 @@ def upright_data(m: mujoco.MjModel, idx: RobotIndex | None = None, settle_steps:
         for k, (j, a) in enumerate(zip(idx.arm_joints, idx.arm_actuators)):
             q[m.jnt_qposadr[j]] = arm_targets[k]
             d.ctrl[a] = arm_targets[k]
-    q[idx.ball_qadr:idx.ball_qadr + 3] = [0.0, 0.0, c[2]]
+    q[idx.ball_qadr : idx.ball_qadr + 3] = [0.0, 0.0, c[2]]
     q[at(idx.ball_qadr, FREE_QUAT)] = [1, 0, 0, 0]
-    q[idx.torso_qadr:idx.torso_qadr + 3] = [off[0], off[1], c[2] + off[2]]
+    q[idx.torso_qadr : idx.torso_qadr + 3] = [off[0], off[1], c[2] + off[2]]
     q[at(idx.torso_qadr, FREE_QUAT)] = qt
     holds = [Hold(idx.ball_qadr, np.zeros(2), np.array([1.0, 0.0, 0.0, 0.0])), Hold(idx.torso_qadr, off[:2].copy(), qt)]
     keep = {idx.ball_dadr + 2: 0.5, idx.torso_dadr + 2: 0.5, **{int(m.jnt_dofadr[j]): 0.5 for j in idx.arm_joints}}
@@ -210,8 +217,9 @@ def upright_data(m: mujoco.MjModel, idx: RobotIndex | None = None, settle_steps:
     return d
 
 
-def balance_tilt(m: mujoco.MjModel, idx: RobotIndex | None = None, arm_targets: np.ndarray | None = None,
-                 iterations: int = 2) -> tuple[float, float]:
+def balance_tilt(
+    m: mujoco.MjModel, idx: RobotIndex | None = None, arm_targets: np.ndarray | None = None, iterations: int = 2
+) -> tuple[float, float]:
     """(roll, pitch) [rad] that puts the CoM of everything above the ball over the ball centre.
 
     At this tilt the robot is in equilibrium with zero wheel torque (gravity passes through
@@ -272,8 +280,14 @@ def controllability(A: np.ndarray, B: np.ndarray, tol: float = 1e-8) -> tuple[bo
     return (not bad), bad
 
 
-def linearize(m: mujoco.MjModel, d0: mujoco.MjData | None = None, control_dt: float = 0.01,
-              eps: float = 1e-6, centered: bool = True, check: bool = True) -> Linearization:
+def linearize(
+    m: mujoco.MjModel,
+    d0: mujoco.MjData | None = None,
+    control_dt: float = 0.01,
+    eps: float = 1e-6,
+    centered: bool = True,
+    check: bool = True,
+) -> Linearization:
     """Linearize ``m`` around upright (or around ``d0``) and reduce it; see the module docstring.
 
     Raises ModelInterfaceError for missing names, UncontrollableError when (A_r, B_r)
@@ -306,14 +320,29 @@ def linearize(m: mujoco.MjModel, d0: mujoco.MjData | None = None, control_dt: fl
     for _ in range(nsub):
         mujoco.mj_step(m, dd)
     res = reduced_state(m, dd, idx) - z0
-    ctrlrange = np.array([m.actuator_ctrlrange[a] if m.actuator_ctrllimited[a] else [-np.inf, np.inf]
-                          for a in idx.wheel_actuators], dtype=float)
-    lin = Linearization(A=Ar, B=Br, dt=nsub * m.opt.timestep, physics_dt=float(m.opt.timestep), n_substeps=nsub,
-                        L=L, P=P, A_full=A, B_full=Bw, residual=res, ctrlrange=ctrlrange, z_eq=z0)
+    ctrlrange = np.array(
+        [m.actuator_ctrlrange[a] if m.actuator_ctrllimited[a] else [-np.inf, np.inf] for a in idx.wheel_actuators],
+        dtype=float,
+    )
+    lin = Linearization(
+        A=Ar,
+        B=Br,
+        dt=nsub * m.opt.timestep,
+        physics_dt=float(m.opt.timestep),
+        n_substeps=nsub,
+        L=L,
+        P=P,
+        A_full=A,
+        B_full=Bw,
+        residual=res,
+        ctrlrange=ctrlrange,
+        z_eq=z0,
+    )
     if check:
         ok, bad = lin.controllability()
         if not ok:
             hint = " (wheel torques do not reach the ball: B is zero)" if np.abs(Br).max() < 1e-12 else ""
-            raise UncontrollableError(f"linearization around upright is uncontrollable from the wheel torques{hint}: "
-                                      + "; ".join(bad[:4]))
+            raise UncontrollableError(
+                f"linearization around upright is uncontrollable from the wheel torques{hint}: " + "; ".join(bad[:4])
+            )
     return lin

@@ -42,8 +42,18 @@ from sysid.errors import BallbotError
 GRAVITY = 9.81  # m/s^2
 
 # Bryson-style maxima: Q_ii = 1 / z_max^2, R_jj = 1 / u_max^2 (SI units)
-DEFAULT_Q_MAX = {"px": 0.15, "py": 0.15, "roll": 0.05, "pitch": 0.05, "yaw": 0.3,
-                 "vx": 0.3, "vy": 0.3, "wx": 0.6, "wy": 0.6, "wz": 0.6}
+DEFAULT_Q_MAX = {
+    "px": 0.15,
+    "py": 0.15,
+    "roll": 0.05,
+    "pitch": 0.05,
+    "yaw": 0.3,
+    "vx": 0.3,
+    "vy": 0.3,
+    "wx": 0.6,
+    "wy": 0.6,
+    "wz": 0.6,
+}
 DEFAULT_R_MAX = 0.577  # N m per wheel (R = 3 / (N m)^2)
 
 
@@ -158,8 +168,13 @@ def solve_lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.
     return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
 
 
-def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_path: str = "",
-           lin: Linearization | None = None) -> LQRDesign:
+def design(
+    m: mujoco.MjModel,
+    q: str | None = None,
+    r: str | None = None,
+    model_path: str = "",
+    lin: Linearization | None = None,
+) -> LQRDesign:
     """Linearize ``m`` (friction-free design copy) and compute the LQR gains."""
     lin = lin or linearize(design_model(m))
     Q = np.diag(parse_weights(q, REDUCED_STATE, DEFAULT_Q_MAX))
@@ -170,12 +185,27 @@ def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_
         raise LQRError(f"closed loop is not stable (spectral radius {np.abs(eig_cl).max():.4f})")
     ok, _ = lin.controllability()
     idx = RobotIndex.from_model(m).require_free_ball()
-    meta = {"wheel_frictionloss_Nm": [float(m.dof_frictionloss[i]) for i in idx.wheel_dofs],
-            "wheel_damping_Nms": [float(m.dof_damping[i]) for i in idx.wheel_dofs],
-            "wheel_armature_kgm2": [float(m.dof_armature[i]) for i in idx.wheel_dofs]}
-    return LQRDesign(K=K, Q=Q, R=R, A=lin.A, B=lin.B, dt=lin.dt, eig_open=np.linalg.eigvals(lin.A),
-                     eig_closed=eig_cl, controllable=ok, residual=lin.residual, ctrlrange=lin.ctrlrange, z_eq=lin.z_eq,
-                     model_path=model_path, meta=meta)
+    meta = {
+        "wheel_frictionloss_Nm": [float(m.dof_frictionloss[i]) for i in idx.wheel_dofs],
+        "wheel_damping_Nms": [float(m.dof_damping[i]) for i in idx.wheel_dofs],
+        "wheel_armature_kgm2": [float(m.dof_armature[i]) for i in idx.wheel_dofs],
+    }
+    return LQRDesign(
+        K=K,
+        Q=Q,
+        R=R,
+        A=lin.A,
+        B=lin.B,
+        dt=lin.dt,
+        eig_open=np.linalg.eigvals(lin.A),
+        eig_closed=eig_cl,
+        controllable=ok,
+        residual=lin.residual,
+        ctrlrange=lin.ctrlrange,
+        z_eq=lin.z_eq,
+        model_path=model_path,
+        meta=meta,
+    )
 
 
 # The teacher: the LQR of the evaluation model without memory (clamped errors, no references or
@@ -185,8 +215,12 @@ def design(m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_
 # per wheel: per-wheel clipping at 2.5 N m turned saturated balance torques into a spin and lost
 # 35-45 % of the 5-deg-tilt trials; at 2.5 N m a lightly loaded wheel (random arms) climbed off the
 # ball in 2 of 20 trials, at 2.2 N m in none (validation seed 1, docs/rl.md "Teacher").
-TEACHER_OPTIONS: tuple[tuple[str, object], ...] = (("static", True), ("com_tilt", True),
-                                                   ("saturation", "balance_first"), ("torque_limit", 2.2))
+TEACHER_OPTIONS: tuple[tuple[str, object], ...] = (
+    ("static", True),
+    ("com_tilt", True),
+    ("saturation", "balance_first"),
+    ("torque_limit", 2.2),
+)
 # velocity tracking also leans into the commanded turn and allows a larger velocity error, 0.45 m/s
 # (faster transients; with per-wheel clipping 0.35 m/s already cost level-3 success, 95 -> 80 %;
 # with the balance-first saturation 0.45 m/s keeps 100 % on levels 1-4, 0.6 m/s drops level 4 to 90 %);
@@ -251,9 +285,11 @@ def friction_feedforward(m: mujoco.MjModel) -> FrictionFeedforward:
         z[k] = 1.0
         J[:, k] = lift_velocity(m, d, idx, z)[list(idx.wheel_dofs)]
     dofs = list(idx.wheel_dofs)
-    return FrictionFeedforward(rate_map=tuple(tuple(float(x) for x in row) for row in J),
-                               coulomb=tuple(float(x) for x in m.dof_frictionloss[dofs]),
-                               viscous=tuple(float(x) for x in m.dof_damping[dofs]))
+    return FrictionFeedforward(
+        rate_map=tuple(tuple(float(x) for x in row) for row in J),
+        coulomb=tuple(float(x) for x in m.dof_frictionloss[dofs]),
+        viscous=tuple(float(x) for x in m.dof_damping[dofs]),
+    )
 
 
 def balance_tilt(com_B: np.ndarray) -> tuple[float, float]:
@@ -265,7 +301,7 @@ def balance_tilt(com_B: np.ndarray) -> tuple[float, float]:
 
 @dataclass
 class LQRController:
-    """The benchmark's LQR (implements rl.scenarios.Controller). Picklable.
+    """The benchmark's LQR (implements rl.tasks.Controller). Picklable.
 
     A reference generator keeps the fixed-gain LQR inside its linear, traction-limited
     envelope: the reference velocity starts at the measured velocity and moves to its
@@ -292,7 +328,9 @@ class LQRController:
     friction_ff: FrictionFeedforward | None = None  # wheel friction feed-forward (friction_feedforward(m))
     ff_eps: float = 0.5  # rad/s, wheel speed over which the Coulomb feed-forward reaches its value (tanh)
     turn_lean: bool = False  # velocity tracking: lean into the centripetal acceleration wz x v of the command
-    saturation: str = "clip"  # "clip" each wheel; "balance_first": keep the tilt (differential) torques, yaw gets the rest
+    saturation: str = (
+        "clip"  # "clip" each wheel; "balance_first": keep the tilt (differential) torques, yaw gets the rest
+    )
     name: str = "lqr"
     _spec: TrialSpec | None = None
     _cal: Calibration | None = None
@@ -309,7 +347,7 @@ class LQRController:
             raise LQRError(f"torque_limit must be positive (got {self.torque_limit})")
 
     @classmethod
-    def from_design(cls, d: LQRDesign, **kw) -> "LQRController":
+    def from_design(cls, d: LQRDesign, **kw) -> LQRController:
         return cls(K=np.asarray(d.K, float), tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])), **kw)
 
     def reset(self, spec: TrialSpec, calib: Calibration) -> None:
@@ -368,8 +406,9 @@ class LQRController:
             if n > self.pos_clamp:
                 e *= self.pos_clamp / n
             ev = Rh.T @ np.array([*(v_w[:2] - self._vref), 0.0])
-            return np.array([e[0], e[1], roll, pitch, wrap_angle(yaw - obs.goal[2]),
-                             ev[0], ev[1], w_h[0], w_h[1], w_h[2]])
+            return np.array(
+                [e[0], e[1], roll, pitch, wrap_angle(yaw - obs.goal[2]), ev[0], ev[1], w_h[0], w_h[1], w_h[2]]
+            )
         c = np.asarray(obs.command, float)
         if self._vref is None:
             self._vref, self._wref = v_h[:2].copy(), float(w_h[2])
@@ -381,9 +420,19 @@ class LQRController:
         self._iy = float(np.clip(self._iy + dt * ew, -self.int_clamp, self.int_clamp))
         return np.array([self._ip[0], self._ip[1], roll, pitch, self._iy, ev[0], ev[1], w_h[0], w_h[1], ew])
 
-    def _static_state(self, obs: Observation, roll: float, pitch: float, yaw: float, v_h: np.ndarray,
-                      w_h: np.ndarray, Rh: np.ndarray, Rt: np.ndarray) -> np.ndarray:
+    def _static_state(
+        self,
+        obs: Observation,
+        roll: float,
+        pitch: float,
+        yaw: float,
+        v_h: np.ndarray,
+        w_h: np.ndarray,
+        Rh: np.ndarray,
+        Rt: np.ndarray,
+    ) -> np.ndarray:
         """Error state with clamped position/velocity errors instead of references and integrals."""
+
         def clamp(x: np.ndarray, r: float) -> np.ndarray:
             n = float(np.linalg.norm(x))
             return x * (r / n) if n > r else x
@@ -392,8 +441,9 @@ class LQRController:
             p = obs.p_iphone - Rt @ self._cal.iphone_offset
             e = clamp((Rh.T @ np.array([p[0] - obs.goal[0], p[1] - obs.goal[1], 0.0]))[:2], self.pos_clamp)
             ev = clamp(v_h[:2], self.vel_clamp)
-            return np.array([e[0], e[1], roll, pitch, wrap_angle(yaw - obs.goal[2]), ev[0], ev[1],
-                             w_h[0], w_h[1], w_h[2]])
+            return np.array(
+                [e[0], e[1], roll, pitch, wrap_angle(yaw - obs.goal[2]), ev[0], ev[1], w_h[0], w_h[1], w_h[2]]
+            )
         c = np.asarray(obs.command, float)
         ev = clamp(v_h[:2] - c[:2], self.vel_clamp)
         ew = float(np.clip(w_h[2] - c[2], -self.vel_clamp, self.vel_clamp))
@@ -431,11 +481,13 @@ def saturate_balance_first(u: np.ndarray, limit: float) -> np.ndarray:
 
 def format_design(d: LQRDesign) -> str:
     """Human-readable gains, eigenvalues and checks."""
-    lines = [f"LQR around upright, dt {d.dt * 1e3:.1f} ms, state {', '.join(REDUCED_STATE)}",
-             f"controllable: {'yes' if d.controllable else 'NO'}",
-             f"balance tilt (roll, pitch): {math.degrees(d.z_eq[2]):.3f}, {math.degrees(d.z_eq[3]):.3f} deg; "
-             f"equilibrium drift over one period: {np.array2string(d.residual, precision=5)}",
-             "K [N m per state unit] (rows wheel_0..2):"]
+    lines = [
+        f"LQR around upright, dt {d.dt * 1e3:.1f} ms, state {', '.join(REDUCED_STATE)}",
+        f"controllable: {'yes' if d.controllable else 'NO'}",
+        f"balance tilt (roll, pitch): {math.degrees(d.z_eq[2]):.3f}, {math.degrees(d.z_eq[3]):.3f} deg; "
+        f"equilibrium drift over one period: {np.array2string(d.residual, precision=5)}",
+        "K [N m per state unit] (rows wheel_0..2):",
+    ]
     lines.append("  " + " ".join(f"{n:>9s}" for n in REDUCED_STATE))
     for row in d.K:
         lines.append("  " + " ".join(f"{x:9.3f}" for x in row))
@@ -443,8 +495,10 @@ def format_design(d: LQRDesign) -> str:
     cl = sorted(d.eig_closed, key=lambda e: -abs(e))
     lines.append("open-loop eigenvalues |z|: " + " ".join(f"{abs(e):.4f}" for e in ol))
     lines.append("closed-loop eigenvalues: " + " ".join(f"{e.real:.4f}{e.imag:+.4f}j" for e in cl))
-    lines.append(f"closed-loop spectral radius {np.abs(d.eig_closed).max():.4f} "
-                 f"(slowest time constant {-d.dt / math.log(np.abs(d.eig_closed).max()):.2f} s)")
+    lines.append(
+        f"closed-loop spectral radius {np.abs(d.eig_closed).max():.4f} "
+        f"(slowest time constant {-d.dt / math.log(np.abs(d.eig_closed).max()):.2f} s)"
+    )
     return "\n".join(lines)
 
 

@@ -1,4 +1,4 @@
-"""What defines a training environment: the config (JSON-able, ablations are switches) and the paper's reward weights."""
+"""What defines a training environment: its config (JSON-able, ablations are switches) and the reward weights."""
 
 from __future__ import annotations
 
@@ -17,10 +17,15 @@ PHYSICS_DT = 0.002  # s
 
 # The paper's Table tab:Learning_Reward: term -> weight (one place; the env multiplies and logs each term).
 REWARD_WEIGHTS: dict[str, dict[str, float]] = {
-    "velocity": {"lin_vel": 0.5, "yaw_vel": 0.5, "ang_vel": -0.1, "torque": -0.1, "action_rate": -0.1,
-                 "alive": 1.0},
-    "station": {"pos_heading": 1.0, "ang_vel": -0.001, "tilt": -0.001, "torque": -0.01, "action_rate": -0.01,
-                "alive": 1.0},
+    "velocity": {"lin_vel": 0.5, "yaw_vel": 0.5, "ang_vel": -0.1, "torque": -0.1, "action_rate": -0.1, "alive": 1.0},
+    "station": {
+        "pos_heading": 1.0,
+        "ang_vel": -0.001,
+        "tilt": -0.001,
+        "torque": -0.01,
+        "action_rate": -0.01,
+        "alive": 1.0,
+    },
 }
 
 
@@ -47,27 +52,32 @@ class EnvConfig:
     sigma_w: float | None = None  # yaw_vel kernel width [rad/s] (velocity)
     arm_obs: bool = False
     gyro_noise: float = GYRO_NOISE_STD  # rad/s; 0 = the w/o-imu-noise ablation
-    friction: DomainRandomization | None = field(default_factory=DomainRandomization)  # None = w/o friction randomization
+    friction: DomainRandomization | None = field(
+        default_factory=DomainRandomization
+    )  # None = w/o friction randomization
     random_arms: bool = True
     tilt_deg: float = 5.0  # roll and pitch U(-x, x) at reset
     torque_limit: float | None = None
     settle_steps: int = 150  # physics steps to settle contacts and arms at reset (torso held)
 
-    def resolved(self) -> "EnvConfig":
+    def resolved(self) -> EnvConfig:
         if self.task not in TASKS:
             raise EnvError(f"unknown task {self.task!r} (choose from {', '.join(TASKS)})")
         vel = self.task == "velocity"
-        return replace(self, horizon=self.horizon or HORIZON[self.task],
-                       weights=dict(self.weights or REWARD_WEIGHTS[self.task]),
-                       kernel=self.kernel or ("exp" if vel else "tanh"),
-                       sigma=self.sigma if self.sigma is not None else (0.07 if vel else 1.0),
-                       sigma_w=self.sigma_w if self.sigma_w is not None else 0.07)
+        return replace(
+            self,
+            horizon=self.horizon or HORIZON[self.task],
+            weights=dict(self.weights or REWARD_WEIGHTS[self.task]),
+            kernel=self.kernel or ("exp" if vel else "tanh"),
+            sigma=self.sigma if self.sigma is not None else (0.07 if vel else 1.0),
+            sigma_w=self.sigma_w if self.sigma_w is not None else 0.07,
+        )
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self.resolved())
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> "EnvConfig":
+    def from_json(cls, d: dict[str, Any]) -> EnvConfig:
         d = dict(d)
         fr = d.get("friction")
         if isinstance(fr, dict):

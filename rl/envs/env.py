@@ -2,7 +2,7 @@
 
 MuJoCo-style envs (``frame_skip`` 5 at dt 0.002 s = 100 Hz control, ``reset_model``) on the
 roller-level robot of :mod:`model_gen`. Training uses the robot *with* the virtual ball joint
-(the paper's training stabilizer); the benchmark (``rl.scenarios.run_trial``) evaluates the
+(the paper's training stabilizer); the benchmark (``rl.benchmark.trials.run_trial``) evaluates the
 same observation map on the robot without it. Everything is looked up by name.
 
 Observations (the paper's Learning section, SI units, actions normalized):
@@ -87,15 +87,20 @@ class BallbotEnv(gym.Env):
         limited = bool(np.all(self.model.actuator_ctrllimited[wheels]))
         motor = float(np.min(np.abs(self.model.actuator_ctrlrange[wheels]))) if limited else math.inf
         if cfg.torque_limit is not None and not 0 < cfg.torque_limit <= motor:
-            raise EnvError(f"torque limit {cfg.torque_limit} N m must be in (0, {motor:g}] (the wheel motors' ctrlrange)")
+            raise EnvError(
+                f"torque limit {cfg.torque_limit} N m must be in (0, {motor:g}] (the wheel motors' ctrlrange)"
+            )
         if cfg.torque_limit is None and not limited:
             raise EnvError("the wheel motors have no ctrlrange: give a torque limit for action 1")
         self.tau_max = float(cfg.torque_limit if cfg.torque_limit is not None else motor)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         dim = obs_dim(task, cfg.arm_obs)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
-        self._nominal_friction = (self.model_nominal.geom_friction.copy(), self.model_nominal.pair_friction.copy(),
-                                  self.model_nominal.dof_frictionloss.copy())
+        self._nominal_friction = (
+            self.model_nominal.geom_friction.copy(),
+            self.model_nominal.pair_friction.copy(),
+            self.model_nominal.dof_frictionloss.copy(),
+        )
         self._rng = np.random.default_rng()
         self.command = np.zeros(3)
         self.goal = np.zeros(3)
@@ -142,8 +147,9 @@ class BallbotEnv(gym.Env):
         m.geom_friction[:], m.pair_friction[:], m.dof_frictionloss[:] = self._nominal_friction
         self.randomization = sample_randomization(rng, cfg.friction)
         apply_randomization(m, n, self.randomization)
-        arms = (np.array([rng.uniform(lo, hi) for lo, hi in n.arm_ranges]) if cfg.random_arms
-                else np.zeros(len(n.arm_qadr)))
+        arms = (
+            np.array([rng.uniform(lo, hi) for lo, hi in n.arm_ranges]) if cfg.random_arms else np.zeros(len(n.arm_qadr))
+        )
         if self.task == "velocity":
             self.command = masked_command_update(self.command, rng, COMMAND_RANGE)
             yaw, xy = rng.uniform(-math.pi, math.pi), np.zeros(2)
@@ -166,9 +172,18 @@ class BallbotEnv(gym.Env):
         roll, pitch, yaw = euler_zyx(R)
         w6 = np.zeros(6)
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, n.torso, w6, 1)
-        return {"v_xy": n.sensor(d, N.SENSOR_B_VEL)[:2].copy(), "cmd": self.command, "w": w6[:3].copy(), "roll": roll,
-                "pitch": pitch, "yaw": yaw, "pos_err": d.xpos[n.ball][:2] - self.goal[:2],
-                "yaw_err": wrap_angle(yaw - self.goal[2]), "a": a, "a_prev": self.prev_a}
+        return {
+            "v_xy": n.sensor(d, N.SENSOR_B_VEL)[:2].copy(),
+            "cmd": self.command,
+            "w": w6[:3].copy(),
+            "roll": roll,
+            "pitch": pitch,
+            "yaw": yaw,
+            "pos_err": d.xpos[n.ball][:2] - self.goal[:2],
+            "yaw_err": wrap_angle(yaw - self.goal[2]),
+            "a": a,
+            "a_prev": self.prev_a,
+        }
 
     def _obs(self, s: dict[str, Any]) -> np.ndarray:
         m, d, n = self.model, self.data, self.n
@@ -176,12 +191,29 @@ class BallbotEnv(gym.Env):
         if self.cfg.gyro_noise > 0:
             gyro += self._rng.normal(0.0, self.cfg.gyro_noise, size=3)
         extra = d.qpos[list(n.arm_qadr)].copy() if self.cfg.arm_obs else com_in_torso(m, d, n)
-        return build_obs(self.task, s["v_xy"], (s["roll"], s["pitch"]), extra, gyro, self.prev_a,
-                         command=self.command, pos_err=s["pos_err"], yaw_err=s["yaw_err"])
+        return build_obs(
+            self.task,
+            s["v_xy"],
+            (s["roll"], s["pitch"]),
+            extra,
+            gyro,
+            self.prev_a,
+            command=self.command,
+            pos_err=s["pos_err"],
+            yaw_err=s["yaw_err"],
+        )
 
 
-def reset_state(m: mujoco.MjModel, n: RobotIndex, arms: np.ndarray, xy: np.ndarray, rpy: tuple[float, float, float],
-                v: np.ndarray, w_body: np.ndarray, settle_steps: int = 150) -> mujoco.MjData:
+def reset_state(
+    m: mujoco.MjModel,
+    n: RobotIndex,
+    arms: np.ndarray,
+    xy: np.ndarray,
+    rpy: tuple[float, float, float],
+    v: np.ndarray,
+    w_body: np.ndarray,
+    settle_steps: int = 150,
+) -> mujoco.MjData:
     """MjData at the episode's initial state (either robot variant).
 
     Arms set to their targets and contacts settled with the torso held upright at the
@@ -197,21 +229,21 @@ def reset_state(m: mujoco.MjModel, n: RobotIndex, arms: np.ndarray, xy: np.ndarr
         d.qpos[qa] = x
         d.ctrl[a] = x
     upright = np.array([1.0, 0.0, 0.0, 0.0])
-    holds = [Hold(ta, d.qpos[ta:ta + 2].copy(), upright)]
+    holds = [Hold(ta, d.qpos[ta : ta + 2].copy(), upright)]
     bq = None if n.virtual else n.ball_qadr
     if bq is not None:
-        holds.append(Hold(bq, d.qpos[bq:bq + 2].copy(), upright))
+        holds.append(Hold(bq, d.qpos[bq : bq + 2].copy(), upright))
     settle_held(m, d, settle_steps, holds, {n.torso_dadr + 2: 0.5, **{i: 0.5 for i in n.arm_dadr}})
     d.qvel[:] = 0.0
     mujoco.mj_forward(m, d)
     c = d.xpos[n.ball].copy()
     Rd = rot_from_euler_zyx(*rpy)
     dp = np.array([xy[0], xy[1], 0.0])
-    pt = d.qpos[ta:ta + 3].copy()
-    d.qpos[ta:ta + 3] = c + dp + Rd @ (pt - c)
+    pt = d.qpos[ta : ta + 3].copy()
+    d.qpos[ta : ta + 3] = c + dp + Rd @ (pt - c)
     d.qpos[at(ta, FREE_QUAT)] = quat_from_mat(Rd @ mat_from_quat(d.qpos[at(ta, FREE_QUAT)]))
     if bq is not None:
-        d.qpos[bq:bq + 3] = c + dp
+        d.qpos[bq : bq + 3] = c + dp
     mujoco.mj_forward(m, d)
     # velocities
     r = n.ball_radius
@@ -222,13 +254,13 @@ def reset_state(m: mujoco.MjModel, n: RobotIndex, arms: np.ndarray, xy: np.ndarr
     wt = Rt @ np.asarray(w_body, float)
     c = d.xpos[n.ball]
     td = n.torso_dadr
-    d.qvel[td:td + 3] = vw + np.cross(wt, d.xpos[n.torso] - c)
+    d.qvel[td : td + 3] = vw + np.cross(wt, d.xpos[n.torso] - c)
     d.qvel[at(td, FREE_ANG)] = np.asarray(w_body, float)
     bd = int(m.jnt_dofadr[n.ball_joint])
     if n.virtual:
-        d.qvel[bd:bd + 3] = Rb.T @ (wb - wt)  # ball joint: relative angular velocity in the ball frame
+        d.qvel[bd : bd + 3] = Rb.T @ (wb - wt)  # ball joint: relative angular velocity in the ball frame
     else:
-        d.qvel[bd:bd + 3] = vw
+        d.qvel[bd : bd + 3] = vw
         d.qvel[at(bd, FREE_ANG)] = Rb.T @ wb
     _match_wheel_rates(m, d, n)
     mujoco.mj_forward(m, d)
@@ -244,8 +276,9 @@ def register_envs() -> None:
     """Register the two env ids with gymnasium (idempotent); horizons via max_episode_steps."""
     for task, env_id in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="rl.envs.env:BallbotEnv", kwargs={"task": task},
-                         max_episode_steps=HORIZON[task])
+            gym.register(
+                id=env_id, entry_point="rl.envs.env:BallbotEnv", kwargs={"task": task}, max_episode_steps=HORIZON[task]
+            )
 
 
 register_envs()

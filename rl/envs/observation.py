@@ -18,9 +18,17 @@ def obs_dim(task: str, arm_obs: bool = False) -> int:
     return OBS_DIM[task] + (N_ARM_OBS - 3 if arm_obs else 0)
 
 
-def build_obs(task: str, v_B: np.ndarray, tilt: tuple[float, float], com_or_arms: np.ndarray, gyro: np.ndarray,
-              prev_a: np.ndarray, command: np.ndarray | None = None, pos_err: np.ndarray | None = None,
-              yaw_err: float = 0.0) -> np.ndarray:
+def build_obs(
+    task: str,
+    v_B: np.ndarray,
+    tilt: tuple[float, float],
+    com_or_arms: np.ndarray,
+    gyro: np.ndarray,
+    prev_a: np.ndarray,
+    command: np.ndarray | None = None,
+    pos_err: np.ndarray | None = None,
+    yaw_err: float = 0.0,
+) -> np.ndarray:
     """The paper's observation vector (float32); the same function serves training and the benchmark."""
     if task == "velocity":
         parts = [v_B[:2], command, tilt, com_or_arms, gyro, prev_a]

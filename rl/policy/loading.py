@@ -1,4 +1,4 @@
-"""Load a trained PPO policy directory and run it as a benchmark :class:`rl.scenarios.Controller`.
+"""Load a trained PPO policy directory and run it as a benchmark :class:`rl.tasks.Controller`.
 
 A policy directory (``ballbot train --out DIR``) holds ``policy.zip``, ``vecnormalize.pkl`` and
 ``config.json``. :func:`load_policy` refuses, with one line, a directory whose task, observation
@@ -97,8 +97,10 @@ def load_policy(path: str | Path, task: str | None = None, model: mujoco.MjModel
     n_obs = int(np.prod(agent.observation_space.shape))
     n_act = int(np.prod(agent.action_space.shape))
     if want_obs is None or n_obs != want_obs or cfg.get("obs_dim") != n_obs:
-        raise PolicyError(f"{d}: policy observation size {n_obs} does not match task {ptask!r} "
-                          f"({want_obs} expected{', arm-obs' if arm_obs else ''})")
+        raise PolicyError(
+            f"{d}: policy observation size {n_obs} does not match task {ptask!r} "
+            f"({want_obs} expected{', arm-obs' if arm_obs else ''})"
+        )
     if n_act != 3 or cfg.get("action_dim") != 3:
         raise PolicyError(f"{d}: policy action size {n_act}, the robot has 3 wheel motors")
     try:
@@ -119,8 +121,14 @@ def load_policy(path: str | Path, task: str | None = None, model: mujoco.MjModel
             layers.append((mod.weight.detach().numpy().astype(float), mod.bias.detach().numpy().astype(float)))
         elif not isinstance(mod, torch.nn.Tanh):
             raise PolicyError(f"{d / POLICY_FILE}: actor layer {type(mod).__name__} is not the 64-64 tanh MLP")
-    return LoadedPolicy(config=cfg, layers=layers, obs_mean=mean, obs_var=var, clip_obs=float(norm.clip_obs),
-                        epsilon=float(norm.epsilon))
+    return LoadedPolicy(
+        config=cfg,
+        layers=layers,
+        obs_mean=mean,
+        obs_var=var,
+        clip_obs=float(norm.clip_obs),
+        epsilon=float(norm.epsilon),
+    )
 
 
 def check_model(cfg: dict[str, Any], m: mujoco.MjModel, where: Path | str = "policy") -> None:
@@ -159,8 +167,17 @@ class ObservationMap:
         prev = np.asarray(obs.prev_action, float) / self.tau
         extra = self.arms if self.arm_obs else obs.com_B  # servos hold their targets
         ball = obs.p_iphone - R @ self.calib.iphone_offset
-        return build_obs(self.task, obs.v_B, (roll, pitch), extra, obs.gyro, prev, command=obs.command,
-                         pos_err=ball[:2] - obs.goal[:2], yaw_err=wrap_angle(yaw - float(obs.goal[2])))
+        return build_obs(
+            self.task,
+            obs.v_B,
+            (roll, pitch),
+            extra,
+            obs.gyro,
+            prev,
+            command=obs.command,
+            pos_err=ball[:2] - obs.goal[:2],
+            yaw_err=wrap_angle(yaw - float(obs.goal[2])),
+        )
 
 
 class PolicyController:

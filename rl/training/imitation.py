@@ -6,7 +6,7 @@ stay near zero for 1e6+ steps (docs/rl.md). ``ballbot train --warm-start lqr`` i
 first imitates the LQR designed on the identified model (DAgger, Ross et al. 2011: the
 teacher labels every state, the student drives from the second iteration on), then hands the
 64-64 tanh actor and the observation statistics to PPO, which fine-tunes them with the
-paper's reward. The DAgger rollouts run through the benchmark protocol (``rl.scenarios``)
+paper's reward. The DAgger rollouts run through the benchmark protocol (``rl.benchmark.trials``)
 on the evaluation model, with trial seeds disjoint from the evaluation's; their environment
 steps are counted in the run's step total.
 """
@@ -14,9 +14,10 @@ steps are counted in the run's step total.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -35,8 +36,7 @@ class DAggerController:
 
     name = "dagger"
 
-    def __init__(self, teacher: Controller, obs_map: ObservationMap, student: LoadedPolicy | None,
-                 beta: float) -> None:
+    def __init__(self, teacher: Controller, obs_map: ObservationMap, student: LoadedPolicy | None, beta: float) -> None:
         self.teacher, self.obs_map, self.student, self.beta = teacher, obs_map, student, float(beta)
         self._x: list[np.ndarray] = []
         self._y: list[np.ndarray] = []
@@ -58,8 +58,11 @@ class DAggerController:
         return self.student.action(x) * self.obs_map.tau
 
     def trial_extra(self) -> dict[str, Any]:
-        return {"obs": np.asarray(self._x, np.float32), "action": np.asarray(self._y, np.float32),
-                "teacher_drives": self.teacher_drives}
+        return {
+            "obs": np.asarray(self._x, np.float32),
+            "action": np.asarray(self._y, np.float32),
+            "teacher_drives": self.teacher_drives,
+        }
 
 
 @dataclass(frozen=True)
@@ -74,8 +77,9 @@ class DAggerFactory:
     arm_obs: bool = False
 
     def __call__(self, m: mujoco.MjModel) -> DAggerController:
-        return DAggerController(self.teacher(m), ObservationMap(self.task, self.tau, self.arm_obs), self.student,
-                                self.beta)
+        return DAggerController(
+            self.teacher(m), ObservationMap(self.task, self.tau, self.arm_obs), self.student, self.beta
+        )
 
 
 @dataclass
@@ -91,17 +95,30 @@ class WarmStart:
     wall_s: float = 0.0
 
     def as_policy(self, task: str, tau: float, clip_obs: float = 10.0, epsilon: float = 1e-8) -> LoadedPolicy:
-        return LoadedPolicy(config={"task": task, "torque_limit": tau, "env": {}}, layers=self.layers,
-                            obs_mean=self.obs_mean, obs_var=self.obs_var, clip_obs=clip_obs, epsilon=epsilon)
+        return LoadedPolicy(
+            config={"task": task, "torque_limit": tau, "env": {}},
+            layers=self.layers,
+            obs_mean=self.obs_mean,
+            obs_var=self.obs_var,
+            clip_obs=clip_obs,
+            epsilon=epsilon,
+        )
 
     def record(self) -> dict[str, Any]:
-        return {"env_steps": self.env_steps, "samples": self.samples, "wall_s": self.wall_s,
-                "history": self.history}
+        return {"env_steps": self.env_steps, "samples": self.samples, "wall_s": self.wall_s, "history": self.history}
 
 
-def fit_actor(X: np.ndarray, Y: np.ndarray, hidden: Sequence[int] = (64, 64), epochs: int = 40,
-              batch: int = 512, lr: float = 1e-3, seed: int = 0, clip_obs: float = 10.0,
-              epsilon: float = 1e-8) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray, np.ndarray, float]:
+def fit_actor(
+    X: np.ndarray,
+    Y: np.ndarray,
+    hidden: Sequence[int] = (64, 64),
+    epochs: int = 40,
+    batch: int = 512,
+    lr: float = 1e-3,
+    seed: int = 0,
+    clip_obs: float = 10.0,
+    epsilon: float = 1e-8,
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray, np.ndarray, float]:
     """Least-squares fit of a tanh MLP (SB3's actor shape) to normalized actions.
 
     X: (n, obs) raw observations, Y: (n, 3) actions in [-1, 1]. Inputs are normalized the
@@ -127,7 +144,7 @@ def fit_actor(X: np.ndarray, Y: np.ndarray, hidden: Sequence[int] = (64, 64), ep
     for _ in range(epochs):
         perm = torch.randperm(n, generator=g)
         for k in range(0, n, batch):
-            i = perm[k:k + batch]
+            i = perm[k : k + batch]
             loss = torch.mean((net(xt[i]) - yt[i]) ** 2)
             opt.zero_grad()
             loss.backward()
@@ -135,18 +152,34 @@ def fit_actor(X: np.ndarray, Y: np.ndarray, hidden: Sequence[int] = (64, 64), ep
         sched.step()
     with torch.no_grad():
         mse = float(torch.mean((net(xt) - yt) ** 2))
-    layers = [(m.weight.detach().numpy().astype(float), m.bias.detach().numpy().astype(float))
-              for m in net if isinstance(m, torch.nn.Linear)]
+    layers = [
+        (m.weight.detach().numpy().astype(float), m.bias.detach().numpy().astype(float))
+        for m in net
+        if isinstance(m, torch.nn.Linear)
+    ]
     return layers, mean, var, mse
 
 
-def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel], Controller], tau: float,
-           iterations: int = 3, trials_per_level: int = 12, levels: Sequence[int] = (1, 2, 3, 4),
-           horizon: int | None = None, betas: Sequence[float] | None = None, seed: int = DAGGER_SEED,
-           workers: int | None = None, progress: bool = False, epochs: int = 40,
-           log: Callable[[str], None] | None = None, arm_obs: bool = False,
-           gyro_noise: float | None = None, transient_trials_per_level: int = 0,
-           transient_horizon: int = 150) -> WarmStart:
+def dagger(
+    task: str,
+    model_path: str | Path,
+    teacher: Callable[[mujoco.MjModel], Controller],
+    tau: float,
+    iterations: int = 3,
+    trials_per_level: int = 12,
+    levels: Sequence[int] = (1, 2, 3, 4),
+    horizon: int | None = None,
+    betas: Sequence[float] | None = None,
+    seed: int = DAGGER_SEED,
+    workers: int | None = None,
+    progress: bool = False,
+    epochs: int = 40,
+    log: Callable[[str], None] | None = None,
+    arm_obs: bool = False,
+    gyro_noise: float | None = None,
+    transient_trials_per_level: int = 0,
+    transient_horizon: int = 150,
+) -> WarmStart:
     """DAgger: iteration 0 the teacher drives, later iterations the current student drives
     (each trial driven by the teacher with probability beta_i); every state is labelled by
     the teacher and the student is refitted on all data so far.
@@ -162,8 +195,10 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
     from rl.benchmark.evaluate import run_trials
 
     if transient_trials_per_level < 0 or transient_horizon < 1:
-        raise ValueError(f"transient trials need a count >= 0 and a horizon >= 1 step "
-                         f"(got {transient_trials_per_level}, {transient_horizon})")
+        raise ValueError(
+            f"transient trials need a count >= 0 and a horizon >= 1 step "
+            f"(got {transient_trials_per_level}, {transient_horizon})"
+        )
     t0 = time.perf_counter()
     m = mujoco.MjModel.from_xml_path(str(model_path))
     betas = list(betas) if betas is not None else [1.0] + [0.0] * (iterations - 1)
@@ -179,14 +214,21 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
             lv_specs = make_trials(task, lv, trials_per_level + transient_trials_per_level, seed + it, m)
             if horizon:
                 lv_specs[:trials_per_level] = [replace(s, horizon=int(horizon)) for s in lv_specs[:trials_per_level]]
-            lv_specs[trials_per_level:] = [replace(s, horizon=int(transient_horizon))
-                                           for s in lv_specs[trials_per_level:]]
+            lv_specs[trials_per_level:] = [
+                replace(s, horizon=int(transient_horizon)) for s in lv_specs[trials_per_level:]
+            ]
             specs += lv_specs
         if gyro_noise is not None:
             specs = [replace(s, gyro_noise=float(gyro_noise)) for s in specs]
         beta = betas[min(it, len(betas) - 1)]
-        res = run_trials(model_path, specs, DAggerFactory(teacher, task, tau, student, beta, arm_obs), workers, progress,
-                         desc=f"dagger {task} it{it}")
+        res = run_trials(
+            model_path,
+            specs,
+            DAggerFactory(teacher, task, tau, student, beta, arm_obs),
+            workers,
+            progress,
+            desc=f"dagger {task} it{it}",
+        )
         new_x = [r.extra["obs"] for r in res if len(r.extra["obs"])]
         new_y = [r.extra["action"] for r in res if len(r.extra["action"])]
         n_new = int(sum(len(x) for x in new_x))
@@ -199,18 +241,29 @@ def dagger(task: str, model_path: str | Path, teacher: Callable[[mujoco.MjModel]
         ws = WarmStart(layers, mean, var, steps, int(sum(len(x) for x in X)))
         student = ws.as_policy(task, tau)
         drove = [r for r in res if not r.extra["teacher_drives"]]
-        row = {"iteration": it, "beta": beta, "trials": len(res), "new_samples": n_new, "env_steps": steps,
-               "teacher_success": float(np.mean([r.success for r in res if r.extra["teacher_drives"]]))
-               if len(drove) < len(res) else None,
-               "student_success": float(np.mean([r.success for r in drove])) if drove else None,
-               "transient_trials": int(sum(r.spec.trial >= trials_per_level for r in res)),
-               "student_success_full_trials": float(np.mean([r.success for r in drove if r.spec.trial < trials_per_level]))
-               if any(r.spec.trial < trials_per_level for r in drove) else None,
-               "label_mse_before_refit": pre_mse, "fit_mse": mse}
+        row = {
+            "iteration": it,
+            "beta": beta,
+            "trials": len(res),
+            "new_samples": n_new,
+            "env_steps": steps,
+            "teacher_success": float(np.mean([r.success for r in res if r.extra["teacher_drives"]]))
+            if len(drove) < len(res)
+            else None,
+            "student_success": float(np.mean([r.success for r in drove])) if drove else None,
+            "transient_trials": int(sum(r.spec.trial >= trials_per_level for r in res)),
+            "student_success_full_trials": float(np.mean([r.success for r in drove if r.spec.trial < trials_per_level]))
+            if any(r.spec.trial < trials_per_level for r in drove)
+            else None,
+            "label_mse_before_refit": pre_mse,
+            "fit_mse": mse,
+        }
         history.append(row)
         if log:
-            log(f"dagger it{it}: beta {beta}, {n_new} samples, teacher success {row['teacher_success']}, "
-                f"student success {row['student_success']}, label mse before refit {pre_mse}, fit mse {mse:.2e}")
+            log(
+                f"dagger it{it}: beta {beta}, {n_new} samples, teacher success {row['teacher_success']}, "
+                f"student success {row['student_success']}, label mse before refit {pre_mse}, fit mse {mse:.2e}"
+            )
     assert ws is not None
     ws.history = history
     ws.wall_s = time.perf_counter() - t0
@@ -233,7 +286,7 @@ class FrozenRunningMeanStd(RunningMeanStd):
     def update(self, arr: np.ndarray) -> None:  # noqa: ARG002 - fixed on purpose
         return None
 
-    def copy(self) -> "FrozenRunningMeanStd":
+    def copy(self) -> FrozenRunningMeanStd:
         return FrozenRunningMeanStd(self.mean, self.var, self.count)
 
 
@@ -242,8 +295,11 @@ def load_into_ppo(agent: Any, ws: WarmStart, venv: Any, log_std: float | None = 
     statistics to the imitation data's (see :class:`FrozenRunningMeanStd`)."""
     import torch
 
-    lin = [m for m in list(agent.policy.mlp_extractor.policy_net) + [agent.policy.action_net]
-           if isinstance(m, torch.nn.Linear)]
+    lin = [
+        m
+        for m in list(agent.policy.mlp_extractor.policy_net) + [agent.policy.action_net]
+        if isinstance(m, torch.nn.Linear)
+    ]
     if len(lin) != len(ws.layers):
         raise ValueError(f"actor has {len(lin)} linear layers, the imitation fit {len(ws.layers)}")
     with torch.no_grad():

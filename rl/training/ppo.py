@@ -38,10 +38,22 @@ from sysid.errors import BallbotError
 from sysid.provenance import now_utc, sha256_file, tool_version
 
 # The paper's PPO setup (Learning Algorithm & Training Setup); the rest are SB3 defaults.
-PPO_SETUP: dict[str, Any] = {"n_envs": 8, "n_steps": 2048, "batch_size": 512, "n_epochs": 10, "net_arch": [64, 64],
-                             "activation": "tanh", "learning_rate": 3e-4, "gamma": 0.99, "gae_lambda": 0.95,
-                             "clip_range": 0.2, "ent_coef": 0.0, "log_std_init": 0.0, "norm_reward": True,
-                             "target_kl": None}
+PPO_SETUP: dict[str, Any] = {
+    "n_envs": 8,
+    "n_steps": 2048,
+    "batch_size": 512,
+    "n_epochs": 10,
+    "net_arch": [64, 64],
+    "activation": "tanh",
+    "learning_rate": 3e-4,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "clip_range": 0.2,
+    "ent_coef": 0.0,
+    "log_std_init": 0.0,
+    "norm_reward": True,
+    "target_kl": None,
+}
 
 
 class TrainError(BallbotError):
@@ -80,8 +92,10 @@ def prepare_models(out: Path, model: str | None = None, fit: str | None = None) 
             raise TrainError(f"--model {p}: not a loadable MJCF ({str(exc).splitlines()[0]})") from None
         prov = model_gen.read_provenance(m)
         if not prov or prov.get("kind") != "robot":
-            raise TrainError(f"--model {p}: no model_gen robot provenance, so its training twin with the virtual "
-                             "ball joint cannot be built (generate it with ballbot gen, or use --fit)")
+            raise TrainError(
+                f"--model {p}: no model_gen robot provenance, so its training twin with the virtual "
+                "ball joint cannot be built (generate it with ballbot gen, or use --fit)"
+            )
         if json.loads(json.dumps(prov.get("params"))) != json.loads(json.dumps(RobotParams().to_json())):
             raise TrainError(f"--model {p}: built with non-default RobotParams; train from --fit or regenerate it")
         for r in prov.get("fit_reports", []):
@@ -91,8 +105,9 @@ def prepare_models(out: Path, model: str | None = None, fit: str | None = None) 
         if fits:
             friction = ranges_from_fit(fits[0])
             info["fit_report"] = {"path": fits[0], "sha256": sha256_file(fits[0])}
-    train_path, _ = model_gen.generate(fits or None, kind="robot", virtual_joint=True, out=mdir / "train_vj.xml",
-                                       speed_seconds=0.0)
+    train_path, _ = model_gen.generate(
+        fits or None, kind="robot", virtual_joint=True, out=mdir / "train_vj.xml", speed_seconds=0.0
+    )
     if model:
         eval_path = Path(model)
         m = mujoco.MjModel.from_xml_path(str(eval_path))
@@ -100,11 +115,14 @@ def prepare_models(out: Path, model: str | None = None, fit: str | None = None) 
             train_path, eval_path = eval_path, mdir / "eval.xml"
             model_gen.generate(fits or None, kind="robot", virtual_joint=False, out=eval_path, speed_seconds=0.0)
     else:
-        eval_path, _ = model_gen.generate(fits or None, kind="robot", virtual_joint=False, out=mdir / "eval.xml",
-                                          speed_seconds=0.0)
-    info.update(train_model={"path": str(train_path), "sha256": sha256_file(train_path)},
-                eval_model={"path": str(eval_path), "sha256": sha256_file(eval_path)},
-                friction=friction)
+        eval_path, _ = model_gen.generate(
+            fits or None, kind="robot", virtual_joint=False, out=mdir / "eval.xml", speed_seconds=0.0
+        )
+    info.update(
+        train_model={"path": str(train_path), "sha256": sha256_file(train_path)},
+        eval_model={"path": str(eval_path), "sha256": sha256_file(eval_path)},
+        friction=friction,
+    )
     return info
 
 
@@ -129,8 +147,10 @@ class EnvFactory:
 def make_vec_env(cfg: EnvConfig, n_envs: int, seed: int, log_dir: Path | None, subproc: bool = True):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    fns = [EnvFactory(cfg.to_json(), seed + 1000 * k, str(log_dir / f"monitor_{k}") if log_dir else None)
-           for k in range(n_envs)]
+    fns = [
+        EnvFactory(cfg.to_json(), seed + 1000 * k, str(log_dir / f"monitor_{k}") if log_dir else None)
+        for k in range(n_envs)
+    ]
     return SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
 
 
@@ -181,8 +201,14 @@ class PeakMemory(threading.Thread):
         return self.peak_kb / 1024**2  # GiB
 
 
-def _callbacks(out: Path, n_envs: int, checkpoint_every: int, progress: bool, time_limit: float | None = None,
-               freeze_actor_rollouts: int = 0):
+def _callbacks(
+    out: Path,
+    n_envs: int,
+    checkpoint_every: int,
+    progress: bool,
+    time_limit: float | None = None,
+    freeze_actor_rollouts: int = 0,
+):
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, ProgressBarCallback
 
     class RewardTerms(BaseCallback):
@@ -232,8 +258,16 @@ def _callbacks(out: Path, n_envs: int, checkpoint_every: int, progress: bool, ti
         def _on_step(self) -> bool:
             return True
 
-    cbs = [RewardTerms(), TimeLimit(), CheckpointCallback(save_freq=max(1, checkpoint_every // n_envs), save_path=str(out / CHECKPOINT_DIR),
-                                             name_prefix="ppo", save_vecnormalize=True)]
+    cbs = [
+        RewardTerms(),
+        TimeLimit(),
+        CheckpointCallback(
+            save_freq=max(1, checkpoint_every // n_envs),
+            save_path=str(out / CHECKPOINT_DIR),
+            name_prefix="ppo",
+            save_vecnormalize=True,
+        ),
+    ]
     if freeze_actor_rollouts > 0:
         cbs.append(CriticWarmup())
     if progress:
@@ -242,11 +276,24 @@ def _callbacks(out: Path, n_envs: int, checkpoint_every: int, progress: bool, ti
 
 
 # --------------------------------------------------------------------------- training
-def train(task: str, out: str | Path, model: str | None = None, fit: str | None = None, steps: int = 4_000_000,
-          seed: int = 0, resume: bool = False, n_envs: int | None = None, progress: bool = True,
-          overrides: dict[str, Any] | None = None, ppo: dict[str, Any] | None = None,
-          checkpoint_every: int = 200_000, subproc: bool = True, time_limit: float | None = None,
-          warm_start: dict[str, Any] | None = None, free_ball: bool = False) -> dict[str, Any]:
+def train(
+    task: str,
+    out: str | Path,
+    model: str | None = None,
+    fit: str | None = None,
+    steps: int = 4_000_000,
+    seed: int = 0,
+    resume: bool = False,
+    n_envs: int | None = None,
+    progress: bool = True,
+    overrides: dict[str, Any] | None = None,
+    ppo: dict[str, Any] | None = None,
+    checkpoint_every: int = 200_000,
+    subproc: bool = True,
+    time_limit: float | None = None,
+    warm_start: dict[str, Any] | None = None,
+    free_ball: bool = False,
+) -> dict[str, Any]:
     """Train (or resume) PPO on ``task``; returns the saved config dict.
 
     ``free_ball`` (new runs only): PPO steps the evaluation model (free ball) instead of its
@@ -281,8 +328,10 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
         if prev["task"] != task:
             raise TrainError(f"--resume: {out} holds a {prev['task']} policy, not {task}")
         if "torque_limit" in (overrides or {}) and overrides["torque_limit"] != prev["env"].get("torque_limit"):
-            raise TrainError(f"--resume keeps the run's action scale (torque limit {prev['env'].get('torque_limit')}); "
-                             "drop --torque-limit")
+            raise TrainError(
+                f"--resume keeps the run's action scale (torque limit {prev['env'].get('torque_limit')}); "
+                "drop --torque-limit"
+            )
         env_cfg = replace(EnvConfig.from_json(prev["env"]), **(overrides or {})).resolved()  # e.g. a sigma curriculum
         models = prev["provenance"]
         setup = {**prev["ppo"], **({"n_envs": n_envs} if n_envs else {})}
@@ -292,8 +341,9 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
         out.mkdir(parents=True, exist_ok=True)
         info = prepare_models(out, model, fit)
         train_model = info["eval_model" if free_ball else "train_model"]["path"]
-        env_cfg = replace(EnvConfig(task=task, model_path=train_model, friction=info["friction"]),
-                          **(overrides or {})).resolved()
+        env_cfg = replace(
+            EnvConfig(task=task, model_path=train_model, friction=info["friction"]), **(overrides or {})
+        ).resolved()
         models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
     torch.set_num_threads(1)
     tau_max = BallbotEnv(task, env_cfg).tau_max  # a torque limit beyond the motors' fails here, in one line
@@ -307,13 +357,27 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
         agent = PPO.load(str(out / POLICY_FILE), env=venv, device="cpu")
     else:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=bool(setup["norm_reward"]), gamma=setup["gamma"])
-        agent = PPO("MlpPolicy", venv, n_steps=setup["n_steps"], batch_size=setup["batch_size"],
-                    n_epochs=setup["n_epochs"], learning_rate=setup["learning_rate"], gamma=setup["gamma"],
-                    gae_lambda=setup["gae_lambda"], clip_range=setup["clip_range"], ent_coef=setup["ent_coef"],
-                    target_kl=setup.get("target_kl"),
-                    policy_kwargs=dict(net_arch=dict(pi=list(setup["net_arch"]), vf=list(setup["net_arch"])),
-                                       activation_fn=torch.nn.Tanh, log_std_init=setup["log_std_init"]),
-                    seed=seed, device="cpu", verbose=0)
+        agent = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=setup["n_steps"],
+            batch_size=setup["batch_size"],
+            n_epochs=setup["n_epochs"],
+            learning_rate=setup["learning_rate"],
+            gamma=setup["gamma"],
+            gae_lambda=setup["gae_lambda"],
+            clip_range=setup["clip_range"],
+            ent_coef=setup["ent_coef"],
+            target_kl=setup.get("target_kl"),
+            policy_kwargs=dict(
+                net_arch=dict(pi=list(setup["net_arch"]), vf=list(setup["net_arch"])),
+                activation_fn=torch.nn.Tanh,
+                log_std_init=setup["log_std_init"],
+            ),
+            seed=seed,
+            device="cpu",
+            verbose=0,
+        )
     fmt = ["csv"]
     try:
         import tensorboard  # noqa: F401
@@ -324,19 +388,36 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     agent.set_logger(configure(str(out / TENSORBOARD_DIR / f"run_{int(time.time())}"), fmt))
     ws_record = prev.get("warm_start") if prev else None
     if warm_start and not resume:
-        ws_record = _warm_start(agent, venv, task, models["eval_model"]["path"], tau_max,
-                                {**WARM_START, **warm_start}, progress, env_cfg)
+        ws_record = _warm_start(
+            agent, venv, task, models["eval_model"]["path"], tau_max, {**WARM_START, **warm_start}, progress, env_cfg
+        )
 
     def make_config(steps_done: int, wall_s: float, sessions: list[dict[str, Any]]) -> dict[str, Any]:
-        return {"schema": "ballbot-sysid/rl-policy/1", "task": task, "env_id": ENV_IDS[task],
-                "obs_dim": obs_dim(task, env_cfg.arm_obs), "action_dim": 3, "env": env_cfg.to_json(),
-                "train_model_kind": ("free ball (evaluation model)"
-                                     if env_cfg.model_path == models["eval_model"]["path"] else "virtual joint"),
-                "torque_limit": tau_max, "ppo": setup, "seed": seed, "steps_done": steps_done, "wall_s": wall_s,
-                "sessions": sessions, "warm_start": ws_record,
-                "env_steps_total": steps_done + (ws_record["env_steps"] if ws_record else 0),
-                "friction_randomization": env_cfg.friction.source if env_cfg.friction else "off",
-                "provenance": models, "tool": tool_version(), "library_versions": _versions()}
+        return {
+            "schema": "ballbot-sysid/rl-policy/1",
+            "task": task,
+            "env_id": ENV_IDS[task],
+            "obs_dim": obs_dim(task, env_cfg.arm_obs),
+            "action_dim": 3,
+            "env": env_cfg.to_json(),
+            "train_model_kind": (
+                "free ball (evaluation model)"
+                if env_cfg.model_path == models["eval_model"]["path"]
+                else "virtual joint"
+            ),
+            "torque_limit": tau_max,
+            "ppo": setup,
+            "seed": seed,
+            "steps_done": steps_done,
+            "wall_s": wall_s,
+            "sessions": sessions,
+            "warm_start": ws_record,
+            "env_steps_total": steps_done + (ws_record["env_steps"] if ws_record else 0),
+            "friction_randomization": env_cfg.friction.source if env_cfg.friction else "off",
+            "provenance": models,
+            "tool": tool_version(),
+            "library_versions": _versions(),
+        }
 
     if not resume:  # written now so that checkpoints are usable with it before the run ends
         cfg_path.write_text(json.dumps(make_config(0, 0.0, []), indent=2) + "\n")
@@ -355,21 +436,37 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
     mem.start()
     t0 = time.perf_counter()
     if remaining > 0:
-        agent.learn(total_timesteps=remaining,
-                    callback=_callbacks(out, n, checkpoint_every, progress, time_limit, freeze),
-                    reset_num_timesteps=not resume, progress_bar=False)
+        agent.learn(
+            total_timesteps=remaining,
+            callback=_callbacks(out, n, checkpoint_every, progress, time_limit, freeze),
+            reset_num_timesteps=not resume,
+            progress_bar=False,
+        )
     wall = time.perf_counter() - t0
     peak = mem.stop()
     agent.save(str(out / POLICY_FILE))
     venv.save(str(out / NORM_FILE))
     venv.close()
     progress_rows = collect_progress(out)
-    config = make_config(int(agent.num_timesteps), (prev["wall_s"] if prev else 0.0) + wall,
-                         (prev.get("sessions", []) if prev else [])
-                         + [{"time": now_utc(), "steps": int(agent.num_timesteps) - start_steps, "wall_s": wall, "peak_rss_gib": peak,
-                             "time_limit_s": time_limit, "n_envs": n, "cpus": os.cpu_count(),
-                             "env_overrides": {k: (v if not hasattr(v, "__dataclass_fields__") else str(v))
-                                               for k, v in (overrides or {}).items()}}])
+    config = make_config(
+        int(agent.num_timesteps),
+        (prev["wall_s"] if prev else 0.0) + wall,
+        (prev.get("sessions", []) if prev else [])
+        + [
+            {
+                "time": now_utc(),
+                "steps": int(agent.num_timesteps) - start_steps,
+                "wall_s": wall,
+                "peak_rss_gib": peak,
+                "time_limit_s": time_limit,
+                "n_envs": n,
+                "cpus": os.cpu_count(),
+                "env_overrides": {
+                    k: (v if not hasattr(v, "__dataclass_fields__") else str(v)) for k, v in (overrides or {}).items()
+                },
+            }
+        ],
+    )
     cfg_path.write_text(json.dumps(config, indent=2) + "\n")
     plot_learning_curve(progress_rows, out / LEARNING_CURVE_FILE, f"PPO {task}")
     return config
@@ -377,14 +474,30 @@ def train(task: str, out: str | Path, model: str | None = None, fit: str | None 
 
 # ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
 # The DAgger defaults are those of the shipped policies (docs/rl.md, "Warm start").
-WARM_START: dict[str, Any] = {"teacher": "lqr-static", "iterations": 6, "trials_per_level": 12,
-                              "levels": [1, 2, 3, 4], "horizon": 1000, "critic_warmup_rollouts": 3,
-                              "transient_trials_per_level": 36, "transient_horizon": 150, "epochs": 40}
+WARM_START: dict[str, Any] = {
+    "teacher": "lqr-static",
+    "iterations": 6,
+    "trials_per_level": 12,
+    "levels": [1, 2, 3, 4],
+    "horizon": 1000,
+    "critic_warmup_rollouts": 3,
+    "transient_trials_per_level": 36,
+    "transient_horizon": 150,
+    "epochs": 40,
+}
 WARM_START_LOG_STD = -2.3  # initial log std after a warm start unless --log-std-init says otherwise (sigma 0.1)
 
 
-def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, opts: dict[str, Any],
-                progress: bool, env_cfg: EnvConfig) -> dict[str, Any]:
+def _warm_start(
+    agent: Any,
+    venv: Any,
+    task: str,
+    eval_model: str,
+    tau: float,
+    opts: dict[str, Any],
+    progress: bool,
+    env_cfg: EnvConfig,
+) -> dict[str, Any]:
     """Imitate the static LQR of ``eval_model`` and load the result into ``agent`` and ``venv``."""
     import mujoco
 
@@ -397,17 +510,33 @@ def _warm_start(agent: Any, venv: Any, task: str, eval_model: str, tau: float, o
     m = mujoco.MjModel.from_xml_path(str(eval_model))
     teacher = teacher_factory(m, task)
     log = (lambda line: print(line, flush=True)) if progress else None
-    ws = dagger(task, eval_model, teacher, tau, iterations=int(opts["iterations"]),
-                trials_per_level=int(opts["trials_per_level"]), levels=tuple(opts["levels"]),
-                horizon=opts.get("horizon"), progress=progress, log=log, arm_obs=env_cfg.arm_obs,
-                gyro_noise=env_cfg.gyro_noise, epochs=int(opts["epochs"]),
-                transient_trials_per_level=int(opts["transient_trials_per_level"]),
-                transient_horizon=int(opts["transient_horizon"]))
+    ws = dagger(
+        task,
+        eval_model,
+        teacher,
+        tau,
+        iterations=int(opts["iterations"]),
+        trials_per_level=int(opts["trials_per_level"]),
+        levels=tuple(opts["levels"]),
+        horizon=opts.get("horizon"),
+        progress=progress,
+        log=log,
+        arm_obs=env_cfg.arm_obs,
+        gyro_noise=env_cfg.gyro_noise,
+        epochs=int(opts["epochs"]),
+        transient_trials_per_level=int(opts["transient_trials_per_level"]),
+        transient_horizon=int(opts["transient_horizon"]),
+    )
     load_into_ppo(agent, ws, venv)
-    return {**opts, **ws.record(), "seed": DAGGER_SEED, "model": str(eval_model),
-            "teacher_q": teacher_q(task), "teacher_gains": [list(r) for r in teacher.K],
-            "teacher_options": {k: (v.to_json() if hasattr(v, "to_json") else v)
-                                for k, v in teacher.options}}
+    return {
+        **opts,
+        **ws.record(),
+        "seed": DAGGER_SEED,
+        "model": str(eval_model),
+        "teacher_q": teacher_q(task),
+        "teacher_gains": [list(r) for r in teacher.K],
+        "teacher_options": {k: (v.to_json() if hasattr(v, "to_json") else v) for k, v in teacher.options},
+    }
 
 
 def _versions() -> dict[str, str]:
@@ -425,10 +554,12 @@ def collect_progress(out: Path) -> list[dict[str, float]]:
         with f.open() as fh:
             for r in csv.DictReader(fh):
                 try:
-                    row = {"timesteps": float(r["time/total_timesteps"]),
-                           "ep_rew_mean": float(r.get("rollout/ep_rew_mean") or "nan"),
-                           "ep_len_mean": float(r.get("rollout/ep_len_mean") or "nan"),
-                           "time_elapsed": float(r.get("time/time_elapsed") or "nan")}
+                    row = {
+                        "timesteps": float(r["time/total_timesteps"]),
+                        "ep_rew_mean": float(r.get("rollout/ep_rew_mean") or "nan"),
+                        "ep_len_mean": float(r.get("rollout/ep_len_mean") or "nan"),
+                        "time_elapsed": float(r.get("time/time_elapsed") or "nan"),
+                    }
                     row.update({k: float(v) for k, v in r.items() if k.startswith("reward_terms/") and v})
                     rows.append(row)
                 except (KeyError, ValueError):
@@ -438,7 +569,9 @@ def collect_progress(out: Path) -> list[dict[str, float]]:
         with (out / PROGRESS_FILE).open("w") as fh:
             fh.write("timesteps,ep_rew_mean,ep_len_mean,time_elapsed\n")
             for r in rows:
-                fh.write(f"{r['timesteps']:.0f},{r['ep_rew_mean']:.4f},{r['ep_len_mean']:.1f},{r['time_elapsed']:.1f}\n")
+                fh.write(
+                    f"{r['timesteps']:.0f},{r['ep_rew_mean']:.4f},{r['ep_len_mean']:.1f},{r['time_elapsed']:.1f}\n"
+                )
     return rows
 
 

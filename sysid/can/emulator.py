@@ -59,7 +59,7 @@ class FaultInjection:
             raise ValueError(f"fault value must be >= 0, got {self.value}")
 
     @classmethod
-    def parse(cls, text: str) -> "FaultInjection":
+    def parse(cls, text: str) -> FaultInjection:
         """Parse ``KIND@T[:VALUE][/MOTOR]``, e.g. ``overtemp@1.5``, ``drop@2:0.5/3``, ``latency@1:0.03``."""
         try:
             rest, _, motor = text.partition("/")
@@ -105,11 +105,17 @@ class EmulatorConfig:
     def describe(self, motors: Iterable[int]) -> dict:
         """JSON-ready description (the emulator's truth) for recording metadata."""
         return {
-            "rotor": self.rotor.name, "motor_model": self.motor_model,
+            "rotor": self.rotor.name,
+            "motor_model": self.motor_model,
             "params": {str(m): self.motor_params(m) for m in motors},
-            "faults": [f.__dict__ for f in self.faults], "seed": self.seed, "substeps": self.substeps,
-            "qd_noise": self.qd_noise, "tau_noise": self.tau_noise, "ambient_c": self.ambient_c,
-            "overtemp_c": self.overtemp_c, "drop_prob": self.drop_prob,
+            "faults": [f.__dict__ for f in self.faults],
+            "seed": self.seed,
+            "substeps": self.substeps,
+            "qd_noise": self.qd_noise,
+            "tau_noise": self.tau_noise,
+            "ambient_c": self.ambient_c,
+            "overtemp_c": self.overtemp_c,
+            "drop_prob": self.drop_prob,
         }
 
 
@@ -120,11 +126,17 @@ class EmulatedMotor:
         self.id = motor_id
         self.cfg = config
         self.scale = P.scale_for(config.motor_model)
-        sensor = SensorSpec(rate_hz=500.0, qd_range=self.scale.velocity_max, tau_range=self.scale.torque_max,
-                            qd_noise=config.qd_noise, tau_noise=config.tau_noise)
+        sensor = SensorSpec(
+            rate_hz=500.0,
+            qd_range=self.scale.velocity_max,
+            tau_range=self.scale.torque_max,
+            qd_noise=config.qd_noise,
+            tau_noise=config.tau_noise,
+        )
         thermal = ThermalSpec(ambient_c=config.ambient_c)
-        self.sim = BenchSimulator(config.rotor, config.motor_params(motor_id), sensor=sensor, thermal=thermal,
-                                  substeps=config.substeps)
+        self.sim = BenchSimulator(
+            config.rotor, config.motor_params(motor_id), sensor=sensor, thermal=thermal, substeps=config.substeps
+        )
         self.rng = np.random.default_rng([config.seed, motor_id])
         self.faults_planned = [f for f in config.faults if f.applies_to(motor_id)]
         self.clock0 = clock0
@@ -133,8 +145,11 @@ class EmulatedMotor:
         self.faults = 0
         self.zero = 0.0
         self.params: dict[str, float] = {
-            "run_mode": 0.0, "iq_ref": 0.0, "limit_torque": self.scale.torque_max,
-            "limit_spd": self.scale.velocity_max, "limit_cur": self.scale.iq_max,
+            "run_mode": 0.0,
+            "iq_ref": 0.0,
+            "limit_torque": self.scale.torque_max,
+            "limit_spd": self.scale.velocity_max,
+            "limit_cur": self.scale.iq_max,
         }
         self._overtemp_fired = False
         self._frozen: tuple[float, float, float, float] | None = None
@@ -211,9 +226,18 @@ class EmulatedMotor:
 
     def feedback(self) -> can.Message:
         q, qd, tau, temp = self._reading()
-        return P.encode_feedback(self.id, self.scale, q - self.zero, qd, tau, temp, mode=int(self.mode),
-                                 faults=int(self.faults), host_id=self.cfg.host_id,
-                                 timestamp=self.elapsed())
+        return P.encode_feedback(
+            self.id,
+            self.scale,
+            q - self.zero,
+            qd,
+            tau,
+            temp,
+            mode=int(self.mode),
+            faults=int(self.faults),
+            host_id=self.cfg.host_id,
+            timestamp=self.elapsed(),
+        )
 
     # -- protocol --------------------------------------------------------------------
     def handle(self, msg: can.Message) -> can.Message | None:
@@ -249,8 +273,9 @@ class EmulatedMotor:
                 req = P.decode_param(msg, from_motor=False)
             except ValueError:
                 return None
-            return P.encode_param_reply(self.id, req.index, self._param_value(req.name),
-                                        host_id=self.cfg.host_id, timestamp=self.elapsed())
+            return P.encode_param_reply(
+                self.id, req.index, self._param_value(req.name), host_id=self.cfg.host_id, timestamp=self.elapsed()
+            )
         if comm == P.CommType.PARAM_WRITE:
             try:
                 req = P.decode_param(msg, from_motor=False)
@@ -307,7 +332,7 @@ class MotorEmulator:
         self._pending: list[tuple[float, int, can.Message]] = []
         self._seq = 0
 
-    def start(self) -> "MotorEmulator":
+    def start(self) -> MotorEmulator:
         clock0 = time.perf_counter()
         self.motors = {m: EmulatedMotor(m, self.config, clock0) for m in self.motor_ids}
         self._bus = can.Bus(interface="virtual", channel=self.channel, preserve_timestamps=True)
@@ -325,7 +350,7 @@ class MotorEmulator:
             self._bus.shutdown()
             self._bus = None
 
-    def __enter__(self) -> "MotorEmulator":
+    def __enter__(self) -> MotorEmulator:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -163,9 +163,12 @@ def split_id(arbitration_id: int) -> tuple[int, int, int]:
     return (arbitration_id >> 24) & 0x1F, (arbitration_id >> 8) & 0xFFFF, arbitration_id & 0xFF
 
 
-def _frame(comm_type: int, data_area: int, target: int, payload: bytes = bytes(8), timestamp: float = 0.0) -> can.Message:
-    return can.Message(arbitration_id=make_id(comm_type, data_area, target), data=payload,
-                       is_extended_id=True, timestamp=timestamp)
+def _frame(
+    comm_type: int, data_area: int, target: int, payload: bytes = bytes(8), timestamp: float = 0.0
+) -> can.Message:
+    return can.Message(
+        arbitration_id=make_id(comm_type, data_area, target), data=payload, is_extended_id=True, timestamp=timestamp
+    )
 
 
 def _check_motor_id(motor_id: int) -> None:
@@ -186,8 +189,15 @@ class OperationCommand:
     kd: float
 
 
-def encode_operation_control(motor_id: int, scale: ScaleTable, torque: float, angle: float = 0.0,
-                             velocity: float = 0.0, kp: float = 0.0, kd: float = 0.0) -> can.Message:
+def encode_operation_control(
+    motor_id: int,
+    scale: ScaleTable,
+    torque: float,
+    angle: float = 0.0,
+    velocity: float = 0.0,
+    kp: float = 0.0,
+    kd: float = 0.0,
+) -> can.Message:
     """Type 1 frame; with the defaults (Kp = Kd = 0) a pure torque command [N m]."""
     _check_motor_id(motor_id)
     t = float_to_u16(torque, -scale.torque_max, scale.torque_max)
@@ -242,9 +252,18 @@ class Feedback:
             return f"mode{self.mode}"
 
 
-def encode_feedback(motor_id: int, scale: ScaleTable, angle: float, velocity: float, torque: float,
-                    temp_c: float, mode: int = Mode.RUN, faults: int = 0, host_id: int = DEFAULT_HOST_ID,
-                    timestamp: float = 0.0) -> can.Message:
+def encode_feedback(
+    motor_id: int,
+    scale: ScaleTable,
+    angle: float,
+    velocity: float,
+    torque: float,
+    temp_c: float,
+    mode: int = Mode.RUN,
+    faults: int = 0,
+    host_id: int = DEFAULT_HOST_ID,
+    timestamp: float = 0.0,
+) -> can.Message:
     """Type 2 frame as a motor sends it; ``angle`` [rad] is wrapped into the +-4*pi field."""
     _check_motor_id(motor_id)
     if not 0 <= mode <= 3 or not 0 <= faults <= FAULT_MASK:
@@ -321,16 +340,19 @@ class Param:
     units: str
 
 
-PARAMS: dict[str, Param] = {p.name: p for p in (
-    Param("run_mode", 0x7005, "u8", "0 operation control, 1 PP, 2 velocity, 3 current, 5 CSP"),
-    Param("iq_ref", 0x7006, "f32", "A"),
-    Param("limit_torque", 0x700B, "f32", "N m"),
-    Param("limit_spd", 0x7017, "f32", "rad/s"),
-    Param("limit_cur", 0x7018, "f32", "A"),
-    Param("mechPos", 0x7019, "f32", "rad"),
-    Param("mechVel", 0x701B, "f32", "rad/s"),
-    Param("VBUS", 0x701C, "f32", "V"),
-)}
+PARAMS: dict[str, Param] = {
+    p.name: p
+    for p in (
+        Param("run_mode", 0x7005, "u8", "0 operation control, 1 PP, 2 velocity, 3 current, 5 CSP"),
+        Param("iq_ref", 0x7006, "f32", "A"),
+        Param("limit_torque", 0x700B, "f32", "N m"),
+        Param("limit_spd", 0x7017, "f32", "rad/s"),
+        Param("limit_cur", 0x7018, "f32", "A"),
+        Param("mechPos", 0x7019, "f32", "rad"),
+        Param("mechVel", 0x701B, "f32", "rad/s"),
+        Param("VBUS", 0x701C, "f32", "V"),
+    )
+}
 PARAMS_BY_INDEX: dict[int, Param] = {p.index: p for p in PARAMS.values()}
 
 
@@ -389,8 +411,14 @@ class ParamValue:
     ok: bool = True
 
 
-def encode_param_reply(motor_id: int, name: str | int, value: float, host_id: int = DEFAULT_HOST_ID,
-                       ok: bool = True, timestamp: float = 0.0) -> can.Message:
+def encode_param_reply(
+    motor_id: int,
+    name: str | int,
+    value: float,
+    host_id: int = DEFAULT_HOST_ID,
+    ok: bool = True,
+    timestamp: float = 0.0,
+) -> can.Message:
     """Type 17 reply as a motor sends it: id data area = status << 8 | motor id, target = host."""
     p = param(name)
     data_area = ((0 if ok else 1) << 8) | motor_id
@@ -419,8 +447,9 @@ class FaultReport:
     warning_word: int  # bytes 4-7 little-endian
 
 
-def encode_fault_frame(motor_id: int, fault_word: int, warning_word: int = 0,
-                       host_id: int = DEFAULT_HOST_ID) -> can.Message:
+def encode_fault_frame(
+    motor_id: int, fault_word: int, warning_word: int = 0, host_id: int = DEFAULT_HOST_ID
+) -> can.Message:
     return _frame(CommType.FAULT, motor_id, host_id, struct.pack("<II", fault_word, warning_word))
 
 

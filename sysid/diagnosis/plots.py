@@ -35,7 +35,9 @@ def diagnosis_plots(diag, out_dir: str | Path, dt: float) -> list[Path]:
     w = r0.w
     ax[0].plot(r0.t[w], r0.free_run[w], lw=0.5, color="C0", label=label0)
     ax[0].plot(r1.t[w], r1.free_run[w], lw=0.5, color="C3", label=label1)
-    ax[0].set_xlabel("t [s]"); ax[0].set_ylabel("free-run residual [rad/s]"); ax[0].legend(fontsize=8)
+    ax[0].set_xlabel("t [s]")
+    ax[0].set_ylabel("free-run residual [rad/s]")
+    ax[0].legend(fontsize=8)
     m = r0.moving
     qw = np.mod(r0.q, 2 * np.pi)
     for axis, x, mask, xlabel in ((ax[1], r0.v, w, "qd [rad/s]"), (ax[2], qw, m, "wheel angle mod 2 pi [rad]")):
@@ -44,19 +46,27 @@ def diagnosis_plots(diag, out_dir: str | Path, dt: float) -> list[Path]:
             centres, means = _binned(x[mask], r.torque[mask])
             axis.plot(centres, means, "-", color=c, lw=1.5, label=f"{lab}, bin mean")
         axis.axhline(0, color="k", lw=0.5)
-        axis.set_xlabel(xlabel); axis.set_ylabel("one-step residual torque [N m]"); axis.legend(fontsize=8)
+        axis.set_xlabel(xlabel)
+        axis.set_ylabel("one-step residual torque [N m]")
+        axis.legend(fontsize=8)
         spread = np.percentile(np.abs(r0.torque[mask]), 99) if np.any(mask) else 1.0
         axis.set_ylim(-1.2 * spread, 1.2 * spread)
     fig.tight_layout()
-    paths.append(out / "diagnose_residuals.png"); fig.savefig(paths[-1], dpi=110); plt.close(fig)
+    paths.append(out / "diagnose_residuals.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(8, 4))
     for r, lab, c in ((r0, label0, "C0"), (r1, label1, "C3")):
         f, p = signal.welch(np.where(r.w, r.free_run, 0.0), fs=1 / dt, nperseg=1024)
         ax.semilogy(f, p, color=c, label=lab)
-    ax.set_xlabel("frequency [Hz]"); ax.set_ylabel("residual PSD [(rad/s)^2/Hz]"); ax.legend(fontsize=8)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("residual PSD [(rad/s)^2/Hz]")
+    ax.legend(fontsize=8)
     fig.tight_layout()
-    paths.append(out / "diagnose_spectrum.png"); fig.savefig(paths[-1], dpi=110); plt.close(fig)
+    paths.append(out / "diagnose_spectrum.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(10, 4))
     ax.plot(r0.t[w], r0.v[w], ".", ms=1, color="0.5", label="measured")
@@ -66,7 +76,11 @@ def diagnosis_plots(diag, out_dir: str | Path, dt: float) -> list[Path]:
     t_split = r0.t[0] + (1 - split) * (r0.t[-1] - r0.t[0])
     ax.axvline(t_split, color="k", ls="--", lw=0.8)
     ax.text(t_split, ax.get_ylim()[1], " held-out", va="top", fontsize=8)
-    ax.set_xlabel("t [s]"); ax.set_ylabel("qd [rad/s]"); ax.legend(fontsize=8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("qd [rad/s]")
+    ax.legend(fontsize=8)
     fig.tight_layout()
-    paths.append(out / "diagnose_overlay.png"); fig.savefig(paths[-1], dpi=110); plt.close(fig)
+    paths.append(out / "diagnose_overlay.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
     return paths

@@ -1,4 +1,4 @@
-"""Residuals of a fitted model and where they live: time windows, motion regimes, wheel angle, frequency, lagged input."""
+"""Residuals of a fitted model and where they live: time, motion regime, wheel angle, frequency, lagged input."""
 
 from __future__ import annotations
 
@@ -38,17 +38,26 @@ def residuals(model: RotorModel, values: Mapping[str, float], segments: Sequence
     d = prob.data
     y = d["y"]
     w = d["w"] > 0
-    t_next = np.concatenate([np.append(r.t[a + 1:b], r.t[b - 1]) for r, a, b in segments])
+    t_next = np.concatenate([np.append(r.t[a + 1 : b], r.t[b - 1]) for r, a, b in segments])
     one = y - pred
     thr = max(5.0 * noise_level(y), 0.05)
     return Residuals(
-        t=t_next, v=y, q=d["q"], tau=d["lags"][0], free_run=y - sim, one_step=one,
-        torque=values["J"] / d["h"] * one, moving=(np.abs(d["vmeas"]) > thr) & (np.abs(y) > thr) & w, w=w,
+        t=t_next,
+        v=y,
+        q=d["q"],
+        tau=d["lags"][0],
+        free_run=y - sim,
+        one_step=one,
+        torque=values["J"] / d["h"] * one,
+        moving=(np.abs(d["vmeas"]) > thr) & (np.abs(y) > thr) & w,
+        w=w,
         sim=sim,
     )
 
 
-def _ranges(t: np.ndarray, mask: np.ndarray, min_gap: float = 0.2, min_len: float = 0.0, limit: int = 12) -> list[list[float]]:
+def _ranges(
+    t: np.ndarray, mask: np.ndarray, min_gap: float = 0.2, min_len: float = 0.0, limit: int = 12
+) -> list[list[float]]:
     """Merge the True samples of ``mask`` into [t0, t1] ranges."""
     idx = np.flatnonzero(mask)
     if idx.size == 0:
@@ -87,8 +96,15 @@ def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
     rms = np.sqrt(np.convolve(np.where(w, fr, 0.0) ** 2, np.ones(win) / win, mode="same"))
     big = (rms > 3.0 * sigma) & w
     if np.any(big):
-        out.append({"kind": "time", "t_ranges": _ranges(res.t, big), "peak_rms": float(rms[big].max()),
-                    "noise": sigma, "detail": "free-run residual RMS over 0.25 s windows above 3x the noise"})
+        out.append(
+            {
+                "kind": "time",
+                "t_ranges": _ranges(res.t, big),
+                "peak_rms": float(rms[big].max()),
+                "noise": sigma,
+                "detail": "free-run residual RMS over 0.25 s windows above 3x the noise",
+            }
+        )
     # --- state regimes on the one-step residual torque
     v = res.v
     vmax = float(np.max(np.abs(v[w]))) if np.any(w) else 0.0
@@ -98,7 +114,7 @@ def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
     flips = np.flatnonzero(np.diff(sgn) != 0)
     near_rev = np.zeros(v.size, bool)
     for i in flips:
-        near_rev[max(0, i - int(0.1 / dt)):i + int(0.1 / dt)] = True
+        near_rev[max(0, i - int(0.1 / dt)) : i + int(0.1 / dt)] = True
     regimes = {
         "stuck": w & (np.abs(res.sim) == 0),
         "near_zero_velocity": moving & (np.abs(v) < max(1.0, 0.05 * vmax)),
@@ -112,18 +128,29 @@ def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
         ratio = float(np.sqrt(np.mean(fr[m] ** 2))) / sigma
         bias = float(np.mean(tq[m])) / (sig_tq / math.sqrt(np.count_nonzero(m)))
         if ratio > 2.0 or abs(bias) > 6.0:
-            out.append({"kind": kind, "t_ranges": _ranges(res.t, m & (np.abs(fr) > 2 * sigma)),
-                        "rms_ratio": ratio, "torque_bias_t": bias,
-                        "detail": f"free-run residual {ratio:.1f}x noise in this regime"})
+            out.append(
+                {
+                    "kind": kind,
+                    "t_ranges": _ranges(res.t, m & (np.abs(fr) > 2 * sigma)),
+                    "rms_ratio": ratio,
+                    "torque_bias_t": bias,
+                    "detail": f"free-run residual {ratio:.1f}x noise in this regime",
+                }
+            )
     # --- direction: friction-like residual differing between directions
     pos, neg = moving & (v > 0), moving & (v < 0)
     if np.count_nonzero(pos) > 100 and np.count_nonzero(neg) > 100:
         mp, mn = float(np.mean(tq[pos])), float(np.mean(-tq[neg]))
         se = sig_tq * math.sqrt(1 / np.count_nonzero(pos) + 1 / np.count_nonzero(neg))
         if abs(mp - mn) > 6 * se:
-            out.append({"kind": "direction", "t_ranges": _ranges(res.t, pos if abs(mp) > abs(mn) else neg),
-                        "torque_offset": {"pos": mp, "neg": mn},
-                        "detail": "one-step residual torque differs between the two directions"})
+            out.append(
+                {
+                    "kind": "direction",
+                    "t_ranges": _ranges(res.t, pos if abs(mp) > abs(mn) else neg),
+                    "torque_offset": {"pos": mp, "neg": mn},
+                    "detail": "one-step residual torque differs between the two directions",
+                }
+            )
     # --- time trend of friction-like residual
     if np.count_nonzero(moving) > 200:
         f_like = tq[moving] * np.sign(v[moving])
@@ -132,19 +159,30 @@ def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
         coef, *_ = np.linalg.lstsq(A, f_like, rcond=None)
         se = float(np.std(f_like - A @ coef)) / (math.sqrt(tt.size) * float(np.std(tt)) + 1e-12)
         if abs(coef[1]) > 6 * se:
-            out.append({"kind": "time_trend", "t_ranges": [[float(tt.min()), float(tt.max())]],
-                        "slope_torque_per_s": float(-coef[1]),
-                        "detail": "friction-like residual changes steadily with time"})
+            out.append(
+                {
+                    "kind": "time_trend",
+                    "t_ranges": [[float(tt.min()), float(tt.max())]],
+                    "slope_torque_per_s": float(-coef[1]),
+                    "detail": "friction-like residual changes steadily with time",
+                }
+            )
     # --- position: periodic in the wheel angle, and localized arcs
     if np.count_nonzero(moving) > 200:
         qw = np.mod(res.q[moving], TWO_PI)
         power = _fourier_power(tq[moving], res.q[moving], 64)
         n_best = int(np.argmax(power)) + 1
         if power[n_best - 1] > 30.0:
-            out.append({"kind": "position_periodic", "harmonic": n_best, "q_range": [0.0, TWO_PI],
-                        "power": float(power[n_best - 1]),
-                        "t_ranges": _ranges(res.t, moving & (np.abs(fr) > 2 * sigma)),
-                        "detail": f"residual torque periodic in the wheel angle, {n_best} cycles/rev"})
+            out.append(
+                {
+                    "kind": "position_periodic",
+                    "harmonic": n_best,
+                    "q_range": [0.0, TWO_PI],
+                    "power": float(power[n_best - 1]),
+                    "t_ranges": _ranges(res.t, moving & (np.abs(fr) > 2 * sigma)),
+                    "detail": f"residual torque periodic in the wheel angle, {n_best} cycles/rev",
+                }
+            )
         f_like = tq[moving] * np.sign(v[moving])
         bins = 36
         k = np.minimum((qw / TWO_PI * bins).astype(int), bins - 1)
@@ -167,9 +205,14 @@ def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
                 for lo, hi in runs:
                     in_arc = moving.copy()
                     in_arc[moving] = (qw >= lo) & (qw < hi)
-                    out.append({"kind": "position_arc", "q_range": [round(lo, 4), round(hi, 4)],
-                                "t_ranges": _ranges(res.t, in_arc),
-                                "detail": "friction-like residual localized to this arc of the wheel angle"})
+                    out.append(
+                        {
+                            "kind": "position_arc",
+                            "q_range": [round(lo, 4), round(hi, 4)],
+                            "t_ranges": _ranges(res.t, in_arc),
+                            "detail": "friction-like residual localized to this arc of the wheel angle",
+                        }
+                    )
     # --- frequency: peaks of the free-run residual spectrum
     if np.count_nonzero(w) > 512:
         f, pxx = signal.welch(np.where(w, fr, 0.0), fs=1.0 / dt, nperseg=1024)
@@ -177,9 +220,15 @@ def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
         peaks, _ = signal.find_peaks(pxx, height=20 * floor)
         peaks = [p for p in peaks if f[p] > 0.05]
         for p in sorted(peaks, key=lambda p: -pxx[p])[:3]:
-            out.append({"kind": "frequency", "freq_hz": float(f[p]), "power_ratio": float(pxx[p] / floor),
-                        "t_ranges": _ranges(res.t, big) if np.any(big) else [],
-                        "detail": "spectral peak of the free-run residual"})
+            out.append(
+                {
+                    "kind": "frequency",
+                    "freq_hz": float(f[p]),
+                    "power_ratio": float(pxx[p] / floor),
+                    "t_ranges": _ranges(res.t, big) if np.any(big) else [],
+                    "detail": "spectral peak of the free-run residual",
+                }
+            )
     # --- lagged input: residual vs command increments (as MATLAB resid)
     du = np.diff(res.tau, prepend=res.tau[0])
     if np.any(du != 0) and np.count_nonzero(w) > 200:
@@ -188,7 +237,14 @@ def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
         band = 2.58 / math.sqrt(np.count_nonzero(w))
         k = int(np.argmax(np.abs(cc)))
         if abs(cc[k]) > 2 * band and k > 0:
-            out.append({"kind": "input_lag", "lag_s": k * dt, "xcorr": float(cc[k]), "band": band,
-                        "t_ranges": _ranges(res.t, np.abs(du) > np.percentile(np.abs(du), 99)),
-                        "detail": f"one-step residual correlates with the command {k} samples earlier"})
+            out.append(
+                {
+                    "kind": "input_lag",
+                    "lag_s": k * dt,
+                    "xcorr": float(cc[k]),
+                    "band": band,
+                    "t_ranges": _ranges(res.t, np.abs(du) > np.percentile(np.abs(du), 99)),
+                    "detail": f"one-step residual correlates with the command {k} samples earlier",
+                }
+            )
     return out

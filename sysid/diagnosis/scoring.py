@@ -1,4 +1,4 @@
-"""Time split of the recordings and the scoring of one candidate model (fit on the training part, held-out likelihood)."""
+"""Time split of the recordings and the scoring of one candidate model (training fit, held-out likelihood)."""
 
 from __future__ import annotations
 
@@ -83,9 +83,15 @@ def _n(problem: OutputErrorProblem) -> int:
     return int(np.count_nonzero(problem.data["w"] > 0))
 
 
-def score_candidate(effects: Sequence[Effect], starts: Sequence[Mapping[str, float]], split: Split, n_fit: int = 2,
-           max_iter: int = 100, tol: float = 1e-9) -> Candidate:
-    """Screen the starts by simulation, fit the ``n_fit`` best on the training part, score the winner on the held-out part."""
+def score_candidate(
+    effects: Sequence[Effect],
+    starts: Sequence[Mapping[str, float]],
+    split: Split,
+    n_fit: int = 2,
+    max_iter: int = 100,
+    tol: float = 1e-9,
+) -> Candidate:
+    """Screen the starts by simulation, fit the ``n_fit`` best on the training part, score the winner held out."""
     t0 = time.perf_counter()
     model = candidate_model(effects)
     names = model.parameter_names()
@@ -115,8 +121,18 @@ def score_candidate(effects: Sequence[Effect], starts: Sequence[Mapping[str, flo
     v = test.simulate(values)
     w = test.data["w"] > 0
     rss_test = float(np.sum((v - test.data["y"])[w] ** 2))
-    return Candidate(tuple(effects), values, rss_train, _n(prob), len(free), rss_test, int(np.count_nonzero(w)),
-                     nrmse(test.data["y"][w], v[w]), time.perf_counter() - t0, iters)
+    return Candidate(
+        tuple(effects),
+        values,
+        rss_train,
+        _n(prob),
+        len(free),
+        rss_test,
+        int(np.count_nonzero(w)),
+        nrmse(test.data["y"][w], v[w]),
+        time.perf_counter() - t0,
+        iters,
+    )
 
 
 def _job(args) -> Candidate:
@@ -140,4 +156,7 @@ def run_candidates(jobs: list, split: Split, workers: int) -> list[Candidate]:
 
 
 def clip_to_bounds(model: RotorModel, values: Mapping[str, float]) -> dict[str, float]:
-    return {n: float(np.clip(values[n], model.parameter(n).lower, model.parameter(n).upper)) for n in model.parameter_names()}
+    return {
+        n: float(np.clip(values[n], model.parameter(n).lower, model.parameter(n).upper))
+        for n in model.parameter_names()
+    }

@@ -124,7 +124,11 @@ def diagnose(
     split = time_split(recordings, holdout)
     sigma = float(np.median([noise_level(r.qd) for r in recordings]))
     dt = float(np.median([r.dt for r in recordings]))
-    start = dict(initial) if initial else equation_error_guess([r.slice(0, s[2]) for r, s in zip(recordings, split.train)], CoulombViscous())
+    start = (
+        dict(initial)
+        if initial
+        else equation_error_guess([r.slice(0, s[2]) for r, s in zip(recordings, split.train)], CoulombViscous())
+    )
     baseline = score_candidate([], [start], split)
     base_vals = {k: baseline.values[k] for k in ("J", "Dc", "Dv")}
     say(f"baseline coulomb_viscous: held-out NRMSE {baseline.nrmse_test:.4f}")
@@ -144,22 +148,36 @@ def diagnose(
     for effect in _candidate_effects(effects, recordings):
         ok, why, snr = testability(effect, base_vals, split, sigma, cov, nominal_jac, base_sim)
         if not ok:
-            not_tested.append({"effect": effect.name, "reason": why, **({"variant": effect.driver} if hasattr(effect, "driver") else {})})
+            not_tested.append(
+                {
+                    "effect": effect.name,
+                    "reason": why,
+                    **({"variant": effect.driver} if hasattr(effect, "driver") else {}),
+                }
+            )
             continue
         starts = starting_points(effect, base_vals, ee)
         if effect.name == "lugre":
             tstat, sigma0 = presliding_evidence(res0, sigma, dt, base_vals["Dc"])
             if tstat < 6.0:
-                tested.append({"effect": "lugre", "accepted": False,
-                               "reason": f"no pre-sliding motion while stuck (t = {tstat:.1f} < 6); not fitted"})
+                tested.append(
+                    {
+                        "effect": "lugre",
+                        "accepted": False,
+                        "reason": f"no pre-sliding motion while stuck (t = {tstat:.1f} < 6); not fitted",
+                    }
+                )
             else:
                 lugre_job = (effect, starts, sigma0, snr)
             continue
         if effect.name == "latency":
             d0 = starts[0]["delay"] if starts else 0.0
             effect = type(effect)(max(0.0, d0 - 0.004), d0 + 0.004)
-            starts = [{**st, "delay": min(max(st["delay"] + dd, effect.min_delay), effect.max_delay)}
-                      for st in starts[:1] + [{**base_vals, "delay": d0}] for dd in (-0.001, 0.0, 0.001)]
+            starts = [
+                {**st, "delay": min(max(st["delay"] + dd, effect.min_delay), effect.max_delay)}
+                for st in starts[:1] + [{**base_vals, "delay": d0}]
+                for dd in (-0.001, 0.0, 0.001)
+            ]
         # one fit from the best screened start where the equation-error scan already pins the
         # nonlinear parameter (harmonic, knot profile); two elsewhere
         single = effect.name in ("position_dependent_friction", "cogging")
@@ -168,13 +186,23 @@ def diagnose(
     def record(cand: Candidate, snr: float) -> None:
         effect = cand.effects[0]
         accepted, d_bic, ho_gain = _accept(cand, baseline)
-        say(f"  {cand.name:<30} held-out NRMSE {cand.nrmse_test:.4f}  dBIC {d_bic:9.1f}  held-out gain {ho_gain:9.1f}"
-            f"{'  accepted' if accepted else ''}  ({cand.fit_time_s:.1f} s, {cand.iterations} it)")
+        say(
+            f"  {cand.name:<30} held-out NRMSE {cand.nrmse_test:.4f}  dBIC {d_bic:9.1f}  held-out gain {ho_gain:9.1f}"
+            f"{'  accepted' if accepted else ''}  ({cand.fit_time_s:.1f} s, {cand.iterations} it)"
+        )
         fitted.append(cand)
         by_name[effect.name] = cand
-        tested.append({"effect": effect.name, "accepted": accepted, "heldout_nrmse": cand.nrmse_test,
-                       "delta_bic": d_bic, "heldout_gain": ho_gain, "snr_typical": snr,
-                       **({"variant": effect.driver} if hasattr(effect, "driver") else {})})
+        tested.append(
+            {
+                "effect": effect.name,
+                "accepted": accepted,
+                "heldout_nrmse": cand.nrmse_test,
+                "delta_bic": d_bic,
+                "heldout_gain": ho_gain,
+                "snr_typical": snr,
+                **({"variant": effect.driver} if hasattr(effect, "driver") else {}),
+            }
+        )
         cand.accepted = accepted  # type: ignore[attr-defined]
 
     for cand, job in zip(run_candidates(jobs, split, workers), jobs):
@@ -183,8 +211,9 @@ def diagnose(
         effect, starts, sigma0, snr = lugre_job
         if "stribeck" in by_name:
             sv = by_name["stribeck"].values
-            starts = [{**sv, "Fs": sv["Ds"], "vs": sv["ws"], "sigma0": s0}
-                      for s0 in (sigma0, 0.5 * sigma0, 2 * sigma0)] + starts
+            starts = [
+                {**sv, "Fs": sv["Ds"], "vs": sv["ws"], "sigma0": s0} for s0 in (sigma0, 0.5 * sigma0, 2 * sigma0)
+            ] + starts
         record(score_candidate([effect], starts, split, n_fit=1, max_iter=30, tol=CANDIDATE_TOL), snr)
 
     # greedy forward selection among accepted single effects
@@ -199,7 +228,9 @@ def diagnose(
             combo = cand
         else:
             names = {e.name for e in current.effects}
-            if cand.effects[0].name in names or any(set(cand.effects[0].replaces) & set(e.replaces) for e in current.effects):
+            if cand.effects[0].name in names or any(
+                set(cand.effects[0].replaces) & set(e.replaces) for e in current.effects
+            ):
                 continue
             effs = list(current.effects) + list(cand.effects)
             start = {**current.values, **{k: v for k, v in cand.values.items() if k not in current.values}}
@@ -238,8 +269,10 @@ def diagnose(
             "nominal_params": {k: after.values[k] for k in ("J", "Dc", "Dv") if k in after.values},
             "heldout_nrmse_before": before.nrmse_test,
             "heldout_nrmse_after": after.nrmse_test,
-            "evidence": (f"held-out NRMSE {before.nrmse_test:.4f} -> {after.nrmse_test:.4f}, training dBIC {d_bic:.0f}, "
-                         f"held-out log-likelihood gain {ho_gain:.0f} (BIC-penalised); located: {where}"),
+            "evidence": (
+                f"held-out NRMSE {before.nrmse_test:.4f} -> {after.nrmse_test:.4f}, training dBIC {d_bic:.0f}, "
+                f"held-out log-likelihood gain {ho_gain:.0f} (BIC-penalised); located: {where}"
+            ),
             "mjcf": effect.mjcf,
         }
         if hasattr(effect, "driver"):

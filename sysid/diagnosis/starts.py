@@ -1,4 +1,4 @@
-"""Starting points of the candidate fits: equation-error least squares on the training part, and the pre-sliding evidence."""
+"""Starting points of the candidate fits (equation-error least squares on the training part); pre-sliding evidence."""
 
 from __future__ import annotations
 
@@ -41,8 +41,14 @@ def equation_error_data(recs: Sequence[Recording], sigma: float) -> _EE:
         m = (np.abs(qd_s) > max(4 * sigma, 0.05)) & (np.abs(r.qd) < 0.95 * r.limits["qd_range"])
         # the command acting around sample k: mean of the zero-order hold over [t_k - dt/2, t_k + dt/2]
         tau_c = 0.5 * (r.tau_cmd + np.concatenate([[r.tau_cmd[0]], r.tau_cmd[:-1]]))
-        for key, val in (("qdd", qdd), ("qd", qd_s), ("tau", tau_c), ("q", r.q), ("t", r.t),
-                         ("temp", r.temp_c if r.temp_c is not None else np.full(r.n, 25.0))):
+        for key, val in (
+            ("qdd", qdd),
+            ("qd", qd_s),
+            ("tau", tau_c),
+            ("q", r.q),
+            ("t", r.t),
+            ("temp", r.temp_c if r.temp_c is not None else np.full(r.n, 25.0)),
+        ):
             cols[key].append(val[m])
         fine.append((r, m))
     return _EE(**{k: np.concatenate(v) if v else np.zeros(0) for k, v in cols.items()}, fine_tau=fine)
@@ -83,22 +89,43 @@ def _ee_starts(effect: Effect, ee: _EE, base: Mapping[str, float]) -> list[dict]
         for n in range(1, 65):
             coef, sse = _lstsq(core + [-np.sin(n * ee.q), -np.cos(n * ee.q)], ee.tau)
             res_best.append((sse, n, coef))
-        for sse, n, coef in sorted(res_best, key=lambda x: x[0])[:3]:
+        for _sse, n, coef in sorted(res_best, key=lambda x: x[0])[:3]:
             a, c = coef[3], coef[4]
-            out.append({**base, **nominal(coef), "amplitude": float(math.hypot(a, c)), "harmonic": float(n),
-                        "phase": float(math.atan2(c, a))})
+            out.append(
+                {
+                    **base,
+                    **nominal(coef),
+                    "amplitude": float(math.hypot(a, c)),
+                    "harmonic": float(n),
+                    "phase": float(math.atan2(c, a)),
+                }
+            )
     elif name == "latency":
-        best = min(((_lstsq(core, _delayed_tau(ee, d)), d) for d in np.arange(0.0, effect.max_delay + 1e-9, 0.001)),
-                   key=lambda x: x[0][1])
+        best = min(
+            ((_lstsq(core, _delayed_tau(ee, d)), d) for d in np.arange(0.0, effect.max_delay + 1e-9, 0.001)),
+            key=lambda x: x[0][1],
+        )
         (coef, _), d = best
         out.append({**base, **nominal(coef), "delay": float(d)})
     elif name == "coulomb_asymmetry":
         coef, _ = _lstsq([ee.qdd, ee.qd, (sg > 0).astype(float), -(sg < 0).astype(float)], ee.tau)
-        out.append({**base, "J": max(coef[0], 1e-6), "Dv": max(coef[1], 1e-7), "Dc_pos": max(coef[2], 0.0),
-                    "Dc_neg": max(coef[3], 0.0)})
+        out.append(
+            {
+                **base,
+                "J": max(coef[0], 1e-6),
+                "Dv": max(coef[1], 1e-7),
+                "Dc_pos": max(coef[2], 0.0),
+                "Dc_neg": max(coef[3], 0.0),
+            }
+        )
     elif name == "deadzone":
-        best = min(((_lstsq(core, np.sign(ee.tau) * np.maximum(np.abs(ee.tau) - w, 0.0)), w)
-                    for w in np.arange(0.0, 0.06, 0.0025)), key=lambda x: x[0][1])
+        best = min(
+            (
+                (_lstsq(core, np.sign(ee.tau) * np.maximum(np.abs(ee.tau) - w, 0.0)), w)
+                for w in np.arange(0.0, 0.06, 0.0025)
+            ),
+            key=lambda x: x[0][1],
+        )
         (coef, _), w = best
         out.append({**base, **nominal(coef), "width": float(w)})
     elif name == "friction_drift":
@@ -111,11 +138,18 @@ def _ee_starts(effect: Effect, ee: _EE, base: Mapping[str, float]) -> list[dict]
         hats = [np.maximum(0.0, 1.0 - np.abs(xk - i - k * np.floor((xk - i) / k + 0.5))) * sg for i in range(k)]
         coef, _ = _lstsq([ee.qdd, ee.qd] + hats, ee.tau)
         offs = coef[2:]
-        out.append({**base, "J": max(coef[0], 1e-6), "Dv": max(coef[1], 1e-7), "Dc": float(max(offs.mean(), 0.0)),
-                    **{f"dDc_{i}": float(o - offs.mean()) for i, o in enumerate(offs)}})
+        out.append(
+            {
+                **base,
+                "J": max(coef[0], 1e-6),
+                "Dv": max(coef[1], 1e-7),
+                "Dc": float(max(offs.mean(), 0.0)),
+                **{f"dDc_{i}": float(o - offs.mean()) for i, o in enumerate(offs)},
+            }
+        )
     elif name in ("stribeck", "lugre"):
         for ws in (0.2, 0.5, 1.0, 2.0, 5.0):
-            coef, _ = _lstsq(core + [np.exp(-(ee.qd / ws) ** 2) * sg], ee.tau)
+            coef, _ = _lstsq(core + [np.exp(-((ee.qd / ws) ** 2)) * sg], ee.tau)
             nom = nominal(coef)
             Ds = nom["Dc"] + coef[3]
             if name == "stribeck":
@@ -139,10 +173,16 @@ def starting_points(effect: Effect, base: Mapping[str, float], ee: _EE) -> list[
     elif name == "coulomb_asymmetry":
         grid = [{**b, "Dc_pos": Dc, "Dc_neg": Dc}]
     elif name == "deadzone":
-        grid = [{**b, "width": wd, "Dc": max(Dc - f * wd, 0.0)} for wd in (0.005, 0.01, 0.02, 0.04) for f in (0.0, 0.5, 1.0)]
+        grid = [
+            {**b, "width": wd, "Dc": max(Dc - f * wd, 0.0)} for wd in (0.005, 0.01, 0.02, 0.04) for f in (0.0, 0.5, 1.0)
+        ]
     elif name == "lugre":
-        grid = [{**b, "sigma0": s0, "Fs": Dc * f, "vs": vs} for s0 in (5.0, 20.0, 100.0, 1000.0)
-                for f in (1.0, 1.3) for vs in (0.3, 1.0)]
+        grid = [
+            {**b, "sigma0": s0, "Fs": Dc * f, "vs": vs}
+            for s0 in (5.0, 20.0, 100.0, 1000.0)
+            for f in (1.0, 1.3)
+            for vs in (0.3, 1.0)
+        ]
     elif name in ("cogging", "latency"):
         grid = []
     else:

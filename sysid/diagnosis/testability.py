@@ -1,4 +1,4 @@
-"""What a recording can test: coverage facts and, per candidate effect, the prediction change a typical-size effect makes against the noise."""
+"""What a recording can test: coverage facts and, per candidate, the change a typical-size effect makes vs the noise."""
 
 from __future__ import annotations
 
@@ -73,7 +73,11 @@ def _probe(effect: Effect, base: Mapping[str, float], cov: dict) -> dict[str, fl
     if name == "deadzone":
         return {"width": 0.015}
     if name == "friction_drift":
-        span = max(cov["duration_s"], 1e-3) if effect.parameters[0].name == "Dc_rate" else max(cov["temperature_range_c"], 1e-3)
+        span = (
+            max(cov["duration_s"], 1e-3)
+            if effect.parameters[0].name == "Dc_rate"
+            else max(cov["temperature_range_c"], 1e-3)
+        )
         return {effect.parameters[0].name: 0.1 * Dc / span}
     if name == "lugre":
         return {"sigma0": 20.0, "Fs": Dc + min(0.2 * Dc, 0.5 * headroom), "vs": 0.5}
@@ -88,14 +92,23 @@ def _coverage_reason(effect: Effect, cov: dict) -> str:
         return "the wheel moved in one direction only (no reversals): run the ramp both ways"
     if name == "stribeck" and cov["slow_sliding_samples"] < 100:
         return "the wheel never slid slowly (|qd| < 1 rad/s): use a slower ramp or holds just above breakaway"
-    if name in ("cogging", "position_dependent_friction") and (cov["travel_rad"] < TWO_PI or cov["angle_bins_covered"] < 30):
-        return (f"no position coverage ({cov['travel_rad']:.1f} rad travelled, {cov['angle_bins_covered']}/36 angle bins): "
-                "turn the wheel through at least one revolution")
+    if name in ("cogging", "position_dependent_friction") and (
+        cov["travel_rad"] < TWO_PI or cov["angle_bins_covered"] < 30
+    ):
+        return (
+            f"no position coverage ({cov['travel_rad']:.1f} rad travelled, {cov['angle_bins_covered']}/36 angle bins): "
+            "turn the wheel through at least one revolution"
+        )
     if name == "latency" and cov["command_rate_p99"] < 2.0:
-        return (f"the command changes too slowly (p99 |dtau/dt| {cov['command_rate_p99']:.2g} N m/s) for a delay to "
-                "show: add steps or a chirp")
+        return (
+            f"the command changes too slowly (p99 |dtau/dt| {cov['command_rate_p99']:.2g} N m/s) for a delay to "
+            "show: add steps or a chirp"
+        )
     if name == "deadzone" and cov["opposing_command_samples"] < 50:
-        return "the command never opposes the motion (no braking or reversals under torque): add a chirp or torque reversals"
+        return (
+            "the command never opposes the motion (no braking or reversals under torque): "
+            "add a chirp or torque reversals"
+        )
     if name == "friction_drift":
         if effect.parameters[0].name == "Dc_temp" and cov["temperature_range_c"] < 2.0:
             return f"temperature spans only {cov['temperature_range_c']:.1f} K"
@@ -104,8 +117,15 @@ def _coverage_reason(effect: Effect, cov: dict) -> str:
     return ""
 
 
-def testability(effect: Effect, base: Mapping[str, float], split: Split, sigma: float, cov: dict,
-                nominal_jac: np.ndarray, base_sim: np.ndarray) -> tuple[bool, str, float]:
+def testability(
+    effect: Effect,
+    base: Mapping[str, float],
+    split: Split,
+    sigma: float,
+    cov: dict,
+    nominal_jac: np.ndarray,
+    base_sim: np.ndarray,
+) -> tuple[bool, str, float]:
     """(testable, reason, SNR): would a typical-size effect change the prediction beyond the noise?
 
     The change a typical-size effect makes to the free-run prediction is projected

@@ -41,10 +41,14 @@ class RampExperiment:
         dt = 1.0 / rate_hz
         t_ramp = self.peak / self.rate
         up = np.arange(0.0, t_ramp, dt) * self.rate
-        phase = np.concatenate([
-            up, np.full(int(round(self.hold * rate_hz)), self.peak), self.peak - up,
-            np.zeros(int(round(self.rest * rate_hz))),
-        ])
+        phase = np.concatenate(
+            [
+                up,
+                np.full(int(round(self.hold * rate_hz)), self.peak),
+                self.peak - up,
+                np.zeros(int(round(self.rest * rate_hz))),
+            ]
+        )
         signs = {"pos": [1.0], "neg": [-1.0], "both": [1.0, -1.0]}[self.directions]
         parts = [np.zeros(int(round(self.lead * rate_hz)))]
         for _ in range(self.cycles):
@@ -96,7 +100,9 @@ class ChirpExperiment:
         k = math.log(self.f1 / self.f0) / self.duration
         phase = 2 * math.pi * self.f0 * (np.exp(k * t) - 1.0) / k
         sweep = self.offset + self.amplitude * np.sin(phase)
-        return np.concatenate([np.zeros(int(round(self.lead * rate_hz))), sweep, np.zeros(int(round(self.lead * rate_hz)))])
+        return np.concatenate(
+            [np.zeros(int(round(self.lead * rate_hz))), sweep, np.zeros(int(round(self.lead * rate_hz)))]
+        )
 
     def describe(self) -> dict:
         return asdict(self)

@@ -51,9 +51,13 @@ class Limits:
 
     def check(self, scale: P.ScaleTable) -> None:
         if not 0 < self.max_torque <= scale.torque_max:
-            raise BallbotError(f"max torque {self.max_torque:g} N m must be in (0, {scale.torque_max:g}] for {scale.model}")
+            raise BallbotError(
+                f"max torque {self.max_torque:g} N m must be in (0, {scale.torque_max:g}] for {scale.model}"
+            )
         if not 0 < self.max_speed <= scale.velocity_max:
-            raise BallbotError(f"max speed {self.max_speed:g} rad/s must be in (0, {scale.velocity_max:g}] for {scale.model}")
+            raise BallbotError(
+                f"max speed {self.max_speed:g} rad/s must be in (0, {scale.velocity_max:g}] for {scale.model}"
+            )
         if not self.watchdog_s > 0 or not self.max_temp_c > 0:
             raise BallbotError("watchdog and max temperature must be positive")
 
@@ -157,8 +161,14 @@ def open_bus(interface: str, channel: str, bitrate: int = 1_000_000) -> can.BusA
         raise HardwareError(f"cannot open {interface} channel {channel!r}: {first}") from None
 
 
-def describe_profile(profile: np.ndarray, rate_hz: float, motors: Sequence[int], limits: Limits,
-                     experiment: Mapping[str, Any], step_s: float = 0.5) -> str:
+def describe_profile(
+    profile: np.ndarray,
+    rate_hz: float,
+    motors: Sequence[int],
+    limits: Limits,
+    experiment: Mapping[str, Any],
+    step_s: float = 0.5,
+) -> str:
     """Human-readable plan for ``--dry-run``: summary plus torque every ``step_s`` seconds."""
     n = profile.size
     lines = [
@@ -183,7 +193,7 @@ class _SignalGuard:
         self.signal: int | None = None
         self._old: dict[int, Any] = {}
 
-    def __enter__(self) -> "_SignalGuard":
+    def __enter__(self) -> _SignalGuard:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._old[sig] = signal.signal(sig, self._handler)
@@ -222,8 +232,10 @@ class Runner:
             raise BallbotError("the torque profile must be a non-empty finite 1-D array")
         peak = float(np.max(np.abs(self.profile)))
         if peak > self.limits.max_torque + 1e-12:
-            raise BallbotError(f"the planned profile reaches {peak:g} N m, above the torque limit "
-                               f"{self.limits.max_torque:g} N m (raise --max-torque or lower --peak)")
+            raise BallbotError(
+                f"the planned profile reaches {peak:g} N m, above the torque limit "
+                f"{self.limits.max_torque:g} N m (raise --max-torque or lower --peak)"
+            )
         if not 1.0 <= self.rate_hz <= 2000.0:
             raise BallbotError(f"poll rate {self.rate_hz:g} Hz outside 1..2000 Hz")
 
@@ -270,8 +282,20 @@ class Runner:
                 self.extra += running
                 seq = -1
             if seq >= 0 or running:
-                self._defer(self.rec.state, m, seq, t_rx, msg.timestamp, q, fb.angle, fb.velocity, fb.torque,
-                            fb.temp_c, fb.mode, fb.faults)
+                self._defer(
+                    self.rec.state,
+                    m,
+                    seq,
+                    t_rx,
+                    msg.timestamp,
+                    q,
+                    fb.angle,
+                    fb.velocity,
+                    fb.torque,
+                    fb.temp_c,
+                    fb.mode,
+                    fb.faults,
+                )
             if running:
                 self.max_qd = max(self.max_qd, abs(fb.velocity))
                 self._check_feedback(fb)
@@ -284,14 +308,18 @@ class Runner:
         elif comm == P.CommType.FAULT and running:
             fr = P.decode_fault_frame(msg)
             if fr.motor_id in self.unwrap:
-                raise _Abort(f"motor {fr.motor_id} sent a fault frame (fault word {fr.fault_word:#010x}, "
-                             f"warning word {fr.warning_word:#010x})", fr.motor_id)
+                raise _Abort(
+                    f"motor {fr.motor_id} sent a fault frame (fault word {fr.fault_word:#010x}, "
+                    f"warning word {fr.warning_word:#010x})",
+                    fr.motor_id,
+                )
 
     def _check_feedback(self, fb: P.Feedback) -> None:
         m, lim = fb.motor_id, self.limits
         if fb.faults:
-            raise _Abort(f"motor {m} reported fault(s): {', '.join(fb.fault_names)} "
-                         f"(temperature {fb.temp_c:.1f} degC)", m)
+            raise _Abort(
+                f"motor {m} reported fault(s): {', '.join(fb.fault_names)} (temperature {fb.temp_c:.1f} degC)", m
+            )
         if fb.mode != P.Mode.RUN:
             raise _Abort(f"motor {m} left run mode (now {fb.mode_name})", m)
         if abs(fb.velocity) > lim.max_speed:
@@ -316,24 +344,39 @@ class Runner:
         """Send one setup frame per motor and wait until ``check(motor)`` holds for all of them."""
         for msg in frames:
             self._send(msg)
-        self._pump(time.perf_counter() + self.reply_timeout, running=False,
-                   want=lambda: all(check(m) for m in self.motors))
+        self._pump(
+            time.perf_counter() + self.reply_timeout, running=False, want=lambda: all(check(m) for m in self.motors)
+        )
         missing = [m for m in self.motors if not check(m)]
         if missing:
-            raise HardwareError(f"motor(s) {','.join(map(str, missing))} did not answer {what} within "
-                                f"{self.reply_timeout * 1e3:.0f} ms (wrong id, model, bitrate or wiring?)")
+            raise HardwareError(
+                f"motor(s) {','.join(map(str, missing))} did not answer {what} within "
+                f"{self.reply_timeout * 1e3:.0f} ms (wrong id, model, bitrate or wiring?)"
+            )
 
     def _setup(self) -> None:
         h = self.host_id
         self.last_fb.clear()
-        self._request([P.encode_stop(m, clear_faults=True, host_id=h) for m in self.motors], "stop/clear faults",
-                      lambda m: m in self.last_fb)
-        self._request([P.encode_param_write(m, "run_mode", P.RunMode.OPERATION_CONTROL, h) for m in self.motors],
-                      "run_mode write", lambda m: m in self.last_fb)
-        self._request([P.encode_param_write(m, "limit_torque", self.limits.max_torque, h) for m in self.motors],
-                      "limit_torque write", lambda m: m in self.last_fb)
-        self._request([P.encode_param_read(m, "limit_torque", h) for m in self.motors], "limit_torque read",
-                      lambda m: (m, "limit_torque") in self.params_read)
+        self._request(
+            [P.encode_stop(m, clear_faults=True, host_id=h) for m in self.motors],
+            "stop/clear faults",
+            lambda m: m in self.last_fb,
+        )
+        self._request(
+            [P.encode_param_write(m, "run_mode", P.RunMode.OPERATION_CONTROL, h) for m in self.motors],
+            "run_mode write",
+            lambda m: m in self.last_fb,
+        )
+        self._request(
+            [P.encode_param_write(m, "limit_torque", self.limits.max_torque, h) for m in self.motors],
+            "limit_torque write",
+            lambda m: m in self.last_fb,
+        )
+        self._request(
+            [P.encode_param_read(m, "limit_torque", h) for m in self.motors],
+            "limit_torque read",
+            lambda m: (m, "limit_torque") in self.params_read,
+        )
         for m in self.motors:
             got = self.params_read[(m, "limit_torque")].value
             if not math.isclose(got, self.limits.max_torque, rel_tol=1e-6, abs_tol=1e-6):
@@ -345,10 +388,14 @@ class Runner:
         for m in self.motors:
             fb = self.last_fb[m]
             if fb.faults or fb.mode != P.Mode.RUN:
-                raise HardwareError(f"motor {m} did not enter run mode after enable (mode {fb.mode_name}, "
-                                    f"faults: {', '.join(fb.fault_names) or 'none'})")
+                raise HardwareError(
+                    f"motor {m} did not enter run mode after enable (mode {fb.mode_name}, "
+                    f"faults: {', '.join(fb.fault_names) or 'none'})"
+                )
             if fb.temp_c > self.limits.max_temp_c:
-                raise HardwareError(f"motor {m} is at {fb.temp_c:.1f} degC, above the {self.limits.max_temp_c:g} degC limit")
+                raise HardwareError(
+                    f"motor {m} is at {fb.temp_c:.1f} degC, above the {self.limits.max_temp_c:g} degC limit"
+                )
 
     def _shutdown(self, seq: int) -> None:
         """Zero torque (cycle ``seq``) then stop to every motor; every send is tried even if one fails."""
@@ -356,8 +403,11 @@ class Runner:
         self.outstanding.clear()
         for phase in ("zero", "stop"):
             for m in self.motors:
-                msg = (P.encode_operation_control(m, self.scale, 0.0) if phase == "zero"
-                       else P.encode_stop(m, clear_faults=False, host_id=self.host_id))
+                msg = (
+                    P.encode_operation_control(m, self.scale, 0.0)
+                    if phase == "zero"
+                    else P.encode_stop(m, clear_faults=False, host_id=self.host_id)
+                )
                 for attempt in range(2):
                     try:
                         self.bus.send(msg)
@@ -370,8 +420,9 @@ class Runner:
                 t = self._t()
                 try:
                     if phase == "zero":
-                        tau_q = P.u16_to_float(P.split_id(msg.arbitration_id)[1], -self.scale.torque_max,
-                                               self.scale.torque_max)  # zero is half a u16 step away
+                        tau_q = P.u16_to_float(
+                            P.split_id(msg.arbitration_id)[1], -self.scale.torque_max, self.scale.torque_max
+                        )  # zero is half a u16 step away
                         self._defer(self.rec.command, m, seq, t, tau_q, 0.0, "shutdown")
                     self._defer(self.rec.frame, t, msg, "tx")
                 except Exception:
@@ -404,10 +455,17 @@ class Runner:
         self._deferred: list[tuple[Callable, tuple]] = []
         hist = _PeriodHistogram()
         meta = {
-            "format": "ballbot-log/1", "tool_version": tool_version(), "motor_model": self.motor_model,
-            "motors": self.motors, "host_id": self.host_id, "rate_hz": self.rate_hz,
-            "scaling": self.scale.to_json(), "limits": asdict(self.limits), "n_cycles": int(self.profile.size),
-            "pid": os.getpid(), **(metadata or {}),
+            "format": "ballbot-log/1",
+            "tool_version": tool_version(),
+            "motor_model": self.motor_model,
+            "motors": self.motors,
+            "host_id": self.host_id,
+            "rate_hz": self.rate_hz,
+            "scaling": self.scale.to_json(),
+            "limits": asdict(self.limits),
+            "n_cycles": int(self.profile.size),
+            "pid": os.getpid(),
+            **(metadata or {}),
         }
         self.rec = McapRecorder(out_path, self.motors, meta)
         self.t0 = time.perf_counter()
@@ -449,8 +507,11 @@ class Runner:
                             self.drops += 1
                         last = self.last_reply.get(m, t_now)
                         if t_now - last > self.limits.watchdog_s:
-                            raise _Abort(f"watchdog: motor {m} has not answered for {(t_now - last) * 1e3:.1f} ms "
-                                         f"(limit {self.limits.watchdog_s * 1e3:g} ms)", m)
+                            raise _Abort(
+                                f"watchdog: motor {m} has not answered for {(t_now - last) * 1e3:.1f} ms "
+                                f"(limit {self.limits.watchdog_s * 1e3:g} ms)",
+                                m,
+                            )
                     # one command per motor
                     req = float(self.profile[k])
                     tau = max(-self.limits.max_torque, min(self.limits.max_torque, req))
@@ -460,8 +521,9 @@ class Runner:
                     last_send = send_t
                     for m in self.motors:
                         msg = P.encode_operation_control(m, self.scale, tau)
-                        tau_q = P.u16_to_float(P.split_id(msg.arbitration_id)[1], -self.scale.torque_max,
-                                               self.scale.torque_max)
+                        tau_q = P.u16_to_float(
+                            P.split_id(msg.arbitration_id)[1], -self.scale.torque_max, self.scale.torque_max
+                        )
                         self.outstanding[m] = k
                         t = self._t()
                         self.bus.send(msg)
@@ -477,17 +539,27 @@ class Runner:
                     if self.progress is not None and t_now >= next_progress:
                         frames = self.n_tx + self.n_rx
                         dt = max(t_now - t_at_progress, 1e-9)
-                        self.progress({"elapsed": t_now, "duration": n / self.rate_hz, "cycle": k, "cycles": n,
-                                       "frames_per_s": (frames - frames_at_progress) / dt, "drops": self.drops,
-                                       "max_abs_qd": self.max_qd, "overruns": self.overruns})
+                        self.progress(
+                            {
+                                "elapsed": t_now,
+                                "duration": n / self.rate_hz,
+                                "cycle": k,
+                                "cycles": n,
+                                "frames_per_s": (frames - frames_at_progress) / dt,
+                                "drops": self.drops,
+                                "max_abs_qd": self.max_qd,
+                                "overruns": self.overruns,
+                            }
+                        )
                         frames_at_progress, t_at_progress = frames, t_now
                         next_progress = t_now + self.progress_interval
                     self._pump(deadline, running=True)
                 # last cycle's replies (and late ones), up to the watchdog time
                 self._pump(time.perf_counter() + period, running=True, want=lambda: not self.outstanding)
                 self.drops += len(self.outstanding)
-                self._pump(time.perf_counter() + self.limits.watchdog_s, running=True,
-                           want=lambda: self.n_fb >= self.n_cmd)
+                self._pump(
+                    time.perf_counter() + self.limits.watchdog_s, running=True, want=lambda: self.n_fb >= self.n_cmd
+                )
                 self.outstanding.clear()
             except _Abort as exc:
                 message, abort_t, abort_motor = str(exc), self._t(), exc.motor
@@ -502,16 +574,33 @@ class Runner:
                 self._shutdown(k + 1)
                 duration = self._t()
                 result = RunResult(
-                    path=out_path, reason=reason, message=message, cycles=n_cycles, duration_s=duration,
-                    commands=self.n_cmd, replies=self.n_fb, lost=max(self.n_cmd - self.n_fb, 0), drops=self.drops,
-                    extra_replies=self.extra, overruns=self.overruns, period_p50_s=hist.quantile(0.5),
-                    period_p99_s=hist.quantile(0.99), period_max_s=hist.max, max_abs_qd=self.max_qd,
-                    t0_perf=self.t0, abort_t_host=abort_t, abort_motor=abort_motor,
+                    path=out_path,
+                    reason=reason,
+                    message=message,
+                    cycles=n_cycles,
+                    duration_s=duration,
+                    commands=self.n_cmd,
+                    replies=self.n_fb,
+                    lost=max(self.n_cmd - self.n_fb, 0),
+                    drops=self.drops,
+                    extra_replies=self.extra,
+                    overruns=self.overruns,
+                    period_p50_s=hist.quantile(0.5),
+                    period_p99_s=hist.quantile(0.99),
+                    period_max_s=hist.max,
+                    max_abs_qd=self.max_qd,
+                    t0_perf=self.t0,
+                    abort_t_host=abort_t,
+                    abort_motor=abort_motor,
                 )
                 try:
                     self._write_deferred()
-                    self.rec.event(duration, "abort" if reason == "aborted" else "end" if reason == "completed" else reason,
-                                   message or "profile completed", abort_motor)
+                    self.rec.event(
+                        duration,
+                        "abort" if reason == "aborted" else "end" if reason == "completed" else reason,
+                        message or "profile completed",
+                        abort_motor,
+                    )
                     end = result.to_json()
                     end["shutdown_errors"] = self.shutdown_errors
                     self.rec.close(end)
@@ -529,9 +618,18 @@ class Runner:
         return result
 
 
-def run_emulated(out_path: str | Path, motors: Sequence[int] = (1,), experiment=None, rate_hz: float = 500.0,
-                 config=None, limits: Limits | None = None, note: str = "", progress=None,
-                 extra_metadata: Mapping[str, Any] | None = None, fail_after: int | None = None) -> RunResult:
+def run_emulated(
+    out_path: str | Path,
+    motors: Sequence[int] = (1,),
+    experiment=None,
+    rate_hz: float = 500.0,
+    config=None,
+    limits: Limits | None = None,
+    note: str = "",
+    progress=None,
+    extra_metadata: Mapping[str, Any] | None = None,
+    fail_after: int | None = None,
+) -> RunResult:
     """Run ``experiment`` on emulated motors (a private virtual channel); return the RunResult.
 
     ``config`` is an :class:`sysid.can.emulator.EmulatorConfig` (default:
@@ -546,8 +644,13 @@ def run_emulated(out_path: str | Path, motors: Sequence[int] = (1,), experiment=
     channel = f"ballbot-emulated-{uuid.uuid4().hex[:8]}"
     profile = experiment.profile(rate_hz)
     meta = {
-        "interface": "virtual", "channel": channel, "emulated": True, "emulator": config.describe(motors),
-        "experiment": experiment.describe(), "note": note, **(extra_metadata or {}),
+        "interface": "virtual",
+        "channel": channel,
+        "emulated": True,
+        "emulator": config.describe(motors),
+        "experiment": experiment.describe(),
+        "note": note,
+        **(extra_metadata or {}),
     }
     # the emulator's truth in the same place the synthetic recordings keep it
     if len(motors) == 1 or all(config.motor_params(m) == config.motor_params(motors[0]) for m in motors):
@@ -555,18 +658,35 @@ def run_emulated(out_path: str | Path, motors: Sequence[int] = (1,), experiment=
     with MotorEmulator(channel, motors, config):
         bus = open_bus("virtual", channel)
         try:
-            runner = Runner(bus, motors, profile, rate_hz=rate_hz, motor_model=config.motor_model,
-                            limits=limits or Limits(), host_id=config.host_id, progress=progress,
-                            fail_after=fail_after)
+            runner = Runner(
+                bus,
+                motors,
+                profile,
+                rate_hz=rate_hz,
+                motor_model=config.motor_model,
+                limits=limits or Limits(),
+                host_id=config.host_id,
+                progress=progress,
+                fail_after=fail_after,
+            )
             return runner.run(out_path, meta)
         finally:
             bus.shutdown()
 
 
-def run_emulated_experiment(out_path: str | Path, motors: Sequence[int] = (1,),
-                            emulate_params: Mapping[str, float] | None = None, experiment=None,
-                            rate_hz: float = 500.0, seed: int = 0, model=None, faults: Sequence = (),
-                            motor_model: str = "rs05", note: str = "", limits: Limits | None = None) -> Path:
+def run_emulated_experiment(
+    out_path: str | Path,
+    motors: Sequence[int] = (1,),
+    emulate_params: Mapping[str, float] | None = None,
+    experiment=None,
+    rate_hz: float = 500.0,
+    seed: int = 0,
+    model=None,
+    faults: Sequence = (),
+    motor_model: str = "rs05",
+    note: str = "",
+    limits: Limits | None = None,
+) -> Path:
     """Emulated experiment -> MCAP file (used by ``ballbot demo``); returns ``out_path``.
 
     ``emulate_params``: rotor parameters (default: the model's nominal J, Dc, Dv);
@@ -575,8 +695,11 @@ def run_emulated_experiment(out_path: str | Path, motors: Sequence[int] = (1,),
     """
     from sysid.can.emulator import EmulatorConfig, FaultInjection
 
-    kwargs: dict[str, Any] = {"motor_model": motor_model, "seed": seed,
-                              "faults": tuple(f if isinstance(f, FaultInjection) else FaultInjection.parse(f) for f in faults)}
+    kwargs: dict[str, Any] = {
+        "motor_model": motor_model,
+        "seed": seed,
+        "faults": tuple(f if isinstance(f, FaultInjection) else FaultInjection.parse(f) for f in faults),
+    }
     if model is not None:
         kwargs["rotor"] = model
     if emulate_params is not None:

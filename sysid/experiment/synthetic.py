@@ -33,12 +33,23 @@ def synthetic_recording(
         "model": model.name,
         "truth": {k: float(v) for k, v in sim.params.items()},
         "experiment": experiment.describe(),
-        "sensor": {"rate_hz": sensor.rate_hz, "qd_noise": sensor.qd_noise, "q_noise": sensor.q_noise,
-                   "tau_noise": sensor.tau_noise},
+        "sensor": {
+            "rate_hz": sensor.rate_hz,
+            "qd_noise": sensor.qd_noise,
+            "q_noise": sensor.q_noise,
+            "tau_noise": sensor.tau_noise,
+        },
         "seed": seed,
         "motor_model": "rs05",
     }
     return Recording(
-        t=trace.t, tau_cmd=trace.tau_cmd, q=trace.q, qd=trace.qd, tau_meas=trace.tau_meas,
-        temp_c=trace.temp_c, motor=motor, meta=meta, source=f"<synthetic seed={seed}>",
+        t=trace.t,
+        tau_cmd=trace.tau_cmd,
+        q=trace.q,
+        qd=trace.qd,
+        tau_meas=trace.tau_meas,
+        temp_c=trace.temp_c,
+        motor=motor,
+        meta=meta,
+        source=f"<synthetic seed={seed}>",
     )

@@ -46,8 +46,12 @@ def fit_motor_recordings(
     return results, build_report(results, used, options)
 
 
-def fit_files(paths: Sequence[str | Path], motor: str | None = None, holdout_fraction: float = 0.3,
-              warn: Callable[[str], None] | None = None) -> tuple[dict[str, tuple[FitResult, dict]], dict]:
+def fit_files(
+    paths: Sequence[str | Path],
+    motor: str | None = None,
+    holdout_fraction: float = 0.3,
+    warn: Callable[[str], None] | None = None,
+) -> tuple[dict[str, tuple[FitResult, dict]], dict]:
     """Load recordings from files and fit them (see :func:`fit_motor_recordings`)."""
     return fit_motor_recordings(load_recordings(list(paths)), motor, holdout_fraction, warn)
 

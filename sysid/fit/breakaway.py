@@ -1,7 +1,8 @@
 """Breakaway torque read directly off a ramp: the torque at which the wheel starts to move.
 
 Independent of the model fit: for every transition from rest to motion the
-onset time t0 is found by fitting v(t) = a*(t - t0)^2 + b*(t - t0) - c*(t - t0)^3 (a, b, c >= 0: drag only slows the growth) to the first
+onset time t0 is found by fitting v(t) = a*(t - t0)^2 + b*(t - t0) - c*(t - t0)^3
+(a, b, c >= 0: drag only slows the growth) to the first
 samples of motion (a torque ramp through breakaway makes the velocity grow
 quadratically; a step makes it grow linearly; the cubic term absorbs viscous drag), and the breakaway torque is the
 commanded torque at t0.
@@ -27,8 +28,10 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
-def _onset(t: np.ndarray, v: np.ndarray, tau: np.ndarray, rest_end: int, first: int, sigma: float) -> tuple[float, float]:
-    """Fit the onset time between ``rest_end`` (a sample at rest) and ``first`` (first moving sample); return (t0, tau(t0))."""
+def _onset(
+    t: np.ndarray, v: np.ndarray, tau: np.ndarray, rest_end: int, first: int, sigma: float
+) -> tuple[float, float]:
+    """Fit the onset time between ``rest_end`` (at rest) and ``first`` (first moving sample); return (t0, tau(t0))."""
     s = np.sign(v[first])
     stop = first
     while stop < len(v) and s * v[stop] < max(20.0 * sigma, 0.3) and stop - first < 200:
@@ -83,7 +86,8 @@ def detect_breakaway(recordings: Sequence[Recording]) -> dict:
     if n_events == 0:
         raise FitError(
             f"motor never broke away: |qd| stayed at noise level while |tau_cmd| reached {peak:.3g} N m; "
-            f"raise the ramp peak above the expected breakaway (e.g. --peak {max(2 * peak, 0.2):.2g}) or lengthen the ramp"
+            f"raise the ramp peak above the expected breakaway (e.g. --peak {max(2 * peak, 0.2):.2g}) "
+            "or lengthen the ramp"
         )
     for direction in ("pos", "neg"):
         ev = out[direction]["events"]

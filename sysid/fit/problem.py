@@ -49,7 +49,7 @@ def _segment_arrays(segments: Sequence[Segment], n_lags: int = 0) -> dict[str, n
         reset = np.zeros(n)
         reset[0] = 1.0
         y_next = np.empty(n)
-        y_next[:-1] = rec.qd[a + 1:b]
+        y_next[:-1] = rec.qd[a + 1 : b]
         y_next[-1] = 0.0
         w = np.ones(n)
         w[-1] = 0.0  # the last step predicts past the segment
@@ -81,7 +81,7 @@ def _callback_base():
 class _GradF(_callback_base()):
     """Ipopt's grad_f: (x, p) -> (f, grad f), from the cached Gauss-Newton evaluation."""
 
-    def __init__(self, owner: "OutputErrorProblem", k: int):
+    def __init__(self, owner: OutputErrorProblem, k: int):
         import casadi as ca
 
         ca.Callback.__init__(self)
@@ -112,7 +112,7 @@ class _GradF(_callback_base()):
 class _HessGN(_callback_base()):
     """Ipopt's hess_lag: (x, p, lam_f, lam_g) -> triu(lam_f * J'WJ / sum w)."""
 
-    def __init__(self, owner: "OutputErrorProblem", k: int):
+    def __init__(self, owner: OutputErrorProblem, k: int):
         import casadi as ca
 
         ca.Callback.__init__(self)
@@ -128,8 +128,12 @@ class _HessGN(_callback_base()):
     def get_sparsity_in(self, i):
         import casadi as ca
 
-        return [ca.Sparsity.dense(self.k, 1), ca.Sparsity.dense(0, 1), ca.Sparsity.dense(1, 1),
-                ca.Sparsity.dense(0, 1)][i]
+        return [
+            ca.Sparsity.dense(self.k, 1),
+            ca.Sparsity.dense(0, 1),
+            ca.Sparsity.dense(1, 1),
+            ca.Sparsity.dense(0, 1),
+        ][i]
 
     def get_sparsity_out(self, i):
         import casadi as ca
@@ -179,7 +183,9 @@ class OutputErrorProblem:
         u = ca.SX.sym("u", 6)  # h, reset, v0, q, t, temp
         h, reset, v0, q, t, temp = (u[i] for i in range(6))
         xi = ca.SX.sym("xi", ns)  # state entering the step (after a possible reset)
-        tau_app = model.applied_torque(p, model.delayed_command(p, [lags[j] for j in range(n_lags + 1)], h, CASADI, first_lag), CASADI)
+        tau_app = model.applied_torque(
+            p, model.delayed_command(p, [lags[j] for j in range(n_lags + 1)], h, CASADI, first_lag), CASADI
+        )
         v_out, extra = model.step_state(p, xi[0], tuple(xi[i] for i in range(1, ns)), q, tau_app, h, t, temp, CASADI)
         x_out_i = ca.vertcat(v_out, *extra)
         x0 = ca.vertcat(v0, *model.initial_extra())
@@ -189,7 +195,9 @@ class OutputErrorProblem:
         step = ca.Function("step", [x, uu, theta], [ca.substitute(x_out_i, xi, x_in)])
         self._step = step
         th = ca.MX.sym("theta", k)
-        self._U = ca.DM(np.vstack([self.data["lags"]] + [self.data[key] for key in ("h", "reset", "v0", "q", "t", "temp")]))
+        self._U = ca.DM(
+            np.vstack([self.data["lags"]] + [self.data[key] for key in ("h", "reset", "v0", "q", "t", "temp")])
+        )
         v_sim = step.mapaccum("sim", self.n)(ca.DM.zeros(ns), self._U, ca.repmat(th, 1, self.n))[0, :].T
         self.sim_fn = ca.Function("v_sim", [th], [v_sim])
         self.wsum = float(np.sum(self.data["w"]))
@@ -209,8 +217,7 @@ class OutputErrorProblem:
         S_out_i = ca.jacobian(x_out_i, xi) @ ((1 - reset) * S) + ca.jacobian(x_out_i, theta)
         x_out = ca.substitute(x_out_i, xi, x_in)
         S_out = ca.substitute(S_out_i, xi, x_in)
-        step_sens = ca.Function("step_sens", [ca.vertcat(x, ca.vec(S)), uu, theta],
-                                [ca.vertcat(x_out, ca.vec(S_out))])
+        step_sens = ca.Function("step_sens", [ca.vertcat(x, ca.vec(S)), uu, theta], [ca.vertcat(x_out, ca.vec(S_out))])
         th = ca.MX.sym("theta", k)
         XS = step_sens.mapaccum("sim_sens", self.n)(ca.DM.zeros(ns + ns * k), self._U, ca.repmat(th, 1, self.n))
         jac = XS[ns::ns, :].T  # d v_sim / d theta, n x k
@@ -259,7 +266,9 @@ class OutputErrorProblem:
         out.update({n: float(v * s) for n, v, s in zip(self.free, theta_s, self.scale)})
         return out
 
-    def solve(self, initial: Mapping[str, float], max_iter: int = 100, tol: float = 1e-10) -> tuple[dict[str, float], dict]:
+    def solve(
+        self, initial: Mapping[str, float], max_iter: int = 100, tol: float = 1e-10
+    ) -> tuple[dict[str, float], dict]:
         import casadi as ca
 
         self._build_nlp()
@@ -270,8 +279,15 @@ class OutputErrorProblem:
             "hess_lag": self.hess_lag,
             "grad_f": self.grad_f,
             "print_time": False,
-            "ipopt": {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": tol,
-                      "acceptable_tol": 1e3 * tol, "acceptable_iter": 5, "mu_strategy": "adaptive"},
+            "ipopt": {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": max_iter,
+                "tol": tol,
+                "acceptable_tol": 1e3 * tol,
+                "acceptable_iter": 5,
+                "mu_strategy": "adaptive",
+            },
         }
         solver = ca.nlpsol("fit", "ipopt", self.nlp, opts)
         t0 = time.perf_counter()
@@ -436,7 +452,9 @@ def fit_recordings(
     for i, name in enumerate(free):
         prm = model.parameter(name)
         std = float(math.sqrt(max(cov[i, i], 0.0)))
-        params[name] = ParamEstimate(name, values[name], std, (values[name] - 1.96 * std, values[name] + 1.96 * std), prm.units)
+        params[name] = ParamEstimate(
+            name, values[name], std, (values[name] - 1.96 * std, values[name] + 1.96 * std), prm.units
+        )
     for name, value in fixed.items():
         params[name] = ParamEstimate(name, float(value), 0.0, (float(value), float(value)), model.parameter(name).units)
 
@@ -454,13 +472,15 @@ def fit_recordings(
             v_test = test_problem.simulate(train_values)
             tw = test_problem.data["w"] > 0
             e = nrmse(test_problem.data["y"][tw], v_test[tw])
-            heldout.update({
-                "nrmse": e,
-                "fit_percent": fit_percent(e),
-                "rmse": float(np.sqrt(np.mean((v_test - test_problem.data["y"])[tw] ** 2))),
-                "n_samples": int(np.count_nonzero(tw)),
-                "train_params": train_values,
-            })
+            heldout.update(
+                {
+                    "nrmse": e,
+                    "fit_percent": fit_percent(e),
+                    "rmse": float(np.sqrt(np.mean((v_test - test_problem.data["y"])[tw] ** 2))),
+                    "n_samples": int(np.count_nonzero(tw)),
+                    "train_params": train_values,
+                }
+            )
     metrics = {
         "n_samples": int(np.count_nonzero(w)),
         "n_recordings": len(recordings),
@@ -473,9 +493,14 @@ def fit_recordings(
     traces, offset = [], 0
     for r in recordings:
         n = r.n
-        traces.append({
-            "recording": r, "t": r.t[1:], "qd": r.qd[1:], "qd_sim": v_sim[offset:offset + n - 1],
-            "tau_cmd": r.tau_cmd[1:],
-        })
+        traces.append(
+            {
+                "recording": r,
+                "t": r.t[1:],
+                "qd": r.qd[1:],
+                "qd_sim": v_sim[offset : offset + n - 1],
+                "tau_cmd": r.tau_cmd[1:],
+            }
+        )
         offset += n
     return FitResult(model.name, params, metrics, info, heldout, whiteness(resid), traces)

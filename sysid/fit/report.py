@@ -41,9 +41,16 @@ def build_report(results: dict[str, tuple[FitResult, dict]], recordings: Sequenc
         if key in seen:
             continue
         seen.add(key)
-        inputs.append({"path": rec.source, "sha256": rec.sha256, "motor": rec.motor, "n_samples": rec.n,
-                       "synthetic": bool(rec.meta.get("synthetic", False)),
-                       **({"truth": rec.meta["truth"]} if "truth" in rec.meta else {})})
+        inputs.append(
+            {
+                "path": rec.source,
+                "sha256": rec.sha256,
+                "motor": rec.motor,
+                "n_samples": rec.n,
+                "synthetic": bool(rec.meta.get("synthetic", False)),
+                **({"truth": rec.meta["truth"]} if "truth" in rec.meta else {}),
+            }
+        )
     report = {
         "schema": SCHEMA,
         "motor": first,
@@ -124,8 +131,11 @@ def report_blocks(report: dict) -> list[MotorBlock]:
     out = []
     for mid, prefix, blk in blocks:
         model, values, brk = _check_block(path, prefix, blk)
-        recs = [{"path": i.get("path"), "sha256": i.get("sha256"), "motor": i.get("motor")}
-                for i in inputs if isinstance(i, dict) and str(i.get("motor", mid)) == mid]
+        recs = [
+            {"path": i.get("path"), "sha256": i.get("sha256"), "motor": i.get("motor")}
+            for i in inputs
+            if isinstance(i, dict) and str(i.get("motor", mid)) == mid
+        ]
         out.append(MotorBlock(mid, model, values, brk, recs))
     return out
 
@@ -165,29 +175,41 @@ def _check_block(path: str, prefix: str, block: dict) -> tuple[str, dict[str, fl
             tau = (b.get(d) or {}).get("tau") if isinstance(b.get(d), dict) else None
             if tau is not None:
                 if not isinstance(tau, (int, float)) or not math.isfinite(tau) or tau < 0:
-                    raise ReportError(f"{path}: field '{prefix}breakaway.{d}.tau' is not a non-negative number ({tau!r})")
+                    raise ReportError(
+                        f"{path}: field '{prefix}breakaway.{d}.tau' is not a non-negative number ({tau!r})"
+                    )
                 brk[d] = float(tau)
     return model, values, brk
 
 
 def format_table(motor: str, result: FitResult, breakaway: dict) -> str:
     """Human-readable result table for one motor."""
-    lines = [f"motor {motor}  model {result.model}  ({result.metrics['n_samples']} samples, "
-             f"{result.metrics['n_recordings']} recording(s))"]
+    lines = [
+        f"motor {motor}  model {result.model}  ({result.metrics['n_samples']} samples, "
+        f"{result.metrics['n_recordings']} recording(s))"
+    ]
     lines.append(f"  {'param':<6}{'value':>12}{'95% CI':>28}  units")
     for name, p in result.params.items():
         lines.append(f"  {name:<6}{p.value:>12.5g}   [{p.ci95[0]:>11.5g}, {p.ci95[1]:>11.5g}]  {p.units}")
     bp, bn = breakaway["pos"].get("tau"), breakaway["neg"].get("tau")
     fmt = lambda x: "n/a" if x is None else f"{x:.4g}"  # noqa: E731
-    lines.append(f"  breakaway from ramp: +{fmt(bp)} / -{fmt(bn)} N m "
-                 f"({breakaway['pos']['n_events']}+{breakaway['neg']['n_events']} events)")
+    lines.append(
+        f"  breakaway from ramp: +{fmt(bp)} / -{fmt(bn)} N m "
+        f"({breakaway['pos']['n_events']}+{breakaway['neg']['n_events']} events)"
+    )
     ho = result.heldout
     if "nrmse" in ho:
-        lines.append(f"  held-out (last {ho['fraction']:.0%}): NRMSE {ho['nrmse']:.4f}  fit {ho['fit_percent']:.2f} %  "
-                     f"RMSE {ho['rmse']:.4g} rad/s")
+        lines.append(
+            f"  held-out (last {ho['fraction']:.0%}): NRMSE {ho['nrmse']:.4f}  fit {ho['fit_percent']:.2f} %  "
+            f"RMSE {ho['rmse']:.4g} rad/s"
+        )
     wt = result.whiteness
-    lines.append(f"  residual: RMSE {result.metrics['rmse']:.4g} rad/s, whiteness Ljung-Box p={wt['ljung_box_p']:.3g} "
-                 f"({'white' if wt['white'] else 'NOT white: unmodelled dynamics?'})")
-    lines.append(f"  solver: {result.solver['status']}, {result.solver['iterations']} iterations, "
-                 f"fit {result.metrics['fit_time_s']:.2f} s")
+    lines.append(
+        f"  residual: RMSE {result.metrics['rmse']:.4g} rad/s, whiteness Ljung-Box p={wt['ljung_box_p']:.3g} "
+        f"({'white' if wt['white'] else 'NOT white: unmodelled dynamics?'})"
+    )
+    lines.append(
+        f"  solver: {result.solver['status']}, {result.solver['iterations']} iterations, "
+        f"fit {result.metrics['fit_time_s']:.2f} s"
+    )
     return "\n".join(lines)

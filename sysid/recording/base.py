@@ -93,19 +93,28 @@ class Recording:
     def label(self) -> str:
         return f"{self.source} (motor {self.motor})"
 
-    def slice(self, start: int, stop: int) -> "Recording":
+    def slice(self, start: int, stop: int) -> Recording:
         """Samples [start, stop) as a new recording (arrays copied, metadata shared by value)."""
+
         def cut(a):
             return None if a is None else a[start:stop].copy()
 
         return Recording(
-            t=cut(self.t), tau_cmd=cut(self.tau_cmd), q=cut(self.q),
-            qd=cut(self.qd), tau_meas=cut(self.tau_meas), temp_c=cut(self.temp_c),
-            t_device=cut(self.t_device), t_host=cut(self.t_host), motor=self.motor, meta=dict(self.meta),
-            source=self.source, sha256=self.sha256,
+            t=cut(self.t),
+            tau_cmd=cut(self.tau_cmd),
+            q=cut(self.q),
+            qd=cut(self.qd),
+            tau_meas=cut(self.tau_meas),
+            temp_c=cut(self.temp_c),
+            t_device=cut(self.t_device),
+            t_host=cut(self.t_host),
+            motor=self.motor,
+            meta=dict(self.meta),
+            source=self.source,
+            sha256=self.sha256,
         )
 
-    def prefer_device_time(self) -> "Recording":
+    def prefer_device_time(self) -> Recording:
         """Use the device/interface clock as ``t`` when it is strictly increasing and spans
         the same duration as the host clock (within 5 %); keep host times in ``t_host``.
 
@@ -211,5 +220,6 @@ class Recording:
             )
         if 1 / 80.0 < ratio < 1 / 40.0:
             raise RecordingError(
-                f"{where}: q changes {1 / ratio:.0f}x slower than the integral of qd; qd looks like deg/s, convert to rad/s"
+                f"{where}: q changes {1 / ratio:.0f}x slower than the integral of qd; "
+                "qd looks like deg/s, convert to rad/s"
             )

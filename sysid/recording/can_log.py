@@ -26,9 +26,14 @@ from sysid.recording.base import Recording
 Frame = tuple[float, "float | None", int, bytes]
 
 
-def frames_to_recordings(frames: Iterable[tuple], motor_model: str = "rs05", scale: P.ScaleTable | None = None,
-                         source: str = "<frames>", sha256: str = "", meta: Mapping[str, Any] | None = None,
-                         ) -> list[Recording]:
+def frames_to_recordings(
+    frames: Iterable[tuple],
+    motor_model: str = "rs05",
+    scale: P.ScaleTable | None = None,
+    source: str = "<frames>",
+    sha256: str = "",
+    meta: Mapping[str, Any] | None = None,
+) -> list[Recording]:
     """Pair type 1 commands with type 2 replies, one :class:`Recording` per motor (sorted by id).
 
     ``frames`` yields ``(t_host, t_device, arbitration_id, data, ...)`` tuples
@@ -52,7 +57,9 @@ def frames_to_recordings(frames: Iterable[tuple], motor_model: str = "rs05", sca
             tau_cmd = pending.pop(fb.motor_id, None)
             if tau_cmd is None:
                 continue
-            c = cols.setdefault(fb.motor_id, {k: [] for k in ("t", "td", "tau_cmd", "q", "qd", "tau", "temp", "faults")})
+            c = cols.setdefault(
+                fb.motor_id, {k: [] for k in ("t", "td", "tau_cmd", "q", "qd", "tau", "temp", "faults")}
+            )
             uw = unwrap.setdefault(fb.motor_id, P.AngleUnwrapper(scale.angle_max))
             c["t"].append(float(t_host))
             c["td"].append(t_dev)
@@ -66,14 +73,29 @@ def frames_to_recordings(frames: Iterable[tuple], motor_model: str = "rs05", sca
     for motor in sorted(cols):
         c = cols[motor]
         m = dict(meta or {})
-        m.update({"motor_model": scale.model, "motor_id": motor, "scaling": scale.to_json(),
-                  "faults_seen": int(np.bitwise_or.reduce(np.array(c["faults"], dtype=np.int64)))})
-        out.append(Recording(
-            t=np.array(c["t"]), tau_cmd=np.array(c["tau_cmd"]), q=np.array(c["q"]), qd=np.array(c["qd"]),
-            tau_meas=np.array(c["tau"]), temp_c=np.array(c["temp"]),
-            t_device=None if any(v is None for v in c["td"]) else np.array(c["td"], dtype=float),
-            motor=str(motor), meta=m, source=source, sha256=sha256,
-        ))
+        m.update(
+            {
+                "motor_model": scale.model,
+                "motor_id": motor,
+                "scaling": scale.to_json(),
+                "faults_seen": int(np.bitwise_or.reduce(np.array(c["faults"], dtype=np.int64))),
+            }
+        )
+        out.append(
+            Recording(
+                t=np.array(c["t"]),
+                tau_cmd=np.array(c["tau_cmd"]),
+                q=np.array(c["q"]),
+                qd=np.array(c["qd"]),
+                tau_meas=np.array(c["tau"]),
+                temp_c=np.array(c["temp"]),
+                t_device=None if any(v is None for v in c["td"]) else np.array(c["td"], dtype=float),
+                motor=str(motor),
+                meta=m,
+                source=source,
+                sha256=sha256,
+            )
+        )
     return out
 
 
@@ -104,8 +126,14 @@ def import_can_log(path: str | Path, motor_model: str = "rs05") -> list[Recordin
     if not frames:
         raise RecordingError(f"{path}: no 29-bit CAN frames in the log (not a RobStride capture?)")
     frames.sort(key=lambda f: f[0])
-    recs = frames_to_recordings(frames, motor_model, scale=scale, source=str(path), sha256=sha256_file(path),
-                                meta={"imported_from": path.suffix.lower().lstrip(".")})
+    recs = frames_to_recordings(
+        frames,
+        motor_model,
+        scale=scale,
+        source=str(path),
+        sha256=sha256_file(path),
+        meta={"imported_from": path.suffix.lower().lstrip(".")},
+    )
     if not recs:
         raise RecordingError(f"{path}: {len(frames)} extended frames but no RobStride command/feedback pairs")
     return recs

@@ -84,10 +84,16 @@ def read_csv(path: str | Path) -> list[Recording]:
         opt = {c: g[c].to_numpy(float) for c in OPTIONAL_COLUMNS if c in g.columns}
         recordings.append(
             Recording(
-                t=g["t"].to_numpy(float), tau_cmd=g["tau_cmd"].to_numpy(float),
-                q=g["q"].to_numpy(float), qd=g["qd"].to_numpy(float),
-                tau_meas=opt.get("tau_meas"), temp_c=opt.get("temp_c"),
-                motor=motor, meta=dict(meta), source=str(path), sha256=digest,
+                t=g["t"].to_numpy(float),
+                tau_cmd=g["tau_cmd"].to_numpy(float),
+                q=g["q"].to_numpy(float),
+                qd=g["qd"].to_numpy(float),
+                tau_meas=opt.get("tau_meas"),
+                temp_c=opt.get("temp_c"),
+                motor=motor,
+                meta=dict(meta),
+                source=str(path),
+                sha256=digest,
             )
         )
     return recordings

@@ -38,7 +38,10 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "description": "Operation-control (type 1) command sent to one motor. SI units.",
         "type": "object",
         "properties": {
-            "seq": {"type": "integer", "description": "poll cycle number; the state reply with the same seq answers it"},
+            "seq": {
+                "type": "integer",
+                "description": "poll cycle number; the state reply with the same seq answers it",
+            },
             "t_host": {"type": "number", "description": "host monotonic send time [s] since the recording start"},
             "motor": {"type": "integer", "description": "CAN id of the motor"},
             "tau": {"type": "number", "description": "torque feed-forward as encoded (u16-quantised) [N m]"},
@@ -58,8 +61,12 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "properties": {
             "seq": {"type": "integer", "description": "seq of the command this reply answers"},
             "t_host": {"type": "number", "description": "host monotonic receive time [s] since the recording start"},
-            "t_device": {"type": ["number", "null"],
-                         "description": "interface/device timestamp of the frame [s] on its own clock (python-can Message.timestamp)"},
+            "t_device": {
+                "type": ["number", "null"],
+                "description": (
+                    "interface/device timestamp of the frame [s] on its own clock (python-can Message.timestamp)"
+                ),
+            },
             "motor": {"type": "integer"},
             "q": {"type": "number", "description": "unwrapped cumulative angle [rad]"},
             "angle": {"type": "number", "description": "raw wrapped angle field [rad], +-4*pi"},
@@ -67,7 +74,12 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "tau": {"type": "number", "description": "measured torque [N m]"},
             "temp_c": {"type": "number", "description": "winding temperature [degC]"},
             "mode": {"type": "integer", "description": "0 reset, 1 calibration, 2 run"},
-            "faults": {"type": "integer", "description": "fault bits: 1 undervoltage, 2 overcurrent, 4 overtemperature, 8 encoder, 16 stall, 32 uncalibrated"},
+            "faults": {
+                "type": "integer",
+                "description": (
+                    "fault bits: 1 undervoltage, 2 overcurrent, 4 overtemperature, 8 encoder, 16 stall, 32 uncalibrated"
+                ),
+            },
         },
         "required": ["seq", "t_host", "motor", "q", "qd", "tau", "temp_c", "mode", "faults"],
     },
@@ -112,9 +124,16 @@ class McapRecorder:
     :meth:`close` once; after :meth:`close` further calls are ignored.
     """
 
-    def __init__(self, path: str | Path, motors: list[int], metadata: Mapping[str, Any],
-                 chunk_size: int = 32 * 1024, flush_interval: float = 0.25, raw_frames: bool = True,
-                 start_unix_ns: int | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        motors: list[int],
+        metadata: Mapping[str, Any],
+        chunk_size: int = 32 * 1024,
+        flush_interval: float = 0.25,
+        raw_frames: bool = True,
+        start_unix_ns: int | None = None,
+    ):
         from mcap.writer import CompressionType, IndexType, Writer
 
         self.path = Path(path)
@@ -124,8 +143,12 @@ class McapRecorder:
         self._file: BinaryIO = open(self.path, "wb")
         # Chunk and metadata indexes only: per-message indexes would grow the summary the writer
         # keeps in memory until close (about twice as fast); readers seek by chunk.
-        self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
-                         index_types=IndexType.CHUNK | IndexType.METADATA | IndexType.ATTACHMENT)
+        self._w = Writer(
+            self._file,
+            chunk_size=chunk_size,
+            compression=CompressionType.ZSTD,
+            index_types=IndexType.CHUNK | IndexType.METADATA | IndexType.ATTACHMENT,
+        )
         self._w.start(profile="", library="ballbot-sysid")
         meta = {"start_unix_ns": self.start_unix_ns, **metadata}
         self._w.add_metadata(RECORDING_METADATA, {k: json.dumps(v) for k, v in meta.items()})
@@ -133,8 +156,12 @@ class McapRecorder:
         self._cmd: dict[int, int] = {}
         self._state: dict[int, int] = {}
         for m in motors:
-            self._cmd[m] = self._w.register_channel(f"/motor/{m}/command", "json", sid["ballbot.MotorCommand"], {"motor": str(m)})
-            self._state[m] = self._w.register_channel(f"/motor/{m}/state", "json", sid["ballbot.MotorState"], {"motor": str(m)})
+            self._cmd[m] = self._w.register_channel(
+                f"/motor/{m}/command", "json", sid["ballbot.MotorCommand"], {"motor": str(m)}
+            )
+            self._state[m] = self._w.register_channel(
+                f"/motor/{m}/state", "json", sid["ballbot.MotorState"], {"motor": str(m)}
+            )
         self._raw = self._w.register_channel("/can/raw", "json", sid["ballbot.CanFrame"])
         self._events = self._w.register_channel("/events", "json", sid["ballbot.Event"])
         self._last_flush = time.perf_counter()
@@ -148,25 +175,83 @@ class McapRecorder:
         self._w.add_message(channel, ns, _DUMPS(payload).encode(), ns)
         self.messages += 1
 
-    def command(self, motor: int, seq: int, t_host: float, tau: float, tau_requested: float,
-                phase: str = "experiment", angle: float = 0.0, velocity: float = 0.0,
-                kp: float = 0.0, kd: float = 0.0) -> None:
-        self._add(self._cmd[motor], t_host, {
-            "seq": seq, "t_host": t_host, "motor": motor, "tau": tau, "tau_requested": tau_requested,
-            "angle": angle, "velocity": velocity, "kp": kp, "kd": kd, "phase": phase})
+    def command(
+        self,
+        motor: int,
+        seq: int,
+        t_host: float,
+        tau: float,
+        tau_requested: float,
+        phase: str = "experiment",
+        angle: float = 0.0,
+        velocity: float = 0.0,
+        kp: float = 0.0,
+        kd: float = 0.0,
+    ) -> None:
+        self._add(
+            self._cmd[motor],
+            t_host,
+            {
+                "seq": seq,
+                "t_host": t_host,
+                "motor": motor,
+                "tau": tau,
+                "tau_requested": tau_requested,
+                "angle": angle,
+                "velocity": velocity,
+                "kp": kp,
+                "kd": kd,
+                "phase": phase,
+            },
+        )
 
-    def state(self, motor: int, seq: int, t_host: float, t_device: float | None, q: float, angle: float,
-              qd: float, tau: float, temp_c: float, mode: int, faults: int) -> None:
-        self._add(self._state[motor], t_host, {
-            "seq": seq, "t_host": t_host, "t_device": t_device, "motor": motor, "q": q, "angle": angle,
-            "qd": qd, "tau": tau, "temp_c": temp_c, "mode": mode, "faults": faults})
+    def state(
+        self,
+        motor: int,
+        seq: int,
+        t_host: float,
+        t_device: float | None,
+        q: float,
+        angle: float,
+        qd: float,
+        tau: float,
+        temp_c: float,
+        mode: int,
+        faults: int,
+    ) -> None:
+        self._add(
+            self._state[motor],
+            t_host,
+            {
+                "seq": seq,
+                "t_host": t_host,
+                "t_device": t_device,
+                "motor": motor,
+                "q": q,
+                "angle": angle,
+                "qd": qd,
+                "tau": tau,
+                "temp_c": temp_c,
+                "mode": mode,
+                "faults": faults,
+            },
+        )
 
     def frame(self, t_host: float, msg, direction: str) -> None:
         """Raw CAN frame (a ``can.Message``) sent ("tx") or received ("rx")."""
         if self.raw_frames:
-            self._add(self._raw, t_host, {
-                "t_host": t_host, "t_device": msg.timestamp if direction == "rx" else None, "dir": direction,
-                "id": msg.arbitration_id, "ext": msg.is_extended_id, "data": bytes(msg.data).hex()})
+            self._add(
+                self._raw,
+                t_host,
+                {
+                    "t_host": t_host,
+                    "t_device": msg.timestamp if direction == "rx" else None,
+                    "dir": direction,
+                    "id": msg.arbitration_id,
+                    "ext": msg.is_extended_id,
+                    "data": bytes(msg.data).hex(),
+                },
+            )
 
     def event(self, t_host: float, kind: str, message: str, motor: int | None = None) -> None:
         self._add(self._events, t_host, {"t_host": t_host, "kind": kind, "motor": motor, "message": message})
@@ -271,8 +356,12 @@ def read_mcap_raw(path: str | Path) -> dict[str, Any]:
     if not footer and not truncated_reason:
         truncated_reason = "no footer (file cut off after a complete record)"
     return {
-        "channels": channels, "schemas": schemas, "messages": messages, "metadata": metadata,
-        "truncated": bool(truncated_reason), "truncated_reason": truncated_reason,
+        "channels": channels,
+        "schemas": schemas,
+        "messages": messages,
+        "metadata": metadata,
+        "truncated": bool(truncated_reason),
+        "truncated_reason": truncated_reason,
     }
 
 
@@ -314,12 +403,16 @@ def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
 
         scale_json = base_meta.get("scaling")
         scale = ScaleTable(**scale_json) if isinstance(scale_json, dict) else None
-        frames = [(m["t_host"], m.get("t_device"), m["id"], bytes.fromhex(m["data"]), m["dir"] == "tx")
-                  for m in raw["messages"].get("/can/raw", []) if m.get("ext")]
+        frames = [
+            (m["t_host"], m.get("t_device"), m["id"], bytes.fromhex(m["data"]), m["dir"] == "tx")
+            for m in raw["messages"].get("/can/raw", [])
+            if m.get("ext")
+        ]
         if not frames:
             raise RecordingError(f"{path}: no raw CAN frames recorded (logged with raw frames off?)")
-        recs = frames_to_recordings(frames, motor_model, scale=scale, source=str(path), sha256=digest,
-                                    meta={**base_meta, "decoded_from": "raw"})
+        recs = frames_to_recordings(
+            frames, motor_model, scale=scale, source=str(path), sha256=digest, meta={**base_meta, "decoded_from": "raw"}
+        )
         if not recs:
             raise RecordingError(f"{path}: no command/feedback pairs in the raw CAN frames")
         return recs
@@ -338,12 +431,21 @@ def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
         meta = dict(base_meta)
         meta["motor_id"] = int(motor)
         meta["faults_seen"] = int(np.bitwise_or.reduce(np.array([s["faults"] for s in states], dtype=np.int64)))
-        out.append(Recording(
-            t=col["t_host"], tau_cmd=np.array([cmds[s["seq"]] for s in states], dtype=float),
-            q=col["q"], qd=col["qd"], tau_meas=col["tau"], temp_c=col["temp_c"],
-            t_device=None if any(v is None for v in t_dev) else np.array(t_dev, dtype=float),
-            motor=motor, meta=meta, source=str(path), sha256=digest,
-        ))
+        out.append(
+            Recording(
+                t=col["t_host"],
+                tau_cmd=np.array([cmds[s["seq"]] for s in states], dtype=float),
+                q=col["q"],
+                qd=col["qd"],
+                tau_meas=col["tau"],
+                temp_c=col["temp_c"],
+                t_device=None if any(v is None for v in t_dev) else np.array(t_dev, dtype=float),
+                motor=motor,
+                meta=meta,
+                source=str(path),
+                sha256=digest,
+            )
+        )
     if not out:
         raise RecordingError(f"{path}: state replies found but no matching commands; nothing to read")
     return out

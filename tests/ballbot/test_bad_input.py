@@ -162,8 +162,12 @@ def test_bad_option_is_one_line(capsys):
 
 def test_saturated_velocity_warns_and_still_fits(capsys, tmp_path):
     # Dv small and a high peak: the wheel exceeds the 50 rad/s full scale.
-    rec = synthetic_recording({"J": 6e-4, "Dc": 0.1, "Dv": 0.002}, RampExperiment(rate=0.1, peak=0.25), seed=2,
-                              sensor=SensorSpec(qd_noise=0.02))
+    rec = synthetic_recording(
+        {"J": 6e-4, "Dc": 0.1, "Dv": 0.002},
+        RampExperiment(rate=0.1, peak=0.25),
+        seed=2,
+        sensor=SensorSpec(qd_noise=0.02),
+    )
     assert np.max(np.abs(rec.qd)) >= 49.9
     code, out, err = run_fit(capsys, write(tmp_path, rec))
     assert code == 0

@@ -8,9 +8,16 @@ import pytest
 
 from ballbot.cli import main
 
-GOOD = {"schema": "ballbot-sysid/fit/1", "motor": "1", "model": "coulomb_viscous",
-        "params": {"J": {"value": 6e-4, "units": "kg m^2"}, "Dc": {"value": 0.1, "units": "N m"},
-                   "Dv": {"value": 0.005, "units": "N m s/rad"}}}
+GOOD = {
+    "schema": "ballbot-sysid/fit/1",
+    "motor": "1",
+    "model": "coulomb_viscous",
+    "params": {
+        "J": {"value": 6e-4, "units": "kg m^2"},
+        "Dc": {"value": 0.1, "units": "N m"},
+        "Dv": {"value": 0.005, "units": "N m s/rad"},
+    },
+}
 
 
 def _report(tmp_path, mutate):
@@ -40,8 +47,9 @@ CASES = [
 
 @pytest.mark.parametrize("label,mutate,field", CASES, ids=[c[0] for c in CASES])
 def test_bad_fit_report_names_field(tmp_path, capsys, label, mutate, field):
-    rc, err = _run(capsys, ["gen", "--fit", _report(tmp_path, mutate), "--out", str(tmp_path / "m.xml"),
-                            "--speed-seconds", "0"])
+    rc, err = _run(
+        capsys, ["gen", "--fit", _report(tmp_path, mutate), "--out", str(tmp_path / "m.xml"), "--speed-seconds", "0"]
+    )
     assert rc != 0
     assert len(err.splitlines()) == 1, err
     assert field in err
@@ -60,16 +68,19 @@ def test_missing_report_file(tmp_path, capsys):
     assert rc != 0 and "no such fit report" in err
 
 
-@pytest.mark.parametrize("override,field", [
-    ("wheel.n_rollers=2", "wheel.n_rollers"),
-    ("wheel.radius=0", "wheel.radius"),
-    ("wheel.radius=-0.05", "wheel.radius"),
-    ("ball.radius=110", "ball.radius"),  # mm instead of m
-    ("roller.fat_mass=16", "roller.fat_mass"),  # g instead of kg
-    ("wheel.zenith=45", "wheel.zenith"),  # degrees instead of radians
-    ("wheel.n_rollers=7", "wheel.n_rollers"),  # odd count cannot alternate
-    ("wheel.nope=1", "wheel"),
-])
+@pytest.mark.parametrize(
+    "override,field",
+    [
+        ("wheel.n_rollers=2", "wheel.n_rollers"),
+        ("wheel.radius=0", "wheel.radius"),
+        ("wheel.radius=-0.05", "wheel.radius"),
+        ("ball.radius=110", "ball.radius"),  # mm instead of m
+        ("roller.fat_mass=16", "roller.fat_mass"),  # g instead of kg
+        ("wheel.zenith=45", "wheel.zenith"),  # degrees instead of radians
+        ("wheel.n_rollers=7", "wheel.n_rollers"),  # odd count cannot alternate
+        ("wheel.nope=1", "wheel"),
+    ],
+)
 def test_bad_parameter_names_field(tmp_path, capsys, override, field):
     rc, err = _run(capsys, ["gen", "--set", override, "--out", str(tmp_path / "m.xml"), "--speed-seconds", "0"])
     assert rc != 0
@@ -79,6 +90,7 @@ def test_bad_parameter_names_field(tmp_path, capsys, override, field):
 
 def test_three_fits_needed_or_one(tmp_path, capsys):
     a = _report(tmp_path, lambda r: None)
-    rc, err = _run(capsys, ["gen", "--fit", a, "--fit", a, "--out", str(tmp_path / "m.xml"), "--speed-seconds", "0",
-                            "--no-tune"])
+    rc, err = _run(
+        capsys, ["gen", "--fit", a, "--fit", a, "--out", str(tmp_path / "m.xml"), "--speed-seconds", "0", "--no-tune"]
+    )
     assert rc != 0 and "--fit gave 2" in err

@@ -21,8 +21,11 @@ def _target():
 def test_every_tribology_effect_has_a_row():
     from tribology import effects
 
-    names = {c.name for c in vars(effects).values() if isinstance(c, type) and issubclass(c, effects.Effect)
-             and c is not effects.Effect}
+    names = {
+        c.name
+        for c in vars(effects).values()
+        if isinstance(c, type) and issubclass(c, effects.Effect) and c is not effects.Effect
+    }
     assert names <= set(EFFECTS), names - set(EFFECTS)
     assert "coulomb_viscous" in EFFECTS
 
@@ -69,8 +72,10 @@ def test_latency_row_delays_the_command():
 
 
 def test_stribeck_and_lugre_rows_compile_to_dcmotor():
-    for model, extra in (("coulomb_viscous+stribeck", {"Ds": 0.12, "ws": 1.0}),
-                         ("coulomb_viscous+lugre", {"sigma0": 20.0, "Fs": 0.12, "vs": 1.0})):
+    for model, extra in (
+        ("coulomb_viscous+stribeck", {"Ds": 0.12, "ws": 1.0}),
+        ("coulomb_viscous+lugre", {"sigma0": 20.0, "Fs": 0.12, "vs": 1.0}),
+    ):
         t = _target()
         apply_model(model, t, {**NOMINAL, **extra})
         m = t.spec.compile()
@@ -81,12 +86,15 @@ def test_stribeck_and_lugre_rows_compile_to_dcmotor():
         assert m.dof_frictionloss[dof] == 0.0
 
 
-@pytest.mark.parametrize("name,values", [
-    ("coulomb_asymmetry", {"Dc_pos": 0.12, "Dc_neg": 0.08}),
-    ("deadzone", {"width": 0.02}),
-    ("friction_drift", {"Dc_rate": 1e-3}),
-    ("position_dependent_friction", {"dDc_0": 0.01, "dDc_1": -0.01, "dDc_2": 0.0}),
-])
+@pytest.mark.parametrize(
+    "name,values",
+    [
+        ("coulomb_asymmetry", {"Dc_pos": 0.12, "Dc_neg": 0.08}),
+        ("deadzone", {"width": 0.02}),
+        ("friction_drift", {"Dc_rate": 1e-3}),
+        ("position_dependent_friction", {"dDc_0": 0.01, "dDc_1": -0.01, "dDc_2": 0.0}),
+    ],
+)
 def test_non_native_rows_say_so(name, values):
     assert not EFFECTS[name].native
     with pytest.raises(MappingError, match="no native MuJoCo element"):

@@ -68,8 +68,14 @@ def test_total_mass(model):
 
 def test_sensors_and_sites(model):
     m, _ = model
-    for s in ["imu_gyro", "imu_quat", "imu_acc", "B_vel", "iphone_pos",
-              *(f"wheel_{k}_{q}" for k in range(3) for q in ("pos", "vel", "torque"))]:
+    for s in [
+        "imu_gyro",
+        "imu_quat",
+        "imu_acc",
+        "B_vel",
+        "iphone_pos",
+        *(f"wheel_{k}_{q}" for k in range(3) for q in ("pos", "vel", "torque")),
+    ]:
         assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, s) >= 0, s
     for site in ("imu", "B", "iphone"):
         assert m.site_bodyid[m.site(site).id] == m.body("torso").id
@@ -95,13 +101,29 @@ def test_round_trip(tmp_path):
     path, info = generate(None, kind="robot", out=tmp_path / "robot.xml", speed_seconds=0)
     a = build_robot_spec(RobotParams()).compile()
     b = mujoco.MjModel.from_xml_path(str(path))
-    for size in ("nq", "nv", "nu", "na", "nbody", "njnt", "ngeom", "nsite", "nsensor", "nsensordata", "npair",
-                 "neq", "ntext", "nnumeric"):
+    for size in (
+        "nq",
+        "nv",
+        "nu",
+        "na",
+        "nbody",
+        "njnt",
+        "ngeom",
+        "nsite",
+        "nsensor",
+        "nsensordata",
+        "npair",
+        "neq",
+        "ntext",
+        "nnumeric",
+    ):
         assert getattr(a, size) == getattr(b, size), size
     np.testing.assert_allclose(a.body_mass, b.body_mass, rtol=1e-6)
     assert info["nq"] == b.nq and info["n_hinges"] == 49
     assert read_provenance(b)["kind"] == "robot"
-    importlib.import_module("mujoco.viewer")  # `python -m mujoco.viewer --mjcf MODEL.xml` needs a display; module present
+    importlib.import_module(
+        "mujoco.viewer"
+    )  # `python -m mujoco.viewer --mjcf MODEL.xml` needs a display; module present
 
 
 def test_bench_round_trip(tmp_path):
@@ -130,8 +152,8 @@ def test_virtual_joint_twin_presses_the_wheels_on_the_ball_like_the_free_robot(t
     vertical = [int(free.jnt_dofadr[j]) + 2 for j in joints]  # z velocity of torso and ball
     for _ in range(1000):  # settle upright (tilt and horizontal motion removed each step)
         mujoco.mj_step(free, d)
-        d.qpos[tq + 3:tq + 7] = d.qpos[bq + 3:bq + 7] = (1, 0, 0, 0)
-        d.qpos[tq:tq + 2] = d.qpos[bq:bq + 2] = 0.0
+        d.qpos[tq + 3 : tq + 7] = d.qpos[bq + 3 : bq + 7] = (1, 0, 0, 0)
+        d.qpos[tq : tq + 2] = d.qpos[bq : bq + 2] = 0.0
         vz = d.qvel[vertical].copy()
         d.qvel[:] = 0.0
         d.qvel[vertical] = vz

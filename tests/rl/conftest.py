@@ -60,17 +60,39 @@ def build_standin(
     o.solver = mujoco.mjtSolver.mjSOL_NEWTON
     o.noslip_iterations = 1
     wb = s.worldbody
-    wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.1],
-                condim=6, friction=[1.0, 0.01, 1e-4], contype=1, conaffinity=1)
+    wb.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[5, 5, 0.1],
+        condim=6,
+        friction=[1.0, 0.01, 1e-4],
+        contype=1,
+        conaffinity=1,
+    )
     ball = wb.add_body(name="ball", pos=[0, 0, R_BALL])
     ball.add_freejoint(name="ball_free")
-    ball.add_geom(name="ball_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[R_BALL, 0, 0],
-                  mass=3.0, condim=6, friction=[1.0, 0.01, 1e-4], solimp=[0.85, 0.99, 0.003, 0.5, 2],
-                  contype=1, conaffinity=1)
+    ball.add_geom(
+        name="ball_geom",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[R_BALL, 0, 0],
+        mass=3.0,
+        condim=6,
+        friction=[1.0, 0.01, 1e-4],
+        solimp=[0.85, 0.99, 0.003, 0.5, 2],
+        contype=1,
+        conaffinity=1,
+    )
     torso = wb.add_body(name="torso", pos=[0, 0, R_BALL])
     torso.add_freejoint(name="torso_free")
-    torso.add_geom(name="torso_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.08, 0.12, 0],
-                   pos=[0, 0, 0.32], mass=9.0, contype=0, conaffinity=0)
+    torso.add_geom(
+        name="torso_geom",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.08, 0.12, 0],
+        pos=[0, 0, 0.32],
+        mass=9.0,
+        contype=0,
+        conaffinity=0,
+    )
     torso.add_site(name="B", pos=[0, 0, 0])
     torso.add_site(name="imu", pos=[0, 0, 0.2])
     torso.add_site(name="iphone", pos=[0, 0, 0.5])
@@ -84,23 +106,42 @@ def build_standin(
         a = np.cross(n, d)
         rot = np.column_stack([n, d, a])  # wheel frame: x = n (out), y = d, z = axis
         wheel = torso.add_body(name=f"wheel_{w}", pos=list((R_BALL + r_wheel) * n), quat=_mat_to_quat(rot))
-        wheel.add_joint(name=f"wheel_{w}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                        damping=0.007, frictionloss=wheel_frictionloss, armature=0.002)
-        wheel.add_geom(name=f"wheel_{w}_hub", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.01, 0],
-                       mass=0.25, contype=0, conaffinity=0)
+        wheel.add_joint(
+            name=f"wheel_{w}",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 0, 1],
+            damping=0.007,
+            frictionloss=wheel_frictionloss,
+            armature=0.002,
+        )
+        wheel.add_geom(
+            name=f"wheel_{w}_hub",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[0.03, 0.01, 0],
+            mass=0.25,
+            contype=0,
+            conaffinity=0,
+        )
         for r in range(n_rollers):
             g = 2 * math.pi * r / n_rollers
             e = np.array([-math.cos(g), -math.sin(g), 0.0])  # radial, local wheel frame
             t = np.array([math.sin(g), -math.cos(g), 0.0])  # tangent = roller axis
             rb = wheel.add_body(name=f"roller_{w}_{r}", pos=list(R_HUB * e), quat=_quat_from_z(t))
-            rb.add_joint(name=f"roller_{w}_{r}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                         damping=1e-5, armature=1e-6)
-            rb.add_geom(name=f"roller_{w}_{r}_geom", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                        size=[R_ROLLER, half_len, 0], mass=0.01, condim=3, friction=[1.0, 0.005, 1e-4],
-                        contype=2, conaffinity=0)
+            rb.add_joint(
+                name=f"roller_{w}_{r}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], damping=1e-5, armature=1e-6
+            )
+            rb.add_geom(
+                name=f"roller_{w}_{r}_geom",
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                size=[R_ROLLER, half_len, 0],
+                mass=0.01,
+                condim=3,
+                friction=[1.0, 0.005, 1e-4],
+                contype=2,
+                conaffinity=0,
+            )
         if wheel_motors:
-            act = s.add_actuator(name=f"wheel_{w}_motor", target=f"wheel_{w}",
-                                 trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            act = s.add_actuator(name=f"wheel_{w}_motor", target=f"wheel_{w}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
             act.set_to_motor()
             act.ctrllimited = 1
             act.ctrlrange = [-5.5, 5.5]
@@ -110,12 +151,17 @@ def build_standin(
     if arms:
         head = torso.add_body(name="head", pos=[0, 0, 0.5])
         head.add_joint(name="head_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], armature=0.02)
-        head.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.02, 0.015, 0], mass=0.2,
-                      contype=0, conaffinity=0)
+        head.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.02, 0.015, 0], mass=0.2, contype=0, conaffinity=0)
         hp = head.add_body(name="head_p", pos=[0, 0, 0.03])
         hp.add_joint(name="head_pitch", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], armature=0.02)
-        hp.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.05, 0, 0], pos=[0.03, 0, 0.03], mass=0.6,
-                    contype=0, conaffinity=0)
+        hp.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[0.05, 0, 0],
+            pos=[0.03, 0, 0.03],
+            mass=0.6,
+            contype=0,
+            conaffinity=0,
+        )
         servos = [("head_yaw", 1.5), ("head_pitch", 0.8)]
         for side, sy in (("left", 1.0), ("right", -1.0)):
             parent = torso
@@ -123,10 +169,17 @@ def build_standin(
             axes = [[0, 1, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]]
             for k in range(4):
                 body = parent.add_body(name=f"arm_{side}_{k + 1}", pos=pos)
-                body.add_joint(name=f"arm_{side}_{k + 1}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axes[k],
-                               armature=0.02)
-                body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[0.02, 0.04, 0], pos=[0, 0, -0.05],
-                              mass=0.35, contype=0, conaffinity=0)
+                body.add_joint(
+                    name=f"arm_{side}_{k + 1}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axes[k], armature=0.02
+                )
+                body.add_geom(
+                    type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                    size=[0.02, 0.04, 0],
+                    pos=[0, 0, -0.05],
+                    mass=0.35,
+                    contype=0,
+                    conaffinity=0,
+                )
                 servos.append((f"arm_{side}_{k + 1}", 1.5))
                 parent, pos = body, [0, 0, -0.1]
         for jname, lim in servos:
@@ -137,6 +190,7 @@ def build_standin(
             act.forcelimited = 1
             act.forcerange = [-17, 17]
     if sensors:
+
         def sensor(name: str, typ, objtype, objname: str) -> None:
             s.add_sensor(name=name, type=typ, objtype=objtype, objname=objname)
 
@@ -149,8 +203,7 @@ def build_standin(
         for w in range(3):
             sensor(f"wheel_{w}_pos", mujoco.mjtSensor.mjSENS_JOINTPOS, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}")
             sensor(f"wheel_{w}_vel", mujoco.mjtSensor.mjSENS_JOINTVEL, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}")
-            sensor(f"wheel_{w}_torque", mujoco.mjtSensor.mjSENS_JOINTACTFRC, mujoco.mjtObj.mjOBJ_JOINT,
-                   f"wheel_{w}")
+            sensor(f"wheel_{w}_torque", mujoco.mjtSensor.mjSENS_JOINTACTFRC, mujoco.mjtObj.mjOBJ_JOINT, f"wheel_{w}")
     return s
 
 

@@ -26,9 +26,13 @@ def test_evaluate_process_pool_writes_table_and_plot(robot_xml, tmp_path):
 
 
 def test_markdown_layout_has_both_tasks():
-    table = {"controller": "lqr", "cells": {
-        "velocity/1": {"level": 1, "success_rate": 100.0, "mae": [1.0, 2.0, 3.0], "std": [4.0, 5.0, 6.0]},
-        "station/1": {"level": 1, "success_rate": 50.0, "range_cm": 8.25, "speed_cm_s": None}}}
+    table = {
+        "controller": "lqr",
+        "cells": {
+            "velocity/1": {"level": 1, "success_rate": 100.0, "mae": [1.0, 2.0, 3.0], "std": [4.0, 5.0, 6.0]},
+            "station/1": {"level": 1, "success_rate": 50.0, "range_cm": 8.25, "speed_cm_s": None},
+        },
+    }
     md = markdown_table(table)
     row = md.splitlines()[2]
     assert "| 100 | 1.0 2.0 3.0 | 4.0 5.0 6.0 | 50 | 8.2 | / |" in row
@@ -37,8 +41,26 @@ def test_markdown_layout_has_both_tasks():
 
 def test_cli_eval_station_json(robot_xml, tmp_path, capsys):
     out = tmp_path / "e.json"
-    rc = main(["eval", "--controller", "lqr", "--task", "station", "--level", "2", "--trials", "2", "--seed", "1",
-               "--model", str(robot_xml), "--json", str(out), "--no-progress"])
+    rc = main(
+        [
+            "eval",
+            "--controller",
+            "lqr",
+            "--task",
+            "station",
+            "--level",
+            "2",
+            "--trials",
+            "2",
+            "--seed",
+            "1",
+            "--model",
+            str(robot_xml),
+            "--json",
+            str(out),
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     j = json.loads(out.read_text())
     cell = j["cells"]["station/2"]
@@ -51,11 +73,26 @@ def test_cli_eval_policy_path_needs_rl_envs(robot_xml, tmp_path, capsys):
 
     policy = tmp_path / "policy.zip"
     policy.write_bytes(b"not a policy")
-    rc = main(["eval", "--controller", str(policy), "--task", "velocity", "--level", "1", "--trials", "1",
-               "--model", str(robot_xml)])
+    rc = main(
+        [
+            "eval",
+            "--controller",
+            str(policy),
+            "--task",
+            "velocity",
+            "--level",
+            "1",
+            "--trials",
+            "1",
+            "--model",
+            str(robot_xml),
+        ]
+    )
     err = capsys.readouterr().err.strip()
     if importlib.util.find_spec("stable_baselines3") is None:
-        assert rc == 2 and err.splitlines() == ["ballbot eval: error: policy evaluation needs the RL extra: pip install -e '.[rl]'"]
+        assert rc == 2 and err.splitlines() == [
+            "ballbot eval: error: policy evaluation needs the RL extra: pip install -e '.[rl]'"
+        ]
     else:  # the RL extra present: a bogus file must still be refused in one line
         assert rc != 0 and len(err.splitlines()) == 1
 
@@ -72,8 +109,28 @@ def test_demo_hook(robot_xml):
 
 def test_cli_eval_rest_reset_is_recorded(robot_xml, tmp_path, capsys):
     out = tmp_path / "r.json"
-    rc = main(["eval", "--controller", "lqr", "--task", "velocity", "--level", "1", "--trials", "2", "--seed", "4",
-               "--model", str(robot_xml), "--velocity-reset", "rest", "--json", str(out), "--no-progress"])
+    rc = main(
+        [
+            "eval",
+            "--controller",
+            "lqr",
+            "--task",
+            "velocity",
+            "--level",
+            "1",
+            "--trials",
+            "2",
+            "--seed",
+            "4",
+            "--model",
+            str(robot_xml),
+            "--velocity-reset",
+            "rest",
+            "--json",
+            str(out),
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     j = json.loads(out.read_text())
     assert j["velocity_reset"] == "rest" and j["cells"]["velocity/1"]["success_rate"] == 100.0
@@ -89,11 +146,13 @@ def test_evaluate_runs_the_trials_of_the_chosen_reset(robot_xml):
     roll = evaluate(robot_xml, f, ["velocity"], [1], trials=2, seed=4, workers=1, progress=False)
     r_rest, r_roll = rest["_results"][("velocity", 1)], roll["_results"][("velocity", 1)]
     assert all(r.spec.v == (0.0, 0.0) and r.spec.velocity_reset == "rest" for r in r_rest)
-    assert all(r.spec.velocity_reset == "rolling" for r in r_roll) and any(abs(x) > 0.05 for r in r_roll for x in r.spec.v)
+    assert all(r.spec.velocity_reset == "rolling" for r in r_roll) and any(
+        abs(x) > 0.05 for r in r_roll for x in r.spec.v
+    )
     # the first recorded velocity follows the reset: near rest versus the sampled initial velocity
     v0_rest = max(float(np.abs(r.v_body[0]).max()) for r in r_rest)
     v0_roll = max(float(np.abs(r.v_body[0]).max()) for r in r_roll)
     assert v0_rest < 0.05 < v0_roll
     c = rest["cells"]["velocity/1"]
     e = np.concatenate([(r.v_body - np.asarray(r.spec.command[:2])) * 100.0 for r in r_rest])
-    assert np.array(c["std"][:2]) ** 2 + np.array(c["mean"][:2]) ** 2 == pytest.approx((e ** 2).mean(0), rel=1e-9)
+    assert np.array(c["std"][:2]) ** 2 + np.array(c["mean"][:2]) ** 2 == pytest.approx((e**2).mean(0), rel=1e-9)

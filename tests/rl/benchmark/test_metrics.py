@@ -11,8 +11,12 @@ from rl.benchmark.metrics import station_metrics, tracking_errors, velocity_metr
 
 
 def _vt(v, wz, cmd, success=True):
-    return SimpleNamespace(v_body=np.asarray(v, float), wz_body=np.asarray(wz, float), success=success,
-                           spec=SimpleNamespace(command=cmd, goal=(0.0, 0.0, 0.0)))
+    return SimpleNamespace(
+        v_body=np.asarray(v, float),
+        wz_body=np.asarray(wz, float),
+        success=success,
+        spec=SimpleNamespace(command=cmd, goal=(0.0, 0.0, 0.0)),
+    )
 
 
 def test_tracking_errors_units():

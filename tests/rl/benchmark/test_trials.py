@@ -105,14 +105,28 @@ def test_domain_randomization_is_pure(robot_xml):
 def test_reset_realizes_the_spec(robot_xml):
     m = mujoco.MjModel.from_xml_path(str(robot_xml))
     idx = RobotIndex.from_model(m)
-    s = TrialSpec(task="station", level=3, trial=0, seed=1, command=(0, 0, 0), goal=(0, 0, 0), yaw=0.4,
-                  roll=math.radians(3), pitch=math.radians(-2), xy=(0.2, -0.1), v=(0.3, -0.2), w=(0.0, 0.0, 0.05),
-                  arm_targets=None, torsion=None, horizon=10)
+    s = TrialSpec(
+        task="station",
+        level=3,
+        trial=0,
+        seed=1,
+        command=(0, 0, 0),
+        goal=(0, 0, 0),
+        yaw=0.4,
+        roll=math.radians(3),
+        pitch=math.radians(-2),
+        xy=(0.2, -0.1),
+        v=(0.3, -0.2),
+        w=(0.0, 0.0, 0.05),
+        arm_targets=None,
+        torsion=None,
+        horizon=10,
+    )
     d = reset_trial(m, s, idx)
     roll, pitch, yaw = euler_zyx(d.xmat[idx.torso].reshape(3, 3))
     assert (roll, pitch, yaw) == pytest.approx((s.roll, s.pitch, s.yaw), abs=1e-6)
     assert d.xpos[idx.ball][:2] == pytest.approx(s.xy, abs=1e-6)
-    assert d.qvel[idx.ball_dadr:idx.ball_dadr + 2] == pytest.approx(s.v, abs=1e-9)
+    assert d.qvel[idx.ball_dadr : idx.ball_dadr + 2] == pytest.approx(s.v, abs=1e-9)
     assert d.ncon >= 4  # ball on the floor and on every wheel
 
 
@@ -152,11 +166,11 @@ def test_torso_reset_moves_only_the_torso_and_rolling_rolls_the_ball(robot_xml):
     spec = dataclasses.replace(base, v=(0.3, -0.2), w=(0.0, 0.05, 0.1))
     d = reset_trial(m, dataclasses.replace(spec, velocity_reset="torso"), idx)
     w_world = d.xmat[idx.torso].reshape(3, 3) @ np.array(spec.w)
-    lin = d.qvel[idx.torso_dadr:idx.torso_dadr + 3] + np.cross(w_world, d.xpos[idx.ball] - d.xpos[idx.torso])
+    lin = d.qvel[idx.torso_dadr : idx.torso_dadr + 3] + np.cross(w_world, d.xpos[idx.ball] - d.xpos[idx.torso])
     assert lin[:2] == pytest.approx(spec.v, abs=1e-9) and lin[2] == pytest.approx(0.0, abs=1e-9)
-    assert d.qvel[idx.torso_dadr + 3:idx.torso_dadr + 6] == pytest.approx(spec.w, abs=1e-12)
+    assert d.qvel[idx.torso_dadr + 3 : idx.torso_dadr + 6] == pytest.approx(spec.w, abs=1e-12)
     others = np.delete(d.qvel, np.arange(idx.torso_dadr, idx.torso_dadr + 6))
     assert np.abs(others).max() == 0.0  # ball, wheels, rollers and arms at rest
     d = reset_trial(m, spec, idx)  # rolling: the ball carries v and the wheels turn
-    assert d.qvel[idx.ball_dadr:idx.ball_dadr + 2] == pytest.approx(spec.v, abs=1e-9)
+    assert d.qvel[idx.ball_dadr : idx.ball_dadr + 2] == pytest.approx(spec.v, abs=1e-9)
     assert np.abs(d.qvel[list(idx.wheel_dofs)]).max() > 0.1

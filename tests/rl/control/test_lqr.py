@@ -34,8 +34,9 @@ def test_design_is_controllable_and_stable(robot):
 def test_lqr_keeps_robot_upright_10s_from_3deg_tilt(robot):
     m, d = robot
     spec = make_trials("station", 1, 1, 0, m)[0]
-    spec = dataclasses.replace(spec, xy=(0.0, 0.0), v=(0.0, 0.0), w=(0.0, 0.0, 0.0), yaw=0.0,
-                               roll=math.radians(3.0), pitch=0.0, horizon=1000)  # 10 s at 100 Hz, gyro noise on
+    spec = dataclasses.replace(
+        spec, xy=(0.0, 0.0), v=(0.0, 0.0), w=(0.0, 0.0, 0.0), yaw=0.0, roll=math.radians(3.0), pitch=0.0, horizon=1000
+    )  # 10 s at 100 Hz, gyro noise on
     r = run_trial(m, spec, LQRController.from_design(d))
     assert r.success and r.steps == 1000
     tilt = np.degrees(np.abs(r.tilt - np.array(d.z_eq[2:4])).max(axis=1))
@@ -50,15 +51,17 @@ def test_linearization_matches_nonlinear_rollout(robot_xml):
     d0 = upright_data(m, idx, tilt=balance_tilt(m, idx))
     lin = linearize(m, d0)
     z_eq = reduced_state(m, d0, idx)
-    cases = {"tilt": (np.r_[0, 0, 0.0087, -0.0052, 0, 0, 0, 0, 0, 0], np.zeros(3)),
-             "velocity": (np.r_[0, 0, 0, 0, 0, 0.02, -0.01, 0, 0, 0.02], np.zeros(3)),
-             "torque": (np.zeros(10), np.array([0.2, -0.1, 0.05]))}
+    cases = {
+        "tilt": (np.r_[0, 0, 0.0087, -0.0052, 0, 0, 0, 0, 0, 0], np.zeros(3)),
+        "velocity": (np.r_[0, 0, 0, 0, 0, 0.02, -0.01, 0, 0, 0.02], np.zeros(3)),
+        "torque": (np.zeros(10), np.array([0.2, -0.1, 0.05])),
+    }
     for name, (z0, u) in cases.items():
         d = mujoco.MjData(m)
         mujoco.mj_copyData(d, m, d0)
         dx = lin.L @ z0
-        mujoco.mj_integratePos(m, d.qpos, dx[:m.nv], 1.0)
-        d.qvel[:] += dx[m.nv:2 * m.nv]
+        mujoco.mj_integratePos(m, d.qpos, dx[: m.nv], 1.0)
+        d.qvel[:] += dx[m.nv : 2 * m.nv]
         d.ctrl[list(idx.wheel_actuators)] = u
         zl = z0.copy()
         for k in range(5):  # 50 ms
@@ -163,8 +166,14 @@ def test_balance_first_saturation_recovers_tilts_that_per_wheel_clipping_loses(r
     from rl.control.lqr import friction_feedforward
 
     m, _ = robot
-    opts = {"static": True, "com_tilt": True, "turn_lean": True, "vel_clamp": 0.45, "torque_limit": 2.5,
-            "friction_ff": friction_feedforward(m)}
+    opts = {
+        "static": True,
+        "com_tilt": True,
+        "turn_lean": True,
+        "vel_clamp": 0.45,
+        "torque_limit": 2.5,
+        "friction_ff": friction_feedforward(m),
+    }
     fac = lqr_factory(m, "wz=150")
     first = dataclasses.replace(fac, options=tuple({**opts, "saturation": "balance_first"}.items()))
     clip = dataclasses.replace(fac, options=tuple({**opts, "saturation": "clip"}.items()))

@@ -22,8 +22,9 @@ from rl.randomization import DomainRandomization, domain_randomize, ranges_from_
 def vj_xml(tmp_path_factory):
     import model_gen
 
-    p, _ = model_gen.generate(None, kind="robot", virtual_joint=True, out=tmp_path_factory.mktemp("vj") / "vj.xml",
-                              speed_seconds=0.0)
+    p, _ = model_gen.generate(
+        None, kind="robot", virtual_joint=True, out=tmp_path_factory.mktemp("vj") / "vj.xml", speed_seconds=0.0
+    )
     return str(p)
 
 
@@ -54,8 +55,18 @@ def test_arm_obs_ablation_shape(vj_xml):
 
 
 def test_velocity_reward_terms_match_paper():
-    s = dict(v_xy=[0.1, 0.0], cmd=[0.2, -0.1, 0.3], w=[0.5, -0.2, 0.25], roll=0.0, pitch=0.0, pos_err=[0, 0],
-             yaw_err=0.0, a=[0.5, 0.5, -0.5], a_prev=[0.0, 0.0, 0.5], healthy=True)
+    s = dict(
+        v_xy=[0.1, 0.0],
+        cmd=[0.2, -0.1, 0.3],
+        w=[0.5, -0.2, 0.25],
+        roll=0.0,
+        pitch=0.0,
+        pos_err=[0, 0],
+        yaw_err=0.0,
+        a=[0.5, 0.5, -0.5],
+        a_prev=[0.0, 0.0, 0.5],
+        healthy=True,
+    )
     t = reward_terms("velocity", EnvConfig(task="velocity"), s)
     assert t["lin_vel"] == pytest.approx(math.exp(-(0.1**2 + 0.1**2) / 0.07**2))
     assert t["yaw_vel"] == pytest.approx(math.exp(-(0.05**2) / 0.07**2))
@@ -63,28 +74,58 @@ def test_velocity_reward_terms_match_paper():
     assert t["torque"] == pytest.approx(0.75)
     assert t["action_rate"] == pytest.approx(0.25 + 0.25 + 1.0)
     assert t["alive"] == 1.0
-    assert REWARD_WEIGHTS["velocity"] == {"lin_vel": 0.5, "yaw_vel": 0.5, "ang_vel": -0.1, "torque": -0.1,
-                                          "action_rate": -0.1, "alive": 1.0}
+    assert REWARD_WEIGHTS["velocity"] == {
+        "lin_vel": 0.5,
+        "yaw_vel": 0.5,
+        "ang_vel": -0.1,
+        "torque": -0.1,
+        "action_rate": -0.1,
+        "alive": 1.0,
+    }
     tanh = reward_terms("velocity", EnvConfig(task="velocity", kernel="tanh", sigma=0.1), {**s, "healthy": False})
     assert tanh["lin_vel"] == pytest.approx(1 - math.tanh(math.sqrt(0.02) / 0.1)) and tanh["alive"] == 0.0
 
 
 def test_station_reward_terms_match_paper():
-    s = dict(v_xy=[0, 0], cmd=[0, 0, 0], w=[0.1, 0.2, -0.2], roll=0.1, pitch=-0.2, pos_err=[0.3, -0.4],
-             yaw_err=0.5, a=[1.0, 0.0, 0.0], a_prev=[0.0, 0.0, 0.0], healthy=True)
+    s = dict(
+        v_xy=[0, 0],
+        cmd=[0, 0, 0],
+        w=[0.1, 0.2, -0.2],
+        roll=0.1,
+        pitch=-0.2,
+        pos_err=[0.3, -0.4],
+        yaw_err=0.5,
+        a=[1.0, 0.0, 0.0],
+        a_prev=[0.0, 0.0, 0.0],
+        healthy=True,
+    )
     t = reward_terms("station", EnvConfig(task="station"), s)
     assert t["pos_heading"] == pytest.approx(1 - math.tanh(math.sqrt(0.09 + 0.16 + 0.25)))
     assert t["ang_vel"] == pytest.approx(0.09) and t["tilt"] == pytest.approx(0.05)
     assert t["torque"] == pytest.approx(1.0) and t["action_rate"] == pytest.approx(1.0)
-    assert REWARD_WEIGHTS["station"] == {"pos_heading": 1.0, "ang_vel": -0.001, "tilt": -0.001, "torque": -0.01,
-                                         "action_rate": -0.01, "alive": 1.0}
+    assert REWARD_WEIGHTS["station"] == {
+        "pos_heading": 1.0,
+        "ang_vel": -0.001,
+        "tilt": -0.001,
+        "torque": -0.01,
+        "action_rate": -0.01,
+        "alive": 1.0,
+    }
 
 
 def test_termination_beyond_20_degrees(vj_xml):
     env = BallbotEnv("velocity", EnvConfig(task="velocity", model_path=vj_xml))
     env.reset(seed=0)
-    env.data = reset_state(env.model, env.n, np.zeros(10), np.zeros(2), (math.radians(21), 0.0, 0.0), np.zeros(2),
-                           np.zeros(3), settle_steps=20)
+    env.data = reset_state(
+        env.model,
+        env.n,
+        np.zeros(10),
+        np.zeros(2),
+        (math.radians(21), 0.0, 0.0),
+        np.zeros(2),
+        np.zeros(3),
+        settle_steps=20,
+    )
     _, r, term, trunc, info = env.step(np.zeros(3))
     assert term and not trunc and info["reward_terms"]["alive"] == 0.0
 
@@ -117,8 +158,7 @@ def test_reset_distribution_and_masked_commands(vj_xml):
 def test_reset_velocity_rolls_without_slip(vj_xml):
     env = BallbotEnv("station", EnvConfig(task="station", model_path=vj_xml))
     m = env.model
-    d = reset_state(m, env.n, np.zeros(10), np.array([0.2, -0.1]), (0.0, 0.0, 0.3), np.array([0.3, -0.2]),
-                    np.zeros(3))
+    d = reset_state(m, env.n, np.zeros(10), np.array([0.2, -0.1]), (0.0, 0.0, 0.3), np.array([0.3, -0.2]), np.zeros(3))
     v6 = np.zeros(6)
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, env.n.ball, v6, 0)
     assert v6[3:5] == pytest.approx([0.3, -0.2], abs=1e-6)
@@ -175,8 +215,9 @@ def test_observation_map_matches_benchmark_sensors(robot_xml):
             mujoco.mj_step(m, d)
         prev = np.array([0.5, -1.0, 2.0])
         o = observe(m, d, idx, spec, np.random.default_rng(0), prev)
-        pc = PolicyController(LoadedPolicy({"task": task, "torque_limit": 5.5, "env": {}}, [], np.zeros(1),
-                                           np.ones(1), 10.0, 1e-8))
+        pc = PolicyController(
+            LoadedPolicy({"task": task, "torque_limit": 5.5, "env": {}}, [], np.zeros(1), np.ones(1), 10.0, 1e-8)
+        )
         pc.reset(spec, calib)
         env = BallbotEnv(task, EnvConfig(task=task, model_path=str(robot_xml), gyro_noise=0.0))
         env.data, env.command, env.prev_a = d, np.asarray(spec.command), prev / 5.5

@@ -21,8 +21,18 @@ EASY = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10)
 def policies(tmp_path_factory, robot_xml):
     root = tmp_path_factory.mktemp("pol")
     for task in ("velocity", "station"):
-        train(task, root / task, model=str(robot_xml), steps=128, seed=0, n_envs=1, progress=False, subproc=False,
-              overrides=EASY, ppo=dict(n_steps=128, batch_size=64, n_epochs=1))
+        train(
+            task,
+            root / task,
+            model=str(robot_xml),
+            steps=128,
+            seed=0,
+            n_envs=1,
+            progress=False,
+            subproc=False,
+            overrides=EASY,
+            ppo=dict(n_steps=128, batch_size=64, n_epochs=1),
+        )
     return root
 
 
@@ -100,14 +110,43 @@ def test_model_torque_limit_mismatch_refused(policies, tmp_path, robot_xml):
 
 def test_cli_eval_runs_policy_and_refuses_mismatch(policies, robot_xml, tmp_path, capsys):
     out = tmp_path / "e.json"
-    rc = main(["eval", "--controller", str(policies / "station"), "--task", "station", "--level", "1", "--trials", "2",
-               "--model", str(robot_xml), "--json", str(out), "--no-progress", "--workers", "2"])
+    rc = main(
+        [
+            "eval",
+            "--controller",
+            str(policies / "station"),
+            "--task",
+            "station",
+            "--level",
+            "1",
+            "--trials",
+            "2",
+            "--model",
+            str(robot_xml),
+            "--json",
+            str(out),
+            "--no-progress",
+            "--workers",
+            "2",
+        ]
+    )
     assert rc == 0
     cell = json.loads(out.read_text())["cells"]["station/1"]
     assert cell["trials"] == 2 and len(cell["per_trial"]) == 2  # forked workers run the numpy actor
     capsys.readouterr()
-    rc = main(["eval", "--controller", str(policies / "station"), "--task", "velocity", "--level", "1",
-               "--model", str(robot_xml)])
+    rc = main(
+        [
+            "eval",
+            "--controller",
+            str(policies / "station"),
+            "--task",
+            "velocity",
+            "--level",
+            "1",
+            "--model",
+            str(robot_xml),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc != 0 and len(err) == 1 and "not 'velocity'" in err[0]
 

@@ -83,8 +83,9 @@ def test_fit_actor_reproduces_a_smooth_map():
 
 def test_dagger_student_imitates_the_teacher(teacher, robot_xml):
     m, fac = teacher
-    ws = dagger("station", robot_xml, fac, TAU, iterations=2, trials_per_level=2, levels=(1,), horizon=150,
-                workers=1, epochs=60)
+    ws = dagger(
+        "station", robot_xml, fac, TAU, iterations=2, trials_per_level=2, levels=(1,), horizon=150, workers=1, epochs=60
+    )
     h = ws.history
     assert [r["beta"] for r in h] == [1.0, 0.0] and h[0]["teacher_success"] == 1.0
     assert ws.samples == ws.env_steps == sum(r["new_samples"] for r in h)
@@ -97,23 +98,61 @@ def test_dagger_student_imitates_the_teacher(teacher, robot_xml):
 
 def test_transient_trials_add_the_first_steps_of_more_initial_states(teacher, robot_xml):
     m, fac = teacher
-    ws = dagger("station", robot_xml, fac, TAU, iterations=1, trials_per_level=1, levels=(1, 3), horizon=40,
-                workers=1, epochs=1, transient_trials_per_level=2, transient_horizon=15)
+    ws = dagger(
+        "station",
+        robot_xml,
+        fac,
+        TAU,
+        iterations=1,
+        trials_per_level=1,
+        levels=(1, 3),
+        horizon=40,
+        workers=1,
+        epochs=1,
+        transient_trials_per_level=2,
+        transient_horizon=15,
+    )
     # per level: one trial of 40 steps and two of 15 (the teacher survives all of them)
     assert ws.history[0]["trials"] == 6 and ws.env_steps == ws.samples == 2 * (40 + 2 * 15)
     assert ws.history[0]["transient_trials"] == 4
     with pytest.raises(ValueError, match="horizon >= 1"):
-        dagger("station", robot_xml, fac, TAU, iterations=1, trials_per_level=1, levels=(1,), workers=1,
-               transient_trials_per_level=1, transient_horizon=0)
+        dagger(
+            "station",
+            robot_xml,
+            fac,
+            TAU,
+            iterations=1,
+            trials_per_level=1,
+            levels=(1,),
+            workers=1,
+            transient_trials_per_level=1,
+            transient_horizon=0,
+        )
 
 
 def test_warm_started_training_keeps_the_actor_during_critic_warmup(tmp_path, robot_xml):
     out = tmp_path / "run"
     easy = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10)
-    cfg = train("velocity", out, model=str(robot_xml), steps=256, seed=0, n_envs=2, progress=False, subproc=False,
-                overrides=easy, ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0),
-                warm_start=dict(iterations=1, trials_per_level=1, levels=[1], horizon=60, critic_warmup_rollouts=1,
-                                transient_trials_per_level=0))
+    cfg = train(
+        "velocity",
+        out,
+        model=str(robot_xml),
+        steps=256,
+        seed=0,
+        n_envs=2,
+        progress=False,
+        subproc=False,
+        overrides=easy,
+        ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0),
+        warm_start=dict(
+            iterations=1,
+            trials_per_level=1,
+            levels=[1],
+            horizon=60,
+            critic_warmup_rollouts=1,
+            transient_trials_per_level=0,
+        ),
+    )
     w = cfg["warm_start"]
     assert cfg["train_model_kind"] == "virtual joint"
     assert w["teacher"] == "lqr-static" and w["env_steps"] == 60 and cfg["env_steps_total"] == cfg["steps_done"] + 60
@@ -138,11 +177,18 @@ def test_load_into_ppo_matches_the_numpy_student(tmp_path, robot_xml, teacher):
     from rl.envs.env import BallbotEnv
 
     m, fac = teacher
-    ws = dagger("velocity", robot_xml, fac, TAU, iterations=1, trials_per_level=1, levels=(1,), horizon=50,
-                workers=1, epochs=5)
+    ws = dagger(
+        "velocity", robot_xml, fac, TAU, iterations=1, trials_per_level=1, levels=(1,), horizon=50, workers=1, epochs=5
+    )
     venv = VecNormalize(DummyVecEnv([lambda: BallbotEnv("velocity", EnvConfig(settle_steps=5))]))
-    agent = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu",
-                policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=torch.nn.Tanh))
+    agent = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=64,
+        batch_size=64,
+        device="cpu",
+        policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=torch.nn.Tanh),
+    )
     load_into_ppo(agent, ws, venv, log_std=-1.5)
     student = ws.as_policy("velocity", TAU)
     rng = np.random.default_rng(1)
@@ -165,8 +211,15 @@ def test_friction_feedforward_uses_the_wheel_rates_of_the_measured_motion(teache
     # three wheels at 120 deg: a pure yaw turns them equally, a translation not at all on average
     assert np.ptp(J[:, 4]) < 1e-3 * np.abs(J[:, 4]).max() and np.abs(J[:, 4]).min() > 0.5
     assert abs(J[:, 0].sum()) < 1e-3 * np.abs(J[:, 0]).max() and abs(J[:, 1].sum()) < 1e-3 * np.abs(J[:, 1]).max()
-    spec = dataclasses.replace(make_trials("velocity", 1, 1, 5, m)[0], yaw=0.4, roll=0.0, pitch=0.0,
-                               v=(0.3, -0.2), w=(0.0, 0.0, 0.5), gyro_noise=0.0)
+    spec = dataclasses.replace(
+        make_trials("velocity", 1, 1, 5, m)[0],
+        yaw=0.4,
+        roll=0.0,
+        pitch=0.0,
+        v=(0.3, -0.2),
+        w=(0.0, 0.0, 0.5),
+        gyro_noise=0.0,
+    )
     d = reset_trial(m, spec)
     ctrl = fac(m)
     ctrl.reset(spec, calibrate(m, d, idx))
@@ -196,11 +249,26 @@ def test_turn_lean_tilts_into_the_centripetal_acceleration(teacher):
 def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imitation(tmp_path, robot_xml):
     out = tmp_path / "run"
     easy = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10, arm_obs=True)
-    cfg = train("station", out, model=str(robot_xml), steps=512, seed=0, n_envs=2, progress=False, subproc=False,
-                overrides=easy, ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0, target_kl=0.02,
-                                         gamma=0.995),
-                warm_start=dict(iterations=1, trials_per_level=1, levels=[4], horizon=60, critic_warmup_rollouts=1,
-                                transient_trials_per_level=0))
+    cfg = train(
+        "station",
+        out,
+        model=str(robot_xml),
+        steps=512,
+        seed=0,
+        n_envs=2,
+        progress=False,
+        subproc=False,
+        overrides=easy,
+        ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0, target_kl=0.02, gamma=0.995),
+        warm_start=dict(
+            iterations=1,
+            trials_per_level=1,
+            levels=[4],
+            horizon=60,
+            critic_warmup_rollouts=1,
+            transient_trials_per_level=0,
+        ),
+    )
     assert cfg["obs_dim"] == 24 and cfg["steps_done"] >= 512  # two rollouts: one critic-only, one PPO
     from stable_baselines3 import PPO
 
@@ -211,27 +279,33 @@ def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imita
     assert max(np.abs(W1 - W0).max() for (W0, _), (W1, _) in zip(before.layers, after.layers)) > 0.0
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--warm-start-iterations", "2"], "--warm-start-iterations needs --warm-start lqr"),
-    (["--warm-start", "lqr", "--resume"], "cannot be combined with --resume"),
-    (["--warm-start", "lqr", "--warm-start-iterations", "0"], "--warm-start-iterations must be at least 1"),
-    (["--learning-rate", "0"], "--learning-rate must be positive"),
-    (["--target-kl", "-0.01"], "--target-kl must be positive"),
-    (["--critic-warmup-rollouts", "5"], "--critic-warmup-rollouts needs --warm-start lqr"),
-    (["--warm-start", "lqr", "--critic-warmup-rollouts", "-1"], "--critic-warmup-rollouts must be 0 or more"),
-    (["--gamma", "1.5"], "--gamma must be in (0, 1]"),
-    (["--gamma", "0"], "--gamma must be in (0, 1]"),
-    (["--target-kl", "0"], "--target-kl must be positive"),
-    (["--resume", "--target-kl", "0.01", "--learning-rate", "1e-4"], "drop --learning-rate, --target-kl"),
-    (["--resume", "--free-ball"], "--resume keeps the run's own"),
-    (["--warm-start-trials", "4"], "--warm-start-trials needs --warm-start lqr"),
-    (["--warm-start-transient-trials", "4"], "--warm-start-transient-trials needs --warm-start lqr"),
-    (["--warm-start-epochs", "10"], "--warm-start-epochs needs --warm-start lqr"),
-    (["--warm-start", "lqr", "--warm-start-trials", "0"], "--warm-start-trials must be at least 1"),
-    (["--warm-start", "lqr", "--warm-start-transient-trials", "-1"], "--warm-start-transient-trials must be at least 0"),
-    (["--warm-start", "lqr", "--warm-start-epochs", "0"], "--warm-start-epochs must be at least 1"),
-    (["--torque-limit", "0"], "--torque-limit must be positive"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--warm-start-iterations", "2"], "--warm-start-iterations needs --warm-start lqr"),
+        (["--warm-start", "lqr", "--resume"], "cannot be combined with --resume"),
+        (["--warm-start", "lqr", "--warm-start-iterations", "0"], "--warm-start-iterations must be at least 1"),
+        (["--learning-rate", "0"], "--learning-rate must be positive"),
+        (["--target-kl", "-0.01"], "--target-kl must be positive"),
+        (["--critic-warmup-rollouts", "5"], "--critic-warmup-rollouts needs --warm-start lqr"),
+        (["--warm-start", "lqr", "--critic-warmup-rollouts", "-1"], "--critic-warmup-rollouts must be 0 or more"),
+        (["--gamma", "1.5"], "--gamma must be in (0, 1]"),
+        (["--gamma", "0"], "--gamma must be in (0, 1]"),
+        (["--target-kl", "0"], "--target-kl must be positive"),
+        (["--resume", "--target-kl", "0.01", "--learning-rate", "1e-4"], "drop --learning-rate, --target-kl"),
+        (["--resume", "--free-ball"], "--resume keeps the run's own"),
+        (["--warm-start-trials", "4"], "--warm-start-trials needs --warm-start lqr"),
+        (["--warm-start-transient-trials", "4"], "--warm-start-transient-trials needs --warm-start lqr"),
+        (["--warm-start-epochs", "10"], "--warm-start-epochs needs --warm-start lqr"),
+        (["--warm-start", "lqr", "--warm-start-trials", "0"], "--warm-start-trials must be at least 1"),
+        (
+            ["--warm-start", "lqr", "--warm-start-transient-trials", "-1"],
+            "--warm-start-transient-trials must be at least 0",
+        ),
+        (["--warm-start", "lqr", "--warm-start-epochs", "0"], "--warm-start-epochs must be at least 1"),
+        (["--torque-limit", "0"], "--torque-limit must be positive"),
+    ],
+)
 def test_cli_refuses_bad_warm_start_and_ppo_options(tmp_path, capsys, extra, message):
     from ballbot.cli import main
 
@@ -244,8 +318,19 @@ def test_cli_refuses_bad_warm_start_and_ppo_options(tmp_path, capsys, extra, mes
 def test_free_ball_training_steps_the_evaluation_model(tmp_path, robot_xml):
     out = tmp_path / "run"
     easy = dict(horizon=50, tilt_deg=0.0, random_arms=False, settle_steps=10)
-    cfg = train("station", out, model=str(robot_xml), steps=64, seed=0, n_envs=1, progress=False, subproc=False,
-                overrides=easy, ppo=dict(n_steps=64, batch_size=32, n_epochs=1), free_ball=True)
+    cfg = train(
+        "station",
+        out,
+        model=str(robot_xml),
+        steps=64,
+        seed=0,
+        n_envs=1,
+        progress=False,
+        subproc=False,
+        overrides=easy,
+        ppo=dict(n_steps=64, batch_size=32, n_epochs=1),
+        free_ball=True,
+    )
     assert cfg["train_model_kind"] == "free ball (evaluation model)"
     assert cfg["env"]["model_path"] == cfg["provenance"]["eval_model"]["path"]
     m_path = cfg["env"]["model_path"]
@@ -254,6 +339,7 @@ def test_free_ball_training_steps_the_evaluation_model(tmp_path, robot_xml):
     assert cfg["steps_done"] >= 64
     # a resumed run keeps its own training model
     from rl.training.ppo import TrainError
+
     with pytest.raises(TrainError, match="--resume keeps the run's own"):
         train("station", out, steps=128, resume=True, n_envs=1, progress=False, subproc=False, free_ball=True)
     cfg2 = train("station", out, steps=128, resume=True, n_envs=1, progress=False, subproc=False)
@@ -277,6 +363,8 @@ def test_resume_refuses_a_new_torque_limit(tmp_path):
     run.mkdir()
     for f in ("policy.zip", "vecnormalize.pkl"):
         (run / f).write_bytes(b"")
-    (run / "config.json").write_text(json.dumps({"task": "velocity", "env": {"task": "velocity", "torque_limit": None}}))
+    (run / "config.json").write_text(
+        json.dumps({"task": "velocity", "env": {"task": "velocity", "torque_limit": None}})
+    )
     with pytest.raises(TrainError, match="keeps the run's action scale"):
         train("velocity", run, resume=True, overrides={"torque_limit": 2.2}, steps=10)

@@ -30,8 +30,18 @@ def _mean_return(env: BallbotEnv, act, episodes: int = 6) -> float:
 
 def test_short_training_improves_over_random_policy(tmp_path, robot_xml):
     out = tmp_path / "run"
-    cfg = train("velocity", out, model=str(robot_xml), steps=6144, seed=0, n_envs=2, progress=False, subproc=False,
-                overrides=EASY, ppo=dict(n_steps=512, batch_size=128, n_epochs=5, learning_rate=1e-3))
+    cfg = train(
+        "velocity",
+        out,
+        model=str(robot_xml),
+        steps=6144,
+        seed=0,
+        n_envs=2,
+        progress=False,
+        subproc=False,
+        overrides=EASY,
+        ppo=dict(n_steps=512, batch_size=128, n_epochs=5, learning_rate=1e-3),
+    )
     for f in ("policy.zip", "vecnormalize.pkl", "config.json", "learning_curve.png", "progress.csv"):
         assert (out / f).exists(), f
     saved = json.loads((out / "config.json").read_text())
@@ -50,8 +60,15 @@ def test_short_training_improves_over_random_policy(tmp_path, robot_xml):
 
 def test_resume_continues_to_total_steps(tmp_path, robot_xml):
     out = tmp_path / "run"
-    kw = dict(model=str(robot_xml), seed=1, n_envs=1, progress=False, subproc=False, overrides=EASY,
-              ppo=dict(n_steps=256, batch_size=64, n_epochs=1))
+    kw = dict(
+        model=str(robot_xml),
+        seed=1,
+        n_envs=1,
+        progress=False,
+        subproc=False,
+        overrides=EASY,
+        ppo=dict(n_steps=256, batch_size=64, n_epochs=1),
+    )
     train("station", out, steps=256, **kw)
     cfg = train("station", out, steps=512, resume=True, n_envs=1, progress=False, subproc=False)
     assert cfg["steps_done"] >= 512 and len(cfg["sessions"]) == 2

@@ -20,7 +20,9 @@ def _channel() -> str:
     return f"test-emu-{uuid.uuid4().hex[:8]}"
 
 
-def _ask(bus: can.BusABC, msg: can.Message, comm: int = P.CommType.FEEDBACK, timeout: float = 0.2) -> can.Message | None:
+def _ask(
+    bus: can.BusABC, msg: can.Message, comm: int = P.CommType.FEEDBACK, timeout: float = 0.2
+) -> can.Message | None:
     bus.send(msg)
     deadline = time.perf_counter() + timeout
     while time.perf_counter() < deadline:

@@ -68,8 +68,14 @@ def test_operation_control_is_a_pure_torque_command(scale):
 @pytest.mark.parametrize("bit", list(P.Fault))
 def test_each_fault_bit_round_trips_at_its_identifier_position(bit):
     msg = P.encode_feedback(5, RS05, 0.0, 0.0, 0.0, 30.0, faults=int(bit))
-    expected_id_bit = {P.Fault.UNDERVOLTAGE: 16, P.Fault.OVERCURRENT: 17, P.Fault.OVERTEMPERATURE: 18,
-                       P.Fault.ENCODER: 19, P.Fault.STALL: 20, P.Fault.UNCALIBRATED: 21}[bit]
+    expected_id_bit = {
+        P.Fault.UNDERVOLTAGE: 16,
+        P.Fault.OVERCURRENT: 17,
+        P.Fault.OVERTEMPERATURE: 18,
+        P.Fault.ENCODER: 19,
+        P.Fault.STALL: 20,
+        P.Fault.UNCALIBRATED: 21,
+    }[bit]
     assert msg.arbitration_id & (0x3F << 16) == 1 << expected_id_bit
     fb = P.decode_feedback(msg, RS05)
     assert fb.faults == int(bit)

@@ -67,7 +67,12 @@ CASES = {
     "cogging": (ComposedModel([Cogging()]), {"amplitude": 0.015, "harmonic": 8, "phase": -1.0}, SLOW_RAMP, 0.03),
     "latency": (ComposedModel([Latency()]), {"delay": 0.008}, CHIRP, 0.03),
     "deadzone": (ComposedModel([Deadzone()]), {"width": 0.025}, CHIRP, 0.03),
-    "drift": (ComposedModel([FrictionDrift()]), {"Dc_rate": 0.0012}, RampExperiment(rate=0.1, peak=0.2, cycles=3), 0.03),
+    "drift": (
+        ComposedModel([FrictionDrift()]),
+        {"Dc_rate": 0.0012},
+        RampExperiment(rate=0.1, peak=0.2, cycles=3),
+        0.03,
+    ),
     "lugre": (ComposedModel([LuGre()]), {"sigma0": 4.0, "Fs": 0.12, "vs": 0.8}, RAMP, 0.03),
     "arc": (ArcFriction(), {}, SLOW_RAMP, 0.03),
     "outside": (TimeVibration(), {}, RAMP, 0.03),
@@ -177,8 +182,18 @@ def test_ramp_cannot_test_a_dead_band_or_cogging_without_coverage():
 def test_cli_report_plots_and_mujoco_confirmation(tmp_path, capsys):
     rec = concealed(*CASES["cogging"][:3], seed=7)
     csv = write_csv(tmp_path / "rec.csv", rec)
-    code = main(["diagnose", str(csv), "--json", str(tmp_path / "d.json"), "--plots", str(tmp_path / "p"),
-                 "--write-model", str(tmp_path / "improved.xml")])
+    code = main(
+        [
+            "diagnose",
+            str(csv),
+            "--json",
+            str(tmp_path / "d.json"),
+            "--plots",
+            str(tmp_path / "p"),
+            "--write-model",
+            str(tmp_path / "improved.xml"),
+        ]
+    )
     assert code == 0
     r = json.loads((tmp_path / "d.json").read_text())
     for key in ("baseline", "verdict", "mismatch", "findings"):

@@ -35,8 +35,9 @@ def _run(path, config, experiment=SHORT, motors=(1,), limits=None, fail_after=No
     emu = MotorEmulator(ch, motors, config).start()
     bus = open_bus("virtual", ch)
     try:
-        runner = Runner(bus, list(motors), experiment.profile(RATE), rate_hz=RATE, limits=limits or Limits(),
-                        fail_after=fail_after)
+        runner = Runner(
+            bus, list(motors), experiment.profile(RATE), rate_hz=RATE, limits=limits or Limits(), fail_after=fail_after
+        )
         try:
             return runner.run(path, {"experiment": experiment.describe()}), emu
         except BaseException as exc:  # noqa: BLE001 - the tests inspect it
@@ -51,9 +52,9 @@ def _assert_shut_down(path, motors, emu=None):
     raw = read_mcap_raw(path)
     assert not raw["truncated"], raw["truncated_reason"]
     tx = [f for f in raw["messages"]["/can/raw"] if f["dir"] == "tx"]
-    tail = tx[-2 * len(motors):]
-    zero = [f for f in tail[:len(motors)]]
-    stop = [f for f in tail[len(motors):]]
+    tail = tx[-2 * len(motors) :]
+    zero = [f for f in tail[: len(motors)]]
+    stop = [f for f in tail[len(motors) :]]
     scale = P.SCALES["rs05"]
     for f in zero:
         msg = can.Message(arbitration_id=f["id"], data=bytes.fromhex(f["data"]), is_extended_id=True)
@@ -95,16 +96,25 @@ def test_log_fit_round_trip_recovers_dc_within_3_percent(tmp_path):
 
 
 def test_demo_function_writes_a_fittable_file(tmp_path):
-    out = run_emulated_experiment(tmp_path / "demo.mcap", motors=(3,), emulate_params={"J": 6e-4, "Dc": 0.12, "Dv": 0.005},
-                                  experiment=SHORT, seed=1)
+    out = run_emulated_experiment(
+        tmp_path / "demo.mcap",
+        motors=(3,),
+        emulate_params={"J": 6e-4, "Dc": 0.12, "Dv": 0.005},
+        experiment=SHORT,
+        seed=1,
+    )
     assert out == tmp_path / "demo.mcap"
     (rec,) = read_mcap(out)
     assert rec.motor == "3" and rec.meta["truth"]["Dc"] == 0.12
 
 
 def test_normal_end_sends_zero_torque_and_stop(tmp_path):
-    res, emu = _run(tmp_path / "n.mcap", EmulatorConfig(), HoldExperiment(levels=(0.15,), hold=0.2, rest=0.1, lead=0.1),
-                    motors=(1, 2, 3))
+    res, emu = _run(
+        tmp_path / "n.mcap",
+        EmulatorConfig(),
+        HoldExperiment(levels=(0.15,), hold=0.2, rest=0.1, lead=0.1),
+        motors=(1, 2, 3),
+    )
     assert res.reason == "completed"
     _assert_shut_down(tmp_path / "n.mcap", [1, 2, 3], emu)
 
@@ -156,11 +166,14 @@ def test_injected_fault_aborts_in_time_and_keeps_the_recording(tmp_path, name, f
         cmds = {c["seq"] for c in raw["messages"][f"/motor/{m}/command"] if c["phase"] == "experiment"}
         assert cmds == set(range(min(cmds), max(cmds) + 1)) or len(cmds) + res.overruns >= max(cmds) + 1
         replied = {s["seq"] for s in raw["messages"][f"/motor/{m}/state"] if s["seq"] >= 0}
-        onset_seq = max(s["seq"] for s in raw["messages"][f"/motor/{m}/state"]
-                        if s["seq"] >= 0 and s["t_device"] < fault.at)
+        onset_seq = max(
+            s["seq"] for s in raw["messages"][f"/motor/{m}/state"] if s["seq"] >= 0 and s["t_device"] < fault.at
+        )
         assert len({c for c in cmds if c <= onset_seq} - replied) <= res.drops
-    assert sum(len([c for c in raw["messages"][f"/motor/{m}/command"] if c["phase"] == "experiment"])
-               for m in (1, 2)) == res.commands
+    assert (
+        sum(len([c for c in raw["messages"][f"/motor/{m}/command"] if c["phase"] == "experiment"]) for m in (1, 2))
+        == res.commands
+    )
     for rec in read_mcap(path):
         assert np.all(np.diff(rec.t) > 0) and rec.meta["run_end"]["reason"] == "aborted"
         assert np.count_nonzero(rec.t_device < fault.at) > 100
@@ -195,8 +208,14 @@ def test_missing_motor_is_a_one_line_hardware_error(tmp_path):
 
 
 def _cli(args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "ballbot.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"}, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "ballbot.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        **kw,
+    )
 
 
 def _wait_for_data(path: Path, timeout=30.0, min_bytes=20_000):

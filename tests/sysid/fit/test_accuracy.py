@@ -48,8 +48,7 @@ def test_residuals_white_when_model_is_right(cases):
 
 def test_biased_model_is_caught_by_whiteness_and_intervals():
     """Data with a Stribeck bump fitted by Coulomb-viscous: the residual is not white."""
-    from tribology import RotorModel
-    from tribology import Parameter
+    from tribology import Parameter, RotorModel
     from tribology.coulomb_viscous import DC, DV, J
 
     class Stribecky(RotorModel):
@@ -57,11 +56,15 @@ def test_biased_model_is_caught_by_whiteness_and_intervals():
         parameters = (J, DC, DV, Parameter("Ds", "N m", 0.16, 0.0, 5.0), Parameter("ws", "rad/s", 1.0, 1e-3, 100.0))
 
         def dry_friction(self, p, v, q, t, temp, xp):
-            f = p["Dc"] + (p["Ds"] - p["Dc"]) * xp.exp(-(v / p["ws"]) ** 2)
+            f = p["Dc"] + (p["Ds"] - p["Dc"]) * xp.exp(-((v / p["ws"]) ** 2))
             return f, f
 
-    rec = synthetic_recording({"J": 6e-4, "Dc": 0.1, "Dv": 0.005, "Ds": 0.16, "ws": 1.0},
-                              RampExperiment(rate=0.1, peak=0.25), model=Stribecky(), seed=5,
-                              sensor=SensorSpec(qd_noise=0.02))
+    rec = synthetic_recording(
+        {"J": 6e-4, "Dc": 0.1, "Dv": 0.005, "Ds": 0.16, "ws": 1.0},
+        RampExperiment(rate=0.1, peak=0.25),
+        model=Stribecky(),
+        seed=5,
+        sensor=SensorSpec(qd_noise=0.02),
+    )
     res = fit_recordings([rec], holdout_fraction=0.0)
     assert not res.whiteness["white"]

@@ -27,8 +27,16 @@ def test_python_can_logs_import_like_the_mcap(tmp_path, logged, suffix):
     out = tmp_path / f"capture{suffix}"
     with can.Logger(str(out)) as log:
         for f in frames:
-            log(can.Message(timestamp=t0 + f["t_host"], arbitration_id=f["id"], is_extended_id=True,
-                            data=bytes.fromhex(f["data"]), is_rx=f["dir"] == "rx", channel=0))
+            log(
+                can.Message(
+                    timestamp=t0 + f["t_host"],
+                    arbitration_id=f["id"],
+                    is_extended_id=True,
+                    data=bytes.fromhex(f["data"]),
+                    is_rx=f["dir"] == "rx",
+                    channel=0,
+                )
+            )
     imported = load_recordings(out)
     ref = read_mcap(logged)
     assert [r.motor for r in imported] == [r.motor for r in ref] == ["1", "2"]

@@ -20,8 +20,13 @@ RS05 = P.SCALES["rs05"]
 
 def _write(path, n=2000, chunk_size=4096, close=True):
     """A synthetic two-motor recording written through the recorder (no bus)."""
-    rec = McapRecorder(path, [1, 2], {"motor_model": "rs05", "scaling": RS05.to_json(), "note": "unit test"},
-                       chunk_size=chunk_size, flush_interval=1e9)
+    rec = McapRecorder(
+        path,
+        [1, 2],
+        {"motor_model": "rs05", "scaling": RS05.to_json(), "note": "unit test"},
+        chunk_size=chunk_size,
+        flush_interval=1e9,
+    )
     rng = np.random.default_rng(0)
     truth = {}
     for k in range(n):
@@ -37,7 +42,9 @@ def _write(path, n=2000, chunk_size=4096, close=True):
             fb = P.encode_feedback(m, RS05, q, qd, tau, 25.0, timestamp=100.0 + t)
             dec = P.decode_feedback(fb, RS05)
             rec.frame(t + 3e-4, fb, "rx")
-            rec.state(m, k, t + 3e-4, 100.0 + t, q, dec.angle, dec.velocity, dec.torque, dec.temp_c, dec.mode, dec.faults)
+            rec.state(
+                m, k, t + 3e-4, 100.0 + t, q, dec.angle, dec.velocity, dec.torque, dec.temp_c, dec.mode, dec.faults
+            )
             truth.setdefault(m, []).append((t + 3e-4, tau_q, dec.velocity))
         rec.maybe_flush()
     if close:
@@ -152,8 +159,20 @@ def test_log_cli_bad_input_one_line_errors(tmp_path, capsys):
     cases = [
         (["log", "--motors", "1,,x", "--out", str(tmp_path / "a.mcap")], "bad motor list"),
         (["log", "--motors", "0", "--out", str(tmp_path / "a.mcap")], "out of range"),
-        (["log", "--interface", "socketcan", "--channel", "can0", "--motors", "1", "--out", str(tmp_path / "a.mcap")],
-         "--i-understand-motors-will-move"),
+        (
+            [
+                "log",
+                "--interface",
+                "socketcan",
+                "--channel",
+                "can0",
+                "--motors",
+                "1",
+                "--out",
+                str(tmp_path / "a.mcap"),
+            ],
+            "--i-understand-motors-will-move",
+        ),
         (["log", "--motors", "1"], "--out"),
         (["log", "--motors", "1", "--peak", "2", "--out", str(tmp_path / "a.mcap")], "max-torque"),
         (["log", "--motors", "1", "--emulate-fault", "melt@1", "--out", str(tmp_path / "a.mcap")], "fault"),
