@@ -18,6 +18,7 @@ from functools import partial
 from pathlib import Path
 
 from ballbot.cli import warn
+from ballbot.paths import output_dir
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 EMULATED_TRUTH = {"J": 5.5e-4, "Dc": 0.095, "Dv": 0.006}
@@ -46,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from sysid.fit.report import write_report
     from tribology import Cogging, ComposedModel, CoulombViscous
 
-    out = Path(args.out)
+    out = output_dir(args.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     say = partial(warn, "ballbot demo")

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from ballbot.cli import warn
+from ballbot.paths import output_dir, output_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -86,9 +87,14 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0.1 <= args.holdout <= 0.5:
         raise FitError(f"--holdout must be within [0.1, 0.5], got {args.holdout}")
+    output_file(args.json, "--json")
+    output_dir(args.plots, "--plots")
+    output_file(args.write_model, "--write-model")
     recordings = load_recordings(args.recordings)
+    warnings = []
     for rec in recordings:
-        for message in rec.validate(min_samples=200):
+        for message in rec.validate():
+            warnings.append(message)
             warn("ballbot diagnose", message)
     groups = group_by_motor(recordings)
     if args.motor is None and len(groups) > 1:
@@ -105,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
         fit_info = {"path": fit["path"], "sha256": fit["sha256"]}
     diag = diagnose(recs, initial=initial, holdout=args.holdout)
     report = diag.report
+    report["warnings"] = warnings
     if args.write_model:
         from model_gen.confirm import mujoco_confirmation
 

@@ -6,6 +6,7 @@ import argparse
 from functools import partial
 
 from ballbot.cli import warn
+from ballbot.paths import output_dir, output_file
 from sysid.fit.batch import fit_files, tables
 from sysid.fit.report import write_report
 
@@ -29,6 +30,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0.0 <= args.holdout < 0.9:
         raise FitError(f"--holdout must be in [0, 0.9), got {args.holdout}")
+    output_file(args.json, "--json")
+    output_dir(args.plots, "--plots")
     results, report = fit_files(args.recordings, args.motor, args.holdout, warn=partial(warn, "ballbot fit"))
     print(tables(results))
     if args.json:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import json
 
+from ballbot.paths import output_file
 from model_gen.params import ModelGenError, RobotParams, with_overrides
 
 
@@ -63,6 +65,8 @@ def _overrides(items: list[str]) -> dict[str, object]:
 def run(args: argparse.Namespace) -> int:
     from model_gen.identified import generate
 
+    output_file(args.out, "--out")
+    output_file(args.json, "--json")
     try:
         params = with_overrides(RobotParams(), _overrides(args.set)) if args.set else RobotParams()
     except (TypeError, ValueError) as exc:
@@ -103,6 +107,6 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         from model_gen.identified import info_json
 
-        with open(args.json, "w") as f:
-            f.write(info_json(info) + "\n")
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(info_json(info) + "\n")
     return 0

@@ -11,6 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ballbot.paths import output_file
 from sysid.errors import BallbotError
 
 ACK_FLAG = "--i-understand-motors-will-move"
@@ -238,6 +239,13 @@ def run(args: argparse.Namespace) -> int:
     ):
         raise BallbotError("--emulate-* options apply only to --interface virtual")
     config = _emulator_config(args) if emulated else None
+    if config is not None:
+        absent = sorted({f.motor for f in config.faults if f.motor is not None and f.motor not in motors})
+        if absent:
+            raise BallbotError(
+                f"--emulate-fault names motor(s) {', '.join(map(str, absent))}, which --motors "
+                f"{args.motors} does not run; the fault would never be injected"
+            )
     if args.dry_run:
         print(describe_profile(profile, args.rate, motors, limits, experiment.describe()))
         if emulated:
@@ -256,10 +264,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".mcap":
         raise BallbotError(f"--out {out} should end in .mcap")
-    if out.exists() and not args.force:
-        raise BallbotError(f"{out} exists; pass --force to overwrite")
-    if not out.parent.is_dir():
-        raise BallbotError(f"directory {out.parent} does not exist")
+    output_file(args.out, "--out", overwrite=bool(args.force))
+    out.parent.mkdir(parents=True, exist_ok=True)  # as gen --out and fit --json do
     # Refuse a profile beyond the limit before opening anything.
     peak = float(abs(profile).max())
     if peak > limits.max_torque:

@@ -23,3 +23,9 @@ class HardwareError(BallbotError):
     """A bus or motor problem (fault bit, watchdog, limit) that stopped an experiment."""
 
     exit_code = 3
+
+
+class SolverError(BallbotError):
+    """A numerical solver failed on data that passed the input checks; the message says what to try."""
+
+    exit_code = 3

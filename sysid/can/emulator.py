@@ -35,6 +35,7 @@ from sysid.can import protocol as P
 from tribology import BenchSimulator, CoulombViscous, RotorModel, SensorSpec, ThermalSpec
 
 FAULT_KINDS = ("overtemp", "encoder", "drop", "latency")
+VALUED_FAULTS = ("drop", "latency")  # the kinds whose KIND@T:VALUE has a VALUE
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,11 @@ class FaultInjection:
             raise ValueError(f"fault time must be >= 0 s, got {self.at}")
         if self.value is not None and (not math.isfinite(self.value) or self.value < 0):
             raise ValueError(f"fault value must be >= 0, got {self.value}")
+        if self.value is not None and self.kind not in VALUED_FAULTS:
+            raise ValueError(
+                f"{self.kind} takes no VALUE (got {self.value:g}); VALUE is the duration [s] of drop "
+                "and the added delay [s] of latency"
+            )
 
     @classmethod
     def parse(cls, text: str) -> FaultInjection:

@@ -11,6 +11,7 @@ from sysid.fit.problem import MIN_FIT_SAMPLES, FitResult, fit_recordings
 from sysid.fit.report import build_report, format_table
 from sysid.recording.base import Recording
 from sysid.recording.load import load_recordings
+from sysid.recording.sanity import fit_warnings
 from tribology import CoulombViscous
 
 
@@ -27,11 +28,21 @@ def fit_motor_recordings(
     holdout_fraction: float = 0.3,
     warn: Callable[[str], None] | None = None,
 ) -> tuple[dict[str, tuple[FitResult, dict]], dict]:
-    """Validate and fit every motor (or only ``motor``); returns results and the JSON report."""
+    """Validate and fit every motor (or only ``motor``); returns results and the JSON report.
+
+    Every warning (partial recording, saturated samples, time gaps, jitter, implausible fitted
+    values) goes to ``warn`` as it arises and into the report's ``warnings`` list.
+    """
+    warnings: list[str] = []
+
+    def note(message: str) -> None:
+        warnings.append(message)
+        if warn:
+            warn(message)
+
     for rec in recordings:
-        for message in rec.validate(min_samples=MIN_FIT_SAMPLES // 4):
-            if warn:
-                warn(message)
+        for message in rec.validate(min_samples=MIN_FIT_SAMPLES):
+            note(message)
     groups = group_by_motor(recordings)
     if motor is not None:
         if motor not in groups:
@@ -40,10 +51,15 @@ def fit_motor_recordings(
     results = {}
     for m, recs in groups.items():
         breakaway = detect_breakaway(recs)
-        results[m] = (fit_recordings(recs, CoulombViscous(), holdout_fraction=holdout_fraction), breakaway)
+        result = fit_recordings(recs, CoulombViscous(), holdout_fraction=holdout_fraction)
+        for message in fit_warnings({k: p.value for k, p in result.params.items()}, recs[0].motor_model, m):
+            note(message)
+        results[m] = (result, breakaway)
     options = {"model": "coulomb_viscous", "holdout_fraction": holdout_fraction, "motor": motor}
     used = [r for recs in groups.values() for r in recs]
-    return results, build_report(results, used, options)
+    report = build_report(results, used, options)
+    report["warnings"] = warnings
+    return results, report
 
 
 def fit_files(

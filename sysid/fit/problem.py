@@ -15,18 +15,20 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.signal import savgol_filter
 
-from sysid.errors import FitError
+from sysid.errors import FitError, SolverError
 from sysid.fit.metrics import fit_percent, nrmse, whiteness
 from sysid.recording.base import Recording
+from sysid.recording.sanity import MIN_SAMPLES
 from tribology import CASADI, CoulombViscous, RotorModel
 
 Segment = tuple[Recording, int, int]  # recording, first sample, one past the last sample
 
-MIN_FIT_SAMPLES = 200
+MIN_FIT_SAMPLES = MIN_SAMPLES  # per recording and in all (the units sanity layer's minimum)
 
 
 def _segment_arrays(segments: Sequence[Segment], n_lags: int = 0) -> dict[str, np.ndarray]:
@@ -359,7 +361,9 @@ def equation_error_guess(recordings: Sequence[Recording], model: RotorModel) -> 
     guess = model.nominal()
     if rows and sum(len(r) for r in rhs) > 10:
         A, b = np.vstack(rows), np.concatenate(rhs)
-        sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+        ok = np.all(np.isfinite(A), axis=1) & np.isfinite(b) & np.all(np.abs(A) < 1e150, axis=1)
+        A, b = A[ok], b[ok]  # LAPACK spins on overflowing rows; the sanity layer names such samples first
+        sol, *_ = np.linalg.lstsq(A, b, rcond=None) if b.size > 10 else (np.full(3, np.nan),)
         for name, value in zip(("J", "Dv", "Dc"), sol):
             prm = model.parameter(name)
             if np.isfinite(value):
@@ -411,6 +415,21 @@ class FitResult:
         return {k: p.value for k, p in self.params.items()}
 
 
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def _require_converged(info: Mapping[str, Any], values: Mapping[str, float], what: str) -> None:
+    """Raise SolverError (exit 3) unless Ipopt converged to finite values."""
+    finite = all(math.isfinite(float(v)) for v in values.values())
+    if info.get("status") in CONVERGED and finite:
+        return
+    raise SolverError(
+        f"{what} did not converge (Ipopt: {info.get('status', '?')} after {info.get('iterations', '?')} iterations"
+        f"{'' if finite else ', non-finite parameters'}); try: check the units and corrupt samples of the "
+        "recording, a longer recording with both directions of motion, or --holdout 0"
+    )
+
+
 def fit_recordings(
     recordings: Sequence[Recording],
     model: RotorModel | None = None,
@@ -442,7 +461,13 @@ def fit_recordings(
     t0 = time.perf_counter()
     full = OutputErrorProblem(model, [(r, 0, r.n) for r in recordings], free, fixed)
     values, info = full.solve(start)
+    _require_converged(info, values, "the fit")
     cov, sigma = full.covariance(values)
+    if not np.all(np.isfinite(cov)) or not math.isfinite(sigma):
+        raise SolverError(
+            "the fit's covariance is not finite (NaN intervals); check the recording for corrupt samples "
+            "and that the excitation moves the motor in both directions"
+        )
     v_sim = full.simulate(values)
     y, w = full.data["y"], full.data["w"] > 0
     resid = (v_sim - y)[w]
@@ -467,7 +492,8 @@ def fit_recordings(
                 train.append((r, 0, s))
                 test.append((r, s, r.n))
         if train and test:
-            train_values, _ = OutputErrorProblem(model, train, free, fixed).solve(values)
+            train_values, train_info = OutputErrorProblem(model, train, free, fixed).solve(values)
+            _require_converged(train_info, train_values, "the held-out refit")
             test_problem = OutputErrorProblem(model, test, free, fixed)
             v_test = test_problem.simulate(train_values)
             tw = test_problem.data["w"] > 0

@@ -6,24 +6,24 @@ downstream (fit, diagnosis, bench replay) reads only this structure.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from sysid.errors import RecordingError
+from sysid.recording.sanity import (
+    DEFAULT_MOTOR_MODEL,
+    MIN_SAMPLES,
+    MOTOR_LIMITS,
+    check_samples,
+    motor_limits,
+    recording_warnings,
+)
 
 REQUIRED_COLUMNS = ("t", "tau_cmd", "q", "qd")
 OPTIONAL_COLUMNS = ("tau_meas", "temp_c")
-RAD_PER_DEG = math.pi / 180.0
-
-# Full-scale values of the RobStride feedback fields, per motor model.
-MOTOR_LIMITS: dict[str, dict[str, float]] = {
-    "rs05": {"qd_range": 50.0, "tau_range": 5.5},
-    "rs01": {"qd_range": 44.0, "tau_range": 17.0},
-}
-DEFAULT_MOTOR_MODEL = "rs05"
+# the units sanity layer owns the motor models' limits; re-exported here for the readers
+__all__ = ["DEFAULT_MOTOR_MODEL", "MOTOR_LIMITS", "OPTIONAL_COLUMNS", "REQUIRED_COLUMNS", "Recording"]
 
 
 @dataclass
@@ -42,6 +42,7 @@ class Recording:
       motor: motor identifier (CAN id as text for logged data).
       meta: free-form metadata (motor model, experiment, synthetic truth...).
       source: file the samples came from; sha256: hash of that file.
+      file_lines: the file line of each sample (CSV), so messages can name both.
     """
 
     t: np.ndarray
@@ -56,6 +57,7 @@ class Recording:
     meta: dict[str, Any] = field(default_factory=dict)
     source: str = "<memory>"
     sha256: str = ""
+    file_lines: np.ndarray | None = None  # file line (1-based) of each sample, where the reader knows it
 
     def __post_init__(self) -> None:
         for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c", "t_device", "t_host"):
@@ -83,11 +85,14 @@ class Recording:
 
     @property
     def limits(self) -> dict[str, float]:
-        limits = dict(MOTOR_LIMITS.get(self.motor_model, MOTOR_LIMITS[DEFAULT_MOTOR_MODEL]))
-        for key in ("qd_range", "tau_range"):
-            if key in self.meta:
-                limits[key] = float(self.meta[key])
-        return limits
+        """Full-scale velocity [rad/s] and torque [N m] of the declared motor model (metadata overrides)."""
+        return motor_limits(self.meta, self.label)[1]
+
+    def sample_name(self, k: int) -> str:
+        """``sample k`` (0-based), with its file line where the reader recorded it."""
+        if self.file_lines is not None and 0 <= k < self.file_lines.size:
+            return f"sample {k} (file line {int(self.file_lines[k])})"
+        return f"sample {k}"
 
     @property
     def label(self) -> str:
@@ -112,6 +117,7 @@ class Recording:
             meta=dict(self.meta),
             source=self.source,
             sha256=self.sha256,
+            file_lines=cut(self.file_lines),
         )
 
     def prefer_device_time(self) -> Recording:
@@ -136,90 +142,16 @@ class Recording:
         return self
 
     # -- validation ---------------------------------------------------------------------
-    def validate(self, min_samples: int = 50) -> list[str]:
-        """Raise :class:`RecordingError` on bad data; return a list of warnings.
+    def validate(self, min_samples: int = MIN_SAMPLES) -> list[str]:
+        """Raise :class:`RecordingError` on data the declared motor cannot produce; return the warnings.
 
-        Checks: equal lengths, finite values, strictly increasing time, a plausible
-        sample period (seconds, not ms), enough samples, torques within the motor's
-        range, and that q/qd are radians (q is compared with the integral of qd).
-        Saturated velocity or torque readings are reported as warnings.
+        The checks are the units sanity layer's (:mod:`sysid.recording.sanity`): lengths, finite
+        values, the time base (increasing, seconds, no holes), torque and velocity within the
+        motor's full scale, angles that do not jump and are radians, plausible temperatures.
+        Saturated samples, time gaps, jitter and a partial recording are warnings.
         """
-        where = self.label
-        columns = {name: getattr(self, name) for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c")}
-        lengths = {name: a.size for name, a in columns.items() if a is not None}
-        if len(set(lengths.values())) != 1:
-            raise RecordingError(f"{where}: columns have different lengths {lengths}")
-        if self.n == 0:
-            raise RecordingError(f"{where}: no samples")
-        for name, a in columns.items():
-            if a is None:
-                continue
-            bad = np.flatnonzero(~np.isfinite(a))
-            if bad.size:
-                raise RecordingError(
-                    f"{where}: column {name} has {bad.size} NaN/inf value(s), first at sample {bad[0]}"
-                    + (" (truncated file?)" if bad[0] == self.n - 1 else "")
-                )
-        if self.n < min_samples:
-            raise RecordingError(f"{where}: only {self.n} samples; a fit needs at least {min_samples}")
-        dt = np.diff(self.t)
-        back = np.flatnonzero(dt < 0)
-        if back.size:
-            i = back[0] + 1
-            raise RecordingError(
-                f"{where}: time goes backwards at sample {i} (t={self.t[i]:.6g} s after {self.t[i - 1]:.6g} s)"
-            )
-        dup = np.flatnonzero(dt == 0)
-        if dup.size:
-            i = dup[0] + 1
-            raise RecordingError(f"{where}: duplicate time at sample {i} (t={self.t[i]:.6g} s)")
-        period = float(np.median(dt))
-        if period > 0.1:
-            raise RecordingError(
-                f"{where}: median sample period is {period:g}; expected seconds at 10 Hz..10 kHz (is t in ms?)"
-            )
-        if period < 1e-4:
-            raise RecordingError(
-                f"{where}: median sample period is {period:g} s; expected 10 Hz..10 kHz (is t in a wrong unit?)"
-            )
-        limits = self.limits
-        tau_max = float(np.max(np.abs(self.tau_cmd)))
-        if tau_max > 1.5 * limits["tau_range"]:
-            raise RecordingError(
-                f"{where}: |tau_cmd| reaches {tau_max:g}, beyond the {self.motor_model} limit "
-                f"{limits['tau_range']:g} N m (is torque in mN m?)"
-            )
-        self._check_radians(where)
-        warnings: list[str] = []
-        sat_qd = int(np.count_nonzero(np.abs(self.qd) >= 0.995 * limits["qd_range"]))
-        if sat_qd:
-            warnings.append(
-                f"{where}: {sat_qd} velocity sample(s) at the {limits['qd_range']:g} rad/s full scale "
-                "(saturated); they are left out of the fit"
-            )
-        for name in ("tau_cmd", "tau_meas"):
-            a = columns[name]
-            if a is not None:
-                sat = int(np.count_nonzero(np.abs(a) >= 0.995 * limits["tau_range"]))
-                if sat:
-                    warnings.append(
-                        f"{where}: {sat} {name} sample(s) at the {limits['tau_range']:g} N m limit (saturated)"
-                    )
-        return warnings
-
-    def _check_radians(self, where: str) -> None:
-        """Compare the travelled angle with the integral of qd: a ratio of 57.3 means degrees."""
-        travelled = float(np.sum(np.abs(np.diff(self.q))))
-        integral = float(np.sum(0.5 * np.abs(self.qd[1:] + self.qd[:-1]) * np.diff(self.t)))
-        if integral < 0.5 and travelled < 0.5 / RAD_PER_DEG:
-            return  # too little motion to tell
-        ratio = travelled / max(integral, 1e-12)
-        if 40.0 < ratio < 80.0:
-            raise RecordingError(
-                f"{where}: q changes {ratio:.0f}x faster than the integral of qd; q looks like degrees, convert to rad"
-            )
-        if 1 / 80.0 < ratio < 1 / 40.0:
-            raise RecordingError(
-                f"{where}: q changes {1 / ratio:.0f}x slower than the integral of qd; "
-                "qd looks like deg/s, convert to rad/s"
-            )
+        optional = {"tau_meas": self.tau_meas, "temp_c": self.temp_c}
+        warnings = check_samples(
+            self.t, self.tau_cmd, self.q, self.qd, optional, self.meta, self.label, self.sample_name, min_samples
+        )
+        return recording_warnings(self.meta, self.label) + warnings

@@ -43,12 +43,13 @@ def read_csv(path: str | Path) -> list[Recording]:
     if path.is_dir():
         raise RecordingError(f"{path}: is a directory, expected a CSV file")
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark is not part of the first line
     except UnicodeDecodeError:
-        raise RecordingError(f"{path}: not a text CSV file") from None
+        raise RecordingError(f"{path}: not a UTF-8 text CSV file") from None
     lines = text.splitlines()
     header = [ln for ln in lines if ln.startswith("#")]
-    body = "\n".join(ln for ln in lines if ln.strip() and not ln.startswith("#"))
+    body_lines = [i + 1 for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]
+    body = "\n".join(lines[i - 1] for i in body_lines)
     if not body.strip():
         raise RecordingError(f"{path}: empty file (no header, no samples)")
     try:
@@ -64,12 +65,19 @@ def read_csv(path: str | Path) -> list[Recording]:
         )
     if len(df) == 0:
         raise RecordingError(f"{path}: header only, no samples")
+    if len(df) != len(body_lines) - 1:
+        raise RecordingError(
+            f"{path}: {len(body_lines) - 1} data lines but {len(df)} rows parsed (a quoted field spanning lines?)"
+        )
+    file_lines = np.asarray(body_lines[1:], dtype=int)  # file line of each data row
     for col in [*REQUIRED_COLUMNS, *[c for c in OPTIONAL_COLUMNS if c in df.columns]]:
         values = pd.to_numeric(df[col], errors="coerce")
         bad = values.isna() & df[col].notna()
         if bad.any():
             row = int(np.flatnonzero(bad.to_numpy())[0])
-            raise RecordingError(f"{path}: column {col} row {row + 1} is not a number ({df[col].iloc[row]!r})")
+            raise RecordingError(
+                f"{path}: column {col} at file line {file_lines[row]} is not a number ({df[col].iloc[row]!r})"
+            )
         df[col] = values
     meta = _parse_meta(header)
     digest = sha256_file(path)
@@ -77,7 +85,7 @@ def read_csv(path: str | Path) -> list[Recording]:
     if "motor" in df.columns:
         if df["motor"].isna().any():
             row = int(np.flatnonzero(df["motor"].isna().to_numpy())[0])
-            raise RecordingError(f"{path}: column motor is empty at row {row + 1} (truncated file?)")
+            raise RecordingError(f"{path}: column motor is empty at file line {file_lines[row]} (truncated file?)")
         groups = [(str(m), g) for m, g in df.groupby(df["motor"].astype(str), sort=False)]
     recordings = []
     for motor, g in groups:
@@ -94,6 +102,7 @@ def read_csv(path: str | Path) -> list[Recording]:
                 meta=dict(meta),
                 source=str(path),
                 sha256=digest,
+                file_lines=file_lines[np.asarray(g.index, dtype=int)],
             )
         )
     return recordings

@@ -20,7 +20,8 @@ def run_fit(capsys, *paths) -> tuple[int, str, str]:
 
 
 def assert_one_line_error(code: int, err: str, *needles: str) -> None:
-    assert code != 0
+    assert code == 2, (code, err)  # bad input; a crash would be exit 1 with "internal error"
+    assert "internal error" not in err
     lines = [ln for ln in err.strip().splitlines() if "warning" not in ln]
     assert len(lines) == 1, err
     assert "Traceback" not in err

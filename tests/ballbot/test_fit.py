@@ -29,7 +29,8 @@ def test_report_contents(fitted):
     for name, units in (("J", "kg m^2"), ("Dc", "N m"), ("Dv", "N m s/rad")):
         p = report["params"][name]
         assert p["units"] == units
-        assert p["ci95"][0] < p["value"] < p["ci95"][1]
+        assert p["ci95"][0] <= TRUTH[name] <= p["ci95"][1]  # the interval covers the truth
+        assert p["ci95"][1] - p["ci95"][0] < 0.05 * TRUTH[name]  # and is informative
         assert abs(p["value"] - TRUTH[name]) / TRUTH[name] < 0.03
     br = report["breakaway"]
     assert br["pos"]["tau"] == pytest.approx(TRUTH["Dc"], rel=0.05)

@@ -50,7 +50,7 @@ def test_bad_fit_report_names_field(tmp_path, capsys, label, mutate, field):
     rc, err = _run(
         capsys, ["gen", "--fit", _report(tmp_path, mutate), "--out", str(tmp_path / "m.xml"), "--speed-seconds", "0"]
     )
-    assert rc != 0
+    assert rc == 2
     assert len(err.splitlines()) == 1, err
     assert field in err
     assert not (tmp_path / "m.xml").exists()
@@ -60,12 +60,12 @@ def test_malformed_json(tmp_path, capsys):
     path = tmp_path / "fit.json"
     path.write_text('{"schema": "ballbot-sysid/fit/1", "params": ')
     rc, err = _run(capsys, ["gen", "--fit", str(path), "--out", str(tmp_path / "m.xml")])
-    assert rc != 0 and len(err.splitlines()) == 1 and "not valid JSON" in err
+    assert rc == 2 and len(err.splitlines()) == 1 and "not valid JSON" in err
 
 
 def test_missing_report_file(tmp_path, capsys):
     rc, err = _run(capsys, ["gen", "--fit", str(tmp_path / "nope.json"), "--out", str(tmp_path / "m.xml")])
-    assert rc != 0 and "no such fit report" in err
+    assert rc == 2 and "no such fit report" in err
 
 
 @pytest.mark.parametrize(
@@ -83,7 +83,7 @@ def test_missing_report_file(tmp_path, capsys):
 )
 def test_bad_parameter_names_field(tmp_path, capsys, override, field):
     rc, err = _run(capsys, ["gen", "--set", override, "--out", str(tmp_path / "m.xml"), "--speed-seconds", "0"])
-    assert rc != 0
+    assert rc == 2
     assert len(err.splitlines()) == 1, err
     assert field in err
 
@@ -93,4 +93,4 @@ def test_three_fits_needed_or_one(tmp_path, capsys):
     rc, err = _run(
         capsys, ["gen", "--fit", a, "--fit", a, "--out", str(tmp_path / "m.xml"), "--speed-seconds", "0", "--no-tune"]
     )
-    assert rc != 0 and "--fit gave 2" in err
+    assert rc == 2 and "--fit gave 2" in err

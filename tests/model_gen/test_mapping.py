@@ -112,3 +112,43 @@ def test_asymmetry_approximation_is_recorded():
 def test_J_smaller_than_wheel_is_an_error():
     with pytest.raises(MappingError, match="own inertia"):
         apply_model("coulomb_viscous", _target(), {**NOMINAL, "J": 1e-5})
+
+
+SLIDING = dict(J=6e-4, Dc=0.1, Dv=0.05)  # viscous enough that the whole curve is stable under a held torque
+
+
+def _steady_velocity(model_name: str, values: dict, tau: float, v0: float) -> float:
+    """Wheel velocity [rad/s] after 4 s of the held torque ``tau`` on the bench rig with ``model_name`` applied."""
+    import numpy as np
+
+    from model_gen.replay import replay_torque
+
+    t = _target()
+    t.J = values["J"]
+    apply_model(model_name, t, values)
+    tt = np.arange(0.0, 4.0, 0.002)
+    return float(replay_torque(t.spec.compile(), tt, np.full(tt.size, tau), 0.0, v0).qd[-1])
+
+
+@pytest.mark.parametrize(
+    "model_name, extra",
+    [
+        ("coulomb_viscous", {}),
+        ("coulomb_viscous+stribeck", {"Ds": 0.14, "ws": 0.8}),
+        ("coulomb_viscous+lugre", {"sigma0": 20.0, "Fs": 0.14, "vs": 0.8}),
+    ],
+)
+def test_native_rows_slide_on_the_tribology_friction_curve(model_name, extra):
+    """Hold the torque the tribology model needs to slide at v: MuJoCo's wheel must settle at that v."""
+    from tribology import ComposedModel, CoulombViscous, effect_by_name
+
+    values = {**SLIDING, **extra}
+    tm = CoulombViscous() if "+" not in model_name else ComposedModel([effect_by_name(model_name.split("+")[1])])
+    p = tm.nominal(**values)
+    for v in (0.8, 1.0, 1.5, 2.0, -1.2):  # the Stribeck hump contributes 1-20 % of the torque here
+        tau = float(tm.friction_torque(p, v))
+        assert _steady_velocity(model_name, values, tau, v) == pytest.approx(v, abs=2e-3), (model_name, v)
+    if extra:  # the comparison tells the curves apart: without the hump the wheel runs faster
+        v = 1.0
+        tau = float(tm.friction_torque(p, v))
+        assert _steady_velocity("coulomb_viscous", SLIDING, tau, v) > v + 0.05

@@ -94,7 +94,7 @@ def test_cli_eval_policy_path_needs_rl_envs(robot_xml, tmp_path, capsys):
             "ballbot eval: error: policy evaluation needs the RL extra: pip install -e '.[rl]'"
         ]
     else:  # the RL extra present: a bogus file must still be refused in one line
-        assert rc != 0 and len(err.splitlines()) == 1
+        assert rc == 2 and len(err.splitlines()) == 1 and "internal error" not in err
 
 
 def test_cli_eval_bad_model_one_line(tmp_path, capsys):

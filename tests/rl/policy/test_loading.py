@@ -148,13 +148,13 @@ def test_cli_eval_runs_policy_and_refuses_mismatch(policies, robot_xml, tmp_path
         ]
     )
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc != 0 and len(err) == 1 and "not 'velocity'" in err[0]
+    assert rc == 2 and len(err) == 1 and "not 'velocity'" in err[0]
 
 
 def test_cli_train_needs_a_model(tmp_path, capsys):
     rc = main(["train", "--task", "velocity", "--out", str(tmp_path / "x"), "--steps", "10"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc != 0 and len(err) == 1 and "--model" in err[0]
+    assert rc == 2 and len(err) == 1 and "--model" in err[0]
 
 
 def test_numpy_actor_matches_sb3_predict(policies):

@@ -116,7 +116,7 @@ def test_set_zero_and_wrapped_angle(emulated):
 def test_any_rotor_model_works_unchanged(emulated):
     rotor = ComposedModel([effect_by_name("coulomb_asymmetry")])
     params = rotor.nominal()
-    assert {"Dc_pos", "Dc_neg"} <= set(params) or len(params) > 3
+    assert {"Dc_pos", "Dc_neg"} <= set(params) and "Dc" not in params  # asymmetry replaces the one Coulomb level
     emu, bus = emulated(EmulatorConfig(rotor=rotor, params=params, qd_noise=0.0))
     _ask(bus, P.encode_enable(1))
     _spin(bus, 1, 0.3, 0.2)

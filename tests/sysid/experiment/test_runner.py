@@ -177,6 +177,8 @@ def test_injected_fault_aborts_in_time_and_keeps_the_recording(tmp_path, name, f
     for rec in read_mcap(path):
         assert np.all(np.diff(rec.t) > 0) and rec.meta["run_end"]["reason"] == "aborted"
         assert np.count_nonzero(rec.t_device < fault.at) > 100
+        # whoever fits this recording is told that the run was cut short
+        assert any("ended 'aborted'" in w and word in w for w in rec.validate(min_samples=100))
 
 
 def test_speed_and_temperature_limits(tmp_path):
@@ -258,5 +260,7 @@ def test_sigkill_leaves_a_readable_file_up_to_the_last_chunk(tmp_path):
         assert rec.meta["truncated"] and "run_end" not in rec.meta
         assert rec.n > 200 and np.all(np.diff(rec.t) > 0)
         assert abs(rec.dt - PERIOD) < 2e-4
-    # and the fit path reads it too
+    # and the fit path reads it too, and says that the file is partial (terminal and report)
     assert load_recordings(path)[0].n == recs[0].n
+    warnings = load_recordings(path)[0].validate(min_samples=100)
+    assert any("truncated" in w for w in warnings) and any("did not close" in w for w in warnings)

@@ -1,0 +1,54 @@
+"""Output paths checked before any work starts: one line naming the option, never a late internal error."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from sysid.errors import BallbotError
+
+
+class OutputPathError(BallbotError):
+    """An output option names a path that cannot be written as asked."""
+
+
+def _parent_ready(path: Path, option: str) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    existing = parent
+    while not existing.exists():  # the first existing ancestor must be a writable directory
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputPathError(f"{option} {path}: {existing} is a file, not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{option} {path}: {existing} is not writable")
+
+
+def output_file(path: str | None, option: str, overwrite: bool = True) -> Path | None:
+    """``path`` as a file to write (missing parents are created when writing), or None when not given.
+
+    Refuses a directory, a parent that cannot be created, and with ``overwrite=False`` an existing file.
+    """
+    if path is None:
+        return None
+    p = Path(path)
+    if p.is_dir():
+        raise OutputPathError(f"{option} {p}: is a directory; give a file name")
+    if p.exists() and not overwrite:
+        raise OutputPathError(f"{option} {p}: exists; choose a new name (an existing recording is never overwritten)")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise OutputPathError(f"{option} {p}: exists and is not writable")
+    _parent_ready(p, option)
+    return p
+
+
+def output_dir(path: str | None, option: str) -> Path | None:
+    """``path`` as a directory to write into (created when writing), or None when not given."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputPathError(f"{option} {p}: is a file; give a directory")
+    if p.exists() and not os.access(p, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{option} {p}: is not writable")
+    _parent_ready(p / "x", option) if p.exists() else _parent_ready(p, option)
+    return p

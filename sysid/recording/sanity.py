@@ -1,0 +1,275 @@
+"""The units sanity layer: magnitudes that cannot come from the declared motor model, named with their cause.
+
+Every reader's recordings pass through :func:`check_samples` (via ``Recording.validate``):
+a value no RobStride reply can carry (a velocity beyond full scale, a torque beyond the
+limit, an angle that jumps), a time base in the wrong unit or with a hole in it, or
+metadata of the wrong type ends in one :class:`~sysid.errors.RecordingError` naming the
+column, the sample and the likely cause. What is only suspicious (saturated samples, time
+gaps, jitter, a partial recording) comes back as warnings that the reports carry.
+All quantities SI: s, rad, rad/s, N m, degC.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from sysid.errors import RecordingError
+
+RAD_PER_DEG = math.pi / 180.0
+MIN_SAMPLES = 200  # per recording, for the fit and the diagnosis alike
+
+# Full-scale values of the RobStride feedback fields, per motor model (the u16 scaling table).
+MOTOR_LIMITS: dict[str, dict[str, float]] = {
+    "rs05": {"qd_range": 50.0, "tau_range": 5.5},
+    "rs01": {"qd_range": 44.0, "tau_range": 17.0},
+}
+DEFAULT_MOTOR_MODEL = "rs05"
+# Plausible identified values per motor model with a wheel or small load (J [kg m^2], Dc [N m], Dv [N m s/rad]).
+PLAUSIBLE_FIT: dict[str, dict[str, tuple[float, float]]] = {
+    "rs05": {"J": (5e-5, 5e-2), "Dc": (0.0, 1.0), "Dv": (0.0, 0.05)},
+    "rs01": {"J": (5e-5, 0.1), "Dc": (0.0, 3.0), "Dv": (0.0, 0.2)},
+}
+
+QD_OVER_FULL_SCALE = 1.05  # a reply cannot exceed full scale; 5 % covers the u16 quantisation and filters
+TAU_OVER_LIMIT = 1.5
+MAX_ANGLE = 1e6  # rad; larger unwrapped angles lose float precision (and are no motor experiment)
+GAP_WARN = 5.0  # sample periods: a longer interval is reported as a time gap
+GAP_ERROR_S = 1.0  # s; an interval this long (and GAP_ERROR_PERIODS periods) breaks the time base
+GAP_ERROR_PERIODS = 100.0
+JITTER_WARN = 0.15  # std / median of the sample interval above which the time base is called jittered
+TEMP_RANGE = (-40.0, 200.0)  # degC
+
+
+def motor_limits(meta: Mapping[str, Any], where: str) -> tuple[str, dict[str, float]]:
+    """(motor model, full-scale limits) from the metadata; unknown models need both ranges in the metadata."""
+    model = meta.get("motor_model", DEFAULT_MOTOR_MODEL)
+    if not isinstance(model, str):
+        raise RecordingError(f"{where}: metadata motor_model is {model!r}; expected a name such as 'rs05'")
+    model = model.lower()
+    limits = dict(MOTOR_LIMITS.get(model, {}))
+    for key in ("qd_range", "tau_range"):
+        if key in meta:
+            value = meta[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise RecordingError(f"{where}: metadata {key} is {value!r}; expected a positive number (SI units)")
+            limits[key] = float(value)
+    if len(limits) < 2:
+        raise RecordingError(
+            f"{where}: motor_model {model!r} is not a known motor model ({', '.join(sorted(MOTOR_LIMITS))}); "
+            "give qd_range [rad/s] and tau_range [N m] in the metadata for another motor"
+        )
+    return model, limits
+
+
+def check_samples(
+    t: np.ndarray,
+    tau_cmd: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    optional: Mapping[str, np.ndarray | None],
+    meta: Mapping[str, Any],
+    where: str,
+    sample: Callable[[int], str],
+    min_samples: int = MIN_SAMPLES,
+) -> list[str]:
+    """Raise RecordingError on data no motor of the declared model produces; return the warnings.
+
+    ``sample(k)`` names sample k in messages (with its file line where the reader knows it).
+    """
+    columns = {"t": t, "tau_cmd": tau_cmd, "q": q, "qd": qd, **{k: v for k, v in optional.items() if v is not None}}
+    lengths = {name: a.size for name, a in columns.items()}
+    if len(set(lengths.values())) != 1:
+        raise RecordingError(f"{where}: columns have different lengths {lengths}")
+    n = t.size
+    if n == 0:
+        raise RecordingError(f"{where}: no samples")
+    for name, a in columns.items():
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise RecordingError(
+                f"{where}: column {name} has {bad.size} NaN/inf value(s), first at {sample(int(bad[0]))}"
+                + (" (truncated file?)" if bad[0] == n - 1 else "")
+            )
+    if n < min_samples:
+        raise RecordingError(f"{where}: only {n} samples; a fit needs at least {min_samples}")
+    model, limits = motor_limits(meta, where)
+    warnings = _check_time(t, where, sample)
+    _check_torque(columns, model, limits, where, sample)
+    _check_velocity(qd, model, limits, where, sample)
+    _check_angle(t, q, limits, where, sample)
+    _check_radians(t, q, qd, where)
+    temp = columns.get("temp_c")
+    if temp is not None:
+        out = np.flatnonzero((temp < TEMP_RANGE[0]) | (temp > TEMP_RANGE[1]))
+        if out.size:
+            k = int(out[0])
+            raise RecordingError(
+                f"{where}: temp_c is {temp[k]:g} at {sample(k)}, outside {TEMP_RANGE[0]:g}..{TEMP_RANGE[1]:g} degC "
+                "(is it in K or degF?)"
+            )
+    warnings += _saturation(columns, limits, where)
+    return warnings
+
+
+def _check_time(t: np.ndarray, where: str, sample: Callable[[int], str]) -> list[str]:
+    dt = np.diff(t)
+    back = np.flatnonzero(dt < 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise RecordingError(
+            f"{where}: time goes backwards at {sample(i)} (t={t[i]:.6g} s after {t[i - 1]:.6g} s)"
+        )
+    dup = np.flatnonzero(dt == 0)
+    if dup.size:
+        i = int(dup[0]) + 1
+        raise RecordingError(f"{where}: duplicate time at {sample(i)} (t={t[i]:.6g} s)")
+    period = float(np.median(dt))
+    if period > 0.1:
+        raise RecordingError(
+            f"{where}: median sample period is {period:g}; expected seconds at 10 Hz..10 kHz (is t in ms?)"
+        )
+    if period < 1e-4:
+        raise RecordingError(
+            f"{where}: median sample period is {period:g} s; expected 10 Hz..10 kHz (is t in a wrong unit?)"
+        )
+    limit = max(GAP_ERROR_S, GAP_ERROR_PERIODS * period)
+    holes = np.flatnonzero(dt > limit)
+    if holes.size:
+        i = int(holes[0]) + 1
+        raise RecordingError(
+            f"{where}: time jumps by {dt[i - 1]:.6g} s at {sample(i)} (t={t[i - 1]:.6g} -> {t[i]:.6g} s, "
+            f"median period {period:.3g} s): a corrupt time stamp or a lost connection; split the file there"
+        )
+    warnings = []
+    gaps = np.flatnonzero(dt > GAP_WARN * period)
+    if gaps.size:
+        warnings.append(
+            f"{where}: {gaps.size} time gap(s) longer than {GAP_WARN:g} sample periods, the longest "
+            f"{dt.max():.3g} s at t={t[int(np.argmax(dt))]:.6g} s (samples lost?)"
+        )
+    jitter = float(np.std(dt) / period)
+    if jitter > JITTER_WARN:
+        warnings.append(
+            f"{where}: jittered time stamps: sample period {period * 1e3:.3g} ms median, "
+            f"{np.std(dt) * 1e3:.3g} ms std, {np.percentile(dt, 99) * 1e3:.3g} ms p99 (a software-timed loop?)"
+        )
+    return warnings
+
+
+def _check_torque(columns, model: str, limits: Mapping[str, float], where: str, sample) -> None:
+    for name in ("tau_cmd", "tau_meas"):
+        a = columns.get(name)
+        if a is None:
+            continue
+        k = int(np.argmax(np.abs(a)))
+        if abs(a[k]) > TAU_OVER_LIMIT * limits["tau_range"]:
+            raise RecordingError(
+                f"{where}: |{name}| reaches {abs(a[k]):g} at {sample(k)}, beyond the {model} limit "
+                f"{limits['tau_range']:g} N m (is torque in mN m?)"
+            )
+
+
+def _check_velocity(qd: np.ndarray, model: str, limits: Mapping[str, float], where: str, sample) -> None:
+    full = limits["qd_range"]
+    over = np.flatnonzero(np.abs(qd) > QD_OVER_FULL_SCALE * full)
+    if not over.size:
+        return
+    k = int(over[0])
+    peak = float(np.max(np.abs(qd)))
+    if over.size <= max(3, qd.size // 1000):
+        cause = f"{over.size} isolated sample(s): a corrupt reading"
+    elif 20.0 < peak / full < 120.0:
+        cause = "qd looks like deg/s; convert to rad/s"
+    else:
+        cause = "wrong unit, or set qd_range for this motor in the metadata"
+    raise RecordingError(
+        f"{where}: |qd| is {abs(qd[k]):g} rad/s at {sample(k)} (peak {peak:g}), beyond the {model} full scale "
+        f"{full:g} rad/s that a reply can carry: {cause}"
+    )
+
+
+def _check_angle(t: np.ndarray, q: np.ndarray, limits: Mapping[str, float], where: str, sample) -> None:
+    big = np.flatnonzero(np.abs(q) > MAX_ANGLE)
+    if big.size:
+        k = int(big[0])
+        raise RecordingError(f"{where}: |q| is {abs(q[k]):g} rad at {sample(k)}: a corrupt reading")
+    step = np.abs(np.diff(q))
+    allowed = 2.0 * limits["qd_range"] * np.diff(t) + 0.05
+    jumps = np.flatnonzero(step > allowed)
+    if jumps.size:
+        i = int(jumps[0]) + 1
+        raise RecordingError(
+            f"{where}: q jumps by {step[i - 1]:.4g} rad at {sample(i)}, more than the full-scale velocity allows "
+            f"({allowed[i - 1]:.3g} rad): a corrupt reading, or a wrapped angle (q must be unwrapped)"
+        )
+
+
+def _check_radians(t: np.ndarray, q: np.ndarray, qd: np.ndarray, where: str) -> None:
+    """Compare the travelled angle with the integral of qd: a ratio of 57.3 means degrees."""
+    travelled = float(np.sum(np.abs(np.diff(q))))
+    integral = float(np.sum(0.5 * np.abs(qd[1:] + qd[:-1]) * np.diff(t)))
+    if integral < 0.5 and travelled < 0.5 / RAD_PER_DEG:
+        return  # too little motion to tell
+    ratio = travelled / max(integral, 1e-12)
+    if 40.0 < ratio < 80.0:
+        raise RecordingError(
+            f"{where}: q changes {ratio:.0f}x faster than the integral of qd; q looks like degrees, convert to rad"
+        )
+    if 1 / 80.0 < ratio < 1 / 40.0:
+        raise RecordingError(
+            f"{where}: q changes {1 / ratio:.0f}x slower than the integral of qd; qd looks like deg/s, convert to rad/s"
+        )
+
+
+def _saturation(columns, limits: Mapping[str, float], where: str) -> list[str]:
+    warnings = []
+    sat_qd = int(np.count_nonzero(np.abs(columns["qd"]) >= 0.995 * limits["qd_range"]))
+    if sat_qd:
+        warnings.append(
+            f"{where}: {sat_qd} velocity sample(s) at the {limits['qd_range']:g} rad/s full scale "
+            "(saturated); they are left out of the fit"
+        )
+    for name in ("tau_cmd", "tau_meas"):
+        a = columns.get(name)
+        if a is not None:
+            sat = int(np.count_nonzero(np.abs(a) >= 0.995 * limits["tau_range"]))
+            if sat:
+                warnings.append(f"{where}: {sat} {name} sample(s) at the {limits['tau_range']:g} N m limit (saturated)")
+    return warnings
+
+
+def recording_warnings(meta: Mapping[str, Any], where: str) -> list[str]:
+    """Warnings about how the recording ended: truncated file, no clean close, an aborted run."""
+    out = []
+    if meta.get("truncated"):
+        out.append(f"{where}: truncated recording ({meta.get('truncated_reason') or 'cut off'}); the end is missing")
+    if meta.get("format") == "mcap" or "events" in meta:
+        end = meta.get("run_end")
+        if not isinstance(end, dict):
+            out.append(f"{where}: no run_end record: the logging run did not close cleanly (killed?)")
+        else:
+            reason = str(end.get("reason", "completed"))
+            if reason != "completed":
+                detail = str(end.get("message", "")).strip()
+                out.append(f"{where}: the logging run ended {reason!r}" + (f": {detail}" if detail else ""))
+    return out
+
+
+def fit_warnings(values: Mapping[str, float], model: str, motor: str) -> list[str]:
+    """Warnings for identified values far outside what the motor model plausibly gives."""
+    ranges = PLAUSIBLE_FIT.get(model)
+    if not ranges:
+        return []
+    out = []
+    for name, (lo, hi) in ranges.items():
+        v = values.get(name)
+        if v is not None and not lo <= v <= hi:
+            out.append(
+                f"motor {motor}: fitted {name} = {v:.4g} is outside the plausible {lo:g}..{hi:g} for a {model} "
+                "(check the units of the recording and the motor model)"
+            )
+    return out

@@ -1,0 +1,203 @@
+"""The units sanity layer: implausible data ends in one line naming column, sample and cause (exit 2), never a
+wrong answer with exit 0; what is only suspicious reaches the report's warnings. Each class over several cases."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ballbot.cli import main
+from sysid.experiment.profiles import RampExperiment
+from sysid.experiment.synthetic import synthetic_recording
+from sysid.recording.base import Recording
+from sysid.recording.csv_file import read_csv, write_csv
+from tribology import SensorSpec
+
+TRUTH = {"J": 6.0e-4, "Dc": 0.10, "Dv": 0.005}
+
+
+@pytest.fixture(scope="module")
+def clean() -> Recording:
+    return synthetic_recording(
+        TRUTH, RampExperiment(rate=0.1, peak=0.2, cycles=2), sensor=SensorSpec(qd_noise=0.02), seed=11
+    )
+
+
+def _variant(rec: Recording, **arrays) -> Recording:
+    out = rec.slice(0, rec.n)
+    for name, value in arrays.items():
+        setattr(out, name, np.asarray(value, dtype=float))
+    return out
+
+
+def _fit(tmp_path, rec: Recording, capsys, meta: dict | None = None, name: str = "r.csv"):
+    path = write_csv(tmp_path / name, rec, meta=meta)
+    rc = main(["fit", str(path), "--json", str(tmp_path / "fit.json")])
+    out = capsys.readouterr()
+    return rc, out.err.strip(), tmp_path / "fit.json"
+
+
+def _one_line(err: str) -> str:
+    lines = err.splitlines()
+    assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
+    return lines[0]
+
+
+@pytest.mark.parametrize("magnitude", [1e308, 1e200, 1e20, 1e6, 300.0])
+def test_a_velocity_spike_is_named_with_its_sample(tmp_path, capsys, clean, magnitude):
+    k = clean.n // 2
+    qd = clean.qd.copy()
+    qd[k] = magnitude
+    rc, err, _ = _fit(tmp_path, _variant(clean, qd=qd), capsys)
+    line = _one_line(err)
+    assert rc == 2 and "qd" in line and f"sample {k} " in line and "corrupt" in line, line
+
+
+def test_degrees_in_both_angle_columns_are_refused(tmp_path, capsys, clean):
+    rec = _variant(clean, q=np.degrees(clean.q), qd=np.degrees(clean.qd))
+    rc, err, _ = _fit(tmp_path, rec, capsys)
+    line = _one_line(err)
+    assert rc == 2 and "deg/s" in line
+
+
+@pytest.mark.parametrize("where", ["last", "middle"])
+def test_a_hole_in_the_time_base_is_refused(tmp_path, capsys, clean, where):
+    t = clean.t.copy()
+    if where == "last":
+        t[-1] = 1e308
+    else:
+        t[clean.n // 2 :] += 1000.0
+    rc, err, _ = _fit(tmp_path, _variant(clean, t=t), capsys)
+    line = _one_line(err)
+    assert rc == 2 and "time jumps" in line and "sample" in line
+
+
+@pytest.mark.parametrize("value", [1e308, 1e7])
+def test_a_corrupt_angle_is_refused(tmp_path, capsys, clean, value):
+    q = clean.q.copy()
+    q[clean.n // 3] = value
+    rc, err, _ = _fit(tmp_path, _variant(clean, q=q), capsys)
+    line = _one_line(err)
+    assert rc == 2 and "|q|" in line and "corrupt" in line
+
+
+@pytest.mark.parametrize(
+    "meta, word",
+    [
+        ({"motor_model": "rs99"}, "not a known motor model"),
+        ({"motor_model": 5}, "motor_model"),
+        ({"qd_range": "fast"}, "qd_range"),
+        ({"tau_range": -3}, "tau_range"),
+    ],
+)
+def test_bad_metadata_is_named(tmp_path, capsys, clean, meta, word):
+    rc, err, _ = _fit(tmp_path, clean, capsys, meta={**clean.meta, **meta})
+    line = _one_line(err)
+    assert rc == 2 and word in line
+
+
+def test_an_unknown_motor_with_its_ranges_is_accepted(tmp_path, capsys, clean):
+    meta = {**clean.meta, "motor_model": "custom", "qd_range": 60.0, "tau_range": 8.0}
+    rc, err, fit = _fit(tmp_path, clean, capsys, meta=meta)
+    assert rc == 0, err
+    assert json.loads(fit.read_text())["params"]["Dc"]["value"] == pytest.approx(TRUTH["Dc"], rel=0.02)
+
+
+def test_a_temperature_in_kelvin_is_refused(tmp_path, capsys, clean):
+    rec = _variant(clean, temp_c=np.full(clean.n, 300.0))
+    rc, err, _ = _fit(tmp_path, rec, capsys)
+    assert rc == 2 and "temp_c" in _one_line(err)
+
+
+def test_a_byte_order_mark_changes_nothing(tmp_path, clean):
+    plain = write_csv(tmp_path / "plain.csv", clean)
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    a, b = read_csv(plain)[0], read_csv(bom)[0]
+    assert a.meta == b.meta and a.motor_model == b.motor_model and np.array_equal(a.qd, b.qd)
+
+
+def test_messages_name_the_file_line(tmp_path, clean):
+    path = write_csv(tmp_path / "r.csv", clean)
+    lines = path.read_text().splitlines()
+    header = sum(1 for ln in lines if ln.startswith("#"))
+    k = 1234
+    rec = read_csv(path)[0]
+    assert rec.sample_name(k) == f"sample {k} (file line {header + 2 + k})"  # after the metadata and the header
+
+
+@pytest.mark.parametrize("jitter", [0.3, 0.5])
+def test_jittered_time_stamps_are_reported_not_refused(tmp_path, capsys, clean, jitter):
+    rng = np.random.default_rng(int(jitter * 10))
+    dt = np.diff(clean.t)
+    t = np.concatenate([[clean.t[0]], clean.t[0] + np.cumsum(dt * (1 + jitter * rng.uniform(-1, 1, dt.size)))])
+    rc, err, fit = _fit(tmp_path, _variant(clean, t=t), capsys)
+    assert rc == 0
+    warnings = json.loads(fit.read_text())["warnings"]
+    assert any("jittered" in w for w in warnings) and "jittered" in err
+
+
+def test_a_short_gap_is_a_warning(tmp_path, capsys, clean):
+    t = clean.t.copy()
+    t[clean.n // 2 :] += 20 * clean.dt
+    rc, err, fit = _fit(tmp_path, _variant(clean, t=t), capsys)
+    assert rc == 0
+    assert any("time gap" in w for w in json.loads(fit.read_text())["warnings"]) and "time gap" in err
+
+
+def test_implausible_fitted_values_are_warned(tmp_path, capsys):
+    heavy = synthetic_recording(
+        {"J": 0.2, "Dc": 0.1, "Dv": 0.005}, RampExperiment(rate=0.5, peak=1.0, cycles=2), seed=2
+    )
+    rc, err, fit = _fit(tmp_path, heavy, capsys)
+    assert rc == 0
+    warnings = json.loads(fit.read_text())["warnings"]
+    assert any("fitted J" in w and "plausible" in w for w in warnings) and "plausible" in err
+
+
+def test_a_clean_recording_has_no_warnings(tmp_path, capsys, clean):
+    rc, err, fit = _fit(tmp_path, clean, capsys)
+    assert rc == 0 and json.loads(fit.read_text())["warnings"] == [] and "warning" not in err
+
+
+def test_solver_failure_is_exit_3_with_what_to_try(tmp_path, capsys, clean, monkeypatch):
+    from sysid.fit import problem
+
+    real = problem.OutputErrorProblem.solve
+
+    def failing(self, start, *a, **kw):
+        values, info = real(self, start, *a, **kw)
+        return values, {**info, "status": "Maximum_Iterations_Exceeded", "success": False}
+
+    monkeypatch.setattr(problem.OutputErrorProblem, "solve", failing)
+    rc, err, fit = _fit(tmp_path, clean, capsys)
+    line = _one_line(err)
+    assert rc == 3 and "did not converge" in line and "try:" in line and not fit.exists()
+
+
+def test_non_finite_intervals_are_a_solver_error(tmp_path, capsys, clean, monkeypatch):
+    from sysid.fit import problem
+
+    monkeypatch.setattr(problem.OutputErrorProblem, "covariance", lambda self, v: (np.full((3, 3), math.nan), 0.1))
+    rc, err, fit = _fit(tmp_path, clean, capsys)
+    assert rc == 3 and "NaN intervals" in _one_line(err) and not fit.exists()
+
+
+def test_fitting_a_cut_off_mcap_says_so_in_the_output_and_the_report(tmp_path, capsys):
+    from sysid.experiment.runner import run_emulated_experiment
+
+    path = run_emulated_experiment(
+        tmp_path / "full.mcap", emulate_params=TRUTH, experiment=RampExperiment(rate=0.4, peak=0.2, rest=0.3, lead=0.2)
+    )
+    cut = tmp_path / "cut.mcap"
+    data = path.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.9)])  # what a killed logger leaves behind
+    rc = main(["fit", str(cut), "--json", str(tmp_path / "fit.json")])
+    err = capsys.readouterr().err
+    warnings = json.loads((tmp_path / "fit.json").read_text())["warnings"]
+    assert rc == 0 and any("truncated" in w for w in warnings) and "truncated" in err
+    rc = main(["fit", str(path), "--json", str(tmp_path / "full.json")])
+    assert rc == 0 and not any("truncated" in w for w in json.loads((tmp_path / "full.json").read_text())["warnings"])
