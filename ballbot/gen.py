@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 import json
+from pathlib import Path
 
 from ballbot.paths import output_file
 from model_gen.params import ModelGenError, RobotParams, with_overrides

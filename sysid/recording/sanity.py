@@ -120,9 +120,7 @@ def _check_time(t: np.ndarray, where: str, sample: Callable[[int], str]) -> list
     back = np.flatnonzero(dt < 0)
     if back.size:
         i = int(back[0]) + 1
-        raise RecordingError(
-            f"{where}: time goes backwards at {sample(i)} (t={t[i]:.6g} s after {t[i - 1]:.6g} s)"
-        )
+        raise RecordingError(f"{where}: time goes backwards at {sample(i)} (t={t[i]:.6g} s after {t[i - 1]:.6g} s)")
     dup = np.flatnonzero(dt == 0)
     if dup.size:
         i = int(dup[0]) + 1
