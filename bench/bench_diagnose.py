@@ -2,9 +2,10 @@
 
     python bench/bench_diagnose.py [--effect cogging|stribeck|latency|none]
 
-Prints the wall time of ``sysid.diagnose.diagnose`` (target < 30 s), the peak
-resident memory of the process (target < 2 GB), and the ratio against the nominal
-Coulomb-viscous fit of the same data run in the same process.
+Prints the wall time of ``sysid.diagnosis.diagnose`` (target < 30 s), the peak
+resident memory of the main process and of the whole process tree (the main process
+plus the candidate-fit workers, sampled every 0.1 s; target < 2 GB), and the ratio
+against the nominal Coulomb-viscous fit of the same data run in the same process.
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import threading
 import time
+from pathlib import Path
 
 from sysid.diagnosis.selection import diagnose
 from sysid.experiment.profiles import ChirpExperiment, RampExperiment
@@ -41,6 +44,41 @@ CASES = {
 }
 
 
+def _tree_rss_bytes(root: int) -> int:
+    """Resident memory of ``root`` and all its descendants [bytes] (Linux /proc)."""
+    parent: dict[int, int] = {}
+    rss: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            fields = stat[stat.rindex(")") + 2 :].split()
+            parent[int(d.name)] = int(fields[1])
+            rss[int(d.name)] = int(fields[21]) * os.sysconf("SC_PAGE_SIZE")
+        except (OSError, ValueError, IndexError):
+            continue
+    tree, frontier = {root}, [root]
+    while frontier:
+        kids = [p for p, pp in parent.items() if pp in frontier and p not in tree]
+        tree.update(kids)
+        frontier = kids
+    return sum(rss.get(p, 0) for p in tree)
+
+
+class TreePeak(threading.Thread):
+    """Peak of :func:`_tree_rss_bytes` of this process while running (shared pages count once per process)."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.peak = 0
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.wait(0.1):
+            self.peak = max(self.peak, _tree_rss_bytes(os.getpid()))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--effect", choices=list(CASES), default="cogging")
@@ -56,13 +94,18 @@ def main() -> None:
     t0 = time.perf_counter()
     fit_recordings([rec])
     t_fit = time.perf_counter() - t0
+    sampler = TreePeak()
+    sampler.start()
     t0, c0 = time.perf_counter(), time.process_time()
     report = diagnose([rec]).report
     t_diag, c_diag = time.perf_counter() - t0, time.process_time() - c0
+    sampler.stop.set()
+    sampler.join()
     rss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+    tree_gb = sampler.peak / 1024**3
     print(f"nominal fit (incl. hold-out): {t_fit:.2f} s")
     print(f"diagnosis: {t_diag:.1f} s wall, {c_diag:.1f} s CPU (target < 30 s), {t_diag / t_fit:.1f}x the nominal fit")
-    print(f"peak RSS: {rss_gb:.2f} GB (target < 2 GB)")
+    print(f"peak RSS: main process {rss_gb:.2f} GB, process tree {tree_gb:.2f} GB (target < 2 GB)")
     print(
         f"verdict {report['verdict']}; findings "
         + ", ".join(

@@ -57,6 +57,9 @@ def read_csv(path: str | Path) -> list[Recording]:
     except (pd.errors.ParserError, ValueError) as exc:
         raise RecordingError(f"{path}: cannot parse CSV ({str(exc).splitlines()[0]})") from None
     df.columns = [str(c).strip() for c in df.columns]
+    repeated = sorted({c for c in df.columns if list(df.columns).count(c) > 1})
+    if repeated:
+        raise RecordingError(f"{path}: column(s) {', '.join(repeated)} appear more than once in the header")
     missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
     if missing:
         raise RecordingError(

@@ -180,3 +180,14 @@ def test_saturated_torque_warns(tmp_path, good):
     good.tau_cmd[:5] = 5.5
     warnings = good.validate()
     assert any("tau_cmd" in w and "saturated" in w for w in warnings)
+
+
+def test_a_column_named_twice(capsys, tmp_path, good):
+    """Found by the reader property test: 'qd ' and 'qd' are one column once the names are stripped."""
+    path = write(tmp_path, good)
+    path.write_text(path.read_text().replace("t,tau_cmd,q,qd", "t,tau_cmd,q,qd ").replace(",temp_c", ",qd", 1))
+    lines = path.read_text().splitlines()
+    header = next(ln for ln in lines if not ln.startswith("#"))
+    assert header.count("qd") == 2, header
+    code, _, err = run_fit(capsys, path)
+    assert_one_line_error(code, err, "qd", "more than once")
