@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import sys
 
 from sysid.errors import BallbotError
 
@@ -29,6 +31,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, metavar="DIR", help="run directory (policy, normalization, config, logs)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out up to --steps in total")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the run in --out: its policy, normalization, config, progress, learning curve, "
+        "tb/ logs, checkpoints and validations are removed first",
+    )
     p.add_argument("--envs", type=int, default=None, help="parallel environments (default 8, the paper's)")
     p.add_argument(
         "--ablation", action="append", default=[], choices=ABLATIONS, help="paper ablation switch (repeatable)"
@@ -64,6 +72,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--settle-steps", type=int, default=None, help="physics steps to settle contacts at reset")
     p.add_argument("--checkpoint-every", type=int, default=200_000, metavar="STEPS")
+    p.add_argument(
+        "--checkpoint-minutes",
+        type=float,
+        default=10.0,
+        metavar="M",
+        help="also checkpoint after M minutes of wall time without a checkpoint (default 10; 0: off)",
+    )
     p.add_argument(
         "--time-limit",
         type=float,
@@ -194,11 +209,34 @@ def warm_start_options(args: argparse.Namespace) -> dict | None:
     return o
 
 
+def check_options(args: argparse.Namespace) -> None:
+    """Refuse out-of-range numbers and contradicting switches in one line, before anything is written."""
+    for name, least in (
+        ("steps", 1),
+        ("envs", 1),
+        ("n_steps", 1),
+        ("seed", 0),
+        ("settle_steps", 0),
+        ("checkpoint_every", 1),
+    ):
+        value = getattr(args, name, None)
+        if value is not None and value < least:
+            raise BallbotError(f"--{name.replace('_', '-')} must be at least {least} (got {value})")
+    for name in ("torque_limit", "sigma", "time_limit"):
+        value = getattr(args, name, None)
+        if value is not None and not (value > 0 and math.isfinite(value)):
+            raise BallbotError(f"--{name.replace('_', '-')} must be positive (got {value})")
+    minutes = getattr(args, "checkpoint_minutes", None)
+    if minutes is not None and not (minutes >= 0 and math.isfinite(minutes)):
+        raise BallbotError(f"--checkpoint-minutes must be 0 (off) or positive (got {minutes})")
+    if args.resume and getattr(args, "force", False):
+        raise BallbotError("--resume continues the run in --out and --force replaces it; give one of them")
+
+
 def run(args: argparse.Namespace) -> int:
     from rl.training.ppo import train
 
-    if args.torque_limit is not None and not args.torque_limit > 0:
-        raise BallbotError(f"--torque-limit must be positive (got {args.torque_limit})")
+    check_options(args)
     if not args.resume and not (args.model or args.fit):
         raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
     cfg = train(
@@ -221,7 +259,16 @@ def run(args: argparse.Namespace) -> int:
         free_ball=args.free_ball,
         time_limit=args.time_limit,
         warm_start=warm_start_options(args),
+        force=getattr(args, "force", False),
+        checkpoint_minutes=getattr(args, "checkpoint_minutes", 10.0),
     )
+    if cfg.get("interrupted"):
+        it = cfg["interrupted"]
+        sys.stderr.write(
+            f"ballbot train: interrupted by {it['signal']} after {it['steps_done']} steps; saved policy.zip, "
+            f"vecnormalize.pkl and config.json in {args.out} (--resume continues it)\n"
+        )
+        return int(it["exit_code"])
     s = cfg["sessions"][-1]
     print(
         f"trained {cfg['task']}: {cfg['steps_done']} steps in total, this session {s['steps']} steps in "

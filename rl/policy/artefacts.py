@@ -11,3 +11,25 @@ CHECKPOINT_DIR = "checkpoints"
 TENSORBOARD_DIR = "tb"
 WARM_START_DIR = "warm_start"  # the imitation policy a warm-started run began from
 MODELS_DIR = "models"  # the training and evaluation MJCF of the run
+MONITOR_DIR = "monitor"  # per-env episode CSVs (SB3 Monitor)
+VALIDATION_DIR = "val"  # checkpoint validations (scripts/validate.sh)
+
+# What makes a directory hold a run (a file, or a folder that is not empty); ``ballbot train --force``
+# removes these and MONITOR_DIR before the new run writes anything. MODELS_DIR is regenerated instead
+# (a --model given from there stays usable).
+RUN_CONTENTS = (
+    POLICY_FILE,
+    NORM_FILE,
+    CONFIG_FILE,
+    PROGRESS_FILE,
+    LEARNING_CURVE_FILE,
+    CHECKPOINT_DIR,
+    TENSORBOARD_DIR,
+    WARM_START_DIR,
+    VALIDATION_DIR,
+)
+
+
+def checkpoint_files(steps: int) -> tuple[str, str]:
+    """(policy, normalization) file names in CHECKPOINT_DIR of the checkpoint at ``steps`` (SB3's names)."""
+    return f"ppo_{steps}_steps.zip", f"ppo_vecnormalize_{steps}_steps.pkl"

@@ -4,14 +4,25 @@ A run directory holds ``policy.zip`` (SB3 PPO), ``vecnormalize.pkl`` (observatio
 ``config.json`` (task, env config, PPO settings, steps, wall time, peak memory, provenance:
 sha256 of the training and evaluation models and of the fit report), ``progress.csv`` and
 ``learning_curve.png``; ``checkpoints/`` and ``tb/`` (TensorBoard) are kept there too.
+
+Crash safety: a directory that holds a run is refused unless the run is resumed or replaced
+(``force``); SIGINT and SIGTERM stop at the next environment step and save the run, marked
+``interrupted`` in ``config.json``; checkpoints are written at a step and a wall-time interval,
+every file by rename (a kill never leaves a half-written one), and a resume continues from the
+newest checkpoint when the run was killed after it.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
+import shutil
+import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -27,11 +38,14 @@ from rl.policy.artefacts import (
     CONFIG_FILE,
     LEARNING_CURVE_FILE,
     MODELS_DIR,
+    MONITOR_DIR,
     NORM_FILE,
     POLICY_FILE,
     PROGRESS_FILE,
+    RUN_CONTENTS,
     TENSORBOARD_DIR,
     WARM_START_DIR,
+    checkpoint_files,
 )
 from rl.randomization import DomainRandomization, ranges_from_fit
 from sysid.errors import BallbotError
@@ -56,8 +70,156 @@ PPO_SETUP: dict[str, Any] = {
 }
 
 
+CHECKPOINT_MINUTES = 10.0  # default wall-time interval [min] of the checkpoints (besides the step interval)
+
+
 class TrainError(BallbotError):
     """A training run cannot be started or resumed as asked."""
+
+
+# --------------------------------------------------------------------------- run directory
+def _write_atomically(path: Path, write: Callable[[Path], Any]) -> None:
+    """``write(tmp)`` to a hidden file beside ``path``, flush it to disk, then rename it over ``path``."""
+    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
+    write(tmp)
+    with tmp.open("rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    _write_atomically(path, lambda tmp: tmp.write_text(json.dumps(data, indent=2) + "\n"))
+
+
+def save_state(agent: Any, venv: Any, policy: Path, norm: Path) -> None:
+    """Save the policy and the normalization statistics (normalization first; each file by rename)."""
+    policy.parent.mkdir(parents=True, exist_ok=True)
+    _write_atomically(norm, lambda tmp: venv.save(str(tmp)))
+    _write_atomically(policy, lambda tmp: agent.save(str(tmp)))
+
+
+def save_checkpoint(agent: Any, venv: Any, out: Path) -> Path:
+    """Save ``checkpoints/ppo_<steps>_steps.zip`` and its normalization; returns the policy path."""
+    name, norm = checkpoint_files(int(agent.num_timesteps))
+    save_state(agent, venv, out / CHECKPOINT_DIR / name, out / CHECKPOINT_DIR / norm)
+    return out / CHECKPOINT_DIR / name
+
+
+def newest_checkpoint(out: Path) -> tuple[int, Path, Path] | None:
+    """(steps, policy, normalization) of the checkpoint with the most steps that has both files."""
+    best = None
+    for f in (out / CHECKPOINT_DIR).glob("ppo_*_steps.zip"):
+        m = re.fullmatch(r"ppo_(\d+)_steps\.zip", f.name)
+        if m:
+            steps = int(m.group(1))
+            norm = out / CHECKPOINT_DIR / checkpoint_files(steps)[1]
+            if norm.exists() and (best is None or steps > best[0]):
+                best = (steps, f, norm)
+    return best
+
+
+def _read_config(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def run_steps(out: str | Path) -> int | None:
+    """Steps done by the run in ``out`` (config or newest checkpoint, the larger); None if it holds none."""
+    out = Path(out)
+    held = [n for n in RUN_CONTENTS if (out / n).is_file() or ((out / n).is_dir() and any((out / n).iterdir()))]
+    if not held:
+        return None
+    cfg = _read_config(out / CONFIG_FILE) or {}
+    ckpt = newest_checkpoint(out)
+    return max(int(cfg.get("steps_done") or 0), ckpt[0] if ckpt else 0)
+
+
+def remove_run(out: Path, keep: tuple[str | None, ...] = ()) -> None:
+    """Remove the run in ``out`` (RUN_CONTENTS, MONITOR_DIR, partial files); refuses to remove ``keep`` paths."""
+    targets = [out / n for n in (*RUN_CONTENTS, MONITOR_DIR)] + sorted(out.glob(".*.partial.*"))
+    for k in keep:
+        if k and any(Path(k).resolve().is_relative_to(t.resolve()) for t in targets):
+            raise TrainError(f"--force would remove {k}, which this run needs; copy it out of {out} first")
+    for t in targets:
+        if t.is_dir() and not t.is_symlink():
+            shutil.rmtree(t)
+        elif t.exists() or t.is_symlink():
+            t.unlink()
+
+
+SESSION_START_FILE = "start_steps.txt"  # in a session's tb/run_* folder: the step it started from
+
+
+def _new_log_dir(out: Path, start_steps: int) -> Path:
+    """A TensorBoard/CSV folder of this session, ``tb/run_<unix time>[_k]``, with the step it starts from."""
+    base = out / TENSORBOARD_DIR / f"run_{int(time.time())}"
+    d, k = base, 1
+    while d.exists():
+        d, k = base.with_name(f"{base.name}_{k}"), k + 1
+    d.mkdir(parents=True)
+    (d / SESSION_START_FILE).write_text(f"{start_steps}\n")
+    return d
+
+
+def _session_order(d: Path) -> tuple[int, int]:
+    """Chronological order of ``tb/run_<unix time>[_k]`` folders."""
+    parts = d.name.split("_")[1:] + ["0"]
+    try:
+        return int(parts[0]), int(parts[1])
+    except ValueError:
+        return 0, 0
+
+
+class StopSignals:
+    """Turns SIGINT and SIGTERM into a request to stop (``signum``) while training (main thread only).
+
+    Repeated signals are ignored until the run is saved; SIGKILL still ends it at once (the
+    checkpoints then keep the run).
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+    @property
+    def name(self) -> str | None:
+        return signal.Signals(self.signum).name if self.signum is not None else None
+
+
+def _forkserver_ignoring_sigint() -> None:
+    """Start multiprocessing's fork server with SIGINT ignored (if it is not running yet).
+
+    SubprocVecEnv workers are forked from it and inherit that, so a terminal Ctrl-C (sent to the
+    whole process group) does not kill them before their env is built; the trainer handles it.
+    """
+    import multiprocessing as mp
+
+    if "forkserver" not in mp.get_all_start_methods() or threading.current_thread() is not threading.main_thread():
+        return
+    from multiprocessing import forkserver
+
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 # --------------------------------------------------------------------------- models
@@ -74,7 +236,6 @@ def prepare_models(out: Path, model: str | None = None, fit: str | None = None) 
     from model_gen import RobotParams
 
     mdir = out / MODELS_DIR
-    mdir.mkdir(parents=True, exist_ok=True)
     info: dict[str, Any] = {"fit_report": None}
     fits: list[str] = []
     friction = DomainRandomization()
@@ -105,6 +266,7 @@ def prepare_models(out: Path, model: str | None = None, fit: str | None = None) 
         if fits:
             friction = ranges_from_fit(fits[0])
             info["fit_report"] = {"path": fits[0], "sha256": sha256_file(fits[0])}
+    mdir.mkdir(parents=True, exist_ok=True)  # the sources are checked before anything is written
     train_path, _ = model_gen.generate(
         fits or None, kind="robot", virtual_joint=True, out=mdir / "train_vj.xml", speed_seconds=0.0
     )
@@ -128,12 +290,22 @@ def prepare_models(out: Path, model: str | None = None, fit: str | None = None) 
 
 # --------------------------------------------------------------------------- env factory (picklable)
 class EnvFactory:
-    """Builds one Monitor-wrapped BallbotEnv in a worker (SubprocVecEnv pickles this)."""
+    """Builds one Monitor-wrapped BallbotEnv in a worker (SubprocVecEnv pickles this).
 
-    def __init__(self, cfg: dict[str, Any], seed: int, log_file: str | None = None) -> None:
-        self.cfg, self.seed, self.log_file = cfg, seed, log_file
+    ``ignore_signals`` (SubprocVecEnv workers): the worker ignores SIGINT and SIGTERM, so that
+    a Ctrl-C to the process group or a SIGTERM to all processes reaches only the trainer, which
+    saves the run and then closes its workers.
+    """
+
+    def __init__(
+        self, cfg: dict[str, Any], seed: int, log_file: str | None = None, ignore_signals: bool = False
+    ) -> None:
+        self.cfg, self.seed, self.log_file, self.ignore_signals = cfg, seed, log_file, ignore_signals
 
     def __call__(self):
+        if self.ignore_signals:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
         os.environ.setdefault("OMP_NUM_THREADS", "1")
         from stable_baselines3.common.monitor import Monitor
 
@@ -147,11 +319,15 @@ class EnvFactory:
 def make_vec_env(cfg: EnvConfig, n_envs: int, seed: int, log_dir: Path | None, subproc: bool = True):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    subproc = subproc and n_envs > 1
     fns = [
-        EnvFactory(cfg.to_json(), seed + 1000 * k, str(log_dir / f"monitor_{k}") if log_dir else None)
+        EnvFactory(cfg.to_json(), seed + 1000 * k, str(log_dir / f"monitor_{k}") if log_dir else None, subproc)
         for k in range(n_envs)
     ]
-    return SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
+    if not subproc:
+        return DummyVecEnv(fns)
+    _forkserver_ignoring_sigint()
+    return SubprocVecEnv(fns)
 
 
 # --------------------------------------------------------------------------- memory and callbacks
@@ -208,8 +384,10 @@ def _callbacks(
     progress: bool,
     time_limit: float | None = None,
     freeze_actor_rollouts: int = 0,
+    checkpoint_minutes: float | None = None,
+    stop: StopSignals | None = None,
 ):
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, ProgressBarCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ProgressBarCallback
 
     class RewardTerms(BaseCallback):
         """Logs the mean of every named reward term over each rollout (reward_terms/<name>)."""
@@ -238,6 +416,30 @@ def _callbacks(
         def _on_step(self) -> bool:
             return time_limit is None or time.perf_counter() - self.t0 < time_limit
 
+    class Checkpoints(BaseCallback):
+        """Saves ``checkpoints/ppo_<steps>_steps.zip`` (and its normalization) at every multiple of
+        ``checkpoint_every`` steps and after ``checkpoint_minutes`` [min] without a checkpoint."""
+
+        def _on_training_start(self) -> None:
+            self._schedule()
+
+        def _schedule(self) -> None:
+            self.next_steps = (int(self.model.num_timesteps) // checkpoint_every + 1) * checkpoint_every
+            self.t_last = time.monotonic()
+
+        def _on_step(self) -> bool:
+            late = checkpoint_minutes and time.monotonic() - self.t_last >= 60.0 * checkpoint_minutes
+            if self.model.num_timesteps >= self.next_steps or late:
+                save_checkpoint(self.model, self.model.get_vec_normalize_env(), out)
+                self._schedule()
+            return True
+
+    class Stop(BaseCallback):
+        """Ends learning at the next environment step once a stop signal has come."""
+
+        def _on_step(self) -> bool:
+            return stop is None or stop.signum is None
+
     class CriticWarmup(BaseCallback):
         """Keeps the (imitation-initialized) actor fixed for the first rollouts so that the
         fresh critic learns the actor's values before policy gradients use them."""
@@ -258,16 +460,7 @@ def _callbacks(
         def _on_step(self) -> bool:
             return True
 
-    cbs = [
-        RewardTerms(),
-        TimeLimit(),
-        CheckpointCallback(
-            save_freq=max(1, checkpoint_every // n_envs),
-            save_path=str(out / CHECKPOINT_DIR),
-            name_prefix="ppo",
-            save_vecnormalize=True,
-        ),
-    ]
+    cbs = [RewardTerms(), TimeLimit(), Stop(), Checkpoints()]
     if freeze_actor_rollouts > 0:
         cbs.append(CriticWarmup())
     if progress:
@@ -293,6 +486,8 @@ def train(
     time_limit: float | None = None,
     warm_start: dict[str, Any] | None = None,
     free_ball: bool = False,
+    force: bool = False,
+    checkpoint_minutes: float | None = CHECKPOINT_MINUTES,
 ) -> dict[str, Any]:
     """Train (or resume) PPO on ``task``; returns the saved config dict.
 
@@ -303,6 +498,13 @@ def train(
     ``steps`` is the total of PPO steps; ``time_limit`` [s] stops this session early (saved as
     usual). ``warm_start`` (new runs only, see :data:`WARM_START` for the keys) first imitates
     the static LQR teacher (rl.imitation); its environment steps are recorded separately.
+
+    A new run refuses a directory that holds one unless ``force`` (the old run is then removed
+    once the inputs are checked). Checkpoints: every ``checkpoint_every`` steps and after
+    ``checkpoint_minutes`` [min] of wall time without one (None or 0: no time checkpoints).
+    SIGINT/SIGTERM during PPO stop at the next step; the run is saved as usual and the config's
+    ``interrupted`` says by which signal (``{"signal", "exit_code", "steps_done"}``, else None).
+    ``resume`` continues from the newest checkpoint when it is ahead of ``policy.zip``.
     """
     import torch
     from stable_baselines3 import PPO
@@ -313,18 +515,41 @@ def train(
         raise TrainError(f"unknown task {task!r} (velocity or station)")
     if steps < 1:
         raise TrainError(f"--steps must be positive (got {steps})")
+    if n_envs is not None and n_envs < 1:
+        raise TrainError(f"--envs must be at least 1 (got {n_envs})")
+    if checkpoint_every < 1:
+        raise TrainError(f"--checkpoint-every must be at least 1 (got {checkpoint_every})")
+    if checkpoint_minutes is not None and not (checkpoint_minutes >= 0 and math.isfinite(checkpoint_minutes)):
+        raise TrainError(f"--checkpoint-minutes must be 0 (off) or positive (got {checkpoint_minutes})")
+    if time_limit is not None and not time_limit > 0:
+        raise TrainError(f"--time-limit must be positive (got {time_limit})")
+    if resume and force:
+        raise TrainError("--resume continues the run in --out and --force replaces it; give one of them")
     if resume and free_ball:
         raise TrainError("--free-ball chooses the training model of a new run; --resume keeps the run's own")
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise TrainError(f"--out {out} is not a directory")
     setup = {**PPO_SETUP, **(ppo or {})}
     if n_envs:
         setup["n_envs"] = n_envs
     cfg_path = out / CONFIG_FILE
     prev: dict[str, Any] | None = None
+    held: int | None = None  # steps of the run that --force replaces
+    policy_path, norm_path, resumed_from = out / POLICY_FILE, out / NORM_FILE, None
+    seed_offset = 0  # env seeds of a resumed session start at seed + its first step
     if resume:
-        if not (out / POLICY_FILE).exists() or not (out / NORM_FILE).exists() or not cfg_path.exists():
+        prev = _read_config(cfg_path) if cfg_path.exists() else None
+        if cfg_path.exists() and prev is None:
+            raise TrainError(f"--resume: {cfg_path} is not readable JSON")
+        ckpt = newest_checkpoint(out)
+        have_policy = policy_path.exists() and norm_path.exists()
+        if prev is None or not (have_policy or ckpt):
             raise TrainError(f"--resume: {out} has no {POLICY_FILE}, {NORM_FILE} and {CONFIG_FILE} to resume from")
-        prev = json.loads(cfg_path.read_text())
+        if ckpt and (not have_policy or ckpt[0] > int(prev.get("steps_done") or 0)):  # killed after a checkpoint
+            policy_path, norm_path = ckpt[1], ckpt[2]
+            resumed_from = f"{CHECKPOINT_DIR}/{ckpt[1].name}"
+        seed_offset = ckpt[0] if resumed_from else int(prev.get("steps_done") or 0)
         if prev["task"] != task:
             raise TrainError(f"--resume: {out} holds a {prev['task']} policy, not {task}")
         if "torque_limit" in (overrides or {}) and overrides["torque_limit"] != prev["env"].get("torque_limit"):
@@ -338,8 +563,16 @@ def train(
     else:
         if not model and not fit:
             raise TrainError("give --model MODEL.xml or --fit FIT.json")
-        out.mkdir(parents=True, exist_ok=True)
-        info = prepare_models(out, model, fit)
+        held = run_steps(out)
+        if held is not None and not force:
+            raise TrainError(f"{out} holds a run ({held} steps); use --resume to continue it or --force to replace it")
+    n = int(setup["n_envs"])
+    if int(setup["n_steps"]) < 1 or int(setup["n_steps"]) * n < 2:
+        raise TrainError(
+            f"--n-steps must be at least 1 and --n-steps x --envs at least 2 (got {setup['n_steps']} x {n})"
+        )
+    if not resume:
+        info = prepare_models(out, model, fit)  # checks the sources, then writes DIR/models
         train_model = info["eval_model" if free_ball else "train_model"]["path"]
         env_cfg = replace(
             EnvConfig(task=task, model_path=train_model, friction=info["friction"]), **(overrides or {})
@@ -347,14 +580,15 @@ def train(
         models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
     torch.set_num_threads(1)
     tau_max = BallbotEnv(task, env_cfg).tau_max  # a torque limit beyond the motors' fails here, in one line
-    n = int(setup["n_envs"])
-    mon = out / "monitor"
+    if held is not None:  # --force, the inputs checked: the old run goes before the new one writes anything
+        remove_run(out, keep=(model, fit))
+    mon = out / MONITOR_DIR
     mon.mkdir(parents=True, exist_ok=True)
-    venv = make_vec_env(env_cfg, n, seed + (prev["steps_done"] if prev else 0), mon, subproc)
+    venv = make_vec_env(env_cfg, n, seed + seed_offset, mon, subproc)
     if resume:
-        venv = VecNormalize.load(str(out / NORM_FILE), venv)
+        venv = VecNormalize.load(str(norm_path), venv)
         venv.training = True
-        agent = PPO.load(str(out / POLICY_FILE), env=venv, device="cpu")
+        agent = PPO.load(str(policy_path), env=venv, device="cpu")
     else:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=bool(setup["norm_reward"]), gamma=setup["gamma"])
         agent = PPO(
@@ -385,14 +619,16 @@ def train(
         fmt.append("tensorboard")
     except ImportError:
         pass
-    agent.set_logger(configure(str(out / TENSORBOARD_DIR / f"run_{int(time.time())}"), fmt))
+    agent.set_logger(configure(str(_new_log_dir(out, int(agent.num_timesteps))), fmt))
     ws_record = prev.get("warm_start") if prev else None
     if warm_start and not resume:
         ws_record = _warm_start(
             agent, venv, task, models["eval_model"]["path"], tau_max, {**WARM_START, **warm_start}, progress, env_cfg
         )
 
-    def make_config(steps_done: int, wall_s: float, sessions: list[dict[str, Any]]) -> dict[str, Any]:
+    def make_config(
+        steps_done: int, wall_s: float, sessions: list[dict[str, Any]], interrupted: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
         return {
             "schema": "ballbot-sysid/rl-policy/1",
             "task": task,
@@ -417,10 +653,11 @@ def train(
             "provenance": models,
             "tool": tool_version(),
             "library_versions": _versions(),
+            "interrupted": interrupted,
         }
 
     if not resume:  # written now so that checkpoints are usable with it before the run ends
-        cfg_path.write_text(json.dumps(make_config(0, 0.0, []), indent=2) + "\n")
+        _write_json(cfg_path, make_config(0, 0.0, []))
         if ws_record:  # the imitation-only policy, evaluable on its own (ballbot eval --controller DIR/warm_start)
             wdir = out / WARM_START_DIR
             wdir.mkdir(exist_ok=True)
@@ -435,40 +672,65 @@ def train(
     mem = PeakMemory()
     mem.start()
     t0 = time.perf_counter()
-    if remaining > 0:
-        agent.learn(
-            total_timesteps=remaining,
-            callback=_callbacks(out, n, checkpoint_every, progress, time_limit, freeze),
-            reset_num_timesteps=not resume,
-            progress_bar=False,
+    with StopSignals() as stop:
+        try:
+            if remaining > 0:
+                agent.learn(
+                    total_timesteps=remaining,
+                    callback=_callbacks(
+                        out, n, checkpoint_every, progress, time_limit, freeze, checkpoint_minutes, stop
+                    ),
+                    reset_num_timesteps=not resume,
+                    progress_bar=False,
+                )
+        except Exception:
+            if stop.signum is None:  # a crash: keep what was learnt as a checkpoint (--resume continues from it)
+                mem.stop()
+                try:
+                    if all(bool(torch.isfinite(q).all()) for q in agent.policy.parameters()):
+                        save_checkpoint(agent, venv, out)
+                except Exception:  # the error that stopped training is the one to report
+                    pass
+                raise
+            # a worker ended after the stop signal; the policy and statistics live here, so save them
+        wall = time.perf_counter() - t0
+        peak = mem.stop()
+        save_state(agent, venv, out / POLICY_FILE, out / NORM_FILE)
+        done = int(agent.num_timesteps)
+        interrupted = (
+            {"signal": stop.name, "exit_code": 128 + stop.signum, "steps_done": done, "time": now_utc()}
+            if stop.signum is not None
+            else None
         )
-    wall = time.perf_counter() - t0
-    peak = mem.stop()
-    agent.save(str(out / POLICY_FILE))
-    venv.save(str(out / NORM_FILE))
-    venv.close()
-    progress_rows = collect_progress(out)
-    config = make_config(
-        int(agent.num_timesteps),
-        (prev["wall_s"] if prev else 0.0) + wall,
-        (prev.get("sessions", []) if prev else [])
-        + [
-            {
-                "time": now_utc(),
-                "steps": int(agent.num_timesteps) - start_steps,
-                "wall_s": wall,
-                "peak_rss_gib": peak,
-                "time_limit_s": time_limit,
-                "n_envs": n,
-                "cpus": os.cpu_count(),
-                "env_overrides": {
-                    k: (v if not hasattr(v, "__dataclass_fields__") else str(v)) for k, v in (overrides or {}).items()
-                },
-            }
-        ],
-    )
-    cfg_path.write_text(json.dumps(config, indent=2) + "\n")
-    plot_learning_curve(progress_rows, out / LEARNING_CURVE_FILE, f"PPO {task}")
+        config = make_config(
+            done,
+            (prev["wall_s"] if prev else 0.0) + wall,
+            (prev.get("sessions", []) if prev else [])
+            + [
+                {
+                    "time": now_utc(),
+                    "steps": done - start_steps,
+                    "wall_s": wall,
+                    "peak_rss_gib": peak,
+                    "time_limit_s": time_limit,
+                    "n_envs": n,
+                    "cpus": os.cpu_count(),
+                    "env_overrides": {
+                        k: (v if not hasattr(v, "__dataclass_fields__") else str(v))
+                        for k, v in (overrides or {}).items()
+                    },
+                    "resumed_from": resumed_from or (POLICY_FILE if resume else None),
+                    "interrupted": stop.name,
+                }
+            ],
+            interrupted,
+        )
+        _write_json(cfg_path, config)
+        try:
+            venv.close()
+        except (OSError, EOFError):  # a worker that already ended
+            pass
+        plot_learning_curve(collect_progress(out), out / LEARNING_CURVE_FILE, f"PPO {task}")
     return config
 
 
@@ -546,11 +808,23 @@ def _versions() -> dict[str, str]:
 
 
 def collect_progress(out: Path) -> list[dict[str, float]]:
-    """(timesteps, ep_rew_mean, ep_len_mean, time) rows from every session's progress.csv, merged."""
+    """(timesteps, ep_rew_mean, ep_len_mean, time) rows from every session's progress.csv, merged.
+
+    A session that started from an earlier step than the one before it reached (a resume from a
+    checkpoint after a kill) drops the rows of that abandoned stretch.
+    """
     import csv
 
-    rows = []
-    for f in sorted((out / TENSORBOARD_DIR).glob(f"run_*/{PROGRESS_FILE}")):
+    rows: list[dict[str, float]] = []
+    for d in sorted((out / TENSORBOARD_DIR).glob("run_*"), key=_session_order):
+        try:
+            start = float((d / SESSION_START_FILE).read_text())
+            rows = [r for r in rows if r["timesteps"] <= start]
+        except (OSError, ValueError):  # sessions logged before the start file existed
+            pass
+        f = d / PROGRESS_FILE
+        if not f.is_file():
+            continue
         with f.open() as fh:
             for r in csv.DictReader(fh):
                 try:
@@ -566,12 +840,11 @@ def collect_progress(out: Path) -> list[dict[str, float]]:
                     continue
     rows.sort(key=lambda r: r["timesteps"])
     if rows:
-        with (out / PROGRESS_FILE).open("w") as fh:
-            fh.write("timesteps,ep_rew_mean,ep_len_mean,time_elapsed\n")
-            for r in rows:
-                fh.write(
-                    f"{r['timesteps']:.0f},{r['ep_rew_mean']:.4f},{r['ep_len_mean']:.1f},{r['time_elapsed']:.1f}\n"
-                )
+        text = "timesteps,ep_rew_mean,ep_len_mean,time_elapsed\n" + "".join(
+            f"{r['timesteps']:.0f},{r['ep_rew_mean']:.4f},{r['ep_len_mean']:.1f},{r['time_elapsed']:.1f}\n"
+            for r in rows
+        )
+        _write_atomically(out / PROGRESS_FILE, lambda tmp: tmp.write_text(text))
     return rows
 
 
