@@ -7,6 +7,7 @@ import importlib.util
 import time
 from pathlib import Path
 
+from ballbot.paths import output_file
 from rl.tasks import LEVELS, TASKS, VELOCITY_RESETS
 from sysid.errors import BallbotError
 
@@ -75,17 +76,19 @@ def run(args: argparse.Namespace) -> int:
 
     if args.trials < 1:
         raise BallbotError(f"--trials must be at least 1 (got {args.trials})")
+    for value, option in ((args.json, "--json"), (args.markdown, "--markdown"), (args.plot, "--plot")):
+        output_file(value, option)
     if args.controller not in ("lqr", "lqr-teacher") and not Path(args.controller).exists():
         raise BallbotError(f"--controller {args.controller}: neither 'lqr', 'lqr-teacher' nor an existing policy file")
     t0 = time.perf_counter()
     model_path = default_model(args.model)
     m = mujoco.MjModel.from_xml_path(str(model_path))
     if args.controller == "lqr":
-        factory, name, paper = lqr_factory(m, args.q, args.r), "lqr", "lqr"
+        factory, name, paper = lqr_factory(m, args.q, args.r, model_path), "lqr", "lqr"
     elif args.controller == "lqr-teacher":
         from rl.benchmark.evaluate import teacher_factory
 
-        factory = teacher_factory(m, args.task, args.q, args.r)
+        factory = teacher_factory(m, args.task, args.q, args.r, model_path)
         name, paper = "lqr-teacher", "lqr"
     else:
         factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"

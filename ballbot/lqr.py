@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ballbot.paths import output_file
 from rl.control.linearize import REDUCED_STATE
 from sysid.errors import BallbotError
 
@@ -39,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rl.control.lqr import design, format_design, write_json
 
+    output_file(args.json, "--json")
     path = Path(args.model)
     if not path.exists():
         raise BallbotError(f"{path}: no such model file")

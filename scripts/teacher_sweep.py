@@ -48,7 +48,7 @@ def main() -> int:
         print(f"--trials must be at least 1 (got {a.trials})", file=sys.stderr)
         return 2
     m = mujoco.MjModel.from_xml_path(a.model)
-    fac = teacher_factory(m, a.task, a.q)
+    fac = teacher_factory(m, a.task, a.q, model_path=a.model)
     fac = dataclasses.replace(fac, options=tuple({**dict(fac.options), **opts}.items()))
     try:
         fac(m)  # unknown or bad LQRController fields fail here, in one line

@@ -37,7 +37,7 @@ def main() -> int:
     try:
         m = mujoco.MjModel.from_xml_path(a.model)
         c = (
-            teacher_factory(m, "velocity")(m)
+            teacher_factory(m, "velocity", model_path=a.model)(m)
             if a.controller == "lqr-teacher"
             else controller_factory(a.controller, "velocity", m)(m)
         )

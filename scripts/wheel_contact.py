@@ -48,7 +48,7 @@ def main() -> int:
         opts = json.loads(a.options)
         assert isinstance(opts, dict)
         m = mujoco.MjModel.from_xml_path(a.model)
-        c = dataclasses.replace(teacher_factory(m, "velocity", a.q)(m), **opts)
+        c = dataclasses.replace(teacher_factory(m, "velocity", a.q, model_path=a.model)(m), **opts)
     except (json.JSONDecodeError, AssertionError):
         print(f"wheel_contact.py: options must be a JSON object, got {a.options!r}", file=sys.stderr)
         return 2

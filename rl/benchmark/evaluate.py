@@ -53,27 +53,44 @@ class LQRFactory:
     K: tuple[tuple[float, ...], ...]
     tilt_ref: tuple[float, float]
     options: tuple[tuple[str, Any], ...] = ()  # LQRController fields, e.g. (("static", True),)
+    # against a wheel input delay (LQRDesign.controller_gains; empty: the model has none): the gain on the
+    # command history (3 x 3h) and the predictor (10 x (10 + 3h)) whose output K acts on
+    K_history: tuple[tuple[float, ...], ...] = ()
+    predictor: tuple[tuple[float, ...], ...] = ()
 
     def __call__(self, m: mujoco.MjModel) -> Controller:
         from rl.control.lqr import LQRController
 
-        return LQRController(K=np.asarray(self.K, float), tilt_ref=self.tilt_ref, **dict(self.options))
+        kw = dict(self.options)
+        if self.K_history:
+            kw["K_history"] = np.asarray(self.K_history, float)
+        if self.predictor:
+            kw["predictor"] = np.asarray(self.predictor, float)
+        return LQRController(K=np.asarray(self.K, float), tilt_ref=self.tilt_ref, **kw)
 
 
-def lqr_factory(m: mujoco.MjModel, q: str | None = None, r: str | None = None) -> LQRFactory:
+def lqr_factory(
+    m: mujoco.MjModel, q: str | None = None, r: str | None = None, model_path: str | Path | None = None
+) -> LQRFactory:
+    """The LQR designed on ``m``; ``model_path`` (the MJCF of ``m``) rebuilds the delay-free design copy
+    when the wheel motors have an actuator delay (without it, MuJoCo's copy of the last loaded XML)."""
     from rl.control.lqr import design
 
-    d = design(m, q=q, r=r)
-    return LQRFactory(K=tuple(map(tuple, d.K.tolist())), tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])))
+    d = design(m, q=q, r=r, source=model_path)
+    g = {k: tuple(map(tuple, v.tolist())) for k, v in d.controller_gains().items()}
+    return LQRFactory(tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])), **g)
 
 
-def teacher_factory(m: mujoco.MjModel, task: str, q: str | None = None, r: str | None = None) -> LQRFactory:
+def teacher_factory(
+    m: mujoco.MjModel, task: str, q: str | None = None, r: str | None = None, model_path: str | Path | None = None
+) -> LQRFactory:
     """The warm-start teacher (``rl.lqr.TEACHER_OPTIONS``) designed on ``m``; ``q`` replaces ``teacher_q(task)``."""
     import dataclasses
 
     from rl.control.lqr import teacher_options, teacher_q
 
-    return dataclasses.replace(lqr_factory(m, q if q else teacher_q(task), r), options=teacher_options(m, task))
+    fac = lqr_factory(m, q if q else teacher_q(task), r, model_path)
+    return dataclasses.replace(fac, options=teacher_options(m, task))
 
 
 # --------------------------------------------------------------------------- worker side
@@ -319,7 +336,7 @@ def lqr_station_demo(
     """
     model_path = Path(model_path)
     m = mujoco.MjModel.from_xml_path(str(model_path))
-    factory = lqr_factory(m)
+    factory = lqr_factory(m, model_path=model_path)
     table = evaluate(model_path, factory, ["station"], [level], trials, seed, workers, progress)
     results = table.pop("_results")
     cell = table["cells"][f"station/{level}"]

@@ -19,12 +19,20 @@ built from rigid motions of the robot about the ball centre, no-slip ball rollin
 the wheel/roller velocities that satisfy every wheel-ball contact) and a projection
 ``P`` (full -> reduced, the Jacobian of the reduced-state map), so that
 ``A_r = P A^N L`` and ``B_r = P (sum_k A^k) B_wheels``.
+
+Wheel actuators with MuJoCo's actuator ``delay`` (what ``ballbot diagnose --write-model`` writes
+for a latency finding) cannot be linearized as they are (``mjd_transitionFD`` refuses models
+with a history buffer): :func:`delay_free_model` rebuilds the model without the delays, and
+:func:`augment_input_delay` adds the delay back to the reduced model as a history of the
+commands already sent (docs/lqr.md, "Wheel actuator delay").
 """
 
 from __future__ import annotations
 
 import math
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -43,6 +51,85 @@ REDUCED_UNITS = ("m", "m", "rad", "rad", "rad", "m/s", "m/s", "rad/s", "rad/s", 
 
 class UncontrollableError(BallbotError):
     """The reduced linearization is not controllable from the wheel torques."""
+
+
+class DelayModelError(BallbotError):
+    """A model with actuator delays cannot be rebuilt without them (no MJCF source to rebuild from)."""
+
+
+def wheel_delays(m: mujoco.MjModel, idx: RobotIndex | None = None) -> np.ndarray:
+    """Actuator ``delay`` [s] of each wheel motor (RobotIndex order), 0 where there is none."""
+    idx = idx or RobotIndex.from_model(m)
+    return np.array([float(m.actuator_delay[a]) for a in idx.wheel_actuators])
+
+
+def wheel_delay_steps(m: mujoco.MjModel, idx: RobotIndex | None = None) -> np.ndarray:
+    """Input delay of each wheel motor in whole physics steps, as MuJoCo applies it.
+
+    With ``interp`` zoh the force at time t uses the newest command sample at or before
+    t - delay, so a delay of 7.5 physics steps acts as 8: ceil(delay / timestep) (the
+    1e-9 guards exact multiples, as ``model_gen.mjcf_mapping.apply_latency`` does); a
+    history shorter than that (``nsample`` < ceil) delays by ``nsample`` steps (measured,
+    MuJoCo 4.1). Linear/cubic interpolation is treated as zoh (off by < 1 physics step).
+    """
+    idx = idx or RobotIndex.from_model(m)
+    out = []
+    for a in idx.wheel_actuators:
+        delay = float(m.actuator_delay[a])
+        n = int(math.ceil(delay / m.opt.timestep - 1e-9)) if delay > 0 else 0
+        nsample = int(m.actuator_history[a, 0])
+        out.append(min(n, nsample) if nsample > 0 else n)
+    return np.array(out, dtype=int)
+
+
+def _source_spec(m: mujoco.MjModel, source: str | Path | mujoco.MjSpec | None) -> mujoco.MjSpec:
+    """An MjSpec that compiles to ``m`` (its in-memory changes written back with ``copy_back``)."""
+    if isinstance(source, mujoco.MjSpec):
+        spec = source.copy()
+    elif source:
+        spec = mujoco.MjSpec.from_file(str(source))
+    else:
+        # no source given: the XML MuJoCo keeps of the model it loaded last; works when ``m`` is that model
+        with tempfile.TemporaryDirectory(prefix="ballbot_delay_free_") as tmp:
+            path = Path(tmp) / "model.xml"
+            try:
+                mujoco.mj_saveLastXML(str(path), m)
+            except Exception as exc:  # noqa: BLE001 - MuJoCo raises ValueError or its own errors here
+                raise DelayModelError(
+                    "the model has actuator delays, which the linearization cannot take; rebuilding it "
+                    f"without them needs its MJCF (pass the model path): {str(exc).strip().splitlines()[0]}"
+                ) from None
+            spec = mujoco.MjSpec.from_file(str(path))
+    try:
+        spec.compile()
+        spec.copy_back(m)  # values changed on the compiled model (e.g. by a caller) go into the copy too
+    except ValueError as exc:
+        raise DelayModelError(f"the model does not match its MJCF source: {str(exc).strip().splitlines()[0]}") from None
+    return spec
+
+
+def delay_free_model(m: mujoco.MjModel, source: str | Path | mujoco.MjSpec | None = None) -> mujoco.MjModel:
+    """``m`` without actuator and sensor delays (``m`` itself when it has none), for ``mjd_transitionFD``.
+
+    Done with MjSpec: the compiled-model fields cannot express it, since ``actuator_delay = 0``
+    and ``actuator_history = 0`` on a copy still leave the size ``nhistory`` > 0, and
+    ``mjd_transitionFD`` refuses any model with a history buffer. The spec comes from
+    ``source`` (an MJCF path or an MjSpec of ``m``), else from MuJoCo's copy of the XML it
+    loaded last; ``copy_back(m)`` carries values changed on ``m`` after compiling. Every
+    actuator and sensor loses its delay (``delay = 0``, ``nsample = 0``); only the wheel
+    motors' delay matters to the design (the servos hold, the sensors are not in the
+    transition), and it is accounted for by :func:`augment_input_delay`.
+    """
+    if m.nhistory == 0:
+        return m
+    spec = _source_spec(m, source)
+    for el in (*spec.actuators, *spec.sensors):
+        el.delay = 0.0
+        el.nsample = 0
+    out = spec.compile()
+    if (out.nq, out.nv, out.nu, out.na) != (m.nq, m.nv, m.nu, m.na) or out.nhistory != 0:
+        raise DelayModelError("rebuilding the model without actuator delays changed its dimensions")
+    return out
 
 
 def reduced_state(
@@ -213,8 +300,37 @@ def upright_data(
     settle_held(m, d, settle_steps, holds, keep)
     d.qvel[:] = 0.0
     d.time = 0.0
+    restart_history(m, d)
     mujoco.mj_forward(m, d)
     return d
+
+
+def restart_history(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+    """Re-stamp the delay buffers (actuator ``delay``, sensor ``delay``/``interval``) at ``d.time``.
+
+    After ``d.time`` is set back (upright_data settles, then starts the clock at 0), the buffers
+    still hold samples stamped with the settling times, which MuJoCo takes as newer than
+    t - delay: the delay would not act until the clock caught up (0.8 s). The buffers are
+    refilled as MjData starts them (samples at t - nsample dt ... t - dt) with the values held
+    now (``ctrl``; the sensor readings). No-op for a model without delays.
+    """
+    if m.nhistory == 0:
+        return
+    dt = m.opt.timestep
+    for a in range(m.nu):
+        n = int(m.actuator_history[a, 0])
+        if n > 0:
+            times = (d.time - dt * np.arange(n, 0, -1)).reshape(n, 1)
+            mujoco.mj_initCtrlHistory(m, d, a, times, np.full((n, 1), float(d.ctrl[a])))
+    if any(int(m.sensor_history[i, 0]) > 0 for i in range(m.nsensor)):
+        mujoco.mj_forward(m, d)
+        for i in range(m.nsensor):
+            n = int(m.sensor_history[i, 0])
+            if n > 0:
+                adr, dim = int(m.sensor_adr[i]), int(m.sensor_dim[i])
+                times = (d.time - dt * np.arange(n, 0, -1)).reshape(n, 1)
+                values = np.ascontiguousarray(np.tile(d.sensordata[adr : adr + dim], (n, 1)))
+                mujoco.mj_initSensorHistory(m, d, i, times, values, float(d.time))
 
 
 def balance_tilt(
@@ -278,6 +394,105 @@ def controllability(A: np.ndarray, B: np.ndarray, tol: float = 1e-8) -> tuple[bo
             names = [REDUCED_STATE[i] for i in np.argsort(w)[::-1][:3] if w[i] > 0.2 * w.max()]
             bad.append(f"eigenvalue {lk.real:.4f}{lk.imag:+.4f}j in {'/'.join(names)}")
     return (not bad), bad
+
+
+@dataclass(frozen=True)
+class InputDelay:
+    """Wheel input delay as the reduced discrete model sees it (per wheel, RobotIndex order).
+
+    ``steps`` physics steps = ``periods`` whole control periods + ``sub`` physics steps
+    (0 <= sub < n_substeps); within a control period the first ``sub`` physics steps still
+    apply u[k - periods - 1], the rest u[k - periods]. ``history`` is the number of past
+    commands u[k-1] ... u[k-history] the model needs.
+    """
+
+    delay_s: tuple[float, ...]  # s, the actuators' ``delay``
+    steps: tuple[int, ...]  # physics steps MuJoCo delays by (wheel_delay_steps)
+    n_substeps: int  # physics steps per control period
+    physics_dt: float  # s
+
+    @property
+    def periods(self) -> tuple[int, ...]:
+        return tuple(n // self.n_substeps for n in self.steps)
+
+    @property
+    def sub(self) -> tuple[int, ...]:
+        return tuple(n % self.n_substeps for n in self.steps)
+
+    @property
+    def history(self) -> int:
+        return max((p + (s > 0) for p, s in zip(self.periods, self.sub)), default=0)
+
+    @property
+    def accounted_s(self) -> tuple[float, ...]:
+        """Delay [s] the design accounts for: whole physics steps (>= the actuator delay)."""
+        return tuple(n * self.physics_dt for n in self.steps)
+
+    def to_json(self) -> dict:
+        return {
+            "input_delay_s": list(self.delay_s),
+            "input_delay_physics_steps": list(self.steps),
+            "input_delay_accounted_s": list(self.accounted_s),
+            "input_delay_control_periods": [n / self.n_substeps for n in self.steps],
+            "input_history_periods": self.history,
+        }
+
+
+def input_delay(m: mujoco.MjModel, lin: Linearization, idx: RobotIndex | None = None) -> InputDelay:
+    """The wheel input delay of ``m`` (the delayed model) at the control period of ``lin``."""
+    idx = idx or RobotIndex.from_model(m)
+    return InputDelay(
+        delay_s=tuple(float(x) for x in wheel_delays(m, idx)),
+        steps=tuple(int(n) for n in wheel_delay_steps(m, idx)),
+        n_substeps=lin.n_substeps,
+        physics_dt=lin.physics_dt,
+    )
+
+
+def delayed_input_matrices(lin: Linearization, delay: InputDelay) -> list[np.ndarray]:
+    """C_0 ... C_h (each 10 x 3) of z[k+1] = A z[k] + sum_i C_i u[k-i] for the delayed plant.
+
+    Physics step j of period k applies u[k - p] for j >= s and u[k - p - 1] for j < s
+    (wheel delay p N + s steps), so wheel w's column of B splits into
+    B0 = P sum_{i < N - s} A^i B_w (to C_p) and B1 = P sum_{N - s <= i < N} A^i B_w (to C_{p+1}),
+    with B0 + B1 = B_r (one physics step A, B_w: ``lin.A_full``, ``lin.B_full``).
+    """
+    N = lin.n_substeps
+    C = [np.zeros_like(lin.B) for _ in range(delay.history + 1)]
+    for w, (p, s) in enumerate(zip(delay.periods, delay.sub)):
+        if s == 0:
+            C[p][:, w] += lin.B[:, w]
+            continue
+        Ai = np.linalg.matrix_power(lin.A_full, N - s)
+        b1 = np.zeros(lin.A_full.shape[0])
+        for _ in range(s):  # sum_{i = N-s}^{N-1} A^i B_w
+            b1 += Ai @ lin.B_full[:, w]
+            Ai = lin.A_full @ Ai
+        B1 = lin.P @ b1
+        C[p][:, w] += lin.B[:, w] - B1
+        C[p + 1][:, w] += B1
+    return C
+
+
+def augment_input_delay(lin: Linearization, delay: InputDelay) -> tuple[np.ndarray, np.ndarray]:
+    """(A_a, B_a) of the delayed plant on the state x = [z, u[k-1], ..., u[k-h]] (10 + 3 h).
+
+    x[k+1] = A_a x[k] + B_a u[k]: the first block row is the reduced model with the delayed
+    input (:func:`delayed_input_matrices`), the others shift the command history.
+    """
+    C = delayed_input_matrices(lin, delay)
+    h, n, nu = delay.history, lin.A.shape[0], lin.B.shape[1]
+    A = np.zeros((n + nu * h, n + nu * h))
+    B = np.zeros((n + nu * h, nu))
+    A[:n, :n] = lin.A
+    for i in range(1, h + 1):
+        A[:n, n + nu * (i - 1) : n + nu * i] = C[i]
+    B[:n] = C[0]
+    if h:
+        B[n : n + nu] = np.eye(nu)
+        for i in range(1, h):
+            A[n + nu * i : n + nu * (i + 1), n + nu * (i - 1) : n + nu * i] = np.eye(nu)
+    return A, B
 
 
 def linearize(

@@ -17,6 +17,11 @@ The design model is linearized with the wheel/roller ``frictionloss`` set to zer
 Coulomb dead zone is not differentiable at rest (mjd_transitionFD would see the soft
 creep regime of the friction constraint), so it stays in the simulation as an
 unmodelled disturbance, exactly as on the robot.
+
+Wheel actuator delay (MuJoCo actuator ``delay``): the design model is linearized without it
+and the delay is put back into the reduced model as a history of the commands already sent,
+x = [z, u[k-1], ..., u[k-h]]; the LQR gain is computed on that state and the controller
+keeps the history of its own commands (docs/lqr.md, "Wheel actuator delay").
 """
 
 from __future__ import annotations
@@ -35,7 +40,15 @@ from model_gen import names as N
 from model_gen.index import RobotIndex
 from model_gen.names import N_WHEELS
 from model_gen.rotations import euler_zyx, mat_from_quat, rot_z, wrap_angle
-from rl.control.linearize import REDUCED_STATE, Linearization, linearize
+from rl.control.linearize import (
+    REDUCED_STATE,
+    InputDelay,
+    Linearization,
+    augment_input_delay,
+    delay_free_model,
+    input_delay,
+    linearize,
+)
 from rl.tasks import Calibration, Observation, TrialSpec
 from sysid.errors import BallbotError
 
@@ -108,6 +121,28 @@ class LQRDesign:
     z_eq: np.ndarray
     model_path: str = ""
     meta: dict = field(default_factory=dict)
+    delay: InputDelay | None = None  # wheel input delay accounted for (None: the model has none)
+    K_history: np.ndarray | None = None  # 3 x 3h, gain on the command history u[k-1] ... u[k-h] [N m / N m]
+    A_aug: np.ndarray | None = None  # delayed plant on [z, u[k-1], ..., u[k-h]] (augment_input_delay)
+    B_aug: np.ndarray | None = None
+    # the same law in predictor form, u = -K_pred z_hat - K_pred_history h with z_hat = predictor [z, h]
+    # (z predicted ``delay.periods`` whole control periods ahead; split_predictor)
+    predictor: np.ndarray | None = None  # 10 x (10 + 3h)
+    K_pred: np.ndarray | None = None  # 3 x 10
+    K_pred_history: np.ndarray | None = None  # 3 x 3h
+    K_delay_free: np.ndarray | None = None  # 3 x 10, the LQR of the same model without the delay (for comparison)
+
+    def controller_gains(self) -> dict:
+        """LQRController fields that run this design: K (and K_history, predictor with a delay)."""
+        if self.delay is None:
+            return {"K": np.asarray(self.K, float)}
+        if self.predictor is None:
+            return {"K": np.asarray(self.K, float), "K_history": np.asarray(self.K_history, float)}
+        return {
+            "K": np.asarray(self.K_pred, float),
+            "K_history": np.asarray(self.K_pred_history, float),
+            "predictor": np.asarray(self.predictor, float),
+        }
 
     def to_json(self) -> dict:
         c = lambda e: [[float(x.real), float(x.imag)] for x in e]  # noqa: E731
@@ -130,11 +165,44 @@ class LQRDesign:
             "balance_tilt_rad": [float(self.z_eq[2]), float(self.z_eq[3])],
             "ctrlrange_Nm": self.ctrlrange.tolist(),
             **self.meta,
+            **self._delay_json(),
         }
 
+    def _delay_json(self) -> dict:
+        """Keys of the input delay (zeros and no history without one); K above is the gain on z."""
+        if self.delay is None:
+            return {
+                "input_delay_s": [0.0] * N_WHEELS,
+                "input_delay_physics_steps": [0] * N_WHEELS,
+                "input_history_periods": 0,
+                "K_history": [[] for _ in range(N_WHEELS)],
+            }
+        out = {
+            **self.delay.to_json(),
+            "K_history": self.K_history.tolist(),
+            "A_aug": self.A_aug.tolist(),
+            "B_aug": self.B_aug.tolist(),
+        }
+        if self.predictor is not None:
+            out.update(
+                predictor_periods=min(self.delay.periods),
+                predictor=self.predictor.tolist(),
+                K_pred=self.K_pred.tolist(),
+                K_pred_history=self.K_pred_history.tolist(),
+            )
+        out["K_delay_free"] = self.K_delay_free.tolist()
+        return out
 
-def design_model(m: mujoco.MjModel) -> mujoco.MjModel:
-    """Copy of ``m`` used for linearization, without the dry-friction terms that stick at rest.
+
+def design_model(m: mujoco.MjModel, source: str | Path | mujoco.MjSpec | None = None) -> mujoco.MjModel:
+    """Copy of ``m`` used for linearization: without actuator delays (``delay_free_model``; ``source``:
+    the MJCF path or MjSpec of ``m``, needed only when ``m`` has delays) and without the dry friction
+    that sticks at rest (``frictionless_copy``)."""
+    return frictionless_copy(delay_free_model(m, source))
+
+
+def frictionless_copy(m: mujoco.MjModel) -> mujoco.MjModel:
+    """Copy of ``m`` without the dry-friction terms that stick at rest (actuator delays stay).
 
     Removed: wheel and roller ``frictionloss`` (the Coulomb dead zone) and the ball-floor
     rolling friction. At rest both sit inside their friction cones, so a finite-difference
@@ -160,6 +228,26 @@ def design_model(m: mujoco.MjModel) -> mujoco.MjModel:
     return out
 
 
+def split_predictor(
+    A_aug: np.ndarray, K_z: np.ndarray, K_history: np.ndarray, periods: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The augmented law u = -K_z z - K_history h in predictor form (None for ``periods`` 0).
+
+    z_hat = M [z, h], the reduced state ``periods`` control periods ahead when the commands
+    still in flight (h) arrive (rows of A_aug^periods; u[k] does not reach z before then);
+    with K_pred = K_z Phi^-1 (Phi = M[:, :10]) and K_rest = K_history - K_pred Gamma
+    (Gamma = M[:, 10:]), -K_pred z_hat - K_rest h equals the augmented law exactly. For a delay
+    of whole control periods K_pred is the delay-free LQR gain and K_rest is zero (to rounding).
+    Returns (M, K_pred, K_rest).
+    """
+    if periods <= 0:
+        return None
+    n = K_z.shape[1]
+    M = np.linalg.matrix_power(A_aug, periods)[:n]
+    K_pred = np.linalg.solve(M[:, :n].T, K_z.T).T
+    return M, K_pred, K_history - K_pred @ M[:, n:]
+
+
 def solve_lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     try:
         P = scipy.linalg.solve_discrete_are(A, B, Q, R)
@@ -174,13 +262,34 @@ def design(
     r: str | None = None,
     model_path: str = "",
     lin: Linearization | None = None,
+    source: str | Path | mujoco.MjSpec | None = None,
 ) -> LQRDesign:
-    """Linearize ``m`` (friction-free design copy) and compute the LQR gains."""
-    lin = lin or linearize(design_model(m))
+    """Linearize ``m`` (friction- and delay-free design copy) and compute the LQR gains.
+
+    With wheel actuator delays the gain is computed on the reduced state augmented with the
+    command history (``augment_input_delay``, zero weight on the history): K is its part on z,
+    K_history its part on u[k-1] ... u[k-h]. ``source`` (default ``model_path``): the MJCF path
+    or MjSpec of ``m``, from which the delay-free copy is rebuilt.
+    """
+    lin = lin or linearize(design_model(m, source if source is not None else (model_path or None)))
     Q = np.diag(parse_weights(q, REDUCED_STATE, DEFAULT_Q_MAX))
     R = np.diag(parse_weights(r, N.WHEEL_JOINTS, DEFAULT_R_MAX))
-    K = solve_lqr(lin.A, lin.B, Q, R)
-    eig_cl = np.linalg.eigvals(lin.A - lin.B @ K)
+    delay = input_delay(m, lin)
+    K_history = A_aug = B_aug = split = K_delay_free = None
+    if not any(delay.steps):
+        delay = None
+        K = solve_lqr(lin.A, lin.B, Q, R)
+        eig_cl = np.linalg.eigvals(lin.A - lin.B @ K)
+    else:
+        A_aug, B_aug = augment_input_delay(lin, delay)
+        n = lin.A.shape[0]
+        Q_aug = np.zeros_like(A_aug)
+        Q_aug[:n, :n] = Q
+        K_aug = solve_lqr(A_aug, B_aug, Q_aug, R)
+        K, K_history = K_aug[:, :n], K_aug[:, n:]
+        eig_cl = np.linalg.eigvals(A_aug - B_aug @ K_aug)
+        split = split_predictor(A_aug, K, K_history, min(delay.periods))
+        K_delay_free = solve_lqr(lin.A, lin.B, Q, R)
     if np.abs(eig_cl).max() >= 1.0:
         raise LQRError(f"closed loop is not stable (spectral radius {np.abs(eig_cl).max():.4f})")
     ok, _ = lin.controllability()
@@ -205,6 +314,12 @@ def design(
         z_eq=lin.z_eq,
         model_path=model_path,
         meta=meta,
+        delay=delay,
+        K_history=K_history,
+        A_aug=A_aug,
+        B_aug=B_aug,
+        K_delay_free=K_delay_free,
+        **(dict(zip(("predictor", "K_pred", "K_pred_history"), split)) if split else {}),
     )
 
 
@@ -332,6 +447,11 @@ class LQRController:
         "clip"  # "clip" each wheel; "balance_first": keep the tilt (differential) torques, yaw gets the rest
     )
     name: str = "lqr"
+    # against a wheel input delay (LQRDesign.controller_gains): gain on the history of the commands sent
+    # u[k-1] ... u[k-h] (3 x 3h), and the predictor M (10 x (10 + 3h)): K then acts on z_hat = M [z, h], the
+    # error state when the commands in flight have arrived, to which the clamps apply (None: K acts on z)
+    K_history: np.ndarray | None = None
+    predictor: np.ndarray | None = None
     _spec: TrialSpec | None = None
     _cal: Calibration | None = None
     _ip: np.ndarray = field(default_factory=lambda: np.zeros(2))
@@ -339,22 +459,39 @@ class LQRController:
     _pref: np.ndarray | None = None
     _vref: np.ndarray | None = None
     _wref: float | None = None
+    _hist: np.ndarray | None = None  # (h, 3) commands sent, newest first, net of the friction feed-forward [N m]
 
     def __post_init__(self) -> None:
         if self.saturation not in ("clip", "balance_first"):
             raise LQRError(f"saturation must be 'clip' or 'balance_first', not {self.saturation!r}")
         if not self.torque_limit > 0:
             raise LQRError(f"torque_limit must be positive (got {self.torque_limit})")
+        if self.K_history is not None:
+            self.K_history = np.asarray(self.K_history, float)
+            if self.K_history.size == 0:
+                self.K_history = None
+            elif self.K_history.ndim != 2 or self.K_history.shape[1] % N_WHEELS:
+                raise LQRError(f"K_history must be 3 x 3h (got shape {self.K_history.shape})")
+        if self.predictor is not None:
+            self.predictor = np.asarray(self.predictor, float)
+            nz = len(REDUCED_STATE)
+            nh = 0 if self.K_history is None else self.K_history.shape[1]
+            if self.predictor.shape != (nz, nz + nh) or nh == 0:
+                raise LQRError(
+                    f"predictor must be {nz} x ({nz} + 3h) with K_history 3 x 3h (got {self.predictor.shape}, h = {nh})"
+                )
 
     @classmethod
     def from_design(cls, d: LQRDesign, **kw) -> LQRController:
-        return cls(K=np.asarray(d.K, float), tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])), **kw)
+        return cls(tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])), **{**d.controller_gains(), **kw})
 
     def reset(self, spec: TrialSpec, calib: Calibration) -> None:
         self._spec, self._cal = spec, calib
         self._ip = np.zeros(2)
         self._iy = 0.0
         self._pref = self._vref = self._wref = None
+        # the motors' delay line holds zeros at reset (wheel torques 0 while the trial is set up)
+        self._hist = None if self.K_history is None else np.zeros((self.K_history.shape[1] // N_WHEELS, N_WHEELS))
 
     @staticmethod
     def _toward(x: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
@@ -374,8 +511,9 @@ class LQRController:
         v_w = Rt @ cal.R_B_torso.T @ obs.v_B
         return Rt, roll, pitch, yaw, Rh, v_w, Rh.T @ v_w, Rh.T @ (R_imu @ obs.gyro)
 
-    def state(self, obs: Observation) -> np.ndarray:
-        """Reduced error state estimated from the (noisy) sensors."""
+    def state(self, obs: Observation, limit: bool = True) -> np.ndarray:
+        """Reduced error state estimated from the (noisy) sensors; ``limit=False``: without the clamps of the
+        position and velocity errors (``limit_state`` applies them)."""
         cal = self._cal
         assert cal is not None and self._spec is not None, "reset() first"
         dt = cal.dt
@@ -389,7 +527,7 @@ class LQRController:
             r0, p0 = r0 - ay / GRAVITY, p0 + ax / GRAVITY
         roll, pitch = roll - r0, pitch - p0
         if self.static:  # a function of the current sensors only, so that a feed-forward policy can imitate it
-            return self._static_state(obs, roll, pitch, yaw, v_h, w_h, Rh, Rt)
+            return self._static_state(obs, roll, pitch, yaw, v_h, w_h, Rh, Rt, limit)
         if self._spec.task == "station":
             p = obs.p_iphone - Rt @ cal.iphone_offset
             if self._pref is None:
@@ -403,7 +541,7 @@ class LQRController:
             self._pref = self._pref + self._vref * dt
             e = Rh.T @ np.array([p[0] - self._pref[0], p[1] - self._pref[1], 0.0])
             n = math.hypot(e[0], e[1])
-            if n > self.pos_clamp:
+            if limit and n > self.pos_clamp:
                 e *= self.pos_clamp / n
             ev = Rh.T @ np.array([*(v_w[:2] - self._vref), 0.0])
             return np.array(
@@ -430,10 +568,13 @@ class LQRController:
         w_h: np.ndarray,
         Rh: np.ndarray,
         Rt: np.ndarray,
+        limit: bool = True,
     ) -> np.ndarray:
         """Error state with clamped position/velocity errors instead of references and integrals."""
 
         def clamp(x: np.ndarray, r: float) -> np.ndarray:
+            if not limit:
+                return x
             n = float(np.linalg.norm(x))
             return x * (r / n) if n > r else x
 
@@ -446,8 +587,28 @@ class LQRController:
             )
         c = np.asarray(obs.command, float)
         ev = clamp(v_h[:2] - c[:2], self.vel_clamp)
-        ew = float(np.clip(w_h[2] - c[2], -self.vel_clamp, self.vel_clamp))
+        ew = float(np.clip(w_h[2] - c[2], -self.vel_clamp, self.vel_clamp)) if limit else float(w_h[2] - c[2])
         return np.array([0.0, 0.0, roll, pitch, 0.0, ev[0], ev[1], w_h[0], w_h[1], ew])
+
+    def limit_state(self, z: np.ndarray) -> np.ndarray:
+        """The clamps of ``state`` applied to an error state (the predicted one, with a wheel input delay)."""
+
+        def clamp(x: np.ndarray, r: float) -> np.ndarray:
+            n = float(np.linalg.norm(x))
+            return x * (r / n) if n > r else x
+
+        z = np.array(z, float)
+        station = self._spec.task == "station"
+        if self.static and not station:
+            z[[0, 1, 4]] = 0.0  # no position or yaw feedback in static velocity tracking
+            z[9] = float(np.clip(z[9], -self.vel_clamp, self.vel_clamp))
+        if self.static:
+            z[5:7] = clamp(z[5:7], self.vel_clamp)
+        if station:
+            z[0:2] = clamp(z[0:2], self.pos_clamp)
+        elif not self.static:
+            z[[0, 1, 4]] = np.clip(z[[0, 1, 4]], -self.int_clamp, self.int_clamp)
+        return z
 
     def wheel_friction(self, obs: Observation) -> np.ndarray:
         """Feed-forward [N m] that cancels the identified wheel friction at the wheel rates implied by
@@ -456,12 +617,25 @@ class LQRController:
         return self.friction_ff.torque(np.array([v_h[0], v_h[1], *w_h]), self.ff_eps)
 
     def act(self, obs: Observation) -> np.ndarray:
-        u = -self.K @ self.state(obs)
-        if self.friction_ff is not None:
-            u = u + self.wheel_friction(obs)
+        if self.predictor is None:
+            u = -self.K @ self.state(obs)
+        else:  # the error state when the commands in flight have arrived, then the clamps
+            z_hat = self.predictor @ np.concatenate([self.state(obs, limit=False), self._hist.reshape(-1)])
+            u = -self.K @ self.limit_state(z_hat)
+        if self.K_history is not None:
+            u = u - self.K_history @ self._hist.reshape(-1)
+        ff = self.wheel_friction(obs) if self.friction_ff is not None else None
+        if ff is not None:
+            u = u + ff
         if self.saturation == "balance_first":
-            return saturate_balance_first(u, self.torque_limit)
-        return np.clip(u, -self.torque_limit, self.torque_limit)
+            u = saturate_balance_first(u, self.torque_limit)
+        else:
+            u = np.clip(u, -self.torque_limit, self.torque_limit)
+        if self.K_history is not None:
+            # what the friction-free design model will see arrive: the sent torque less the part that cancels friction
+            sent = u - ff if ff is not None else u
+            self._hist = np.vstack([sent[None, :], self._hist[:-1]])
+        return u
 
 
 def saturate_balance_first(u: np.ndarray, limit: float) -> np.ndarray:
@@ -492,6 +666,8 @@ def format_design(d: LQRDesign) -> str:
     for row in d.K:
         lines.append("  " + " ".join(f"{x:9.3f}" for x in row))
     ol = sorted(d.eig_open, key=lambda e: -abs(e))
+    if d.delay is not None:
+        lines += format_delay(d)
     cl = sorted(d.eig_closed, key=lambda e: -abs(e))
     lines.append("open-loop eigenvalues |z|: " + " ".join(f"{abs(e):.4f}" for e in ol))
     lines.append("closed-loop eigenvalues: " + " ".join(f"{e.real:.4f}{e.imag:+.4f}j" for e in cl))
@@ -500,6 +676,32 @@ def format_design(d: LQRDesign) -> str:
         f"(slowest time constant {-d.dt / math.log(np.abs(d.eig_closed).max()):.2f} s)"
     )
     return "\n".join(lines)
+
+
+def format_delay(d: LQRDesign) -> list[str]:
+    """Lines on the wheel input delay the gains account for and the gain on the command history."""
+    dl = d.delay
+
+    def per_wheel(xs: tuple, fmt: str) -> str:
+        return fmt.format(xs[0]) if len(set(xs)) == 1 else " / ".join(fmt.format(x) for x in xs)
+
+    split = [f"{p} control periods + {s} of {dl.n_substeps} physics steps" for p, s in zip(dl.periods, dl.sub)]
+    lines = [
+        f"input delay (wheel_0..2): {per_wheel(tuple(1e3 * x for x in dl.delay_s), '{:.1f}')} ms, accounted as "
+        f"{per_wheel(dl.steps, '{}')} physics steps ({per_wheel(tuple(1e3 * x for x in dl.accounted_s), '{:.1f}')} ms"
+        f" = {split[0] if len(set(split)) == 1 else ' / '.join(split)}); state augmented with the last "
+        f"{dl.history} commands (u[k-1] ... u[k-{dl.history}])",
+        f"K_history [N m per N m] (rows wheel_0..2; columns u[k-i] wheel_0..2 for i = 1 ... {dl.history}):",
+    ]
+    for row in d.K_history:
+        lines.append("  " + " ".join(f"{x:7.3f}" for x in row))
+    if d.predictor is not None:
+        lines.append(
+            f"run as a predictor: K_pred on the state predicted {min(dl.periods)} control periods ahead; "
+            f"max |K_pred - K_delay_free| {np.abs(d.K_pred - d.K_delay_free).max():.2e}, "
+            f"max |K_pred_history| {np.abs(d.K_pred_history).max():.2e} (both 0 for whole control periods)"
+        )
+    return lines
 
 
 def write_json(d: LQRDesign, path: str | Path) -> Path:

@@ -770,7 +770,7 @@ def _warm_start(
     if opts["teacher"] != "lqr-static":
         raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
     m = mujoco.MjModel.from_xml_path(str(eval_model))
-    teacher = teacher_factory(m, task)
+    teacher = teacher_factory(m, task, model_path=eval_model)
     log = (lambda line: print(line, flush=True)) if progress else None
     ws = dagger(
         task,

@@ -27,10 +27,20 @@ def _cases(tmp: Path):
         (["lqr", "--model", str(tmp / "none.xml"), "--json", str(a_dir)], "--json", "is a directory"),
         (["log", "--motors", "1", "--out", str(tmp / "old.mcap")], "--out", "never overwritten"),
         (["demo", "--out", str(a_file)], "--out", "is a file"),
+        (
+            ["eval", "--controller", "lqr", "--task", "station", "--level", "1", "--json", str(a_dir)],
+            "--json",
+            "is a directory",
+        ),
+        (
+            ["eval", "--controller", "lqr", "--task", "station", "--level", "1", "--plot", str(a_dir)],
+            "--plot",
+            "is a directory",
+        ),
     ]
 
 
-@pytest.mark.parametrize("index", range(11))
+@pytest.mark.parametrize("index", range(13))
 def test_bad_output_path_is_refused_before_work(tmp_path, capsys, index):
     (tmp_path / "adir").mkdir()
     (tmp_path / "afile.txt").write_text("keep")
