@@ -13,7 +13,7 @@ from sysid.experiment.synthetic import synthetic_recording
 from sysid.recording.csv_file import write_csv
 from tribology import SensorSpec
 
-HERE = Path(__file__).resolve().parent / "recordings"
+HERE = Path(__file__).resolve().parents[1] / "data" / "recordings"
 
 EXAMPLES = {
     "ramp_synthetic_a.csv": dict(
