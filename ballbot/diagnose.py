@@ -91,11 +91,6 @@ def run(args: argparse.Namespace) -> int:
     output_dir(args.plots, "--plots")
     output_file(args.write_model, "--write-model")
     recordings = load_recordings(args.recordings)
-    warnings = []
-    for rec in recordings:
-        for message in rec.validate():
-            warnings.append(message)
-            warn("ballbot diagnose", message)
     groups = group_by_motor(recordings)
     if args.motor is None and len(groups) > 1:
         raise FitError(f"recordings hold motors {', '.join(groups)}; choose one with --motor")
@@ -103,6 +98,11 @@ def run(args: argparse.Namespace) -> int:
     if motor not in groups:
         raise FitError(f"no recording of motor {motor!r} (found {', '.join(groups)})")
     recs = groups[motor]
+    warnings = []
+    for rec in recs:
+        for message in rec.validate():
+            warnings.append(message)
+            warn("ballbot diagnose", message)
     initial = None
     fit_info = None
     if args.fit:

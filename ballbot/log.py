@@ -240,6 +240,13 @@ def run(args: argparse.Namespace) -> int:
         raise BallbotError("--emulate-* options apply only to --interface virtual")
     config = _emulator_config(args) if emulated else None
     if config is not None:
+        duration = len(profile) / args.rate
+        late = [f for f in config.faults if f.at >= duration]
+        if late:
+            raise BallbotError(
+                f"--emulate-fault {late[0].kind}@{late[0].at:g}: the experiment ends at {duration:.3g} s, "
+                "so the fault would never be injected"
+            )
         absent = sorted({f.motor for f in config.faults if f.motor is not None and f.motor not in motors})
         if absent:
             raise BallbotError(
@@ -264,7 +271,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".mcap":
         raise BallbotError(f"--out {out} should end in .mcap")
-    output_file(args.out, "--out", overwrite=bool(args.force))
+    output_file(args.out, "--out", overwrite=bool(args.force), keep_hint="pass --force to overwrite the recording")
     out.parent.mkdir(parents=True, exist_ok=True)  # as gen --out and fit --json do
     # Refuse a profile beyond the limit before opening anything.
     peak = float(abs(profile).max())

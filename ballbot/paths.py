@@ -23,10 +23,11 @@ def _parent_ready(path: Path, option: str) -> None:
         raise OutputPathError(f"{option} {path}: {existing} is not writable")
 
 
-def output_file(path: str | None, option: str, overwrite: bool = True) -> Path | None:
+def output_file(path: str | None, option: str, overwrite: bool = True, keep_hint: str = "") -> Path | None:
     """``path`` as a file to write (missing parents are created when writing), or None when not given.
 
-    Refuses a directory, a parent that cannot be created, and with ``overwrite=False`` an existing file.
+    Refuses a directory, a parent that cannot be created, and with ``overwrite=False`` an existing file
+    (``keep_hint`` says how to overwrite it anyway).
     """
     if path is None:
         return None
@@ -34,7 +35,7 @@ def output_file(path: str | None, option: str, overwrite: bool = True) -> Path |
     if p.is_dir():
         raise OutputPathError(f"{option} {p}: is a directory; give a file name")
     if p.exists() and not overwrite:
-        raise OutputPathError(f"{option} {p}: exists; choose a new name (an existing recording is never overwritten)")
+        raise OutputPathError(f"{option} {p}: exists; choose a new name" + (f" or {keep_hint}" if keep_hint else ""))
     if p.exists() and not os.access(p, os.W_OK):
         raise OutputPathError(f"{option} {p}: exists and is not writable")
     _parent_ready(p, option)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
+from ballbot.paths import output_dir
 from sysid.errors import BallbotError
 
 ABLATIONS = ("arm-obs", "tanh-reward", "exp-reward", "w/o-imu-noise", "w/o-friction-randomization")
@@ -211,24 +211,10 @@ def warm_start_options(args: argparse.Namespace) -> dict | None:
 
 def check_options(args: argparse.Namespace) -> None:
     """Refuse out-of-range numbers and contradicting switches in one line, before anything is written."""
-    for name, least in (
-        ("steps", 1),
-        ("envs", 1),
-        ("n_steps", 1),
-        ("seed", 0),
-        ("settle_steps", 0),
-        ("checkpoint_every", 1),
-    ):
-        value = getattr(args, name, None)
-        if value is not None and value < least:
-            raise BallbotError(f"--{name.replace('_', '-')} must be at least {least} (got {value})")
-    for name in ("torque_limit", "sigma", "time_limit"):
-        value = getattr(args, name, None)
-        if value is not None and not (value > 0 and math.isfinite(value)):
-            raise BallbotError(f"--{name.replace('_', '-')} must be positive (got {value})")
-    minutes = getattr(args, "checkpoint_minutes", None)
-    if minutes is not None and not (minutes >= 0 and math.isfinite(minutes)):
-        raise BallbotError(f"--checkpoint-minutes must be 0 (off) or positive (got {minutes})")
+    from rl.training.ppo import OPTION_RANGES, check_ranges
+
+    output_dir(args.out, "--out")
+    check_ranges(**{name: getattr(args, name, None) for name in OPTION_RANGES})
     if args.resume and getattr(args, "force", False):
         raise BallbotError("--resume continues the run in --out and --force replaces it; give one of them")
 

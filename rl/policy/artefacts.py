@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import pickle
+from pathlib import Path
+from typing import Any
+
+RUN_SCHEMA = "ballbot-sysid/rl-policy/1"  # the "schema" key of a run's config.json
 POLICY_FILE = "policy.zip"  # SB3 PPO policy
 NORM_FILE = "vecnormalize.pkl"  # observation normalization statistics
 CONFIG_FILE = "config.json"  # task, env config, PPO settings, steps, wall time, provenance
@@ -33,3 +38,23 @@ RUN_CONTENTS = (
 def checkpoint_files(steps: int) -> tuple[str, str]:
     """(policy, normalization) file names in CHECKPOINT_DIR of the checkpoint at ``steps`` (SB3's names)."""
     return f"ppo_{steps}_steps.zip", f"ppo_vecnormalize_{steps}_steps.pkl"
+
+
+# Classes in normalization files pickled under the module paths of earlier releases -> where they live now.
+RENAMED_MODULES = {
+    "rl.imitation": "rl.training.imitation",
+    "rl.train": "rl.training.ppo",
+    "rl.envs": "rl.envs.env",
+    "rl.policy": "rl.policy.loading",
+}
+
+
+class _Unpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str) -> Any:
+        return super().find_class(RENAMED_MODULES.get(module, module), name)
+
+
+def load_normalization(path: str | Path) -> Any:
+    """The VecNormalize object of a run's NORM_FILE, also when an earlier release wrote it."""
+    with Path(path).open("rb") as fh:
+        return _Unpickler(fh).load()

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import pickle
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,7 @@ from model_gen import names as N
 from model_gen.names import ARM_JOINTS
 from model_gen.rotations import euler_zyx, mat_from_quat, wrap_angle
 from rl.envs.observation import OBS_DIM, build_obs, obs_dim
-from rl.policy.artefacts import CONFIG_FILE, NORM_FILE, POLICY_FILE
+from rl.policy.artefacts import CONFIG_FILE, NORM_FILE, POLICY_FILE, load_normalization
 from rl.tasks import Calibration, Observation, TrialSpec
 from sysid.errors import BallbotError
 
@@ -104,8 +103,7 @@ def load_policy(path: str | Path, task: str | None = None, model: mujoco.MjModel
     if n_act != 3 or cfg.get("action_dim") != 3:
         raise PolicyError(f"{d}: policy action size {n_act}, the robot has 3 wheel motors")
     try:
-        with (d / NORM_FILE).open("rb") as fh:
-            norm = pickle.load(fh)
+        norm = load_normalization(d / NORM_FILE)
         mean, var = np.asarray(norm.obs_rms.mean, float), np.asarray(norm.obs_rms.var, float)
     except Exception as exc:
         raise PolicyError(f"{d / NORM_FILE}: not a VecNormalize file ({type(exc).__name__})") from None

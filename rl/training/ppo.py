@@ -20,6 +20,7 @@ import os
 import re
 import shutil
 import signal
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -43,9 +44,11 @@ from rl.policy.artefacts import (
     POLICY_FILE,
     PROGRESS_FILE,
     RUN_CONTENTS,
+    RUN_SCHEMA,
     TENSORBOARD_DIR,
     WARM_START_DIR,
     checkpoint_files,
+    load_normalization,
 )
 from rl.randomization import DomainRandomization, ranges_from_fit
 from sysid.errors import BallbotError
@@ -119,21 +122,56 @@ def newest_checkpoint(out: Path) -> tuple[int, Path, Path] | None:
 
 
 def _read_config(path: Path) -> dict[str, Any] | None:
+    """A run's config.json, or None when it is missing, unreadable or not a run config (no RUN_SCHEMA)."""
     try:
-        return json.loads(path.read_text())
+        cfg = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
+    return cfg if isinstance(cfg, dict) and cfg.get("schema") == RUN_SCHEMA else None
 
 
 def run_steps(out: str | Path) -> int | None:
-    """Steps done by the run in ``out`` (config or newest checkpoint, the larger); None if it holds none."""
+    """Steps done by the run in ``out`` (config or newest checkpoint, the larger); None if it holds none.
+
+    A run is a policy, a normalization file, a checkpoint, or a config.json of this tool's run schema;
+    an unrelated config.json, logs or models alone are not a run.
+    """
     out = Path(out)
-    held = [n for n in RUN_CONTENTS if (out / n).is_file() or ((out / n).is_dir() and any((out / n).iterdir()))]
-    if not held:
-        return None
-    cfg = _read_config(out / CONFIG_FILE) or {}
+    cfg = _read_config(out / CONFIG_FILE)
     ckpt = newest_checkpoint(out)
-    return max(int(cfg.get("steps_done") or 0), ckpt[0] if ckpt else 0)
+    if cfg is None and ckpt is None and not (out / POLICY_FILE).is_file() and not (out / NORM_FILE).is_file():
+        return None
+    return max(int((cfg or {}).get("steps_done") or 0), ckpt[0] if ckpt else 0)
+
+
+def _clear_unfinished_logs(out: Path) -> None:
+    """Remove the TensorBoard/CSV logs of a session that ended before it wrote a run (e.g. interrupted in its
+    warm start), so the new run's progress.csv holds only its own rows; refuse foreign files there."""
+    tb = out / TENSORBOARD_DIR
+    if not tb.is_dir():
+        return
+    foreign = [p.name for p in tb.iterdir() if not (p.is_dir() and p.name.startswith("run_"))]
+    if foreign:
+        raise TrainError(f"{tb} holds files that are not training logs ({', '.join(foreign[:3])}); move them away")
+    shutil.rmtree(tb)
+
+
+def _adopt_staged_models(stage: Path, out: Path, env_cfg: EnvConfig, models: dict) -> tuple[EnvConfig, dict]:
+    """Move the models built in ``stage`` into ``out``/models and point the config and provenance at them."""
+    dst = out / MODELS_DIR
+    dst.mkdir(parents=True, exist_ok=True)
+    for f in (stage / MODELS_DIR).iterdir():
+        os.replace(f, dst / f.name)
+    shutil.rmtree(stage)
+
+    def moved(path: str | None) -> str | None:
+        p = Path(path) if path else None
+        return str(dst / p.name) if p is not None and p.parent == stage / MODELS_DIR else path
+
+    models = {
+        k: (dict(v, path=moved(v["path"])) if isinstance(v, dict) and "path" in v else v) for k, v in models.items()
+    }
+    return replace(env_cfg, model_path=moved(env_cfg.model_path)), models
 
 
 def remove_run(out: Path, keep: tuple[str | None, ...] = ()) -> None:
@@ -223,6 +261,36 @@ def _forkserver_ignoring_sigint() -> None:
 
 
 # --------------------------------------------------------------------------- models
+# option -> (kind, bound): "least" integers at least the bound, "positive" finite > 0, "off_or_positive" >= 0
+OPTION_RANGES: dict[str, tuple[str, float]] = {
+    "steps": ("least", 1),
+    "envs": ("least", 1),
+    "n_steps": ("least", 1),
+    "seed": ("least", 0),
+    "settle_steps": ("least", 0),
+    "checkpoint_every": ("least", 1),
+    "torque_limit": ("positive", 0),
+    "sigma": ("positive", 0),
+    "time_limit": ("positive", 0),
+    "checkpoint_minutes": ("off_or_positive", 0),
+}
+
+
+def check_ranges(**values: float | None) -> None:
+    """Refuse an out-of-range training option in one line (TrainError), before anything is written."""
+    for name, value in values.items():
+        if value is None:
+            continue
+        kind, bound = OPTION_RANGES[name]
+        option = "--" + name.replace("_", "-")
+        if kind == "least" and value < bound:
+            raise TrainError(f"{option} must be at least {bound:g} (got {value})")
+        if kind == "positive" and not (value > 0 and math.isfinite(value)):
+            raise TrainError(f"{option} must be positive (got {value})")
+        if kind == "off_or_positive" and not (value >= 0 and math.isfinite(value)):
+            raise TrainError(f"{option} must be 0 (off) or positive (got {value})")
+
+
 def prepare_models(out: Path, model: str | None = None, fit: str | None = None) -> dict[str, Any]:
     """Training model (virtual ball joint) and evaluation model (free ball) plus provenance.
 
@@ -513,16 +581,13 @@ def train(
 
     if task not in ENV_IDS:
         raise TrainError(f"unknown task {task!r} (velocity or station)")
-    if steps < 1:
-        raise TrainError(f"--steps must be positive (got {steps})")
-    if n_envs is not None and n_envs < 1:
-        raise TrainError(f"--envs must be at least 1 (got {n_envs})")
-    if checkpoint_every < 1:
-        raise TrainError(f"--checkpoint-every must be at least 1 (got {checkpoint_every})")
-    if checkpoint_minutes is not None and not (checkpoint_minutes >= 0 and math.isfinite(checkpoint_minutes)):
-        raise TrainError(f"--checkpoint-minutes must be 0 (off) or positive (got {checkpoint_minutes})")
-    if time_limit is not None and not time_limit > 0:
-        raise TrainError(f"--time-limit must be positive (got {time_limit})")
+    check_ranges(
+        steps=steps,
+        envs=n_envs,
+        checkpoint_every=checkpoint_every,
+        checkpoint_minutes=checkpoint_minutes,
+        time_limit=time_limit,
+    )
     if resume and force:
         raise TrainError("--resume continues the run in --out and --force replaces it; give one of them")
     if resume and free_ball:
@@ -571,22 +636,36 @@ def train(
         raise TrainError(
             f"--n-steps must be at least 1 and --n-steps x --envs at least 2 (got {setup['n_steps']} x {n})"
         )
-    if not resume:
-        info = prepare_models(out, model, fit)  # checks the sources, then writes DIR/models
-        train_model = info["eval_model" if free_ball else "train_model"]["path"]
-        env_cfg = replace(
-            EnvConfig(task=task, model_path=train_model, friction=info["friction"]), **(overrides or {})
-        ).resolved()
-        models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
-    torch.set_num_threads(1)
-    tau_max = BallbotEnv(task, env_cfg).tau_max  # a torque limit beyond the motors' fails here, in one line
+    stage: Path | None = None
+    try:
+        if not resume:
+            if held is not None:  # --force: build the new models beside the old run, intact until all checks pass
+                out.mkdir(parents=True, exist_ok=True)
+                stage = Path(tempfile.mkdtemp(prefix=".models-staged-", dir=out))
+            info = prepare_models(stage or out, model, fit)  # checks the sources, then writes the models
+            train_model = info["eval_model" if free_ball else "train_model"]["path"]
+            env_cfg = replace(
+                EnvConfig(task=task, model_path=train_model, friction=info["friction"]), **(overrides or {})
+            ).resolved()
+            models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
+        torch.set_num_threads(1)
+        tau_max = BallbotEnv(task, env_cfg).tau_max  # a torque limit beyond the motors' fails here, in one line
+    except BaseException:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+        raise
     if held is not None:  # --force, the inputs checked: the old run goes before the new one writes anything
         remove_run(out, keep=(model, fit))
+        env_cfg, models = _adopt_staged_models(stage, out, env_cfg, models)
+    elif not resume:
+        _clear_unfinished_logs(out)
     mon = out / MONITOR_DIR
     mon.mkdir(parents=True, exist_ok=True)
     venv = make_vec_env(env_cfg, n, seed + seed_offset, mon, subproc)
     if resume:
-        venv = VecNormalize.load(str(norm_path), venv)
+        norm = load_normalization(norm_path)  # VecNormalize.load, also for files of earlier releases
+        norm.set_venv(venv)
+        venv = norm
         venv.training = True
         agent = PPO.load(str(policy_path), env=venv, device="cpu")
     else:
@@ -630,7 +709,7 @@ def train(
         steps_done: int, wall_s: float, sessions: list[dict[str, Any]], interrupted: dict[str, Any] | None = None
     ) -> dict[str, Any]:
         return {
-            "schema": "ballbot-sysid/rl-policy/1",
+            "schema": RUN_SCHEMA,
             "task": task,
             "env_id": ENV_IDS[task],
             "obs_dim": obs_dim(task, env_cfg.arm_obs),

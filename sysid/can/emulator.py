@@ -58,6 +58,10 @@ class FaultInjection:
             raise ValueError(f"fault time must be >= 0 s, got {self.at}")
         if self.value is not None and (not math.isfinite(self.value) or self.value < 0):
             raise ValueError(f"fault value must be >= 0, got {self.value}")
+        if self.value == 0:
+            raise ValueError(
+                f"{self.kind}@{self.at:g}:0 does nothing; give a positive VALUE (or none for drop: for good)"
+            )
         if self.value is not None and self.kind not in VALUED_FAULTS:
             raise ValueError(
                 f"{self.kind} takes no VALUE (got {self.value:g}); VALUE is the duration [s] of drop "

@@ -40,14 +40,15 @@ def fit_motor_recordings(
         if warn:
             warn(message)
 
-    for rec in recordings:
-        for message in rec.validate(min_samples=MIN_FIT_SAMPLES):
-            note(message)
     groups = group_by_motor(recordings)
     if motor is not None:
         if motor not in groups:
             raise FitError(f"no recording of motor {motor!r} (found {', '.join(groups)})")
         groups = {motor: groups[motor]}
+    for recs in groups.values():  # only the motors fitted: another motor's short log is no reason to refuse
+        for rec in recs:
+            for message in rec.validate(min_samples=MIN_FIT_SAMPLES):
+                note(message)
     results = {}
     for m, recs in groups.items():
         breakaway = detect_breakaway(recs)

@@ -313,6 +313,13 @@ class OutputErrorProblem:
     def simulate(self, values: Mapping[str, float]) -> np.ndarray:
         return np.asarray(self.sim_fn(self.to_scaled(values))).ravel()
 
+    def gauss_newton_step(self, values: Mapping[str, float]) -> np.ndarray:
+        """The Gauss-Newton step from ``values`` in physical units (zero at a least-squares optimum)."""
+        r, J = self.residuals(values)
+        keep = self.data["w"] > 0
+        step, *_ = np.linalg.lstsq(J[keep], -r[keep], rcond=None)
+        return step * self.scale
+
     def covariance(self, values: Mapping[str, float]) -> tuple[np.ndarray, float]:
         """Covariance of the free parameters (physical units) and the residual std.
 
@@ -418,11 +425,28 @@ class FitResult:
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
-def _require_converged(info: Mapping[str, Any], values: Mapping[str, float], what: str) -> None:
-    """Raise SolverError (exit 3) unless Ipopt converged to finite values."""
-    finite = all(math.isfinite(float(v)) for v in values.values())
+def _finite(values: Mapping[str, float]) -> bool:
+    return all(math.isfinite(float(v)) for v in values.values())
+
+
+def _require_converged(
+    info: dict[str, Any], values: Mapping[str, float], what: str, problem: OutputErrorProblem, cov: np.ndarray
+) -> None:
+    """Raise SolverError (exit 3) unless Ipopt converged to finite values, or stopped at a settled optimum.
+
+    The friction model is not smooth at stick, so Ipopt can stop at its iteration limit although it has
+    reached the optimum: that is accepted when the Gauss-Newton step from the final point is below half
+    of every parameter's standard deviation (``info['status']`` then says so).
+    """
+    finite = _finite(values)
     if info.get("status") in CONVERGED and finite:
         return
+    if finite:
+        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        step = problem.gauss_newton_step(values)
+        if np.all(np.isfinite(step)) and np.all(np.abs(step) <= 0.5 * std):
+            info["status"] = f"settled ({info.get('status')}; Gauss-Newton step below 0.5 sigma)"
+            return
     raise SolverError(
         f"{what} did not converge (Ipopt: {info.get('status', '?')} after {info.get('iterations', '?')} iterations"
         f"{'' if finite else ', non-finite parameters'}); try: check the units and corrupt samples of the "
@@ -461,13 +485,13 @@ def fit_recordings(
     t0 = time.perf_counter()
     full = OutputErrorProblem(model, [(r, 0, r.n) for r in recordings], free, fixed)
     values, info = full.solve(start)
-    _require_converged(info, values, "the fit")
-    cov, sigma = full.covariance(values)
+    cov, sigma = full.covariance(values) if _finite(values) else (np.full((1, 1), np.nan), math.nan)
     if not np.all(np.isfinite(cov)) or not math.isfinite(sigma):
         raise SolverError(
             "the fit's covariance is not finite (NaN intervals); check the recording for corrupt samples "
             "and that the excitation moves the motor in both directions"
         )
+    _require_converged(info, values, "the fit", full, cov)
     v_sim = full.simulate(values)
     y, w = full.data["y"], full.data["w"] > 0
     resid = (v_sim - y)[w]
@@ -492,8 +516,9 @@ def fit_recordings(
                 train.append((r, 0, s))
                 test.append((r, s, r.n))
         if train and test:
-            train_values, train_info = OutputErrorProblem(model, train, free, fixed).solve(values)
-            _require_converged(train_info, train_values, "the held-out refit")
+            train_problem = OutputErrorProblem(model, train, free, fixed)
+            train_values, train_info = train_problem.solve(values)
+            _require_converged(train_info, train_values, "the held-out refit", train_problem, cov)
             test_problem = OutputErrorProblem(model, test, free, fixed)
             v_test = test_problem.simulate(train_values)
             tw = test_problem.data["w"] > 0

@@ -100,7 +100,7 @@ def check_report(report: Any, where: str, sha256: str) -> dict:
         if not isinstance(entry, dict) or "value" not in entry:
             raise ReportError(f"{where}: field 'params.{name}.value' is missing")
         value = entry["value"]
-        if not isinstance(value, (int, float)) or not math.isfinite(value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ReportError(f"{where}: field 'params.{name}.value' is not a finite number ({value!r})")
     report = dict(report, sha256=sha256, path=where)
     report_blocks(report)  # every motor block checked now, not when a later stage first reads it
@@ -157,6 +157,14 @@ def _check_block(path: str, prefix: str, block: dict) -> tuple[str, dict[str, fl
         v = entry["value"]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise ReportError(f"{path}: field '{f}.value' is not a finite number ({v!r})")
+        ci = entry.get("ci95")
+        if ci is not None and not (
+            isinstance(ci, list)
+            and len(ci) == 2
+            and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in ci)
+            and ci[0] <= ci[1]
+        ):
+            raise ReportError(f"{path}: field '{f}.ci95' is not two finite numbers low <= high ({ci!r})")
         units = entry.get("units")
         if name in UNITS and units is not None and units != UNITS[name]:
             raise ReportError(f"{path}: field '{f}.units' is {units!r}, expected {UNITS[name]!r} (unit mistake?)")

@@ -7,6 +7,7 @@ value that parses as JSON is stored as such.
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 from pathlib import Path
@@ -56,10 +57,12 @@ def read_csv(path: str | Path) -> list[Recording]:
         df = pd.read_csv(io.StringIO(body), skipinitialspace=True)
     except (pd.errors.ParserError, ValueError) as exc:
         raise RecordingError(f"{path}: cannot parse CSV ({str(exc).splitlines()[0]})") from None
-    df.columns = [str(c).strip() for c in df.columns]
-    repeated = sorted({c for c in df.columns if list(df.columns).count(c) > 1})
+    names = [c.strip() for c in next(csv.reader([lines[body_lines[0] - 1]]))]  # pandas renames repeats "qd.1"
+    repeated = sorted({c for c in names if names.count(c) > 1})
     if repeated:
         raise RecordingError(f"{path}: column(s) {', '.join(repeated)} appear more than once in the header")
+    df = df.reset_index(drop=True)  # rows with one field more than the header: pandas made it the index
+    df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
     if missing:
         raise RecordingError(

@@ -4,37 +4,66 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from sysid.errors import RecordingError
 from sysid.recording.base import Recording
+from sysid.recording.sanity import MIN_SAMPLES, time_holes
 
 CAN_LOG_SUFFIXES = (".asc", ".blf", ".log", ".trc")
 
 
 def load_recordings(paths: str | Path | list[str | Path]) -> list[Recording]:
-    """Read CSV, MCAP or foreign python-can logs; one Recording per motor per file."""
+    """Read CSV, MCAP or foreign python-can logs; one Recording per motor per file (and per piece between
+    time holes: see :func:`split_at_holes`)."""
     if isinstance(paths, (str, Path)):
         paths = [paths]
     out: list[Recording] = []
     for raw in paths:
-        path = Path(raw)
-        suffix = path.suffix.lower()
-        if not path.exists():
-            raise RecordingError(f"{path}: no such file")
-        if suffix == ".csv":
-            from sysid.recording.csv_file import read_csv
-
-            out.extend(read_csv(path))
-        elif suffix == ".mcap":
-            from sysid.recording.mcap_file import read_mcap
-
-            out.extend(r.prefer_device_time() for r in read_mcap(path))
-        elif suffix in CAN_LOG_SUFFIXES:
-            from sysid.recording.can_log import import_can_log
-
-            out.extend(r.prefer_device_time() for r in import_can_log(path))
-        else:
-            raise RecordingError(
-                f"{path}: unknown recording type {suffix or '(no suffix)'}; expected .csv, .mcap or "
-                + ", ".join(CAN_LOG_SUFFIXES)
-            )
+        out.extend(piece for rec in _read_one(Path(raw)) for piece in split_at_holes(rec))
     return out
+
+
+def split_at_holes(rec: Recording) -> list[Recording]:
+    """``rec`` cut at its time holes (pauses, lost connections, corrupt time stamps; sanity.time_holes),
+    pieces under the minimum sample count left out. Each piece records the split in ``meta``, so the
+    reports warn about it; a recording without holes comes back unchanged."""
+    holes = time_holes(rec.t)
+    if not holes.size:
+        return [rec]
+    bounds = [0, *holes.tolist(), rec.n]
+    pieces = [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+    keep = [(a, b) for a, b in pieces if b - a >= MIN_SAMPLES]
+    if not keep:
+        return [rec]  # nothing usable: validate() names the first hole
+    dt = np.diff(rec.t)
+    info = {"pieces": len(keep), "holes_s": [float(dt[h - 1]) for h in holes], "dropped": len(pieces) - len(keep)}
+    out = []
+    for k, (a, b) in enumerate(keep, 1):
+        piece = rec.slice(a, b)
+        piece.meta["split_at_holes"] = {**info, "piece": k, "from_sample": a}
+        out.append(piece)
+    return out
+
+
+def _read_one(path: Path) -> list[Recording]:
+    """The recordings of one file, by its suffix."""
+    suffix = path.suffix.lower()
+    if not path.exists():
+        raise RecordingError(f"{path}: no such file")
+    if suffix == ".csv":
+        from sysid.recording.csv_file import read_csv
+
+        return read_csv(path)
+    if suffix == ".mcap":
+        from sysid.recording.mcap_file import read_mcap
+
+        return [r.prefer_device_time() for r in read_mcap(path)]
+    if suffix in CAN_LOG_SUFFIXES:
+        from sysid.recording.can_log import import_can_log
+
+        return [r.prefer_device_time() for r in import_can_log(path)]
+    raise RecordingError(
+        f"{path}: unknown recording type {suffix or '(no suffix)'}; expected .csv, .mcap or "
+        + ", ".join(CAN_LOG_SUFFIXES)
+    )

@@ -365,6 +365,42 @@ def read_mcap_raw(path: str | Path) -> dict[str, Any]:
     }
 
 
+def _is_json_type(value, name: str) -> bool:
+    """``value`` is of JSON-schema type ``name`` (booleans are not numbers; non-finite numbers are left to the
+    units sanity layer, which names the sample)."""
+    if name == "null":
+        return value is None
+    if name == "boolean":
+        return isinstance(value, bool)
+    if name == "string":
+        return isinstance(value, str)
+    if isinstance(value, bool):
+        return False
+    if name == "integer":
+        return isinstance(value, int)
+    if name == "number":
+        return isinstance(value, (int, float))
+    return True
+
+
+def _checked(messages: list, schema: str, topic: str, path: Path) -> list[dict]:
+    """``messages`` if each is an object with its schema's required fields of the declared types."""
+    spec = SCHEMAS[schema]
+    props = spec["properties"]
+    for i, m in enumerate(messages):
+        if not isinstance(m, dict):
+            raise RecordingError(f"{path}: message {i} on {topic} is not a JSON object")
+        for key in spec.get("required", ()):
+            if key not in m:
+                raise RecordingError(f"{path}: message {i} on {topic} lacks field {key!r}")
+        for key, value in m.items():
+            declared = props.get(key, {}).get("type")
+            names = [declared] if isinstance(declared, str) else list(declared or [])
+            if names and not any(_is_json_type(value, n) for n in names):
+                raise RecordingError(f"{path}: message {i} on {topic}: field {key!r} is {value!r}, expected {declared}")
+    return messages
+
+
 def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
     """One :class:`Recording` per motor from a ``ballbot log`` MCAP file.
 
@@ -402,12 +438,19 @@ def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
         from sysid.recording.can_log import frames_to_recordings
 
         scale_json = base_meta.get("scaling")
-        scale = ScaleTable(**scale_json) if isinstance(scale_json, dict) else None
-        frames = [
-            (m["t_host"], m.get("t_device"), m["id"], bytes.fromhex(m["data"]), m["dir"] == "tx")
-            for m in raw["messages"].get("/can/raw", [])
-            if m.get("ext")
-        ]
+        try:
+            scale = ScaleTable(**scale_json) if isinstance(scale_json, dict) else None
+        except (TypeError, ValueError) as exc:
+            raise RecordingError(f"{path}: metadata 'scaling' is not a RobStride scaling table ({exc})") from None
+        raw_frames = _checked(raw["messages"].get("/can/raw", []), "ballbot.CanFrame", "/can/raw", path)
+        try:
+            frames = [
+                (m["t_host"], m.get("t_device"), m["id"], bytes.fromhex(m["data"]), m["dir"] == "tx")
+                for m in raw_frames
+                if m.get("ext")
+            ]
+        except (TypeError, ValueError) as exc:
+            raise RecordingError(f"{path}: a /can/raw frame's data is not hex bytes ({exc})") from None
         if not frames:
             raise RecordingError(f"{path}: no raw CAN frames recorded (logged with raw frames off?)")
         recs = frames_to_recordings(
@@ -420,8 +463,10 @@ def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
     out = []
     for topic in state_topics:
         motor = topic.split("/")[2]
-        states = raw["messages"][topic]
-        cmds = {c["seq"]: c["tau"] for c in raw["messages"].get(f"/motor/{motor}/command", [])}
+        states = _checked(raw["messages"][topic], "ballbot.MotorState", topic, path)
+        cmd_topic = f"/motor/{motor}/command"
+        commands = _checked(raw["messages"].get(cmd_topic, []), "ballbot.MotorCommand", cmd_topic, path)
+        cmds = {c["seq"]: c["tau"] for c in commands}
         states = [s for s in states if s["seq"] in cmds]
         if not states:
             continue

@@ -100,8 +100,12 @@ def check_samples(
     warnings = _check_time(t, where, sample)
     _check_torque(columns, model, limits, where, sample)
     _check_velocity(qd, model, limits, where, sample)
-    _check_angle(t, q, limits, where, sample)
-    _check_radians(t, q, qd, where)
+    big = np.flatnonzero(np.abs(q) > MAX_ANGLE)
+    if big.size:
+        k = int(big[0])
+        raise RecordingError(f"{where}: |q| is {abs(q[k]):g} rad at {sample(k)}: a corrupt reading")
+    _check_radians(t, q, qd, where)  # degrees first: they also make q "jump"
+    _check_angle(t, q, qd, limits, where, sample)
     temp = columns.get("temp_c")
     if temp is not None:
         out = np.flatnonzero((temp < TEMP_RANGE[0]) | (temp > TEMP_RANGE[1]))
@@ -134,13 +138,12 @@ def _check_time(t: np.ndarray, where: str, sample: Callable[[int], str]) -> list
         raise RecordingError(
             f"{where}: median sample period is {period:g} s; expected 10 Hz..10 kHz (is t in a wrong unit?)"
         )
-    limit = max(GAP_ERROR_S, GAP_ERROR_PERIODS * period)
-    holes = np.flatnonzero(dt > limit)
-    if holes.size:
-        i = int(holes[0]) + 1
+    holes = time_holes(t)
+    if holes.size:  # the loader splits recordings at holes (split_at_holes); a Recording built in code may not
+        i = int(holes[0])
         raise RecordingError(
             f"{where}: time jumps by {dt[i - 1]:.6g} s at {sample(i)} (t={t[i - 1]:.6g} -> {t[i]:.6g} s, "
-            f"median period {period:.3g} s): a corrupt time stamp or a lost connection; split the file there"
+            f"median period {period:.3g} s): a corrupt time stamp or a pause; split the recording there"
         )
     warnings = []
     gaps = np.flatnonzero(dt > GAP_WARN * period)
@@ -156,6 +159,16 @@ def _check_time(t: np.ndarray, where: str, sample: Callable[[int], str]) -> list
             f"{np.std(dt) * 1e3:.3g} ms std, {np.percentile(dt, 99) * 1e3:.3g} ms p99 (a software-timed loop?)"
         )
     return warnings
+
+
+def time_holes(t: np.ndarray) -> np.ndarray:
+    """Indices k where the interval t[k] - t[k-1] is longer than 1 s and 100 median periods (a pause, a lost
+    connection or a corrupt time stamp): the dynamics cannot be integrated across them."""
+    dt = np.diff(t)
+    if dt.size == 0 or not np.all(np.isfinite(dt)):
+        return np.zeros(0, dtype=int)
+    period = float(np.median(dt))
+    return np.flatnonzero(dt > max(GAP_ERROR_S, GAP_ERROR_PERIODS * period)) + 1
 
 
 def _check_torque(columns, model: str, limits: Mapping[str, float], where: str, sample) -> None:
@@ -180,24 +193,19 @@ def _check_velocity(qd: np.ndarray, model: str, limits: Mapping[str, float], whe
     peak = float(np.max(np.abs(qd)))
     if over.size <= max(3, qd.size // 1000):
         cause = f"{over.size} isolated sample(s): a corrupt reading"
-    elif 20.0 < peak / full < 120.0:
-        cause = "qd looks like deg/s; convert to rad/s"
     else:
-        cause = "wrong unit, or set qd_range for this motor in the metadata"
+        cause = "qd in deg/s? convert to rad/s (a motor faster than this model: set qd_range in the metadata)"
     raise RecordingError(
         f"{where}: |qd| is {abs(qd[k]):g} rad/s at {sample(k)} (peak {peak:g}), beyond the {model} full scale "
         f"{full:g} rad/s that a reply can carry: {cause}"
     )
 
 
-def _check_angle(t: np.ndarray, q: np.ndarray, limits: Mapping[str, float], where: str, sample) -> None:
-    big = np.flatnonzero(np.abs(q) > MAX_ANGLE)
-    if big.size:
-        k = int(big[0])
-        raise RecordingError(f"{where}: |q| is {abs(q[k]):g} rad at {sample(k)}: a corrupt reading")
+def _check_angle(t: np.ndarray, q: np.ndarray, qd: np.ndarray, limits: Mapping[str, float], where: str, sample) -> None:
     step = np.abs(np.diff(q))
     allowed = 2.0 * limits["qd_range"] * np.diff(t) + 0.05
-    jumps = np.flatnonzero(step > allowed)
+    saturated = np.abs(qd) >= 0.995 * limits["qd_range"]  # the reply clamps qd, not q: q may outrun it there
+    jumps = np.flatnonzero((step > allowed) & ~(saturated[1:] | saturated[:-1]))
     if jumps.size:
         i = int(jumps[0]) + 1
         raise RecordingError(
@@ -241,8 +249,16 @@ def _saturation(columns, limits: Mapping[str, float], where: str) -> list[str]:
 
 
 def recording_warnings(meta: Mapping[str, Any], where: str) -> list[str]:
-    """Warnings about how the recording ended: truncated file, no clean close, an aborted run."""
+    """Warnings about how the recording was made and read: split at time holes, truncated file, no clean
+    close, an aborted run."""
     out = []
+    split = meta.get("split_at_holes")
+    if isinstance(split, dict):
+        out.append(
+            f"{where}: piece {split['piece']} of {split['pieces']} of the recording, split at time holes "
+            f"({', '.join(f'{h:.3g} s' for h in split['holes_s'])}); "
+            f"{split['dropped']} piece(s) under {MIN_SAMPLES} samples left out"
+        )
     if meta.get("truncated"):
         out.append(f"{where}: truncated recording ({meta.get('truncated_reason') or 'cut off'}); the end is missing")
     if meta.get("format") == "mcap" or "events" in meta:

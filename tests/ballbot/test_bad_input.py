@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -25,8 +27,9 @@ def assert_one_line_error(code: int, err: str, *needles: str) -> None:
     lines = [ln for ln in err.strip().splitlines() if "warning" not in ln]
     assert len(lines) == 1, err
     assert "Traceback" not in err
+    message = re.sub(r"\S*pytest-of-\S*", "PATH", lines[0])  # the tmp path must not match a needle
     for n in needles:
-        assert n in lines[0], lines[0]
+        assert n in message, message
 
 
 @pytest.fixture()

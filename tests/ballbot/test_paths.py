@@ -25,7 +25,7 @@ def _cases(tmp: Path):
         (["gen", "--bench", "--out", str(a_dir)], "--out", "is a directory"),
         (["gen", "--bench", "--out", str(tmp / "m.xml"), "--json", str(a_dir)], "--json", "is a directory"),
         (["lqr", "--model", str(tmp / "none.xml"), "--json", str(a_dir)], "--json", "is a directory"),
-        (["log", "--motors", "1", "--out", str(tmp / "old.mcap")], "--out", "never overwritten"),
+        (["log", "--motors", "1", "--out", str(tmp / "old.mcap")], "--out", "pass --force to overwrite"),
         (["demo", "--out", str(a_file)], "--out", "is a file"),
         (
             ["eval", "--controller", "lqr", "--task", "station", "--level", "1", "--json", str(a_dir)],

@@ -364,7 +364,13 @@ def test_resume_refuses_a_new_torque_limit(tmp_path):
     for f in ("policy.zip", "vecnormalize.pkl"):
         (run / f).write_bytes(b"")
     (run / "config.json").write_text(
-        json.dumps({"task": "velocity", "env": {"task": "velocity", "torque_limit": None}})
+        json.dumps(
+            {
+                "schema": "ballbot-sysid/rl-policy/1",
+                "task": "velocity",
+                "env": {"task": "velocity", "torque_limit": None},
+            }
+        )
     )
     with pytest.raises(TrainError, match="keeps the run's action scale"):
         train("velocity", run, resume=True, overrides={"torque_limit": 2.2}, steps=10)

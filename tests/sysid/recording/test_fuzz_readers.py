@@ -6,10 +6,12 @@ Examples per reader: ``BALLBOT_FUZZ_EXAMPLES`` (default 200); ``python scripts/f
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import math
 import os
 import signal
+import sys
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -41,14 +43,19 @@ CALL_LIMIT_S = 20
 
 @contextmanager
 def bounded(seconds: int = CALL_LIMIT_S):
+    """Fail a call that does not return in ``seconds``: SIGALRM for Python code, and a faulthandler watchdog
+    (twice as long) that dumps the stacks and ends the run for a hang inside C code (LAPACK, parsers)."""
+
     def hang(signum, frame):
         raise AssertionError(f"reader did not return within {seconds} s (a hang)")
 
     old = signal.signal(signal.SIGALRM, hang)
     signal.alarm(seconds)
+    faulthandler.dump_traceback_later(2 * seconds, exit=True, file=sys.__stderr__)
     try:
         yield
     finally:
+        faulthandler.cancel_dump_traceback_later()
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old)
 
@@ -58,7 +65,7 @@ def check_recordings(path: Path) -> str:
     with bounded():
         try:
             for rec in load_recordings(path):
-                rec.validate(min_samples=50)
+                rec.validate()
             return "ok"
         except BallbotError as exc:
             message = str(exc)
@@ -72,9 +79,9 @@ def sources(tmp_path_factory) -> dict[str, bytes]:
     rec = synthetic_recording(
         {"J": 6e-4, "Dc": 0.1, "Dv": 0.005}, RampExperiment(rate=1.0, peak=0.2, rest=0.2, lead=0.1, cycles=1), seed=1
     )
-    out = {"csv": write_csv(d / "r.csv", rec.slice(0, 400)).read_bytes()}
+    out = {"csv": write_csv(d / "r.csv", rec.slice(0, 600)).read_bytes()}
     mcap = d / "r.mcap"
-    run_emulated(mcap, motors=[1], experiment=RampExperiment(rate=2.0, peak=0.2, rest=0.1, lead=0.05))
+    run_emulated(mcap, motors=[1], experiment=RampExperiment(rate=1.0, peak=0.2, rest=0.2, lead=0.05))
     out["mcap"] = mcap.read_bytes()
     frames = read_mcap_raw(mcap)["messages"]["/can/raw"]
     for suffix in ("asc", "blf"):
@@ -255,5 +262,73 @@ def test_mutated_fit_reports(sources):
                     assert str(exc).strip() and "\n" not in str(exc)
         finally:
             path.unlink()
+
+    prop()
+
+
+STATE_FIELDS = ["seq", "t_host", "t_device", "motor", "q", "qd", "tau", "temp_c", "mode", "faults"]
+BAD_VALUES = st.sampled_from([None, "abc", [1], {}, True, 1e308, -1.0, math.nan, 2**70, ""])
+
+
+def test_mutated_mcap_messages(sources, tmp_path):
+    """JSON-level mutations of the state and command messages (the byte-level test mostly hits CRC errors)."""
+    from mcap.writer import Writer
+
+    raw = read_mcap_raw(_write(sources["mcap"], ".mcap"))
+    meta = raw["metadata"]
+
+    @FUZZ
+    @given(
+        st.lists(
+            st.tuples(
+                st.sampled_from(["/motor/1/state", "/motor/1/command"]),
+                st.integers(0, 10_000),
+                st.sampled_from([*STATE_FIELDS, "tau_requested", "phase"]),
+                st.one_of(st.just("delete"), BAD_VALUES),
+            ),
+            min_size=1,
+            max_size=3,
+        )
+    )
+    def prop(edits):
+        messages = {t: [dict(m) for m in raw["messages"][t]] for t in ("/motor/1/state", "/motor/1/command")}
+        for topic, index, field, value in edits:
+            msg = messages[topic][index % len(messages[topic])]
+            if value == "delete":
+                msg.pop(field, None)
+            else:
+                msg[field] = value
+        path = tmp_path / "m.mcap"
+        with path.open("wb") as f:
+            w = Writer(f)
+            w.start()
+            for name, record in meta.items():
+                w.add_metadata(name, {k: json.dumps(v) for k, v in record.items()})
+            sid = w.register_schema("ballbot", "jsonschema", b"{}")
+            for topic, msgs in messages.items():
+                ch = w.register_channel(topic, "json", sid)
+                for m in msgs:
+                    t_ns = int(1e9 * m["t_host"]) if isinstance(m.get("t_host"), (int, float)) else 0
+                    t_ns = t_ns if 0 <= t_ns < 2**63 else 0
+                    w.add_message(ch, t_ns, json.dumps(m).encode(), t_ns)
+            w.finish()
+        check_recordings(path)
+
+    prop()
+
+
+def test_mutated_csv_through_the_fit(sources, tmp_path, capsys):
+    """The whole `ballbot fit` on mutated files: exit 0 (a fit), 2 (bad input) or 3 (solver), one line on error."""
+
+    @settings(FUZZ, max_examples=max(10, EXAMPLES // 10))
+    @given(st.lists(TEXT_OPS, min_size=1, max_size=2))
+    def prop(ops):
+        path = tmp_path / "r.csv"
+        path.write_bytes(mutate_text(sources["csv"], ops))
+        with bounded(60):
+            rc = main(["fit", str(path)])
+        err = [ln for ln in capsys.readouterr().err.splitlines() if ": warning: " not in ln]
+        assert rc in (0, 2, 3), (rc, err)
+        assert (rc == 0) == (err == []) and len(err) <= 1 and "internal error" not in "".join(err), err
 
     prop()

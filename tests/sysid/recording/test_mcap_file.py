@@ -179,6 +179,8 @@ def test_log_cli_bad_input_one_line_errors(tmp_path, capsys):
         (["log", "--motors", "1", "--out", str(tmp_path / "d.mcap")], "is a directory"),
         (["log", "--motors", "1", "--emulate-fault", "encoder@3/7", "--out", str(tmp_path / "b.mcap")], "motor(s) 7"),
         (["log", "--motors", "1", "--emulate-fault", "overtemp@3:75", "--out", str(tmp_path / "b.mcap")], "no VALUE"),
+        (["log", "--motors", "1", "--emulate-fault", "drop@1:0", "--out", str(tmp_path / "b.mcap")], "does nothing"),
+        (["log", "--motors", "1", "--emulate-fault", "overtemp@1000", "--out", str(tmp_path / "b.mcap")], "ends at"),
     ]
     (tmp_path / "d.mcap").mkdir()
     for argv, word in cases:

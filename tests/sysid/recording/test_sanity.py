@@ -63,16 +63,29 @@ def test_degrees_in_both_angle_columns_are_refused(tmp_path, capsys, clean):
     assert rc == 2 and "deg/s" in line
 
 
-@pytest.mark.parametrize("where", ["last", "middle"])
-def test_a_hole_in_the_time_base_is_refused(tmp_path, capsys, clean, where):
+@pytest.mark.parametrize("where", ["last", "middle", "pause"])
+def test_a_hole_in_the_time_base_splits_the_recording(tmp_path, capsys, clean, where):
+    """A corrupt stamp, a 1000 s hole or a 2 s pause: the pieces are fitted jointly, the split is reported."""
     t = clean.t.copy()
     if where == "last":
         t[-1] = 1e308
     else:
-        t[clean.n // 2 :] += 1000.0
-    rc, err, _ = _fit(tmp_path, _variant(clean, t=t), capsys)
-    line = _one_line(err)
-    assert rc == 2 and "time jumps" in line and "sample" in line
+        t[clean.n // 2 :] += 1000.0 if where == "middle" else 2.0
+    rc, err, fit = _fit(tmp_path, _variant(clean, t=t), capsys)
+    report = json.loads(fit.read_text())
+    assert rc == 0 and any("split at time holes" in w for w in report["warnings"]) and "split" in err
+    assert report["params"]["Dc"]["value"] == pytest.approx(TRUTH["Dc"], rel=0.02)
+    assert report["params"]["J"]["value"] == pytest.approx(TRUTH["J"], rel=0.05)
+    assert all(np.isfinite(report["params"][k]["ci95"]).all() for k in ("J", "Dc", "Dv"))
+
+
+def test_a_recording_built_in_code_with_a_hole_is_refused(clean):
+    from sysid.errors import RecordingError
+
+    t = clean.t.copy()
+    t[clean.n // 2 :] += 1000.0
+    with pytest.raises(RecordingError, match="time jumps by 1000"):
+        _variant(clean, t=t).validate()
 
 
 @pytest.mark.parametrize("value", [1e308, 1e7])
@@ -168,9 +181,9 @@ def test_solver_failure_is_exit_3_with_what_to_try(tmp_path, capsys, clean, monk
 
     real = problem.OutputErrorProblem.solve
 
-    def failing(self, start, *a, **kw):
+    def failing(self, start, *a, **kw):  # Ipopt gives up far from the optimum
         values, info = real(self, start, *a, **kw)
-        return values, {**info, "status": "Maximum_Iterations_Exceeded", "success": False}
+        return {**values, "Dc": 1.5 * values["Dc"]}, {**info, "status": "Maximum_Iterations_Exceeded", "success": False}
 
     monkeypatch.setattr(problem.OutputErrorProblem, "solve", failing)
     rc, err, fit = _fit(tmp_path, clean, capsys)
@@ -201,3 +214,38 @@ def test_fitting_a_cut_off_mcap_says_so_in_the_output_and_the_report(tmp_path, c
     assert rc == 0 and any("truncated" in w for w in warnings) and "truncated" in err
     rc = main(["fit", str(path), "--json", str(tmp_path / "full.json")])
     assert rc == 0 and not any("truncated" in w for w in json.loads((tmp_path / "full.json").read_text())["warnings"])
+
+
+def _fast_spin(peak: float) -> Recording:
+    """2 s at 500 Hz: the wheel spins up to ``peak`` rad/s and back; the reply clamps qd at the rs05's 50 rad/s."""
+    t = np.arange(0.0, 2.0, 0.002)
+    v = peak * np.sin(np.pi * t / 2.0) ** 4
+    q = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+    return Recording(t=t, tau_cmd=np.full(t.size, 0.5), q=q, qd=np.clip(v, -50.0, 50.0), meta={"motor_model": "rs05"})
+
+
+def test_q_may_outrun_a_saturated_qd(clean):
+    rec = _fast_spin(160.0)
+    assert np.max(np.abs(np.diff(rec.q))) > 2 * 50.0 * 0.002 + 0.05  # the angle steps beyond what qd allows
+    warnings = rec.validate()
+    assert any("saturated" in w for w in warnings)
+
+
+@pytest.mark.parametrize("jump", [0.5, 3.0, -20.0])
+def test_an_angle_jump_is_named(tmp_path, capsys, clean, jump):
+    q = clean.q.copy()
+    k = clean.n // 4
+    q[k:] += jump
+    rc, err, _ = _fit(tmp_path, _variant(clean, q=q), capsys)
+    line = _one_line(err)
+    assert rc == 2 and "q jumps" in line and f"sample {k} " in line
+
+
+def test_an_optimum_ipopt_cannot_polish_is_accepted_as_settled(tmp_path, capsys):
+    """Non-smooth stick friction can keep Ipopt below its tolerance at the optimum (a short recording here)."""
+    rec = synthetic_recording(TRUTH, RampExperiment(rate=1.0, peak=0.2, rest=0.2, lead=0.1, cycles=1), seed=1)
+    rc, err, fit = _fit(tmp_path, rec.slice(0, 600), capsys)
+    report = json.loads(fit.read_text())
+    assert rc == 0 and report["solver"]["status"].startswith("settled (Maximum_Iterations_Exceeded")
+    for name, rel in (("J", 0.02), ("Dc", 0.01), ("Dv", 0.05)):
+        assert report["params"][name]["value"] == pytest.approx(TRUTH[name], rel=rel)
