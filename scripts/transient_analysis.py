@@ -30,6 +30,7 @@ def main() -> int:
     p.add_argument("--trials", type=int, default=12)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--model", default="data/policies/velocity/eval_model.xml")
+    p.add_argument("--q", default=None, help="teacher state weights, e.g. wz=150 (default: rl.control.lqr.teacher_q)")
     a = p.parse_args()
     if a.trials < 1:
         print("transient_analysis.py: --trials must be at least 1", file=sys.stderr)
@@ -37,7 +38,7 @@ def main() -> int:
     try:
         m = mujoco.MjModel.from_xml_path(a.model)
         c = (
-            teacher_factory(m, "velocity", model_path=a.model)(m)
+            teacher_factory(m, "velocity", a.q, model_path=a.model)(m)
             if a.controller == "lqr-teacher"
             else controller_factory(a.controller, "velocity", m)(m)
         )
