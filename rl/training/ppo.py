@@ -53,6 +53,7 @@ from rl.policy.artefacts import (
 from rl.randomization import DomainRandomization, ranges_from_fit
 from sysid.errors import BallbotError
 from sysid.provenance import now_utc, sha256_file, tool_version
+from sysid.signals import StopSignals
 
 # The paper's PPO setup (Learning Algorithm & Training Setup); the rest are SB3 defaults.
 PPO_SETUP: dict[str, Any] = {
@@ -208,37 +209,6 @@ def _session_order(d: Path) -> tuple[int, int]:
         return int(parts[0]), int(parts[1])
     except ValueError:
         return 0, 0
-
-
-class StopSignals:
-    """Turns SIGINT and SIGTERM into a request to stop (``signum``) while training (main thread only).
-
-    Repeated signals are ignored until the run is saved; SIGKILL still ends it at once (the
-    checkpoints then keep the run).
-    """
-
-    def __init__(self) -> None:
-        self.signum: int | None = None
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> StopSignals:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handler)
-        return self
-
-    def _handler(self, signum: int, frame: Any) -> None:
-        if self.signum is None:
-            self.signum = signum
-
-    def __exit__(self, *exc: Any) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old.clear()
-
-    @property
-    def name(self) -> str | None:
-        return signal.Signals(self.signum).name if self.signum is not None else None
 
 
 def _forkserver_ignoring_sigint() -> None:

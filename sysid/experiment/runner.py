@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
-import threading
 import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
@@ -36,6 +34,7 @@ from sysid.can import protocol as P
 from sysid.errors import BallbotError, HardwareError
 from sysid.provenance import tool_version
 from sysid.recording.mcap_file import McapRecorder
+from sysid.signals import StopSignals
 
 INTERFACES = ("virtual", "socketcan", "slcan", "pcan", "gs_usb")
 
@@ -184,27 +183,6 @@ def describe_profile(
     for i in list(range(0, n, stride)) + ([n - 1] if (n - 1) % stride else []):
         lines.append(f"{i / rate_hz:8.3f}   {profile[i]:+.4f}")
     return "\n".join(lines)
-
-
-class _SignalGuard:
-    """Turn SIGINT/SIGTERM into a flag while the experiment runs (main thread only)."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> _SignalGuard:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handler)
-        return self
-
-    def _handler(self, signum, frame) -> None:
-        self.signal = signum
-
-    def __exit__(self, *exc) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 @dataclass
@@ -476,7 +454,7 @@ class Runner:
         last_send = None
         next_progress = 0.0
         frames_at_progress, t_at_progress = 0, 0.0
-        with _SignalGuard() as sig:
+        with StopSignals() as sig:
             try:
                 self.rec.event(self._t(), "setup", "clearing faults, writing run_mode and limit_torque, enabling")
                 self._setup()
@@ -486,8 +464,8 @@ class Runner:
                 self.rec.event(self._t(), "start", f"{self.profile.size} cycles at {self.rate_hz:g} Hz")
                 n = self.profile.size
                 while True:
-                    if sig.signal is not None:
-                        raise _Abort(f"interrupted by {signal.Signals(sig.signal).name}")
+                    if sig.signum is not None:
+                        raise _Abort(f"interrupted by {sig.name}")
                     now = time.perf_counter()
                     slot = int((now - t_start) * self.rate_hz)
                     if slot <= k:

@@ -164,8 +164,10 @@ def _check_time(t: np.ndarray, where: str, sample: Callable[[int], str]) -> list
 def time_holes(t: np.ndarray) -> np.ndarray:
     """Indices k where the interval t[k] - t[k-1] is longer than 1 s and 100 median periods (a pause, a lost
     connection or a corrupt time stamp): the dynamics cannot be integrated across them."""
+    if t.size < 2 or not np.all(np.isfinite(t)):
+        return np.zeros(0, dtype=int)  # validate() names the non-finite sample
     dt = np.diff(t)
-    if dt.size == 0 or not np.all(np.isfinite(dt)):
+    if not np.all(np.isfinite(dt)):
         return np.zeros(0, dtype=int)
     period = float(np.median(dt))
     return np.flatnonzero(dt > max(GAP_ERROR_S, GAP_ERROR_PERIODS * period)) + 1

@@ -308,8 +308,9 @@ def test_mutated_mcap_messages(sources, tmp_path):
             for topic, msgs in messages.items():
                 ch = w.register_channel(topic, "json", sid)
                 for m in msgs:
-                    t_ns = int(1e9 * m["t_host"]) if isinstance(m.get("t_host"), (int, float)) else 0
-                    t_ns = t_ns if 0 <= t_ns < 2**63 else 0
+                    t = m.get("t_host")
+                    finite = isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t)
+                    t_ns = int(1e9 * t) if finite and 0 <= t < 9e9 else 0  # MCAP's log time (not read back)
                     w.add_message(ch, t_ns, json.dumps(m).encode(), t_ns)
             w.finish()
         check_recordings(path)
