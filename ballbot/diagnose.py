@@ -116,7 +116,9 @@ def run(args: argparse.Namespace) -> int:
         from model_gen.confirm import mujoco_confirmation
 
         report["mujoco"] = mujoco_confirmation(diag, recs, args.write_model)
-    inputs = [{"path": r.source, "sha256": r.sha256, "motor": r.motor} for r in recs]
+    inputs = [
+        {"path": p, "sha256": h, "motor": m} for p, h, m in dict.fromkeys((r.source, r.sha256, r.motor) for r in recs)
+    ]
     if fit_info:
         inputs.append({"fit_report": fit_info["path"], "sha256": fit_info["sha256"]})
     report["provenance"] = provenance(inputs, {"holdout": args.holdout, "motor": motor})

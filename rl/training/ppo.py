@@ -134,35 +134,48 @@ def _read_config(path: Path) -> dict[str, Any] | None:
 def run_steps(out: str | Path) -> int | None:
     """Steps done by the run in ``out`` (config or newest checkpoint, the larger); None if it holds none.
 
-    A run is a policy, a normalization file, a checkpoint, or a config.json of this tool's run schema;
-    an unrelated config.json, logs or models alone are not a run.
+    Anything of RUN_CONTENTS in ``out`` (a policy, a config.json, progress, checkpoints, validations, ...)
+    counts, so that no file is overwritten without --force; only the logs of a session that ended before
+    it wrote a run (``tb/run_*`` alone) do not.
     """
     out = Path(out)
+    held = [
+        n
+        for n in RUN_CONTENTS
+        if (out / n).is_file() or ((out / n).is_dir() and any((out / n).iterdir()) and not _only_logs(out / n))
+    ]
+    if not held:
+        return None
     cfg = _read_config(out / CONFIG_FILE)
     ckpt = newest_checkpoint(out)
-    if cfg is None and ckpt is None and not (out / POLICY_FILE).is_file() and not (out / NORM_FILE).is_file():
-        return None
     return max(int((cfg or {}).get("steps_done") or 0), ckpt[0] if ckpt else 0)
+
+
+def _only_logs(d: Path) -> bool:
+    """``d`` is the TensorBoard folder and holds nothing but ``run_*`` session logs."""
+    return d.name == TENSORBOARD_DIR and all(p.is_dir() and p.name.startswith("run_") for p in d.iterdir())
 
 
 def _clear_unfinished_logs(out: Path) -> None:
     """Remove the TensorBoard/CSV logs of a session that ended before it wrote a run (e.g. interrupted in its
-    warm start), so the new run's progress.csv holds only its own rows; refuse foreign files there."""
+    warm start), so that the new run's progress.csv holds only its own rows (``run_steps`` checked the rest)."""
     tb = out / TENSORBOARD_DIR
-    if not tb.is_dir():
-        return
-    foreign = [p.name for p in tb.iterdir() if not (p.is_dir() and p.name.startswith("run_"))]
-    if foreign:
-        raise TrainError(f"{tb} holds files that are not training logs ({', '.join(foreign[:3])}); move them away")
-    shutil.rmtree(tb)
+    if tb.is_dir() and _only_logs(tb):
+        shutil.rmtree(tb)
 
 
-def _adopt_staged_models(stage: Path, out: Path, env_cfg: EnvConfig, models: dict) -> tuple[EnvConfig, dict]:
-    """Move the models built in ``stage`` into ``out``/models and point the config and provenance at them."""
+def _adopt_staged_models(
+    stage: Path, out: Path, env_cfg: EnvConfig, models: dict, keep: str | None = None
+) -> tuple[EnvConfig, dict]:
+    """Move the models built in ``stage`` into ``out``/models and point the config and provenance at them;
+    ``keep`` (the user's --model, which may live there) is never replaced."""
     dst = out / MODELS_DIR
     dst.mkdir(parents=True, exist_ok=True)
+    kept = Path(keep).resolve() if keep else None
+    used = {Path(v["path"]).name for v in models.values() if isinstance(v, dict) and "path" in v}
     for f in (stage / MODELS_DIR).iterdir():
-        os.replace(f, dst / f.name)
+        if f.name in used and (dst / f.name).resolve() != kept:
+            os.replace(f, dst / f.name)
     shutil.rmtree(stage)
 
     def moved(path: str | None) -> str | None:
@@ -576,7 +589,7 @@ def train(
     if resume:
         prev = _read_config(cfg_path) if cfg_path.exists() else None
         if cfg_path.exists() and prev is None:
-            raise TrainError(f"--resume: {cfg_path} is not readable JSON")
+            raise TrainError(f"--resume: {cfg_path} is not a ballbot train config (JSON with schema {RUN_SCHEMA})")
         ckpt = newest_checkpoint(out)
         have_policy = policy_path.exists() and norm_path.exists()
         if prev is None or not (have_policy or ckpt):
@@ -620,14 +633,14 @@ def train(
             models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
         torch.set_num_threads(1)
         tau_max = BallbotEnv(task, env_cfg).tau_max  # a torque limit beyond the motors' fails here, in one line
+        if held is not None:  # --force, the inputs checked: the old run goes before the new one writes anything
+            remove_run(out, keep=(model, fit))
+            env_cfg, models = _adopt_staged_models(stage, out, env_cfg, models, keep=model)
     except BaseException:
         if stage is not None:
             shutil.rmtree(stage, ignore_errors=True)
         raise
-    if held is not None:  # --force, the inputs checked: the old run goes before the new one writes anything
-        remove_run(out, keep=(model, fit))
-        env_cfg, models = _adopt_staged_models(stage, out, env_cfg, models)
-    elif not resume:
+    if held is None and not resume:
         _clear_unfinished_logs(out)
     mon = out / MONITOR_DIR
     mon.mkdir(parents=True, exist_ok=True)

@@ -430,22 +430,28 @@ def _finite(values: Mapping[str, float]) -> bool:
 
 
 def _require_converged(
-    info: dict[str, Any], values: Mapping[str, float], what: str, problem: OutputErrorProblem, cov: np.ndarray
+    info: dict[str, Any], values: Mapping[str, float], what: str, problem: OutputErrorProblem
 ) -> None:
     """Raise SolverError (exit 3) unless Ipopt converged to finite values, or stopped at a settled optimum.
 
     The friction model is not smooth at stick, so Ipopt can stop at its iteration limit although it has
     reached the optimum: that is accepted when the Gauss-Newton step from the final point is below half
-    of every parameter's standard deviation (``info['status']`` then says so).
+    of every parameter's standard deviation; ``info`` then has ``settled`` True and ``success`` True,
+    and ``status`` says what Ipopt reported.
     """
     finite = _finite(values)
     if info.get("status") in CONVERGED and finite:
         return
     if finite:
-        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        step = problem.gauss_newton_step(values)
-        if np.all(np.isfinite(step)) and np.all(np.abs(step) <= 0.5 * std):
-            info["status"] = f"settled ({info.get('status')}; Gauss-Newton step below 0.5 sigma)"
+        try:
+            cov, _ = problem.covariance(values)
+            std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+            step = problem.gauss_newton_step(values)
+        except (FitError, np.linalg.LinAlgError):
+            std = step = np.full(1, np.nan)
+        if np.all(np.isfinite(step)) and np.all(np.isfinite(std)) and np.all(np.abs(step) <= 0.5 * std):
+            info.update(status=f"settled ({info.get('status')}; Gauss-Newton step below 0.5 sigma)", success=True)
+            info["settled"] = True
             return
     raise SolverError(
         f"{what} did not converge (Ipopt: {info.get('status', '?')} after {info.get('iterations', '?')} iterations"
@@ -485,13 +491,13 @@ def fit_recordings(
     t0 = time.perf_counter()
     full = OutputErrorProblem(model, [(r, 0, r.n) for r in recordings], free, fixed)
     values, info = full.solve(start)
-    cov, sigma = full.covariance(values) if _finite(values) else (np.full((1, 1), np.nan), math.nan)
+    _require_converged(info, values, "the fit", full)
+    cov, sigma = full.covariance(values)
     if not np.all(np.isfinite(cov)) or not math.isfinite(sigma):
         raise SolverError(
             "the fit's covariance is not finite (NaN intervals); check the recording for corrupt samples "
             "and that the excitation moves the motor in both directions"
         )
-    _require_converged(info, values, "the fit", full, cov)
     v_sim = full.simulate(values)
     y, w = full.data["y"], full.data["w"] > 0
     resid = (v_sim - y)[w]
@@ -518,7 +524,7 @@ def fit_recordings(
         if train and test:
             train_problem = OutputErrorProblem(model, train, free, fixed)
             train_values, train_info = train_problem.solve(values)
-            _require_converged(train_info, train_values, "the held-out refit", train_problem, cov)
+            _require_converged(train_info, train_values, "the held-out refit", train_problem)
             test_problem = OutputErrorProblem(model, test, free, fixed)
             v_test = test_problem.simulate(train_values)
             tw = test_problem.data["w"] > 0

@@ -35,12 +35,12 @@ def build_report(results: dict[str, tuple[FitResult, dict]], recordings: Sequenc
     """Assemble the JSON report. ``results`` maps motor id -> (FitResult, breakaway)."""
     motors = {m: motor_block(r, b) for m, (r, b) in results.items()}
     first = next(iter(motors))
-    inputs, seen = [], set()
+    inputs, seen = [], {}
     for rec in recordings:
         key = (rec.source, rec.motor)
-        if key in seen:
+        if key in seen:  # another piece of a recording split at time holes
+            seen[key]["n_samples"] += rec.n
             continue
-        seen.add(key)
         inputs.append(
             {
                 "path": rec.source,
@@ -51,6 +51,7 @@ def build_report(results: dict[str, tuple[FitResult, dict]], recordings: Sequenc
                 **({"truth": rec.meta["truth"]} if "truth" in rec.meta else {}),
             }
         )
+        seen[key] = inputs[-1]
     report = {
         "schema": SCHEMA,
         "motor": first,

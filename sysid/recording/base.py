@@ -58,6 +58,8 @@ class Recording:
     source: str = "<memory>"
     sha256: str = ""
     file_lines: np.ndarray | None = None  # file line (1-based) of each sample, where the reader knows it
+    sample_offset: int = 0  # index of sample 0 in the file's recording (a piece or a slice of it)
+    pieces: dict[str, Any] | None = None  # how the loader split the file's recording at time holes
 
     def __post_init__(self) -> None:
         for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c", "t_device", "t_host"):
@@ -90,13 +92,15 @@ class Recording:
 
     def sample_name(self, k: int) -> str:
         """``sample k`` (0-based), with its file line where the reader recorded it."""
+        n = k + self.sample_offset
         if self.file_lines is not None and 0 <= k < self.file_lines.size:
-            return f"sample {k} (file line {int(self.file_lines[k])})"
-        return f"sample {k}"
+            return f"sample {n} (file line {int(self.file_lines[k])})"
+        return f"sample {n}"
 
     @property
     def label(self) -> str:
-        return f"{self.source} (motor {self.motor})"
+        piece = f", piece {self.pieces['piece']} of {self.pieces['of']}" if self.pieces else ""
+        return f"{self.source} (motor {self.motor}{piece})"
 
     def slice(self, start: int, stop: int) -> Recording:
         """Samples [start, stop) as a new recording (arrays copied, metadata shared by value)."""
@@ -118,6 +122,8 @@ class Recording:
             source=self.source,
             sha256=self.sha256,
             file_lines=cut(self.file_lines),
+            sample_offset=self.sample_offset + start,
+            pieces=self.pieces,
         )
 
     def prefer_device_time(self) -> Recording:
@@ -154,4 +160,4 @@ class Recording:
         warnings = check_samples(
             self.t, self.tau_cmd, self.q, self.qd, optional, self.meta, self.label, self.sample_name, min_samples
         )
-        return recording_warnings(self.meta, self.label) + warnings
+        return recording_warnings(self.meta, self.label, self.pieces) + warnings

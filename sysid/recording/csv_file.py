@@ -57,11 +57,18 @@ def read_csv(path: str | Path) -> list[Recording]:
         df = pd.read_csv(io.StringIO(body), skipinitialspace=True)
     except (pd.errors.ParserError, ValueError) as exc:
         raise RecordingError(f"{path}: cannot parse CSV ({str(exc).splitlines()[0]})") from None
-    names = [c.strip() for c in next(csv.reader([lines[body_lines[0] - 1]]))]  # pandas renames repeats "qd.1"
-    repeated = sorted({c for c in names if names.count(c) > 1})
+    try:
+        names = [c.strip() for c in next(csv.reader([lines[body_lines[0] - 1]]))]  # pandas renames repeats "qd.1"
+    except csv.Error as exc:
+        raise RecordingError(f"{path}: cannot parse the CSV header ({exc})") from None
+    repeated = sorted({c for c in names if c and names.count(c) > 1})  # empty names: trailing commas
     if repeated:
         raise RecordingError(f"{path}: column(s) {', '.join(repeated)} appear more than once in the header")
-    df = df.reset_index(drop=True)  # rows with one field more than the header: pandas made it the index
+    if not isinstance(df.index, pd.RangeIndex):  # the data rows have one field more than the header
+        if lines[body_lines[1] - 1].rstrip().endswith(",") if len(body_lines) > 1 else False:
+            df = pd.read_csv(io.StringIO(body), skipinitialspace=True, index_col=False)  # a trailing comma
+        else:
+            df = df.reset_index(drop=True)  # a leading row counter or time stamp: pandas made it the index
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
     if missing:

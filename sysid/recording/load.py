@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from sysid.errors import RecordingError
 from sysid.recording.base import Recording
 from sysid.recording.sanity import MIN_SAMPLES, time_holes
@@ -26,22 +24,32 @@ def load_recordings(paths: str | Path | list[str | Path]) -> list[Recording]:
 
 def split_at_holes(rec: Recording) -> list[Recording]:
     """``rec`` cut at its time holes (pauses, lost connections, corrupt time stamps; sanity.time_holes),
-    pieces under the minimum sample count left out. Each piece records the split in ``meta``, so the
-    reports warn about it; a recording without holes comes back unchanged."""
-    holes = time_holes(rec.t)
-    if not holes.size:
+    again within each piece until none has a hole, pieces under the minimum sample count left out.
+    Each piece records the split in ``pieces``, so the reports warn about it; a recording without holes
+    comes back unchanged."""
+    spans, holes_s, dropped = [(0, rec.n)], [], 0
+    done: list[tuple[int, int]] = []
+    while spans:
+        a, b = spans.pop(0)
+        cuts = time_holes(rec.t[a:b]) + a
+        if not cuts.size:
+            if b - a >= MIN_SAMPLES:
+                done.append((a, b))
+            else:
+                dropped += 1
+            continue
+        holes_s += [float(rec.t[c] - rec.t[c - 1]) for c in cuts]
+        bounds = [a, *cuts.tolist(), b]
+        spans[:0] = list(zip(bounds[:-1], bounds[1:], strict=True))
+    if not holes_s:
         return [rec]
-    bounds = [0, *holes.tolist(), rec.n]
-    pieces = [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
-    keep = [(a, b) for a, b in pieces if b - a >= MIN_SAMPLES]
-    if not keep:
+    if not done:
         return [rec]  # nothing usable: validate() names the first hole
-    dt = np.diff(rec.t)
-    info = {"pieces": len(keep), "holes_s": [float(dt[h - 1]) for h in holes], "dropped": len(pieces) - len(keep)}
+    done.sort()
     out = []
-    for k, (a, b) in enumerate(keep, 1):
+    for k, (a, b) in enumerate(done, 1):
         piece = rec.slice(a, b)
-        piece.meta["split_at_holes"] = {**info, "piece": k, "from_sample": a}
+        piece.pieces = {"piece": k, "of": len(done), "holes_s": holes_s, "dropped": dropped, "first": a}
         out.append(piece)
     return out
 

@@ -376,8 +376,9 @@ def _is_json_type(value, name: str) -> bool:
         return isinstance(value, str)
     if isinstance(value, bool):
         return False
-    if name == "integer":
-        return isinstance(value, int)
+    if name == "integer":  # JSON has one number type: 3.0 is an integer; the decoded columns are int64
+        integral = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+        return integral and -(2**63) <= value < 2**63
     if name == "number":
         return isinstance(value, (int, float))
     return True

@@ -207,7 +207,8 @@ def _check_angle(t: np.ndarray, q: np.ndarray, qd: np.ndarray, limits: Mapping[s
     step = np.abs(np.diff(q))
     allowed = 2.0 * limits["qd_range"] * np.diff(t) + 0.05
     saturated = np.abs(qd) >= 0.995 * limits["qd_range"]  # the reply clamps qd, not q: q may outrun it there
-    jumps = np.flatnonzero((step > allowed) & ~(saturated[1:] | saturated[:-1]))
+    along = np.sign(np.diff(q)) == np.sign(qd[1:])  # ... in the direction qd reports (a wrap goes back)
+    jumps = np.flatnonzero((step > allowed) & ~((saturated[1:] | saturated[:-1]) & along))
     if jumps.size:
         i = int(jumps[0]) + 1
         raise RecordingError(
@@ -216,13 +217,24 @@ def _check_angle(t: np.ndarray, q: np.ndarray, qd: np.ndarray, limits: Mapping[s
         )
 
 
-def _check_radians(t: np.ndarray, q: np.ndarray, qd: np.ndarray, where: str) -> None:
-    """Compare the travelled angle with the integral of qd: a ratio of 57.3 means degrees."""
-    travelled = float(np.sum(np.abs(np.diff(q))))
-    integral = float(np.sum(0.5 * np.abs(qd[1:] + qd[:-1]) * np.diff(t)))
-    if integral < 0.5 and travelled < 0.5 / RAD_PER_DEG:
+def _check_radians(t: np.ndarray, q: np.ndarray, qd: np.ndarray, where: str, block: int = 50) -> None:
+    """Compare the angle travelled with qd's integral, block by block: a median ratio of 57.3 means degrees.
+
+    The median over blocks of ``block`` samples with motion is not moved by a few corrupt samples
+    (the jump check names those).
+    """
+    dt = np.diff(t)
+    travelled = np.abs(np.diff(q))
+    expected = 0.5 * np.abs(qd[1:] + qd[:-1]) * dt
+    n = travelled.size // block
+    if n == 0:
+        return
+    trav = travelled[: n * block].reshape(n, block).sum(axis=1)
+    expc = expected[: n * block].reshape(n, block).sum(axis=1)
+    moving = (expc > 0.05) & (trav > 0.05)  # blocks where both show a clear motion (0.05 rad or deg)
+    if np.count_nonzero(moving) < 3:
         return  # too little motion to tell
-    ratio = travelled / max(integral, 1e-12)
+    ratio = float(np.median(trav[moving] / np.maximum(expc[moving], 1e-12)))
     if 40.0 < ratio < 80.0:
         raise RecordingError(
             f"{where}: q changes {ratio:.0f}x faster than the integral of qd; q looks like degrees, convert to rad"
@@ -250,16 +262,15 @@ def _saturation(columns, limits: Mapping[str, float], where: str) -> list[str]:
     return warnings
 
 
-def recording_warnings(meta: Mapping[str, Any], where: str) -> list[str]:
-    """Warnings about how the recording was made and read: split at time holes, truncated file, no clean
-    close, an aborted run."""
+def recording_warnings(meta: Mapping[str, Any], where: str, pieces: Mapping[str, Any] | None = None) -> list[str]:
+    """Warnings about how the recording was made and read: split at time holes (``pieces``, from the
+    loader), truncated file, no clean close, an aborted run."""
     out = []
-    split = meta.get("split_at_holes")
-    if isinstance(split, dict):
+    if pieces and pieces.get("piece") == 1:  # once per split recording
         out.append(
-            f"{where}: piece {split['piece']} of {split['pieces']} of the recording, split at time holes "
-            f"({', '.join(f'{h:.3g} s' for h in split['holes_s'])}); "
-            f"{split['dropped']} piece(s) under {MIN_SAMPLES} samples left out"
+            f"{where}: split at {len(pieces['holes_s'])} time hole(s) "
+            f"({', '.join(f'{h:.3g} s' for h in pieces['holes_s'][:5])}) into {pieces['of']} piece(s) fitted "
+            f"jointly; {pieces['dropped']} piece(s) under {MIN_SAMPLES} samples left out"
         )
     if meta.get("truncated"):
         out.append(f"{where}: truncated recording ({meta.get('truncated_reason') or 'cut off'}); the end is missing")

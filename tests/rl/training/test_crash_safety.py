@@ -273,3 +273,55 @@ def test_out_of_range_options_refused_before_writing(tmp_path, robot_xml, capsys
     err = _err_lines(capsys)
     assert rc == 2 and len(err) == 1 and words in err[0], err
     assert not out.exists()
+
+
+def test_foreign_files_of_a_run_name_are_never_overwritten(tmp_path, robot_xml, capsys):
+    """A config.json that is not a training config, or a progress.csv, is refused like a run."""
+    d = tmp_path / "mine"
+    d.mkdir()
+    (d / "config.json").write_text('{"mine": 1}')
+    (d / "progress.csv").write_text("a,b\n")
+    before = _snapshot(d)
+    rc = main(_cli_train("--model", str(robot_xml), "--out", str(d), "--steps", "64", "--envs", "1"))
+    err = _err_lines(capsys)
+    assert rc == 2 and len(err) == 1 and "holds a run" in err[0], err
+    assert _snapshot(d) == before
+    rc = main(_cli_train("--out", str(d), "--resume", "--steps", "64"))
+    err = _err_lines(capsys)
+    assert rc == 2 and "not a ballbot train config" in err[0], err
+
+
+def test_logs_of_an_unfinished_session_do_not_block_or_mix(tmp_path, robot_xml, capsys):
+    """A session stopped before it wrote a run leaves tb/run_* only: a plain rerun starts clean."""
+    d = tmp_path / "run"
+    (d / "tb" / "run_1").mkdir(parents=True)
+    (d / "tb" / "run_1" / "progress.csv").write_text("time/total_timesteps\n999999\n")
+    args = ["--model", str(robot_xml), "--out", str(d), "--steps", "128", "--envs", "1", "--n-steps", "64"]
+    rc = main(_cli_train(*args))
+    assert rc == 0, capsys.readouterr().err
+    assert not (d / "tb" / "run_1").exists() and len(list((d / "tb").glob("run_*"))) == 1
+    steps = [int(line.split(",")[0]) for line in (d / "progress.csv").read_text().splitlines()[1:]]
+    assert steps == [64, 128]
+
+
+def test_force_keeps_a_model_given_from_the_run_itself(run_dir, capsys):
+    """--force --model DIR/models/train_vj.xml: the model the new run starts from is not replaced."""
+    model = run_dir / "models" / "train_vj.xml"
+    digest = hashlib.sha256(model.read_bytes()).hexdigest()
+    args = ["--model", str(model), "--out", str(run_dir), "--steps", "64", "--envs", "1", "--n-steps", "64"]
+    rc = main(_cli_train(*args, "--force"))
+    assert rc == 0, capsys.readouterr().err
+    assert hashlib.sha256(model.read_bytes()).hexdigest() == digest
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["provenance"]["train_model"]["sha256"] == digest
+    assert not list(run_dir.glob(".models-staged-*"))
+
+
+def test_a_refused_force_leaves_no_staging_folder(run_dir, robot_xml, capsys):
+    model = run_dir / "checkpoints" / "robot.xml"  # inside what --force would remove
+    shutil.copy(robot_xml, model)
+    before = {p for p in run_dir.iterdir()}
+    rc = main(_cli_train("--model", str(model), "--out", str(run_dir), "--steps", "64", "--envs", "1", "--force"))
+    err = _err_lines(capsys)
+    assert rc == 2 and "--force would remove" in err[-1], err
+    assert {p for p in run_dir.iterdir()} == before and model.exists()

@@ -73,7 +73,7 @@ def test_a_hole_in_the_time_base_splits_the_recording(tmp_path, capsys, clean, w
         t[clean.n // 2 :] += 1000.0 if where == "middle" else 2.0
     rc, err, fit = _fit(tmp_path, _variant(clean, t=t), capsys)
     report = json.loads(fit.read_text())
-    assert rc == 0 and any("split at time holes" in w for w in report["warnings"]) and "split" in err
+    assert rc == 0 and any("time hole" in w for w in report["warnings"]) and "split" in err
     assert report["params"]["Dc"]["value"] == pytest.approx(TRUTH["Dc"], rel=0.02)
     assert report["params"]["J"]["value"] == pytest.approx(TRUTH["J"], rel=0.05)
     assert all(np.isfinite(report["params"][k]["ci95"]).all() for k in ("J", "Dc", "Dv"))
@@ -249,3 +249,21 @@ def test_an_optimum_ipopt_cannot_polish_is_accepted_as_settled(tmp_path, capsys)
     assert rc == 0 and report["solver"]["status"].startswith("settled (Maximum_Iterations_Exceeded")
     for name, rel in (("J", 0.02), ("Dc", 0.01), ("Dv", 0.05)):
         assert report["params"][name]["value"] == pytest.approx(TRUTH[name], rel=rel)
+
+
+def test_pieces_name_their_samples_as_in_the_file(tmp_path, capsys, clean):
+    k = clean.n // 2
+    t, q = clean.t.copy(), clean.q.copy()
+    t[k:] += 2.0  # a pause: the loader splits here
+    q[k + 1000 :] += 3.0  # and a corrupt jump in the second piece
+    rc, err, _ = _fit(tmp_path, _variant(clean, t=t, q=q), capsys)
+    line = _one_line(err.splitlines()[-1])
+    assert rc == 2 and f"sample {k + 1000} (file line" in line and "piece 2 of 2" in line, line
+
+
+@pytest.mark.parametrize("ending", [",", ",,"])
+def test_trailing_commas_change_nothing(tmp_path, capsys, clean, ending):
+    path = write_csv(tmp_path / "r.csv", clean)
+    path.write_text("\n".join(ln if ln.startswith("#") else ln + ending for ln in path.read_text().splitlines()))
+    rec = read_csv(path)[0]
+    assert np.array_equal(rec.qd, read_csv(write_csv(tmp_path / "p.csv", clean))[0].qd)
