@@ -49,7 +49,9 @@ def output_dir(path: str | None, option: str) -> Path | None:
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise OutputPathError(f"{option} {p}: is a file; give a directory")
-    if p.exists() and not os.access(p, os.W_OK | os.X_OK):
-        raise OutputPathError(f"{option} {p}: is not writable")
-    _parent_ready(p / "x", option) if p.exists() else _parent_ready(p, option)
+    if p.exists():
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise OutputPathError(f"{option} {p}: is not writable")
+    else:
+        _parent_ready(p, option)
     return p

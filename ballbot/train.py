@@ -214,9 +214,7 @@ def check_options(args: argparse.Namespace) -> None:
     from rl.training.ppo import OPTION_RANGES, check_ranges
 
     output_dir(args.out, "--out")
-    check_ranges(**{name: getattr(args, name, None) for name in OPTION_RANGES})
-    if args.resume and getattr(args, "force", False):
-        raise BallbotError("--resume continues the run in --out and --force replaces it; give one of them")
+    check_ranges(**{name: getattr(args, name, None) for name in OPTION_RANGES})  # train() refuses --resume --force
 
 
 def run(args: argparse.Namespace) -> int:

@@ -41,10 +41,8 @@ def split_at_holes(rec: Recording) -> list[Recording]:
         holes_s += [float(rec.t[c] - rec.t[c - 1]) for c in cuts]
         bounds = [a, *cuts.tolist(), b]
         spans[:0] = list(zip(bounds[:-1], bounds[1:], strict=True))
-    if not holes_s:
-        return [rec]
-    if not done:
-        return [rec]  # nothing usable: validate() names the first hole
+    if not holes_s or not done:
+        return [rec]  # no hole, or nothing usable: validate() names the first hole
     done.sort()
     out = []
     for k, (a, b) in enumerate(done, 1):

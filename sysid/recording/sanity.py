@@ -274,7 +274,7 @@ def recording_warnings(meta: Mapping[str, Any], where: str, pieces: Mapping[str,
         )
     if meta.get("truncated"):
         out.append(f"{where}: truncated recording ({meta.get('truncated_reason') or 'cut off'}); the end is missing")
-    if meta.get("format") == "mcap" or "events" in meta:
+    if "events" in meta:  # an MCAP written by ballbot log
         end = meta.get("run_end")
         if not isinstance(end, dict):
             out.append(f"{where}: no run_end record: the logging run did not close cleanly (killed?)")
