@@ -27,6 +27,12 @@ def _cases(tmp: Path):
         (["lqr", "--model", str(tmp / "none.xml"), "--json", str(a_dir)], "--json", "is a directory"),
         (["log", "--motors", "1", "--out", str(tmp / "old.mcap")], "--out", "pass --force to overwrite"),
         (["demo", "--out", str(a_file)], "--out", "is a file"),
+        (["train", "--task", "velocity", "--model", str(tmp / "m.xml"), "--out", str(a_file)], "--out", "is a file"),
+        (
+            ["train", "--task", "velocity", "--model", str(tmp / "m.xml"), "--out", str(a_file / "run")],
+            "--out",
+            "not a",
+        ),
         (
             ["eval", "--controller", "lqr", "--task", "station", "--level", "1", "--json", str(a_dir)],
             "--json",
@@ -40,7 +46,7 @@ def _cases(tmp: Path):
     ]
 
 
-@pytest.mark.parametrize("index", range(13))
+@pytest.mark.parametrize("index", range(15))
 def test_bad_output_path_is_refused_before_work(tmp_path, capsys, index):
     (tmp_path / "adir").mkdir()
     (tmp_path / "afile.txt").write_text("keep")
