@@ -33,15 +33,15 @@ def run(args: argparse.Namespace) -> int:
     output_file(args.json, "--json")
     output_dir(args.plots, "--plots")
     results, report = fit_files(args.recordings, args.motor, args.holdout, warn=partial(warn, "ballbot fit"))
-    print(tables(results))
+    print(tables(results, report))
     if args.json:
         path = write_report(report, args.json)
         print(f"fit report: {path}")
     if args.plots:
+        from sysid.fit.electrical import model_for
         from sysid.fit.plots import fit_plots
-        from tribology import CoulombViscous
 
         for motor, (result, _) in results.items():
-            paths = fit_plots(result, CoulombViscous(), args.plots, prefix=f"fit_motor{motor}")
+            paths = fit_plots(result, model_for(result.model), args.plots, prefix=f"fit_motor{motor}")
             print("plots: " + ", ".join(str(p) for p in paths))
     return 0

@@ -1,6 +1,10 @@
 """Diagnosis speed and memory on a 40 s, 500 Hz recording with a concealed effect.
 
-    python bench/bench_diagnose.py [--effect cogging|stribeck|latency|none]
+    python bench/bench_diagnose.py [--effect cogging|stribeck|latency|none|arc|latency15|deadband]
+
+``cogging``, ``stribeck``, ``latency``, ``none``: the bench simulator's recordings (the fit's own
+friction stepping). ``arc`` (a friction bump of 0.03 N m on 1.0-1.6 rad), ``latency15`` (15 ms)
+and ``deadband`` (0.04 N m): 40 s ramp-and-chirp recordings from the independent generator.
 
 Prints the wall time of ``sysid.diagnosis.diagnose`` (target < 30 s), the peak
 resident memory of the main process and of the whole process tree (the main process
@@ -16,6 +20,8 @@ import resource
 import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 from sysid.diagnosis.selection import diagnose
 from sysid.experiment.profiles import ChirpExperiment, RampExperiment
@@ -42,6 +48,23 @@ CASES = {
     ),
     "none": (CoulombViscous(), {}, RampExperiment(rate=0.1, peak=0.2, cycles=4, rest=0.95)),
 }
+INDEPENDENT = {
+    "arc": ({"bump_dF": 0.03, "bump_q0": 1.0, "bump_q1": 1.6}, False),
+    "latency15": ({"delay": 0.015}, False),
+    "deadband": ({"width": 0.04}, True),
+}
+
+
+def _recording(effect: str):
+    if effect in INDEPENDENT:
+        from sysid.experiment.independent import independent_recording, ramp_chirp
+
+        truth, opposing = INDEPENDENT[effect]
+        tau = ramp_chirp(500.0, opposing=opposing, duration=40.0, rng=np.random.default_rng(3))
+        return independent_recording({**NOM, **truth}, tau, seed=3)
+    model, extra, exp = CASES[effect]
+    params = {k: v for k, v in {**NOM, **extra}.items() if k in model.parameter_names()}
+    return synthetic_recording(params, exp, model=model, sensor=SensorSpec(qd_noise=0.03), seed=3)
 
 
 def _tree_rss_bytes(root: int) -> int:
@@ -81,11 +104,9 @@ class TreePeak(threading.Thread):
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--effect", choices=list(CASES), default="cogging")
+    ap.add_argument("--effect", choices=[*CASES, *INDEPENDENT], default="cogging")
     args = ap.parse_args()
-    model, extra, exp = CASES[args.effect]
-    params = {k: v for k, v in {**NOM, **extra}.items() if k in model.parameter_names()}
-    rec = synthetic_recording(params, exp, model=model, sensor=SensorSpec(qd_noise=0.03), seed=3)
+    rec = _recording(args.effect)
     rec.meta = {"motor_model": "rs05"}
     print(
         f"recording: {rec.duration:.1f} s, {rec.n} samples, concealed effect: {args.effect}; "

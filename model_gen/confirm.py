@@ -38,6 +38,14 @@ def _fit_like_report(model_name: str, values: dict[str, float], model, source: d
     return check_report(report, f"diagnosis of {source['path']} ({model_name})", digest)
 
 
+def _heldout(diag, recordings) -> list[tuple[Any, int, int]]:
+    """The held-out segments the diagnosis scored (of its recordings: a DC motor's in torque-equivalent form)."""
+    if diag.split is None:
+        fraction = diag.report["holdout_fraction"]
+        return [(r, int(round(r.n * (1.0 - fraction))), r.n) for r in recordings]
+    return list(diag.split.test)
+
+
 def mujoco_confirmation(diag, recordings, out_xml: str | Path | None, window_s: float = 0.25) -> dict[str, Any]:
     """Replay the held-out part of each recording on the MuJoCo bench rig, nominal vs improved.
 
@@ -51,8 +59,9 @@ def mujoco_confirmation(diag, recordings, out_xml: str | Path | None, window_s: 
     import mujoco
 
     final = diag.final
-    native = [e for e in final.effects if EFFECTS[e.name].native]
-    skipped = [e.name for e in final.effects if not EFFECTS[e.name].native]
+    offset = [e for e in final.effects if e.name == "latency" and final.values["delay"] < 0]  # a logging offset
+    native = [e for e in final.effects if EFFECTS[e.name].native and e not in offset]
+    skipped = [e.name for e in final.effects if not EFFECTS[e.name].native] + ["timing_offset" for _ in offset]
     improved_model = ComposedModel(native) if native else CoulombViscous()
     names = improved_model.parameter_names()
     values = {k: final.values[k] for k in names if k in final.values}
@@ -70,13 +79,11 @@ def mujoco_confirmation(diag, recordings, out_xml: str | Path | None, window_s: 
         m_nom = mujoco.MjModel.from_xml_path(str(out_nom))
         m_imp = mujoco.MjModel.from_xml_path(str(target))
     y, s_nom, s_imp = [], [], []
-    split = diag.report["holdout_fraction"]
-    for rec in recordings:
-        a = int(round(rec.n * (1.0 - split)))
+    for rec, a, b in _heldout(diag, recordings):
         starts = [a]
-        while starts[-1] < rec.n - 2:
+        while starts[-1] < b - 2:
             nxt = int(np.searchsorted(rec.t, rec.t[starts[-1]] + window_s))
-            starts.append(min(max(nxt, starts[-1] + 2), rec.n - 1))
+            starts.append(min(max(nxt, starts[-1] + 2), b - 1))
         for i0, i1 in zip(starts[:-1], starts[1:]):
             t = rec.t[i0 : i1 + 1] - rec.t[i0]
             for mdl, acc in ((m_nom, s_nom), (m_imp, s_imp)):

@@ -114,13 +114,14 @@ def allowed_creep(fit: WheelFit) -> dict[str, Any]:
     from sysid.recording.load import load_recordings
 
     tau_b = fit.breakaway.get("pos") or fit.values["Dc"]
+    per_unit = _torque_per_command(fit)  # the recording's tau_cmd is volts for a dc_motor fit
     recs = []
     for r in fit.recordings:
         p = r.get("path")
         if p and Path(p).exists() and (not r.get("sha256") or sha256_file(p) == r["sha256"]):
             recs += [x for x in load_recordings(p) if str(x.motor) == str(fit.motor) or len(fit.recordings) == 1]
     if recs:
-        c = recording_creep(recs, tau_b)
+        c = recording_creep(recs, tau_b / per_unit)
         if c["windows"]:
             return {"allowed": max(c["creep"], c["resolution"]), "source": "recording", **c}
     return {
@@ -143,6 +144,19 @@ SOFTNESS_LADDER: tuple[tuple[float, float], ...] = (
     (0.999, -2.0),
 )
 """(impedance d, time constant [s]; negative = multiples of the time step), softest first."""
+
+
+def _torque_per_command(fit: WheelFit) -> float:
+    """N m per unit of the recording's command: kt/R for a voltage-driven dc_motor fit (at rest), else 1."""
+    if "dc_motor" in fit.model.split("+"):
+        return fit.values["kt"] / fit.values["R"]
+    return 1.0
+
+
+def _torque_driven(model_name: str) -> str:
+    """The model without its dc_motor term: friction softness is tuned with a torque command (the joint's
+    frictionloss does not depend on the actuator; at rest the motor is a torque source kt/R*V)."""
+    return "+".join(part for part in model_name.split("+") if part != "dc_motor")
 
 
 def _bench_model(
@@ -195,7 +209,7 @@ def tune_friction_softness(p: RobotParams, fit: WheelFit, creep_limit: float | N
     for d, tc in SOFTNESS_LADDER:
         tc_s = -tc * dt if tc < 0 else tc
         solref, solimp = [tc_s, 1.0], [d, d, 0.001, 0.5, 2.0]
-        m = _bench_model(p, fit.values, fit.model, solref, solimp)
+        m = _bench_model(p, fit.values, _torque_driven(fit.model), solref, solimp)
         creep = measure_creep(m, CREEP_TORQUE_FRACTION * Dc)
         brk = measure_breakaway(m, peak=max(2.0 * target, 0.05))
         b_pos = brk["pos"]

@@ -12,7 +12,9 @@ Verified by experiment with MuJoCo 4.0.1 (see tests/model_gen/test_mapping.py):
 ``dcmotor`` with ``input="ff"`` delivers the commanded torque exactly (its
 driver compensates back-EMF); its ``cogging`` adds ``amplitude*sin(poles*q +
 phase)``, the sign convention of ``tribology.effects.Cogging``; actuator
-``delay`` needs ``nsample`` > 0 (history buffer).
+``delay`` needs ``nsample`` > 0 (history buffer). MuJoCo 4.1.0: ``input="voltage"``
+gives ``K/R*(ctrl - K*qd)`` with ``K = sqrt(motorconst[0]*motorconst[1])``, so the
+``dc_motor`` row writes ``motorconst = (kt, kt)`` (tests/model_gen/test_dc_motor_rig.py).
 """
 
 from __future__ import annotations
@@ -86,17 +88,23 @@ def _actuator(t: Target) -> mujoco.MjsActuator:
 
 
 def _to_dcmotor(t: Target, **attrs: list[float]) -> None:
-    """Turn the torque actuator into a feed-forward dcmotor, merging attributes set by other rows."""
+    """Turn the torque actuator into a dcmotor, merging attributes set by other rows: feed-forward torque input,
+    or with the dc_motor row's identified ``motorconst``/``resistance`` a voltage input (ctrl in volts)."""
     t.dcmotor.update(attrs)
     a = _actuator(t)
     ctrlrange, forcerange = list(a.ctrlrange), list(a.forcerange)
+    voltage = "resistance" in t.dcmotor
     a.set_to_dcmotor(
-        motorconst=[DCMOTOR_K, DCMOTOR_K],
-        resistance=DCMOTOR_R,
+        motorconst=t.dcmotor.get("motorconst", [DCMOTOR_K, DCMOTOR_K]),
+        resistance=t.dcmotor.get("resistance", [DCMOTOR_R])[0],
         cogging=t.dcmotor.get("cogging", [0.0, 0.0, 0.0]),
         lugre=t.dcmotor.get("lugre", [0.0] * 5),
-        ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_FF),
+        ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_VOLTAGE if voltage else mujoco.mjtCtrlInput.mjINPUT_FF),
     )
+    if voltage:  # volts: the torque limits of the torque motor do not apply (limit ctrl to the supply upstream)
+        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        a.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        return
     a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
     a.ctrlrange = ctrlrange
     a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -163,6 +171,18 @@ def apply_cogging(t: Target, v: Mapping[str, float], approximate: bool = False) 
     return [f"{t.actuator}: dcmotor cogging=({amp:.4g} {poles} {phase:.4g})"]
 
 
+def apply_dc_motor(t: Target, v: Mapping[str, float], approximate: bool = False) -> list[str]:
+    kt, R = _value(v, "kt", "dc_motor"), _value(v, "R", "dc_motor")
+    if kt <= 0 or R <= 0:
+        raise MappingError(f"effect dc_motor: kt={kt:g} N m/A and R={R:g} ohm must be positive")
+    _to_dcmotor(t, motorconst=[kt, kt], resistance=[R])  # ke = kt in SI units (MuJoCo uses sqrt(Kt*Ke))
+    return [
+        f"{t.actuator}: dcmotor input=voltage motorconst=({kt:.6g} {kt:.6g}) resistance={R:.6g} ohm: ctrl is the "
+        f"terminal voltage [V], torque kt/R*(V - kt*qd), back-EMF damping kt^2/R = {kt * kt / R:.4g} N m s/rad on top "
+        "of joint damping Dv; ctrl and force unlimited (clip ctrl to the supply voltage in the controller)"
+    ]
+
+
 def apply_latency(t: Target, v: Mapping[str, float], approximate: bool = False) -> list[str]:
     delay = _value(v, "delay", "latency")
     if delay < 0:
@@ -200,6 +220,18 @@ def _approx_pdf(t: Target, v: Mapping[str, float]) -> list[str]:
     return [f"{t.joint}: frictionloss += mean offset {mean:+.4g} N m; position dependence dropped"]
 
 
+def _approx_load(t: Target, v: Mapping[str, float]) -> list[str]:
+    Kl = _value(v, "Kl", "load_dependent_friction")
+    if not 0.0 <= Kl < 1.0:
+        raise MappingError(f"effect load_dependent_friction: Kl={Kl:g} must be in [0, 1)")
+    a = _actuator(t)
+    a.gear[0] = a.gear[0] * (1.0 - Kl)
+    return [
+        f"{t.actuator}: gear x (1 - Kl) = {a.gear[0]:.4g} for F = Dc + Kl*|tau| (Kl {Kl:.4g}); exact while the torque "
+        f"drives the motion or is zero, a braking torque is delivered at (1 - Kl) instead of (1 + Kl)"
+    ]
+
+
 def _approx_drift(t: Target, v: Mapping[str, float]) -> list[str]:
     return [f"{t.joint}: frictionloss kept at Dc at the operating point; drift {dict(v)} dropped"]
 
@@ -234,6 +266,14 @@ EFFECTS: dict[str, Mapping_] = {
         "actuator -> dcmotor input=ff, cogging='amplitude harmonic phase' (poles = harmonic, integer)",
         True,
         apply_cogging,
+    ),
+    "dc_motor": Mapping_(
+        "dc_motor",
+        ("kt", "R"),
+        "actuator -> dcmotor input=voltage, motorconst='kt kt', resistance=R (ctrl in volts)",
+        True,
+        apply_dc_motor,
+        "voltage-driven DC motor: torque kt/R*(V - kt*qd), inductance neglected",
     ),
     "latency": Mapping_(
         "latency", ("delay",), "actuator delay=delay, nsample=ceil(delay/timestep)+1, interp=zoh", True, apply_latency
@@ -275,6 +315,18 @@ EFFECTS: dict[str, Mapping_] = {
             "position_dependent_friction", "joint frictionloss does not depend on the joint angle", _approx_pdf
         ),
         "approximation: mean offset folded into frictionloss",
+    ),
+    "load_dependent_friction": Mapping_(
+        "load_dependent_friction",
+        ("Kl",),
+        "none: frictionloss is constant and dcmotor has no torque-dependent loss",
+        False,
+        _not_native(
+            "load_dependent_friction",
+            "joint frictionloss and dcmotor friction (lugre) do not depend on the transmitted torque",
+            _approx_load,
+        ),
+        "approximation: actuator gear x (1 - Kl), frictionloss = Dc (exact unless the torque brakes the motion)",
     ),
 }
 

@@ -5,6 +5,7 @@ from tribology._model import RotorModel
 from tribology._parameter import Parameter
 from tribology._stepping import decay_gain, friction_step, shrink
 from tribology.coulomb_viscous import CoulombViscous
+from tribology.dc_motor import DCMotor
 from tribology.effects import (
     EFFECT_NAMES,
     Cogging,
@@ -14,6 +15,7 @@ from tribology.effects import (
     Effect,
     FrictionDrift,
     Latency,
+    LoadFriction,
     LuGre,
     PositionDependentFriction,
     Stribeck,
@@ -30,6 +32,7 @@ __all__ = [
     "Effect",
     "FrictionDrift",
     "Latency",
+    "LoadFriction",
     "LuGre",
     "PositionDependentFriction",
     "Stribeck",
@@ -40,6 +43,7 @@ __all__ = [
     "BenchSimulator",
     "BenchTrace",
     "CoulombViscous",
+    "DCMotor",
     "Parameter",
     "RotorModel",
     "SensorSpec",

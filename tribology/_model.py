@@ -43,7 +43,8 @@ class RotorModel:
     parameters: tuple[Parameter, ...] = ()
     n_extra_states: int = 0  # internal states besides velocity (e.g. LuGre bristle deflection)
     max_delay: float = 0.0  # largest command delay the model can express [s] (sizes the fit's lag stack)
-    min_delay: float = 0.0  # smallest command delay [s] (lags below it are skipped)
+    min_delay: float = 0.0  # smallest command delay [s]; negative for states that lead their commands (a logger offset)
+    load_dependent: bool = False  # dry friction depends on the transmitted torque (dry_friction takes tau=)
 
     # -- parameters -----------------------------------------------------------------
     @_either
@@ -86,24 +87,49 @@ class RotorModel:
         """Applied torque plus position-dependent torques such as cogging [N m]."""
         return tau
 
-    def dry_friction(self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, xp=NUMPY) -> tuple[Any, Any]:
-        """Dry-friction magnitudes (F_pos, F_neg) [N m] opposing +/- motion."""
+    def dry_friction(
+        self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, xp=NUMPY, tau: Any = 0.0
+    ) -> tuple[Any, Any]:
+        """Dry-friction magnitudes (F_pos, F_neg) [N m] opposing +/- motion.
+
+        ``tau`` is the torque the drive transmits over the step (after the command
+        path and :meth:`drive_torque`); it is passed only when ``load_dependent`` is
+        set, so overrides that ignore it may leave the keyword out.
+        """
         raise NotImplementedError
 
-    def delayed_command(self, p: Mapping[str, Any], tau_lags: Any, h: Any, xp=NUMPY, first_lag: int = 0) -> Any:
-        """Mean command acting over a step, from the lag stack tau_lags[j] = tau_cmd[k - j].
+    def _dry(self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, xp, tau: Any) -> tuple[Any, Any]:
+        if self.load_dependent:
+            return self.dry_friction(p, v, q, t, temp, xp, tau=tau)
+        return self.dry_friction(p, v, q, t, temp, xp)
 
-        With a zero-order-hold command delayed by d = (m + f)*h, the step sees
-        tau[k-m] for (1-f)*h and tau[k-m-1] for f*h, i.e. weights
-        w_j = max(0, 1 - |d/h - j|). Used by the fit; the bench simulator applies
-        the delay exactly from its command history instead. Lags below ``first_lag``
-        are known to carry zero weight (delay >= min_delay) and are skipped.
+    def _load_slopes(self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, xp) -> tuple[Any, Any, Any, Any]:
+        """(F_pos, F_neg) at zero transmitted torque and their slopes dF/d|tau| (dry friction affine in |tau|)."""
+        F0p, F0n = self._dry(p, v, q, t, temp, xp, 0.0)
+        if not self.load_dependent:
+            return F0p, F0n, 0.0, 0.0
+        F1p, F1n = self._dry(p, v, q, t, temp, xp, 1.0)
+        return F0p, F0n, F1p - F0p, F1n - F0n
+
+    def delayed_command(self, p: Mapping[str, Any], lags: Any, h: Any, xp=NUMPY) -> Any:
+        """Mean command acting over a step [0, h] when the command is delayed by d = command_delay(p) [N m].
+
+        ``lags`` lists (tau_j, start_j, end_j): command tau_j was held over [start_j, end_j],
+        times relative to the step's start [s] (earlier samples have negative times, later
+        ones (leads, for a negative delay) positive). The delayed command over the step is
+        the zero-order hold seen through the window [-d, h - d]:
+
+            tau_eff = sum_j tau_j * max(0, min(end_j, h - d) - max(start_j, -d)) / h
+
+        which is exact for any delay and for jittered sample times (for a uniform step it
+        is the linear interpolation w_j = max(0, 1 - |d/h - j|)). Used by the fit; the bench
+        simulator applies the delay from its command history instead.
         """
         d = self.command_delay(p)
-        if isinstance(d, (int, float)) and d == 0.0:
-            return tau_lags[0]
-        x = d / h
-        return sum(xp.fmax(0.0, 1.0 - xp.fabs(x - j)) * tau_lags[j] for j in range(first_lag, len(tau_lags)))
+        total = 0.0
+        for tau_j, start_j, end_j in lags:
+            total = total + tau_j * xp.fmax(0.0, xp.fmin(end_j, h - d) - xp.fmax(start_j, -d))
+        return total / h
 
     def inertia(self, p: Mapping[str, Any]) -> Any:
         return p["J"]
@@ -115,9 +141,14 @@ class RotorModel:
     def step(
         self, p: Mapping[str, Any], v: Any, q: Any, tau: Any, h: float, t: Any = 0.0, temp: Any = 25.0, xp=NUMPY
     ) -> Any:
-        """Velocity [rad/s] after ``h`` seconds under the applied torque ``tau`` [N m]."""
-        F_pos, F_neg = self.dry_friction(p, v, q, t, temp, xp)
-        return friction_step(v, self.drive_torque(p, tau, q, xp), h, self.inertia(p), self.viscous(p), F_pos, F_neg, xp)
+        """Velocity [rad/s] after ``h`` seconds under the applied torque ``tau`` [N m].
+
+        The drive torque is constant over the step, so a load-dependent dry friction
+        is a constant per step too and the set-valued step stays exact.
+        """
+        drive = self.drive_torque(p, tau, q, xp)
+        F_pos, F_neg = self._dry(p, v, q, t, temp, xp, drive)
+        return friction_step(v, drive, h, self.inertia(p), self.viscous(p), F_pos, F_neg, xp)
 
     def step_state(
         self,
@@ -134,17 +165,33 @@ class RotorModel:
         """(velocity, extra states) after one step; models with internal states override this."""
         return self.step(p, v, q, tau, h, t, temp, xp), extra
 
+    def reset_extra(self, p: Mapping[str, Any], v: Any, tau: Any, xp=NUMPY) -> tuple:
+        """Internal states consistent with a measured velocity ``v`` and drive ``tau`` (a fit's restart point)."""
+        return self.initial_extra()
+
     def initial_extra(self) -> tuple:
         return (0.0,) * self.n_extra_states
 
     def friction_torque(
         self, p: Mapping[str, Any], v: Any, q: Any = 0.0, t: Any = 0.0, temp: Any = 25.0, xp=NUMPY
     ) -> Any:
-        """Steady sliding friction torque at velocity ``v`` [N m] (the tau-vs-qd curve)."""
-        F_pos, F_neg = self.dry_friction(p, v, q, t, temp, xp)
-        return self.viscous(p) * v + xp.where(v > 0, F_pos, 0.0) - xp.where(v < 0, F_neg, 0.0)
+        """Steady sliding friction torque at velocity ``v`` [N m] (the tau-vs-qd curve).
+
+        At steady sliding the transmitted torque equals this torque. With dry friction
+        F = F0 + k*|tau| (load-dependent), tau = Dv*v + F0 + k*tau for v > 0 gives
+        tau = (Dv*v + F0)/(1 - k), and tau = (Dv*v - F0)/(1 - k) for v < 0; k = 0 is
+        the plain curve.
+        """
+        F_pos, F_neg, k_pos, k_neg = self._load_slopes(p, v, q, t, temp, xp)
+        Dv = self.viscous(p)
+        if not self.load_dependent:
+            return Dv * v + xp.where(v > 0, F_pos, 0.0) - xp.where(v < 0, F_neg, 0.0)
+        return xp.where(v > 0, (Dv * v + F_pos) / (1.0 - k_pos), xp.where(v < 0, (Dv * v - F_neg) / (1.0 - k_neg), 0.0))
 
     def breakaway(self, p: Mapping[str, Any]) -> tuple[float, float]:
-        """Torques [N m] that start motion from rest in +/- direction at q = 0."""
-        F_pos, F_neg = self.dry_friction(p, 0.0, 0.0, 0.0, 25.0, NUMPY)
-        return float(F_pos), float(F_neg)
+        """Torques [N m] that start motion from rest in +/- direction at q = 0.
+
+        Stuck while |tau| <= F0 + k*|tau|, so motion starts at F0/(1 - k).
+        """
+        F_pos, F_neg, k_pos, k_neg = self._load_slopes(p, 0.0, 0.0, 0.0, 25.0, NUMPY)
+        return float(F_pos / (1.0 - k_pos)), float(F_neg / (1.0 - k_neg))

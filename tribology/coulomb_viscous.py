@@ -47,5 +47,7 @@ class CoulombViscous(RotorModel):
     name = "coulomb_viscous"
     parameters = (J, DC, DV)
 
-    def dry_friction(self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, xp=NUMPY) -> tuple[Any, Any]:
+    def dry_friction(
+        self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, xp=NUMPY, tau: Any = 0.0
+    ) -> tuple[Any, Any]:
         return p["Dc"], p["Dc"]

@@ -22,6 +22,7 @@ from tribology.coulomb_viscous import CoulombViscous
 
 LUGRE_MAX_STEP = 2.5e-4  # [s] longest step integrated in one linearly implicit LuGre update
 LUGRE_SUBSTEPS = 10
+LUGRE_RESTART_SPEED = 0.1  # [rad/s] below this a restart point counts as stuck (bristles hold the drive)
 
 
 class Effect:
@@ -34,6 +35,7 @@ class Effect:
     max_delay: float = 0.0
     min_delay: float = 0.0
     n_extra_states: int = 0
+    load_dependent: bool = False  # dry() uses the transmitted torque (then called with tau=)
     mjcf: str = ""
     description: str = ""
 
@@ -43,12 +45,21 @@ class Effect:
     def applied(self, p: Mapping[str, Any], tau: Any, xp) -> Any:
         return tau
 
+    def to_torque(self, p: Mapping[str, Any], u: Any, xp) -> Any:
+        """Command -> torque [N m], applied after every effect's delay() and applied() (e.g. volts -> N m)."""
+        return u
+
+    def damping(self, p: Mapping[str, Any]) -> Any:
+        """Velocity-proportional torque coefficient added to Dv [N m s/rad] (e.g. back-EMF)."""
+        return 0.0
+
     def drive(self, p: Mapping[str, Any], tau: Any, q: Any, xp) -> Any:
         return tau
 
     def dry(
-        self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, F_pos: Any, F_neg: Any, xp
+        self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, F_pos: Any, F_neg: Any, xp, tau: Any = 0.0
     ) -> tuple[Any, Any]:
+        """Dry friction (F_pos, F_neg) [N m]; ``tau`` (transmitted torque) is passed only when ``load_dependent``."""
         return F_pos, F_neg
 
     def null(self, nominal: Mapping[str, float]) -> dict[str, float]:
@@ -123,15 +134,18 @@ class Latency(Effect):
     """Transport delay between command and applied torque [s].
 
     ``lower``/``upper`` bound the delay; the fit's lag stack spans only that range,
-    so a narrow bracket (after a coarse search) keeps the fit cheap.
+    so a narrow bracket (after a coarse search) keeps the fit cheap. A negative delay
+    is not physics: it is a recording whose states lead their commands (a logger that
+    pairs each command with the reply it caused), which the fit can express with the
+    later commands and the diagnosis names as a timing offset.
     """
 
     name = "latency"
     mjcf = "actuator delay='delay' (nsample = ceil(delay/timestep) + 1)"
 
     def __init__(self, lower: float = 0.0, upper: float = 0.05):
-        if not 0.0 <= lower < upper:
-            raise ValueError("latency bounds need 0 <= lower < upper")
+        if not lower < upper or upper <= -1.0 or lower < -1.0:
+            raise ValueError("latency bounds need -1 <= lower < upper (seconds)")
         nominal = min(max(0.005, lower), upper)
         self.parameters = (
             Parameter("delay", "s", nominal, lower, upper, "command-to-torque delay", "actuator/@delay", 0.01),
@@ -142,7 +156,7 @@ class Latency(Effect):
         return d + p["delay"]
 
     def null(self, nominal):
-        return {"delay": self.min_delay}
+        return {"delay": min(max(0.0, self.min_delay), self.max_delay)}
 
 
 class Deadzone(Effect):
@@ -233,6 +247,39 @@ class PositionDependentFriction(Effect):
         return {f"dDc_{i}": 0.0 for i in range(self.knots)}
 
 
+class LoadFriction(Effect):
+    """Dry friction rising with the transmitted torque: F = Dc + Kl*|tau| (BAM's model M3).
+
+    ``tau`` is the drive torque after the command path (delay, dead band) and the
+    drive-side torques (cogging); F_pos = F_neg. It is constant over a step, so the
+    set-valued step stays exact. Steady sliding: tau = (Dc + Dv*|v|)/(1 - Kl)*sign(v);
+    breakaway Dc/(1 - Kl). While the drive torque pushes along the motion or is zero,
+    the model equals Coulomb + viscous with J, Dc, Dv divided by (1 - Kl): only a
+    torque opposing the motion (braking) tells them apart. Not combined with ``lugre``
+    (whose step has its own friction law).
+    """
+
+    name = "load_dependent_friction"
+    parameters = (
+        Parameter(
+            "Kl", "1", 0.05, 0.0, 0.9, "dry friction added per N m of transmitted torque", "no native element", 0.1
+        ),
+    )
+    load_dependent = True
+    mjcf = (
+        "no native element (frictionloss is constant, dcmotor has no torque-dependent loss); approximated by "
+        "actuator gear x (1 - Kl) with frictionloss = Dc: exact while the torque drives or is zero, braking torque "
+        "delivered at (1 - Kl) instead of (1 + Kl); the law is kept in the provenance"
+    )
+
+    def dry(self, p, v, q, t, temp, F_pos, F_neg, xp, tau=0.0):
+        load = p["Kl"] * xp.fabs(tau)
+        return F_pos + load, F_neg + load
+
+    def null(self, nominal):
+        return {"Kl": 0.0}
+
+
 class LuGre(Effect):
     """LuGre bristle friction (pre-sliding), replacing the set-valued Coulomb term.
 
@@ -269,6 +316,7 @@ class ComposedModel(RotorModel):
         self.max_delay = max([0.0] + [e.max_delay for e in self.effects])
         self.min_delay = sum(getattr(e, "min_delay", 0.0) for e in self.effects)
         self.n_extra_states = sum(e.n_extra_states for e in self.effects)
+        self.load_dependent = any(e.load_dependent for e in self.effects)
         self._lugre = next((e for e in self.effects if isinstance(e, LuGre)), None)
 
     def effect(self, name: str) -> Effect:
@@ -286,18 +334,29 @@ class ComposedModel(RotorModel):
     def applied_torque(self, p, tau_cmd, xp=NUMPY):
         for e in self.effects:
             tau_cmd = e.applied(p, tau_cmd, xp)
+        for e in self.effects:  # conversions last: delay and dead band act on the command (e.g. volts), any order
+            tau_cmd = e.to_torque(p, tau_cmd, xp)
         return tau_cmd
+
+    def viscous(self, p):
+        d = p["Dv"]
+        for e in self.effects:
+            d = d + e.damping(p)
+        return d
 
     def drive_torque(self, p, tau, q, xp=NUMPY):
         for e in self.effects:
             tau = e.drive(p, tau, q, xp)
         return tau
 
-    def dry_friction(self, p, v, q, t, temp, xp=NUMPY):
+    def dry_friction(self, p, v, q, t, temp, xp=NUMPY, tau=0.0):
         F_pos = p.get("Dc", 0.0) if "Dc" in p else 0.0
         F_neg = F_pos
         for e in self.effects:
-            F_pos, F_neg = e.dry(p, v, q, t, temp, F_pos, F_neg, xp)
+            if e.load_dependent:
+                F_pos, F_neg = e.dry(p, v, q, t, temp, F_pos, F_neg, xp, tau=tau)
+            else:
+                F_pos, F_neg = e.dry(p, v, q, t, temp, F_pos, F_neg, xp)
         return F_pos, F_neg
 
     def step_state(self, p, v, extra, q, tau, h, t=0.0, temp=25.0, xp=NUMPY):
@@ -310,8 +369,17 @@ class ComposedModel(RotorModel):
         z = extra[0]
         drive = self.drive_torque(p, tau, q, xp)
         for _ in range(n_sub):
-            v, z = self._lugre_substep(p, v, z, drive, h / n_sub, xp)
+            v, z = self._lugre_substep({**p, "Dv": self.viscous(p)}, v, z, drive, h / n_sub, xp)
         return v, (z,)
+
+    def reset_extra(self, p, v, tau, xp=NUMPY):
+        """Bristle deflection at a restart: holding the drive while stuck, at its sliding level while moving."""
+        if self._lugre is None:
+            return super().reset_extra(p, v, tau, xp)
+        s0, Fs, vs, Fc = p["sigma0"], p["Fs"], p["vs"], p["Dc"]
+        z_stuck = xp.fmin(xp.fmax(tau / s0, -Fs / s0), Fs / s0)
+        g = Fc + (Fs - Fc) * xp.exp(-((v / vs) ** 2))
+        return (xp.where(xp.fabs(v) < LUGRE_RESTART_SPEED, z_stuck, xp.sign(v) * g / s0),)
 
     @staticmethod
     def _lugre_substep(p, v, z, drive, h, xp):
@@ -329,7 +397,7 @@ class ComposedModel(RotorModel):
         if self._lugre is None:
             return super().friction_torque(p, v, q, t, temp, xp)
         g = p["Dc"] + (p["Fs"] - p["Dc"]) * xp.exp(-((v / p["vs"]) ** 2))
-        return p["Dv"] * v + g * xp.sign(v)
+        return self.viscous(p) * v + g * xp.sign(v)
 
     def breakaway(self, p):
         if self._lugre is not None:
@@ -348,6 +416,7 @@ def effect_by_name(name: str, **kwargs) -> Effect:
         "friction_drift": FrictionDrift,
         "position_dependent_friction": PositionDependentFriction,
         "lugre": LuGre,
+        "load_dependent_friction": LoadFriction,
     }
     try:
         return table[name](**kwargs)
@@ -364,4 +433,5 @@ EFFECT_NAMES = (
     "friction_drift",
     "lugre",
     "position_dependent_friction",
+    "load_dependent_friction",
 )

@@ -148,6 +148,11 @@ class BenchSimulator:
         n = max(1, int(round(duration * self.sensor.rate_hz * self.substeps)))
         h = duration / n
         delay = float(model.command_delay(p))
+        if delay < 0:
+            raise ValueError(
+                f"negative command delay {delay:g} s: states leading their commands is a logging offset, not "
+                "physics; shift the samples instead of simulating it"
+            )
         th = self.thermal
         tau = self.tau_applied
         for _ in range(n):

@@ -21,7 +21,7 @@ from tribology import (
 class Residuals:
     t: np.ndarray
     v: np.ndarray  # measured velocity at the predicted sample
-    q: np.ndarray  # measured angle at the step
+    q: np.ndarray  # measured angle at mid-step
     tau: np.ndarray  # command at the step
     free_run: np.ndarray  # measured - simulated (free run)
     one_step: np.ndarray  # measured - one-step-ahead prediction
@@ -45,7 +45,7 @@ def residuals(model: RotorModel, values: Mapping[str, float], segments: Sequence
         t=t_next,
         v=y,
         q=d["q"],
-        tau=d["lags"][0],
+        tau=d["tau"],
         free_run=y - sim,
         one_step=one,
         torque=values["J"] / d["h"] * one,

@@ -9,10 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sysid.diagnosis.thresholds import CANDIDATE_TOL
+from sysid.diagnosis.thresholds import CANDIDATE_TOL, MAX_SPLIT_BLOCKS, SPLIT_BLOCK_S
 from sysid.errors import FitError
 from sysid.fit.metrics import nrmse
-from sysid.fit.problem import OutputErrorProblem, Segment
+from sysid.fit.noise import NoiseModel
+from sysid.fit.problem import OutputErrorProblem, Segment, noise_level
 from sysid.recording.base import Recording
 from tribology import (
     ComposedModel,
@@ -27,17 +28,57 @@ class Split:
     train: list[Segment]
     test: list[Segment]
     full: list[Segment]
+    noise: NoiseModel | None = None  # velocity noise model (set once the nominal residual is known)
 
 
 def time_split(recordings: Sequence[Recording], holdout: float) -> Split:
+    """Hold out the last ``holdout`` of each of a few equal blocks of every recording.
+
+    Every block's training part comes before its held-out part, so no held-out sample is predicted
+    from data after it. The number of blocks (1 = the last part of the recording, up to
+    ``MAX_SPLIT_BLOCKS`` of at least ``SPLIT_BLOCK_S``) is the one whose held-out samples look most
+    like the training samples (share of moving samples, speed and command rate), so a recording that
+    changes its excitation over time (slow ramps, then a chirp) is tested on both, and a periodic
+    excitation is not held out only where the wheel rests.
+    """
     train, test = [], []
     for r in recordings:
-        s = int(round(r.n * (1.0 - holdout)))
-        if s < 100 or r.n - s < 100:
-            raise FitError(f"{r.label}: too short to hold out {holdout:.0%} ({r.n} samples); record longer")
-        train.append((r, 0, s))
-        test.append((r, s, r.n))
+        edges = _best_blocks(r, holdout)
+        for a, s, b in edges:
+            if s - a < 100 or b - s < 100:
+                raise FitError(f"{r.label}: too short to hold out {holdout:.0%} ({r.n} samples); record longer")
+            train.append((r, a, s))
+            test.append((r, s, b))
     return Split(train, test, [(r, 0, r.n) for r in recordings])
+
+
+def _blocks(r: Recording, holdout: float, n_blocks: int) -> list[tuple[int, int, int]]:
+    edges = np.linspace(0, r.n, n_blocks + 1).round().astype(int)
+    return [(int(a), int(a + round((b - a) * (1.0 - holdout))), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def _best_blocks(r: Recording, holdout: float) -> list[tuple[int, int, int]]:
+    """The block layout whose held-out part is most like its training part (ties: fewer blocks)."""
+    moving = np.abs(r.qd) > max(5.0 * noise_level(r.qd), 0.05)
+    speed = np.abs(r.qd)
+    rate = np.abs(np.diff(r.tau_cmd, prepend=r.tau_cmd[0]))
+    scale_speed, scale_rate = float(np.mean(speed)) or 1.0, float(np.mean(rate)) or 1.0
+    best = None
+    for n_blocks in range(1, max(1, min(MAX_SPLIT_BLOCKS, int(r.duration // SPLIT_BLOCK_S))) + 1):
+        layout = _blocks(r, holdout, n_blocks)
+        held = np.zeros(r.n, bool)
+        for _, s, b in layout:
+            held[s:b] = True
+        if held.all() or not held.any():
+            continue
+        score = (
+            abs(moving[held].mean() - moving[~held].mean())
+            + abs(speed[held].mean() - speed[~held].mean()) / scale_speed
+            + abs(rate[held].mean() - rate[~held].mean()) / scale_rate
+        )
+        if best is None or score < best[0] - 1e-9:
+            best = (score, layout)
+    return best[1] if best else _blocks(r, holdout, 1)
 
 
 @dataclass
@@ -54,6 +95,22 @@ class Candidate:
     nrmse_test: float
     fit_time_s: float
     iterations: int = 0
+    white_train: float = math.nan  # prewhitened residual energies (the likelihood under the noise model)
+    white_test: float = math.nan
+    residual_train: tuple[np.ndarray, np.ndarray] | None = None  # (residual, zero where unused; segment starts)
+    residual_test: tuple[np.ndarray, np.ndarray] | None = None
+
+    def rescore(self, noise: NoiseModel | None) -> None:
+        """Recompute the prewhitened energies under another noise model."""
+        self.white_train = _white_energy(*self.residual_train, noise)
+        self.white_test = _white_energy(*self.residual_test, noise)
+
+    def residual_segments(self) -> list[np.ndarray]:
+        """The training and held-out residuals, one array per segment (for the noise model)."""
+        out = []
+        for r, starts in (self.residual_train, self.residual_test):
+            out += [x[x != 0.0] for x in np.split(r, starts[1:])]
+        return out
 
     @property
     def name(self) -> str:
@@ -61,7 +118,7 @@ class Candidate:
 
     @property
     def bic(self) -> float:
-        return self.n_train * math.log(self.rss_train / self.n_train) + self.k * math.log(self.n_train)
+        return self.n_train * math.log(self.white_train / self.n_train) + self.k * math.log(self.n_train)
 
 
 def candidate_model(effects: Sequence[Effect]) -> RotorModel:
@@ -77,6 +134,22 @@ def _rss(problem: OutputErrorProblem, values: Mapping[str, float]) -> float:
     v = problem.simulate(values)
     w = problem.data["w"] > 0
     return float(np.sum((v - problem.data["y"])[w] ** 2))
+
+
+def _masked_residual(problem: OutputErrorProblem, values: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    """(simulated - measured velocity, zero on unused samples; the segment starts) of ``problem``."""
+    w = problem.data["w"] > 0
+    r = np.where(w, problem.simulate(values) - problem.data["y"], 0.0)
+    return r, np.flatnonzero(problem.data["reset"] > 0)
+
+
+def _white_energy(residual: np.ndarray, starts: np.ndarray, noise: NoiseModel | None) -> float:
+    """Energy of the residual's innovations under ``noise`` (the filter restarts at every segment)."""
+    if noise is None:
+        return float(residual @ residual)
+    used = residual != 0.0
+    white = noise.prewhiten(residual, starts)
+    return float(np.sum(white[used] ** 2))
 
 
 def _n(problem: OutputErrorProblem) -> int:
@@ -121,7 +194,8 @@ def score_candidate(
     v = test.simulate(values)
     w = test.data["w"] > 0
     rss_test = float(np.sum((v - test.data["y"])[w] ** 2))
-    return Candidate(
+    res_train, res_test = _masked_residual(prob, values), _masked_residual(test, values)
+    cand = Candidate(
         tuple(effects),
         values,
         rss_train,
@@ -132,12 +206,62 @@ def score_candidate(
         nrmse(test.data["y"][w], v[w]),
         time.perf_counter() - t0,
         iters,
+        residual_train=res_train,
+        residual_test=res_test,
     )
+    cand.rescore(split.noise)
+    return cand
+
+
+def delay_scan(base: Mapping[str, float], split: Split, lower: float, upper: float, step: float) -> list[float]:
+    """Delays [s] on a grid from ``lower`` to ``upper``, best first, by the training residual energy.
+
+    The nominal parameters stay at the baseline's values: a free run of the recorded command,
+    delayed by each grid value, is compared with the measured velocity. The output-error
+    profile over the delay is what the fit then refines from the best grid points.
+    """
+    from tribology import Latency
+
+    model = ComposedModel([Latency(lower, upper)])
+    prob = OutputErrorProblem(model, split.train, ["delay"], dict(base))
+    grid = np.arange(lower, upper + 1e-12, step)
+    rss = np.array([_rss(prob, {**base, "delay": float(d)}) for d in grid])
+    local = [i for i in range(grid.size) if rss[i] <= rss[max(i - 1, 0)] and rss[i] <= rss[min(i + 1, grid.size - 1)]]
+    return [float(grid[i]) for i in sorted(local, key=lambda i: rss[i])]
 
 
 def _job(args) -> Candidate:
     effect, starts, n_fit, max_iter, _snr, split = args
-    return score_candidate([effect], starts, split, n_fit=n_fit, max_iter=max_iter, tol=CANDIDATE_TOL)
+    cand = score_candidate([effect], starts, split, n_fit=n_fit, max_iter=max_iter, tol=CANDIDATE_TOL)
+    if effect.name == "latency":
+        cand = _follow_delay(cand, split, max_iter)
+    return cand
+
+
+def _follow_delay(cand: Candidate, split: Split, max_iter: int, moves: int = 4) -> Candidate:
+    """Move the delay bracket while the fitted delay sits on one of its bounds.
+
+    The scan that places the bracket runs with the nominal parameters of the fit without delay, which
+    absorb part of a long delay (a larger inertia looks like a later response), so the joint fit may
+    want a delay past the bracket; it is refitted around the bound it reached.
+    """
+    from tribology import Latency
+
+    for _ in range(moves):
+        effect = cand.effects[0]
+        d, lo, hi = cand.values["delay"], effect.min_delay, effect.max_delay
+        half = 0.5 * (hi - lo)
+        floor = getattr(effect, "floor", lo)
+        at_upper = d >= hi - 0.02 * half
+        at_lower = d <= lo + 0.02 * half and lo > floor
+        if not (at_upper or at_lower):
+            break
+        moved = Latency(max(floor, d - half), d + half)
+        moved.floor = floor
+        cand = score_candidate(
+            [moved], [{**cand.values, "delay": d}], split, n_fit=1, max_iter=max_iter, tol=CANDIDATE_TOL
+        )
+    return cand
 
 
 def run_candidates(jobs: list, split: Split, workers: int) -> list[Candidate]:

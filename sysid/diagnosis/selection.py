@@ -28,27 +28,45 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sysid.diagnosis.electrical import torque_equivalent
+from sysid.diagnosis.proposals import propose
 from sysid.diagnosis.residuals import Residuals, locate, residuals
-from sysid.diagnosis.scoring import Candidate, candidate_model, run_candidates, score_candidate, time_split
+from sysid.diagnosis.scoring import (
+    Candidate,
+    Split,
+    candidate_model,
+    delay_scan,
+    run_candidates,
+    score_candidate,
+    time_split,
+)
 from sysid.diagnosis.starts import equation_error_data, presliding_evidence, starting_points
 from sysid.diagnosis.testability import coverage, testability
 from sysid.diagnosis.thresholds import (
     BIC_MARGIN,
+    CANDIDATE_ITERATIONS,
     CANDIDATE_TOL,
     EXPLAINED_EXCESS,
+    LATENCY_BRACKET,
+    LATENCY_SCAN_MAX,
     MAX_EFFECTS,
     MIN_RELATIVE_GAIN,
+    NOISE_PASSES,
+    PREDICTABLE_RESIDUAL,
     STRUCTURED_EXCESS,
+    TIMING_OFFSET_SAMPLES,
     TWO_PI,
 )
 from sysid.errors import FitError
 from sysid.fit.metrics import whiteness
+from sysid.fit.noise import estimate_noise
 from sysid.fit.problem import OutputErrorProblem, equation_error_guess, noise_level
 from sysid.recording.base import Recording
 from tribology import (
     EFFECT_NAMES,
     CoulombViscous,
     Effect,
+    Latency,
     effect_by_name,
 )
 
@@ -61,13 +79,14 @@ class Diagnosis:
     residual_before: Residuals
     residual_after: Residuals
     candidates: list[Candidate] = field(default_factory=list)
+    split: Split | None = None  # the time split the scores were made on
 
 
 def _accept(new: Candidate, old: Candidate) -> tuple[bool, float, float]:
     """BIC gain on training data, a held-out likelihood-ratio gain penalised like BIC, and a 2 % practical gain."""
     d_bic = new.bic - old.bic
     dk = max(new.k - old.k, 1)
-    ho_gain = new.n_test * math.log(old.rss_test / max(new.rss_test, 1e-300)) - dk * math.log(new.n_test)
+    ho_gain = new.n_test * math.log(old.white_test / max(new.white_test, 1e-300)) - dk * math.log(new.n_test)
     relevant = new.rss_test < (1.0 - MIN_RELATIVE_GAIN) * old.rss_test
     return (d_bic < -BIC_MARGIN and ho_gain > BIC_MARGIN and relevant), d_bic, ho_gain
 
@@ -93,7 +112,109 @@ RELATED = {
     "friction_drift": ("time_trend", "time"),
     "lugre": ("stuck", "near_zero_velocity"),
     "position_dependent_friction": ("position_arc", "position_periodic"),
+    "load_dependent_friction": ("reversal", "acceleration"),
 }
+
+
+def _per_recording(x: np.ndarray, w: np.ndarray, recordings: Sequence[Recording]) -> list[np.ndarray]:
+    """Split a residual over ``split.full`` (one segment per recording) into the usable samples of each recording."""
+    out, i = [], 0
+    for r in recordings:
+        out.append(x[i : i + r.n][w[i : i + r.n]])
+        i += r.n
+    return out
+
+
+def _train_mask(split, recordings: Sequence[Recording]) -> np.ndarray:
+    """True on the samples of ``split.full`` (recordings back to back) that belong to a training segment."""
+    offsets = dict(zip((id(r) for r in recordings), _starts(recordings)))
+    mask = np.zeros(sum(r.n for r in recordings), bool)
+    for r, a, b in split.train:
+        mask[offsets[id(r)] + a : offsets[id(r)] + b] = True
+    return mask
+
+
+def _temperatures(recordings: Sequence[Recording]) -> np.ndarray | None:
+    if all(r.temp_c is None for r in recordings):
+        return None
+    return np.concatenate([r.temp_c if r.temp_c is not None else np.full(r.n, 25.0) for r in recordings])
+
+
+def _starts(recordings: Sequence[Recording]) -> list[int]:
+    return list(np.cumsum([0] + [r.n for r in recordings[:-1]]))
+
+
+def _latency_job(base: Mapping[str, float], split, ee_starts: list[dict], dt: float) -> tuple[Effect, list[dict]]:
+    """Bracket the delay by an output-error scan (from states leading by three samples to 60 ms), then start there.
+
+    The fit's delay stays within a few milliseconds of the best scanned value, so its lag stack stays
+    short; the equation-error estimate is kept as a further start when it falls inside the bracket.
+    """
+    lowest = -3.0 * dt
+    scanned = delay_scan(base, split, lowest, LATENCY_SCAN_MAX, min(0.001, dt / 2))
+    d0 = scanned[0] if scanned else 0.0
+    half = max(LATENCY_BRACKET, dt)
+    effect = Latency(max(lowest, d0 - half), d0 + half)
+    effect.floor = lowest  # the bracket may move, never below the scan's lowest delay
+    candidates = [d0] + [d for d in scanned[1:3] if abs(d - d0) < half] + [s["delay"] for s in ee_starts]
+    starts = [
+        {**base, "delay": min(max(d + dd, effect.min_delay), effect.max_delay)}
+        for d in candidates
+        if effect.min_delay <= d <= effect.max_delay
+        for dd in (-0.001, 0.0, 0.001)
+    ]
+    return effect, starts
+
+
+def _greedy(
+    baseline: Candidate, fitted: list[Candidate], split, combos: dict[tuple[str, ...], Candidate]
+) -> tuple[Candidate, list[tuple[Candidate, Candidate]]]:
+    """Forward selection among the accepted single effects, best held-out first; each joint fit is cached."""
+    singles = sorted([c for c in fitted if _accept(c, baseline)[0]], key=lambda c: c.rss_test)
+    current, steps = baseline, []
+    for cand in singles:
+        if len(steps) >= MAX_EFFECTS:
+            break
+        effect = cand.effects[0]
+        if steps and (
+            effect.name in {e.name for e in current.effects}
+            or any(set(effect.replaces) & set(e.replaces) for e in current.effects)
+        ):
+            continue
+        if not steps:
+            combo = cand
+        else:
+            key = tuple(e.name + getattr(e, "driver", "") for e in (*current.effects, effect))
+            if key not in combos:
+                start = {**current.values, **{k: v for k, v in cand.values.items() if k not in current.values}}
+                combos[key] = score_candidate(
+                    [*current.effects, effect],
+                    [start],
+                    split,
+                    n_fit=1,
+                    max_iter=CANDIDATE_ITERATIONS,
+                    tol=CANDIDATE_TOL,
+                )
+            combo = combos[key]
+        if _accept(combo, current)[0]:
+            steps.append((current, combo))
+            current = combo
+    return current, steps
+
+
+def _timing_offset(delay: float, dt: float) -> dict:
+    """A negative fitted delay is a logging offset (states that lead their commands), not physics."""
+    samples = delay / dt
+    return {
+        "effect": "timing_offset",
+        "params": {"delay": delay, "samples": round(samples, 2)},
+        "fix": (
+            f"each row's state already shows that row's command ({-samples:.1f} samples early): your logger pairs each "
+            "command with the reply it caused; pair it with the reply before it (shift the states one row later), "
+            "or record the state before sending the command"
+        ),
+        "mjcf": "none: a recording offset, not physics (no actuator delay is written)",
+    }
 
 
 def _candidate_effects(names: Sequence[str], recordings: Sequence[Recording]) -> list[Effect]:
@@ -121,19 +242,25 @@ def diagnose(
     recordings = list(recordings)
     if not recordings:
         raise FitError("no recordings to diagnose")
+    recordings, electrical = torque_equivalent(recordings)  # a DC motor's voltage becomes kt/R*V [N m]
     split = time_split(recordings, holdout)
-    sigma = float(np.median([noise_level(r.qd) for r in recordings]))
+    sigma_white = float(np.median([noise_level(r.qd) for r in recordings]))
     dt = float(np.median([r.dt for r in recordings]))
-    start = (
-        dict(initial)
-        if initial
-        else equation_error_guess([r.slice(0, s[2]) for r, s in zip(recordings, split.train)], CoulombViscous())
-    )
+    train_slices = [r.slice(a, b) for r, a, b in split.train]
+    start = dict(initial) if initial else equation_error_guess(train_slices, CoulombViscous())
     baseline = score_candidate([], [start], split)
     base_vals = {k: baseline.values[k] for k in ("J", "Dc", "Dv")}
-    say(f"baseline coulomb_viscous: held-out NRMSE {baseline.nrmse_test:.4f}")
     res0 = residuals(CoulombViscous(), base_vals, split.full)
-    ee = equation_error_data([r.slice(a, b) for r, a, b in split.train], sigma)
+    window = max(int(round(1.0 / dt)), 200)  # noise statistics over 1 s windows
+    noise = estimate_noise(_per_recording(res0.free_run, res0.w, recordings), window=window)
+    split.noise = noise
+    sigma = noise.sigma  # first estimate, from the nominal model's residual
+    baseline = score_candidate([], [baseline.values], split, n_fit=1)  # its likelihood under the noise model
+    say(
+        f"baseline coulomb_viscous: held-out NRMSE {baseline.nrmse_test:.4f}; velocity noise {noise.kind} "
+        f"{noise.params or ''} sigma {sigma:.4g} rad/s"
+    )
+    ee = equation_error_data(train_slices, sigma_white)
     mismatch = locate(res0, sigma, dt)
     cov = coverage(recordings, sigma)
 
@@ -158,7 +285,7 @@ def diagnose(
             continue
         starts = starting_points(effect, base_vals, ee)
         if effect.name == "lugre":
-            tstat, sigma0 = presliding_evidence(res0, sigma, dt, base_vals["Dc"])
+            tstat, sigma0 = presliding_evidence(res0, sigma_white, dt, base_vals["Dc"])
             if tstat < 6.0:
                 tested.append(
                     {
@@ -171,39 +298,18 @@ def diagnose(
                 lugre_job = (effect, starts, sigma0, snr)
             continue
         if effect.name == "latency":
-            d0 = starts[0]["delay"] if starts else 0.0
-            effect = type(effect)(max(0.0, d0 - 0.004), d0 + 0.004)
-            starts = [
-                {**st, "delay": min(max(st["delay"] + dd, effect.min_delay), effect.max_delay)}
-                for st in starts[:1] + [{**base_vals, "delay": d0}]
-                for dd in (-0.001, 0.0, 0.001)
-            ]
+            effect, starts = _latency_job(base_vals, split, starts, dt)
         # one fit from the best screened start where the equation-error scan already pins the
         # nonlinear parameter (harmonic, knot profile); two elsewhere
         single = effect.name in ("position_dependent_friction", "cogging")
-        jobs.append((effect, starts, 1 if single else 2, 40 if single else 100, snr))
+        jobs.append((effect, starts, 1 if single else 2, CANDIDATE_ITERATIONS, snr))
+
+    snrs: dict[int, float] = {}
 
     def record(cand: Candidate, snr: float) -> None:
-        effect = cand.effects[0]
-        accepted, d_bic, ho_gain = _accept(cand, baseline)
-        say(
-            f"  {cand.name:<30} held-out NRMSE {cand.nrmse_test:.4f}  dBIC {d_bic:9.1f}  held-out gain {ho_gain:9.1f}"
-            f"{'  accepted' if accepted else ''}  ({cand.fit_time_s:.1f} s, {cand.iterations} it)"
-        )
         fitted.append(cand)
-        by_name[effect.name] = cand
-        tested.append(
-            {
-                "effect": effect.name,
-                "accepted": accepted,
-                "heldout_nrmse": cand.nrmse_test,
-                "delta_bic": d_bic,
-                "heldout_gain": ho_gain,
-                "snr_typical": snr,
-                **({"variant": effect.driver} if hasattr(effect, "driver") else {}),
-            }
-        )
-        cand.accepted = accepted  # type: ignore[attr-defined]
+        by_name[cand.effects[0].name] = cand
+        snrs[id(cand)] = snr
 
     for cand, job in zip(run_candidates(jobs, split, workers), jobs):
         record(cand, job[4])
@@ -214,32 +320,41 @@ def diagnose(
             starts = [
                 {**sv, "Fs": sv["Ds"], "vs": sv["ws"], "sigma0": s0} for s0 in (sigma0, 0.5 * sigma0, 2 * sigma0)
             ] + starts
-        record(score_candidate([effect], starts, split, n_fit=1, max_iter=30, tol=CANDIDATE_TOL), snr)
+        record(score_candidate([effect], starts, split, n_fit=1, max_iter=80, tol=CANDIDATE_TOL), snr)
 
-    # greedy forward selection among accepted single effects
-    singles = sorted([c for c in fitted if getattr(c, "accepted", False)], key=lambda c: c.rss_test)
-    current = baseline
-    chosen: list[Candidate] = []
-    steps: list[tuple[Candidate, Candidate]] = []
-    for cand in singles:
-        if len(chosen) >= MAX_EFFECTS:
+    # Greedy selection; the noise model is then re-estimated from the selected model's residual (where a
+    # correct model leaves only the noise) and the selection repeated under it, until the model stays.
+    combos: dict[tuple[str, ...], Candidate] = {}
+    for _ in range(NOISE_PASSES):
+        current, steps = _greedy(baseline, fitted, split, combos)
+        if not current.effects:
             break
-        if not chosen:
-            combo = cand
-        else:
-            names = {e.name for e in current.effects}
-            if cand.effects[0].name in names or any(
-                set(cand.effects[0].replaces) & set(e.replaces) for e in current.effects
-            ):
-                continue
-            effs = list(current.effects) + list(cand.effects)
-            start = {**current.values, **{k: v for k, v in cand.values.items() if k not in current.values}}
-            combo = score_candidate(effs, [start], split, n_fit=1, tol=CANDIDATE_TOL)
-        ok, _, _ = _accept(combo, current)
-        if ok:
-            steps.append((current, combo))
-            chosen.append(cand)
-            current = combo
+        refined = estimate_noise(current.residual_segments(), window=window)
+        if abs(refined.sigma / noise.sigma - 1.0) < 0.05 and refined.kind == noise.kind:
+            break
+        noise = split.noise = refined
+        for cand in [baseline, *fitted, *combos.values()]:
+            cand.rescore(noise)
+        say(f"noise re-estimated from {current.name}: {noise.kind} {noise.params or ''} sigma {noise.sigma:.4g} rad/s")
+    sigma = noise.sigma
+    for cand in fitted:
+        effect = cand.effects[0]
+        accepted, d_bic, ho_gain = _accept(cand, baseline)
+        say(
+            f"  {cand.name:<30} held-out NRMSE {cand.nrmse_test:.4f}  dBIC {d_bic:9.1f}  held-out gain {ho_gain:9.1f}"
+            f"{'  accepted' if accepted else ''}  ({cand.fit_time_s:.1f} s, {cand.iterations} it)"
+        )
+        tested.append(
+            {
+                "effect": effect.name,
+                "accepted": accepted,
+                "heldout_nrmse": cand.nrmse_test,
+                "delta_bic": d_bic,
+                "heldout_gain": ho_gain,
+                "snr_typical": snrs[id(cand)],
+                **({"variant": effect.driver} if hasattr(effect, "driver") else {}),
+            }
+        )
     final = current
     final_model = candidate_model(final.effects)
     res1 = residuals(final_model, final.values, split.full) if final.effects else res0
@@ -249,8 +364,15 @@ def diagnose(
         return c.rss_test / c.n_test / sigma**2 - 1.0
 
     ex0, ex1 = excess(baseline), excess(final)
-    wt0 = whiteness(res0.free_run[res0.w])
-    structured0 = ex0 > STRUCTURED_EXCESS or wt0["ljung_box_p"] < 1e-6
+    wt0 = whiteness(noise.prewhiten(np.where(res0.w, res0.free_run, 0.0), _starts(recordings))[res0.w])
+    # a coloured residual counts only with some excess: the noise family approximates a real velocity filter
+    proposals = propose(res1, _train_mask(split, recordings), _temperatures(recordings), dt)
+    predictable = sum(p["heldout_gain"] for p in proposals)  # share of the residual torque named terms predict
+    structured0 = (
+        ex0 > STRUCTURED_EXCESS
+        or (wt0["ljung_box_p"] < 1e-6 and ex0 > STRUCTURED_EXCESS / 3)
+        or predictable > PREDICTABLE_RESIDUAL
+    )
     remaining = locate(res1, sigma, dt) if final.effects else mismatch
     if not final.effects:
         verdict = "unexplained" if structured0 else "no_missing_physics"
@@ -277,6 +399,8 @@ def diagnose(
         }
         if hasattr(effect, "driver"):
             entry["variant"] = effect.driver
+        if effect.name == "latency" and entry["params"]["delay"] < -TIMING_OFFSET_SAMPLES * dt:
+            entry.update(_timing_offset(entry["params"]["delay"], dt))
         (findings if verdict == "explained" else partial).append(entry)
     report = {
         "schema": "ballbot-sysid/diagnosis/1",
@@ -284,15 +408,22 @@ def diagnose(
         "baseline": {"model": "coulomb_viscous", "params": base_vals, "heldout_nrmse": baseline.nrmse_test},
         "final_model": {"model": final.name, "params": final.values, "heldout_nrmse": final.nrmse_test},
         "noise_qd": sigma,
+        "noise_model": noise.to_json(),
         "excess_variance": {"baseline": ex0, "final": ex1},
         "mismatch": mismatch if verdict != "unexplained" or not final.effects else remaining,
         "mismatch_baseline": mismatch,
         "findings": findings,
         "partial": partial,
+        "proposals": proposals,
+        **(
+            {"electrical": {**electrical, "Dv_friction": base_vals["Dv"] - electrical["back_emf_damping"]}}
+            if electrical
+            else {}
+        ),
         "tested": tested,
         "not_tested": not_tested,
         "coverage": cov,
         "holdout_fraction": holdout,
         "time_s": time.perf_counter() - t_start,
     }
-    return Diagnosis(report, baseline, final, res0, res1, fitted)
+    return Diagnosis(report, baseline, final, res0, res1, fitted, split)

@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
+from scipy import optimize, signal
 
 from sysid.diagnosis.residuals import Residuals
 from sysid.diagnosis.thresholds import TWO_PI
@@ -72,6 +72,21 @@ def _lstsq(cols: list[np.ndarray], b: np.ndarray) -> tuple[np.ndarray, float]:
     return coef, float(np.sum((A @ coef - b) ** 2))
 
 
+def _load_friction_ee(ee: _EE) -> dict[str, float]:
+    """Bounded least squares of tau = J qdd + Dv qd + Dc sign(qd) + Kl |tau| sign(qd) (linear in J, Dv, Dc, Kl).
+
+    Where the command pushes along the motion |tau| sign(qd) = tau, so Kl is carried
+    by the samples where the command opposes it; without them the columns are
+    collinear and the bounded solve picks one of the equivalent points.
+    """
+    sg = np.sign(ee.qd)
+    scale = np.array([1e-3, 1e-2, 0.1, 0.1])  # J, Dv, Dc, Kl
+    A = np.column_stack([ee.qdd, ee.qd, sg, np.abs(ee.tau) * sg]) * scale
+    lo, hi = np.array([1e-6, 1e-7, 0.0, 0.0]), np.array([1.0, 1.0, 5.5, 0.9])
+    x = optimize.lsq_linear(A, ee.tau, bounds=(lo / scale, hi / scale)).x * scale
+    return {"J": float(x[0]), "Dv": float(x[1]), "Dc": float(x[2]), "Kl": float(x[3])}
+
+
 def _ee_starts(effect: Effect, ee: _EE, base: Mapping[str, float]) -> list[dict]:
     """Starting values from an equation-error regression that includes the effect's linearisable terms."""
     if ee.qd.size < 50:
@@ -132,6 +147,8 @@ def _ee_starts(effect: Effect, ee: _EE, base: Mapping[str, float]) -> list[dict]
         x = ee.t if effect.parameters[0].name == "Dc_rate" else ee.temp - 25.0
         coef, _ = _lstsq(core + [x * sg], ee.tau)
         out.append({**base, **nominal(coef), effect.parameters[0].name: float(coef[3])})
+    elif name == "load_dependent_friction":
+        out.append({**base, **_load_friction_ee(ee)})
     elif name == "position_dependent_friction":
         k = effect.knots
         xk = np.mod(ee.q, TWO_PI) / TWO_PI * k
@@ -183,6 +200,12 @@ def starting_points(effect: Effect, base: Mapping[str, float], ee: _EE) -> list[
             for f in (1.0, 1.3)
             for vs in (0.3, 1.0)
         ]
+    elif name == "load_dependent_friction":
+        # the baseline absorbs Kl into J, Dc, Dv scaled by 1/(1 - Kl) (exact while the command drives the motion)
+        grid = [
+            {**b, "J": b["J"] * (1 - k), "Dc": Dc * (1 - k), "Dv": b["Dv"] * (1 - k), "Kl": k}
+            for k in (0.05, 0.15, 0.3, 0.5)
+        ] + [{**b, "Kl": 0.0}]
     elif name in ("cogging", "latency"):
         grid = []
     else:

@@ -25,6 +25,7 @@ def coverage(recordings: Sequence[Recording], sigma: float) -> dict:
     reversals = 0
     duration = 0.0
     opposing = 0
+    braking = []  # |tau_cmd| while the command opposes the sliding wheel
     for r in recordings:
         thr = max(5 * sigma, 0.05)
         mv = np.abs(r.qd) > thr
@@ -39,7 +40,9 @@ def coverage(recordings: Sequence[Recording], sigma: float) -> dict:
             temp_range = max(temp_range, float(np.ptp(r.temp_c)))
         s = np.sign(r.qd[mv])
         reversals += int(np.count_nonzero(np.diff(s) != 0))
-        opposing += int(np.count_nonzero(mv & (np.sign(r.tau_cmd) * np.sign(r.qd) < 0)))
+        opp = mv & (np.sign(r.tau_cmd) * np.sign(r.qd) < 0)
+        opposing += int(np.count_nonzero(opp))
+        braking.append(np.abs(r.tau_cmd[opp]))
         duration += r.duration
     dtau_all = np.concatenate(dtau) if dtau else np.zeros(1)
     return {
@@ -54,6 +57,7 @@ def coverage(recordings: Sequence[Recording], sigma: float) -> dict:
         "direction_changes": reversals,
         "peak_torque": float(max(np.max(np.abs(r.tau_cmd)) for r in recordings)),
         "opposing_command_samples": opposing,
+        "braking_torque_p90": float(np.percentile(np.concatenate(braking), 90)) if opposing else 0.0,
     }
 
 
@@ -83,6 +87,10 @@ def _probe(effect: Effect, base: Mapping[str, float], cov: dict) -> dict[str, fl
         return {"sigma0": 20.0, "Fs": Dc + min(0.2 * Dc, 0.5 * headroom), "vs": 0.5}
     if name == "position_dependent_friction":
         return {p.name: (0.15 * Dc if i % 2 == 0 else -0.15 * Dc) for i, p in enumerate(effect.parameters)}
+    if name == "load_dependent_friction":
+        # J, Dc, Dv scaled by (1 - Kl): the baseline's behaviour wherever the command does not brake the wheel
+        k = 0.15
+        return {"Kl": k, "J": base["J"] * (1 - k), "Dc": Dc * (1 - k), "Dv": base["Dv"] * (1 - k)}
     return effect.null(base)
 
 
@@ -108,6 +116,15 @@ def _coverage_reason(effect: Effect, cov: dict) -> str:
         return (
             "the command never opposes the motion (no braking or reversals under torque): "
             "add a chirp or torque reversals"
+        )
+    if name == "load_dependent_friction" and (
+        cov["opposing_command_samples"] < 50 or cov["braking_torque_p90"] < 0.2 * cov["peak_torque"]
+    ):
+        return (
+            f"the command never brakes the sliding wheel ({cov['opposing_command_samples']} samples opposing the "
+            f"motion, p90 |tau| {cov['braking_torque_p90']:.3g} N m): while the torque drives the motion or is zero, "
+            "friction Dc + Kl*|tau| equals Coulomb + viscous with J, Dc, Dv / (1 - Kl); add a chirp or torque "
+            "reversals while moving"
         )
     if name == "friction_drift":
         if effect.parameters[0].name == "Dc_temp" and cov["temperature_range_c"] < 2.0:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from sysid.errors import FitError
 from sysid.fit.breakaway import detect_breakaway
+from sysid.fit.electrical import breakaway_torque, electrical_line, electrical_setup, electrical_summary
 from sysid.fit.problem import MIN_FIT_SAMPLES, FitResult, fit_recordings
 from sysid.fit.report import build_report, format_table
 from sysid.recording.base import Recording
@@ -49,16 +50,34 @@ def fit_motor_recordings(
         for rec in recs:
             for message in rec.validate(min_samples=MIN_FIT_SAMPLES):
                 note(message)
-    results = {}
+    results, electrical = {}, {}
     for m, recs in groups.items():
+        setup = electrical_setup(recs, m)  # voltage/duty commands: a DC motor with two of kt, R, J known
         breakaway = detect_breakaway(recs)
-        result = fit_recordings(recs, CoulombViscous(), holdout_fraction=holdout_fraction)
+        if setup is None:
+            result = fit_recordings(recs, CoulombViscous(), holdout_fraction=holdout_fraction)
+        else:
+            result = fit_recordings(
+                recs,
+                setup.model,
+                holdout_fraction=holdout_fraction,
+                initial=setup.initial,
+                free=setup.free,
+                fixed=setup.fixed,
+            )
+            breakaway = breakaway_torque(breakaway, result.params["kt"].value, result.params["R"].value)
+            electrical[m] = electrical_summary(result, setup)
         for message in fit_warnings({k: p.value for k, p in result.params.items()}, recs[0].motor_model, m):
             note(message)
         results[m] = (result, breakaway)
-    options = {"model": "coulomb_viscous", "holdout_fraction": holdout_fraction, "motor": motor}
+    models = sorted({r.model for r, _ in results.values()})
+    options = {"model": models[0] if len(models) == 1 else models, "holdout_fraction": holdout_fraction, "motor": motor}
     used = [r for recs in groups.values() for r in recs]
     report = build_report(results, used, options)
+    for m, summary in electrical.items():  # the electrical model of DC-motor fits (read by model_gen and the table)
+        report["motors"][m]["electrical"] = summary
+        if m == report["motor"]:
+            report["electrical"] = summary
     report["warnings"] = warnings
     return results, report
 
@@ -73,5 +92,11 @@ def fit_files(
     return fit_motor_recordings(load_recordings(list(paths)), motor, holdout_fraction, warn)
 
 
-def tables(results: dict[str, tuple[FitResult, dict]]) -> str:
-    return "\n\n".join(format_table(m, r, b) for m, (r, b) in results.items())
+def tables(results: dict[str, tuple[FitResult, dict]], report: dict | None = None) -> str:
+    """The result tables; with the ``report``, DC-motor fits get a line stating their electrical model."""
+    blocks = (report or {}).get("motors", {})
+    return "\n\n".join(
+        format_table(m, r, b)
+        + ("\n" + electrical_line(blocks[m]["electrical"]) if "electrical" in blocks.get(m, {}) else "")
+        for m, (r, b) in results.items()
+    )

@@ -52,7 +52,8 @@ def fit_plots(result: FitResult, model, out_dir: str | Path, prefix: str = "fit"
         qd_s = savgol_filter(rec.qd, 31, 3)
         qdd = savgol_filter(rec.qd, 31, 3, deriv=1, delta=rec.dt)
         moving = np.abs(qd_s) > 0.2
-        ax.plot(qd_s[moving], rec.tau_cmd[moving] - J * qdd[moving], ".", ms=1.2, alpha=0.4, color="0.4")
+        tau = np.asarray(model.applied_torque(values, rec.tau_cmd))  # N m (a voltage command through the motor)
+        ax.plot(qd_s[moving], tau[moving] - J * qdd[moving], ".", ms=1.2, alpha=0.4, color="0.4")
     v_max = max(float(np.max(np.abs(tr["qd"]))) for tr in traces)
     v = np.linspace(-v_max, v_max, 801)
     ax.plot(v, model.friction_torque(values, v), color="C3", lw=1.5, label=f"fitted {result.model}")

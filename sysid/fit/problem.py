@@ -31,13 +31,42 @@ Segment = tuple[Recording, int, int]  # recording, first sample, one past the la
 MIN_FIT_SAMPLES = MIN_SAMPLES  # per recording and in all (the units sanity layer's minimum)
 
 
-def _segment_arrays(segments: Sequence[Segment], n_lags: int = 0) -> dict[str, np.ndarray]:
+def lag_range(model: RotorModel, segments: Sequence[Segment]) -> tuple[int, int]:
+    """First and last lag j (command tau[k - j]; negative j = a later command) a step of ``model`` can see."""
+    if model.max_delay == 0.0 and model.min_delay == 0.0:
+        return 0, 0
+    steps = np.concatenate([np.diff(r.t[a:b]) for r, a, b in segments if b - a > 1])
+    h_min, h_max = float(np.min(steps)), float(np.max(steps))
+    lo = int(math.floor(model.min_delay / (h_max if model.min_delay >= 0 else h_min))) - 1
+    hi = int(math.ceil(model.max_delay / (h_min if model.max_delay >= 0 else h_max))) + 1
+    return min(max(lo, 0) if model.min_delay >= 0 else lo, hi), hi
+
+
+def _lag_windows(rec: Recording, idx: np.ndarray, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(tau[k - j], start, end) for the steps ``idx``: when command k - j was held, relative to t[k] [s].
+
+    Samples before the first or after the last extend the recording with its first/last command
+    at the median period.
+    """
+    n, dt = rec.n, rec.dt
+    i = idx - j
+
+    def stamp(m: np.ndarray) -> np.ndarray:
+        inside = rec.t[np.clip(m, 0, n - 1)]
+        return inside + np.where(m < 0, m, 0) * dt + np.where(m > n - 1, m - (n - 1), 0) * dt
+
+    t_k = rec.t[idx]
+    return rec.tau_cmd[np.clip(i, 0, n - 1)], stamp(i) - t_k, stamp(i + 1) - t_k
+
+
+def _segment_arrays(segments: Sequence[Segment], lags: tuple[int, int] = (0, 0)) -> dict[str, np.ndarray]:
     """Concatenate segments into step inputs; sample k's prediction is compared with sample k+1.
 
-    ``lags`` holds tau_cmd[k - j] for j = 0..n_lags (earlier samples of the same
-    recording where they exist, else its first command).
+    ``lags`` holds, for j in the lag range, rows tau_cmd[k - j], then the start and the end of the
+    interval over which that command was held, relative to t[k] (earlier and later samples of the
+    same recording where they exist, else its first/last command at the median period).
     """
-    keys = ("h", "reset", "v0", "q", "t", "temp", "y", "w", "vmeas")
+    keys = ("h", "reset", "v0", "q", "t", "temp", "y", "w", "vmeas", "tau")
     cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     lag_cols: list[np.ndarray] = []
     for rec, a, b in segments:
@@ -57,16 +86,20 @@ def _segment_arrays(segments: Sequence[Segment], n_lags: int = 0) -> dict[str, n
         w[-1] = 0.0  # the last step predicts past the segment
         w[np.abs(y_next) >= 0.995 * rec.limits["qd_range"]] = 0.0
         idx = np.arange(a, b)
-        lag_cols.append(np.vstack([rec.tau_cmd[np.maximum(idx - j, 0)] for j in range(n_lags + 1)]))
+        windows = [_lag_windows(rec, idx, j) for j in range(lags[0], lags[1] + 1)]
+        lag_cols.append(np.vstack([x for win in windows for x in win]))
         cols["h"].append(h)
         cols["reset"].append(reset)
         cols["v0"].append(np.full(n, rec.qd[a]))
-        cols["q"].append(rec.q[a:b])
+        q_mid = rec.q[a:b].copy()  # the measured angle at mid-step (position-dependent torques act along the step)
+        q_mid[:-1] = 0.5 * (rec.q[a : b - 1] + rec.q[a + 1 : b])
+        cols["q"].append(q_mid)
         cols["t"].append(t)
         cols["temp"].append(rec.temp_c[a:b] if rec.temp_c is not None else np.full(n, 25.0))
         cols["y"].append(y_next)
         cols["w"].append(w)
         cols["vmeas"].append(rec.qd[a:b])
+        cols["tau"].append(rec.tau_cmd[a:b])
     if not lag_cols:
         raise FitError("no segment with at least two samples to fit")
     out = {k: np.concatenate(v) for k, v in cols.items()}
@@ -167,11 +200,9 @@ class OutputErrorProblem:
         if missing:
             raise FitError(f"parameters {', '.join(missing)} are neither fitted nor fixed")
         self.scale = np.array([model.parameter(n).scale for n in self.free])
-        h_min = min(float(np.min(np.diff(r.t[a:b]))) for r, a, b in segments if b - a > 1)
-        n_lags = int(math.ceil(model.max_delay / h_min)) + 1 if model.max_delay > 0 else 0
-        h_max = max(float(np.max(np.diff(r.t[a:b]))) for r, a, b in segments if b - a > 1)
-        first_lag = min(max(int(math.floor(model.min_delay / h_max)) - 1, 0), n_lags)
-        self.data = _segment_arrays(segments, n_lags)
+        self.lags = lag_range(model, segments)
+        self.data = _segment_arrays(segments, self.lags)
+        n_rows = 3 * (self.lags[1] - self.lags[0] + 1)
         self.n = int(self.data["y"].size)
 
         k = len(self.free)
@@ -181,16 +212,20 @@ class OutputErrorProblem:
         for i, name in enumerate(self.free):
             p[name] = theta[i] * float(self.scale[i])
         x = ca.SX.sym("x", ns)  # velocity [rad/s], internal states
-        lags = ca.SX.sym("lags", n_lags + 1)
+        lags = ca.SX.sym("lags", n_rows)
         u = ca.SX.sym("u", 6)  # h, reset, v0, q, t, temp
         h, reset, v0, q, t, temp = (u[i] for i in range(6))
         xi = ca.SX.sym("xi", ns)  # state entering the step (after a possible reset)
-        tau_app = model.applied_torque(
-            p, model.delayed_command(p, [lags[j] for j in range(n_lags + 1)], h, CASADI, first_lag), CASADI
-        )
+        if self.lags == (0, 0):
+            tau_cmd = lags[0]  # no delay: the step's own command
+        else:
+            tau_cmd = model.delayed_command(
+                p, [(lags[i], lags[i + 1], lags[i + 2]) for i in range(0, n_rows, 3)], h, CASADI
+            )
+        tau_app = model.applied_torque(p, tau_cmd, CASADI)
         v_out, extra = model.step_state(p, xi[0], tuple(xi[i] for i in range(1, ns)), q, tau_app, h, t, temp, CASADI)
         x_out_i = ca.vertcat(v_out, *extra)
-        x0 = ca.vertcat(v0, *model.initial_extra())
+        x0 = ca.vertcat(v0, *model.reset_extra(p, v0, tau_app, CASADI))
         x_in = reset * x0 + (1 - reset) * x
         uu = ca.vertcat(lags, u)
         self._sym = (x, xi, x_out_i, x_in, reset, uu, theta, ns, k)

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from sysid.recording.sanity import (
+    DC_MOTOR_MODEL,
     DEFAULT_MOTOR_MODEL,
     MIN_SAMPLES,
     MOTOR_LIMITS,
@@ -19,6 +20,7 @@ from sysid.recording.sanity import (
     motor_limits,
     recording_warnings,
 )
+from sysid.recording.voltage import is_voltage_input
 
 REQUIRED_COLUMNS = ("t", "tau_cmd", "q", "qd")
 OPTIONAL_COLUMNS = ("tau_meas", "temp_c")
@@ -33,7 +35,8 @@ class Recording:
     Attributes:
       t: sample time [s], strictly increasing; for logged data the device clock when
         it is usable (see :meth:`prefer_device_time`), else host receive time.
-      tau_cmd: commanded torque [N m], held from t[k] until t[k+1].
+      tau_cmd: the command, held from t[k] until t[k+1]: torque [N m], or for metadata ``input: duty`` /
+        ``input: voltage`` the terminal voltage [V] (duty * supply_voltage; see :mod:`sysid.recording.voltage`).
       q: unwrapped wheel angle [rad]; qd: wheel velocity [rad/s].
       tau_meas: torque the motor reports [N m] (optional); temp_c: winding
         temperature [degC] (optional).
@@ -43,6 +46,7 @@ class Recording:
       meta: free-form metadata (motor model, experiment, synthetic truth...).
       source: file the samples came from; sha256: hash of that file.
       file_lines: the file line of each sample (CSV), so messages can name both.
+      duty: the PWM duty [-1, 1] as recorded (``input: duty``), else None.
     """
 
     t: np.ndarray
@@ -60,9 +64,10 @@ class Recording:
     file_lines: np.ndarray | None = None  # file line (1-based) of each sample, where the reader knows it
     sample_offset: int = 0  # index of sample 0 in the file's recording (a piece or a slice of it)
     pieces: dict[str, Any] | None = None  # how the loader split the file's recording at time holes
+    duty: np.ndarray | None = None  # recorded PWM duty (input: duty); tau_cmd then holds duty*supply_voltage [V]
 
     def __post_init__(self) -> None:
-        for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c", "t_device", "t_host"):
+        for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c", "t_device", "t_host", "duty"):
             value = getattr(self, name)
             if value is not None:
                 setattr(self, name, np.asarray(value, dtype=float))
@@ -83,7 +88,8 @@ class Recording:
 
     @property
     def motor_model(self) -> str:
-        return str(self.meta.get("motor_model", DEFAULT_MOTOR_MODEL)).lower()
+        default = DC_MOTOR_MODEL if is_voltage_input(self.meta) else DEFAULT_MOTOR_MODEL
+        return str(self.meta.get("motor_model", default)).lower()
 
     @property
     def limits(self) -> dict[str, float]:
@@ -124,6 +130,7 @@ class Recording:
             file_lines=cut(self.file_lines),
             sample_offset=self.sample_offset + start,
             pieces=self.pieces,
+            duty=cut(self.duty),
         )
 
     def prefer_device_time(self) -> Recording:
@@ -156,7 +163,7 @@ class Recording:
         motor's full scale, angles that do not jump and are radians, plausible temperatures.
         Saturated samples, time gaps, jitter and a partial recording are warnings.
         """
-        optional = {"tau_meas": self.tau_meas, "temp_c": self.temp_c}
+        optional = {"tau_meas": self.tau_meas, "temp_c": self.temp_c, "duty": self.duty}
         warnings = check_samples(
             self.t, self.tau_cmd, self.q, self.qd, optional, self.meta, self.label, self.sample_name, min_samples
         )

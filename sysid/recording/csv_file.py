@@ -1,6 +1,8 @@
 """CSV recordings (format: docs/recording-format.md).
 
-Columns ``t, tau_cmd, q, qd`` are required, ``tau_meas, temp_c, motor`` optional.
+Columns ``t, tau_cmd, q, qd`` are required, ``tau_meas, temp_c, motor`` optional; a duty or
+voltage command (:mod:`sysid.recording.voltage`) and encoder counts without ``qd``
+(:mod:`sysid.recording.encoder`) are converted on reading.
 Leading lines ``# key: value`` are metadata (e.g. ``# motor_model: rs05``); a
 value that parses as JSON is stored as such.
 """
@@ -19,6 +21,8 @@ import pandas as pd
 from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.base import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, Recording
+from sysid.recording.encoder import counts_to_state
+from sysid.recording.voltage import command_column, to_volts
 
 
 def _parse_meta(lines: list[str]) -> dict[str, Any]:
@@ -34,6 +38,21 @@ def _parse_meta(lines: list[str]) -> dict[str, Any]:
         except json.JSONDecodeError:
             meta[key.strip()] = value
     return meta
+
+
+def _source_columns(columns: list[str], meta: dict[str, Any], where: str) -> tuple[dict[str, str | None], bool]:
+    """Which CSV column feeds each Recording field (qd None: derived from encoder counts), and whether q is in counts.
+
+    The command is ``tau_cmd``, or ``duty``/``voltage`` for those inputs (sysid.recording.voltage); the angle is
+    ``q`` [rad], or encoder counts in ``counts`` (no ``q`` column) or in ``q`` with ``q_units: counts``.
+    """
+    units = meta.get("q_units", "rad")
+    if units not in ("rad", "counts"):
+        raise RecordingError(f"{where}: metadata q_units is {units!r}; expected rad or counts")
+    q_col = "counts" if "counts" in columns and "q" not in columns else "q"
+    counts = units == "counts" or q_col == "counts"
+    qd_col = "qd" if "qd" in columns or not counts else None
+    return {"t": "t", "tau_cmd": command_column(columns, meta, where), "q": q_col, "qd": qd_col}, counts
 
 
 def read_csv(path: str | Path) -> list[Recording]:
@@ -70,11 +89,19 @@ def read_csv(path: str | Path) -> list[Recording]:
         else:
             df = df.reset_index(drop=True)  # a leading row counter or time stamp: pandas made it the index
     df.columns = [str(c).strip() for c in df.columns]
-    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+    meta = _parse_meta(header)
+    source, counts = _source_columns(list(df.columns), meta, str(path))
+    needed = [source[c] for c in REQUIRED_COLUMNS if source[c] is not None]
+    missing = [c for c in needed if c not in df.columns]
     if missing:
         raise RecordingError(
-            f"{path}: missing column(s) {', '.join(missing)}; need {', '.join(REQUIRED_COLUMNS)} "
+            f"{path}: missing column(s) {', '.join(missing)}; need {', '.join(needed)} "
             f"(found {', '.join(df.columns) or 'none'})"
+            + (
+                "; encoder counts without qd: a counts column and metadata counts_per_rev, gear_ratio"
+                if missing == ["qd"]
+                else ""
+            )
         )
     if len(df) == 0:
         raise RecordingError(f"{path}: header only, no samples")
@@ -83,7 +110,7 @@ def read_csv(path: str | Path) -> list[Recording]:
             f"{path}: {len(body_lines) - 1} data lines but {len(df)} rows parsed (a quoted field spanning lines?)"
         )
     file_lines = np.asarray(body_lines[1:], dtype=int)  # file line of each data row
-    for col in [*REQUIRED_COLUMNS, *[c for c in OPTIONAL_COLUMNS if c in df.columns]]:
+    for col in [*needed, *[c for c in OPTIONAL_COLUMNS if c in df.columns]]:
         values = pd.to_numeric(df[col], errors="coerce")
         bad = values.isna() & df[col].notna()
         if bad.any():
@@ -92,7 +119,6 @@ def read_csv(path: str | Path) -> list[Recording]:
                 f"{path}: column {col} at file line {file_lines[row]} is not a number ({df[col].iloc[row]!r})"
             )
         df[col] = values
-    meta = _parse_meta(header)
     digest = sha256_file(path)
     groups = [(str(meta.get("motor", "1")), df)]
     if "motor" in df.columns:
@@ -103,19 +129,32 @@ def read_csv(path: str | Path) -> list[Recording]:
     recordings = []
     for motor, g in groups:
         opt = {c: g[c].to_numpy(float) for c in OPTIONAL_COLUMNS if c in g.columns}
+        lines = file_lines[np.asarray(g.index, dtype=int)]
+        where, g_meta = f"{path} (motor {motor})", dict(meta)
+
+        def sample(k: int, lines=lines) -> str:
+            return f"sample {k} (file line {int(lines[k])})"
+
+        t = g["t"].to_numpy(float)
+        tau_cmd, duty = to_volts(g[source["tau_cmd"]].to_numpy(float), g_meta, where, sample)  # volts for duty
+        q = g[source["q"]].to_numpy(float)
+        qd = g[source["qd"]].to_numpy(float) if source["qd"] else None
+        if counts:  # encoder counts -> output-shaft radians, qd derived when the file has none
+            q, qd = counts_to_state(t, q, g_meta, where, sample, qd)
         recordings.append(
             Recording(
-                t=g["t"].to_numpy(float),
-                tau_cmd=g["tau_cmd"].to_numpy(float),
-                q=g["q"].to_numpy(float),
-                qd=g["qd"].to_numpy(float),
+                t=t,
+                tau_cmd=tau_cmd,
+                q=q,
+                qd=qd,
+                duty=duty,
                 tau_meas=opt.get("tau_meas"),
                 temp_c=opt.get("temp_c"),
                 motor=motor,
-                meta=dict(meta),
+                meta=g_meta,
                 source=str(path),
                 sha256=digest,
-                file_lines=file_lines[np.asarray(g.index, dtype=int)],
+                file_lines=lines,
             )
         )
     return recordings
@@ -128,6 +167,8 @@ def write_csv(path: str | Path, recordings: list[Recording] | Recording, meta: d
     frames = []
     for rec in recs:
         cols = {"t": rec.t, "tau_cmd": rec.tau_cmd, "q": rec.q, "qd": rec.qd}
+        if rec.duty is not None:  # input: duty: write the duty as recorded (reading multiplies by supply_voltage)
+            cols = {"t": rec.t, "duty": rec.duty, "q": rec.q, "qd": rec.qd}
         if rec.tau_meas is not None:
             cols["tau_meas"] = rec.tau_meas
         if rec.temp_c is not None:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import RecordingError
+from sysid.recording.voltage import check_voltage, input_kind, is_voltage_input, voltage_warnings
 
 RAD_PER_DEG = math.pi / 180.0
 MIN_SAMPLES = 200  # per recording, for the fit and the diagnosis alike
@@ -28,6 +29,10 @@ MOTOR_LIMITS: dict[str, dict[str, float]] = {
     "rs01": {"qd_range": 44.0, "tau_range": 17.0},
 }
 DEFAULT_MOTOR_MODEL = "rs05"
+# Voltage/duty-driven motors (metadata input: duty|voltage) default to a generic model: no reply field saturates,
+# the ranges only bound corrupt readings (qd_range, tau_range in the metadata override them).
+DC_MOTOR_MODEL = "dc_motor"
+DC_MOTOR_LIMITS = {"qd_range": 1000.0, "tau_range": 100.0}
 # Plausible identified values per motor model with a wheel or small load (J [kg m^2], Dc [N m], Dv [N m s/rad]).
 PLAUSIBLE_FIT: dict[str, dict[str, tuple[float, float]]] = {
     "rs05": {"J": (5e-5, 5e-2), "Dc": (0.0, 1.0), "Dv": (0.0, 0.05)},
@@ -46,11 +51,11 @@ TEMP_RANGE = (-40.0, 200.0)  # degC
 
 def motor_limits(meta: Mapping[str, Any], where: str) -> tuple[str, dict[str, float]]:
     """(motor model, full-scale limits) from the metadata; unknown models need both ranges in the metadata."""
-    model = meta.get("motor_model", DEFAULT_MOTOR_MODEL)
+    model = meta.get("motor_model", DC_MOTOR_MODEL if is_voltage_input(meta) else DEFAULT_MOTOR_MODEL)
     if not isinstance(model, str):
         raise RecordingError(f"{where}: metadata motor_model is {model!r}; expected a name such as 'rs05'")
     model = model.lower()
-    limits = dict(MOTOR_LIMITS.get(model, {}))
+    limits = dict(MOTOR_LIMITS.get(model, DC_MOTOR_LIMITS if model == DC_MOTOR_MODEL else {}))
     for key in ("qd_range", "tau_range"):
         if key in meta:
             value = meta[key]
@@ -98,7 +103,11 @@ def check_samples(
         raise RecordingError(f"{where}: only {n} samples; a fit needs at least {min_samples}")
     model, limits = motor_limits(meta, where)
     warnings = _check_time(t, where, sample)
-    _check_torque(columns, model, limits, where, sample)
+    if input_kind(meta, where) == "torque":
+        _check_torque(columns, model, limits, where, sample)
+    else:  # tau_cmd holds volts
+        check_voltage(tau_cmd, meta, where, sample)
+        _check_torque({k: v for k, v in columns.items() if k != "tau_cmd"}, model, limits, where, sample)
     _check_velocity(qd, model, limits, where, sample)
     big = np.flatnonzero(np.abs(q) > MAX_ANGLE)
     if big.size:
@@ -115,6 +124,9 @@ def check_samples(
                 f"{where}: temp_c is {temp[k]:g} at {sample(k)}, outside {TEMP_RANGE[0]:g}..{TEMP_RANGE[1]:g} degC "
                 "(is it in K or degF?)"
             )
+    if is_voltage_input(meta):
+        warnings += voltage_warnings(tau_cmd, meta, where)
+        columns = {k: v for k, v in columns.items() if k != "tau_cmd"}
     warnings += _saturation(columns, limits, where)
     return warnings
 
@@ -266,6 +278,14 @@ def recording_warnings(meta: Mapping[str, Any], where: str, pieces: Mapping[str,
     """Warnings about how the recording was made and read: split at time holes (``pieces``, from the
     loader), truncated file, no clean close, an aborted run."""
     out = []
+    enc = meta.get("encoder")
+    if isinstance(enc, Mapping) and "window_s" in enc:  # velocity derived from counts (sysid.recording.encoder)
+        out.append(
+            f"{where}: velocity derived from encoder counts ({enc['rad_per_count']:.4g} rad/count, local quadratic "
+            f"fit over {enc['window_s'] * 1e3:.3g} ms: a smoothed velocity, coloured residuals); sample period "
+            f"{enc['period_median_s'] * 1e3:.3g} ms median, jitter std {enc['jitter_std']:.1%}, "
+            f"max {enc['jitter_max']:.1%} of the median"
+        )
     if pieces and pieces.get("piece") == 1:  # once per split recording
         out.append(
             f"{where}: split at {len(pieces['holes_s'])} time hole(s) "

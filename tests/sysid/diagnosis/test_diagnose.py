@@ -78,13 +78,14 @@ CASES = {
     "outside": (TimeVibration(), {}, RAMP, 0.03),
     "one_way": (CoulombViscous(), {}, RampExperiment(rate=0.1, peak=0.2, directions="pos", rest=0.6), 0.03),
 }
+SEEDS = {name: 100 + i for i, name in enumerate(CASES)}  # fixed per case, whatever order the tests run in
 _cache: dict = {}
 
 
 def run(name):
     if name not in _cache:
         model, extra, exp, noise = CASES[name]
-        _cache[name] = diagnose([concealed(model, extra, exp, seed=100 + len(_cache), noise=noise)]).report
+        _cache[name] = diagnose([concealed(model, extra, exp, seed=SEEDS[name], noise=noise)]).report
     return _cache[name]
 
 

@@ -1,0 +1,78 @@
+"""Diagnosis on recordings from the independent generator: latency, timing offsets, dead band, coloured noise.
+
+The generator shares no code with the fit (its own integrator, stick rule, noise and sampling), the
+excitation is slow ramps followed by a chirp (so the time split must show both to each part), and the
+seeds are fixed per case, whatever order the tests run in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sysid.diagnosis.selection import diagnose
+from sysid.experiment.independent import NoiseSpec, independent_recording, ramp_chirp
+
+NOM = {"J": 5.2e-4, "Dc": 0.09, "Dv": 0.006}
+DURATION = 25.0  # [s]
+# the effects that could absorb a delay or a dead band; the full vocabulary runs in scripts/diagnosis_families.py
+COMMAND_PATH = ("latency", "deadzone", "stribeck", "coulomb_asymmetry")
+
+
+def _recording(seed: int, truth: dict | None = None, opposing: bool = False, **options):
+    tau = ramp_chirp(500.0, opposing=opposing, duration=DURATION, rng=np.random.default_rng(seed))
+    rec = independent_recording({**NOM, **(truth or {})}, tau, seed=seed, **options)
+    rec.meta = {"motor_model": "rs05"}  # conceal the truth
+    return rec
+
+
+def _only(report: dict) -> dict:
+    effects = [f["effect"] for f in report["findings"]]
+    assert report["verdict"] == "explained" and len(effects) == 1, (report["verdict"], effects, report["partial"])
+    return report["findings"][0]
+
+
+@pytest.mark.parametrize(("delay", "seed"), [(0.010, 11), (0.020, 12), (0.035, 13), (0.050, 14)])
+def test_latency_found_within_3_ms(delay, seed):
+    r = diagnose([_recording(seed, {"delay": delay})], effects=COMMAND_PATH).report
+    f = _only(r)
+    assert f["effect"] == "latency"
+    assert abs(f["params"]["delay"] - delay) < 0.003
+    assert f["heldout_nrmse_after"] < 0.5 * f["heldout_nrmse_before"]
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed):
+    r = diagnose([_recording(seed, sample_offset=1)], effects=COMMAND_PATH).report
+    f = _only(r)
+    assert f["effect"] == "timing_offset"
+    assert f["params"]["samples"] == pytest.approx(-1.0, abs=0.25)
+    assert "pairs each command with the reply it caused" in f["fix"]
+
+
+@pytest.mark.parametrize(("width", "seed"), [(0.03, 31), (0.04, 32), (0.05, 33)])
+def test_dead_band_found_not_absorbed_into_coulomb(width, seed):
+    r = diagnose([_recording(seed, {"width": width}, opposing=True)], effects=COMMAND_PATH).report
+    f = _only(r)
+    assert f["effect"] == "deadzone"
+    assert abs(f["params"]["width"] - width) < 0.015
+    assert f["nominal_params"]["Dc"] == pytest.approx(NOM["Dc"], abs=0.015)
+
+
+@pytest.mark.parametrize(
+    ("noise", "seed"),
+    [
+        (NoiseSpec("ar1", std=0.02, phi=0.2), 41),
+        (NoiseSpec("ar1", std=0.02, phi=0.5), 42),
+        (NoiseSpec("ar1", std=0.02, phi=0.8), 43),
+        (NoiseSpec("ma", std=0.02, m=4), 44),
+        (NoiseSpec("lowpass", std=0.02, cutoff_hz=60.0, order=2), 45),
+    ],
+    ids=["ar1-0.2", "ar1-0.5", "ar1-0.8", "ma-4", "butterworth-60Hz"],
+)
+def test_clean_recording_with_coloured_noise_has_no_finding(noise, seed):
+    r = diagnose([_recording(seed, noise=noise)]).report
+    assert r["verdict"] == "no_missing_physics", (r["excess_variance"], [t["effect"] for t in r["tested"]])
+    assert r["findings"] == [] and r["partial"] == []
+    assert r["noise_qd"] == pytest.approx(noise.std, rel=0.15)
+    assert r["noise_model"]["kind"] != "white"  # the colour is stated

@@ -1,0 +1,52 @@
+"""Diagnosis of concealed load-dependent friction F = Dc + Kl*|tau| (the recording's metadata is stripped)."""
+
+from __future__ import annotations
+
+import pytest
+
+from sysid.diagnosis.selection import diagnose
+from sysid.experiment.profiles import ChirpExperiment, RampExperiment
+from sysid.experiment.synthetic import synthetic_recording
+from tribology import ComposedModel, CoulombViscous, LoadFriction, SensorSpec
+
+NOM = {"J": 5.2e-4, "Dc": 0.09, "Dv": 0.006}
+# the torque swings through zero while the wheel still turns, so the command brakes the motion at
+# up to about 0.3 N m; only braking tells Kl apart from J, Dc, Dv scaled by 1/(1 - Kl)
+CHIRP = ChirpExperiment(amplitude=0.30, f0=0.4, f1=5.0, duration=20.0)
+# holds at several torque levels, each pushing along the motion: the transmitted torque varies while
+# sliding, yet the recording is exactly Coulomb + viscous with J, Dc, Dv / (1 - Kl)
+RAMP_HOLDS = RampExperiment(rate=0.08, peak=0.25, hold=1.0, cycles=2)
+
+
+def _recording(model, extra, experiment, seed):
+    rec = synthetic_recording({**NOM, **extra}, experiment, model=model, sensor=SensorSpec(qd_noise=0.03), seed=seed)
+    rec.meta = {"motor_model": "rs05"}  # conceal the truth
+    return rec
+
+
+@pytest.mark.parametrize("seed, Kl", [(21, 0.22), (22, 0.27), (23, 0.3)])
+def test_load_dependent_friction_is_found(seed, Kl):
+    r = diagnose([_recording(ComposedModel([LoadFriction()]), {"Kl": Kl}, CHIRP, seed)]).report
+    assert r["verdict"] == "explained"
+    f = r["findings"][0]
+    assert f["effect"] == "load_dependent_friction", [g["effect"] for g in r["findings"]]
+    assert f["params"]["Kl"] == pytest.approx(Kl, rel=0.20)
+    assert f["heldout_nrmse_after"] < 0.5 * f["heldout_nrmse_before"]
+    assert f["nominal_params"]["Dc"] == pytest.approx(NOM["Dc"], rel=0.10)
+
+
+def test_clean_chirp_does_not_report_it():
+    r = diagnose([_recording(CoulombViscous(), {}, CHIRP, 24)]).report
+    assert r["verdict"] == "no_missing_physics"
+    assert not any(f["effect"] == "load_dependent_friction" for f in r["findings"] + r["partial"])
+    tested = [t for t in r["tested"] if t["effect"] == "load_dependent_friction"]
+    assert tested and not tested[0]["accepted"]  # testable here, and rejected
+
+
+def test_driving_only_recording_says_it_cannot_test_it():
+    rec = _recording(ComposedModel([LoadFriction()]), {"Kl": 0.3}, RAMP_HOLDS, 25)
+    r = diagnose([rec], effects=("load_dependent_friction",)).report
+    assert r["coverage"]["opposing_command_samples"] < 50
+    (entry,) = [n for n in r["not_tested"] if n["effect"] == "load_dependent_friction"]
+    assert "never brakes" in entry["reason"]
+    assert r["findings"] == []

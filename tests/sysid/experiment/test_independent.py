@@ -1,0 +1,256 @@
+"""The independent bench generator: its physics, time base, sampling and noise, checked against closed forms."""
+
+from __future__ import annotations
+
+import ast
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sysid.experiment import independent as ind
+from sysid.experiment.independent import NoiseSpec, independent_recording, ramp_chirp, velocity_noise
+from sysid.experiment.profiles import RampExperiment
+
+RATE = 500.0
+DT = 1.0 / RATE
+TRUTH = {"J": 6e-4, "Dc": 0.1, "Dv": 0.005}
+QUIET = NoiseSpec(std=0.0)
+RAMP = RampExperiment(rate=0.1, peak=0.25, rest=1.0, lead=0.5).profile(RATE)  # 0.1 N m/s: 2e-4 N m per sample
+FINE_STEP = 1.0 / 10000.0
+
+
+def _step(tau: float = 0.3, before: int = 100, after: int = 150) -> np.ndarray:
+    return np.concatenate([np.zeros(before), np.full(after, tau)])
+
+
+def _breakaway_time(rec, tau: float = 0.3, truth=TRUTH) -> float:
+    """Start of motion [s] from the first samples of a step response v = vinf*(1 - exp(-(t - tb)/T))."""
+    T, vinf = truth["J"] / truth["Dv"], (tau - truth["Dc"]) / truth["Dv"]
+    k = np.flatnonzero(rec.qd > 0.05)[:5]
+    return float(np.mean(rec.t[k] + T * np.log1p(-rec.qd[k] / vinf)))
+
+
+def test_generator_imports_nothing_of_the_project_model():
+    tree = ast.parse(Path(ind.__file__).read_text())
+    names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert names <= {"__future__", "math", "collections.abc", "dataclasses", "numpy", "scipy"} | {
+        "sysid.recording.base",
+        "sysid.experiment.profiles",
+    }
+
+
+@pytest.mark.parametrize(
+    "extra, pos, neg",
+    [
+        ({}, 0.1, 0.1),
+        ({"Ds": 0.14, "ws": 0.05}, 0.14, 0.14),  # Stribeck: static friction Ds
+        ({"Dc_pos": 0.08, "Dc_neg": 0.12}, 0.08, 0.12),
+        ({"width": 0.02}, 0.12, 0.12),  # dead band: command must exceed Dc + width
+        ({"Kl": 0.2}, 0.125, 0.125),  # load-dependent: tau = Dc + Kl*tau
+    ],
+)
+def test_ramp_breaks_away_at_static_friction(extra, pos, neg):
+    rec = independent_recording({**TRUTH, **extra}, RAMP, noise=QUIET)
+    per_sample = 0.1 * DT
+    for sign, level in ((1.0, pos), (-1.0, neg)):
+        k = int(np.flatnonzero(sign * rec.qd > 5e-3)[0])
+        assert 0.0 <= sign * rec.tau_cmd[k] - level <= 8 * per_sample
+        before = np.flatnonzero(np.abs(sign * rec.tau_cmd[:k] - level) < 0.02)
+        assert np.ptp(rec.q[before]) == 0.0  # held exactly at rest until breakaway
+
+
+def test_drifting_friction_breaks_away_at_its_current_level():
+    rate = 0.004
+    rec = independent_recording({**TRUTH, "Dc_rate": rate}, RAMP, noise=QUIET)
+    for sign in (1.0, -1.0):
+        k = int(np.flatnonzero(sign * rec.qd > 5e-3)[0])
+        assert 0.0 <= sign * rec.tau_cmd[k] - (TRUTH["Dc"] + rate * rec.t[k]) <= 8 * 0.1 * DT
+
+
+def _sliding(truth, tau: float = 0.3, seconds: float = 4.0):
+    """Noise-free recording under a constant torque, cut to its steady last 3 s."""
+    rec = independent_recording(truth, np.full(int(seconds * RATE), tau), noise=QUIET)
+    keep = rec.t >= seconds - 3.0
+    return rec.t[keep], rec.qd[keep], rec.q[keep]
+
+
+def test_cogging_ripples_the_velocity_at_its_spatial_harmonic():
+    amp, harmonic = 0.01, 6.0
+    t, qd, q = _sliding({**TRUTH, "amplitude": amp, "harmonic": harmonic, "phase": 0.4})
+    omega = harmonic * np.mean(qd)
+    ripple = amp / math.hypot(TRUTH["Dv"], TRUTH["J"] * omega)
+    assert np.std(qd) == pytest.approx(ripple / math.sqrt(2.0), rel=0.05)
+    phase = np.mean((qd - np.mean(qd)) * np.exp(-1j * (harmonic * q + 0.4)))  # ripple locked to the angle
+    assert abs(phase) == pytest.approx(ripple / 2.0, rel=0.05)
+
+
+def test_friction_bump_slows_the_mean_velocity_by_its_arc_share():
+    dF, q0, q1 = 0.02, 1.0, 2.5
+    _, qd, _ = _sliding({**TRUTH, "bump_dF": dF, "bump_q0": q0, "bump_q1": q1})
+    _, plain, _ = _sliding(TRUTH)
+    drop = dF * (q1 - q0) / (2 * math.pi) / TRUTH["Dv"]
+    assert np.mean(plain) - np.mean(qd) == pytest.approx(drop, rel=0.1)
+
+
+def test_vibration_ripples_the_velocity_at_its_frequency():
+    amp, hz = 0.005, 37.0
+    t, qd, _ = _sliding({**TRUTH, "vib_amp": amp, "vib_hz": hz})
+    w = 2 * math.pi * hz
+    component = 2.0 * abs(np.mean((qd - np.mean(qd)) * np.exp(-1j * w * t)))
+    assert component == pytest.approx(amp / math.hypot(TRUTH["Dv"], TRUTH["J"] * w), rel=0.05)
+    at_rest = independent_recording({**TRUTH, "vib_amp": 0.05, "vib_hz": hz}, np.zeros(1000), noise=QUIET)
+    assert np.ptp(at_rest.q) == 0.0  # below static friction it cannot move the rotor
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("tau", [0.3, -0.22])
+def test_steady_velocity_under_constant_torque(seed, tau):
+    rec = independent_recording(TRUTH, _step(tau, 50, 1500), seed=seed, jitter=0.05 * seed)
+    expected = (tau - math.copysign(TRUTH["Dc"], tau)) / TRUTH["Dv"]
+    assert np.mean(rec.qd[-500:]) == pytest.approx(expected, rel=0.01)
+
+
+@pytest.mark.parametrize("delay", [0.0037, 0.01234, 0.03, 0.05])
+def test_latency_shifts_the_response_by_the_delay(delay):
+    base = independent_recording(TRUTH, _step(), noise=QUIET)
+    late = independent_recording({**TRUTH, "delay": delay}, _step(), noise=QUIET)
+    assert _breakaway_time(base) == pytest.approx(base.t[100], abs=0.05 * FINE_STEP)
+    assert _breakaway_time(late) - _breakaway_time(base) == pytest.approx(delay, abs=FINE_STEP)
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_sample_offset_shifts_states_by_one_row(seed):
+    kw = {"seed": seed, "jitter": 0.1, "noise": NoiseSpec(kind="ar1", std=0.03, phi=0.6)}
+    rec0 = independent_recording(TRUTH, RAMP, **kw)
+    rec1 = independent_recording(TRUTH, RAMP, sample_offset=1, **kw)
+    np.testing.assert_array_equal(rec1.t, rec0.t)
+    np.testing.assert_array_equal(rec1.tau_cmd, rec0.tau_cmd)
+    for name in ("q", "qd", "tau_meas", "temp_c"):
+        np.testing.assert_array_equal(getattr(rec1, name)[:-1], getattr(rec0, name)[1:])
+    assert rec1.meta["sample_offset"] == 1
+
+
+def test_negative_sample_offset_lags_the_states():
+    rec0 = independent_recording(TRUTH, RAMP, noise=QUIET)
+    lag = independent_recording(TRUTH, RAMP, noise=QUIET, sample_offset=-1)
+    np.testing.assert_allclose(lag.q[1:], rec0.q[:-1], atol=1e-9)
+    np.testing.assert_allclose(lag.t, rec0.t, atol=1e-12)
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.5, 0.9])
+def test_ar1_noise_has_its_autocorrelation_and_marginal_std(phi):
+    x = velocity_noise(NoiseSpec(kind="ar1", std=0.02, phi=phi), 400_000, RATE, np.random.default_rng(7))
+    assert np.std(x) == pytest.approx(0.02, rel=0.02)
+    assert np.corrcoef(x[:-1], x[1:])[0, 1] == pytest.approx(phi, abs=0.01)
+    assert np.std(x[:2000]) == pytest.approx(0.02, rel=0.15 if phi < 0.9 else 0.3)  # stationary from sample 0
+
+
+@pytest.mark.parametrize(
+    "spec, lag1",
+    [
+        (NoiseSpec(kind="ma", std=0.01, m=4), 0.75),
+        (NoiseSpec(kind="lowpass", std=0.01, cutoff_hz=30.0), math.exp(-2 * math.pi * 30.0 / RATE)),
+        (NoiseSpec(kind="lowpass", std=0.01, cutoff_hz=30.0, order=2), None),
+    ],
+)
+def test_filtered_noise_has_its_marginal_std(spec, lag1):
+    x = velocity_noise(spec, 400_000, RATE, np.random.default_rng(3))
+    assert np.std(x) == pytest.approx(0.01, rel=0.02)
+    if lag1 is not None:
+        assert np.corrcoef(x[:-1], x[1:])[0, 1] == pytest.approx(lag1, abs=0.01)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ar1_noise_in_a_recording_at_rest(seed):
+    rec = independent_recording(TRUTH, np.zeros(10_000), seed=seed, noise=NoiseSpec(kind="ar1", std=0.02, phi=0.5))
+    assert np.ptp(rec.q) == 0.0
+    qd = rec.qd - np.mean(rec.qd)
+    assert np.std(qd) == pytest.approx(0.02, rel=0.05)
+    assert np.corrcoef(qd[:-1], qd[1:])[0, 1] == pytest.approx(0.5, abs=0.04)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_jitter_gives_the_period_std_and_the_physics_follows_it(seed):
+    rec = independent_recording(TRUTH, _step(), noise=QUIET, jitter=0.15, seed=seed)
+    periods = np.diff(rec.t)
+    assert np.std(periods) / DT == pytest.approx(0.15, rel=0.1)
+    assert np.mean(periods) == pytest.approx(DT, rel=0.01)
+    assert _breakaway_time(rec) == pytest.approx(rec.t[100], abs=0.1 * FINE_STEP)  # the command acts at t[100]
+    chirp = independent_recording(TRUTH, ramp_chirp(duration=20.0), noise=QUIET, jitter=0.15, seed=seed)
+    area = np.concatenate([[0.0], np.cumsum(0.5 * (chirp.qd[1:] + chirp.qd[:-1]) * np.diff(chirp.t))])
+    assert np.max(np.abs(chirp.q - chirp.q[0] - area)) < 0.02  # 0.25 rad if t were not the simulated instants
+
+
+def test_quantisation_grid_visible_with_a_small_velocity_range():
+    rec = independent_recording(TRUTH, ramp_chirp(duration=20.0, amplitude=0.12), qd_range=15.0, noise=QUIET)
+    step = 30.0 / 65535
+    u = (rec.qd + 15.0) / step
+    np.testing.assert_allclose(u, np.round(u), atol=1e-6)
+    assert np.min(np.diff(np.unique(rec.qd))) == pytest.approx(step, rel=1e-6)
+    uq = (rec.q + 4 * math.pi) / (8 * math.pi / 65535)
+    np.testing.assert_allclose(uq, np.round(uq), atol=1e-6)
+    assert np.max(np.abs(rec.qd)) <= 15.0
+    assert rec.meta["qd_range"] == 15.0
+
+
+def test_deterministic_for_a_seed():
+    kw = {"jitter": 0.1, "noise": NoiseSpec(kind="lowpass", std=0.02, cutoff_hz=40.0)}
+    a, b = (independent_recording(TRUTH, RAMP, seed=5, **kw) for _ in range(2))
+    c = independent_recording(TRUTH, RAMP, seed=6, **kw)
+    for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert not np.array_equal(a.qd, c.qd) and not np.array_equal(a.t, c.t)
+    np.testing.assert_array_equal(ramp_chirp(rng=np.random.default_rng(1)), ramp_chirp(rng=np.random.default_rng(1)))
+
+
+def test_velocity_observer_lags_like_a_first_order_filter():
+    tau, cutoff = 0.3, 20.0
+    rec = independent_recording(TRUTH, _step(tau, 100, 1000), noise=QUIET, velocity_filter_hz=cutoff)
+    T, tf, vinf = TRUTH["J"] / TRUTH["Dv"], 1.0 / (2 * math.pi * cutoff), (tau - TRUTH["Dc"]) / TRUTH["Dv"]
+    t = rec.t[100:] - rec.t[100]
+    expected = vinf * (1.0 - (T * np.exp(-t / T) - tf * np.exp(-t / tf)) / (T - tf))
+    np.testing.assert_allclose(rec.qd[100:], expected, atol=0.002 * vinf)
+
+
+def test_ramp_chirp_shapes_and_variation():
+    nominal = ramp_chirp(duration=30.0)
+    assert nominal.size == 15000 and np.max(np.abs(nominal)) == pytest.approx(0.2, rel=1e-3)
+    np.testing.assert_array_equal(nominal, ramp_chirp(duration=30.0))
+    varied = [ramp_chirp(duration=30.0, rng=np.random.default_rng(s)) for s in range(3)]
+    assert all(v.size == 15000 for v in varied) and not np.array_equal(varied[0], varied[1])
+
+
+@pytest.mark.parametrize("seed", [None, 0, 1])
+def test_opposing_chirp_drives_against_the_motion(seed):
+    rng = None if seed is None else np.random.default_rng(seed)
+    rec = independent_recording(TRUTH, ramp_chirp(opposing=True, duration=30.0, rng=rng), noise=QUIET)
+    against = (rec.tau_cmd * rec.qd < 0.0) & (np.abs(rec.qd) > 2.0) & (np.abs(rec.tau_cmd) > 0.01)
+    assert against.sum() >= 200
+    assert np.max(np.abs(rec.qd)) < 50.0
+
+
+def test_every_effect_at_once_passes_the_sanity_layer():
+    truth = {
+        **TRUTH,
+        **{"Ds": 0.13, "ws": 0.05, "amplitude": 0.01, "harmonic": 6.0, "phase": 0.3, "delay": 0.012},
+        **{"width": 0.01, "Dc_rate": 5e-4, "Kl": 0.05, "bump_dF": 0.02, "bump_q0": 1.0, "bump_q1": 1.5},
+        **{"vib_amp": 0.005, "vib_hz": 37.0},
+    }
+    rec = independent_recording(truth, ramp_chirp(duration=20.0), jitter=0.05, velocity_filter_hz=80.0, seed=2)
+    assert rec.validate() == []
+    assert rec.meta["generator"] == "sysid.experiment.independent" and rec.meta["truth"] == truth
+    assert rec.meta["noise"]["kind"] == "white" and rec.meta["seed"] == 2 and rec.meta["jitter"] == 0.05
+    plain = independent_recording(TRUTH, ramp_chirp(duration=20.0), jitter=0.05, velocity_filter_hz=80.0, seed=2)
+    assert np.max(np.abs(rec.q - plain.q)) > 0.1
+
+
+@pytest.mark.parametrize(
+    "truth",
+    [{"J": 1.0, "Dc": 0.1}, {**TRUTH, "Ds": 0.2}, {**TRUTH, "delay": 0.1}, {**TRUTH, "mu": 1.0}],
+)
+def test_bad_truth_is_refused(truth):
+    with pytest.raises(ValueError):
+        independent_recording(truth, RAMP)
