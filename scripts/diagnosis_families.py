@@ -57,6 +57,7 @@ EFFECT_KEYS = {
     "load_dependent_friction": ("Kl",),
 }
 PAIRS = {
+    "deadband-only": ({"width": 0.04}, ("deadzone",), True),
     "stribeck+latency": ({"Ds": 0.125, "ws": 0.6, "delay": 0.015}, ("stribeck", "latency"), False),
     "cogging+asymmetry": (
         {"amplitude": 0.015, "harmonic": 8, "phase": -1.0, "Dc_pos": 0.105, "Dc_neg": 0.085},
@@ -65,11 +66,7 @@ PAIRS = {
     ),
     "deadband+drift": ({"width": 0.04, "Dc_rate": 0.0008}, ("deadzone", "friction_drift"), True),
     "latency+deadband": ({"delay": 0.02, "width": 0.04}, ("latency", "deadzone"), True),
-    "stribeck+asymmetry": (
-        {"Ds": 0.125, "ws": 0.6, "Dc_pos": 0.1, "Dc_neg": 0.08},
-        ("stribeck", "coulomb_asymmetry"),
-        False,
-    ),
+    "asymmetry+latency": ({"Dc_pos": 0.1, "Dc_neg": 0.08, "delay": 0.02}, ("coulomb_asymmetry", "latency"), False),
     "cogging+latency": (
         {"amplitude": 0.015, "harmonic": 8, "phase": -1.0, "delay": 0.012},
         ("cogging", "latency"),

@@ -9,7 +9,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sysid.diagnosis.thresholds import CANDIDATE_TOL, MAX_SPLIT_BLOCKS, SPLIT_BLOCK_S
+from sysid.diagnosis.thresholds import (
+    CANDIDATE_ITERATIONS,
+    CANDIDATE_TOL,
+    LATENCY_BRACKET,
+    LATENCY_SCAN_MAX,
+    MAX_SPLIT_BLOCKS,
+    SPLIT_BLOCK_S,
+)
 from sysid.errors import FitError
 from sysid.fit.metrics import nrmse
 from sysid.fit.noise import NoiseModel
@@ -19,6 +26,7 @@ from tribology import (
     ComposedModel,
     CoulombViscous,
     Effect,
+    Latency,
     RotorModel,
 )
 
@@ -220,8 +228,6 @@ def delay_scan(base: Mapping[str, float], split: Split, lower: float, upper: flo
     delayed by each grid value, is compared with the measured velocity. The output-error
     profile over the delay is what the fit then refines from the best grid points.
     """
-    from tribology import Latency
-
     model = ComposedModel([Latency(lower, upper)])
     prob = OutputErrorProblem(model, split.train, ["delay"], dict(base))
     grid = np.arange(lower, upper + 1e-12, step)
@@ -232,10 +238,34 @@ def delay_scan(base: Mapping[str, float], split: Split, lower: float, upper: flo
 
 def _job(args) -> Candidate:
     effect, starts, n_fit, max_iter, _snr, split = args
+    if getattr(effect, "scan", None) is not None:
+        effect, starts = latency_job(*effect.scan[:1], split, *effect.scan[1:])
     cand = score_candidate([effect], starts, split, n_fit=n_fit, max_iter=max_iter, tol=CANDIDATE_TOL)
     if effect.name == "latency":
         cand = _follow_delay(cand, split, max_iter)
     return cand
+
+
+def latency_job(base: Mapping[str, float], split: Split, ee_starts: list[dict], dt: float) -> tuple[Effect, list[dict]]:
+    """Bracket the delay by an output-error scan (from states leading by three samples to 60 ms), then start there.
+
+    The fit's delay stays within a few milliseconds of the best scanned value, so its lag stack stays
+    short; the equation-error estimate is kept as a further start when it falls inside the bracket.
+    """
+    lowest = -3.0 * dt
+    scanned = delay_scan(base, split, lowest, LATENCY_SCAN_MAX, min(0.001, dt / 2))
+    d0 = scanned[0] if scanned else 0.0
+    half = max(LATENCY_BRACKET, dt)
+    effect = Latency(max(lowest, d0 - half), d0 + half)
+    effect.floor = lowest  # the bracket may move, never below the scan's lowest delay
+    candidates = [d0] + [d for d in scanned[1:3] if abs(d - d0) < half] + [s["delay"] for s in ee_starts]
+    starts = [
+        {**base, "delay": min(max(d + dd, effect.min_delay), effect.max_delay)}
+        for d in candidates
+        if effect.min_delay <= d <= effect.max_delay
+        for dd in (-0.001, 0.0, 0.001)
+    ]
+    return effect, starts
 
 
 def _follow_delay(cand: Candidate, split: Split, max_iter: int, moves: int = 4) -> Candidate:
@@ -245,8 +275,6 @@ def _follow_delay(cand: Candidate, split: Split, max_iter: int, moves: int = 4) 
     absorb part of a long delay (a larger inertia looks like a later response), so the joint fit may
     want a delay past the bracket; it is refitted around the bound it reached.
     """
-    from tribology import Latency
-
     for _ in range(moves):
         effect = cand.effects[0]
         d, lo, hi = cand.values["delay"], effect.min_delay, effect.max_delay
@@ -267,16 +295,48 @@ def _follow_delay(cand: Candidate, split: Split, max_iter: int, moves: int = 4) 
 def run_candidates(jobs: list, split: Split, workers: int) -> list[Candidate]:
     """Fit the candidates, on ``workers`` processes (fork) when there is more than one."""
     args = [(*job, split) for job in jobs]
-    if workers <= 1 or len(jobs) < 2:
-        return [_job(a) for a in args]
+    # the heaviest first, so the workers finish together
+    order = sorted(range(len(args)), key=lambda i: -len(args[i][0].parameters) * args[i][2])
+    done = dict(zip(order, parallel_map(_job, [args[i] for i in order], workers)))
+    return [done[i] for i in range(len(args))]
+
+
+def _joint_job(args) -> Candidate:
+    effects, start, split, max_iter = args
+    return score_candidate(effects, [start], split, n_fit=1, max_iter=max_iter, tol=CANDIDATE_TOL)
+
+
+def _screen_job(args) -> tuple[float, dict[str, float]]:
+    effects, start, split, max_iter = args
+    model = candidate_model(effects)
+    integer = [n for e in effects for n in e.integer]
+    start = clip_to_bounds(model, {k: float(start[k]) for k in model.parameter_names()})
+    prob = OutputErrorProblem(model, split.train, _free_names(model, effects), {n: start[n] for n in integer})
+    values, _ = prob.solve(start, max_iter=max_iter, tol=CANDIDATE_TOL)
+    return _rss(prob, values), values
+
+
+def screen_joint(jobs: list[tuple[list[Effect], dict]], split: Split, workers: int, max_iter: int) -> list[tuple]:
+    """Short training fits of effect lists: (training residual energy, values) each, no held-out scoring."""
+    return parallel_map(_screen_job, [(effects, start, split, max_iter) for effects, start in jobs], workers)
+
+
+def fit_joint(
+    jobs: list[tuple[list[Effect], dict]], split: Split, workers: int, max_iter: int = CANDIDATE_ITERATIONS
+) -> list[Candidate]:
+    """Joint fits of effect lists from one start each, on ``workers`` processes when there are several."""
+    return parallel_map(_joint_job, [(effects, start, split, max_iter) for effects, start in jobs], workers)
+
+
+def parallel_map(fn, args: list, workers: int) -> list:
+    """``[fn(a) for a in args]`` on ``workers`` forked processes when there are several (``fn`` at module level)."""
+    if workers <= 1 or len(args) < 2:
+        return [fn(a) for a in args]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    # the heaviest first, so the two workers finish together
-    order = sorted(range(len(args)), key=lambda i: -len(args[i][0].parameters) * args[i][2])
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
-        done = dict(zip(order, pool.map(_job, [args[i] for i in order])))
-    return [done[i] for i in range(len(args))]
+    with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=mp.get_context("fork")) as pool:
+        return list(pool.map(fn, args))
 
 
 def clip_to_bounds(model: RotorModel, values: Mapping[str, float]) -> dict[str, float]:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,24 +35,27 @@ from sysid.diagnosis.scoring import (
     Candidate,
     Split,
     candidate_model,
-    delay_scan,
+    fit_joint,
+    parallel_map,
     run_candidates,
     score_candidate,
+    screen_joint,
     time_split,
 )
 from sysid.diagnosis.starts import equation_error_data, presliding_evidence, starting_points
-from sysid.diagnosis.testability import coverage, testability
+from sysid.diagnosis.testability import coverage, effect_size, testability
 from sysid.diagnosis.thresholds import (
     BIC_MARGIN,
     CANDIDATE_ITERATIONS,
     CANDIDATE_TOL,
     EXPLAINED_EXCESS,
-    LATENCY_BRACKET,
-    LATENCY_SCAN_MAX,
     MAX_EFFECTS,
+    MIN_EFFECT_SIZE,
     MIN_RELATIVE_GAIN,
     NOISE_PASSES,
     PREDICTABLE_RESIDUAL,
+    SCREEN_ITERATIONS,
+    SCREEN_KEEP,
     STRUCTURED_EXCESS,
     TIMING_OFFSET_SAMPLES,
     TWO_PI,
@@ -66,7 +69,6 @@ from tribology import (
     EFFECT_NAMES,
     CoulombViscous,
     Effect,
-    Latency,
     effect_by_name,
 )
 
@@ -144,62 +146,76 @@ def _starts(recordings: Sequence[Recording]) -> list[int]:
     return list(np.cumsum([0] + [r.n for r in recordings[:-1]]))
 
 
-def _latency_job(base: Mapping[str, float], split, ee_starts: list[dict], dt: float) -> tuple[Effect, list[dict]]:
-    """Bracket the delay by an output-error scan (from states leading by three samples to 60 ms), then start there.
-
-    The fit's delay stays within a few milliseconds of the best scanned value, so its lag stack stays
-    short; the equation-error estimate is kept as a further start when it falls inside the bracket.
-    """
-    lowest = -3.0 * dt
-    scanned = delay_scan(base, split, lowest, LATENCY_SCAN_MAX, min(0.001, dt / 2))
-    d0 = scanned[0] if scanned else 0.0
-    half = max(LATENCY_BRACKET, dt)
-    effect = Latency(max(lowest, d0 - half), d0 + half)
-    effect.floor = lowest  # the bracket may move, never below the scan's lowest delay
-    candidates = [d0] + [d for d in scanned[1:3] if abs(d - d0) < half] + [s["delay"] for s in ee_starts]
-    starts = [
-        {**base, "delay": min(max(d + dd, effect.min_delay), effect.max_delay)}
-        for d in candidates
-        if effect.min_delay <= d <= effect.max_delay
-        for dd in (-0.001, 0.0, 0.001)
-    ]
-    return effect, starts
+def _testability_job(args) -> tuple[bool, str, float]:
+    return testability(*args)
 
 
 def _greedy(
-    baseline: Candidate, fitted: list[Candidate], split, combos: dict[tuple[str, ...], Candidate]
+    baseline: Candidate,
+    fitted: list[Candidate],
+    split,
+    combos: dict[tuple[str, ...], Candidate],
+    workers: int,
+    large: Callable[[Candidate], bool],
 ) -> tuple[Candidate, list[tuple[Candidate, Candidate]]]:
-    """Forward selection among the accepted single effects, best held-out first; each joint fit is cached."""
-    singles = sorted([c for c in fitted if _accept(c, baseline)[0]], key=lambda c: c.rss_test)
-    current, steps = baseline, []
-    for cand in singles:
-        if len(steps) >= MAX_EFFECTS:
-            break
-        effect = cand.effects[0]
-        if steps and (
-            effect.name in {e.name for e in current.effects}
-            or any(set(effect.replaces) & set(e.replaces) for e in current.effects)
-        ):
-            continue
-        if not steps:
-            combo = cand
-        else:
+    """Forward selection; each joint fit is cached.
+
+    The best accepted single effect (held out) comes first; then every other fitted candidate is
+    fitted jointly with the model so far (in parallel), and the best joint model that passes the
+    acceptance rule against it is kept, until none passes or ``MAX_EFFECTS`` are in. ``large`` says
+    whether a model's last effect is large enough to be physics (a few percent of a typical size).
+    """
+    singles = sorted([c for c in fitted if _accept(c, baseline)[0] and large(c)], key=lambda c: c.rss_test)
+    if not singles:
+        return baseline, []
+    current, steps = singles[0], [(baseline, singles[0])]
+    while len(steps) < MAX_EFFECTS:
+        todo = []
+        # every fitted candidate, not only those accepted alone: a second effect can be masked by the first
+        # (a dead band under a strong friction drift helps nothing until the drift is in the model)
+        for cand in sorted(fitted, key=lambda c: c.rss_test):
+            effect = cand.effects[0]
+            if effect.name in {e.name for e in current.effects} or any(
+                set(effect.replaces) & set(e.replaces) for e in current.effects
+            ):
+                continue
             key = tuple(e.name + getattr(e, "driver", "") for e in (*current.effects, effect))
             if key not in combos:
                 start = {**current.values, **{k: v for k, v in cand.values.items() if k not in current.values}}
-                combos[key] = score_candidate(
-                    [*current.effects, effect],
-                    [start],
-                    split,
-                    n_fit=1,
-                    max_iter=CANDIDATE_ITERATIONS,
-                    tol=CANDIDATE_TOL,
-                )
-            combo = combos[key]
-        if _accept(combo, current)[0]:
-            steps.append((current, combo))
-            current = combo
+                todo.append((key, [*current.effects, effect], start))
+        # a short screening fit of every joint model, then full fits of the best few (by training residual),
+        # in one batch with a refit of the model so far from the best joint fit's values: the gain must come
+        # from the new effect, not from a better optimum of the model before it
+        screened = screen_joint([(e, s) for _, e, s in todo], split, workers, SCREEN_ITERATIONS)
+        best_few = sorted(range(len(todo)), key=lambda i: screened[i][0])[:SCREEN_KEEP]
+        refit_key = ("refit", *_key(current))
+        batch = [(todo[i][1], screened[i][1]) for i in best_few]
+        if best_few and refit_key not in combos:
+            batch.append((list(current.effects), {k: screened[best_few[0]][1][k] for k in current.values}))
+        full = fit_joint(batch, split, workers)
+        for i, combo in zip(best_few, full):
+            combos[todo[i][0]] = combo
+        if len(full) > len(best_few):
+            combos[refit_key] = full[-1]
+        refit = combos.get(refit_key)
+        if refit is not None and refit.rss_train < current.rss_train:
+            refit.rescore(split.noise)
+            current = refit
+        screened_out = {todo[i][0] for i in range(len(todo)) if i not in best_few}
+        keys = [k for k in combos if len(k) == len(current.effects) + 1 and k[:-1] == _key(current)]
+        passing = [
+            combos[k] for k in keys if k not in screened_out and _accept(combos[k], current)[0] and large(combos[k])
+        ]
+        best = min(passing, key=lambda c: c.rss_test) if passing else None
+        if best is None:
+            break
+        steps.append((current, best))
+        current = best
     return current, steps
+
+
+def _key(cand: Candidate) -> tuple[str, ...]:
+    return tuple(e.name + getattr(e, "driver", "") for e in cand.effects)
 
 
 def _timing_offset(delay: float, dt: float) -> dict:
@@ -255,7 +271,7 @@ def diagnose(
     noise = estimate_noise(_per_recording(res0.free_run, res0.w, recordings), window=window)
     split.noise = noise
     sigma = noise.sigma  # first estimate, from the nominal model's residual
-    baseline = score_candidate([], [baseline.values], split, n_fit=1)  # its likelihood under the noise model
+    baseline.rescore(noise)  # its likelihood under the noise model
     say(
         f"baseline coulomb_viscous: held-out NRMSE {baseline.nrmse_test:.4f}; velocity noise {noise.kind} "
         f"{noise.params or ''} sigma {sigma:.4g} rad/s"
@@ -272,8 +288,11 @@ def diagnose(
     # plan: testability, then starting points for every testable candidate
     jobs: list[tuple[Effect, list[dict], int, int, float]] = []
     lugre_job = None
-    for effect in _candidate_effects(effects, recordings):
-        ok, why, snr = testability(effect, base_vals, split, sigma, cov, nominal_jac, base_sim)
+    candidates = _candidate_effects(effects, recordings)
+    checks = parallel_map(
+        _testability_job, [(e, base_vals, split, sigma, cov, nominal_jac, base_sim) for e in candidates], workers
+    )
+    for effect, (ok, why, snr) in zip(candidates, checks):
         if not ok:
             not_tested.append(
                 {
@@ -298,7 +317,7 @@ def diagnose(
                 lugre_job = (effect, starts, sigma0, snr)
             continue
         if effect.name == "latency":
-            effect, starts = _latency_job(base_vals, split, starts, dt)
+            effect.scan = (base_vals, starts, dt)  # bracketed by a delay scan in the worker (latency_job)
         # one fit from the best screened start where the equation-error scan already pins the
         # nonlinear parameter (harmonic, knot profile); two elsewhere
         single = effect.name in ("position_dependent_friction", "cogging")
@@ -325,8 +344,12 @@ def diagnose(
     # Greedy selection; the noise model is then re-estimated from the selected model's residual (where a
     # correct model leaves only the noise) and the selection repeated under it, until the model stays.
     combos: dict[tuple[str, ...], Candidate] = {}
+
+    def large(c: Candidate) -> bool:
+        return effect_size(c.effects[-1], c.values, base_vals, cov) >= MIN_EFFECT_SIZE
+
     for _ in range(NOISE_PASSES):
-        current, steps = _greedy(baseline, fitted, split, combos)
+        current, steps = _greedy(baseline, fitted, split, combos, workers, large)
         if not current.effects:
             break
         refined = estimate_noise(current.residual_segments(), window=window)
@@ -340,6 +363,7 @@ def diagnose(
     for cand in fitted:
         effect = cand.effects[0]
         accepted, d_bic, ho_gain = _accept(cand, baseline)
+        accepted = accepted and large(cand)
         say(
             f"  {cand.name:<30} held-out NRMSE {cand.nrmse_test:.4f}  dBIC {d_bic:9.1f}  held-out gain {ho_gain:9.1f}"
             f"{'  accepted' if accepted else ''}  ({cand.fit_time_s:.1f} s, {cand.iterations} it)"
@@ -351,6 +375,7 @@ def diagnose(
                 "heldout_nrmse": cand.nrmse_test,
                 "delta_bic": d_bic,
                 "heldout_gain": ho_gain,
+                "size_vs_typical": effect_size(effect, cand.values, base_vals, cov),
                 "snr_typical": snrs[id(cand)],
                 **({"variant": effect.driver} if hasattr(effect, "driver") else {}),
             }
@@ -387,7 +412,7 @@ def diagnose(
         _, d_bic, ho_gain = _accept(after, before)
         entry = {
             "effect": effect.name,
-            "params": _effect_params(effect, after.values),
+            "params": _effect_params(effect, final.values),  # the joint fit of all accepted effects
             "nominal_params": {k: after.values[k] for k in ("J", "Dc", "Dv") if k in after.values},
             "heldout_nrmse_before": before.nrmse_test,
             "heldout_nrmse_after": after.nrmse_test,

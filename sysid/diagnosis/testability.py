@@ -94,6 +94,29 @@ def _probe(effect: Effect, base: Mapping[str, float], cov: dict) -> dict[str, fl
     return effect.null(base)
 
 
+def effect_size(effect: Effect, values: Mapping[str, float], base: Mapping[str, float], cov: dict) -> float:
+    """How large a fitted effect is, as a fraction of the typical-size probe (largest over its parameters).
+
+    Each parameter's distance from the effect's null value is divided by the probe's; parameters the
+    probe leaves at null (a Stribeck velocity, a cogging phase) do not count. The knot profile of
+    position-dependent friction counts by its RMS.
+    """
+    probe, null = _probe(effect, base, cov), effect.null(base)
+    if effect.name == "latency":  # its null is the bracket's nearest value to zero; the physics' null is zero
+        return abs(values["delay"]) / probe["delay"]
+    if effect.name == "position_dependent_friction":
+        names = [p.name for p in effect.parameters]
+        fitted = np.array([values[n] - null[n] for n in names])
+        typical = np.array([probe[n] - null[n] for n in names])
+        return float(np.sqrt(np.mean(fitted**2)) / np.sqrt(np.mean(typical**2)))
+    sizes = [
+        abs(values[n] - null[n]) / abs(probe[n] - null[n])
+        for n in probe
+        if n in null and n in values and abs(probe[n] - null[n]) > 0 and n not in effect.integer
+    ]
+    return max(sizes) if sizes else float("inf")
+
+
 def _coverage_reason(effect: Effect, cov: dict) -> str:
     name = effect.name
     if name == "coulomb_asymmetry" and min(cov["moving_pos_samples"], cov["moving_neg_samples"]) < 200:

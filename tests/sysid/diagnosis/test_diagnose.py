@@ -95,6 +95,10 @@ def finding(report, effect):
     assert report["findings"][0]["effect"] == effect, "the concealed effect must rank first"
     f = hits[0]
     assert f["heldout_nrmse_after"] < f["heldout_nrmse_before"]
+    final = report["final_model"]["params"]  # the nominal parameters are recovered once the effect is in
+    assert final["J"] == pytest.approx(NOM["J"], rel=0.02) and final["Dv"] == pytest.approx(NOM["Dv"], rel=0.03)
+    if "Dc" in final and effect != "position_dependent_friction":  # an arc of extra friction raises the mean
+        assert final["Dc"] == pytest.approx(NOM["Dc"], rel=0.01)
     return f["params"]
 
 
@@ -109,13 +113,14 @@ def test_clean_recording_has_no_finding(name):
 
 def test_stribeck():
     p = finding(run("stribeck"), "stribeck")
-    assert p["Ds"] == pytest.approx(0.125, rel=0.20)
+    assert p["Ds"] == pytest.approx(0.125, rel=0.01)  # measured 0.12477
+    assert p["ws"] == pytest.approx(0.6, rel=0.08)  # measured 0.612
 
 
 def test_coulomb_asymmetry():
     p = finding(run("asymmetry"), "coulomb_asymmetry")
-    assert p["Dc_pos"] == pytest.approx(0.115, rel=0.10)
-    assert p["Dc_neg"] == pytest.approx(0.095, rel=0.10)
+    assert p["Dc_pos"] == pytest.approx(0.115, rel=0.01)
+    assert p["Dc_neg"] == pytest.approx(0.095, rel=0.01)
     assert any(m["kind"] == "direction" for m in run("asymmetry")["mismatch"])
 
 
@@ -123,29 +128,32 @@ def test_cogging():
     r = run("cogging")
     p = finding(r, "cogging")
     assert p["harmonic"] == 8
-    assert p["amplitude"] == pytest.approx(0.015, rel=0.25)
+    assert p["amplitude"] == pytest.approx(0.015, rel=0.02)  # measured 0.01499
+    assert p["phase"] == pytest.approx(-1.0, abs=0.02)
     periodic = [m for m in r["mismatch"] if m["kind"] == "position_periodic"]
     assert periodic and periodic[0]["harmonic"] == 8 and periodic[0]["q_range"] == [0.0, 2 * math.pi]
 
 
 def test_latency():
     p = finding(run("latency"), "latency")
-    assert abs(p["delay"] - 0.008) < 0.003
+    assert abs(p["delay"] - 0.008) < 0.0005  # measured 0.00799
 
 
 def test_deadzone():
     p = finding(run("deadzone"), "deadzone")
-    assert abs(p["width"] - 0.025) < 0.015
+    assert abs(p["width"] - 0.025) < 0.002  # measured 0.02503
 
 
 def test_friction_drift():
     p = finding(run("drift"), "friction_drift")
-    assert p["Dc_rate"] == pytest.approx(0.0012, rel=0.25)
+    assert p["Dc_rate"] == pytest.approx(0.0012, rel=0.02)
 
 
 def test_lugre():
     p = finding(run("lugre"), "lugre")
-    assert p["Fs"] == pytest.approx(0.12, rel=0.2)
+    assert p["Fs"] == pytest.approx(0.12, rel=0.03)  # measured 0.1188
+    assert p["vs"] == pytest.approx(0.8, rel=0.1)  # measured 0.826
+    assert p["sigma0"] == pytest.approx(4.0, rel=0.4)  # measured 4.68: the bristle stiffness is the weakest
 
 
 def test_position_dependent_friction_localized():
