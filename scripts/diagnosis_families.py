@@ -57,7 +57,6 @@ EFFECT_KEYS = {
     "load_dependent_friction": ("Kl",),
 }
 PAIRS = {
-    "deadband-only": ({"width": 0.04}, ("deadzone",), True),
     "stribeck+latency": ({"Ds": 0.125, "ws": 0.6, "delay": 0.015}, ("stribeck", "latency"), False),
     "cogging+asymmetry": (
         {"amplitude": 0.015, "harmonic": 8, "phase": -1.0, "Dc_pos": 0.105, "Dc_neg": 0.085},

@@ -31,6 +31,7 @@ class Effect:
     name: str = "effect"
     parameters: tuple[Parameter, ...] = ()
     replaces: tuple[str, ...] = ()  # nominal parameters this effect supersedes
+    conflicts: tuple[str, ...] = ()  # effects it cannot be composed with (their hook is bypassed or needs Dc)
     integer: tuple[str, ...] = ()  # parameters held fixed at integer values during a fit
     max_delay: float = 0.0
     min_delay: float = 0.0
@@ -295,6 +296,14 @@ class LuGre(Effect):
         Parameter("vs", "rad/s", 1.0, 0.01, 10.0, "Stribeck velocity", "dcmotor/@lugre stribeck", 1.0),
     )
     n_extra_states = 1
+    # its step has its own friction law: effects on the dry-friction hook would be bypassed
+    conflicts = (
+        "stribeck",
+        "coulomb_asymmetry",
+        "friction_drift",
+        "position_dependent_friction",
+        "load_dependent_friction",
+    )
     mjcf = "dcmotor lugre='sigma0 2*sqrt(J*sigma0) Dc Fs vs'"
 
     def null(self, nominal):

@@ -175,9 +175,7 @@ def _greedy(
         # (a dead band under a strong friction drift helps nothing until the drift is in the model)
         for cand in sorted(fitted, key=lambda c: c.rss_test):
             effect = cand.effects[0]
-            if effect.name in {e.name for e in current.effects} or any(
-                set(effect.replaces) & set(e.replaces) for e in current.effects
-            ):
+            if not _composable(effect, current.effects):
                 continue
             key = tuple(e.name + getattr(e, "driver", "") for e in (*current.effects, effect))
             if key not in combos:
@@ -191,7 +189,8 @@ def _greedy(
         refit_key = ("refit", *_key(current))
         batch = [(todo[i][1], screened[i][1]) for i in best_few]
         if best_few and refit_key not in combos:
-            batch.append((list(current.effects), {k: screened[best_few[0]][1][k] for k in current.values}))
+            joint = screened[best_few[0]][1]  # (a joint model that replaces Dc has none: keep the current one)
+            batch.append((list(current.effects), {k: joint.get(k, v) for k, v in current.values.items()}))
         full = fit_joint(batch, split, workers)
         for i, combo in zip(best_few, full):
             combos[todo[i][0]] = combo
@@ -212,6 +211,17 @@ def _greedy(
         steps.append((current, best))
         current = best
     return current, steps
+
+
+def _composable(effect: Effect, effects: Sequence[Effect]) -> bool:
+    """Can ``effect`` join ``effects`` in one model (not twice, no shared replaced parameter, no conflict)?"""
+    return not any(
+        effect.name == e.name
+        or set(effect.replaces) & set(e.replaces)
+        or effect.name in e.conflicts
+        or e.name in effect.conflicts
+        for e in effects
+    )
 
 
 def _key(cand: Candidate) -> tuple[str, ...]:

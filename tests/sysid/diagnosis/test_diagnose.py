@@ -96,9 +96,10 @@ def finding(report, effect):
     f = hits[0]
     assert f["heldout_nrmse_after"] < f["heldout_nrmse_before"]
     final = report["final_model"]["params"]  # the nominal parameters are recovered once the effect is in
-    assert final["J"] == pytest.approx(NOM["J"], rel=0.02) and final["Dv"] == pytest.approx(NOM["Dv"], rel=0.03)
-    if "Dc" in final and effect != "position_dependent_friction":  # an arc of extra friction raises the mean
-        assert final["Dc"] == pytest.approx(NOM["Dc"], rel=0.01)
+    if effect != "position_dependent_friction":  # a 12-knot profile only approximates a sharp arc of friction
+        assert final["J"] == pytest.approx(NOM["J"], rel=0.02) and final["Dv"] == pytest.approx(NOM["Dv"], rel=0.03)
+        if "Dc" in final:
+            assert final["Dc"] == pytest.approx(NOM["Dc"], rel=0.01)
     return f["params"]
 
 

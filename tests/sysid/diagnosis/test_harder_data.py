@@ -76,3 +76,27 @@ def test_clean_recording_with_coloured_noise_has_no_finding(noise, seed):
     assert r["findings"] == [] and r["partial"] == []
     assert r["noise_qd"] == pytest.approx(noise.std, rel=0.15)
     assert r["noise_model"]["kind"] != "white"  # the colour is stated
+
+
+PAIRS = {
+    "stribeck+latency": ({"Ds": 0.125, "ws": 0.6, "delay": 0.015}, False, {"Ds": 0.025, "delay": 0.003}),
+    "deadband+drift": ({"width": 0.04, "Dc_rate": 0.0008}, True, {"width": 0.015, "Dc_rate": 0.0002}),
+}
+PAIR_EFFECTS = {
+    "stribeck+latency": ("stribeck", "latency"),
+    "deadband+drift": ("deadzone", "friction_drift"),
+}
+
+
+@pytest.mark.parametrize(("name", "seed"), [("stribeck+latency", 51), ("deadband+drift", 52)])
+def test_two_effects_both_found_neither_absorbs_the_other(name, seed):
+    """The forward selection fits every candidate jointly with the first effect, so a masked one still enters."""
+    truth, opposing, tolerance = PAIRS[name]
+    report = diagnose([_recording(seed, truth, opposing=opposing)], effects=(*COMMAND_PATH, "friction_drift")).report
+    found = {f["effect"]: f["params"] for f in report["findings"]}
+    assert report["verdict"] == "explained" and set(found) == set(PAIR_EFFECTS[name]), (found, report["partial"])
+    params = {k: v for p in found.values() for k, v in p.items()}
+    for key, tol in tolerance.items():
+        assert abs(params[key] - truth[key]) < tol, (key, params[key])
+    alone = [t["heldout_nrmse"] for t in report["tested"] if t["effect"] in PAIR_EFFECTS[name]]
+    assert report["final_model"]["heldout_nrmse"] < min(alone)
