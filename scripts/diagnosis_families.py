@@ -1,6 +1,7 @@
 """Families of concealed-effect recordings from the independent generator, diagnosed with the full vocabulary.
 
     python scripts/diagnosis_families.py [--classes latency,offset,...] [--seeds 5] [--duration 40] [--workers 2]
+        [--only FAMILY,...] [--json ROWS.json]
 
 Each case is a ramp-and-chirp recording (RobStride 05 sampling at 500 Hz, 16-bit replies,
 white velocity noise 0.02 rad/s unless the class is about the noise) made by
@@ -159,9 +160,12 @@ def main() -> int:
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--duration", type=float, default=40.0)
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--only", help="comma-separated case families to run (e.g. 'pair load+latency')")
     p.add_argument("--json", help="write the rows here")
     args = p.parse_args()
     todo = cases(args.classes.split(","), args.seeds)
+    if args.only:
+        todo = [c for c in todo if c.family in args.only.split(",")]
     rows = []
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         for row in pool.map(run_case, todo, [args.duration] * len(todo)):

@@ -20,10 +20,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from sysid.errors import FitError
-from sysid.fit.problem import FitResult, noise_level
+from sysid.fit.problem import FitResult, equation_error_coefficients
 from sysid.recording.base import Recording
 from sysid.recording.voltage import KNOWN_VALUES, input_kind, known_values, supply_voltage
 from tribology import ComposedModel, CoulombViscous, DCMotor, RotorModel
@@ -70,23 +69,7 @@ def _known(recordings: Sequence[Recording], motor: str) -> dict[str, float]:
 
 def _equation_error(recordings: Sequence[Recording]) -> tuple[float, float, float] | None:
     """Least squares V = a*qdd + b*qd + c*sign(qd) on moving samples: a = R*J/kt, b = R*Dv/kt + kt, c = R*Dc/kt."""
-    rows, rhs = [], []
-    for rec in recordings:
-        if rec.n < 31:
-            continue
-        qd_s = savgol_filter(rec.qd, 31, 3)
-        qdd = savgol_filter(rec.qd, 31, 3, deriv=1, delta=rec.dt)
-        moving = np.abs(qd_s) > max(8.0 * noise_level(rec.qd), 0.2)
-        rows.append(np.column_stack([qdd[moving], qd_s[moving], np.sign(qd_s[moving])]))
-        rhs.append(rec.tau_cmd[moving])
-    if not rows or sum(r.size for r in rhs) <= 10:
-        return None
-    A, b = np.vstack(rows), np.concatenate(rhs)
-    ok = np.all(np.isfinite(A), axis=1) & np.isfinite(b)
-    if np.count_nonzero(ok) <= 10:
-        return None
-    sol, *_ = np.linalg.lstsq(A[ok], b[ok], rcond=None)
-    return tuple(float(x) for x in sol) if np.all(np.isfinite(sol)) else None
+    return equation_error_coefficients(recordings)
 
 
 def _initial(

@@ -387,29 +387,41 @@ class OutputErrorProblem:
         return D @ cov @ D, math.sqrt(s2)
 
 
-def equation_error_guess(recordings: Sequence[Recording], model: RotorModel) -> dict[str, float]:
-    """Initial J, Dv, Dc from linear least squares tau = J*qdd + Dv*qd + Dc*sign(qd) on moving samples."""
+def equation_error_coefficients(recordings: Sequence[Recording]) -> tuple[float, float, float] | None:
+    """Linear least squares u = a*qdd + b*qd + c*sign(qd) on moving samples (u: the command column).
+
+    Velocity and acceleration are Savitzky-Golay estimates; samples near saturation and non-finite
+    or overflowing rows (LAPACK spins on them; the sanity layer names such samples first) are left out.
+    None when fewer than 11 samples move or the solution is not finite.
+    """
     rows, rhs = [], []
     for rec in recordings:
         if rec.n < 31:
             continue
         qd_s = savgol_filter(rec.qd, 31, 3)
         qdd = savgol_filter(rec.qd, 31, 3, deriv=1, delta=rec.dt)
-        sigma = noise_level(rec.qd)
-        moving = np.abs(qd_s) > max(8.0 * sigma, 0.2)
+        moving = np.abs(qd_s) > max(8.0 * noise_level(rec.qd), 0.2)
         moving &= np.abs(rec.qd) < 0.95 * rec.limits["qd_range"]
         rows.append(np.column_stack([qdd[moving], qd_s[moving], np.sign(qd_s[moving])]))
         rhs.append(rec.tau_cmd[moving])
+    if not rows:
+        return None
+    A, b = np.vstack(rows), np.concatenate(rhs)
+    ok = np.all(np.isfinite(A), axis=1) & np.isfinite(b) & np.all(np.abs(A) < 1e150, axis=1)
+    if np.count_nonzero(ok) <= 10:
+        return None
+    sol, *_ = np.linalg.lstsq(A[ok], b[ok], rcond=None)
+    return (float(sol[0]), float(sol[1]), float(sol[2])) if np.all(np.isfinite(sol)) else None
+
+
+def equation_error_guess(recordings: Sequence[Recording], model: RotorModel) -> dict[str, float]:
+    """Initial J, Dv, Dc from linear least squares tau = J*qdd + Dv*qd + Dc*sign(qd) on moving samples."""
     guess = model.nominal()
-    if rows and sum(len(r) for r in rhs) > 10:
-        A, b = np.vstack(rows), np.concatenate(rhs)
-        ok = np.all(np.isfinite(A), axis=1) & np.isfinite(b) & np.all(np.abs(A) < 1e150, axis=1)
-        A, b = A[ok], b[ok]  # LAPACK spins on overflowing rows; the sanity layer names such samples first
-        sol, *_ = np.linalg.lstsq(A, b, rcond=None) if b.size > 10 else (np.full(3, np.nan),)
+    sol = equation_error_coefficients(recordings)
+    if sol is not None:
         for name, value in zip(("J", "Dv", "Dc"), sol):
             prm = model.parameter(name)
-            if np.isfinite(value):
-                guess[name] = float(np.clip(value, prm.lower * 10 if prm.lower > 0 else 0.0, prm.upper))
+            guess[name] = float(np.clip(value, prm.lower * 10 if prm.lower > 0 else 0.0, prm.upper))
         if guess["J"] <= model.parameter("J").lower * 10:
             guess["J"] = model.parameter("J").nominal
     return guess
