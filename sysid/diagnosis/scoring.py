@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -328,15 +329,38 @@ def fit_joint(
     return parallel_map(_joint_job, [(effects, start, split, max_iter) for effects, start in jobs], workers)
 
 
-def parallel_map(fn, args: list, workers: int) -> list:
-    """``[fn(a) for a in args]`` on ``workers`` forked processes when there are several (``fn`` at module level)."""
-    if workers <= 1 or len(args) < 2:
-        return [fn(a) for a in args]
+_POOL = None  # the worker processes of the running diagnosis (worker_pool), if any
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int):
+    """Keep ``workers`` forked processes for the parallel steps inside the block (none for one worker)."""
+    global _POOL
+    if workers <= 1 or _POOL is not None:
+        yield
+        return
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=mp.get_context("fork")) as pool:
-        return list(pool.map(fn, args))
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+        _POOL = pool
+        try:
+            yield
+        finally:
+            _POOL = None
+
+
+def parallel_map(fn, args: list, workers: int) -> list:
+    """``[fn(a) for a in args]`` on ``workers`` processes when there are several (``fn`` at module level).
+
+    Uses the pool of an enclosing :func:`worker_pool`, else forks one for this call.
+    """
+    if workers <= 1 or len(args) < 2:
+        return [fn(a) for a in args]
+    if _POOL is not None:
+        return list(_POOL.map(fn, args))
+    with worker_pool(workers):
+        return list(_POOL.map(fn, args))
 
 
 def clip_to_bounds(model: RotorModel, values: Mapping[str, float]) -> dict[str, float]:

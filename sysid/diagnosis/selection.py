@@ -41,6 +41,7 @@ from sysid.diagnosis.scoring import (
     score_candidate,
     screen_joint,
     time_split,
+    worker_pool,
 )
 from sysid.diagnosis.starts import equation_error_data, presliding_evidence, starting_points
 from sysid.diagnosis.testability import coverage, effect_size, testability
@@ -262,9 +263,14 @@ def diagnose(
     workers: int | None = None,
 ) -> Diagnosis:
     """Diagnose one motor's recordings; see the module docstring for the method."""
+    workers = min(os.cpu_count() or 1, 2) if workers is None else workers
+    with worker_pool(workers):  # one set of worker processes for every parallel step
+        return _diagnose(recordings, initial, holdout, effects, log, workers)
+
+
+def _diagnose(recordings, initial, holdout, effects, log, workers) -> Diagnosis:
     t_start = time.perf_counter()
     say = log or (lambda msg: None)
-    workers = min(os.cpu_count() or 1, 2) if workers is None else workers
     recordings = list(recordings)
     if not recordings:
         raise FitError("no recordings to diagnose")

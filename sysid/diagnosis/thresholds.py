@@ -55,7 +55,7 @@ PREDICTABLE_RESIDUAL = 0.05  # held-out share of the residual torque that named 
 MIN_EFFECT_SIZE = 0.05  # an accepted effect is at least 5 % of its typical-size probe (e.g. 0.25 ms of delay)
 
 
-SCREEN_ITERATIONS = 8  # a forward-selection step screens every joint model with this many Ipopt iterations ...
+SCREEN_ITERATIONS = 5  # a forward-selection step screens every joint model with this many Ipopt iterations ...
 
 
 SCREEN_KEEP = 1  # ... and fits the best this many fully
