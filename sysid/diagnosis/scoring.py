@@ -237,31 +237,40 @@ def delay_scan(base: Mapping[str, float], split: Split, lower: float, upper: flo
     return [float(grid[i]) for i in sorted(local, key=lambda i: rss[i])]
 
 
+@dataclass(frozen=True)
+class DelayScan:
+    """The starts of the latency candidate, made in the worker by an output-error delay scan (latency_job)."""
+
+    base: Mapping[str, float]  # the baseline's J, Dc, Dv
+    ee_starts: list[dict]  # equation-error starts, kept where they fall inside the bracket
+    dt: float  # median sample period [s]
+
+
 def _job(args) -> Candidate:
     effect, starts, n_fit, max_iter, _snr, split = args
-    if getattr(effect, "scan", None) is not None:
-        effect, starts = latency_job(*effect.scan[:1], split, *effect.scan[1:])
+    floor = effect.min_delay
+    if isinstance(starts, DelayScan):
+        floor = -3.0 * starts.dt  # the scan's lowest delay: the bracket may move, never below it
+        effect, starts = latency_job(starts, split, floor)
     cand = score_candidate([effect], starts, split, n_fit=n_fit, max_iter=max_iter, tol=CANDIDATE_TOL)
     if effect.name == "latency":
-        cand = _follow_delay(cand, split, max_iter)
+        cand = _follow_delay(cand, split, max_iter, floor)
     return cand
 
 
-def latency_job(base: Mapping[str, float], split: Split, ee_starts: list[dict], dt: float) -> tuple[Effect, list[dict]]:
-    """Bracket the delay by an output-error scan (from states leading by three samples to 60 ms), then start there.
+def latency_job(scan: DelayScan, split: Split, lowest: float) -> tuple[Effect, list[dict]]:
+    """Bracket the delay by an output-error scan (from ``lowest`` to 60 ms), then start there.
 
     The fit's delay stays within a few milliseconds of the best scanned value, so its lag stack stays
     short; the equation-error estimate is kept as a further start when it falls inside the bracket.
     """
-    lowest = -3.0 * dt
-    scanned = delay_scan(base, split, lowest, LATENCY_SCAN_MAX, min(0.001, dt / 2))
+    scanned = delay_scan(scan.base, split, lowest, LATENCY_SCAN_MAX, min(0.001, scan.dt / 2))
     d0 = scanned[0] if scanned else 0.0
-    half = max(LATENCY_BRACKET, dt)
+    half = max(LATENCY_BRACKET, scan.dt)
     effect = Latency(max(lowest, d0 - half), d0 + half)
-    effect.floor = lowest  # the bracket may move, never below the scan's lowest delay
-    candidates = [d0] + [d for d in scanned[1:3] if abs(d - d0) < half] + [s["delay"] for s in ee_starts]
+    candidates = [d0] + [d for d in scanned[1:3] if abs(d - d0) < half] + [s["delay"] for s in scan.ee_starts]
     starts = [
-        {**base, "delay": min(max(d + dd, effect.min_delay), effect.max_delay)}
+        {**scan.base, "delay": min(max(d + dd, effect.min_delay), effect.max_delay)}
         for d in candidates
         if effect.min_delay <= d <= effect.max_delay
         for dd in (-0.001, 0.0, 0.001)
@@ -269,8 +278,8 @@ def latency_job(base: Mapping[str, float], split: Split, ee_starts: list[dict], 
     return effect, starts
 
 
-def _follow_delay(cand: Candidate, split: Split, max_iter: int, moves: int = 4) -> Candidate:
-    """Move the delay bracket while the fitted delay sits on one of its bounds.
+def _follow_delay(cand: Candidate, split: Split, max_iter: int, floor: float, moves: int = 4) -> Candidate:
+    """Move the delay bracket (never below ``floor``) while the fitted delay sits on one of its bounds.
 
     The scan that places the bracket runs with the nominal parameters of the fit without delay, which
     absorb part of a long delay (a larger inertia looks like a later response), so the joint fit may
@@ -280,13 +289,11 @@ def _follow_delay(cand: Candidate, split: Split, max_iter: int, moves: int = 4) 
         effect = cand.effects[0]
         d, lo, hi = cand.values["delay"], effect.min_delay, effect.max_delay
         half = 0.5 * (hi - lo)
-        floor = getattr(effect, "floor", lo)
         at_upper = d >= hi - 0.02 * half
         at_lower = d <= lo + 0.02 * half and lo > floor
         if not (at_upper or at_lower):
             break
         moved = Latency(max(floor, d - half), d + half)
-        moved.floor = floor
         cand = score_candidate(
             [moved], [{**cand.values, "delay": d}], split, n_fit=1, max_iter=max_iter, tol=CANDIDATE_TOL
         )

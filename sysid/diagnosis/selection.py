@@ -33,6 +33,7 @@ from sysid.diagnosis.proposals import propose
 from sysid.diagnosis.residuals import Residuals, locate, residuals
 from sysid.diagnosis.scoring import (
     Candidate,
+    DelayScan,
     Split,
     candidate_model,
     fit_joint,
@@ -333,7 +334,7 @@ def _diagnose(recordings, initial, holdout, effects, log, workers) -> Diagnosis:
                 lugre_job = (effect, starts, sigma0, snr)
             continue
         if effect.name == "latency":
-            effect.scan = (base_vals, starts, dt)  # bracketed by a delay scan in the worker (latency_job)
+            starts = DelayScan(base_vals, starts, dt)  # bracketed by a delay scan in the worker (latency_job)
         # one fit from the best screened start where the equation-error scan already pins the
         # nonlinear parameter (harmonic, knot profile); two elsewhere
         single = effect.name in ("position_dependent_friction", "cogging")

@@ -47,12 +47,6 @@ class NoiseModel:
     ar: np.ndarray  # e[k] = sum_j ar[j-1] e[k-j] + innovation
     misfit: float  # rms misfit of the matched autocorrelations (lags 1..FIT_LAGS)
 
-    @property
-    def innovation_ratio(self) -> float:
-        """Innovation variance over marginal variance (1 for white noise)."""
-        r = self.rho[1 : self.ar.size + 1]
-        return float(max(1.0 - self.ar @ r, 1e-6))
-
     def prewhiten(self, r: np.ndarray, starts: Sequence[int] = (0,)) -> np.ndarray:
         """Innovations of ``r`` under this noise model, restarting the filter at each segment start."""
         r = np.asarray(r, float)
