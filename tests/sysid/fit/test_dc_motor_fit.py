@@ -162,3 +162,17 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, case, needles):
     assert rc == 2, line
     for needle in needles:
         assert needle in line, line
+
+
+@pytest.mark.parametrize(
+    "drop, needle",
+    [("resistance", "cannot separate kt, R and J"), ("supply_voltage", "input: duty needs metadata supply_voltage")],
+)
+def test_diagnose_refuses_an_unusable_duty_recording_in_one_line(tmp_path, capsys, drop, needle):
+    """The diagnosis converts volts to torque with kt/R: without what that needs it stops before any fit."""
+    rec = recording(0)
+    meta = {k: v for k, v in rec.meta.items() if k != drop}
+    path = write_csv(tmp_path / "bad.csv", rec, meta=meta)
+    rc = main(["diagnose", str(path)])
+    line = _one_line(capsys.readouterr().err)
+    assert rc == 2 and needle in line, line
