@@ -1,0 +1,214 @@
+"""Column names of a robot recording and the column mapping file (``--columns MAP.json``).
+
+A robot recording (:mod:`sysid.recording.robot`) has one flat column per value: ``t``, per wheel k
+``tau_cmd_k``, ``q_k``, ``qd_k`` (optional ``tau_meas_k``), the orientation ``quat_w..quat_z`` and/or
+``roll, pitch, yaw``, the IMU ``gyro_x..gyro_z`` (optional ``acc_x..acc_z``), optional ``x, y``,
+``vx, vy``, ``cmd_vx, cmd_vy, cmd_wz`` and ``arm_<joint>``. CSV files use these names as their
+header; MCAP step messages are flattened to them (``tau_cmd: [a, b, c]`` -> ``tau_cmd_0..2``).
+
+A :class:`ColumnMap` reads a foreign log under its own names and units: each field names its
+source ``column``, and the value is ``raw * (sign * scale) + offset``. Fields not in the map are
+read under their own names. Format and a worked example: docs/recording-format.md, "Robot
+recordings".
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sysid.errors import RecordingError
+from sysid.provenance import sha256_file
+
+WHEEL_GROUPS = ("tau_cmd", "q", "qd", "tau_meas")  # one column per wheel: <group>_<k>
+# fixed-size groups: RobotRecording attribute (MCAP message key) -> its columns
+VECTOR_GROUPS: dict[str, tuple[str, ...]] = {
+    "quat": ("quat_w", "quat_x", "quat_y", "quat_z"),
+    "rpy": ("roll", "pitch", "yaw"),
+    "gyro": ("gyro_x", "gyro_y", "gyro_z"),
+    "acc": ("acc_x", "acc_y", "acc_z"),
+    "xy": ("x", "y"),
+    "vxy": ("vx", "vy"),
+    "cmd_vel": ("cmd_vx", "cmd_vy", "cmd_wz"),
+}
+ARM_PREFIX = "arm_"
+SCALAR_FIELDS = ("t",)
+_WHEEL_RE = re.compile(r"^(tau_cmd|q|qd|tau_meas)_(0|[1-9][0-9]*)$")
+_FIXED = frozenset(SCALAR_FIELDS) | frozenset(c for cols in VECTOR_GROUPS.values() for c in cols)
+_SPEC_KEYS = ("column", "scale", "sign", "offset")
+_MAP_KEYS = ("fields", "meta", "comment", "description")
+
+
+def wheel_field(name: str) -> tuple[str, int] | None:
+    """(group, wheel index) of a per-wheel field name such as ``q_2``, else None."""
+    m = _WHEEL_RE.match(name)
+    return (m.group(1), int(m.group(2))) if m else None
+
+
+def is_field(name: str) -> bool:
+    """``name`` is a robot recording column: fixed, per wheel or ``arm_<joint>``."""
+    return name in _FIXED or wheel_field(name) is not None or (name.startswith(ARM_PREFIX) and len(name) > 4)
+
+
+def wheel_columns(group: str, n_wheels: int) -> list[str]:
+    return [f"{group}_{k}" for k in range(n_wheels)]
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+@dataclass(frozen=True)
+class FieldSource:
+    """Where a field comes from: its ``column`` in the file, and ``raw * (sign * scale) + offset``."""
+
+    column: str
+    scale: float = 1.0
+    sign: int = 1
+    offset: float = 0.0
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        factor = self.sign * self.scale
+        out = raw * factor if factor != 1.0 else raw
+        return out + self.offset if self.offset != 0.0 else out
+
+    @property
+    def identity(self) -> bool:
+        return self.scale == 1.0 and self.sign == 1 and self.offset == 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"column": self.column}
+        if self.scale != 1.0:
+            out["scale"] = self.scale
+        if self.sign != 1:
+            out["sign"] = self.sign
+        if self.offset != 0.0:
+            out["offset"] = self.offset
+        return out
+
+
+class ColumnMap:
+    """Field name -> :class:`FieldSource`, plus metadata to add to the recording.
+
+    Build it with :meth:`from_file` (a JSON file) or :meth:`from_dict`; both check every entry and raise
+    a one-line :class:`RecordingError` (unknown field, non-numeric scale, sign not +1/-1, ...).
+    """
+
+    def __init__(
+        self,
+        fields: Mapping[str, FieldSource],
+        meta: Mapping[str, Any] | None = None,
+        source: str = "<memory>",
+        sha256: str = "",
+    ):
+        self.fields = dict(fields)
+        self.meta = dict(meta or {})
+        self.source = source
+        self.sha256 = sha256
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> ColumnMap:
+        path = Path(path)
+        if not path.is_file():
+            raise RecordingError(f"{path}: no such columns map file")
+        try:
+            data = json.loads(path.read_bytes().decode("utf-8-sig"))
+        except UnicodeDecodeError:
+            raise RecordingError(f"{path}: columns map is not UTF-8 text") from None
+        except json.JSONDecodeError as exc:
+            raise RecordingError(f"{path}: columns map is not JSON ({exc.msg} at line {exc.lineno})") from None
+        return cls.from_dict(data, source=str(path), sha256=sha256_file(path))
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<memory>", sha256: str = "") -> ColumnMap:
+        where = f"{source}: columns map"
+        if not isinstance(data, Mapping):
+            raise RecordingError(f"{where} is a {type(data).__name__}; expected an object with 'fields'")
+        unknown = [k for k in data if k not in _MAP_KEYS]
+        if unknown:
+            raise RecordingError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; expected fields, meta")
+        raw_fields = data.get("fields")
+        if not isinstance(raw_fields, Mapping):
+            raise RecordingError(f"{where}: 'fields' is missing or not an object (field -> {{column, scale, ...}})")
+        meta = data.get("meta", {})
+        if not isinstance(meta, Mapping):
+            raise RecordingError(f"{where}: 'meta' is a {type(meta).__name__}; expected an object")
+        fields = {str(name): _field_source(name, spec, where) for name, spec in raw_fields.items()}
+        return cls(fields, meta, source, sha256)
+
+    def column(self, field: str) -> str:
+        """The file column that holds ``field``."""
+        spec = self.fields.get(field)
+        return spec.column if spec is not None else field
+
+    def describe(self, field: str) -> str:
+        """How messages name a field's column: ``column enc2 (field q_0)``, or ``column q_0``."""
+        col = self.column(field)
+        return f"column {col}" if col == field else f"column {col} (field {field})"
+
+    def resolve(self, file_columns: list[str]) -> list[str]:
+        """The fields this map and the file's columns provide (mapped fields first, in map order)."""
+        out = list(self.fields)
+        out += [c for c in file_columns if is_field(c) and c not in self.fields]
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "source": self.source,
+            "sha256": self.sha256,
+            "fields": {name: spec.to_json() for name, spec in self.fields.items()},
+        }
+
+
+IDENTITY = ColumnMap({})
+
+
+def _field_source(name: Any, spec: Any, where: str) -> FieldSource:
+    if not isinstance(name, str) or not is_field(name):
+        raise RecordingError(
+            f"{where}: unknown field {name!r}; expected t, tau_cmd_k, q_k, qd_k, tau_meas_k, quat_w..quat_z, "
+            "roll, pitch, yaw, gyro_x..gyro_z, acc_x..acc_z, x, y, vx, vy, cmd_vx, cmd_vy, cmd_wz or arm_<joint>"
+        )
+    if isinstance(spec, str):  # shorthand: "q_0": "enc2"
+        spec = {"column": spec}
+    if not isinstance(spec, Mapping):
+        raise RecordingError(f"{where}: field {name} is {spec!r}; expected a column name or {{column, scale, ...}}")
+    unknown = [k for k in spec if k not in _SPEC_KEYS]
+    if unknown:
+        raise RecordingError(
+            f"{where}: field {name}: unknown key(s) {', '.join(map(repr, unknown))}; expected column, scale, sign, "
+            "offset"
+        )
+    column = spec.get("column")
+    if not isinstance(column, str) or not column.strip():
+        raise RecordingError(f"{where}: field {name}: 'column' is {column!r}; expected the source column's name")
+    scale = spec.get("scale", 1.0)
+    if not _number(scale):
+        raise RecordingError(f"{where}: field {name}: scale is {scale!r}; expected a finite number")
+    if scale == 0:
+        raise RecordingError(f"{where}: field {name}: scale is 0; that erases the signal")
+    sign = spec.get("sign", 1)
+    if isinstance(sign, bool) or sign not in (1, -1):
+        raise RecordingError(f"{where}: field {name}: sign is {sign!r}; expected +1 or -1")
+    offset = spec.get("offset", 0.0)
+    if not _number(offset):
+        raise RecordingError(f"{where}: field {name}: offset is {offset!r}; expected a finite number")
+    return FieldSource(column.strip(), float(scale), int(sign), float(offset))
+
+
+def as_column_map(columns: str | Path | ColumnMap | Mapping[str, Any] | None) -> ColumnMap:
+    """A :class:`ColumnMap` from a file path, a parsed JSON object, a map, or None (identity)."""
+    if columns is None:
+        return IDENTITY
+    if isinstance(columns, ColumnMap):
+        return columns
+    if isinstance(columns, Mapping):
+        return ColumnMap.from_dict(columns)
+    return ColumnMap.from_file(columns)
