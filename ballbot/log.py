@@ -3,6 +3,7 @@
     ballbot log --interface socketcan --channel can0 --motors 1,2,3 --model rs05 \\
         --experiment ramp --ramp-rate 0.1 --peak 0.3 --out REC.mcap --i-understand-motors-will-move
     ballbot log --interface virtual --motors 1 --emulate-Dc 0.12 --out REC.mcap   # no hardware
+    ballbot log --experiment balance --twin-effect latency=0.015 --duration 60 --out ROBOT.mcap  # robot twin
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--channel", help="interface channel, e.g. can0, /dev/ttyACM0@1000000, PCAN_USBBUS1 (virtual: any name)"
     )
     g.add_argument("--bitrate", type=int, default=1_000_000, help="CAN bitrate for real interfaces (default 1000000)")
-    g.add_argument("--motors", required=True, help="motor CAN ids, e.g. 1,2,3 or 1-3")
+    g.add_argument("--motors", help="motor CAN ids, e.g. 1,2,3 or 1-3 (required for the motor experiments)")
     g.add_argument(
         "--model", default="rs05", choices=("rs05", "rs01"), help="motor model: selects the u16 scaling (default rs05)"
     )
@@ -44,13 +45,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     g = p.add_argument_group("experiment")
     g.add_argument(
-        "--experiment", default="ramp", choices=("ramp", "hold", "chirp"), help="torque profile (default ramp)"
+        "--experiment",
+        default="ramp",
+        choices=("ramp", "hold", "chirp", "balance"),
+        help="torque profile (default ramp), or balance: the emulated robot twin balancing through a command "
+        "script (rl.twin)",
     )
     g.add_argument(
         "--rate",
         type=float,
-        default=500.0,
-        help="poll rate [Hz]: one command and one reply per motor per period (default 500)",
+        default=None,
+        help="poll rate [Hz]: one command and one reply per motor per period (default 500); balance: the "
+        "control rate (default 100)",
     )
     g.add_argument("--ramp-rate", type=float, help="ramp: torque slope [N m/s] (default 0.1)")
     g.add_argument("--peak", type=float, help="ramp: peak torque [N m] (default 0.2)")
@@ -64,7 +70,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--offset", type=float, help="chirp: offset [N m]")
     g.add_argument("--f0", type=float, help="chirp: start frequency [Hz]")
     g.add_argument("--f1", type=float, help="chirp: end frequency [Hz]")
-    g.add_argument("--duration", type=float, help="chirp: sweep duration [s]")
+    g.add_argument("--duration", type=float, help="chirp: sweep duration [s]; balance: run length [s] (default 60)")
 
     g = p.add_argument_group("safety limits")
     g.add_argument(
@@ -114,6 +120,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--emulate-seed", type=int, default=0, help="noise seed of the emulated sensors")
     g.add_argument("--emulate-qd-noise", type=float, help="velocity noise std [rad/s] (default 0.02)")
+
+    g = p.add_argument_group("emulated robot twin (--experiment balance)")
+    g.add_argument(
+        "--emulate-robot",
+        action="store_true",
+        help="run the emulated robot twin (implied by --experiment balance; a real robot is out of scope)",
+    )
+    g.add_argument(
+        "--twin-effect",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="concealed physics of the twin, e.g. com_offset_x=0.02, latency=0.015, torsion_scale=5, "
+        "imu_pitch_deg=1.5, wheel_torque_scale_1=0.8 (repeatable; names: rl.twin.EFFECT_OPTIONS)",
+    )
+    g.add_argument("--jitter", type=float, help="balance: std of the control period [s] (default 0)")
+    g.add_argument("--seed", type=int, help="balance: seed of the command script and the sensor noise (default 0)")
+    g.add_argument(
+        "--robot-config",
+        metavar="FILE",
+        help="balance: robot description (TOML or JSON, e.g. data/robots/small_ballbot.toml) instead of asRoBallet",
+    )
 
     g = p.add_argument_group("output")
     g.add_argument("--out", help="MCAP file to write (required unless --dry-run)")
@@ -224,6 +252,15 @@ def run(args: argparse.Namespace) -> int:
     from sysid.can.protocol import scale_for
     from sysid.experiment.runner import Limits, Runner, describe_profile, open_bus, parse_motors
 
+    if args.experiment == "balance":
+        return _run_balance(args)
+    twin = [o for o in _TWIN_ONLY if getattr(args, o.lstrip("-").replace("-", "_")) not in (None, False, [])]
+    if twin:
+        raise BallbotError(f"{', '.join(twin)} appl{'ies' if len(twin) == 1 else 'y'} only to --experiment balance")
+    if not args.motors:
+        raise BallbotError(f"--motors is required for --experiment {args.experiment} (e.g. --motors 1,2,3)")
+    if args.rate is None:
+        args.rate = 500.0
     motors = parse_motors(args.motors)
     experiment = _experiment(args)
     if not 1.0 <= args.rate <= 2000.0:
@@ -334,3 +371,117 @@ def run(args: argparse.Namespace) -> int:
         return 130
     print(f"recorded {summary}")
     return 0
+
+
+# -- the emulated robot twin (--experiment balance) -----------------------------------------------------------
+_TWIN_ONLY = ("--emulate-robot", "--twin-effect", "--jitter", "--seed", "--robot-config")
+_MOTOR_ONLY = ("motors", "ramp_rate", "peak", "hold", "rest", "directions", "cycles", "lead", "levels")
+_MOTOR_ONLY += ("amplitude", "offset", "f0", "f1", "emulate_J", "emulate_Dc", "emulate_Dv", "emulate_qd_noise")
+_MOTOR_LISTS = ("emulate_effect", "emulate_param", "emulate_fault")
+
+
+def _run_balance(args: argparse.Namespace) -> int:
+    """The emulated robot twin balancing through its command script, written step by step to MCAP."""
+    import math
+
+    import numpy as np
+
+    from model_gen.params import RobotParams
+    from rl.twin import BalanceScript, TwinFallError, check_run_args, parse_effects, run_twin
+    from sysid.signals import StopSignals
+
+    if args.interface != "virtual":
+        raise BallbotError(
+            f"--experiment balance runs the emulated robot twin only (--interface virtual); a real robot on "
+            f"{args.interface} is out of scope"
+        )
+    given = [o for o in _MOTOR_ONLY if getattr(args, o) is not None] + [o for o in _MOTOR_LISTS if getattr(args, o)]
+    if given:
+        names = ", ".join("--" + o.replace("_", "-") for o in given)
+        raise BallbotError(f"{names} appl{'ies' if len(given) == 1 else 'y'} to the motor experiments, not balance")
+    effects = parse_effects(args.twin_effect)
+    duration = 60.0 if args.duration is None else float(args.duration)
+    rate = 100.0 if args.rate is None else float(args.rate)
+    jitter = 0.0 if args.jitter is None else float(args.jitter)
+    seed = 0 if args.seed is None else int(args.seed)
+    if not (math.isfinite(duration) and 1.0 <= duration <= 3600.0):
+        raise BallbotError(f"--duration {duration:g} s outside 1..3600 s")
+    check_run_args(rate, jitter)
+    script = BalanceScript(seed=seed, duration=duration)
+    params, config = RobotParams(), None
+    if args.robot_config:
+        from model_gen.robot_config import read_robot_config
+
+        config = read_robot_config(args.robot_config)
+        params = config.params
+    if args.dry_run:
+        print(
+            f"balance twin: {duration:g} s at {rate:g} Hz (jitter {jitter:g} s), seed {seed}, robot "
+            f"{(config.name or config.path) if config else 'asRoBallet'}; concealed: "
+            f"{', '.join(effects.active()) or 'nothing'}"
+        )
+        for seg in script.segments():
+            extra = f" force {[round(f, 1) for f in seg.force[:2]]} N" if seg.kind == "push" else ""
+            print(f"  {seg.t0:6.2f}-{seg.t1:6.2f} s  {seg.kind:7s} cmd {[round(c, 3) for c in seg.cmd]}{extra}")
+        print("dry run: nothing simulated")
+        return 0
+    if not args.out:
+        raise BallbotError("--out ROBOT.mcap is required (or use --dry-run)")
+    out = Path(args.out)
+    if out.suffix.lower() != ".mcap":
+        raise BallbotError(f"--out {out} should end in .mcap")
+    output_file(args.out, "--out", overwrite=bool(args.force), keep_hint="pass --force to overwrite the recording")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    extra = {"note": args.note, "command_line": " ".join(sys.argv)}
+    if config is not None:
+        extra["robot_config"] = {k: v for k, v in config.provenance().items() if k != "contents"}
+    progress = None if args.quiet else _TwinProgress()
+    try:
+        with StopSignals() as signals:
+            rec = run_twin(
+                params,
+                effects,
+                script,
+                rate_hz=rate,
+                jitter=jitter,
+                seed=seed,
+                out=out,
+                extra_meta=extra,
+                stop=lambda: signals.signum is not None,
+                progress=progress,
+            )
+    except TwinFallError as exc:
+        raise TwinFallError(f"{exc} ({out} closed with status 'aborted')") from None
+    finally:
+        if progress:
+            progress.end()
+    end = rec.meta["run_end"]
+    tilt = float(np.degrees(np.abs(rec.rpy()[:, :2] - rec.rpy()[0, :2]).max())) if rec.n else 0.0
+    summary = (
+        f"balance twin {rec.duration:.1f} s at {rate:g} Hz ({rec.n} steps) -> {out}: concealed "
+        f"{', '.join(effects.active()) or 'nothing'}; max IMU tilt change {tilt:.1f} deg, wall "
+        f"{end['measured']['wall_s']:.1f} s"
+    )
+    if end["status"] == "interrupted":
+        sys.stderr.write(f"ballbot log: stopped by a signal; recording closed: {summary}\n")
+        return 130
+    print(f"recorded {summary}")
+    return 0
+
+
+class _TwinProgress:
+    """Simulated time on stderr: carriage-return updates on a terminal, a line every 10 simulated s otherwise."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, t: float, duration: float) -> None:
+        if self.tty:
+            sys.stderr.write(f"\rsimulated {t:6.1f}/{duration:.1f} s")
+            sys.stderr.flush()
+        elif int(round(t)) % 10 == 0:
+            sys.stderr.write(f"simulated {t:6.1f}/{duration:.1f} s\n")
+
+    def end(self) -> None:
+        if self.tty:
+            sys.stderr.write("\n")

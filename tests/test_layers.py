@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("tribology", "sysid", "model_gen", "rl", "ballbot")
 SUBLAYERS = {
     "sysid": ("errors", "provenance", "output", "signals", "can", "recording", "experiment", "fit", "diagnosis"),
-    "rl": ("tasks", "randomization", "control", "benchmark", "envs", "policy", "training"),
+    "rl": ("tasks", "randomization", "control", "benchmark", "envs", "policy", "training", "twin"),
 }
 
 
