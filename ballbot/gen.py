@@ -27,6 +27,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", required=True, metavar="MODEL.xml", help="MJCF file to write")
     parser.add_argument(
+        "--robot-config",
+        metavar="FILE",
+        help="robot description (TOML or JSON; e.g. data/robots/small_ballbot.toml) instead of the asRoBallet "
+        "defaults; --set applies on top (docs/model-gen.md, 'Describing another robot')",
+    )
+    parser.add_argument(
         "--set",
         action="append",
         default=[],
@@ -62,13 +68,39 @@ def _overrides(items: list[str]) -> dict[str, object]:
     return out
 
 
+def _add_robot_config(path: Path, info: dict, entry: dict) -> dict:
+    """Put the description file (path, sha256, contents) into the written model's provenance and header comment,
+    as generate() does for fit reports; returns ``info`` with the new file's sha256 and the entry."""
+    import mujoco
+
+    from model_gen.robot import PROVENANCE_TEXT, set_provenance
+    from sysid.provenance import sha256_file
+
+    spec = mujoco.MjSpec.from_file(str(path))
+    prov = json.loads(spec.text(PROVENANCE_TEXT).data)
+    prov["robot_config"] = entry
+    set_provenance(spec, prov)
+    spec.comment = f"{spec.comment}\nrobot config {entry['path']} sha256 {entry['sha256']}"
+    spec.compile()
+    Path(path).write_text(spec.to_xml())
+    return {**info, "sha256": sha256_file(path), "robot_config": {k: v for k, v in entry.items() if k != "contents"}}
+
+
 def run(args: argparse.Namespace) -> int:
     from model_gen.identified import generate
 
     output_file(args.out, "--out")
     output_file(args.json, "--json")
+    config = None
+    if args.robot_config:
+        from model_gen.robot_config import read_robot_config
+
+        config = read_robot_config(args.robot_config)
+        if "]]>" in config.contents:  # the provenance is an XML CDATA section, which this would end
+            raise ModelGenError(f"robot config {args.robot_config}: contains ']]>', which the model cannot store")
+    base = config.params if config else RobotParams()
     try:
-        params = with_overrides(RobotParams(), _overrides(args.set)) if args.set else RobotParams()
+        params = with_overrides(base, _overrides(args.set)) if args.set else base
     except (TypeError, ValueError) as exc:
         raise ModelGenError(f"--set: {exc}") from None
     path, info = generate(
@@ -81,10 +113,14 @@ def run(args: argparse.Namespace) -> int:
         speed_seconds=args.speed_seconds,
         tune=not args.no_tune,
     )
+    if config:
+        info = _add_robot_config(path, info, config.provenance())
     print(
         f"wrote {path} ({info['kind']}): nq {info['nq']}, nv {info['nv']}, nu {info['nu']}, "
         f"{info['n_bodies']} bodies, {info['n_hinges']} hinge joints, mass {info['mass']:.3f} kg"
     )
+    if config:
+        print(f"  robot config {config.path} ({config.name or 'no name'}), sha256 {config.sha256[:16]}...")
     if "steps_per_s" in info:
         print(
             f"  speed: {info['steps_per_s']:.0f} physics steps/s on one core "

@@ -1,0 +1,391 @@
+"""Robot description files: another ballbot described in TOML or JSON, read into :class:`RobotParams`.
+
+``ballbot gen --robot-config FILE`` builds the robot from such a file; docs/model-gen.md,
+"Describing another robot", has the key table and two examples (``data/robots/``).
+
+Format (TOML shown; JSON has the same structure as nested objects)::
+
+    name = "small ballbot"              # optional, free text
+    notes = "what it is, sources ..."   # optional, free text (or a list of strings)
+
+    [ball]                              # -> BallParams
+    radius = 0.07                       # m
+    mass = 0.5                          # kg
+
+    [wheel]                             # -> WheelParams
+    radius = 0.03
+    zenith_deg = 50                     # an angle: `zenith` in rad, or `zenith_deg` in degrees
+
+    [wheel_motor]                       # -> MotorParams
+    type = "rs05"                       # RobStride 05 defaults; any field below overrides them
+    torque_limit = 3.0
+
+Groups: ``ball``, ``wheel``, ``roller``, ``body``, ``wheel_motor``, ``servo_motor``, ``servo``,
+``solver``, one per field of :class:`RobotParams` (its dataclass in ``model_gen/params.py``), plus the
+top-level ``virtual_joint_damping``. A group or field left out keeps its default (asRoBallet), so an
+empty file is the default robot. Units are SI; the angle fields (``wheel.zenith``,
+``wheel.azimuth0``) are in radians under their own name and in degrees with a ``_deg`` suffix;
+a number is never taken for degrees because it looks large (the range check of params.py says
+"angles are in radians"). ``body.head`` (2 links) and ``body.arm`` (4 links) are lists of tables
+with ``name``, ``mass``, ``length`` and ``radius``; a key left out of a link keeps the default link's value.
+
+Motors: ``type = "rs05"`` or ``"rs01"`` starts from :func:`model_gen.params.robstride05` /
+:func:`~model_gen.params.robstride01` and the other fields override those values; without a
+``type`` (or ``type = "custom"``) the motor must give all of its fields (torque_limit,
+velocity_limit, damping, frictionloss, armature), so no friction value is silently zero.
+Without the group the wheel motor is a RobStride 05 and the servo motor a RobStride 01.
+
+Every problem (missing file, TOML/JSON syntax, unknown group or key, wrong type, a value outside
+the physical ranges of params.py) raises :class:`ModelGenError` with one line that starts with
+``robot config FILE:`` and names the key, which the CLI prints as is (exit 2).
+
+TOML needs :mod:`tomllib` (Python 3.11+) or the ``tomli`` backport; without either a TOML file
+is refused in one line (the JSON form needs nothing).
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from model_gen.params import (
+    BallParams,
+    BodyParams,
+    LinkParams,
+    ModelGenError,
+    MotorParams,
+    RobotParams,
+    RollerParams,
+    ServoParams,
+    SolverParams,
+    WheelParams,
+    robstride01,
+    robstride05,
+)
+
+GROUPS: dict[str, type] = {
+    "ball": BallParams,
+    "wheel": WheelParams,
+    "roller": RollerParams,
+    "body": BodyParams,
+    "wheel_motor": MotorParams,
+    "servo_motor": MotorParams,
+    "servo": ServoParams,
+    "solver": SolverParams,
+}
+"""Group name -> the dataclass of model_gen/params.py it fills (the RobotParams field of the same name)."""
+
+TOP_LEVEL = ("name", "notes", "virtual_joint_damping")
+"""Keys allowed outside the groups."""
+
+ANGLES: dict[str, tuple[str, ...]] = {"wheel": ("zenith", "azimuth0")}
+"""Fields in radians; ``FIELD_deg`` gives them in degrees."""
+
+MOTOR_TYPES = {"rs05": robstride05, "rs01": robstride01}
+"""``wheel_motor.type`` / ``servo_motor.type`` -> the function in params.py with that motor's defaults."""
+
+MOTOR_FIELDS = tuple(f.name for f in fields(MotorParams))
+LINK_FIELDS = tuple(f.name for f in fields(LinkParams))
+FORMATS = {".toml": "TOML", ".json": "JSON"}
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """A robot description read from a file: the parameters and where they came from."""
+
+    params: RobotParams
+    path: str
+    sha256: str  # of the file's bytes, as read
+    contents: str  # the file's text, as read
+    name: str | None = None
+    notes: str | None = None
+
+    def provenance(self) -> dict[str, Any]:
+        """The entry a generated model's provenance keeps for its description file."""
+        return {
+            "path": self.path,
+            "sha256": self.sha256,
+            "format": FORMATS.get(Path(self.path).suffix.lower(), "?"),
+            "name": self.name,
+            "notes": self.notes,
+            "contents": self.contents,
+        }
+
+
+def load_robot_config(path: str | Path) -> RobotParams:
+    """The :class:`RobotParams` described by the TOML or JSON file ``path`` (module docstring)."""
+    return read_robot_config(path).params
+
+
+def read_robot_config(path: str | Path) -> RobotConfig:
+    """Read, parse and check the description file ``path``; the parameters with the file's sha256 and text."""
+    source = f"robot config {path}"
+    p = Path(path)
+    fmt = FORMATS.get(p.suffix.lower())
+    if fmt is None:
+        raise ModelGenError(f"{source}: unknown format {p.suffix or '(no suffix)'!r}; name it .toml or .json")
+    if p.is_dir():
+        raise ModelGenError(f"{source}: is a directory, not a file")
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise ModelGenError(f"{source}: no such file") from None
+    except OSError as exc:
+        raise ModelGenError(f"{source}: cannot read it ({exc.strerror or exc})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ModelGenError(f"{source}: not UTF-8 text (byte {exc.start})") from None
+    data = _parse_toml(text, source) if fmt == "TOML" else _parse_json(text, source)
+    params = robot_params_from_dict(data, source=source)
+    name, notes = data.get("name"), data.get("notes")
+    if isinstance(notes, list):
+        notes = "\n".join(notes)
+    return RobotConfig(params, str(path), hashlib.sha256(raw).hexdigest(), text, name, notes)
+
+
+def _parse_toml(text: str, source: str) -> dict[str, Any]:
+    try:
+        import tomllib as toml
+    except ModuleNotFoundError:  # Python 3.10
+        try:
+            import tomli as toml  # the backport, same API
+        except ModuleNotFoundError:
+            raise ModelGenError(
+                f"{source}: reading TOML needs Python 3.11+ (tomllib) or `pip install tomli`; "
+                "or write the description as JSON"
+            ) from None
+    try:
+        return toml.loads(text)
+    except toml.TOMLDecodeError as exc:
+        raise ModelGenError(f"{source}: not valid TOML: {_one_line(exc)}") from None
+
+
+def _parse_json(text: str, source: str) -> dict[str, Any]:
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ModelGenError(f"{source}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+    if not isinstance(data, dict):
+        raise ModelGenError(f"{source}: the top level must be an object of groups (got {_kind(data)})")
+    return data
+
+
+def robot_params_from_dict(d: Mapping[str, Any], source: str = "robot config") -> RobotParams:
+    """:class:`RobotParams` from a description already parsed into nested dicts (``source`` starts every error)."""
+    if not isinstance(d, Mapping):
+        raise ModelGenError(f"{source}: the top level must be a table of groups (got {_kind(d)})")
+    for key, value in d.items():
+        if key in GROUPS:
+            if not isinstance(value, Mapping):
+                raise ModelGenError(
+                    f"{source}: {key} must be a table of {key} fields (got {_kind(value)} {_show(value)})"
+                )
+        elif key == "name" and not isinstance(value, str):
+            raise ModelGenError(f"{source}: name must be a string (got {_kind(value)} {_show(value)})")
+        elif key == "notes" and not (
+            isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str) for v in value))
+        ):
+            raise ModelGenError(f"{source}: notes must be a string or a list of strings (got {_kind(value)})")
+        elif key not in GROUPS and key not in TOP_LEVEL:
+            options = [*GROUPS, *TOP_LEVEL]
+            raise ModelGenError(
+                f"{source}: {key!r} is not a group or top-level key{_did_you_mean(key, options)} "
+                f"(groups: {', '.join(GROUPS)}; top level: {', '.join(TOP_LEVEL)})"
+            )
+    base = RobotParams()
+    kw: dict[str, Any] = {}
+    for group, cls in GROUPS.items():
+        if group not in d:
+            continue
+        try:
+            if cls is MotorParams:
+                kw[group] = _motor(d[group], group, source)
+            else:
+                kw[group] = _group(d[group], group, getattr(base, group), source)
+        except ModelGenError as exc:
+            raise _in_file(exc, group, source) from None
+    if "virtual_joint_damping" in d:
+        kw["virtual_joint_damping"] = _number(d["virtual_joint_damping"], "virtual_joint_damping", source)
+    try:
+        return replace(base, **kw)
+    except ModelGenError as exc:
+        raise _in_file(exc, "", source) from None
+
+
+# --- one group ------------------------------------------------------------------------------------------------------
+def _field_list(group: str, names: tuple[str, ...]) -> str:
+    angles = ANGLES.get(group, ())
+    return ", ".join(f"{n} (or {n}_deg)" if n in angles else n for n in names)
+
+
+def _did_you_mean(key: str, options: list[str] | tuple[str, ...]) -> str:
+    close = difflib.get_close_matches(key, list(options), n=1, cutoff=0.6)
+    return f", did you mean {close[0]}?" if close else ""
+
+
+def _values(
+    table: Mapping[str, Any], group: str, names: tuple[str, ...], source: str, extra: tuple[str, ...] = ()
+) -> dict[str, Any]:
+    """The table's entries by field name, degrees converted; unknown keys refused (``extra``: keys taken
+    out before, named in that error)."""
+    angles = ANGLES.get(group, ())
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        field_ = key[:-4] if key.endswith("_deg") else key
+        if key.endswith("_deg") and field_ in angles:
+            if field_ in table:
+                raise ModelGenError(f"{source}: {group}.{field_} and {group}.{key} both given; give one of them")
+            out[field_] = math.radians(_number(value, f"{group}.{key}", source))
+            continue
+        if key.endswith("_deg") and field_ in names:
+            raise ModelGenError(
+                f"{source}: {group}.{key}: {field_} is not an angle; give it in SI units as {group}.{field_}"
+            )
+        if key not in names:
+            options = [*extra, *names, *(f"{a}_deg" for a in angles)]
+            raise ModelGenError(
+                f"{source}: {group}.{key} is not a {group} field{_did_you_mean(key, options)} "
+                f"(fields: {_field_list(group, (*extra, *names))})"
+            )
+        out[key] = value
+    return out
+
+
+def _group(table: Mapping[str, Any], group: str, default: Any, source: str) -> Any:
+    names = tuple(f.name for f in fields(default))
+    given = _values(table, group, names, source)
+    kw = {k: _typed(v, getattr(default, k), f"{group}.{k}", source) for k, v in given.items()}
+    try:
+        return replace(default, **kw)
+    except ModelGenError as exc:  # a range check of params.py; say so when the value came in degrees
+        msg = str(exc)
+        for a in ANGLES.get(group, ()):
+            if msg.startswith(f"{group}.{a}=") and f"{a}_deg" in table:
+                raise ModelGenError(f"{msg} (given as {group}.{a}_deg = {_show(table[a + '_deg'])})") from None
+            if msg.startswith(f"{group}.{a}="):
+                raise ModelGenError(f"{msg}; give degrees as {group}.{a}_deg") from None
+        raise
+
+
+def _motor(table: Mapping[str, Any], group: str, source: str) -> MotorParams:
+    table = dict(table)
+    kind = table.pop("type", "custom")
+    if not isinstance(kind, str) or kind not in (*MOTOR_TYPES, "custom"):
+        raise ModelGenError(
+            f"{source}: {group}.type={_show(kind)} is not a motor type (types: {', '.join(MOTOR_TYPES)}, custom)"
+        )
+    given = _values(table, group, MOTOR_FIELDS, source, extra=("type",))
+    kw = {k: _number(v, f"{group}.{k}", source) for k, v in given.items()}
+    if kind == "custom":
+        missing = [f for f in MOTOR_FIELDS if f not in kw]
+        if missing:
+            raise ModelGenError(
+                f"{source}: {group}: a custom motor needs {', '.join(f'{group}.{f}' for f in missing)} "
+                f'(or type = "rs05" / "rs01" for RobStride defaults)'
+            )
+        return MotorParams(**kw)
+    return MOTOR_TYPES[kind](**kw)
+
+
+# --- values ---------------------------------------------------------------------------------------------------------
+def _kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, (list, tuple)):
+        return "a list"
+    return type(value).__name__
+
+
+def _show(value: Any) -> str:
+    text = json.dumps(value, default=str) if not isinstance(value, float) else f"{value:g}"
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _number(value: Any, key: str, source: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ModelGenError(f"{source}: {key} must be a number (got {_kind(value)} {_show(value)})")
+    return float(value)
+
+
+def _typed(value: Any, default: Any, key: str, source: str) -> Any:
+    """``value`` as the type of the field's ``default`` value, or a one-line error naming ``key``."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ModelGenError(f"{source}: {key} must be true or false (got {_kind(value)} {_show(value)})")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
+            raise ModelGenError(f"{source}: {key} must be an integer (got {_kind(value)} {_show(value)})")
+        return int(value)
+    if isinstance(default, float):
+        return _number(value, key, source)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ModelGenError(f"{source}: {key} must be a string (got {_kind(value)} {_show(value)})")
+        return value
+    if isinstance(default, tuple) and default and isinstance(default[0], LinkParams):
+        return _links(value, default, key, source)
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)) or len(value) != len(default):
+            raise ModelGenError(
+                f"{source}: {key} must be a list of {len(default)} numbers (got {_kind(value)} {_show(value)})"
+            )
+        return tuple(_number(v, f"{key}[{i}]", source) for i, v in enumerate(value))
+    raise ModelGenError(f"{source}: {key} cannot be set from a description file")  # pragma: no cover
+
+
+def _links(value: Any, default: tuple[LinkParams, ...], key: str, source: str) -> tuple[LinkParams, ...]:
+    """``body.head`` / ``body.arm``: a list of link tables, each key left out kept from the default link."""
+    if not isinstance(value, (list, tuple)) or len(value) != len(default):
+        raise ModelGenError(
+            f"{source}: {key} must be a list of {len(default)} link tables ({', '.join(LINK_FIELDS)}) "
+            f"(got {_kind(value)}{f' of {len(value)}' if isinstance(value, (list, tuple)) else ''})"
+        )
+    out = []
+    for i, (table, base) in enumerate(zip(value, default)):
+        where = f"{key}[{i}]"
+        if not isinstance(table, Mapping):
+            raise ModelGenError(f"{source}: {where} must be a table with {', '.join(LINK_FIELDS)} (got {_kind(table)})")
+        kw: dict[str, Any] = {}
+        for k, v in table.items():
+            if k not in LINK_FIELDS:
+                raise ModelGenError(
+                    f"{source}: {where}.{k} is not a link field{_did_you_mean(k, LINK_FIELDS)} "
+                    f"(fields: {', '.join(LINK_FIELDS)})"
+                )
+            kw[k] = _typed(v, getattr(base, k), f"{where}.{k}", source)
+        try:
+            out.append(replace(base, **kw))
+        except ModelGenError as exc:
+            name = kw.get("name", base.name)
+            msg = str(exc)
+            raise ModelGenError(f"{where}.{msg[len(name) + 1 :]}" if msg.startswith(f"{name}.") else msg) from None
+    return tuple(out)
+
+
+def _in_file(exc: ModelGenError, group: str, source: str) -> ModelGenError:
+    """A range error of params.py as a description-file error: the file first, the owner as the group."""
+    msg = str(exc)
+    if msg.startswith(f"{source}:"):
+        return exc
+    if group and msg.startswith("motor.") and group.endswith("_motor"):  # MotorParams names itself "motor"
+        msg = group + msg[len("motor") :]
+    return ModelGenError(f"{source}: {msg}")
+
+
+def _one_line(exc: Exception) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
