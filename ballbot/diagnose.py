@@ -1,4 +1,10 @@
-"""``ballbot diagnose RECORDING [--fit FIT.json] [--json REPORT] [--plots DIR] [--write-model OUT.xml]``."""
+"""``ballbot diagnose RECORDING [--fit FIT.json] [--json REPORT] [--plots DIR] [--write-model OUT.xml]``.
+
+A motor recording (one motor on a bench) goes to the motor diagnosis; a robot recording (the whole
+robot balancing: ``tau_cmd_k``/``q_k``/``qd_k`` per wheel, IMU, ...), or any recording with
+``--robot`` or ``--columns``, goes to the robot diagnosis against ``--model`` (or the robot generated
+from ``--robot-config`` / ``--fit``, default the asRoBallet robot).
+"""
 
 from __future__ import annotations
 
@@ -11,15 +17,34 @@ from ballbot.paths import output_dir, output_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("recordings", nargs="+", metavar="RECORDING", help="CSV or MCAP recording(s) of one motor")
+    p.add_argument(
+        "recordings",
+        nargs="+",
+        metavar="RECORDING",
+        help="CSV or MCAP recording(s) of one motor, or one robot recording",
+    )
     p.add_argument("--fit", metavar="FIT.json", help="fit report whose J, Dc, Dv start the baseline")
     p.add_argument("--json", metavar="REPORT", help="write the diagnosis report (JSON) here")
     p.add_argument("--plots", metavar="DIR", help="write PNG plots here")
     p.add_argument(
-        "--write-model", metavar="OUT.xml", help="write the improved bench-rig MJCF and confirm it in MuJoCo"
+        "--write-model",
+        metavar="OUT.xml",
+        help="write the improved MJCF (the bench rig; the robot for a robot recording) and confirm it",
     )
     p.add_argument("--motor", help="diagnose this motor (default: the only one)")
     p.add_argument("--holdout", type=float, default=0.3, metavar="FRACTION", help="time-split hold-out (default 0.3)")
+    r = p.add_argument_group("robot recordings")
+    r.add_argument(
+        "--robot", action="store_true", help="the recording is of the whole robot (found by itself otherwise)"
+    )
+    r.add_argument("--model", metavar="MODEL.xml", help="robot MJCF to diagnose against (default: the generated robot)")
+    r.add_argument(
+        "--robot-config", metavar="FILE", help="generate the robot to diagnose against from this description"
+    )
+    r.add_argument("--columns", metavar="MAP.json", help="column map of a foreign robot log (names, scale, sign)")
+    r.add_argument(
+        "--horizon", type=float, default=None, metavar="S", help="prediction horizon after each restart [s] (0.25)"
+    )
 
 
 def format_report(r: dict) -> str:
@@ -77,7 +102,129 @@ def format_report(r: dict) -> str:
     return "\n".join(lines)
 
 
+def _is_robot(args: argparse.Namespace) -> bool:
+    from sysid.recording.robot import is_robot_recording
+
+    if args.robot or args.columns or args.model or args.robot_config:
+        return True
+    return len(args.recordings) == 1 and is_robot_recording(args.recordings[0])
+
+
+def format_robot_report(r: dict) -> str:
+    b, imp = r["baseline"], r["improved"]
+    lines = [f"verdict: {r['verdict']}"]
+    p = r["prediction"]
+    lines.append(
+        f"prediction from measured states: {p['restarts']} restarts ({p['restarts_heldout']} held out), horizon "
+        f"{p['horizon_s']:g} s; error / floor {b['excess']:.2f} nominal -> {imp['excess']:.2f}"
+    )
+    lines.append(
+        "held-out NRMSE per signal (nominal -> improved): "
+        + ", ".join(f"{k} {v:.3f}->{imp['heldout_nrmse'][k]:.3f}" for k, v in b["heldout_nrmse"].items())
+    )
+    for i, f in enumerate(r["findings"], 1):
+        params = ", ".join(f"{k}={v:.4g} {f['units'][k]}" for k, v in f["params"].items())
+        lines.append(
+            f"finding {i}: {f['effect']} ({params})  held-out cost {f['heldout_cost_before']:.4g} -> "
+            f"{f['heldout_cost_after']:.4g}"
+        )
+        lines.append(f"    in MJCF: {f['mjcf']}")
+        for alt in f["evidence"].get("indistinguishable_from", []):
+            t_alt = alt["paired_t_vs_finding"]
+            lines.append(f"    as well explained by {alt['effect']} (paired t {t_alt:.1f}): {alt['tell_apart']}")
+    for f in r.get("partial_findings", []):
+        lines.append(f"partial (does not explain the mismatch): {f['effect']} {f['params']}")
+    mm = r["mismatch"]
+    if r["verdict"] != "no_missing_physics":
+        sig = ", ".join(f"{s['signal']} x{s['excess']:.1f}" for s in mm["signals"][:3])
+        where = ", ".join(f"{a:.1f}-{b:.1f}" for a, b in mm["t_ranges"][:5]) + (
+            " ..." if len(mm["t_ranges"]) > 5 else ""
+        )
+        lines.append(f"mismatch: signals {sig}; t {where or 'none singled out'} s")
+        worst = sorted(mm["regimes"].items(), key=lambda kv: -kv[1]["excess_before"])[:3]
+        lines.append("    regimes: " + ", ".join(f"{k} x{v['excess_before']:.1f}" for k, v in worst))
+    for n in r["not_tested"]:
+        lines.append(f"not tested: {n['effect']}: {n['reason']}")
+    w = r.get("written_model")
+    if w:
+        lines.append(
+            f"written model {w['model']}: held-out cost {w['heldout_cost_nominal']:.4g} nominal -> "
+            f"{w['heldout_cost_improved']:.4g} improved (same {w['restarts_heldout']} restarts)"
+        )
+    lines.append(f"diagnosis took {r['wall_s']:.1f} s")
+    return "\n".join(lines)
+
+
+def run_robot(args: argparse.Namespace) -> int:
+    from model_gen.robot_diagnosis import RobotDiagnosisOptions, diagnose_robot
+    from model_gen.robot_diagnosis.effects import RobotDiagnosisError
+    from model_gen.robot_diagnosis.model import confirm_written, load_spec, split_delays, write_improved
+    from sysid.provenance import provenance, sha256_file
+    from sysid.recording.robot import load_robot_recording
+
+    if len(args.recordings) != 1:
+        raise RobotDiagnosisError("the robot diagnosis takes one robot recording")
+    if sum(x is not None for x in (args.model, args.robot_config, args.fit)) > 1:
+        raise RobotDiagnosisError("give one of --model, --robot-config, --fit")
+    if args.horizon is not None and not 0.05 <= args.horizon <= 1.0:
+        raise RobotDiagnosisError(f"--horizon must be within [0.05, 1.0] s, got {args.horizon}")
+    output_file(args.json, "--json")
+    output_dir(args.plots, "--plots")
+    output_file(args.write_model, "--write-model")
+    rec = load_robot_recording(args.recordings[0], columns=args.columns)
+    for message in rec.warnings:
+        warn("ballbot diagnose", message)
+    inputs = [{"path": rec.source, "sha256": rec.sha256}]
+    if args.fit:
+        import tempfile
+
+        from model_gen.identified import generate
+
+        with tempfile.TemporaryDirectory(prefix="ballbot_diag_") as tmp:
+            path, _info = generate(args.fit, out=Path(tmp) / "robot.xml", speed_seconds=0.0)
+            spec, _src = load_spec(path)
+        src = {"model": "generated from fit report", "fit": args.fit}
+        inputs.append({"fit_report": args.fit, "sha256": sha256_file(args.fit)})
+    elif args.robot_config:
+        from model_gen.robot_config import read_robot_config
+
+        cfg = read_robot_config(args.robot_config)
+        spec, src = load_spec(None, cfg.params)
+        inputs.append({"robot_config": args.robot_config, "sha256": cfg.sha256})
+    else:
+        spec, src = load_spec(args.model)
+        if args.model:
+            inputs.append({"model": args.model, "sha256": src["sha256"]})
+    m, base_path = split_delays(spec)
+    options = RobotDiagnosisOptions(base_path=base_path, **({"horizon_s": args.horizon} if args.horizon else {}))
+    report, internals = diagnose_robot(rec, m, options)
+    report["model"] = src
+    report["warnings"] = list(rec.warnings)
+    report["provenance"] = provenance(inputs, {"horizon_s": options.horizon_s, "columns": args.columns})
+    if args.write_model:
+        out, notes = write_improved(spec, report, args.write_model, {"recording": inputs[0]})
+        report["written_model"] = confirm_written(
+            out, m, base_path, report, rec, internals["windows"], internals["test"], internals["scales"]
+        )
+        report["written_model"]["changes"] = notes
+    print(format_robot_report(report))
+    if args.plots:
+        from model_gen.robot_diagnosis.plots import robot_diagnosis_plots
+
+        paths = robot_diagnosis_plots(report, internals, rec, args.plots)
+        print("plots: " + ", ".join(str(p) for p in paths))
+    if args.json:
+        from sysid.output import jsonable
+
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(jsonable(report), indent=2) + "\n")
+        print(f"diagnosis report: {args.json}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if _is_robot(args):
+        return run_robot(args)
     from sysid.diagnosis.selection import diagnose
     from sysid.errors import FitError
     from sysid.fit.batch import group_by_motor

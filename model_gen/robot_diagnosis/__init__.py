@@ -1,0 +1,25 @@
+"""Robot-level sim-vs-real diagnosis: predict a balancing recording from measured states, locate where the
+roller-level model misses, and name, fit and write the physics it leaves out.
+
+Modules: ``predict`` (restarts from sensors, batched rollouts), ``effects`` (the robot vocabulary and how
+each effect lands in the model and the MJCF), ``fit`` (least squares over restarts), ``floor`` (the error a
+correct model still shows), ``diagnose`` (selection, verdict, report), ``model`` (the model to diagnose
+against, the improved model written), ``plots``.
+"""
+
+from model_gen.robot_diagnosis.diagnose import RobotDiagnosisOptions, diagnose_robot
+from model_gen.robot_diagnosis.effects import EFFECT_BY_NAME, ROBOT_EFFECTS, RobotDiagnosisError, RobotEffect
+from model_gen.robot_diagnosis.predict import CommandSensorPath, RestModel, make_windows, predict
+
+__all__ = [
+    "EFFECT_BY_NAME",
+    "ROBOT_EFFECTS",
+    "CommandSensorPath",
+    "RestModel",
+    "RobotDiagnosisError",
+    "RobotDiagnosisOptions",
+    "RobotEffect",
+    "diagnose_robot",
+    "make_windows",
+    "predict",
+]

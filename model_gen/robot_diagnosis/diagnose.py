@@ -1,0 +1,516 @@
+"""The robot diagnosis: where the model's prediction of a balancing recording misses, and which physics explains it.
+
+1. Restarts every ``stride`` seconds; the held-out restarts are the last 30 % of each time block.
+2. The nominal model's prediction error per signal, against the model-consistent floor
+   (:mod:`model_gen.robot_diagnosis.floor`): the excess says whether there is a mismatch.
+3. Located: restarts whose error stands out (time ranges), regimes (turning, accelerating,
+   standing, high tilt, fast wheels) and signals.
+4. Candidates (:data:`ROBOT_EFFECTS`) that the recording can test are screened by one
+   Gauss-Newton step on the training restarts; the best few are fitted fully; the one with the
+   largest held-out gain is accepted if the gain is at least MIN_GAIN of the current error and
+   consistent across restarts (paired t over held-out restarts >= MIN_T). Forward selection
+   repeats with the accepted effects refitted jointly, up to MAX_EFFECTS.
+5. Verdict: ``explained`` when the effects bring the held-out error to the floor,
+   ``no_missing_physics`` when there was no excess and no effect was accepted, ``unexplained``
+   otherwise (the mismatch stays located; accepted effects are listed as partial).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from model_gen.robot import wheel_ball_normal_force
+from model_gen.robot_diagnosis.effects import (
+    ROBOT_EFFECTS,
+    Excitation,
+    RobotDiagnosisError,
+    RobotEffect,
+    apply_effects,
+)
+from model_gen.robot_diagnosis.fit import (
+    EffectFit,
+    Scales,
+    cost,
+    fit_effects,
+    residual_vector,
+    signal_errors,
+    window_costs,
+)
+from model_gen.robot_diagnosis.floor import consistency_floor, estimate_sensor_noise
+from model_gen.robot_diagnosis.predict import (
+    SIGNAL_UNITS,
+    CommandSensorPath,
+    Prediction,
+    RestModel,
+    Windows,
+    make_windows,
+    predict,
+)
+from sysid.recording.robot import RobotRecording
+
+HORIZON_S = 0.25  # s, prediction horizon after each restart
+MAX_RESTARTS = 160  # restarts per recording (the stride grows with the duration)
+MIN_STRIDE_S = 0.2  # s
+HELDOUT_FRACTION = 0.3  # last share of each time block held out
+BLOCK_S = 10.0  # s, length of a time block (at least 2 blocks when the recording allows)
+SCREEN_KEEP = 3  # candidates fitted fully after screening
+MIN_GAIN = 0.08  # held-out error reduction an effect must bring, share of the current error
+MIN_T = 3.0  # paired t of the log error ratio over held-out restarts
+TIE_T = 2.0  # a runner-up closer than this to the accepted effect is reported as indistinguishable
+MAX_EFFECTS = 3
+EXCESS_LIMIT = 1.6  # nominal error / floor above which the prediction misses
+EXPLAINED_EXCESS = 1.6  # error / floor after the findings for ``explained``
+TELL_APART = {
+    frozenset(("torso_com_offset", "imu_mount_tilt")): (
+        "in balancing both shift the measured equilibrium tilt alike (offset ~ CoM height x tilt); turns in place "
+        "at >= 1 rad/s for 10 s or more show the IMU's yaw cross-talk, and a level stand reading of the IMU "
+        "measures its mounting directly"
+    ),
+    frozenset(("torso_com_offset", "gyro_bias")): "a stand-still reading of the gyro measures its bias directly",
+    frozenset(("imu_mount_tilt", "gyro_bias")): "a stand-still reading of the gyro measures its bias directly",
+}
+EVENT_FACTOR = 15.0  # a restart whose nominal error exceeds this times the median one holds an isolated event
+LOCATE_FACTOR = 3.0  # a restart stands out when its error exceeds this times the floor's median
+
+
+@dataclass(frozen=True)
+class RobotDiagnosisOptions:
+    horizon_s: float = HORIZON_S
+    stride_s: float | None = None  # s between restarts (default: duration / MAX_RESTARTS, >= MIN_STRIDE_S)
+    nthread: int = 2
+    effects: tuple[RobotEffect, ...] = ROBOT_EFFECTS
+    seed: int = 0
+    base_path: CommandSensorPath = CommandSensorPath()  # the model's own command path (a wheel delay it had)
+
+
+def split_restarts(rec: RobotRecording, windows: Windows) -> np.ndarray:
+    """Held-out mask: in each time block of ~BLOCK_S the restarts in its last HELDOUT_FRACTION."""
+    t0, T = float(rec.t[0]), float(rec.t[-1] - rec.t[0])
+    nb = int(np.clip(round(T / BLOCK_S), 2 if T >= 20 else 1, 8))
+    L = T / nb
+    ts = rec.t[windows.start] - t0
+    pos = (ts % L) / L
+    return pos >= 1.0 - HELDOUT_FRACTION
+
+
+def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
+    """What the recording shows (see :class:`Excitation`), from the sensors and the model's rest forces."""
+    from model_gen.state import upright_data
+
+    dt = np.diff(rec.t)
+    dts = np.append(dt, np.median(dt))
+    wz = np.abs(rec.gyro[:, 2])
+    if rec.vxy is not None:
+        v = rec.vxy
+    elif rec.xy is not None:
+        v = np.gradient(rec.xy, rec.t, axis=0)
+    else:  # from the wheel rates: the mean wheel surface speed over the ball (a lower bound)
+        v = np.zeros((len(rec.t), 2))
+        v[:, 0] = np.abs(rec.qd).mean(axis=1) * 0.05
+    speed = np.linalg.norm(v, axis=1)
+    k = max(1, int(round(0.1 / float(np.median(dt)))))
+    vs = np.stack([np.convolve(v[:, i], np.ones(k) / k, mode="same") for i in range(2)], axis=1)
+    acc = np.linalg.norm(np.gradient(vs, rec.t, axis=0), axis=1)
+    d = upright_data(rm.m, rm.idx)
+    n_wheel = max(wheel_ball_normal_force(rm.m, d) / len(rm.idx.wheel_joints), 1e-6)
+    r_wheel = _wheel_radius(rm)
+    tau = np.abs(rec.tau_cmd)
+    return Excitation(
+        duration=float(rec.t[-1] - rec.t[0]),
+        max_yaw_rate=float(np.percentile(wz, 95)),
+        turning_s=float(np.sum(dts[wz > 0.3])),
+        max_speed=float(np.percentile(speed, 95)),
+        moving_s=float(np.sum(dts[speed > 0.05])),
+        floor_demand=float(np.percentile(acc, 99.5) / 9.81),
+        wheel_demand=float(np.percentile(tau, 99.5) / r_wheel / n_wheel),
+        torque_rms=float(np.sqrt(np.mean(tau**2))),
+    )
+
+
+def _wheel_radius(rm: RestModel) -> float:
+    """Distance from the wheel axis to its contact with the ball at rest [m]."""
+    m, idx = rm.m, rm.idx
+    d = mujoco.MjData(m)
+    d.qpos[:] = rm.rest_qpos
+    mujoco.mj_forward(m, d)
+    j = idx.wheel_joints[0]
+    body = int(m.jnt_bodyid[j])
+    c = d.xpos[idx.ball]
+    axis_pt = d.xanchor[j]
+    ax = d.xaxis[j]
+    # the contact lies on the ball surface toward the wheel
+    to_wheel = d.xpos[body] - c
+    p = c + idx.ball_radius * to_wheel / np.linalg.norm(to_wheel)
+    rel = p - axis_pt
+    return float(np.linalg.norm(rel - ax * (rel @ ax)))
+
+
+@dataclass
+class Scored:
+    """A model variant scored on the restarts."""
+
+    effects: tuple[RobotEffect, ...]
+    values: dict[str, dict[str, float]]
+    fit: EffectFit | None
+    prediction: Prediction  # on all restarts
+    train_cost: float
+    test_cost: float
+
+
+def _score(rm, rec, windows, scales, test, effects, values, base_path=None) -> Scored:
+    m, path = apply_effects(rm.m, rm.idx, effects, values, base_path)
+    p = predict(rm, [m], [path], rec, windows)[0]
+    return Scored(effects, values, None, p, cost(p, scales, ~test), cost(p, scales, test))
+
+
+def _screen(
+    rm, rec, wtr, scales, base: Scored, candidates: Sequence[RobotEffect], base_path=None
+) -> list[tuple[float, RobotEffect]]:
+    """Train-cost gain of one Gauss-Newton step per candidate (from nominal, on top of ``base``), best first."""
+    m_b, path_b = apply_effects(rm.m, rm.idx, base.effects, base.values, base_path)
+    models, paths, info = [m_b], [path_b], []
+    for e in candidates:
+        nom = e.nominal(rm.m, rm.idx)
+        x0 = np.array([nom[p.name] for p in e.params])
+        typ = np.array([p.typical for p in e.params])
+        lo = np.array([p.lower for p in e.params])
+        hi = np.array([p.upper for p in e.params])
+        h = 0.1 * typ
+        h = np.where(x0 + h > hi, -h, h)
+        for i in range(len(x0)):
+            xi = x0.copy()
+            xi[i] += h[i]
+            mm, pp = apply_effects(m_b, rm.idx, (e,), {e.name: dict(zip(e.names, xi))}, path_b)
+            models.append(mm)
+            paths.append(pp)
+        info.append((e, x0, h, lo, hi))
+    preds = predict(rm, models, paths, rec, wtr)
+    f0 = residual_vector(preds[0], scales).ravel()
+    steps, k = [], 1
+    for e, x0, h, lo, hi in info:
+        J = np.stack([(residual_vector(preds[k + i], scales).ravel() - f0) / h[i] for i in range(len(x0))], axis=1)
+        k += len(x0)
+        dx = np.linalg.lstsq(J, -f0, rcond=None)[0]
+        steps.append((e, np.clip(x0 + dx, lo, hi)))
+    models2, paths2 = [], []
+    for e, x in steps:
+        mm, pp = apply_effects(m_b, rm.idx, (e,), {e.name: dict(zip(e.names, x))}, path_b)
+        models2.append(mm)
+        paths2.append(pp)
+    preds2 = predict(rm, models2, paths2, rec, wtr)
+    c0 = float(np.sum(f0**2))
+    gains = [(1.0 - float(np.sum(residual_vector(p, scales) ** 2)) / c0, e) for (e, _), p in zip(steps, preds2)]
+    return sorted(gains, key=lambda g: -g[0])
+
+
+def _paired_t(before: np.ndarray, after: np.ndarray) -> float:
+    """Paired t of the per-restart log cost ratio (scale-free: a few violent restarts do not dominate)."""
+    d = np.log(np.maximum(before, 1e-300)) - np.log(np.maximum(after, 1e-300))
+    if len(d) < 3:
+        return 0.0
+    se = float(np.std(d, ddof=1)) / np.sqrt(len(d))
+    return float(np.mean(d) / se) if se > 0 else (np.inf if np.mean(d) > 0 else 0.0)
+
+
+def diagnose_robot(
+    rec: RobotRecording, m: mujoco.MjModel, options: RobotDiagnosisOptions | None = None
+) -> tuple[dict, dict]:
+    """Diagnose ``rec`` against model ``m``: (report, internals for plots and --write-model)."""
+    o = options or RobotDiagnosisOptions()
+    t_start = time.perf_counter()
+    if m.nhistory:
+        raise RobotDiagnosisError(
+            "the compiled model has actuator or sensor delays; pass it through model.split_delays "
+            "(the delay then travels on the command path)"
+        )
+    rm = RestModel.build(m, o.nthread)
+    T = float(rec.t[-1] - rec.t[0])
+    stride = o.stride_s or max(MIN_STRIDE_S, T / MAX_RESTARTS)
+    windows = make_windows(rec, o.horizon_s, stride)
+    if len(windows.start) < 10:
+        raise RobotDiagnosisError(
+            f"the recording gives {len(windows.start)} restarts of {o.horizon_s:g} s; it needs at least 10 "
+            f"(record at least {10 * stride + o.horizon_s:.0f} s of balancing)"
+        )
+    bp = o.base_path
+    # isolated events (a push, a collision: an external force no model effect predicts) leave the fit and the
+    # scores and are reported on their own
+    first = _nominal(rm, rec, windows, bp)
+    wc_first = window_costs(first, Scales.from_prediction(first))
+    events = wc_first > EVENT_FACTOR * float(np.median(wc_first))
+    event_ranges = _t_ranges(rec, windows, events)
+    windows = windows.subset(~events)
+    test = split_restarts(rec, windows)
+    wtr = windows.subset(~test)
+    nominal = _score(rm, rec, windows, Scales.from_prediction(first), test, (), {}, bp)
+    scales = Scales.from_prediction(nominal.prediction)
+    noise = estimate_sensor_noise(rec)
+    exc = excitation(rm, rec)
+
+    tested, not_tested = [], []
+    for e in o.effects:
+        reason = e.excitation(exc)
+        (not_tested.append({"effect": e.name, "reason": reason}) if reason else tested.append(e))
+
+    current = nominal
+    accepted: list[dict] = []
+    screened_log = []
+    while len(current.effects) < MAX_EFFECTS:
+        pool = [e for e in tested if e not in current.effects]
+        if not pool:
+            break
+        screened = _screen(rm, rec, wtr, scales, current, pool, bp)
+        screened_log.append([{"effect": e.name, "train_gain_one_step": round(g, 4)} for g, e in screened])
+        if screened[0][0] < 0.5 * MIN_GAIN:
+            break
+        fitted = []
+        for g, e in screened[:SCREEN_KEEP]:
+            if g <= 0.0:
+                continue
+            effects = (*current.effects, e)
+            f = fit_effects(rm, rec, wtr, scales, effects, start=current.values, base=(rm.m, bp), nthread=o.nthread)
+            s = _score(rm, rec, windows, scales, test, effects, f.values, bp)
+            s.fit = f
+            fitted.append(s)
+        if not fitted:
+            break
+        fitted.sort(key=lambda s: s.test_cost)
+        best = fitted[0]
+        wc_cur, wc_best = window_costs(current.prediction, scales)[test], window_costs(best.prediction, scales)[test]
+        gain = 1.0 - best.test_cost / current.test_cost
+        t_val = _paired_t(wc_cur, wc_best)
+        if gain < MIN_GAIN or t_val < MIN_T:
+            break
+        alternatives = []
+        for s in fitted[1:]:
+            t_alt = _paired_t(window_costs(s.prediction, scales)[test], wc_best)
+            if t_alt < TIE_T and 1.0 - s.test_cost / current.test_cost >= MIN_GAIN:
+                e = s.effects[-1]
+                alternatives.append(
+                    {
+                        "effect": e.name,
+                        "params": s.values[e.name],
+                        "heldout_cost": s.test_cost,
+                        "paired_t_vs_finding": t_alt,
+                        "tell_apart": TELL_APART.get(frozenset((e.name, best.effects[-1].name)), ""),
+                    }
+                )
+        accepted.append(
+            {
+                "effect": best.effects[-1].name,
+                "heldout_gain": gain,
+                "paired_t": t_val,
+                "indistinguishable_from": alternatives,
+            }
+        )
+        current = best
+
+    floor_nom = consistency_floor(rm, rm.m, bp, rec, windows, scales, noise, seed=o.seed)
+    # the excess over the floor on every restart (the floor's restarts are not the held-out ones)
+    floor_cost = cost(floor_nom, scales)
+    excess0 = cost(nominal.prediction, scales) / floor_cost
+    excess1 = cost(current.prediction, scales) / floor_cost
+    if not current.effects:
+        verdict = "no_missing_physics" if excess0 < EXCESS_LIMIT else "unexplained"
+    else:
+        verdict = "explained" if excess1 < max(EXPLAINED_EXCESS, 0.3 * excess0) else "unexplained"
+
+    report = _report(
+        rec,
+        rm,
+        o,
+        windows,
+        test,
+        scales,
+        nominal,
+        current,
+        accepted,
+        not_tested,
+        screened_log,
+        floor_nom,
+        floor_cost,
+        excess0,
+        excess1,
+        verdict,
+        exc,
+        noise,
+    )
+    report["mismatch"]["events"] = {
+        "t_ranges": event_ranges,
+        "restarts": int(events.sum()),
+        "note": f"restarts with more than {EVENT_FACTOR:g}x the median nominal error (an external push or "
+        "collision no effect predicts): left out of the fit and the scores",
+    }
+    report["wall_s"] = round(time.perf_counter() - t_start, 2)
+    internals = {
+        "rest_model": rm,
+        "windows": windows,
+        "test": test,
+        "nominal": nominal,
+        "final": current,
+        "scales": scales,
+        "floor": floor_nom,
+    }
+    return report, internals
+
+
+def _nominal(rm: RestModel, rec: RobotRecording, windows: Windows, path: CommandSensorPath) -> Prediction:
+    return predict(rm, [rm.m], [path], rec, windows)[0]
+
+
+REGIMES = ("standing", "rolling", "accelerating", "turning", "high_tilt", "fast_wheels")
+
+
+def _regimes(rec: RobotRecording, windows: Windows) -> dict[str, np.ndarray]:
+    """Per restart, which regimes its horizon is in (boolean masks)."""
+    from model_gen.robot_diagnosis.predict import _euler_batch, _mats_from_quats
+
+    kk = windows.start[:, None] + np.arange(windows.horizon + 1)[None, :]
+    wz = np.abs(rec.gyro[kk, 2]).mean(axis=1)
+    eul = _euler_batch(_mats_from_quats(rec.quat))
+    tilt = np.linalg.norm(eul[kk][..., :2], axis=-1).max(axis=1)
+    qd = np.abs(rec.qd[kk]).max(axis=(1, 2))
+    if rec.vxy is not None:
+        v = rec.vxy
+    elif rec.xy is not None:
+        v = np.gradient(rec.xy, rec.t, axis=0)
+    else:
+        v = None
+    if v is not None:
+        speed = np.linalg.norm(v[kk], axis=-1).mean(axis=1)
+        dv = np.linalg.norm(v[kk[:, -1]] - v[kk[:, 0]], axis=-1) / windows.horizon_s
+    else:
+        speed = qd * 0.05
+        dv = np.zeros(len(windows.start))
+    return {
+        "standing": (speed < 0.05) & (wz < 0.1),
+        "rolling": speed >= 0.05,
+        "accelerating": dv > 0.3,
+        "turning": wz > 0.3,
+        "high_tilt": tilt > np.radians(2.0),
+        "fast_wheels": qd > 5.0,
+    }
+
+
+def _t_ranges(rec: RobotRecording, windows: Windows, mask: np.ndarray) -> list[list[float]]:
+    """Merged [t0, t1] ranges [s, recording time] of the flagged restarts' horizons."""
+    out: list[list[float]] = []
+    for k in windows.start[mask]:
+        a, b = float(rec.t[k]), float(rec.t[k + windows.horizon])
+        if out and a <= out[-1][1] + 1e-9:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
+    return [[round(a, 3), round(b, 3)] for a, b in out]
+
+
+def _report(
+    rec,
+    rm,
+    o,
+    windows,
+    test,
+    scales,
+    nominal,
+    final,
+    accepted,
+    not_tested,
+    screened_log,
+    floor,
+    floor_cost,
+    excess0,
+    excess1,
+    verdict,
+    exc,
+    noise,
+) -> dict:
+    from sysid.output import jsonable
+
+    wc_nom = window_costs(nominal.prediction, scales)
+    wc_fin = window_costs(final.prediction, scales)
+    floor_w = float(np.median(window_costs(floor, scales)))
+    flagged = wc_nom > LOCATE_FACTOR * floor_w
+    regimes = _regimes(rec, windows)
+    regime_rows = {}
+    for name, mask in regimes.items():
+        if mask.any():
+            regime_rows[name] = {
+                "restarts": int(mask.sum()),
+                "excess_before": round(float(np.mean(wc_nom[mask]) / floor_cost), 3),
+                "excess_after": round(float(np.mean(wc_fin[mask]) / floor_cost), 3),
+            }
+    floor_sig = signal_errors(floor, scales)
+    nom_sig = signal_errors(nominal.prediction, scales, test)
+    fin_sig = signal_errors(final.prediction, scales, test)
+    signals = sorted(nom_sig, key=lambda s: -nom_sig[s] / max(floor_sig[s], 1e-12))
+    mismatch = {
+        "signals": [
+            {"signal": s, "units": SIGNAL_UNITS[s], "excess": round(nom_sig[s] / max(floor_sig[s], 1e-12), 3)}
+            for s in signals
+        ],
+        "t_ranges": _t_ranges(rec, windows, flagged),
+        "regimes": regime_rows,
+        "restarts_flagged": int(flagged.sum()),
+    }
+    findings = []
+    for i, e in enumerate(final.effects):
+        vals = final.values[e.name]
+        findings.append(
+            {
+                "effect": e.name,
+                "physics": e.physics,
+                "params": {k: float(v) for k, v in vals.items()},
+                "units": {p.name: p.units for p in e.params},
+                "nominal": e.nominal(rm.m, rm.idx),
+                "ci95": final.fit.ci95[e.name] if final.fit else {},
+                "heldout_cost_before": nominal.test_cost,
+                "heldout_cost_after": final.test_cost,
+                "heldout_nrmse_before": nom_sig,
+                "heldout_nrmse_after": fin_sig,
+                "evidence": accepted[i] if i < len(accepted) else {},
+                "mjcf": e.mjcf,
+                "native": e.native,
+            }
+        )
+    report = {
+        "kind": "robot",
+        "verdict": verdict,
+        "baseline": {
+            "heldout_cost": nominal.test_cost,
+            "train_cost": nominal.train_cost,
+            "heldout_nrmse": nom_sig,
+            "excess": excess0,
+        },
+        "improved": {
+            "heldout_cost": final.test_cost,
+            "heldout_nrmse": fin_sig,
+            "excess": excess1,
+            "effects": [e.name for e in final.effects],
+        },
+        "noise_floor": {"cost": floor_cost, "nrmse": floor_sig, "sensor_noise": noise.to_json()},
+        "mismatch": mismatch,
+        "findings": findings if verdict == "explained" else [],
+        "partial_findings": findings if verdict != "explained" else [],
+        "not_tested": not_tested,
+        "screening": screened_log,
+        "prediction": {
+            "horizon_s": o.horizon_s,
+            "horizon_samples": windows.horizon,
+            "restarts": int(len(windows.start)),
+            "restarts_heldout": int(test.sum()),
+            "stride_s": float(np.median(np.diff(rec.t[windows.start]))),
+            "split": f"time blocks of ~{BLOCK_S:g} s, last {HELDOUT_FRACTION:.0%} of each held out",
+        },
+        "excitation": exc.__dict__,
+        "recording": {
+            "duration_s": float(rec.t[-1] - rec.t[0]),
+            "rate_hz": float(1.0 / np.median(np.diff(rec.t))),
+            "timing": getattr(rec, "timing", None),
+        },
+    }
+    return jsonable(report)

@@ -1,0 +1,388 @@
+"""The robot-level vocabulary: physical effects a roller-level robot model can leave out, each with its parameters.
+
+Each effect names its parameters (nominal value read from the model where the model has one,
+bounds, units, a typical size), how it changes a compiled model for the prediction (``on_model``)
+or the command/sensor path (``on_path``), how it lands in the MJCF (``on_spec``, the native element
+in ``mjcf``), and what a recording must contain to test it (``excitation``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+
+import mujoco
+import numpy as np
+
+from model_gen import names as N
+from model_gen.index import RobotIndex
+from model_gen.robot_diagnosis.predict import CommandSensorPath
+from model_gen.rotations import quat_from_mat, rot_from_euler_zyx
+from sysid.errors import BallbotError
+
+
+class RobotDiagnosisError(BallbotError):
+    """A robot diagnosis input cannot be used (model, recording or option)."""
+
+
+@dataclass(frozen=True)
+class RobotParameter:
+    """One fitted parameter: SI units, bounds, and the size a change of it typically has."""
+
+    name: str
+    units: str
+    lower: float
+    upper: float
+    typical: float  # a typical size of the deviation from nominal, for scaling and the effect-size floor
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """What a recording shows, for deciding which effects it can test."""
+
+    duration: float  # s
+    max_yaw_rate: float  # rad/s (gyro z, 95th percentile)
+    turning_s: float  # s with |yaw rate| > 0.3 rad/s
+    max_speed: float  # m/s, ball speed 95th percentile (localisation or wheel rates)
+    moving_s: float  # s with ball speed > 0.05 m/s
+    floor_demand: float  # predicted peak ratio of floor friction force to normal force (friction used)
+    wheel_demand: float  # predicted peak ratio of roller tangential to normal force
+    torque_rms: float  # N m, wheel command rms
+
+
+@dataclass(frozen=True)
+class RobotEffect:
+    """A named physical effect of the whole robot."""
+
+    name: str
+    physics: str
+    params: tuple[RobotParameter, ...]
+    mjcf: str
+    native: bool
+    nominal: Callable[[mujoco.MjModel, RobotIndex], dict[str, float]]
+    on_model: Callable[[mujoco.MjModel, RobotIndex, Mapping[str, float]], None] | None = None
+    on_path: Callable[[CommandSensorPath, Mapping[str, float]], CommandSensorPath] | None = None
+    on_spec: Callable[[mujoco.MjSpec, Mapping[str, float]], list[str]] | None = None
+    excitation: Callable[[Excitation], str | None] = lambda e: None  # reason it is not testable, or None
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.params)
+
+
+def floor_pair(m: mujoco.MjModel, idx: RobotIndex) -> int:
+    """The explicit ball-floor contact pair (the generator writes one, named BALL_FLOOR_PAIR)."""
+    p = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_PAIR, N.BALL_FLOOR_PAIR)
+    if p < 0:
+        raise RobotDiagnosisError(f"model lacks the ball-floor contact pair '{N.BALL_FLOOR_PAIR}'")
+    return p
+
+
+def _spec_pair(spec: mujoco.MjSpec) -> mujoco.MjsPair:
+    for p in spec.pairs:
+        if p.name == N.BALL_FLOOR_PAIR:
+            return p
+    raise RobotDiagnosisError(f"model lacks the ball-floor contact pair '{N.BALL_FLOOR_PAIR}'")
+
+
+def _spec_named(items, name: str, kind: str):
+    for it in items:
+        if it.name == name:
+            return it
+    raise RobotDiagnosisError(f"model lacks {kind} '{name}'")
+
+
+# --- torso centre of mass ---------------------------------------------------------------------------
+
+
+def _com_nominal(m, idx):
+    return {"dx": 0.0, "dy": 0.0}
+
+
+def _com_model(m, idx, v):
+    m.body_ipos[idx.torso, 0] += v["dx"]
+    m.body_ipos[idx.torso, 1] += v["dy"]
+
+
+def _com_spec(spec, v):
+    b = _spec_named(spec.bodies, N.TORSO, "body")
+    b.ipos = [b.ipos[0] + v["dx"], b.ipos[1] + v["dy"], b.ipos[2]]
+    return [f"body {N.TORSO}: inertial pos += ({v['dx']:+.4f}, {v['dy']:+.4f}, 0) m"]
+
+
+# --- ball-floor contact -----------------------------------------------------------------------------
+
+
+def _floor_nominal(k: int, key: str):
+    def nominal(m, idx):
+        return {key: float(m.pair_friction[floor_pair(m, idx), k])}
+
+    return nominal
+
+
+def _floor_model(ks: tuple[int, ...], key: str):
+    def on_model(m, idx, v):
+        p = floor_pair(m, idx)
+        for k in ks:
+            m.pair_friction[p, k] = v[key]
+
+    return on_model
+
+
+def _floor_spec(ks: tuple[int, ...], key: str, label: str):
+    def on_spec(spec, v):
+        p = _spec_pair(spec)
+        f = list(p.friction)
+        for k in ks:
+            f[k] = v[key]
+        p.friction = f
+        return [f"pair {N.BALL_FLOOR_PAIR}: friction[{','.join(map(str, ks))}] ({label}) = {v[key]:.4g}"]
+
+    return on_spec
+
+
+def _needs_turning(e: Excitation) -> str | None:
+    if e.turning_s < 2.0:
+        return (
+            f"the robot turns (|yaw rate| > 0.3 rad/s) for {e.turning_s:.1f} s only; record turns in place at "
+            "0.5-1 rad/s for a few seconds"
+        )
+    return None
+
+
+def _needs_floor_slip(e: Excitation) -> str | None:
+    if e.floor_demand < 0.45:
+        return (
+            f"the floor friction force never exceeds {e.floor_demand:.2f} of the normal force (predicted), far inside "
+            "any plausible friction cone, so the coefficient cannot show; it needs accelerations near the slip limit "
+            "(hard braking or a push that slides the ball)"
+        )
+    return None
+
+
+def _needs_moving(e: Excitation) -> str | None:
+    if e.moving_s < 5.0:
+        return f"the ball rolls (> 5 cm/s) for {e.moving_s:.1f} s only; record velocity steps or driving"
+    return None
+
+
+def _needs_wheel_slip(e: Excitation) -> str | None:
+    if e.wheel_demand < 0.45:
+        return (
+            f"the roller-ball friction force never exceeds {e.wheel_demand:.2f} of its normal force (predicted); "
+            "it needs wheel torques near the traction limit"
+        )
+    return None
+
+
+# --- wheel motors -----------------------------------------------------------------------------------
+
+
+def _dc_nominal(m, idx):
+    return {"Dc": float(np.mean(m.dof_frictionloss[list(idx.wheel_dofs)]))}
+
+
+def _dc_model(m, idx, v):
+    m.dof_frictionloss[list(idx.wheel_dofs)] = v["Dc"]
+
+
+def _dc_spec(spec, v):
+    for name in N.WHEEL_JOINTS:
+        _spec_named(spec.joints, name, "joint").frictionloss = v["Dc"]
+    return [f"joints {', '.join(N.WHEEL_JOINTS)}: frictionloss = {v['Dc']:.4g} N m"]
+
+
+def _scale_path(path, v):
+    return replace(path, torque_scale=tuple(v[f"scale_{i}"] for i in range(N.N_WHEELS)))
+
+
+def _scale_spec(spec, v):
+    notes = []
+    for i, name in enumerate(N.WHEEL_ACTUATORS):
+        a = _spec_named(spec.actuators, name, "actuator")
+        g = list(a.gear)
+        g[0] *= v[f"scale_{i}"]
+        a.gear = g
+        notes.append(f"actuator {name}: gear x {v[f'scale_{i}']:.4g}")
+    return notes
+
+
+def _latency_path(path, v):
+    return replace(path, latency=v["delay"])
+
+
+def _latency_spec(spec, v):
+    import math
+
+    notes = []
+    for name in N.WHEEL_ACTUATORS:
+        a = _spec_named(spec.actuators, name, "actuator")
+        a.delay = v["delay"]
+        a.nsample = int(math.ceil(v["delay"] / spec.option.timestep - 1e-9)) + 1
+        a.interp = 0
+        notes.append(f"actuator {name}: delay = {v['delay']:.4g} s, nsample = {a.nsample}, interp = zoh")
+    return notes
+
+
+# --- the IMU ----------------------------------------------------------------------------------------
+
+
+def _tilt_path(path, v):
+    return replace(path, imu_tilt=(v["roll"], v["pitch"]))
+
+
+def _tilt_spec(spec, v):
+    s = _spec_named(spec.sites, N.SITE_IMU, "site")
+    q0 = np.array(s.quat, float)
+    R0 = np.eye(3)
+    if np.linalg.norm(q0) > 0:
+        from model_gen.rotations import mat_from_quat
+
+        R0 = mat_from_quat(q0 / np.linalg.norm(q0))
+    s.quat = list(quat_from_mat(R0 @ rot_from_euler_zyx(v["roll"], v["pitch"], 0.0)))
+    return [
+        f"site {N.SITE_IMU}: rotated by roll {np.degrees(v['roll']):+.3f} deg, pitch {np.degrees(v['pitch']):+.3f} deg"
+    ]
+
+
+def _bias_path(path, v):
+    return replace(path, gyro_bias=(v["bx"], v["by"], v["bz"]))
+
+
+def _zeros(*keys: str):
+    return lambda m, idx: {k: 0.0 for k in keys}
+
+
+def _ones(*keys: str):
+    return lambda m, idx: {k: 1.0 for k in keys}
+
+
+ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
+    RobotEffect(
+        name="torso_com_offset",
+        physics="the torso's centre of mass is not where the CAD puts it (horizontal offset)",
+        params=(RobotParameter("dx", "m", -0.06, 0.06, 0.01), RobotParameter("dy", "m", -0.06, 0.06, 0.01)),
+        mjcf=f"<body name='{N.TORSO}'> inertial pos (explicit inertial)",
+        native=True,
+        nominal=_com_nominal,
+        on_model=_com_model,
+        on_spec=_com_spec,
+    ),
+    RobotEffect(
+        name="imu_mount_tilt",
+        physics="the IMU is mounted tilted against the torso frame",
+        params=(RobotParameter("roll", "rad", -0.1, 0.1, 0.01), RobotParameter("pitch", "rad", -0.1, 0.1, 0.01)),
+        mjcf=f"<site name='{N.SITE_IMU}'> quat (the imu sensors' frame)",
+        native=True,
+        nominal=_zeros("roll", "pitch"),
+        on_path=_tilt_path,
+        on_spec=_tilt_spec,
+    ),
+    RobotEffect(
+        name="gyro_bias",
+        physics="the gyro reads a constant offset",
+        params=tuple(RobotParameter(k, "rad/s", -0.2, 0.2, 0.01) for k in ("bx", "by", "bz")),
+        mjcf="none: MuJoCo sensors have no bias attribute; subtract it from the gyro before the controller",
+        native=False,
+        nominal=_zeros("bx", "by", "bz"),
+        on_path=_bias_path,
+    ),
+    RobotEffect(
+        name="actuation_latency",
+        physics="the wheel torque acts later than it is commanded (bus, driver and loop delay)",
+        params=(RobotParameter("delay", "s", 0.0, 0.06, 0.01),),
+        mjcf="<motor> delay, nsample, interp='zoh' on the wheel actuators",
+        native=True,
+        nominal=_zeros("delay"),
+        on_path=_latency_path,
+        on_spec=_latency_spec,
+    ),
+    RobotEffect(
+        name="wheel_torque_scale",
+        physics="a wheel delivers a different torque than commanded (torque-constant error, a weak motor)",
+        params=tuple(RobotParameter(f"scale_{i}", "-", 0.4, 1.6, 0.1) for i in range(N.N_WHEELS)),
+        mjcf="<motor> gear of each wheel actuator",
+        native=True,
+        nominal=_ones(*(f"scale_{i}" for i in range(N.N_WHEELS))),
+        on_path=_scale_path,
+        on_spec=_scale_spec,
+    ),
+    RobotEffect(
+        name="wheel_coulomb_friction",
+        physics="the wheel motors' Coulomb friction differs from the model's",
+        params=(RobotParameter("Dc", "N m", 0.0, 0.6, 0.05),),
+        mjcf="<joint> frictionloss of the wheel joints",
+        native=True,
+        nominal=_dc_nominal,
+        on_model=_dc_model,
+        on_spec=_dc_spec,
+        excitation=_needs_moving,
+    ),
+    RobotEffect(
+        name="ball_floor_torsional_friction",
+        physics="the ball resists spinning on the floor more or less than modelled (torsional friction)",
+        params=(RobotParameter("mu_torsion", "m", 1e-5, 0.2, 0.01),),
+        mjcf=f"<pair name='{N.BALL_FLOOR_PAIR}'> friction[2] (condim 6)",
+        native=True,
+        nominal=_floor_nominal(2, "mu_torsion"),
+        on_model=_floor_model((2,), "mu_torsion"),
+        on_spec=_floor_spec((2,), "mu_torsion", "torsional"),
+        excitation=_needs_turning,
+    ),
+    RobotEffect(
+        name="ball_floor_sliding_friction",
+        physics="the ball-floor sliding friction coefficient differs from the model's",
+        params=(RobotParameter("mu_slide", "-", 0.05, 2.0, 0.2),),
+        mjcf=f"<pair name='{N.BALL_FLOOR_PAIR}'> friction[0:2]",
+        native=True,
+        nominal=_floor_nominal(0, "mu_slide"),
+        on_model=_floor_model((0, 1), "mu_slide"),
+        on_spec=_floor_spec((0, 1), "mu_slide", "sliding"),
+        excitation=_needs_floor_slip,
+    ),
+    RobotEffect(
+        name="ball_floor_rolling_resistance",
+        physics="the ball loses energy rolling on the floor (rolling friction)",
+        params=(RobotParameter("mu_roll", "m", 0.0, 0.02, 0.002),),
+        mjcf=f"<pair name='{N.BALL_FLOOR_PAIR}'> friction[3:5]",
+        native=True,
+        nominal=_floor_nominal(3, "mu_roll"),
+        on_model=_floor_model((3, 4), "mu_roll"),
+        on_spec=_floor_spec((3, 4), "mu_roll", "rolling"),
+        excitation=_needs_moving,
+    ),
+)
+
+EFFECT_BY_NAME: dict[str, RobotEffect] = {e.name: e for e in ROBOT_EFFECTS}
+
+
+def apply_effects(
+    m: mujoco.MjModel,
+    idx: RobotIndex,
+    effects: tuple[RobotEffect, ...],
+    values: Mapping[str, Mapping[str, float]],
+    path: CommandSensorPath | None = None,
+) -> tuple[mujoco.MjModel, CommandSensorPath]:
+    """A changed copy of ``m`` and the command/sensor path with ``values[effect][param]`` applied."""
+    import copy
+
+    out = copy.deepcopy(m) if any(e.on_model for e in effects) else m
+    path = path or CommandSensorPath()
+    for e in effects:
+        v = values[e.name]
+        if e.on_model:
+            e.on_model(out, idx, v)
+        if e.on_path:
+            path = e.on_path(path, v)
+    return out, path
+
+
+def write_effects(spec: mujoco.MjSpec, effects: tuple[RobotEffect, ...], values) -> list[str]:
+    """Apply the effects to an MjSpec (native elements); returns one note per change, and one per non-native effect."""
+    notes = []
+    for e in effects:
+        if e.on_spec is None:
+            notes.append(f"{e.name}: not written ({e.mjcf})")
+            continue
+        notes.extend(e.on_spec(spec, values[e.name]))
+    return notes

@@ -1,0 +1,132 @@
+"""The robot model a diagnosis runs against, and the improved model it writes.
+
+The diagnosis predicts with a model without actuator delays (a latency is one of its effects,
+applied on the command path); a model that already carries wheel delays is split into the
+delay-free model and the delays on the path. ``write_improved`` applies the findings to the
+MjSpec (native elements), writes the MJCF with provenance, and :func:`confirm_written` reloads
+the file and scores both models on the same held-out restarts.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from model_gen import names as N
+from model_gen.robot import build_robot_spec, read_provenance, set_provenance
+from model_gen.robot_diagnosis.effects import EFFECT_BY_NAME, RobotDiagnosisError, write_effects
+from model_gen.robot_diagnosis.fit import Scales, cost, signal_errors
+from model_gen.robot_diagnosis.predict import CommandSensorPath, RestModel, Windows, predict
+from sysid.recording.robot import RobotRecording
+
+
+def load_spec(model: str | Path | None = None, params=None) -> tuple[mujoco.MjSpec, dict[str, Any]]:
+    """The MjSpec of ``model`` (an MJCF path), else the generated robot of ``params`` (default asRoBallet)."""
+    if model is None:
+        spec = build_robot_spec(params)
+        return spec, {"model": "generated", "params": "asRoBallet defaults" if params is None else "robot config"}
+    path = Path(model)
+    if not path.is_file():
+        raise RobotDiagnosisError(f"--model {path}: no such file")
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except Exception as exc:  # noqa: BLE001 - MuJoCo raises ValueError with a multi-line text
+        raise RobotDiagnosisError(f"--model {path}: not a loadable MJCF ({str(exc).strip().splitlines()[0]})") from None
+    import hashlib
+
+    return spec, {"model": str(path), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+
+
+def split_delays(spec: mujoco.MjSpec) -> tuple[mujoco.MjModel, CommandSensorPath]:
+    """The compiled model without actuator/sensor delays, and the wheel delay as the path's latency."""
+    s = spec.copy()
+    delays = []
+    for a in s.actuators:
+        if a.name in N.WHEEL_ACTUATORS:
+            delays.append(float(a.delay))
+        a.delay = 0.0
+        a.nsample = 0
+    for se in s.sensors:
+        se.delay = 0.0
+        se.nsample = 0
+    try:
+        m = s.compile()
+    except ValueError as exc:
+        raise RobotDiagnosisError(f"the model does not compile: {str(exc).strip().splitlines()[0]}") from None
+    if delays and max(delays) - min(delays) > 1e-9:
+        raise RobotDiagnosisError(
+            f"the wheel actuators have different delays ({', '.join(f'{d:g}' for d in delays)} s); "
+            "the diagnosis takes one wheel latency"
+        )
+    return m, CommandSensorPath(latency=delays[0] if delays else 0.0)
+
+
+def write_improved(spec: mujoco.MjSpec, report: dict, out: str | Path, provenance: dict) -> tuple[Path, list[str]]:
+    """Write ``spec`` with the report's findings applied (native elements) to ``out``; returns (path, notes)."""
+    findings = report.get("findings") or []
+    effects = tuple(EFFECT_BY_NAME[f["effect"]] for f in findings)
+    values = {f["effect"]: f["params"] for f in findings}
+    s = spec.copy()
+    notes = write_effects(s, effects, values)
+    info = {}
+    try:
+        m0 = s.compile()
+        info = read_provenance(m0)
+    except Exception:  # noqa: BLE001 - a model without provenance text
+        info = {}
+    info["robot_diagnosis"] = {"findings": values, "changes": notes, **provenance}
+    set_provenance(s, info)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        s.compile()
+        out.write_text(s.to_xml())
+    except ValueError as exc:
+        raise RobotDiagnosisError(f"--write-model: the improved model does not compile ({exc})") from None
+    return out, notes
+
+
+def confirm_written(
+    path: str | Path,
+    nominal_m: mujoco.MjModel,
+    nominal_path: CommandSensorPath,
+    report: dict,
+    rec: RobotRecording,
+    windows: Windows,
+    test: np.ndarray,
+    scales: Scales,
+) -> dict[str, Any]:
+    """Both models scored on the same held-out restarts: the nominal one and the written file (reloaded)."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    m1, path1 = split_delays(spec)
+    for f in report.get("findings") or []:
+        e = EFFECT_BY_NAME[f["effect"]]
+        if e.on_spec is None and e.on_path is not None:  # not in the MJCF: carried on the path
+            path1 = e.on_path(path1, f["params"])
+    wte = windows.subset(test)
+    p0 = predict(RestModel.build(nominal_m), [nominal_m], [nominal_path], rec, wte)[0]
+    p1 = predict(RestModel.build(m1), [m1], [path1], rec, wte)[0]
+    return {
+        "model": str(path),
+        "restarts_heldout": int(test.sum()),
+        "heldout_cost_nominal": cost(p0, scales),
+        "heldout_cost_improved": cost(p1, scales),
+        "heldout_nrmse_nominal": signal_errors(p0, scales),
+        "heldout_nrmse_improved": signal_errors(p1, scales),
+        "not_in_mjcf": [f["effect"] for f in report.get("findings") or [] if not EFFECT_BY_NAME[f["effect"]].native],
+    }
+
+
+def model_copy(m: mujoco.MjModel) -> mujoco.MjModel:
+    return copy.deepcopy(m)
+
+
+def dumps(report: dict) -> str:
+    from sysid.output import jsonable
+
+    return json.dumps(jsonable(report), indent=2) + "\n"

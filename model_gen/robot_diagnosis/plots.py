@@ -1,0 +1,67 @@
+"""Plots of a robot diagnosis: predicted vs recorded signals before and after, and the error located in time."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from model_gen.robot_diagnosis.fit import window_costs
+from sysid.output import pyplot
+from sysid.recording.robot import RobotRecording
+
+
+def robot_diagnosis_plots(report: dict, internals: dict, rec: RobotRecording, out_dir: str | Path) -> list[Path]:
+    """Write ``predictions.png`` and ``error_in_time.png`` into ``out_dir``; returns their paths."""
+    plt = pyplot()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    nominal, final, scales = internals["nominal"], internals["final"], internals["scales"]
+    windows, test = internals["windows"], internals["test"]
+    wc0 = window_costs(nominal.prediction, scales)
+    held = np.flatnonzero(test)
+    pick = held[np.argsort(-wc0[held])[:3]] if held.size else np.arange(min(3, len(wc0)))
+    rows = (
+        ("tilt", 1, "pitch [rad]"),
+        ("tilt", 0, "roll [rad]"),
+        ("gyro", 1, "gyro y [rad/s]"),
+        ("wheel_rate", 0, "wheel 0 rate [rad/s]"),
+    )
+    fig, axes = plt.subplots(len(rows), len(pick), figsize=(4 * len(pick) + 1, 9), sharex="col", squeeze=False)
+    H = windows.horizon
+    for col, w in enumerate(pick):
+        k0 = int(windows.start[w])
+        t = rec.t[k0 + 1 : k0 + H + 1]
+        for row, (sig, c, label) in enumerate(rows):
+            ax = axes[row, col]
+            ax.plot(t, nominal.prediction.measured[sig][w, :, c], "k-", lw=1.2, label="recorded")
+            ax.plot(t, nominal.prediction.predicted[sig][w, :, c], "r--", lw=1, label="nominal")
+            ax.plot(t, final.prediction.predicted[sig][w, :, c], "b-", lw=1, label="improved")
+            if col == 0:
+                ax.set_ylabel(label)
+        axes[-1, col].set_xlabel("t [s]")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    names = ", ".join(report["improved"]["effects"]) or "no effect"
+    fig.suptitle(f"prediction from measured states, worst held-out restarts (improved: {names})")
+    fig.tight_layout()
+    p1 = out / "predictions.png"
+    fig.savefig(p1, dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(10, 4))
+    ts = rec.t[windows.start]
+    ax.semilogy(ts, wc0, "r.", ms=4, label="nominal")
+    ax.semilogy(ts, window_costs(final.prediction, scales), "b.", ms=4, label="improved")
+    floor = np.median(window_costs(internals["floor"], scales))
+    ax.axhline(floor, color="k", ls=":", label="floor (median)")
+    for a, b in report["mismatch"]["t_ranges"]:
+        ax.axvspan(a, b, color="orange", alpha=0.15)
+    ax.set_xlabel("restart time [s]")
+    ax.set_ylabel("normalised squared error")
+    ax.set_title(f"where the prediction misses (verdict: {report['verdict']})")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    p2 = out / "error_in_time.png"
+    fig.savefig(p2, dpi=110)
+    plt.close(fig)
+    return [p1, p2]

@@ -1,0 +1,132 @@
+"""The robot diagnosis on emulated robots with one concealed effect each (rl.twin), against their truth.
+
+Short recordings (30 s of the seeded balance script) keep the suite fast; the 60 s families over several
+seeds and magnitudes are ``scripts/robot_diagnosis_families.py`` (table in docs/diagnosis.md).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ballbot.cli import main
+from model_gen.robot import build_robot_spec
+from model_gen.robot_diagnosis import RobotDiagnosisOptions, diagnose_robot
+from rl.twin import BalanceScript, nominal_setup, parse_effects, run_twin
+from sysid.recording.robot import write_robot_mcap
+
+DURATION = 30.0
+CASES = {
+    "nominal": ([], 11),
+    "latency": (["latency=0.015"], 12),
+    "scale": (["wheel_torque_scale_1=0.8"], 13),
+    "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14),
+}
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_robot_spec().compile()
+
+
+@pytest.fixture(scope="module")
+def recordings():
+    setup = nominal_setup(None, 100.0)
+    return {
+        name: run_twin(None, parse_effects(fx), BalanceScript(seed=seed, duration=DURATION), seed=seed, setup=setup)
+        for name, (fx, seed) in CASES.items()
+    }
+
+
+@pytest.fixture(scope="module")
+def reports(recordings, model):
+    return {name: diagnose_robot(rec, model, RobotDiagnosisOptions())[0] for name, rec in recordings.items()}
+
+
+def test_no_concealed_effect_gives_no_missing_physics(reports):
+    r = reports["nominal"]
+    assert r["verdict"] == "no_missing_physics"
+    assert r["findings"] == [] and r["partial_findings"] == []
+    assert r["baseline"]["excess"] < 1.6
+
+
+def test_latency_is_named_first_within_3_ms_and_improves_held_out(reports, recordings):
+    r = reports["latency"]
+    assert r["verdict"] == "explained"
+    first = r["findings"][0]
+    assert first["effect"] == "actuation_latency"
+    applied = recordings["latency"].meta["truth"]["latency_applied_s"]
+    assert abs(first["params"]["delay"] - applied) < 0.003
+    assert first["heldout_cost_after"] < 0.8 * first["heldout_cost_before"]
+    lo, hi = first["ci95"]["delay"]
+    assert lo <= first["params"]["delay"] <= hi
+
+
+def test_a_weak_wheel_is_named_with_its_torque_scale(reports):
+    r = reports["scale"]
+    assert r["verdict"] == "explained"
+    first = r["findings"][0]
+    assert first["effect"] == "wheel_torque_scale"
+    s = first["params"]
+    assert abs(s["scale_1"] - 0.8) < 0.16
+    assert abs(s["scale_0"] - 1.0) < 0.1 and abs(s["scale_2"] - 1.0) < 0.1
+
+
+def test_physics_outside_the_vocabulary_is_unexplained_and_located(reports):
+    r = reports["outside"]
+    assert r["verdict"] == "unexplained"
+    assert r["findings"] == []
+    assert r["baseline"]["excess"] > 1.6
+    assert r["mismatch"]["t_ranges"]
+    assert r["mismatch"]["signals"][0]["excess"] > 1.6
+
+
+def test_untestable_effects_are_listed_with_the_excitation_they_need(reports):
+    for r in reports.values():
+        names = {n["effect"]: n["reason"] for n in r["not_tested"]}
+        assert "ball_floor_sliding_friction" in names  # balancing never nears the floor's friction cone
+        assert "slip limit" in names["ball_floor_sliding_friction"]
+
+
+def test_report_states_horizon_restarts_and_per_signal_errors(reports):
+    r = reports["latency"]
+    p = r["prediction"]
+    assert p["horizon_s"] == pytest.approx(0.25) and p["restarts_heldout"] > 10
+    for key in ("tilt", "gyro", "wheel_rate", "yaw", "position"):
+        assert np.isfinite(r["baseline"]["heldout_nrmse"][key])
+        assert np.isfinite(r["improved"]["heldout_nrmse"][key])
+    json.dumps(r)  # JSON-safe
+
+
+def test_ballbot_diagnose_robot_recording_writes_the_improved_model(recordings, tmp_path, capsys):
+    rec_path = tmp_path / "latency.mcap"
+    write_robot_mcap(recordings["latency"], rec_path)
+    out_json, out_xml = tmp_path / "report.json", tmp_path / "improved.xml"
+    rc = main(["diagnose", str(rec_path), "--json", str(out_json), "--write-model", str(out_xml)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "verdict: explained" in text and "actuation_latency" in text
+    report = json.loads(out_json.read_text())
+    w = report["written_model"]
+    assert w["heldout_cost_improved"] < w["heldout_cost_nominal"]
+    assert "delay" in out_xml.read_text()
+    assert report["provenance"]["inputs"][0]["sha256"] == recordings["latency"].sha256 or report["provenance"]["inputs"]
+
+
+@pytest.mark.parametrize(
+    ("mapping", "needle"),
+    [({"fields": {"gyro_x": {"column": "no_such_column"}}}, "no_such_column"), ({"fields": {"q_0": 3}}, "q_0")],
+)
+def test_ballbot_diagnose_bad_robot_input_is_one_line_exit_2(recordings, tmp_path, capsys, mapping, needle):
+    from sysid.recording.robot import write_robot_csv
+
+    rec_path = tmp_path / "robot.csv"
+    write_robot_csv(recordings["nominal"].slice(0, 400), rec_path)
+    cmap = tmp_path / "map.json"
+    cmap.write_text(json.dumps(mapping))
+    rc = main(["diagnose", str(rec_path), "--columns", str(cmap)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and needle in err

@@ -1,0 +1,194 @@
+"""Restarts from measured states, the command path and the robot effects, against closed forms and the model itself."""
+
+from __future__ import annotations
+
+import math
+import types
+
+import mujoco
+import numpy as np
+import pytest
+
+from model_gen import names as N
+from model_gen.names import FREE_ANG, FREE_QUAT, at
+from model_gen.robot import build_robot_spec
+from model_gen.robot_diagnosis.effects import EFFECT_BY_NAME, ROBOT_EFFECTS, apply_effects, floor_pair, write_effects
+from model_gen.robot_diagnosis.fit import Scales, cost
+from model_gen.robot_diagnosis.model import split_delays
+from model_gen.robot_diagnosis.predict import (
+    CommandSensorPath,
+    RestModel,
+    Windows,
+    command_controls,
+    make_windows,
+    predict,
+    restart_state,
+)
+from model_gen.rotations import mat_from_quat, quat_from_mat, rot_from_euler_zyx
+from model_gen.state import lift_velocity, set_rigid_pose
+
+
+@pytest.fixture(scope="module")
+def robot():
+    spec = build_robot_spec()
+    m = spec.compile()
+    return spec, m, RestModel.build(m)
+
+
+def _fake_recording(t, tau):
+    n = len(t)
+    return types.SimpleNamespace(
+        t=t,
+        tau_cmd=tau,
+        q=np.zeros((n, 3)),
+        qd=np.zeros((n, 3)),
+        quat=np.tile([1.0, 0, 0, 0], (n, 1)),
+        gyro=np.zeros((n, 3)),
+        xy=None,
+    )
+
+
+@pytest.mark.parametrize("latency", [0.0, 0.0037, 0.0137, 0.021])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_commands_are_the_delayed_zero_order_hold_averaged_per_step(robot, latency, seed):
+    _, m, rm = robot
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.006, 0.014, size=200))  # a jittered ~100 Hz loop
+    tau = rng.normal(0.0, 1.0, size=(200, 3))
+    rec = _fake_recording(t, tau)
+    w = Windows(start=np.array([20, 77]), horizon=10, horizon_s=0.1)
+    h = 0.002
+    scale = (1.0, 0.8, 1.2)
+    ctrl, nstep = command_controls(rm, rec, w, CommandSensorPath(latency=latency, torque_scale=scale), h)
+    fine = 400  # sub-samples per physics step
+    for i, k in enumerate(w.start):
+        for s in (0, 3, nstep - 1):
+            ts = t[k] + h * (s + (np.arange(fine) + 0.5) / fine) - latency
+            j = np.searchsorted(t, ts, side="right") - 1
+            expect = np.where((j >= 0)[:, None], tau[np.clip(j, 0, None)], 0.0).mean(axis=0) * np.array(scale)
+            got = ctrl[i, s, list(rm.idx.wheel_actuators)]
+            assert np.allclose(got, expect, atol=3e-3 * np.abs(tau).max())
+
+
+def _sensors(m, d, idx, S):
+    """What the robot's sensors read in state ``d`` (noise-free)."""
+    Rt = d.xmat[idx.torso].reshape(3, 3)
+    return {
+        "quat": quat_from_mat(Rt @ S),
+        "gyro": S.T @ d.qvel[at(idx.torso_dadr, FREE_ANG)],
+        "q": d.qpos[[m.jnt_qposadr[j] for j in idx.wheel_joints]].copy(),
+        "qd": d.qvel[list(idx.wheel_dofs)].copy(),
+        "xy": d.xpos[idx.ball][:2].copy(),
+    }
+
+
+@pytest.mark.parametrize(
+    ("v", "w", "tilt"),
+    [((0.3, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0)), ((-0.2, 0.25), (0.05, -0.04, 0.6), (0.03, -0.02))],
+)
+def test_restart_rebuilds_the_ball_and_torso_motion_from_sensors(robot, v, w, tilt):
+    """A state the model reached is rebuilt from its own sensors: ball velocity and torso rate agree."""
+    _, m, rm = robot
+    idx = rm.idx
+    d = mujoco.MjData(m)
+    d.qpos[:] = set_rigid_pose(m, rm.rest_qpos, idx, np.zeros(3), rot_from_euler_zyx(tilt[0], tilt[1], 0.3))
+    mujoco.mj_forward(m, d)
+    d.qvel[:] = lift_velocity(m, d, idx, np.array([v[0], v[1], *w]))
+    for _ in range(25):  # let contacts and rollers settle into a consistent rolling state
+        mujoco.mj_step(m, d)
+    s = _sensors(m, d, idx, rm.S_imu)
+    rec = types.SimpleNamespace(
+        t=np.array([0.0]),
+        q=s["q"][None],
+        qd=s["qd"][None],
+        quat=s["quat"][None],
+        gyro=s["gyro"][None],
+        xy=s["xy"][None],
+    )
+    state = restart_state(rm, m, rec, 0, CommandSensorPath(), mujoco.MjData(m))
+    qpos, qvel = state[1 : 1 + m.nq], state[1 + m.nq : 1 + m.nq + m.nv]
+    assert np.allclose(qvel[at(idx.torso_dadr, FREE_ANG)], d.qvel[at(idx.torso_dadr, FREE_ANG)], atol=1e-9)
+    assert np.allclose(qvel[idx.ball_dadr : idx.ball_dadr + 2], d.qvel[idx.ball_dadr : idx.ball_dadr + 2], atol=0.01)
+    Rt_true = d.xmat[idx.torso].reshape(3, 3)
+    Rt = mat_from_quat(qpos[at(idx.torso_qadr, FREE_QUAT)])
+    assert np.degrees(np.arccos(np.clip((np.trace(Rt.T @ Rt_true) - 1) / 2, -1, 1))) < 1e-4
+
+
+def _self_recording(m, idx, rm, seconds=4.0, seed=0):
+    """The diagnosis model driven by smooth random torques from rest (it starts to fall: keep ``seconds``
+    short, under 5 deg of tilt), recorded noise-free at 100 Hz through the sensors."""
+    rng = np.random.default_rng(seed)
+    d = mujoco.MjData(m)
+    d.qpos[:] = rm.rest_qpos
+    d.ctrl[:] = rm.rest_ctrl
+    mujoco.mj_forward(m, d)
+    cols = {k: [] for k in ("t", "tau", "quat", "gyro", "q", "qd", "xy")}
+    nsub = 5
+    phase = rng.uniform(0, 2 * np.pi, size=3)
+    for k in range(int(seconds / 0.01)):
+        s = _sensors(m, d, idx, rm.S_imu)
+        tau = 0.3 * np.sin(2 * np.pi * 0.7 * k * 0.01 + phase)
+        cols["t"].append(d.time)
+        cols["tau"].append(tau)
+        for key in ("quat", "gyro", "q", "qd", "xy"):
+            cols[key].append(s[key])
+        d.ctrl[list(idx.wheel_actuators)] = tau
+        for _ in range(nsub):
+            mujoco.mj_step(m, d)
+    a = {k: np.asarray(v) for k, v in cols.items()}
+    return types.SimpleNamespace(
+        t=a["t"], tau_cmd=a["tau"], q=a["q"], qd=a["qd"], quat=a["quat"], gyro=a["gyro"], xy=a["xy"]
+    )
+
+
+def test_the_model_predicts_its_own_recording_and_a_changed_model_does_not(robot):
+    """Prediction of the model's own (noise-free) recording is near exact; a 2 cm CoM shift is far off."""
+    _, m, rm = robot
+    rec = _self_recording(m, rm.idx, rm, seconds=0.65)
+    w = make_windows(rec, 0.15, 0.1)
+    p0 = predict(rm, [m], [CommandSensorPath()], rec, w)[0]
+    tilt_err = np.sqrt(np.mean(p0.residual["tilt"] ** 2))
+    assert tilt_err < 3e-4  # rad over 0.15 s (measured 2.0e-4): what the rebuilt roller rates and contacts cost
+    sc = Scales.from_prediction(p0)
+    changed, path = apply_effects(
+        m, rm.idx, (EFFECT_BY_NAME["torso_com_offset"],), {"torso_com_offset": {"dx": 0.02, "dy": 0.0}}
+    )
+    p1 = predict(rm, [changed], [path], rec, w)[0]
+    assert cost(p1, sc) > 20 * cost(p0, sc)
+
+
+@pytest.mark.parametrize("effect", [e.name for e in ROBOT_EFFECTS])
+def test_each_effect_changes_the_model_or_path_and_writes_its_native_element(robot, effect):
+    spec, m, rm = robot
+    e = EFFECT_BY_NAME[effect]
+    nom = e.nominal(m, rm.idx)
+    values = {p.name: (nom[p.name] + 0.5 * p.typical) for p in e.params}
+    changed, path = apply_effects(m, rm.idx, (e,), {e.name: values})
+    if e.on_model:
+        p = floor_pair(m, rm.idx)
+        fields = ("body_ipos", "pair_friction", "dof_frictionloss")
+        assert any(not np.array_equal(getattr(changed, f), getattr(m, f)) for f in fields)
+        assert np.array_equal(m.pair_friction[p], rm.m.pair_friction[p])  # the original is untouched
+    if e.on_path:
+        assert path != CommandSensorPath()
+    if e.on_spec:
+        s = spec.copy()
+        notes = write_effects(s, (e,), {e.name: values})
+        assert notes
+        m2, path2 = split_delays(s)
+        if effect == "actuation_latency":
+            assert math.isclose(path2.latency, values["delay"])
+        elif effect == "imu_mount_tilt":
+            rm2 = RestModel.build(m2)
+            R = rm.S_imu.T @ rm2.S_imu  # the written site rotation relative to the nominal one
+            assert np.allclose(
+                R, CommandSensorPath(imu_tilt=(values["roll"], values["pitch"])).imu_rotation(), atol=1e-9
+            )
+        elif effect == "wheel_torque_scale":
+            gears = [m2.actuator_gear[m2.actuator(a).id, 0] for a in N.WHEEL_ACTUATORS]
+            assert np.allclose(gears, [values[f"scale_{i}"] for i in range(3)])
+        else:
+            for f in ("body_ipos", "pair_friction", "dof_frictionloss"):
+                assert np.allclose(getattr(m2, f), getattr(changed, f))
+    else:
+        assert not e.native
