@@ -6,7 +6,10 @@
 3. regenerate the roller-level robot MJCF from that fit (size and speed);
 4. diagnose an emulated motor with a concealed effect (held-out fit before/after,
    MuJoCo confirmation, plots);
-5. a short LQR station-keeping run on the regenerated model.
+5. the emulated robot balancing with a concealed effect (a weak wheel motor), logged to MCAP by
+   ``ballbot log --experiment balance``, diagnosed by ``ballbot diagnose`` against the nominal robot,
+   and the improved model shown to predict the held-out restarts better;
+6. a short LQR station-keeping run on the regenerated model.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ from ballbot.paths import output_dir
 DATA = Path(__file__).resolve().parents[1] / "data"
 EMULATED_TRUTH = {"J": 5.5e-4, "Dc": 0.095, "Dv": 0.006}
 CONCEALED_COGGING = {"amplitude": 0.015, "harmonic": 12.0, "phase": 0.7}
+ROBOT_CONCEALED = "wheel_torque_scale_1=0.8"  # wheel 1 delivers 80 % of the commanded torque
+ROBOT_SECONDS = 30.0
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -125,8 +130,20 @@ def run(args: argparse.Namespace) -> int:
         f"plots {', '.join(p.name for p in paths)}"
     )
 
+    _stage("5. robot diagnosis: the emulated robot balancing with a concealed effect (not told which)")
+    from ballbot.cli import main as ballbot_main
+
+    robot_rec = out / "robot_balance.mcap"
+    argv = ["log", "--experiment", "balance", "--twin-effect", ROBOT_CONCEALED, "--duration", f"{ROBOT_SECONDS:g}"]
+    if ballbot_main([*argv, "--seed", "13", "--out", str(robot_rec)]) != 0:
+        return 1
+    argv = ["diagnose", str(robot_rec), "--json", str(out / "robot_diagnosis.json"), "--plots", str(out / "plots")]
+    if ballbot_main([*argv, "--write-model", str(out / "robot_improved.xml")]) != 0:
+        return 1
+    print(f"(concealed truth: {ROBOT_CONCEALED}); report {out / 'robot_diagnosis.json'}")
+
     if not args.skip_lqr:
-        _stage("5. LQR station keeping on the regenerated model (3 trials, level 1)")
+        _stage("6. LQR station keeping on the regenerated model (3 trials, level 1)")
         from rl.benchmark.evaluate import lqr_station_demo
 
         cell = lqr_station_demo(model_xml, trials=3, seed=0)

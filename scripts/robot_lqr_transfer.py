@@ -3,7 +3,8 @@
 For each concealed effect: the twin (rl.twin) is recorded balancing through the 60 s script, the recording is
 diagnosed against the nominal model and the improved MJCF written (``--write-model``'s code); then the LQR is
 designed on the nominal and on the improved model and both are evaluated with the benchmark protocol on the
-twin's own MJCF (the concealed change in the model; a latency as MuJoCo's actuator delay on the wheels),
+twin's own MJCF (the concealed change in the model; a latency as MuJoCo's actuator delay on the wheels;
+effects on the IMU are left out: the benchmark calibrates the controller from the evaluated model's sensors),
 station keeping and velocity tracking, ``--trials`` trials each.
 
     python scripts/robot_lqr_transfer.py --case com --trials 50 [--level 1] [--workers 2] [--out DIR]
@@ -20,7 +21,6 @@ from pathlib import Path
 CASES = {
     "com": ["com_offset_x=0.03"],
     "latency": ["latency=0.025"],
-    "imu": ["imu_pitch_deg=2"],
 }
 
 
@@ -37,11 +37,6 @@ def twin_mjcf(effects, out: Path) -> Path:
             a.delay = effects.latency
             a.nsample = int(math.ceil(effects.latency / spec.option.timestep - 1e-9)) + 1
             a.interp = 0
-    if any(abs(x) > 0 for x in effects.imu_tilt):
-        from model_gen.rotations import quat_from_mat, rot_from_euler_zyx
-
-        site = spec.site(N.SITE_IMU)
-        site.quat = list(quat_from_mat(rot_from_euler_zyx(effects.imu_tilt[0], effects.imu_tilt[1], 0.0)))
     out.write_text(spec.to_xml())
     return out
 

@@ -67,9 +67,10 @@ EXCESS_LIMIT = 1.6  # nominal error / floor above which the prediction misses
 EXPLAINED_EXCESS = 1.6  # error / floor after the findings for ``explained``
 TELL_APART = {
     frozenset(("torso_com_offset", "imu_mount_tilt")): (
-        "in balancing both shift the measured equilibrium tilt alike (offset ~ CoM height x tilt); turns in place "
-        "at >= 1 rad/s for 10 s or more show the IMU's yaw cross-talk, and a level stand reading of the IMU "
-        "measures its mounting directly"
+        "in balancing both shift the measured equilibrium tilt alike (CoM offset ~ CoM height x IMU tilt) and the "
+        "gyro sees turns about the vertical the same way in both; they differ only through the torso's inertia "
+        "and wheel geometry. An IMU reading with the torso levelled on a stand measures the mounting directly; "
+        "weighing the robot on three scales locates the CoM"
     ),
     frozenset(("torso_com_offset", "gyro_bias")): "a stand-still reading of the gyro measures its bias directly",
     frozenset(("imu_mount_tilt", "gyro_bias")): "a stand-still reading of the gyro measures its bias directly",
@@ -105,20 +106,14 @@ def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
     dt = np.diff(rec.t)
     dts = np.append(dt, np.median(dt))
     wz = np.abs(rec.gyro[:, 2])
-    if rec.vxy is not None:
-        v = rec.vxy
-    elif rec.xy is not None:
-        v = np.gradient(rec.xy, rec.t, axis=0)
-    else:  # from the wheel rates: the mean wheel surface speed over the ball (a lower bound)
-        v = np.zeros((len(rec.t), 2))
-        v[:, 0] = np.abs(rec.qd).mean(axis=1) * 0.05
+    r_wheel = _wheel_radius(rm)
+    v = ball_velocity(rec, r_wheel)
     speed = np.linalg.norm(v, axis=1)
     k = max(1, int(round(0.1 / float(np.median(dt)))))
     vs = np.stack([np.convolve(v[:, i], np.ones(k) / k, mode="same") for i in range(2)], axis=1)
     acc = np.linalg.norm(np.gradient(vs, rec.t, axis=0), axis=1)
     d = upright_data(rm.m, rm.idx)
     n_wheel = max(wheel_ball_normal_force(rm.m, d) / len(rm.idx.wheel_joints), 1e-6)
-    r_wheel = _wheel_radius(rm)
     tau = np.abs(rec.tau_cmd)
     return Excitation(
         duration=float(rec.t[-1] - rec.t[0]),
@@ -130,6 +125,18 @@ def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
         wheel_demand=float(np.percentile(tau, 99.5) / r_wheel / n_wheel),
         torque_rms=float(np.sqrt(np.mean(tau**2))),
     )
+
+
+def ball_velocity(rec: RobotRecording, wheel_radius: float) -> np.ndarray:
+    """Ball-centre velocity (n, 2) [m/s]: localisation's, else the derivative of its position, else a speed
+    from the wheel rates (mean wheel surface speed, along x: a magnitude for regimes, not a direction)."""
+    if rec.vxy is not None:
+        return np.asarray(rec.vxy, float)
+    if rec.xy is not None:
+        return np.gradient(rec.xy, rec.t, axis=0)
+    v = np.zeros((len(rec.t), 2))
+    v[:, 0] = np.abs(rec.qd).mean(axis=1) * wheel_radius
+    return v
 
 
 def _wheel_radius(rm: RestModel) -> float:
@@ -366,7 +373,7 @@ def _nominal(rm: RestModel, rec: RobotRecording, windows: Windows, path: Command
 REGIMES = ("standing", "rolling", "accelerating", "turning", "high_tilt", "fast_wheels")
 
 
-def _regimes(rec: RobotRecording, windows: Windows) -> dict[str, np.ndarray]:
+def _regimes(rec: RobotRecording, windows: Windows, wheel_radius: float) -> dict[str, np.ndarray]:
     """Per restart, which regimes its horizon is in (boolean masks)."""
     from model_gen.robot_diagnosis.predict import _euler_batch, _mats_from_quats
 
@@ -375,18 +382,9 @@ def _regimes(rec: RobotRecording, windows: Windows) -> dict[str, np.ndarray]:
     eul = _euler_batch(_mats_from_quats(rec.quat))
     tilt = np.linalg.norm(eul[kk][..., :2], axis=-1).max(axis=1)
     qd = np.abs(rec.qd[kk]).max(axis=(1, 2))
-    if rec.vxy is not None:
-        v = rec.vxy
-    elif rec.xy is not None:
-        v = np.gradient(rec.xy, rec.t, axis=0)
-    else:
-        v = None
-    if v is not None:
-        speed = np.linalg.norm(v[kk], axis=-1).mean(axis=1)
-        dv = np.linalg.norm(v[kk[:, -1]] - v[kk[:, 0]], axis=-1) / windows.horizon_s
-    else:
-        speed = qd * 0.05
-        dv = np.zeros(len(windows.start))
+    v = ball_velocity(rec, wheel_radius)
+    speed = np.linalg.norm(v[kk], axis=-1).mean(axis=1)
+    dv = np.linalg.norm(v[kk[:, -1]] - v[kk[:, 0]], axis=-1) / windows.horizon_s
     return {
         "standing": (speed < 0.05) & (wz < 0.1),
         "rolling": speed >= 0.05,
@@ -435,7 +433,7 @@ def _report(
     wc_fin = window_costs(final.prediction, scales)
     floor_w = float(np.median(window_costs(floor, scales)))
     flagged = wc_nom > LOCATE_FACTOR * floor_w
-    regimes = _regimes(rec, windows)
+    regimes = _regimes(rec, windows, _wheel_radius(rm))
     regime_rows = {}
     for name, mask in regimes.items():
         if mask.any():

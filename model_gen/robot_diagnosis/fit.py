@@ -134,12 +134,7 @@ def fit_effects(
 
     def jac(x: np.ndarray) -> np.ndarray:
         h = steps(x)
-        xs = [x]
-        for i in range(len(x)):
-            xi = x.copy()
-            xi[i] += h[i]
-            xs.append(xi)
-        r = run(xs)
+        r = run(perturbed(x, h))
         f0 = r[0].ravel()
         return np.stack([(r[i + 1].ravel() - f0) / h[i] for i in range(len(x))], axis=1)
 
@@ -158,6 +153,16 @@ def fit_effects(
     )
 
 
+def perturbed(x: np.ndarray, h: np.ndarray) -> list[np.ndarray]:
+    """``x`` and the forward-difference points ``x + h_i e_i``."""
+    xs = [x]
+    for i in range(len(x)):
+        xi = x.copy()
+        xi[i] += h[i]
+        xs.append(xi)
+    return xs
+
+
 def _offset(effects: Sequence[RobotEffect], target: RobotEffect) -> int:
     i = 0
     for e in effects:
@@ -169,12 +174,7 @@ def _offset(effects: Sequence[RobotEffect], target: RobotEffect) -> int:
 
 def _intervals(run, x: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[list[float]]:
     """95 % intervals from the restart-clustered sandwich covariance at ``x``."""
-    xs = [x]
-    for i in range(len(x)):
-        xi = x.copy()
-        xi[i] += h[i]
-        xs.append(xi)
-    r = run(xs)
+    r = run(perturbed(x, h))
     f0 = r[0]  # (nw, m)
     J = np.stack([(r[i + 1] - f0) / h[i] for i in range(len(x))], axis=2)  # (nw, m, p)
     A = np.einsum("wmi,wmj->ij", J, J)

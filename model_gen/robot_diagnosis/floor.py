@@ -23,11 +23,13 @@ from model_gen.robot_diagnosis.fit import Scales
 from model_gen.robot_diagnosis.predict import (
     CommandSensorPath,
     Prediction,
+    Readings,
     RestModel,
     Windows,
     command_controls,
     predict,
     restart_state,
+    restart_states,
 )
 from model_gen.rotations import quat_from_mat
 from sysid.recording.robot import RobotRecording
@@ -73,13 +75,6 @@ def estimate_sensor_noise(rec: RobotRecording) -> SensorNoise:
     )
 
 
-class _Readings:
-    """A one-sample-per-restart stand-in for a recording: what the restart code reads."""
-
-    def __init__(self, t, q, qd, quat, gyro, xy):
-        self.t, self.q, self.qd, self.quat, self.gyro, self.xy = t, q, qd, quat, gyro, xy
-
-
 def consistency_floor(
     rm: RestModel,
     m: mujoco.MjModel,
@@ -98,7 +93,7 @@ def consistency_floor(
     ok = windows.start + 2 * H + 1 < len(rec.t)
     w1 = windows.subset(ok)
     # first leg: the model from the recorded restarts, recorded torques, one horizon
-    init = np.stack([restart_state(rm, m, rec, int(k), path, rm.data[0]) for k in w1.start])
+    init = restart_states(rm, m, rec, w1, path)
     ctrl, nstep = command_controls(rm, rec, w1, path, float(m.opt.timestep))
     data = rm.data if len(rm.data) >= nthread else [mujoco.MjData(m) for _ in range(nthread)]
     state, _ = mujoco.rollout.rollout([m] * len(w1.start), data[:nthread], init, ctrl, nstep=nstep)
@@ -123,7 +118,7 @@ def consistency_floor(
     wq = qpos[:, rm.wheel_qadr] + rng.normal(0.0, 1.0, size=(n, len(rm.wheel_qadr))) * noise.wheel_angle
     wqd = qvel[:, list(idx.wheel_dofs)] + rng.normal(0.0, 1.0, size=(n, len(rm.wheel_qadr))) * noise.wheel_rate
     xy = qpos[:, idx.ball_qadr : idx.ball_qadr + 2]
-    readings = _Readings(rec.t[k2], wq, wqd, quat, gyro, xy + rng.normal(0.0, noise.position or 0.0, size=xy.shape))
+    readings = Readings(rec.t[k2], wq, wqd, quat, gyro, xy + rng.normal(0.0, noise.position, size=xy.shape))
     # second leg, truth: the first rollout continued (its restart at k2 is the exact state)
     init_true = s2.copy()
     init_true[:, 0] = rec.t[k2] - rec.t[0]

@@ -12,7 +12,7 @@ from sysid.recording.robot import RobotRecording
 
 
 def robot_diagnosis_plots(report: dict, internals: dict, rec: RobotRecording, out_dir: str | Path) -> list[Path]:
-    """Write ``predictions.png`` and ``error_in_time.png`` into ``out_dir``; returns their paths."""
+    """Write ``robot_predictions.png`` and ``robot_error_in_time.png`` into ``out_dir``; returns their paths."""
     plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -44,7 +44,7 @@ def robot_diagnosis_plots(report: dict, internals: dict, rec: RobotRecording, ou
     names = ", ".join(report["improved"]["effects"]) or "no effect"
     fig.suptitle(f"prediction from measured states, worst held-out restarts (improved: {names})")
     fig.tight_layout()
-    p1 = out / "predictions.png"
+    p1 = out / "robot_predictions.png"
     fig.savefig(p1, dpi=110)
     plt.close(fig)
 
@@ -61,7 +61,7 @@ def robot_diagnosis_plots(report: dict, internals: dict, rec: RobotRecording, ou
     ax.set_title(f"where the prediction misses (verdict: {report['verdict']})")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    p2 = out / "error_in_time.png"
+    p2 = out / "robot_error_in_time.png"
     fig.savefig(p2, dpi=110)
     plt.close(fig)
     return [p1, p2]

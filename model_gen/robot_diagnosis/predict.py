@@ -205,6 +205,13 @@ def restart_states(
     return rm.restarts[key]
 
 
+class Readings:
+    """The sensor samples a restart reads (t, q, qd, quat, gyro, xy), as arrays over samples."""
+
+    def __init__(self, t, q, qd, quat, gyro, xy):
+        self.t, self.q, self.qd, self.quat, self.gyro, self.xy = t, q, qd, quat, gyro, xy
+
+
 def command_controls(
     rm: RestModel, rec: RobotRecording, windows: Windows, path: CommandSensorPath, timestep: float
 ) -> tuple[np.ndarray, int]:

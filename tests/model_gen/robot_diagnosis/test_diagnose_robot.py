@@ -6,6 +6,9 @@ seeds and magnitudes are ``scripts/robot_diagnosis_families.py`` (table in docs/
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import io
 import json
 
 import numpy as np
@@ -41,8 +44,27 @@ def recordings():
 
 
 @pytest.fixture(scope="module")
-def reports(recordings, model):
-    return {name: diagnose_robot(rec, model, RobotDiagnosisOptions())[0] for name, rec in recordings.items()}
+def cli_run(recordings, tmp_path_factory):
+    """The latency case through the command line: MCAP file in, report JSON and improved MJCF out."""
+    tmp = tmp_path_factory.mktemp("robot_cli")
+    rec_path = tmp / "latency.mcap"
+    write_robot_mcap(recordings["latency"], rec_path)
+    out_json, out_xml = tmp / "report.json", tmp / "improved.xml"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["diagnose", str(rec_path), "--json", str(out_json), "--write-model", str(out_xml)])
+    return {"rc": rc, "stdout": buf.getvalue(), "rec_path": rec_path, "json": out_json, "xml": out_xml}
+
+
+@pytest.fixture(scope="module")
+def reports(recordings, model, cli_run):
+    out = {
+        name: diagnose_robot(rec, model, RobotDiagnosisOptions())[0]
+        for name, rec in recordings.items()
+        if name != "latency"
+    }
+    out["latency"] = json.loads(cli_run["json"].read_text())
+    return out
 
 
 def test_no_concealed_effect_gives_no_missing_physics(reports):
@@ -100,19 +122,31 @@ def test_report_states_horizon_restarts_and_per_signal_errors(reports):
     json.dumps(r)  # JSON-safe
 
 
-def test_ballbot_diagnose_robot_recording_writes_the_improved_model(recordings, tmp_path, capsys):
-    rec_path = tmp_path / "latency.mcap"
-    write_robot_mcap(recordings["latency"], rec_path)
-    out_json, out_xml = tmp_path / "report.json", tmp_path / "improved.xml"
-    rc = main(["diagnose", str(rec_path), "--json", str(out_json), "--write-model", str(out_xml)])
-    assert rc == 0
-    text = capsys.readouterr().out
+def test_ballbot_diagnose_robot_recording_writes_the_improved_model(cli_run):
+    assert cli_run["rc"] == 0
+    text = cli_run["stdout"]
     assert "verdict: explained" in text and "actuation_latency" in text
-    report = json.loads(out_json.read_text())
+    report = json.loads(cli_run["json"].read_text())
     w = report["written_model"]
-    assert w["heldout_cost_improved"] < w["heldout_cost_nominal"]
-    assert "delay" in out_xml.read_text()
-    assert report["provenance"]["inputs"][0]["sha256"] == recordings["latency"].sha256 or report["provenance"]["inputs"]
+    assert w["heldout_cost_improved"] < 0.8 * w["heldout_cost_nominal"]
+    assert 'delay="' in cli_run["xml"].read_text()
+    assert report["provenance"]["inputs"][0]["sha256"] == hashlib.sha256(cli_run["rec_path"].read_bytes()).hexdigest()
+
+
+def test_the_diagnosis_runs_on_another_robot_description():
+    """A smaller robot (data/robots/small_ballbot.toml: 0.07 m ball, 5.5 kg) with a weak wheel: named, scaled."""
+    from pathlib import Path
+
+    from model_gen.robot_config import load_robot_config
+
+    params = load_robot_config(Path(__file__).resolve().parents[3] / "data" / "robots" / "small_ballbot.toml")
+    script = BalanceScript(seed=15, duration=DURATION, push_force=(5.0, 10.0), speed=(0.1, 0.25))
+    rec = run_twin(params, parse_effects(["wheel_torque_scale_1=0.8"]), script, seed=15)
+    report, _ = diagnose_robot(rec, build_robot_spec(params).compile())
+    assert report["verdict"] == "explained"
+    first = report["findings"][0]
+    assert first["effect"] == "wheel_torque_scale"
+    assert abs(first["params"]["scale_1"] - 0.8) < 0.16
 
 
 @pytest.mark.parametrize(
