@@ -45,6 +45,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument(
         "--horizon", type=float, default=None, metavar="S", help="prediction horizon after each restart [s] (0.25)"
     )
+    r.add_argument(
+        "--stride",
+        type=float,
+        default=None,
+        metavar="S",
+        help="time between restarts [s] (default: duration / 160, at least 0.2); larger is faster",
+    )
 
 
 def format_report(r: dict) -> str:
@@ -168,6 +175,8 @@ def run_robot(args: argparse.Namespace) -> int:
         raise RobotDiagnosisError("give one of --model, --robot-config, --fit")
     if args.horizon is not None and not 0.05 <= args.horizon <= 1.0:
         raise RobotDiagnosisError(f"--horizon must be within [0.05, 1.0] s, got {args.horizon}")
+    if args.stride is not None and not 0.05 <= args.stride <= 10.0:
+        raise RobotDiagnosisError(f"--stride must be within [0.05, 10] s, got {args.stride}")
     output_file(args.json, "--json")
     output_dir(args.plots, "--plots")
     output_file(args.write_model, "--write-model")
@@ -196,11 +205,13 @@ def run_robot(args: argparse.Namespace) -> int:
         if args.model:
             inputs.append({"model": args.model, "sha256": src["sha256"]})
     m, base_path = split_delays(spec)
-    options = RobotDiagnosisOptions(base_path=base_path, **({"horizon_s": args.horizon} if args.horizon else {}))
+    kw = {"horizon_s": args.horizon} if args.horizon else {}
+    options = RobotDiagnosisOptions(base_path=base_path, stride_s=args.stride, **kw)
     report, internals = diagnose_robot(rec, m, options)
     report["model"] = src
     report["warnings"] = list(rec.warnings)
-    report["provenance"] = provenance(inputs, {"horizon_s": options.horizon_s, "columns": args.columns})
+    params = {"horizon_s": options.horizon_s, "stride_s": report["prediction"]["stride_s"], "columns": args.columns}
+    report["provenance"] = provenance(inputs, params)
     if args.write_model:
         out, notes = write_improved(spec, report, args.write_model, {"recording": inputs[0]})
         report["written_model"] = confirm_written(

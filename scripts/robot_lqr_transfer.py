@@ -5,7 +5,9 @@ diagnosed against the nominal model and the improved MJCF written (``--write-mod
 designed on the nominal and on the improved model and both are evaluated with the benchmark protocol on the
 twin's own MJCF (the concealed change in the model; a latency as MuJoCo's actuator delay on the wheels;
 effects on the IMU are left out: the benchmark calibrates the controller from the evaluated model's sensors),
-station keeping and velocity tracking, ``--trials`` trials each.
+station keeping and velocity tracking, ``--trials`` trials each. An explanation the diagnosis reports as
+indistinguishable from its finding (``evidence.indistinguishable_from``) is designed on as well, in the
+finding's place: the two predict the recording alike but need not serve a controller alike.
 
     python scripts/robot_lqr_transfer.py --case com --trials 50 [--level 1] [--workers 2] [--out DIR]
 """
@@ -74,8 +76,15 @@ def main() -> None:
     found = {f["effect"]: f["params"] for f in report["findings"]}
     took = time.perf_counter() - t0
     print(f"{args.case}: twin {CASES[args.case]}; diagnosis {report['verdict']} {found} ({took:.0f} s)")
+    designs = [("nominal", nominal_path), ("improved", improved_path)]
+    # an explanation the diagnosis could not tell from its finding: designed on too, in its place
+    first = report["findings"][0] if report["findings"] else None
+    for alt in (first or {}).get("evidence", {}).get("indistinguishable_from", []):
+        alt_report = {"findings": [{"effect": alt["effect"], "params": alt["params"]}, *report["findings"][1:]]}
+        alt_path, _ = write_improved(spec, alt_report, out / f"alternative_{alt['effect']}.xml", {"alternative": True})
+        designs.append((f"alternative {alt['effect']}", alt_path))
     rows = {}
-    for label, design_path in (("nominal", nominal_path), ("improved", improved_path)):
+    for label, design_path in designs:
         md = mujoco.MjModel.from_xml_path(str(design_path))
         fac = lqr_factory(md, model_path=design_path)
         res = evaluate(
@@ -92,7 +101,7 @@ def main() -> None:
         rows[label] = {k: {m_: v for m_, v in c.items() if m_ != "per_trial"} for k, c in res["cells"].items()}
         for cell, c in rows[label].items():
             keys = [k for k in ("success_rate", "range_cm", "speed_cm_s", "mae", "std") if c.get(k) is not None]
-            print(f"  LQR on {label:8s} {cell:12s} " + ", ".join(f"{k} {c[k]}" for k in keys))
+            print(f"  LQR on {label:30s} {cell:12s} " + ", ".join(f"{k} {c[k]}" for k in keys))
     (out / "result.json").write_text(
         json.dumps(
             {"case": args.case, "twin": CASES[args.case], "findings": found, "changes": notes, "results": rows},

@@ -21,6 +21,7 @@ from rl.twin import BalanceScript, nominal_setup, parse_effects, run_twin
 from sysid.recording.robot import write_robot_mcap
 
 DURATION = 30.0
+STRIDE = 0.3  # s between restarts (100 restarts; the default 0.2 gives 150): the suite's time
 CASES = {
     "nominal": ([], 11),
     "latency": (["latency=0.015"], 12),
@@ -52,14 +53,15 @@ def cli_run(recordings, tmp_path_factory):
     out_json, out_xml = tmp / "report.json", tmp / "improved.xml"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = main(["diagnose", str(rec_path), "--json", str(out_json), "--write-model", str(out_xml)])
+        argv = ["diagnose", str(rec_path), "--json", str(out_json), "--write-model", str(out_xml)]
+        rc = main([*argv, "--stride", str(STRIDE)])
     return {"rc": rc, "stdout": buf.getvalue(), "rec_path": rec_path, "json": out_json, "xml": out_xml}
 
 
 @pytest.fixture(scope="module")
 def reports(recordings, model, cli_run):
     out = {
-        name: diagnose_robot(rec, model, RobotDiagnosisOptions())[0]
+        name: diagnose_robot(rec, model, RobotDiagnosisOptions(stride_s=STRIDE))[0]
         for name, rec in recordings.items()
         if name != "latency"
     }
@@ -142,7 +144,7 @@ def test_the_diagnosis_runs_on_another_robot_description():
     params = load_robot_config(Path(__file__).resolve().parents[3] / "data" / "robots" / "small_ballbot.toml")
     script = BalanceScript(seed=15, duration=DURATION, push_force=(5.0, 10.0), speed=(0.1, 0.25))
     rec = run_twin(params, parse_effects(["wheel_torque_scale_1=0.8"]), script, seed=15)
-    report, _ = diagnose_robot(rec, build_robot_spec(params).compile())
+    report, _ = diagnose_robot(rec, build_robot_spec(params).compile(), RobotDiagnosisOptions(stride_s=STRIDE))
     assert report["verdict"] == "explained"
     first = report["findings"][0]
     assert first["effect"] == "wheel_torque_scale"
