@@ -27,7 +27,6 @@ from model_gen.robot_diagnosis.predict import (
     RestModel,
     Windows,
     command_controls,
-    predict,
     restart_state,
     restart_states,
 )
@@ -149,6 +148,3 @@ def _roll(rm, m, path, rec, windows, init, nthread) -> dict[str, np.ndarray]:
     data = rm.data if len(rm.data) >= nthread else [mujoco.MjData(m) for _ in range(nthread)]
     state, _ = mujoco.rollout.rollout([m] * len(windows.start), data[:nthread], init, ctrl, nstep=nstep)
     return _signals_from_states(rm, init, state, rec, windows, path, float(m.opt.timestep))
-
-
-__all__ = ["SensorNoise", "consistency_floor", "estimate_sensor_noise", "predict"]

@@ -9,8 +9,6 @@ the file and scores both models on the same held-out restarts.
 
 from __future__ import annotations
 
-import copy
-import json
 from pathlib import Path
 from typing import Any
 
@@ -120,13 +118,3 @@ def confirm_written(
         "heldout_nrmse_improved": signal_errors(p1, scales),
         "not_in_mjcf": [f["effect"] for f in report.get("findings") or [] if not EFFECT_BY_NAME[f["effect"]].native],
     }
-
-
-def model_copy(m: mujoco.MjModel) -> mujoco.MjModel:
-    return copy.deepcopy(m)
-
-
-def dumps(report: dict) -> str:
-    from sysid.output import jsonable
-
-    return json.dumps(jsonable(report), indent=2) + "\n"

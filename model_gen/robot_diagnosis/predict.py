@@ -16,7 +16,6 @@ Units: SI, radians; rates in rad/s; torques in N m.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -373,8 +372,3 @@ def _signals_from_states(
         xy = qpos[..., idx.ball_qadr : idx.ball_qadr + 2]
         out["position"] = interp(xy) - xy[:, :1]
     return out
-
-
-def model_copy(m: mujoco.MjModel) -> mujoco.MjModel:
-    """A deep copy of ``m`` (an MjModel to change a parameter on without touching the original)."""
-    return copy.deepcopy(m)
