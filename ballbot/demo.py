@@ -137,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
     argv = ["log", "--experiment", "balance", "--twin-effect", ROBOT_CONCEALED, "--duration", f"{ROBOT_SECONDS:g}"]
     if ballbot_main([*argv, "--seed", "13", "--out", str(robot_rec)]) != 0:
         return 1
-    argv = ["diagnose", str(robot_rec), "--json", str(out / "robot_diagnosis.json"), "--plots", str(out / "plots")]
+    argv = ["diagnose", str(robot_rec), "--stride", "0.3", "--json", str(out / "robot_diagnosis.json")]
+    argv += ["--plots", str(out / "plots")]
     if ballbot_main([*argv, "--write-model", str(out / "robot_improved.xml")]) != 0:
         return 1
     print(f"(concealed truth: {ROBOT_CONCEALED}); report {out / 'robot_diagnosis.json'}")

@@ -109,6 +109,16 @@ def format_report(r: dict) -> str:
     return "\n".join(lines)
 
 
+def _write_json(report: dict, path: str | None) -> None:
+    """Write the report as JSON to ``path`` (when given) and say so."""
+    if path:
+        from sysid.output import jsonable
+
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(jsonable(report), indent=2) + "\n")
+        print(f"diagnosis report: {path}")
+
+
 def _is_robot(args: argparse.Namespace) -> bool:
     from sysid.recording.robot import is_robot_recording
 
@@ -224,12 +234,7 @@ def run_robot(args: argparse.Namespace) -> int:
 
         paths = robot_diagnosis_plots(report, internals, rec, args.plots)
         print("plots: " + ", ".join(str(p) for p in paths))
-    if args.json:
-        from sysid.output import jsonable
-
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(jsonable(report), indent=2) + "\n")
-        print(f"diagnosis report: {args.json}")
+    _write_json(report, args.json)
     return 0
 
 
@@ -286,10 +291,5 @@ def run(args: argparse.Namespace) -> int:
 
         paths = diagnosis_plots(diag, args.plots, recs[0].dt)
         print("plots: " + ", ".join(str(p) for p in paths))
-    if args.json:
-        from sysid.output import jsonable
-
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(jsonable(report), indent=2) + "\n")
-        print(f"diagnosis report: {args.json}")
+    _write_json(report, args.json)
     return 0

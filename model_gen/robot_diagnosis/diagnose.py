@@ -254,8 +254,8 @@ def diagnose_robot(
     windows = windows.subset(~events)
     test = split_restarts(rec, windows)
     wtr = windows.subset(~test)
-    nominal = _score(rm, rec, windows, Scales.from_prediction(first), test, (), {}, bp)
-    scales = Scales.from_prediction(nominal.prediction)
+    scales = Scales.from_prediction(first)  # the recorded signals' spread, events included
+    nominal = _score(rm, rec, windows, scales, test, (), {}, bp)
     noise = estimate_sensor_noise(rec)
     exc = excitation(rm, rec)
 
