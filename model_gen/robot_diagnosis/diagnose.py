@@ -24,7 +24,6 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from model_gen.robot import wheel_ball_normal_force
 from model_gen.robot_diagnosis.effects import (
     ROBOT_EFFECTS,
     Excitation,
@@ -101,19 +100,15 @@ def split_restarts(rec: RobotRecording, windows: Windows) -> np.ndarray:
 
 def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
     """What the recording shows (see :class:`Excitation`), from the sensors and the model's rest forces."""
-    from model_gen.state import upright_data
-
     dt = np.diff(rec.t)
     dts = np.append(dt, np.median(dt))
     wz = np.abs(rec.gyro[:, 2])
-    r_wheel = _wheel_radius(rm)
-    v = ball_velocity(rec, r_wheel)
+    v = ball_velocity(rec, rm.wheel_radius)
     speed = np.linalg.norm(v, axis=1)
     k = max(1, int(round(0.1 / float(np.median(dt)))))
     vs = np.stack([np.convolve(v[:, i], np.ones(k) / k, mode="same") for i in range(2)], axis=1)
     acc = np.linalg.norm(np.gradient(vs, rec.t, axis=0), axis=1)
-    d = upright_data(rm.m, rm.idx)
-    n_wheel = max(wheel_ball_normal_force(rm.m, d) / len(rm.idx.wheel_joints), 1e-6)
+    n_wheel = max(rm.wheel_normal_force / len(rm.idx.wheel_joints), 1e-6)
     tau = np.abs(rec.tau_cmd)
     return Excitation(
         duration=float(rec.t[-1] - rec.t[0]),
@@ -122,7 +117,7 @@ def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
         max_speed=float(np.percentile(speed, 95)),
         moving_s=float(np.sum(dts[speed > 0.05])),
         floor_demand=float(np.percentile(acc, 99.5) / 9.81),
-        wheel_demand=float(np.percentile(tau, 99.5) / r_wheel / n_wheel),
+        wheel_demand=float(np.percentile(tau, 99.5) / rm.wheel_radius / n_wheel),
         torque_rms=float(np.sqrt(np.mean(tau**2))),
     )
 
@@ -137,24 +132,6 @@ def ball_velocity(rec: RobotRecording, wheel_radius: float) -> np.ndarray:
     v = np.zeros((len(rec.t), 2))
     v[:, 0] = np.abs(rec.qd).mean(axis=1) * wheel_radius
     return v
-
-
-def _wheel_radius(rm: RestModel) -> float:
-    """Distance from the wheel axis to its contact with the ball at rest [m]."""
-    m, idx = rm.m, rm.idx
-    d = mujoco.MjData(m)
-    d.qpos[:] = rm.rest_qpos
-    mujoco.mj_forward(m, d)
-    j = idx.wheel_joints[0]
-    body = int(m.jnt_bodyid[j])
-    c = d.xpos[idx.ball]
-    axis_pt = d.xanchor[j]
-    ax = d.xaxis[j]
-    # the contact lies on the ball surface toward the wheel
-    to_wheel = d.xpos[body] - c
-    p = c + idx.ball_radius * to_wheel / np.linalg.norm(to_wheel)
-    rel = p - axis_pt
-    return float(np.linalg.norm(rel - ax * (rel @ ax)))
 
 
 @dataclass
@@ -317,7 +294,7 @@ def diagnose_robot(
         )
         current = best
 
-    floor_nom = consistency_floor(rm, rm.m, bp, rec, windows, scales, noise, seed=o.seed)
+    floor_nom = consistency_floor(rm, rm.m, bp, rec, windows, noise, seed=o.seed)
     # the excess over the floor on every restart (the floor's restarts are not the held-out ones)
     floor_cost = cost(floor_nom, scales)
     excess0 = cost(nominal.prediction, scales) / floor_cost
@@ -433,7 +410,7 @@ def _report(
     wc_fin = window_costs(final.prediction, scales)
     floor_w = float(np.median(window_costs(floor, scales)))
     flagged = wc_nom > LOCATE_FACTOR * floor_w
-    regimes = _regimes(rec, windows, _wheel_radius(rm))
+    regimes = _regimes(rec, windows, rm.wheel_radius)
     regime_rows = {}
     for name, mask in regimes.items():
         if mask.any():

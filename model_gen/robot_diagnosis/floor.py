@@ -19,16 +19,16 @@ import mujoco.rollout
 import numpy as np
 
 from model_gen.names import FREE_ANG, FREE_QUAT, at
-from model_gen.robot_diagnosis.fit import Scales
 from model_gen.robot_diagnosis.predict import (
     CommandSensorPath,
     Prediction,
     Readings,
     RestModel,
     Windows,
-    command_controls,
     restart_state,
     restart_states,
+    rollout_signals,
+    rollout_states,
 )
 from model_gen.rotations import quat_from_mat
 from sysid.recording.robot import RobotRecording
@@ -80,7 +80,6 @@ def consistency_floor(
     path: CommandSensorPath,
     rec: RobotRecording,
     windows: Windows,
-    scales: Scales,
     noise: SensorNoise,
     seed: int = 0,
     nthread: int = 2,
@@ -93,9 +92,7 @@ def consistency_floor(
     w1 = windows.subset(ok)
     # first leg: the model from the recorded restarts, recorded torques, one horizon
     init = restart_states(rm, m, rec, w1, path)
-    ctrl, nstep = command_controls(rm, rec, w1, path, float(m.opt.timestep))
-    data = rm.data if len(rm.data) >= nthread else [mujoco.MjData(m) for _ in range(nthread)]
-    state, _ = mujoco.rollout.rollout([m] * len(w1.start), data[:nthread], init, ctrl, nstep=nstep)
+    state, nstep = rollout_states(rm, m, path, rec, w1, init, nthread)
     # the model state at (about) the sample k + H, read through the sensors
     h = float(m.opt.timestep)
     k2 = w1.start + H
@@ -124,8 +121,8 @@ def consistency_floor(
     # second leg, rebuilt: the restart code on the sensor readings
     init_rebuilt = np.stack([restart_state(rm, m, readings, i, path, rm.data[0]) for i in range(n)])
     w2 = replace(w1, start=k2)
-    truth = _roll(rm, m, path, rec, w2, init_true, nthread)
-    rebuilt = _roll(rm, m, path, rec, w2, init_rebuilt, nthread)
+    truth = rollout_signals(rm, m, path, rec, w2, init_true, nthread)
+    rebuilt = rollout_signals(rm, m, path, rec, w2, init_rebuilt, nthread)
     res = {s: rebuilt[s] - truth[s] for s in rebuilt if s in truth}
     # measurement noise of the compared samples (yaw and position are differences from the restart sample)
     noise_of = {
@@ -139,12 +136,3 @@ def consistency_floor(
         res[s] = res[s] + rng.normal(0.0, 1.0, size=res[s].shape) * np.asarray(noise_of[s])
     res["yaw"] = (res["yaw"] + np.pi) % (2 * np.pi) - np.pi
     return Prediction(residual=res, windows=w2, predicted=rebuilt, measured=truth)
-
-
-def _roll(rm, m, path, rec, windows, init, nthread) -> dict[str, np.ndarray]:
-    from model_gen.robot_diagnosis.predict import _signals_from_states
-
-    ctrl, nstep = command_controls(rm, rec, windows, path, float(m.opt.timestep))
-    data = rm.data if len(rm.data) >= nthread else [mujoco.MjData(m) for _ in range(nthread)]
-    state, _ = mujoco.rollout.rollout([m] * len(windows.start), data[:nthread], init, ctrl, nstep=nstep)
-    return _signals_from_states(rm, init, state, rec, windows, path, float(m.opt.timestep))

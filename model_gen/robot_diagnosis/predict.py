@@ -26,6 +26,7 @@ import numpy as np
 
 from model_gen.index import RobotIndex
 from model_gen.names import FREE_ANG, FREE_QUAT, at
+from model_gen.robot import wheel_ball_normal_force
 from model_gen.rotations import mat_from_quat, rot_from_euler_zyx
 from model_gen.state import set_rigid_pose, upright_data
 from sysid.recording.robot import RobotRecording
@@ -97,6 +98,8 @@ class RestModel:
     S_imu: np.ndarray  # imu site orientation in the torso frame
     wheel_qadr: np.ndarray
     state_size: int
+    wheel_normal_force: float  # N, summed wheel-ball normal force at rest
+    wheel_radius: float  # m, wheel axis to its contact with the ball at rest
     data: list[mujoco.MjData] = field(default_factory=list)
     # restart states by (restarts, IMU mounting, gyro bias): the other effects leave the rebuilt state unchanged
     restarts: dict[tuple, np.ndarray] = field(default_factory=dict)
@@ -116,8 +119,20 @@ class RestModel:
             S_imu=Rt.T @ Ri,
             wheel_qadr=np.array([m.jnt_qposadr[j] for j in idx.wheel_joints]),
             state_size=mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS),
+            wheel_normal_force=wheel_ball_normal_force(m, d),
+            wheel_radius=_wheel_radius(m, d, idx),
             data=[mujoco.MjData(m) for _ in range(max(1, nthread))],
         )
+
+
+def _wheel_radius(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> float:
+    """Distance from wheel 0's axis to its contact with the ball (on the ball toward the wheel) [m]."""
+    j = idx.wheel_joints[0]
+    c = d.xpos[idx.ball]
+    to_wheel = d.xpos[int(m.jnt_bodyid[j])] - c
+    rel = c + idx.ball_radius * to_wheel / np.linalg.norm(to_wheel) - d.xanchor[j]
+    ax = d.xaxis[j]
+    return float(np.linalg.norm(rel - ax * (rel @ ax)))
 
 
 def restart_state(
@@ -315,8 +330,7 @@ def predict(
     model_list = [m for m in models for _ in range(nw)]
     init = np.concatenate(states)
     control = np.concatenate(ctrls)
-    data = rm.data[: max(1, nthread)] if len(rm.data) >= nthread else [mujoco.MjData(m0) for _ in range(nthread)]
-    state, _ = mujoco.rollout.rollout(model_list, data, init, control, nstep=nstep)
+    state, _ = mujoco.rollout.rollout(model_list, _thread_data(rm, nthread), init, control, nstep=nstep)
     meas = measured_signals(rec, windows)
     out = []
     for b, path in enumerate(paths):
@@ -327,6 +341,42 @@ def predict(
         res["yaw"] = _wrap(res["yaw"])
         out.append(Prediction(residual=res, windows=windows, predicted=pred, measured=meas))
     return out
+
+
+def _thread_data(rm: RestModel, nthread: int) -> list[mujoco.MjData]:
+    """One MjData per rollout thread (the rest model's, when it has enough)."""
+    n = max(1, nthread)
+    return rm.data[:n] if len(rm.data) >= n else [mujoco.MjData(rm.m) for _ in range(n)]
+
+
+def rollout_states(
+    rm: RestModel,
+    m: mujoco.MjModel,
+    path: CommandSensorPath,
+    rec: RobotRecording,
+    windows: Windows,
+    init: np.ndarray,
+    nthread: int = 2,
+) -> tuple[np.ndarray, int]:
+    """Roll ``m`` from ``init`` (one full physics state per window) under the recorded commands:
+    the states after each physics step (nw, nstep, nstate) and nstep."""
+    ctrl, nstep = command_controls(rm, rec, windows, path, float(m.opt.timestep))
+    state, _ = mujoco.rollout.rollout([m] * len(windows.start), _thread_data(rm, nthread), init, ctrl, nstep=nstep)
+    return state, nstep
+
+
+def rollout_signals(
+    rm: RestModel,
+    m: mujoco.MjModel,
+    path: CommandSensorPath,
+    rec: RobotRecording,
+    windows: Windows,
+    init: np.ndarray,
+    nthread: int = 2,
+) -> dict[str, np.ndarray]:
+    """The predicted signals of :func:`rollout_states` at the recorded sample times."""
+    state, _ = rollout_states(rm, m, path, rec, windows, init, nthread)
+    return _signals_from_states(rm, init, state, rec, windows, path, float(m.opt.timestep))
 
 
 def _signals_from_states(
