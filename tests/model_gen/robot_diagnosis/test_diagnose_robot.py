@@ -166,3 +166,28 @@ def test_ballbot_diagnose_bad_robot_input_is_one_line_exit_2(recordings, tmp_pat
     err = capsys.readouterr().err.strip()
     assert rc == 2
     assert len(err.splitlines()) == 1 and needle in err
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--stride", "0.01"], "--stride"),
+        (["--horizon", "5"], "--horizon"),
+        (["--model", "no_such_model.xml"], "no such file"),
+        (["--model", "NOT_MJCF"], "not a loadable MJCF"),
+        (["--model", "NOT_MJCF", "--robot-config", "data/robots/small_ballbot.toml"], "one of --model"),
+        (["SECOND"], "one robot recording"),
+    ],
+)
+def test_ballbot_diagnose_bad_robot_options_are_one_line_exit_2(recordings, tmp_path, capsys, extra, needle):
+    from sysid.recording.robot import write_robot_csv
+
+    rec_path = tmp_path / "robot.csv"
+    write_robot_csv(recordings["nominal"].slice(0, 400), rec_path)
+    bad_model = tmp_path / "bad.xml"
+    bad_model.write_text("<mujoco><worldbody><body></mujoco>")
+    args = [{"NOT_MJCF": str(bad_model), "SECOND": str(rec_path)}.get(a, a) for a in extra]
+    rc = main(["diagnose", str(rec_path), *args, "--robot"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and needle in err
