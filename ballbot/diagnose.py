@@ -162,6 +162,8 @@ def format_robot_report(r: dict) -> str:
         lines.append("    regimes: " + ", ".join(f"{k} x{v['excess_before']:.1f}" for k, v in worst))
     for n in r["not_tested"]:
         lines.append(f"not tested: {n['effect']}: {n['reason']}")
+    for n in r.get("tested_one_way", []):
+        lines.append(f"tested one way only: {n['effect']}: {n['reason']}")
     w = r.get("written_model")
     if w:
         lines.append(

@@ -74,6 +74,16 @@ def roller(wheel: int, k: int) -> str:
     return f"{ROLLER_PREFIX}{wheel}_{k}"
 
 
+def wheel_ball_pair(geom: str) -> str:
+    """Contact pair between the ball and a roller (or smooth wheel rim) geom."""
+    return f"{BALL}_{geom}"
+
+
+def is_wheel_ball_pair(name: str) -> bool:
+    """Whether a contact pair name is one of the ball-roller (ball-rim) pairs."""
+    return name.startswith(f"{BALL}_") and name != BALL_FLOOR_PAIR
+
+
 def servo_actuator(joint: str) -> str:
     """Position servo of a head or arm joint."""
     return f"{joint}_servo"

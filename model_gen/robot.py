@@ -301,7 +301,7 @@ def build_robot_spec(
         for i in range(N.N_WHEELS):
             for g in roller_geom_names(i, p.wheel):
                 spec.add_pair(
-                    name=f"ball_{g}",
+                    name=N.wheel_ball_pair(g),
                     geomname1=g,
                     geomname2=N.BALL,
                     condim=3,
@@ -311,7 +311,7 @@ def build_robot_spec(
     else:
         for i in range(N.N_WHEELS):
             spec.add_pair(
-                name=f"ball_{N.wheel_rim(i)}",
+                name=N.wheel_ball_pair(N.wheel_rim(i)),
                 geomname1=N.wheel_rim(i),
                 geomname2=N.BALL,
                 condim=3,

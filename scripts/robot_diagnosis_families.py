@@ -3,10 +3,11 @@
 Each case runs the robot twin (rl.twin: the generated robot with a concealed change, balanced by the
 nominal LQR through a seeded 60 s script) and diagnoses the recording against the nominal model. A case
 passes when the verdict and the effect named match the truth and the parameter is within tolerance
-(CoM offset 5 mm, IMU tilt 0.3 deg, latency 3 ms, torque scale and friction 20 %); with no concealed
-effect it must say ``no_missing_physics``, with an effect outside the vocabulary ``unexplained`` with no
-named finding. A finding with an indistinguishable alternative (``evidence.indistinguishable_from``)
-passes as "tie" when the truth is the alternative.
+(CoM offset 5 mm, IMU tilt 0.3 deg, latency 3 ms, torso mass 5 %, torque scale, friction and contact
+time constant 20 %); with no concealed effect it must say ``no_missing_physics``, with an effect outside
+the vocabulary ``unexplained`` with no named finding; an effect the recording cannot show must be listed
+in ``not_tested`` or ``tested_one_way``. A finding with an indistinguishable alternative
+(``evidence.indistinguishable_from``) passes as "tie" when the truth is the alternative.
 
     python scripts/robot_diagnosis_families.py --seeds 2 [--only com,latency] [--duration 60] [--json OUT]
 """
@@ -46,8 +47,26 @@ CASES: dict[str, list[tuple[list[str], dict]]] = {
         ),
         (
             ["torsion_scale=5"],
-            {"verdict_any": ("no_missing_physics", "explained"), "effect_opt": "ball_floor_torsional_friction"},
+            {
+                "verdict_any": ("no_missing_physics", "explained"),
+                "effect_opt": "ball_floor_torsional_friction",
+                "one_way": "ball_floor_torsional_friction",
+            },
         ),
+    ],
+    "mass": [
+        ([f"torso_mass_scale={v}"], {"effect": "torso_mass", "param": ("mass_scale", v), "rel": 0.05})
+        for v in (1.2, 0.8)
+    ],
+    "softness": [
+        (
+            [f"wheel_contact_timeconst={v}"],
+            {"effect": "wheel_contact_softness", "param": ("timeconst", v), "rel": 0.2},
+        )
+        for v in (0.005, 0.05)
+    ],
+    "traction": [
+        (["wheel_ball_friction=0.4"], {"verdict_any": ("no_missing_physics",), "not_tested": "wheel_ball_friction"})
     ],
     "slide": [
         (["slide_friction=0.6"], {"verdict_any": ("no_missing_physics",), "not_tested": "ball_floor_sliding_friction"})
@@ -69,6 +88,8 @@ def judge(report: dict, exp: dict) -> tuple[str, str]:
         return "FAIL", f"named {names}"
     if "not_tested" in exp and exp["not_tested"] not in [n["effect"] for n in report["not_tested"]]:
         return "FAIL", f"{exp['not_tested']} was tested"
+    if "one_way" in exp and exp["one_way"] not in [n["effect"] for n in report.get("tested_one_way", [])]:
+        return "FAIL", f"{exp['one_way']} not reported as tested one way only"
     if "effect_opt" in exp and found and names != [exp["effect_opt"]]:
         return "FAIL", f"named {names}"
     if "effect" not in exp:

@@ -30,6 +30,7 @@ from model_gen.robot_diagnosis.effects import (
     RobotDiagnosisError,
     RobotEffect,
     apply_effects,
+    floor_pair,
 )
 from model_gen.robot_diagnosis.fit import (
     EffectFit,
@@ -58,6 +59,7 @@ MIN_STRIDE_S = 0.2  # s
 HELDOUT_FRACTION = 0.3  # last share of each time block held out
 BLOCK_S = 10.0  # s, length of a time block (at least 2 blocks when the recording allows)
 SCREEN_KEEP = 3  # candidates fitted fully after screening
+SCREEN_FRACTIONS = (1.0, 0.5, 0.2)  # shares of the Gauss-Newton step tried in screening
 MIN_GAIN = 0.08  # held-out error reduction an effect must bring, share of the current error
 MIN_T = 3.0  # paired t of the log error ratio over held-out restarts
 TIE_T = 2.0  # a runner-up closer than this to the accepted effect is reported as indistinguishable
@@ -110,6 +112,12 @@ def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
     acc = np.linalg.norm(np.gradient(vs, rec.t, axis=0), axis=1)
     n_wheel = max(rm.wheel_normal_force / len(rm.idx.wheel_joints), 1e-6)
     tau = np.abs(rec.tau_cmd)
+    wz_s = np.convolve(rec.gyro[:, 2], np.ones(k) / k, mode="same")
+    spin_torque = rm.yaw_inertia * np.abs(np.gradient(wz_s, rec.t))
+    fp = floor_pair(rm.m, rm.idx)
+    spin_limit = (
+        float(rm.m.pair_friction[fp, 2]) * float(rm.m.body_subtreemass[0]) * float(np.linalg.norm(rm.m.opt.gravity))
+    )
     return Excitation(
         duration=float(rec.t[-1] - rec.t[0]),
         max_yaw_rate=float(np.percentile(wz, 95)),
@@ -119,6 +127,7 @@ def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
         floor_demand=float(np.percentile(acc, 99.5) / 9.81),
         wheel_demand=float(np.percentile(tau, 99.5) / rm.wheel_radius / n_wheel),
         torque_rms=float(np.sqrt(np.mean(tau**2))),
+        torsion_demand=float(np.percentile(spin_torque, 99.5) / max(spin_limit, 1e-9)),
     )
 
 
@@ -154,8 +163,14 @@ def _score(rm, rec, windows, scales, test, effects, values, base_path=None) -> S
 
 def _screen(
     rm, rec, wtr, scales, base: Scored, candidates: Sequence[RobotEffect], base_path=None
-) -> list[tuple[float, RobotEffect]]:
-    """Train-cost gain of one Gauss-Newton step per candidate (from nominal, on top of ``base``), best first."""
+) -> list[tuple[float, RobotEffect, dict[str, float]]]:
+    """Train-cost gain of one Gauss-Newton step per candidate (from nominal, on top of ``base``), best first.
+
+    The step is tried whole and shortened (SCREEN_FRACTIONS), and a parameter's ``probes`` (factors of
+    its nominal value) are tried too: a friction limit or a contact stiffness is far from linear, and a
+    step out of a flat start (a contact that never slipped in the model) overshoots to a bound or
+    stalls. Each candidate keeps its best point, the full fit's start.
+    """
     m_b, path_b = apply_effects(rm.m, rm.idx, base.effects, base.values, base_path)
     models, paths, info = [m_b], [path_b], []
     for e in candidates:
@@ -175,21 +190,30 @@ def _screen(
         info.append((e, x0, h, lo, hi))
     preds = predict(rm, models, paths, rec, wtr)
     f0 = residual_vector(preds[0], scales).ravel()
-    steps, k = [], 1
+    trials, k = [], 1
     for e, x0, h, lo, hi in info:
         J = np.stack([(residual_vector(preds[k + i], scales).ravel() - f0) / h[i] for i in range(len(x0))], axis=1)
         k += len(x0)
-        dx = np.linalg.lstsq(J, -f0, rcond=None)[0]
-        steps.append((e, np.clip(x0 + dx, lo, hi)))
+        dx = np.clip(x0 + np.linalg.lstsq(J, -f0, rcond=None)[0], lo, hi) - x0
+        trials.extend((e, x0 + a * dx) for a in SCREEN_FRACTIONS)
+        for i, prm in enumerate(e.params):
+            for f in prm.probes:
+                xi = x0.copy()
+                xi[i] = np.clip(f * x0[i], lo[i], hi[i])
+                trials.append((e, xi))
     models2, paths2 = [], []
-    for e, x in steps:
+    for e, x in trials:
         mm, pp = apply_effects(m_b, rm.idx, (e,), {e.name: dict(zip(e.names, x))}, path_b)
         models2.append(mm)
         paths2.append(pp)
     preds2 = predict(rm, models2, paths2, rec, wtr)
     c0 = float(np.sum(f0**2))
-    gains = [(1.0 - float(np.sum(residual_vector(p, scales) ** 2)) / c0, e) for (e, _), p in zip(steps, preds2)]
-    return sorted(gains, key=lambda g: -g[0])
+    best: dict[str, tuple[float, RobotEffect, dict[str, float]]] = {}
+    for (e, x), p in zip(trials, preds2, strict=True):
+        g = 1.0 - float(np.sum(residual_vector(p, scales) ** 2)) / c0
+        if e.name not in best or g > best[e.name][0]:
+            best[e.name] = (g, e, dict(zip(e.names, map(float, x))))
+    return sorted(best.values(), key=lambda b: -b[0])
 
 
 def _paired_t(before: np.ndarray, after: np.ndarray) -> float:
@@ -240,6 +264,7 @@ def diagnose_robot(
     for e in o.effects:
         reason = e.excitation(exc)
         (not_tested.append({"effect": e.name, "reason": reason}) if reason else tested.append(e))
+    tested_one_way = [{"effect": e.name, "reason": r} for e in tested if (r := e.one_way(exc))]
 
     current = nominal
     accepted: list[dict] = []
@@ -249,15 +274,16 @@ def diagnose_robot(
         if not pool:
             break
         screened = _screen(rm, rec, wtr, scales, current, pool, bp)
-        screened_log.append([{"effect": e.name, "train_gain_one_step": round(g, 4)} for g, e in screened])
+        screened_log.append([{"effect": e.name, "train_gain_one_step": round(g, 4)} for g, e, _ in screened])
         if screened[0][0] < 0.5 * MIN_GAIN:
             break
         fitted = []
-        for g, e in screened[:SCREEN_KEEP]:
+        for g, e, x_screen in screened[:SCREEN_KEEP]:
             if g <= 0.0:
                 continue
             effects = (*current.effects, e)
-            f = fit_effects(rm, rec, wtr, scales, effects, start=current.values, base=(rm.m, bp), nthread=o.nthread)
+            start = {**current.values, e.name: x_screen}
+            f = fit_effects(rm, rec, wtr, scales, effects, start=start, base=(rm.m, bp), nthread=o.nthread)
             s = _score(rm, rec, windows, scales, test, effects, f.values, bp)
             s.fit = f
             fitted.append(s)
@@ -324,6 +350,7 @@ def diagnose_robot(
         exc,
         noise,
     )
+    report["tested_one_way"] = tested_one_way
     report["mismatch"]["events"] = {
         "t_ranges": event_ranges,
         "restarts": int(events.sum()),

@@ -34,6 +34,9 @@ class RobotParameter:
     lower: float
     upper: float
     typical: float  # a typical size of the deviation from nominal, for scaling and the effect-size floor
+    # factors of the nominal value screening also tries: for a parameter far from linear (a contact's time
+    # constant, a friction limit the model never reaches) one Gauss-Newton step from nominal can miss
+    probes: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,7 @@ class Excitation:
     floor_demand: float  # predicted peak ratio of floor friction force to normal force (friction used)
     wheel_demand: float  # predicted peak ratio of roller tangential to normal force
     torque_rms: float  # N m, wheel command rms
+    torsion_demand: float = 0.0  # peak spin torque the floor must give (yaw inertia x yaw acceleration) / its limit
 
 
 @dataclass(frozen=True)
@@ -64,6 +68,8 @@ class RobotEffect:
     on_path: Callable[[CommandSensorPath, Mapping[str, float]], CommandSensorPath] | None = None
     on_spec: Callable[[mujoco.MjSpec, Mapping[str, float]], list[str]] | None = None
     excitation: Callable[[Excitation], str | None] = lambda e: None  # reason it is not testable, or None
+    # a change in one direction the recording cannot show (the effect is still tested the other way), or None
+    one_way: Callable[[Excitation], str | None] = lambda e: None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -99,9 +105,15 @@ def _com_nominal(m, idx):
     return {"dx": 0.0, "dy": 0.0}
 
 
+def _refresh_constants(m: mujoco.MjModel) -> None:
+    """Recompute what the compiler derives from the inertias (subtree masses, the constraints' inverse weights)."""
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+
+
 def _com_model(m, idx, v):
     m.body_ipos[idx.torso, 0] += v["dx"]
     m.body_ipos[idx.torso, 1] += v["dy"]
+    _refresh_constants(m)
 
 
 def _com_spec(spec, v):
@@ -150,6 +162,17 @@ def _needs_turning(e: Excitation) -> str | None:
     return None
 
 
+def _spin_stays_stuck(e: Excitation) -> str | None:
+    if e.torsion_demand < 0.8:
+        return (
+            f"the floor's spin torque peaks at {e.torsion_demand:.2f} of the model's torsional friction limit "
+            "(yaw inertia x yaw acceleration), so the ball never spins on the floor: a higher coefficient cannot "
+            f"show, only one below ~{e.torsion_demand:.2f} x the model's; turns that start and stop harder "
+            "(a spin torque above the limit) test a higher one"
+        )
+    return None
+
+
 def _needs_floor_slip(e: Excitation) -> str | None:
     if e.floor_demand < 0.45:
         return (
@@ -173,6 +196,72 @@ def _needs_wheel_slip(e: Excitation) -> str | None:
             "it needs wheel torques near the traction limit"
         )
     return None
+
+
+# --- torso mass -------------------------------------------------------------------------------------
+
+
+def _mass_model(m, idx, v):
+    m.body_mass[idx.torso] *= v["mass_scale"]
+    m.body_inertia[idx.torso] *= v["mass_scale"]
+    _refresh_constants(m)
+
+
+def _mass_spec(spec, v):
+    b = _spec_named(spec.bodies, N.TORSO, "body")
+    b.mass = float(b.mass) * v["mass_scale"]
+    b.inertia = list(np.asarray(b.inertia, float) * v["mass_scale"])
+    return [f"body {N.TORSO}: mass and inertia x {v['mass_scale']:.4g} (mass {float(b.mass):.4g} kg)"]
+
+
+# --- wheel-ball contacts ----------------------------------------------------------------------------
+
+
+def wheel_ball_pairs(m: mujoco.MjModel) -> list[int]:
+    """Ids of the explicit ball-roller (ball-rim) contact pairs."""
+    ids = [i for i in range(m.npair) if N.is_wheel_ball_pair(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_PAIR, i) or "")]
+    if not ids:
+        raise RobotDiagnosisError("model has no ball-roller contact pairs (names 'ball_<roller geom>')")
+    return ids
+
+
+def _spec_wheel_pairs(spec: mujoco.MjSpec) -> list[mujoco.MjsPair]:
+    pairs = [p for p in spec.pairs if N.is_wheel_ball_pair(p.name)]
+    if not pairs:
+        raise RobotDiagnosisError("model has no ball-roller contact pairs (names 'ball_<roller geom>')")
+    return pairs
+
+
+def _wheel_mu_nominal(m, idx):
+    return {"mu_wheel": float(np.mean(m.pair_friction[wheel_ball_pairs(m), 0]))}
+
+
+def _wheel_mu_model(m, idx, v):
+    ids = wheel_ball_pairs(m)
+    m.pair_friction[ids, 0] = v["mu_wheel"]
+    m.pair_friction[ids, 1] = v["mu_wheel"]
+
+
+def _wheel_mu_spec(spec, v):
+    pairs = _spec_wheel_pairs(spec)
+    for p in pairs:
+        p.friction = [v["mu_wheel"], v["mu_wheel"], *list(p.friction)[2:]]
+    return [f"{len(pairs)} ball-roller pairs: friction[0:2] (sliding) = {v['mu_wheel']:.4g}"]
+
+
+def _soft_nominal(m, idx):
+    return {"timeconst": float(np.mean(m.pair_solref[wheel_ball_pairs(m), 0]))}
+
+
+def _soft_model(m, idx, v):
+    m.pair_solref[wheel_ball_pairs(m), 0] = v["timeconst"]
+
+
+def _soft_spec(spec, v):
+    pairs = _spec_wheel_pairs(spec)
+    for p in pairs:
+        p.solref = [v["timeconst"], *list(p.solref)[1:]]
+    return [f"{len(pairs)} ball-roller pairs: solref[0] (contact time constant) = {v['timeconst']:.4g} s"]
 
 
 # --- wheel motors -----------------------------------------------------------------------------------
@@ -321,13 +410,14 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
     RobotEffect(
         name="ball_floor_torsional_friction",
         physics="the ball resists spinning on the floor more or less than modelled (torsional friction)",
-        params=(RobotParameter("mu_torsion", "m", 1e-5, 0.2, 0.01),),
+        params=(RobotParameter("mu_torsion", "m", 1e-5, 0.2, 0.01, probes=(0.2, 0.5, 2.0, 5.0)),),
         mjcf=f"<pair name='{N.BALL_FLOOR_PAIR}'> friction[2] (condim 6)",
         native=True,
         nominal=_floor_nominal(2, "mu_torsion"),
         on_model=_floor_model((2,), "mu_torsion"),
         on_spec=_floor_spec((2,), "mu_torsion", "torsional"),
         excitation=_needs_turning,
+        one_way=_spin_stays_stuck,
     ),
     RobotEffect(
         name="ball_floor_sliding_friction",
@@ -350,6 +440,37 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
         on_model=_floor_model((3, 4), "mu_roll"),
         on_spec=_floor_spec((3, 4), "mu_roll", "rolling"),
         excitation=_needs_moving,
+    ),
+    RobotEffect(
+        name="torso_mass",
+        physics="the torso is heavier or lighter than the CAD says (mass and inertia scaled together)",
+        params=(RobotParameter("mass_scale", "-", 0.5, 2.0, 0.1),),
+        mjcf=f"<body name='{N.TORSO}'> inertial mass and diaginertia",
+        native=True,
+        nominal=_ones("mass_scale"),
+        on_model=_mass_model,
+        on_spec=_mass_spec,
+    ),
+    RobotEffect(
+        name="wheel_ball_friction",
+        physics="the rollers grip the ball less or more than modelled (traction, slip under high wheel torque)",
+        params=(RobotParameter("mu_wheel", "-", 0.05, 2.0, 0.2),),
+        mjcf="<pair name='ball_<roller>'> friction[0:2] of the ball-roller pairs",
+        native=True,
+        nominal=_wheel_mu_nominal,
+        on_model=_wheel_mu_model,
+        on_spec=_wheel_mu_spec,
+        excitation=_needs_wheel_slip,
+    ),
+    RobotEffect(
+        name="wheel_contact_softness",
+        physics="the ball's rubber layer is softer or stiffer than modelled (the roller-ball contacts' time constant)",
+        params=(RobotParameter("timeconst", "s", 0.004, 0.2, 0.01, probes=(0.25, 0.5, 2.0, 4.0)),),
+        mjcf="<pair name='ball_<roller>'> solref[0] of the ball-roller pairs",
+        native=True,
+        nominal=_soft_nominal,
+        on_model=_soft_model,
+        on_spec=_soft_spec,
     ),
 )
 

@@ -100,6 +100,7 @@ class RestModel:
     state_size: int
     wheel_normal_force: float  # N, summed wheel-ball normal force at rest
     wheel_radius: float  # m, wheel axis to its contact with the ball at rest
+    yaw_inertia: float  # kg m^2, of everything above the ball about the vertical at rest (torso, wheels, arms)
     data: list[mujoco.MjData] = field(default_factory=list)
     # restart states by (restarts, IMU mounting, gyro bias): the other effects leave the rebuilt state unchanged
     restarts: dict[tuple, np.ndarray] = field(default_factory=dict)
@@ -121,8 +122,17 @@ class RestModel:
             state_size=mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS),
             wheel_normal_force=wheel_ball_normal_force(m, d),
             wheel_radius=_wheel_radius(m, d, idx),
+            yaw_inertia=_yaw_inertia(m, d, idx),
             data=[mujoco.MjData(m) for _ in range(max(1, nthread))],
         )
+
+
+def _yaw_inertia(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> float:
+    """The mass matrix entry of the torso's yaw rate at rest (its free joint's local z, vertical upright) [kg m^2]."""
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    k = idx.torso_dadr + 5
+    return float(M[k, k])
 
 
 def _wheel_radius(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> float:

@@ -6,7 +6,7 @@ is not checked against its own model edits. All values SI: m, kg, rad, s, N m, H
 
 In the model (``twin_model``): the torso's centre of mass and mass, the ball-floor contact pair's
 friction (sliding, torsional, rolling), the wheel actuators' gear (torque constant error), the
-wheel joints' Coulomb friction (``frictionloss``) and the wheel-ball contact pairs' softness
+wheel joints' Coulomb friction (``frictionloss``) and the wheel-ball contact pairs' friction and softness
 (``solref``/``solimp``). In the loop: the IMU mounting tilt and the gyro bias (applied when the
 sensors are sampled; the model's ``imu`` site stays nominal), the actuation latency (a command
 queue at physics-step resolution, not MuJoCo's actuator ``delay``) and a periodic disturbance
@@ -48,7 +48,8 @@ class ConcealedEffects:
     per wheel, the actuator gear (torque constant error / weak motor). latency [s]: a wheel
     command reaches the motors this much later (rounded up to whole physics steps).
     wheel_coulomb_scale: per wheel, the wheel joint's frictionloss times this; wheel_coulomb [N m]
-    per wheel sets it instead (None = nominal). wheel_contact_timeconst [s], wheel_contact_dampratio,
+    per wheel sets it instead (None = nominal). wheel_ball_friction: the roller-ball sliding friction
+    coefficient (None = nominal). wheel_contact_timeconst [s], wheel_contact_dampratio,
     wheel_contact_dmin, wheel_contact_dmax, wheel_contact_width [m]: the wheel-ball contact pairs'
     solref / solimp (None = nominal). disturbance_amplitude [N m], disturbance_frequency [Hz],
     disturbance_axis [rad]: a torque A sin(2 pi f t) on the torso about the horizontal torso axis at
@@ -66,6 +67,7 @@ class ConcealedEffects:
     latency: float = 0.0
     wheel_coulomb_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     wheel_coulomb: tuple[float, float, float] | None = None
+    wheel_ball_friction: float | None = None
     wheel_contact_timeconst: float | None = None
     wheel_contact_dampratio: float | None = None
     wheel_contact_dmin: float | None = None
@@ -97,7 +99,8 @@ class ConcealedEffects:
             v = getattr(self, name)
             if v is not None and v <= 0:
                 raise TwinEffectError(f"{name}={v:g} must be positive")
-        for name in ("torsion_scale", "slide_friction", "rolling_friction", "latency", "disturbance_frequency"):
+        nonneg = ("torsion_scale", "slide_friction", "rolling_friction", "wheel_ball_friction", "latency")
+        for name in (*nonneg, "disturbance_frequency"):
             v = getattr(self, name)
             if v is not None and v < 0:
                 raise TwinEffectError(f"{name}={v:g} must not be negative")
@@ -182,6 +185,7 @@ UNITS = {
     "latency": "s",
     "wheel_coulomb_scale": "1",
     "wheel_coulomb": "N m",
+    "wheel_ball_friction": "1",
     "wheel_contact_timeconst": "s",
     "wheel_contact_dampratio": "1",
     "wheel_contact_dmin": "1",
@@ -215,6 +219,7 @@ EFFECT_OPTIONS: dict[str, tuple[str, int | None, float]] = {
     **{f"wheel_coulomb_scale_{i}": ("wheel_coulomb_scale", i, 1.0) for i in range(N.N_WHEELS)},
     "wheel_coulomb": ("wheel_coulomb", None, 1.0),
     **{f"wheel_coulomb_{i}": ("wheel_coulomb", i, 1.0) for i in range(N.N_WHEELS)},
+    "wheel_ball_friction": ("wheel_ball_friction", None, 1.0),
     "wheel_contact_timeconst": ("wheel_contact_timeconst", None, 1.0),
     "wheel_contact_dampratio": ("wheel_contact_dampratio", None, 1.0),
     "wheel_contact_dmin": ("wheel_contact_dmin", None, 1.0),
@@ -276,7 +281,7 @@ def wheel_ball_pairs(spec_or_model: mujoco.MjSpec | mujoco.MjModel) -> list[str]
     else:
         m = spec_or_model
         names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_PAIR, i) or "" for i in range(m.npair)]
-    return [n for n in names if n.startswith(f"{N.BALL}_") and n != N.BALL_FLOOR_PAIR]
+    return [n for n in names if N.is_wheel_ball_pair(n)]
 
 
 def twin_spec(
@@ -316,6 +321,10 @@ def twin_spec(
         e.wheel_contact_dmax,
         e.wheel_contact_width,
     )
+    if e.wheel_ball_friction is not None:
+        for name in wheel_ball_pairs(spec):
+            p = spec.pair(name)
+            p.friction = [e.wheel_ball_friction, e.wheel_ball_friction, *list(p.friction)[2:]]
     if any(v is not None for v in soft):
         for name in wheel_ball_pairs(spec):
             p = spec.pair(name)
@@ -354,6 +363,7 @@ def model_values(m: mujoco.MjModel) -> dict[str, Any]:
     if floor >= 0:
         out["ball_floor_friction"] = [float(x) for x in m.pair_friction[floor]]
     if wb:
+        out["wheel_ball_friction"] = [float(x) for x in m.pair_friction[wb[0]]]
         out["wheel_ball_solref"] = [float(x) for x in m.pair_solref[wb[0]]]
         out["wheel_ball_solimp"] = [float(x) for x in m.pair_solimp[wb[0]]]
     return out

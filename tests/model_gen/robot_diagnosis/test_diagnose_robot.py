@@ -27,6 +27,7 @@ CASES = {
     "latency": (["latency=0.015"], 12),
     "scale": (["wheel_torque_scale_1=0.8"], 13),
     "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14),
+    "stiff_rubber": (["wheel_contact_timeconst=0.005"], 15),
 }
 
 
@@ -98,6 +99,17 @@ def test_a_weak_wheel_is_named_with_its_torque_scale(reports):
     assert abs(s["scale_0"] - 1.0) < 0.1 and abs(s["scale_2"] - 1.0) < 0.1
 
 
+def test_a_stiffer_ball_rubber_is_named_with_its_contact_time_constant(reports, recordings):
+    r = reports["stiff_rubber"]
+    assert r["verdict"] == "explained"
+    first = r["findings"][0]
+    assert first["effect"] == "wheel_contact_softness"
+    truth = recordings["stiff_rubber"].meta["truth"]["model"]["wheel_ball_solref"][0]
+    assert abs(first["params"]["timeconst"] - truth) < 0.2 * truth
+    assert first["nominal"]["timeconst"] > 3 * truth  # the model's rubber is the softer one
+    assert first["heldout_cost_after"] < 0.5 * first["heldout_cost_before"]
+
+
 def test_physics_outside_the_vocabulary_is_unexplained_and_located(reports):
     r = reports["outside"]
     assert r["verdict"] == "unexplained"
@@ -112,6 +124,10 @@ def test_untestable_effects_are_listed_with_the_excitation_they_need(reports):
         names = {n["effect"]: n["reason"] for n in r["not_tested"]}
         assert "ball_floor_sliding_friction" in names  # balancing never nears the floor's friction cone
         assert "slip limit" in names["ball_floor_sliding_friction"]
+        # the rollers never near their traction limit, and the floor holds the ball from spinning in the turns
+        assert "traction limit" in names["wheel_ball_friction"]
+        one_way = {n["effect"]: n["reason"] for n in r["tested_one_way"]}
+        assert "a higher coefficient cannot show" in one_way["ball_floor_torsional_friction"]
 
 
 def test_report_states_horizon_restarts_and_per_signal_errors(reports):

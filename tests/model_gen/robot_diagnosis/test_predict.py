@@ -157,6 +157,18 @@ def test_the_model_predicts_its_own_recording_and_a_changed_model_does_not(robot
     assert cost(p1, sc) > 20 * cost(p0, sc)
 
 
+MODEL_FIELDS = (
+    "body_ipos",
+    "body_mass",
+    "body_inertia",
+    "body_subtreemass",
+    "dof_invweight0",
+    "pair_friction",
+    "pair_solref",
+    "dof_frictionloss",
+)
+
+
 @pytest.mark.parametrize("effect", [e.name for e in ROBOT_EFFECTS])
 def test_each_effect_changes_the_model_or_path_and_writes_its_native_element(robot, effect):
     spec, m, rm = robot
@@ -166,7 +178,7 @@ def test_each_effect_changes_the_model_or_path_and_writes_its_native_element(rob
     changed, path = apply_effects(m, rm.idx, (e,), {e.name: values})
     if e.on_model:
         p = floor_pair(m, rm.idx)
-        fields = ("body_ipos", "pair_friction", "dof_frictionloss")
+        fields = MODEL_FIELDS
         assert any(not np.array_equal(getattr(changed, f), getattr(m, f)) for f in fields)
         assert np.array_equal(m.pair_friction[p], rm.m.pair_friction[p])  # the original is untouched
     if e.on_path:
@@ -188,7 +200,7 @@ def test_each_effect_changes_the_model_or_path_and_writes_its_native_element(rob
             gears = [m2.actuator_gear[m2.actuator(a).id, 0] for a in N.WHEEL_ACTUATORS]
             assert np.allclose(gears, [values[f"scale_{i}"] for i in range(3)])
         else:
-            for f in ("body_ipos", "pair_friction", "dof_frictionloss"):
+            for f in MODEL_FIELDS:
                 assert np.allclose(getattr(m2, f), getattr(changed, f))
     else:
         assert not e.native
