@@ -53,6 +53,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="simulated seconds used to measure physics steps/s (0 skips it)",
     )
     parser.add_argument("--json", metavar="INFO.json", help="also write the size/speed/provenance info as JSON")
+    rig = parser.add_argument_group("bench rig (--bench only; docs/model-gen.md)")
+    rig.add_argument("--rig", choices=("wheel", "pendulum"), help="what the motor drives (default wheel)")
+    rig.add_argument("--rig-mass", type=float, metavar="KG", help="pendulum point mass [kg]")
+    rig.add_argument("--rig-length", type=float, metavar="M", help="pendulum axis-to-mass length [m]")
+    rig.add_argument("--rig-arm-mass", type=float, metavar="KG", help="mass of the uniform rod [kg] (default 0)")
+    rig.add_argument("--rig-arm-inertia", type=float, metavar="KG_M2", help="bracket inertia about the axis [kg m^2]")
+    rig.add_argument("--rig-added-inertia", type=float, metavar="KG_M2", help="known inertia on the axis [kg m^2]")
+    rig.add_argument(
+        "--rig-from", metavar="RECORDING", help="take the rig from a recording's metadata (e.g. a BAM JSON servo log)"
+    )
 
 
 def _overrides(items: list[str]) -> dict[str, object]:
@@ -86,11 +96,45 @@ def _add_robot_config(path: Path, info: dict, entry: dict) -> dict:
     return {**info, "sha256": sha256_file(path), "robot_config": {k: v for k, v in entry.items() if k != "contents"}}
 
 
+RIG_OPTIONS = {
+    "rig_mass": "mass",
+    "rig_length": "length",
+    "rig_arm_mass": "arm_mass",
+    "rig_arm_inertia": "arm_inertia",
+    "rig_added_inertia": "added_inertia",
+}
+
+
+def _rig(args: argparse.Namespace):
+    """The bench rig from --rig/--rig-* or --rig-from (None when no rig option is given)."""
+    from tribology.rig import BenchRig
+
+    given = {field: getattr(args, opt) for opt, field in RIG_OPTIONS.items() if getattr(args, opt) is not None}
+    if args.rig is None and not given and not args.rig_from:
+        return None
+    if args.kind != "bench":
+        raise ModelGenError("--rig options describe the bench rig; add --bench")
+    if args.rig_from:
+        if args.rig is not None or given:
+            raise ModelGenError("--rig-from takes the whole rig from the recording; leave out --rig and --rig-*")
+        from sysid.recording.load import load_recordings
+        from sysid.recording.servo import rig_from_meta
+
+        rec = load_recordings(args.rig_from)[0]
+        return rig_from_meta(rec.meta, rec.label)
+    kind = args.rig or ("pendulum" if "mass" in given or "length" in given else "wheel")
+    try:
+        return BenchRig(kind, **given)
+    except ValueError as exc:
+        raise ModelGenError(f"--rig {kind}: {exc}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     from model_gen.identified import generate
 
     output_file(args.out, "--out")
     output_file(args.json, "--json")
+    rig = _rig(args)
     config = None
     if args.robot_config:
         from model_gen.robot_config import read_robot_config
@@ -112,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
         primitive=args.primitive,
         speed_seconds=args.speed_seconds,
         tune=not args.no_tune,
+        rig=rig,
     )
     if config:
         info = _add_robot_config(path, info, config.provenance())
@@ -119,6 +164,11 @@ def run(args: argparse.Namespace) -> int:
         f"wrote {path} ({info['kind']}): nq {info['nq']}, nv {info['nv']}, nu {info['nu']}, "
         f"{info['n_bodies']} bodies, {info['n_hinges']} hinge joints, mass {info['mass']:.3f} kg"
     )
+    if rig is not None:
+        line = f"  rig {rig.kind}: adds {rig.inertia:.4g} kg m^2 about the axis"
+        if rig.kind == "pendulum":
+            line += f", gravity torque up to {rig.gravity_moment:.4g} N m (mass {rig.mass:g} kg at {rig.length:g} m)"
+        print(line)
     if config:
         print(f"  robot config {config.path} ({config.name or 'no name'}), sha256 {config.sha256[:16]}...")
     if "steps_per_s" in info:

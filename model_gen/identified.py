@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from model_gen import names as N
-from model_gen.bench_rig import build_bench_spec, wheel_own_inertia
+from model_gen.bench_rig import build_bench_spec, build_pendulum_spec, wheel_own_inertia
 from model_gen.mjcf_mapping import MappingError, Target, apply_model
 from model_gen.params import ModelGenError, RobotParams
 from model_gen.replay import as_recording, replay_torque
@@ -32,6 +32,7 @@ from model_gen.robot import build_robot_spec, measure_speed, set_provenance, set
 from sysid.errors import BallbotError, ReportError
 from sysid.fit.report import read_report, report_blocks
 from sysid.provenance import now_utc, sha256_file, tool_version
+from tribology.rig import BenchRig
 
 CREEP_TORQUE_FRACTION = 0.8
 # Encoder resolution of the RobStride angle field (+-4 pi over 16 bits) [rad].
@@ -240,10 +241,18 @@ def tune_friction_softness(p: RobotParams, fit: WheelFit, creep_limit: float | N
 
 # --- generation -------------------------------------------------------------------------------------------------------
 def apply_identified(
-    spec: mujoco.MjSpec, p: RobotParams, fits: list[WheelFit], joints: Sequence[str], tune: bool = True
+    spec: mujoco.MjSpec,
+    p: RobotParams,
+    fits: list[WheelFit],
+    joints: Sequence[str],
+    tune: bool = True,
+    own_inertia: float | None = None,
 ) -> dict[str, Any]:
-    """Write every fit into its wheel joint/actuator of ``spec``; returns provenance (values, notes, tuning)."""
-    own = wheel_own_inertia(spec, joints[0])
+    """Write every fit into its wheel joint/actuator of ``spec``; returns provenance (values, notes, tuning).
+
+    ``own_inertia`` [kg m^2]: the inertia of the fit's J that the model already has as bodies (default: the
+    joint's own bodies; the pendulum rig passes the free wheel's, whose fit it takes the rotor from)."""
+    own = wheel_own_inertia(spec, joints[0]) if own_inertia is None else own_inertia
     out: dict[str, Any] = {"wheels": {}}
     tuned: dict[tuple[str, str], dict[str, Any]] = {}
     for joint, fit in zip(joints, fits):
@@ -287,9 +296,15 @@ def generate(
     primitive: str = "ellipsoid",
     speed_seconds: float = 1.0,
     tune: bool = True,
+    rig: BenchRig | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """Generate the robot (``kind="robot"``) or bench-rig (``kind="bench"``) MJCF, optionally from fit reports
     (paths, or reports checked by :func:`sysid.fit.report.check_report`).
+
+    ``rig`` (bench only; default the free wheel): a pendulum builds :func:`build_pendulum_spec` with the fit's
+    motor on it. A fit report comes from a free-wheel recording, so its J is rotor + wheel: the wheel's own
+    inertia is subtracted and the rest (the rotor) is the pendulum joint's armature. A rig's ``added_inertia``
+    is added to the armature of the wheel rig (the pendulum's arm body carries it).
 
     Returns the written path and ``info`` with nq, nv, nu, n_bodies, n_hinges,
     mass [kg], steps_per_s (measured physics steps per second on this core),
@@ -301,6 +316,9 @@ def generate(
     items = [] if fit is None else ([fit] if isinstance(fit, (str, Path, dict)) else list(fit))
     reports = [x if isinstance(x, dict) else read_report(x) for x in items]
     fits = load_fits(reports)
+    if rig is not None and kind != "bench":
+        raise ModelGenError("a rig applies to the bench (--bench), not to the robot")
+    pendulum = rig is not None and rig.kind == "pendulum"
     if kind == "robot":
         offset = settled_ball_offset(p, primitive) if virtual_joint else None
         spec = build_robot_spec(p, virtual_joint=virtual_joint, primitive=primitive, ball_offset=offset)
@@ -308,14 +326,17 @@ def generate(
     else:
         if virtual_joint:
             raise ModelGenError("--virtual-joint applies to the robot, not to the bench rig")
-        spec = build_bench_spec(p, primitive=primitive)
+        spec = build_pendulum_spec(rig, p) if pendulum else build_bench_spec(p, primitive=primitive)
         joints = [N.wheel_joint(0)]
     ident: dict[str, Any] = {}
     if fits:
         wheel_fits = assign_wheels(fits, len(joints)) if kind == "robot" else fits[:1]
         if kind == "bench" and len(fits) > 1:
             raise ModelGenError(f"the bench rig has one wheel; --fit gave {len(fits)} motor fits")
-        ident = apply_identified(spec, p, wheel_fits, joints, tune=tune)
+        own = wheel_own_inertia(build_bench_spec(p, primitive=primitive)) if pendulum else None
+        ident = apply_identified(spec, p, wheel_fits, joints, tune=tune, own_inertia=own)
+    if rig is not None and not pendulum and rig.added_inertia:
+        spec.joint(joints[0]).armature += rig.added_inertia
     prov = {
         "generator": f"model_gen ({kind})",
         "kind": kind,
@@ -328,6 +349,7 @@ def generate(
         "params": p.to_json(),
         "fit_reports": [{"path": r["path"], "sha256": r["sha256"]} for r in reports],
         "identified": ident,
+        **({"rig": rig.to_json()} if rig is not None else {}),
     }
     set_provenance(spec, prov)
     lines = [f"generated by ballbot-sysid {tool_version()} model_gen ({kind}) at {prov['time']}"]

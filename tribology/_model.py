@@ -139,16 +139,28 @@ class RotorModel:
 
     # -- derived ---------------------------------------------------------------------
     def step(
-        self, p: Mapping[str, Any], v: Any, q: Any, tau: Any, h: float, t: Any = 0.0, temp: Any = 25.0, xp=NUMPY
+        self,
+        p: Mapping[str, Any],
+        v: Any,
+        q: Any,
+        tau: Any,
+        h: float,
+        t: Any = 0.0,
+        temp: Any = 25.0,
+        xp=NUMPY,
+        external: Any = None,
     ) -> Any:
         """Velocity [rad/s] after ``h`` seconds under the applied torque ``tau`` [N m].
 
         The drive torque is constant over the step, so a load-dependent dry friction
-        is a constant per step too and the set-valued step stays exact.
+        is a constant per step too and the set-valued step stays exact. ``external`` [N m]
+        is a torque the load puts on the axis (a pendulum's gravity): it moves the rotor
+        but is not transmitted by the drive, so a load-dependent friction does not see it.
         """
         drive = self.drive_torque(p, tau, q, xp)
         F_pos, F_neg = self._dry(p, v, q, t, temp, xp, drive)
-        return friction_step(v, drive, h, self.inertia(p), self.viscous(p), F_pos, F_neg, xp)
+        push = drive if external is None else drive + external
+        return friction_step(v, push, h, self.inertia(p), self.viscous(p), F_pos, F_neg, xp)
 
     def step_state(
         self,
@@ -161,9 +173,14 @@ class RotorModel:
         t: Any = 0.0,
         temp: Any = 25.0,
         xp=NUMPY,
+        external: Any = None,
     ) -> tuple[Any, tuple]:
-        """(velocity, extra states) after one step; models with internal states override this."""
-        return self.step(p, v, q, tau, h, t, temp, xp), extra
+        """(velocity, extra states) after one step; models with internal states override this.
+
+        ``external`` [N m]: a load torque on the axis, not transmitted by the drive (see :meth:`step`)."""
+        if external is None:  # models that override step() without the keyword keep working
+            return self.step(p, v, q, tau, h, t, temp, xp), extra
+        return self.step(p, v, q, tau, h, t, temp, xp, external=external), extra
 
     def reset_extra(self, p: Mapping[str, Any], v: Any, tau: Any, xp=NUMPY) -> tuple:
         """Internal states consistent with a measured velocity ``v`` and drive ``tau`` (a fit's restart point)."""

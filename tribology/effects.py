@@ -368,15 +368,15 @@ class ComposedModel(RotorModel):
                 F_pos, F_neg = e.dry(p, v, q, t, temp, F_pos, F_neg, xp)
         return F_pos, F_neg
 
-    def step_state(self, p, v, extra, q, tau, h, t=0.0, temp=25.0, xp=NUMPY):
+    def step_state(self, p, v, extra, q, tau, h, t=0.0, temp=25.0, xp=NUMPY, external=None):
         if self._lugre is None:
-            return self.step(p, v, q, tau, h, t, temp, xp), extra
+            return self.step(p, v, q, tau, h, t, temp, xp, external=external), extra
         # The bristle dynamics are fast: steps longer than LUGRE_MAX_STEP (the fit's 2 ms
         # samples, or a symbolic h) are split into LUGRE_SUBSTEPS linearly implicit substeps.
         numeric_short = isinstance(h, (int, float)) and h <= LUGRE_MAX_STEP
         n_sub = 1 if numeric_short else LUGRE_SUBSTEPS
         z = extra[0]
-        drive = self.drive_torque(p, tau, q, xp)
+        drive = self.drive_torque(p, tau, q, xp) + (0.0 if external is None else external)
         for _ in range(n_sub):
             v, z = self._lugre_substep({**p, "Dv": self.viscous(p)}, v, z, drive, h / n_sub, xp)
         return v, (z,)

@@ -9,6 +9,12 @@ torque over +-5.5 N m, temperature in 0.1 degC steps, with configurable noise.
 It is used to generate test data, by the CAN motor emulator (stepwise API:
 :meth:`BenchSimulator.advance` / :meth:`BenchSimulator.measure`) and as the
 reference that the MuJoCo bench rig must reproduce.
+
+The rig (:class:`~tribology.rig.BenchRig`) is a free wheel by default; a pendulum adds its
+inertia to the model's ``J`` and its gravity torque -m*g*l*sin(q) to the axis (evaluated at
+the midpoint angle of each fine step; not transmitted by the drive, so a load-dependent
+friction sees only the motor's torque). ``extra_damping`` [N m s/rad] is added to ``Dv``
+while it is set: a servo's back-EMF while current flows (:mod:`tribology.servo_bench`).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import numpy as np
 
 from tribology._backend import MATH
 from tribology._model import RotorModel
+from tribology.rig import BenchRig
 
 
 def quantize(x: np.ndarray | float, limit: float, bits: int = 16) -> np.ndarray:
@@ -113,6 +120,8 @@ class BenchSimulator:
     thermal: ThermalSpec = field(default_factory=ThermalSpec)
     substeps: int = 10
     q0: float = 0.0
+    rig: BenchRig = field(default_factory=BenchRig)
+    extra_damping: float = 0.0  # N m s/rad added to Dv (a servo's back-EMF while current flows)
 
     def __post_init__(self) -> None:
         self.params = self.model.check(self.params)
@@ -155,16 +164,31 @@ class BenchSimulator:
             )
         th = self.thermal
         tau = self.tau_applied
+        dyn = self._dynamics_params()
+        pendulum = self.rig.kind == "pendulum"
         for _ in range(n):
             t_mid = self.t + 0.5 * h
             tau = float(model.applied_torque(p, self._command_at(t_mid - delay), xp))
-            v_new, self.extra = model.step_state(p, self.qd, self.extra, self.q, tau, h, self.t, self.temp_c, xp)
+            ext = self.rig.torque(self.q + 0.5 * h * self.qd) if pendulum else None
+            v_new, self.extra = model.step_state(
+                dyn, self.qd, self.extra, self.q, tau, h, self.t, self.temp_c, xp, external=ext
+            )
             self.q += 0.5 * h * (self.qd + v_new)
             self.qd = v_new
             self.t += h
         self.tau_applied = tau
         dT = (th.k_cu * tau * tau - (self.temp_c - th.ambient_c) / th.r_th) * th.r_th / th.tau_th
         self.temp_c += duration * dT
+
+    def _dynamics_params(self) -> Mapping[str, float]:
+        """The model's parameters with the rig's inertia added to J and ``extra_damping`` to Dv."""
+        if not self.rig.inertia and not self.extra_damping:
+            return self.params
+        return {
+            **self.params,
+            "J": self.params["J"] + self.rig.inertia,
+            "Dv": self.params["Dv"] + self.extra_damping,
+        }
 
     def measure(self, rng: np.random.Generator) -> tuple[float, float, float, float]:
         """One sensor reading (q [rad], qd [rad/s], tau [N m], temperature [degC])."""

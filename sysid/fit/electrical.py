@@ -24,6 +24,7 @@ import numpy as np
 from sysid.errors import FitError
 from sysid.fit.problem import FitResult, equation_error_coefficients
 from sysid.recording.base import Recording
+from sysid.recording.servo import closed_loop_reason
 from sysid.recording.voltage import KNOWN_VALUES, input_kind, known_values, supply_voltage
 from tribology import ComposedModel, CoulombViscous, DCMotor, RotorModel
 
@@ -105,6 +106,10 @@ def electrical_setup(recordings: Sequence[Recording], motor: str = "1") -> Elect
     Raises FitError (one line) for recordings mixing torque and voltage commands, known values that
     disagree between recordings, or fewer than two of kt, R, J known (the keys to add are named).
     """
+    for r in recordings:  # a servo's closed loop or a rig's known load: not fitted yet (fit and diagnosis alike)
+        reason = closed_loop_reason(r.meta, r.label)
+        if reason:
+            raise FitError(reason)
     kinds = [input_kind(r.meta, r.label) for r in recordings]
     if all(k == "torque" for k in kinds):
         return None

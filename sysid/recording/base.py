@@ -23,6 +23,8 @@ from sysid.recording.sanity import (
 from sysid.recording.voltage import is_voltage_input
 
 REQUIRED_COLUMNS = ("t", "tau_cmd", "q", "qd")
+SERVO_COLUMNS = ("goal_position", "torque_enable", "supply_v")
+SAMPLE_EXTRAS = ("duty", *SERVO_COLUMNS)  # optional per-sample arrays besides tau_meas/temp_c
 OPTIONAL_COLUMNS = ("tau_meas", "temp_c")
 # the units sanity layer owns the motor models' limits; re-exported here for the readers
 __all__ = ["DEFAULT_MOTOR_MODEL", "MOTOR_LIMITS", "OPTIONAL_COLUMNS", "REQUIRED_COLUMNS", "Recording"]
@@ -47,6 +49,9 @@ class Recording:
       source: file the samples came from; sha256: hash of that file.
       file_lines: the file line of each sample (CSV), so messages can name both.
       duty: the PWM duty [-1, 1] as recorded (``input: duty``), else None.
+      goal_position [rad], torque_enable (1.0/0.0), supply_v [V]: a position-controlled servo's
+        goal, torque-enable flag and measured supply per sample (``input: servo``,
+        :mod:`sysid.recording.servo`); ``tau_cmd`` then holds the voltage its firmware applied.
     """
 
     t: np.ndarray
@@ -65,9 +70,12 @@ class Recording:
     sample_offset: int = 0  # index of sample 0 in the file's recording (a piece or a slice of it)
     pieces: dict[str, Any] | None = None  # how the loader split the file's recording at time holes
     duty: np.ndarray | None = None  # recorded PWM duty (input: duty); tau_cmd then holds duty*supply_voltage [V]
+    goal_position: np.ndarray | None = None  # servo goal [rad] (input: servo)
+    torque_enable: np.ndarray | None = None  # servo torque enabled, 1.0 or 0.0 (input: servo)
+    supply_v: np.ndarray | None = None  # servo supply voltage per sample [V] (input: servo)
 
     def __post_init__(self) -> None:
-        for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c", "t_device", "t_host", "duty"):
+        for name in ("t", "tau_cmd", "q", "qd", "tau_meas", "temp_c", "t_device", "t_host", *SAMPLE_EXTRAS):
             value = getattr(self, name)
             if value is not None:
                 setattr(self, name, np.asarray(value, dtype=float))
@@ -130,7 +138,7 @@ class Recording:
             file_lines=cut(self.file_lines),
             sample_offset=self.sample_offset + start,
             pieces=self.pieces,
-            duty=cut(self.duty),
+            **{name: cut(getattr(self, name)) for name in SAMPLE_EXTRAS},
         )
 
     def prefer_device_time(self) -> Recording:
@@ -163,7 +171,7 @@ class Recording:
         motor's full scale, angles that do not jump and are radians, plausible temperatures.
         Saturated samples, time gaps, jitter and a partial recording are warnings.
         """
-        optional = {"tau_meas": self.tau_meas, "temp_c": self.temp_c, "duty": self.duty}
+        optional = {"tau_meas": self.tau_meas, "temp_c": self.temp_c, **{k: getattr(self, k) for k in SAMPLE_EXTRAS}}
         warnings = check_samples(
             self.t, self.tau_cmd, self.q, self.qd, optional, self.meta, self.label, self.sample_name, min_samples
         )

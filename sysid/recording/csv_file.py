@@ -1,7 +1,8 @@
 """CSV recordings (format: docs/recording-format.md).
 
 Columns ``t, tau_cmd, q, qd`` are required, ``tau_meas, temp_c, motor`` optional; a duty or
-voltage command (:mod:`sysid.recording.voltage`) and encoder counts without ``qd``
+voltage command (:mod:`sysid.recording.voltage`), a servo's goal position and torque-enable
+flag instead of ``tau_cmd`` (:mod:`sysid.recording.servo`) and encoder counts without ``qd``
 (:mod:`sysid.recording.encoder`) are converted on reading.
 Leading lines ``# key: value`` are metadata (e.g. ``# motor_model: rs05``); a
 value that parses as JSON is stored as such.
@@ -22,7 +23,8 @@ from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.base import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, Recording
 from sysid.recording.encoder import counts_to_state
-from sysid.recording.voltage import command_column, to_volts
+from sysid.recording.servo import servo_columns
+from sysid.recording.voltage import command_column, input_kind, to_volts
 
 
 def _parse_meta(lines: list[str]) -> dict[str, Any]:
@@ -92,6 +94,9 @@ def read_csv(path: str | Path) -> list[Recording]:
     meta = _parse_meta(header)
     source, counts = _source_columns(list(df.columns), meta, str(path))
     needed = [source[c] for c in REQUIRED_COLUMNS if source[c] is not None]
+    servo = input_kind(meta, str(path)) == "servo"  # goal_position, torque_enable (supply_v) instead of tau_cmd
+    if servo:
+        needed.insert(2, "torque_enable")
     missing = [c for c in needed if c not in df.columns]
     if missing:
         raise RecordingError(
@@ -110,7 +115,10 @@ def read_csv(path: str | Path) -> list[Recording]:
             f"{path}: {len(body_lines) - 1} data lines but {len(df)} rows parsed (a quoted field spanning lines?)"
         )
     file_lines = np.asarray(body_lines[1:], dtype=int)  # file line of each data row
-    for col in [*needed, *[c for c in OPTIONAL_COLUMNS if c in df.columns]]:
+    numeric = [*needed, *[c for c in OPTIONAL_COLUMNS if c in df.columns]]
+    if servo and "supply_v" in df.columns:
+        numeric.append("supply_v")
+    for col in numeric:
         values = pd.to_numeric(df[col], errors="coerce")
         bad = values.isna() & df[col].notna()
         if bad.any():
@@ -136,11 +144,18 @@ def read_csv(path: str | Path) -> list[Recording]:
             return f"sample {k} (file line {int(lines[k])})"
 
         t = g["t"].to_numpy(float)
-        tau_cmd, duty = to_volts(g[source["tau_cmd"]].to_numpy(float), g_meta, where, sample)  # volts for duty
         q = g[source["q"]].to_numpy(float)
         qd = g[source["qd"]].to_numpy(float) if source["qd"] else None
         if counts:  # encoder counts -> output-shaft radians, qd derived when the file has none
             q, qd = counts_to_state(t, q, g_meta, where, sample, qd)
+        extras: dict[str, np.ndarray] = {}
+        if servo:  # tau_cmd: the voltage the firmware applied, rebuilt from goal, q, qd
+            supply = g["supply_v"].to_numpy(float) if "supply_v" in g.columns else None
+            goal, enable = g["goal_position"].to_numpy(float), g["torque_enable"].to_numpy(float)
+            extras = servo_columns(t, q, qd, goal, enable, supply, g_meta, where, sample)
+            tau_cmd, duty = extras.pop("tau_cmd"), None
+        else:
+            tau_cmd, duty = to_volts(g[source["tau_cmd"]].to_numpy(float), g_meta, where, sample)  # volts for duty
         recordings.append(
             Recording(
                 t=t,
@@ -155,6 +170,7 @@ def read_csv(path: str | Path) -> list[Recording]:
                 source=str(path),
                 sha256=digest,
                 file_lines=lines,
+                **extras,
             )
         )
     return recordings
@@ -169,6 +185,11 @@ def write_csv(path: str | Path, recordings: list[Recording] | Recording, meta: d
         cols = {"t": rec.t, "tau_cmd": rec.tau_cmd, "q": rec.q, "qd": rec.qd}
         if rec.duty is not None:  # input: duty: write the duty as recorded (reading multiplies by supply_voltage)
             cols = {"t": rec.t, "duty": rec.duty, "q": rec.q, "qd": rec.qd}
+        if rec.goal_position is not None:  # input: servo: the goal and flag (reading rebuilds tau_cmd)
+            cols = {"t": rec.t, "goal_position": rec.goal_position, "torque_enable": rec.torque_enable}
+            cols.update({"q": rec.q, "qd": rec.qd})
+            if rec.supply_v is not None:
+                cols["supply_v"] = rec.supply_v
         if rec.tau_meas is not None:
             cols["tau_meas"] = rec.tau_meas
         if rec.temp_c is not None:

@@ -12,8 +12,8 @@ CAN_LOG_SUFFIXES = (".asc", ".blf", ".log", ".trc")
 
 
 def load_recordings(paths: str | Path | list[str | Path]) -> list[Recording]:
-    """Read CSV, MCAP or foreign python-can logs; one Recording per motor per file (and per piece between
-    time holes: see :func:`split_at_holes`)."""
+    """Read CSV, MCAP, BAM-style JSON servo logs or foreign python-can logs; one Recording per motor per file
+    (and per piece between time holes: see :func:`split_at_holes`)."""
     if isinstance(paths, (str, Path)):
         paths = [paths]
     out: list[Recording] = []
@@ -65,11 +65,15 @@ def _read_one(path: Path) -> list[Recording]:
         from sysid.recording.mcap_file import read_mcap
 
         return [r.prefer_device_time() for r in read_mcap(path)]
+    if suffix == ".json":
+        from sysid.recording.bam_json import read_bam_json
+
+        return read_bam_json(path)
     if suffix in CAN_LOG_SUFFIXES:
         from sysid.recording.can_log import import_can_log
 
         return [r.prefer_device_time() for r in import_can_log(path)]
     raise RecordingError(
-        f"{path}: unknown recording type {suffix or '(no suffix)'}; expected .csv, .mcap or "
+        f"{path}: unknown recording type {suffix or '(no suffix)'}; expected .csv, .mcap, .json (servo log) or "
         + ", ".join(CAN_LOG_SUFFIXES)
     )

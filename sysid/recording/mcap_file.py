@@ -8,6 +8,8 @@ Layout (documented in ``docs/recording-format.md``):
 - ``/can/raw`` (schema ``ballbot.CanFrame``): every frame sent and received, so
   a recording can be decoded again (:func:`read_mcap` with ``from_raw=True``);
 - ``/events`` (schema ``ballbot.Event``): start, abort, interrupt, end;
+- ``/motor/<id>/servo`` (schema ``ballbot.ServoCommand``, servo recordings only): the goal
+  position, torque-enable flag and supply voltage the host wrote/read with each command;
 - metadata record ``ballbot.recording`` (written first) and
   ``ballbot.run_end`` (written on a clean close).
 
@@ -31,6 +33,8 @@ import numpy as np
 from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.base import Recording
+from sysid.recording.servo import servo_columns
+from sysid.recording.voltage import input_kind
 
 SCHEMAS: dict[str, dict[str, Any]] = {
     "ballbot.MotorCommand": {
@@ -97,6 +101,20 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         },
         "required": ["t_host", "dir", "id", "ext", "data"],
     },
+    "ballbot.ServoCommand": {
+        "title": "ballbot.ServoCommand",
+        "description": "What the host gave a position-controlled servo with command seq (input: servo). SI units.",
+        "type": "object",
+        "properties": {
+            "seq": {"type": "integer", "description": "seq of the command and of the state reply it goes with"},
+            "t_host": {"type": "number", "description": "host monotonic time [s] since the recording start"},
+            "motor": {"type": "integer"},
+            "goal_position": {"type": "number", "description": "goal position [rad]"},
+            "torque_enable": {"type": "boolean", "description": "torque enabled"},
+            "supply_v": {"type": ["number", "null"], "description": "supply voltage the servo reported [V]"},
+        },
+        "required": ["seq", "t_host", "motor", "goal_position", "torque_enable"],
+    },
     "ballbot.Event": {
         "title": "ballbot.Event",
         "description": "Runner event: start, abort (with reason), interrupt, end, warning.",
@@ -133,6 +151,7 @@ class McapRecorder:
         flush_interval: float = 0.25,
         raw_frames: bool = True,
         start_unix_ns: int | None = None,
+        servo: bool = False,
     ):
         from mcap.writer import CompressionType, IndexType, Writer
 
@@ -152,7 +171,8 @@ class McapRecorder:
         self._w.start(profile="", library="ballbot-sysid")
         meta = {"start_unix_ns": self.start_unix_ns, **metadata}
         self._w.add_metadata(RECORDING_METADATA, {k: json.dumps(v) for k, v in meta.items()})
-        sid = {name: self._w.register_schema(name, "jsonschema", json.dumps(s).encode()) for name, s in SCHEMAS.items()}
+        used = [name for name in SCHEMAS if servo or name != "ballbot.ServoCommand"]  # other files keep their schemas
+        sid = {name: self._w.register_schema(name, "jsonschema", json.dumps(SCHEMAS[name]).encode()) for name in used}
         self._cmd: dict[int, int] = {}
         self._state: dict[int, int] = {}
         for m in motors:
@@ -162,6 +182,10 @@ class McapRecorder:
             self._state[m] = self._w.register_channel(
                 f"/motor/{m}/state", "json", sid["ballbot.MotorState"], {"motor": str(m)}
             )
+        self._servo = {  # servo recordings only
+            m: self._w.register_channel(f"/motor/{m}/servo", "json", sid["ballbot.ServoCommand"], {"motor": str(m)})
+            for m in (motors if servo else [])
+        }
         self._raw = self._w.register_channel("/can/raw", "json", sid["ballbot.CanFrame"])
         self._events = self._w.register_channel("/events", "json", sid["ballbot.Event"])
         self._last_flush = time.perf_counter()
@@ -234,6 +258,23 @@ class McapRecorder:
                 "temp_c": temp_c,
                 "mode": mode,
                 "faults": faults,
+            },
+        )
+
+    def servo(
+        self, motor: int, seq: int, t_host: float, goal_position: float, torque_enable: bool, supply_v: float | None
+    ) -> None:
+        """The goal [rad], torque-enable flag and supply [V] that go with command ``seq`` (``servo=True`` only)."""
+        self._add(
+            self._servo[motor],
+            t_host,
+            {
+                "seq": seq,
+                "t_host": t_host,
+                "motor": motor,
+                "goal_position": goal_position,
+                "torque_enable": bool(torque_enable),
+                "supply_v": supply_v,
             },
         )
 
@@ -469,6 +510,14 @@ def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
         commands = _checked(raw["messages"].get(cmd_topic, []), "ballbot.MotorCommand", cmd_topic, path)
         cmds = {c["seq"]: c["tau"] for c in commands}
         states = [s for s in states if s["seq"] in cmds]
+        servo_topic = f"/motor/{motor}/servo"
+        servo = None
+        if input_kind(base_meta, str(path)) == "servo":
+            if servo_topic not in raw["messages"]:
+                raise RecordingError(f"{path}: input: servo but no {servo_topic} channel (goal positions)")
+            checked = _checked(raw["messages"][servo_topic], "ballbot.ServoCommand", servo_topic, path)
+            servo = {m["seq"]: m for m in checked}
+            states = [s for s in states if s["seq"] in servo]
         if not states:
             continue
         states.sort(key=lambda s: s["t_host"])
@@ -477,21 +526,65 @@ def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
         meta = dict(base_meta)
         meta["motor_id"] = int(motor)
         meta["faults_seen"] = int(np.bitwise_or.reduce(np.array([s["faults"] for s in states], dtype=np.int64)))
+        tau_cmd, tau_meas, extras = np.array([cmds[s["seq"]] for s in states], dtype=float), col["tau"], {}
+        if servo is not None:  # tau_cmd rebuilt from the goal; a servo reports no torque
+            rows = [servo[s["seq"]] for s in states]
+            supplies = [r.get("supply_v") for r in rows]
+            extras = servo_columns(
+                col["t_host"],
+                col["q"],
+                col["qd"],
+                np.array([r["goal_position"] for r in rows], dtype=float),
+                np.array([r["torque_enable"] for r in rows], dtype=float),
+                None if any(v is None for v in supplies) else np.array(supplies, dtype=float),
+                meta,
+                f"{path} (motor {motor})",
+                lambda k: f"sample {k}",
+            )
+            tau_cmd, tau_meas = extras.pop("tau_cmd"), None
         out.append(
             Recording(
                 t=col["t_host"],
-                tau_cmd=np.array([cmds[s["seq"]] for s in states], dtype=float),
+                tau_cmd=tau_cmd,
                 q=col["q"],
                 qd=col["qd"],
-                tau_meas=col["tau"],
+                tau_meas=tau_meas,
                 temp_c=col["temp_c"],
                 t_device=None if any(v is None for v in t_dev) else np.array(t_dev, dtype=float),
                 motor=motor,
                 meta=meta,
                 source=str(path),
                 sha256=digest,
+                **extras,
             )
         )
     if not out:
         raise RecordingError(f"{path}: state replies found but no matching commands; nothing to read")
     return out
+
+
+def write_recording_mcap(path: str | Path, rec: Recording, start_unix_ns: int = 0) -> Path:
+    """Write one recording (with its servo columns, if any) in the ``ballbot log`` layout, without raw frames.
+
+    Sample k is command and state ``seq = k`` at ``t_host = t[k]`` (also the device time); a recording
+    without ``tau_meas`` / ``temp_c`` gets 0 N m / 25 degC in the state messages. For ``input: servo``
+    the command's ``tau`` is the rebuilt voltage [V] (the reader rebuilds it again from the servo channel).
+    """
+    motor = int(rec.motor) if str(rec.motor).isdigit() else 1
+    meta = {k: v for k, v in rec.meta.items() if k not in ("truncated", "truncated_reason", "run_end", "events")}
+    servo = rec.goal_position is not None
+    recorder = McapRecorder(path, [motor], meta, raw_frames=False, start_unix_ns=start_unix_ns, servo=servo)
+    try:
+        for k in range(rec.n):
+            t = float(rec.t[k])
+            recorder.command(motor, k, t, float(rec.tau_cmd[k]), float(rec.tau_cmd[k]))
+            if servo:
+                supply = None if rec.supply_v is None else float(rec.supply_v[k])
+                recorder.servo(motor, k, t, float(rec.goal_position[k]), bool(rec.torque_enable[k] > 0.5), supply)
+            wrapped = (float(rec.q[k]) + 4 * np.pi) % (8 * np.pi) - 4 * np.pi
+            tau = 0.0 if rec.tau_meas is None else float(rec.tau_meas[k])
+            temp = 25.0 if rec.temp_c is None else float(rec.temp_c[k])
+            recorder.state(motor, k, t, t, float(rec.q[k]), wrapped, float(rec.qd[k]), tau, temp, 2, 0)
+    finally:
+        recorder.close({"reason": "completed", "samples": rec.n})
+    return Path(path)

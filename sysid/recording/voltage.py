@@ -2,7 +2,8 @@
 
 Metadata ``input`` says what the command column holds: ``torque`` (the default, N m),
 ``duty`` (PWM duty in [-1, 1]; needs ``supply_voltage`` [V]) or ``voltage`` (terminal
-voltage [V]; ``supply_voltage`` optional, then checked against). The command column is
+voltage [V]; ``supply_voltage`` optional, then checked against); ``servo`` is a
+position-controlled servo (goal position, :mod:`sysid.recording.servo`). The command column is
 ``duty`` / ``voltage`` or ``tau_cmd``. After loading, ``Recording.tau_cmd`` holds the
 terminal voltage [V] for both (``duty * supply_voltage``; the recorded duty is kept in
 ``Recording.duty``): every consumer replays ``tau_cmd`` through the model's command path,
@@ -21,8 +22,9 @@ import numpy as np
 
 from sysid.errors import RecordingError
 
-INPUTS = ("torque", "duty", "voltage")
-VOLTAGE_INPUTS = ("duty", "voltage")
+INPUTS = ("torque", "duty", "voltage", "servo")
+VOLTAGE_INPUTS = ("duty", "voltage", "servo")  # tau_cmd holds volts (servo: rebuilt, sysid.recording.servo)
+COMMAND_COLUMNS = ("duty", "voltage")
 DUTY_LIMIT = 1.05  # |duty| above this is no PWM duty (percent? 0..255?)
 VOLTAGE_MAX = 1000.0  # V; without a supply voltage, a larger command is in mV (or not volts at all)
 # metadata key -> (model parameter, units): values known from a datasheet or the rig, held fixed in the fit
@@ -69,7 +71,9 @@ def known_values(meta: Mapping[str, Any], where: str) -> dict[str, float]:
 def command_column(columns: Sequence[str], meta: Mapping[str, Any], where: str) -> str:
     """The CSV column holding the command: ``duty``/``voltage`` for those inputs if present, else ``tau_cmd``."""
     kind = input_kind(meta, where)
-    named = [c for c in VOLTAGE_INPUTS if c in columns]
+    if kind == "servo":  # the goal position; tau_cmd is rebuilt from it (sysid.recording.servo)
+        return "goal_position"
+    named = [c for c in COMMAND_COLUMNS if c in columns]
     if kind == "torque":
         if named:
             raise RecordingError(
@@ -96,6 +100,8 @@ def to_volts(
     u = np.asarray(u, dtype=float)
     if kind == "torque":
         return u, None
+    if kind == "servo":
+        raise RecordingError(f"{where}: a servo recording's command is rebuilt by sysid.recording.servo, not to_volts")
     supply = supply_voltage(meta, where)
     meta["command_units"] = "V"
     if kind == "voltage":
