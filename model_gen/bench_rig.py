@@ -58,18 +58,7 @@ def build_bench_spec(
     )
     q = quat_from_axes(np.array([0, 0, -1.0]), np.array([0, 1.0, 0]), np.array([1.0, 0, 0]))
     add_omniwheel(world, 0, np.array([0.0, 0.0, BENCH_HEIGHT]), q, p.wheel, p.roller, primitive)
-    wm = p.wheel_motor
-    j = spec.joint(WHEEL)
-    j.damping[0] = wm.damping
-    j.frictionloss = wm.frictionloss
-    j.armature = wm.armature
-    a = spec.add_actuator(name=N.wheel_actuator(0), target=WHEEL, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-    a.set_to_motor()
-    a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    a.ctrlrange = [-wm.torque_limit, wm.torque_limit]
-    a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    a.forcerange = [-wm.torque_limit, wm.torque_limit]
-    add_joint_sensors(spec, WHEEL)
+    _add_wheel_motor(spec, p)
     set_provenance(
         spec,
         {
@@ -147,18 +136,7 @@ def build_pendulum_spec(
         rgba=[0.8, 0.3, 0.2, 1],
     )
     arm.add_site(name=PENDULUM_MASS_SITE, pos=[0, 0, -rig.length])
-    wm = p.wheel_motor
-    j = spec.joint(WHEEL)
-    j.damping[0] = wm.damping
-    j.frictionloss = wm.frictionloss
-    j.armature = wm.armature
-    a = spec.add_actuator(name=N.wheel_actuator(0), target=WHEEL, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-    a.set_to_motor()
-    a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    a.ctrlrange = [-wm.torque_limit, wm.torque_limit]
-    a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    a.forcerange = [-wm.torque_limit, wm.torque_limit]
-    add_joint_sensors(spec, WHEEL)
+    _add_wheel_motor(spec, p)
     set_provenance(
         spec,
         {
@@ -191,3 +169,19 @@ def wheel_own_inertia(spec_or_model: mujoco.MjSpec | mujoco.MjModel, joint: str 
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
     return float(M[dof, dof] - model.dof_armature[dof])
+
+
+def _add_wheel_motor(spec: mujoco.MjSpec, p: RobotParams) -> None:
+    """The wheel joint's damping, friction and armature, its torque motor (limited) and its joint sensors."""
+    wm = p.wheel_motor
+    j = spec.joint(WHEEL)
+    j.damping[0] = wm.damping
+    j.frictionloss = wm.frictionloss
+    j.armature = wm.armature
+    a = spec.add_actuator(name=N.wheel_actuator(0), target=WHEEL, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    a.set_to_motor()
+    a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    a.ctrlrange = [-wm.torque_limit, wm.torque_limit]
+    a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    a.forcerange = [-wm.torque_limit, wm.torque_limit]
+    add_joint_sensors(spec, WHEEL)
