@@ -12,7 +12,9 @@ from sysid.fit.report import write_report
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("recordings", nargs="+", metavar="RECORDING", help="CSV or MCAP recording(s) of one or more motors")
+    p.add_argument(
+        "recordings", nargs="+", metavar="RECORDING", help="CSV, MCAP or BAM JSON recording(s), one or more motors"
+    )
     p.add_argument("--json", metavar="OUT", help="write the fit report (JSON) here")
     p.add_argument("--plots", metavar="DIR", help="write PNG plots (velocity, residual, friction curve) here")
     p.add_argument("--motor", help="fit only this motor id (default: every motor, one fit each)")
@@ -23,6 +25,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="FRACTION",
         help="last fraction of each recording held out for validation (default 0.3; 0 disables)",
     )
+    p.add_argument(
+        "--holdout-by",
+        choices=("kp", "trajectory"),
+        help="servo logs: hold out every recording at one firmware kp or one trajectory (replaces --holdout)",
+    )
+    p.add_argument(
+        "--holdout-value",
+        metavar="VALUE",
+        help="with --holdout-by: the kp or trajectory held out (default the last in sorted order: the highest kp)",
+    )
+    p.add_argument(
+        "--effects",
+        default="",
+        metavar="NAME[,NAME]",
+        help="servo logs: friction effects on top of the Coulomb-viscous baseline (stribeck, load_dependent_friction)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,9 +48,20 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0.0 <= args.holdout < 0.9:
         raise FitError(f"--holdout must be in [0, 0.9), got {args.holdout}")
+    if args.holdout_value is not None and args.holdout_by is None:
+        raise FitError("--holdout-value needs --holdout-by kp or --holdout-by trajectory")
+    effects = [e.strip() for e in args.effects.split(",") if e.strip()]
     output_file(args.json, "--json")
     output_dir(args.plots, "--plots")
-    results, report = fit_files(args.recordings, args.motor, args.holdout, warn=partial(warn, "ballbot fit"))
+    results, report = fit_files(
+        args.recordings,
+        args.motor,
+        args.holdout,
+        warn=partial(warn, "ballbot fit"),
+        holdout_by=args.holdout_by,
+        holdout_value=args.holdout_value,
+        effects=effects,
+    )
     print(tables(results, report))
     if args.json:
         path = write_report(report, args.json)
@@ -42,6 +71,9 @@ def run(args: argparse.Namespace) -> int:
         from sysid.fit.plots import fit_plots
 
         for motor, (result, _) in results.items():
+            if result.metrics.get("output") == "q":
+                print(f"plots: skipped for motor {motor} (servo fit: position plots not supported yet)")
+                continue
             paths = fit_plots(result, model_for(result.model), args.plots, prefix=f"fit_motor{motor}")
             print("plots: " + ", ".join(str(p) for p in paths))
     return 0

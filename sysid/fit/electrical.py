@@ -186,7 +186,7 @@ def electrical_summary(result: FitResult, setup: ElectricalSetup) -> dict[str, A
 
 def electrical_line(summary: Mapping[str, Any]) -> str:
     """One table line stating the electrical model."""
-    fixed = ", ".join(f"{k} {val:.4g}" for k, val in summary["fixed_from_metadata"].items())
+    fixed = ", ".join(f"{k} {val:.4g}" for k, val in summary["fixed_from_metadata"].items()) or "none"
     supply = summary.get("supply_voltage")
     extra = (
         f"; at {supply:g} V: stall {summary['stall_torque']:.4g} N m, no-load {summary['no_load_speed']:.4g} rad/s"

@@ -362,29 +362,37 @@ class OutputErrorProblem:
         the Newey-West sandwich estimate, so coloured residuals widen the intervals.
         """
         r, J = self.residuals(values)
-        w = self.data["w"]
-        keep = w > 0
-        r, J = r[keep], J[keep]
-        n, k = J.shape
-        s2 = float(r @ r) / max(n - k, 1)
-        JtJ = J.T @ J
-        try:
-            JtJ_inv = np.linalg.inv(JtJ)
-        except np.linalg.LinAlgError:
-            raise FitError("parameters are not identifiable from this data (singular Gauss-Newton matrix)") from None
-        cov_gn = s2 * JtJ_inv
-        g = J * r[:, None]
-        lag = int(math.ceil(4.0 * (n / 100.0) ** (2.0 / 9.0)))
-        S = g.T @ g
-        for l in range(1, lag + 1):
-            G = g[l:].T @ g[:-l]
-            S += (1.0 - l / (lag + 1.0)) * (G + G.T)
-        cov_hac = JtJ_inv @ S @ JtJ_inv * n / max(n - k, 1)
-        std = np.sqrt(np.maximum(np.diag(cov_gn), np.diag(cov_hac)))
-        corr = cov_gn / np.sqrt(np.outer(np.diag(cov_gn), np.diag(cov_gn)))
-        cov = corr * np.outer(std, std)
+        keep = self.data["w"] > 0
+        cov, s = robust_covariance(r[keep], J[keep])
         D = np.diag(self.scale)
-        return D @ cov @ D, math.sqrt(s2)
+        return D @ cov @ D, s
+
+
+def robust_covariance(r: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, float]:
+    """Covariance of least-squares parameters from residuals ``r`` (n,) and their Jacobian ``J`` (n, k).
+
+    The larger (per parameter) of the Gauss-Newton covariance s^2 (J'J)^-1 and the Newey-West
+    sandwich estimate, with the Gauss-Newton correlations: coloured residuals widen the intervals.
+    Returns (covariance in the units of J's columns, residual std s); FitError when J'J is singular.
+    """
+    n, k = J.shape
+    s2 = float(r @ r) / max(n - k, 1)
+    JtJ = J.T @ J
+    try:
+        JtJ_inv = np.linalg.inv(JtJ)
+    except np.linalg.LinAlgError:
+        raise FitError("parameters are not identifiable from this data (singular Gauss-Newton matrix)") from None
+    cov_gn = s2 * JtJ_inv
+    g = J * r[:, None]
+    lag = int(math.ceil(4.0 * (n / 100.0) ** (2.0 / 9.0)))
+    S = g.T @ g
+    for l in range(1, lag + 1):
+        G = g[l:].T @ g[:-l]
+        S += (1.0 - l / (lag + 1.0)) * (G + G.T)
+    cov_hac = JtJ_inv @ S @ JtJ_inv * n / max(n - k, 1)
+    std = np.sqrt(np.maximum(np.diag(cov_gn), np.diag(cov_hac)))
+    corr = cov_gn / np.sqrt(np.outer(np.diag(cov_gn), np.diag(cov_gn)))
+    return corr * np.outer(std, std), math.sqrt(s2)
 
 
 def equation_error_coefficients(recordings: Sequence[Recording]) -> tuple[float, float, float] | None:

@@ -36,7 +36,8 @@ RIG_KEYS = ("mass", "length", "arm_mass", "arm_inertia", "added_inertia")  # the
 REQUIRED_ENTRY = ("timestamp", "position", "goal_position", "torque_enable")
 OPTIONAL_ENTRY = {"speed": "qd", "input_volts": "supply_v", "temp": "temp_c"}
 READ = ("vin", "trajectory")
-PASSED_THROUGH = ("synthetic", "truth", "seed", "generator", "effects")  # this project's keys, kept at top level
+# this project's keys, kept at top level (firmware_hz: the emulator's control rate, which the servo fit replays)
+PASSED_THROUGH = ("synthetic", "truth", "seed", "generator", "effects", "firmware_hz")
 
 
 def _number(value: Any, what: str, where: str) -> float:

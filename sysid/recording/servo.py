@@ -110,13 +110,17 @@ def servo_columns(
 
 
 def closed_loop_reason(meta: Mapping[str, Any], where: str) -> str | None:
-    """Why ``ballbot fit`` cannot fit this recording yet (servo closed loop or a rig with known load), or None."""
+    """Why a servo recording or a rig with known load cannot go through the open-loop stages (or None).
+
+    ``ballbot fit`` fits servo recordings in closed loop (:mod:`sysid.fit.servo`) before it gets here;
+    the diagnosis and the open-loop voltage fit still refuse them.
+    """
     from sysid.recording.voltage import input_kind
 
     if input_kind(meta, where) == "servo":
         return (
-            f"{where}: a servo recording (input: servo) is read and checked, but fitting a position-controlled "
-            "servo (closed loop, gravity) is not supported yet"
+            f"{where}: a servo recording (input: servo) is fitted by ballbot fit (closed loop), but diagnosing a "
+            "position-controlled servo (closed loop, gravity) is not supported yet"
         )
     rig = rig_from_meta(meta, where)
     if rig.kind != "wheel" or rig.inertia:

@@ -182,9 +182,12 @@ def test_malformed_json_is_one_line(capsys, tmp_path, text, needle):
     assert needle in _fit_error(capsys, path)
 
 
-def test_a_good_servo_log_is_read_but_not_fitted_yet(capsys, tmp_path, servo_log):
+def test_a_good_servo_log_is_read_but_not_diagnosed_yet(capsys, tmp_path, servo_log):
     path = write_bam_json(tmp_path / "good.json", *servo_log)
-    assert "fitting a position-controlled servo" in _fit_error(capsys, path)
+    code = main(["diagnose", str(path)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "diagnosing a position-controlled servo" in err
 
 
 def test_csv_servo_columns_are_checked(tmp_path, servo_log):

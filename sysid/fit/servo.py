@@ -1,0 +1,466 @@
+"""Closed-loop output-error fit of position-controlled servo recordings (``input: servo``), pendulum or wheel.
+
+The simulated angle (:mod:`sysid.fit.servo_sim`: the firmware loop on the simulated state, the DC
+motor kt [N m/A], R [ohm], the rotor inertia J [kg m^2] plus the rig's known inertia and gravity,
+the friction model, torque-off phases as free motion) is compared with the measured angle at every
+sample; scipy's trust-region least squares fits the parameters shared by all the recordings, with a
+finite-difference Jacobian computed in one batched simulation. The gravity torque of the known rig
+anchors the torque scale, so kt/R, J, Dc and Dv are each identifiable; torque-off phases (no
+back-EMF) separate kt^2/R from Dv, and hence kt from R. Values from the metadata
+(``torque_constant``, ``resistance``, ``inertia``) are held fixed.
+
+Validation as the servo literature reports it (Rhoban's BAM): the mean absolute error of the
+simulated angle, in mrad, next to the NRMSE. The hold-out is either the last ``fraction`` of every
+recording (time split) or every recording at one condition (``by="kp"``: one firmware gain;
+``by="trajectory"``: one goal trajectory), refitted on the others and scored on those.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import savgol_filter
+
+from sysid.errors import FitError, SolverError
+from sysid.fit.electrical import ElectricalSetup, electrical_summary
+from sysid.fit.metrics import fit_percent, nrmse, whiteness
+from sysid.fit.problem import FitResult, ParamEstimate, robust_covariance
+from sysid.fit.servo_sim import ServoRun, servo_run, simulate_batch
+from sysid.recording.base import Recording
+from sysid.recording.voltage import input_kind, known_values
+from tribology import ComposedModel, CoulombViscous, DCMotor, Parameter, RotorModel, effect_by_name
+from tribology.servo import servo_family
+
+HOLDOUT_BY = ("kp", "trajectory")
+EQUATION = (
+    "V = clip(kp_s*(goal - q) - kd_s*qd, +-max_duty)*supply (torque on; 0 off); "
+    "(J + J_rig)*qdd = kt/R*V - (Dv + [current flows]*kt^2/R)*qd - Dc*Sign(qd) - m_eff*g*l*sin(q)"
+)
+SERVO_EFFECTS = ("stribeck", "load_dependent_friction")  # dry-friction laws that keep J, Dc, Dv in the report
+
+
+def is_servo(recordings: Sequence[Recording]) -> bool:
+    """True when every recording is a servo log; FitError (one line) when servo and other logs are mixed."""
+    kinds = [input_kind(r.meta, r.label) == "servo" for r in recordings]
+    if any(kinds) and not all(kinds):
+        raise FitError("recordings mix servo logs (input: servo) and other commands; fit them separately")
+    return bool(kinds) and all(kinds)
+
+
+def servo_models(effects: Sequence[str] = ()) -> tuple[RotorModel, ComposedModel]:
+    """(friction model the simulation steps, the reported model coulomb_viscous+dc_motor+effects)."""
+    for name in effects:
+        if name not in SERVO_EFFECTS:
+            raise FitError(f"effect {name!r} is not available in a servo fit; choose from {', '.join(SERVO_EFFECTS)}")
+    try:
+        friction = ComposedModel([effect_by_name(n) for n in effects])
+        reported = ComposedModel([DCMotor(), *(effect_by_name(n) for n in effects)])
+    except ValueError as exc:
+        raise FitError(str(exc)) from None
+    return friction, reported
+
+
+@dataclass
+class _Problem:
+    """Least squares over the scaled free parameters x = value/scale; residual = q_sim - q at the chosen samples."""
+
+    friction: RotorModel
+    runs: list[ServoRun]
+    masks: list[np.ndarray]  # per run, samples in the residual
+    free: list[str]
+    fixed: dict[str, float]
+    scale: np.ndarray
+    substeps: int
+
+    def values(self, x: np.ndarray) -> dict[str, float]:
+        return {**self.fixed, **{n: float(v) for n, v in zip(self.free, x * self.scale)}}
+
+    def _residual(self, sims: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate([(s - run.q)[m] for s, run, m in zip(sims, self.runs, self.masks)])
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        return self._residual(simulate_batch(self.friction, self.runs, [self.values(x)], self.substeps)[0])
+
+    def jacobian(self, x: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """Forward differences, every parameter in one batched run (steps flipped at an upper bound)."""
+        step = 1e-4 * np.maximum(np.abs(x), 0.1)
+        step = np.where(x + step > upper, -step, step)
+        sets = [self.values(x)]
+        for i in range(x.size):
+            xi = x.copy()
+            xi[i] += step[i]
+            sets.append(self.values(xi))
+        sims = simulate_batch(self.friction, self.runs, sets, self.substeps)
+        base = self._residual(sims[0])
+        return np.column_stack([(self._residual(sims[i + 1]) - base) / step[i] for i in range(x.size)])
+
+    def solve(self, start: Mapping[str, float], max_nfev: int = 60) -> tuple[dict[str, float], dict]:
+        lower = np.array([parameter_of(self.friction, n).lower for n in self.free]) / self.scale
+        upper = np.array([parameter_of(self.friction, n).upper for n in self.free]) / self.scale
+        x0 = np.clip(np.array([start[n] for n in self.free]) / self.scale, lower, upper)
+        x0 = np.where(x0 <= lower, lower + 1e-3 * (upper - lower), x0)
+        sol = least_squares(
+            self.residual,
+            x0,
+            jac=lambda x: self.jacobian(x, upper),
+            bounds=(lower, upper),
+            method="trf",
+            x_scale="jac",
+            max_nfev=max_nfev,
+            xtol=1e-8,
+            ftol=1e-10,
+        )
+        info = {
+            "status": "converged" if sol.status > 0 else "iteration limit",
+            "success": bool(sol.status > 0),
+            "iterations": int(sol.nfev),
+            "jacobian_evaluations": int(sol.njev),
+            "message": str(sol.message),
+            "backend": "scipy least_squares (trf), batched finite-difference Jacobian",
+        }
+        return self.values(sol.x), info
+
+
+def parameter_of(friction: RotorModel, name: str) -> Parameter:
+    """The Parameter ``name`` of the DC motor (kt, R) or of the friction model."""
+    table = {p.name: p for p in (*CoulombViscous.parameters, *DCMotor.parameters)}
+    return friction.parameter(name) if name in friction.parameter_names() else table[name]
+
+
+def _known(recordings: Sequence[Recording]) -> dict[str, float]:
+    known: dict[str, float] = {}
+    for rec in recordings:
+        for name, value in known_values(rec.meta, rec.label).items():
+            if name in known and not math.isclose(known[name], value, rel_tol=1e-9):
+                raise FitError(f"servo recordings disagree on the known {name} ({known[name]:g} and {value:g})")
+            known[name] = value
+    return known
+
+
+STRIBECK_GRID = np.geomspace(0.05, 5.0, 15)  # rad/s, Stribeck velocities tried by the equation-error start
+
+
+def equation_error_start(
+    recordings: Sequence[Recording], runs: Sequence[ServoRun], effects: Sequence[str] = ()
+) -> dict[str, float] | None:
+    """kt, R, J, Dc, Dv (and the effects' values) from linear least squares on the equation of motion, or None.
+
+    With the voltage the firmware applied (``tau_cmd`` [V], rebuilt from the measured state), the
+    measured speed and its smoothed derivative, on moving samples:
+
+        J*qdd - (kt/R)*V + (kt^2/R)*c*qd + Dv*qd + Dc*sign(qd) [+ (Ds - Dc)*exp(-(qd/ws)^2)*sign(qd)]
+              [+ Kl*(kt/R)*|V|*sign(qd)] = -J_rig*qdd - m_eff*g*l*sin(q)
+
+    is linear in (J, kt/R, kt^2/R, Dv, Dc, Ds - Dc, Kl*kt/R) for a given Stribeck velocity ws, which
+    is taken from :data:`STRIBECK_GRID` by the smallest residual; ``c`` is 1 while current flows.
+    A starting point only: the Coulomb term's sign near rest and the differentiated noise bias it.
+    """
+    cols, rhs = [], []
+    for rec, run in zip(recordings, runs):
+        if rec.n < 31:
+            continue
+        qd = savgol_filter(rec.qd, 15, 2)
+        qdd = savgol_filter(np.gradient(qd, rec.t), 15, 2)
+        c = np.where(np.asarray(rec.torque_enable) > 0.5, 1.0, 1.0 if run.brakes else 0.0)
+        moving = np.abs(qd) > 0.05
+        base = [qdd, -rec.tau_cmd, c * qd, qd, np.sign(qd)]
+        if "load_dependent_friction" in effects:
+            base.append(np.abs(rec.tau_cmd) * np.sign(qd))
+        cols.append((np.column_stack(base)[moving], qd[moving]))
+        rhs.append((-run.rig_inertia * qdd - run.gravity_moment * np.sin(rec.q))[moving])
+    if not cols:
+        return None
+    A, v, b = np.vstack([a for a, _ in cols]), np.concatenate([x for _, x in cols]), np.concatenate(rhs)
+    if A.shape[0] < 50 or not np.all(np.isfinite(A)) or not np.all(np.isfinite(b)):
+        return None
+    best: tuple[float, np.ndarray, float] | None = None
+    for ws in STRIBECK_GRID if "stribeck" in effects else [None]:
+        M = A if ws is None else np.column_stack([A, np.exp(-((v / ws) ** 2)) * np.sign(v)])
+        sol, *_ = np.linalg.lstsq(M, b, rcond=None)
+        cost = float(np.sum((M @ sol - b) ** 2))
+        if best is None or cost < best[0]:
+            best = (cost, sol, ws)
+    _, sol, ws = best
+    J, gain, emf, Dv, Dc = (float(x) for x in sol[:5])
+    if not (J > 0 and gain > 0 and emf > 0):
+        return None
+    kt = emf / gain
+    out = {"J": J, "kt": kt, "R": kt / gain, "Dv": Dv, "Dc": Dc}
+    k = 5
+    if "load_dependent_friction" in effects:
+        out["Kl"] = float(sol[k]) / gain
+        k += 1
+    if ws is not None:
+        out.update({"Ds": Dc + float(sol[k]), "ws": float(ws)})
+    return out
+
+
+def _start(
+    friction: RotorModel,
+    recordings: Sequence[Recording],
+    runs: Sequence[ServoRun],
+    known: Mapping[str, float],
+    effects: Sequence[str] = (),
+) -> dict[str, float]:
+    """Starting values: the metadata's, then the equation-error estimate, else BAM's family values, else nominal."""
+    family = servo_family(recordings[0].meta["servo"]["family"])
+    start = {p.name: p.nominal for p in (*CoulombViscous.parameters, *DCMotor.parameters)}
+    start.update(friction.nominal())
+    start.update(dict(family.nominal or servo_family("mx64").nominal))
+    guess = equation_error_start(recordings, runs, effects) or {}
+    for name, value in guess.items():
+        prm = parameter_of(friction, name)
+        lo = prm.lower * 10 if prm.lower > 0 else 0.0
+        start[name] = float(np.clip(value, lo, prm.upper))
+    start.update(known)
+    return start
+
+
+def _condition(run: ServoRun, by: str) -> str:
+    if by == "kp":
+        return f"{run.kp:g}"
+    if not run.trajectory:
+        raise FitError(f"{run.label}: --holdout-by trajectory needs the trajectory name in the metadata")
+    return run.trajectory
+
+
+def holdout_split(runs: Sequence[ServoRun], by: str, value: str | None = None) -> tuple[str, list[int], list[int]]:
+    """(held-out condition, training run indices, held-out run indices); FitError for a split that cannot be made.
+
+    Without ``value`` the last condition in sorted order is held out (the highest kp).
+    """
+    if by not in HOLDOUT_BY:
+        raise FitError(f"--holdout-by is {by!r}; choose from {', '.join(HOLDOUT_BY)}")
+    conds = [_condition(r, by) for r in runs]
+    distinct = sorted(set(conds), key=lambda c: (float(c), c) if by == "kp" else (0.0, c))
+    if len(distinct) < 2:
+        raise FitError(
+            f"--holdout-by {by} needs recordings at two or more {by} values; all {len(runs)} share {by} {distinct[0]}"
+        )
+    if value is None:
+        value = distinct[-1]
+    elif by == "kp":
+        try:
+            value = f"{float(value):g}"
+        except ValueError:
+            raise FitError(f"--holdout-value {value!r} is not a kp value (number)") from None
+    if value not in distinct:
+        raise FitError(f"--holdout-value {value} is not among the recordings' {by} values ({', '.join(distinct)})")
+    test = [i for i, c in enumerate(conds) if c == value]
+    train = [i for i, c in enumerate(conds) if c != value]
+    return value, train, test
+
+
+def _score(sims: Sequence[np.ndarray], runs: Sequence[ServoRun], masks: Sequence[np.ndarray]) -> dict:
+    q = np.concatenate([r.q[m] for r, m in zip(runs, masks)])
+    s = np.concatenate([x[m] for x, m in zip(sims, masks)])
+    e = nrmse(q, s)
+    return {
+        "mae_mrad": 1000.0 * float(np.mean(np.abs(s - q))),
+        "nrmse": e,
+        "fit_percent": fit_percent(e),
+        "rmse": float(np.sqrt(np.mean((s - q) ** 2))),
+        "n_samples": int(q.size),
+    }
+
+
+def fit_servo_recordings(
+    recordings: Sequence[Recording],
+    effects: Sequence[str] = (),
+    holdout_fraction: float = 0.3,
+    holdout_by: str | None = None,
+    holdout_value: str | None = None,
+    substeps: int = 1,
+    note: Callable[[str], None] | None = None,
+) -> tuple[FitResult, ElectricalSetup]:
+    """Fit kt, R, J, Dc, Dv (and the ``effects``' parameters) to servo recordings jointly.
+
+    Parameters and 95 % intervals use every sample; the hold-out refits on the training part
+    (time split by ``holdout_fraction``, or ``holdout_by`` a condition) and scores the simulated
+    angle on the rest: ``heldout.mae_mrad`` [mrad], ``nrmse``.
+    """
+    recordings = list(recordings)
+    if not recordings:
+        raise FitError("no servo recordings to fit")
+    friction, reported = servo_models(effects)
+    runs = [servo_run(r) for r in recordings]
+    if holdout_by is not None:  # a split that cannot be made stops before the fit
+        holdout_split(runs, holdout_by, holdout_value)
+    families = {r.meta["servo"]["family"] for r in recordings}
+    if len({servo_family(f).name for f in families}) > 1:
+        raise FitError(f"servo recordings of different families ({', '.join(sorted(families))}); fit them separately")
+    known = _known(recordings)
+    free = [n for n in reported.parameter_names() if n not in known]
+    scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
+    start = _start(friction, recordings, runs, known, effects)
+    every = [np.ones(r.t.size, bool) for r in runs]
+    if not any(np.any(r.enable < 0.5) for r in runs) and "kt" in free and "R" in free and note:
+        note(
+            "servo fit: no torque-off phase in the recordings, so kt^2/R (back-EMF) and Dv are told apart only "
+            "weakly (wide kt, R intervals); add a lift_and_drop run or the resistance to the metadata"
+        )
+
+    t0 = time.perf_counter()
+    full = _Problem(friction, runs, every, free, dict(known), scale, substeps)
+    values, info = full.solve(start)
+    if not info["success"] and note:
+        note(f"servo fit: the solver stopped at its evaluation limit ({info['iterations']}) before converging")
+    if not all(math.isfinite(v) for v in values.values()):
+        raise SolverError("the servo fit diverged (non-finite parameters); check the recordings' units")
+    r_full = full.residual(np.array([values[n] for n in free]) / scale)
+    J = full.jacobian(np.array([values[n] for n in free]) / scale, np.full(len(free), np.inf))
+    cov, sigma = robust_covariance(r_full, J)
+    cov = np.diag(scale) @ cov @ np.diag(scale)
+    if not np.all(np.isfinite(cov)):
+        raise SolverError("the servo fit's covariance is not finite; the excitation does not identify the parameters")
+    sims = simulate_batch(friction, runs, [values], substeps)[0]
+    elapsed = time.perf_counter() - t0
+
+    params: dict[str, ParamEstimate] = {}
+    for name in reported.parameter_names():
+        prm = parameter_of(friction, name)
+        if name in free:
+            i = free.index(name)
+            std = float(math.sqrt(max(cov[i, i], 0.0)))
+        else:
+            std = 0.0
+        v = float(values[name])
+        params[name] = ParamEstimate(name, v, std, (v - 1.96 * std, v + 1.96 * std), prm.units)
+
+    heldout = _heldout(
+        friction, runs, free, known, scale, substeps, values, holdout_fraction, holdout_by, holdout_value
+    )
+    score = _score(sims, runs, every)
+    metrics = {
+        "n_samples": score["n_samples"],
+        "n_recordings": len(runs),
+        "output": "q",
+        "rmse": score["rmse"],
+        "sigma": sigma,
+        "nrmse": score["nrmse"],
+        "fit_percent": score["fit_percent"],
+        "mae_mrad": score["mae_mrad"],
+        "fit_time_s": elapsed,
+    }
+    traces = [
+        {"recording": rec, "t": run.t, "q": run.q, "q_sim": s, "goal": rec.goal_position}
+        for rec, run, s in zip(recordings, runs, sims)
+    ]
+    result = FitResult(
+        model=reported.name,
+        params=params,
+        metrics=metrics,
+        solver=info,
+        heldout=heldout,
+        whiteness=whiteness(r_full),
+        traces=traces,
+    )
+    supplies = [float(np.median(r.supply)) for r in runs]
+    setup = ElectricalSetup(
+        model=reported,
+        free=free,
+        fixed=dict(known),
+        initial=start,
+        inputs=["servo"],
+        supply_voltage=max(supplies),
+    )
+    return result, setup
+
+
+def _heldout(
+    friction: RotorModel,
+    runs: list[ServoRun],
+    free: list[str],
+    known: dict[str, float],
+    scale: np.ndarray,
+    substeps: int,
+    values: dict[str, float],
+    fraction: float,
+    by: str | None,
+    value: str | None,
+) -> dict:
+    """The held-out block: refit on the training part from the full fit's values, score the rest."""
+    if by is not None:
+        cond, train, test = holdout_split(runs, by, value)
+        train_runs, test_runs = [runs[i] for i in train], [runs[i] for i in test]
+        train_masks = [np.ones(r.t.size, bool) for r in train_runs]
+        test_masks = [np.ones(r.t.size, bool) for r in test_runs]
+        out: dict = {"by": by, "value": cond, "recordings": [r.label for r in test_runs]}
+    elif 0.0 < fraction < 1.0:
+        train_runs = test_runs = runs
+        train_masks = [r.t < (1.0 - fraction) * r.t[-1] for r in runs]
+        test_masks = [~m for m in train_masks]
+        out = {"by": "time", "fraction": fraction, "recordings": [r.label for r in runs]}
+    else:
+        return {"fraction": fraction}
+    problem = _Problem(friction, train_runs, train_masks, free, dict(known), scale, substeps)
+    train_values, info = problem.solve(values)
+    sims = simulate_batch(friction, test_runs, [train_values], substeps)[0]
+    out.update(_score(sims, test_runs, test_masks))
+    out["fraction"] = out.get("fraction", out["n_samples"] / sum(r.t.size for r in runs))
+    out["per_recording"] = [
+        {"recording": r.label, "mae_mrad": 1000.0 * float(np.mean(np.abs(s - r.q)[m]))}
+        for r, s, m in zip(test_runs, sims, test_masks)
+    ]
+    out["train_params"] = train_values
+    out["train_solver"] = info["status"]
+    return out
+
+
+def servo_breakaway(result: FitResult, effects: Sequence[str] = ()) -> dict:
+    """The breakaway block of a servo fit: the fitted model's breakaway torques [N m] (no ramp to detect it from)."""
+    friction, _ = servo_models(effects)
+    values = {k: v for k, v in result.values().items() if k in friction.parameter_names()}
+    pos, neg = friction.breakaway(values)
+    return {
+        d: {"tau": tau, "tau_spread": None, "n_events": 0, "events": [], "source": "fitted model (servo closed loop)"}
+        for d, tau in (("pos", pos), ("neg", neg))
+    }
+
+
+def servo_summary(result: FitResult, setup: ElectricalSetup, recordings: Sequence[Recording]) -> dict:
+    """The report's ``servo`` block: the closed-loop equation, family, gains, rig, trajectories."""
+    runs = [servo_run(r) for r in recordings]
+    return {
+        "equation": EQUATION,
+        "family": servo_family(recordings[0].meta["servo"]["family"]).name,
+        "kp": sorted({r.kp for r in runs}),
+        "trajectories": sorted({r.trajectory for r in runs if r.trajectory}),
+        "firmware_hz": sorted({1.0 / r.h for r in runs}),
+        "rig": recordings[0].meta.get("rig", {"kind": "wheel"}),
+        "output": "q (position, rad)",
+        "electrical": electrical_summary(result, setup),
+    }
+
+
+def servo_table(motor: str, result: FitResult) -> str:
+    """Human-readable result table of a servo fit (position output, MAE in mrad)."""
+    m = result.metrics
+    lines = [
+        f"motor {motor}  model {result.model}  servo closed loop  ({m['n_samples']} samples, "
+        f"{m['n_recordings']} recording(s))",
+        f"  {'param':<6}{'value':>12}{'95% CI':>28}  units",
+    ]
+    for name, p in result.params.items():
+        lines.append(f"  {name:<6}{p.value:>12.5g}   [{p.ci95[0]:>11.5g}, {p.ci95[1]:>11.5g}]  {p.units}")
+    lines.append(f"  position: MAE {m['mae_mrad']:.3f} mrad, NRMSE {m['nrmse']:.4f}, RMSE {m['rmse']:.4g} rad")
+    ho = result.heldout
+    if "mae_mrad" in ho:
+        what = (
+            f"last {ho['fraction']:.0%} of each recording"
+            if ho["by"] == "time"
+            else f"{ho['by']} {ho['value']}: {len(ho['recordings'])} recording(s)"
+        )
+        lines.append(
+            f"  held-out ({what}): MAE {ho['mae_mrad']:.3f} mrad  NRMSE {ho['nrmse']:.4f}  "
+            f"fit {ho['fit_percent']:.2f} %"
+        )
+    lines.append(
+        f"  solver: {result.solver['status']}, {result.solver['iterations']} evaluations, fit {m['fit_time_s']:.2f} s"
+    )
+    return "\n".join(lines)
