@@ -27,7 +27,6 @@ CASES = {
     "latency": (["latency=0.015"], 12),
     "scale": (["wheel_torque_scale_1=0.8"], 13),
     "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14),
-    "stiff_rubber": (["wheel_contact_timeconst=0.005"], 15),
 }
 
 
@@ -99,17 +98,6 @@ def test_a_weak_wheel_is_named_with_its_torque_scale(reports):
     assert abs(s["scale_0"] - 1.0) < 0.1 and abs(s["scale_2"] - 1.0) < 0.1
 
 
-def test_a_stiffer_ball_rubber_is_named_with_its_contact_time_constant(reports, recordings):
-    r = reports["stiff_rubber"]
-    assert r["verdict"] == "explained"
-    first = r["findings"][0]
-    assert first["effect"] == "wheel_contact_softness"
-    truth = recordings["stiff_rubber"].meta["truth"]["model"]["wheel_ball_solref"][0]
-    assert abs(first["params"]["timeconst"] - truth) < 0.2 * truth
-    assert first["nominal"]["timeconst"] > 3 * truth  # the model's rubber is the softer one
-    assert first["heldout_cost_after"] < 0.5 * first["heldout_cost_before"]
-
-
 def test_physics_outside_the_vocabulary_is_unexplained_and_located(reports):
     r = reports["outside"]
     assert r["verdict"] == "unexplained"
@@ -151,20 +139,24 @@ def test_ballbot_diagnose_robot_recording_writes_the_improved_model(cli_run):
     assert report["provenance"]["inputs"][0]["sha256"] == hashlib.sha256(cli_run["rec_path"].read_bytes()).hexdigest()
 
 
-def test_the_diagnosis_runs_on_another_robot_description():
-    """A smaller robot (data/robots/small_ballbot.toml: 0.07 m ball, 5.5 kg) with a weak wheel: named, scaled."""
+def test_another_robot_description_with_a_stiffer_ball_rubber():
+    """A smaller robot (data/robots/small_ballbot.toml: 0.07 m ball, 5.5 kg) whose ball rubber is 4x stiffer
+    than modelled (contact time constant 0.005 s for 0.02 s): named with its time constant."""
     from pathlib import Path
 
     from model_gen.robot_config import load_robot_config
 
     params = load_robot_config(Path(__file__).resolve().parents[3] / "data" / "robots" / "small_ballbot.toml")
     script = BalanceScript(seed=15, duration=DURATION, push_force=(5.0, 10.0), speed=(0.1, 0.25))
-    rec = run_twin(params, parse_effects(["wheel_torque_scale_1=0.8"]), script, seed=15)
+    rec = run_twin(params, parse_effects(["wheel_contact_timeconst=0.005"]), script, seed=15)
     report, _ = diagnose_robot(rec, build_robot_spec(params).compile(), RobotDiagnosisOptions(stride_s=STRIDE))
     assert report["verdict"] == "explained"
     first = report["findings"][0]
-    assert first["effect"] == "wheel_torque_scale"
-    assert abs(first["params"]["scale_1"] - 0.8) < 0.16
+    assert first["effect"] == "wheel_contact_softness"
+    truth = rec.meta["truth"]["model"]["wheel_ball_solref"][0]
+    assert abs(first["params"]["timeconst"] - truth) < 0.2 * truth
+    assert first["nominal"]["timeconst"] > 3 * truth  # the model's rubber is the softer one
+    assert first["heldout_cost_after"] < 0.5 * first["heldout_cost_before"]
 
 
 @pytest.mark.parametrize(
