@@ -92,6 +92,24 @@ def servo_family(name: str) -> ServoFamily:
     return SERVO_FAMILIES[key]
 
 
+def firmware_duty(goal: Any, q: Any, qd: Any, kp_duty: Any, kd_duty: Any, max_duty: Any, xp=MATH) -> Any:
+    """The firmware's duty: clip(kp_duty*(goal - q) - kd_duty*qd, -max_duty, max_duty) (angles [rad], qd [rad/s])."""
+    raw = kp_duty * (goal - q) - kd_duty * qd
+    return xp.fmin(xp.fmax(raw, -max_duty), max_duty)
+
+
+def firmware_voltage(
+    goal: Any, q: Any, qd: Any, supply: Any, enabled: Any, kp_duty: Any, kd_duty: Any, max_duty: Any, xp=MATH
+) -> Any:
+    """Terminal voltage [V]: the firmware duty times the supply [V] while enabled, 0 with torque disabled."""
+    return xp.where(enabled, firmware_duty(goal, q, qd, kp_duty, kd_duty, max_duty, xp) * supply, 0.0)
+
+
+def current_flows(enabled: Any, brakes: Any, xp=MATH) -> Any:
+    """1 where current can flow (torque enabled, or a braking driver: the back-EMF then damps), else 0."""
+    return xp.where(enabled, 1.0, xp.where(brakes, 1.0, 0.0))
+
+
 @dataclass(frozen=True)
 class ServoInput:
     """One servo's input path: firmware gains, duty limit and what torque-off does."""
@@ -128,16 +146,15 @@ class ServoInput:
 
     def duty(self, goal: Any, q: Any, qd: Any, xp=MATH) -> Any:
         """Firmware duty in [-max_duty, max_duty] for goal and measured angle [rad] and velocity [rad/s]."""
-        raw = self.kp_duty * (goal - q) - self.kd_duty * qd
-        return xp.fmin(xp.fmax(raw, -self.max_duty), self.max_duty)
+        return firmware_duty(goal, q, qd, self.kp_duty, self.kd_duty, self.max_duty, xp)
 
     def voltage(self, goal: Any, q: Any, qd: Any, supply: Any, enabled: Any, xp=MATH) -> Any:
         """Terminal voltage [V]: duty * supply [V] while enabled, 0 with torque disabled."""
-        return xp.where(enabled, self.duty(goal, q, qd, xp) * supply, 0.0)
+        return firmware_voltage(goal, q, qd, supply, enabled, self.kp_duty, self.kd_duty, self.max_duty, xp)
 
     def connected(self, enabled: Any, xp=MATH) -> Any:
         """Whether current can flow (torque enabled, or a braking driver): the back-EMF then damps."""
-        return xp.where(enabled, 1.0, 1.0 if self.brakes else 0.0)
+        return current_flows(enabled, self.brakes, xp)
 
     def motor_torque(self, p: Mapping[str, Any], volts: Any, qd: Any, enabled: Any, xp=MATH) -> Any:
         """Motor torque before friction [N m]: kt/R*(V - kt*qd) while current flows, else 0."""

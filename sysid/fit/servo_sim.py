@@ -30,6 +30,7 @@ from sysid.errors import FitError
 from sysid.recording.base import Recording
 from sysid.recording.servo import rig_from_meta, servo_input
 from tribology import NUMPY, RotorModel
+from tribology.servo import current_flows, firmware_voltage
 
 DEFAULT_FIRMWARE_HZ = 1000.0  # Hz, when the recording does not state its firmware rate
 
@@ -135,7 +136,7 @@ def simulate_batch(
     kp = np.array([run.kp_duty for run in cols])
     kd = np.array([run.kd_duty for run in cols])
     md = np.array([run.max_duty for run in cols])
-    brakes = np.array([1.0 if run.brakes else 0.0 for run in cols])
+    brakes = np.array([run.brakes for run in cols], bool)
     moment = np.array([run.gravity_moment for run in cols])
     temp = np.array([run.temp_c for run in cols])
     gain = p["kt"] / p["R"]
@@ -149,10 +150,9 @@ def simulate_batch(
     for j in range(n):
         Q[j] = q
         en = enable[j] > 0.5
-        duty = np.clip(kp * (goal[j] - q) - kd * qd, -md, md)
-        volts = np.where(en, duty * supply[j], 0.0)
+        volts = firmware_voltage(goal[j], q, qd, supply[j], en, kp, kd, md, NUMPY)
         tau = model.applied_torque(p, gain * volts, NUMPY)
-        dyn = {**p, "J": J, "Dv": p["Dv"] + emf * np.where(en, 1.0, brakes)}
+        dyn = {**p, "J": J, "Dv": p["Dv"] + emf * current_flows(en, brakes, NUMPY)}
         for _ in range(substeps):
             ext = -moment * np.sin(q + 0.5 * hs * qd)
             v_new, extra = model.step_state(dyn, qd, extra, q, tau, hs, j * h, temp, NUMPY, external=ext)
