@@ -31,21 +31,7 @@ def build_bench_spec(
 ) -> mujoco.MjSpec:
     """MjSpec of the bench: a static stand and ``wheel_0`` with its axis horizontal (world x)."""
     p = p or RobotParams()
-    spec = mujoco.MjSpec()
-    spec.modelname = "ballbot_bench"
-    apply_options(spec, p)
-    world = spec.worldbody
-    world.add_light(name="sun", pos=[0, 0, 2], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    world.add_geom(name=N.FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.5, 0.5, 0.05], contype=0, conaffinity=0)
-    world.add_geom(
-        name="stand",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[0.03, 0.06, BENCH_HEIGHT / 2],
-        pos=[-0.07, 0, BENCH_HEIGHT / 2],
-        contype=0,
-        conaffinity=0,
-        rgba=[0.4, 0.4, 0.45, 1],
-    )
+    spec, world = _bench_world("ballbot_bench", p, BENCH_HEIGHT)
     world.add_geom(
         name="motor",
         type=mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -89,23 +75,9 @@ def build_pendulum_spec(
     if rig.kind != "pendulum":
         raise ValueError(f"build_pendulum_spec needs a pendulum rig, got {rig.kind!r}")
     p = p or RobotParams()
-    spec = mujoco.MjSpec()
-    spec.modelname = "ballbot_pendulum_bench"
-    apply_options(spec, p)
-    spec.option.gravity = [0.0, 0.0, -rig.gravity]
-    world = spec.worldbody
-    world.add_light(name="sun", pos=[0, 0, 2], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    world.add_geom(name=N.FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.5, 0.5, 0.05], contype=0, conaffinity=0)
     height = max(BENCH_HEIGHT, rig.length + 0.05)  # the arm clears the floor
-    world.add_geom(
-        name="stand",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[0.03, 0.06, height / 2],
-        pos=[-0.07, 0, height / 2],
-        contype=0,
-        conaffinity=0,
-        rgba=[0.4, 0.4, 0.45, 1],
-    )
+    spec, world = _bench_world("ballbot_pendulum_bench", p, height)
+    spec.option.gravity = [0.0, 0.0, -rig.gravity]
     arm = world.add_body(name=PENDULUM_ARM, pos=[0.0, 0.0, height])
     m_total = rig.mass + rig.arm_mass
     com = (rig.mass * rig.length + 0.5 * rig.arm_mass * rig.length) / m_total
@@ -185,3 +157,23 @@ def _add_wheel_motor(spec: mujoco.MjSpec, p: RobotParams) -> None:
     a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
     a.forcerange = [-wm.torque_limit, wm.torque_limit]
     add_joint_sensors(spec, WHEEL)
+
+
+def _bench_world(name: str, p: RobotParams, height: float) -> tuple[mujoco.MjSpec, mujoco.MjsBody]:
+    """A bench spec with the solver options, a light, the floor and a stand of ``height`` [m]; (spec, world body)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = name
+    apply_options(spec, p)
+    world = spec.worldbody
+    world.add_light(name="sun", pos=[0, 0, 2], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    world.add_geom(name=N.FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.5, 0.5, 0.05], contype=0, conaffinity=0)
+    world.add_geom(
+        name="stand",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.03, 0.06, height / 2],
+        pos=[-0.07, 0, height / 2],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.4, 0.4, 0.45, 1],
+    )
+    return spec, world
