@@ -274,8 +274,15 @@ def _floor(m):
                 and m.pair_solref[_floor(m), 0] == b.pair_solref[_floor(b), 0]
             ),
         ),
+        (
+            ConcealedEffects(wheel_ball_friction=0.4),
+            lambda m, b: (
+                all(np.allclose(m.pair_friction[m.pair(n).id, 0:2], 0.4) for n in wheel_ball_pairs(m))
+                and np.array_equal(m.pair_friction[_floor(m)], b.pair_friction[_floor(b)])
+            ),
+        ),
     ],
-    ids=["com", "mass", "torsion", "slide", "rolling", "gear", "coulomb_scale", "coulomb", "contact"],
+    ids=["com", "mass", "torsion", "slide", "rolling", "gear", "coulomb_scale", "coulomb", "contact", "traction"],
 )
 def test_each_model_effect_changes_its_field_and_truth_states_it(effects, check, base_model):
     m = twin_model(effects=effects)
@@ -319,6 +326,7 @@ def test_parse_effects_names_and_errors():
         ("latency=20", "is it in ms"),
         ("wheel_torque_scale_0=0", "positive"),
         ("wheel_coulomb_1=0.2", "all three wheels"),
+        ("wheel_ball_friction=-0.1", "must not be negative"),
     ):
         with pytest.raises(TwinEffectError, match=msg):
             parse_effects([bad])
