@@ -46,7 +46,7 @@ def _stage(title: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sysid.experiment.profiles import RampExperiment
-    from sysid.experiment.runner import Limits, run_emulated_experiment
+    from sysid.experiment.runner import EMULATED_WATCHDOG_S, Limits, run_emulated_experiment
     from sysid.fit.batch import fit_files, tables
     from sysid.fit.plots import fit_plots
     from sysid.fit.report import write_report
@@ -68,9 +68,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"fit report: {fit_json}; {len(plots)} plots in {out / 'plots'}")
 
     _stage("2. emulated ramp experiment over virtual CAN -> MCAP -> fit")
-    # The emulator shares this process and CPU with the logger, so a busy machine can stall
-    # its replies; the demo allows 250 ms before the watchdog trips (a real bus keeps 20 ms).
-    limits = Limits(watchdog_s=0.25)
+    # the emulator shares this process and CPU with the logger (a real bus keeps 20 ms)
+    limits = Limits(watchdog_s=EMULATED_WATCHDOG_S)
     mcap = out / "emulated_ramp.mcap"
     t0 = time.perf_counter()
     run_emulated_experiment(

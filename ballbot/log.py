@@ -19,7 +19,7 @@ ACK_FLAG = "--i-understand-motors-will-move"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from sysid.experiment.runner import INTERFACES, Limits
+    from sysid.experiment.runner import EMULATED_WATCHDOG_S, INTERFACES, Limits
 
     d = Limits()
     g = p.add_argument_group("bus and motors")
@@ -88,8 +88,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--watchdog",
         type=float,
-        default=d.watchdog_s,
-        help=f"abort when a motor is silent this long [s] (default {d.watchdog_s:g})",
+        default=None,
+        help=f"abort when a motor is silent this long [s] (default {d.watchdog_s:g}; "
+        f"{EMULATED_WATCHDOG_S:g} on emulated motors, which share this process's CPU)",
     )
 
     g = p.add_argument_group("emulated motors (--interface virtual)")
@@ -250,7 +251,7 @@ class _Progress:
 
 def run(args: argparse.Namespace) -> int:
     from sysid.can.protocol import scale_for
-    from sysid.experiment.runner import Limits, Runner, describe_profile, open_bus, parse_motors
+    from sysid.experiment.runner import EMULATED_WATCHDOG_S, Limits, Runner, describe_profile, open_bus, parse_motors
 
     if args.experiment == "balance":
         return _run_balance(args)
@@ -265,10 +266,12 @@ def run(args: argparse.Namespace) -> int:
     experiment = _experiment(args)
     if not 1.0 <= args.rate <= 2000.0:
         raise BallbotError(f"--rate {args.rate:g} Hz outside 1..2000 Hz")
+    emulated = args.interface == "virtual"
+    if args.watchdog is None:
+        args.watchdog = EMULATED_WATCHDOG_S if emulated else Limits.watchdog_s
     limits = Limits(args.max_torque, args.max_speed, args.max_temp, args.watchdog)
     limits.check(scale_for(args.model))
     profile = experiment.profile(args.rate)
-    emulated = args.interface == "virtual"
     if not emulated and (
         args.emulate_fault
         or args.emulate_param

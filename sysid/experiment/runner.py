@@ -37,6 +37,10 @@ from sysid.recording.mcap_file import McapRecorder
 from sysid.signals import StopSignals
 
 INTERFACES = ("virtual", "socketcan", "slcan", "pcan", "gs_usb")
+REAL_BUS_WATCHDOG_S = 0.02  # s: a real bus at 500 Hz answers within a few ms
+# s: emulated motors share this process and its CPU with the logger, so a busy host can stall
+# their replies by tens of ms (measured on 2-core CI machines); that is not a motor fault
+EMULATED_WATCHDOG_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -46,7 +50,7 @@ class Limits:
     max_torque: float = 1.0
     max_speed: float = 30.0  # rad/s
     max_temp_c: float = 70.0  # degC
-    watchdog_s: float = 0.02  # s without a reply from a motor
+    watchdog_s: float = REAL_BUS_WATCHDOG_S  # s without a reply from a motor
 
     def check(self, scale: P.ScaleTable) -> None:
         if not 0 < self.max_torque <= scale.torque_max:
@@ -611,7 +615,8 @@ def run_emulated(
     """Run ``experiment`` on emulated motors (a private virtual channel); return the RunResult.
 
     ``config`` is an :class:`sysid.can.emulator.EmulatorConfig` (default:
-    Coulomb-viscous at nominal parameters, RS05). Raises HardwareError on an abort.
+    Coulomb-viscous at nominal parameters, RS05); ``limits`` default to the real bus's, with
+    the watchdog at ``EMULATED_WATCHDOG_S``. Raises HardwareError on an abort.
     """
     from sysid.can.emulator import EmulatorConfig, MotorEmulator
     from sysid.experiment.profiles import RampExperiment
@@ -642,7 +647,7 @@ def run_emulated(
                 profile,
                 rate_hz=rate_hz,
                 motor_model=config.motor_model,
-                limits=limits or Limits(),
+                limits=limits or Limits(watchdog_s=EMULATED_WATCHDOG_S),
                 host_id=config.host_id,
                 progress=progress,
                 fail_after=fail_after,

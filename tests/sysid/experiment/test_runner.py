@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 import uuid
+from dataclasses import replace
 from pathlib import Path
 
 import can
@@ -18,7 +19,14 @@ from sysid.can import protocol as P
 from sysid.can.emulator import EmulatorConfig, FaultInjection, MotorEmulator
 from sysid.errors import BallbotError, HardwareError
 from sysid.experiment.profiles import HoldExperiment, RampExperiment
-from sysid.experiment.runner import Limits, Runner, open_bus, run_emulated, run_emulated_experiment
+from sysid.experiment.runner import (
+    EMULATED_WATCHDOG_S,
+    Limits,
+    Runner,
+    open_bus,
+    run_emulated,
+    run_emulated_experiment,
+)
 from sysid.fit.problem import fit_recordings
 from sysid.recording.load import load_recordings
 from sysid.recording.mcap_file import read_mcap, read_mcap_raw
@@ -26,7 +34,10 @@ from sysid.recording.mcap_file import read_mcap, read_mcap_raw
 SHORT = RampExperiment(rate=0.4, peak=0.2, rest=0.3, lead=0.2)  # ~2.5 s, breaks away both ways
 RATE = 500.0
 PERIOD = 1.0 / RATE
-SLACK = 0.010  # OS scheduling slack on a shared 2-core VM (stalls of several ms are measured here)
+# OS scheduling slack: the emulator shares this process, and a loaded 2-core CI machine stalls it by
+# up to ~35 ms (measured); the checks below still tell "at once" from "a poll period or more later"
+SLACK = 0.05
+HOST = Limits(watchdog_s=EMULATED_WATCHDOG_S)  # where the watchdog is not what a test checks
 
 
 def _run(path, config, experiment=SHORT, motors=(1,), limits=None, fail_after=None):
@@ -36,7 +47,7 @@ def _run(path, config, experiment=SHORT, motors=(1,), limits=None, fail_after=No
     bus = open_bus("virtual", ch)
     try:
         runner = Runner(
-            bus, list(motors), experiment.profile(RATE), rate_hz=RATE, limits=limits or Limits(), fail_after=fail_after
+            bus, list(motors), experiment.profile(RATE), rate_hz=RATE, limits=limits or HOST, fail_after=fail_after
         )
         try:
             return runner.run(path, {"experiment": experiment.describe()}), emu
@@ -130,14 +141,15 @@ FAULTS = [
     ("overtemp", FaultInjection("overtemp", 0.6), "overtemperature"),
     ("encoder", FaultInjection("encoder", 0.6, motor=2), "encoder"),
     ("drop", FaultInjection("drop", 0.6), "watchdog"),
-    ("latency", FaultInjection("latency", 0.6, 0.05), "watchdog"),
+    ("latency", FaultInjection("latency", 0.6, 0.5), "watchdog"),
 ]
+WATCHDOG = Limits(watchdog_s=0.1)  # s: well above host stalls, well below the injected latency
 
 
 @pytest.mark.parametrize("name,fault,word", FAULTS, ids=[f[0] for f in FAULTS])
 def test_injected_fault_aborts_in_time_and_keeps_the_recording(tmp_path, name, fault, word):
     path = tmp_path / f"{name}.mcap"
-    limits = Limits(watchdog_s=0.02)
+    limits = WATCHDOG if word == "watchdog" else HOST
     exc, emu = _run(path, EmulatorConfig(faults=(fault,)), motors=(1, 2), limits=limits)
     assert isinstance(exc, HardwareError) and word in str(exc), exc
     res = exc.result
@@ -182,10 +194,12 @@ def test_injected_fault_aborts_in_time_and_keeps_the_recording(tmp_path, name, f
 
 
 def test_speed_and_temperature_limits(tmp_path):
-    exc, _ = _run(tmp_path / "s.mcap", EmulatorConfig(), motors=(1,), limits=Limits(max_speed=2.0))
+    exc, _ = _run(tmp_path / "s.mcap", EmulatorConfig(), motors=(1,), limits=replace(HOST, max_speed=2.0))
     assert isinstance(exc, HardwareError) and "speed" in str(exc)
     assert exc.result.max_abs_qd > 2.0
-    exc, emu = _run(tmp_path / "t.mcap", EmulatorConfig(ambient_c=25.0), motors=(1,), limits=Limits(max_temp_c=20.0))
+    exc, emu = _run(
+        tmp_path / "t.mcap", EmulatorConfig(ambient_c=25.0), motors=(1,), limits=replace(HOST, max_temp_c=20.0)
+    )
     assert isinstance(exc, HardwareError) and "degC" in str(exc)
     _assert_shut_down(tmp_path / "t.mcap", [1], emu)
 
@@ -203,7 +217,7 @@ def test_missing_motor_is_a_one_line_hardware_error(tmp_path):
         bus = open_bus("virtual", ch)
         try:
             with pytest.raises(HardwareError, match="did not answer") as info:
-                Runner(bus, [1, 4], SHORT.profile(RATE)).run(tmp_path / "missing.mcap")
+                Runner(bus, [1, 4], SHORT.profile(RATE), limits=HOST).run(tmp_path / "missing.mcap")
         finally:
             bus.shutdown()
     assert "\n" not in str(info.value)
