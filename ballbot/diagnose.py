@@ -3,7 +3,10 @@
 A motor recording (one motor on a bench) goes to the motor diagnosis; a robot recording (the whole
 robot balancing: ``tau_cmd_k``/``q_k``/``qd_k`` per wheel, IMU, ...), or any recording with
 ``--robot`` or ``--columns``, goes to the robot diagnosis against ``--model`` (or the robot generated
-from ``--robot-config`` / ``--fit``, default the asRoBallet robot).
+from ``--robot-config`` / ``--fit``, default the asRoBallet robot). Servo logs (``input: servo``, BAM JSON
+or CSV/MCAP with the servo columns) go to the closed-loop servo diagnosis (:mod:`sysid.diagnosis.servo`,
+``--holdout-by``/``--holdout-value``), with the held-out recordings replayed on the MuJoCo pendulum rig
+(:mod:`model_gen.servo_replay`; ``--write-model`` writes that rig).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "recordings",
         nargs="+",
         metavar="RECORDING",
-        help="CSV or MCAP recording(s) of one motor, or one robot recording",
+        help="CSV or MCAP recording(s) of one motor, servo logs (BAM JSON, ...), or one robot recording",
     )
     p.add_argument("--fit", metavar="FIT.json", help="fit report whose J, Dc, Dv start the baseline")
     p.add_argument("--json", metavar="REPORT", help="write the diagnosis report (JSON) here")
@@ -33,6 +36,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--motor", help="diagnose this motor (default: the only one)")
     p.add_argument("--holdout", type=float, default=0.3, metavar="FRACTION", help="time-split hold-out (default 0.3)")
+    sv = p.add_argument_group("servo logs (input: servo)")
+    sv.add_argument(
+        "--holdout-by",
+        choices=("kp", "trajectory"),
+        help="hold out every recording at one firmware kp or one trajectory (default: kp when the logs have two or "
+        "more gains, else trajectory, else the last 30 %% of each)",
+    )
+    sv.add_argument(
+        "--holdout-value",
+        metavar="VALUE",
+        help="with --holdout-by: the kp or trajectory held out (default the last in sorted order: the highest kp)",
+    )
     r = p.add_argument_group("robot recordings")
     r.add_argument(
         "--robot", action="store_true", help="the recording is of the whole robot (found by itself otherwise)"
@@ -107,6 +122,82 @@ def format_report(r: dict) -> str:
         )
     lines.append(f"diagnosis took {r['time_s']:.1f} s")
     return "\n".join(lines)
+
+
+def format_servo_report(r: dict) -> str:
+    b, ho = r["baseline"], r["holdout"]
+    held = f"{ho['by']} {ho['value']}" if "value" in ho else f"last {ho['fraction']:.0%} of each recording"
+    lines = [f"verdict: {r['verdict']}"]
+    lines.append(
+        "baseline coulomb_viscous+dc_motor: "
+        + " ".join(f"{k}={b['params'][k]:.4g}" for k in ("kt", "R", "J", "Dc", "Dv"))
+        + f"  held-out MAE {b['heldout_mae_mrad']:.3f} mrad ({held}; floor {r['floor']['mae_mrad']:.3f} mrad)"
+    )
+    for c in r["candidates"]:
+        lines.append(
+            f"candidate {c['effect']}: held-out MAE {c['heldout_mae_mrad']:.3f} mrad "
+            f"({100 * c['relative_change']:+.1f} %), {'accepted' if c['accepted'] else 'rejected'}: {c['reason']}"
+        )
+    for i, f in enumerate(r["findings"], 1):
+        params = ", ".join(f"{k}={v:.4g} {f['units'][k]}" for k, v in f["params"].items())
+        lines.append(
+            f"finding {i}: {f['effect']} ({params})  held-out MAE {f['heldout_mae_mrad_before']:.3f} -> "
+            f"{f['heldout_mae_mrad_after']:.3f} mrad"
+        )
+        lines.append(f"    in MJCF: {f['mjcf']}")
+        for alt in f["evidence"].get("indistinguishable_from", []):
+            lines.append(f"    as well explained by {alt} (held-out MAE within the floor margin)")
+    for f in r["partial"]:
+        lines.append(
+            f"partial (does not explain the residual): {f['effect']}  held-out MAE "
+            f"{f['heldout_mae_mrad_before']:.3f} -> {f['heldout_mae_mrad_after']:.3f} mrad"
+        )
+    for n in r["not_tested"]:
+        lines.append(f"not tested: {n['effect']}: {n['reason']}")
+    mj = r.get("mujoco_replay")
+    if mj and "skipped" in mj:
+        lines.append(f"MuJoCo replay skipped: {mj['skipped']}")
+    elif mj:
+        b, f = mj["baseline"], mj["final"]
+        lines.append(
+            f"MuJoCo pendulum replay (held-out): MAE {b['heldout_mae_mrad_mujoco']:.3f} mrad baseline -> "
+            f"{f['heldout_mae_mrad_mujoco']:.3f} {f['model']} (reference simulator "
+            f"{b['heldout_mae_mrad_reference']:.3f} -> {f['heldout_mae_mrad_reference']:.3f})"
+            + (f"; not expressible natively: {', '.join(f['not_native'])}" if f["not_native"] else "")
+            + (f"; model {mj['model_path']}" if mj.get("model_path") else "")
+        )
+    lines.append(f"diagnosis took {r['time_s']:.1f} s")
+    return "\n".join(lines)
+
+
+def run_servo(args: argparse.Namespace, recordings: list) -> int:
+    from sysid.diagnosis.servo import diagnose_servo
+    from sysid.errors import FitError
+    from sysid.provenance import provenance
+
+    for option in ("fit", "plots"):
+        if getattr(args, option):
+            raise FitError(
+                f"--{option.replace('_', '-')} does not apply to servo logs (the servo diagnosis is closed loop)"
+            )
+    report = diagnose_servo(recordings, args.holdout_by, args.holdout_value, note=lambda m: warn("ballbot diagnose", m))
+    from model_gen.servo_replay import mujoco_replay
+
+    report["mujoco_replay"] = mujoco_replay(recordings, report, args.write_model)
+    inputs = [{"path": p, "sha256": h} for p, h in dict.fromkeys((r.source, r.sha256) for r in recordings)]
+    report["provenance"] = provenance(
+        inputs,
+        {
+            "holdout_by": report["holdout"]["by"],
+            "holdout_value": report["holdout"].get("value"),
+            "holdout_fraction": report["holdout"].get("fraction"),
+            "candidates": [c["effect"] for c in report["candidates"]],
+            "rule": report["rule"],
+        },
+    )
+    print(format_servo_report(report))
+    _write_json(report, args.json)
+    return 0
 
 
 def _write_json(report: dict, path: str | None) -> None:
@@ -247,6 +338,7 @@ def run(args: argparse.Namespace) -> int:
     from sysid.errors import FitError
     from sysid.fit.batch import group_by_motor
     from sysid.fit.report import read_report
+    from sysid.fit.servo import is_servo
     from sysid.provenance import provenance
     from sysid.recording.load import load_recordings
 
@@ -256,6 +348,10 @@ def run(args: argparse.Namespace) -> int:
     output_dir(args.plots, "--plots")
     output_file(args.write_model, "--write-model")
     recordings = load_recordings(args.recordings)
+    if is_servo(recordings):
+        return run_servo(args, recordings)
+    if args.holdout_by or args.holdout_value:
+        raise FitError("--holdout-by and --holdout-value apply to servo logs (input: servo)")
     groups = group_by_motor(recordings)
     if args.motor is None and len(groups) > 1:
         raise FitError(f"recordings hold motors {', '.join(groups)}; choose one with --motor")

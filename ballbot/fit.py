@@ -39,7 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--effects",
         default="",
         metavar="NAME[,NAME]",
-        help="servo logs: friction effects on top of the Coulomb-viscous baseline (stribeck, load_dependent_friction)",
+        help="servo logs: friction effects on top of the Coulomb-viscous baseline (stribeck, load_dependent_friction, "
+        "backdrive_asymmetry)",
     )
 
 

@@ -139,6 +139,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--jitter", type=float, help="balance: std of the control period [s] (default 0)")
     g.add_argument("--seed", type=int, help="balance: seed of the command script and the sensor noise (default 0)")
     g.add_argument(
+        "--script",
+        default=None,
+        help="balance: the command script, mixed (velocity steps, turns, pushes; default) or spin (short hard "
+        "turns, to test the floor's torsional friction)",
+    )
+    g.add_argument(
         "--robot-config",
         metavar="FILE",
         help="balance: robot description (TOML or JSON, e.g. data/robots/small_ballbot.toml) instead of asRoBallet",
@@ -377,7 +383,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 # -- the emulated robot twin (--experiment balance) -----------------------------------------------------------
-_TWIN_ONLY = ("--emulate-robot", "--twin-effect", "--jitter", "--seed", "--robot-config")
+_TWIN_ONLY = ("--emulate-robot", "--twin-effect", "--jitter", "--seed", "--robot-config", "--script")
 _MOTOR_ONLY = ("motors", "ramp_rate", "peak", "hold", "rest", "directions", "cycles", "lead", "levels")
 _MOTOR_ONLY += ("amplitude", "offset", "f0", "f1", "emulate_J", "emulate_Dc", "emulate_Dv", "emulate_qd_noise")
 _MOTOR_LISTS = ("emulate_effect", "emulate_param", "emulate_fault")
@@ -410,7 +416,7 @@ def _run_balance(args: argparse.Namespace) -> int:
     if not (math.isfinite(duration) and 1.0 <= duration <= 3600.0):
         raise BallbotError(f"--duration {duration:g} s outside 1..3600 s")
     check_run_args(rate, jitter)
-    script = BalanceScript(seed=seed, duration=duration)
+    script = BalanceScript.named(args.script or "mixed", seed=seed, duration=duration)
     params, config = RobotParams(), None
     if args.robot_config:
         from model_gen.robot_config import read_robot_config

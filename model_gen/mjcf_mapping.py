@@ -232,6 +232,16 @@ def _approx_load(t: Target, v: Mapping[str, float]) -> list[str]:
     ]
 
 
+def _approx_backdrive(t: Target, v: Mapping[str, float]) -> list[str]:
+    Db = _value(v, "Db", "backdrive_asymmetry")
+    if Db < 0.0:
+        raise MappingError(f"effect backdrive_asymmetry: Db={Db:g} N m must be non-negative")
+    return [
+        f"{t.joint}: frictionloss kept at Dc; the back-drive friction offset Db = {Db:.4g} N m (while the drive "
+        "torque opposes the motion) dropped"
+    ]
+
+
 def _approx_drift(t: Target, v: Mapping[str, float]) -> list[str]:
     return [f"{t.joint}: frictionloss kept at Dc at the operating point; drift {dict(v)} dropped"]
 
@@ -327,6 +337,18 @@ EFFECTS: dict[str, Mapping_] = {
             _approx_load,
         ),
         "approximation: actuator gear x (1 - Kl), frictionloss = Dc (exact unless the torque brakes the motion)",
+    ),
+    "backdrive_asymmetry": Mapping_(
+        "backdrive_asymmetry",
+        ("Db",),
+        "none: frictionloss is the same in every quadrant (motor driving the load or back-driven by it)",
+        False,
+        _not_native(
+            "backdrive_asymmetry",
+            "joint frictionloss and dcmotor friction do not depend on the sign of the motor torque against the motion",
+            _approx_backdrive,
+        ),
+        "approximation: frictionloss = Dc (exact while the motor drives the motion or is off)",
     ),
 }
 

@@ -5,7 +5,8 @@ nominal LQR through a seeded 60 s script) and diagnoses the recording against th
 passes when the verdict and the effect named match the truth and the parameter is within tolerance
 (CoM offset 5 mm, IMU tilt 0.3 deg, latency 3 ms, torso mass 5 %, torque scale, friction and contact
 time constant 20 %); with no concealed effect it must say ``no_missing_physics``, with an effect outside
-the vocabulary ``unexplained`` with no named finding; an effect the recording cannot show must be listed
+the vocabulary ``unexplained`` with no named finding (cases marked ``script: spin`` run the twin's spin
+script instead of the mixed one); an effect the recording cannot show must be listed
 in ``not_tested`` or ``tested_one_way``. A finding with an indistinguishable alternative
 (``evidence.indistinguishable_from``) passes as "tie" when the truth is the alternative.
 
@@ -23,7 +24,7 @@ import numpy as np
 
 CASES: dict[str, list[tuple[list[str], dict]]] = {
     # name: [(twin effects, expectation)]
-    "nominal": [([], {"verdict": "no_missing_physics"})],
+    "nominal": [([], {"verdict": "no_missing_physics"}), ([], {"verdict": "no_missing_physics", "script": "spin"})],
     "com": [
         ([f"com_offset_x={v}"], {"effect": "torso_com_offset", "param": ("dx", v), "tol": 0.005})
         for v in (0.01, 0.02, 0.03)
@@ -52,6 +53,15 @@ CASES: dict[str, list[tuple[list[str], dict]]] = {
                 "effect_opt": "ball_floor_torsional_friction",
                 "one_way": "ball_floor_torsional_friction",
             },
+        ),
+        # the spin script's hard turns take the spin torque past the nominal limit: both directions show
+        (
+            ["torsion_scale=0.2"],
+            {"effect": "ball_floor_torsional_friction", "param": ("mu_torsion", 0.002), "rel": 0.2, "script": "spin"},
+        ),
+        (
+            ["torsion_scale=5"],
+            {"effect": "ball_floor_torsional_friction", "param": ("mu_torsion", 0.05), "rel": 0.2, "script": "spin"},
         ),
     ],
     "mass": [
@@ -136,7 +146,7 @@ def main() -> None:
                 rec = run_twin(
                     None,
                     parse_effects(effects),
-                    BalanceScript(seed=seed, duration=args.duration),
+                    BalanceScript.named(exp.get("script", "mixed"), seed=seed, duration=args.duration),
                     args.rate,
                     seed=seed,
                     setup=setup,
@@ -148,6 +158,7 @@ def main() -> None:
                 row = {
                     "family": fam,
                     "twin": effects,
+                    "script": exp.get("script", "mixed"),
                     "seed": seed,
                     "status": status,
                     "detail": detail,
@@ -157,7 +168,8 @@ def main() -> None:
                 }
                 rows.append(row)
                 print(
-                    f"{status:4s} {fam:8s} {' '.join(effects) or 'nominal':40s} seed {seed}  {detail}  "
+                    f"{status:4s} {fam:8s} {' '.join(effects) or 'nominal':40s} {row['script']:5s} seed {seed}  "
+                    f"{detail}  "
                     f"(excess {row['excess'][0]:.2f}->{row['excess'][1]:.2f}, {wall:.0f} s)",
                     flush=True,
                 )

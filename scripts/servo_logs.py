@@ -3,7 +3,8 @@
 Every combination of trajectory x firmware kp x seed is run on the servo bench
 (sysid.experiment.servo.emulated_servo_log) with the chosen concealed effects and written as
 ``<family>_<trajectory>_kp<kp>_s<seed>.json``, each carrying its true parameters under ``truth``.
-Example: ``--effect stribeck:Ds=0.09,ws=0.3 --effect latency:delay=0.004``.
+Example: ``--effect stribeck:Ds=0.09,ws=0.3 --effect latency:delay=0.004``; concealable: every
+effect of ``tribology.effect_by_name`` (``backdrive_asymmetry:Db=0.05`` among them).
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--mass", type=float, default=0.5, help="pendulum mass [kg]")
     ap.add_argument("--length", type=float, default=0.15, help="pendulum length [m]")
     ap.add_argument("--effect", action="append", default=[], metavar="NAME:K=V,...", help="concealed effect")
+    ap.add_argument("--duration", type=float, default=6.0, help="seconds per run (BAM records 6 s)")
+    ap.add_argument("--firmware-hz", type=float, default=1000.0, help="the emulated firmware's control rate [Hz]")
     args = ap.parse_args(argv)
     trajectories = [t for t in args.trajectories.split(",") if t]
     unknown = [t for t in trajectories if t not in TRAJECTORIES]
@@ -48,7 +51,16 @@ def main(argv: list[str] | None = None) -> None:
     for seed in (int(s) for s in args.seeds.split(",")):
         for kp in (float(k) for k in args.kps.split(",")):
             for trajectory in trajectories:
-                rec, load = emulated_servo_log(args.family, kp, trajectory, rig, effects=effects, seed=seed)
+                rec, load = emulated_servo_log(
+                    args.family,
+                    kp,
+                    trajectory,
+                    rig,
+                    effects=effects,
+                    seed=seed,
+                    firmware_hz=args.firmware_hz,
+                    duration=args.duration,
+                )
                 path = args.out / f"{args.family}_{trajectory}_kp{kp:g}_s{seed}.json"
                 write_bam_json(path, rec, load)
                 print(f"{path}: {rec.n} entries, {rec.duration:.2f} s")

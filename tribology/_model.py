@@ -104,11 +104,16 @@ class RotorModel:
         return self.dry_friction(p, v, q, t, temp, xp)
 
     def _load_slopes(self, p: Mapping[str, Any], v: Any, q: Any, t: Any, temp: Any, xp) -> tuple[Any, Any, Any, Any]:
-        """(F_pos, F_neg) at zero transmitted torque and their slopes dF/d|tau| (dry friction affine in |tau|)."""
+        """(F_pos, F_neg) at zero transmitted torque and their slopes dF/d|tau| along the torque driving each way.
+
+        Dry friction is affine in |tau| on each side of zero; +/- motion is driven by a positive/negative
+        torque, so F_pos's slope is taken at tau = +1 N m and F_neg's at tau = -1 N m.
+        """
         F0p, F0n = self._dry(p, v, q, t, temp, xp, 0.0)
         if not self.load_dependent:
             return F0p, F0n, 0.0, 0.0
-        F1p, F1n = self._dry(p, v, q, t, temp, xp, 1.0)
+        F1p, _ = self._dry(p, v, q, t, temp, xp, 1.0)
+        _, F1n = self._dry(p, v, q, t, temp, xp, -1.0)
         return F0p, F0n, F1p - F0p, F1n - F0n
 
     def delayed_command(self, p: Mapping[str, Any], lags: Any, h: Any, xp=NUMPY) -> Any:

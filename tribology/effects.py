@@ -281,6 +281,48 @@ class LoadFriction(Effect):
         return {"Kl": 0.0}
 
 
+class BackdriveAsymmetry(Effect):
+    """Higher dry friction while the load back-drives the motor: Dc + Db when the drive torque opposes the motion.
+
+    A gearbox loses more to friction when its output drives its input (the load, e.g. a pendulum
+    falling under gravity, turns the motor against the motor's torque) than when the motor drives
+    the load. With ``tau`` the drive torque after the command path (a servo's kt/R*V, the back-EMF
+    counted in the damping), the friction opposing positive motion is F_pos = Dc + Db*[tau < 0]
+    and the one opposing negative motion F_neg = Dc + Db*[tau > 0]: Dc in the driving quadrants
+    (sign(tau) = sign(qd)) and with the torque off, Dc + Db in the back-driven ones (BAM's
+    directional load terms, models M5/M6, split by quadrant). A per-quadrant offset, not a torque
+    scale: a friction proportional to |tau| in the back-driven quadrants only is, with kt/R free,
+    the same family as ``load_dependent_friction`` (both change only the ratio of the torque
+    delivered driving and braking). Constant over a step, so the set-valued step stays exact;
+    steady sliding and breakaway are the Coulomb-viscous ones (the motor then drives the motion).
+    """
+
+    name = "backdrive_asymmetry"
+    parameters = (
+        Parameter(
+            "Db",
+            "N m",
+            0.05,
+            0.0,
+            2.0,
+            "dry friction added while the drive torque opposes the motion (load back-driving the motor)",
+            "no native element",
+            0.1,
+        ),
+    )
+    load_dependent = True
+    mjcf = (
+        "no native element (frictionloss is constant and the same in every quadrant); written as frictionloss = Dc "
+        "with the back-drive offset in the provenance"
+    )
+
+    def dry(self, p, v, q, t, temp, F_pos, F_neg, xp, tau=0.0):
+        return F_pos + xp.where(tau < 0.0, p["Db"], 0.0), F_neg + xp.where(tau > 0.0, p["Db"], 0.0)
+
+    def null(self, nominal):
+        return {"Db": 0.0}
+
+
 class LuGre(Effect):
     """LuGre bristle friction (pre-sliding), replacing the set-valued Coulomb term.
 
@@ -303,6 +345,7 @@ class LuGre(Effect):
         "friction_drift",
         "position_dependent_friction",
         "load_dependent_friction",
+        "backdrive_asymmetry",
     )
     mjcf = "dcmotor lugre='sigma0 2*sqrt(J*sigma0) Dc Fs vs'"
 
@@ -426,6 +469,7 @@ def effect_by_name(name: str, **kwargs) -> Effect:
         "position_dependent_friction": PositionDependentFriction,
         "lugre": LuGre,
         "load_dependent_friction": LoadFriction,
+        "backdrive_asymmetry": BackdriveAsymmetry,
     }
     try:
         return table[name](**kwargs)

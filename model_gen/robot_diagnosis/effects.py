@@ -157,13 +157,16 @@ def _needs_turning(e: Excitation) -> str | None:
     if e.turning_s < 2.0:
         return (
             f"the robot turns (|yaw rate| > 0.3 rad/s) for {e.turning_s:.1f} s only; record turns in place at "
-            "0.5-1 rad/s for a few seconds"
+            "1-1.5 rad/s that start and stop hard (within 0.3 s), one every 2-3 s"
         )
     return None
 
 
+SPIN_NEAR_LIMIT = 0.6  # spin torque / the model's limit from which a higher torsional friction can show
+
+
 def _spin_stays_stuck(e: Excitation) -> str | None:
-    if e.torsion_demand < 0.8:
+    if e.torsion_demand < SPIN_NEAR_LIMIT:
         return (
             f"the floor's spin torque peaks at {e.torsion_demand:.2f} of the model's torsional friction limit "
             "(yaw inertia x yaw acceleration), so the ball never spins on the floor: a higher coefficient cannot "

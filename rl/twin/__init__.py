@@ -26,12 +26,13 @@ from rl.twin.run import (
     run_twin,
     tilt_between,
 )
-from rl.twin.script import BalanceScript, ScriptError, Segment
+from rl.twin.script import SCRIPTS, BalanceScript, ScriptError, Segment
 
 __all__ = [
     "EFFECT_OPTIONS",
     "TWIN_TIMESTEP",
     "BalanceScript",
+    "SCRIPTS",
     "ConcealedEffects",
     "Quantiser",
     "ScriptError",

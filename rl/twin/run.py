@@ -241,7 +241,8 @@ def run_twin(
     noise_rng, jitter_rng = (np.random.default_rng(s) for s in ss.spawn(2))
     draw = _Noise(noise_rng)
 
-    controller = LQRController.from_design(setup.design)
+    ramp = {} if script.yaw_accel is None else {"yaw_accel_max": float(script.yaw_accel)}
+    controller = LQRController.from_design(setup.design, **ramp)
     calib = setup.calib
     controller.reset(_trial_spec(seed, tilt0, noise, script, rate_hz), calib)
     lo, hi = calib.wheel_ctrlrange[:, 0], calib.wheel_ctrlrange[:, 1]

@@ -2,8 +2,12 @@
 
 Commands are (vx [m/s], vy [m/s], wz [rad/s]) in the heading frame, as the LQR's velocity task takes
 them (``rl.control.lqr.LQRController`` ramps its reference to a commanded step at 0.5 m/s^2 and
-1 rad/s^2, so the script commands steps). A push is a horizontal force [N] on the torso's centre of
-mass (``xfrc_applied``), world frame.
+1 rad/s^2, or the script's ``yaw_accel``, so the script commands steps). A push is a horizontal force
+[N] on the torso's centre of mass (``xfrc_applied``), world frame.
+
+Named scripts (``SCRIPTS``, ``BalanceScript.named``): ``mixed`` (every block, the default) and ``spin``
+(short turns that start and stop at 20 rad/s^2: the floor's spin torque passes the nominal model's
+torsional friction limit, which a higher torsional friction needs to show).
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ class BalanceScript:
     settle: tuple[float, float] = (1.5, 2.5)  # s at zero command after a block
     tail: float = 1.0  # s
     kinds: tuple[str, ...] = KINDS
+    yaw_accel: float | None = None  # rad/s^2, the controller's yaw-rate ramp (None: the controller's own)
     _segments: list[Segment] | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -71,10 +76,19 @@ class BalanceScript:
         bad = [k for k in self.kinds if k not in KINDS]
         if bad or not self.kinds:
             raise ScriptError(f"unknown script block(s) {bad or '(none)'}; choose from {', '.join(KINDS)}")
+        if self.yaw_accel is not None and not (math.isfinite(self.yaw_accel) and self.yaw_accel > 0):
+            raise ScriptError(f"yaw_accel must be positive (got {self.yaw_accel:g} rad/s^2)")
         for name in ("speed", "move_time", "yaw_rate", "turn_time", "push_force", "push_time", "rest_time", "settle"):
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
                 raise ScriptError(f"{name} range ({lo:g}, {hi:g}) must be 0 <= lo <= hi")
+
+    @classmethod
+    def named(cls, name: str, seed: int = 0, duration: float = 60.0) -> BalanceScript:
+        """The script ``name`` of ``SCRIPTS`` drawn from ``seed``, ``duration`` [s] long."""
+        if name not in SCRIPTS:
+            raise ScriptError(f"unknown script {name!r}; choose from {', '.join(SCRIPTS)}")
+        return cls(seed=seed, duration=duration, **SCRIPTS[name])
 
     def segments(self) -> list[Segment]:
         """The script as consecutive segments covering [0, duration]."""
@@ -145,5 +159,19 @@ class BalanceScript:
         return {
             "seed": int(self.seed),
             "duration_s": float(self.duration),
+            "yaw_accel": self.yaw_accel,
             "segments": [s.to_json() for s in self.segments()],
         }
+
+
+SCRIPTS: dict[str, dict] = {
+    "mixed": {},
+    # turns of 1.5-2 rad/s for 1-1.5 s, ramped at 20 rad/s^2, with 0.6-1 s between them
+    "spin": {
+        "kinds": ("turn",),
+        "yaw_rate": (1.5, 2.0),
+        "turn_time": (1.0, 1.5),
+        "settle": (0.6, 1.0),
+        "yaw_accel": 20.0,
+    },
+}

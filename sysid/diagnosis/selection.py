@@ -107,6 +107,12 @@ def _effect_params(effect: Effect, values: Mapping[str, float]) -> dict[str, flo
     return out
 
 
+WHEEL_BACKDRIVE = (
+    "not a candidate for a torque-driven motor: with no load (no gravity, no external torque) the motor is "
+    "back-driven only while its torque brakes the wheel, which load_dependent_friction tests; diagnose the servo "
+    "on a pendulum (ballbot diagnose on servo logs) for the back-drive quadrants"
+)
+
 RELATED = {
     "stribeck": ("near_zero_velocity", "stuck", "time", "acceleration"),
     "coulomb_asymmetry": ("direction",),
@@ -306,6 +312,8 @@ def _diagnose(recordings, initial, holdout, effects, log, workers) -> Diagnosis:
     jobs: list[tuple[Effect, list[dict], int, int, float]] = []
     lugre_job = None
     candidates = _candidate_effects(effects, recordings)
+    if tuple(effects) == EFFECT_NAMES:
+        not_tested.append({"effect": "backdrive_asymmetry", "reason": WHEEL_BACKDRIVE})
     checks = parallel_map(
         _testability_job, [(e, base_vals, split, sigma, cov, nominal_jac, base_sim) for e in candidates], workers
     )

@@ -8,7 +8,7 @@ defines them (bam/trajectory.py): ``lift_and_drop`` a smooth (cubic, zero end sp
 
 :func:`emulated_servo_log` runs one on :class:`tribology.servo_bench.ServoBench` with a
 friction model from the effect vocabulary (concealed physics: stribeck, load-dependent
-friction, coulomb_asymmetry, latency, ...) and returns the recording the JSON reader would
+friction, backdrive_asymmetry, coulomb_asymmetry, latency, ...) and returns the recording the JSON reader would
 give, labelled with its truth, plus the ``load`` register values a BAM log carries.
 """
 

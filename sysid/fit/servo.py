@@ -41,7 +41,8 @@ EQUATION = (
     "V = clip(kp_s*(goal - q) - kd_s*qd, +-max_duty)*supply (torque on; 0 off); "
     "(J + J_rig)*qdd = kt/R*V - (Dv + [current flows]*kt^2/R)*qd - Dc*Sign(qd) - m_eff*g*l*sin(q)"
 )
-SERVO_EFFECTS = ("stribeck", "load_dependent_friction")  # dry-friction laws that keep J, Dc, Dv in the report
+# dry-friction laws that keep J, Dc, Dv in the report
+SERVO_EFFECTS = ("stribeck", "load_dependent_friction", "backdrive_asymmetry")
 
 
 def is_servo(recordings: Sequence[Recording]) -> bool:
@@ -154,9 +155,9 @@ def equation_error_start(
     measured speed and its smoothed derivative, on moving samples:
 
         J*qdd - (kt/R)*V + (kt^2/R)*c*qd + Dv*qd + Dc*sign(qd) [+ (Ds - Dc)*exp(-(qd/ws)^2)*sign(qd)]
-              [+ Kl*(kt/R)*|V|*sign(qd)] = -J_rig*qdd - m_eff*g*l*sin(q)
+              [+ Kl*(kt/R)*|V|*sign(qd)] [+ Db*[V*qd < 0]*sign(qd)] = -J_rig*qdd - m_eff*g*l*sin(q)
 
-    is linear in (J, kt/R, kt^2/R, Dv, Dc, Ds - Dc, Kl*kt/R) for a given Stribeck velocity ws, which
+    is linear in (J, kt/R, kt^2/R, Dv, Dc, Ds - Dc, Kl*kt/R, Db) for a given Stribeck velocity ws, which
     is taken from :data:`STRIBECK_GRID` by the smallest residual; ``c`` is 1 while current flows.
     A starting point only: the Coulomb term's sign near rest and the differentiated noise bias it.
     """
@@ -171,6 +172,8 @@ def equation_error_start(
         base = [qdd, -rec.tau_cmd, c * qd, qd, np.sign(qd)]
         if "load_dependent_friction" in effects:
             base.append(np.abs(rec.tau_cmd) * np.sign(qd))
+        if "backdrive_asymmetry" in effects:
+            base.append((rec.tau_cmd * np.sign(qd) < 0.0) * np.sign(qd))
         cols.append((np.column_stack(base)[moving], qd[moving]))
         rhs.append((-run.rig_inertia * qdd - run.gravity_moment * np.sin(rec.q))[moving])
     if not cols:
@@ -194,6 +197,9 @@ def equation_error_start(
     k = 5
     if "load_dependent_friction" in effects:
         out["Kl"] = float(sol[k]) / gain
+        k += 1
+    if "backdrive_asymmetry" in effects:
+        out["Db"] = float(sol[k])
         k += 1
     if ws is not None:
         out.update({"Ds": Dc + float(sol[k]), "ws": float(ws)})
@@ -372,6 +378,35 @@ def fit_servo_recordings(
     return result, setup
 
 
+def _holdout_parts(
+    runs: list[ServoRun], fraction: float, by: str | None, value: str | None
+) -> tuple[list[ServoRun], list[np.ndarray], list[ServoRun], list[np.ndarray], dict] | None:
+    """(training runs, their masks, held-out runs, their masks, the block's description), or None for no hold-out."""
+    if by is not None:
+        cond, train, test = holdout_split(runs, by, value)
+        train_runs, test_runs = [runs[i] for i in train], [runs[i] for i in test]
+        train_masks = [np.ones(r.t.size, bool) for r in train_runs]
+        test_masks = [np.ones(r.t.size, bool) for r in test_runs]
+        return (
+            train_runs,
+            train_masks,
+            test_runs,
+            test_masks,
+            {"by": by, "value": cond, "recordings": [r.label for r in test_runs]},
+        )
+    if 0.0 < fraction < 1.0:
+        train_masks = [r.t < (1.0 - fraction) * r.t[-1] for r in runs]
+        test_masks = [~m for m in train_masks]
+        return (
+            runs,
+            train_masks,
+            runs,
+            test_masks,
+            {"by": "time", "fraction": fraction, "recordings": [r.label for r in runs]},
+        )
+    return None
+
+
 def _heldout(
     friction: RotorModel,
     runs: list[ServoRun],
@@ -384,32 +419,127 @@ def _heldout(
     by: str | None,
     value: str | None,
 ) -> dict:
-    """The held-out block: refit on the training part from the full fit's values, score the rest."""
-    if by is not None:
-        cond, train, test = holdout_split(runs, by, value)
-        train_runs, test_runs = [runs[i] for i in train], [runs[i] for i in test]
-        train_masks = [np.ones(r.t.size, bool) for r in train_runs]
-        test_masks = [np.ones(r.t.size, bool) for r in test_runs]
-        out: dict = {"by": by, "value": cond, "recordings": [r.label for r in test_runs]}
-    elif 0.0 < fraction < 1.0:
-        train_runs = test_runs = runs
-        train_masks = [r.t < (1.0 - fraction) * r.t[-1] for r in runs]
-        test_masks = [~m for m in train_masks]
-        out = {"by": "time", "fraction": fraction, "recordings": [r.label for r in runs]}
-    else:
-        return {"fraction": fraction}
+    """The held-out block: refit on the training part from ``values``, score the rest."""
+    return _heldout_fit(friction, runs, free, known, scale, substeps, values, fraction, by, value)[0]
+
+
+def _heldout_fit(
+    friction: RotorModel,
+    runs: list[ServoRun],
+    free: list[str],
+    known: dict[str, float],
+    scale: np.ndarray,
+    substeps: int,
+    values: Mapping[str, float],
+    fraction: float,
+    by: str | None,
+    value: str | None,
+    max_nfev: int = 60,
+) -> tuple[dict, np.ndarray]:
+    """(held-out block, training residual q_sim - q [rad] at the training fit)."""
+    parts = _holdout_parts(runs, fraction, by, value)
+    if parts is None:
+        return {"fraction": fraction}, np.zeros(0)
+    train_runs, train_masks, test_runs, test_masks, out = parts
     problem = _Problem(friction, train_runs, train_masks, free, dict(known), scale, substeps)
-    train_values, info = problem.solve(values)
-    sims = simulate_batch(friction, test_runs, [train_values], substeps)[0]
-    out.update(_score(sims, test_runs, test_masks))
+    train_values, info = problem.solve(values, max_nfev)
+    if train_runs is test_runs:  # a time split: the same runs, scored on their tails
+        train_sims = test_sims = simulate_batch(friction, train_runs, [train_values], substeps)[0]
+    else:
+        sims = simulate_batch(friction, [*train_runs, *test_runs], [train_values], substeps)[0]
+        train_sims, test_sims = sims[: len(train_runs)], sims[len(train_runs) :]
+    out.update(_score(test_sims, test_runs, test_masks))
     out["fraction"] = out.get("fraction", out["n_samples"] / sum(r.t.size for r in runs))
     out["per_recording"] = [
         {"recording": r.label, "mae_mrad": 1000.0 * float(np.mean(np.abs(s - r.q)[m]))}
-        for r, s, m in zip(test_runs, sims, test_masks)
+        for r, s, m in zip(test_runs, test_sims, test_masks)
     ]
     out["train_params"] = train_values
     out["train_solver"] = info["status"]
-    return out
+    residual = np.concatenate([(s - r.q)[m] for s, r, m in zip(train_sims, train_runs, train_masks)])
+    return out, residual
+
+
+def _start_costs(
+    friction: RotorModel,
+    runs: list[ServoRun],
+    free: list[str],
+    known: dict[str, float],
+    scale: np.ndarray,
+    substeps: int,
+    starts: Sequence[Mapping[str, float]],
+    fraction: float,
+    by: str | None,
+    value: str | None,
+) -> list[tuple[float, dict[str, float]]]:
+    """(training cost, start clipped to the bounds) of every start, lowest first (one batched simulation)."""
+    parts = _holdout_parts(runs, fraction, by, value)
+    if parts is None:
+        return [(0.0, dict(st)) for st in starts]
+    train_runs, train_masks = parts[0], parts[1]
+    problem = _Problem(friction, train_runs, train_masks, free, dict(known), scale, substeps)
+    lower = np.array([parameter_of(friction, n).lower for n in free])
+    upper = np.array([parameter_of(friction, n).upper for n in free])
+    sets = [problem.values(np.clip(np.array([st[n] for n in free]), lower, upper) / scale) for st in starts]
+    sims = simulate_batch(friction, train_runs, sets, substeps)
+    costs = [float(np.sum(problem._residual(sm) ** 2)) for sm in sims]
+    scored = [(c if math.isfinite(c) else math.inf, st) for c, st in zip(costs, sets)]
+    return sorted(scored, key=lambda cs: cs[0])
+
+
+@dataclass
+class HeldoutFit:
+    """A servo model fitted on the training part only and scored on the held-out part."""
+
+    effects: tuple[str, ...]
+    heldout: dict  # as FitResult.heldout: by, value, recordings, mae_mrad [mrad], nrmse, ..., train_params
+    train_residual: np.ndarray  # q_sim - q on the training samples [rad], at the training fit
+    n_free: int  # parameters fitted
+
+
+def servo_heldout_fit(
+    recordings: Sequence[Recording],
+    effects: Sequence[str] = (),
+    holdout_fraction: float = 0.3,
+    holdout_by: str | None = None,
+    holdout_value: str | None = None,
+    substeps: int = 1,
+    warm: Mapping[str, float] | None = None,
+    max_nfev: int = 60,
+) -> HeldoutFit:
+    """Fit kt, R, J, Dc, Dv and the ``effects`` on the training part only (no all-data fit, no intervals).
+
+    The hold-out is that of :func:`fit_servo_recordings`. The fit starts from the all-data fit's
+    starting point or from ``warm`` (e.g. the nested baseline's training values with the effect at
+    its null: the baseline itself) completed by it, whichever has the lower training cost; when the
+    fit ends above the other start's cost it is solved from there too and the lower kept, so a
+    nested model never fits the training part worse than ``warm``. The cheap screen a diagnosis
+    runs on every candidate (``max_nfev`` caps its solver's evaluations).
+    """
+    recordings = list(recordings)
+    if not recordings:
+        raise FitError("no servo recordings to fit")
+    friction, reported = servo_models(effects)
+    runs = [servo_run(r) for r in recordings]
+    known = _known(recordings)
+    free = [n for n in reported.parameter_names() if n not in known]
+    scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
+    start = _start(friction, recordings, runs, known, effects)
+    split = (holdout_fraction, holdout_by, holdout_value)
+    starts = [(0.0, start)]
+    if warm:
+        starts = _start_costs(friction, runs, free, known, scale, substeps, [start, {**start, **warm}], *split)
+    heldout, residual = _heldout_fit(friction, runs, free, known, scale, substeps, starts[0][1], *split, max_nfev)
+    for cost, other in starts[1:]:  # a fit that ends above another start's cost: solve from that start too
+        if float(residual @ residual) > cost:
+            alt, alt_residual = _heldout_fit(friction, runs, free, known, scale, substeps, other, *split, max_nfev)
+            if float(alt_residual @ alt_residual) < float(residual @ residual):
+                heldout, residual = alt, alt_residual
+    if "mae_mrad" not in heldout:
+        raise FitError("a held-out fit needs a hold-out: holdout_by a condition or 0 < holdout_fraction < 1")
+    if not all(math.isfinite(v) for v in heldout["train_params"].values()):
+        raise SolverError("the servo fit diverged (non-finite parameters); check the recordings' units")
+    return HeldoutFit(tuple(effects), heldout, residual, len(free))
 
 
 def servo_breakaway(result: FitResult, effects: Sequence[str] = ()) -> dict:

@@ -112,15 +112,15 @@ def servo_columns(
 def closed_loop_reason(meta: Mapping[str, Any], where: str) -> str | None:
     """Why a servo recording or a rig with known load cannot go through the open-loop stages (or None).
 
-    ``ballbot fit`` fits servo recordings in closed loop (:mod:`sysid.fit.servo`) before it gets here;
-    the diagnosis and the open-loop voltage fit still refuse them.
+    ``ballbot fit`` and ``ballbot diagnose`` take servo recordings to the closed-loop fit and diagnosis
+    (:mod:`sysid.fit.servo`, :mod:`sysid.diagnosis.servo`) before they get here; the open-loop stages refuse them.
     """
     from sysid.recording.voltage import input_kind
 
     if input_kind(meta, where) == "servo":
         return (
-            f"{where}: a servo recording (input: servo) is fitted by ballbot fit (closed loop), but diagnosing a "
-            "position-controlled servo (closed loop, gravity) is not supported yet"
+            f"{where}: a servo recording (input: servo) closes its loop on the angle: it is fitted and diagnosed in "
+            "closed loop (sysid.fit.servo, sysid.diagnosis.servo), not by the open-loop voltage fit"
         )
     rig = rig_from_meta(meta, where)
     if rig.kind != "wheel" or rig.inertia:

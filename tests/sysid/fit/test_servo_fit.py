@@ -170,7 +170,3 @@ def test_bad_servo_fit_options_are_one_line_exit_2(capsys, log_files):
     ]
     for argv, needle in cases:
         assert needle in _one_line_error(capsys, argv), argv
-
-
-def test_diagnose_still_refuses_servo_logs_in_one_line(capsys, log_files):
-    assert "diagnosing a position-controlled servo" in _one_line_error(capsys, ["diagnose", log_files[0]])

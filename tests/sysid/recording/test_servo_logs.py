@@ -182,12 +182,12 @@ def test_malformed_json_is_one_line(capsys, tmp_path, text, needle):
     assert needle in _fit_error(capsys, path)
 
 
-def test_a_good_servo_log_is_read_but_not_diagnosed_yet(capsys, tmp_path, servo_log):
+def test_a_good_servo_log_goes_to_the_servo_diagnosis(capsys, tmp_path, servo_log):
     path = write_bam_json(tmp_path / "good.json", *servo_log)
-    code = main(["diagnose", str(path)])
+    code = main(["diagnose", str(path), "--plots", str(tmp_path / "plots")])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1, err
-    assert "diagnosing a position-controlled servo" in err
+    assert "--plots does not apply to servo logs" in err
 
 
 def test_csv_servo_columns_are_checked(tmp_path, servo_log):

@@ -1,0 +1,369 @@
+"""Diagnosis of position-controlled servo logs (``input: servo``): which friction law the data supports.
+
+Built on the closed-loop servo fit (:mod:`sysid.fit.servo`). Pipeline (:func:`diagnose_servo`):
+
+1. Hold-out by condition: every recording at one firmware gain when the logs have two or more kp
+   values (the lowest by default: the softest loop, where friction shows most; the stiffest loop
+   hides it behind the position error it corrects), else every recording of one goal trajectory,
+   else the last ``holdout_fraction`` (30 %) of each recording.
+2. What the logs can test (``not_tested`` otherwise, with the excitation that would make it
+   testable): ``stribeck`` needs reversals under torque (passages through low speed);
+   ``load_dependent_friction`` and ``backdrive_asymmetry`` need a load the motor holds and that
+   back-drives it (a pendulum's gravity: samples where the firmware's voltage opposes the motion).
+3. Baseline (Coulomb + viscous + DC motor) and each testable candidate are fitted on the training
+   part alone and scored on the held-out part (mean absolute angle error, mrad).
+4. A candidate is accepted only if it (a) cuts the held-out MAE by at least
+   :data:`MIN_HELDOUT_GAIN` and by more than :data:`FLOOR_MARGIN` of the measurement floor, and
+   (b) lowers the training BIC by :data:`BIC_MARGIN`, with the sample count reduced to the
+   residual's effective number of independent samples; the best accepted single effect is the
+   first finding (other accepted effects within :data:`FLOOR_MARGIN` of the floor of its held-out
+   MAE are listed as ``indistinguishable_from``: the logs do not tell them apart). A pair with it is
+   tried only while the held-out MAE stays above :data:`EXPLAINED_FLOOR` times the floor (a
+   structured residual), under the same rule.
+5. Verdict: ``no_missing_physics`` when the baseline already predicts to the floor and nothing is
+   accepted, ``explained`` when the findings bring the held-out MAE to the floor, ``unexplained``
+   otherwise (accepted effects then listed as ``partial``). Findings are refitted on all the data
+   for their values and 95 % intervals (:func:`sysid.fit.servo.fit_servo_recordings`).
+
+The floor is the position measurement's own error: the encoder quantisation (step/4 mean absolute
+error for a uniform rounding error) or the high-frequency scatter of the measured angle (about a
+7-sample quadratic smoother, on slow samples only: on fast ones the host's sample-time jitter
+would count as scatter), whichever is larger.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from sysid.diagnosis.thresholds import BIC_MARGIN
+from sysid.errors import FitError
+from sysid.fit.servo import SERVO_EFFECTS, HeldoutFit, fit_servo_recordings, is_servo, servo_heldout_fit
+from sysid.fit.servo_sim import ServoRun, servo_run
+from sysid.recording.base import Recording
+from tribology import effect_by_name
+from tribology.servo import servo_family
+
+SCHEMA = "ballbot-sysid/servo-diagnosis/1"
+MIN_HELDOUT_GAIN = 0.15  # an accepted effect cuts the held-out MAE by at least 15 % ...
+FLOOR_MARGIN = 0.25  # ... and by more than a quarter of the measurement floor [fraction of the floor]
+EXPLAINED_FLOOR = 1.5  # held-out MAE within 1.5x the floor: nothing structured left to explain
+TIME_HOLDOUT = 0.3  # fraction of each recording held out when all logs share one kp and one trajectory
+SCREEN_EVALUATIONS = 20  # solver evaluations per candidate's training fit (a true effect converges in 5-15)
+SLOW_SPEED = 0.5  # rad/s, the angle's scatter is measured below this speed (sample-time jitter stays small)
+MOVING_SPEED = 0.05  # rad/s, a sample counts as moving above this speed
+MIN_REVERSALS = 4  # reversals under torque the stribeck test needs
+MIN_BACKDRIVEN = 50  # samples with the voltage opposing the motion the load tests need
+UNITS = {"kt": "N m/A", "R": "ohm", "J": "kg m^2", "Dc": "N m", "Dv": "N m s/rad"}
+
+
+def holdout_choice(runs: Sequence[ServoRun], by: str | None, value: str | None) -> tuple[str | None, str | None]:
+    """(holdout_by, holdout_value): the given ones, else by kp (two or more gains; the lowest held out), else by
+    trajectory, else time (None, None)."""
+    if value is not None and by is None:
+        raise FitError("--holdout-value needs --holdout-by")
+    if by == "kp" and value is None and len({r.kp for r in runs}) > 1:
+        return by, f"{min(r.kp for r in runs):g}"
+    if by is not None:
+        return by, value
+    if len({r.kp for r in runs}) > 1:
+        return "kp", f"{min(r.kp for r in runs):g}"
+    if len({r.trajectory for r in runs}) > 1 and all(r.trajectory for r in runs):
+        return "trajectory", None
+    return None, None
+
+
+def measurement_floor(recordings: Sequence[Recording]) -> dict:
+    """The position measurement's error floor [mrad]: encoder quantisation or the angle's scatter on slow samples."""
+    counts = servo_family(recordings[0].meta["servo"]["family"]).counts_per_rev
+    quant = 1000.0 * 2.0 * math.pi / counts / 4.0
+    scatter = []
+    for r in recordings:
+        if r.n >= 15:
+            q = np.asarray(r.q, float)
+            slow = np.abs(np.asarray(r.qd, float)) < SLOW_SPEED
+            scatter.append(np.abs(q - savgol_filter(q, 7, 2))[slow])
+    pooled = np.concatenate(scatter) if scatter else np.zeros(0)
+    hf = 1000.0 * float(np.mean(pooled)) if pooled.size else 0.0
+    return {"mae_mrad": max(quant, hf), "quantisation_mrad": quant, "scatter_mrad": hf}
+
+
+def coverage(recordings: Sequence[Recording], runs: Sequence[ServoRun]) -> dict:
+    """Facts about the excitation: moving samples, reversals under torque, back-driven samples, free fall, gravity."""
+    moving = reversals = backdriven = driving = free = 0
+    for rec in recordings:
+        qd = savgol_filter(rec.qd, 15, 2) if rec.n >= 15 else np.asarray(rec.qd, float)
+        on = np.asarray(rec.torque_enable) > 0.5
+        mv = np.abs(qd) > MOVING_SPEED
+        volts = np.asarray(rec.tau_cmd, float)
+        big = np.abs(volts) > 0.05 * max(float(np.max(np.abs(volts))), 1e-9)
+        moving += int(np.sum(mv))
+        s = np.sign(qd[mv & on])
+        reversals += int(np.sum(s[1:] != s[:-1]))
+        backdriven += int(np.sum(mv & on & big & (volts * qd < 0)))
+        driving += int(np.sum(mv & on & big & (volts * qd > 0)))
+        free += int(np.sum(mv & ~on))
+    return {
+        "moving_samples": moving,
+        "reversals_under_torque": reversals,
+        "backdriven_samples": backdriven,
+        "driving_samples": driving,
+        "free_motion_samples": free,
+        "gravity_load": any(r.gravity_moment > 0 for r in runs),
+        "kp_values": sorted({r.kp for r in runs}),
+        "trajectories": sorted({r.trajectory for r in runs if r.trajectory}),
+    }
+
+
+def untestable_reason(effect: str, cov: dict) -> str:
+    """Why the logs cannot test ``effect`` and what excitation would (empty when they can)."""
+    if effect == "stribeck" and cov["reversals_under_torque"] < MIN_REVERSALS:
+        return (
+            f"the servo reverses only {cov['reversals_under_torque']} time(s) under torque: no passages through low "
+            "speed to see friction fall from breakaway; record a goal that reverses (sin_sin, up_and_down)"
+        )
+    if effect in ("load_dependent_friction", "backdrive_asymmetry"):
+        if not cov["gravity_load"]:
+            return (
+                "no load: a free wheel (no gravity) is never held against a load nor back-driven by one; record on a "
+                "pendulum arm (rig kind pendulum with its mass and length)"
+            )
+        if cov["backdriven_samples"] < MIN_BACKDRIVEN or cov["driving_samples"] < MIN_BACKDRIVEN:
+            return (
+                f"the load back-drives the motor in {cov['backdriven_samples']} sample(s) and the motor drives it in "
+                f"{cov['driving_samples']} (need {MIN_BACKDRIVEN} of each): lower the arm under torque and lift it "
+                "again, for longer or at more gains (up_and_down, sin_sin: BAM's 6 s runs)"
+            )
+    return ""
+
+
+def effective_samples(residual: np.ndarray) -> float:
+    """Independent samples in a residual: n over the integrated autocorrelation time (summed to its first zero)."""
+    r = np.asarray(residual, float) - float(np.mean(residual))
+    n = r.size
+    if n < 4 or not np.any(r):
+        return float(max(n, 1))
+    f = np.fft.rfft(r, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n]
+    acf = acf / acf[0]
+    stop = int(np.argmax(acf <= 0.0)) if np.any(acf <= 0.0) else n
+    tau = max(1.0, 1.0 + 2.0 * float(np.sum(acf[1:stop])))
+    return max(n / tau, 2.0)
+
+
+def bic(fit: HeldoutFit, n_eff: float) -> float:
+    """BIC of a training fit with ``n_eff`` independent samples: n_eff*log(RSS/n) + k*log(n_eff)."""
+    r = fit.train_residual
+    return n_eff * math.log(max(float(r @ r) / r.size, 1e-300)) + fit.n_free * math.log(n_eff)
+
+
+@dataclass
+class _Scored:
+    fit: HeldoutFit
+    bic: float
+
+    @property
+    def mae(self) -> float:
+        return float(self.fit.heldout["mae_mrad"])
+
+    @property
+    def name(self) -> str:
+        return "+".join(self.fit.effects)
+
+
+def _compare(cand: _Scored, ref: _Scored, floor: float) -> tuple[bool, str]:
+    """(accepted, why) for ``cand`` against ``ref``: the held-out and BIC rules of the module docstring."""
+    drop = ref.mae - cand.mae
+    gain = drop / ref.mae if ref.mae > 0 else 0.0
+    d_bic = cand.bic - ref.bic
+    if gain < MIN_HELDOUT_GAIN:
+        return False, f"held-out MAE {ref.mae:.3f} -> {cand.mae:.3f} mrad ({-100 * gain:+.1f} %, needs -15 %)"
+    if drop <= FLOOR_MARGIN * floor:
+        return False, f"held-out MAE drops {drop:.3f} mrad, within {FLOOR_MARGIN:g} x the floor {floor:.3f} mrad"
+    if d_bic > -BIC_MARGIN:
+        return False, f"training BIC {d_bic:+.1f} (needs < -{BIC_MARGIN:g})"
+    return True, f"held-out MAE {-100 * gain:+.1f} %, training BIC {d_bic:+.1f}"
+
+
+def _candidate_row(s: _Scored, base: _Scored, accepted: bool, why: str) -> dict:
+    return {
+        "effect": s.name,
+        "params": {k: v for k, v in s.fit.heldout["train_params"].items()},
+        "heldout_mae_mrad": s.mae,
+        "baseline_heldout_mae_mrad": base.mae,
+        "relative_change": (s.mae - base.mae) / base.mae if base.mae > 0 else 0.0,
+        "delta_bic": s.bic - base.bic,
+        "accepted": accepted,
+        "reason": why,
+    }
+
+
+def _finding(
+    effects: tuple[str, ...],
+    recordings: Sequence[Recording],
+    before: _Scored,
+    after: _Scored,
+    why: str,
+) -> dict:
+    """A finding: the effect's values and 95 % intervals from the all-data fit, the held-out evidence."""
+    result, _ = fit_servo_recordings(recordings, effects=effects, holdout_fraction=0.0)  # held out: the screen's
+    effect = effect_by_name(effects[-1])
+    names = [p.name for p in effect.parameters]
+    return {
+        "effect": effects[-1],
+        "params": {n: result.params[n].value for n in names},
+        "ci95": {n: list(result.params[n].ci95) for n in names},
+        "units": {p.name: p.units for p in effect.parameters},
+        "heldout_mae_mrad_before": before.mae,
+        "heldout_mae_mrad_after": after.mae,
+        "evidence": {
+            "rule": why,
+            "delta_bic": after.bic - before.bic,
+            "model": "coulomb_viscous+dc_motor+" + "+".join(effects),
+            "all_params": result.values(),
+            "all_data_mae_mrad": result.metrics["mae_mrad"],
+        },
+        "mjcf": effect.mjcf,
+        "native": not effect.mjcf.startswith("no native"),
+    }
+
+
+def diagnose_servo(
+    recordings: Sequence[Recording],
+    holdout_by: str | None = None,
+    holdout_value: str | None = None,
+    effects: Sequence[str] = SERVO_EFFECTS,
+    note: Callable[[str], None] | None = None,
+    holdout_fraction: float = TIME_HOLDOUT,
+) -> dict:
+    """Diagnose one servo's recordings; the report (module docstring). FitError (one line) for bad input."""
+    t0 = time.perf_counter()
+    recordings = list(recordings)
+    if not recordings:
+        raise FitError("no servo recordings to diagnose")
+    if not is_servo(recordings):
+        raise FitError("the servo diagnosis needs servo recordings (metadata input: servo)")
+    for name in effects:
+        if name not in SERVO_EFFECTS:
+            raise FitError(f"effect {name!r} is not a servo candidate; choose from {', '.join(SERVO_EFFECTS)}")
+    runs = [servo_run(r) for r in recordings]
+    by, value = holdout_choice(runs, holdout_by, holdout_value)
+    kw = {"holdout_fraction": holdout_fraction, "holdout_by": by, "holdout_value": value}
+    floor = measurement_floor(recordings)
+    fl = floor["mae_mrad"]
+    cov = coverage(recordings, runs)
+
+    base_fit = servo_heldout_fit(recordings, (), **kw)
+    n_eff = effective_samples(base_fit.train_residual)
+    base = _Scored(base_fit, bic(base_fit, n_eff))
+    not_tested, testable = [], []
+    for name in effects:
+        why = untestable_reason(name, cov)
+        if why:
+            not_tested.append({"effect": name, "reason": why})
+        else:
+            testable.append(name)
+
+    rows, accepted = [], []
+    base_values = dict(base_fit.heldout["train_params"])
+    for name in testable:
+        warm = {**base_values, **effect_by_name(name).null(base_values)}
+        fit = servo_heldout_fit(recordings, (name,), **kw, warm=warm, max_nfev=SCREEN_EVALUATIONS)
+        s = _Scored(fit, bic(fit, n_eff))
+        ok, why = _compare(s, base, fl)
+        rows.append(_candidate_row(s, base, ok, why))
+        if ok:
+            accepted.append((s, why))
+    chosen: list[tuple[tuple[str, ...], _Scored, _Scored, str]] = []
+    final = base
+    if accepted:
+        best, why = min(accepted, key=lambda a: a[0].mae)
+        close = [s.name for s, _ in accepted if s is not best and s.mae - best.mae <= FLOOR_MARGIN * fl]
+        chosen.append(((best.fit.effects[0],), base, best, why))
+        final = best
+        if final.mae > EXPLAINED_FLOOR * fl:
+            pairs = []
+            for name in testable:
+                if name == best.fit.effects[0]:
+                    continue
+                pair = (best.fit.effects[0], name)
+                best_values = dict(best.fit.heldout["train_params"])
+                warm = {**best_values, **effect_by_name(name).null(best_values)}
+                fit = servo_heldout_fit(recordings, pair, **kw, warm=warm, max_nfev=SCREEN_EVALUATIONS)
+                s = _Scored(fit, bic(fit, n_eff))
+                ok, why2 = _compare(s, best, fl)
+                rows.append(_candidate_row(s, base, ok, f"against {best.name}: {why2}"))
+                if ok:
+                    pairs.append((s, why2))
+            if pairs:
+                top, why2 = min(pairs, key=lambda a: a[0].mae)
+                chosen.append((top.fit.effects, best, top, why2))
+                final = top
+
+    if not chosen:
+        verdict = "no_missing_physics" if base.mae <= EXPLAINED_FLOOR * fl else "unexplained"
+    else:
+        verdict = "explained" if final.mae <= EXPLAINED_FLOOR * fl else "unexplained"
+    entries = [_finding(effs, recordings, before, after, why) for effs, before, after, why in chosen]
+    if entries:
+        entries[0]["evidence"]["indistinguishable_from"] = close
+    ho = base_fit.heldout
+    notes = []
+    if cov["free_motion_samples"] == 0:
+        notes.append(
+            "no torque-off phase (free fall) in the logs: back-EMF kt^2/R and viscous Dv are told apart only weakly; "
+            "add a lift_and_drop run"
+        )
+    for message in notes:
+        if note:
+            note(message)
+    report = {
+        "schema": SCHEMA,
+        "kind": "servo",
+        "verdict": verdict,
+        "baseline": {
+            "model": "coulomb_viscous+dc_motor",
+            "params": dict(ho["train_params"]),
+            "units": UNITS,
+            "heldout_mae_mrad": base.mae,
+            "heldout_nrmse": float(ho["nrmse"]),
+        },
+        "final_model": {
+            "model": "+".join(["coulomb_viscous", "dc_motor", *final.fit.effects]),
+            "heldout_mae_mrad": final.mae,
+            "train_params": dict(final.fit.heldout["train_params"]),
+        },
+        "findings": entries if verdict == "explained" else [],
+        "partial": entries if verdict != "explained" else [],
+        "candidates": rows,
+        "not_tested": not_tested,
+        "holdout": {
+            "by": ho["by"],
+            **({"value": ho["value"]} if "value" in ho else {"fraction": ho["fraction"]}),
+            "recordings": ho["recordings"],
+        },
+        "floor": floor,
+        "rule": {
+            "min_heldout_gain": MIN_HELDOUT_GAIN,
+            "floor_margin": FLOOR_MARGIN,
+            "explained_floor": EXPLAINED_FLOOR,
+            "bic_margin": BIC_MARGIN,
+            "effective_samples": n_eff,
+            "training_samples": int(base_fit.train_residual.size),
+        },
+        "coverage": cov,
+        "notes": notes,
+        "servo": {
+            "family": servo_family(recordings[0].meta["servo"]["family"]).name,
+            "kp": cov["kp_values"],
+            "trajectories": cov["trajectories"],
+            "rig": recordings[0].meta.get("rig", {"kind": "wheel"}),
+        },
+        "time_s": time.perf_counter() - t0,
+    }
+    return report

@@ -1,0 +1,162 @@
+"""Diagnosis of emulated servo + pendulum logs: the concealed friction law is named, nothing is invented.
+
+Each family is two trajectories (lift_and_drop, sin_sin) at two firmware gains (kp 8 and 32, one
+noise seed each, different seeds per family) on the default pendulum, at a 250 Hz firmware rate
+and 3 s per run so the file stays within about a minute; the emulator's friction and motor are
+away from the family's starting values. scripts/servo_diagnosis_families.py runs a wider family.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+import mujoco
+import pytest
+
+from ballbot.cli import main
+from sysid.diagnosis.servo import coverage, diagnose_servo, effective_samples, untestable_reason
+from sysid.experiment.servo import emulated_servo_log
+from sysid.fit.servo_sim import servo_run
+from sysid.provenance import sha256_file
+from sysid.recording.bam_json import write_bam_json
+from tribology.rig import BenchRig
+
+FRICTION = {"J": 0.004, "Dc": 0.08, "Dv": 0.02}  # kg m^2, N m, N m s/rad
+MOTOR = {"kt": 1.3, "R": 2.4}  # N m/A, ohm
+CONCEALED = {
+    "stribeck": {"Ds": 0.2, "ws": 0.3},  # N m, rad/s
+    "load_dependent_friction": {"Kl": 0.2},  # 1
+    "backdrive_asymmetry": {"Db": 0.1},  # N m
+}
+SEEDS = {None: (0, 1), "stribeck": (2, 3), "load_dependent_friction": (4, 5), "backdrive_asymmetry": (6, 7)}
+REPORT_KEYS = {"verdict", "baseline", "findings", "candidates", "not_tested", "provenance", "holdout", "floor"}
+
+
+def _family(effect: str | None, rig: BenchRig | None = None, trajectories=("lift_and_drop", "sin_sin")):
+    effects = {effect: CONCEALED[effect]} if effect else None
+    kw = {"rig": rig} if rig else {}
+    return [
+        emulated_servo_log(
+            "mx64",
+            kp,
+            tr,
+            friction=FRICTION,
+            motor=MOTOR,
+            effects=effects,
+            seed=seed,
+            firmware_hz=250.0,
+            duration=3.0,
+            **kw,
+        )
+        for kp, seed in zip((8.0, 32.0), SEEDS[effect])
+        for tr in trajectories
+    ]
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    """``ballbot diagnose`` on the family without a concealed effect, written as BAM JSON files."""
+    out = tmp_path_factory.mktemp("servo_diag")
+    paths = [
+        str(write_bam_json(out / f"mx64_{rec.meta['trajectory']}_kp{rec.meta['servo']['kp']:g}.json", rec, load))
+        for rec, load in _family(None)
+    ]
+    report, model = out / "report.json", out / "rig.xml"
+    code = main(["diagnose", *paths, "--json", str(report), "--write-model", str(model)])
+    return code, paths, json.loads(report.read_text()), model
+
+
+@pytest.fixture(scope="module")
+def reports():
+    return {name: diagnose_servo([rec for rec, _ in _family(name)]) for name in CONCEALED}
+
+
+def test_no_concealed_effect_is_no_missing_physics_from_the_command_line(cli_run, capsys):
+    code, paths, r, _ = cli_run
+    assert code == 0
+    assert REPORT_KEYS <= set(r), REPORT_KEYS - set(r)
+    assert r["verdict"] == "no_missing_physics" and r["findings"] == [] and r["partial"] == []
+    assert {c["effect"] for c in r["candidates"]} == set(CONCEALED) and not any(c["accepted"] for c in r["candidates"])
+    assert r["holdout"] == {"by": "kp", "value": "8", "recordings": r["holdout"]["recordings"]}
+    assert len(r["holdout"]["recordings"]) == 2 and all("kp8" in p for p in r["holdout"]["recordings"])
+    assert r["baseline"]["heldout_mae_mrad"] < 1.5 * r["floor"]["mae_mrad"]
+    assert r["baseline"]["params"]["Dc"] == pytest.approx(FRICTION["Dc"], rel=0.2)
+    hashes = {i["path"]: i["sha256"] for i in r["provenance"]["inputs"]}
+    assert hashes == {p: sha256_file(p) for p in paths}
+    assert r["provenance"]["parameters"]["holdout_by"] == "kp" and r["provenance"]["version"]
+
+
+def test_the_held_out_recordings_replay_in_mujoco_as_in_the_reference_simulator(cli_run):
+    _, _, r, model = cli_run
+    mj = r["mujoco_replay"]
+    assert mj["recordings"] == r["holdout"]["recordings"] and mj["model_path"] == str(model)
+    base = mj["baseline"]
+    assert base["heldout_mae_mrad_reference"] == pytest.approx(r["baseline"]["heldout_mae_mrad"], rel=1e-6)
+    assert base["heldout_mae_mrad_mujoco"] < 1.5 * r["floor"]["mae_mrad"], base
+    spec = mujoco.MjSpec.from_file(str(model))
+    assert spec.actuator("wheel_0_motor").gaintype == mujoco.mjtGain.mjGAIN_DCMOTOR
+
+
+@pytest.mark.parametrize("effect", list(CONCEALED))
+def test_the_concealed_effect_is_named_first_with_its_value(reports, effect):
+    r = reports[effect]
+    assert r["verdict"] == "explained", [(c["effect"], c["reason"]) for c in r["candidates"]]
+    first = r["findings"][0]
+    assert first["effect"] == effect, [f["effect"] for f in r["findings"]]
+    assert first["heldout_mae_mrad_after"] < 0.85 * first["heldout_mae_mrad_before"]
+    for name, truth in CONCEALED[effect].items():
+        assert first["params"][name] == pytest.approx(truth, rel=0.2), name
+        lo, hi = first["ci95"][name]
+        assert lo < first["params"][name] < hi
+    table = {c["effect"]: c for c in r["candidates"]}
+    assert set(CONCEALED) <= set(table)  # the held-out MAE of every candidate against the baseline
+    assert table[effect]["heldout_mae_mrad"] == min(c["heldout_mae_mrad"] for c in r["candidates"])
+    assert r["final_model"]["heldout_mae_mrad"] < 1.5 * r["floor"]["mae_mrad"]
+
+
+def test_a_free_wheel_cannot_test_the_load_laws_and_a_hold_cannot_test_stribeck():
+    wheel = [rec for rec, _ in _family(None, rig=BenchRig(), trajectories=("sin_sin",))]
+    cov = coverage(wheel, [servo_run(r) for r in wheel])
+    assert not cov["gravity_load"]
+    for name in ("load_dependent_friction", "backdrive_asymmetry"):
+        assert "free wheel" in untestable_reason(name, cov)
+    assert untestable_reason("stribeck", cov) == ""
+    held = [rec for rec, _ in _family(None, trajectories=("lift_and_drop",))]
+    cov = coverage(held, [servo_run(r) for r in held])
+    assert "reverses only" in untestable_reason("stribeck", cov)
+
+
+def test_effective_samples_shrink_for_a_smooth_residual():
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    white = rng.normal(size=4000)
+    smooth = np.convolve(white, np.ones(50) / 50, mode="same")
+    assert effective_samples(white) > 2000
+    assert effective_samples(smooth) < 200
+
+
+def _one_line_error(capsys, argv) -> str:
+    code = main(argv)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.strip().splitlines() if "warning" not in ln]
+    assert code == 2, err
+    assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
+    return re.sub(r"\S*pytest-of-\S*", "PATH", lines[0])
+
+
+def test_bad_servo_diagnosis_input_is_one_line_exit_2(capsys, cli_run, tmp_path):
+    _, paths, _, _ = cli_run
+    same_kp = [p for p in paths if "kp32" in p]
+    cases = [
+        (["diagnose", *same_kp, "--holdout-by", "kp"], "needs recordings at two or more kp values"),
+        (["diagnose", *paths, "--holdout-value", "8"], "--holdout-value needs --holdout-by"),
+        (["diagnose", *paths, "--holdout-by", "kp", "--holdout-value", "16"], "--holdout-value 16 is not among"),
+        (["diagnose", *paths, "--fit", str(tmp_path / "fit.json")], "--fit does not apply to servo logs"),
+        (["diagnose", paths[0], "data/recordings/ramp_synthetic_a.csv"], "mix servo logs"),
+        (["diagnose", "data/recordings/ramp_synthetic_a.csv", "--holdout-by", "kp"], "apply to servo logs"),
+        (["diagnose", str(tmp_path / "missing.json")], "no such file"),
+    ]
+    for argv, needle in cases:
+        assert needle in _one_line_error(capsys, argv), argv
