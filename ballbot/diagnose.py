@@ -46,7 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     sv.add_argument(
         "--holdout-value",
         metavar="VALUE",
-        help="with --holdout-by: the kp or trajectory held out (default the last in sorted order: the highest kp)",
+        help="with --holdout-by: the kp or trajectory held out (default: the lowest kp, or the last trajectory in "
+        "sorted order)",
     )
     r = p.add_argument_group("robot recordings")
     r.add_argument(

@@ -53,8 +53,9 @@ def cli_run(recordings, tmp_path_factory):
     out_json, out_xml = tmp / "report.json", tmp / "improved.xml"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        argv = ["diagnose", str(rec_path), "--json", str(out_json), "--write-model", str(out_xml)]
-        rc = main([*argv, "--stride", str(STRIDE)])
+        # the default restart stride, as a user runs it: the fitted delay's closed-loop bias (+1-3 ms) grows
+        # with fewer restarts (18.4 ms for 15 ms at 0.3 s, 17.4 ms at the default 0.2 s; mujoco 4.2.0)
+        rc = main(["diagnose", str(rec_path), "--json", str(out_json), "--write-model", str(out_xml)])
     return {"rc": rc, "stdout": buf.getvalue(), "rec_path": rec_path, "json": out_json, "xml": out_xml}
 
 
