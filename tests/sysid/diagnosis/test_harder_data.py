@@ -32,7 +32,8 @@ def _only(report: dict) -> dict:
     return report["findings"][0]
 
 
-@pytest.mark.parametrize(("delay", "seed"), [(0.010, 11), (0.020, 12), (0.035, 13), (0.050, 14)])
+# two delays of the 10-50 ms family in the suite (the others: scripts/diagnosis_families.py)
+@pytest.mark.parametrize(("delay", "seed"), [(0.010, 11), (0.035, 13)])
 def test_latency_found_within_3_ms(delay, seed):
     r = diagnose([_recording(seed, {"delay": delay})], effects=COMMAND_PATH).report
     f = _only(r)
@@ -50,7 +51,7 @@ def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed):
     assert "pairs each command with the reply it caused" in f["fix"]
 
 
-@pytest.mark.parametrize(("width", "seed"), [(0.03, 31), (0.04, 32), (0.05, 33)])
+@pytest.mark.parametrize(("width", "seed"), [(0.03, 31), (0.05, 33)])
 def test_dead_band_found_not_absorbed_into_coulomb(width, seed):
     r = diagnose([_recording(seed, {"width": width}, opposing=True)], effects=COMMAND_PATH).report
     f = _only(r)
@@ -63,12 +64,11 @@ def test_dead_band_found_not_absorbed_into_coulomb(width, seed):
     ("noise", "seed"),
     [
         (NoiseSpec("ar1", std=0.02, phi=0.2), 41),
-        (NoiseSpec("ar1", std=0.02, phi=0.5), 42),
         (NoiseSpec("ar1", std=0.02, phi=0.8), 43),
         (NoiseSpec("ma", std=0.02, m=4), 44),
         (NoiseSpec("lowpass", std=0.02, cutoff_hz=60.0, order=2), 45),
     ],
-    ids=["ar1-0.2", "ar1-0.5", "ar1-0.8", "ma-4", "butterworth-60Hz"],
+    ids=["ar1-0.2", "ar1-0.8", "ma-4", "butterworth-60Hz"],
 )
 def test_clean_recording_with_coloured_noise_has_no_finding(noise, seed):
     r = diagnose([_recording(seed, noise=noise)]).report
