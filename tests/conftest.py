@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -23,3 +25,19 @@ def ramp_recording():
 @pytest.fixture()
 def rng():
     return np.random.default_rng(0)
+
+
+@pytest.fixture()
+def one_line_error(capsys):
+    """Run ``ballbot ARGV``; assert exit 2 with one stderr line, no traceback; return it (tmp paths as PATH)."""
+    from ballbot.cli import main
+
+    def run(argv) -> str:
+        code = main(argv)
+        err = capsys.readouterr().err
+        lines = [ln for ln in err.strip().splitlines() if "warning" not in ln]
+        assert code == 2, err
+        assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
+        return re.sub(r"\S*pytest-of-\S*", "PATH", lines[0])
+
+    return run

@@ -338,9 +338,9 @@ def fit_servo_recordings(
         v = float(values[name])
         params[name] = ParamEstimate(name, v, std, (v - 1.96 * std, v + 1.96 * std), prm.units)
 
-    heldout = _heldout(
+    heldout = _heldout_fit(
         friction, runs, free, known, scale, substeps, values, holdout_fraction, holdout_by, holdout_value
-    )
+    )[0]
     score = _score(sims, runs, every)
     metrics = {
         "n_samples": score["n_samples"],
@@ -405,22 +405,6 @@ def _holdout_parts(
             {"by": "time", "fraction": fraction, "recordings": [r.label for r in runs]},
         )
     return None
-
-
-def _heldout(
-    friction: RotorModel,
-    runs: list[ServoRun],
-    free: list[str],
-    known: dict[str, float],
-    scale: np.ndarray,
-    substeps: int,
-    values: dict[str, float],
-    fraction: float,
-    by: str | None,
-    value: str | None,
-) -> dict:
-    """The held-out block: refit on the training part from ``values``, score the rest."""
-    return _heldout_fit(friction, runs, free, known, scale, substeps, values, fraction, by, value)[0]
 
 
 def _heldout_fit(

@@ -9,7 +9,6 @@ away from the family's starting values. scripts/servo_diagnosis_families.py runs
 from __future__ import annotations
 
 import json
-import re
 
 import mujoco
 import pytest
@@ -137,16 +136,7 @@ def test_effective_samples_shrink_for_a_smooth_residual():
     assert effective_samples(smooth) < 200
 
 
-def _one_line_error(capsys, argv) -> str:
-    code = main(argv)
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.strip().splitlines() if "warning" not in ln]
-    assert code == 2, err
-    assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
-    return re.sub(r"\S*pytest-of-\S*", "PATH", lines[0])
-
-
-def test_bad_servo_diagnosis_input_is_one_line_exit_2(capsys, cli_run, tmp_path):
+def test_bad_servo_diagnosis_input_is_one_line_exit_2(one_line_error, cli_run, tmp_path):
     _, paths, _, _ = cli_run
     same_kp = [p for p in paths if "kp32" in p]
     cases = [
@@ -159,4 +149,4 @@ def test_bad_servo_diagnosis_input_is_one_line_exit_2(capsys, cli_run, tmp_path)
         (["diagnose", str(tmp_path / "missing.json")], "no such file"),
     ]
     for argv, needle in cases:
-        assert needle in _one_line_error(capsys, argv), argv
+        assert needle in one_line_error(argv), argv

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 
 import numpy as np
 import pytest
@@ -148,16 +147,7 @@ def test_ballbot_fit_holdout_by_trajectory_writes_the_held_out_mae(tmp_path, cap
     read_report(out)  # the schema's checks (J, Dc, Dv in their units and bounds) pass
 
 
-def _one_line_error(capsys, argv) -> str:
-    code = main(argv)
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.strip().splitlines() if "warning" not in ln]
-    assert code == 2, err
-    assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
-    return re.sub(r"\S*pytest-of-\S*", "PATH", lines[0])
-
-
-def test_bad_servo_fit_options_are_one_line_exit_2(capsys, log_files):
+def test_bad_servo_fit_options_are_one_line_exit_2(one_line_error, log_files):
     same_kp = [p for p in log_files if "kp32" in p]
     cases = [
         (["fit", *same_kp, "--holdout-by", "kp"], "needs recordings at two or more kp values; all 2 share kp 32"),
@@ -169,4 +159,4 @@ def test_bad_servo_fit_options_are_one_line_exit_2(capsys, log_files):
         (["fit", log_files[0], "data/recordings/ramp_synthetic_a.csv"], "mix servo logs"),
     ]
     for argv, needle in cases:
-        assert needle in _one_line_error(capsys, argv), argv
+        assert needle in one_line_error(argv), argv
