@@ -21,6 +21,7 @@ from model_gen.rotations import mat_from_quat
 from rl.twin import (
     BalanceScript,
     ConcealedEffects,
+    ScriptError,
     SensorNoise,
     TwinEffectError,
     TwinError,
@@ -372,8 +373,9 @@ def test_ballbot_log_balance_writes_a_readable_recording(tmp_path, capsys):
         ["--interface", "socketcan"],
         ["--peak", "0.2"],
         ["--rate", "2"],
+        ["--script", "spun"],
     ],
-    ids=["unknown-effect", "bad-value", "real-robot", "motor-option", "rate"],
+    ids=["unknown-effect", "bad-value", "real-robot", "motor-option", "rate", "unknown-script"],
 )
 def test_ballbot_log_balance_bad_options_are_one_line_exit_2(argv, tmp_path, capsys):
     out = tmp_path / "bad.mcap"
@@ -392,3 +394,17 @@ def test_a_stop_request_closes_the_file_interrupted(setup, tmp_path):
     assert rec.n == 250 and rec.meta["run_end"]["status"] == "interrupted"
     back = read_robot_mcap(path)
     assert back.n == 250 and back.meta["run_end"]["status"] == "interrupted"
+
+
+@pytest.mark.parametrize("yaw_accel", [0.0, -5.0, float("nan")])
+def test_a_script_refuses_a_yaw_ramp_that_is_not_positive(yaw_accel):
+    with pytest.raises(ScriptError, match="yaw_accel must be positive"):
+        BalanceScript(yaw_accel=yaw_accel)
+
+
+def test_the_spin_script_sets_the_controller_yaw_ramp_and_only_turns():
+    script = BalanceScript.named("spin", seed=3, duration=20.0)
+    assert script.yaw_accel == 20.0 and script.to_json()["yaw_accel"] == 20.0
+    assert {s.kind for s in script.segments()} <= {"station", "turn", "rest"}
+    with pytest.raises(ScriptError, match="unknown script"):
+        BalanceScript.named("spun")

@@ -176,6 +176,7 @@ def test_log_cli_bad_input_one_line_errors(tmp_path, capsys):
         (["log", "--motors", "1"], "--out"),
         (["log", "--motors", "1", "--peak", "2", "--out", str(tmp_path / "a.mcap")], "max-torque"),
         (["log", "--motors", "1", "--emulate-fault", "melt@1", "--out", str(tmp_path / "a.mcap")], "fault"),
+        (["log", "--motors", "1", "--script", "spin", "--out", str(tmp_path / "a.mcap")], "--experiment balance"),
         (["log", "--motors", "1", "--out", str(tmp_path / "d.mcap")], "is a directory"),
         (["log", "--motors", "1", "--emulate-fault", "encoder@3/7", "--out", str(tmp_path / "b.mcap")], "motor(s) 7"),
         (["log", "--motors", "1", "--emulate-fault", "overtemp@3:75", "--out", str(tmp_path / "b.mcap")], "no VALUE"),
