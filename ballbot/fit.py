@@ -39,8 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--effects",
         default="",
         metavar="NAME[,NAME]",
-        help="servo logs: friction effects on top of the Coulomb-viscous baseline (stribeck, load_dependent_friction, "
-        "backdrive_asymmetry)",
+        help="servo logs: effects on top of the Coulomb-viscous baseline (stribeck, load_dependent_friction, "
+        "backdrive_asymmetry, latency, deadzone, coulomb_asymmetry)",
     )
 
 

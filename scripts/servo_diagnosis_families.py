@@ -1,8 +1,9 @@
 """Servo diagnosis on families of emulated servo + pendulum logs (python scripts/servo_diagnosis_families.py).
 
-For every case (no concealed effect, stribeck, load_dependent_friction, backdrive_asymmetry) and
-seed, the servo's friction, motor, pendulum mass and the concealed effect's size are drawn from
-ranges (not the tests' values), the BAM trajectories are run at each firmware kp
+For every case (no concealed effect, then each servo candidate: stribeck, load_dependent_friction,
+backdrive_asymmetry, latency of 2-10 ms, deadzone, coulomb_asymmetry) and seed, the servo's
+friction, motor, pendulum mass and the concealed effect's size are drawn from ranges (not the
+tests' values), the BAM trajectories are run at each firmware kp
 (sysid.experiment.servo.emulated_servo_log), and ``diagnose_servo`` (held out by kp, the lowest)
 names what it finds. Prints one Markdown row per run and the hit rate per case; ``--json`` keeps
 the rows.
@@ -19,9 +20,10 @@ import numpy as np
 
 from sysid.diagnosis.servo import diagnose_servo
 from sysid.experiment.servo import emulated_servo_log
+from sysid.fit.servo import SERVO_EFFECTS
 from tribology.rig import BenchRig
 
-CASES = ("none", "stribeck", "load_dependent_friction", "backdrive_asymmetry")
+CASES = ("none", *SERVO_EFFECTS)
 
 
 def draw(case: str, rng: np.random.Generator) -> tuple[dict, dict, dict, float]:
@@ -35,6 +37,13 @@ def draw(case: str, rng: np.random.Generator) -> tuple[dict, dict, dict, float]:
         effects = {"load_dependent_friction": {"Kl": rng.uniform(0.12, 0.25)}}
     elif case == "backdrive_asymmetry":
         effects = {"backdrive_asymmetry": {"Db": friction["Dc"] * rng.uniform(0.8, 1.5)}}
+    elif case == "latency":
+        effects = {"latency": {"delay": rng.uniform(0.002, 0.010)}}
+    elif case == "deadzone":
+        effects = {"deadzone": {"width": rng.uniform(0.05, 0.15)}}
+    elif case == "coulomb_asymmetry":
+        ratio = rng.uniform(1.3, 1.8) ** rng.choice([-1.0, 1.0])
+        effects = {"coulomb_asymmetry": {"Dc_pos": friction["Dc"] * ratio, "Dc_neg": friction["Dc"]}}
     return friction, motor, effects, rng.uniform(0.3, 0.8)
 
 
@@ -96,7 +105,7 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     print(
         "| case | seed | verdict | named first | parameter error | held-out MAE baseline -> final (floor) [mrad] | "
-        "stribeck / load / backdrive [mrad] | time [s] |"
+        f"{' / '.join(SERVO_EFFECTS)} [mrad] | time [s] |"
     )
     print("|---|---|---|---|---|---|---|---|")
     for case in args.cases.split(","):
@@ -105,9 +114,7 @@ def main(argv: list[str] | None = None) -> None:
             rows.append(row)
             err = ", ".join(f"{k} {100 * v:+.1f} %" for k, v in row["param_error"].items()) or "-"
             c = row["candidates"]
-            cand = " / ".join(
-                f"{c[n]:.3f}" if n in c else "-" for n in ("stribeck", "load_dependent_friction", "backdrive_asymmetry")
-            )
+            cand = " / ".join(f"{c[n]:.3f}" if n in c else "-" for n in SERVO_EFFECTS)
             print(
                 f"| {case} | {seed} | {row['verdict']} | {row['named']} | {err} | {row['baseline_mrad']:.3f} -> "
                 f"{row['final_mrad']:.3f} ({row['floor_mrad']:.3f}) | {cand} | {row['time_s']:.1f} |",

@@ -6,7 +6,8 @@ each tick it reads its encoder (quantised to the family's counts per turn), comp
 (:class:`~tribology.servo.ServoInput`) and holds the voltage until the next tick. The torque
 source kt/R*V goes through the friction model's command path (a ``latency`` effect delays it, a
 ``deadzone`` acts on it in N m); the back-EMF kt^2/R is added to the damping while current
-flows (torque enabled, or a braking driver); the pendulum's gravity acts throughout, so a
+flows (torque enabled, or a braking driver), and an open bridge passes no torque at once, whatever
+voltage the delayed command path still holds; the pendulum's gravity acts throughout, so a
 torque-off phase is a free fall of the arm, simulated like the rest.
 """
 
@@ -119,7 +120,8 @@ class ServoBench:
             if read:
                 rows.append((t, goal_now, float(bool(enabled)), sim.q, sim.qd, volts, sim.temp_c))
             sim.command(kt / R * volts)
-            sim.extra_damping = kt * kt / R * float(self.servo.connected(bool(enabled)))
+            flows = float(self.servo.connected(bool(enabled)))
+            sim.extra_damping, sim.drive_gate = kt * kt / R * flows, flows
             sim.advance(fw_dt)
         t, g, en, q, qd, volts, temp = (np.array(c) for c in zip(*rows))
         s = self.sensor

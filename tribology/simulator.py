@@ -14,7 +14,9 @@ The rig (:class:`~tribology.rig.BenchRig`) is a free wheel by default; a pendulu
 inertia to the model's ``J`` and its gravity torque -m*g*l*sin(q) to the axis (evaluated at
 the midpoint angle of each fine step; not transmitted by the drive, so a load-dependent
 friction sees only the motor's torque). ``extra_damping`` [N m s/rad] is added to ``Dv``
-while it is set: a servo's back-EMF while current flows (:mod:`tribology.servo_bench`).
+while it is set: a servo's back-EMF while current flows (:mod:`tribology.servo_bench`);
+``drive_gate`` 0 cuts the applied drive torque (a servo's open bridge) whatever the delayed
+command holds.
 """
 
 from __future__ import annotations
@@ -122,6 +124,7 @@ class BenchSimulator:
     q0: float = 0.0
     rig: BenchRig = field(default_factory=BenchRig)
     extra_damping: float = 0.0  # N m s/rad added to Dv (a servo's back-EMF while current flows)
+    drive_gate: float = 1.0  # 1 while the driver can pass current, 0 with its bridge open (no torque at all)
 
     def __post_init__(self) -> None:
         self.params = self.model.check(self.params)
@@ -168,7 +171,7 @@ class BenchSimulator:
         pendulum = self.rig.kind == "pendulum"
         for _ in range(n):
             t_mid = self.t + 0.5 * h
-            tau = float(model.applied_torque(p, self._command_at(t_mid - delay), xp))
+            tau = float(model.applied_torque(p, self.drive_gate * self._command_at(t_mid - delay), xp))
             ext = self.rig.torque(self.q + 0.5 * h * self.qd) if pendulum else None
             v_new, self.extra = model.step_state(
                 dyn, self.qd, self.extra, self.q, tau, h, self.t, self.temp_c, xp, external=ext

@@ -9,7 +9,9 @@ Built on the closed-loop servo fit (:mod:`sysid.fit.servo`). Pipeline (:func:`di
 2. What the logs can test (``not_tested`` otherwise, with the excitation that would make it
    testable): ``stribeck`` needs reversals under torque (passages through low speed);
    ``load_dependent_friction`` and ``backdrive_asymmetry`` need a load the motor holds and that
-   back-drives it (a pendulum's gravity: samples where the firmware's voltage opposes the motion).
+   back-drives it (a pendulum's gravity: samples where the firmware's voltage opposes the motion);
+   ``latency`` (a delay between the firmware's voltage and the torque) and ``deadzone`` (a dead band
+   on the drive torque) need motion under torque; ``coulomb_asymmetry`` needs motion both ways.
 3. Baseline (Coulomb + viscous + DC motor) and each testable candidate are fitted on the training
    part alone and scored on the held-out part (mean absolute angle error, mrad).
 4. A candidate is accepted only if it (a) cuts the held-out MAE by at least
@@ -59,6 +61,7 @@ SLOW_SPEED = 0.5  # rad/s, the angle's scatter is measured below this speed (sam
 MOVING_SPEED = 0.05  # rad/s, a sample counts as moving above this speed
 MIN_REVERSALS = 4  # reversals under torque the stribeck test needs
 MIN_BACKDRIVEN = 50  # samples with the voltage opposing the motion the load tests need
+MIN_MOVING_UNDER_TORQUE = 100  # moving samples with torque enabled the latency test needs
 UNITS = {"kt": "N m/A", "R": "ohm", "J": "kg m^2", "Dc": "N m", "Dv": "N m s/rad"}
 
 
@@ -95,7 +98,7 @@ def measurement_floor(recordings: Sequence[Recording]) -> dict:
 
 def coverage(recordings: Sequence[Recording], runs: Sequence[ServoRun]) -> dict:
     """Facts about the excitation: moving samples, reversals under torque, back-driven samples, free fall, gravity."""
-    moving = reversals = backdriven = driving = free = 0
+    moving = reversals = backdriven = driving = free = under_torque = forward = back = 0
     for rec in recordings:
         qd = savgol_filter(rec.qd, 15, 2) if rec.n >= 15 else np.asarray(rec.qd, float)
         on = np.asarray(rec.torque_enable) > 0.5
@@ -108,12 +111,18 @@ def coverage(recordings: Sequence[Recording], runs: Sequence[ServoRun]) -> dict:
         backdriven += int(np.sum(mv & on & big & (volts * qd < 0)))
         driving += int(np.sum(mv & on & big & (volts * qd > 0)))
         free += int(np.sum(mv & ~on))
+        under_torque += int(np.sum(mv & on))
+        forward += int(np.sum(mv & (qd > 0)))
+        back += int(np.sum(mv & (qd < 0)))
     return {
         "moving_samples": moving,
         "reversals_under_torque": reversals,
         "backdriven_samples": backdriven,
         "driving_samples": driving,
         "free_motion_samples": free,
+        "moving_under_torque_samples": under_torque,
+        "moving_pos_samples": forward,
+        "moving_neg_samples": back,
         "gravity_load": any(r.gravity_moment > 0 for r in runs),
         "kp_values": sorted({r.kp for r in runs}),
         "trajectories": sorted({r.trajectory for r in runs if r.trajectory}),
@@ -126,6 +135,18 @@ def untestable_reason(effect: str, cov: dict) -> str:
         return (
             f"the servo reverses only {cov['reversals_under_torque']} time(s) under torque: no passages through low "
             "speed to see friction fall from breakaway; record a goal that reverses (sin_sin, up_and_down)"
+        )
+    if effect in ("latency", "deadzone") and cov["moving_under_torque_samples"] < MIN_MOVING_UNDER_TORQUE:
+        return (
+            f"the servo moves under torque in only {cov['moving_under_torque_samples']} sample(s) (need "
+            f"{MIN_MOVING_UNDER_TORQUE}): the firmware's command path shows only while it drives a motion; record "
+            "a goal that moves (sin_sin, up_and_down, lift_and_drop)"
+        )
+    if effect == "coulomb_asymmetry" and min(cov["moving_pos_samples"], cov["moving_neg_samples"]) < MIN_BACKDRIVEN:
+        return (
+            f"the servo moves {cov['moving_pos_samples']} sample(s) forward and {cov['moving_neg_samples']} back "
+            f"(need {MIN_BACKDRIVEN} each way): friction per direction needs motion both ways; record a goal that "
+            "reverses (sin_sin, up_and_down)"
         )
     if effect in ("load_dependent_friction", "backdrive_asymmetry"):
         if not cov["gravity_load"]:
@@ -233,6 +254,20 @@ def _finding(
     }
 
 
+def _refine(
+    recordings: Sequence[Recording], best: _Scored, base: _Scored, kw: dict, n_eff: float, floor: float, why: str
+) -> tuple[_Scored, str]:
+    """The first finding's training fit continued past the screen's evaluation cap (a large delay or a strong
+    law converges in more); kept when it fits the training part better and still passes the rules."""
+    warm = dict(best.fit.heldout["train_params"])
+    fit = servo_heldout_fit(recordings, best.fit.effects, **kw, warm=warm)
+    if float(fit.train_residual @ fit.train_residual) >= float(best.fit.train_residual @ best.fit.train_residual):
+        return best, why
+    refined = _Scored(fit, bic(fit, n_eff))
+    ok, refined_why = _compare(refined, base, floor)
+    return (refined, refined_why) if ok else (best, why)
+
+
 def diagnose_servo(
     recordings: Sequence[Recording],
     holdout_by: str | None = None,
@@ -284,6 +319,8 @@ def diagnose_servo(
     if accepted:
         best, why = min(accepted, key=lambda a: a[0].mae)
         close = [s.name for s, _ in accepted if s is not best and s.mae - best.mae <= FLOOR_MARGIN * fl]
+        best, why = _refine(recordings, best, base, kw, n_eff, fl, why)
+        rows = [_candidate_row(best, base, True, why) if r["effect"] == best.name else r for r in rows]
         chosen.append(((best.fit.effects[0],), base, best, why))
         final = best
         if final.mae > EXPLAINED_FLOOR * fl:

@@ -41,8 +41,16 @@ EQUATION = (
     "V = clip(kp_s*(goal - q) - kd_s*qd, +-max_duty)*supply (torque on; 0 off); "
     "(J + J_rig)*qdd = kt/R*V - (Dv + [current flows]*kt^2/R)*qd - Dc*Sign(qd) - m_eff*g*l*sin(q)"
 )
-# dry-friction laws that keep J, Dc, Dv in the report
-SERVO_EFFECTS = ("stribeck", "load_dependent_friction", "backdrive_asymmetry")
+# friction laws and the command path's effects (coulomb_asymmetry's Dc_pos, Dc_neg replace Dc)
+SERVO_EFFECTS = (
+    "stribeck",
+    "load_dependent_friction",
+    "backdrive_asymmetry",
+    "latency",
+    "deadzone",
+    "coulomb_asymmetry",
+)
+DELAY_STARTS = (0.002, 0.006, 0.015, 0.03)  # s, the grid a latency fit also starts from (lowest cost first)
 
 
 def is_servo(recordings: Sequence[Recording]) -> bool:
@@ -313,7 +321,7 @@ def fit_servo_recordings(
 
     t0 = time.perf_counter()
     full = _Problem(friction, runs, every, free, dict(known), scale, substeps)
-    values, info = full.solve(start)
+    values, info = full.solve(_ranked(full, delay_starts(start, free))[0][1])
     if not info["success"] and note:
         note(f"servo fit: the solver stopped at its evaluation limit ({info['iterations']}) before converging")
     if not all(math.isfinite(v) for v in values.values()):
@@ -460,15 +468,28 @@ def _start_costs(
     parts = _holdout_parts(runs, fraction, by, value)
     if parts is None:
         return [(0.0, dict(st)) for st in starts]
-    train_runs, train_masks = parts[0], parts[1]
-    problem = _Problem(friction, train_runs, train_masks, free, dict(known), scale, substeps)
-    lower = np.array([parameter_of(friction, n).lower for n in free])
-    upper = np.array([parameter_of(friction, n).upper for n in free])
-    sets = [problem.values(np.clip(np.array([st[n] for n in free]), lower, upper) / scale) for st in starts]
-    sims = simulate_batch(friction, train_runs, sets, substeps)
+    return _ranked(_Problem(friction, parts[0], parts[1], free, dict(known), scale, substeps), starts)
+
+
+def _ranked(problem: _Problem, starts: Sequence[Mapping[str, float]]) -> list[tuple[float, dict[str, float]]]:
+    """(cost on the problem's samples, start clipped to the bounds) of every start, lowest first (one batch)."""
+    lower = np.array([parameter_of(problem.friction, n).lower for n in problem.free])
+    upper = np.array([parameter_of(problem.friction, n).upper for n in problem.free])
+    sets = [
+        problem.values(np.clip(np.array([st[n] for n in problem.free]), lower, upper) / problem.scale) for st in starts
+    ]
+    sims = simulate_batch(problem.friction, problem.runs, sets, problem.substeps)
     costs = [float(np.sum(problem._residual(sm) ** 2)) for sm in sims]
     scored = [(c if math.isfinite(c) else math.inf, st) for c, st in zip(costs, sets)]
     return sorted(scored, key=lambda cs: cs[0])
+
+
+def delay_starts(start: Mapping[str, float], free: Sequence[str]) -> list[dict[str, float]]:
+    """``start`` and, when the delay is fitted, copies at each delay of :data:`DELAY_STARTS` (the cost of a delay
+    is not convex over several firmware ticks)."""
+    if "delay" not in free:
+        return [dict(start)]
+    return [dict(start), *({**start, "delay": d} for d in DELAY_STARTS)]
 
 
 @dataclass
@@ -511,8 +532,9 @@ def servo_heldout_fit(
     start = _start(friction, recordings, runs, known, effects)
     split = (holdout_fraction, holdout_by, holdout_value)
     starts = [(0.0, start)]
-    if warm:
-        starts = _start_costs(friction, runs, free, known, scale, substeps, [start, {**start, **warm}], *split)
+    candidates = [start, *delay_starts({**start, **warm}, free)] if warm else delay_starts(start, free)
+    if len(candidates) > 1:
+        starts = _start_costs(friction, runs, free, known, scale, substeps, candidates, *split)
     heldout, residual = _heldout_fit(friction, runs, free, known, scale, substeps, starts[0][1], *split, max_nfev)
     for cost, other in starts[1:]:  # a fit that ends above another start's cost: solve from that start too
         if float(residual @ residual) > cost:

@@ -12,7 +12,9 @@ with ``c = 1`` while current flows (torque enabled, or a braking driver) and 0 w
 is open. Each tick the voltage is held; the rotor is integrated with the model's own set-valued
 step (:meth:`tribology.RotorModel.step_state`, the gravity at the step's midpoint angle, the
 angle by the trapezoidal rule), the bench simulator's stepping. The simulated angle is read at
-the sample times by linear interpolation between ticks.
+the sample times by linear interpolation between ticks. A ``latency`` effect delays the torque
+source kt/R*V (each tick gets the tick mean of the delayed hold, :class:`_DelayLine`) while the
+bridge passes current (an open bridge cuts the torque at once), as on the bench emulator.
 
 Columns of the batch are (parameter set, recording) pairs, so a finite-difference Jacobian over
 every parameter and recording is one vectorised run.
@@ -112,6 +114,31 @@ def _stack(runs: Sequence[ServoRun], attr: str, n: int) -> np.ndarray:
     return out
 
 
+class _DelayLine:
+    """The torque source kt/R*V [N m] delayed by the model's command delay, per column, on the tick grid.
+
+    Over tick j the firmware's held source, delayed by d = (m + f) ticks, is tick j-m for a
+    fraction 1-f of the tick and tick j-m-1 for f: the tick's mean is their weighted sum (what a
+    zero-order hold delayed by d applies on average over the tick; zero before the first tick).
+    The weights vary continuously with d, so a finite-difference step in the delay sees the change.
+    """
+
+    def __init__(self, model: RotorModel, p: Mapping[str, np.ndarray], h: np.ndarray):
+        lag = np.asarray(model.command_delay(p), float) / h
+        self.m = np.floor(lag).astype(int)
+        self.f = lag - self.m
+        self.cols = np.arange(h.size)
+        self.size = int(math.ceil(model.max_delay / float(np.min(h)))) + 2  # a ring of the last ticks
+        self.hist = np.zeros((self.size, h.size))
+
+    def push(self, j: int, source: np.ndarray) -> np.ndarray:
+        """Store tick j's source and return the delayed source acting over tick j [N m]."""
+        self.hist[j % self.size] = source
+        newer, older = j - self.m, j - self.m - 1
+        at = lambda k: np.where(k >= 0, self.hist[k % self.size, self.cols], 0.0)  # noqa: E731
+        return (1.0 - self.f) * at(newer) + self.f * at(older)
+
+
 def simulate_batch(
     model: RotorModel,
     runs: Sequence[ServoRun],
@@ -123,8 +150,8 @@ def simulate_batch(
     ``model`` is the friction model (J [kg m^2] motor side, Dc [N m], Dv [N m s/rad], effects);
     each parameter set also holds kt [N m/A] and R [ohm].
     """
-    if model.max_delay > 0.0 or model.min_delay < 0.0:
-        raise FitError("a command delay (latency) in a servo fit is not supported yet; leave the effect out")
+    if model.min_delay < 0.0:
+        raise FitError("a servo fit cannot lead its commands (negative delay); a latency is a delay >= 0")
     if model.n_extra_states:
         raise FitError("friction with internal states (lugre) in a servo fit is not supported yet")
     cols = [run for _ in values for run in runs]
@@ -146,13 +173,16 @@ def simulate_batch(
     qd = np.array([run.qd0 for run in cols])
     hs = h / substeps
     extra = model.initial_extra()
+    delayed = _DelayLine(model, p, h) if model.max_delay > 0.0 else None
     Q = np.empty((n + 1, q.size))
     for j in range(n):
         Q[j] = q
         en = enable[j] > 0.5
         volts = firmware_voltage(goal[j], q, qd, supply[j], en, kp, kd, md, NUMPY)
-        tau = model.applied_torque(p, gain * volts, NUMPY)
-        dyn = {**p, "J": J, "Dv": p["Dv"] + emf * current_flows(en, brakes, NUMPY)}
+        flows = current_flows(en, brakes, NUMPY)
+        source = gain * volts if delayed is None else flows * delayed.push(j, gain * volts)
+        tau = model.applied_torque(p, source, NUMPY)
+        dyn = {**p, "J": J, "Dv": p["Dv"] + emf * flows}
         for _ in range(substeps):
             ext = -moment * np.sin(q + 0.5 * hs * qd)
             v_new, extra = model.step_state(dyn, qd, extra, q, tau, hs, j * h, temp, NUMPY, external=ext)

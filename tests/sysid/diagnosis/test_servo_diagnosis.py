@@ -16,6 +16,7 @@ import pytest
 from ballbot.cli import main
 from sysid.diagnosis.servo import coverage, diagnose_servo, effective_samples, untestable_reason
 from sysid.experiment.servo import emulated_servo_log
+from sysid.fit.servo import SERVO_EFFECTS
 from sysid.fit.servo_sim import servo_run
 from sysid.provenance import sha256_file
 from sysid.recording.bam_json import write_bam_json
@@ -27,8 +28,15 @@ CONCEALED = {
     "stribeck": {"Ds": 0.2, "ws": 0.3},  # N m, rad/s
     "load_dependent_friction": {"Kl": 0.2},  # 1
     "backdrive_asymmetry": {"Db": 0.1},  # N m
+    "latency": {"delay": 0.006},  # s, 1.5 firmware ticks
 }
-SEEDS = {None: (0, 1), "stribeck": (2, 3), "load_dependent_friction": (4, 5), "backdrive_asymmetry": (6, 7)}
+SEEDS = {
+    None: (0, 1),
+    "stribeck": (2, 3),
+    "load_dependent_friction": (4, 5),
+    "backdrive_asymmetry": (6, 7),
+    "latency": (8, 9),
+}
 REPORT_KEYS = {"verdict", "baseline", "findings", "candidates", "not_tested", "provenance", "holdout", "floor"}
 
 
@@ -76,7 +84,8 @@ def test_no_concealed_effect_is_no_missing_physics_from_the_command_line(cli_run
     assert code == 0
     assert REPORT_KEYS <= set(r), REPORT_KEYS - set(r)
     assert r["verdict"] == "no_missing_physics" and r["findings"] == [] and r["partial"] == []
-    assert {c["effect"] for c in r["candidates"]} == set(CONCEALED) and not any(c["accepted"] for c in r["candidates"])
+    assert {c["effect"] for c in r["candidates"]} == set(SERVO_EFFECTS)
+    assert not any(c["accepted"] for c in r["candidates"])
     assert r["holdout"] == {"by": "kp", "value": "8", "recordings": r["holdout"]["recordings"]}
     assert len(r["holdout"]["recordings"]) == 2 and all("kp8" in p for p in r["holdout"]["recordings"])
     assert r["baseline"]["heldout_mae_mrad"] < 1.5 * r["floor"]["mae_mrad"]

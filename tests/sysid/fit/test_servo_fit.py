@@ -56,6 +56,17 @@ def test_simulation_at_the_truth_reproduces_the_bench_to_the_quantisation(stribe
         assert 1000.0 * np.mean(np.abs(q_sim - run.q)) < 2.0 * QUANT_MAE_MRAD, run.label
 
 
+@pytest.mark.parametrize("delay", [0.003, 0.0075])  # s: 1.5 and 3.75 firmware ticks at 500 Hz
+def test_a_delayed_drive_at_the_truth_reproduces_the_bench_and_the_undelayed_model_does_not(delay):
+    logs = _family({"latency": {"delay": delay}}, kps=(32.0,), trajectories=("sin_sin",), seeds=(3,))
+    runs = [servo_run(r) for r in logs]
+    truth = logs[0].meta["truth"]
+    delayed, undelayed = ComposedModel([effect_by_name("latency")]), ComposedModel([])
+    sims = [simulate_batch(model, runs, [truth])[0][0] for model in (delayed, undelayed)]
+    mae = [1000.0 * np.mean(np.abs(q - runs[0].q)) for q in sims]
+    assert mae[0] < 1.2 * QUANT_MAE_MRAD and mae[1] > 1.4 * mae[0], mae  # measured 0.38 / 0.59, 0.40 / 1.35
+
+
 def test_coulomb_viscous_truth_recovered_with_held_out_mae_at_the_noise(cv_logs):
     result, setup = fit_servo_recordings(cv_logs, holdout_by="kp")
     values = result.values()
@@ -153,7 +164,7 @@ def test_bad_servo_fit_options_are_one_line_exit_2(one_line_error, log_files):
         (["fit", *same_kp, "--holdout-by", "kp"], "needs recordings at two or more kp values; all 2 share kp 32"),
         (["fit", *log_files, "--holdout-by", "kp", "--holdout-value", "16"], "--holdout-value 16 is not among"),
         (["fit", *log_files, "--holdout-value", "8"], "--holdout-value needs --holdout-by"),
-        (["fit", *log_files, "--effects", "latency"], "effect 'latency' is not available in a servo fit"),
+        (["fit", *log_files, "--effects", "cogging"], "effect 'cogging' is not available in a servo fit"),
         (["fit", "data/recordings/ramp_synthetic_a.csv", "--holdout-by", "kp"], "--holdout-by applies to servo"),
         (["fit", "data/recordings/ramp_synthetic_a.csv", "--effects", "stribeck"], "--effects applies to servo"),
         (["fit", log_files[0], "data/recordings/ramp_synthetic_a.csv"], "mix servo logs"),
