@@ -6,7 +6,8 @@ initial state, and the simulated velocity is compared with the measured one.
 Ipopt solves the bound-constrained problem with exact first derivatives and a
 Gauss-Newton Hessian supplied through ``hess_lag``. Confidence intervals come
 from the Gauss-Newton covariance, widened where the residual is not white
-(Newey-West), so they stay honest on real data.
+(Newey-West), so they stay honest on real data. The step functions of a long recording are
+compiled to C when a compiler is present (:func:`jit_options`; the same numbers either way).
 """
 
 from __future__ import annotations
@@ -29,6 +30,36 @@ from tribology import CASADI, CoulombViscous, RotorModel
 Segment = tuple[Recording, int, int]  # recording, first sample, one past the last sample
 
 MIN_FIT_SAMPLES = MIN_SAMPLES  # per recording and in all (the units sanity layer's minimum)
+JIT_ENV = "BALLBOT_SYSID_JIT"  # set to 0 to keep CasADi's interpreter (no C compiler used)
+# samples from which a problem's step functions are compiled: compiling costs ~0.1-0.2 s per function, which a
+# short fit (a few thousand samples, ~10 iterations) does not win back
+JIT_MIN_SAMPLES = 6000
+_JIT: dict[str, Any] | None = None
+
+
+def jit_options(n_samples: int) -> dict[str, Any]:
+    """CasADi options that compile a step function to C for a problem of ``n_samples`` (7x faster sensitivity
+    simulations and 2.4x faster simulations, measured on a 7875-sample LuGre fit) when it has at least
+    :data:`JIT_MIN_SAMPLES` and a C compiler works here; ``{}`` (the interpreter, same numbers) otherwise or
+    when :data:`JIT_ENV` is 0. The compiler is probed once per process."""
+    global _JIT
+    if n_samples < JIT_MIN_SAMPLES:
+        return {}
+    if _JIT is None:
+        import os
+
+        import casadi as ca
+
+        _JIT = {}
+        if os.environ.get(JIT_ENV, "1") != "0":
+            opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
+            try:
+                x = ca.SX.sym("x")
+                if float(ca.Function("probe", [x], [2 * x], opts)(1.5)) == 3.0:
+                    _JIT = opts
+            except Exception:  # no compiler, or one that fails: the interpreter gives the same numbers
+                _JIT = {}
+    return dict(_JIT)
 
 
 def lag_range(model: RotorModel, segments: Sequence[Segment]) -> tuple[int, int]:
@@ -229,7 +260,7 @@ class OutputErrorProblem:
         x_in = reset * x0 + (1 - reset) * x
         uu = ca.vertcat(lags, u)
         self._sym = (x, xi, x_out_i, x_in, reset, uu, theta, ns, k)
-        step = ca.Function("step", [x, uu, theta], [ca.substitute(x_out_i, xi, x_in)])
+        step = ca.Function("step", [x, uu, theta], [ca.substitute(x_out_i, xi, x_in)], jit_options(self.n))
         self._step = step
         th = ca.MX.sym("theta", k)
         self._U = ca.DM(
@@ -254,7 +285,9 @@ class OutputErrorProblem:
         S_out_i = ca.jacobian(x_out_i, xi) @ ((1 - reset) * S) + ca.jacobian(x_out_i, theta)
         x_out = ca.substitute(x_out_i, xi, x_in)
         S_out = ca.substitute(S_out_i, xi, x_in)
-        step_sens = ca.Function("step_sens", [ca.vertcat(x, ca.vec(S)), uu, theta], [ca.vertcat(x_out, ca.vec(S_out))])
+        step_sens = ca.Function(
+            "step_sens", [ca.vertcat(x, ca.vec(S)), uu, theta], [ca.vertcat(x_out, ca.vec(S_out))], jit_options(self.n)
+        )
         th = ca.MX.sym("theta", k)
         XS = step_sens.mapaccum("sim_sens", self.n)(ca.DM.zeros(ns + ns * k), self._U, ca.repmat(th, 1, self.n))
         jac = XS[ns::ns, :].T  # d v_sim / d theta, n x k
