@@ -46,13 +46,24 @@ def jit_options(n_samples: int) -> dict[str, Any]:
     if n_samples < JIT_MIN_SAMPLES:
         return {}
     if _JIT is None:
+        import atexit
         import os
+        import shutil
+        import tempfile
 
         import casadi as ca
 
         _JIT = {}
         if os.environ.get(JIT_ENV, "1") != "0":
-            opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
+            # sources and libraries in a private temporary folder, removed at exit (forked workers share it)
+            folder = tempfile.mkdtemp(prefix="ballbot-sysid-jit-")
+            atexit.register(shutil.rmtree, folder, True)
+            opts = {
+                "jit": True,
+                "compiler": "shell",
+                "jit_name": "ballbot_step",
+                "jit_options": {"flags": ["-O1"], "verbose": False, "directory": folder + os.sep},
+            }
             try:
                 x = ca.SX.sym("x")
                 if float(ca.Function("probe", [x], [2 * x], opts)(1.5)) == 3.0:
