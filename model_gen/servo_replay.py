@@ -5,7 +5,8 @@ bodies, gravity the rig's); the identified model goes in through the mapping tab
 (:func:`model_gen.mjcf_mapping.apply_model`, ``coulomb_viscous+dc_motor[+effect]``): the joint's
 armature is the motor-side J, frictionloss Dc, damping Dv, and the actuator MuJoCo's native
 ``dcmotor`` with ``input="voltage"`` (torque kt/R*(V - kt*qd)). Effects without a native element are
-left out of the MJCF (the MuJoCo replay is then the model without them) and named in ``not_native``:
+left out of the MJCF (the MuJoCo replay is then the model without them; a Coulomb asymmetry as its mean
+frictionloss) and named in ``not_native``:
 the table's approximations are made for a torque-commanded motor (``load_dependent_friction``'s
 gear x (1 - Kl) would also scale a dcmotor's back-EMF).
 
@@ -108,6 +109,14 @@ def _mae(pairs: Sequence[tuple[np.ndarray, ServoRun, np.ndarray]]) -> float:
     return 1000.0 * float(np.mean(err))
 
 
+def _written_values(values: Mapping[str, float], effects: Sequence[str]) -> dict[str, float]:
+    """The values the MJCF is written with: a Coulomb asymmetry (not native) as its mean frictionloss."""
+    out = dict(values)
+    if "coulomb_asymmetry" in effects:
+        out["Dc"] = 0.5 * (float(values["Dc_pos"]) + float(values["Dc_neg"]))
+    return out
+
+
 def mujoco_replay(
     recordings: Sequence[Recording], report: Mapping[str, Any], out: str | Path | None = None
 ) -> dict[str, Any]:
@@ -129,7 +138,8 @@ def mujoco_replay(
         effects = model_name.split("+")[2:]
         native = [e for e in effects if EFFECTS[e].native]
         written_model = "+".join(["coulomb_viscous", "dc_motor", *native])
-        spec, notes, timestep = servo_rig_spec(first, written_model, values, pairs[0][0].h)
+        mjcf_values = _written_values(values, effects)
+        spec, notes, timestep = servo_rig_spec(first, written_model, mjcf_values, pairs[0][0].h)
         model = spec.compile()
         mj = [(replay_servo(model, run), run, m) for run, m in pairs]
         friction = ComposedModel([effect_by_name(e) for e in effects])

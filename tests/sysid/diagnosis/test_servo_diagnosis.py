@@ -14,6 +14,7 @@ import mujoco
 import pytest
 
 from ballbot.cli import main
+from model_gen.servo_replay import mujoco_replay
 from sysid.diagnosis.servo import coverage, diagnose_servo, effective_samples, untestable_reason
 from sysid.experiment.servo import emulated_servo_log
 from sysid.fit.servo import SERVO_EFFECTS
@@ -75,8 +76,13 @@ def cli_run(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def reports():
-    return {name: diagnose_servo([rec for rec, _ in _family(name)]) for name in CONCEALED}
+def families():
+    return {name: [rec for rec, _ in _family(name)] for name in CONCEALED}
+
+
+@pytest.fixture(scope="module")
+def reports(families):
+    return {name: diagnose_servo(recs) for name, recs in families.items()}
 
 
 def test_no_concealed_effect_is_no_missing_physics_from_the_command_line(cli_run, capsys):
@@ -121,6 +127,14 @@ def test_the_concealed_effect_is_named_first_with_its_value(reports, effect):
     assert set(CONCEALED) <= set(table)  # the held-out MAE of every candidate against the baseline
     assert table[effect]["heldout_mae_mrad"] == min(c["heldout_mae_mrad"] for c in r["candidates"])
     assert r["final_model"]["heldout_mae_mrad"] < 1.5 * r["floor"]["mae_mrad"]
+
+
+def test_a_latency_finding_replays_in_mujoco_as_the_actuator_delay(families, reports):
+    """The delay is native (actuator delay on the voltage-input dcmotor): MuJoCo tracks the reference with it."""
+    replay = mujoco_replay(families["latency"], reports["latency"])
+    final, floor = replay["final"], reports["latency"]["floor"]["mae_mrad"]
+    assert final["mjcf_model"] == "coulomb_viscous+dc_motor+latency" and final["not_native"] == []
+    assert final["heldout_mae_mrad_mujoco"] < 1.5 * floor < replay["baseline"]["heldout_mae_mrad_mujoco"], replay
 
 
 def test_a_free_wheel_cannot_test_the_load_laws_and_a_hold_cannot_test_stribeck():
