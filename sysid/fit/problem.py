@@ -62,7 +62,8 @@ def jit_options(n_samples: int) -> dict[str, Any]:
                 "jit": True,
                 "compiler": "shell",
                 "jit_name": "ballbot_step",
-                "jit_options": {"flags": ["-O1"], "verbose": False, "directory": folder + os.sep},
+                "jit_cleanup": False,  # the folder goes at exit, after which CasADi's own cleanup would warn
+                "jit_options": {"flags": ["-O1"], "verbose": False, "directory": folder + os.sep, "cleanup": False},
             }
             try:
                 x = ca.SX.sym("x")
