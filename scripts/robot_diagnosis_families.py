@@ -8,9 +8,10 @@ time constant 20 %); with no concealed effect it must say ``no_missing_physics``
 the vocabulary ``unexplained`` with no named finding (cases marked ``script: spin`` run the twin's spin
 script instead of the mixed one); an effect the recording cannot show must be listed
 in ``not_tested`` or ``tested_one_way``. A finding with an indistinguishable alternative
-(``evidence.indistinguishable_from``) passes as "tie" when the truth is the alternative.
+(``evidence.indistinguishable_from``) passes as "tie" when the truth is the alternative; a value the
+recording bounds from one side only (``one_sided``) passes when the truth is on that side.
 
-    python scripts/robot_diagnosis_families.py --seeds 2 [--only com,latency] [--duration 60] [--json OUT]
+    python scripts/robot_diagnosis_families.py --seeds 2 [--only com,latency] [--script spin] [--duration 60]
 """
 
 from __future__ import annotations
@@ -111,6 +112,14 @@ def judge(report: dict, exp: dict) -> tuple[str, str]:
     tol = exp.get("tol", abs(truth) * exp.get("rel", 0.2))
     if first["effect"] == exp["effect"]:
         got = first["params"][key]
+        bound = first.get("one_sided", {}).get(key)
+        if bound:  # the recording bounds it from one side: the claim holds when the truth is on that side
+            b = bound["value"]
+            ok = truth >= b - tol if bound["bound"] == "lower" else truth <= b + tol
+            side = ">=" if bound["bound"] == "lower" else "<="
+            return (
+                "pass" if ok else "FAIL"
+            ), f"{first['effect']} {key} {side} {b:.5g} (fit {got:.5g}, truth {truth:.5g})"
         ok = abs(got - truth) <= tol
         return ("pass" if ok else "FAIL"), f"{first['effect']} {key}={got:.5g} (truth {truth:.5g}, tol {tol:.3g})"
     for alt in first["evidence"].get("indistinguishable_from", []):
@@ -127,6 +136,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--only", default="", help="comma-separated case families")
+    ap.add_argument("--script", default="", help="only the cases of this twin script (mixed or spin)")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--json", default=None)
@@ -142,6 +152,8 @@ def main() -> None:
     rows = []
     for fam in fams:
         for effects, exp in CASES[fam]:
+            if args.script and exp.get("script", "mixed") != args.script:
+                continue
             for seed in range(args.seed0, args.seed0 + args.seeds):
                 rec = run_twin(
                     None,

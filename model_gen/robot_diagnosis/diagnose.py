@@ -37,6 +37,7 @@ from model_gen.robot_diagnosis.fit import (
     Scales,
     cost,
     fit_effects,
+    one_sided_bounds,
     residual_vector,
     signal_errors,
     window_costs,
@@ -320,6 +321,7 @@ def diagnose_robot(
         )
         current = best
 
+    bounds = one_sided_bounds(rm, rec, wtr, scales, current.fit, (rm.m, bp), o.nthread) if current.fit else {}
     floor_nom = consistency_floor(rm, rm.m, bp, rec, windows, noise, seed=o.seed)
     # the excess over the floor on every restart (the floor's restarts are not the held-out ones)
     floor_cost = cost(floor_nom, scales)
@@ -349,6 +351,7 @@ def diagnose_robot(
         verdict,
         exc,
         noise,
+        bounds,
     )
     report["tested_one_way"] = tested_one_way
     report["mismatch"]["events"] = {
@@ -430,6 +433,7 @@ def _report(
     verdict,
     exc,
     noise,
+    bounds,
 ) -> dict:
     from sysid.output import jsonable
 
@@ -462,6 +466,12 @@ def _report(
     findings = []
     for i, e in enumerate(final.effects):
         vals = final.values[e.name]
+        ci95 = {k: list(v) for k, v in (final.fit.ci95[e.name] if final.fit else {}).items()}
+        one_sided = bounds.get(e.name, {})
+        for p in e.params:  # a value bounded from one side only: from its bound to the parameter's limit
+            if p.name in one_sided:
+                b = one_sided[p.name]
+                ci95[p.name] = [b["value"], p.upper] if b["bound"] == "lower" else [p.lower, b["value"]]
         findings.append(
             {
                 "effect": e.name,
@@ -469,7 +479,8 @@ def _report(
                 "params": {k: float(v) for k, v in vals.items()},
                 "units": {p.name: p.units for p in e.params},
                 "nominal": e.nominal(rm.m, rm.idx),
-                "ci95": final.fit.ci95[e.name] if final.fit else {},
+                "ci95": ci95,
+                "one_sided": one_sided,
                 "heldout_cost_before": nominal.test_cost,
                 "heldout_cost_after": final.test_cost,
                 "heldout_nrmse_before": nom_sig,

@@ -22,6 +22,9 @@ from sysid.recording.robot import RobotRecording
 
 FIT_ITERATIONS = 8  # residual evaluations at most per fit (each iteration adds one Jacobian)
 FD_STEP = 0.02  # forward-difference step, in units of each parameter's typical size
+# a finding whose doubled deviation from nominal costs less than this fraction of what the deviation gained
+# predicts the same beyond it: the recording bounds the value from one side only
+SATURATION_FRACTION = 0.05
 
 
 SCALE_FLOORS = {"tilt": 2e-3, "yaw": 5e-3, "gyro": 5e-3, "wheel_rate": 0.05, "position": 5e-3}
@@ -187,3 +190,59 @@ def _intervals(run, x: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray
     except np.linalg.LinAlgError:
         half = np.full(len(x), np.inf)
     return [[float(max(lo[i], x[i] - half[i])), float(min(hi[i], x[i] + half[i]))] for i in range(len(x))]
+
+
+PROFILE_FRACTIONS = (0.25, 0.5, 0.75)  # of a finding's deviation from nominal, where a one-sided bound is sought
+
+
+def one_sided_bounds(
+    rm: RestModel,
+    rec: RobotRecording,
+    windows: Windows,
+    scales: Scales,
+    fit: EffectFit,
+    base: tuple[mujoco.MjModel, object],
+    nthread: int = 2,
+) -> dict[str, dict[str, dict[str, float | str]]]:
+    """Parameters the recording bounds from one side only (a limit the robot never reaches beyond the fit).
+
+    For each fitted parameter the training cost is evaluated (one batch) along its deviation d from
+    nominal, the others at the fit: at nominal, at :data:`PROFILE_FRACTIONS` of d, and at 2 d (clipped
+    to the bounds). When 2 d costs less than :data:`SATURATION_FRACTION` of what d gained, any value
+    beyond the fit predicts the same: the value is bounded from one side only, by the point nearest
+    nominal that is still within that fraction of the fit's cost (a lower bound for a deviation upwards).
+    Returns ``{effect: {param: {"bound": "lower"|"upper", "value", "cost_nominal", "cost_fit", "cost_doubled"}}}``.
+    """
+    effects = fit.effects
+    x = np.array([fit.values[e.name][p.name] for e in effects for p in e.params])
+    nominal = np.array([float(e.nominal(rm.m, rm.idx)[p.name]) for e in effects for p in e.params])
+    lo = np.array([p.lower for e in effects for p in e.params])
+    hi = np.array([p.upper for e in effects for p in e.params])
+    fractions = (0.0, *PROFILE_FRACTIONS, 2.0)
+    points = [x]
+    for i in range(x.size):
+        for f in fractions:
+            xi = x.copy()
+            xi[i] = np.clip(nominal[i] + f * (x[i] - nominal[i]), lo[i], hi[i])
+            points.append(xi)
+    mp = [apply_effects(base[0], rm.idx, effects, _unpack(effects, p), base[1]) for p in points]
+    preds = predict(rm, [a for a, _ in mp], [b for _, b in mp], rec, windows, nthread=nthread)
+    costs = np.array([float(np.sum(residual_vector(pr, scales) ** 2)) for pr in preds])
+    out: dict[str, dict[str, dict[str, float | str]]] = {}
+    names = [(e.name, p.name) for e in effects for p in e.params]
+    nf = len(fractions)
+    for i, (effect, param) in enumerate(names):
+        row = costs[1 + i * nf : 1 + (i + 1) * nf]  # cost at each fraction
+        values = [float(points[1 + i * nf + k][i]) for k in range(nf)]
+        c_fit, c_nom, c_dbl = costs[0], row[0], row[-1]
+        gained, tol = c_nom - c_fit, SATURATION_FRACTION * (c_nom - c_fit)
+        if abs(values[-1] - x[i]) > 1e-12 and gained > 0.0 and c_dbl - c_fit < tol:
+            inside = [v for v, c in zip(values[1:-1], row[1:-1]) if c - c_fit < tol]
+            out.setdefault(effect, {})[param] = {
+                "bound": "lower" if x[i] > nominal[i] else "upper",
+                "value": inside[0] if inside else float(x[i]),
+                "cost_nominal": float(c_nom),
+                "cost_fit": float(c_fit),
+                "cost_doubled": float(c_dbl),
+            }
+    return out

@@ -187,6 +187,7 @@ def bic(fit: HeldoutFit, n_eff: float) -> float:
 class _Scored:
     fit: HeldoutFit
     bic: float
+    refined: bool = False  # its training fit ran past the screen's evaluation cap
 
     @property
     def mae(self) -> float:
@@ -232,7 +233,9 @@ def _finding(
     why: str,
 ) -> dict:
     """A finding: the effect's values and 95 % intervals from the all-data fit, the held-out evidence."""
-    result, _ = fit_servo_recordings(recordings, effects=effects, holdout_fraction=0.0)  # held out: the screen's
+    result, _ = fit_servo_recordings(  # held out: the screen's; started from its training-part values too
+        recordings, effects=effects, holdout_fraction=0.0, warm=after.fit.heldout["train_params"]
+    )
     effect = effect_by_name(effects[-1])
     names = [p.name for p in effect.parameters]
     return {
@@ -257,15 +260,21 @@ def _finding(
 def _refine(
     recordings: Sequence[Recording], best: _Scored, base: _Scored, kw: dict, n_eff: float, floor: float, why: str
 ) -> tuple[_Scored, str]:
-    """The first finding's training fit continued past the screen's evaluation cap (a large delay or a strong
-    law converges in more); kept when it fits the training part better and still passes the rules."""
+    """A candidate's training fit continued past the screen's evaluation cap (a large delay or a strong law
+    converges in more); kept (``refined``) when it fits the training part better and passes every rule."""
     warm = dict(best.fit.heldout["train_params"])
     fit = servo_heldout_fit(recordings, best.fit.effects, **kw, warm=warm)
     if float(fit.train_residual @ fit.train_residual) >= float(best.fit.train_residual @ best.fit.train_residual):
         return best, why
-    refined = _Scored(fit, bic(fit, n_eff))
+    refined = _Scored(fit, bic(fit, n_eff), refined=True)
     ok, refined_why = _compare(refined, base, floor)
     return (refined, refined_why) if ok else (best, why)
+
+
+def _heldout_passes(cand: _Scored, ref: _Scored, floor: float) -> bool:
+    """The held-out rules of :func:`_compare` alone (the gain and the floor margin, not the BIC)."""
+    drop = ref.mae - cand.mae
+    return ref.mae > 0 and drop / ref.mae >= MIN_HELDOUT_GAIN and drop > FLOOR_MARGIN * floor
 
 
 def diagnose_servo(
@@ -311,6 +320,9 @@ def diagnose_servo(
         fit = servo_heldout_fit(recordings, (name,), **kw, warm=warm, max_nfev=SCREEN_EVALUATIONS)
         s = _Scored(fit, bic(fit, n_eff))
         ok, why = _compare(s, base, fl)
+        if not ok and _heldout_passes(s, base, fl):  # held out it helps: the screen may have stopped it short
+            s, why = _refine(recordings, s, base, kw, n_eff, fl, why)
+            ok = s.refined
         rows.append(_candidate_row(s, base, ok, why))
         if ok:
             accepted.append((s, why))
@@ -319,8 +331,9 @@ def diagnose_servo(
     if accepted:
         best, why = min(accepted, key=lambda a: a[0].mae)
         close = [s.name for s, _ in accepted if s is not best and s.mae - best.mae <= FLOOR_MARGIN * fl]
-        best, why = _refine(recordings, best, base, kw, n_eff, fl, why)
-        rows = [_candidate_row(best, base, True, why) if r["effect"] == best.name else r for r in rows]
+        if not best.refined:
+            best, why = _refine(recordings, best, base, kw, n_eff, fl, why)
+            rows = [_candidate_row(best, base, True, why) if r["effect"] == best.name else r for r in rows]
         chosen.append(((best.fit.effects[0],), base, best, why))
         final = best
         if final.mae > EXPLAINED_FLOOR * fl:

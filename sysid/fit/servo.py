@@ -291,12 +291,14 @@ def fit_servo_recordings(
     holdout_value: str | None = None,
     substeps: int = 1,
     note: Callable[[str], None] | None = None,
+    warm: Mapping[str, float] | None = None,
 ) -> tuple[FitResult, ElectricalSetup]:
     """Fit kt, R, J, Dc, Dv (and the ``effects``' parameters) to servo recordings jointly.
 
     Parameters and 95 % intervals use every sample; the hold-out refits on the training part
     (time split by ``holdout_fraction``, or ``holdout_by`` a condition) and scores the simulated
-    angle on the rest: ``heldout.mae_mrad`` [mrad], ``nrmse``.
+    angle on the rest: ``heldout.mae_mrad`` [mrad], ``nrmse``. ``warm`` (e.g. a training-part fit's
+    values) is a further start; the solver starts from whichever start costs least.
     """
     recordings = list(recordings)
     if not recordings:
@@ -321,7 +323,8 @@ def fit_servo_recordings(
 
     t0 = time.perf_counter()
     full = _Problem(friction, runs, every, free, dict(known), scale, substeps)
-    values, info = full.solve(_ranked(full, delay_starts(start, free))[0][1])
+    starts = delay_starts(start, free) + ([{**start, **warm}] if warm else [])
+    values, info = full.solve(_ranked(full, starts)[0][1])
     if not info["success"] and note:
         note(f"servo fit: the solver stopped at its evaluation limit ({info['iterations']}) before converging")
     if not all(math.isfinite(v) for v in values.values()):

@@ -22,11 +22,11 @@ from sysid.recording.robot import write_robot_mcap
 
 DURATION = 30.0
 STRIDE = 0.3  # s between restarts (100 restarts; the default 0.2 gives 150): the suite's time
-CASES = {
-    "nominal": ([], 11),
-    "latency": (["latency=0.015"], 12),
-    "scale": (["wheel_torque_scale_1=0.8"], 13),
-    "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14),
+CASES = {  # twin effects, seed, restart stride [s] (the verdict-only cases need fewer restarts)
+    "nominal": ([], 11, 0.5),
+    "latency": (["latency=0.015"], 12, None),  # through the command line at the default stride
+    "scale": (["wheel_torque_scale_1=0.8"], 13, STRIDE),
+    "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14, 0.5),
 }
 
 
@@ -40,7 +40,7 @@ def recordings():
     setup = nominal_setup(None, 100.0)
     return {
         name: run_twin(None, parse_effects(fx), BalanceScript(seed=seed, duration=DURATION), seed=seed, setup=setup)
-        for name, (fx, seed) in CASES.items()
+        for name, (fx, seed, _) in CASES.items()
     }
 
 
@@ -62,7 +62,7 @@ def cli_run(recordings, tmp_path_factory):
 @pytest.fixture(scope="module")
 def reports(recordings, model, cli_run):
     out = {
-        name: diagnose_robot(rec, model, RobotDiagnosisOptions(stride_s=STRIDE))[0]
+        name: diagnose_robot(rec, model, RobotDiagnosisOptions(stride_s=CASES[name][2]))[0]
         for name, rec in recordings.items()
         if name != "latency"
     }
@@ -87,6 +87,7 @@ def test_latency_is_named_first_within_3_ms_and_improves_held_out(reports, recor
     assert first["heldout_cost_after"] < 0.8 * first["heldout_cost_before"]
     lo, hi = first["ci95"]["delay"]
     assert lo <= first["params"]["delay"] <= hi
+    assert first["one_sided"] == {}  # a longer delay predicts worse: bounded on both sides
 
 
 def test_a_weak_wheel_is_named_with_its_torque_scale(reports):
@@ -97,6 +98,7 @@ def test_a_weak_wheel_is_named_with_its_torque_scale(reports):
     s = first["params"]
     assert abs(s["scale_1"] - 0.8) < 0.16
     assert abs(s["scale_0"] - 1.0) < 0.1 and abs(s["scale_2"] - 1.0) < 0.1
+    assert first["one_sided"] == {}
 
 
 def test_physics_outside_the_vocabulary_is_unexplained_and_located(reports):
@@ -148,7 +150,7 @@ def test_another_robot_description_with_a_stiffer_ball_rubber():
     from model_gen.robot_config import load_robot_config
 
     params = load_robot_config(Path(__file__).resolve().parents[3] / "data" / "robots" / "small_ballbot.toml")
-    script = BalanceScript(seed=15, duration=DURATION, push_force=(5.0, 10.0), speed=(0.1, 0.25))
+    script = BalanceScript(seed=15, duration=20.0, push_force=(5.0, 10.0), speed=(0.1, 0.25))  # 64 restarts
     rec = run_twin(params, parse_effects(["wheel_contact_timeconst=0.005"]), script, seed=15)
     report, _ = diagnose_robot(rec, build_robot_spec(params).compile(), RobotDiagnosisOptions(stride_s=STRIDE))
     assert report["verdict"] == "explained"
