@@ -193,6 +193,7 @@ def _intervals(run, x: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray
 
 
 PROFILE_FRACTIONS = (0.25, 0.5, 0.75)  # of a finding's deviation from nominal, where a one-sided bound is sought
+MIN_GAINED = 0.01  # a deviation judged one-sided must lower the training cost by this fraction of the fit's cost
 
 
 def one_sided_bounds(
@@ -208,8 +209,9 @@ def one_sided_bounds(
 
     For each fitted parameter the training cost is evaluated (one batch) along its deviation d from
     nominal, the others at the fit: at nominal, at :data:`PROFILE_FRACTIONS` of d, and at 2 d (clipped
-    to the bounds). When 2 d costs less than :data:`SATURATION_FRACTION` of what d gained, any value
-    beyond the fit predicts the same: the value is bounded from one side only, by the point nearest
+    to the bounds). When d gained at least :data:`MIN_GAINED` of the fit's cost and 2 d costs less than
+    :data:`SATURATION_FRACTION` of what d gained, any value beyond the fit predicts the same: the value is
+    bounded from one side only, by the point nearest
     nominal that is still within that fraction of the fit's cost (a lower bound for a deviation upwards).
     Returns ``{effect: {param: {"bound": "lower"|"upper", "value", "cost_nominal", "cost_fit", "cost_doubled"}}}``.
     """
@@ -236,7 +238,8 @@ def one_sided_bounds(
         values = [float(points[1 + i * nf + k][i]) for k in range(nf)]
         c_fit, c_nom, c_dbl = costs[0], row[0], row[-1]
         gained, tol = c_nom - c_fit, SATURATION_FRACTION * (c_nom - c_fit)
-        if abs(values[-1] - x[i]) > 1e-12 and gained > 0.0 and c_dbl - c_fit < tol:
+        # a deviation that explains next to nothing (a parameter left near nominal) is not judged
+        if abs(values[-1] - x[i]) > 1e-12 and gained > MIN_GAINED * c_fit and c_dbl - c_fit < tol:
             inside = [v for v, c in zip(values[1:-1], row[1:-1]) if c - c_fit < tol]
             out.setdefault(effect, {})[param] = {
                 "bound": "lower" if x[i] > nominal[i] else "upper",
