@@ -198,18 +198,26 @@ class _Scored:
         return "+".join(self.fit.effects)
 
 
-def _compare(cand: _Scored, ref: _Scored, floor: float) -> tuple[bool, str]:
-    """(accepted, why) for ``cand`` against ``ref``: the held-out and BIC rules of the module docstring."""
+def _heldout_failure(cand: _Scored, ref: _Scored, floor: float) -> str:
+    """Why ``cand`` fails the held-out rules against ``ref`` (the gain and the floor margin), or ""."""
     drop = ref.mae - cand.mae
     gain = drop / ref.mae if ref.mae > 0 else 0.0
-    d_bic = cand.bic - ref.bic
     if gain < MIN_HELDOUT_GAIN:
-        return False, f"held-out MAE {ref.mae:.3f} -> {cand.mae:.3f} mrad ({-100 * gain:+.1f} %, needs -15 %)"
+        return f"held-out MAE {ref.mae:.3f} -> {cand.mae:.3f} mrad ({-100 * gain:+.1f} %, needs -15 %)"
     if drop <= FLOOR_MARGIN * floor:
-        return False, f"held-out MAE drops {drop:.3f} mrad, within {FLOOR_MARGIN:g} x the floor {floor:.3f} mrad"
+        return f"held-out MAE drops {drop:.3f} mrad, within {FLOOR_MARGIN:g} x the floor {floor:.3f} mrad"
+    return ""
+
+
+def _compare(cand: _Scored, ref: _Scored, floor: float) -> tuple[bool, str]:
+    """(accepted, why) for ``cand`` against ``ref``: the held-out and BIC rules of the module docstring."""
+    failure = _heldout_failure(cand, ref, floor)
+    if failure:
+        return False, failure
+    d_bic = cand.bic - ref.bic
     if d_bic > -BIC_MARGIN:
         return False, f"training BIC {d_bic:+.1f} (needs < -{BIC_MARGIN:g})"
-    return True, f"held-out MAE {-100 * gain:+.1f} %, training BIC {d_bic:+.1f}"
+    return True, f"held-out MAE {100 * (cand.mae - ref.mae) / ref.mae:+.1f} %, training BIC {d_bic:+.1f}"
 
 
 def _candidate_row(s: _Scored, base: _Scored, accepted: bool, why: str) -> dict:
@@ -271,12 +279,6 @@ def _refine(
     return (refined, refined_why) if ok else (best, why)
 
 
-def _heldout_passes(cand: _Scored, ref: _Scored, floor: float) -> bool:
-    """The held-out rules of :func:`_compare` alone (the gain and the floor margin, not the BIC)."""
-    drop = ref.mae - cand.mae
-    return ref.mae > 0 and drop / ref.mae >= MIN_HELDOUT_GAIN and drop > FLOOR_MARGIN * floor
-
-
 def diagnose_servo(
     recordings: Sequence[Recording],
     holdout_by: str | None = None,
@@ -320,7 +322,7 @@ def diagnose_servo(
         fit = servo_heldout_fit(recordings, (name,), **kw, warm=warm, max_nfev=SCREEN_EVALUATIONS)
         s = _Scored(fit, bic(fit, n_eff))
         ok, why = _compare(s, base, fl)
-        if not ok and _heldout_passes(s, base, fl):  # held out it helps: the screen may have stopped it short
+        if not ok and not _heldout_failure(s, base, fl):  # held out it helps: the screen may have stopped it short
             s, why = _refine(recordings, s, base, kw, n_eff, fl, why)
             ok = s.refined
         rows.append(_candidate_row(s, base, ok, why))
