@@ -50,6 +50,7 @@ SERVO_EFFECTS = (
     "deadzone",
     "coulomb_asymmetry",
 )
+FD_STEP = 3e-3  # forward-difference step, relative to each scaled parameter (at least 0.1 of its scale)
 DELAY_STARTS = (0.002, 0.006, 0.015, 0.03)  # s, the grid a latency fit also starts from (lowest cost first)
 
 
@@ -96,8 +97,12 @@ class _Problem:
         return self._residual(simulate_batch(self.friction, self.runs, [self.values(x)], self.substeps)[0])
 
     def jacobian(self, x: np.ndarray, upper: np.ndarray) -> np.ndarray:
-        """Forward differences, every parameter in one batched run (steps flipped at an upper bound)."""
-        step = 1e-4 * np.maximum(np.abs(x), 0.1)
+        """Forward differences, every parameter in one batched run (steps flipped at an upper bound).
+
+        The step is :data:`FD_STEP` of each scaled parameter: the set-valued friction switches between
+        stick and slip, so a step far smaller sees the switching's noise, not the slope (at 1e-4 a 3.5 ms
+        delay's fit and its baseline both stalled at 2.6e-3 and 3.1e-3 rad^2 against 5.3e-4 and 9.4e-4)."""
+        step = FD_STEP * np.maximum(np.abs(x), 0.1)
         step = np.where(x + step > upper, -step, step)
         sets = [self.values(x)]
         for i in range(x.size):
