@@ -211,8 +211,8 @@ def one_sided_bounds(
     nominal, the others at the fit: at nominal, at :data:`PROFILE_FRACTIONS` of d, and at 2 d (clipped
     to the bounds). When d gained at least :data:`MIN_GAINED` of the fit's cost and 2 d costs less than
     :data:`SATURATION_FRACTION` of what d gained, any value beyond the fit predicts the same: the value is
-    bounded from one side only, by the point nearest
-    nominal that is still within that fraction of the fit's cost (a lower bound for a deviation upwards).
+    bounded from one side only, by the point nearest nominal that is still within that fraction of the
+    fit's cost (a lower bound for a deviation upwards).
     Returns ``{effect: {param: {"bound": "lower"|"upper", "value", "cost_nominal", "cost_fit", "cost_doubled"}}}``.
     """
     effects = fit.effects

@@ -61,7 +61,7 @@ SLOW_SPEED = 0.5  # rad/s, the angle's scatter is measured below this speed (sam
 MOVING_SPEED = 0.05  # rad/s, a sample counts as moving above this speed
 MIN_REVERSALS = 4  # reversals under torque the stribeck test needs
 MIN_BACKDRIVEN = 50  # samples with the voltage opposing the motion the load tests need
-MIN_MOVING_UNDER_TORQUE = 100  # moving samples with torque enabled the latency test needs
+MIN_MOVING_UNDER_TORQUE = 100  # moving samples with torque enabled the latency and dead-band tests need
 UNITS = {"kt": "N m/A", "R": "ohm", "J": "kg m^2", "Dc": "N m", "Dv": "N m s/rad"}
 
 

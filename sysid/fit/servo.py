@@ -329,7 +329,7 @@ def fit_servo_recordings(
     t0 = time.perf_counter()
     full = _Problem(friction, runs, every, free, dict(known), scale, substeps)
     starts = delay_starts(start, free) + ([{**start, **warm}] if warm else [])
-    values, info = full.solve(_ranked(full, starts)[0][1])
+    values, info = full.solve(_ranked(full, starts)[0][1] if len(starts) > 1 else start)
     if not info["success"] and note:
         note(f"servo fit: the solver stopped at its evaluation limit ({info['iterations']}) before converging")
     if not all(math.isfinite(v) for v in values.values()):
