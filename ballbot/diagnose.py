@@ -176,11 +176,8 @@ def run_servo(args: argparse.Namespace, recordings: list) -> int:
     from sysid.errors import FitError
     from sysid.provenance import provenance
 
-    for option in ("fit", "plots"):
-        if getattr(args, option):
-            raise FitError(
-                f"--{option.replace('_', '-')} does not apply to servo logs (the servo diagnosis is closed loop)"
-            )
+    if args.fit:
+        raise FitError("--fit does not apply to servo logs (the servo diagnosis is closed loop)")
     report = diagnose_servo(recordings, args.holdout_by, args.holdout_value, note=lambda m: warn("ballbot diagnose", m))
     from model_gen.servo_replay import mujoco_replay
 
@@ -197,6 +194,11 @@ def run_servo(args: argparse.Namespace, recordings: list) -> int:
         },
     )
     print(format_servo_report(report))
+    if args.plots:
+        from sysid.fit.servo_plots import servo_diagnosis_plots
+
+        paths = servo_diagnosis_plots(report, recordings, args.plots)
+        print("plots: " + ", ".join(str(p) for p in paths))
     _write_json(report, args.json)
     return 0
 

@@ -1,4 +1,5 @@
-"""The dispatcher: lazy subcommand imports (the motor side never loads the RL stack), the command table's order."""
+"""The dispatcher: lazy subcommand imports (the motor side never loads the RL stack), the command table's order;
+``--plots`` on servo logs through ``ballbot fit`` and ``ballbot diagnose``."""
 
 from __future__ import annotations
 
@@ -50,3 +51,32 @@ def test_unknown_command_is_one_line_and_exit_2(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "invalid choice" in err[0]
+
+
+def test_fit_and_diagnose_plots_of_servo_logs(tmp_path, capsys, monkeypatch):
+    """Two short emulated servo logs (kp 8 and 32): both commands write their PNGs and say where."""
+    from functools import partial
+
+    import sysid.diagnosis.servo
+    from sysid.experiment.servo import emulated_servo_log
+    from sysid.recording.bam_json import write_bam_json
+
+    paths = []
+    for kp in (8.0, 32.0):
+        rec, load = emulated_servo_log("mx64", kp, "lift_and_drop", seed=0, firmware_hz=250.0, duration=3.0)
+        paths.append(str(write_bam_json(tmp_path / f"mx64_kp{kp:g}.json", rec, load)))
+    # the baseline alone: the candidates' screen is the diagnosis' own tests' business, and slow
+    monkeypatch.setattr(
+        sysid.diagnosis.servo, "diagnose_servo", partial(sysid.diagnosis.servo.diagnose_servo, effects=())
+    )
+    for argv, names in (
+        (["fit", *paths, "--holdout-by", "kp"], ["fit_motor1_position.png", "fit_motor1_position_error.png"]),
+        (["diagnose", *paths], ["servo_diagnosis_position.png", "servo_diagnosis_position_error.png"]),
+    ):
+        out = tmp_path / argv[0]
+        assert main([*argv, "--plots", str(out)]) == 0
+        printed = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("plots: ")]
+        assert printed == ["plots: " + ", ".join(str(out / n) for n in names)], printed
+        for name in names:
+            data = (out / name).read_bytes()
+            assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name

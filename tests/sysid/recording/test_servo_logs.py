@@ -184,10 +184,10 @@ def test_malformed_json_is_one_line(capsys, tmp_path, text, needle):
 
 def test_a_good_servo_log_goes_to_the_servo_diagnosis(capsys, tmp_path, servo_log):
     path = write_bam_json(tmp_path / "good.json", *servo_log)
-    code = main(["diagnose", str(path), "--plots", str(tmp_path / "plots")])
+    code = main(["diagnose", str(path), "--fit", str(tmp_path / "fit.json")])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1, err
-    assert "--plots does not apply to servo logs" in err
+    assert "--fit does not apply to servo logs" in err
 
 
 def test_csv_servo_columns_are_checked(tmp_path, servo_log):
