@@ -16,7 +16,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "recordings", nargs="+", metavar="RECORDING", help="CSV, MCAP or BAM JSON recording(s), one or more motors"
     )
     p.add_argument("--json", metavar="OUT", help="write the fit report (JSON) here")
-    p.add_argument("--plots", metavar="DIR", help="write PNG plots (velocity, residual, friction curve) here")
+    p.add_argument(
+        "--plots",
+        metavar="DIR",
+        help="write PNG plots here (velocity, residual, friction curve; servo logs: angle and angle error)",
+    )
     p.add_argument("--motor", help="fit only this motor id (default: every motor, one fit each)")
     p.add_argument(
         "--holdout",
@@ -40,7 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="",
         metavar="NAME[,NAME]",
         help="servo logs: effects on top of the Coulomb-viscous baseline (stribeck, load_dependent_friction, "
-        "backdrive_asymmetry, latency, deadzone, coulomb_asymmetry)",
+        "backdrive_asymmetry, latency, deadzone, coulomb_asymmetry, lugre, cogging, friction_drift, "
+        "position_dependent_friction)",
     )
 
 
@@ -70,11 +75,12 @@ def run(args: argparse.Namespace) -> int:
     if args.plots:
         from sysid.fit.electrical import model_for
         from sysid.fit.plots import fit_plots
+        from sysid.fit.servo_plots import servo_fit_plots
 
         for motor, (result, _) in results.items():
-            if result.metrics.get("output") == "q":
-                print(f"plots: skipped for motor {motor} (servo fit: position plots not supported yet)")
-                continue
-            paths = fit_plots(result, model_for(result.model), args.plots, prefix=f"fit_motor{motor}")
+            if result.metrics.get("output") == "q":  # a servo fit: measured vs simulated angle
+                paths = servo_fit_plots(result, args.plots, prefix=f"fit_motor{motor}")
+            else:
+                paths = fit_plots(result, model_for(result.model), args.plots, prefix=f"fit_motor{motor}")
             print("plots: " + ", ".join(str(p) for p in paths))
     return 0

@@ -4,9 +4,11 @@ The rig is :func:`model_gen.bench_rig.build_pendulum_spec` (the arm's mass, leng
 bodies, gravity the rig's); the identified model goes in through the mapping table
 (:func:`model_gen.mjcf_mapping.apply_model`, ``coulomb_viscous+dc_motor[+effect]``): the joint's
 armature is the motor-side J, frictionloss Dc, damping Dv, and the actuator MuJoCo's native
-``dcmotor`` with ``input="voltage"`` (torque kt/R*(V - kt*qd)). Effects without a native element are
-left out of the MJCF (the MuJoCo replay is then the model without them; a Coulomb asymmetry as its mean
-frictionloss) and named in ``not_native``:
+``dcmotor`` with ``input="voltage"`` (torque kt/R*(V - kt*qd)); LuGre and cogging are the dcmotor's own
+elements. Effects without a native element are left out of the MJCF (the MuJoCo replay is then the model
+without them; a Coulomb asymmetry as its mean frictionloss, a friction drift as Dc at the held-out samples'
+mean time, a position-dependent friction as Dc plus its offset averaged over their angles) and named in
+``not_native``:
 the table's approximations are made for a torque-commanded motor (``load_dependent_friction``'s
 gear x (1 - Kl) would also scale a dcmotor's back-EMF).
 
@@ -109,11 +111,22 @@ def _mae(pairs: Sequence[tuple[np.ndarray, ServoRun, np.ndarray]]) -> float:
     return 1000.0 * float(np.mean(err))
 
 
-def _written_values(values: Mapping[str, float], effects: Sequence[str]) -> dict[str, float]:
-    """The values the MJCF is written with: a Coulomb asymmetry (not native) as its mean frictionloss."""
+def _written_values(
+    values: Mapping[str, float], effects: Sequence[str], pairs: Sequence[tuple[ServoRun, np.ndarray]]
+) -> dict[str, float]:
+    """The values the MJCF is written with: effects that are not native folded into a constant frictionloss Dc
+    [N m] at the held-out samples' operating point (a Coulomb asymmetry as its mean; a friction drift at the
+    scored samples' mean time; a position-dependent friction's offset averaged over their angles)."""
     out = dict(values)
     if "coulomb_asymmetry" in effects:
         out["Dc"] = 0.5 * (float(values["Dc_pos"]) + float(values["Dc_neg"]))
+    t = np.concatenate([run.t[m] for run, m in pairs])
+    q = np.concatenate([run.q[m] for run, m in pairs])
+    if "friction_drift" in effects:
+        out["Dc"] = max(float(out["Dc"]) + float(values["Dc_rate"]) * float(np.mean(t)), 0.0)
+    if "position_dependent_friction" in effects:
+        profile = effect_by_name("position_dependent_friction")
+        out["Dc"] = max(float(out["Dc"]) + float(np.mean(profile.offset(values, q, np))), 0.0)
     return out
 
 
@@ -138,7 +151,7 @@ def mujoco_replay(
         effects = model_name.split("+")[2:]
         native = [e for e in effects if EFFECTS[e].native]
         written_model = "+".join(["coulomb_viscous", "dc_motor", *native])
-        mjcf_values = _written_values(values, effects)
+        mjcf_values = _written_values(values, effects, pairs)
         spec, notes, timestep = servo_rig_spec(first, written_model, mjcf_values, pairs[0][0].h)
         model = spec.compile()
         mj = [(replay_servo(model, run), run, m) for run, m in pairs]

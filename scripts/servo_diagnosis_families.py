@@ -1,7 +1,8 @@
 """Servo diagnosis on families of emulated servo + pendulum logs (python scripts/servo_diagnosis_families.py).
 
 For every case (no concealed effect, then each servo candidate: stribeck, load_dependent_friction,
-backdrive_asymmetry, latency of 2-10 ms, deadzone, coulomb_asymmetry) and seed, the servo's
+backdrive_asymmetry, latency of 2-10 ms, deadzone, coulomb_asymmetry, lugre, cogging, friction_drift,
+position_dependent_friction) and seed, the servo's
 friction, motor, pendulum mass and the concealed effect's size are drawn from ranges (not the
 tests' values), the BAM trajectories are run at each firmware kp
 (sysid.experiment.servo.emulated_servo_log), and ``diagnose_servo`` (held out by kp, the lowest)
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 
@@ -20,7 +22,8 @@ import numpy as np
 
 from sysid.diagnosis.servo import diagnose_servo
 from sysid.experiment.servo import emulated_servo_log
-from sysid.fit.servo import SERVO_EFFECTS
+from sysid.fit.servo import KNOT_MIN_SAMPLES, SERVO_EFFECTS, knot_samples
+from tribology import PositionDependentFriction
 from tribology.rig import BenchRig
 
 CASES = ("none", *SERVO_EFFECTS)
@@ -44,7 +47,42 @@ def draw(case: str, rng: np.random.Generator) -> tuple[dict, dict, dict, float]:
     elif case == "coulomb_asymmetry":
         ratio = rng.uniform(1.3, 1.8) ** rng.choice([-1.0, 1.0])
         effects = {"coulomb_asymmetry": {"Dc_pos": friction["Dc"] * ratio, "Dc_neg": friction["Dc"]}}
+    elif case == "lugre":
+        fs = friction["Dc"] * rng.uniform(1.8, 2.5)
+        effects = {"lugre": {"sigma0": rng.uniform(30.0, 150.0), "Fs": fs, "vs": rng.uniform(0.2, 0.6)}}
+    elif case == "cogging":
+        amplitude = friction["Dc"] * rng.uniform(0.4, 0.8)
+        harmonic = float(rng.integers(4, 25))
+        effects = {"cogging": {"amplitude": amplitude, "harmonic": harmonic, "phase": rng.uniform(-math.pi, math.pi)}}
+    elif case == "friction_drift":
+        effects = {"friction_drift": {"Dc_rate": friction["Dc"] * rng.uniform(0.1, 0.2) * rng.choice([-1.0, 1.0])}}
+    elif case == "position_dependent_friction":
+        phase, cycles = rng.uniform(0.0, 2.0 * math.pi), rng.integers(1, 4)
+        depth = friction["Dc"] * rng.uniform(0.4, 0.7)
+        effects = {
+            "position_dependent_friction": {
+                f"dDc_{i}": depth * math.sin(2.0 * math.pi * cycles * i / 12 + phase) for i in range(12)
+            }
+        }
     return friction, motor, effects, rng.uniform(0.3, 0.8)
+
+
+def param_errors(found: dict, truth: dict, recs: list) -> dict:
+    """Relative error of each named parameter; a cogging phase's error in rad; a knot profile's as one figure.
+
+    The profile error is the RMS of the fitted minus the true knot offsets over the knots the swing reaches
+    (the fit holds one of them at 0: the difference is taken up to a constant), over the RMS of the true
+    offsets' spread there."""
+    if "dDc_0" in truth:
+        reached = knot_samples(PositionDependentFriction(), recs) >= KNOT_MIN_SAMPLES
+        keys = [f"dDc_{i}" for i in np.flatnonzero(reached)]
+        diff = np.array([found[k] - truth[k] for k in keys])
+        size = np.array([truth[k] for k in keys])
+        return {"profile": float(np.std(diff) / max(float(np.std(size)), 1e-12))}
+    out = {k: found[k] / v - 1.0 for k, v in truth.items() if k != "phase"}
+    if "phase" in truth:
+        out["phase_rad"] = float(math.remainder(found["phase"] - truth["phase"], 2.0 * math.pi))
+    return out
 
 
 def run_case(case: str, seed: int, args: argparse.Namespace) -> dict:
@@ -71,7 +109,7 @@ def run_case(case: str, seed: int, args: argparse.Namespace) -> dict:
     found = r["findings"] + r["partial"]
     first = found[0] if found else None
     truth = next(iter(effects.values()), {})
-    errors = {k: first["params"][k] / v - 1.0 for k, v in truth.items()} if first and first["effect"] in effects else {}
+    errors = param_errors(first["params"], truth, recs) if first and first["effect"] in effects else {}
     named = first["effect"] if first else "-"
     return {
         "case": case,
@@ -112,7 +150,13 @@ def main(argv: list[str] | None = None) -> None:
         for seed in range(args.seeds):
             row = run_case(case, seed, args)
             rows.append(row)
-            err = ", ".join(f"{k} {100 * v:+.1f} %" for k, v in row["param_error"].items()) or "-"
+            err = (
+                ", ".join(
+                    f"{k} {v:+.3f}" if k == "phase_rad" else f"{k} {100 * v:+.1f} %"
+                    for k, v in row["param_error"].items()
+                )
+                or "-"
+            )
             c = row["candidates"]
             cand = " / ".join(f"{c[n]:.3f}" if n in c else "-" for n in SERVO_EFFECTS)
             print(

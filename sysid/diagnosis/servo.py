@@ -11,7 +11,12 @@ Built on the closed-loop servo fit (:mod:`sysid.fit.servo`). Pipeline (:func:`di
    ``load_dependent_friction`` and ``backdrive_asymmetry`` need a load the motor holds and that
    back-drives it (a pendulum's gravity: samples where the firmware's voltage opposes the motion);
    ``latency`` (a delay between the firmware's voltage and the torque) and ``deadzone`` (a dead band
-   on the drive torque) need motion under torque; ``coulomb_asymmetry`` needs motion both ways.
+   on the drive torque) need motion under torque; ``coulomb_asymmetry`` needs motion both ways;
+   ``lugre`` (bristle pre-sliding) needs reversals as ``stribeck`` does; ``friction_drift`` (Dc
+   changing with the time from a run's start) needs motion spread over 2 s of a run; ``cogging``
+   (a torque periodic in the output angle, its harmonic from the equation error and held) needs
+   two cycles within the swing; ``position_dependent_friction`` (Dc over 12 angle knots, those the
+   swing does not reach held at 0, as is the most visited one) needs four knots reached.
 3. Baseline (Coulomb + viscous + DC motor) and each testable candidate are fitted on the training
    part alone and scored on the held-out part (mean absolute angle error, mrad).
 4. A candidate is accepted only if it (a) cuts the held-out MAE by at least
@@ -45,10 +50,20 @@ from scipy.signal import savgol_filter
 
 from sysid.diagnosis.thresholds import BIC_MARGIN
 from sysid.errors import FitError
-from sysid.fit.servo import SERVO_EFFECTS, HeldoutFit, fit_servo_recordings, is_servo, servo_heldout_fit
+from sysid.fit.servo import (
+    COGGING_HARMONICS,
+    KNOT_MIN_SAMPLES,
+    SERVO_EFFECTS,
+    HeldoutFit,
+    cogging_harmonics,
+    fit_servo_recordings,
+    is_servo,
+    knot_samples,
+    servo_heldout_fit,
+)
 from sysid.fit.servo_sim import ServoRun, servo_run
 from sysid.recording.base import Recording
-from tribology import effect_by_name
+from tribology import PositionDependentFriction, effect_by_name
 from tribology.servo import servo_family
 
 SCHEMA = "ballbot-sysid/servo-diagnosis/1"
@@ -61,7 +76,9 @@ SLOW_SPEED = 0.5  # rad/s, the angle's scatter is measured below this speed (sam
 MOVING_SPEED = 0.05  # rad/s, a sample counts as moving above this speed
 MIN_REVERSALS = 4  # reversals under torque the stribeck test needs
 MIN_BACKDRIVEN = 50  # samples with the voltage opposing the motion the load tests need
-MIN_MOVING_UNDER_TORQUE = 100  # moving samples with torque enabled the latency and dead-band tests need
+MIN_MOVING_UNDER_TORQUE = 100  # moving samples with torque enabled the command-path, drift and cogging tests need
+MIN_DRIFT_SPAN = 2.0  # s, time between a recording's first and last moving sample the friction drift test needs
+MIN_KNOTS = 4  # position-dependent friction knots reached the test needs (one is the profile's held reference)
 UNITS = {"kt": "N m/A", "R": "ohm", "J": "kg m^2", "Dc": "N m", "Dv": "N m s/rad"}
 
 
@@ -99,6 +116,8 @@ def measurement_floor(recordings: Sequence[Recording]) -> dict:
 def coverage(recordings: Sequence[Recording], runs: Sequence[ServoRun]) -> dict:
     """Facts about the excitation: moving samples, reversals under torque, back-driven samples, free fall, gravity."""
     moving = reversals = backdriven = driving = free = under_torque = forward = back = 0
+    span_s, span_rad = 0.0, 0.0
+    harmonics = cogging_harmonics(recordings)
     for rec in recordings:
         qd = savgol_filter(rec.qd, 15, 2) if rec.n >= 15 else np.asarray(rec.qd, float)
         on = np.asarray(rec.torque_enable) > 0.5
@@ -114,6 +133,9 @@ def coverage(recordings: Sequence[Recording], runs: Sequence[ServoRun]) -> dict:
         under_torque += int(np.sum(mv & on))
         forward += int(np.sum(mv & (qd > 0)))
         back += int(np.sum(mv & (qd < 0)))
+        if np.any(mv):
+            span_s = max(span_s, float(np.ptp(rec.t[mv])))
+            span_rad = max(span_rad, float(np.ptp(np.asarray(rec.q, float)[mv])))
     return {
         "moving_samples": moving,
         "reversals_under_torque": reversals,
@@ -123,6 +145,12 @@ def coverage(recordings: Sequence[Recording], runs: Sequence[ServoRun]) -> dict:
         "moving_under_torque_samples": under_torque,
         "moving_pos_samples": forward,
         "moving_neg_samples": back,
+        "moving_span_s": span_s,
+        "moving_angle_span_rad": span_rad,
+        "cogging_harmonics": [harmonics[0], harmonics[-1]] if harmonics else [],
+        "friction_knots_reached": int(
+            np.sum(knot_samples(PositionDependentFriction(), recordings) >= KNOT_MIN_SAMPLES)
+        ),
         "gravity_load": any(r.gravity_moment > 0 for r in runs),
         "kp_values": sorted({r.kp for r in runs}),
         "trajectories": sorted({r.trajectory for r in runs if r.trajectory}),
@@ -131,16 +159,34 @@ def coverage(recordings: Sequence[Recording], runs: Sequence[ServoRun]) -> dict:
 
 def untestable_reason(effect: str, cov: dict) -> str:
     """Why the logs cannot test ``effect`` and what excitation would (empty when they can)."""
-    if effect == "stribeck" and cov["reversals_under_torque"] < MIN_REVERSALS:
+    if effect in ("stribeck", "lugre") and cov["reversals_under_torque"] < MIN_REVERSALS:
         return (
             f"the servo reverses only {cov['reversals_under_torque']} time(s) under torque: no passages through low "
-            "speed to see friction fall from breakaway; record a goal that reverses (sin_sin, up_and_down)"
+            "speed to see friction fall from breakaway (or the bristles' pre-sliding at rest); record a goal that "
+            "reverses (sin_sin, up_and_down)"
         )
-    if effect in ("latency", "deadzone") and cov["moving_under_torque_samples"] < MIN_MOVING_UNDER_TORQUE:
+    moving_effects = ("latency", "deadzone", "friction_drift", "cogging")
+    if effect in moving_effects and cov["moving_under_torque_samples"] < MIN_MOVING_UNDER_TORQUE:
         return (
             f"the servo moves under torque in only {cov['moving_under_torque_samples']} sample(s) (need "
-            f"{MIN_MOVING_UNDER_TORQUE}): the firmware's command path shows only while it drives a motion; record "
-            "a goal that moves (sin_sin, up_and_down, lift_and_drop)"
+            f"{MIN_MOVING_UNDER_TORQUE}): the firmware's command path and the friction's course show only while it "
+            "drives a motion; record a goal that moves (sin_sin, up_and_down, lift_and_drop)"
+        )
+    if effect == "friction_drift" and cov["moving_span_s"] < MIN_DRIFT_SPAN:
+        return (
+            f"the servo moves over only {cov['moving_span_s']:.1f} s of a recording (need {MIN_DRIFT_SPAN:g} s): a "
+            "drift of friction with time needs motion early and late in a run; record longer runs"
+        )
+    if effect == "cogging" and not cov["cogging_harmonics"]:
+        return (
+            f"the servo moves over {cov['moving_angle_span_rad']:.2f} rad only: an angle-periodic torque needs two "
+            f"cycles within the span (up to {COGGING_HARMONICS[-1]} per revolution); record a goal with a wider swing"
+        )
+    if effect == "position_dependent_friction" and cov["friction_knots_reached"] < MIN_KNOTS:
+        return (
+            f"the servo moves past {cov['friction_knots_reached']} friction knot(s) of "
+            f"{PositionDependentFriction().knots} (need {MIN_KNOTS}, {KNOT_MIN_SAMPLES} moving samples within reach "
+            "of each): friction that varies with the angle needs a swing over several knots; record a wider swing"
         )
     if effect == "coulomb_asymmetry" and min(cov["moving_pos_samples"], cov["moving_neg_samples"]) < MIN_BACKDRIVEN:
         return (
@@ -218,6 +264,11 @@ def _compare(cand: _Scored, ref: _Scored, floor: float) -> tuple[bool, str]:
     if d_bic > -BIC_MARGIN:
         return False, f"training BIC {d_bic:+.1f} (needs < -{BIC_MARGIN:g})"
     return True, f"held-out MAE {100 * (cand.mae - ref.mae) / ref.mae:+.1f} %, training BIC {d_bic:+.1f}"
+
+
+def _conflict(a: str, b: str) -> bool:
+    """True when effects ``a`` and ``b`` cannot be composed (LuGre has its own friction law)."""
+    return b in effect_by_name(a).conflicts or a in effect_by_name(b).conflicts
 
 
 def _candidate_row(s: _Scored, base: _Scored, accepted: bool, why: str) -> dict:
@@ -341,7 +392,7 @@ def diagnose_servo(
         if final.mae > EXPLAINED_FLOOR * fl:
             pairs = []
             for name in testable:
-                if name == best.fit.effects[0]:
+                if name == best.fit.effects[0] or _conflict(best.fit.effects[0], name):
                     continue
                 pair = (best.fit.effects[0], name)
                 best_values = dict(best.fit.heldout["train_params"])

@@ -33,7 +33,15 @@ from sysid.fit.problem import FitResult, ParamEstimate, robust_covariance
 from sysid.fit.servo_sim import ServoRun, servo_run, simulate_batch
 from sysid.recording.base import Recording
 from sysid.recording.voltage import input_kind, known_values
-from tribology import ComposedModel, CoulombViscous, DCMotor, Parameter, RotorModel, effect_by_name
+from tribology import (
+    ComposedModel,
+    CoulombViscous,
+    DCMotor,
+    Parameter,
+    PositionDependentFriction,
+    RotorModel,
+    effect_by_name,
+)
 from tribology.servo import servo_family
 
 HOLDOUT_BY = ("kp", "trajectory")
@@ -49,9 +57,15 @@ SERVO_EFFECTS = (
     "latency",
     "deadzone",
     "coulomb_asymmetry",
+    "lugre",
+    "cogging",
+    "friction_drift",
+    "position_dependent_friction",
 )
 FD_STEP = 3e-3  # forward-difference step, relative to each scaled parameter (at least 0.1 of its scale)
 DELAY_STARTS = (0.002, 0.006, 0.015, 0.03)  # s, the grid a latency fit also starts from (lowest cost first)
+COGGING_HARMONICS = range(1, 65)  # cycles per output revolution the cogging start searches (two cycles covered)
+KNOT_MIN_SAMPLES = 50  # moving samples within a friction knot's reach (one knot spacing) for it to be fitted
 
 
 def is_servo(recordings: Sequence[Recording]) -> bool:
@@ -67,6 +81,10 @@ def servo_models(effects: Sequence[str] = ()) -> tuple[RotorModel, ComposedModel
     for name in effects:
         if name not in SERVO_EFFECTS:
             raise FitError(f"effect {name!r} is not available in a servo fit; choose from {', '.join(SERVO_EFFECTS)}")
+    for a in effects:
+        clash = [b for b in effects if b in effect_by_name(a).conflicts]
+        if clash:
+            raise FitError(f"effect {a!r} has its own friction law and cannot be combined with {', '.join(clash)}")
     try:
         friction = ComposedModel([effect_by_name(n) for n in effects])
         reported = ComposedModel([DCMotor(), *(effect_by_name(n) for n in effects)])
@@ -159,6 +177,18 @@ def _known(recordings: Sequence[Recording]) -> dict[str, float]:
 STRIBECK_GRID = np.geomspace(0.05, 5.0, 15)  # rad/s, Stribeck velocities tried by the equation-error start
 
 
+def _moving_speed(rec: Recording) -> np.ndarray:
+    """The measured speed smoothed over 15 samples [rad/s] (the raw one for a short log)."""
+    return savgol_filter(rec.qd, 15, 2) if rec.n >= 15 else np.asarray(rec.qd, float)
+
+
+def cogging_harmonics(recordings: Sequence[Recording]) -> list[int]:
+    """Harmonics of :data:`COGGING_HARMONICS` with two cycles or more within the angle span the servo moves over."""
+    spans = [float(np.ptp(r.q[np.abs(_moving_speed(r)) > 0.05])) for r in recordings if r.n >= 15]
+    span = max([s for s in spans if math.isfinite(s)], default=0.0)
+    return [n for n in COGGING_HARMONICS if n * span >= 2.0 * 2.0 * math.pi]
+
+
 def equation_error_start(
     recordings: Sequence[Recording], runs: Sequence[ServoRun], effects: Sequence[str] = ()
 ) -> dict[str, float] | None:
@@ -168,17 +198,19 @@ def equation_error_start(
     measured speed and its smoothed derivative, on moving samples:
 
         J*qdd - (kt/R)*V + (kt^2/R)*c*qd + Dv*qd + Dc*sign(qd) [+ (Ds - Dc)*exp(-(qd/ws)^2)*sign(qd)]
-              [+ Kl*(kt/R)*|V|*sign(qd)] [+ Db*[V*qd < 0]*sign(qd)] = -J_rig*qdd - m_eff*g*l*sin(q)
+              [+ Kl*(kt/R)*|V|*sign(qd)] [+ Db*[V*qd < 0]*sign(qd)] [+ Dc_rate*t*sign(qd)]
+              [- a*sin(n*q) - b*cos(n*q)] = -J_rig*qdd - m_eff*g*l*sin(q)
 
-    is linear in (J, kt/R, kt^2/R, Dv, Dc, Ds - Dc, Kl*kt/R, Db) for a given Stribeck velocity ws, which
-    is taken from :data:`STRIBECK_GRID` by the smallest residual; ``c`` is 1 while current flows.
+    is linear in (J, kt/R, kt^2/R, Dv, Dc, Ds - Dc, Kl*kt/R, Db, Dc_rate, a, b) for a given Stribeck
+    velocity ws and cogging harmonic n, taken from :data:`STRIBECK_GRID` and :func:`cogging_harmonics`
+    by the smallest residual; ``c`` is 1 while current flows, ``t`` the time from the recording's start.
     A starting point only: the Coulomb term's sign near rest and the differentiated noise bias it.
     """
     cols, rhs = [], []
     for rec, run in zip(recordings, runs):
         if rec.n < 31:
             continue
-        qd = savgol_filter(rec.qd, 15, 2)
+        qd = _moving_speed(rec)
         qdd = savgol_filter(np.gradient(qd, rec.t), 15, 2)
         c = np.where(np.asarray(rec.torque_enable) > 0.5, 1.0, 1.0 if run.brakes else 0.0)
         moving = np.abs(qd) > 0.05
@@ -187,21 +219,28 @@ def equation_error_start(
             base.append(np.abs(rec.tau_cmd) * np.sign(qd))
         if "backdrive_asymmetry" in effects:
             base.append((rec.tau_cmd * np.sign(qd) < 0.0) * np.sign(qd))
-        cols.append((np.column_stack(base)[moving], qd[moving]))
+        if "friction_drift" in effects:
+            base.append((rec.t - rec.t[0]) * np.sign(qd))
+        cols.append((np.column_stack(base)[moving], qd[moving], np.asarray(rec.q, float)[moving]))
         rhs.append((-run.rig_inertia * qdd - run.gravity_moment * np.sin(rec.q))[moving])
     if not cols:
         return None
-    A, v, b = np.vstack([a for a, _ in cols]), np.concatenate([x for _, x in cols]), np.concatenate(rhs)
+    A, b = np.vstack([a for a, _, _ in cols]), np.concatenate(rhs)
+    v, q = np.concatenate([x for _, x, _ in cols]), np.concatenate([x for _, _, x in cols])
     if A.shape[0] < 50 or not np.all(np.isfinite(A)) or not np.all(np.isfinite(b)):
         return None
-    best: tuple[float, np.ndarray, float] | None = None
+    harmonics = cogging_harmonics(recordings) if "cogging" in effects else [None]
+    best: tuple[float, np.ndarray, float | None, int | None] | None = None
     for ws in STRIBECK_GRID if "stribeck" in effects else [None]:
-        M = A if ws is None else np.column_stack([A, np.exp(-((v / ws) ** 2)) * np.sign(v)])
-        sol, *_ = np.linalg.lstsq(M, b, rcond=None)
-        cost = float(np.sum((M @ sol - b) ** 2))
-        if best is None or cost < best[0]:
-            best = (cost, sol, ws)
-    _, sol, ws = best
+        for n in harmonics or [None]:
+            extra = [] if ws is None else [np.exp(-((v / ws) ** 2)) * np.sign(v)]
+            extra += [] if n is None else [-np.sin(n * q), -np.cos(n * q)]
+            M = np.column_stack([A, *extra])
+            sol, *_ = np.linalg.lstsq(M, b, rcond=None)
+            cost = float(np.sum((M @ sol - b) ** 2))
+            if best is None or cost < best[0]:
+                best = (cost, sol, ws, n)
+    _, sol, ws, n = best
     J, gain, emf, Dv, Dc = (float(x) for x in sol[:5])
     if not (J > 0 and gain > 0 and emf > 0):
         return None
@@ -214,9 +253,45 @@ def equation_error_start(
     if "backdrive_asymmetry" in effects:
         out["Db"] = float(sol[k])
         k += 1
+    if "friction_drift" in effects:
+        out["Dc_rate"] = float(sol[k])
+        k += 1
     if ws is not None:
         out.update({"Ds": Dc + float(sol[k]), "ws": float(ws)})
+        k += 1
+    if n is not None:
+        a, c = float(sol[k]), float(sol[k + 1])
+        out.update({"amplitude": math.hypot(a, c), "harmonic": float(n), "phase": math.atan2(c, a)})
     return out
+
+
+def knot_samples(effect: PositionDependentFriction, recordings: Sequence[Recording]) -> np.ndarray:
+    """Moving samples within one knot spacing of each friction knot (the samples its value acts on), per knot."""
+    counts = np.zeros(effect.knots, int)
+    for rec in recordings:
+        q = np.asarray(rec.q, float)[np.abs(_moving_speed(rec)) > 0.05]
+        x = q / (2.0 * math.pi) * effect.knots
+        for i in range(effect.knots):
+            d = x - i - effect.knots * np.floor((x - i) / effect.knots + 0.5)
+            counts[i] += int(np.sum(np.abs(d) < 1.0))
+    return counts
+
+
+def held_values(friction: RotorModel, recordings: Sequence[Recording], start: Mapping[str, float]) -> dict[str, float]:
+    """Parameters a servo fit holds instead of fitting: integer ones (a cogging harmonic) at their start, and
+    the position-dependent friction knots with fewer than :data:`KNOT_MIN_SAMPLES` moving samples in reach at 0,
+    as is the most visited knot (the profile's level is Dc's: with every reached knot free it would trade off
+    against Dc)."""
+    held: dict[str, float] = {}
+    for effect in getattr(friction, "effects", ()):
+        for name in getattr(effect, "integer", ()):
+            held[name] = float(round(start[name]))
+        if isinstance(effect, PositionDependentFriction):
+            counts = knot_samples(effect, recordings)
+            for i in range(effect.knots):
+                if counts[i] < KNOT_MIN_SAMPLES or i == int(np.argmax(counts)):
+                    held[f"dDc_{i}"] = 0.0
+    return held
 
 
 def _start(
@@ -232,9 +307,10 @@ def _start(
     start.update(friction.nominal())
     start.update(dict(family.nominal or servo_family("mx64").nominal))
     guess = equation_error_start(recordings, runs, effects) or {}
+    integer = {n for e in getattr(friction, "effects", ()) for n in getattr(e, "integer", ())}
     for name, value in guess.items():
         prm = parameter_of(friction, name)
-        lo = prm.lower * 10 if prm.lower > 0 else 0.0
+        lo = prm.lower * 10 if prm.lower > 0 and name not in integer else prm.lower  # keep clear of a lower bound
         start[name] = float(np.clip(value, lo, prm.upper))
     start.update(known)
     return start
@@ -316,9 +392,10 @@ def fit_servo_recordings(
     if len({servo_family(f).name for f in families}) > 1:
         raise FitError(f"servo recordings of different families ({', '.join(sorted(families))}); fit them separately")
     known = _known(recordings)
-    free = [n for n in reported.parameter_names() if n not in known]
-    scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
     start = _start(friction, recordings, runs, known, effects)
+    fixed = {**known, **held_values(friction, recordings, start)}
+    free = [n for n in reported.parameter_names() if n not in fixed]
+    scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
     every = [np.ones(r.t.size, bool) for r in runs]
     if not any(np.any(r.enable < 0.5) for r in runs) and "kt" in free and "R" in free and note:
         note(
@@ -327,9 +404,10 @@ def fit_servo_recordings(
         )
 
     t0 = time.perf_counter()
-    full = _Problem(friction, runs, every, free, dict(known), scale, substeps)
+    full = _Problem(friction, runs, every, free, dict(fixed), scale, substeps)
     starts = delay_starts(start, free) + ([{**start, **warm}] if warm else [])
     values, info = full.solve(_ranked(full, starts)[0][1] if len(starts) > 1 else start)
+    info["held"] = {n: v for n, v in fixed.items() if n not in known}  # held, not fitted (not from metadata)
     if not info["success"] and note:
         note(f"servo fit: the solver stopped at its evaluation limit ({info['iterations']}) before converging")
     if not all(math.isfinite(v) for v in values.values()):
@@ -355,7 +433,7 @@ def fit_servo_recordings(
         params[name] = ParamEstimate(name, v, std, (v - 1.96 * std, v + 1.96 * std), prm.units)
 
     heldout = _heldout_fit(
-        friction, runs, free, known, scale, substeps, values, holdout_fraction, holdout_by, holdout_value
+        friction, runs, free, fixed, scale, substeps, values, holdout_fraction, holdout_by, holdout_value
     )[0]
     score = _score(sims, runs, every)
     metrics = {
@@ -427,7 +505,7 @@ def _heldout_fit(
     friction: RotorModel,
     runs: list[ServoRun],
     free: list[str],
-    known: dict[str, float],
+    fixed: dict[str, float],
     scale: np.ndarray,
     substeps: int,
     values: Mapping[str, float],
@@ -441,7 +519,7 @@ def _heldout_fit(
     if parts is None:
         return {"fraction": fraction}, np.zeros(0)
     train_runs, train_masks, test_runs, test_masks, out = parts
-    problem = _Problem(friction, train_runs, train_masks, free, dict(known), scale, substeps)
+    problem = _Problem(friction, train_runs, train_masks, free, dict(fixed), scale, substeps)
     train_values, info = problem.solve(values, max_nfev)
     if train_runs is test_runs:  # a time split: the same runs, scored on their tails
         train_sims = test_sims = simulate_batch(friction, train_runs, [train_values], substeps)[0]
@@ -464,7 +542,7 @@ def _start_costs(
     friction: RotorModel,
     runs: list[ServoRun],
     free: list[str],
-    known: dict[str, float],
+    fixed: dict[str, float],
     scale: np.ndarray,
     substeps: int,
     starts: Sequence[Mapping[str, float]],
@@ -476,7 +554,7 @@ def _start_costs(
     parts = _holdout_parts(runs, fraction, by, value)
     if parts is None:
         return [(0.0, dict(st)) for st in starts]
-    return _ranked(_Problem(friction, parts[0], parts[1], free, dict(known), scale, substeps), starts)
+    return _ranked(_Problem(friction, parts[0], parts[1], free, dict(fixed), scale, substeps), starts)
 
 
 def _ranked(problem: _Problem, starts: Sequence[Mapping[str, float]]) -> list[tuple[float, dict[str, float]]]:
@@ -535,18 +613,19 @@ def servo_heldout_fit(
     friction, reported = servo_models(effects)
     runs = [servo_run(r) for r in recordings]
     known = _known(recordings)
-    free = [n for n in reported.parameter_names() if n not in known]
-    scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
     start = _start(friction, recordings, runs, known, effects)
+    fixed = {**known, **held_values(friction, recordings, start)}
+    free = [n for n in reported.parameter_names() if n not in fixed]
+    scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
     split = (holdout_fraction, holdout_by, holdout_value)
     starts = [(0.0, start)]
     candidates = [start, *delay_starts({**start, **warm}, free)] if warm else delay_starts(start, free)
     if len(candidates) > 1:
-        starts = _start_costs(friction, runs, free, known, scale, substeps, candidates, *split)
-    heldout, residual = _heldout_fit(friction, runs, free, known, scale, substeps, starts[0][1], *split, max_nfev)
+        starts = _start_costs(friction, runs, free, fixed, scale, substeps, candidates, *split)
+    heldout, residual = _heldout_fit(friction, runs, free, fixed, scale, substeps, starts[0][1], *split, max_nfev)
     for cost, other in starts[1:]:  # a fit that ends above another start's cost: solve from that start too
         if float(residual @ residual) > cost:
-            alt, alt_residual = _heldout_fit(friction, runs, free, known, scale, substeps, other, *split, max_nfev)
+            alt, alt_residual = _heldout_fit(friction, runs, free, fixed, scale, substeps, other, *split, max_nfev)
             if float(alt_residual @ alt_residual) < float(residual @ residual):
                 heldout, residual = alt, alt_residual
     if "mae_mrad" not in heldout:

@@ -56,7 +56,7 @@ class ServoRun:
     brakes: bool
     rig_inertia: float  # kg m^2
     gravity_moment: float  # N m (0 for a wheel)
-    temp_c: float  # degC, the recording's mean winding temperature
+    temp: np.ndarray  # winding temperature per tick [degC] (25 when the log has none)
     kp: float
     trajectory: str
 
@@ -81,7 +81,7 @@ def servo_run(rec: Recording) -> ServoRun:
     ticks = np.arange(n_ticks) * h
     k = np.clip(np.searchsorted(t, ticks + 1e-6 * h, side="right") - 1, 0, rec.n - 1)
     supply = rec.supply_v if rec.supply_v is not None else np.full(rec.n, float(rec.meta["supply_voltage"]))
-    temp = float(np.mean(rec.temp_c)) if rec.temp_c is not None else 25.0
+    temp = np.asarray(rec.temp_c, float)[k] if rec.temp_c is not None else np.full(n_ticks, 25.0)
     return ServoRun(
         label=where,
         t=t,
@@ -98,7 +98,7 @@ def servo_run(rec: Recording) -> ServoRun:
         brakes=servo.brakes,
         rig_inertia=rig.inertia,
         gravity_moment=rig.gravity_moment if rig.kind == "pendulum" else 0.0,
-        temp_c=temp,
+        temp=temp,
         kp=servo.kp,
         trajectory=str(rec.meta.get("trajectory", "")),
     )
@@ -152,27 +152,24 @@ def simulate_batch(
     """
     if model.min_delay < 0.0:
         raise FitError("a servo fit cannot lead its commands (negative delay); a latency is a delay >= 0")
-    if model.n_extra_states:
-        raise FitError("friction with internal states (lugre) in a servo fit is not supported yet")
     cols = [run for _ in values for run in runs]
     n_sets, n_runs = len(values), len(runs)
     p = {name: np.repeat([float(v[name]) for v in values], n_runs) for name in values[0]}
     n = max(run.n_ticks for run in runs)
     h = np.array([run.h for run in cols])
-    goal, enable, supply = (_stack(cols, a, n) for a in ("goal", "enable", "supply"))
+    goal, enable, supply, temp = (_stack(cols, a, n) for a in ("goal", "enable", "supply", "temp"))
     kp = np.array([run.kp_duty for run in cols])
     kd = np.array([run.kd_duty for run in cols])
     md = np.array([run.max_duty for run in cols])
     brakes = np.array([run.brakes for run in cols], bool)
     moment = np.array([run.gravity_moment for run in cols])
-    temp = np.array([run.temp_c for run in cols])
     gain = p["kt"] / p["R"]
     emf = p["kt"] * gain
     J = p["J"] + np.array([run.rig_inertia for run in cols])
     q = np.array([run.q0 for run in cols])
     qd = np.array([run.qd0 for run in cols])
     hs = h / substeps
-    extra = model.initial_extra()
+    extra = None  # internal friction states (LuGre's bristles), set at the first tick
     delayed = _DelayLine(model, p, h) if model.max_delay > 0.0 else None
     Q = np.empty((n + 1, q.size))
     for j in range(n):
@@ -183,9 +180,11 @@ def simulate_batch(
         source = gain * volts if delayed is None else flows * delayed.push(j, gain * volts)
         tau = model.applied_torque(p, source, NUMPY)
         dyn = {**p, "J": J, "Dv": p["Dv"] + emf * flows}
+        if extra is None:  # bristles at rest holding the first tick's drive, or sliding with the initial speed
+            extra = model.reset_extra(dyn, qd, model.drive_torque(dyn, tau, q, NUMPY) - moment * np.sin(q), NUMPY)
         for _ in range(substeps):
             ext = -moment * np.sin(q + 0.5 * hs * qd)
-            v_new, extra = model.step_state(dyn, qd, extra, q, tau, hs, j * h, temp, NUMPY, external=ext)
+            v_new, extra = model.step_state(dyn, qd, extra, q, tau, hs, j * h, temp[j], NUMPY, external=ext)
             q = q + 0.5 * hs * (qd + v_new)
             qd = v_new
     Q[n] = q

@@ -9,18 +9,21 @@ away from the family's starting values. scripts/servo_diagnosis_families.py runs
 from __future__ import annotations
 
 import json
+import math
 
 import mujoco
+import numpy as np
 import pytest
 
 from ballbot.cli import main
 from model_gen.servo_replay import mujoco_replay
 from sysid.diagnosis.servo import coverage, diagnose_servo, effective_samples, untestable_reason
 from sysid.experiment.servo import emulated_servo_log
-from sysid.fit.servo import SERVO_EFFECTS
+from sysid.fit.servo import KNOT_MIN_SAMPLES, SERVO_EFFECTS, knot_samples
 from sysid.fit.servo_sim import servo_run
 from sysid.provenance import sha256_file
 from sysid.recording.bam_json import write_bam_json
+from tribology import PositionDependentFriction
 from tribology.rig import BenchRig
 
 FRICTION = {"J": 0.004, "Dc": 0.08, "Dv": 0.02}  # kg m^2, N m, N m s/rad
@@ -31,18 +34,32 @@ CONCEALED = {
     "backdrive_asymmetry": {"Db": 0.1},  # N m
     "latency": {"delay": 0.006},  # s, 1.5 firmware ticks
 }
+# friction with a state, or varying with the angle or the time: each screened against the candidates it could be
+# taken for (the whole vocabulary on wider families: scripts/servo_diagnosis_families.py)
+PROFILE = {f"dDc_{i}": 0.05 * math.sin(2.0 * math.pi * 2 * i / 12 + 0.5) for i in range(12)}  # N m
+MORE_CONCEALED = {
+    "lugre": ({"sigma0": 60.0, "Fs": 0.18, "vs": 0.35}, ("stribeck", "lugre", "coulomb_asymmetry")),
+    "cogging": ({"amplitude": 0.05, "harmonic": 9.0, "phase": 0.7}, ("cogging", "position_dependent_friction")),
+    "friction_drift": ({"Dc_rate": 0.012}, ("friction_drift", "load_dependent_friction", "coulomb_asymmetry")),
+    "position_dependent_friction": (PROFILE, ("position_dependent_friction", "cogging", "backdrive_asymmetry")),
+}
 SEEDS = {
     None: (0, 1),
     "stribeck": (2, 3),
     "load_dependent_friction": (4, 5),
     "backdrive_asymmetry": (6, 7),
     "latency": (8, 9),
+    "lugre": (10, 11),
+    "cogging": (12, 13),
+    "friction_drift": (14, 15),
+    "position_dependent_friction": (16, 17),
 }
 REPORT_KEYS = {"verdict", "baseline", "findings", "candidates", "not_tested", "provenance", "holdout", "floor"}
 
 
 def _family(effect: str | None, rig: BenchRig | None = None, trajectories=("lift_and_drop", "sin_sin")):
-    effects = {effect: CONCEALED[effect]} if effect else None
+    values = CONCEALED[effect] if effect in CONCEALED else MORE_CONCEALED[effect][0] if effect else None
+    effects = {effect: values} if effect else None
     kw = {"rig": rig} if rig else {}
     return [
         emulated_servo_log(
@@ -129,6 +146,50 @@ def test_the_concealed_effect_is_named_first_with_its_value(reports, effect):
     assert r["final_model"]["heldout_mae_mrad"] < 1.5 * r["floor"]["mae_mrad"]
 
 
+@pytest.fixture(scope="module")
+def more_families():
+    return {name: [rec for rec, _ in _family(name)] for name in MORE_CONCEALED}
+
+
+@pytest.fixture(scope="module")
+def more_reports(more_families):
+    return {name: diagnose_servo(recs, effects=MORE_CONCEALED[name][1]) for name, recs in more_families.items()}
+
+
+@pytest.mark.parametrize("effect", list(MORE_CONCEALED))
+def test_friction_with_a_state_an_angle_or_a_time_course_is_named_with_its_values(more_reports, more_families, effect):
+    r = more_reports[effect]
+    assert r["verdict"] == "explained", [(c["effect"], c["reason"]) for c in r["candidates"]]
+    first, truth = r["findings"][0], MORE_CONCEALED[effect][0]
+    assert first["effect"] == effect, [f["effect"] for f in r["findings"]]
+    assert first["heldout_mae_mrad_after"] < 0.5 * first["heldout_mae_mrad_before"]
+    assert r["final_model"]["heldout_mae_mrad"] < 1.5 * r["floor"]["mae_mrad"]
+    found = first["params"]
+    if effect == "position_dependent_friction":  # the knots the swing reaches, up to a constant (one is held at 0)
+        reached = knot_samples(PositionDependentFriction(), more_families[effect]) >= KNOT_MIN_SAMPLES
+        keys = [f"dDc_{i}" for i in range(12) if reached[i]]
+        assert 4 <= len(keys) < 12 and [k for k in found if found[k] == 0.0 and k in keys]
+        diff = [found[k] - truth[k] for k in keys]
+        assert np.std(diff) < 0.2 * np.std([truth[k] for k in keys]), (found, truth)
+        return
+    for name, value in truth.items():
+        if name == "phase":
+            assert math.remainder(found[name] - value, 2.0 * math.pi) == pytest.approx(0.0, abs=0.1)
+        else:
+            assert found[name] == pytest.approx(value, rel=0.15), name
+        lo, hi = first["ci95"][name]
+        assert lo <= found[name] <= hi
+
+
+@pytest.mark.parametrize("effect", ["lugre", "cogging"])
+def test_native_friction_findings_replay_in_mujoco(more_families, more_reports, effect):
+    """LuGre and cogging are the dcmotor's own elements: the MuJoCo rig with them beats the baseline's."""
+    replay = mujoco_replay(more_families[effect], more_reports[effect])
+    final, base = replay["final"], replay["baseline"]
+    assert final["mjcf_model"] == f"coulomb_viscous+dc_motor+{effect}" and final["not_native"] == []
+    assert final["heldout_mae_mrad_mujoco"] < 0.5 * base["heldout_mae_mrad_mujoco"], replay
+
+
 def test_a_latency_finding_replays_in_mujoco_as_the_actuator_delay(families, reports):
     """The delay is native (actuator delay on the voltage-input dcmotor): MuJoCo tracks the reference with it."""
     replay = mujoco_replay(families["latency"], reports["latency"])
@@ -150,8 +211,6 @@ def test_a_free_wheel_cannot_test_the_load_laws_and_a_hold_cannot_test_stribeck(
 
 
 def test_effective_samples_shrink_for_a_smooth_residual():
-    import numpy as np
-
     rng = np.random.default_rng(0)
     white = rng.normal(size=4000)
     smooth = np.convolve(white, np.ones(50) / 50, mode="same")
