@@ -578,6 +578,19 @@ def delay_starts(start: Mapping[str, float], free: Sequence[str]) -> list[dict[s
     return [dict(start), *({**start, "delay": d} for d in DELAY_STARTS)]
 
 
+def training_recordings(
+    recordings: Sequence[Recording], runs: Sequence[ServoRun], fraction: float, by: str | None, value: str | None
+) -> list[Recording]:
+    """The recordings a held-out fit trains on: those not at the held-out condition, or each one's head before
+    the held-out tail (all of them when there is no hold-out)."""
+    if by is not None:
+        _, train, _ = holdout_split(runs, by, value)
+        return [recordings[i] for i in train]
+    if 0.0 < fraction < 1.0:
+        return [rec.slice(0, int(np.sum(run.t < (1.0 - fraction) * run.t[-1]))) for rec, run in zip(recordings, runs)]
+    return list(recordings)
+
+
 @dataclass
 class HeldoutFit:
     """A servo model fitted on the training part only and scored on the held-out part."""
@@ -600,8 +613,9 @@ def servo_heldout_fit(
 ) -> HeldoutFit:
     """Fit kt, R, J, Dc, Dv and the ``effects`` on the training part only (no all-data fit, no intervals).
 
-    The hold-out is that of :func:`fit_servo_recordings`. The fit starts from the all-data fit's
-    starting point or from ``warm`` (e.g. the nested baseline's training values with the effect at
+    The hold-out is that of :func:`fit_servo_recordings`. The fit starts from the equation-error start
+    of the training part alone (:func:`training_recordings`; so are the held values: a cogging
+    harmonic, the friction knots reached) or from ``warm`` (e.g. the nested baseline's training values with the effect at
     its null: the baseline itself) completed by it, whichever has the lower training cost; when the
     fit ends above the other start's cost it is solved from there too and the lower kept, so a
     nested model never fits the training part worse than ``warm``. The cheap screen a diagnosis
@@ -613,8 +627,9 @@ def servo_heldout_fit(
     friction, reported = servo_models(effects)
     runs = [servo_run(r) for r in recordings]
     known = _known(recordings)
-    start = _start(friction, recordings, runs, known, effects)
-    fixed = {**known, **held_values(friction, recordings, start)}
+    train = training_recordings(recordings, runs, holdout_fraction, holdout_by, holdout_value)
+    start = _start(friction, train, [servo_run(r) for r in train], known, effects)  # no held-out sample in it
+    fixed = {**known, **held_values(friction, train, start)}
     free = [n for n in reported.parameter_names() if n not in fixed]
     scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
     split = (holdout_fraction, holdout_by, holdout_value)
