@@ -46,6 +46,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="MODEL.xml",
         help="robot MJCF (default: a freshly generated robot, no fit, no virtual joint)",
     )
+    p.add_argument(
+        "--design-model",
+        default=None,
+        metavar="MODEL.xml",
+        help="lqr / lqr-teacher: design the gains on this robot MJCF (e.g. the nominal or the identified model) "
+        "and run the trials on --model (e.g. a twin from ballbot gen --twin-effect); default: design on --model",
+    )
     p.add_argument("--json", default=None, metavar="OUT", help="write the result table (and per-trial summaries)")
     p.add_argument("--markdown", default=None, metavar="OUT.md", help="write the Markdown table")
     p.add_argument("--plot", default=None, metavar="OUT.png", help="trajectory plot of the first few trials")
@@ -69,9 +76,17 @@ def policy_factory(path: Path, task: str, model):
     return controller_factory(path, task, model)
 
 
-def run(args: argparse.Namespace) -> int:
+def _load_model(path: Path, option: str):
+    """The compiled MJCF at ``path``; a one-line BallbotError when MuJoCo cannot load it."""
     import mujoco
 
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise BallbotError(f"{option} {path}: not a MuJoCo model ({str(exc).splitlines()[0]})") from None
+
+
+def run(args: argparse.Namespace) -> int:
     from rl.benchmark.evaluate import default_model, evaluate, lqr_factory, write_outputs
 
     if args.trials < 1:
@@ -82,16 +97,26 @@ def run(args: argparse.Namespace) -> int:
         raise BallbotError(f"--controller {args.controller}: neither 'lqr', 'lqr-teacher' nor an existing policy file")
     t0 = time.perf_counter()
     model_path = default_model(args.model)
-    m = mujoco.MjModel.from_xml_path(str(model_path))
+    m = _load_model(model_path, "--model")
+    design_path, design_m = model_path, m
+    if args.design_model is not None:
+        if args.controller not in ("lqr", "lqr-teacher"):
+            raise BallbotError("--design-model applies to lqr and lqr-teacher (a policy brings its own training model)")
+        if not Path(args.design_model).is_file():
+            raise BallbotError(f"--design-model {args.design_model}: no such file")
+        design_path = Path(args.design_model)
+        design_m = _load_model(design_path, "--design-model")
     if args.controller == "lqr":
-        factory, name, paper = lqr_factory(m, args.q, args.r, model_path), "lqr", "lqr"
+        factory, name, paper = lqr_factory(design_m, args.q, args.r, design_path), "lqr", "lqr"
     elif args.controller == "lqr-teacher":
         from rl.benchmark.evaluate import teacher_factory
 
-        factory = teacher_factory(m, args.task, args.q, args.r, model_path)
+        factory = teacher_factory(design_m, args.task, args.q, args.r, design_path)
         name, paper = "lqr-teacher", "lqr"
     else:
         factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"
+    if design_path != model_path:
+        name = f"{name} designed on {design_path.name}"
     table = evaluate(
         model_path,
         factory,
@@ -108,7 +133,9 @@ def run(args: argparse.Namespace) -> int:
     print(md)
     c = table["cells"][f"{args.task}/{args.level}"]
     print(
-        f"{args.trials} trials, seed {args.seed}, velocity reset {args.velocity_reset}, model {model_path}, "
+        f"{args.trials} trials, seed {args.seed}, velocity reset {args.velocity_reset}, model {model_path}"
+        + (f" (gains designed on {design_path})" if design_path != model_path else "")
+        + ", "
         f"wall {time.perf_counter() - t0:.1f} s "
         f"(trials {c['wall_s']:.1f} s on {table['workers']} workers)"
     )

@@ -53,6 +53,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="simulated seconds used to measure physics steps/s (0 skips it)",
     )
     parser.add_argument("--json", metavar="INFO.json", help="also write the size/speed/provenance info as JSON")
+    parser.add_argument(
+        "--twin-effect",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="write the emulated robot twin with this concealed physics instead (repeatable; the names of "
+        "ballbot log --twin-effect; a latency as the wheel actuators' delay, an IMU tilt as the imu site's "
+        "rotation): the model ballbot eval --model runs trials on",
+    )
     rig = parser.add_argument_group("bench rig (--bench only; docs/model-gen.md)")
     rig.add_argument("--rig", choices=("wheel", "pendulum"), help="what the motor drives (default wheel)")
     rig.add_argument("--rig-mass", type=float, metavar="KG", help="pendulum point mass [kg]")
@@ -129,12 +138,8 @@ def _rig(args: argparse.Namespace):
         raise ModelGenError(f"--rig {kind}: {exc}") from None
 
 
-def run(args: argparse.Namespace) -> int:
-    from model_gen.identified import generate
-
-    output_file(args.out, "--out")
-    output_file(args.json, "--json")
-    rig = _rig(args)
+def _params(args: argparse.Namespace):
+    """(RobotParams from --robot-config and --set, the config or None)."""
     config = None
     if args.robot_config:
         from model_gen.robot_config import read_robot_config
@@ -144,9 +149,50 @@ def run(args: argparse.Namespace) -> int:
             raise ModelGenError(f"robot config {args.robot_config}: contains ']]>', which the model cannot store")
     base = config.params if config else RobotParams()
     try:
-        params = with_overrides(base, _overrides(args.set)) if args.set else base
+        return (with_overrides(base, _overrides(args.set)) if args.set else base), config
     except (TypeError, ValueError) as exc:
         raise ModelGenError(f"--set: {exc}") from None
+
+
+def _write_twin(args: argparse.Namespace) -> int:
+    """The emulated robot twin's MJCF (rl.twin.twin_benchmark_spec), its concealed physics in the provenance."""
+    from model_gen.robot import read_provenance, set_provenance
+    from rl.twin import parse_effects, twin_benchmark_spec
+
+    clash = [
+        o
+        for o, on in (("--fit", args.fit), ("--bench", args.kind == "bench"), ("--virtual-joint", args.virtual_joint))
+        if on
+    ]
+    if clash:
+        raise ModelGenError(
+            f"--twin-effect writes the free-ball robot twin; it does not combine with {', '.join(clash)}"
+        )
+    params, config = _params(args)
+    effects = parse_effects(args.twin_effect)
+    spec = twin_benchmark_spec(params, effects)
+    m = spec.compile()
+    info = {**read_provenance(m), "twin": {"effects": list(args.twin_effect), "truth": effects.truth(m)}}
+    if config:
+        info["robot_config"] = config.provenance()
+    set_provenance(spec, info)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(spec.to_xml())
+    print(
+        f"wrote {args.out} (robot twin, timestep {spec.option.timestep:g} s): concealed " + ", ".join(args.twin_effect)
+    )
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    from model_gen.identified import generate
+
+    output_file(args.out, "--out")
+    output_file(args.json, "--json")
+    rig = _rig(args)
+    if args.twin_effect:
+        return _write_twin(args)
+    params, config = _params(args)
     path, info = generate(
         args.fit or None,
         kind=args.kind,

@@ -3,8 +3,9 @@
 For each concealed effect: the twin (rl.twin) is recorded balancing through the 60 s script, the recording is
 diagnosed against the nominal model and the improved MJCF written (``--write-model``'s code); then the LQR is
 designed on the nominal and on the improved model and both are evaluated with the benchmark protocol on the
-twin's own MJCF (the concealed change in the model; a latency as MuJoCo's actuator delay on the wheels;
-effects on the IMU are left out: the benchmark calibrates the controller from the evaluated model's sensors),
+twin's own MJCF (rl.twin.twin_benchmark_spec: the concealed change in the model; a latency as MuJoCo's
+actuator delay on the wheels; an IMU tilt as the imu site's rotation, which the benchmark's reset calibration
+of the controller takes out),
 station keeping and velocity tracking, ``--trials`` trials each. An explanation the diagnosis reports as
 indistinguishable from its finding (``evidence.indistinguishable_from``) is designed on as well, in the
 finding's place: the two predict the recording alike but need not serve a controller alike.
@@ -16,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 
@@ -27,19 +27,10 @@ CASES = {
 
 
 def twin_mjcf(effects, out: Path) -> Path:
-    """The twin's physics as an MJCF the benchmark can run: model changes, and a latency as actuator delay."""
-    from model_gen import names as N
-    from model_gen.robot import build_robot_spec  # noqa: F401 - the twin builds on it
-    from rl.twin import twin_spec
+    """The twin's physics as an MJCF the benchmark can run (rl.twin.twin_benchmark_spec; ballbot gen --twin-effect)."""
+    from rl.twin import twin_benchmark_spec
 
-    spec = twin_spec(None, effects, timestep=0.002)
-    if effects.latency > 0:
-        for name in N.WHEEL_ACTUATORS:
-            a = spec.actuator(name)
-            a.delay = effects.latency
-            a.nsample = int(math.ceil(effects.latency / spec.option.timestep - 1e-9)) + 1
-            a.interp = 0
-    out.write_text(spec.to_xml())
+    out.write_text(twin_benchmark_spec(None, effects).to_xml())
     return out
 
 

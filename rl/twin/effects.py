@@ -338,6 +338,43 @@ def twin_spec(
     return spec
 
 
+BENCHMARK_TIMESTEP = 0.002  # s, physics step of a twin written for the benchmark (the generator's default)
+NOT_IN_MJCF = ("gyro_bias", *OUTSIDE_VOCABULARY)  # concealed effects an MJCF file cannot carry
+
+
+def twin_benchmark_spec(
+    params: RobotParams | None = None, effects: ConcealedEffects | None = None, timestep: float = BENCHMARK_TIMESTEP
+) -> mujoco.MjSpec:
+    """The twin as an MJCF the benchmark (``ballbot eval --model``) runs: the model changes of ``twin_spec``, a
+    latency as MuJoCo's native actuator delay on the wheel motors (zero-order hold, nsample =
+    ceil(latency/timestep) + 1) and an IMU mounting tilt as the imu site's rotation (its gyro, orientation and
+    accelerometer read in the tilted frame). TwinEffectError for effects an MJCF cannot carry (a gyro bias, the
+    periodic disturbance torque)."""
+    e = effects or ConcealedEffects()
+    nominal = ConcealedEffects()
+    kept_out = [name for name in NOT_IN_MJCF if getattr(e, name) != getattr(nominal, name)]
+    if kept_out:
+        raise TwinEffectError(
+            f"{', '.join(kept_out)}: not expressible in an MJCF file (a sensor bias, an external torque); "
+            "the twin's run (ballbot log --experiment balance) applies them"
+        )
+    spec = twin_spec(params, e, timestep)
+    if e.latency > 0:
+        for name in N.WHEEL_ACTUATORS:
+            a = spec.actuator(name)
+            a.delay = e.latency
+            a.nsample = int(math.ceil(e.latency / spec.option.timestep - 1e-9)) + 1
+            a.interp = 0
+    if e.imu_tilt != (0.0, 0.0):
+        site = spec.site(N.SITE_IMU)
+        q_tilt = np.zeros(4)
+        mujoco.mju_mat2Quat(q_tilt, np.ascontiguousarray(e.imu_rotation).ravel())
+        q_site = np.zeros(4)
+        mujoco.mju_mulQuat(q_site, np.asarray(site.quat, float), q_tilt)
+        site.quat = list(q_site)
+    return spec
+
+
 def twin_model(
     params: RobotParams | None = None, effects: ConcealedEffects | None = None, timestep: float = TWIN_TIMESTEP
 ) -> mujoco.MjModel:
