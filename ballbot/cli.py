@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "gen": ("ballbot.gen", "generate the roller-level robot or bench-rig MJCF from fit reports"),
     "lqr": ("ballbot.lqr", "design an LQR around upright from a generated model"),
     "train": ("ballbot.train", "train a PPO balancing policy on the identified model"),
+    "sweep": ("ballbot.sweep", "run several trainings and their evaluations on Ray, one results table"),
     "eval": ("ballbot.eval", "run the paper's benchmark protocol on a controller"),
     "demo": ("ballbot.demo", "run the whole pipeline on bundled/emulated data"),
 }

@@ -217,15 +217,12 @@ def check_options(args: argparse.Namespace) -> None:
     check_ranges(**{name: getattr(args, name, None) for name in OPTION_RANGES})  # train() refuses --resume --force
 
 
-def run(args: argparse.Namespace) -> int:
-    from rl.training.ppo import train
-
-    check_options(args)
-    if not args.resume and not (args.model or args.fit):
-        raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
-    cfg = train(
-        args.task,
-        args.out,
+def train_kwargs(args: argparse.Namespace) -> dict:
+    """The keyword arguments of :func:`rl.training.ppo.train` for these options (``ballbot train`` and
+    each run of ``ballbot sweep``); the PPO and warm-start options are checked here, in one line."""
+    return dict(
+        task=args.task,
+        out=args.out,
         model=args.model,
         fit=args.fit,
         steps=args.steps,
@@ -246,6 +243,15 @@ def run(args: argparse.Namespace) -> int:
         force=getattr(args, "force", False),
         checkpoint_minutes=getattr(args, "checkpoint_minutes", 10.0),
     )
+
+
+def run(args: argparse.Namespace) -> int:
+    from rl.training.ppo import train
+
+    check_options(args)
+    if not args.resume and not (args.model or args.fit):
+        raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
+    cfg = train(**train_kwargs(args))
     if cfg.get("interrupted"):
         it = cfg["interrupted"]
         sys.stderr.write(

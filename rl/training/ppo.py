@@ -398,7 +398,7 @@ class PeakMemory(threading.Thread):
     def __init__(self) -> None:
         super().__init__(daemon=True)
         self.peak_kb = 0
-        self._stop = threading.Event()
+        self._halt = threading.Event()  # not ``_stop``: that is Thread._stop(), which a fork calls
 
     @staticmethod
     def descendants(pid: int) -> list[int]:
@@ -420,11 +420,11 @@ class PeakMemory(threading.Thread):
 
     def run(self) -> None:
         me = os.getpid()
-        while not self._stop.wait(1.0):
+        while not self._halt.wait(1.0):
             self.peak_kb = max(self.peak_kb, _rss_kb(me) + sum(_rss_kb(c) for c in self.descendants(me)))
 
     def stop(self) -> float:
-        self._stop.set()
+        self._halt.set()
         return self.peak_kb / 1024**2  # GiB
 
 
@@ -539,8 +539,13 @@ def train(
     free_ball: bool = False,
     force: bool = False,
     checkpoint_minutes: float | None = CHECKPOINT_MINUTES,
+    friction_ranges: dict[str, tuple[float, float] | None] | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) PPO on ``task``; returns the saved config dict.
+
+    ``friction_ranges`` (new runs only; ``ballbot sweep``): :class:`DomainRandomization` fields
+    (``floor_slide``, ``wheel_coulomb``, ``torsion``) that replace those of the run's ranges (the
+    fit report's or the paper's); the others stay, and the friction source says which were replaced.
 
     ``free_ball`` (new runs only): PPO steps the evaluation model (free ball) instead of its
     virtual-joint twin; meant for fine-tuning a warm start (the paper needs the virtual joint
@@ -575,6 +580,11 @@ def train(
         raise TrainError("--resume continues the run in --out and --force replaces it; give one of them")
     if resume and free_ball:
         raise TrainError("--free-ball chooses the training model of a new run; --resume keeps the run's own")
+    if resume and friction_ranges:
+        raise TrainError("friction ranges choose the randomization of a new run; --resume keeps the run's own")
+    unknown = set(friction_ranges or {}) - {"floor_slide", "wheel_coulomb", "torsion"}
+    if unknown:
+        raise TrainError(f"unknown friction range {sorted(unknown)[0]!r} (floor_slide, wheel_coulomb, torsion)")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise TrainError(f"--out {out} is not a directory")
@@ -627,6 +637,14 @@ def train(
                 stage = Path(tempfile.mkdtemp(prefix=".models-staged-", dir=out))
             info = prepare_models(stage or out, model, fit)  # checks the sources, then writes the models
             train_model = info["eval_model" if free_ball else "train_model"]["path"]
+            if friction_ranges:
+                fr = info["friction"]
+                given = ", ".join(f"{k} {list(v) if v else 'off'}" for k, v in friction_ranges.items())
+                info["friction"] = replace(
+                    fr,
+                    **{k: (tuple(float(x) for x in v) if v else None) for k, v in friction_ranges.items()},
+                    source=f"{fr.source}; replaced: {given}",
+                )
             env_cfg = replace(
                 EnvConfig(task=task, model_path=train_model, friction=info["friction"]), **(overrides or {})
             ).resolved()

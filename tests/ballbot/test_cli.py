@@ -41,7 +41,7 @@ def test_motor_side_commands_do_not_load_the_rl_stack(argv, tmp_path):
 
 
 def test_command_table_is_in_data_flow_order_and_lives_in_the_command_layer():
-    assert list(COMMANDS) == ["log", "fit", "diagnose", "gen", "lqr", "train", "eval", "demo"]
+    assert list(COMMANDS) == ["log", "fit", "diagnose", "gen", "lqr", "train", "sweep", "eval", "demo"]
     assert all(module.startswith("ballbot.") for module, _ in COMMANDS.values())
 
 
