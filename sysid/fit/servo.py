@@ -615,10 +615,10 @@ def servo_heldout_fit(
 
     The hold-out is that of :func:`fit_servo_recordings`. The fit starts from the equation-error start
     of the training part alone (:func:`training_recordings`; so are the held values: a cogging
-    harmonic, the friction knots reached) or from ``warm`` (e.g. the nested baseline's training values with the effect at
-    its null: the baseline itself) completed by it, whichever has the lower training cost; when the
-    fit ends above the other start's cost it is solved from there too and the lower kept, so a
-    nested model never fits the training part worse than ``warm``. The cheap screen a diagnosis
+    harmonic, the friction knots reached) or from ``warm`` (e.g. the nested baseline's training
+    values with the effect at its null: the baseline itself) completed by it, whichever has the
+    lower training cost; when the fit ends above the other start's cost it is solved from there too
+    and the lower kept, so a nested model never fits the training part worse than ``warm``. The cheap screen a diagnosis
     runs on every candidate (``max_nfev`` caps its solver's evaluations).
     """
     recordings = list(recordings)
