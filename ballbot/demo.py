@@ -149,5 +149,15 @@ def run(args: argparse.Namespace) -> int:
         cell = lqr_station_demo(model_xml, trials=3, seed=0)
         print(cell["markdown"])
 
+        _stage("7. the robot twin as a model: LQR designed on the nominal vs the diagnosed model, on the twin")
+        twin_xml, nominal_xml = out / "robot_twin.xml", out / "robot_nominal.xml"
+        if ballbot_main(["gen", "--twin-effect", ROBOT_CONCEALED, "--out", str(twin_xml)]) != 0:
+            return 1
+        if ballbot_main(["gen", "--out", str(nominal_xml), "--speed-seconds", "0"]) != 0:
+            return 1
+        for design in (nominal_xml, out / "robot_improved.xml"):
+            cell = lqr_station_demo(twin_xml, trials=3, seed=0, design_path=design)
+            print(cell["markdown"].splitlines()[2])
+
     print(f"\ndemo finished in {time.perf_counter() - t_start:.1f} s; outputs in {out}/")
     return 0

@@ -328,16 +328,20 @@ def lqr_station_demo(
     level: int = 1,
     workers: int | None = None,
     progress: bool = False,
+    design_path: str | Path | None = None,
 ) -> dict:
-    """Short LQR station-keeping run for ``ballbot demo``: design on the model, ``trials`` trials.
+    """Short LQR station-keeping run for ``ballbot demo``: design on the model (or on ``design_path``), ``trials``
+    trials on the model.
 
     Returns the station-keeping metrics dict (success_rate [%], range_cm, speed_cm_s,
     final_error_cm, wall_s, per_trial) plus ``"markdown"``, a one-row table.
     """
     model_path = Path(model_path)
-    m = mujoco.MjModel.from_xml_path(str(model_path))
-    factory = lqr_factory(m, model_path=model_path)
-    table = evaluate(model_path, factory, ["station"], [level], trials, seed, workers, progress)
+    design_path = Path(design_path) if design_path is not None else model_path
+    m = mujoco.MjModel.from_xml_path(str(design_path))
+    factory = lqr_factory(m, model_path=design_path)
+    name = "lqr" if design_path == model_path else f"lqr designed on {design_path.name}"
+    table = evaluate(model_path, factory, ["station"], [level], trials, seed, workers, progress, controller_name=name)
     results = table.pop("_results")
     cell = table["cells"][f"station/{level}"]
     cell["markdown"] = markdown_table(table)
