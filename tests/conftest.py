@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 
 import numpy as np
@@ -12,6 +13,12 @@ from sysid.experiment.synthetic import synthetic_recording
 from tribology import SensorSpec
 
 TRUTH = {"J": 6.0e-4, "Dc": 0.10, "Dv": 0.005}
+MAX_WORKERS = 4  # pytest-xdist workers at most (a many-core machine would run out of memory on the robot tests)
+
+
+def pytest_xdist_auto_num_workers(config) -> int:
+    """``-n auto``: one worker per core, at most :data:`MAX_WORKERS`."""
+    return max(1, min(os.cpu_count() or 1, MAX_WORKERS))
 
 
 @pytest.fixture(scope="session")

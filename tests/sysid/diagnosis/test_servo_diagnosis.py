@@ -2,8 +2,10 @@
 
 Each family is two trajectories (lift_and_drop, sin_sin) at two firmware gains (kp 8 and 32, one
 noise seed each, different seeds per family) on the default pendulum, at a 250 Hz firmware rate
-and 3 s per run so the file stays within about a minute; the emulator's friction and motor are
-away from the family's starting values. scripts/servo_diagnosis_families.py runs a wider family.
+and 3 s per run so the file stays within a few minutes; the emulator's friction and motor are
+away from the family's starting values. The no-effect and Stribeck families are screened against every
+candidate, the others against the laws they could be taken for. scripts/servo_diagnosis_families.py runs
+a wider family against every candidate.
 """
 
 from __future__ import annotations
@@ -97,9 +99,17 @@ def families():
     return {name: [rec for rec, _ in _family(name)] for name in CONCEALED}
 
 
+# the stribeck family is screened against every candidate (LuGre shares its sliding curve); the others against
+# the friction laws and command-path effects (the state, angle and time laws are screened in their own families)
+COMMAND_AND_LOAD = (*CONCEALED, "deadzone", "coulomb_asymmetry")
+
+
 @pytest.fixture(scope="module")
 def reports(families):
-    return {name: diagnose_servo(recs) for name, recs in families.items()}
+    return {
+        name: diagnose_servo(recs, effects=SERVO_EFFECTS if name == "stribeck" else COMMAND_AND_LOAD)
+        for name, recs in families.items()
+    }
 
 
 def test_no_concealed_effect_is_no_missing_physics_from_the_command_line(cli_run, capsys):
