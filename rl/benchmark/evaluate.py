@@ -202,11 +202,12 @@ def evaluate(
     return out
 
 
-def _fmt(x: Any, nd: int = 1) -> str:
+def format_cell(x: Any, nd: int = 1) -> str:
+    """A table cell: ``nd`` decimals, a list as space-separated values, None as '/'."""
     if x is None:
         return "/"
     if isinstance(x, (list, tuple)):
-        return " ".join(_fmt(v, nd) for v in x)
+        return " ".join(format_cell(v, nd) for v in x)
     return f"{x:.{nd}f}"
 
 
@@ -223,15 +224,19 @@ def markdown_table(table: dict, paper_rows: str | None = None) -> str:
     for level in levels:
         v = table["cells"].get(f"velocity/{level}")
         s = table["cells"].get(f"station/{level}")
-        vt = (_fmt(v["success_rate"], 0), _fmt(v["mae"]), _fmt(v["std"])) if v else ("-", "-", "-")
-        sk = (_fmt(s["success_rate"], 0), _fmt(s.get("range_cm")), _fmt(s.get("speed_cm_s"))) if s else ("-", "-", "-")
+        vt = (format_cell(v["success_rate"], 0), format_cell(v["mae"]), format_cell(v["std"])) if v else ("-", "-", "-")
+        sk = (
+            (format_cell(s["success_rate"], 0), format_cell(s.get("range_cm")), format_cell(s.get("speed_cm_s")))
+            if s
+            else ("-", "-", "-")
+        )
         rows.append(f"| {table['controller']} ({where}) | {LEVEL_NAMES[level]} | {' | '.join(vt)} | {' | '.join(sk)} |")
         if paper_rows:
             p = PAPER[paper_rows][level]
             pv, ps = p["velocity"], p["station"]
             rows.append(
-                f"| {paper_rows.upper()} (paper) | {LEVEL_NAMES[level]} | {pv[0]} | {_fmt(pv[1])} | {_fmt(pv[2])} | "
-                f"{ps[0]} | {_fmt(ps[1])} | {_fmt(ps[2])} |"
+                f"| {paper_rows.upper()} (paper) | {LEVEL_NAMES[level]} | {pv[0]} | {format_cell(pv[1])} | "
+                f"{format_cell(pv[2])} | {ps[0]} | {format_cell(ps[1])} | {format_cell(ps[2])} |"
             )
     return "\n".join(rows)
 

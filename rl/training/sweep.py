@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rl.benchmark.evaluate import format_cell
 from rl.tasks import HORIZON, LEVEL_NAMES, LEVELS, VELOCITY_RESETS
 from sysid.errors import BallbotError
 from sysid.provenance import now_utc
@@ -552,14 +553,6 @@ def pending_record(run: Run, run_dir: str) -> dict[str, Any]:
     }
 
 
-def _fmt(x: Any, nd: int = 1) -> str:
-    if x is None:
-        return "/"
-    if isinstance(x, (list, tuple)):
-        return " ".join(_fmt(v, nd) for v in x)
-    return f"{x:.{nd}f}"
-
-
 def markdown_table(results: Mapping[str, Any]) -> str:
     """One row per run: its axis values, status, steps, times and each level's benchmark metrics."""
     spec = results["spec"]
@@ -594,9 +587,13 @@ def markdown_table(results: Mapping[str, Any]) -> str:
             if c is None:
                 row += ["/", "/", "/"]
             elif task == "velocity":
-                row += [_fmt(c["success_rate"], 0), _fmt(c.get("mae")), _fmt(c.get("std"))]
+                row += [format_cell(c["success_rate"], 0), format_cell(c.get("mae")), format_cell(c.get("std"))]
             else:
-                row += [_fmt(c["success_rate"], 0), _fmt(c.get("range_cm")), _fmt(c.get("speed_cm_s"))]
+                row += [
+                    format_cell(c["success_rate"], 0),
+                    format_cell(c.get("range_cm")),
+                    format_cell(c.get("speed_cm_s")),
+                ]
         row.append((r.get("error") or "").replace("|", "/"))
         rows.append("| " + " | ".join(row) + " |")
     legend = ", ".join(f"L{lv}: {LEVEL_NAMES[lv]}" for lv in levels)
