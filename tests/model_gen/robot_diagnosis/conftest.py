@@ -1,0 +1,90 @@
+"""Emulated robots with one concealed effect each (rl.twin), shared by the robot-diagnosis test files.
+
+Short recordings (30 s of the seeded balance script) keep the suite fast; the 60 s families over several
+seeds and magnitudes are ``scripts/robot_diagnosis_families.py`` (table in docs/diagnosis.md). A test file
+names the twins it needs in ``TWINS``; the fixtures build those only (the files run on separate workers).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+
+import pytest
+
+from ballbot.cli import main
+from model_gen.robot import build_robot_spec
+from model_gen.robot_diagnosis import RobotDiagnosisOptions, diagnose_robot
+from rl.twin import BalanceScript, nominal_setup, parse_effects, run_twin
+from sysid.recording.robot import write_robot_mcap
+
+DURATION = 30.0
+STRIDE = 0.3  # s between restarts (100 restarts; the default 0.2 gives 150): the suite's time
+CASES = {  # twin effects, seed, restart stride [s] (the verdict-only cases need fewer restarts)
+    "nominal": ([], 11, 0.5),
+    "latency": (["latency=0.015"], 12, None),  # through the command line at the default stride
+    "scale": (["wheel_torque_scale_1=0.8"], 13, STRIDE),
+    "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14, 0.5),
+}
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_robot_spec().compile()
+
+
+@pytest.fixture(scope="module")
+def recordings(request):
+    setup = nominal_setup(None, 100.0)
+    out = {}
+    for name in request.module.TWINS:
+        fx, seed, _ = CASES[name]
+        out[name] = run_twin(
+            None, parse_effects(fx), BalanceScript(seed=seed, duration=DURATION), seed=seed, setup=setup
+        )
+    return out
+
+
+@pytest.fixture(scope="module")
+def cli_run(recordings, tmp_path_factory):
+    """The latency case through the command line: MCAP file in, report JSON and improved MJCF out."""
+    tmp = tmp_path_factory.mktemp("robot_cli")
+    rec_path = tmp / "latency.mcap"
+    write_robot_mcap(recordings["latency"], rec_path)
+    out_json, out_xml = tmp / "report.json", tmp / "improved.xml"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        # the default restart stride, as a user runs it: the fitted delay's closed-loop bias (+1-3 ms) grows
+        # with fewer restarts (18.4 ms for 15 ms at 0.3 s, 17.4 ms at the default 0.2 s; mujoco 4.2.0)
+        rc = main(["diagnose", str(rec_path), "--json", str(out_json), "--write-model", str(out_xml)])
+    return {"rc": rc, "stdout": buf.getvalue(), "rec_path": rec_path, "json": out_json, "xml": out_xml}
+
+
+@pytest.fixture(scope="module")
+def reports(request, recordings, model):
+    out = {
+        name: diagnose_robot(rec, model, RobotDiagnosisOptions(stride_s=CASES[name][2]))[0]
+        for name, rec in recordings.items()
+        if name != "latency"
+    }
+    if "latency" in recordings:
+        out["latency"] = json.loads(request.getfixturevalue("cli_run")["json"].read_text())
+    return out
+
+
+def _untestable_listed(report: dict) -> None:
+    """The effects balancing cannot test are listed with the excitation they need."""
+    names = {n["effect"]: n["reason"] for n in report["not_tested"]}
+    assert "ball_floor_sliding_friction" in names  # balancing never nears the floor's friction cone
+    assert "slip limit" in names["ball_floor_sliding_friction"]
+    # the rollers never near their traction limit, and the floor holds the ball from spinning in the turns
+    assert "traction limit" in names["wheel_ball_friction"]
+    one_way = {n["effect"]: n["reason"] for n in report["tested_one_way"]}
+    assert "a higher coefficient cannot show" in one_way["ball_floor_torsional_friction"]
+
+
+@pytest.fixture()
+def untestable_listed():
+    """The check that a report lists what balancing cannot test (``untestable_listed(report)``)."""
+    return _untestable_listed

@@ -1,0 +1,51 @@
+"""The robot diagnosis names a concealed actuation latency through the command line, within 3 ms, and writes the
+improved model (twins: conftest.py)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+
+TWINS = ("latency",)
+
+
+def test_latency_is_named_first_within_3_ms_and_improves_held_out(reports, recordings):
+    r = reports["latency"]
+    assert r["verdict"] == "explained"
+    first = r["findings"][0]
+    assert first["effect"] == "actuation_latency"
+    applied = recordings["latency"].meta["truth"]["latency_applied_s"]
+    assert abs(first["params"]["delay"] - applied) < 0.003
+    assert first["heldout_cost_after"] < 0.8 * first["heldout_cost_before"]
+    lo, hi = first["ci95"]["delay"]
+    assert lo <= first["params"]["delay"] <= hi
+    assert first["one_sided"] == {}  # a longer delay predicts worse: bounded on both sides
+
+
+def test_report_states_horizon_restarts_and_per_signal_errors(reports):
+    r = reports["latency"]
+    p = r["prediction"]
+    assert p["horizon_s"] == pytest.approx(0.25) and p["restarts_heldout"] > 10
+    for key in ("tilt", "gyro", "wheel_rate", "yaw", "position"):
+        assert np.isfinite(r["baseline"]["heldout_nrmse"][key])
+        assert np.isfinite(r["improved"]["heldout_nrmse"][key])
+    json.dumps(r)  # JSON-safe
+
+
+def test_untestable_effects_are_listed_with_the_excitation_they_need(reports, untestable_listed):
+    for r in reports.values():
+        untestable_listed(r)
+
+
+def test_ballbot_diagnose_robot_recording_writes_the_improved_model(cli_run):
+    assert cli_run["rc"] == 0
+    text = cli_run["stdout"]
+    assert "verdict: explained" in text and "actuation_latency" in text
+    report = json.loads(cli_run["json"].read_text())
+    w = report["written_model"]
+    assert w["heldout_cost_improved"] < 0.8 * w["heldout_cost_nominal"]
+    assert 'delay="' in cli_run["xml"].read_text()
+    assert report["provenance"]["inputs"][0]["sha256"] == hashlib.sha256(cli_run["rec_path"].read_bytes()).hexdigest()
