@@ -23,6 +23,7 @@ from pathlib import Path
 CASES = {
     "com": ["com_offset_x=0.03"],
     "latency": ["latency=0.025"],
+    "coulomb": ["wheel_coulomb_scale_0=0.5", "wheel_coulomb_scale_1=0.5", "wheel_coulomb_scale_2=0.5"],
 }
 
 
