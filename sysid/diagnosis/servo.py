@@ -60,6 +60,7 @@ from sysid.fit.servo import (
     is_servo,
     knot_samples,
     servo_heldout_fit,
+    training_recordings,
 )
 from sysid.fit.servo_sim import ServoRun, servo_run
 from sysid.recording.base import Recording
@@ -113,11 +114,15 @@ def measurement_floor(recordings: Sequence[Recording]) -> dict:
     return {"mae_mrad": max(quant, hf), "quantisation_mrad": quant, "scatter_mrad": hf}
 
 
-def coverage(recordings: Sequence[Recording], runs: Sequence[ServoRun]) -> dict:
-    """Facts about the excitation: moving samples, reversals under torque, back-driven samples, free fall, gravity."""
+def coverage(
+    recordings: Sequence[Recording], runs: Sequence[ServoRun], train: Sequence[Recording] | None = None
+) -> dict:
+    """Facts about the excitation: moving samples, reversals under torque, back-driven samples, free fall, gravity;
+    the cogging harmonics and friction knots the training recordings ``train`` (default: all) reach."""
     moving = reversals = backdriven = driving = free = under_torque = forward = back = 0
     span_s, span_rad = 0.0, 0.0
-    harmonics = cogging_harmonics(recordings)
+    reach = list(train) if train is not None else list(recordings)  # what a held-out fit can learn from
+    harmonics = cogging_harmonics(reach)
     for rec in recordings:
         qd = savgol_filter(rec.qd, 15, 2) if rec.n >= 15 else np.asarray(rec.qd, float)
         on = np.asarray(rec.torque_enable) > 0.5
@@ -148,9 +153,7 @@ def coverage(recordings: Sequence[Recording], runs: Sequence[ServoRun]) -> dict:
         "moving_span_s": span_s,
         "moving_angle_span_rad": span_rad,
         "cogging_harmonics": [harmonics[0], harmonics[-1]] if harmonics else [],
-        "friction_knots_reached": int(
-            np.sum(knot_samples(PositionDependentFriction(), recordings) >= KNOT_MIN_SAMPLES)
-        ),
+        "friction_knots_reached": int(np.sum(knot_samples(PositionDependentFriction(), reach) >= KNOT_MIN_SAMPLES)),
         "gravity_load": any(r.gravity_moment > 0 for r in runs),
         "kp_values": sorted({r.kp for r in runs}),
         "trajectories": sorted({r.trajectory for r in runs if r.trajectory}),
@@ -311,6 +314,9 @@ def _finding(
             "all_params": result.values(),
             "all_data_mae_mrad": result.metrics["mae_mrad"],
         },
+        "held": {
+            n: v for n, v in result.solver.get("held", {}).items() if n in names
+        },  # held, not fitted (ci95 [v, v])
         "mjcf": effect.mjcf,
         "native": not effect.mjcf.startswith("no native"),
     }
@@ -353,7 +359,7 @@ def diagnose_servo(
     kw = {"holdout_fraction": holdout_fraction, "holdout_by": by, "holdout_value": value}
     floor = measurement_floor(recordings)
     fl = floor["mae_mrad"]
-    cov = coverage(recordings, runs)
+    cov = coverage(recordings, runs, training_recordings(recordings, runs, holdout_fraction, by, value))
 
     base_fit = servo_heldout_fit(recordings, (), **kw)
     n_eff = effective_samples(base_fit.train_residual)

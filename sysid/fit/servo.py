@@ -184,8 +184,8 @@ def _moving_speed(rec: Recording) -> np.ndarray:
 
 def cogging_harmonics(recordings: Sequence[Recording]) -> list[int]:
     """Harmonics of :data:`COGGING_HARMONICS` with two cycles or more within the angle span the servo moves over."""
-    spans = [float(np.ptp(r.q[np.abs(_moving_speed(r)) > 0.05])) for r in recordings if r.n >= 15]
-    span = max([s for s in spans if math.isfinite(s)], default=0.0)
+    moving = [np.asarray(r.q, float)[np.abs(_moving_speed(r)) > 0.05] for r in recordings if r.n >= 15]
+    span = max([float(np.ptp(q)) for q in moving if q.size], default=0.0)
     return [n for n in COGGING_HARMONICS if n * span >= 2.0 * 2.0 * math.pi]
 
 
@@ -393,7 +393,7 @@ def fit_servo_recordings(
         raise FitError(f"servo recordings of different families ({', '.join(sorted(families))}); fit them separately")
     known = _known(recordings)
     start = _start(friction, recordings, runs, known, effects)
-    fixed = {**known, **held_values(friction, recordings, start)}
+    fixed = {**known, **held_values(friction, recordings, {**start, **(warm or {})})}  # warm: the scored harmonic
     free = [n for n in reported.parameter_names() if n not in fixed]
     scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
     every = [np.ones(r.t.size, bool) for r in runs]
@@ -432,8 +432,22 @@ def fit_servo_recordings(
         v = float(values[name])
         params[name] = ParamEstimate(name, v, std, (v - 1.96 * std, v + 1.96 * std), prm.units)
 
+    train = training_recordings(recordings, runs, holdout_fraction, holdout_by, holdout_value)
+    train_start = _start(friction, train, [servo_run(r) for r in train], known, effects)
+    train_fixed = {**known, **held_values(friction, train, {**train_start, **(warm or {})})}  # no held-out sample
+    train_free = [n for n in reported.parameter_names() if n not in train_fixed]
+    train_scale = np.array([parameter_of(friction, n).scale or 1.0 for n in train_free])
     heldout = _heldout_fit(
-        friction, runs, free, fixed, scale, substeps, values, holdout_fraction, holdout_by, holdout_value
+        friction,
+        runs,
+        train_free,
+        train_fixed,
+        train_scale,
+        substeps,
+        {**values, **train_fixed},
+        holdout_fraction,
+        holdout_by,
+        holdout_value,
     )[0]
     score = _score(sims, runs, every)
     metrics = {

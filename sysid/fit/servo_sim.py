@@ -9,9 +9,9 @@ them (zero-order hold from each sample's timestamp), and the firmware loop is cl
     (J + J_rig)*qdd = kt/R*V - (Dv + c*kt^2/R)*qd - F_dry*Sign(qd) - m_eff*g*l*sin(q)
 
 with ``c = 1`` while current flows (torque enabled, or a braking driver) and 0 when the bridge
-is open. Each tick the voltage is held; the rotor is integrated with the model's own set-valued
-step (:meth:`tribology.RotorModel.step_state`, the gravity at the step's midpoint angle, the
-angle by the trapezoidal rule), the bench simulator's stepping. The simulated angle is read at
+is open. Each tick the voltage is held; the rotor is integrated with the model's own step (set-valued
+friction, or LuGre's bristle update: :meth:`tribology.RotorModel.step_state`, the gravity at the step's
+midpoint angle, the angle by the trapezoidal rule), the bench simulator's stepping. The simulated angle is read at
 the sample times by linear interpolation between ticks. A ``latency`` effect delays the torque
 source kt/R*V (each tick gets the tick mean of the delayed hold, :class:`_DelayLine`) while the
 bridge passes current (an open bridge cuts the torque at once), as on the bench emulator.
