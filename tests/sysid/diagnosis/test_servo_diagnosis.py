@@ -10,6 +10,7 @@ a wider family against every candidate.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -21,7 +22,7 @@ from ballbot.cli import main
 from model_gen.servo_replay import mujoco_replay
 from sysid.diagnosis.servo import coverage, diagnose_servo, effective_samples, untestable_reason
 from sysid.experiment.servo import emulated_servo_log
-from sysid.fit.servo import KNOT_MIN_SAMPLES, SERVO_EFFECTS, knot_samples
+from sysid.fit.servo import KNOT_MIN_SAMPLES, SERVO_EFFECTS, cogging_harmonics, knot_samples
 from sysid.fit.servo_sim import servo_run
 from sysid.provenance import sha256_file
 from sysid.recording.bam_json import write_bam_json
@@ -218,6 +219,16 @@ def test_a_free_wheel_cannot_test_the_load_laws_and_a_hold_cannot_test_stribeck(
     held = [rec for rec, _ in _family(None, trajectories=("lift_and_drop",))]
     cov = coverage(held, [servo_run(r) for r in held])
     assert "reverses only" in untestable_reason("stribeck", cov)
+
+
+def test_a_recording_without_motion_cannot_test_cogging_or_the_knots():
+    rec = _family(None, trajectories=("sin_sin",))[0][0]
+    still = dataclasses.replace(rec, q=np.full(rec.n, 0.3), qd=np.zeros(rec.n))
+    assert cogging_harmonics([still]) == []
+    cov = coverage([still], [servo_run(still)])
+    assert cov["cogging_harmonics"] == [] and cov["friction_knots_reached"] == 0
+    for name in ("cogging", "position_dependent_friction", "friction_drift"):
+        assert untestable_reason(name, cov), name
 
 
 def test_effective_samples_shrink_for_a_smooth_residual():
