@@ -59,6 +59,7 @@ from sysid.fit.servo import (
     fit_servo_recordings,
     is_servo,
     knot_samples,
+    moving_speed,
     servo_heldout_fit,
     training_recordings,
 )
@@ -124,7 +125,7 @@ def coverage(
     reach = list(train) if train is not None else list(recordings)  # what a held-out fit can learn from
     harmonics = cogging_harmonics(reach)
     for rec in recordings:
-        qd = savgol_filter(rec.qd, 15, 2) if rec.n >= 15 else np.asarray(rec.qd, float)
+        qd = moving_speed(rec)
         on = np.asarray(rec.torque_enable) > 0.5
         mv = np.abs(qd) > MOVING_SPEED
         volts = np.asarray(rec.tau_cmd, float)

@@ -177,14 +177,14 @@ def _known(recordings: Sequence[Recording]) -> dict[str, float]:
 STRIBECK_GRID = np.geomspace(0.05, 5.0, 15)  # rad/s, Stribeck velocities tried by the equation-error start
 
 
-def _moving_speed(rec: Recording) -> np.ndarray:
+def moving_speed(rec: Recording) -> np.ndarray:
     """The measured speed smoothed over 15 samples [rad/s] (the raw one for a short log)."""
     return savgol_filter(rec.qd, 15, 2) if rec.n >= 15 else np.asarray(rec.qd, float)
 
 
 def cogging_harmonics(recordings: Sequence[Recording]) -> list[int]:
     """Harmonics of :data:`COGGING_HARMONICS` with two cycles or more within the angle span the servo moves over."""
-    moving = [np.asarray(r.q, float)[np.abs(_moving_speed(r)) > 0.05] for r in recordings if r.n >= 15]
+    moving = [np.asarray(r.q, float)[np.abs(moving_speed(r)) > 0.05] for r in recordings if r.n >= 15]
     span = max([float(np.ptp(q)) for q in moving if q.size], default=0.0)
     return [n for n in COGGING_HARMONICS if n * span >= 2.0 * 2.0 * math.pi]
 
@@ -210,7 +210,7 @@ def equation_error_start(
     for rec, run in zip(recordings, runs):
         if rec.n < 31:
             continue
-        qd = _moving_speed(rec)
+        qd = moving_speed(rec)
         qdd = savgol_filter(np.gradient(qd, rec.t), 15, 2)
         c = np.where(np.asarray(rec.torque_enable) > 0.5, 1.0, 1.0 if run.brakes else 0.0)
         moving = np.abs(qd) > 0.05
@@ -269,7 +269,7 @@ def knot_samples(effect: PositionDependentFriction, recordings: Sequence[Recordi
     """Moving samples within one knot spacing of each friction knot (the samples its value acts on), per knot."""
     counts = np.zeros(effect.knots, int)
     for rec in recordings:
-        q = np.asarray(rec.q, float)[np.abs(_moving_speed(rec)) > 0.05]
+        q = np.asarray(rec.q, float)[np.abs(moving_speed(rec)) > 0.05]
         x = q / (2.0 * math.pi) * effect.knots
         for i in range(effect.knots):
             d = x - i - effect.knots * np.floor((x - i) / effect.knots + 0.5)
@@ -314,6 +314,22 @@ def _start(
         start[name] = float(np.clip(value, lo, prm.upper))
     start.update(known)
     return start
+
+
+def _parameters(
+    friction: RotorModel,
+    reported: RotorModel,
+    recordings: Sequence[Recording],
+    known: Mapping[str, float],
+    effects: Sequence[str],
+    warm: Mapping[str, float] | None = None,
+) -> tuple[dict[str, float], dict[str, float], list[str], np.ndarray]:
+    """(start, fixed values, free names, their scales) of a fit on ``recordings``: the start from them alone, fixed
+    the metadata's values and :func:`held_values` (a harmonic in ``warm`` taking the start's place)."""
+    start = _start(friction, recordings, [servo_run(r) for r in recordings], known, effects)
+    fixed = {**known, **held_values(friction, recordings, {**start, **(warm or {})})}
+    free = [n for n in reported.parameter_names() if n not in fixed]
+    return start, fixed, free, np.array([parameter_of(friction, n).scale or 1.0 for n in free])
 
 
 def _condition(run: ServoRun, by: str) -> str:
@@ -392,10 +408,8 @@ def fit_servo_recordings(
     if len({servo_family(f).name for f in families}) > 1:
         raise FitError(f"servo recordings of different families ({', '.join(sorted(families))}); fit them separately")
     known = _known(recordings)
-    start = _start(friction, recordings, runs, known, effects)
-    fixed = {**known, **held_values(friction, recordings, {**start, **(warm or {})})}  # warm: the scored harmonic
-    free = [n for n in reported.parameter_names() if n not in fixed]
-    scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
+    # warm's harmonic is the one its training fit was scored with
+    start, fixed, free, scale = _parameters(friction, reported, recordings, known, effects, warm)
     every = [np.ones(r.t.size, bool) for r in runs]
     if not any(np.any(r.enable < 0.5) for r in runs) and "kt" in free and "R" in free and note:
         note(
@@ -433,10 +447,7 @@ def fit_servo_recordings(
         params[name] = ParamEstimate(name, v, std, (v - 1.96 * std, v + 1.96 * std), prm.units)
 
     train = training_recordings(recordings, runs, holdout_fraction, holdout_by, holdout_value)
-    train_start = _start(friction, train, [servo_run(r) for r in train], known, effects)
-    train_fixed = {**known, **held_values(friction, train, {**train_start, **(warm or {})})}  # no held-out sample
-    train_free = [n for n in reported.parameter_names() if n not in train_fixed]
-    train_scale = np.array([parameter_of(friction, n).scale or 1.0 for n in train_free])
+    _, train_fixed, train_free, train_scale = _parameters(friction, reported, train, known, effects, warm)
     heldout = _heldout_fit(
         friction,
         runs,
@@ -642,10 +653,7 @@ def servo_heldout_fit(
     runs = [servo_run(r) for r in recordings]
     known = _known(recordings)
     train = training_recordings(recordings, runs, holdout_fraction, holdout_by, holdout_value)
-    start = _start(friction, train, [servo_run(r) for r in train], known, effects)  # no held-out sample in it
-    fixed = {**known, **held_values(friction, train, start)}
-    free = [n for n in reported.parameter_names() if n not in fixed]
-    scale = np.array([parameter_of(friction, n).scale or 1.0 for n in free])
+    start, fixed, free, scale = _parameters(friction, reported, train, known, effects)  # no held-out sample in it
     split = (holdout_fraction, holdout_by, holdout_value)
     starts = [(0.0, start)]
     candidates = [start, *delay_starts({**start, **warm}, free)] if warm else delay_starts(start, free)
