@@ -11,14 +11,17 @@ from ballbot.paths import output_file
 from rl.tasks import LEVELS, TASKS, VELOCITY_RESETS
 from sysid.errors import BallbotError
 
+MODEL_CONTROLLERS = ("lqr", "lqr-teacher", "mpc")  # controllers designed on the model rather than loaded
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--controller",
         required=True,
-        metavar="lqr|lqr-teacher|PATH_TO_POLICY",
+        metavar="lqr|lqr-teacher|mpc|PATH_TO_POLICY",
         help="'lqr' for the fixed-gain baseline, 'lqr-teacher' for the memoryless LQR that "
-        "ballbot train --warm-start imitates, or the path of a trained policy",
+        "ballbot train --warm-start imitates, 'mpc' for the teacher's state and cost with a torque-limited "
+        "receding-horizon plan (velocity tracking), or the path of a trained policy",
     )
     p.add_argument("--task", required=True, choices=TASKS)
     p.add_argument(
@@ -93,15 +96,20 @@ def run(args: argparse.Namespace) -> int:
         raise BallbotError(f"--trials must be at least 1 (got {args.trials})")
     for value, option in ((args.json, "--json"), (args.markdown, "--markdown"), (args.plot, "--plot")):
         output_file(value, option)
-    if args.controller not in ("lqr", "lqr-teacher") and not Path(args.controller).exists():
-        raise BallbotError(f"--controller {args.controller}: neither 'lqr', 'lqr-teacher' nor an existing policy file")
+    if args.controller not in MODEL_CONTROLLERS and not Path(args.controller).exists():
+        raise BallbotError(
+            f"--controller {args.controller}: neither {', '.join(repr(c) for c in MODEL_CONTROLLERS)} "
+            "nor an existing policy file"
+        )
     t0 = time.perf_counter()
     model_path = default_model(args.model)
     m = _load_model(model_path, "--model")
     design_path, design_m = model_path, m
     if args.design_model is not None:
-        if args.controller not in ("lqr", "lqr-teacher"):
-            raise BallbotError("--design-model applies to lqr and lqr-teacher (a policy brings its own training model)")
+        if args.controller not in MODEL_CONTROLLERS:
+            raise BallbotError(
+                "--design-model applies to lqr, lqr-teacher and mpc (a policy brings its own training model)"
+            )
         if not Path(args.design_model).is_file():
             raise BallbotError(f"--design-model {args.design_model}: no such file")
         design_path = Path(args.design_model)
@@ -113,6 +121,12 @@ def run(args: argparse.Namespace) -> int:
 
         factory = teacher_factory(design_m, args.task, args.q, args.r, design_path)
         name, paper = "lqr-teacher", "lqr"
+    elif args.controller == "mpc":
+        from rl.benchmark.evaluate import mpc_factory
+
+        if args.task != "velocity":
+            raise BallbotError("--controller mpc is a velocity-tracking controller (--task velocity)")
+        factory, name, paper = mpc_factory(design_m, args.task, design_path), "mpc", "rl"
     else:
         factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"
     if design_path != model_path:

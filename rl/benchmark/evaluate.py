@@ -93,6 +93,76 @@ def teacher_factory(
     return dataclasses.replace(fac, options=teacher_options(m, task))
 
 
+@dataclass(frozen=True)
+class MPCFactory:
+    """Picklable factory of the recovery MPC (``rl.control.mpc``): the teacher's state estimate and
+    feed-forward (``teacher``) with a RecoveryQP on the tracking part of the reduced model."""
+
+    teacher: LQRFactory
+    A: tuple[tuple[float, ...], ...]  # TRACKING_STATE x TRACKING_STATE
+    B: tuple[tuple[float, ...], ...]
+    state_weights: tuple[float, ...]
+    torque_weight: float
+    horizon: int
+    blocks: tuple[int, ...] | None = None
+    plan_limit: float | None = (
+        None  # N m per wheel in the plan (None: the teacher's limit); the output is clipped at it
+    )
+
+    def __call__(self, m: mujoco.MjModel) -> Controller:
+        from rl.control.lqr import LQRController
+        from rl.control.mpc import MPCController, RecoveryQP
+
+        base = self.teacher(m)
+        assert isinstance(base, LQRController)
+        fields = {f: getattr(base, f) for f in ("K", "tilt_ref", *dict(self.teacher.options))}
+        qp = RecoveryQP(
+            A=np.asarray(self.A, float),
+            B=np.asarray(self.B, float),
+            Q=np.diag(self.state_weights),
+            R=self.torque_weight * np.eye(3),
+            horizon=self.horizon,
+            limit=self.plan_limit or base.torque_limit,
+            blocks=self.blocks,
+        )
+        return MPCController(**fields, qp=qp)
+
+
+def mpc_factory(
+    m: mujoco.MjModel,
+    task: str,
+    model_path: str | Path | None = None,
+    state_weights: Sequence[float] | None = None,
+    torque_weight: float | None = None,
+    blocks: Sequence[int] | None = None,
+    plan_limit: float | None = None,
+) -> MPCFactory:
+    """The recovery MPC designed on ``m``: the teacher of ``task`` (its state estimate, feed-forward and
+    output limit) and the reduced linearization of the same design; by default the teacher's own cost
+    (its Q on TRACKING_STATE, its R) and a plan limit of ``rl.control.mpc.DEFAULT_PLAN_LIMIT``."""
+    from rl.control import mpc
+    from rl.control.lqr import design, teacher_q
+
+    if task != "velocity":
+        raise BenchmarkError("the recovery MPC is a velocity-tracking controller (--task velocity)")
+    d = design(m, q=teacher_q(task), source=model_path)
+    if d.delay is not None:
+        raise BenchmarkError("the recovery MPC does not model a wheel input delay; use lqr or lqr-teacher here")
+    A, B = mpc.tracking_model(d.A, d.B)
+    q = np.diag(d.Q)[list(mpc.TRACKING_INDEX)] if state_weights is None else np.asarray(state_weights, float)
+    blocks = tuple(int(b) for b in (blocks or mpc.DEFAULT_BLOCKS))
+    return MPCFactory(
+        teacher=teacher_factory(m, task, model_path=model_path),
+        A=tuple(map(tuple, A.tolist())),
+        B=tuple(map(tuple, B.tolist())),
+        state_weights=tuple(float(w) for w in q),
+        torque_weight=float(np.diag(d.R).mean() if torque_weight is None else torque_weight),
+        horizon=sum(blocks),
+        blocks=blocks,
+        plan_limit=float(mpc.DEFAULT_PLAN_LIMIT if plan_limit is None else plan_limit),
+    )
+
+
 # --------------------------------------------------------------------------- worker side
 _W: dict[str, Any] = {}
 
