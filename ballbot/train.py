@@ -9,7 +9,9 @@ import sys
 from ballbot.paths import output_dir
 from sysid.errors import BallbotError
 
-ABLATIONS = ("arm-obs", "tanh-reward", "exp-reward", "w/o-imu-noise", "w/o-friction-randomization")
+# the paper's ablation switches, and "quadratic-reward" (not the paper's: the tracking kernel the
+# benchmark's STD weighs, rl.envs.reward.kernel_value)
+ABLATIONS = ("arm-obs", "tanh-reward", "exp-reward", "quadratic-reward", "w/o-imu-noise", "w/o-friction-randomization")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -137,6 +139,8 @@ def overrides_for(task: str, ablations: list[str], sigma: float | None) -> dict:
             o["kernel"] = "tanh"
         elif a == "exp-reward":
             o["kernel"] = "exp"
+        elif a == "quadratic-reward":
+            o["kernel"] = "quadratic"
         elif a == "w/o-imu-noise":
             o["gyro_noise"] = 0.0
         elif a == "w/o-friction-randomization":

@@ -13,6 +13,7 @@ FRAME_SKIP = 5
 
 
 PHYSICS_DT = 0.002  # s
+QUADRATIC_SIGMA = 0.5  # m/s (and rad/s): the quadratic tracking kernel's default width
 
 
 # The paper's Table tab:Learning_Reward: term -> weight (one place; the env multiplies and logs each term).
@@ -38,7 +39,9 @@ class EnvConfig:
     """Everything that defines a training environment (JSON-able; ablations are switches here).
 
     kernel: tracking reward shape, "exp" = exp(-e^2/sigma^2) or "tanh" = 1 - tanh(|e|/sigma);
-    defaults are the paper's (velocity: exp, sigma 0.07; station: tanh, sigma 1).
+    defaults are the paper's (velocity: exp, sigma 0.07; station: tanh, sigma 1); "quadratic" =
+    max(-1, 1 - e^2/sigma^2) (not the paper's; velocity: sigma 0.5 m/s, and the yaw term the same width
+    in rad/s, so both weigh the errors as the benchmark's STD does).
     torque_limit: |wheel torque| for action 1 [N m]; None = the motor ctrlrange.
     """
 
@@ -64,13 +67,16 @@ class EnvConfig:
         if self.task not in TASKS:
             raise EnvError(f"unknown task {self.task!r} (choose from {', '.join(TASKS)})")
         vel = self.task == "velocity"
+        quadratic = self.kernel == "quadratic"
+        default_sigma = (QUADRATIC_SIGMA if quadratic else 0.07) if vel else 1.0
+        sigma = self.sigma if self.sigma is not None else default_sigma
         return replace(
             self,
             horizon=self.horizon or HORIZON[self.task],
             weights=dict(self.weights or REWARD_WEIGHTS[self.task]),
             kernel=self.kernel or ("exp" if vel else "tanh"),
-            sigma=self.sigma if self.sigma is not None else (0.07 if vel else 1.0),
-            sigma_w=self.sigma_w if self.sigma_w is not None else 0.07,
+            sigma=sigma,
+            sigma_w=self.sigma_w if self.sigma_w is not None else (sigma if quadratic else 0.07),
         )
 
     def to_json(self) -> dict[str, Any]:

@@ -9,14 +9,20 @@ import numpy as np
 
 from rl.envs.config import EnvConfig, EnvError
 
+QUADRATIC_FLOOR = -1.0  # the quadratic kernel's lowest value: the two tracking terms never outweigh the alive bonus
+
 
 def kernel_value(err_sq: float, sigma: float, kind: str) -> float:
-    """Tracking kernel on a squared error: exp(-e^2/s^2) or 1 - tanh(|e|/s)."""
+    """Tracking kernel on a squared error: exp(-e^2/s^2), 1 - tanh(|e|/s), or max(-1, 1 - e^2/s^2)
+    ("quadratic", not the paper's: the squared error the benchmark's STD pools, with a gradient over the
+    whole recovery from the reset; floored so that falling never pays)."""
     if kind == "exp":
         return math.exp(-err_sq / sigma**2)
     if kind == "tanh":
         return 1.0 - math.tanh(math.sqrt(err_sq) / sigma)
-    raise EnvError(f"unknown reward kernel {kind!r} (exp or tanh)")
+    if kind == "quadratic":
+        return max(QUADRATIC_FLOOR, 1.0 - err_sq / sigma**2)
+    raise EnvError(f"unknown reward kernel {kind!r} (exp, tanh or quadratic)")
 
 
 def reward_terms(task: str, cfg: EnvConfig, s: dict[str, Any]) -> dict[str, float]:

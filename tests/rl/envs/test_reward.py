@@ -1,0 +1,48 @@
+"""Tracking kernels of the reward: the paper's two and the quadratic one, and how the config resolves them."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from ballbot.train import overrides_for
+from rl.envs.config import QUADRATIC_SIGMA, EnvConfig, EnvError
+from rl.envs.reward import QUADRATIC_FLOOR, kernel_value, reward_terms
+
+
+def test_kernels_at_zero_error_and_at_one_width():
+    for kind in ("exp", "tanh", "quadratic"):
+        assert kernel_value(0.0, 0.3, kind) == 1.0
+    assert kernel_value(0.09, 0.3, "exp") == pytest.approx(math.exp(-1.0))
+    assert kernel_value(0.09, 0.3, "tanh") == pytest.approx(1.0 - math.tanh(1.0))
+    assert kernel_value(0.09, 0.3, "quadratic") == pytest.approx(0.0)
+    with pytest.raises(EnvError, match="quadratic"):
+        kernel_value(0.0, 0.3, "cubic")
+
+
+def test_quadratic_kernel_keeps_its_slope_over_the_recovery_and_is_floored():
+    """exp(-e^2/0.07^2) is flat beyond ~0.2 m/s, where the reset's recovery starts (up to ~1 m/s);
+    the quadratic kernel still falls there, down to its floor at e = sqrt(2) sigma."""
+    s = QUADRATIC_SIGMA
+    assert kernel_value(0.3**2, 0.07, "exp") < 1e-7
+    assert kernel_value(0.3**2, s, "quadratic") - kernel_value(0.4**2, s, "quadratic") == pytest.approx(0.28)
+    assert kernel_value(2.0 * s**2, s, "quadratic") == pytest.approx(QUADRATIC_FLOOR)
+    assert kernel_value(9.0, s, "quadratic") == QUADRATIC_FLOOR
+
+
+def test_quadratic_reward_config_weighs_velocity_and_yaw_errors_alike():
+    c = EnvConfig(task="velocity", **overrides_for("velocity", ["quadratic-reward"], None)).resolved()
+    assert c.kernel == "quadratic" and c.sigma == QUADRATIC_SIGMA and c.sigma_w == QUADRATIC_SIGMA
+    state = {
+        "v_xy": [0.3, 0.0],
+        "cmd": [0.0, 0.0, 0.0],
+        "w": [0.0, 0.0, 0.3],
+        "a": [0.0, 0.0, 0.0],
+        "a_prev": [0.0, 0.0, 0.0],
+        "healthy": True,
+    }
+    t = reward_terms("velocity", c, state)
+    assert t["lin_vel"] == pytest.approx(t["yaw_vel"]) == pytest.approx(1.0 - 0.09 / QUADRATIC_SIGMA**2)
+    paper = EnvConfig(task="velocity").resolved()  # the paper's default is unchanged
+    assert paper.kernel == "exp" and paper.sigma == 0.07 and paper.sigma_w == 0.07
