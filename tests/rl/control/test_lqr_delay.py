@@ -275,3 +275,13 @@ def test_cli_eval_on_a_delayed_model(controller, delayed, tmp_path, capsys):
     argv += ["--model", str(delayed[20]), "--workers", "1", "--no-progress", "--json", str(out)]
     assert main(argv) == 0, capsys.readouterr().err
     assert json.loads(out.read_text())["cells"]["velocity/1"]["success_rate"] == 100.0
+
+
+def test_recovery_mpc_refuses_a_model_with_wheel_delays(delayed, capsys):
+    """The MPC's plan has no input delay in it: a delayed model is refused in one line, not run wrongly."""
+    from ballbot.cli import main
+
+    path = delayed[DELAYS_MS[0]]
+    assert main(["eval", "--controller", "mpc", "--task", "velocity", "--level", "1", "--model", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "delay" in err[0]
