@@ -53,7 +53,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--design-model",
         default=None,
         metavar="MODEL.xml",
-        help="lqr / lqr-teacher: design the gains on this robot MJCF (e.g. the nominal or the identified model) "
+        help="lqr / lqr-teacher / mpc: design the gains on this robot MJCF (e.g. the nominal or the identified model) "
         "and run the trials on --model (e.g. a twin from ballbot gen --twin-effect); default: design on --model",
     )
     p.add_argument("--json", default=None, metavar="OUT", help="write the result table (and per-trial summaries)")

@@ -105,9 +105,8 @@ class MPCFactory:
     torque_weight: float
     horizon: int
     blocks: tuple[int, ...] | None = None
-    plan_limit: float | None = (
-        None  # N m per wheel in the plan (None: the teacher's limit); the output is clipped at it
-    )
+    # N m per wheel in the plan (None: the teacher's limit, at which the output is clipped)
+    plan_limit: float | None = None
 
     def __call__(self, m: mujoco.MjModel) -> Controller:
         from rl.control.lqr import LQRController
@@ -141,18 +140,23 @@ def mpc_factory(
     output limit) and the reduced linearization of the same design; by default the teacher's own cost
     (its Q on TRACKING_STATE, its R) and a plan limit of ``rl.control.mpc.DEFAULT_PLAN_LIMIT``."""
     from rl.control import mpc
-    from rl.control.lqr import design, teacher_q
+    from rl.control.lqr import design, teacher_options, teacher_q
 
     if task != "velocity":
         raise BenchmarkError("the recovery MPC is a velocity-tracking controller (--task velocity)")
     d = design(m, q=teacher_q(task), source=model_path)
     if d.delay is not None:
         raise BenchmarkError("the recovery MPC does not model a wheel input delay; use lqr or lqr-teacher here")
+    teacher = LQRFactory(
+        K=tuple(map(tuple, d.K.tolist())),
+        tilt_ref=(float(d.z_eq[2]), float(d.z_eq[3])),
+        options=teacher_options(m, task),
+    )
     A, B = mpc.tracking_model(d.A, d.B)
     q = np.diag(d.Q)[list(mpc.TRACKING_INDEX)] if state_weights is None else np.asarray(state_weights, float)
     blocks = tuple(int(b) for b in (blocks or mpc.DEFAULT_BLOCKS))
     return MPCFactory(
-        teacher=teacher_factory(m, task, model_path=model_path),
+        teacher=teacher,
         A=tuple(map(tuple, A.tolist())),
         B=tuple(map(tuple, B.tolist())),
         state_weights=tuple(float(w) for w in q),
