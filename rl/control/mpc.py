@@ -83,7 +83,6 @@ class RecoveryQP:
     # move blocking: the plan holds each torque for these numbers of periods (their sum is the horizon);
     # None: a free torque every period
     blocks: tuple[int, ...] | None = None
-    tilt_limit: float | None = None  # rad: |roll|, |pitch| (from the balance tilt) at every planned step; None: free
     _solver: object = field(default=None, repr=False)
     _H: np.ndarray | None = field(default=None, repr=False)
     _F: np.ndarray | None = field(default=None, repr=False)
@@ -98,13 +97,11 @@ class RecoveryQP:
         # z_k = Phi_k z_0 + sum_j Gam_kj u_j, k = 1..N
         Phi = np.zeros((N * n, n))
         Gam = np.zeros((N * n, N * m))
-        Ak = np.eye(n)
         powers = [np.eye(n)]
         for _ in range(N):
             powers.append(self.A @ powers[-1])
         for k in range(1, N + 1):
-            Ak = powers[k]
-            Phi[(k - 1) * n : k * n] = Ak
+            Phi[(k - 1) * n : k * n] = powers[k]
             for j in range(k):
                 Gam[(k - 1) * n : k * n, j * m : (j + 1) * m] = powers[k - 1 - j] @ self.B
         Qbar = np.kron(np.eye(N), self.Q)
@@ -115,10 +112,6 @@ class RecoveryQP:
         self._H = 0.5 * (H + H.T)
         self._F = 2.0 * T.T @ Gam.T @ Qbar @ Phi  # gradient = F z0
         self._T = T
-        self._C = None
-        if self.tilt_limit is not None:
-            rows = [k * n + j for k in range(N) for j in (TRACKING_STATE.index("roll"), TRACKING_STATE.index("pitch"))]
-            self._C, self._C_phi = (Gam @ T)[rows], Phi[rows]
         self._Phi, self._Gam, self._Qbar = Phi, Gam, Qbar
 
     def _blocking(self) -> np.ndarray:
@@ -140,10 +133,8 @@ class RecoveryQP:
             import casadi as ca
 
             nv = self._H.shape[0]
-            a = ca.Sparsity(0, nv) if self._C is None else ca.Sparsity.dense(*self._C.shape)
-            self._solver = ca.conic(
-                "recovery", "daqp", {"h": ca.Sparsity.dense(nv, nv), "a": a}, {"error_on_fail": False}
-            )
+            sp = {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity(0, nv)}
+            self._solver = ca.conic("recovery", "daqp", sp, {"error_on_fail": False})
         return self._solver
 
     def solve(self, z0: np.ndarray, ff: np.ndarray | None = None) -> np.ndarray:
@@ -152,12 +143,7 @@ class RecoveryQP:
         nb = self._H.shape[0] // m
         ff = np.zeros(m) if ff is None else np.asarray(ff, float)
         lo, hi = np.tile(-self.limit - ff, nb), np.tile(self.limit - ff, nb)
-        z0 = np.asarray(z0, float)
-        args = dict(h=self._H, g=self._F @ z0, lbx=lo, ubx=hi)
-        if self._C is not None:
-            free = self._C_phi @ z0
-            args.update(a=self._C, lba=-self.tilt_limit - free, uba=self.tilt_limit - free)
-        sol = self._qp()(**args)
+        sol = self._qp()(h=self._H, g=self._F @ np.asarray(z0, float), lbx=lo, ubx=hi)
         if not self._qp().stats()["success"]:
             raise LQRError(f"the recovery QP has no solution ({self._qp().stats()['return_status']})")
         v = np.clip(np.asarray(sol["x"], float).ravel(), lo, hi)
