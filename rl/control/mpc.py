@@ -43,7 +43,7 @@ TRACKING_INDEX = tuple(REDUCED_STATE.index(n) for n in TRACKING_STATE)
 # the ball while saturated; docs/results.md, "Recovery MPC").
 DEFAULT_PLAN_LIMIT = 1.8  # N m
 # move blocking of the controller's plan (periods per held torque): the first moves free, the tail coarse;
-# 33 values instead of 180, within 0.1 % of the free plan's cost on a saturated recovery, 20x faster
+# 33 values instead of 180, 0.2 % above the free plan's cost on a saturated recovery, 23x faster (bench/bench_mpc_qp.py)
 DEFAULT_BLOCKS = (1, 1, 2, 2, 4, 4, 8, 8, 10, 10, 10)
 # the bound's cost: the benchmark's tracking errors alone (vx, vy [m/s], wz [rad/s]); the small weights
 # on tilt, tilt rates and torque only make the optimum unique
