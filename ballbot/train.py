@@ -9,9 +9,18 @@ import sys
 from ballbot.paths import output_dir
 from sysid.errors import BallbotError
 
-# the paper's ablation switches, and "quadratic-reward" (not the paper's: the tracking kernel the
-# benchmark's STD weighs, rl.envs.reward.kernel_value)
-ABLATIONS = ("arm-obs", "tanh-reward", "exp-reward", "quadratic-reward", "w/o-imu-noise", "w/o-friction-randomization")
+# the paper's ablation switches, and two that are not the paper's: "quadratic-reward" (the tracking
+# kernel the benchmark's STD weighs, rl.envs.reward.kernel_value) and "recovery-reward" (quadratic
+# tracking terms added to the paper's, rl.envs.config.RECOVERY_WEIGHTS)
+ABLATIONS = (
+    "arm-obs",
+    "tanh-reward",
+    "exp-reward",
+    "quadratic-reward",
+    "recovery-reward",
+    "w/o-imu-noise",
+    "w/o-friction-randomization",
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -141,6 +150,12 @@ def overrides_for(task: str, ablations: list[str], sigma: float | None) -> dict:
             o["kernel"] = "exp"
         elif a == "quadratic-reward":
             o["kernel"] = "quadratic"
+        elif a == "recovery-reward":
+            from rl.envs.config import RECOVERY_WEIGHTS, REWARD_WEIGHTS
+
+            if task != "velocity":
+                raise BallbotError("--ablation recovery-reward adds velocity-tracking terms (--task velocity)")
+            o["weights"] = {**REWARD_WEIGHTS[task], **RECOVERY_WEIGHTS}
         elif a == "w/o-imu-noise":
             o["gyro_noise"] = 0.0
         elif a == "w/o-friction-randomization":

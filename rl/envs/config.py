@@ -28,6 +28,10 @@ REWARD_WEIGHTS: dict[str, dict[str, float]] = {
         "alive": 1.0,
     },
 }
+# Not the paper's: quadratic tracking terms over the recovery from the reset, added to the paper's sharp
+# ones by the ablation "recovery-reward" (weights of the velocity task; kernel max(-1, 1 - e^2/s^2) with
+# s = QUADRATIC_SIGMA for both, rl.envs.reward)
+RECOVERY_WEIGHTS: dict[str, float] = {"lin_vel_recovery": 0.25, "yaw_vel_recovery": 0.25}
 
 
 class EnvError(BallbotError):

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from rl.envs.config import EnvConfig, EnvError
+from rl.envs.config import QUADRATIC_SIGMA, EnvConfig, EnvError
 
 QUADRATIC_FLOOR = -1.0  # the quadratic kernel's lowest value: the two tracking terms never outweigh the alive bonus
 
@@ -41,6 +41,9 @@ def reward_terms(task: str, cfg: EnvConfig, s: dict[str, Any]) -> dict[str, floa
         out["lin_vel"] = kernel_value(float(ev @ ev), c.sigma, c.kernel)
         out["yaw_vel"] = kernel_value(float((w[2] - cmd[2]) ** 2), c.sigma_w, c.kernel)
         out["ang_vel"] = float(w[0] ** 2 + w[1] ** 2)
+        if "lin_vel_recovery" in c.weights:  # the recovery-reward terms (RECOVERY_WEIGHTS)
+            out["lin_vel_recovery"] = kernel_value(float(ev @ ev), QUADRATIC_SIGMA, "quadratic")
+            out["yaw_vel_recovery"] = kernel_value(float((w[2] - cmd[2]) ** 2), QUADRATIC_SIGMA, "quadratic")
     else:
         e = np.array([*np.asarray(s["pos_err"], float), float(s["yaw_err"])])
         out["pos_heading"] = kernel_value(float(e @ e), c.sigma, c.kernel)

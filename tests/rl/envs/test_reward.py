@@ -46,3 +46,29 @@ def test_quadratic_reward_config_weighs_velocity_and_yaw_errors_alike():
     assert t["lin_vel"] == pytest.approx(t["yaw_vel"]) == pytest.approx(1.0 - 0.09 / QUADRATIC_SIGMA**2)
     paper = EnvConfig(task="velocity").resolved()  # the paper's default is unchanged
     assert paper.kernel == "exp" and paper.sigma == 0.07 and paper.sigma_w == 0.07
+
+
+def test_recovery_reward_adds_quadratic_terms_to_the_papers_sharp_ones():
+    c = EnvConfig(task="velocity", **overrides_for("velocity", ["recovery-reward"], None)).resolved()
+    assert c.kernel == "exp" and c.sigma == 0.07  # the paper's terms unchanged
+    state = {
+        "v_xy": [0.4, 0.0],
+        "cmd": [0.0, 0.0, 0.0],
+        "w": [0.0, 0.0, 0.0],
+        "a": [0.0, 0.0, 0.0],
+        "a_prev": [0.0, 0.0, 0.0],
+        "healthy": True,
+    }
+    t = reward_terms("velocity", c, state)
+    assert t["lin_vel"] < 1e-9  # the sharp kernel is flat this far from the command
+    assert t["lin_vel_recovery"] == pytest.approx(1.0 - 0.16 / QUADRATIC_SIGMA**2)
+    assert t["yaw_vel_recovery"] == 1.0
+    assert set(t) <= set(c.weights)  # every term is weighted (the env multiplies each by its weight)
+    assert "lin_vel_recovery" not in reward_terms("velocity", EnvConfig(task="velocity").resolved(), state)
+
+
+def test_recovery_reward_is_refused_for_station_keeping():
+    from sysid.errors import BallbotError
+
+    with pytest.raises(BallbotError, match="velocity"):
+        overrides_for("station", ["recovery-reward"], None)
