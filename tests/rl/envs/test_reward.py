@@ -11,6 +11,12 @@ from rl.envs.config import QUADRATIC_SIGMA, EnvConfig, EnvError
 from rl.envs.reward import QUADRATIC_FLOOR, kernel_value, reward_terms
 
 
+def velocity_state(vx: float, wz: float) -> dict:
+    """State summary of reward_terms: moving at vx [m/s] and turning at wz [rad/s] against a zero command."""
+    zeros = [0.0, 0.0, 0.0]
+    return {"v_xy": [vx, 0.0], "cmd": zeros, "w": [0.0, 0.0, wz], "a": zeros, "a_prev": zeros, "healthy": True}
+
+
 def test_kernels_at_zero_error_and_at_one_width():
     for kind in ("exp", "tanh", "quadratic"):
         assert kernel_value(0.0, 0.3, kind) == 1.0
@@ -34,14 +40,7 @@ def test_quadratic_kernel_keeps_its_slope_over_the_recovery_and_is_floored():
 def test_quadratic_reward_config_weighs_velocity_and_yaw_errors_alike():
     c = EnvConfig(task="velocity", **overrides_for("velocity", ["quadratic-reward"], None)).resolved()
     assert c.kernel == "quadratic" and c.sigma == QUADRATIC_SIGMA and c.sigma_w == QUADRATIC_SIGMA
-    state = {
-        "v_xy": [0.3, 0.0],
-        "cmd": [0.0, 0.0, 0.0],
-        "w": [0.0, 0.0, 0.3],
-        "a": [0.0, 0.0, 0.0],
-        "a_prev": [0.0, 0.0, 0.0],
-        "healthy": True,
-    }
+    state = velocity_state(0.3, 0.3)
     t = reward_terms("velocity", c, state)
     assert t["lin_vel"] == pytest.approx(t["yaw_vel"]) == pytest.approx(1.0 - 0.09 / QUADRATIC_SIGMA**2)
     paper = EnvConfig(task="velocity").resolved()  # the paper's default is unchanged
@@ -51,14 +50,7 @@ def test_quadratic_reward_config_weighs_velocity_and_yaw_errors_alike():
 def test_recovery_reward_adds_quadratic_terms_to_the_papers_sharp_ones():
     c = EnvConfig(task="velocity", **overrides_for("velocity", ["recovery-reward"], None)).resolved()
     assert c.kernel == "exp" and c.sigma == 0.07  # the paper's terms unchanged
-    state = {
-        "v_xy": [0.4, 0.0],
-        "cmd": [0.0, 0.0, 0.0],
-        "w": [0.0, 0.0, 0.0],
-        "a": [0.0, 0.0, 0.0],
-        "a_prev": [0.0, 0.0, 0.0],
-        "healthy": True,
-    }
+    state = velocity_state(0.4, 0.0)
     t = reward_terms("velocity", c, state)
     assert t["lin_vel"] < 1e-9  # the sharp kernel is flat this far from the command
     assert t["lin_vel_recovery"] == pytest.approx(1.0 - 0.16 / QUADRATIC_SIGMA**2)
