@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rl.control.linearize import REDUCED_STATE
-from rl.control.lqr import LQRController, LQRError
+from rl.control.lqr import LQRController, LQRError, solve_lqr
 from rl.tasks import Observation
 
 TRACKING_STATE = ("roll", "pitch", "vx", "vy", "wx", "wy", "wz")
@@ -230,7 +230,7 @@ def clairvoyant_bound(
         raise LQRError(f"the recovery bound has no solution (OSQP: {opti.stats()['return_status']})") from None
     z, u = np.asarray(sol.value(Z)).T[1:], np.asarray(sol.value(U)).T
     if steps > planned_steps:
-        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        K = solve_lqr(A, B, Q, R)
         zs, us, x = [], [], z[-1]
         for _ in range(steps - planned_steps):
             ui = -K @ x
