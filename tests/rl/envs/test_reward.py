@@ -64,3 +64,17 @@ def test_recovery_reward_is_refused_for_station_keeping():
 
     with pytest.raises(BallbotError, match="velocity"):
         overrides_for("station", ["recovery-reward"], None)
+
+
+def test_cli_recovery_reward_for_station_is_one_line_and_writes_nothing(tmp_path, capsys):
+    from pathlib import Path
+
+    from ballbot.cli import main
+
+    fit = Path(__file__).resolve().parents[3] / "data/policies/velocity/fit_report.json"
+    out = tmp_path / "run"
+    args = ["train", "--task", "station", "--ablation", "recovery-reward", "--fit", str(fit), "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "velocity" in err[0]
+    assert not out.exists()
