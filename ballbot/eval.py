@@ -56,6 +56,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="lqr / lqr-teacher / mpc: design the gains on this robot MJCF (e.g. the nominal or the identified model) "
         "and run the trials on --model (e.g. a twin from ballbot gen --twin-effect); default: design on --model",
     )
+    p.add_argument(
+        "--known-model",
+        default=None,
+        metavar="MODEL.xml",
+        help="the robot model the controller's software knows: its x_COM observation is computed from this "
+        "model's masses at the simulated joint angles (a real robot's from its CAD; on a twin with a concealed "
+        "CoM the simulated one would reveal it); default: --design-model, else the policy's own model, else --model",
+    )
     p.add_argument("--json", default=None, metavar="OUT", help="write the result table (and per-trial summaries)")
     p.add_argument("--markdown", default=None, metavar="OUT.md", help="write the Markdown table")
     p.add_argument("--plot", default=None, metavar="OUT.png", help="trajectory plot of the first few trials")
@@ -87,6 +95,26 @@ def _load_model(path: Path, option: str):
         return mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
         raise BallbotError(f"{option} {path}: not a MuJoCo model ({str(exc).splitlines()[0]})") from None
+
+
+def _known_model(args: argparse.Namespace, model_path: Path, design_path: Path, m) -> Path:
+    """The model whose masses give the controller's x_COM (``--known-model``, see its help); checked to
+    load and to have the simulated robot's joints."""
+    from rl.benchmark.trials import KnownCom
+
+    if args.known_model is not None:
+        path = Path(args.known_model)
+        if not path.is_file():
+            raise BallbotError(f"--known-model {path}: no such file")
+    elif args.controller in MODEL_CONTROLLERS:
+        path = design_path
+    else:
+        from rl.policy.loading import policy_model_path
+
+        path = policy_model_path(args.controller) or model_path
+    if path != model_path:
+        KnownCom(_load_model(path, "--known-model"), m)
+    return path
 
 
 def run(args: argparse.Namespace) -> int:
@@ -131,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
         factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"
     if design_path != model_path:
         name = f"{name} designed on {design_path.name}"
+    known_path = _known_model(args, model_path, design_path, m)
     table = evaluate(
         model_path,
         factory,
@@ -142,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         controller_name=name,
         velocity_reset=args.velocity_reset,
+        known_model_path=known_path,
     )
     md = write_outputs(table, args.json, args.markdown, args.plot, paper_rows=paper)
     print(md)
@@ -149,6 +179,7 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"{args.trials} trials, seed {args.seed}, velocity reset {args.velocity_reset}, model {model_path}"
         + (f" (gains designed on {design_path})" if design_path != model_path else "")
+        + (f", x_COM from {known_path}" if known_path != model_path else "")
         + ", "
         f"wall {time.perf_counter() - t0:.1f} s "
         f"(trials {c['wall_s']:.1f} s on {table['workers']} workers)"

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from rl.benchmark.metrics import task_metrics
-from rl.benchmark.trials import TrialResult, make_trials, run_trial
+from rl.benchmark.trials import KnownCom, TrialResult, make_trials, run_trial
 from rl.tasks import LEVEL_NAMES, Controller, TrialSpec
 from sysid.errors import BallbotError
 
@@ -171,15 +171,18 @@ def mpc_factory(
 _W: dict[str, Any] = {}
 
 
-def _init_worker(model_path: str, factory: Callable[[mujoco.MjModel], Controller]) -> None:
+def _init_worker(
+    model_path: str, factory: Callable[[mujoco.MjModel], Controller], known_model_path: str | None = None
+) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     m = mujoco.MjModel.from_xml_path(model_path)
     _W["model"] = m
     _W["controller"] = factory(m)
+    _W["known_com"] = KnownCom(mujoco.MjModel.from_xml_path(known_model_path), m) if known_model_path else None
 
 
 def _run(spec: TrialSpec) -> TrialResult:
-    return run_trial(_W["model"], spec, _W["controller"])
+    return run_trial(_W["model"], spec, _W["controller"], _W["known_com"])
 
 
 def _progress(total: int, desc: str):
@@ -203,21 +206,25 @@ def run_trials(
     workers: int | None = None,
     progress: bool = True,
     desc: str = "trials",
+    known_model_path: str | Path | None = None,
 ) -> list[TrialResult]:
-    """Run ``specs`` on ``workers`` processes (default: all cores); results in spec order."""
+    """Run ``specs`` on ``workers`` processes (default: all cores); results in spec order.
+    ``known_model_path``: the robot model the controller's software knows (its x_COM, ``KnownCom``);
+    default: the simulated model."""
     workers = workers or os.cpu_count() or 1
     model_path = str(model_path)
+    known = str(known_model_path) if known_model_path else None
     bar = _progress(len(specs), desc) if progress else None
     results: list[TrialResult] = []
     if workers <= 1 or len(specs) == 1:
-        _init_worker(model_path, factory)
+        _init_worker(model_path, factory, known)
         for s in specs:
             results.append(_run(s))
             if bar:
                 bar.update(1)
     else:
         with ProcessPoolExecutor(
-            max_workers=min(workers, len(specs)), initializer=_init_worker, initargs=(model_path, factory)
+            max_workers=min(workers, len(specs)), initializer=_init_worker, initargs=(model_path, factory, known)
         ) as ex:
             for r in ex.map(_run, specs, chunksize=1):
                 results.append(r)
@@ -240,9 +247,11 @@ def evaluate(
     progress: bool = True,
     controller_name: str = "lqr",
     velocity_reset: str = "rolling",
+    known_model_path: str | Path | None = None,
 ) -> dict:
     """Run every (task, level) cell; return the JSON-able result table (with per-trial summaries).
-    ``velocity_reset``: how the trials' initial velocities are set (rl.tasks.VELOCITY_RESETS)."""
+    ``velocity_reset``: how the trials' initial velocities are set (rl.tasks.VELOCITY_RESETS);
+    ``known_model_path``: the model whose masses give the controller's x_COM (default: ``model_path``)."""
     m = mujoco.MjModel.from_xml_path(str(model_path))
     cells: dict[str, dict] = {}
     all_results: dict[tuple[str, int], list[TrialResult]] = {}
@@ -251,7 +260,8 @@ def evaluate(
         for task in tasks:
             specs = make_trials(task, level, trials, seed, m, velocity_reset=velocity_reset)
             t1 = time.perf_counter()
-            res = run_trials(model_path, specs, factory, workers, progress, desc=f"{task} L{level}")
+            desc = f"{task} L{level}"
+            res = run_trials(model_path, specs, factory, workers, progress, desc, known_model_path=known_model_path)
             met = task_metrics(task, res)
             met.update(
                 level=level,
@@ -268,6 +278,7 @@ def evaluate(
         "trials": trials,
         "seed": seed,
         "velocity_reset": velocity_reset,
+        "known_model": str(known_model_path) if known_model_path else str(model_path),
         "workers": workers or os.cpu_count(),
         "cells": cells,
         "wall_s": time.perf_counter() - t0,

@@ -143,6 +143,35 @@ def calibrate(m: mujoco.MjModel, d: mujoco.MjData, idx: RobotIndex) -> Calibrati
     )
 
 
+class KnownCom:
+    """x_COM as a robot's software computes it: the masses and centres of mass of its own model
+    (``belief``) at the simulated joint angles, not those of the simulated robot.
+
+    On the benchmark's own model the two are the same; on a twin with a concealed torso CoM or mass
+    the simulated x_COM would hand the controller the concealed value (a real robot computes it
+    from its CAD and its encoders). ``belief`` must have the simulated model's joints (same names,
+    same order)."""
+
+    def __init__(self, belief: mujoco.MjModel, simulated: mujoco.MjModel) -> None:
+        names = [mujoco.mj_id2name(belief, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(belief.njnt)]
+        sim = [mujoco.mj_id2name(simulated, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(simulated.njnt)]
+        if names != sim or belief.nq != simulated.nq:
+            missing = sorted(set(sim) ^ set(names)) or ["(same names, other order or sizes)"]
+            raise ScenarioError(
+                "the controller's own model does not have the simulated robot's joints: " + ", ".join(missing[:8])
+            )
+        self.m = belief
+        self.d = mujoco.MjData(belief)
+        self.idx = RobotIndex.from_model(belief)
+
+    def __call__(self, d: mujoco.MjData) -> np.ndarray:
+        """x_COM [m] in the torso frame at the joint positions of ``d``."""
+        self.d.qpos[:] = d.qpos
+        mujoco.mj_kinematics(self.m, self.d)
+        mujoco.mj_comPos(self.m, self.d)
+        return com_in_torso(self.m, self.d, self.idx)
+
+
 def observe(
     m: mujoco.MjModel,
     d: mujoco.MjData,
@@ -150,7 +179,10 @@ def observe(
     spec: TrialSpec,
     rng: np.random.Generator,
     prev_action: np.ndarray,
+    known_com: KnownCom | None = None,
 ) -> Observation:
+    """The sensors of one control step; x_COM from ``known_com`` (the robot's own model) when given,
+    else from the simulated model itself."""
     gyro = idx.sensor(d, N.SENSOR_GYRO).copy()
     if spec.gyro_noise > 0:
         gyro += rng.normal(0.0, spec.gyro_noise, size=3)
@@ -160,7 +192,7 @@ def observe(
         imu_quat=idx.sensor(d, N.SENSOR_IMU_QUAT).copy(),
         v_B=idx.sensor(d, N.SENSOR_B_VEL).copy(),
         p_iphone=idx.sensor(d, N.SENSOR_IPHONE_POS).copy(),
-        com_B=com_in_torso(m, d, idx),
+        com_B=known_com(d) if known_com is not None else com_in_torso(m, d, idx),
         command=np.asarray(spec.command, float),
         goal=np.asarray(spec.goal, float),
         prev_action=np.asarray(prev_action, float).copy(),
@@ -238,8 +270,11 @@ class TrialResult:
         }
 
 
-def run_trial(m: mujoco.MjModel, spec: TrialSpec, controller: Controller) -> TrialResult:
-    """Run one trial of the protocol in the full model (no virtual joint), 100 Hz control."""
+def run_trial(
+    m: mujoco.MjModel, spec: TrialSpec, controller: Controller, known_com: KnownCom | None = None
+) -> TrialResult:
+    """Run one trial of the protocol in the full model (no virtual joint), 100 Hz control; ``known_com``:
+    the controller's own x_COM (default: the simulated model's, i.e. the controller knows the robot)."""
     import time as _time
 
     t0 = _time.perf_counter()
@@ -259,7 +294,7 @@ def run_trial(m: mujoco.MjModel, spec: TrialSpec, controller: Controller) -> Tri
     vel6 = np.zeros(6)
     steps = 0
     for k in range(H):
-        obs = observe(mt, d, idx, spec, rng, prev)
+        obs = observe(mt, d, idx, spec, rng, prev, known_com)
         u = np.clip(np.asarray(controller.act(obs), float).reshape(N.N_WHEELS), lo, hi)
         d.ctrl[wa] = u
         for _ in range(nsub):

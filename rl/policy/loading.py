@@ -69,6 +69,21 @@ def _resolve(path: str | Path) -> Path:
     return p
 
 
+def policy_model_path(path: str | Path) -> Path | None:
+    """The free-ball model a policy was trained for (its config's ``provenance.eval_model``), or None
+    when the config does not name one that exists here (a repository-relative path is tried from the
+    working directory and from the repository root)."""
+    try:
+        cfg = json.loads((_resolve(path) / CONFIG_FILE).read_text())
+        rel = Path(cfg["provenance"]["eval_model"]["path"])
+    except (OSError, ValueError, KeyError, TypeError, PolicyError):
+        return None
+    for p in (rel, Path(__file__).resolve().parents[2] / rel):
+        if p.is_file():
+            return p
+    return None
+
+
 def load_policy(path: str | Path, task: str | None = None, model: mujoco.MjModel | None = None) -> LoadedPolicy:
     """Load ``path`` (directory or its policy.zip); check it against ``task`` and ``model``."""
     import torch

@@ -174,3 +174,37 @@ def test_torso_reset_moves_only_the_torso_and_rolling_rolls_the_ball(robot_xml):
     d = reset_trial(m, spec, idx)  # rolling: the ball carries v and the wheels turn
     assert d.qvel[idx.ball_dadr : idx.ball_dadr + 2] == pytest.approx(spec.v, abs=1e-9)
     assert np.abs(d.qvel[list(idx.wheel_dofs)]).max() > 0.1
+
+
+def test_known_com_is_the_controllers_model_not_the_simulated_twin(robot_xml, tmp_path):
+    """On a twin with a concealed 3 cm torso CoM shift, the simulated x_COM moves the torso-frame x by
+    about m_torso / m_robot * 3 cm; the x_COM the controller gets from its own (nominal) model stays the
+    nominal one at the same joint angles, to rounding."""
+    from model_gen.index import com_in_torso
+    from rl.benchmark.trials import KnownCom, observe
+    from rl.twin import parse_effects, twin_benchmark_spec
+
+    twin_path = tmp_path / "twin.xml"
+    twin_path.write_text(twin_benchmark_spec(None, parse_effects(["com_offset_x=0.03"])).to_xml())
+    twin, nominal = mujoco.MjModel.from_xml_path(str(twin_path)), mujoco.MjModel.from_xml_path(str(robot_xml))
+    spec = make_trials("station", 3, 1, 5, twin)[0]
+    idx = RobotIndex.from_model(twin)
+    d_twin, d_nom = reset_trial(twin, spec), reset_trial(nominal, spec)
+    known = KnownCom(nominal, twin)
+    i_torso = idx.torso
+    shift = 0.03 * twin.body_mass[i_torso] / twin.body_subtreemass[i_torso]
+    true_com, own_com = com_in_torso(twin, d_twin, idx), known(d_twin)
+    assert true_com[0] - own_com[0] == pytest.approx(shift, rel=0.02)
+    np.testing.assert_allclose(own_com, com_in_torso(nominal, d_nom, RobotIndex.from_model(nominal)), atol=2e-4)
+    obs = observe(twin, d_twin, idx, spec, np.random.default_rng(0), np.zeros(3), known)
+    np.testing.assert_array_equal(obs.com_B, own_com)
+
+
+def test_known_com_refuses_a_model_with_other_joints(robot_xml):
+    from rl.benchmark.trials import KnownCom
+
+    robot = mujoco.MjModel.from_xml_path(str(robot_xml))
+    spec = mujoco.MjSpec.from_file(str(robot_xml))
+    spec.joints[-1].name = "renamed_joint"
+    with pytest.raises(ScenarioError, match="does not have the simulated robot's joints: .*renamed_joint"):
+        KnownCom(spec.compile(), robot)

@@ -91,6 +91,8 @@ def test_eval_designs_the_lqr_on_one_model_and_runs_the_trials_on_the_twin(tmp_p
     assert main([*argv, "--json", str(result)]) == 0
     printed = capsys.readouterr().out
     assert f"gains designed on {nominal}" in printed and "lqr designed on nominal.xml" in printed
+    assert f"x_COM from {nominal}" in printed  # the controller's own model, not the twin's concealed CoM
+    assert json.loads(result.read_text())["known_model"] == str(nominal)
     cell = json.loads(result.read_text())["cells"]["station/1"]
     assert cell["success_rate"] is not None
     bad = tmp_path / "bad.xml"
@@ -98,6 +100,10 @@ def test_eval_designs_the_lqr_on_one_model_and_runs_the_trials_on_the_twin(tmp_p
     base = ["eval", "--controller", "lqr", *common, "--model", str(twin)]
     assert "not a MuJoCo model" in one_line_error([*base, "--design-model", str(bad)])
     assert "no such file" in one_line_error([*base, "--design-model", str(tmp_path / "missing.xml")])
+    assert "no such file" in one_line_error([*base, "--known-model", str(tmp_path / "missing.xml")])
+    rig = tmp_path / "rig.xml"
+    assert main(["gen", "--bench", "--out", str(rig)]) == 0
+    assert "does not have the simulated robot's joints" in one_line_error([*base, "--known-model", str(rig)])
     policy = tmp_path / "policy.zip"
     policy.write_bytes(b"")
     swapped = ["eval", "--controller", str(policy), *common, "--model", str(twin), "--design-model", str(nominal)]
