@@ -135,6 +135,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="PPO on the free-ball evaluation model instead of the virtual-joint twin "
         "(for fine-tuning a --warm-start; not the paper's)",
     )
+    p.add_argument(
+        "--randomize-from",
+        default=None,
+        metavar="REPORT.json",
+        help="friction randomization ranges from a robot diagnosis report (ballbot diagnose --json): a found "
+        "wheel Coulomb, floor sliding or torsional friction gets its ci95 (at least +-20 %%), the others keep "
+        "their ranges; with --warm-start every imitation trial is randomized too (new runs only)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -261,6 +269,7 @@ def train_kwargs(args: argparse.Namespace) -> dict:
         warm_start=warm_start_options(args),
         force=getattr(args, "force", False),
         checkpoint_minutes=getattr(args, "checkpoint_minutes", 10.0),
+        randomize_from=getattr(args, "randomize_from", None),
     )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -12,7 +13,13 @@ import numpy as np
 
 from model_gen.index import RobotIndex
 from model_gen.names import N_WHEELS
+from sysid.errors import BallbotError
 from sysid.fit.report import read_report
+from sysid.provenance import sha256_file
+
+
+class RandomizationError(BallbotError):
+    """Randomization ranges that cannot be built from the given source."""
 
 
 def ball_floor_geoms(m: mujoco.MjModel, idx: RobotIndex) -> tuple[list[int], list[int]]:
@@ -116,4 +123,48 @@ def ranges_from_fit(report_path: str | Path, floor_frac: float = 0.2) -> DomainR
     return DomainRandomization(
         wheel_coulomb=(max(0.0, v - half), v + half),
         source=f"fit report {Path(report_path).name} sha256 {r['sha256'][:16]}: Dc {v:.4g} N m, {which}",
+    )
+
+
+# robot diagnosis effect -> (its parameter, the DomainRandomization channel it sets)
+ROBOT_REPORT_CHANNELS = {
+    "wheel_coulomb_friction": ("Dc", "wheel_coulomb"),
+    "ball_floor_sliding_friction": ("mu_slide", "floor_slide"),
+    "ball_floor_torsional_friction": ("mu_torsion", "torsion"),
+}
+
+
+def ranges_from_robot_report(
+    report_path: str | Path, prior: DomainRandomization = DomainRandomization(), floor_frac: float = 0.2
+) -> DomainRandomization:
+    """Friction ranges from a robot diagnosis report (``ballbot diagnose --json``): each channel whose effect
+    is a finding gets that finding's ci95 joined with +-``floor_frac`` of its value (a ci95 of a few 1e-6
+    would switch the channel off; as ``ranges_from_fit``); the others keep ``prior``'s range, and ``source`` says which and why (an effect
+    the recording could not test keeps the prior: the recording says nothing about it)."""
+    path = Path(report_path)
+    try:
+        report = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RandomizationError(f"{path}: not a readable JSON report ({type(exc).__name__})") from None
+    if not isinstance(report, dict) or report.get("kind") != "robot" or not isinstance(report.get("findings"), list):
+        raise RandomizationError(f"{path}: not a robot diagnosis report (ballbot diagnose --json of a robot recording)")
+    found = {f.get("effect"): f for f in report["findings"] if isinstance(f, dict)}
+    ranges: dict[str, tuple[float, float] | None] = {}
+    said = []
+    for effect, (param, channel) in ROBOT_REPORT_CHANNELS.items():
+        f = found.get(effect)
+        if f is None:
+            ranges[channel] = getattr(prior, channel)
+            said.append(f"{channel} prior {ranges[channel]} ({effect} not a finding)")
+            continue
+        try:
+            v = float(f["params"][param])
+            lo, hi = (float(x) for x in f["ci95"][param])
+        except (KeyError, TypeError, ValueError):
+            raise RandomizationError(f"{path}: finding {effect} has no value and ci95 of {param}") from None
+        band = floor_frac * abs(v)
+        ranges[channel] = (max(0.0, min(lo, v - band)), max(hi, v + band))
+        said.append(f"{channel} {ranges[channel][0]:.4g}-{ranges[channel][1]:.4g} from the ci95 of {param} {v:.4g}")
+    return DomainRandomization(
+        **ranges, source=f"robot diagnosis {path.name} sha256 {sha256_file(path)[:16]}: " + "; ".join(said)
     )

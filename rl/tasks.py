@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -102,6 +102,8 @@ class TrialSpec:
     gyro_noise: float = GYRO_NOISE_STD
     horizon: int = 0
     velocity_reset: str = "rolling"  # one of VELOCITY_RESETS: how v and w enter the initial state
+    # friction values of this trial (rl.randomization.sample_randomization); None = the model's own
+    randomization: dict[str, Any] | None = None
 
     def to_json(self) -> dict:
         return asdict(self)

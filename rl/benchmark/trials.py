@@ -21,7 +21,7 @@ from model_gen.index import RobotIndex, com_in_torso
 from model_gen.names import FREE_ANG, at
 from model_gen.rotations import euler_zyx, rot_from_euler_zyx
 from rl.control.linearize import lift_velocity, set_rigid_pose, upright_data
-from rl.randomization import set_ball_floor_friction
+from rl.randomization import apply_randomization, set_ball_floor_friction
 from rl.tasks import (
     COMMAND_RANGE,
     CONTROL_DT,
@@ -122,8 +122,11 @@ def make_trials(
 
 
 def trial_model(m: mujoco.MjModel, spec: TrialSpec) -> mujoco.MjModel:
-    """Copy of ``m`` with the level's model changes for this trial (level 2: torsional friction)."""
+    """Copy of ``m`` with this trial's model changes: its friction values (``spec.randomization``), then the
+    level's (level 2: torsional friction)."""
     out = copy.deepcopy(m)
+    if spec.randomization:
+        apply_randomization(out, RobotIndex.from_model(out), spec.randomization)
     if spec.torsion is not None:
         set_ball_floor_friction(out, RobotIndex.from_model(out), torsion=spec.torsion)
     return out

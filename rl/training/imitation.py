@@ -26,6 +26,7 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 from model_gen.names import N_WHEELS
 from rl.benchmark.trials import make_trials
 from rl.policy.loading import LoadedPolicy, ObservationMap
+from rl.randomization import DomainRandomization, sample_randomization
 from rl.tasks import Calibration, Controller, Observation, TrialSpec
 
 DAGGER_SEED = 7_000_000  # trial seeds of the imitation rollouts (the benchmark's evaluation uses small seeds)
@@ -160,6 +161,36 @@ def fit_actor(
     return layers, mean, var, mse
 
 
+def dagger_trials(
+    task: str,
+    m: mujoco.MjModel,
+    seed: int,
+    levels: Sequence[int],
+    trials_per_level: int,
+    horizon: int | None,
+    transient_trials_per_level: int,
+    transient_horizon: int,
+    gyro_noise: float | None = None,
+    randomization: DomainRandomization | None = None,
+) -> list[TrialSpec]:
+    """The trials of one DAgger iteration (``seed``): per level the full ones (``horizon`` control steps, or
+    the protocol's) and the transient ones (``transient_horizon``); with ``randomization`` each trial's
+    friction values, drawn from its own seed."""
+    specs: list[TrialSpec] = []
+    for lv in levels:
+        lv_specs = make_trials(task, lv, trials_per_level + transient_trials_per_level, seed, m)
+        if horizon:
+            lv_specs[:trials_per_level] = [replace(s, horizon=int(horizon)) for s in lv_specs[:trials_per_level]]
+        lv_specs[trials_per_level:] = [replace(s, horizon=int(transient_horizon)) for s in lv_specs[trials_per_level:]]
+        specs += lv_specs
+    if gyro_noise is not None:
+        specs = [replace(s, gyro_noise=float(gyro_noise)) for s in specs]
+    if randomization is not None:
+        draw = lambda s: sample_randomization(np.random.default_rng([s.seed, 7]), randomization)  # noqa: E731
+        specs = [replace(s, randomization=draw(s)) for s in specs]
+    return specs
+
+
 def dagger(
     task: str,
     model_path: str | Path,
@@ -179,6 +210,7 @@ def dagger(
     gyro_noise: float | None = None,
     transient_trials_per_level: int = 0,
     transient_horizon: int = 150,
+    randomization: DomainRandomization | None = None,
 ) -> WarmStart:
     """DAgger: iteration 0 the teacher drives, later iterations the current student drives
     (each trial driven by the teacher with probability beta_i); every state is labelled by
@@ -191,6 +223,11 @@ def dagger(
     ``transient_trials_per_level`` more trials per level and iteration run only the first
     ``transient_horizon`` control steps: the recovery from the random initial state, where
     the teacher saturates, is one short stretch of a full trial and otherwise rare in the data.
+
+    ``randomization``: every trial runs on the model with friction values drawn from these ranges
+    (``TrialSpec.randomization``, one draw per trial from its seed); the teacher stays the one designed
+    on ``model_path``, so the student learns the teacher's actions over the states the randomized
+    physics visits, and the controllers' x_COM comes from ``model_path`` (``KnownCom``).
     """
     from rl.benchmark.evaluate import run_trials
 
@@ -209,17 +246,10 @@ def dagger(
     steps = 0
     ws: WarmStart | None = None
     for it in range(iterations):
-        specs: list[TrialSpec] = []
-        for lv in levels:
-            lv_specs = make_trials(task, lv, trials_per_level + transient_trials_per_level, seed + it, m)
-            if horizon:
-                lv_specs[:trials_per_level] = [replace(s, horizon=int(horizon)) for s in lv_specs[:trials_per_level]]
-            lv_specs[trials_per_level:] = [
-                replace(s, horizon=int(transient_horizon)) for s in lv_specs[trials_per_level:]
-            ]
-            specs += lv_specs
-        if gyro_noise is not None:
-            specs = [replace(s, gyro_noise=float(gyro_noise)) for s in specs]
+        specs = dagger_trials(
+            task, m, seed + it, levels, trials_per_level, horizon, transient_trials_per_level, transient_horizon,
+            gyro_noise, randomization,
+        )  # fmt: skip
         beta = betas[min(it, len(betas) - 1)]
         res = run_trials(
             model_path,
@@ -228,6 +258,7 @@ def dagger(
             workers,
             progress,
             desc=f"dagger {task} it{it}",
+            known_model_path=model_path if randomization is not None else None,
         )
         new_x = [r.extra["obs"] for r in res if len(r.extra["obs"])]
         new_y = [r.extra["action"] for r in res if len(r.extra["action"])]

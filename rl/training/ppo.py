@@ -50,7 +50,7 @@ from rl.policy.artefacts import (
     checkpoint_files,
     load_normalization,
 )
-from rl.randomization import DomainRandomization, ranges_from_fit
+from rl.randomization import DomainRandomization, ranges_from_fit, ranges_from_robot_report
 from sysid.errors import BallbotError
 from sysid.provenance import now_utc, sha256_file, tool_version
 from sysid.signals import StopSignals
@@ -540,8 +540,13 @@ def train(
     force: bool = False,
     checkpoint_minutes: float | None = CHECKPOINT_MINUTES,
     friction_ranges: dict[str, tuple[float, float] | None] | None = None,
+    randomize_from: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) PPO on ``task``; returns the saved config dict.
+
+    ``randomize_from`` (new runs only): a robot diagnosis report whose confidence intervals set the
+    friction ranges (``rl.randomization.ranges_from_robot_report``, the others keep the run's), for PPO
+    and, with a ``warm_start``, for every imitation trial too.
 
     ``friction_ranges`` (new runs only; ``ballbot sweep``): :class:`DomainRandomization` fields
     (``floor_slide``, ``wheel_coulomb``, ``torsion``) that replace those of the run's ranges (the
@@ -580,8 +585,10 @@ def train(
         raise TrainError("--resume continues the run in --out and --force replaces it; give one of them")
     if resume and free_ball:
         raise TrainError("--free-ball chooses the training model of a new run; --resume keeps the run's own")
-    if resume and friction_ranges:
+    if resume and (friction_ranges or randomize_from):
         raise TrainError("friction ranges choose the randomization of a new run; --resume keeps the run's own")
+    if randomize_from is not None and not Path(randomize_from).is_file():
+        raise TrainError(f"--randomize-from {randomize_from}: no such file")
     unknown = set(friction_ranges or {}) - {"floor_slide", "wheel_coulomb", "torsion"}
     if unknown:
         raise TrainError(f"unknown friction range {sorted(unknown)[0]!r} (floor_slide, wheel_coulomb, torsion)")
@@ -637,6 +644,8 @@ def train(
                 stage = Path(tempfile.mkdtemp(prefix=".models-staged-", dir=out))
             info = prepare_models(stage or out, model, fit)  # checks the sources, then writes the models
             train_model = info["eval_model" if free_ball else "train_model"]["path"]
+            if randomize_from is not None:
+                info["friction"] = ranges_from_robot_report(randomize_from, prior=info["friction"])
             if friction_ranges:
                 fr = info["friction"]
                 given = ", ".join(f"{k} {list(v) if v else 'off'}" for k, v in friction_ranges.items())
@@ -703,7 +712,14 @@ def train(
     ws_record = prev.get("warm_start") if prev else None
     if warm_start and not resume:
         ws_record = _warm_start(
-            agent, venv, task, models["eval_model"]["path"], tau_max, {**WARM_START, **warm_start}, progress, env_cfg
+            agent,
+            venv,
+            task,
+            models["eval_model"]["path"],
+            tau_max,
+            {**WARM_START, **warm_start, **({"randomized": True} if randomize_from is not None else {})},
+            progress,
+            env_cfg,
         )
 
     def make_config(
@@ -868,6 +884,7 @@ def _warm_start(
         epochs=int(opts["epochs"]),
         transient_trials_per_level=int(opts["transient_trials_per_level"]),
         transient_horizon=int(opts["transient_horizon"]),
+        randomization=env_cfg.friction if opts.get("randomized") else None,
     )
     load_into_ppo(agent, ws, venv)
     return {

@@ -189,7 +189,7 @@ def parse_spec(raw: Mapping[str, Any], source: str, options: Mapping[str, Option
     if bool(train.get("model")) == bool(train.get("fit")):
         raise fail("train needs one of model (a model_gen robot MJCF) or fit (a fit report)")
     base = Path(source).resolve().parent
-    for k in ("model", "fit"):
+    for k in ("model", "fit", "randomize_from"):
         if train.get(k):
             p = Path(train[k]).expanduser()
             p = p if p.is_absolute() else base / p

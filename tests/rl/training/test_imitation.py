@@ -374,3 +374,76 @@ def test_resume_refuses_a_new_torque_limit(tmp_path):
     )
     with pytest.raises(TrainError, match="keeps the run's action scale"):
         train("velocity", run, resume=True, overrides={"torque_limit": 2.2}, steps=10)
+
+
+def test_randomized_dagger_trials_draw_their_own_friction_and_run_on_it(teacher, robot_xml):
+    """Each randomized DAgger trial carries its own draw (reproducible from its seed, inside the ranges,
+    different between trials), and the trial's model has exactly those values."""
+    from rl.benchmark.trials import trial_model
+    from rl.randomization import DomainRandomization
+    from rl.training.imitation import dagger_trials
+
+    m, _ = teacher
+    dr = DomainRandomization(floor_slide=None, wheel_coulomb=(0.02, 0.04), torsion=(0.01, 0.02))
+    a = dagger_trials("velocity", m, 3, (1, 3), 2, 40, 1, 15, randomization=dr)
+    b = dagger_trials("velocity", m, 3, (1, 3), 2, 40, 1, 15, randomization=dr)
+    plain = dagger_trials("velocity", m, 3, (1, 3), 2, 40, 1, 15)
+    assert [s.randomization for s in a] == [s.randomization for s in b]
+    assert all(s.randomization is None for s in plain)
+    assert [dataclasses.replace(s, randomization=None) for s in a] == plain  # only the physics differs
+    coulomb = np.array([s.randomization["wheel_coulomb"] for s in a])
+    assert coulomb.shape == (6, 3) and np.all((coulomb >= 0.02) & (coulomb <= 0.04))
+    assert len({tuple(c) for c in coulomb}) == 6 and all("floor_slide" not in s.randomization for s in a)
+    idx = RobotIndex.from_model(m)
+    mt = trial_model(m, a[0])
+    np.testing.assert_allclose(mt.dof_frictionloss[list(idx.wheel_dofs)], coulomb[0])
+    assert np.array_equal(m.dof_frictionloss, mujoco.MjModel.from_xml_path(str(robot_xml)).dof_frictionloss)
+
+
+def test_ranges_from_a_robot_report_take_the_findings_ci95_and_keep_the_prior_elsewhere(tmp_path):
+    from rl.randomization import DomainRandomization, RandomizationError, ranges_from_robot_report
+
+    report = {
+        "kind": "robot",
+        "findings": [
+            {"effect": "wheel_coulomb_friction", "params": {"Dc": 0.05}, "ci95": {"Dc": [0.049, 0.051]}},
+            {"effect": "ball_floor_torsional_friction", "params": {"mu_torsion": 0.002},
+             "ci95": {"mu_torsion": [0.0005, 0.0045]}},
+            {"effect": "torso_com_offset", "params": {"dx": 0.01}, "ci95": {"dx": [0.009, 0.011]}},
+        ],
+    }  # fmt: skip
+    path = tmp_path / "robot.json"
+    path.write_text(json.dumps(report))
+    prior = DomainRandomization(floor_slide=(0.6, 1.2), wheel_coulomb=(0.08, 0.12), torsion=None)
+    dr = ranges_from_robot_report(path, prior)
+    assert dr.wheel_coulomb == pytest.approx((0.04, 0.06))  # a ci95 of +-0.001 widened to +-20 %
+    assert dr.torsion == pytest.approx((0.0005, 0.0045))  # wider than +-20 %: the ci95 itself
+    assert dr.floor_slide == (0.6, 1.2) and "floor_slide prior" in dr.source and "sha256" in dr.source
+    path.write_text(json.dumps({"kind": "motor", "findings": []}))
+    with pytest.raises(RandomizationError, match="not a robot diagnosis report"):
+        ranges_from_robot_report(path)
+    path.write_text("{")
+    with pytest.raises(RandomizationError, match="not a readable JSON report"):
+        ranges_from_robot_report(path)
+
+
+def test_training_randomized_from_a_robot_report_records_its_ranges(tmp_path, robot_xml):
+    from rl.training.ppo import TrainError
+
+    report = tmp_path / "robot.json"
+    finding = {"effect": "wheel_coulomb_friction", "params": {"Dc": 0.05}, "ci95": {"Dc": [0.049, 0.051]}}
+    report.write_text(json.dumps({"kind": "robot", "findings": [finding]}))
+    out = tmp_path / "run"
+    easy = dict(horizon=60, tilt_deg=0.0, random_arms=False, settle_steps=10)
+    ws = dict(iterations=1, trials_per_level=1, levels=[1], horizon=30, critic_warmup_rollouts=1)
+    kw = dict(model=str(robot_xml), seed=0, n_envs=1, progress=False, subproc=False, overrides=easy)
+    ppo = dict(n_steps=64, batch_size=32, n_epochs=1)
+    cfg = train("velocity", out, steps=64, ppo=ppo, warm_start={**ws, "transient_trials_per_level": 0},
+                randomize_from=report, **kw)  # fmt: skip
+    assert cfg["warm_start"]["randomized"] is True
+    assert "robot diagnosis robot.json" in cfg["friction_randomization"]
+    assert cfg["env"]["friction"]["wheel_coulomb"] == pytest.approx([0.04, 0.06])
+    with pytest.raises(TrainError, match="no such file"):
+        train("velocity", tmp_path / "other", steps=64, randomize_from=tmp_path / "missing.json", **kw)
+    with pytest.raises(TrainError, match="--resume keeps the run's own"):
+        train("velocity", out, steps=128, resume=True, randomize_from=report, n_envs=1, progress=False)
