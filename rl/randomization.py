@@ -64,14 +64,17 @@ class DomainRandomization:
     """Domain randomization ranges (uniform); None switches a channel off.
 
     floor_slide: ball-floor tangential friction coefficient; wheel_coulomb: wheel joint
-    frictionloss [N m], drawn per wheel; torsion: ball-floor torsional friction [m].
-    source: where the ranges come from ("paper", or the fit report they were taken from).
+    frictionloss [N m], drawn per wheel; torsion: ball-floor torsional friction [m]; wheel_delay: the
+    wheel motors' actuator delay [s], one draw for the three (a model whose motors have a delay buffer
+    long enough, ``check_randomization``). source: where the ranges come from ("paper", or the report
+    they were taken from).
     """
 
     floor_slide: tuple[float, float] | None = (0.6, 1.2)
     wheel_coulomb: tuple[float, float] | None = (0.08, 0.12)
     torsion: tuple[float, float] | None = None
     source: str = "paper"
+    wheel_delay: tuple[float, float] | None = None
 
 
 def sample_randomization(rng: np.random.Generator, dr: DomainRandomization | None) -> dict[str, Any]:
@@ -85,7 +88,27 @@ def sample_randomization(rng: np.random.Generator, dr: DomainRandomization | Non
         out["wheel_coulomb"] = rng.uniform(*dr.wheel_coulomb, size=N_WHEELS).tolist()
     if dr.torsion:
         out["torsion"] = float(rng.uniform(*dr.torsion))
+    if dr.wheel_delay:
+        out["wheel_delay"] = float(rng.uniform(*dr.wheel_delay))
     return out
+
+
+def wheel_delay_capacity(m: mujoco.MjModel, idx: RobotIndex) -> float:
+    """The longest wheel actuator delay [s] the motors' history buffers hold ((nsample - 1) x timestep;
+    0 without a buffer), the least over the three wheels."""
+    return float(min(max(int(m.actuator_history[a, 0]) - 1, 0) for a in idx.wheel_actuators) * m.opt.timestep)
+
+
+def check_randomization(m: mujoco.MjModel, dr: DomainRandomization | None, where: str = "model") -> None:
+    """RandomizationError in one line when ``m`` cannot take a draw of ``dr`` (a wheel delay beyond its buffer)."""
+    if dr is None or not dr.wheel_delay:
+        return
+    cap = wheel_delay_capacity(m, RobotIndex.from_model(m))
+    if dr.wheel_delay[1] > cap + 1e-12:
+        raise RandomizationError(
+            f"{where}: its wheel motors' delay buffers hold {cap * 1e3:.1f} ms, the randomized wheel delay "
+            f"reaches {dr.wheel_delay[1] * 1e3:.1f} ms (give the motors a longer nsample)"
+        )
 
 
 def apply_randomization(m: mujoco.MjModel, idx: RobotIndex, values: dict[str, Any]) -> None:
@@ -93,6 +116,11 @@ def apply_randomization(m: mujoco.MjModel, idx: RobotIndex, values: dict[str, An
     set_ball_floor_friction(m, idx, slide=values.get("floor_slide"), torsion=values.get("torsion"))
     if "wheel_coulomb" in values:
         m.dof_frictionloss[list(idx.wheel_dofs)] = values["wheel_coulomb"]
+    if "wheel_delay" in values:
+        delay = float(values["wheel_delay"])
+        if delay > wheel_delay_capacity(m, idx) + 1e-12:
+            raise RandomizationError(f"a wheel delay of {delay * 1e3:.1f} ms is beyond the motors' delay buffers")
+        m.actuator_delay[list(idx.wheel_actuators)] = delay
 
 
 def domain_randomize(
@@ -131,16 +159,19 @@ ROBOT_REPORT_CHANNELS = {
     "wheel_coulomb_friction": ("Dc", "wheel_coulomb"),
     "ball_floor_sliding_friction": ("mu_slide", "floor_slide"),
     "ball_floor_torsional_friction": ("mu_torsion", "torsion"),
+    "actuation_latency": ("delay", "wheel_delay"),
 }
 
 
 def ranges_from_robot_report(
     report_path: str | Path, prior: DomainRandomization = DomainRandomization(), floor_frac: float = 0.2
 ) -> DomainRandomization:
-    """Friction ranges from a robot diagnosis report (``ballbot diagnose --json``): each channel whose effect
-    is a finding gets that finding's ci95 joined with +-``floor_frac`` of its value (a ci95 of a few 1e-6
-    would switch the channel off; as ``ranges_from_fit``); the others keep ``prior``'s range, and ``source`` says which and why (an effect
-    the recording could not test keeps the prior: the recording says nothing about it)."""
+    """Friction and wheel delay ranges from a robot diagnosis report (``ballbot diagnose --json``).
+
+    Each channel whose effect is a finding (``ROBOT_REPORT_CHANNELS``) gets that finding's ci95 joined
+    with +-``floor_frac`` of its value (a ci95 of a few 1e-6 would switch the channel off; as
+    ``ranges_from_fit``); the others keep ``prior``'s range, and ``source`` says which (an effect the
+    recording could not test keeps the prior: the recording says nothing about it)."""
     path = Path(report_path)
     try:
         report = json.loads(path.read_text())

@@ -299,6 +299,11 @@ def _scale_spec(spec, v):
     return notes
 
 
+# the written delay buffer holds this multiple of the found delay: room for a randomized delay around it
+# (rl.randomization wheel_delay); the buffer's length does not change the delayed command
+DELAY_HEADROOM = 1.5
+
+
 def _latency_path(path, v):
     return replace(path, latency=v["delay"])
 
@@ -310,7 +315,7 @@ def _latency_spec(spec, v):
     for name in N.WHEEL_ACTUATORS:
         a = _spec_named(spec.actuators, name, "actuator")
         a.delay = v["delay"]
-        a.nsample = int(math.ceil(v["delay"] / spec.option.timestep - 1e-9)) + 1
+        a.nsample = int(math.ceil(DELAY_HEADROOM * v["delay"] / spec.option.timestep - 1e-9)) + 1
         a.interp = 0
         notes.append(f"actuator {name}: delay = {v['delay']:.4g} s, nsample = {a.nsample}, interp = zoh")
     return notes

@@ -658,6 +658,7 @@ def train(
                 EnvConfig(task=task, model_path=train_model, friction=info["friction"]), **(overrides or {})
             ).resolved()
             models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
+            _check_randomization(env_cfg.friction, {train_model, models["eval_model"]["path"]})
         torch.set_num_threads(1)
         tau_max = BallbotEnv(task, env_cfg).tau_max  # a torque limit beyond the motors' fails here, in one line
         if held is not None:  # --force, the inputs checked: the old run goes before the new one writes anything
@@ -832,6 +833,20 @@ def train(
 
 # ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
 # The DAgger defaults are those of the shipped policies (docs/rl.md, "Warm start").
+def _check_randomization(dr: DomainRandomization | None, model_paths: set[str]) -> None:
+    """TrainError in one line when a model the run steps cannot take the randomization (a wheel delay)."""
+    import mujoco
+
+    from rl.randomization import RandomizationError, check_randomization
+
+    for path in sorted(model_paths):
+        try:
+            check_randomization(mujoco.MjModel.from_xml_path(str(path)), dr, Path(path).name)
+        except RandomizationError as exc:
+            hint = " (the virtual-joint training twin has no wheel delay: --free-ball)" if dr and dr.wheel_delay else ""
+            raise TrainError(f"{exc}{hint}") from None
+
+
 WARM_START: dict[str, Any] = {
     "teacher": "lqr-static",
     "iterations": 6,

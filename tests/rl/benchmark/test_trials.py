@@ -208,3 +208,46 @@ def test_known_com_refuses_a_model_with_other_joints(robot_xml):
     spec.joints[-1].name = "renamed_joint"
     with pytest.raises(ScenarioError, match="does not have the simulated robot's joints: .*renamed_joint"):
         KnownCom(spec.compile(), robot)
+
+
+def test_wheel_delay_randomization_sets_the_motors_delay_within_their_buffer(tmp_path):
+    """A drawn wheel delay acts like a written one (a torque step reaches the joint that much later); a draw
+    beyond the motors' buffer, or a model without one, is refused in one line."""
+    from model_gen import names as N
+    from rl.randomization import RandomizationError, apply_randomization, check_randomization
+    from rl.twin import parse_effects, twin_benchmark_spec
+
+    m = twin_benchmark_spec(None, parse_effects(["latency=0.03"])).compile()  # buffer: 16 samples of 2 ms
+    idx = RobotIndex.from_model(m)
+    check_randomization(m, DomainRandomization(wheel_delay=(0.01, 0.03)))
+    apply_randomization(m, idx, {"wheel_delay": 0.012})
+    aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, N.wheel_actuator(1))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    d.ctrl[aid] = 1.0
+    acting = []
+    for _ in range(12):
+        mujoco.mj_step(m, d)
+        acting.append(abs(d.actuator_force[aid]) > 1e-9)
+    assert acting.index(True) == round(0.012 / m.opt.timestep)  # the 30 ms of the file no longer apply
+    with pytest.raises(RandomizationError, match="beyond the motors' delay buffers"):
+        apply_randomization(m, idx, {"wheel_delay": 0.05})
+    plain = twin_benchmark_spec(None, parse_effects([])).compile()
+    with pytest.raises(RandomizationError, match=r"delay buffers hold 0\.0 ms"):
+        check_randomization(plain, DomainRandomization(wheel_delay=(0.01, 0.02)), "plain.xml")
+
+
+def test_a_found_latency_is_written_with_room_for_a_randomized_delay(tmp_path):
+    import json
+
+    from model_gen.robot import build_robot_spec
+    from model_gen.robot_diagnosis.model import write_improved
+    from rl.randomization import check_randomization, ranges_from_robot_report
+
+    finding = {"effect": "actuation_latency", "params": {"delay": 0.02}, "ci95": {"delay": [0.019, 0.021]}}
+    report = {"kind": "robot", "findings": [finding]}
+    (tmp_path / "r.json").write_text(json.dumps(report))
+    path, _ = write_improved(build_robot_spec(), report, tmp_path / "improved.xml", {})
+    dr = ranges_from_robot_report(tmp_path / "r.json")
+    assert dr.wheel_delay == pytest.approx((0.016, 0.024))  # the ci95 joined with +-20 %
+    check_randomization(mujoco.MjModel.from_xml_path(str(path)), dr)  # fits the written buffer

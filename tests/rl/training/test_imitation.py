@@ -447,3 +447,7 @@ def test_training_randomized_from_a_robot_report_records_its_ranges(tmp_path, ro
         train("velocity", tmp_path / "other", steps=64, randomize_from=tmp_path / "missing.json", **kw)
     with pytest.raises(TrainError, match="--resume keeps the run's own"):
         train("velocity", out, steps=128, resume=True, randomize_from=report, n_envs=1, progress=False)
+    late = {"effect": "actuation_latency", "params": {"delay": 0.02}, "ci95": {"delay": [0.019, 0.021]}}
+    report.write_text(json.dumps({"kind": "robot", "findings": [late]}))  # the model has no delay buffer
+    with pytest.raises(TrainError, match="delay buffers hold 0.0 ms"):
+        train("velocity", tmp_path / "late", steps=64, randomize_from=report, **kw)

@@ -1,0 +1,190 @@
+"""Transfer to a robot with concealed physics: controllers made on the nominal vs the diagnosed model, run on the twin.
+
+For each case (a twin with concealed physics, rl.twin) and each task, through the commands a user runs:
+  1. ``ballbot gen --twin-effect ...``: the twin's MJCF (the benchmark runs it); ``ballbot gen``: the nominal model;
+  2. ``ballbot log --experiment balance --twin-effect ...``: 60 s of the twin balancing under its LQR;
+  3. ``ballbot diagnose REC --write-model improved.xml``: the identified model (the nominal one when nothing is
+     found: then the identified controllers are the nominal ones, and the table says so);
+  4. ``ballbot train --model improved.xml --warm-start lqr`` with the shipped policies' recipe (imitation of the
+     friction-compensated teacher designed on that model; the shipped policies are that imitation too), once as
+     it is and once with ``--randomize-from`` the diagnosis (every imitation trial's wheel Coulomb friction,
+     floor friction and wheel delay drawn from the findings' ci95, the prior ranges for the rest; ``--free-ball``
+     so that the PPO stage's model has the delay buffer too; the recipe's PPO stage leaves the actor as imitated);
+  5. ``ballbot eval --model twin.xml``: the LQR designed on each model and the policies (the shipped nominal one,
+     ``data/policies/TASK``, and the identified one), ``--trials`` trials at ``--level``. Every controller's x_COM
+     comes from its own model (``--known-model``), never from the twin's concealed masses.
+Every stage's output is kept in ``--out``/CASE and reused when present; the table is printed and written to
+``--out``/table.md and ``--out``/table.json.
+
+    python scripts/robot_transfer.py [--cases latency,com,...] [--tasks velocity,station] [--trials 50] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+CASES = {
+    "latency": ["latency=0.025"],
+    "com": ["com_offset_x=0.03"],
+    "coulomb": ["wheel_coulomb_scale=0.5"],
+    "slide": ["slide_friction=0.3"],
+    "com+latency": ["com_offset_x=0.03", "latency=0.025"],
+}
+# the shipped policies' training commands (docs/rl.md, "Shipped policies and how they were trained")
+RECIPE = {
+    "velocity": ["--torque-limit", "2.2", "--steps", "16384"],
+    "station": ["--critic-warmup-rollouts", "1", "--steps", "16384", "--log-std-init", "-3.5"],
+}
+SHIPPED = Path(__file__).resolve().parents[1] / "data" / "policies"
+
+
+def ballbot(*args: str, log: Path, fatal: bool = True) -> str | None:
+    """Run one ``ballbot`` command, its output appended to ``log``; a failure ends the script with its last line
+    (``fatal``) or returns that line."""
+    t0 = time.perf_counter()
+    with log.open("a") as f:
+        f.write("$ ballbot " + " ".join(args) + "\n")
+        f.flush()
+        rc = subprocess.call(["ballbot", *args], stdout=f, stderr=subprocess.STDOUT)
+        f.write(f"# rc {rc}, {time.perf_counter() - t0:.1f} s\n")
+    if rc == 0:
+        return None
+    last = log.read_text().strip().splitlines()[-2]
+    if fatal:
+        sys.exit(f"ballbot {args[0]} failed (rc {rc}): {last}")
+    return last
+
+
+def twin_effect_args(effects: list[str]) -> list[str]:
+    return [a for e in effects for a in ("--twin-effect", e)]
+
+
+def identify(case: str, out: Path, seed: int) -> dict:
+    """Twin and nominal MJCF, the twin's balancing recording, its diagnosis and the identified model."""
+    log = out / "log.txt"
+    eff = twin_effect_args(CASES[case])
+    if not (out / "twin.xml").exists():
+        ballbot("gen", *eff, "--out", str(out / "twin.xml"), log=log)
+    if not (out / "nominal.xml").exists():
+        ballbot("gen", "--out", str(out / "nominal.xml"), log=log)
+    if not (out / "recording.mcap").exists():
+        ballbot("log", "--experiment", "balance", *eff, "--duration", "60", "--seed", str(seed), "--quiet",
+                "--out", str(out / "recording.mcap"), log=log)  # fmt: skip
+    if not (out / "diagnosis.json").exists():
+        ballbot("diagnose", str(out / "recording.mcap"), "--model", str(out / "nominal.xml"),
+                "--json", str(out / "diagnosis.json"), "--write-model", str(out / "improved.xml"), log=log)  # fmt: skip
+    report = json.loads((out / "diagnosis.json").read_text())
+    if not (out / "improved.xml").exists():  # nothing found: the identified model is the nominal one
+        shutil.copy(out / "nominal.xml", out / "improved.xml")
+    return report
+
+
+def train(task: str, model: Path, run: Path, log: Path, *extra: str) -> tuple[Path | None, str | None]:
+    """The imitation-only policy (``DIR/warm_start``) of ``ballbot train --warm-start lqr`` on ``model``, or
+    (None, the error line) when the training is refused or fails."""
+    if (run / "warm_start" / "policy.zip").exists():
+        return run / "warm_start", None
+    err = ballbot("train", "--task", task, "--model", str(model), "--warm-start", "lqr", *RECIPE[task], *extra,
+                  "--out", str(run), "--force", "--no-progress", log=log, fatal=False)  # fmt: skip
+    return (None, err) if err else (run / "warm_start", None)
+
+
+def evaluate(args: argparse.Namespace, out: Path, task: str, label: str, controller: list[str]) -> dict:
+    """One benchmark cell on the twin, cached as ``out/eval/TASK_LABEL.json``."""
+    path = out / "eval" / f"{task}_{label}.json"
+    if not path.exists():
+        path.parent.mkdir(exist_ok=True)
+        ballbot("eval", *controller, "--task", task, "--level", str(args.level), "--trials", str(args.trials),
+                "--seed", str(args.seed), "--model", str(out / "twin.xml"), "--workers", str(args.workers),
+                "--json", str(path), "--no-progress", log=out / "log.txt")  # fmt: skip
+    cell = json.loads(path.read_text())["cells"][f"{task}/{args.level}"]
+    return {k: v for k, v in cell.items() if k != "per_trial"}
+
+
+def row(case: str, task: str, label: str, c: dict) -> str:
+    """A table row: success, and the velocity MAE / STD (x / y) or the station range."""
+    pair = lambda xs: " / ".join(f"{x:.1f}" for x in xs[:2])  # noqa: E731
+    if task == "velocity":
+        cols = [pair(c["mae"]), pair(c["std"]), "-"]
+    else:
+        rng = c.get("range_cm")
+        cols = ["-", "-", f"{rng:.1f}" if rng is not None else "/"]
+    return f"| {case} | {task} | {label} | {c['success_rate']:.0f} % | " + " | ".join(cols) + " |"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, of {', '.join(CASES)}")
+    ap.add_argument("--tasks", default="velocity,station")
+    ap.add_argument("--controllers", default="lqr,policy", help="lqr, policy or both")
+    ap.add_argument("--trials", type=int, default=50)
+    ap.add_argument("--level", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="runs/robot_transfer")
+    args = ap.parse_args()
+    cases = [c for c in args.cases.split(",") if c]
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        sys.exit(f"unknown case(s) {', '.join(unknown)}; choose from {', '.join(CASES)}")
+    tasks = [t for t in args.tasks.split(",") if t]
+    kinds = set(args.controllers.split(","))
+    root = Path(args.out)
+    table, lines = {}, []
+    for case in cases:
+        out = root / case.replace("+", "_")
+        out.mkdir(parents=True, exist_ok=True)
+        report = identify(case, out, args.seed)
+        report_path = out / "diagnosis.json"
+        found = {f["effect"]: f["params"] for f in report.get("findings", [])}
+        print(f"{case}: twin {CASES[case]}; diagnosis {report['verdict']} {found}", flush=True)
+        same = not found
+        for task in tasks:
+            cells = {}
+            if "lqr" in kinds:
+                cells["LQR, nominal model"] = ["--controller", "lqr", "--design-model", str(out / "nominal.xml")]
+                if not same:
+                    cells["LQR, identified model"] = [
+                        "--controller",
+                        "lqr",
+                        "--design-model",
+                        str(out / "improved.xml"),
+                    ]
+            if "policy" in kinds:
+                cells["policy, nominal model (shipped)"] = ["--controller", str(SHIPPED / task)]
+                variants = {  # label: (run folder, extra ballbot train options)
+                    "policy, identified model": ("identified", ()),
+                    "policy, identified model, randomized from its ci95": (
+                        "randomized",
+                        ("--randomize-from", str(report_path), "--free-ball"),
+                    ),
+                }
+                for label, (name, extra) in variants.items() if not same else ():
+                    ws, err = train(task, out / "improved.xml", out / f"policy_{task}_{name}", out / "log.txt", *extra)
+                    if ws is None:
+                        lines.append(f"| {case} | {task} | {label} | training failed: {err} | | | |")
+                        print(lines[-1], flush=True)
+                    else:
+                        cells[label] = ["--controller", str(ws)]
+            for label, controller in cells.items():
+                c = evaluate(args, out, task, re.sub(r"[^a-z]+", "_", label).strip("_"), controller)
+                table.setdefault(case, {"twin": CASES[case], "findings": found, "verdict": report["verdict"]})
+                table[case].setdefault(task, {})[label] = c
+                lines.append(row(case, task, label, c))
+                print(lines[-1], flush=True)
+    head = "| twin | task | controller | success | MAE x / y [cm/s] | STD x / y [cm/s] | station range [cm] |"
+    md = "\n".join([head, "|---|---|---|---|---|---|---|", *lines])
+    (root / "table.md").write_text(md + "\n")
+    (root / "table.json").write_text(json.dumps(table, indent=1))
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
