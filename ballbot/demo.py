@@ -9,7 +9,10 @@
 5. the emulated robot balancing with a concealed effect (a weak wheel motor), logged to MCAP by
    ``ballbot log --experiment balance``, diagnosed by ``ballbot diagnose`` against the nominal robot,
    and the improved model shown to predict the held-out restarts better;
-6. a short LQR station-keeping run on the regenerated model.
+6. a short LQR station-keeping run on the regenerated model;
+7. the LQR designed on the nominal vs the diagnosed model, on the twin of stage 5;
+8. a policy trained on the nominal model vs one trained on the model diagnosed from a twin with 25 ms
+   actuation latency, both on that twin.
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ EMULATED_TRUTH = {"J": 5.5e-4, "Dc": 0.095, "Dv": 0.006}
 CONCEALED_COGGING = {"amplitude": 0.015, "harmonic": 12.0, "phase": 0.7}
 ROBOT_CONCEALED = "wheel_torque_scale_1=0.8"  # wheel 1 delivers 80 % of the commanded torque
 ROBOT_SECONDS = 30.0
+TRANSFER_TWIN = "latency=0.025"  # the closing stage's twin: 25 ms wheel actuation latency
+TRANSFER_POLICY = DATA / "policies" / "transfer" / "latency_velocity"
+TRANSFER_TRIALS = 12
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -38,6 +44,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="where reports, plots and models go (default ./ballbot-demo)",
     )
     p.add_argument("--skip-lqr", action="store_true", help="leave out the LQR station-keeping stage")
+    p.add_argument(
+        "--skip-policies", action="store_true", help="leave out the closing stage (shipped policies on a twin)"
+    )
 
 
 def _stage(title: str) -> None:
@@ -158,6 +167,24 @@ def run(args: argparse.Namespace) -> int:
         for design in (nominal_xml, out / "robot_improved.xml"):
             cell = lqr_station_demo(twin_xml, trials=3, seed=0, design_path=design)
             print(cell["markdown"].splitlines()[2])
+
+    if not args.skip_policies:
+        _stage(
+            f"8. policies on a twin with {TRANSFER_TWIN}: trained on the nominal vs on the diagnosed model "
+            f"({TRANSFER_TRIALS} velocity trials, level 1)"
+        )
+        latency_twin = out / "latency_twin.xml"
+        if ballbot_main(["gen", "--twin-effect", TRANSFER_TWIN, "--out", str(latency_twin)]) != 0:
+            return 1
+        common = ["--task", "velocity", "--level", "1", "--trials", str(TRANSFER_TRIALS), "--seed", "0"]
+        for policy in (DATA / "policies" / "velocity", TRANSFER_POLICY):
+            argv = ["eval", "--controller", str(policy), *common, "--model", str(latency_twin), "--no-progress"]
+            if ballbot_main([*argv, "--json", str(out / f"transfer_{policy.name}.json")]) != 0:
+                return 1
+        print(
+            f"(the second policy: {TRANSFER_POLICY.relative_to(DATA.parent)}, imitation on the model diagnosed from "
+            "that twin's recording; docs/results.md, 'Transfer to a robot with concealed physics')"
+        )
 
     print(f"\ndemo finished in {time.perf_counter() - t_start:.1f} s; outputs in {out}/")
     return 0

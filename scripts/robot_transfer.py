@@ -119,17 +119,54 @@ def row(case: str, task: str, label: str, c: dict) -> str:
     return f"| {case} | {task} | {label} | {c['success_rate']:.0f} % | " + " | ".join(cols) + " |"
 
 
+def ship(case: str, task: str, name: str, root: Path, dest: Path) -> None:
+    """Copy the imitation policy ``policy_TASK_NAME`` of ``case`` (with its model, the diagnosis it came from and
+    the twin's effects) into ``dest`` with repository-relative paths, for ``ballbot eval --controller DEST``."""
+    out = root / case.replace("+", "_")
+    src = out / f"policy_{task}_{name}" / "warm_start"
+    if not (src / "policy.zip").exists():
+        sys.exit(f"{src}: no trained policy to ship (run the case first)")
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in ("policy.zip", "vecnormalize.pkl"):
+        shutil.copy(src / f, dest / f)
+    cfg = json.loads((src / "config.json").read_text())
+    model = Path(cfg["provenance"]["eval_model"]["path"])
+    shutil.copy(model, dest / "eval_model.xml")
+    shutil.copy(out / "diagnosis.json", dest / "diagnosis.json")
+    rel = dest.resolve().relative_to(SHIPPED.parents[1])
+    cfg["provenance"]["eval_model"]["path"] = str(rel / "eval_model.xml")
+    cfg["env"]["model_path"] = str(rel / "eval_model.xml")
+    if cfg.get("warm_start"):
+        cfg["warm_start"]["model"] = str(rel / "eval_model.xml")
+    cfg["transfer"] = {
+        "twin_effects": CASES[case],
+        "trained_on": "the model diagnosed from the twin's 60 s balancing recording (diagnosis.json)",
+        "run_dir": str(src),
+        "command": f"python scripts/robot_transfer.py --cases {case} --tasks {task}",
+    }
+    (dest / "config.json").write_text(json.dumps(cfg, indent=1))
+    print(f"shipped {src} -> {dest}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, of {', '.join(CASES)}")
     ap.add_argument("--tasks", default="velocity,station")
     ap.add_argument("--controllers", default="lqr,policy", help="lqr, policy or both")
+    ap.add_argument("--randomized-tasks", default="velocity,station", help="tasks that get the randomized policy")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--level", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="runs/robot_transfer")
+    ap.add_argument("--ship", nargs=4, metavar=("CASE", "TASK", "VARIANT", "DEST"), help="copy a trained policy "
+                    "(VARIANT identified or randomized) to DEST, e.g. latency velocity identified "
+                    "data/policies/transfer/latency_velocity")  # fmt: skip
     args = ap.parse_args()
+    if args.ship:
+        case, task, name, dest = args.ship
+        ship(case, task, name, Path(args.out), Path(dest))
+        return
     cases = [c for c in args.cases.split(",") if c]
     unknown = [c for c in cases if c not in CASES]
     if unknown:
@@ -166,6 +203,8 @@ def main() -> None:
                         ("--randomize-from", str(report_path), "--free-ball"),
                     ),
                 }
+                if task not in args.randomized_tasks.split(","):
+                    variants.pop("policy, identified model, randomized from its ci95")
                 for label, (name, extra) in variants.items() if not same else ():
                     ws, err = train(task, out / "improved.xml", out / f"policy_{task}_{name}", out / "log.txt", *extra)
                     if ws is None:
@@ -174,7 +213,7 @@ def main() -> None:
                     else:
                         cells[label] = ["--controller", str(ws)]
             for label, controller in cells.items():
-                c = evaluate(args, out, task, re.sub(r"[^a-z]+", "_", label).strip("_"), controller)
+                c = evaluate(args, out, task, re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_"), controller)
                 table.setdefault(case, {"twin": CASES[case], "findings": found, "verdict": report["verdict"]})
                 table[case].setdefault(task, {})[label] = c
                 lines.append(row(case, task, label, c))
