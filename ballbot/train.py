@@ -139,9 +139,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--randomize-from",
         default=None,
         metavar="REPORT.json",
-        help="friction randomization ranges from a robot diagnosis report (ballbot diagnose --json): a found "
-        "wheel Coulomb, floor sliding or torsional friction gets its ci95 (at least +-20 %%), the others keep "
-        "their ranges; with --warm-start every imitation trial is randomized too (new runs only)",
+        help="randomization ranges from a robot diagnosis report (ballbot diagnose --json): a found "
+        "wheel Coulomb, floor sliding or torsional friction or actuation latency gets its ci95 (at least +-20 %%), "
+        "the others keep their ranges; a wheel delay needs the motors' delay buffer (--free-ball on a diagnosed "
+        "model); with --warm-start every imitation trial is randomized too (new runs only)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 

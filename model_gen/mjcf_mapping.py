@@ -183,13 +183,20 @@ def apply_dc_motor(t: Target, v: Mapping[str, float], approximate: bool = False)
     ]
 
 
+def delay_nsample(delay: float, timestep: float, headroom: float = 1.0) -> int:
+    """History samples an actuator needs to hold ``headroom`` x ``delay`` [s] at physics ``timestep`` [s]:
+    a zoh delay d reads the newest sample at or before t - d, ceil(d / timestep) steps back, plus the current one
+    (so a buffer of nsample holds (nsample - 1) x timestep; rl.randomization.wheel_delay_capacity)."""
+    return int(math.ceil(headroom * delay / timestep - 1e-9)) + 1
+
+
 def apply_latency(t: Target, v: Mapping[str, float], approximate: bool = False) -> list[str]:
     delay = _value(v, "delay", "latency")
     if delay < 0:
         raise MappingError(f"effect latency: delay={delay:g} s must be non-negative")
     a = _actuator(t)
     a.delay = delay
-    a.nsample = int(math.ceil(delay / t.timestep - 1e-9)) + 1
+    a.nsample = delay_nsample(delay, t.timestep)
     a.interp = 0  # zero-order hold, as a CAN command is held
     return [f"{t.actuator}: delay={delay:.4g} s, nsample={a.nsample}, interp=zoh"]
 

@@ -10,7 +10,8 @@ For each case (a twin with concealed physics, rl.twin) and each task, through th
      it is and once with ``--randomize-from`` the diagnosis (every imitation trial's wheel Coulomb friction,
      floor friction and wheel delay drawn from the findings' ci95, the prior ranges for the rest; ``--free-ball``
      so that the PPO stage's model has the delay buffer too; the recipe's PPO stage leaves the actor as imitated);
-  5. ``ballbot eval --model twin.xml``: the LQR designed on each model and the policies (the shipped nominal one,
+  5. ``ballbot eval --model twin.xml``: the LQR designed on each model (and on the explanation the diagnosis
+     reports as indistinguishable from its finding, when there is one) and the policies (the shipped nominal one,
      ``data/policies/TASK``, and the identified one), ``--trials`` trials at ``--level``. Every controller's x_COM
      comes from its own model (``--known-model``), never from the twin's concealed masses.
 Every stage's output is kept in ``--out``/CASE and reused when present; the table is printed and written to
@@ -86,6 +87,31 @@ def identify(case: str, out: Path, seed: int) -> dict:
     return report
 
 
+def alternatives(report: dict, out: Path) -> dict[str, Path]:
+    """Models with an explanation the diagnosis could not tell from its first finding
+    (``evidence.indistinguishable_from``; the first finding is the one ranked first) in that finding's place:
+    {effect: MJCF path}; an alternative with no MJCF form (a gyro bias) is skipped with a line. The two predict the
+    recording alike but need not serve a controller alike."""
+    import mujoco
+
+    from model_gen.robot_diagnosis.effects import EFFECT_BY_NAME
+    from model_gen.robot_diagnosis.model import write_improved
+
+    findings = report.get("findings") or []
+    paths = {}
+    for alt in findings[0].get("evidence", {}).get("indistinguishable_from", []) if findings else []:
+        if EFFECT_BY_NAME[alt["effect"]].on_spec is None:  # not an MJCF change: a controller's model is the same
+            print(f"  {alt['effect']} (indistinguishable from the finding) has no MJCF form: not designed on")
+            continue
+        path = out / f"alternative_{alt['effect']}.xml"
+        if not path.exists():
+            alt_report = {"findings": [{"effect": alt["effect"], "params": alt["params"]}, *findings[1:]]}
+            spec = mujoco.MjSpec.from_file(str(out / "nominal.xml"))
+            write_improved(spec, alt_report, path, {"alternative_to": findings[0]["effect"]})
+        paths[alt["effect"]] = path
+    return paths
+
+
 def train(task: str, model: Path, run: Path, log: Path, *extra: str) -> tuple[Path | None, str | None]:
     """The imitation-only policy (``DIR/warm_start``) of ``ballbot train --warm-start lqr`` on ``model``, or
     (None, the error line) when the training is refused or fails."""
@@ -97,20 +123,24 @@ def train(task: str, model: Path, run: Path, log: Path, *extra: str) -> tuple[Pa
 
 
 def evaluate(args: argparse.Namespace, out: Path, task: str, label: str, controller: list[str]) -> dict:
-    """One benchmark cell on the twin, cached as ``out/eval/TASK_LABEL.json``."""
+    """One benchmark cell on the twin, cached as ``out/eval/TASK_LABEL.json`` (rerun when its level, trials or
+    seed differ from ``args``)."""
     path = out / "eval" / f"{task}_{label}.json"
-    if not path.exists():
+    cell_key = f"{task}/{args.level}"
+    cached = json.loads(path.read_text()) if path.exists() else {}
+    fresh = cached.get("trials") == args.trials and cached.get("seed") == args.seed
+    if not (fresh and cell_key in cached.get("cells", {})):
         path.parent.mkdir(exist_ok=True)
         ballbot("eval", *controller, "--task", task, "--level", str(args.level), "--trials", str(args.trials),
                 "--seed", str(args.seed), "--model", str(out / "twin.xml"), "--workers", str(args.workers),
                 "--json", str(path), "--no-progress", log=out / "log.txt")  # fmt: skip
-    cell = json.loads(path.read_text())["cells"][f"{task}/{args.level}"]
-    return {k: v for k, v in cell.items() if k != "per_trial"}
+        cached = json.loads(path.read_text())
+    return {k: v for k, v in cached["cells"][cell_key].items() if k != "per_trial"}
 
 
 def row(case: str, task: str, label: str, c: dict) -> str:
     """A table row: success, and the velocity MAE / STD (x / y) or the station range."""
-    pair = lambda xs: " / ".join(f"{x:.1f}" for x in xs[:2])  # noqa: E731
+    pair = lambda xs: " / ".join(f"{x:.1f}" for x in xs[:2]) if xs is not None else "/"  # noqa: E731
     if task == "velocity":
         cols = [pair(c["mae"]), pair(c["std"]), "-"]
     else:
@@ -120,29 +150,39 @@ def row(case: str, task: str, label: str, c: dict) -> str:
 
 
 def ship(case: str, task: str, name: str, root: Path, dest: Path) -> None:
-    """Copy the imitation policy ``policy_TASK_NAME`` of ``case`` (with its model, the diagnosis it came from and
-    the twin's effects) into ``dest`` with repository-relative paths, for ``ballbot eval --controller DEST``."""
+    """Copy the imitation policy ``policy_TASK_NAME`` of ``case`` (with both its models, the diagnosis it came
+    from and the twin's effects) into ``dest`` inside the repository with repository-relative paths, for
+    ``ballbot eval --controller DEST``."""
+    repo = SHIPPED.parents[1]
     out = root / case.replace("+", "_")
     src = out / f"policy_{task}_{name}" / "warm_start"
     if not (src / "policy.zip").exists():
         sys.exit(f"{src}: no trained policy to ship (run the case first)")
+    if not dest.resolve().is_relative_to(repo):
+        sys.exit(f"{dest}: ship into the repository ({repo}), its paths are written relative to it")
     dest.mkdir(parents=True, exist_ok=True)
     for f in ("policy.zip", "vecnormalize.pkl"):
         shutil.copy(src / f, dest / f)
     cfg = json.loads((src / "config.json").read_text())
-    model = Path(cfg["provenance"]["eval_model"]["path"])
-    shutil.copy(model, dest / "eval_model.xml")
+    rel = dest.resolve().relative_to(repo)
+    prov = cfg["provenance"]
+    for key, file in (("eval_model", "eval_model.xml"), ("train_model", "train_model.xml")):
+        shutil.copy(prov[key]["path"], dest / file)
+        prov[key]["path"] = str(rel / file)
     shutil.copy(out / "diagnosis.json", dest / "diagnosis.json")
-    rel = dest.resolve().relative_to(SHIPPED.parents[1])
-    cfg["provenance"]["eval_model"]["path"] = str(rel / "eval_model.xml")
-    cfg["env"]["model_path"] = str(rel / "eval_model.xml")
+    cfg["env"]["model_path"] = prov["train_model"]["path"]
     if cfg.get("warm_start"):
-        cfg["warm_start"]["model"] = str(rel / "eval_model.xml")
+        cfg["warm_start"]["model"] = prov["eval_model"]["path"]
+    variant = f" --randomized-tasks {'none' if name == 'identified' else task}"
     cfg["transfer"] = {
         "twin_effects": CASES[case],
         "trained_on": "the model diagnosed from the twin's 60 s balancing recording (diagnosis.json)",
         "run_dir": str(src),
-        "command": f"python scripts/robot_transfer.py --cases {case} --tasks {task}",
+        "commands": [
+            f"python scripts/robot_transfer.py --out {root} --cases {case} --tasks {task} --controllers policy"
+            + variant,
+            f"python scripts/robot_transfer.py --out {root} --ship {case} {task} {name} {rel}",
+        ],
     }
     (dest / "config.json").write_text(json.dumps(cfg, indent=1))
     print(f"shipped {src} -> {dest}")
@@ -154,6 +194,7 @@ def main() -> None:
     ap.add_argument("--tasks", default="velocity,station")
     ap.add_argument("--controllers", default="lqr,policy", help="lqr, policy or both")
     ap.add_argument("--randomized-tasks", default="velocity,station", help="tasks that get the randomized policy")
+    ap.add_argument("--no-train", action="store_true", help="leave out the policies not trained yet (table only)")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--level", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
@@ -186,14 +227,12 @@ def main() -> None:
         for task in tasks:
             cells = {}
             if "lqr" in kinds:
-                cells["LQR, nominal model"] = ["--controller", "lqr", "--design-model", str(out / "nominal.xml")]
+                lqr = ["--controller", "lqr", "--design-model"]
+                cells["LQR, nominal model"] = [*lqr, str(out / "nominal.xml")]
                 if not same:
-                    cells["LQR, identified model"] = [
-                        "--controller",
-                        "lqr",
-                        "--design-model",
-                        str(out / "improved.xml"),
-                    ]
+                    cells["LQR, identified model"] = [*lqr, str(out / "improved.xml")]
+                for effect, path in alternatives(report, out).items():
+                    cells[f"LQR, the indistinguishable alternative ({effect})"] = [*lqr, str(path)]
             if "policy" in kinds:
                 cells["policy, nominal model (shipped)"] = ["--controller", str(SHIPPED / task)]
                 variants = {  # label: (run folder, extra ballbot train options)
@@ -206,6 +245,8 @@ def main() -> None:
                 if task not in args.randomized_tasks.split(","):
                     variants.pop("policy, identified model, randomized from its ci95")
                 for label, (name, extra) in variants.items() if not same else ():
+                    if args.no_train and not (out / f"policy_{task}_{name}" / "warm_start" / "policy.zip").exists():
+                        continue
                     ws, err = train(task, out / "improved.xml", out / f"policy_{task}_{name}", out / "log.txt", *extra)
                     if ws is None:
                         lines.append(f"| {case} | {task} | {label} | training failed: {err} | | | |")

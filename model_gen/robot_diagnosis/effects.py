@@ -309,13 +309,13 @@ def _latency_path(path, v):
 
 
 def _latency_spec(spec, v):
-    import math
+    from model_gen.mjcf_mapping import delay_nsample
 
     notes = []
     for name in N.WHEEL_ACTUATORS:
         a = _spec_named(spec.actuators, name, "actuator")
         a.delay = v["delay"]
-        a.nsample = int(math.ceil(DELAY_HEADROOM * v["delay"] / spec.option.timestep - 1e-9)) + 1
+        a.nsample = delay_nsample(v["delay"], spec.option.timestep, DELAY_HEADROOM)
         a.interp = 0
         notes.append(f"actuator {name}: delay = {v['delay']:.4g} s, nsample = {a.nsample}, interp = zoh")
     return notes

@@ -718,7 +718,7 @@ def train(
             task,
             models["eval_model"]["path"],
             tau_max,
-            {**WARM_START, **warm_start, **({"randomized": True} if randomize_from is not None else {})},
+            {**WARM_START, **warm_start, "randomized": randomize_from is not None and env_cfg.friction is not None},
             progress,
             env_cfg,
         )
@@ -843,7 +843,8 @@ def _check_randomization(dr: DomainRandomization | None, model_paths: set[str]) 
         try:
             check_randomization(mujoco.MjModel.from_xml_path(str(path)), dr, Path(path).name)
         except RandomizationError as exc:
-            hint = " (the virtual-joint training twin has no wheel delay: --free-ball)" if dr and dr.wheel_delay else ""
+            no_buffer = dr and dr.wheel_delay and Path(path).name == "train_vj.xml"
+            hint = " (the virtual-joint training twin has no wheel delay: --free-ball)" if no_buffer else ""
             raise TrainError(f"{exc}{hint}") from None
 
 

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from model_gen import names as N
+from model_gen.mjcf_mapping import delay_nsample
 from model_gen.params import RobotParams
 from model_gen.robot import build_robot_spec
 from model_gen.rotations import rot_from_euler_zyx
@@ -363,7 +364,7 @@ def twin_benchmark_spec(
         for name in N.WHEEL_ACTUATORS:
             a = spec.actuator(name)
             a.delay = e.latency
-            a.nsample = int(math.ceil(e.latency / spec.option.timestep - 1e-9)) + 1
+            a.nsample = delay_nsample(e.latency, spec.option.timestep)
             a.interp = 0
     if e.imu_tilt != (0.0, 0.0):
         site = spec.site(N.SITE_IMU)

@@ -8,7 +8,7 @@ import mujoco
 import pytest
 
 from model_gen import EFFECTS, MappingError, RobotParams, apply_model, build_bench_spec, wheel_own_inertia
-from model_gen.mjcf_mapping import Target, apply_effect
+from model_gen.mjcf_mapping import Target, apply_effect, delay_nsample
 
 NOMINAL = dict(J=6e-4, Dc=0.1, Dv=0.005)
 
@@ -69,6 +69,26 @@ def test_latency_row_delays_the_command():
         if onset is None and abs(d.actuator_force[aid]) > 0.25:
             onset = (k + 1) * m.opt.timestep
     assert onset is not None and 0.009 <= onset <= 0.013, onset
+
+
+@pytest.mark.parametrize("delay, headroom", [(0.01, 1.0), (0.0075, 1.0), (0.026, 1.5), (0.002, 2.0)])
+def test_delay_buffer_holds_the_delay_with_its_headroom(delay, headroom):
+    """nsample from delay_nsample holds headroom x delay: a torque step acts after the full delay, every one."""
+    dt = 0.002
+    n = delay_nsample(delay, dt, headroom)
+    assert (n - 1) * dt >= headroom * delay - 1e-12 and (n - 2) * dt < headroom * delay
+    t = _target()
+    apply_model("coulomb_viscous+latency", t, {**NOMINAL, "delay": headroom * delay})
+    m = t.spec.compile()
+    aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "wheel_0_motor")
+    assert m.actuator_history[aid, 0] == n and m.opt.timestep == dt
+    d = mujoco.MjData(m)
+    steps = []
+    for _k in range(40):
+        d.ctrl[aid] = 0.5
+        mujoco.mj_step(m, d)
+        steps.append(abs(d.actuator_force[aid]) > 0.25)
+    assert steps.index(True) == math.ceil(headroom * delay / dt - 1e-9)
 
 
 def test_stribeck_and_lugre_rows_compile_to_dcmotor():
