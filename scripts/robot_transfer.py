@@ -11,7 +11,8 @@ For each case (a twin with concealed physics, rl.twin) and each task, through th
      floor friction and wheel delay drawn from the findings' ci95, the prior ranges for the rest; ``--free-ball``
      so that the PPO stage's model has the delay buffer too; the recipe's PPO stage leaves the actor as imitated);
   5. ``ballbot eval --model twin.xml``: the LQR designed on each model (and on the explanation the diagnosis
-     reports as indistinguishable from its finding, when there is one) and the policies (the shipped nominal one,
+     reports as indistinguishable from its finding, when there is one), optionally the policies' teacher
+     (``--controllers ...,teacher``: ``lqr-teacher`` designed on each model) and the policies (the shipped nominal one,
      ``data/policies/TASK``, and the identified one), ``--trials`` trials at ``--level``. Every controller's x_COM
      comes from its own model (``--known-model``), never from the twin's concealed masses.
 Every stage's output is kept in ``--out``/CASE and reused when present; the table is printed and written to
@@ -192,7 +193,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, of {', '.join(CASES)}")
     ap.add_argument("--tasks", default="velocity,station")
-    ap.add_argument("--controllers", default="lqr,policy", help="lqr, policy or both")
+    ap.add_argument("--controllers", default="lqr,policy", help="of lqr, teacher (the policies' LQR teacher), policy")
     ap.add_argument("--randomized-tasks", default="velocity,station", help="tasks that get the randomized policy")
     ap.add_argument("--no-train", action="store_true", help="leave out the policies not trained yet (table only)")
     ap.add_argument("--trials", type=int, default=50)
@@ -233,6 +234,11 @@ def main() -> None:
                     cells["LQR, identified model"] = [*lqr, str(out / "improved.xml")]
                 for effect, path in alternatives(report, out).items():
                     cells[f"LQR, the indistinguishable alternative ({effect})"] = [*lqr, str(path)]
+            if "teacher" in kinds:  # the policies' teacher (memoryless, friction-compensated, x_COM balance tilt)
+                teacher = ["--controller", "lqr-teacher", "--design-model"]
+                cells["LQR teacher, nominal model"] = [*teacher, str(out / "nominal.xml")]
+                if not same:
+                    cells["LQR teacher, identified model"] = [*teacher, str(out / "improved.xml")]
             if "policy" in kinds:
                 cells["policy, nominal model (shipped)"] = ["--controller", str(SHIPPED / task)]
                 variants = {  # label: (run folder, extra ballbot train options)
