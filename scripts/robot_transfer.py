@@ -196,6 +196,8 @@ def main() -> None:
     ap.add_argument("--controllers", default="lqr,policy", help="of lqr, teacher (the policies' LQR teacher), policy")
     ap.add_argument("--randomized-tasks", default="velocity,station", help="tasks that get the randomized policy")
     ap.add_argument("--no-train", action="store_true", help="leave out the policies not trained yet (table only)")
+    ap.add_argument("--alternative-tasks", default="", help="tasks that get a policy trained on the explanation "
+                    "the diagnosis could not tell from its finding (when there is one)")  # fmt: skip
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--level", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
@@ -250,10 +252,14 @@ def main() -> None:
                 }
                 if task not in args.randomized_tasks.split(","):
                     variants.pop("policy, identified model, randomized from its ci95")
+                if task in args.alternative_tasks.split(","):
+                    for effect in alternatives(report, out):
+                        variants[f"policy, the indistinguishable alternative ({effect})"] = (f"alt_{effect}", ())
                 for label, (name, extra) in variants.items() if not same else ():
                     if args.no_train and not (out / f"policy_{task}_{name}" / "warm_start" / "policy.zip").exists():
                         continue
-                    ws, err = train(task, out / "improved.xml", out / f"policy_{task}_{name}", out / "log.txt", *extra)
+                    model = alternatives(report, out)[name[4:]] if name.startswith("alt_") else out / "improved.xml"
+                    ws, err = train(task, model, out / f"policy_{task}_{name}", out / "log.txt", *extra)
                     if ws is None:
                         lines.append(f"| {case} | {task} | {label} | training failed: {err} | | | |")
                         print(lines[-1], flush=True)
