@@ -227,6 +227,7 @@ def main() -> None:
         found = {f["effect"]: f["params"] for f in report.get("findings", [])}
         print(f"{case}: twin {CASES[case]}; diagnosis {report['verdict']} {found}", flush=True)
         same = not found
+        alts = alternatives(report, out)
         for task in tasks:
             cells = {}
             if "lqr" in kinds:
@@ -234,7 +235,7 @@ def main() -> None:
                 cells["LQR, nominal model"] = [*lqr, str(out / "nominal.xml")]
                 if not same:
                     cells["LQR, identified model"] = [*lqr, str(out / "improved.xml")]
-                for effect, path in alternatives(report, out).items():
+                for effect, path in alts.items():
                     cells[f"LQR, the indistinguishable alternative ({effect})"] = [*lqr, str(path)]
             if "teacher" in kinds:  # the policies' teacher (memoryless, friction-compensated, x_COM balance tilt)
                 teacher = ["--controller", "lqr-teacher", "--design-model"]
@@ -253,12 +254,12 @@ def main() -> None:
                 if task not in args.randomized_tasks.split(","):
                     variants.pop("policy, identified model, randomized from its ci95")
                 if task in args.alternative_tasks.split(","):
-                    for effect in alternatives(report, out):
+                    for effect in alts:
                         variants[f"policy, the indistinguishable alternative ({effect})"] = (f"alt_{effect}", ())
                 for label, (name, extra) in variants.items() if not same else ():
                     if args.no_train and not (out / f"policy_{task}_{name}" / "warm_start" / "policy.zip").exists():
                         continue
-                    model = alternatives(report, out)[name[4:]] if name.startswith("alt_") else out / "improved.xml"
+                    model = alts[name[4:]] if name.startswith("alt_") else out / "improved.xml"
                     ws, err = train(task, model, out / f"policy_{task}_{name}", out / "log.txt", *extra)
                     if ws is None:
                         lines.append(f"| {case} | {task} | {label} | training failed: {err} | | | |")

@@ -213,7 +213,8 @@ def run_trials(
     default: the simulated model."""
     workers = workers or os.cpu_count() or 1
     model_path = str(model_path)
-    known = str(known_model_path) if known_model_path else None
+    # the simulated model's own file: its x_COM is the simulated one, so no second model to step
+    known = str(known_model_path) if known_model_path and str(known_model_path) != model_path else None
     bar = _progress(len(specs), desc) if progress else None
     results: list[TrialResult] = []
     if workers <= 1 or len(specs) == 1:

@@ -227,7 +227,7 @@ def dagger(
     ``randomization``: every trial runs on the model with friction values drawn from these ranges
     (``TrialSpec.randomization``, one draw per trial from its seed); the teacher stays the one designed
     on ``model_path``, so the student learns the teacher's actions over the states the randomized
-    physics visits, and the controllers' x_COM comes from ``model_path`` (``KnownCom``).
+    physics visits (friction and delay only: the masses, and so x_COM, are ``model_path``'s).
     """
     from rl.benchmark.evaluate import run_trials
 
@@ -258,7 +258,6 @@ def dagger(
             workers,
             progress,
             desc=f"dagger {task} it{it}",
-            known_model_path=model_path if randomization is not None else None,
         )
         new_x = [r.extra["obs"] for r in res if len(r.extra["obs"])]
         new_y = [r.extra["action"] for r in res if len(r.extra["action"])]

@@ -75,6 +75,7 @@ PPO_SETUP: dict[str, Any] = {
 
 
 CHECKPOINT_MINUTES = 10.0  # default wall-time interval [min] of the checkpoints (besides the step interval)
+TRAIN_VJ_FILE = "train_vj.xml"  # the virtual-joint training model a run writes under models/ (no wheel delay)
 
 
 class TrainError(BallbotError):
@@ -319,7 +320,7 @@ def prepare_models(out: Path, model: str | None = None, fit: str | None = None) 
             info["fit_report"] = {"path": fits[0], "sha256": sha256_file(fits[0])}
     mdir.mkdir(parents=True, exist_ok=True)  # the sources are checked before anything is written
     train_path, _ = model_gen.generate(
-        fits or None, kind="robot", virtual_joint=True, out=mdir / "train_vj.xml", speed_seconds=0.0
+        fits or None, kind="robot", virtual_joint=True, out=mdir / TRAIN_VJ_FILE, speed_seconds=0.0
     )
     if model:
         eval_path = Path(model)
@@ -831,8 +832,6 @@ def train(
     return config
 
 
-# ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
-# The DAgger defaults are those of the shipped policies (docs/rl.md, "Warm start").
 def _check_randomization(dr: DomainRandomization | None, model_paths: set[str]) -> None:
     """TrainError in one line when a model the run steps cannot take the randomization (a wheel delay)."""
     import mujoco
@@ -843,11 +842,13 @@ def _check_randomization(dr: DomainRandomization | None, model_paths: set[str]) 
         try:
             check_randomization(mujoco.MjModel.from_xml_path(str(path)), dr, Path(path).name)
         except RandomizationError as exc:
-            no_buffer = dr and dr.wheel_delay and Path(path).name == "train_vj.xml"
+            no_buffer = dr and dr.wheel_delay and Path(path).name == TRAIN_VJ_FILE
             hint = " (the virtual-joint training twin has no wheel delay: --free-ball)" if no_buffer else ""
             raise TrainError(f"{exc}{hint}") from None
 
 
+# ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
+# The DAgger defaults are those of the shipped policies (docs/rl.md, "Warm start").
 WARM_START: dict[str, Any] = {
     "teacher": "lqr-static",
     "iterations": 6,
