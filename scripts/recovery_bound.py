@@ -3,9 +3,13 @@ linear model admits from each trial's true initial state, with every wheel torqu
 limit and the tilt within the benchmark's 20 deg (rl.control.mpc.clairvoyant_bound).
 
     python scripts/recovery_bound.py [--level 1] [--trials 50] [--seed 0] [--model MODEL.xml] [--limit 2.2]
+        [--zeros-only]
 
 Prints the bound's MAE and STD per axis (cm/s, cm/s, 1e-2 rad/s), pooled over the trials as the
-benchmark pools them, next to the paper's RL row; --json writes the per-trial values.
+benchmark pools them, next to the paper's RL row; --json writes the per-trial values. Also the
+limit that the reduced model's right-half-plane zeros set with any torque (rl.control.mpc.step_tracking_limit
+of each trial's initial velocity error, pooled as an RMS over the trial's 10 s; the ball's rolling drag
+left out); --zeros-only prints just that.
 """
 
 from __future__ import annotations
@@ -45,6 +49,21 @@ def initial_state(m: mujoco.MjModel, spec, teacher) -> np.ndarray:
     return teacher.state(obs, limit=False)[list(mpc.TRACKING_INDEX)]
 
 
+def zero_limit_rms(A: np.ndarray, B: np.ndarray, dt: float, errors0: list, duration: float) -> dict:
+    """Per axis, the RMS over ``duration`` [s] and all trials that the right-half-plane zeros of (A, B) allow
+    at best, each trial a step of its initial error (vx, vy [m/s], wz [rad/s]) to the command, with any torque:
+    per axis, the zeros whose output direction is that axis (rl.control.mpc.step_tracking_limit)."""
+    zeros, directions = mpc.rhp_zeros(A, B, dt)
+    per_axis = np.zeros(3)
+    for e0 in errors0:
+        for ax in range(3):
+            step = np.zeros(3)
+            step[ax] = e0[ax]
+            per_axis[ax] += mpc.step_tracking_limit(step, zeros, directions)
+    rms = np.sqrt(per_axis / (len(errors0) * duration)) * VEL_SCALE
+    return {"zeros_rad_s": zeros.tolist(), "directions": np.abs(directions).tolist(), "rms": rms.tolist()}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--level", type=int, default=1, choices=(1, 2, 3, 4))
@@ -53,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default=str(DEFAULT_MODEL))
     ap.add_argument("--limit", type=float, default=None, help="wheel torque limit [N m] (default: the teacher's)")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--zeros-only", action="store_true", help="only the limit of the right-half-plane zeros")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     m = mujoco.MjModel.from_xml_path(a.model)
@@ -62,9 +82,17 @@ def main(argv: list[str] | None = None) -> int:
     d = design(m, q=teacher_q("velocity"), source=a.model)
     A, B = mpc.tracking_model(d.A, d.B)
     iv = [mpc.TRACKING_STATE.index(n) for n in ("vx", "vy", "wz")]
+    specs = make_trials("velocity", a.level, a.trials, a.seed, m)
+    z0s = [initial_state(m, spec, teacher) for spec in specs]
+    zero_limit = zero_limit_rms(A, B, d.dt, [z[iv] for z in z0s], specs[0].horizon * d.dt)
+    print(
+        f"right-half-plane zeros {' '.join(f'{z:.2f}' for z in zero_limit['zeros_rad_s'])} rad/s: with any torque"
+        f" RMS >= {' '.join(f'{x:.1f}' for x in zero_limit['rms'])} (vx vy [cm/s], wz [1e-2 rad/s], drag-free)"
+    )
+    if a.zeros_only:
+        return 0
     errors, rows, infeasible = [], [], []
-    for spec in make_trials("velocity", a.level, a.trials, a.seed, m):
-        z0 = initial_state(m, spec, teacher)
+    for spec, z0 in zip(specs, z0s):
         try:
             z, u = mpc.clairvoyant_bound(A, B, z0, spec.horizon, limit, TILT_LIMIT)
         except LQRError:  # no torque sequence of the reduced model keeps this trial within the limits
@@ -100,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": time.perf_counter() - t0,
         "per_trial": rows,
         "infeasible": infeasible,
+        "zero_limit": zero_limit,
     }
     paper = PAPER["rl"][a.level]["velocity"]
     fmt = lambda v: " ".join(f"{x:.1f}" for x in v)  # noqa: E731

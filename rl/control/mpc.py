@@ -69,6 +69,41 @@ def riccati(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.nd
     return solve_discrete_are(A, B, Q, R)
 
 
+TRACKED_OUTPUTS = ("vx", "vy", "wz")  # the benchmark's tracked signals, as rows of TRACKING_STATE
+
+
+def rhp_zeros(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Right-half-plane transmission zeros [rad/s, continuous time, ln(zeta) / dt] of the tracking model
+    (A, B) (TRACKING_STATE, 7 x 7 and 7 x 3) from the wheel torques to TRACKED_OUTPUTS, and their unit
+    output directions (rows, in TRACKED_OUTPUTS): the generalized eigenvalues of the Rosenbrock pencil
+    outside the unit circle and the output part of their left eigenvectors."""
+    from scipy.linalg import eig
+
+    n, m = B.shape
+    C = np.zeros((len(TRACKED_OUTPUTS), n))
+    for r, name in enumerate(TRACKED_OUTPUTS):
+        C[r, TRACKING_STATE.index(name)] = 1.0
+    pencil = np.block([[A, B], [C, np.zeros((len(C), m))]])
+    E = np.zeros_like(pencil)
+    E[:n, :n] = np.eye(n)
+    lam, left = eig(pencil, E, left=True, right=False)
+    keep = np.isfinite(lam) & (np.abs(lam) > 1.0)
+    zeros = np.log(lam[keep].astype(complex)).real / dt
+    directions = left[n:, keep].T.conj()
+    directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    return zeros, directions
+
+
+def step_tracking_limit(delta: np.ndarray, zeros: np.ndarray, directions: np.ndarray) -> float:
+    """Smallest integral of |e|^2 [(m/s)^2 s for velocities] with which any input moves the outputs of a
+    linear plant by the step ``delta`` (in TRACKED_OUTPUTS) through real right-half-plane zeros ``zeros``
+    [rad/s] with orthogonal output directions: sum_i 2 |eta_i . delta|^2 / z_i, the cheap-control limit
+    of step tracking (Qiu and Davison 1993; Chen, Qiu and Toker 2000). No torque or tilt limit enters:
+    it holds for unlimited torque and a clairvoyant controller."""
+    delta = np.asarray(delta, float)
+    return float(sum(2.0 * abs(np.vdot(eta, delta)) ** 2 / z for z, eta in zip(zeros, directions)))
+
+
 @dataclass
 class RecoveryQP:
     """Condensed finite-horizon LQ problem with per-wheel torque bounds (see the module docstring)."""

@@ -114,3 +114,31 @@ def test_cli_mpc_is_velocity_only(robot_xml, capsys):
     assert main(["eval", "--controller", "mpc", "--task", "station", "--level", "1", "--model", str(robot_xml)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "velocity-tracking" in err[0]
+
+
+def test_step_tracking_limit_is_the_least_squares_optimum_of_a_nonminimum_phase_plant():
+    """For P(s) = (2 - s) / ((s + 1)(s + 2)) (one zero at +2 rad/s) the smallest integral of the squared
+    step-tracking error over all inputs is 2 / z = 1 s: the least-squares optimum of the sampled plant
+    (10 ms, zero-order hold, 20 s) comes within 3 % of it."""
+    import scipy.signal as sig
+
+    dt, n = 0.01, 2000
+    sysd = sig.cont2discrete(sig.tf2ss([-1.0, 2.0], [1.0, 3.0, 2.0]), dt, method="zoh")
+    _, h = sig.dimpulse(sysd[:4] + (dt,), n=n)
+    h = np.ravel(h[0])
+    G = np.array([np.concatenate([h[k::-1], np.zeros(n - k - 1)]) for k in range(n)])
+    u, *_ = np.linalg.lstsq(G, np.ones(n), rcond=None)
+    ise = float(((1.0 - G @ u) ** 2).sum() * dt)
+    limit = mpc.step_tracking_limit(np.array([1.0, 0.0, 0.0]), np.array([2.0]), np.array([[1.0, 0.0, 0.0]]))
+    assert limit == pytest.approx(1.0)
+    assert ise == pytest.approx(limit, rel=0.03)
+
+
+def test_the_robot_has_one_right_half_plane_zero_per_horizontal_axis(tracking):
+    """The ball must first roll the other way to lean the torso: one real zero per horizontal velocity,
+    at the inverted pendulum's rate (a few rad/s), with output directions along vx and vy."""
+    m, A, B, _, _ = tracking
+    zeros, directions = mpc.rhp_zeros(A, B, 0.01)
+    assert len(zeros) == 2 and np.all((zeros > 1.0) & (zeros < 10.0))
+    axes = sorted(int(np.argmax(np.abs(d))) for d in directions)
+    assert axes == [0, 1] and np.all(np.abs(directions).max(axis=1) > 0.99)

@@ -1,0 +1,177 @@
+"""The best recovery found on the simulator itself: per benchmark trial, the wheel torques of the first
+--horizon control periods optimised by iLQR through MuJoCo's derivatives (rl.control.trajopt), every wheel
+within --limit, from the trial's true initial state (clairvoyant, no sensor noise in the plan), then the
+LQR teacher for the rest of the trial. Both the teacher alone and plan + teacher run through the
+benchmark's own trial loop (rl.benchmark.trials.run_trial), so the metrics are the benchmark's.
+
+    python scripts/recovery_trajopt.py [--level 1] [--trials 50] [--seed 0] [--horizon 150]
+        [--iterations 10] [--limit 2.2] [--handover 2.0] [--workers 2] [--json OUT.json]
+
+Prints success, MAE and STD of the teacher and of plan + teacher next to the paper's RL row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core per trial worker
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from model_gen.index import RobotIndex  # noqa: E402
+from model_gen.rotations import euler_zyx  # noqa: E402
+from rl.benchmark.evaluate import PAPER, teacher_factory  # noqa: E402
+from rl.benchmark.metrics import tracking_errors, velocity_metrics  # noqa: E402
+from rl.benchmark.trials import calibrate, make_trials, observe, reset_trial, run_trial, trial_model  # noqa: E402
+from rl.control import trajopt  # noqa: E402
+from rl.tasks import CONTROL_DT, TILT_LIMIT  # noqa: E402
+
+DEFAULT_MODEL = ROOT / "data/policies/velocity/eval_model.xml"
+
+
+def feedback_mask(m: mujoco.MjModel, idx: RobotIndex) -> np.ndarray:
+    """Feedback of the plan's forward pass on the torso, ball and wheel coordinates only (not the rollers,
+    whose angles decide contact hand-overs the linearization does not see)."""
+    keep = np.zeros(m.nv, bool)
+    keep[idx.torso_dadr : idx.torso_dadr + 6] = True
+    keep[idx.ball_dadr : idx.ball_dadr + 6] = True
+    keep[list(idx.wheel_dofs)] = True
+    return np.concatenate([keep, keep, np.ones(m.na, bool)]).astype(float)[None, None, :]
+
+
+def handover_check(mt: mujoco.MjModel, spec, idx: RobotIndex, controller, calib, periods: int):
+    """handover(state): True when ``controller`` (reset for ``spec`` with ``calib``) keeps roll and pitch
+    within the benchmark's limit for ``periods`` control periods from ``state``, sensors without noise."""
+    quiet = dataclasses.replace(spec, gyro_noise=0.0)
+    d = mujoco.MjData(mt)
+    wheels = list(idx.wheel_actuators)
+    nsub = max(1, int(round(CONTROL_DT / mt.opt.timestep)))
+
+    def holds(state: np.ndarray) -> bool:
+        mujoco.mj_setState(mt, d, state, trajopt.STATE)
+        mujoco.mj_forward(mt, d)
+        controller.reset(quiet, calib)
+        rng, prev = np.random.default_rng(0), np.zeros(3)
+        for _ in range(periods):
+            prev = np.clip(controller.act(observe(mt, d, idx, quiet, rng, prev)), -5.5, 5.5)
+            d.ctrl[wheels] = prev
+            for _ in range(nsub):
+                mujoco.mj_step(mt, d)
+            roll, pitch, _ = euler_zyx(d.xmat[idx.torso].reshape(3, 3))
+            if max(abs(roll), abs(pitch)) > TILT_LIMIT:
+                return False
+        return True
+
+    return holds
+
+
+def one_trial(args: tuple) -> dict:
+    model_path, spec, horizon, iterations, limit, handover_s = args
+    m = mujoco.MjModel.from_xml_path(model_path)
+    fac = teacher_factory(m, "velocity", model_path=model_path)
+    t0 = time.perf_counter()
+    teacher = run_trial(m, spec, fac(m))
+    mt = trial_model(m, spec)
+    idx = RobotIndex.from_model(mt)
+    d = reset_trial(mt, spec, idx)
+    ctl = fac(mt)
+    cost = trajopt.RecoveryCost(command=spec.command, balance_tilt=tuple(ctl.tilt_ref))
+    guess = np.clip(teacher.torque[:horizon], -limit, limit)  # the first rollout is the teacher's trial
+    if len(guess) < horizon:  # the teacher fell before the end of the window: hold its last torques
+        guess = np.vstack([guess, np.repeat(guess[-1:], horizon - len(guess), 0)])
+    holds = handover_check(mt, spec, idx, ctl, calibrate(mt, d, idx), int(round(handover_s / CONTROL_DT)))
+    plan = trajopt.optimize_recovery(
+        mt, d, cost, guess, limit, iterations, feedback_mask=feedback_mask(mt, idx), handover=holds
+    )
+    planned = run_trial(m, spec, trajopt.PlannedRecovery(plan.torques, fac(m)))
+    e_t = tracking_errors(teacher.v_body, teacher.wz_body, spec.command)
+    e_p = tracking_errors(planned.v_body, planned.wz_body, spec.command)
+    return {
+        "teacher": teacher,
+        "planned": planned,
+        "row": {
+            "trial": spec.trial,
+            "success_teacher": teacher.success,
+            "success_planned": planned.success,
+            "sum_e2_teacher": (e_t**2).sum(0).tolist(),
+            "sum_e2_planned": (e_p**2).sum(0).tolist(),
+            "cost_history": plan.cost_history,
+            "iterations": plan.iterations,
+            "line_search_steps": plan.info["line_search_steps"],
+            "saturated_fraction": float((np.abs(plan.torques) > 0.95 * limit).mean()),
+            "max_tilt_deg_planned": float(np.degrees(np.abs(planned.tilt).max())),
+            "wall_s": time.perf_counter() - t0,
+        },
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--level", type=int, default=1, choices=(1, 2, 3, 4))
+    ap.add_argument("--trials", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--model", default=str(DEFAULT_MODEL))
+    ap.add_argument("--horizon", type=int, default=150, help="control periods planned (100 Hz)")
+    ap.add_argument("--iterations", type=int, default=10)
+    ap.add_argument("--limit", type=float, default=2.2, help="wheel torque limit of the plan [N m]")
+    ap.add_argument(
+        "--handover", type=float, default=2.0, help="s the teacher must hold the plan's final state (step check)"
+    )
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    m = mujoco.MjModel.from_xml_path(a.model)
+    specs = make_trials("velocity", a.level, a.trials, a.seed, m)
+    jobs = [(a.model, s, a.horizon, a.iterations, a.limit, a.handover) for s in specs]
+    with ProcessPoolExecutor(max_workers=a.workers) as ex:
+        out = list(ex.map(one_trial, jobs, chunksize=1))
+    rows = [o["row"] for o in out]
+    res = {
+        "teacher": velocity_metrics([o["teacher"] for o in out]),
+        "planned": velocity_metrics([o["planned"] for o in out]),
+    }
+    paper = PAPER["rl"][a.level]["velocity"]
+    fmt = lambda v: " ".join(f"{x:.1f}" for x in v) if v else "-"  # noqa: E731
+    print(f"level {a.level}, {a.trials} trials, seed {a.seed}, plan {a.horizon} periods within {a.limit} N m:")
+    for name, r in res.items():
+        print(f"  {name:8s} success {r['success_rate']:.0f} %  MAE {fmt(r['mae'])}  STD {fmt(r['std'])}")
+    print(f"  paper RL success {paper[0]:.0f} %  MAE {fmt(paper[1])}  STD {fmt(paper[2])}")
+    sat = np.mean([r["saturated_fraction"] for r in rows])
+    print(f"  plan torques saturated {100 * sat:.0f} % of the time; wall {time.perf_counter() - t0:.0f} s")
+    if a.json:
+        summary = {k: {kk: vv for kk, vv in v.items()} for k, v in res.items()}
+        Path(a.json).write_text(
+            json.dumps(
+                {
+                    "level": a.level,
+                    "trials": a.trials,
+                    "seed": a.seed,
+                    "model": a.model,
+                    "horizon": a.horizon,
+                    "iterations": a.iterations,
+                    "limit_Nm": a.limit,
+                    "metrics": summary,
+                    "paper_rl": paper,
+                    "wall_s": time.perf_counter() - t0,
+                    "per_trial": rows,
+                },
+                indent=1,
+            )
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,134 @@
+"""Trajectory optimisation of the recovery on the MuJoCo model: the chained derivatives predict one
+control period, the output Jacobian predicts the benchmark's signals, and iLQR lowers the cost of a
+rolling trial within the torque limit with a plan the benchmark's trial loop replays."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from model_gen.index import RobotIndex
+from rl.benchmark.evaluate import teacher_factory
+from rl.benchmark.metrics import tracking_errors
+from rl.benchmark.trials import make_trials, reset_trial, run_trial, trial_model
+from rl.control import trajopt
+
+HORIZON = 30  # control periods (0.3 s)
+LIMIT = 2.2  # N m
+
+
+@pytest.fixture(scope="module")
+def rolling(robot_xml):
+    """A level-1 velocity trial (ball rolling at its reset velocity), its model and initial MjData."""
+    m = mujoco.MjModel.from_xml_path(str(robot_xml))
+    spec = make_trials("velocity", 1, 3, 0, m)[0]
+    mt = trial_model(m, spec)
+    idx = RobotIndex.from_model(mt)
+    return m, spec, mt, idx, reset_trial(mt, spec, idx)
+
+
+def test_period_derivatives_predict_one_control_period(rolling):
+    """B times a torque change, and A times a torso velocity change, match the simulated period to within
+    1 % and 5 % of the change (chained mjd_transitionFD over the substeps against a direct rollout)."""
+    _, _, mt, idx, d0 = rolling
+    period = trajopt.ControlPeriod(mt, d0, idx)
+    s, u = period.x0, np.array([0.3, -0.2, 0.1])
+    A, B = period.linearize(s, u)
+    assert A.shape == (2 * mt.nv, 2 * mt.nv) and B.shape == (2 * mt.nv, 3)
+    ref = period.step(s, u)
+    du = np.array([0.05, -0.05, 0.02])
+    moved = period.tangent(period.step(s, u + du), ref)
+    predicted = B @ du
+    assert np.linalg.norm(moved - predicted) < 0.01 * np.linalg.norm(moved)
+    for dof in (idx.torso_dadr, idx.torso_dadr + 3, idx.torso_dadr + 5):
+        period.set_state(s)
+        period.d.qvel[dof] += 0.01
+        moved = period.tangent(period.step(period.get_state(period.d), u), ref)
+        dx = np.zeros(2 * mt.nv)
+        dx[mt.nv + dof] = 0.01
+        assert np.linalg.norm(moved - A @ dx) < 0.05 * np.linalg.norm(moved)
+    # the rolling ball's state changes too: B is not zero on the ball's velocity
+    assert np.abs(B[mt.nv + idx.ball_dadr : mt.nv + idx.ball_dadr + 3]).max() > 1e-4
+
+
+def test_output_jacobian_predicts_the_signals(rolling):
+    """J dx predicts the change of (vx, vy, wz, wx, wy, roll, pitch) for a torso perturbation, and a
+    perturbation of the ball alone (not the torso) leaves them unchanged."""
+    _, _, mt, idx, d0 = rolling
+    period = trajopt.ControlPeriod(mt, d0, idx)
+    s = period.x0
+    J = period.output_jacobian(s)
+    y0 = period.outputs(s)
+    period.set_state(s)
+    dq = np.zeros(mt.nv)
+    dq[idx.torso_dadr + 3 : idx.torso_dadr + 6] = [1e-3, -2e-3, 5e-4]
+    dv = np.zeros(mt.nv)
+    dv[idx.torso_dadr : idx.torso_dadr + 6] = [0.01, -0.02, 0.0, 0.03, 0.0, -0.01]
+    qpos = period.d.qpos.copy()
+    mujoco.mj_integratePos(mt, qpos, dq, 1.0)
+    period.d.qpos[:] = qpos
+    period.d.qvel[:] += dv
+    y1 = period.outputs(period.get_state(period.d))
+    np.testing.assert_allclose(y1 - y0, J @ np.concatenate([dq, dv]), atol=2e-4)
+    ball = np.zeros(2 * mt.nv)
+    ball[mt.nv + idx.ball_dadr] = 1.0
+    assert np.abs(J @ ball).max() == 0.0
+
+
+@pytest.fixture(scope="module")
+def recovery(rolling):
+    m, spec, mt, idx, d0 = rolling
+    fac = teacher_factory(m, "velocity")
+    teacher = run_trial(m, spec, fac(m))
+    cost = trajopt.RecoveryCost(command=spec.command)
+    plan = trajopt.optimize_recovery(mt, d0, cost, teacher.torque[:HORIZON], LIMIT, iterations=3)
+    return m, spec, fac, teacher, cost, plan
+
+
+def test_ilqr_lowers_the_cost_within_the_limit(recovery):
+    *_, plan = recovery
+    assert plan.torques.shape == (HORIZON, 3)
+    assert np.abs(plan.torques).max() <= LIMIT
+    assert plan.iterations >= 1 and len(plan.cost_history) >= 2
+    assert all(b < a for a, b in zip(plan.cost_history, plan.cost_history[1:]))
+    assert plan.cost_history[-1] < 0.97 * plan.cost_history[0]
+
+
+def test_the_trial_loop_replays_the_plan(recovery):
+    """Through rl.benchmark.trials.run_trial the plan's torques are sent as planned and the recorded
+    velocities are the planned ones (the loop records the velocimeter one substep earlier)."""
+    m, spec, fac, _, _, plan = recovery
+    replay = run_trial(m, spec, trajopt.PlannedRecovery(plan.torques, fac(m)))
+    np.testing.assert_allclose(replay.torque[:HORIZON], plan.torques, atol=1e-12)
+    e_replay = tracking_errors(replay.v_body, replay.wz_body, spec.command)[:HORIZON, :2]
+    e_plan = 100.0 * (plan.outputs[1:, :2] - np.asarray(spec.command[:2]))
+    assert np.abs(e_replay - e_plan).max() < 5.0  # cm/s, one substep of the recovery's acceleration
+    assert abs((e_replay**2).sum() / (e_plan**2).sum() - 1.0) < 0.05
+    assert replay.success
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_box_qp_is_the_bounded_minimum(seed):
+    """The control-limited step: the box QP's answer matches L-BFGS-B's bounded minimum, and the
+    components it reports free are the ones off their bounds."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(3, 3))
+    H = M @ M.T + 0.1 * np.eye(3)
+    g = rng.normal(scale=3.0, size=3)
+    u = rng.uniform(-LIMIT, LIMIT, size=3)
+    lo, hi = -LIMIT - u, LIMIT - u
+    x, free = trajopt.box_qp(H, g, lo, hi)
+    ref = minimize(
+        lambda z: 0.5 * z @ H @ z + g @ z,
+        np.zeros(3),
+        jac=lambda z: H @ z + g,
+        bounds=list(zip(lo, hi)),
+        method="L-BFGS-B",
+        options={"ftol": 1e-15, "gtol": 1e-12},
+    )
+    np.testing.assert_allclose(x, ref.x, atol=1e-6)
+    on_bound = np.isclose(x, lo, atol=1e-9) | np.isclose(x, hi, atol=1e-9)
+    assert np.array_equal(free, ~on_bound)
