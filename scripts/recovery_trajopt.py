@@ -5,7 +5,8 @@ LQR teacher for the rest of the trial. Both the teacher alone and plan + teacher
 benchmark's own trial loop (rl.benchmark.trials.run_trial), so the metrics are the benchmark's.
 
     python scripts/recovery_trajopt.py [--level 1] [--trials 50] [--seed 0] [--horizon 150]
-        [--iterations 10] [--limit 2.2] [--handover 2.0] [--workers 2] [--json OUT.json]
+        [--iterations 10] [--limit 2.2] [--handover 2.0] [--start teacher|mpc|best] [--workers 2]
+        [--json OUT.json]
 
 Prints success, MAE and STD of the teacher and of plan + teacher next to the paper's RL row.
 """
@@ -31,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from model_gen.index import RobotIndex  # noqa: E402
 from model_gen.rotations import euler_zyx  # noqa: E402
-from rl.benchmark.evaluate import PAPER, teacher_factory  # noqa: E402
+from rl.benchmark.evaluate import PAPER, mpc_factory, teacher_factory  # noqa: E402
 from rl.benchmark.metrics import tracking_errors, velocity_metrics  # noqa: E402
 from rl.benchmark.trials import calibrate, make_trials, observe, reset_trial, run_trial, trial_model  # noqa: E402
 from rl.control import trajopt  # noqa: E402
@@ -76,8 +77,30 @@ def handover_check(mt: mujoco.MjModel, spec, idx: RobotIndex, controller, calib,
     return holds
 
 
+def initial_guess(starts: dict, start: str, spec, horizon, limit, mt, d, idx, cost, holds) -> tuple[str, np.ndarray]:
+    """(name, torques) the iLQR starts from: the recorded torques of the controller ``start`` names, or with
+    "best" the one of lowest plan cost whose trial stayed up and whose state at the window's end the
+    teacher holds (the teacher's own trial always qualifies)."""
+    period = trajopt.ControlPeriod(mt, d, idx)
+    best = None
+    for name, trial in starts.items():
+        if start not in ("best", name):
+            continue
+        u = np.clip(trial.torque[:horizon], -limit, limit)
+        if len(u) < horizon:  # fell before the end of the window: hold its last torques
+            u = np.vstack([u, np.repeat(u[-1:], horizon - len(u), 0)])
+        states, u, y = trajopt.rollout(period, u, limit)
+        J = trajopt.plan_cost(cost, y, u)
+        ok = name == "teacher" or (trial.success and holds(states[-1]))
+        if ok and (best is None or J < best[0]):
+            best = (J, name, u)
+    if best is None:  # the named controller does not qualify: start from the teacher
+        return initial_guess(starts, "teacher", spec, horizon, limit, mt, d, idx, cost, holds)
+    return best[1], best[2]
+
+
 def one_trial(args: tuple) -> dict:
-    model_path, spec, horizon, iterations, limit, handover_s = args
+    model_path, spec, horizon, iterations, limit, handover_s, start = args
     m = mujoco.MjModel.from_xml_path(model_path)
     fac = teacher_factory(m, "velocity", model_path=model_path)
     t0 = time.perf_counter()
@@ -87,10 +110,11 @@ def one_trial(args: tuple) -> dict:
     d = reset_trial(mt, spec, idx)
     ctl = fac(mt)
     cost = trajopt.RecoveryCost(command=spec.command, balance_tilt=tuple(ctl.tilt_ref))
-    guess = np.clip(teacher.torque[:horizon], -limit, limit)  # the first rollout is the teacher's trial
-    if len(guess) < horizon:  # the teacher fell before the end of the window: hold its last torques
-        guess = np.vstack([guess, np.repeat(guess[-1:], horizon - len(guess), 0)])
     holds = handover_check(mt, spec, idx, ctl, calibrate(mt, d, idx), int(round(handover_s / CONTROL_DT)))
+    starts = {"teacher": teacher}
+    if start in ("mpc", "best"):
+        starts["mpc"] = run_trial(m, spec, mpc_factory(m, "velocity", model_path)(m))
+    start_name, guess = initial_guess(starts, start, spec, horizon, limit, mt, d, idx, cost, holds)
     plan = trajopt.optimize_recovery(
         mt, d, cost, guess, limit, iterations, feedback_mask=feedback_mask(mt, idx), handover=holds
     )
@@ -106,6 +130,10 @@ def one_trial(args: tuple) -> dict:
             "success_planned": planned.success,
             "sum_e2_teacher": (e_t**2).sum(0).tolist(),
             "sum_e2_planned": (e_p**2).sum(0).tolist(),
+            "start": start_name,
+            "sum_e2_starts": {
+                k: (tracking_errors(r.v_body, r.wz_body, spec.command) ** 2).sum(0).tolist() for k, r in starts.items()
+            },
             "cost_history": plan.cost_history,
             "iterations": plan.iterations,
             "line_search_steps": plan.info["line_search_steps"],
@@ -128,13 +156,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--handover", type=float, default=2.0, help="s the teacher must hold the plan's final state (step check)"
     )
+    ap.add_argument(
+        "--start",
+        choices=("teacher", "mpc", "best"),
+        default="teacher",
+        help="the iLQR's initial torques: the teacher's trial, the recovery MPC's, or the better of the two",
+    )
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     m = mujoco.MjModel.from_xml_path(a.model)
     specs = make_trials("velocity", a.level, a.trials, a.seed, m)
-    jobs = [(a.model, s, a.horizon, a.iterations, a.limit, a.handover) for s in specs]
+    jobs = [(a.model, s, a.horizon, a.iterations, a.limit, a.handover, a.start) for s in specs]
     with ProcessPoolExecutor(max_workers=a.workers) as ex:
         out = list(ex.map(one_trial, jobs, chunksize=1))
     rows = [o["row"] for o in out]
@@ -162,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
                     "horizon": a.horizon,
                     "iterations": a.iterations,
                     "limit_Nm": a.limit,
+                    "handover_s": a.handover,
+                    "start": a.start,
                     "metrics": summary,
                     "paper_rl": paper,
                     "wall_s": time.perf_counter() - t0,
