@@ -5,7 +5,7 @@ LQR teacher for the rest of the trial. Both the teacher alone and plan + teacher
 benchmark's own trial loop (rl.benchmark.trials.run_trial), so the metrics are the benchmark's.
 
     python scripts/recovery_trajopt.py [--level 1] [--trials 50] [--seed 0] [--horizon 150]
-        [--iterations 10] [--limit 2.2] [--handover 2.0] [--start teacher|mpc|best] [--workers 2]
+        [--iterations 10] [--limit 2.2] [--handover 3.0] [--start teacher|mpc|best] [--workers 2]
         [--json OUT.json]
 
 Prints success, MAE and STD of the teacher and of plan + teacher next to the paper's RL row.
@@ -31,7 +31,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from model_gen.index import RobotIndex  # noqa: E402
-from model_gen.rotations import euler_zyx  # noqa: E402
 from rl.benchmark.evaluate import PAPER, mpc_factory, teacher_factory  # noqa: E402
 from rl.benchmark.metrics import tracking_errors, velocity_metrics  # noqa: E402
 from rl.benchmark.trials import calibrate, make_trials, observe, reset_trial, run_trial, trial_model  # noqa: E402
@@ -51,51 +50,48 @@ def feedback_mask(m: mujoco.MjModel, idx: RobotIndex) -> np.ndarray:
     return np.concatenate([keep, keep, np.ones(m.na, bool)]).astype(float)[None, None, :]
 
 
-def handover_check(mt: mujoco.MjModel, spec, idx: RobotIndex, controller, calib, periods: int):
-    """handover(state): True when ``controller`` (reset for ``spec`` with ``calib``) keeps roll and pitch
-    within the benchmark's limit for ``periods`` control periods from ``state``, sensors without noise."""
+def handover_cost(mt: mujoco.MjModel, d0: mujoco.MjData, spec, idx: RobotIndex, controller, calib, periods: int, cost):
+    """tail(state): the plan cost (rl.control.trajopt.RecoveryCost, running terms) of ``periods`` control
+    periods of ``controller`` (reset for ``spec`` with ``calib``, sensors without noise) from ``state``;
+    infinite if roll or pitch passes the benchmark's limit."""
     quiet = dataclasses.replace(spec, gyro_noise=0.0)
-    d = mujoco.MjData(mt)
-    wheels = list(idx.wheel_actuators)
-    nsub = max(1, int(round(CONTROL_DT / mt.opt.timestep)))
+    period = trajopt.ControlPeriod(mt, d0, idx)
+    lo, hi = calib.wheel_ctrlrange[:, 0], calib.wheel_ctrlrange[:, 1]
 
-    def holds(state: np.ndarray) -> bool:
-        mujoco.mj_setState(mt, d, state, trajopt.STATE)
-        mujoco.mj_forward(mt, d)
+    def tail(state: np.ndarray) -> float:
+        period.set_state(state)
+        mujoco.mj_forward(mt, period.d)
         controller.reset(quiet, calib)
-        rng, prev = np.random.default_rng(0), np.zeros(3)
+        rng, prev, total = np.random.default_rng(0), np.zeros(3), 0.0
         for _ in range(periods):
-            prev = np.clip(controller.act(observe(mt, d, idx, quiet, rng, prev)), -5.5, 5.5)
-            d.ctrl[wheels] = prev
-            for _ in range(nsub):
-                mujoco.mj_step(mt, d)
-            roll, pitch, _ = euler_zyx(d.xmat[idx.torso].reshape(3, 3))
-            if max(abs(roll), abs(pitch)) > TILT_LIMIT:
-                return False
-        return True
+            prev = np.clip(controller.act(observe(mt, period.d, idx, quiet, rng, prev)), lo, hi)
+            y = period.outputs(period.step(period.get_state(period.d), prev))
+            if np.abs(y[list(trajopt.ROLL_PITCH)]).max() > TILT_LIMIT:
+                return float("inf")
+            e, w = cost.residual(y, terminal=False)
+            total += float((w * e**2).sum())
+        return total
 
-    return holds
+    return tail
 
 
-def initial_guess(starts: dict, start: str, spec, horizon, limit, mt, d, idx, cost, holds) -> tuple[str, np.ndarray]:
+def initial_guess(starts: dict, start: str, horizon, limit, mt, d, idx, cost, tail) -> tuple[str, np.ndarray]:
     """(name, torques) the iLQR starts from: the recorded torques of the controller ``start`` names, or with
-    "best" the one of lowest plan cost whose trial stayed up and whose state at the window's end the
-    teacher holds (the teacher's own trial always qualifies)."""
+    "best" the trial of lowest plan + hand-over cost that stayed up (the teacher's own trial always qualifies)."""
     period = trajopt.ControlPeriod(mt, d, idx)
     best = None
     for name, trial in starts.items():
-        if start not in ("best", name):
+        if start not in ("best", name) or not (trial.success or name == "teacher"):
             continue
         u = np.clip(trial.torque[:horizon], -limit, limit)
         if len(u) < horizon:  # fell before the end of the window: hold its last torques
             u = np.vstack([u, np.repeat(u[-1:], horizon - len(u), 0)])
         states, u, y = trajopt.rollout(period, u, limit)
-        J = trajopt.plan_cost(cost, y, u)
-        ok = name == "teacher" or (trial.success and holds(states[-1]))
-        if ok and (best is None or J < best[0]):
+        J = trajopt.plan_cost(cost, y, u) + tail(states[-1])
+        if (name == "teacher" or np.isfinite(J)) and (best is None or J < best[0]):
             best = (J, name, u)
     if best is None:  # the named controller does not qualify: start from the teacher
-        return initial_guess(starts, "teacher", spec, horizon, limit, mt, d, idx, cost, holds)
+        return initial_guess(starts, "teacher", horizon, limit, mt, d, idx, cost, tail)
     return best[1], best[2]
 
 
@@ -110,13 +106,14 @@ def one_trial(args: tuple) -> dict:
     d = reset_trial(mt, spec, idx)
     ctl = fac(mt)
     cost = trajopt.RecoveryCost(command=spec.command, balance_tilt=tuple(ctl.tilt_ref))
-    holds = handover_check(mt, spec, idx, ctl, calibrate(mt, d, idx), int(round(handover_s / CONTROL_DT)))
+    periods = int(round(handover_s / CONTROL_DT))
+    tail = handover_cost(mt, d, spec, idx, ctl, calibrate(mt, d, idx), periods, cost)
     starts = {"teacher": teacher}
     if start in ("mpc", "best"):
         starts["mpc"] = run_trial(m, spec, mpc_factory(m, "velocity", model_path)(m))
-    start_name, guess = initial_guess(starts, start, spec, horizon, limit, mt, d, idx, cost, holds)
+    start_name, guess = initial_guess(starts, start, horizon, limit, mt, d, idx, cost, tail)
     plan = trajopt.optimize_recovery(
-        mt, d, cost, guess, limit, iterations, feedback_mask=feedback_mask(mt, idx), handover=holds
+        mt, d, cost, guess, limit, iterations, feedback_mask=feedback_mask(mt, idx), tail=tail
     )
     planned = run_trial(m, spec, trajopt.PlannedRecovery(plan.torques, fac(m)))
     e_t = tracking_errors(teacher.v_body, teacher.wz_body, spec.command)
@@ -154,7 +151,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--iterations", type=int, default=10)
     ap.add_argument("--limit", type=float, default=2.2, help="wheel torque limit of the plan [N m]")
     ap.add_argument(
-        "--handover", type=float, default=2.0, help="s the teacher must hold the plan's final state (step check)"
+        "--handover",
+        type=float,
+        default=3.0,
+        help="s of the teacher after the plan whose tracking cost counts when a step is accepted",
     )
     ap.add_argument(
         "--start",

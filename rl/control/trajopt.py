@@ -7,11 +7,11 @@ from one trial's true initial state, every wheel within ``limit`` [N m], minimis
 tracking errors, by iterative LQR (Gauss-Newton, Levenberg-Marquardt regularised) with the
 derivatives of MuJoCo's own step, ``mujoco.mjd_transitionFD``, chained over the control period's
 substeps (zero-order hold). Control-limited (box-QP) steps keep every wheel within the limit,
-and a step is accepted only if the plan stays within a hard tilt and, optionally, the controller
-taking over can hold its final state. The plan knows the state and the command exactly
-(clairvoyant) and sees no sensor noise: what it reaches is the best transient found under the
-limit, a target for any controller, not a proof that nothing does better (iLQR finds a local
-optimum).
+and a step is accepted only if the plan stays within a hard tilt and lowers the cost, optionally
+with the cost of what follows the plan (the controller taking over) added. The plan knows the
+state and the command exactly (clairvoyant) and sees no sensor noise: what it reaches is the best
+transient found under the limit, a target for any controller, not a proof that nothing does
+better (iLQR finds a local optimum).
 
 State: MuJoCo's tangent state (dq, qvel) of size 2 nv; outputs: y = (vx, vy) of the velocimeter in
 frame B [m/s], the torso's body yaw rate wz and roll and pitch rates [rad/s], and roll and pitch
@@ -246,15 +246,17 @@ def optimize_recovery(
     idx: RobotIndex | None = None,
     fd_eps: float = FD_EPS,
     feedback_mask: np.ndarray | None = None,
-    handover: Callable[[np.ndarray], bool] | None = None,
+    tail: Callable[[np.ndarray], float] | None = None,
 ) -> Plan:
     """Control-limited iLQR from ``initial_torques`` (N, 3) [N m] (e.g. a feedback controller's, which
     the first rollout reproduces exactly) on the recovery of ``d0``. ``feedback_mask`` (broadcast on
-    the gains): which tangent coordinates the forward pass feeds back. ``handover(final_state)``: False
-    rejects a step whose final state the controller taking over cannot hold."""
+    the gains): which tangent coordinates the forward pass feeds back. ``tail(final_state)``: the cost
+    of what follows the plan (e.g. the controller taking over; infinite if it falls), added to the
+    plan's cost when a step is accepted or rejected (the derivatives do not see it)."""
     period = ControlPeriod(m, d0, idx, fd_eps)
+    after = tail or (lambda _state: 0.0)
     states, u, y = rollout(period, np.asarray(initial_torques, float), limit)
-    J = plan_cost(cost, y, u)
+    J = plan_cost(cost, y, u) + after(states[-1])
     history, mu, K, done, steps = [J], 1e-6, None, 0, []
     for _ in range(iterations):
         derivs = [period.linearize(states[t], u[t]) for t in range(len(u))]
@@ -267,7 +269,9 @@ def optimize_recovery(
             for alpha in (1.0, 0.5, 0.25, 0.1, 0.03):
                 s2, u2, y2 = rollout(period, u, limit, (states, u, k, K), alpha)
                 J2 = plan_cost(cost, y2, u2)
-                if J2 < J and (handover is None or handover(s2[-1])):
+                if J2 < J:
+                    J2 += after(s2[-1])
+                if J2 < J:
                     states, u, y, accepted = s2, u2, y2, True
                     steps.append(alpha)
                     break

@@ -132,3 +132,18 @@ def test_box_qp_is_the_bounded_minimum(seed):
     np.testing.assert_allclose(x, ref.x, atol=1e-6)
     on_bound = np.isclose(x, lo, atol=1e-9) | np.isclose(x, hi, atol=1e-9)
     assert np.array_equal(free, ~on_bound)
+
+
+def test_a_step_that_worsens_what_follows_is_rejected(rolling):
+    """With a tail cost that is infinite for every final state but the initial guess's, no step is accepted:
+    the plan stays the guess (the hand-over cost gates the steps even where the window's cost falls)."""
+    m, spec, mt, idx, d0 = rolling
+    guess = np.zeros((10, 3))
+    period = trajopt.ControlPeriod(mt, d0, idx)
+    first_final = trajopt.rollout(period, guess, LIMIT)[0][-1]
+    tail = lambda s: 0.0 if np.array_equal(s, first_final) else np.inf  # noqa: E731
+    plan = trajopt.optimize_recovery(mt, d0, trajopt.RecoveryCost(command=spec.command), guess, LIMIT, 2, tail=tail)
+    np.testing.assert_array_equal(plan.torques, guess)
+    assert plan.cost_history == plan.cost_history[:1]
+    free = trajopt.optimize_recovery(mt, d0, trajopt.RecoveryCost(command=spec.command), guess, LIMIT, 2)
+    assert free.cost_history[-1] < free.cost_history[0]
