@@ -5,7 +5,7 @@ LQR teacher for the rest of the trial. Both the teacher alone and plan + teacher
 benchmark's own trial loop (rl.benchmark.trials.run_trial), so the metrics are the benchmark's.
 
     python scripts/recovery_trajopt.py [--level 1] [--trials 50] [--seed 0] [--horizon 150]
-        [--iterations 10] [--limit 2.2] [--handover 3.0] [--start teacher|mpc|best] [--workers 2]
+        [--iterations 16] [--limit 2.2] [--handover 3.0] [--start best|teacher|mpc] [--workers 2]
         [--json OUT.json]
 
 Prints success, MAE and STD of the teacher and of plan + teacher next to the paper's RL row.
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--model", default=str(DEFAULT_MODEL))
     ap.add_argument("--horizon", type=int, default=150, help="control periods planned (100 Hz)")
-    ap.add_argument("--iterations", type=int, default=10)
+    ap.add_argument("--iterations", type=int, default=16)
     ap.add_argument("--limit", type=float, default=2.2, help="wheel torque limit of the plan [N m]")
     ap.add_argument(
         "--handover",
@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--start",
         choices=("teacher", "mpc", "best"),
-        default="teacher",
+        default="best",
         help="the iLQR's initial torques: the teacher's trial, the recovery MPC's, or the better of the two",
     )
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
