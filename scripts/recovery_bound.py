@@ -3,13 +3,13 @@ linear model admits from each trial's true initial state, with every wheel torqu
 limit and the tilt within the benchmark's 20 deg (rl.control.mpc.clairvoyant_bound).
 
     python scripts/recovery_bound.py [--level 1] [--trials 50] [--seed 0] [--model MODEL.xml] [--limit 2.2]
-        [--zeros-only] [--drag RATE]
+        [--zeros-only]
 
 Prints the bound's MAE and STD per axis (cm/s, cm/s, 1e-2 rad/s), pooled over the trials as the
 benchmark pools them, next to the paper's RL row; --json writes the per-trial values. Also the
 limit that the reduced model's right-half-plane zeros set with any torque (rl.control.mpc.step_tracking_limit
-of each trial's initial velocity error, pooled as an RMS over the trial's 10 s; without the ball's rolling
-drag, or with it as a linear decay at --drag [1/s]); --zeros-only prints just that.
+of each trial's initial velocity error, pooled as an RMS over the trial's 10 s, as if each trial were a
+step from steady rolling); --zeros-only prints just that.
 """
 
 from __future__ import annotations
@@ -49,35 +49,20 @@ def initial_state(m: mujoco.MjModel, spec, teacher) -> np.ndarray:
     return teacher.state(obs, limit=False)[list(mpc.TRACKING_INDEX)]
 
 
-def zero_limit_rms(
-    A: np.ndarray, B: np.ndarray, dt: float, errors0: list, commands: list, duration: float, drag: float = 0.0
-) -> dict:
+def zero_limit_rms(A: np.ndarray, B: np.ndarray, dt: float, errors0: list, duration: float) -> dict:
     """Per axis, the RMS over ``duration`` [s] and all trials that the right-half-plane zeros of (A, B) allow
-    at best, with any torque, each trial from its initial error e0 (vx, vy [m/s], wz [rad/s]) to its command c.
-    With ``drag`` a = 0 the rolling robot is an equilibrium and a trial is a step of -e0 through the zero
-    whose output direction is the axis (rl.control.mpc.step_tracking_limit); with a > 0 [1/s] the velocity
-    without torque decays as v0 exp(-a t), and the limit is 2 z (c / z - v0 / (z + a))^2 (the error's
-    Laplace transform at the zero is fixed whatever the input; the least integral of e^2 with E(z) given)."""
+    at best with any torque if each trial were a step of its initial error (vx, vy [m/s], wz [rad/s]) from
+    steady rolling (an equilibrium of the model, leaning as needed): rl.control.mpc.step_tracking_limit with
+    the zeros whose output direction is that axis. The trials start upright instead, which the limit leaves out."""
     zeros, directions = mpc.rhp_zeros(A, B, dt)
     per_axis = np.zeros(3)
-    for e0, c in zip(errors0, commands):
+    for e0 in errors0:
         for ax in range(3):
             step = np.zeros(3)
             step[ax] = e0[ax]
-            if drag == 0.0:
-                per_axis[ax] += mpc.step_tracking_limit(step, zeros, directions)
-                continue
-            for z, eta in zip(zeros, directions):
-                if abs(eta[ax]) > 0.99:
-                    v0 = e0[ax] + c[ax]
-                    per_axis[ax] += 2.0 * z * (c[ax] / z - v0 / (z + drag)) ** 2
+            per_axis[ax] += mpc.step_tracking_limit(step, zeros, directions)
     rms = np.sqrt(per_axis / (len(errors0) * duration)) * VEL_SCALE
-    return {
-        "zeros_rad_s": zeros.tolist(),
-        "directions": np.abs(directions).tolist(),
-        "drag_1_s": drag,
-        "rms": rms.tolist(),
-    }
+    return {"zeros_rad_s": zeros.tolist(), "directions": np.abs(directions).tolist(), "rms": rms.tolist()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,9 +74,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--limit", type=float, default=None, help="wheel torque limit [N m] (default: the teacher's)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--zeros-only", action="store_true", help="only the limit of the right-half-plane zeros")
-    ap.add_argument(
-        "--drag", type=float, default=0.0, help="the zeros' limit with the rolling speed decaying at this rate [1/s]"
-    )
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     m = mujoco.MjModel.from_xml_path(a.model)
@@ -103,12 +85,11 @@ def main(argv: list[str] | None = None) -> int:
     iv = [mpc.TRACKING_STATE.index(n) for n in ("vx", "vy", "wz")]
     specs = make_trials("velocity", a.level, a.trials, a.seed, m)
     z0s = [initial_state(m, spec, teacher) for spec in specs]
-    commands = [np.asarray(s.command, float) for s in specs]
-    zero_limit = zero_limit_rms(A, B, d.dt, [z[iv] for z in z0s], commands, specs[0].horizon * d.dt, a.drag)
+    zero_limit = zero_limit_rms(A, B, d.dt, [z[iv] for z in z0s], specs[0].horizon * d.dt)
     print(
         f"right-half-plane zeros {' '.join(f'{z:.2f}' for z in zero_limit['zeros_rad_s'])} rad/s: with any torque"
         f" RMS >= {' '.join(f'{x:.1f}' for x in zero_limit['rms'])} (vx vy [cm/s], wz [1e-2 rad/s];"
-        f" rolling drag {a.drag:g} /s)"
+        " each trial a step from steady rolling)"
     )
     if a.zeros_only:
         return 0

@@ -95,11 +95,12 @@ def rhp_zeros(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.n
 
 
 def step_tracking_limit(delta: np.ndarray, zeros: np.ndarray, directions: np.ndarray) -> float:
-    """Smallest integral of |e|^2 [(m/s)^2 s for velocities] with which any input moves the outputs of a
-    linear plant by the step ``delta`` (in TRACKED_OUTPUTS) through real right-half-plane zeros ``zeros``
-    [rad/s] with orthogonal output directions: sum_i 2 |eta_i . delta|^2 / z_i, the cheap-control limit
-    of step tracking (Qiu and Davison 1993; Chen, Qiu and Toker 2000). No torque or tilt limit enters:
-    it holds for unlimited torque and a clairvoyant controller."""
+    """Smallest integral of |e|^2 [(m/s)^2 s for velocities] with which any bounded (not exponentially
+    growing) input moves the outputs of a linear plant, from an equilibrium and over an infinite horizon,
+    by the step ``delta`` (in TRACKED_OUTPUTS) through real right-half-plane zeros ``zeros`` [rad/s] with
+    orthogonal output directions: sum_i 2 |eta_i . delta|^2 / z_i, the cheap-control limit of step
+    tracking (Qiu and Davison 1993; Chen, Qiu and Toker 2000). No torque or tilt limit enters: it holds
+    for unlimited torque and a clairvoyant controller."""
     delta = np.asarray(delta, float)
     return float(sum(2.0 * abs(np.vdot(eta, delta)) ** 2 / z for z, eta in zip(zeros, directions)))
 

@@ -118,20 +118,21 @@ def test_cli_mpc_is_velocity_only(robot_xml, capsys):
 
 def test_step_tracking_limit_is_the_least_squares_optimum_of_a_nonminimum_phase_plant():
     """For P(s) = (2 - s) / ((s + 1)(s + 2)) (one zero at +2 rad/s) the smallest integral of the squared
-    step-tracking error over all inputs is 2 / z = 1 s: the least-squares optimum of the sampled plant
-    (10 ms, zero-order hold, 20 s) comes within 3 % of it."""
+    step-tracking error over bounded inputs is 2 / z = 1 s: the optimum of the sampled plant (10 ms,
+    zero-order hold, 10 s) with a small input penalty (1e-6, which rules out the exponentially growing
+    inputs that track exactly over a finite horizon) comes within 2 % of it."""
     import scipy.signal as sig
 
-    dt, n = 0.01, 2000
+    dt, n = 0.01, 1000
     sysd = sig.cont2discrete(sig.tf2ss([-1.0, 2.0], [1.0, 3.0, 2.0]), dt, method="zoh")
     _, h = sig.dimpulse(sysd[:4] + (dt,), n=n)
     h = np.ravel(h[0])
     G = np.array([np.concatenate([h[k::-1], np.zeros(n - k - 1)]) for k in range(n)])
-    u, *_ = np.linalg.lstsq(G, np.ones(n), rcond=None)
+    u = np.linalg.solve(G.T @ G + 1e-6 * np.eye(n), G.T @ np.ones(n))
     ise = float(((1.0 - G @ u) ** 2).sum() * dt)
     limit = mpc.step_tracking_limit(np.array([1.0, 0.0, 0.0]), np.array([2.0]), np.array([[1.0, 0.0, 0.0]]))
-    assert limit == pytest.approx(1.0)
-    assert ise == pytest.approx(limit, rel=0.03)
+    assert ise == pytest.approx(limit, rel=0.02)
+    assert ise >= 0.99 * limit  # nothing bounded does better
 
 
 def test_the_robot_has_one_right_half_plane_zero_per_horizontal_axis(tracking):
