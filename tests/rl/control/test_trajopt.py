@@ -54,7 +54,7 @@ def test_period_derivatives_predict_one_control_period(rolling):
 
 def test_output_jacobian_predicts_the_signals(rolling):
     """J dx predicts the change of (vx, vy, wz, wx, wy, roll, pitch) for a torso perturbation, and a
-    perturbation of the ball alone (not the torso) leaves them unchanged."""
+    perturbation of the ball alone (not the torso) leaves them unchanged (why J has torso columns only)."""
     _, _, mt, idx, d0 = rolling
     period = trajopt.ControlPeriod(mt, d0, idx)
     s = period.x0
@@ -71,9 +71,9 @@ def test_output_jacobian_predicts_the_signals(rolling):
     period.d.qvel[:] += dv
     y1 = period.outputs(period.get_state(period.d))
     np.testing.assert_allclose(y1 - y0, J @ np.concatenate([dq, dv]), atol=2e-4)
-    ball = np.zeros(2 * mt.nv)
-    ball[mt.nv + idx.ball_dadr] = 1.0
-    assert np.abs(J @ ball).max() == 0.0
+    period.set_state(s)
+    period.d.qvel[idx.ball_dadr : idx.ball_dadr + 3] += [0.05, -0.05, 0.0]  # the ball alone rolls faster
+    np.testing.assert_allclose(period.outputs(period.get_state(period.d)), y0, atol=1e-12)
 
 
 @pytest.fixture(scope="module")
