@@ -78,8 +78,9 @@ class RecoveryCost:
 
 @dataclass
 class Plan:
-    """An optimised recovery: wheel torques [N m] per control period, the iLQR's feedback gains on the
-    tangent state deviation (N, 3, 2nv), and the cost per accepted iteration (the first: the initial guess)."""
+    """An optimised recovery: wheel torques [N m] per control period, the feedback gains (N, 3, 2nv) of the
+    last backward pass (which may be a rejected attempt's), the cost per accepted iteration (the first: the
+    initial guess) and ``iterations``, the backward passes run, a final rejected one included."""
 
     torques: np.ndarray
     cost_history: list[float]
