@@ -22,6 +22,11 @@ LEVELS = (1, 2, 3, 4)
 CONTROL_DT = 0.01  # s (100 Hz, frame_skip 5 at dt 0.002)
 
 
+def physics_steps(m, period: float = CONTROL_DT) -> int:
+    """Physics steps of model ``m`` (its ``opt.timestep``) in one control period [s], at least 1."""
+    return max(1, int(round(period / m.opt.timestep)))
+
+
 HORIZON = {"velocity": 1000, "station": 2000}  # control steps
 
 

@@ -35,6 +35,7 @@ from rl.tasks import (
     Observation,
     ScenarioError,
     TrialSpec,
+    physics_steps,
 )
 
 
@@ -284,7 +285,7 @@ def run_trial(
     idx = RobotIndex.from_model(m).require_free_ball()
     mt = trial_model(m, spec)
     d = reset_trial(mt, spec, idx)
-    nsub = max(1, int(round(CONTROL_DT / mt.opt.timestep)))
+    nsub = physics_steps(mt)
     rng = np.random.default_rng(spec.seed)
     calib = calibrate(mt, d, idx)
     controller.reset(spec, calib)

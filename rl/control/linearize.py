@@ -46,6 +46,7 @@ from model_gen.state import (  # noqa: F401 - re-exported: the linearization's u
     set_rigid_pose,
     upright_data,
 )
+from rl.tasks import physics_steps
 from sysid.errors import BallbotError
 
 REDUCED_STATE = ("px", "py", "roll", "pitch", "yaw", "vx", "vy", "wx", "wy", "wz")
@@ -383,7 +384,7 @@ def linearize(
     """
     idx = RobotIndex.from_model(m).require_free_ball()
     d = d0 if d0 is not None else upright_data(m, idx, tilt=balance_tilt(m, idx))
-    nsub = max(1, int(round(control_dt / m.opt.timestep)))
+    nsub = physics_steps(m, control_dt)
     nx = 2 * m.nv + m.na
     A = np.zeros((nx, nx))
     Bf = np.zeros((nx, m.nu))

@@ -11,7 +11,7 @@ and a step is accepted only if the plan stays within a hard tilt and lowers the 
 with the cost of what follows the plan (the controller taking over) added. The plan knows the
 state and the command exactly (clairvoyant) and sees no sensor noise: what it reaches is the best
 transient found under the limit, a target for any controller, not a proof that nothing does
-better (iLQR finds a local optimum).
+better (iLQR stops where its steps no longer lower the cost enough).
 
 State: MuJoCo's tangent state (dq, qvel) of size 2 nv; outputs: y = (vx, vy) of the velocimeter in
 frame B [m/s], the torso's body yaw rate wz and roll and pitch rates [rad/s], and roll and pitch
@@ -31,7 +31,7 @@ import numpy as np
 from model_gen import names as N
 from model_gen.index import RobotIndex
 from model_gen.rotations import euler_zyx
-from rl.tasks import CONTROL_DT
+from rl.tasks import physics_steps
 
 OUTPUTS = ("vx", "vy", "wz", "wx", "wy", "roll", "pitch")
 TRACKED = (0, 1, 2)  # indices of OUTPUTS compared with the command (vx, vy, wz)
@@ -100,7 +100,7 @@ class ControlPeriod:
         self.d = mujoco.MjData(m)
         mujoco.mj_copyData(self.d, m, d0)
         self.x0 = self.get_state(d0)
-        self.nsub = max(1, int(round(CONTROL_DT / m.opt.timestep)))
+        self.nsub = physics_steps(m)
         self.wheels = list(self.idx.wheel_actuators)
         self.nx = 2 * m.nv + m.na
 

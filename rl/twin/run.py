@@ -41,7 +41,7 @@ from model_gen.state import upright_data
 from rl.benchmark.trials import calibrate
 from rl.control.linearize import linearize
 from rl.control.lqr import LQRController, LQRDesign, design, design_model
-from rl.tasks import TILT_LIMIT, Observation, TrialSpec
+from rl.tasks import TILT_LIMIT, Observation, TrialSpec, physics_steps
 from rl.twin.effects import TWIN_TIMESTEP, ConcealedEffects, twin_model
 from rl.twin.script import BalanceScript
 from sysid.can.protocol import AngleUnwrapper, float_to_u16, scale_for, u16_to_float, wrap_angle
@@ -155,7 +155,7 @@ def nominal_setup(params: RobotParams | None = None, rate_hz: float = 100.0, lqr
     p = params or RobotParams()
     m = build_robot_spec(p, virtual_joint=False).compile()
     dt = 1.0 / rate_hz
-    n = max(1, int(round(dt / m.opt.timestep)))
+    n = physics_steps(m, dt)
     if abs(n * m.opt.timestep - dt) > 1e-9:  # a control period that is not whole generator steps
         m.opt.timestep = dt / n
     if lqr is None:
