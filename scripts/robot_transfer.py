@@ -10,6 +10,9 @@ For each case (a twin with concealed physics, rl.twin) and each task, through th
      it is and once with ``--randomize-from`` the diagnosis (every imitation trial's wheel Coulomb friction,
      floor friction and wheel delay drawn from the findings' ci95, the prior ranges for the rest; ``--free-ball``
      so that the PPO stage's model has the delay buffer too; the recipe's PPO stage leaves the actor as imitated);
+     with ``--ppo-tasks``, also PPO from that imitation on the identified model (``PPO_RECIPE``, the paper's
+     reward, ``--ppo-steps``), its checkpoints validated on the identified model (seed 1) and the one with the
+     highest success chosen (scripts/choose_checkpoint.py ``--most-success``);
   5. ``ballbot eval --model twin.xml``: the LQR designed on each model (and on the explanation the diagnosis
      reports as indistinguishable from its finding, when there is one), optionally the policies' teacher
      (``--controllers ...,teacher``: ``lqr-teacher`` designed on each model) and the policies (the shipped nominal one,
@@ -19,6 +22,7 @@ Every stage's output is kept in ``--out``/CASE and reused when present; the tabl
 ``--out``/table.md and ``--out``/table.json.
 
     python scripts/robot_transfer.py [--cases latency,com,...] [--tasks velocity,station] [--trials 50] [--out DIR]
+        [--ppo-tasks velocity [--ppo-steps 3000000] [--ppo-seed 0]]
 """
 
 from __future__ import annotations
@@ -32,6 +36,9 @@ import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from choose_checkpoint import choose as choose_checkpoint  # noqa: E402
+
 CASES = {
     "latency": ["latency=0.025"],
     "com": ["com_offset_x=0.03"],
@@ -44,6 +51,11 @@ RECIPE = {
     "velocity": ["--torque-limit", "2.2", "--steps", "16384"],
     "station": ["--critic-warmup-rollouts", "1", "--steps", "16384", "--log-std-init", "-3.5"],
 }
+# PPO from that imitation on the identified model itself (free ball: its wheel delay included), the paper's reward;
+# checkpoints validated on the identified model (seed 1), never on the twin
+PPO_RECIPE = ["--free-ball", "--log-std-init", "-3.0", "--learning-rate", "5e-5", "--target-kl", "0.01",
+              "--critic-warmup-rollouts", "5", "--checkpoint-every", "327680", "--time-limit", "3000"]  # fmt: skip
+VALIDATION_SEED = 1
 SHIPPED = Path(__file__).resolve().parents[1] / "data" / "policies"
 
 
@@ -123,6 +135,47 @@ def train(task: str, model: Path, run: Path, log: Path, *extra: str) -> tuple[Pa
     return (None, err) if err else (run / "warm_start", None)
 
 
+def checkpoint_files(run: Path, step: str) -> list[Path]:
+    """Policy, normalization and config of a run's step (``ws`` the imitation, ``final`` the last policy)."""
+    if step == "ws":
+        return [run / "warm_start" / f for f in ("policy.zip", "vecnormalize.pkl", "config.json")]
+    if step == "final":
+        return [run / f for f in ("policy.zip", "vecnormalize.pkl", "config.json")]
+    ckpt = run / "checkpoints"
+    return [ckpt / f"ppo_{step}_steps.zip", ckpt / f"ppo_vecnormalize_{step}_steps.pkl", run / "config.json"]
+
+
+def train_ppo(args: argparse.Namespace, task: str, model: Path, run: Path, log: Path) -> tuple[Path | None, str]:
+    """PPO from the imitation on ``model`` (``PPO_RECIPE``, ``--ppo-steps``), every checkpoint validated on
+    ``model`` (seed 1, ``--trials`` at ``--level``) and the one with the highest success, then the lowest MAE
+    score, chosen (scripts/choose_checkpoint.py --most-success): (its folder, why) or (None, the error line)."""
+    if not (run / "policy.zip").exists():
+        err = ballbot("train", "--task", task, "--model", str(model), "--warm-start", "lqr", *RECIPE[task],
+                      *PPO_RECIPE, "--steps", str(args.ppo_steps), "--seed", str(args.ppo_seed), "--out", str(run),
+                      "--force", "--no-progress", log=log, fatal=False)  # fmt: skip
+        if err:
+            return None, err
+    steps = sorted(int(f.stem.split("_")[1]) for f in (run / "checkpoints").glob("ppo_*_steps.zip"))
+    for step in ["ws", *map(str, steps), "final"]:
+        d = run / "val" / step
+        src = checkpoint_files(run, step)
+        d.mkdir(parents=True, exist_ok=True)
+        for f, name in zip(src, ("policy.zip", "vecnormalize.pkl", "config.json")):
+            shutil.copy(f, d / name)
+        val = d / f"val_L{args.level}.json"
+        cached = json.loads(val.read_text()) if val.exists() else {}
+        if not (cached.get("trials") == args.trials and cached.get("seed") == VALIDATION_SEED):
+            ballbot("eval", "--controller", str(d), "--task", task, "--level", str(args.level), "--trials",
+                    str(args.trials), "--seed", str(VALIDATION_SEED), "--model", str(model), "--workers",
+                    str(args.workers), "--json", str(val), "--no-progress", log=log)  # fmt: skip
+    rows, best = choose_checkpoint(run, task, (args.level,), most_success=True)
+    if best is None:
+        return None, "no step validated: " + "; ".join(f"{r['step']} {r['why']}" for r in rows)
+    chosen = next(r for r in rows if r["step"] == best)
+    why = f"step {best}: {chosen['success']:.0f} % on the identified model (validation seed {VALIDATION_SEED})"
+    return run / "val" / best, why
+
+
 def evaluate(args: argparse.Namespace, out: Path, task: str, label: str, controller: list[str]) -> dict:
     """One benchmark cell on the twin, cached as ``out/eval/TASK_LABEL.json`` (rerun when its level, trials or
     seed differ from ``args``)."""
@@ -198,6 +251,10 @@ def main() -> None:
     ap.add_argument("--no-train", action="store_true", help="leave out the policies not trained yet (table only)")
     ap.add_argument("--alternative-tasks", default="", help="tasks that get a policy trained on the explanation "
                     "the diagnosis could not tell from its finding (when there is one)")  # fmt: skip
+    ap.add_argument("--ppo-tasks", default="", help="tasks that also get PPO from the identified-model imitation "
+                    "on the identified model (about 45 min per case and task on 2 cores)")  # fmt: skip
+    ap.add_argument("--ppo-steps", type=int, default=3_000_000)
+    ap.add_argument("--ppo-seed", type=int, default=0)
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--level", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
@@ -266,6 +323,16 @@ def main() -> None:
                         print(lines[-1], flush=True)
                     else:
                         cells[label] = ["--controller", str(ws)]
+                run = out / (f"policy_{task}_ppo" + ("" if args.ppo_seed == 0 else f"_s{args.ppo_seed}"))
+                if task in args.ppo_tasks.split(",") and not same and not (args.no_train and not run.exists()):
+                    chosen, why = train_ppo(args, task, out / "improved.xml", run, out / "log.txt")
+                    label = f"policy, identified model, then PPO on it (seed {args.ppo_seed})"
+                    if chosen is None:
+                        lines.append(f"| {case} | {task} | {label} | training failed: {why} | | | |")
+                        print(lines[-1], flush=True)
+                    else:
+                        print(f"{case} {task} PPO: {why}", flush=True)
+                        cells[label] = ["--controller", str(chosen)]
             for label, controller in cells.items():
                 c = evaluate(args, out, task, re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_"), controller)
                 table.setdefault(case, {"twin": CASES[case], "findings": found, "verdict": report["verdict"]})
