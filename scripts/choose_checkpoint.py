@@ -54,12 +54,15 @@ def choose(
             "ok": most_success or all(c["success_rate"] == 100.0 for c in cells),
         }
         row["why"] = "" if row["ok"] else "not 100 % success"
-        if task == "velocity":
+        metric = [c.get("mae" if task == "velocity" else "range_cm") for c in cells]
+        if any(m is None for m in metric):  # a level on which every trial fell has no error to score
+            row["ok"], row["why"] = False, "a level with no successful trial"
+        elif task == "velocity":
             row["score"] = sum(
-                m / p for lv, c in zip(levels, cells) for m, p in zip(c["mae"], PAPER["rl"][lv]["velocity"][1])
+                m / p for lv, mae in zip(levels, metric) for m, p in zip(mae, PAPER["rl"][lv]["velocity"][1])
             )
         else:
-            row["score"] = sum(c["range_cm"] for c in cells) / len(cells)
+            row["score"] = sum(metric) / len(metric)
         rows.append(row)
     valid = [r for r in rows if "trials" in r]
     if valid:

@@ -22,7 +22,7 @@ Every stage's output is kept in ``--out``/CASE and reused when present; the tabl
 ``--out``/table.md and ``--out``/table.json.
 
     python scripts/robot_transfer.py [--cases latency,com,...] [--tasks velocity,station] [--trials 50] [--out DIR]
-        [--ppo-tasks velocity [--ppo-steps 3000000] [--ppo-seed 0]]
+        [--ppo-tasks velocity [--ppo-steps 3000000] [--ppo-seeds 0,1]]
 """
 
 from __future__ import annotations
@@ -145,13 +145,15 @@ def checkpoint_files(run: Path, step: str) -> list[Path]:
     return [ckpt / f"ppo_{step}_steps.zip", ckpt / f"ppo_vecnormalize_{step}_steps.pkl", run / "config.json"]
 
 
-def train_ppo(args: argparse.Namespace, task: str, model: Path, run: Path, log: Path) -> tuple[Path | None, str]:
+def train_ppo(
+    args: argparse.Namespace, task: str, model: Path, run: Path, seed: int, log: Path
+) -> tuple[Path | None, str]:
     """PPO from the imitation on ``model`` (``PPO_RECIPE``, ``--ppo-steps``), every checkpoint validated on
     ``model`` (seed 1, ``--trials`` at ``--level``) and the one with the highest success, then the lowest MAE
     score, chosen (scripts/choose_checkpoint.py --most-success): (its folder, why) or (None, the error line)."""
     if not (run / "policy.zip").exists():
         err = ballbot("train", "--task", task, "--model", str(model), "--warm-start", "lqr", *RECIPE[task],
-                      *PPO_RECIPE, "--steps", str(args.ppo_steps), "--seed", str(args.ppo_seed), "--out", str(run),
+                      *PPO_RECIPE, "--steps", str(args.ppo_steps), "--seed", str(seed), "--out", str(run),
                       "--force", "--no-progress", log=log, fatal=False)  # fmt: skip
         if err:
             return None, err
@@ -164,7 +166,8 @@ def train_ppo(args: argparse.Namespace, task: str, model: Path, run: Path, log: 
             shutil.copy(f, d / name)
         val = d / f"val_L{args.level}.json"
         cached = json.loads(val.read_text()) if val.exists() else {}
-        if not (cached.get("trials") == args.trials and cached.get("seed") == VALIDATION_SEED):
+        fresh = cached.get("trials") == args.trials and cached.get("seed") == VALIDATION_SEED
+        if not (fresh and cached.get("model") == str(model) and val.stat().st_mtime >= model.stat().st_mtime):
             ballbot("eval", "--controller", str(d), "--task", task, "--level", str(args.level), "--trials",
                     str(args.trials), "--seed", str(VALIDATION_SEED), "--model", str(model), "--workers",
                     str(args.workers), "--json", str(val), "--no-progress", log=log)  # fmt: skip
@@ -172,7 +175,9 @@ def train_ppo(args: argparse.Namespace, task: str, model: Path, run: Path, log: 
     if best is None:
         return None, "no step validated: " + "; ".join(f"{r['step']} {r['why']}" for r in rows)
     chosen = next(r for r in rows if r["step"] == best)
-    why = f"step {best}: {chosen['success']:.0f} % on the identified model (validation seed {VALIDATION_SEED})"
+    done = json.loads((run / "config.json").read_text()).get("steps_done")
+    why = (f"step {best} of the {done} PPO steps done (--ppo-steps {args.ppo_steps}): {chosen['success']:.0f} % on "
+           f"the identified model (validation seed {VALIDATION_SEED})")  # fmt: skip
     return run / "val" / best, why
 
 
@@ -254,7 +259,7 @@ def main() -> None:
     ap.add_argument("--ppo-tasks", default="", help="tasks that also get PPO from the identified-model imitation "
                     "on the identified model (about 45 min per case and task on 2 cores)")  # fmt: skip
     ap.add_argument("--ppo-steps", type=int, default=3_000_000)
-    ap.add_argument("--ppo-seed", type=int, default=0)
+    ap.add_argument("--ppo-seeds", default="0", help="comma-separated PPO seeds, one run and table row each")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--level", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
@@ -273,6 +278,10 @@ def main() -> None:
     if unknown:
         sys.exit(f"unknown case(s) {', '.join(unknown)}; choose from {', '.join(CASES)}")
     tasks = [t for t in args.tasks.split(",") if t]
+    try:
+        ppo_seeds = [int(v) for v in args.ppo_seeds.split(",") if v]
+    except ValueError:
+        sys.exit(f"--ppo-seeds {args.ppo_seeds!r}: give comma-separated integers")
     kinds = set(args.controllers.split(","))
     root = Path(args.out)
     table, lines = {}, []
@@ -323,15 +332,17 @@ def main() -> None:
                         print(lines[-1], flush=True)
                     else:
                         cells[label] = ["--controller", str(ws)]
-                run = out / (f"policy_{task}_ppo" + ("" if args.ppo_seed == 0 else f"_s{args.ppo_seed}"))
-                if task in args.ppo_tasks.split(",") and not same and not (args.no_train and not run.exists()):
-                    chosen, why = train_ppo(args, task, out / "improved.xml", run, out / "log.txt")
-                    label = f"policy, identified model, then PPO on it (seed {args.ppo_seed})"
+                for seed in ppo_seeds if task in args.ppo_tasks.split(",") and not same else ():
+                    run = out / (f"policy_{task}_ppo" + ("" if seed == 0 else f"_s{seed}"))
+                    if args.no_train and not (run / "policy.zip").exists():
+                        continue
+                    chosen, why = train_ppo(args, task, out / "improved.xml", run, seed, out / "log.txt")
+                    label = f"policy, identified model, then PPO on it (seed {seed})"
                     if chosen is None:
                         lines.append(f"| {case} | {task} | {label} | training failed: {why} | | | |")
                         print(lines[-1], flush=True)
                     else:
-                        print(f"{case} {task} PPO: {why}", flush=True)
+                        print(f"{case} {task} PPO seed {seed}: {why}", flush=True)
                         cells[label] = ["--controller", str(chosen)]
             for label, controller in cells.items():
                 c = evaluate(args, out, task, re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_"), controller)

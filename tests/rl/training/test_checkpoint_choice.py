@@ -16,7 +16,7 @@ def load_rule():
     return mod.choose
 
 
-def write_val(run: Path, step: str, level: int, success: float, mae: list[float], model: Path) -> None:
+def write_val(run: Path, step: str, level: int, success: float, mae: list[float] | None, model: Path) -> None:
     d = run / "val" / step
     d.mkdir(parents=True, exist_ok=True)
     cell = {"success_rate": success, "mae": mae}
@@ -44,3 +44,10 @@ def test_default_rule_needs_every_trial_and_most_success_ranks_by_success_then_s
     # a step with 100 % is the default rule's choice even when another has a lower error at 96 %
     write_val(run, "400", 1, 100.0, [8.0, 4.0, 4.0], model)
     assert choose(run, "velocity", (1,))[1] == "400"
+    # success is summed over the levels; a level where every trial fell (no MAE) excludes the step, no crash
+    for step, s3 in (("ws", 100.0), ("100", 90.0), ("200", 100.0), ("300", 100.0), ("400", 0.0)):
+        write_val(run, step, 3, s3, None if s3 == 0.0 else [3.0, 3.0, 1.5], model)
+    rows, best = choose(run, "velocity", (1, 3), most_success=True)
+    assert best == "200"  # 96 + 100 beats 100 + 90 and 88 + 100; "400" (100 + 0) has no level-3 error
+    assert next(r for r in rows if r["step"] == "400")["why"] == "a level with no successful trial"
+    assert choose(run, "velocity", (1, 3))[1] is None
