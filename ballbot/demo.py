@@ -143,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
 
     robot_rec = out / "robot_balance.mcap"
     argv = ["log", "--experiment", "balance", "--twin-effect", ROBOT_CONCEALED, "--duration", f"{ROBOT_SECONDS:g}"]
-    if ballbot_main([*argv, "--seed", "13", "--out", str(robot_rec)]) != 0:
+    # the demo folder is the demo's own output: a second run rewrites its recording like every other stage's file
+    if ballbot_main([*argv, "--seed", "13", "--out", str(robot_rec), "--force"]) != 0:
         return 1
     argv = ["diagnose", str(robot_rec), "--stride", "0.3", "--json", str(out / "robot_diagnosis.json")]
     argv += ["--plots", str(out / "plots")]
