@@ -68,8 +68,7 @@ def handover_cost(mt: mujoco.MjModel, d0: mujoco.MjData, spec, idx: RobotIndex, 
             y = period.outputs(period.step(period.get_state(period.d), prev))
             if np.abs(y[list(trajopt.ROLL_PITCH)]).max() > TILT_LIMIT:
                 return float("inf")
-            e, w = cost.residual(y, terminal=False)
-            total += float((w * e**2).sum())
+            total += cost.period_cost(y)
         return total
 
     return tail

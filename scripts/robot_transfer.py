@@ -39,6 +39,17 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from choose_checkpoint import choose as choose_checkpoint  # noqa: E402
 
+from rl.policy.artefacts import (  # noqa: E402
+    CHECKPOINT_DIR,
+    CONFIG_FILE,
+    NORM_FILE,
+    POLICY_FILE,
+    VALIDATION_DIR,
+    WARM_START_DIR,
+    checkpoint_files,
+    checkpoint_steps,
+)
+
 CASES = {
     "latency": ["latency=0.025"],
     "com": ["com_offset_x=0.03"],
@@ -135,14 +146,12 @@ def train(task: str, model: Path, run: Path, log: Path, *extra: str) -> tuple[Pa
     return (None, err) if err else (run / "warm_start", None)
 
 
-def checkpoint_files(run: Path, step: str) -> list[Path]:
+def step_files(run: Path, step: str) -> list[Path]:
     """Policy, normalization and config of a run's step (``ws`` the imitation, ``final`` the last policy)."""
-    if step == "ws":
-        return [run / "warm_start" / f for f in ("policy.zip", "vecnormalize.pkl", "config.json")]
-    if step == "final":
-        return [run / f for f in ("policy.zip", "vecnormalize.pkl", "config.json")]
-    ckpt = run / "checkpoints"
-    return [ckpt / f"ppo_{step}_steps.zip", ckpt / f"ppo_vecnormalize_{step}_steps.pkl", run / "config.json"]
+    if step in ("ws", "final"):
+        base = run / WARM_START_DIR if step == "ws" else run
+        return [base / POLICY_FILE, base / NORM_FILE, base / CONFIG_FILE]
+    return [*(run / CHECKPOINT_DIR / f for f in checkpoint_files(int(step))), run / CONFIG_FILE]
 
 
 def train_ppo(
@@ -151,23 +160,21 @@ def train_ppo(
     """PPO from the imitation on ``model`` (``PPO_RECIPE``, ``--ppo-steps``), every checkpoint validated on
     ``model`` (seed 1, ``--trials`` at ``--level``) and the one with the highest success, then the lowest MAE
     score, chosen (scripts/choose_checkpoint.py --most-success): (its folder, why) or (None, the error line)."""
-    if not (run / "policy.zip").exists():
+    if not (run / POLICY_FILE).exists():
         err = ballbot("train", "--task", task, "--model", str(model), "--warm-start", "lqr", *RECIPE[task],
                       *PPO_RECIPE, "--steps", str(args.ppo_steps), "--seed", str(seed), "--out", str(run),
                       "--force", "--no-progress", log=log, fatal=False)  # fmt: skip
         if err:
             return None, err
-    steps = sorted(int(f.stem.split("_")[1]) for f in (run / "checkpoints").glob("ppo_*_steps.zip"))
-    for step in ["ws", *map(str, steps), "final"]:
-        d = run / "val" / step
-        src = checkpoint_files(run, step)
-        d.mkdir(parents=True, exist_ok=True)
-        for f, name in zip(src, ("policy.zip", "vecnormalize.pkl", "config.json")):
-            shutil.copy(f, d / name)
+    for step in ["ws", *map(str, checkpoint_steps(run)), "final"]:
+        d = run / VALIDATION_DIR / step
         val = d / f"val_L{args.level}.json"
         cached = json.loads(val.read_text()) if val.exists() else {}
         fresh = cached.get("trials") == args.trials and cached.get("seed") == VALIDATION_SEED
         if not (fresh and cached.get("model") == str(model) and val.stat().st_mtime >= model.stat().st_mtime):
+            d.mkdir(parents=True, exist_ok=True)
+            for f, name in zip(step_files(run, step), (POLICY_FILE, NORM_FILE, CONFIG_FILE)):
+                shutil.copy(f, d / name)
             ballbot("eval", "--controller", str(d), "--task", task, "--level", str(args.level), "--trials",
                     str(args.trials), "--seed", str(VALIDATION_SEED), "--model", str(model), "--workers",
                     str(args.workers), "--json", str(val), "--no-progress", log=log)  # fmt: skip
@@ -175,10 +182,10 @@ def train_ppo(
     if best is None:
         return None, "no step validated: " + "; ".join(f"{r['step']} {r['why']}" for r in rows)
     chosen = next(r for r in rows if r["step"] == best)
-    done = json.loads((run / "config.json").read_text()).get("steps_done")
+    done = json.loads((run / CONFIG_FILE).read_text()).get("steps_done")
     why = (f"step {best} of the {done} PPO steps done (--ppo-steps {args.ppo_steps}): {chosen['success']:.0f} % on "
            f"the identified model (validation seed {VALIDATION_SEED})")  # fmt: skip
-    return run / "val" / best, why
+    return run / VALIDATION_DIR / best, why
 
 
 def evaluate(args: argparse.Namespace, out: Path, task: str, label: str, controller: list[str]) -> dict:
@@ -334,7 +341,7 @@ def main() -> None:
                         cells[label] = ["--controller", str(ws)]
                 for seed in ppo_seeds if task in args.ppo_tasks.split(",") and not same else ():
                     run = out / (f"policy_{task}_ppo" + ("" if seed == 0 else f"_s{seed}"))
-                    if args.no_train and not (run / "policy.zip").exists():
+                    if args.no_train and not (run / POLICY_FILE).exists():
                         continue
                     chosen, why = train_ppo(args, task, out / "improved.xml", run, seed, out / "log.txt")
                     label = f"policy, identified model, then PPO on it (seed {seed})"

@@ -75,6 +75,11 @@ class RecoveryCost:
             w[5:7] = np.where(over > 0, self.tilt_weight, 0.0)
         return e, w
 
+    def period_cost(self, y: np.ndarray, terminal: bool = False) -> float:
+        """The output cost of one control period, sum(weights * r^2) of ``residual``."""
+        e, w = self.residual(y, terminal)
+        return float((w * e**2).sum())
+
 
 @dataclass
 class Plan:
@@ -231,8 +236,7 @@ def plan_cost(cost: RecoveryCost, y: np.ndarray, u: np.ndarray) -> float:
         return math.inf
     total = cost.control_weight * float((u**2).sum())
     for t in range(1, len(y)):
-        e, wt = cost.residual(y[t], terminal=t == len(y) - 1)
-        total += float((wt * e**2).sum())
+        total += cost.period_cost(y[t], terminal=t == len(y) - 1)
     return total
 
 

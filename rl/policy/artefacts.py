@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import re
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +39,16 @@ RUN_CONTENTS = (
 def checkpoint_files(steps: int) -> tuple[str, str]:
     """(policy, normalization) file names in CHECKPOINT_DIR of the checkpoint at ``steps`` (SB3's names)."""
     return f"ppo_{steps}_steps.zip", f"ppo_vecnormalize_{steps}_steps.pkl"
+
+
+def checkpoint_steps(out: Path) -> list[int]:
+    """Step counts, ascending, of the checkpoints in ``out``/CHECKPOINT_DIR that have both their files."""
+    steps = []
+    for f in (Path(out) / CHECKPOINT_DIR).glob("ppo_*_steps.zip"):
+        m = re.fullmatch(r"ppo_(\d+)_steps\.zip", f.name)
+        if m and (f.parent / checkpoint_files(int(m.group(1)))[1]).exists():
+            steps.append(int(m.group(1)))
+    return sorted(steps)
 
 
 # Classes in normalization files pickled under the module paths of earlier releases -> where they live now.

@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import shutil
 import signal
 import tempfile
@@ -48,6 +47,7 @@ from rl.policy.artefacts import (
     TENSORBOARD_DIR,
     WARM_START_DIR,
     checkpoint_files,
+    checkpoint_steps,
     load_normalization,
 )
 from rl.randomization import DomainRandomization, ranges_from_fit, ranges_from_robot_report
@@ -112,15 +112,11 @@ def save_checkpoint(agent: Any, venv: Any, out: Path) -> Path:
 
 def newest_checkpoint(out: Path) -> tuple[int, Path, Path] | None:
     """(steps, policy, normalization) of the checkpoint with the most steps that has both files."""
-    best = None
-    for f in (out / CHECKPOINT_DIR).glob("ppo_*_steps.zip"):
-        m = re.fullmatch(r"ppo_(\d+)_steps\.zip", f.name)
-        if m:
-            steps = int(m.group(1))
-            norm = out / CHECKPOINT_DIR / checkpoint_files(steps)[1]
-            if norm.exists() and (best is None or steps > best[0]):
-                best = (steps, f, norm)
-    return best
+    steps = checkpoint_steps(out)
+    if not steps:
+        return None
+    policy, norm = checkpoint_files(steps[-1])
+    return steps[-1], out / CHECKPOINT_DIR / policy, out / CHECKPOINT_DIR / norm
 
 
 def _read_config(path: Path) -> dict[str, Any] | None:
