@@ -95,6 +95,9 @@ def main() -> int:
             f"choose_checkpoint.py: --levels {args.levels!r} is not a comma-separated list of levels", file=sys.stderr
         )
         return 2
+    if not Path(args.run).is_dir():
+        print(f"choose_checkpoint.py: {args.run}: no such run directory", file=sys.stderr)
+        return 2
     rows, best = choose(Path(args.run), args.task, levels, args.most_success)
     for r in rows:
         score = f"score {r['score']:.3f}, " if r.get("ok") and "score" in r else ""

@@ -51,3 +51,18 @@ def test_default_rule_needs_every_trial_and_most_success_ranks_by_success_then_s
     assert best == "200"  # 96 + 100 beats 100 + 90 and 88 + 100; "400" (100 + 0) has no level-3 error
     assert next(r for r in rows if r["step"] == "400")["why"] == "a level with no successful trial"
     assert choose(run, "velocity", (1, 3))[1] is None
+
+
+def test_bad_levels_and_a_missing_run_end_in_one_line_and_exit_2(tmp_path: Path):
+    import subprocess
+    import sys
+
+    script = str(ROOT / "scripts" / "choose_checkpoint.py")
+    (tmp_path / "run").mkdir()
+    for argv, needle in (
+        ([str(tmp_path / "run"), "velocity", "--levels", "one"], "--levels 'one'"),
+        ([str(tmp_path / "nowhere"), "velocity"], "no such run directory"),
+    ):
+        r = subprocess.run([sys.executable, script, *argv], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2
+        assert r.stderr.strip().count("\n") == 0 and needle in r.stderr and "Traceback" not in r.stderr
