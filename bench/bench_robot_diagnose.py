@@ -1,6 +1,7 @@
 """Robot diagnosis speed and memory on a 60 s balancing recording of the emulated robot.
 
     python bench/bench_robot_diagnose.py [--rate 100|200|500] [--effect latency=0.015 ...] [--duration 60]
+        [--script mixed|spin]
 
 Runs the robot twin (concealed effect, default a 15 ms actuation latency) through the seeded balance
 script at the given control rate, then times ``model_gen.robot_diagnosis.diagnose_robot`` against the
@@ -23,23 +24,28 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--effect", action="append", default=None, help="twin effect NAME=VALUE (default latency=0.015)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--script", default="mixed", help="the twin's balance script (rl.twin.SCRIPTS: mixed, spin)")
     args = ap.parse_args()
 
     from model_gen.robot import build_robot_spec
-    from model_gen.robot_diagnosis import CommandSensorPath, RestModel, diagnose_robot, make_windows, predict
-    from model_gen.robot_diagnosis.diagnose import HORIZON_S, MAX_RESTARTS, MIN_STRIDE_S
+    from model_gen.robot_diagnosis import CommandSensorPath, RestModel, diagnose_robot, predict
+    from model_gen.robot_diagnosis.diagnose import RobotDiagnosisOptions, restart_windows
     from rl.twin import BalanceScript, parse_effects, run_twin
 
     effects = args.effect or ["latency=0.015"]
     t0 = time.perf_counter()
     rec = run_twin(
-        None, parse_effects(effects), BalanceScript(seed=args.seed, duration=args.duration), args.rate, seed=args.seed
+        None,
+        parse_effects(effects),
+        BalanceScript.named(args.script, seed=args.seed, duration=args.duration),
+        args.rate,
+        seed=args.seed,
     )
     t_twin = time.perf_counter() - t0
     m = build_robot_spec().compile()
 
     rm = RestModel.build(m)
-    w = make_windows(rec, HORIZON_S, max(MIN_STRIDE_S, args.duration / MAX_RESTARTS))
+    w, onsets, _ = restart_windows(rm, rec, RobotDiagnosisOptions())
     t0 = time.perf_counter()
     predict(rm, [m], [CommandSensorPath()], rec, w)
     t_pass = time.perf_counter() - t0
@@ -54,7 +60,11 @@ def main() -> None:
         f"recording: {args.duration:g} s at {args.rate:g} Hz ({rec.n} samples), "
         f"twin {' '.join(effects)}: {t_twin:.1f} s"
     )
-    print(f"one nominal prediction pass ({len(w.start)} restarts x {HORIZON_S:g} s): {t_pass:.2f} s")
+    n_onsets = 0 if onsets is None else len(onsets)
+    print(
+        f"one nominal prediction pass ({len(w.start)} restarts, {n_onsets} of them at turn onsets, "
+        f"x {w.horizon_s:g} s): {t_pass:.2f} s"
+    )
     print(f"diagnosis: {t_diag:.1f} s = {t_diag / t_pass:.0f} prediction passes; verdict {report['verdict']} {names}")
     print(f"peak resident memory {peak_gb:.2f} GB; load average {load:.1f} (2 cores)")
 

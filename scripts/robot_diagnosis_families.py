@@ -177,12 +177,14 @@ def main() -> None:
                     "verdict": report["verdict"],
                     "excess": [report["baseline"]["excess"], report["improved"]["excess"]],
                     "wall_s": round(wall, 1),
+                    "turn_onset_restarts": report["prediction"]["turn_onset_restarts"],
                 }
                 rows.append(row)
                 print(
                     f"{status:4s} {fam:8s} {' '.join(effects) or 'nominal':40s} {row['script']:5s} seed {seed}  "
                     f"{detail}  "
-                    f"(excess {row['excess'][0]:.2f}->{row['excess'][1]:.2f}, {wall:.0f} s)",
+                    f"(excess {row['excess'][0]:.2f}->{row['excess'][1]:.2f}, "
+                    f"{row['turn_onset_restarts']} turn-onset restarts, {wall:.0f} s)",
                     flush=True,
                 )
     n_ok = sum(r["status"] in ("pass", "tie") for r in rows)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 from model_gen.robot_diagnosis.effects import (
     ROBOT_EFFECTS,
@@ -77,6 +78,9 @@ TELL_APART = {
     frozenset(("torso_com_offset", "gyro_bias")): "a stand-still reading of the gyro measures its bias directly",
     frozenset(("imu_mount_tilt", "gyro_bias")): "a stand-still reading of the gyro measures its bias directly",
 }
+ONSET_DEMAND = 0.5  # spin demand (share of the model's torsional friction limit) whose onsets get a restart
+ONSET_LEAD_S = 0.03  # s, a turn-onset restart this long before the demand rises past ONSET_DEMAND
+MAX_ONSETS = MAX_RESTARTS // 2  # turn-onset restarts per recording
 EVENT_FACTOR = 15.0  # a restart whose nominal error exceeds this times the median one holds an isolated event
 LOCATE_FACTOR = 3.0  # a restart stands out when its error exceeds this times the floor's median
 
@@ -89,6 +93,7 @@ class RobotDiagnosisOptions:
     effects: tuple[RobotEffect, ...] = ROBOT_EFFECTS
     seed: int = 0
     base_path: CommandSensorPath = CommandSensorPath()  # the model's own command path (a wheel delay it had)
+    turn_restarts: bool = True  # extra restarts just before hard turn starts and stops (see turn_onsets)
 
 
 def split_restarts(rec: RobotRecording, windows: Windows) -> np.ndarray:
@@ -101,6 +106,47 @@ def split_restarts(rec: RobotRecording, windows: Windows) -> np.ndarray:
     return pos >= 1.0 - HELDOUT_FRACTION
 
 
+def spin_demand(rm: RestModel, rec: RobotRecording) -> np.ndarray:
+    """Per sample, the spin torque the floor must give the ball (the yaw inertia above it times the gyro's
+    yaw acceleration, smoothed over 0.1 s) over the model's torsional friction limit (mu_torsion x weight)."""
+    dt = float(np.median(np.diff(rec.t)))
+    wz_s = uniform_filter1d(rec.gyro[:, 2], max(1, int(round(0.1 / dt))), mode="nearest")
+    spin_torque = rm.yaw_inertia * np.abs(np.gradient(wz_s, rec.t))
+    fp = floor_pair(rm.m, rm.idx)
+    weight = float(rm.m.body_subtreemass[0]) * float(np.linalg.norm(rm.m.opt.gravity))
+    return spin_torque / max(float(rm.m.pair_friction[fp, 2]) * weight, 1e-9)
+
+
+def turn_onsets(rec: RobotRecording, demand: np.ndarray, horizon: int) -> np.ndarray:
+    """Sample indices ONSET_LEAD_S before each instant the spin demand rises past ONSET_DEMAND (a hard turn
+    start or stop, where the model's floor contact nears its spin limit), at most one per horizon and
+    MAX_ONSETS in all (the strongest kept)."""
+    dt = float(np.median(np.diff(rec.t)))
+    above = demand > ONSET_DEMAND
+    rising = np.flatnonzero(above[1:] & ~above[:-1]) + 1
+    kept: list[int] = []
+    for k in rising:
+        if not kept or k - kept[-1] >= horizon:
+            kept.append(int(k))
+    if len(kept) > MAX_ONSETS:
+        peak = [float(demand[k : k + horizon].max()) for k in kept]
+        kept = sorted(np.asarray(kept)[np.argsort(peak)[::-1][:MAX_ONSETS]].tolist())
+    return np.maximum(np.asarray(kept, int) - int(round(ONSET_LEAD_S / dt)), 0)
+
+
+def restart_windows(
+    rm: RestModel, rec: RobotRecording, o: RobotDiagnosisOptions
+) -> tuple[Windows, np.ndarray | None, float]:
+    """The diagnosis's restarts: uniform every ``stride`` s (MAX_RESTARTS, at least MIN_STRIDE_S apart) plus
+    the turn-onset restarts: (windows, turn-onset sample indices or None, stride [s])."""
+    stride = o.stride_s or max(MIN_STRIDE_S, float(rec.t[-1] - rec.t[0]) / MAX_RESTARTS)
+    uniform = make_windows(rec, o.horizon_s, stride)
+    if not o.turn_restarts:
+        return uniform, None, stride
+    onsets = turn_onsets(rec, spin_demand(rm, rec), uniform.horizon)
+    return make_windows(rec, o.horizon_s, stride, onsets), onsets, stride
+
+
 def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
     """What the recording shows (see :class:`Excitation`), from the sensors and the model's rest forces."""
     dt = np.diff(rec.t)
@@ -108,17 +154,10 @@ def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
     wz = np.abs(rec.gyro[:, 2])
     v = ball_velocity(rec, rm.wheel_radius)
     speed = np.linalg.norm(v, axis=1)
-    k = max(1, int(round(0.1 / float(np.median(dt)))))
-    vs = np.stack([np.convolve(v[:, i], np.ones(k) / k, mode="same") for i in range(2)], axis=1)
+    vs = uniform_filter1d(v, max(1, int(round(0.1 / float(np.median(dt))))), axis=0, mode="nearest")
     acc = np.linalg.norm(np.gradient(vs, rec.t, axis=0), axis=1)
     n_wheel = max(rm.wheel_normal_force / len(rm.idx.wheel_joints), 1e-6)
     tau = np.abs(rec.tau_cmd)
-    wz_s = np.convolve(rec.gyro[:, 2], np.ones(k) / k, mode="same")
-    spin_torque = rm.yaw_inertia * np.abs(np.gradient(wz_s, rec.t))
-    fp = floor_pair(rm.m, rm.idx)
-    spin_limit = (
-        float(rm.m.pair_friction[fp, 2]) * float(rm.m.body_subtreemass[0]) * float(np.linalg.norm(rm.m.opt.gravity))
-    )
     return Excitation(
         duration=float(rec.t[-1] - rec.t[0]),
         max_yaw_rate=float(np.percentile(wz, 95)),
@@ -128,7 +167,7 @@ def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
         floor_demand=float(np.percentile(acc, 99.5) / 9.81),
         wheel_demand=float(np.percentile(tau, 99.5) / rm.wheel_radius / n_wheel),
         torque_rms=float(np.sqrt(np.mean(tau**2))),
-        torsion_demand=float(np.percentile(spin_torque, 99.5) / max(spin_limit, 1e-9)),
+        torsion_demand=float(np.percentile(spin_demand(rm, rec), 99.5)),
     )
 
 
@@ -238,9 +277,7 @@ def diagnose_robot(
             "(the delay then travels on the command path)"
         )
     rm = RestModel.build(m, o.nthread)
-    T = float(rec.t[-1] - rec.t[0])
-    stride = o.stride_s or max(MIN_STRIDE_S, T / MAX_RESTARTS)
-    windows = make_windows(rec, o.horizon_s, stride)
+    windows, onsets, stride = restart_windows(rm, rec, o)
     if len(windows.start) < 10:
         raise RobotDiagnosisError(
             f"the recording gives {len(windows.start)} restarts of {o.horizon_s:g} s; it needs at least 10 "
@@ -354,6 +391,7 @@ def diagnose_robot(
         bounds,
     )
     report["tested_one_way"] = tested_one_way
+    report["prediction"]["turn_onset_restarts"] = 0 if onsets is None else int(len(onsets))
     report["mismatch"]["events"] = {
         "t_ranges": event_ranges,
         "restarts": int(events.sum()),

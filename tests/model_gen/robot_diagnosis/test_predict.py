@@ -204,3 +204,49 @@ def test_each_effect_changes_the_model_or_path_and_writes_its_native_element(rob
                 assert np.allclose(getattr(m2, f), getattr(changed, f))
     else:
         assert not e.native
+
+
+def _yaw_ramps(rm, seed, demand, n_turns=6, rate=100.0):
+    """A jittered recording of turns that start and stop with yaw acceleration at ``demand`` of the model's
+    spin limit, with gyro noise: (recording, the sample index of every ramp's start)."""
+    from model_gen.robot_diagnosis.diagnose import spin_demand
+
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.7, 1.3, size=int(2.5 * n_turns * rate)) / rate)
+    unit = spin_demand(rm, types.SimpleNamespace(t=t, gyro=np.c_[0 * t, 0 * t, t]))  # demand of 1 rad/s^2
+    alpha = demand / float(np.median(unit))  # rad/s^2
+    wz_top = rng.uniform(1.0, 2.0)
+    wz, ramps = np.zeros_like(t), []
+    t_edges = 1.0 + 2.5 * np.arange(n_turns)[:, None] + np.array([0.0, 1.2])[None, :]
+    for t_on, t_off in t_edges:
+        up = np.clip((t - t_on) * alpha, 0, wz_top)
+        down = np.clip((t - t_off) * alpha, 0, wz_top)
+        wz += up - down
+        ramps += [int(np.searchsorted(t, t_on)), int(np.searchsorted(t, t_off))]
+    gyro = np.c_[0 * t, 0 * t, wz + rng.normal(0.0, 0.01, len(t))]
+    return types.SimpleNamespace(t=t, gyro=gyro), np.array(ramps)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_turn_onset_restarts_precede_every_hard_turn_start_and_stop(robot, seed):
+    """Each ramp of the yaw rate past the spin limit gets one restart, just before the ramp starts."""
+    from model_gen.robot_diagnosis.diagnose import spin_demand, turn_onsets
+
+    _, _, rm = robot
+    rec, ramps = _yaw_ramps(rm, seed, demand=1.2)
+    onsets = turn_onsets(rec, spin_demand(rm, rec), horizon=25)
+    assert len(onsets) == len(ramps)
+    lag = rec.t[ramps] - rec.t[onsets]  # s from the restart to the ramp's start
+    assert np.all(lag > -0.02) and np.all(lag < 0.12), lag
+    w = make_windows(rec, 0.25, 0.4, onsets)
+    assert set(onsets) <= set(w.start.tolist()) and np.all(np.diff(w.start) > 0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_gentle_turns_get_no_turn_onset_restarts(robot, seed):
+    """Turns at a quarter of the spin limit (the mixed script's) leave the restarts uniform."""
+    from model_gen.robot_diagnosis.diagnose import spin_demand, turn_onsets
+
+    _, _, rm = robot
+    rec, _ = _yaw_ramps(rm, seed, demand=0.25)
+    assert len(turn_onsets(rec, spin_demand(rm, rec), horizon=25)) == 0
