@@ -363,7 +363,14 @@ def diagnose_robot(
     # the excess over the floor on every restart (the floor's restarts are not the held-out ones)
     floor_cost = cost(floor_nom, scales)
     excess0 = cost(nominal.prediction, scales) / floor_cost
-    excess1 = cost(current.prediction, scales) / floor_cost
+    # a correct improved model is judged against its own floor where that is higher: restarts rebuilt without
+    # floor spin cost a model whose ball slips (a low torsional friction) more than the nominal one
+    floor_after = floor_cost
+    if current.effects:
+        m_f, path_f = apply_effects(rm.m, rm.idx, current.effects, current.values, bp)
+        floor_improved = cost(consistency_floor(rm, m_f, path_f, rec, windows, noise, seed=o.seed), scales)
+        floor_after = max(floor_cost, floor_improved)
+    excess1 = cost(current.prediction, scales) / floor_after
     if not current.effects:
         verdict = "no_missing_physics" if excess0 < EXCESS_LIMIT else "unexplained"
     else:
@@ -391,6 +398,7 @@ def diagnose_robot(
         bounds,
     )
     report["tested_one_way"] = tested_one_way
+    report["improved"]["floor_cost"] = floor_after
     report["prediction"]["turn_onset_restarts"] = 0 if onsets is None else int(len(onsets))
     report["mismatch"]["events"] = {
         "t_ranges": event_ranges,
