@@ -45,7 +45,7 @@ def main() -> None:
     m = build_robot_spec().compile()
 
     rm = RestModel.build(m)
-    w, onsets, _ = restart_windows(rm, rec, RobotDiagnosisOptions())
+    w, n_onsets, _ = restart_windows(rm, rec, RobotDiagnosisOptions())
     t0 = time.perf_counter()
     predict(rm, [m], [CommandSensorPath()], rec, w)
     t_pass = time.perf_counter() - t0
@@ -60,7 +60,6 @@ def main() -> None:
         f"recording: {args.duration:g} s at {args.rate:g} Hz ({rec.n} samples), "
         f"twin {' '.join(effects)}: {t_twin:.1f} s"
     )
-    n_onsets = 0 if onsets is None else len(onsets)
     print(
         f"one nominal prediction pass ({len(w.start)} restarts, {n_onsets} of them at turn onsets, "
         f"x {w.horizon_s:g} s): {t_pass:.2f} s"

@@ -119,32 +119,32 @@ def spin_demand(rm: RestModel, rec: RobotRecording) -> np.ndarray:
 
 def turn_onsets(rec: RobotRecording, demand: np.ndarray, horizon: int) -> np.ndarray:
     """Sample indices ONSET_LEAD_S before each instant the spin demand rises past ONSET_DEMAND (a hard turn
-    start or stop, where the model's floor contact nears its spin limit), at most one per horizon and
-    MAX_ONSETS in all (the strongest kept)."""
-    dt = float(np.median(np.diff(rec.t)))
+    start or stop, where the model's floor contact nears its spin limit), at most one per horizon, each
+    with a whole horizon of recording after it, and MAX_ONSETS in all (the strongest kept)."""
+    lead = int(round(ONSET_LEAD_S / float(np.median(np.diff(rec.t)))))
     above = demand > ONSET_DEMAND
     rising = np.flatnonzero(above[1:] & ~above[:-1]) + 1
     kept: list[int] = []
     for k in rising:
+        if k - lead + horizon + 1 >= len(rec.t):
+            break
         if not kept or k - kept[-1] >= horizon:
             kept.append(int(k))
     if len(kept) > MAX_ONSETS:
         peak = [float(demand[k : k + horizon].max()) for k in kept]
         kept = sorted(np.asarray(kept)[np.argsort(peak)[::-1][:MAX_ONSETS]].tolist())
-    return np.maximum(np.asarray(kept, int) - int(round(ONSET_LEAD_S / dt)), 0)
+    return np.maximum(np.asarray(kept, int) - lead, 0)
 
 
-def restart_windows(
-    rm: RestModel, rec: RobotRecording, o: RobotDiagnosisOptions
-) -> tuple[Windows, np.ndarray | None, float]:
+def restart_windows(rm: RestModel, rec: RobotRecording, o: RobotDiagnosisOptions) -> tuple[Windows, int, float]:
     """The diagnosis's restarts: uniform every ``stride`` s (MAX_RESTARTS, at least MIN_STRIDE_S apart) plus
-    the turn-onset restarts: (windows, turn-onset sample indices or None, stride [s])."""
+    the turn-onset restarts: (windows, how many restarts the turn onsets added, stride [s])."""
     stride = o.stride_s or max(MIN_STRIDE_S, float(rec.t[-1] - rec.t[0]) / MAX_RESTARTS)
     uniform = make_windows(rec, o.horizon_s, stride)
     if not o.turn_restarts:
-        return uniform, None, stride
-    onsets = turn_onsets(rec, spin_demand(rm, rec), uniform.horizon)
-    return make_windows(rec, o.horizon_s, stride, onsets), onsets, stride
+        return uniform, 0, stride
+    windows = make_windows(rec, o.horizon_s, stride, turn_onsets(rec, spin_demand(rm, rec), uniform.horizon))
+    return windows, len(windows.start) - len(uniform.start), stride
 
 
 def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
@@ -277,7 +277,7 @@ def diagnose_robot(
             "(the delay then travels on the command path)"
         )
     rm = RestModel.build(m, o.nthread)
-    windows, onsets, stride = restart_windows(rm, rec, o)
+    windows, n_onsets, stride = restart_windows(rm, rec, o)
     if len(windows.start) < 10:
         raise RobotDiagnosisError(
             f"the recording gives {len(windows.start)} restarts of {o.horizon_s:g} s; it needs at least 10 "
@@ -399,7 +399,8 @@ def diagnose_robot(
     )
     report["tested_one_way"] = tested_one_way
     report["improved"]["floor_cost"] = floor_after
-    report["prediction"]["turn_onset_restarts"] = 0 if onsets is None else int(len(onsets))
+    report["prediction"]["turn_onset_restarts"] = n_onsets
+    report["prediction"]["stride_s"] = stride
     report["mismatch"]["events"] = {
         "t_ranges": event_ranges,
         "restarts": int(events.sum()),
@@ -562,7 +563,6 @@ def _report(
             "horizon_samples": windows.horizon,
             "restarts": int(len(windows.start)),
             "restarts_heldout": int(test.sum()),
-            "stride_s": float(np.median(np.diff(rec.t[windows.start]))),
             "split": f"time blocks of ~{BLOCK_S:g} s, last {HELDOUT_FRACTION:.0%} of each held out",
         },
         "excitation": exc.__dict__,

@@ -236,10 +236,27 @@ def test_turn_onset_restarts_precede_every_hard_turn_start_and_stop(robot, seed)
     rec, ramps = _yaw_ramps(rm, seed, demand=1.2)
     onsets = turn_onsets(rec, spin_demand(rm, rec), horizon=25)
     assert len(onsets) == len(ramps)
-    lag = rec.t[ramps] - rec.t[onsets]  # s from the restart to the ramp's start
-    assert np.all(lag > -0.02) and np.all(lag < 0.12), lag
+    lag = rec.t[ramps] - rec.t[onsets]  # s from the restart to the ramp's start: ONSET_LEAD_S, less smoothing
+    assert np.all(lag > 0.01) and np.all(lag < 0.07) and np.median(lag) > 0.025, lag
     w = make_windows(rec, 0.25, 0.4, onsets)
-    assert set(onsets) <= set(w.start.tolist()) and np.all(np.diff(w.start) > 0)
+    assert set(onsets) <= set(w.start.tolist())
+
+
+def test_turn_onsets_keep_the_strongest_and_leave_room_for_a_horizon(robot):
+    """More hard ramps than MAX_ONSETS: the strongest are kept; a ramp too near the end gets no restart."""
+    from model_gen.robot_diagnosis.diagnose import MAX_ONSETS, spin_demand, turn_onsets
+
+    _, _, rm = robot
+    strong, _ = _yaw_ramps(rm, 0, demand=1.6, n_turns=MAX_ONSETS // 2)
+    weak, _ = _yaw_ramps(rm, 1, demand=0.8, n_turns=MAX_ONSETS // 2)
+    t = np.concatenate([strong.t, strong.t[-1] + weak.t])
+    rec = types.SimpleNamespace(t=t, gyro=np.concatenate([strong.gyro, weak.gyro]))
+    demand = spin_demand(rm, rec)
+    onsets = turn_onsets(rec, demand, horizon=25)
+    assert len(onsets) == MAX_ONSETS
+    assert np.sum(onsets < len(strong.t)) == MAX_ONSETS  # every strong ramp; none of the weak ones
+    late = np.where(np.arange(len(t)) > len(t) - 20, 1.0, 0.0)  # a demand rising 20 samples before the end
+    assert len(turn_onsets(rec, late, horizon=25)) == 0
 
 
 @pytest.mark.parametrize("seed", [0, 1])
