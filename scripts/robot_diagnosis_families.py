@@ -82,7 +82,10 @@ CASES: dict[str, list[tuple[list[str], dict]]] = {
     "slide": [
         (["slide_friction=0.6"], {"verdict_any": ("no_missing_physics",), "not_tested": "ball_floor_sliding_friction"})
     ],
-    "outside": [(["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], {"verdict": "unexplained"})],
+    "outside": [
+        (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], {"verdict": "unexplained"}),
+        (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], {"verdict": "unexplained", "script": "spin"}),
+    ],
 }
 
 
