@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -143,8 +143,8 @@ def restart_windows(rm: RestModel, rec: RobotRecording, o: RobotDiagnosisOptions
     uniform = make_windows(rec, o.horizon_s, stride)
     if not o.turn_restarts:
         return uniform, 0, stride
-    windows = make_windows(rec, o.horizon_s, stride, turn_onsets(rec, spin_demand(rm, rec), uniform.horizon))
-    return windows, len(windows.start) - len(uniform.start), stride
+    start = np.union1d(uniform.start, turn_onsets(rec, spin_demand(rm, rec), uniform.horizon))
+    return replace(uniform, start=start), len(start) - len(uniform.start), stride
 
 
 def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:

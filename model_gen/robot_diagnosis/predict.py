@@ -73,11 +73,8 @@ class Windows:
         return replace(self, start=self.start[np.asarray(mask, bool)])
 
 
-def make_windows(
-    rec: RobotRecording, horizon_s: float = 0.3, stride_s: float = 0.25, anchors: np.ndarray | None = None
-) -> Windows:
-    """Restarts every ``stride_s`` seconds, each predicting ``horizon_s`` seconds (whole samples), plus a
-    restart at each sample index in ``anchors`` (instants chosen for what happens right after them)."""
+def make_windows(rec: RobotRecording, horizon_s: float = 0.3, stride_s: float = 0.25) -> Windows:
+    """Restarts every ``stride_s`` seconds, each predicting ``horizon_s`` seconds (whole samples)."""
     dt = float(np.median(np.diff(rec.t)))
     H = max(2, int(round(horizon_s / dt)))
     starts = []
@@ -86,9 +83,6 @@ def make_windows(
         if rec.t[k] >= t_next:
             starts.append(k)
             t_next = rec.t[k] + stride_s
-    if anchors is not None and len(anchors):
-        a = np.asarray(anchors, int)
-        starts = np.union1d(starts, a[(a >= 0) & (a < len(rec.t) - H - 1)])
     return Windows(start=np.asarray(starts, int), horizon=H, horizon_s=float(horizon_s))
 
 

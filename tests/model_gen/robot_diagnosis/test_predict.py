@@ -230,7 +230,7 @@ def _yaw_ramps(rm, seed, demand, n_turns=6, rate=100.0):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_turn_onset_restarts_precede_every_hard_turn_start_and_stop(robot, seed):
     """Each ramp of the yaw rate past the spin limit gets one restart, just before the ramp starts."""
-    from model_gen.robot_diagnosis.diagnose import spin_demand, turn_onsets
+    from model_gen.robot_diagnosis.diagnose import RobotDiagnosisOptions, restart_windows, spin_demand, turn_onsets
 
     _, _, rm = robot
     rec, ramps = _yaw_ramps(rm, seed, demand=1.2)
@@ -238,8 +238,8 @@ def test_turn_onset_restarts_precede_every_hard_turn_start_and_stop(robot, seed)
     assert len(onsets) == len(ramps)
     lag = rec.t[ramps] - rec.t[onsets]  # s from the restart to the ramp's start: ONSET_LEAD_S, less smoothing
     assert np.all(lag > 0.01) and np.all(lag < 0.07) and np.median(lag) > 0.025, lag
-    w = make_windows(rec, 0.25, 0.4, onsets)
-    assert set(onsets) <= set(w.start.tolist())
+    w, added, _ = restart_windows(rm, rec, RobotDiagnosisOptions(horizon_s=0.25, stride_s=0.4))
+    assert set(onsets) <= set(w.start.tolist()) and added == len(set(onsets) - set(make_windows(rec, 0.25, 0.4).start))
 
 
 def test_turn_onsets_keep_the_strongest_and_leave_room_for_a_horizon(robot):
