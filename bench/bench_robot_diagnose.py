@@ -24,7 +24,9 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--effect", action="append", default=None, help="twin effect NAME=VALUE (default latency=0.015)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--script", default="mixed", help="the twin's balance script (rl.twin.SCRIPTS: mixed, spin)")
+    from rl.twin.script import SCRIPTS
+
+    ap.add_argument("--script", default="mixed", choices=sorted(SCRIPTS), help="the twin's balance script")
     args = ap.parse_args()
 
     from model_gen.robot import build_robot_spec

@@ -139,11 +139,14 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--only", default="", help="comma-separated case families")
-    ap.add_argument("--script", default="", help="only the cases of this twin script (mixed or spin)")
+    ap.add_argument("--script", default="", choices=("", "mixed", "spin"), help="only the cases of this twin script")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
+    unknown = sorted(set(filter(None, args.only.split(","))) - set(CASES))
+    if unknown:
+        ap.exit(2, f"unknown case families {', '.join(unknown)}; choose from {', '.join(CASES)}\n")
 
     from model_gen.robot import build_robot_spec
     from model_gen.robot_diagnosis import diagnose_robot
