@@ -475,6 +475,7 @@ class Runner:
                     if slot <= k:
                         slot = k + 1
                     if slot >= n:
+                        self.overruns += n - 1 - k  # the last slots, missed while the loop was late
                         break
                     self.overruns += max(0, slot - k - 1)
                     k = slot
