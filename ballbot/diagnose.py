@@ -214,7 +214,7 @@ def _write_json(report: dict, path: str | None) -> None:
 
 
 def _is_robot(args: argparse.Namespace) -> bool:
-    from sysid.recording.robot import is_robot_recording
+    from robot_sysid.recording.files import is_robot_recording
 
     if args.robot or args.columns or args.model or args.robot_config:
         return True
@@ -269,11 +269,11 @@ def format_robot_report(r: dict) -> str:
 
 
 def run_robot(args: argparse.Namespace) -> int:
-    from model_gen.robot_diagnosis import RobotDiagnosisOptions, diagnose_robot
-    from model_gen.robot_diagnosis.effects import RobotDiagnosisError
-    from model_gen.robot_diagnosis.model import confirm_written, load_spec, split_delays, write_improved
+    from robot_sysid.diagnosis import RobotDiagnosisOptions, diagnose_robot
+    from robot_sysid.diagnosis.effects import RobotDiagnosisError
+    from robot_sysid.diagnosis.model import confirm_written, load_spec, split_delays, write_improved
+    from robot_sysid.recording.files import load_robot_recording
     from sysid.provenance import provenance, sha256_file
-    from sysid.recording.robot import load_robot_recording
 
     if len(args.recordings) != 1:
         raise RobotDiagnosisError("the robot diagnosis takes one robot recording")
@@ -326,7 +326,7 @@ def run_robot(args: argparse.Namespace) -> int:
         report["written_model"]["changes"] = notes
     print(format_robot_report(report))
     if args.plots:
-        from model_gen.robot_diagnosis.plots import robot_diagnosis_plots
+        from robot_sysid.diagnosis.plots import robot_diagnosis_plots
 
         paths = robot_diagnosis_plots(report, internals, rec, args.plots)
         print("plots: " + ", ".join(str(p) for p in paths))

@@ -4,7 +4,7 @@
         [--script mixed|spin]
 
 Runs the robot twin (concealed effect, default a 15 ms actuation latency) through the seeded balance
-script at the given control rate, then times ``model_gen.robot_diagnosis.diagnose_robot`` against the
+script at the given control rate, then times ``robot_sysid.diagnosis.diagnose_robot`` against the
 nominal model (target < 5 min on 2 cores) and prints the peak resident memory of the process (target
 < 4 GB; MuJoCo's rollout threads live in it), and the ratio against one nominal prediction pass over
 the same restarts in the same process (the unit of work every fit step repeats).
@@ -30,9 +30,9 @@ def main() -> None:
     args = ap.parse_args()
 
     from model_gen.robot import build_robot_spec
-    from model_gen.robot_diagnosis import CommandSensorPath, RestModel, diagnose_robot, predict
-    from model_gen.robot_diagnosis.diagnose import RobotDiagnosisOptions, restart_windows
     from rl.twin import BalanceScript, parse_effects, run_twin
+    from robot_sysid.diagnosis import CommandSensorPath, RestModel, diagnose_robot, predict
+    from robot_sysid.diagnosis.diagnose import RobotDiagnosisOptions, restart_windows
 
     effects = args.effect or ["latency=0.015"]
     t0 = time.perf_counter()

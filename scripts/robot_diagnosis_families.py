@@ -149,8 +149,8 @@ def main() -> None:
         ap.exit(2, f"unknown case families {', '.join(unknown)}; choose from {', '.join(CASES)}\n")
 
     from model_gen.robot import build_robot_spec
-    from model_gen.robot_diagnosis import diagnose_robot
     from rl.twin import BalanceScript, nominal_setup, parse_effects, run_twin
+    from robot_sysid.diagnosis import diagnose_robot
 
     m = build_robot_spec().compile()
     setup = nominal_setup(None, args.rate)

@@ -118,8 +118,8 @@ def alternatives(report: dict, out: Path) -> dict[str, Path]:
     recording alike but need not serve a controller alike."""
     import mujoco
 
-    from model_gen.robot_diagnosis.effects import EFFECT_BY_NAME
-    from model_gen.robot_diagnosis.model import write_improved
+    from robot_sysid.diagnosis.effects import EFFECT_BY_NAME
+    from robot_sysid.diagnosis.model import write_improved
 
     findings = report.get("findings") or []
     paths = {}

@@ -1,7 +1,7 @@
 """The import rule of the layout (docs/architecture.md), checked on every import, lazy ones included.
 
-Packages: tribology <- sysid <- model_gen <- rl <- ballbot (an arrow means "may import").
-Inside sysid and rl the subpackages have an order of their own (each may import the ones
+Packages: tribology <- sysid <- model_gen <- robot_sysid <- rl <- ballbot (an arrow means "may import").
+Inside sysid, robot_sysid and rl the subpackages have an order of their own (each may import the ones
 before it), and no package has an import cycle between its modules.
 """
 
@@ -14,9 +14,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("tribology", "sysid", "model_gen", "rl", "ballbot")
+PACKAGES = ("tribology", "sysid", "model_gen", "robot_sysid", "rl", "ballbot")
 SUBLAYERS = {
     "sysid": ("errors", "provenance", "output", "signals", "can", "recording", "experiment", "fit", "diagnosis"),
+    "robot_sysid": ("recording", "diagnosis"),
     "rl": ("tasks", "randomization", "control", "benchmark", "envs", "policy", "training", "twin"),
 }
 
@@ -144,6 +145,15 @@ def test_every_subpackage_has_a_place_in_its_order():
         ("rl/control/lqr.py", "from ..training import ppo", "rl.control imports rl.training"),
         ("sysid/fit/problem.py", "from sysid.fit.report import SCHEMA", "import cycle in sysid"),
         ("model_gen/names.py", "from model_gen import robot", "import cycle in model_gen"),
+        ("model_gen/robot.py", "from robot_sysid.diagnosis import predict", "model_gen imports robot_sysid"),
+        (
+            "sysid/recording/load.py",
+            "    from robot_sysid.recording.files import RobotRecording",
+            "sysid imports robot_sysid",
+        ),
+        ("tribology/effects.py", "import robot_sysid.recording.columns", "tribology imports robot_sysid"),
+        ("robot_sysid/recording/files.py", "from robot_sysid.diagnosis import fit", "robot_sysid.recording imports"),
+        ("robot_sysid/diagnosis/fit.py", "from rl.twin import run", "robot_sysid imports rl"),
     ],
 )
 def test_an_upward_import_is_reported(path, line, expect):

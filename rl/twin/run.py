@@ -210,7 +210,7 @@ def run_twin(
 ):
     """Balance the concealed twin through ``script`` with the nominal LQR and record it (see the module docstring).
 
-    Returns a ``sysid.recording.robot.RobotRecording``; ``meta`` holds the run's set-up (``truth``, ``control``,
+    Returns a ``robot_sysid.recording.files.RobotRecording``; ``meta`` holds the run's set-up (``truth``, ``control``,
     ``sensors``, ``script``, ...) and ``run_end`` what was measured (realised noise, control periods, wall time).
     ``out``: an MCAP file written step by step through ``RobotMcapRecorder`` (flushed as it goes, so a killed
     run keeps its data; closed with the same ``run_end``). ``probe(m, d)`` is called after every physics step
@@ -219,7 +219,7 @@ def run_twin(
     once per simulated second. Raises TwinFallError when the robot falls (|roll| or |pitch| > 20 deg; the
     file, if any, is closed with status ``aborted`` and the fall), TwinError on bad arguments.
     """
-    from sysid.recording.robot import RobotMcapRecorder, RobotRecording
+    from robot_sysid.recording.files import RobotMcapRecorder, RobotRecording
 
     params = params or RobotParams()
     effects = effects or ConcealedEffects()

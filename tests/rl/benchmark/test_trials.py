@@ -241,8 +241,8 @@ def test_a_found_latency_is_written_with_room_for_a_randomized_delay(tmp_path):
     import json
 
     from model_gen.robot import build_robot_spec
-    from model_gen.robot_diagnosis.model import write_improved
     from rl.randomization import check_randomization, ranges_from_robot_report
+    from robot_sysid.diagnosis.model import write_improved
 
     finding = {"effect": "actuation_latency", "params": {"delay": 0.02}, "ci95": {"delay": [0.019, 0.021]}}
     report = {"kind": "robot", "findings": [finding]}

@@ -33,8 +33,8 @@ from rl.twin import (
     twin_model,
     wheel_ball_pairs,
 )
+from robot_sysid.recording.files import read_robot_mcap
 from sysid.can.protocol import ANGLE_RANGE, scale_for
-from sysid.recording.robot import read_robot_mcap
 
 U16 = 65535
 

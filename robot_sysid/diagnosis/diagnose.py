@@ -2,7 +2,7 @@
 
 1. Restarts every ``stride`` seconds; the held-out restarts are the last 30 % of each time block.
 2. The nominal model's prediction error per signal, against the model-consistent floor
-   (:mod:`model_gen.robot_diagnosis.floor`): the excess says whether there is a mismatch.
+   (:mod:`robot_sysid.diagnosis.floor`): the excess says whether there is a mismatch.
 3. Located: restarts whose error stands out (time ranges), regimes (turning, accelerating,
    standing, high tilt, fast wheels) and signals.
 4. Candidates (:data:`ROBOT_EFFECTS`) that the recording can test are screened by one
@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
-from model_gen.robot_diagnosis.effects import (
+from robot_sysid.diagnosis.effects import (
     ROBOT_EFFECTS,
     Excitation,
     RobotDiagnosisError,
@@ -33,7 +33,7 @@ from model_gen.robot_diagnosis.effects import (
     apply_effects,
     floor_pair,
 )
-from model_gen.robot_diagnosis.fit import (
+from robot_sysid.diagnosis.fit import (
     EffectFit,
     Scales,
     cost,
@@ -43,8 +43,8 @@ from model_gen.robot_diagnosis.fit import (
     signal_errors,
     window_costs,
 )
-from model_gen.robot_diagnosis.floor import consistency_floor, estimate_sensor_noise
-from model_gen.robot_diagnosis.predict import (
+from robot_sysid.diagnosis.floor import consistency_floor, estimate_sensor_noise
+from robot_sysid.diagnosis.predict import (
     SIGNAL_UNITS,
     CommandSensorPath,
     Prediction,
@@ -53,7 +53,7 @@ from model_gen.robot_diagnosis.predict import (
     make_windows,
     predict,
 )
-from sysid.recording.robot import RobotRecording
+from robot_sysid.recording.files import RobotRecording
 
 HORIZON_S = 0.25  # s, prediction horizon after each restart
 MAX_RESTARTS = 160  # restarts per recording (the stride grows with the duration)
@@ -429,7 +429,7 @@ REGIMES = ("standing", "rolling", "accelerating", "turning", "high_tilt", "fast_
 
 def _regimes(rec: RobotRecording, windows: Windows, wheel_radius: float) -> dict[str, np.ndarray]:
     """Per restart, which regimes its horizon is in (boolean masks)."""
-    from model_gen.robot_diagnosis.predict import _euler_batch, _mats_from_quats
+    from robot_sysid.diagnosis.predict import _euler_batch, _mats_from_quats
 
     kk = windows.start[:, None] + np.arange(windows.horizon + 1)[None, :]
     wz = np.abs(rec.gyro[kk, 2]).mean(axis=1)

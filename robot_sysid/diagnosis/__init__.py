@@ -7,9 +7,9 @@ correct model still shows), ``diagnose`` (selection, verdict, report), ``model``
 against, the improved model written), ``plots``.
 """
 
-from model_gen.robot_diagnosis.diagnose import RobotDiagnosisOptions, diagnose_robot
-from model_gen.robot_diagnosis.effects import EFFECT_BY_NAME, ROBOT_EFFECTS, RobotDiagnosisError, RobotEffect
-from model_gen.robot_diagnosis.predict import CommandSensorPath, RestModel, make_windows, predict
+from robot_sysid.diagnosis.diagnose import RobotDiagnosisOptions, diagnose_robot
+from robot_sysid.diagnosis.effects import EFFECT_BY_NAME, ROBOT_EFFECTS, RobotDiagnosisError, RobotEffect
+from robot_sysid.diagnosis.predict import CommandSensorPath, RestModel, make_windows, predict
 
 __all__ = [
     "EFFECT_BY_NAME",

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from model_gen.robot import build_robot_spec
-from model_gen.robot_diagnosis import RobotDiagnosisOptions, diagnose_robot
 from rl.twin import BalanceScript, parse_effects, run_twin
+from robot_sysid.diagnosis import RobotDiagnosisOptions, diagnose_robot
 
 STRIDE = 0.3  # s between restarts (64 restarts over the 20 s script)
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from model_gen.robot_diagnosis.fit import window_costs
+from robot_sysid.diagnosis.fit import window_costs
+from robot_sysid.recording.files import RobotRecording
 from sysid.output import pyplot
-from sysid.recording.robot import RobotRecording
 
 
 def robot_diagnosis_plots(report: dict, internals: dict, rec: RobotRecording, out_dir: str | Path) -> list[Path]:

@@ -1,6 +1,6 @@
 """Column names of a robot recording and the column mapping file (``--columns MAP.json``).
 
-A robot recording (:mod:`sysid.recording.robot`) has one flat column per value: ``t``, per wheel k
+A robot recording (:mod:`robot_sysid.recording.files`) has one flat column per value: ``t``, per wheel k
 ``tau_cmd_k``, ``q_k``, ``qd_k`` (optional ``tau_meas_k``), the orientation ``quat_w..quat_z`` and/or
 ``roll, pitch, yaw``, the IMU ``gyro_x..gyro_z`` (optional ``acc_x..acc_z``), optional ``x, y``,
 ``vx, vy``, ``cmd_vx, cmd_vy, cmd_wz`` and ``arm_<joint>``. CSV files use these names as their

@@ -12,10 +12,12 @@ import pytest
 from model_gen import names as N
 from model_gen.names import FREE_ANG, FREE_QUAT, at
 from model_gen.robot import build_robot_spec
-from model_gen.robot_diagnosis.effects import EFFECT_BY_NAME, ROBOT_EFFECTS, apply_effects, floor_pair, write_effects
-from model_gen.robot_diagnosis.fit import Scales, cost
-from model_gen.robot_diagnosis.model import split_delays
-from model_gen.robot_diagnosis.predict import (
+from model_gen.rotations import mat_from_quat, quat_from_mat, rot_from_euler_zyx
+from model_gen.state import lift_velocity, set_rigid_pose
+from robot_sysid.diagnosis.effects import EFFECT_BY_NAME, ROBOT_EFFECTS, apply_effects, floor_pair, write_effects
+from robot_sysid.diagnosis.fit import Scales, cost
+from robot_sysid.diagnosis.model import split_delays
+from robot_sysid.diagnosis.predict import (
     CommandSensorPath,
     RestModel,
     Windows,
@@ -24,8 +26,6 @@ from model_gen.robot_diagnosis.predict import (
     predict,
     restart_state,
 )
-from model_gen.rotations import mat_from_quat, quat_from_mat, rot_from_euler_zyx
-from model_gen.state import lift_velocity, set_rigid_pose
 
 
 @pytest.fixture(scope="module")
@@ -209,7 +209,7 @@ def test_each_effect_changes_the_model_or_path_and_writes_its_native_element(rob
 def _yaw_ramps(rm, seed, demand, n_turns=6, rate=100.0):
     """A jittered recording of turns that start and stop with yaw acceleration at ``demand`` of the model's
     spin limit, with gyro noise: (recording, the sample index of every ramp's start)."""
-    from model_gen.robot_diagnosis.diagnose import spin_demand
+    from robot_sysid.diagnosis.diagnose import spin_demand
 
     rng = np.random.default_rng(seed)
     t = np.cumsum(rng.uniform(0.7, 1.3, size=int(2.5 * n_turns * rate)) / rate)
@@ -230,7 +230,7 @@ def _yaw_ramps(rm, seed, demand, n_turns=6, rate=100.0):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_turn_onset_restarts_precede_every_hard_turn_start_and_stop(robot, seed):
     """Each ramp of the yaw rate past the spin limit gets one restart, just before the ramp starts."""
-    from model_gen.robot_diagnosis.diagnose import RobotDiagnosisOptions, restart_windows, spin_demand, turn_onsets
+    from robot_sysid.diagnosis.diagnose import RobotDiagnosisOptions, restart_windows, spin_demand, turn_onsets
 
     _, _, rm = robot
     rec, ramps = _yaw_ramps(rm, seed, demand=1.2)
@@ -244,7 +244,7 @@ def test_turn_onset_restarts_precede_every_hard_turn_start_and_stop(robot, seed)
 
 def test_turn_onsets_keep_the_strongest_and_leave_room_for_a_horizon(robot):
     """More hard ramps than MAX_ONSETS: the strongest are kept; a ramp too near the end gets no restart."""
-    from model_gen.robot_diagnosis.diagnose import MAX_ONSETS, spin_demand, turn_onsets
+    from robot_sysid.diagnosis.diagnose import MAX_ONSETS, spin_demand, turn_onsets
 
     _, _, rm = robot
     strong, _ = _yaw_ramps(rm, 0, demand=1.6, n_turns=MAX_ONSETS // 2)
@@ -262,7 +262,7 @@ def test_turn_onsets_keep_the_strongest_and_leave_room_for_a_horizon(robot):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_gentle_turns_get_no_turn_onset_restarts(robot, seed):
     """Turns at a quarter of the spin limit (the mixed script's) leave the restarts uniform."""
-    from model_gen.robot_diagnosis.diagnose import spin_demand, turn_onsets
+    from robot_sysid.diagnosis.diagnose import spin_demand, turn_onsets
 
     _, _, rm = robot
     rec, _ = _yaw_ramps(rm, seed, demand=0.25)

@@ -19,7 +19,8 @@ import mujoco.rollout
 import numpy as np
 
 from model_gen.names import FREE_ANG, FREE_QUAT, at
-from model_gen.robot_diagnosis.predict import (
+from model_gen.rotations import quat_from_mat
+from robot_sysid.diagnosis.predict import (
     CommandSensorPath,
     Prediction,
     Readings,
@@ -30,8 +31,7 @@ from model_gen.robot_diagnosis.predict import (
     rollout_signals,
     rollout_states,
 )
-from model_gen.rotations import quat_from_mat
-from sysid.recording.robot import RobotRecording
+from robot_sysid.recording.files import RobotRecording
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ def _d3_std(x: np.ndarray) -> np.ndarray:
 
 
 def estimate_sensor_noise(rec: RobotRecording) -> SensorNoise:
-    from model_gen.robot_diagnosis.predict import _euler_batch, _mats_from_quats
+    from robot_sysid.diagnosis.predict import _euler_batch, _mats_from_quats
 
     eul = _euler_batch(_mats_from_quats(rec.quat))
     return SensorNoise(

@@ -16,8 +16,8 @@ import numpy as np
 
 from model_gen import names as N
 from model_gen.index import RobotIndex
-from model_gen.robot_diagnosis.predict import CommandSensorPath
 from model_gen.rotations import quat_from_mat, rot_from_euler_zyx
+from robot_sysid.diagnosis.predict import CommandSensorPath
 from sysid.errors import BallbotError
 
 

@@ -1,7 +1,7 @@
 """Robot recordings: a whole balancing robot, one row (CSV) or message (MCAP) per control step.
 
 :class:`RobotRecording` is the in-memory type; :func:`load_robot_recording` reads a CSV or MCAP file
-(optionally through a column mapping file, :mod:`sysid.recording.robot_columns`), checks it and
+(optionally through a column mapping file, :mod:`robot_sysid.recording.columns`), checks it and
 returns it with its warnings; :func:`write_robot_csv`, :func:`write_robot_mcap` and the streaming
 :class:`RobotMcapRecorder` write the two formats. Formats, checks and warnings:
 docs/recording-format.md, "Robot recordings". SI units, radians; orientation quaternions are
@@ -24,11 +24,7 @@ from typing import Any, BinaryIO
 import numpy as np
 import pandas as pd
 
-from sysid.errors import RecordingError
-from sysid.provenance import sha256_file, tool_version
-from sysid.recording.csv_file import _parse_meta
-from sysid.recording.mcap_file import read_mcap_raw
-from sysid.recording.robot_columns import (
+from robot_sysid.recording.columns import (
     ARM_PREFIX,
     VECTOR_GROUPS,
     WHEEL_GROUPS,
@@ -37,6 +33,10 @@ from sysid.recording.robot_columns import (
     wheel_columns,
     wheel_field,
 )
+from sysid.errors import RecordingError
+from sysid.provenance import sha256_file, tool_version
+from sysid.recording.csv_file import _parse_meta
+from sysid.recording.mcap_file import read_mcap_raw
 
 __all__ = [
     "ROBOT_SCHEMA",

@@ -29,7 +29,7 @@ from model_gen.names import FREE_ANG, FREE_QUAT, at
 from model_gen.robot import wheel_ball_normal_force
 from model_gen.rotations import mat_from_quat, rot_from_euler_zyx
 from model_gen.state import set_rigid_pose, upright_data
-from sysid.recording.robot import RobotRecording
+from robot_sysid.recording.files import RobotRecording
 
 SIGNALS = ("tilt", "yaw", "gyro", "wheel_rate", "position")
 SIGNAL_UNITS = {"tilt": "rad", "yaw": "rad", "gyro": "rad/s", "wheel_rate": "rad/s", "position": "m"}

@@ -19,11 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sysid.errors import BallbotError, RecordingError
-from sysid.recording.base import Recording
-from sysid.recording.csv_file import write_csv
-from sysid.recording.mcap_file import McapRecorder, read_mcap_raw
-from sysid.recording.robot import (
+from robot_sysid.recording.columns import ColumnMap
+from robot_sysid.recording.files import (
     ROBOT_SCHEMA,
     RobotMcapRecorder,
     RobotRecording,
@@ -37,7 +34,10 @@ from sysid.recording.robot import (
     write_robot_csv,
     write_robot_mcap,
 )
-from sysid.recording.robot_columns import ColumnMap
+from sysid.errors import BallbotError, RecordingError
+from sysid.recording.base import Recording
+from sysid.recording.csv_file import write_csv
+from sysid.recording.mcap_file import McapRecorder, read_mcap_raw
 
 DEG = 0.017453292519943295
 COUNT = 0.0015339807878856412  # rad per count, 4096 counts/rev
@@ -665,7 +665,7 @@ def test_unclosed_and_cut_mcap_is_read_with_a_warning(tmp_path):
 KILLED_WRITER = """
 import sys, time
 import numpy as np
-from sysid.recording.robot import RobotMcapRecorder, rpy_to_quat
+from robot_sysid.recording.files import RobotMcapRecorder, rpy_to_quat
 w = RobotMcapRecorder(sys.argv[1], {"robot": "subprocess"}, flush_interval=0.02)
 k = 0
 while True:
