@@ -1,5 +1,5 @@
 """The best recovery found on the simulator itself: per benchmark trial, the wheel torques of the first
---horizon control periods optimised by iLQR through MuJoCo's derivatives (rl.control.trajopt), every wheel
+--horizon control periods optimised by iLQR through MuJoCo's derivatives (scripts/_trajopt.py), every wheel
 within --limit, from the trial's true initial state (clairvoyant, no sensor noise in the plan), then the
 LQR teacher for the rest of the trial. Both the teacher alone and plan + teacher run through the
 benchmark's own trial loop (rl.benchmark.trials.run_trial), so the metrics are the benchmark's.
@@ -30,11 +30,12 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import _trajopt as trajopt  # noqa: E402  (this script's folder is on sys.path)
+
 from model_gen.index import RobotIndex  # noqa: E402
 from rl.benchmark.evaluate import PAPER, mpc_factory, teacher_factory  # noqa: E402
 from rl.benchmark.metrics import tracking_errors, velocity_metrics  # noqa: E402
 from rl.benchmark.trials import calibrate, make_trials, observe, reset_trial, run_trial, trial_model  # noqa: E402
-from rl.control import trajopt  # noqa: E402
 from rl.tasks import CONTROL_DT, TILT_LIMIT  # noqa: E402
 
 DEFAULT_MODEL = ROOT / "data/policies/velocity/eval_model.xml"
@@ -51,7 +52,7 @@ def feedback_mask(m: mujoco.MjModel, idx: RobotIndex) -> np.ndarray:
 
 
 def handover_cost(mt: mujoco.MjModel, d0: mujoco.MjData, spec, idx: RobotIndex, controller, calib, periods: int, cost):
-    """tail(state): the plan cost (rl.control.trajopt.RecoveryCost, running terms) of ``periods`` control
+    """tail(state): the plan cost (_trajopt.RecoveryCost, running terms) of ``periods`` control
     periods of ``controller`` (reset for ``spec`` with ``calib``, sensors without noise) from ``state``;
     infinite if roll or pitch passes the benchmark's limit."""
     quiet = dataclasses.replace(spec, gyro_noise=0.0)

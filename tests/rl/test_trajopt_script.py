@@ -1,8 +1,12 @@
-"""Trajectory optimisation of the recovery on the MuJoCo model: the chained derivatives predict one
-control period, the output Jacobian predicts the benchmark's signals, and iLQR lowers the cost of a
-rolling trial within the torque limit with a plan the benchmark's trial loop replays."""
+"""Trajectory optimisation of the recovery on the MuJoCo model (scripts/_trajopt.py, the research module
+of scripts/recovery_trajopt.py, imported from the scripts folder as that script does): the chained
+derivatives predict one control period, the output Jacobian predicts the benchmark's signals, and iLQR
+lowers the cost of a rolling trial within the torque limit with a plan the benchmark's trial loop replays."""
 
 from __future__ import annotations
+
+import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -12,7 +16,9 @@ from model_gen.index import RobotIndex
 from rl.benchmark.evaluate import teacher_factory
 from rl.benchmark.metrics import tracking_errors
 from rl.benchmark.trials import make_trials, reset_trial, run_trial, trial_model
-from rl.control import trajopt
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+import _trajopt as trajopt  # noqa: E402
 
 HORIZON = 30  # control periods (0.3 s)
 LIMIT = 2.2  # N m

@@ -1,5 +1,8 @@
 """Torque-limited trajectory optimisation of the recovery on the MuJoCo model itself (iLQR).
 
+Research code of scripts/recovery_trajopt.py (docs/results.md "Trajectory optimisation on MuJoCo"),
+imported from this folder; no package uses it.
+
 The reduced linear model of ``rl.control.mpc`` neither bounds the simulated recovery nor rules out
 a faster one (it over-predicts the roller drag at speed, docs/results.md). This module optimises the
 recovery on the roller-level simulator: the wheel torques of the first ``horizon`` control periods
