@@ -36,10 +36,7 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from choose_checkpoint import choose as choose_checkpoint  # noqa: E402
-
-from rl.policy.artefacts import (  # noqa: E402
+from rl.policy.artefacts import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
     NORM_FILE,
@@ -49,6 +46,7 @@ from rl.policy.artefacts import (  # noqa: E402
     checkpoint_files,
     checkpoint_steps,
 )
+from rl.policy.selection import choose
 
 CASES = {
     "latency": ["latency=0.025"],
@@ -178,7 +176,7 @@ def train_ppo(
             ballbot("eval", "--controller", str(d), "--task", task, "--level", str(args.level), "--trials",
                     str(args.trials), "--seed", str(VALIDATION_SEED), "--model", str(model), "--workers",
                     str(args.workers), "--json", str(val), "--no-progress", log=log)  # fmt: skip
-    rows, best = choose_checkpoint(run, task, (args.level,), most_success=True)
+    rows, best = choose(run, task, (args.level,), most_success=True)
     if best is None:
         return None, "no step validated: " + "; ".join(f"{r['step']} {r['why']}" for r in rows)
     chosen = next(r for r in rows if r["step"] == best)

@@ -10,8 +10,8 @@ import shutil
 import sys
 from pathlib import Path
 
-from choose_checkpoint import LEVEL_NAMES, choose
-
+from rl.policy.selection import VALIDATION_LEVEL_NAMES as LEVEL_NAMES
+from rl.policy.selection import choose
 from rl.training.ppo import collect_progress, plot_learning_curve
 
 

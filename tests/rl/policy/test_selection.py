@@ -1,19 +1,14 @@
-"""The checkpoint selection rule of scripts/choose_checkpoint.py on validation tables written here."""
+"""The checkpoint selection rule (rl.policy.selection, printed by scripts/choose_checkpoint.py) on validation
+tables written here."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
+from rl.policy.selection import choose
+
 ROOT = Path(__file__).resolve().parents[3]
-
-
-def load_rule():
-    spec = importlib.util.spec_from_file_location("choose_checkpoint", ROOT / "scripts" / "choose_checkpoint.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.choose
 
 
 def write_val(run: Path, step: str, level: int, success: float, mae: list[float] | None, model: Path) -> None:
@@ -25,7 +20,6 @@ def write_val(run: Path, step: str, level: int, success: float, mae: list[float]
 
 
 def test_default_rule_needs_every_trial_and_most_success_ranks_by_success_then_score(tmp_path: Path):
-    choose = load_rule()
     model = tmp_path / "m.xml"
     model.write_text("<mujoco/>")
     run = tmp_path / "run"
