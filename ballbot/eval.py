@@ -41,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="initial velocities of the trials: 'rolling' (default; the training reset, ball rolling "
         "at v ~ U(-0.5, 0.5) m/s per axis, torso turning at w ~ U(-0.1, 0.1) rad/s), 'torso' (the "
         "same v, w on the torso alone, ball and wheels at rest: the public implementation's "
-        "reset) or 'rest' (v = w = 0); docs/benchmark.md",
+        "reset) or 'rest' (v = w = 0); docs/protocol.md",
     )
     p.add_argument(
         "--model",

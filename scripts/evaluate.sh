@@ -1,7 +1,7 @@
 # The 50-trial evaluation of the shipped policies (seed 0), JSON + level-1 plots into docs/results/.
 set -o pipefail
 #   bash scripts/evaluate.sh TASK [CONTROLLER_DIR|lqr|lqr-teacher] [PREFIX] [VELOCITY_RESET]
-# VELOCITY_RESET: rolling (default), torso or rest (ballbot eval --velocity-reset, docs/benchmark.md)
+# VELOCITY_RESET: rolling (default), torso or rest (ballbot eval --velocity-reset, docs/protocol.md)
 T=$1; C=${2:-data/policies/$T}; P=${3:-rl}; R=${4:-rolling}
 for level in 1 2 3 4; do
   ballbot eval --controller $C --task $T --level $level --trials 50 --seed 0 --model data/policies/$T/eval_model.xml \

@@ -1,4 +1,4 @@
-"""Benchmark metrics of the paper's Table (see docs/benchmark.md for the definitions).
+"""Benchmark metrics of the paper's Table (see docs/protocol.md for the definitions).
 
 Velocity tracking (per axis vx, vy [cm/s] and wz [1e-2 rad/s]):
 - success rate [%]: trials with |roll| and |pitch| <= 20 deg over the whole horizon;

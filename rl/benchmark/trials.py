@@ -248,7 +248,7 @@ def torso_only_velocity(
 
 @dataclass
 class TrialResult:
-    """Recorded at 100 Hz (after each control step), SI units; see docs/benchmark.md."""
+    """Recorded at 100 Hz (after each control step), SI units; see docs/protocol.md."""
 
     spec: TrialSpec
     success: bool
