@@ -24,7 +24,7 @@ import numpy as np
 from model_gen import names as N
 from model_gen.index import RobotIndex
 from model_gen.omniwheel import add_omniwheel, roller_geom_names
-from model_gen.params import ModelGenError, RobotParams
+from model_gen.params import ARM_RANGES, ModelGenError, RobotParams
 from model_gen.rotations import quat_from_axes
 from model_gen.settle import Hold, settle_held
 
@@ -143,6 +143,34 @@ def build_robot_spec(
     cylinder (speed-benchmark reference only; not an omni-wheel).
     """
     p = p or RobotParams()
+    spec = _new_spec(p)  # the order of the calls below is the element order of the written MJCF
+    _add_floor(spec.worldbody)
+    torso = _add_torso(spec.worldbody, p)
+    _add_omniwheels(torso, p, primitive, smooth_wheels)
+    _add_head(torso, p)
+    _add_arms(torso, p)
+    _add_ball(spec.worldbody, torso, p, virtual_joint, ball_offset)
+    _add_contact_pairs(spec, p, smooth_wheels)
+    _add_wheel_motors(spec, p)
+    _add_servo_actuators(spec, p)
+    _add_sensors(spec)
+    set_provenance(
+        spec,
+        {
+            "generator": "model_gen.robot",
+            "kind": "robot",
+            "virtual_joint": bool(virtual_joint),
+            "smooth_wheels": bool(smooth_wheels),
+            "roller_primitive": primitive,
+            "params": p.to_json(),
+            **(provenance or {}),
+        },
+    )
+    return spec
+
+
+def _new_spec(p: RobotParams) -> mujoco.MjSpec:
+    """An empty spec named asRoBallet: radians, the solver options of ``p``, the viewer's frame and extent."""
     spec = mujoco.MjSpec()
     spec.modelname = "asRoBallet"
     spec.compiler.degree = False
@@ -151,8 +179,11 @@ def build_robot_spec(
     spec.visual.global_.offheight = 720
     spec.stat.extent = 1.5
     spec.stat.center = [0, 0, 0.6]
+    return spec
 
-    world = spec.worldbody
+
+def _add_floor(world: mujoco.MjsBody) -> None:
+    """The sun and the floor plane at z = 0 (it touches only through the ball-floor pair)."""
     world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     world.add_geom(
         name=N.FLOOR,
@@ -162,20 +193,19 @@ def build_robot_spec(
         conaffinity=0,
         rgba=[0.55, 0.6, 0.65, 1],
     )
-    rb = p.ball.radius
-    z0 = rb  # ball centre height at rest
 
-    # --- torso (floating base); origin at the ball centre --------------------------------------------------
-    torso = world.add_body(name=N.TORSO, pos=[0, 0, z0])
-    torso.add_freejoint(name=N.TORSO_JOINT)
+
+def _torso_mass(p: RobotParams) -> float:
+    """Mass of the torso body [kg]: ``body.total_mass`` less the ball, the three wheels and the head and arm links.
+
+    Raises ModelGenError when 0.5 kg or less is left.
+    """
     body = p.body
-    m_wheels = 3 * (
-        p.wheel.hub_mass
-        + sum(
-            (p.roller.fat_mass if (k % 2 == 0 or not p.wheel.alternating) else p.roller.thin_mass)
-            for k in range(p.wheel.n_rollers)
-        )
+    rollers = sum(
+        (p.roller.fat_mass if (k % 2 == 0 or not p.wheel.alternating) else p.roller.thin_mass)
+        for k in range(p.wheel.n_rollers)
     )
+    m_wheels = 3 * (p.wheel.hub_mass + rollers)
     m_links = sum(l.mass for l in body.head) + 2 * sum(l.mass for l in body.arm)
     m_torso = body.total_mass - p.ball.mass - m_wheels - m_links
     if m_torso <= 0.5:
@@ -183,60 +213,62 @@ def build_robot_spec(
             f"body.total_mass={body.total_mass:g} kg leaves {m_torso:.3g} kg for the torso "
             "after ball, wheels, head and arms; it must be larger"
         )
+    return m_torso
+
+
+def _add_torso(world: mujoco.MjsBody, p: RobotParams) -> mujoco.MjsBody:
+    """The floating torso, origin at the ball centre at rest: explicit inertial, visual frame, sites B, imu, iphone."""
+    body = p.body
+    torso = world.add_body(name=N.TORSO, pos=[0, 0, p.ball.radius])
+    torso.add_freejoint(name=N.TORSO_JOINT)
     torso.explicitinertial = True
-    torso.mass = m_torso
+    torso.mass = _torso_mass(p)
     torso.ipos = [0, 0, body.torso_com_height]
     torso.inertia = list(body.torso_inertia)
+    frame = {"contype": 0, "conaffinity": 0, "rgba": [0.3, 0.3, 0.35, 1]}
     torso.add_geom(
-        name="torso_frame",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[0.06, 0.09, 0.22],
-        pos=[0, 0, 0.50],
-        contype=0,
-        conaffinity=0,
-        rgba=[0.3, 0.3, 0.35, 1],
+        name="torso_frame", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.06, 0.09, 0.22], pos=[0, 0, 0.50], **frame
     )
     torso.add_geom(
         name="t_bar",
         type=mujoco.mjtGeom.mjGEOM_CAPSULE,
         fromto=[0, -body.shoulder_offset, body.shoulder_height, 0, body.shoulder_offset, body.shoulder_height],
         size=[0.03, 0, 0],
-        contype=0,
-        conaffinity=0,
-        rgba=[0.3, 0.3, 0.35, 1],
+        **frame,
     )
     torso.add_geom(
-        name="wheel_plate",
-        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-        size=[0.13, 0.006, 0],
-        pos=[0, 0, 0.20],
-        contype=0,
-        conaffinity=0,
-        rgba=[0.3, 0.3, 0.35, 1],
+        name="wheel_plate", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.13, 0.006, 0], pos=[0, 0, 0.20], **frame
     )
     torso.add_site(name=N.SITE_B, pos=[0, 0, 0], size=[0.01, 0, 0])
     torso.add_site(name=N.SITE_IMU, pos=list(body.imu_pos), size=[0.01, 0, 0])
     torso.add_site(name=N.SITE_IPHONE, pos=list(body.iphone_pos), size=[0.01, 0, 0])
+    return torso
 
-    # --- omni-wheels ----------------------------------------------------------------------------------------
+
+def _add_omniwheels(torso: mujoco.MjsBody, p: RobotParams, primitive: str, smooth: bool) -> None:
+    """The three omni-wheels at their contact geometry (:func:`wheel_geometry`), roller 0 towards the ball."""
     for i, g in enumerate(wheel_geometry(p)):
         x = -g["n"]  # roller 0 points at the ball at q = 0
         z = g["a"]
         q = quat_from_axes(x, np.cross(z, x), z)
-        add_omniwheel(torso, i, g["c"], q, p.wheel, p.roller, primitive, smooth=smooth_wheels)
+        add_omniwheel(torso, i, g["c"], q, p.wheel, p.roller, primitive, smooth=smooth)
 
-    # --- head: yaw then pitch -------------------------------------------------------------------------------
+
+def _add_head(torso: mujoco.MjsBody, p: RobotParams) -> None:
+    """The 2-DoF head on the neck: yaw (z), then pitch (y)."""
     head_yaw, head_pitch = N.HEAD_JOINTS
-    h1 = torso.add_body(name=head_yaw, pos=[0, 0, body.neck_height])
+    h1 = torso.add_body(name=head_yaw, pos=[0, 0, p.body.neck_height])
     _add_servo_joint(h1, head_yaw, [0, 0, 1], (-3.14, 3.14), p)
-    _link_geom(h1, body.head[0], np.array([0, 0, 1.0]))
+    _link_geom(h1, p.body.head[0], np.array([0, 0, 1.0]))
     h2 = h1.add_body(name=head_pitch, pos=[0, 0, 0.052])
     _add_servo_joint(h2, head_pitch, [0, 1, 0], (-1.5, 1.5), p)
-    _link_geom(h2, body.head[1], np.array([0.45, 0, 0.9]))
+    _link_geom(h2, p.body.head[1], np.array([0.45, 0, 0.9]))
 
-    # --- arms: shoulder pitch (y), roll (x), yaw (z), elbow (y) ------------------------------------------------
-    from model_gen.params import ARM_RANGES
 
+def _add_arms(torso: mujoco.MjsBody, p: RobotParams) -> None:
+    """The two 4-DoF arms on the T-bar: shoulder pitch (y), roll (x), yaw (z), elbow (y); the left roll mirrored."""
+    body = p.body
+    axes = [[0, 1, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]]
     for side in N.ARM_SIDES:
         sy = 1.0 if side == "left" else -1.0
         parent = torso
@@ -246,7 +278,6 @@ def build_robot_spec(
             [0, 0, -0.134],
             [0, 0, -0.125],
         ]
-        axes = [[0, 1, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]]
         dirs = [np.array([0, sy, 0.0]), np.array([0, 0, -1.0]), np.array([0, 0, -1.0]), np.array([1.0, 0, 0])]
         for k in range(4):
             lo, hi = ARM_RANGES[k]
@@ -257,12 +288,22 @@ def build_robot_spec(
             _link_geom(link, body.arm[k], dirs[k])
             parent = link
 
-    # --- ball ------------------------------------------------------------------------------------------------
+
+def _add_ball(
+    world: mujoco.MjsBody,
+    torso: mujoco.MjsBody,
+    p: RobotParams,
+    virtual_joint: bool,
+    ball_offset: Sequence[float] | None,
+) -> None:
+    """The ball: a free body resting on the floor, or with ``virtual_joint`` a torso child on the ball joint
+    ``virtual_ball_joint`` at ``ball_offset`` [m]; a sphere (shell or solid inertia) with a yellow marker."""
+    rb = p.ball.radius
     if virtual_joint:
         ball = torso.add_body(name=N.BALL, pos=list(ball_offset) if ball_offset is not None else [0, 0, 0])
         ball.add_joint(name=N.VIRTUAL_BALL_JOINT, type=mujoco.mjtJoint.mjJNT_BALL, damping=p.virtual_joint_damping)
     else:
-        ball = world.add_body(name=N.BALL, pos=[0, 0, z0])
+        ball = world.add_body(name=N.BALL, pos=[0, 0, rb])
         ball.add_freejoint(name=N.BALL_JOINT)
     ball.add_geom(
         name=N.BALL,
@@ -286,7 +327,10 @@ def build_robot_spec(
         rgba=[0.9, 0.8, 0.1, 1],
     )
 
-    # --- contact pairs ----------------------------------------------------------------------------------------
+
+def _add_contact_pairs(spec: mujoco.MjSpec, p: RobotParams, smooth_wheels: bool) -> None:
+    """Ball-floor (condim 6: slide, torsion, rolling friction) and every roller-ball (or rim-ball) pair (condim 3),
+    all with the ball's rubber solimp."""
     solimp = [*p.ball.rubber_solimp, 0.5, 2.0]
     sl, tor, roll = p.solver.floor_friction
     spec.add_pair(
@@ -297,29 +341,24 @@ def build_robot_spec(
         friction=[sl, sl, tor, roll, roll],
         solimp=solimp,
     )
-    if not smooth_wheels:
-        for i in range(N.N_WHEELS):
-            for g in roller_geom_names(i, p.wheel):
-                spec.add_pair(
-                    name=N.wheel_ball_pair(g),
-                    geomname1=g,
-                    geomname2=N.BALL,
-                    condim=3,
-                    friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4],
-                    solimp=solimp,
-                )
+    if smooth_wheels:
+        wheel_geoms = [N.wheel_rim(i) for i in range(N.N_WHEELS)]
     else:
-        for i in range(N.N_WHEELS):
-            spec.add_pair(
-                name=N.wheel_ball_pair(N.wheel_rim(i)),
-                geomname1=N.wheel_rim(i),
-                geomname2=N.BALL,
-                condim=3,
-                friction=[p.solver.wheel_friction, p.solver.wheel_friction, 0.005, 1e-4, 1e-4],
-                solimp=solimp,
-            )
+        wheel_geoms = [g for i in range(N.N_WHEELS) for g in roller_geom_names(i, p.wheel)]
+    mu = p.solver.wheel_friction
+    for g in wheel_geoms:
+        spec.add_pair(
+            name=N.wheel_ball_pair(g),
+            geomname1=g,
+            geomname2=N.BALL,
+            condim=3,
+            friction=[mu, mu, 0.005, 1e-4, 1e-4],
+            solimp=solimp,
+        )
 
-    # --- wheel joints' friction and actuators ----------------------------------------------------------------------
+
+def _add_wheel_motors(spec: mujoco.MjSpec, p: RobotParams) -> None:
+    """The wheel joints' damping, frictionloss and armature, and one torque motor per wheel (+-torque_limit [N m])."""
     wm = p.wheel_motor
     for k, name in enumerate(N.WHEEL_JOINTS):
         j = spec.joint(name)
@@ -333,6 +372,10 @@ def build_robot_spec(
         a.ctrlrange = [-wm.torque_limit, wm.torque_limit]
         a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.forcerange = [-wm.torque_limit, wm.torque_limit]
+
+
+def _add_servo_actuators(spec: mujoco.MjSpec, p: RobotParams) -> None:
+    """One position servo per head and arm joint: its range as control range, +-torque_limit [N m] of force."""
     sm = p.servo_motor
     for name in servo_joint_names():
         j = spec.joint(name)
@@ -343,7 +386,9 @@ def build_robot_spec(
         a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.forcerange = [-sm.torque_limit, sm.torque_limit]
 
-    # --- sensors ----------------------------------------------------------------------------------------------
+
+def _add_sensors(spec: mujoco.MjSpec) -> None:
+    """IMU (gyro, orientation, accelerometer), B velocimeter, phone pose, and each wheel joint's sensors."""
     S, O = mujoco.mjtSensor, mujoco.mjtObj
     spec.add_sensor(name=N.SENSOR_GYRO, type=S.mjSENS_GYRO, objtype=O.mjOBJ_SITE, objname=N.SITE_IMU)
     spec.add_sensor(name=N.SENSOR_IMU_QUAT, type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_SITE, objname=N.SITE_IMU)
@@ -353,21 +398,6 @@ def build_robot_spec(
     spec.add_sensor(name=N.SENSOR_IPHONE_QUAT, type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_SITE, objname=N.SITE_IPHONE)
     for name in N.WHEEL_JOINTS:
         add_joint_sensors(spec, name)
-
-    # --- rest pose keyframe and provenance --------------------------------------------------------------------
-    set_provenance(
-        spec,
-        {
-            "generator": "model_gen.robot",
-            "kind": "robot",
-            "virtual_joint": bool(virtual_joint),
-            "smooth_wheels": bool(smooth_wheels),
-            "roller_primitive": primitive,
-            "params": p.to_json(),
-            **(provenance or {}),
-        },
-    )
-    return spec
 
 
 def add_joint_sensors(spec: mujoco.MjSpec, joint: str) -> None:
