@@ -100,6 +100,18 @@ class _Abort(Exception):
         self.motor = motor
 
 
+@dataclass
+class _RunEnd:
+    """How a run ended, filled in by the exit path: ``reason`` (completed, aborted, interrupted, error), its
+    message, the abort time [s, host clock] and motor, and the exception to raise once the motors are stopped."""
+
+    reason: str = "completed"
+    message: str = ""
+    abort_t: float | None = None
+    abort_motor: int | None = None
+    error: BaseException | None = None
+
+
 class _PeriodHistogram:
     """Bounded-memory histogram of loop periods: 5 us bins up to 100 ms."""
 
@@ -426,6 +438,35 @@ class Runner:
         ``.result``) after an abort, once the motors are stopped and the file closed.
         """
         out_path = Path(out_path)
+        self._reset_state()
+        self.rec = McapRecorder(out_path, self.motors, self._metadata(metadata))
+        self.t0 = time.perf_counter()
+        end = _RunEnd()
+        with StopSignals() as sig:
+            try:
+                self.rec.event(self._t(), "setup", "clearing faults, writing run_mode and limit_torque, enabling")
+                self._setup()
+                self._write_deferred()
+                self.rec.flush()
+                self._run_profile(sig)
+            except _Abort as exc:
+                end.message, end.abort_t, end.abort_motor = str(exc), self._t(), exc.motor
+                end.reason = "interrupted" if exc.motor is None and "interrupted" in end.message else "aborted"
+            except BaseException as exc:  # exception path: still stop the motors and close the file
+                end.reason, end.message, end.error = "error", f"{type(exc).__name__}: {exc}", exc
+                end.abort_t = self._t()
+            finally:
+                result = self._stop_and_close(out_path, end)
+        if end.error is not None:
+            raise end.error
+        if end.reason == "aborted":
+            err = HardwareError(f"aborted: {end.message}; motors stopped, recording closed: {out_path}")
+            err.result = result  # type: ignore[attr-defined]
+            raise err
+        return result
+
+    def _reset_state(self) -> None:
+        """Fresh per-run state: angle unwrappers, last replies, open commands, counters, the period histogram."""
         self.unwrap = {m: P.AngleUnwrapper(self.scale.angle_max) for m in self.motors}
         self.last_fb: dict[int, P.Feedback] = {}
         self.last_reply: dict[int, float] = {}
@@ -435,8 +476,16 @@ class Runner:
         self.max_qd = 0.0
         self.shutdown_errors: list[str] = []
         self._deferred: list[tuple[Callable, tuple]] = []
-        hist = _PeriodHistogram()
-        meta = {
+        self.periods = _PeriodHistogram()
+        self.cycle = -1  # the profile sample sent last
+        self.n_cycles = 0
+        self._last_send: float | None = None  # perf_counter() of the last command burst
+        self._next_progress = 0.0
+        self._frames_at_progress, self._t_at_progress = 0, 0.0
+
+    def _metadata(self, metadata: Mapping[str, Any] | None) -> dict[str, Any]:
+        """The recording's metadata: format, motors, scaling, limits, cycle count, then the caller's ``metadata``."""
+        return {
             "format": "ballbot-log/1",
             "tool_version": tool_version(),
             "motor_model": self.motor_model,
@@ -449,156 +498,156 @@ class Runner:
             "pid": os.getpid(),
             **(metadata or {}),
         }
-        self.rec = McapRecorder(out_path, self.motors, meta)
-        self.t0 = time.perf_counter()
+
+    def _run_profile(self, sig: StopSignals) -> None:
+        """Poll cycle by cycle until the profile ends, then collect the last replies; raises _Abort on a signal,
+        a watchdog timeout or a feedback beyond the limits."""
+        n = self.profile.size
         period = 1.0 / self.rate_hz
-        reason, message, abort_t, abort_motor, error = "completed", "", None, None, None
-        k = -1
-        n_cycles = 0
-        last_send = None
-        next_progress = 0.0
-        frames_at_progress, t_at_progress = 0, 0.0
-        with StopSignals() as sig:
-            try:
-                self.rec.event(self._t(), "setup", "clearing faults, writing run_mode and limit_torque, enabling")
-                self._setup()
-                self._write_deferred()
-                self.rec.flush()
-                t_start = time.perf_counter()
-                self.rec.event(self._t(), "start", f"{self.profile.size} cycles at {self.rate_hz:g} Hz")
-                n = self.profile.size
-                while True:
-                    if sig.signum is not None:
-                        raise _Abort(f"interrupted by {sig.name}")
-                    now = time.perf_counter()
-                    slot = int((now - t_start) * self.rate_hz)
-                    if slot <= k:
-                        slot = k + 1
-                    if slot >= n:
-                        self.overruns += n - 1 - k  # the last slots, missed while the loop was late
-                        break
-                    self.overruns += max(0, slot - k - 1)
-                    k = slot
-                    n_cycles += 1
-                    if self.fail_after is not None and k >= self.fail_after:
-                        raise RuntimeError(f"injected exception at cycle {k}")
-                    # drain anything already received, then the watchdog and missed replies
-                    self._pump(now, running=True)
-                    t_now = self._t()
-                    for m in self.motors:
-                        if self.outstanding.pop(m, None) is not None:
-                            self.drops += 1
-                        last = self.last_reply.get(m, t_now)
-                        if t_now - last > self.limits.watchdog_s:
-                            raise _Abort(
-                                f"watchdog: motor {m} has not answered for {(t_now - last) * 1e3:.1f} ms "
-                                f"(limit {self.limits.watchdog_s * 1e3:g} ms)",
-                                m,
-                            )
-                    # one command per motor
-                    req = float(self.profile[k])
-                    tau = max(-self.limits.max_torque, min(self.limits.max_torque, req))
-                    send_t = time.perf_counter()
-                    if last_send is not None:
-                        hist.add(send_t - last_send)
-                    last_send = send_t
-                    for m in self.motors:
-                        msg = P.encode_operation_control(m, self.scale, tau)
-                        tau_q = P.u16_to_float(
-                            P.split_id(msg.arbitration_id)[1], -self.scale.torque_max, self.scale.torque_max
-                        )
-                        self.outstanding[m] = k
-                        t = self._t()
-                        self.bus.send(msg)
-                        self._defer(self.rec.command, m, k, t, tau_q, req)
-                        self._defer(self.rec.frame, t, msg, "tx")
-                        self.n_tx += 1
-                        self.n_cmd += 1
-                    deadline = t_start + (k + 1) * period
-                    self._pump(deadline, running=True, want=lambda: not self.outstanding)
-                    self._write_deferred()
-                    self.rec.maybe_flush()
-                    t_now = self._t()
-                    if self.progress is not None and t_now >= next_progress:
-                        frames = self.n_tx + self.n_rx
-                        dt = max(t_now - t_at_progress, 1e-9)
-                        self.progress(
-                            {
-                                "elapsed": t_now,
-                                "duration": n / self.rate_hz,
-                                "cycle": k,
-                                "cycles": n,
-                                "frames_per_s": (frames - frames_at_progress) / dt,
-                                "drops": self.drops,
-                                "max_abs_qd": self.max_qd,
-                                "overruns": self.overruns,
-                            }
-                        )
-                        frames_at_progress, t_at_progress = frames, t_now
-                        next_progress = t_now + self.progress_interval
-                    self._pump(deadline, running=True)
-                # last cycle's replies (and late ones), up to the watchdog time
-                self._pump(time.perf_counter() + period, running=True, want=lambda: not self.outstanding)
-                self.drops += len(self.outstanding)
-                self._pump(
-                    time.perf_counter() + self.limits.watchdog_s, running=True, want=lambda: self.n_fb >= self.n_cmd
+        t_start = time.perf_counter()
+        self.rec.event(self._t(), "start", f"{n} cycles at {self.rate_hz:g} Hz")
+        while True:
+            if sig.signum is not None:
+                raise _Abort(f"interrupted by {sig.name}")
+            now = time.perf_counter()
+            k = self._next_slot(now, t_start)
+            if k is None:
+                break
+            if self.fail_after is not None and k >= self.fail_after:
+                raise RuntimeError(f"injected exception at cycle {k}")
+            self._pump(now, running=True)  # drain anything already received
+            self._check_replies()
+            self._send_commands(k)
+            deadline = t_start + (k + 1) * period
+            self._pump(deadline, running=True, want=lambda: not self.outstanding)
+            self._write_deferred()
+            self.rec.maybe_flush()
+            self._report_progress(k)
+            self._pump(deadline, running=True)
+        # last cycle's replies (and late ones), up to the watchdog time
+        self._pump(time.perf_counter() + period, running=True, want=lambda: not self.outstanding)
+        self.drops += len(self.outstanding)
+        self._pump(time.perf_counter() + self.limits.watchdog_s, running=True, want=lambda: self.n_fb >= self.n_cmd)
+        self.outstanding.clear()
+
+    def _next_slot(self, now: float, t_start: float) -> int | None:
+        """The profile sample due at ``now`` (perf_counter), at least the one after the last; the slots skipped
+        while the loop was late count as overruns. None once the profile has ended."""
+        n, k = self.profile.size, self.cycle
+        slot = int((now - t_start) * self.rate_hz)
+        if slot <= k:
+            slot = k + 1
+        if slot >= n:
+            self.overruns += n - 1 - k  # the last slots, missed while the loop was late
+            return None
+        self.overruns += max(0, slot - k - 1)
+        self.cycle = slot
+        self.n_cycles += 1
+        return slot
+
+    def _check_replies(self) -> None:
+        """Count the last cycle's unanswered commands as drops; the watchdog: _Abort when a motor is silent."""
+        t_now = self._t()
+        for m in self.motors:
+            if self.outstanding.pop(m, None) is not None:
+                self.drops += 1
+            last = self.last_reply.get(m, t_now)
+            if t_now - last > self.limits.watchdog_s:
+                raise _Abort(
+                    f"watchdog: motor {m} has not answered for {(t_now - last) * 1e3:.1f} ms "
+                    f"(limit {self.limits.watchdog_s * 1e3:g} ms)",
+                    m,
                 )
-                self.outstanding.clear()
-            except _Abort as exc:
-                message, abort_t, abort_motor = str(exc), self._t(), exc.motor
-                reason = "interrupted" if exc.motor is None and "interrupted" in message else "aborted"
-            except BaseException as exc:  # exception path: still stop the motors and close the file
-                reason, message, abort_t, error = "error", f"{type(exc).__name__}: {exc}", self._t(), exc
-            finally:
-                try:
-                    self._write_deferred()  # what was received before the abort comes first
-                except Exception as exc:
-                    error = error or exc
-                self._shutdown(k + 1)
-                duration = self._t()
-                result = RunResult(
-                    path=out_path,
-                    reason=reason,
-                    message=message,
-                    cycles=n_cycles,
-                    duration_s=duration,
-                    commands=self.n_cmd,
-                    replies=self.n_fb,
-                    lost=max(self.n_cmd - self.n_fb, 0),
-                    drops=self.drops,
-                    extra_replies=self.extra,
-                    overruns=self.overruns,
-                    period_p50_s=hist.quantile(0.5),
-                    period_p99_s=hist.quantile(0.99),
-                    period_max_s=hist.max,
-                    max_abs_qd=self.max_qd,
-                    t0_perf=self.t0,
-                    abort_t_host=abort_t,
-                    abort_motor=abort_motor,
-                )
-                try:
-                    self._write_deferred()
-                    self.rec.event(
-                        duration,
-                        "abort" if reason == "aborted" else "end" if reason == "completed" else reason,
-                        message or "profile completed",
-                        abort_motor,
-                    )
-                    end = result.to_json()
-                    end["shutdown_errors"] = self.shutdown_errors
-                    self.rec.close(end)
-                except Exception as exc:
-                    if error is None:
-                        error = exc
-        if error is not None:
-            if isinstance(error, BallbotError):
-                raise error
-            raise error
-        if reason == "aborted":
-            err = HardwareError(f"aborted: {message}; motors stopped, recording closed: {out_path}")
-            err.result = result  # type: ignore[attr-defined]
-            raise err
+
+    def _send_commands(self, k: int) -> None:
+        """One torque command per motor for profile sample ``k``, clamped to +-max_torque [N m]."""
+        req = float(self.profile[k])
+        tau = max(-self.limits.max_torque, min(self.limits.max_torque, req))
+        send_t = time.perf_counter()
+        if self._last_send is not None:
+            self.periods.add(send_t - self._last_send)
+        self._last_send = send_t
+        for m in self.motors:
+            msg = P.encode_operation_control(m, self.scale, tau)
+            tau_q = P.u16_to_float(P.split_id(msg.arbitration_id)[1], -self.scale.torque_max, self.scale.torque_max)
+            self.outstanding[m] = k
+            t = self._t()
+            self.bus.send(msg)
+            self._defer(self.rec.command, m, k, t, tau_q, req)
+            self._defer(self.rec.frame, t, msg, "tx")
+            self.n_tx += 1
+            self.n_cmd += 1
+
+    def _report_progress(self, k: int) -> None:
+        """Call ``progress`` every ``progress_interval`` s with the elapsed time, frame rate, drops and max |qd|."""
+        t_now = self._t()
+        if self.progress is None or t_now < self._next_progress:
+            return
+        n = self.profile.size
+        frames = self.n_tx + self.n_rx
+        dt = max(t_now - self._t_at_progress, 1e-9)
+        self.progress(
+            {
+                "elapsed": t_now,
+                "duration": n / self.rate_hz,
+                "cycle": k,
+                "cycles": n,
+                "frames_per_s": (frames - self._frames_at_progress) / dt,
+                "drops": self.drops,
+                "max_abs_qd": self.max_qd,
+                "overruns": self.overruns,
+            }
+        )
+        self._frames_at_progress, self._t_at_progress = frames, t_now
+        self._next_progress = t_now + self.progress_interval
+
+    def _stop_and_close(self, out_path: Path, end: _RunEnd) -> RunResult:
+        """On every exit path: write what was received, zero torque and stop to every motor, close the recording
+        with the result (a failure here becomes ``end.error`` unless one is already set)."""
+        try:
+            self._write_deferred()  # what was received before the abort comes first
+        except Exception as exc:
+            end.error = end.error or exc
+        self._shutdown(self.cycle + 1)
+        duration = self._t()
+        result = self._result(out_path, end, duration)
+        try:
+            self._write_deferred()
+            self.rec.event(
+                duration,
+                "abort" if end.reason == "aborted" else "end" if end.reason == "completed" else end.reason,
+                end.message or "profile completed",
+                end.abort_motor,
+            )
+            record = result.to_json()
+            record["shutdown_errors"] = self.shutdown_errors
+            self.rec.close(record)
+        except Exception as exc:
+            if end.error is None:
+                end.error = exc
         return result
+
+    def _result(self, out_path: Path, end: _RunEnd, duration: float) -> RunResult:
+        return RunResult(
+            path=out_path,
+            reason=end.reason,
+            message=end.message,
+            cycles=self.n_cycles,
+            duration_s=duration,
+            commands=self.n_cmd,
+            replies=self.n_fb,
+            lost=max(self.n_cmd - self.n_fb, 0),
+            drops=self.drops,
+            extra_replies=self.extra,
+            overruns=self.overruns,
+            period_p50_s=self.periods.quantile(0.5),
+            period_p99_s=self.periods.quantile(0.99),
+            period_max_s=self.periods.max,
+            max_abs_qd=self.max_qd,
+            t0_perf=self.t0,
+            abort_t_host=end.abort_t,
+            abort_motor=end.abort_motor,
+        )
 
 
 def run_emulated(
