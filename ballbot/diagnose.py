@@ -214,7 +214,7 @@ def _write_json(report: dict, path: str | None) -> None:
 
 
 def _is_robot(args: argparse.Namespace) -> bool:
-    from robot_sysid.recording.files import is_robot_recording
+    from robot_sysid.recording import is_robot_recording
 
     if args.robot or args.columns or args.model or args.robot_config:
         return True
@@ -272,7 +272,7 @@ def run_robot(args: argparse.Namespace) -> int:
     from robot_sysid.diagnosis import RobotDiagnosisOptions, diagnose_robot
     from robot_sysid.diagnosis.effects import RobotDiagnosisError
     from robot_sysid.diagnosis.model import confirm_written, load_spec, split_delays, write_improved
-    from robot_sysid.recording.files import load_robot_recording
+    from robot_sysid.recording import load_robot_recording
     from sysid.provenance import provenance, sha256_file
 
     if len(args.recordings) != 1:

@@ -148,11 +148,11 @@ def test_every_subpackage_has_a_place_in_its_order():
         ("model_gen/robot.py", "from robot_sysid.diagnosis import predict", "model_gen imports robot_sysid"),
         (
             "sysid/recording/load.py",
-            "    from robot_sysid.recording.files import RobotRecording",
+            "    from robot_sysid.recording.recording import RobotRecording",
             "sysid imports robot_sysid",
         ),
         ("tribology/effects.py", "import robot_sysid.recording.columns", "tribology imports robot_sysid"),
-        ("robot_sysid/recording/files.py", "from robot_sysid.diagnosis import fit", "robot_sysid.recording imports"),
+        ("robot_sysid/recording/load.py", "from robot_sysid.diagnosis import fit", "robot_sysid.recording imports"),
         ("robot_sysid/diagnosis/fit.py", "from rl.twin import run", "robot_sysid imports rl"),
     ],
 )

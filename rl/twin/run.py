@@ -219,7 +219,7 @@ def run_twin(
     once per simulated second. Raises TwinFallError when the robot falls (|roll| or |pitch| > 20 deg; the
     file, if any, is closed with status ``aborted`` and the fall), TwinError on bad arguments.
     """
-    from robot_sysid.recording.files import RobotMcapRecorder, RobotRecording
+    from robot_sysid.recording import RobotMcapRecorder, RobotRecording
 
     params = params or RobotParams()
     effects = effects or ConcealedEffects()

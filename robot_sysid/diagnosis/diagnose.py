@@ -53,7 +53,7 @@ from robot_sysid.diagnosis.predict import (
     make_windows,
     predict,
 )
-from robot_sysid.recording.files import RobotRecording
+from robot_sysid.recording import RobotRecording
 
 HORIZON_S = 0.25  # s, prediction horizon after each restart
 MAX_RESTARTS = 160  # restarts per recording (the stride grows with the duration)
@@ -429,7 +429,8 @@ REGIMES = ("standing", "rolling", "accelerating", "turning", "high_tilt", "fast_
 
 def _regimes(rec: RobotRecording, windows: Windows, wheel_radius: float) -> dict[str, np.ndarray]:
     """Per restart, which regimes its horizon is in (boolean masks)."""
-    from robot_sysid.diagnosis.predict import _euler_batch, _mats_from_quats
+    from model_gen.rotations import euler_zyx_array as _euler_batch
+    from model_gen.rotations import mats_from_quats as _mats_from_quats
 
     kk = windows.start[:, None] + np.arange(windows.horizon + 1)[None, :]
     wz = np.abs(rec.gyro[kk, 2]).mean(axis=1)

@@ -16,7 +16,7 @@ import numpy as np
 
 from model_gen import names as N
 from model_gen.index import RobotIndex
-from model_gen.rotations import quat_from_mat, rot_from_euler_zyx
+from model_gen.rotations import mat_from_quat, quat_from_mat, rot_from_euler_zyx
 from robot_sysid.diagnosis.predict import CommandSensorPath
 from sysid.errors import BallbotError
 
@@ -333,8 +333,6 @@ def _tilt_spec(spec, v):
     q0 = np.array(s.quat, float)
     R0 = np.eye(3)
     if np.linalg.norm(q0) > 0:
-        from model_gen.rotations import mat_from_quat
-
         R0 = mat_from_quat(q0 / np.linalg.norm(q0))
     s.quat = list(quat_from_mat(R0 @ rot_from_euler_zyx(v["roll"], v["pitch"], 0.0)))
     return [

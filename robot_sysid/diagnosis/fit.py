@@ -18,7 +18,7 @@ from scipy.optimize import least_squares
 
 from robot_sysid.diagnosis.effects import RobotEffect, apply_effects
 from robot_sysid.diagnosis.predict import Prediction, RestModel, Windows, predict
-from robot_sysid.recording.files import RobotRecording
+from robot_sysid.recording import RobotRecording
 
 FIT_ITERATIONS = 8  # residual evaluations at most per fit (each iteration adds one Jacobian)
 FD_STEP = 0.02  # forward-difference step, in units of each parameter's typical size

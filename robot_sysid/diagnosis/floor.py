@@ -19,7 +19,7 @@ import mujoco.rollout
 import numpy as np
 
 from model_gen.names import FREE_ANG, FREE_QUAT, at
-from model_gen.rotations import quat_from_mat
+from model_gen.rotations import euler_zyx_from_quats, mat_from_quat, quat_from_mat, rot_from_euler_zyx
 from robot_sysid.diagnosis.predict import (
     CommandSensorPath,
     Prediction,
@@ -31,7 +31,7 @@ from robot_sysid.diagnosis.predict import (
     rollout_signals,
     rollout_states,
 )
-from robot_sysid.recording.files import RobotRecording
+from robot_sysid.recording import RobotRecording
 
 
 @dataclass(frozen=True)
@@ -62,9 +62,7 @@ def _d3_std(x: np.ndarray) -> np.ndarray:
 
 
 def estimate_sensor_noise(rec: RobotRecording) -> SensorNoise:
-    from robot_sysid.diagnosis.predict import _euler_batch, _mats_from_quats
-
-    eul = _euler_batch(_mats_from_quats(rec.quat))
+    eul = euler_zyx_from_quats(rec.quat)
     return SensorNoise(
         tilt=float(np.mean(_d3_std(eul[:, :2]))),
         gyro=_d3_std(rec.gyro),
@@ -103,8 +101,6 @@ def consistency_floor(
     S = rm.S_imu @ path.imu_rotation()
     n = len(w1.start)
     quat = np.empty((n, 4))
-    from model_gen.rotations import mat_from_quat, rot_from_euler_zyx
-
     for i in range(n):
         Rt = mat_from_quat(qpos[i, at(idx.torso_qadr, FREE_QUAT)])
         e = rng.normal(0.0, noise.tilt, size=3)

@@ -20,7 +20,7 @@ from model_gen.robot import build_robot_spec, read_provenance, set_provenance
 from robot_sysid.diagnosis.effects import EFFECT_BY_NAME, RobotDiagnosisError, write_effects
 from robot_sysid.diagnosis.fit import Scales, cost, signal_errors
 from robot_sysid.diagnosis.predict import CommandSensorPath, RestModel, Windows, predict
-from robot_sysid.recording.files import RobotRecording
+from robot_sysid.recording import RobotRecording
 
 
 def load_spec(model: str | Path | None = None, params=None) -> tuple[mujoco.MjSpec, dict[str, Any]]:

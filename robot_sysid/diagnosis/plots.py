@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from robot_sysid.diagnosis.fit import window_costs
-from robot_sysid.recording.files import RobotRecording
+from robot_sysid.recording import RobotRecording
 from sysid.output import pyplot
 
 

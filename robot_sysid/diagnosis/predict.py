@@ -27,9 +27,16 @@ import numpy as np
 from model_gen.index import RobotIndex
 from model_gen.names import FREE_ANG, FREE_QUAT, at
 from model_gen.robot import wheel_ball_normal_force
-from model_gen.rotations import mat_from_quat, rot_from_euler_zyx
+from model_gen.rotations import (
+    euler_zyx_array,
+    euler_zyx_from_quats,
+    mat_from_quat,
+    mats_from_quats,
+    rot_from_euler_zyx,
+    wrap_angle,
+)
 from model_gen.state import set_rigid_pose, upright_data
-from robot_sysid.recording.files import RobotRecording
+from robot_sysid.recording import RobotRecording
 
 SIGNALS = ("tilt", "yaw", "gyro", "wheel_rate", "position")
 SIGNAL_UNITS = {"tilt": "rad", "yaw": "rad", "gyro": "rad/s", "wheel_rate": "rad/s", "position": "m"}
@@ -274,41 +281,13 @@ class Prediction:
     measured: dict[str, np.ndarray]
 
 
-def _euler_batch(R: np.ndarray) -> np.ndarray:
-    """ZYX (roll, pitch, yaw) of rotation matrices (..., 3, 3)."""
-    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
-    pitch = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
-    return np.stack([roll, pitch, yaw], axis=-1)
-
-
-def _mats_from_quats(q: np.ndarray) -> np.ndarray:
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty((*q.shape[:-1], 3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - w * z)
-    R[..., 0, 2] = 2 * (x * z + w * y)
-    R[..., 1, 0] = 2 * (x * y + w * z)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - w * x)
-    R[..., 2, 0] = 2 * (x * z - w * y)
-    R[..., 2, 1] = 2 * (y * z + w * x)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
 def measured_signals(rec: RobotRecording, windows: Windows) -> dict[str, np.ndarray]:
     """The recorded signals on the windows' predicted samples, (nw, H, components) each."""
     kk = windows.start[:, None] + np.arange(1, windows.horizon + 1)[None, :]
-    eul = _euler_batch(_mats_from_quats(rec.quat))
+    eul = euler_zyx_from_quats(rec.quat)
     out = {
         "tilt": eul[kk][..., :2],
-        "yaw": _wrap(eul[kk][..., 2:] - eul[windows.start][:, None, 2:]),
+        "yaw": wrap_angle(eul[kk][..., 2:] - eul[windows.start][:, None, 2:]),
         "gyro": rec.gyro[kk],
         "wheel_rate": rec.qd[kk],
     }
@@ -348,7 +327,7 @@ def predict(
         st0 = init[b * nw : (b + 1) * nw]
         pred = _signals_from_states(rm, st0, st, rec, windows, path, h)
         res = {s: pred[s] - meas[s] for s in pred if s in meas}
-        res["yaw"] = _wrap(res["yaw"])
+        res["yaw"] = wrap_angle(res["yaw"])
         out.append(Prediction(residual=res, windows=windows, predicted=pred, measured=meas))
     return out
 
@@ -415,8 +394,8 @@ def _signals_from_states(
 
     S = rm.S_imu @ path.imu_rotation()
     quat = qpos[..., at(idx.torso_qadr, FREE_QUAT)]
-    Rt = _mats_from_quats(quat)
-    eul = _euler_batch(Rt @ S)
+    Rt = mats_from_quats(quat)
+    eul = euler_zyx_array(Rt @ S)
     eul_q = interp(eul[..., :2])
     yaw = np.unwrap(eul[..., 2], axis=1)
     yaw_q = interp(yaw[..., None]) - yaw[:, :1, None]

@@ -1,19 +1,20 @@
 """Whole-robot balancing recordings: one row per control step (orientation, gyro, wheel states and torques).
 
-``files`` is the in-memory type (:class:`RobotRecording`) and its CSV and MCAP formats; ``columns`` maps a
-foreign log's columns, units and frames onto it (:class:`ColumnMap`). Imported on first use: the readers load
-pandas and the MCAP reader.
+``recording`` is the in-memory type (:class:`RobotRecording`); ``checks`` turns a file's columns into a
+checked recording; ``csv_file`` and ``mcap_file`` are the two formats, ``load`` reads either by suffix;
+``columns`` maps a foreign log's columns, units and frames onto it (:class:`ColumnMap`). Imported on
+first use: the readers load pandas and the MCAP reader.
 """
 
 _EXPORTS = {
-    "RobotRecording": "robot_sysid.recording.files",
-    "RobotMcapRecorder": "robot_sysid.recording.files",
-    "load_robot_recording": "robot_sysid.recording.files",
-    "is_robot_recording": "robot_sysid.recording.files",
-    "read_robot_csv": "robot_sysid.recording.files",
-    "write_robot_csv": "robot_sysid.recording.files",
-    "read_robot_mcap": "robot_sysid.recording.files",
-    "write_robot_mcap": "robot_sysid.recording.files",
+    "RobotRecording": "robot_sysid.recording.recording",
+    "RobotMcapRecorder": "robot_sysid.recording.mcap_file",
+    "load_robot_recording": "robot_sysid.recording.load",
+    "is_robot_recording": "robot_sysid.recording.load",
+    "read_robot_csv": "robot_sysid.recording.csv_file",
+    "write_robot_csv": "robot_sysid.recording.csv_file",
+    "read_robot_mcap": "robot_sysid.recording.mcap_file",
+    "write_robot_mcap": "robot_sysid.recording.mcap_file",
     "ColumnMap": "robot_sysid.recording.columns",
 }
 

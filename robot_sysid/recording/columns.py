@@ -1,6 +1,6 @@
 """Column names of a robot recording and the column mapping file (``--columns MAP.json``).
 
-A robot recording (:mod:`robot_sysid.recording.files`) has one flat column per value: ``t``, per wheel k
+A robot recording (:mod:`robot_sysid.recording.recording`) has one flat column per value: ``t``, per wheel k
 ``tau_cmd_k``, ``q_k``, ``qd_k`` (optional ``tau_meas_k``), the orientation ``quat_w..quat_z`` and/or
 ``roll, pitch, yaw``, the IMU ``gyro_x..gyro_z`` (optional ``acc_x..acc_z``), optional ``x, y``,
 ``vx, vy``, ``cmd_vx, cmd_vy, cmd_wz`` and ``arm_<joint>``. CSV files use these names as their
@@ -14,7 +14,6 @@ recordings".
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Mapping
@@ -26,6 +25,7 @@ import numpy as np
 
 from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
+from sysid.recording.text_file import read_json
 
 WHEEL_GROUPS = ("tau_cmd", "q", "qd", "tau_meas")  # one column per wheel: <group>_<k>
 # fixed-size groups: RobotRecording attribute (MCAP message key) -> its columns
@@ -118,12 +118,7 @@ class ColumnMap:
         path = Path(path)
         if not path.is_file():
             raise RecordingError(f"{path}: no such columns map file")
-        try:
-            data = json.loads(path.read_bytes().decode("utf-8-sig"))
-        except UnicodeDecodeError:
-            raise RecordingError(f"{path}: columns map is not UTF-8 text") from None
-        except json.JSONDecodeError as exc:
-            raise RecordingError(f"{path}: columns map is not JSON ({exc.msg} at line {exc.lineno})") from None
+        data = read_json(path, "columns map is not UTF-8 text", "columns map is not JSON ({msg} at line {lineno})")
         return cls.from_dict(data, source=str(path), sha256=sha256_file(path))
 
     @classmethod

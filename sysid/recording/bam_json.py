@@ -29,6 +29,7 @@ from sysid.provenance import sha256_file
 from sysid.recording.base import Recording
 from sysid.recording.encoder import derive_velocity, velocity_window
 from sysid.recording.servo import rig_from_meta, servo_columns, servo_input
+from sysid.recording.text_file import read_json
 from tribology.servo import servo_family
 
 REQUIRED_META = ("mass", "length", "kp", "motor", "entries")
@@ -65,12 +66,7 @@ def read_bam_json(path: str | Path) -> list[Recording]:
     where = str(path)
     if path.is_dir():
         raise RecordingError(f"{where}: is a directory, expected a JSON servo log")
-    try:
-        data = json.loads(path.read_bytes().decode("utf-8-sig"))
-    except UnicodeDecodeError:
-        raise RecordingError(f"{where}: not a UTF-8 JSON file") from None
-    except json.JSONDecodeError as exc:
-        raise RecordingError(f"{where}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
+    data = read_json(path, "not a UTF-8 JSON file", "not valid JSON ({msg} at line {lineno} column {colno})")
     if not isinstance(data, dict):
         raise RecordingError(f"{where}: expected a JSON object with the servo log's metadata and entries")
     missing = [k for k in REQUIRED_META if k not in data]

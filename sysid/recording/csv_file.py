@@ -24,10 +24,12 @@ from sysid.provenance import sha256_file
 from sysid.recording.base import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, Recording
 from sysid.recording.encoder import counts_to_state
 from sysid.recording.servo import servo_columns
+from sysid.recording.text_file import read_text
 from sysid.recording.voltage import command_column, input_kind, to_volts
 
 
-def _parse_meta(lines: list[str]) -> dict[str, Any]:
+def parse_header_meta(lines: list[str]) -> dict[str, Any]:
+    """Metadata of a CSV file's ``# key: value`` lines; a value that parses as JSON is stored as such."""
     meta: dict[str, Any] = {}
     for line in lines:
         body = line.lstrip("#").strip()
@@ -60,15 +62,7 @@ def _source_columns(columns: list[str], meta: dict[str, Any], where: str) -> tup
 def read_csv(path: str | Path) -> list[Recording]:
     """Load one CSV file; one recording per motor (split on the ``motor`` column)."""
     path = Path(path)
-    if not path.exists():
-        raise RecordingError(f"{path}: no such file")
-    if path.is_dir():
-        raise RecordingError(f"{path}: is a directory, expected a CSV file")
-    try:
-        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark is not part of the first line
-    except UnicodeDecodeError:
-        raise RecordingError(f"{path}: not a UTF-8 text CSV file") from None
-    lines = text.splitlines()
+    lines = read_text(path, "CSV").splitlines()
     header = [ln for ln in lines if ln.startswith("#")]
     body_lines = [i + 1 for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]
     body = "\n".join(lines[i - 1] for i in body_lines)
@@ -91,7 +85,7 @@ def read_csv(path: str | Path) -> list[Recording]:
         else:
             df = df.reset_index(drop=True)  # a leading row counter or time stamp: pandas made it the index
     df.columns = [str(c).strip() for c in df.columns]
-    meta = _parse_meta(header)
+    meta = parse_header_meta(header)
     source, counts = _source_columns(list(df.columns), meta, str(path))
     needed = [source[c] for c in REQUIRED_COLUMNS if source[c] is not None]
     servo = input_kind(meta, str(path)) == "servo"  # goal_position, torque_enable (supply_v) instead of tau_cmd

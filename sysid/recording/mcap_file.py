@@ -14,25 +14,24 @@ Layout (documented in ``docs/recording-format.md``):
   ``ballbot.run_end`` (written on a clean close).
 
 Messages are JSON. ``log_time`` = ``start_unix_ns`` + ``t_host`` in ns. The
-writer streams: chunks of at most ``chunk_size`` bytes, and at least every
-``flush_interval`` seconds the open chunk is closed and the file flushed, so a
-process killed with SIGKILL leaves a file readable up to its last flushed chunk.
+writer streams (:class:`sysid.recording.mcap_io.JsonMcapWriter`): chunks of at most
+``chunk_size`` bytes, and at least every ``flush_interval`` seconds the open chunk is
+closed and the file flushed, so a process killed with SIGKILL leaves a file readable up
+to its last flushed chunk.
 """
 
 from __future__ import annotations
 
-import json
-import struct
-import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 
 from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.base import Recording
+from sysid.recording.mcap_io import JsonMcapWriter, read_mcap_raw
 from sysid.recording.servo import servo_columns
 from sysid.recording.voltage import input_kind
 
@@ -131,10 +130,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 
 RECORDING_METADATA = "ballbot.recording"
 END_METADATA = "ballbot.run_end"
-_DUMPS = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 
 
-class McapRecorder:
+class McapRecorder(JsonMcapWriter):
     """Streaming MCAP writer for one experiment (see the module docstring for the layout).
 
     ``metadata`` values are stored as JSON strings under the ``ballbot.recording``
@@ -153,50 +151,28 @@ class McapRecorder:
         start_unix_ns: int | None = None,
         servo: bool = False,
     ):
-        from mcap.writer import CompressionType, IndexType, Writer
-
-        self.path = Path(path)
-        self.start_unix_ns = int(time.time_ns() if start_unix_ns is None else start_unix_ns)
-        self.flush_interval = float(flush_interval)
+        super().__init__(path, chunk_size, flush_interval, start_unix_ns)
         self.raw_frames = raw_frames
-        self._file: BinaryIO = open(self.path, "wb")
-        # Chunk and metadata indexes only: per-message indexes would grow the summary the writer
-        # keeps in memory until close (about twice as fast); readers seek by chunk.
-        self._w = Writer(
-            self._file,
-            chunk_size=chunk_size,
-            compression=CompressionType.ZSTD,
-            index_types=IndexType.CHUNK | IndexType.METADATA | IndexType.ATTACHMENT,
-        )
-        self._w.start(profile="", library="ballbot-sysid")
-        meta = {"start_unix_ns": self.start_unix_ns, **metadata}
-        self._w.add_metadata(RECORDING_METADATA, {k: json.dumps(v) for k, v in meta.items()})
+        self.add_metadata(RECORDING_METADATA, {"start_unix_ns": self.start_unix_ns, **metadata})
         used = [name for name in SCHEMAS if servo or name != "ballbot.ServoCommand"]  # other files keep their schemas
-        sid = {name: self._w.register_schema(name, "jsonschema", json.dumps(SCHEMAS[name]).encode()) for name in used}
+        sid = {name: self.json_schema(name, SCHEMAS[name]) for name in used}
         self._cmd: dict[int, int] = {}
         self._state: dict[int, int] = {}
         for m in motors:
-            self._cmd[m] = self._w.register_channel(
-                f"/motor/{m}/command", "json", sid["ballbot.MotorCommand"], {"motor": str(m)}
-            )
-            self._state[m] = self._w.register_channel(
-                f"/motor/{m}/state", "json", sid["ballbot.MotorState"], {"motor": str(m)}
-            )
+            self._cmd[m] = self.json_channel(f"/motor/{m}/command", sid["ballbot.MotorCommand"], {"motor": str(m)})
+            self._state[m] = self.json_channel(f"/motor/{m}/state", sid["ballbot.MotorState"], {"motor": str(m)})
         self._servo = {  # servo recordings only
-            m: self._w.register_channel(f"/motor/{m}/servo", "json", sid["ballbot.ServoCommand"], {"motor": str(m)})
+            m: self.json_channel(f"/motor/{m}/servo", sid["ballbot.ServoCommand"], {"motor": str(m)})
             for m in (motors if servo else [])
         }
-        self._raw = self._w.register_channel("/can/raw", "json", sid["ballbot.CanFrame"])
-        self._events = self._w.register_channel("/events", "json", sid["ballbot.Event"])
-        self._last_flush = time.perf_counter()
-        self._closed = False
+        self._raw = self.json_channel("/can/raw", sid["ballbot.CanFrame"])
+        self._events = self.json_channel("/events", sid["ballbot.Event"])
         self.messages = 0
 
     def _add(self, channel: int, t_host: float, payload: dict) -> None:
-        if self._closed:
+        if self.closed:
             return
-        ns = self.start_unix_ns + int(t_host * 1e9)
-        self._w.add_message(channel, ns, _DUMPS(payload).encode(), ns)
+        self.write(channel, self.start_unix_ns + int(t_host * 1e9), payload)
         self.messages += 1
 
     def command(
@@ -297,115 +273,12 @@ class McapRecorder:
     def event(self, t_host: float, kind: str, message: str, motor: int | None = None) -> None:
         self._add(self._events, t_host, {"t_host": t_host, "kind": kind, "motor": motor, "message": message})
 
-    def maybe_flush(self, now: float | None = None) -> None:
-        """Close the open chunk and flush the file if ``flush_interval`` has passed."""
-        now = time.perf_counter() if now is None else now
-        if not self._closed and now - self._last_flush >= self.flush_interval:
-            self.flush(now)
-
-    def flush(self, now: float | None = None) -> None:
-        if self._closed:
-            return
-        self._w.flush()
-        self._last_flush = time.perf_counter() if now is None else now
-
     def close(self, end: Mapping[str, Any] | None = None) -> None:
-        """Write the ``ballbot.run_end`` metadata and the summary; close the file."""
-        if self._closed:
-            return
-        try:
-            self._w.flush()
-            if end is not None:
-                self._w.add_metadata(END_METADATA, {k: json.dumps(v) for k, v in end.items()})
-            self._w.finish()
-        finally:
-            self._closed = True
-            self._file.close()
-
-    @property
-    def closed(self) -> bool:
-        return self._closed
+        """Write the ``ballbot.run_end`` metadata (unless ``end`` is None) and the summary; close the file."""
+        self.finish(END_METADATA, end)
 
 
 # -- reading ------------------------------------------------------------------------------
-def _json_meta(data: Mapping[str, str]) -> dict[str, Any]:
-    out = {}
-    for k, v in data.items():
-        try:
-            out[k] = json.loads(v)
-        except (TypeError, ValueError):
-            out[k] = v
-    return out
-
-
-def read_mcap_raw(path: str | Path) -> dict[str, Any]:
-    """Low-level read: channels, decoded JSON messages per topic, metadata, truncation flag.
-
-    Reads record by record (no summary needed), so a file cut off mid-write is
-    read up to its last complete chunk. Raises :class:`RecordingError` for a
-    missing file, a non-MCAP file, a CRC mismatch or a file with no data.
-    """
-    from mcap.exceptions import EndOfFile, InvalidMagic
-    from mcap.records import Channel, Footer, Message, Metadata, Schema
-    from mcap.stream_reader import CRCValidationError, StreamReader
-
-    path = Path(path)
-    if not path.exists():
-        raise RecordingError(f"{path}: no such file")
-    if path.is_dir():
-        raise RecordingError(f"{path}: is a directory, expected an MCAP file")
-    if path.stat().st_size < 8:
-        raise RecordingError(f"{path}: empty or truncated MCAP (under 8 bytes)")
-    channels: dict[int, Channel] = {}
-    schemas: dict[int, Schema] = {}
-    messages: dict[str, list[dict]] = {}
-    metadata: dict[str, dict[str, Any]] = {}
-    footer = False
-    truncated_reason = ""
-    with open(path, "rb") as f:
-        reader = StreamReader(f, validate_crcs=True)
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = rec
-                elif isinstance(rec, Message):
-                    ch = channels.get(rec.channel_id)
-                    if ch is None:
-                        raise RecordingError(f"{path}: corrupt MCAP (message on unknown channel {rec.channel_id})")
-                    try:
-                        messages.setdefault(ch.topic, []).append(json.loads(rec.data))
-                    except ValueError:
-                        raise RecordingError(f"{path}: corrupt MCAP (message on {ch.topic} is not JSON)") from None
-                elif isinstance(rec, Metadata):
-                    metadata[rec.name] = _json_meta(rec.metadata)
-                elif isinstance(rec, Footer):
-                    footer = True
-        except InvalidMagic:
-            raise RecordingError(f"{path}: not an MCAP file (bad magic bytes)") from None
-        except CRCValidationError as exc:
-            raise RecordingError(f"{path}: corrupt MCAP ({exc})") from None
-        except RecordingError:
-            raise
-        except (EndOfFile, struct.error, EOFError):
-            # A record cut off mid-write (SIGKILL, full disk, copy cut short): keep what came before.
-            truncated_reason = f"last record cut off at byte {path.stat().st_size}"
-        except Exception as exc:  # decompression errors, absurd record lengths, bad JSON: damaged, not cut off
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-            raise RecordingError(f"{path}: corrupt MCAP ({type(exc).__name__}: {first[:120]})") from None
-    if not footer and not truncated_reason:
-        truncated_reason = "no footer (file cut off after a complete record)"
-    return {
-        "channels": channels,
-        "schemas": schemas,
-        "messages": messages,
-        "metadata": metadata,
-        "truncated": bool(truncated_reason),
-        "truncated_reason": truncated_reason,
-    }
-
-
 def _is_json_type(value, name: str) -> bool:
     """``value`` is of JSON-schema type ``name`` (booleans are not numbers; non-finite numbers are left to the
     units sanity layer, which names the sample)."""

@@ -131,16 +131,26 @@ def check_samples(
     return warnings
 
 
-def _check_time(t: np.ndarray, where: str, sample: Callable[[int], str]) -> list[str]:
+def check_time_order(t: np.ndarray, where: str, sample: Callable[[int], str], precision: str = ".6g") -> np.ndarray:
+    """The intervals ``np.diff(t)`` [s] of strictly increasing times ``t`` [s]; a time that goes backwards or
+    repeats is a RecordingError naming its sample (``sample(k)``; times formatted with ``precision``)."""
     dt = np.diff(t)
     back = np.flatnonzero(dt < 0)
     if back.size:
         i = int(back[0]) + 1
-        raise RecordingError(f"{where}: time goes backwards at {sample(i)} (t={t[i]:.6g} s after {t[i - 1]:.6g} s)")
+        raise RecordingError(
+            f"{where}: time goes backwards at {sample(i)} (t={t[i]:{precision}} s after {t[i - 1]:{precision}} s)"
+        )
     dup = np.flatnonzero(dt == 0)
     if dup.size:
         i = int(dup[0]) + 1
-        raise RecordingError(f"{where}: duplicate time at {sample(i)} (t={t[i]:.6g} s)")
+        raise RecordingError(f"{where}: duplicate time at {sample(i)} (t={t[i]:{precision}} s)")
+    return dt
+
+
+def _check_time(t: np.ndarray, where: str, sample: Callable[[int], str]) -> list[str]:
+    """The motor recording's time base: seconds at 10 Hz..10 kHz without holes; warnings for gaps and jitter."""
+    dt = check_time_order(t, where, sample)
     period = float(np.median(dt))
     if period > 0.1:
         raise RecordingError(

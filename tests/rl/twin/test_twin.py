@@ -33,7 +33,7 @@ from rl.twin import (
     twin_model,
     wheel_ball_pairs,
 )
-from robot_sysid.recording.files import read_robot_mcap
+from robot_sysid.recording import read_robot_mcap
 from sysid.can.protocol import ANGLE_RANGE, scale_for
 
 U16 = 65535

@@ -17,7 +17,7 @@ from ballbot.cli import main
 from model_gen.robot import build_robot_spec
 from rl.twin import BalanceScript, nominal_setup, parse_effects, run_twin
 from robot_sysid.diagnosis import RobotDiagnosisOptions, diagnose_robot
-from robot_sysid.recording.files import write_robot_mcap
+from robot_sysid.recording import write_robot_mcap
 
 DURATION = 30.0
 STRIDE = 0.3  # s between restarts (100 restarts; the default 0.2 gives 150): the suite's time

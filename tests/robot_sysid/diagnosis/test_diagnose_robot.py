@@ -38,7 +38,7 @@ def test_untestable_effects_are_listed_with_the_excitation_they_need(reports, un
     [({"fields": {"gyro_x": {"column": "no_such_column"}}}, "no_such_column"), ({"fields": {"q_0": 3}}, "q_0")],
 )
 def test_ballbot_diagnose_bad_robot_input_is_one_line_exit_2(recordings, tmp_path, capsys, mapping, needle):
-    from robot_sysid.recording.files import write_robot_csv
+    from robot_sysid.recording import write_robot_csv
 
     rec_path = tmp_path / "robot.csv"
     write_robot_csv(recordings["nominal"].slice(0, 400), rec_path)
@@ -62,7 +62,7 @@ def test_ballbot_diagnose_bad_robot_input_is_one_line_exit_2(recordings, tmp_pat
     ],
 )
 def test_ballbot_diagnose_bad_robot_options_are_one_line_exit_2(recordings, tmp_path, capsys, extra, needle):
-    from robot_sysid.recording.files import write_robot_csv
+    from robot_sysid.recording import write_robot_csv
 
     rec_path = tmp_path / "robot.csv"
     write_robot_csv(recordings["nominal"].slice(0, 400), rec_path)

@@ -19,25 +19,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from model_gen.rotations import euler_zyx_from_quats, quats_from_euler_zyx
 from robot_sysid.recording.columns import ColumnMap
-from robot_sysid.recording.files import (
-    ROBOT_SCHEMA,
-    RobotMcapRecorder,
-    RobotRecording,
-    columns_of,
-    is_robot_recording,
-    load_robot_recording,
-    quat_to_rpy,
-    read_robot_csv,
-    read_robot_mcap,
-    rpy_to_quat,
-    write_robot_csv,
-    write_robot_mcap,
-)
+from robot_sysid.recording.csv_file import read_robot_csv, write_robot_csv
+from robot_sysid.recording.load import is_robot_recording, load_robot_recording
+from robot_sysid.recording.mcap_file import ROBOT_SCHEMA, RobotMcapRecorder, read_robot_mcap, write_robot_mcap
+from robot_sysid.recording.recording import RobotRecording, columns_of
 from sysid.errors import BallbotError, RecordingError
 from sysid.recording.base import Recording
 from sysid.recording.csv_file import write_csv
-from sysid.recording.mcap_file import McapRecorder, read_mcap_raw
+from sysid.recording.mcap_file import McapRecorder
+from sysid.recording.mcap_io import read_mcap_raw
 
 DEG = 0.017453292519943295
 COUNT = 0.0015339807878856412  # rad per count, 4096 counts/rev
@@ -85,7 +77,7 @@ def _motion(seed: int, n: int, rate: float = 200.0, jitter: float = 0.0, wheels:
 
 def make_robot(seed=0, n=600, wheels=3, jitter=0.0, optional=True, rate=200.0) -> RobotRecording:
     rng, t, rpy, gyro, q, qd = _motion(seed, n, rate, jitter, wheels)
-    quat = rpy_to_quat(rpy)
+    quat = quats_from_euler_zyx(rpy)
     extra = {}
     if optional:
         r = rpy
@@ -161,7 +153,7 @@ def test_properties_rpy_and_slice():
     assert set(tm) == {"median_dt", "dt_std", "jitter", "jittered", "max_gap"} and not tm["jittered"]
     _, _, rpy, *_ = _motion(4, 400)
     np.testing.assert_allclose(_wrap(rec.rpy() - rpy), 0.0, atol=1e-12)
-    _same_rotation(rpy_to_quat(quat_to_rpy(rec.quat)), rec.quat)
+    _same_rotation(quats_from_euler_zyx(euler_zyx_from_quats(rec.quat)), rec.quat)
     part = rec.slice(100, 250)
     assert part.n == 150 and part.arms["neck"].shape == (150,) and part.meta == rec.meta
     np.testing.assert_array_equal(part.q, rec.q[100:250])
@@ -342,7 +334,7 @@ def test_column_mapped_foreign_log_reads_to_the_native_arrays(tmp_path):
             q=np.stack([si(fields[f"q_{k}"]["column"], f"q_{k}") for k in range(3)], 1),
             qd=np.stack([si(fields[f"qd_{k}"]["column"], f"qd_{k}") for k in range(3)], 1),
             gyro=np.stack([si(f"gyro_{a}_dps", f"gyro_{a}") for a in "xyz"], 1),
-            quat=rpy_to_quat(rpy_si),
+            quat=quats_from_euler_zyx(rpy_si),
             acc=np.stack([si(f"acc_{a}_g", f"acc_{a}") for a in "xyz"], 1),
             xy=np.stack([si("pos_x_mm", "x"), si("pos_y_mm", "y")], 1),
         )
@@ -665,13 +657,14 @@ def test_unclosed_and_cut_mcap_is_read_with_a_warning(tmp_path):
 KILLED_WRITER = """
 import sys, time
 import numpy as np
-from robot_sysid.recording.files import RobotMcapRecorder, rpy_to_quat
+from model_gen.rotations import quats_from_euler_zyx
+from robot_sysid.recording.mcap_file import RobotMcapRecorder
 w = RobotMcapRecorder(sys.argv[1], {"robot": "subprocess"}, flush_interval=0.02)
 k = 0
 while True:
     t = k * 0.005
-    rpy = [0.05 * np.sin(t), 0.04 * np.cos(1.3 * t), 0.3 * t]
-    w.step(t, [0.1, 0.2, 0.3], [t, 2 * t, 3 * t], [1.0, 2.0, 3.0], [0.05 * np.cos(t), 0.0, 0.3], quat=rpy_to_quat(rpy))
+    quat = quats_from_euler_zyx([0.05 * np.sin(t), 0.04 * np.cos(1.3 * t), 0.3 * t])
+    w.step(t, [0.1, 0.2, 0.3], [t, 2 * t, 3 * t], [1.0, 2.0, 3.0], [0.05 * np.cos(t), 0.0, 0.3], quat=quat)
     k += 1
     if k % 50 == 0:
         print(k, flush=True)

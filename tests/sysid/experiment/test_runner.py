@@ -29,7 +29,8 @@ from sysid.experiment.runner import (
 )
 from sysid.fit.problem import fit_recordings
 from sysid.recording.load import load_recordings
-from sysid.recording.mcap_file import read_mcap, read_mcap_raw
+from sysid.recording.mcap_file import read_mcap
+from sysid.recording.mcap_io import read_mcap_raw
 
 SHORT = RampExperiment(rate=0.4, peak=0.2, rest=0.3, lead=0.2)  # ~2.5 s, breaks away both ways
 RATE = 500.0

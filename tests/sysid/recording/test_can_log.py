@@ -10,7 +10,8 @@ from sysid.errors import RecordingError
 from sysid.experiment.profiles import RampExperiment
 from sysid.experiment.runner import run_emulated
 from sysid.recording.load import load_recordings
-from sysid.recording.mcap_file import read_mcap, read_mcap_raw
+from sysid.recording.mcap_file import read_mcap
+from sysid.recording.mcap_io import read_mcap_raw
 
 
 @pytest.fixture(scope="module")

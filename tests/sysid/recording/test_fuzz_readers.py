@@ -29,7 +29,7 @@ from sysid.experiment.synthetic import synthetic_recording
 from sysid.fit.report import read_report
 from sysid.recording.csv_file import write_csv
 from sysid.recording.load import load_recordings
-from sysid.recording.mcap_file import read_mcap_raw
+from sysid.recording.mcap_io import read_mcap_raw
 
 EXAMPLES = int(os.environ.get("BALLBOT_FUZZ_EXAMPLES", "200"))
 FUZZ = settings(

@@ -13,7 +13,8 @@ from ballbot.cli import main
 from sysid.can import protocol as P
 from sysid.errors import RecordingError
 from sysid.recording.load import load_recordings
-from sysid.recording.mcap_file import McapRecorder, read_mcap, read_mcap_raw
+from sysid.recording.mcap_file import McapRecorder, read_mcap
+from sysid.recording.mcap_io import read_mcap_raw
 
 RS05 = P.SCALES["rs05"]
 

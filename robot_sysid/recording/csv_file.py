@@ -1,0 +1,99 @@
+"""Robot recordings as CSV: ``# key: value`` metadata lines, a header of column names, one row per control step.
+
+Column names: :mod:`robot_sysid.recording.columns`; a foreign log is read through a column map.
+Format: docs/recording-format.md, "Robot recordings". SI units, radians.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import re
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from robot_sysid.recording.checks import Table, build_recording
+from robot_sysid.recording.columns import ColumnMap, as_column_map
+from robot_sysid.recording.recording import RobotRecording, columns_of, writable_meta
+from sysid.errors import RecordingError
+from sysid.provenance import sha256_file
+from sysid.recording.csv_file import parse_header_meta
+from sysid.recording.text_file import read_text
+
+__all__ = ["read_robot_csv", "write_robot_csv"]
+
+
+def read_robot_csv(path: str | Path, columns: str | Path | ColumnMap | Mapping | None = None) -> RobotRecording:
+    """A robot recording from CSV (a native file, or a foreign log through the column map ``columns``)."""
+    path = Path(path)
+    cmap = as_column_map(columns)
+    lines = read_text(path, "CSV").splitlines()
+    header_meta = parse_header_meta([ln for ln in lines if ln.startswith("#")])
+    body_lines = [i + 1 for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]
+    if not body_lines:
+        raise RecordingError(f"{path}: empty file (no header, no samples)")
+    try:
+        names = [c.strip() for c in next(csv.reader([lines[body_lines[0] - 1]]))]
+    except csv.Error as exc:
+        raise RecordingError(f"{path}: cannot parse the CSV header ({exc})") from None
+    repeated = sorted({c for c in names if c and names.count(c) > 1})
+    if repeated:
+        raise RecordingError(f"{path}: column(s) {', '.join(repeated)} appear more than once in the header")
+    if len(body_lines) == 1:
+        raise RecordingError(f"{path}: header only, no samples")
+    body = "\n".join(lines[i - 1] for i in body_lines)
+    try:
+        df = pd.read_csv(io.StringIO(body), skipinitialspace=True, index_col=False, dtype=str, keep_default_na=False)
+    except (pd.errors.ParserError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+        def file_line(m: re.Match) -> str:  # pandas counts the lines it was given: name the file's line
+            k = int(m.group(1))
+            return f"file line {body_lines[k - 1]}" if 0 < k <= len(body_lines) else m.group(0)
+
+        detail = re.sub(r"line (\d+)", file_line, first)
+        raise RecordingError(f"{path}: cannot parse CSV ({detail})") from None
+    df.columns = [str(c).strip() for c in df.columns]
+    file_lines = np.asarray(body_lines[1:], dtype=int)
+    if len(df) != file_lines.size:
+        raise RecordingError(
+            f"{path}: {file_lines.size} data lines but {len(df)} rows parsed (a quoted field spanning lines?)"
+        )
+
+    def sample(k: int) -> str:
+        return f"sample {k} (file line {int(file_lines[k])})"
+
+    def get(column: str, label: str) -> np.ndarray:
+        cells = np.char.strip(df[column].to_numpy(dtype=str))
+        try:  # numpy parses like float(): exact, and nan/inf are numbers (the finite check names them)
+            return np.where(cells == "", "nan", cells).astype(float)
+        except ValueError:
+            for k, cell in enumerate(cells):
+                try:
+                    float(cell or "nan")
+                except ValueError:
+                    raise RecordingError(f"{path}: {label} at {sample(k)} is not a number ({str(cell)!r})") from None
+            raise  # pragma: no cover - numpy and float() agree
+
+    table = Table(str(path), [c for c in df.columns if c], len(df), get, sample)
+    meta = {**header_meta, **cmap.meta}
+    return build_recording(table, cmap, meta, str(path), sha256_file(path), [])
+
+
+def write_robot_csv(rec: RobotRecording, path: str | Path) -> Path:
+    """Write ``rec`` as a native robot CSV (``# key: value`` metadata, then the columns; floats exact)."""
+    path = Path(path)
+    cols = columns_of(rec)
+    names = list(cols)
+    data = np.stack([cols[c] for c in names], axis=1).tolist()
+    with open(path, "w", newline="") as f:
+        for key, value in writable_meta(rec.meta).items():
+            f.write(f"# {key}: {json.dumps(value, sort_keys=True)}\n")
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(names)
+        f.writelines(",".join(map(repr, row)) + "\n" for row in data)
+    return path
