@@ -396,7 +396,7 @@ def _run_balance(args: argparse.Namespace) -> int:
     import numpy as np
 
     from model_gen.params import RobotParams
-    from rl.twin import BalanceScript, TwinFallError, check_run_args, parse_effects, run_twin
+    from rl.twin import BalanceScript, TwinFallError, TwinRunOptions, check_run_args, parse_effects, run_twin
     from sysid.signals import StopSignals
 
     if args.interface != "virtual":
@@ -451,9 +451,7 @@ def _run_balance(args: argparse.Namespace) -> int:
                 params,
                 effects,
                 script,
-                rate_hz=rate,
-                jitter=jitter,
-                seed=seed,
+                TwinRunOptions(rate_hz=rate, jitter=jitter, seed=seed),
                 out=out,
                 extra_meta=extra,
                 stop=lambda: signals.signum is not None,

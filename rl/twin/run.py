@@ -188,19 +188,52 @@ class _Noise:
         return {k: math.sqrt(self.sq[k] / self.n[k]) for k in sorted(self.n) if self.n[k]}
 
 
+def check_run_args(rate_hz: float, jitter: float = 0.0, timestep: float = TWIN_TIMESTEP) -> None:
+    """TwinError (one line) for a control rate, period jitter [s] or physics step [s] the twin cannot run."""
+    for name, v in (("rate_hz", rate_hz), ("jitter", jitter), ("timestep", timestep)):
+        if not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise TwinError(f"{name}={v!r} must be a finite number")
+    if not 1e-4 <= timestep <= 0.005:
+        raise TwinError(f"timestep {timestep:g} s outside 0.0001..0.005 s")
+    if not 10.0 <= rate_hz <= 1000.0:
+        raise TwinError(f"control rate {rate_hz:g} Hz outside 10..1000 Hz")
+    if 1.0 / rate_hz < timestep * (1 - 1e-9):
+        raise TwinError(f"control period {1e3 / rate_hz:g} ms is shorter than the physics step {timestep * 1e3:g} ms")
+    if not 0.0 <= jitter <= 0.3 / rate_hz:
+        raise TwinError(f"jitter {jitter:g} s outside 0..{0.3 / rate_hz:g} s (30 % of the control period)")
+
+
+@dataclass(frozen=True)
+class TwinRunOptions:
+    """How the twin is run and sampled (SI units); checked on construction (TwinError).
+
+    rate_hz: control rate [Hz]; jitter: standard deviation of the control period [s]; timestep: the
+    twin's physics step [s]; seed: of the sensor noise, the period jitter and the default script;
+    noise: the sensors' noise; localisation: record the ball centre (``xy``, ``vxy``); accelerometer:
+    record ``acc``; motor_model: the RobStride model whose u16 fields the wheel signals pass through.
+    """
+
+    rate_hz: float = 100.0
+    jitter: float = 0.0
+    timestep: float = TWIN_TIMESTEP
+    seed: int = 0
+    noise: SensorNoise = SensorNoise()
+    localisation: bool = True
+    accelerometer: bool = True
+    motor_model: str = "rs05"
+
+    def __post_init__(self) -> None:
+        check_run_args(self.rate_hz, self.jitter, self.timestep)
+        if not isinstance(self.noise, SensorNoise):
+            raise TwinError(f"noise must be a SensorNoise (got {type(self.noise).__name__})")
+
+
 def run_twin(
     params: RobotParams | None = None,
     effects: ConcealedEffects | None = None,
     script: BalanceScript | None = None,
-    rate_hz: float = 100.0,
-    jitter: float = 0.0,
-    timestep: float = TWIN_TIMESTEP,
-    seed: int = 0,
-    noise: SensorNoise = SensorNoise(),
-    localisation: bool = True,
+    options: TwinRunOptions = TwinRunOptions(),
     *,
-    accelerometer: bool = True,
-    motor_model: str = "rs05",
     out: str | Path | None = None,
     extra_meta: dict[str, Any] | None = None,
     probe: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None,
@@ -210,10 +243,12 @@ def run_twin(
 ):
     """Balance the concealed twin through ``script`` with the nominal LQR and record it (see the module docstring).
 
-    Returns a ``robot_sysid.recording.files.RobotRecording``; ``meta`` holds the run's set-up (``truth``, ``control``,
+    Returns a ``robot_sysid.recording.RobotRecording``; ``meta`` holds the run's set-up (``truth``, ``control``,
     ``sensors``, ``script``, ...) and ``run_end`` what was measured (realised noise, control periods, wall time).
-    ``out``: an MCAP file written step by step through ``RobotMcapRecorder`` (flushed as it goes, so a killed
-    run keeps its data; closed with the same ``run_end``). ``probe(m, d)`` is called after every physics step
+    ``options``: rate, jitter, physics step, seed, sensors (:class:`TwinRunOptions`); the script defaults to
+    ``BalanceScript(seed=options.seed)``. ``out``: an MCAP file written step by step through
+    ``RobotMcapRecorder`` (flushed as it goes, so a killed run keeps its data; closed with the same ``run_end``).
+    ``extra_meta`` is added to the recording's metadata. ``probe(m, d)`` is called after every physics step
     (tests: applied torques, the true orientation). ``setup``: a ``nominal_setup`` to reuse. ``stop()``
     returning True ends the run early (a signal; status ``interrupted``). ``progress(t, duration)`` is called
     once per simulated second. Raises TwinFallError when the robot falls (|roll| or |pitch| > 20 deg; the
@@ -221,210 +256,288 @@ def run_twin(
     """
     from robot_sysid.recording import RobotMcapRecorder, RobotRecording
 
+    if not isinstance(options, TwinRunOptions):
+        raise TwinError(f"options must be a TwinRunOptions (got {type(options).__name__})")
     params = params or RobotParams()
     effects = effects or ConcealedEffects()
-    script = script or BalanceScript(seed=seed)
-    check_run_args(rate_hz, jitter, timestep)
-    if not isinstance(noise, SensorNoise):
-        raise TwinError(f"noise must be a SensorNoise (got {type(noise).__name__})")
+    script = script or BalanceScript(seed=options.seed)
     wall0 = time.perf_counter()
-    setup = setup or nominal_setup(params, rate_hz)
-    if abs(setup.control_dt - 1.0 / rate_hz) > 1e-9:
-        raise TwinError(f"setup was made for {1 / setup.control_dt:g} Hz, the run asks for {rate_hz:g} Hz")
-    quant = Quantiser.for_model(motor_model)
+    setup = setup or nominal_setup(params, options.rate_hz)
+    if abs(setup.control_dt - 1.0 / options.rate_hz) > 1e-9:
+        raise TwinError(f"setup was made for {1 / setup.control_dt:g} Hz, the run asks for {options.rate_hz:g} Hz")
+    loop = _TwinLoop(params, effects, script, options, setup)
+    meta = {**_run_meta(loop), **(extra_meta or {})}
+    recorder = RobotMcapRecorder(out, meta) if out is not None else None
+    try:
+        loop.run(recorder, probe, stop, progress)
+    except BaseException as exc:
+        if recorder is not None:
+            status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
+            recorder.close({"status": status, "message": f"{type(exc).__name__}: {exc}"[:500]})
+        raise
+    run_end = loop.run_end(wall0)
+    if recorder is not None:
+        recorder.close(run_end)
+    rec = RobotRecording(
+        **loop.columns(),
+        meta={**meta, "run_end": run_end, **({"fallen": loop.fallen} if loop.fallen is not None else {})},
+        source=str(out) if out is not None else "<rl.twin>",
+    )
+    if loop.fallen is not None:
+        raise TwinFallError(run_end["message"], rec)
+    return rec
 
-    mt = twin_model(params, effects, timestep)
-    idx = RobotIndex.from_model(mt).require_free_ball()
-    tilt0 = (float(setup.design.z_eq[2]), float(setup.design.z_eq[3]))
-    d = upright_data(mt, idx, tilt=tilt0)
-    ss = np.random.SeedSequence([int(seed), 0x7719])
-    noise_rng, jitter_rng = (np.random.default_rng(s) for s in ss.spawn(2))
-    draw = _Noise(noise_rng)
 
-    ramp = {} if script.yaw_accel is None else {"yaw_accel_max": float(script.yaw_accel)}
-    controller = LQRController.from_design(setup.design, **ramp)
-    calib = setup.calib
-    controller.reset(_trial_spec(seed, tilt0, noise, script, rate_hz), calib)
-    lo, hi = calib.wheel_ctrlrange[:, 0], calib.wheel_ctrlrange[:, 1]
-    R_tilt = effects.imu_rotation
-    bias = np.asarray(effects.gyro_bias, float)
-    wa = list(idx.wheel_actuators)
-    acc_adr = _sensor_adr(mt, N.SENSOR_ACC) if accelerometer else 0
-    wq = [int(mt.jnt_qposadr[j]) for j in idx.wheel_joints]
-    wd = list(idx.wheel_dofs)
-    arm_names = [mujoco.mj_id2name(mt, mujoco.mjtObj.mjOBJ_JOINT, j) for j in idx.arm_joints]
-    unwrap = [AngleUnwrapper(quant.angle_max) for _ in wq]
-    lat = effects.latency_steps(timestep)
-    queue: collections.deque[tuple[int, np.ndarray]] = collections.deque()
-    applied = np.zeros(len(wa))
-    period = 1.0 / rate_hz
-    meta = {
+class _TwinLoop:
+    """The closed loop of one run: the twin model and its data, the controller, the sensor models, the queue of
+    commands on their way to the motors (``effects.latency``) and the recorded columns."""
+
+    def __init__(
+        self,
+        params: RobotParams,
+        effects: ConcealedEffects,
+        script: BalanceScript,
+        options: TwinRunOptions,
+        setup: TwinSetup,
+    ):
+        self.params, self.effects, self.script, self.options, self.setup = params, effects, script, options, setup
+        self.quant = Quantiser.for_model(options.motor_model)
+        self.m = twin_model(params, effects, options.timestep)
+        self.idx = idx = RobotIndex.from_model(self.m).require_free_ball()
+        self.tilt0 = (float(setup.design.z_eq[2]), float(setup.design.z_eq[3]))
+        self.d = upright_data(self.m, idx, tilt=self.tilt0)
+        ss = np.random.SeedSequence([int(options.seed), 0x7719])
+        noise_rng, self.jitter_rng = (np.random.default_rng(s) for s in ss.spawn(2))
+        self.draw = _Noise(noise_rng)
+        ramp = {} if script.yaw_accel is None else {"yaw_accel_max": float(script.yaw_accel)}
+        self.controller = LQRController.from_design(setup.design, **ramp)
+        self.controller.reset(
+            _trial_spec(options.seed, self.tilt0, options.noise, script, options.rate_hz), setup.calib
+        )
+        self.lo, self.hi = setup.calib.wheel_ctrlrange[:, 0], setup.calib.wheel_ctrlrange[:, 1]
+        self.R_tilt = effects.imu_rotation
+        self.bias = np.asarray(effects.gyro_bias, float)
+        self.wa = list(idx.wheel_actuators)
+        self.acc_adr = _sensor_adr(self.m, N.SENSOR_ACC) if options.accelerometer else 0
+        self.wq = [int(self.m.jnt_qposadr[j]) for j in idx.wheel_joints]
+        self.wd = list(idx.wheel_dofs)
+        self.arm_names = [mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in idx.arm_joints]
+        self.unwrap = [AngleUnwrapper(self.quant.angle_max) for _ in self.wq]
+        self.lat = effects.latency_steps(options.timestep)
+        self.queue: collections.deque[tuple[int, np.ndarray]] = collections.deque()
+        self.applied = np.zeros(len(self.wa))
+        self.prev = np.zeros(len(self.wa))
+        self.cols: dict[str, list] = collections.defaultdict(list)
+        self.i = 0  # physics steps done
+        self.steps_per: list[int] = []
+        self.fallen: dict[str, Any] | None = None
+        self.stopped = False
+
+    def run(
+        self,
+        recorder: Any,
+        probe: Callable[[mujoco.MjModel, mujoco.MjData], None] | None,
+        stop: Callable[[], bool] | None,
+        progress: Callable[[float, float], None] | None,
+    ) -> None:
+        """Control steps until the script ends, ``stop()`` holds or the twin falls (``self.fallen``)."""
+        next_progress = 1.0
+        while float(self.d.time) <= self.script.duration + 1e-9:
+            t = float(self.d.time)
+            if stop is not None and stop():
+                self.stopped = True
+                break
+            if progress is not None and t >= next_progress:
+                progress(t, self.script.duration)
+                next_progress += 1.0
+            row, arms = self._control_step(t)
+            if recorder is not None:
+                opt = {key: row[key] for key in row if key not in _STEP_POSITIONAL}
+                recorder.step(t, row["tau_cmd"], row["q"], row["qd"], row["gyro"], arms=arms, **opt)
+            self.queue.append((self.i + self.lat, row["tau_cmd"]))
+            self._advance(self._period_steps(), probe)
+            self.fallen = self._fall()
+            if self.fallen is not None:
+                break
+
+    def _control_step(self, t: float) -> tuple[dict[str, Any], dict[str, float]]:
+        """Sample the sensors at ``t`` (the state after the last mj_forward), run the controller, record the row;
+        returns the row and the head and arm joint angles [rad]."""
+        quat, gyro, q, qd = self._sense()
+        cmd, u = self._command(t, quat, gyro)
+        row = {"t": t, "tau_cmd": u, "q": q, "qd": qd, "gyro": gyro, "quat": quat, "cmd_vel": cmd}
+        d, idx, noise = self.d, self.idx, self.options.noise
+        if self.options.accelerometer:
+            row["acc"] = self.R_tilt.T @ d.sensordata[self.acc_adr : self.acc_adr + 3] + self.draw("acc", noise.acc, 3)
+        if self.options.localisation:
+            row["xy"] = d.xpos[idx.ball][:2] + self.draw("xy", noise.xy, 2)
+            row["vxy"] = d.qvel[idx.ball_dadr : idx.ball_dadr + 2] + self.draw("vxy", noise.vxy, 2)
+        arms = {name: float(d.qpos[a]) for name, a in zip(self.arm_names, idx.arm_qadr)}
+        for key, v in row.items():
+            self.cols[key].append(np.array(v, float) if key != "t" else v)
+        for name, v in arms.items():
+            self.cols["arm_" + name].append(v)
+        return row, arms
+
+    def _sense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The IMU orientation (w x y z, continuous sign) and rate [rad/s] in the tilted IMU frame, the wheel angles
+        [rad] and rates [rad/s] through the motor's u16 fields."""
+        d, idx, noise = self.d, self.idx, self.options.noise
+        Rs = d.site_xmat[idx.site_imu].reshape(3, 3)
+        quat = quat_from_mat(Rs @ self.R_tilt @ small_rotation(self.draw("quat", noise.quat, 3)))
+        if self.cols["quat"] and float(np.dot(quat, self.cols["quat"][-1])) < 0:
+            quat = -quat  # the same rotation, continuous sign
+        gyro = self.R_tilt.T @ idx.sensor(d, N.SENSOR_GYRO) + self.bias + self.draw("gyro", noise.gyro, 3)
+        q = np.array([u(self.quant.angle(float(d.qpos[a]))) for u, a in zip(self.unwrap, self.wq)])
+        rate_noise = self.draw("qd", noise.qd, len(self.wd))
+        qd = np.array([self.quant.velocity(float(d.qvel[a]) + x) for a, x in zip(self.wd, rate_noise)])
+        return quat, gyro, q, qd
+
+    def _command(self, t: float, quat: np.ndarray, gyro: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The script's command at ``t`` and the controller's wheel torques [N m] as sent (clipped, u16 field)."""
+        d, idx, noise = self.d, self.idx, self.options.noise
+        cmd = self.script.command(t)
+        obs = Observation(
+            t=t,
+            gyro=gyro,
+            imu_quat=quat,
+            v_B=idx.sensor(d, N.SENSOR_B_VEL) + self.draw("v_B", noise.v_B, 3),
+            p_iphone=idx.sensor(d, N.SENSOR_IPHONE_POS) + self.draw("p_iphone", noise.p_iphone, 3),
+            com_B=self.setup.com_B.copy(),
+            command=cmd,
+            goal=np.zeros(3),
+            prev_action=self.prev.copy(),
+        )
+        u_raw = np.clip(np.asarray(self.controller.act(obs), float).reshape(len(self.wa)), self.lo, self.hi)
+        u = np.array([self.quant.torque(float(x)) for x in u_raw])
+        self.prev = u
+        return cmd, u
+
+    def _period_steps(self) -> int:
+        """The period until the next sample (1 / rate_hz with the jitter) in whole physics steps, at least one."""
+        o = self.options
+        period = 1.0 / o.rate_hz
+        dt_k = (
+            period + o.jitter * float(np.clip(self.jitter_rng.standard_normal(), -3.0, 3.0)) if o.jitter > 0 else period
+        )
+        n = max(1, int(round(dt_k / o.timestep)))
+        self.steps_per.append(n)
+        return n
+
+    def _advance(self, n: int, probe: Callable[[mujoco.MjModel, mujoco.MjData], None] | None) -> None:
+        """``n`` physics steps, each applying the commands whose latency has passed and the external forces."""
+        d = self.d
+        for _ in range(n):
+            while self.queue and self.queue[0][0] <= self.i:
+                self.applied = self.queue.popleft()[1]
+            d.ctrl[self.wa] = self.applied
+            _external(d, self.idx, self.effects, self.script)
+            mujoco.mj_step(self.m, d)
+            self.i += 1
+            d.time = self.i * self.options.timestep  # the clock of whole physics steps, without accumulated rounding
+            if probe is not None:
+                probe(self.m, d)
+        mujoco.mj_forward(self.m, d)
+
+    def _fall(self) -> dict[str, Any] | None:
+        """When the state is not finite or |roll| or |pitch| is beyond TILT_LIMIT: when and how; else None."""
+        d = self.d
+        roll, pitch, _ = euler_zyx(d.xmat[self.idx.torso].reshape(3, 3))
+        if not np.isfinite(d.qpos).all() or abs(roll) > TILT_LIMIT or abs(pitch) > TILT_LIMIT:
+            return {
+                "t_s": float(d.time),
+                "roll_rad": float(roll),
+                "pitch_rad": float(pitch),
+                "limit_rad": TILT_LIMIT,
+                "segment": self.script.at(float(d.time)).to_json(),
+            }
+        return None
+
+    def run_end(self, wall0: float) -> dict[str, Any]:
+        """The run's end record: status, steps, realised noise and control periods [s], wall time since ``wall0``."""
+        t = np.asarray(self.cols["t"], float)
+        n_rec = len(self.cols["t"])
+        periods = np.diff(t) if n_rec > 1 else np.zeros(1)
+        status = "aborted" if self.fallen is not None else "interrupted" if self.stopped else "complete"
+        run_end: dict[str, Any] = {
+            "status": status,
+            "steps": n_rec,
+            "measured": {
+                "noise_std": self.draw.realised(),
+                "period_mean_s": float(periods.mean()),
+                "period_std_s": float(periods.std()),
+                "period_min_s": float(periods.min()),
+                "period_max_s": float(periods.max()),
+                "physics_steps_per_period": _counts(self.steps_per),
+                "duration_s": float(t[-1]) if n_rec else 0.0,
+                "wall_s": time.perf_counter() - wall0,
+            },
+        }
+        if self.fallen is not None:
+            run_end["fallen"] = self.fallen
+            run_end["message"] = _fall_message(self.fallen, self.effects)
+        if self.stopped:
+            run_end["message"] = "stop requested"
+        return run_end
+
+    def columns(self) -> dict[str, Any]:
+        """The recorded signals as arrays, one row per control step (``RobotRecording``'s fields)."""
+        arr = {key: np.asarray(v, float) for key, v in self.cols.items()}
+        n, nw = len(self.cols["t"]), len(self.wa)
+        return {
+            "t": arr["t"],
+            "tau_cmd": arr["tau_cmd"].reshape(n, nw),
+            "q": arr["q"].reshape(n, nw),
+            "qd": arr["qd"].reshape(n, nw),
+            "gyro": arr["gyro"].reshape(n, 3),
+            "quat": arr["quat"].reshape(n, 4),
+            "acc": arr["acc"].reshape(n, 3) if self.options.accelerometer else None,
+            "xy": arr["xy"].reshape(n, 2) if self.options.localisation else None,
+            "vxy": arr["vxy"].reshape(n, 2) if self.options.localisation else None,
+            "cmd_vel": arr["cmd_vel"].reshape(n, 3),
+            "arms": {name: arr.get("arm_" + name, np.zeros(0)) for name in self.arm_names} or None,
+        }
+
+
+def _run_meta(loop: _TwinLoop) -> dict[str, Any]:
+    """The recording's set-up metadata: the concealed truth, the controller, the script, control and sensors."""
+    o, quant, setup = loop.options, loop.quant, loop.setup
+    return {
         "schema": SCHEMA,
         "source": "emulated robot twin (rl.twin)",
         "emulated": True,
         "experiment": "balance",
-        "truth": effects.truth(mt),
+        "truth": loop.effects.truth(loop.m),
         "controller": {
             "name": "lqr",
             "task": "velocity",
             "designed_on": "the nominal model (model_gen.build_robot_spec of the same RobotParams), no latency",
             "design_timestep_s": float(setup.nominal.opt.timestep),
             "control_dt_s": float(setup.control_dt),
-            "tilt_ref_rad": list(tilt0),
-            "torque_limit_Nm": float(controller.torque_limit),
+            "tilt_ref_rad": list(loop.tilt0),
+            "torque_limit_Nm": float(loop.controller.torque_limit),
         },
-        "params": params.to_json(),
-        "script": script.to_json(),
-        "physics_timestep_s": float(timestep),
-        "control": {"rate_hz": float(rate_hz), "jitter_s": float(jitter), "period_s": period},
+        "params": loop.params.to_json(),
+        "script": loop.script.to_json(),
+        "physics_timestep_s": float(o.timestep),
+        "control": {"rate_hz": float(o.rate_hz), "jitter_s": float(o.jitter), "period_s": 1.0 / o.rate_hz},
         "sensors": {
-            "noise_std": noise.to_json(),
+            "noise_std": o.noise.to_json(),
             "quantisation_step": quant.steps(),
-            "motor_model": motor_model,
+            "motor_model": o.motor_model,
             "imu_frame": "the nominal imu site rotated by the concealed mounting tilt",
             "quat": "world from IMU frame (w, x, y, z), rotation noise",
             "gyro": "IMU frame, noise + concealed bias",
             "q": "RobStride u16 angle field over +-angle_max, unwrapped",
             "qd": "wheel rate + noise, then the RobStride u16 velocity field",
             "tau_cmd": "torque sent (u16 torque field), before the actuation latency, clipped to the actuator range",
-            "xy_vxy": "ball centre, world, noise" if localisation else "not recorded",
-            "acc": "IMU frame, noise" if accelerometer else "not recorded",
+            "xy_vxy": "ball centre, world, noise" if o.localisation else "not recorded",
+            "acc": "IMU frame, noise" if o.accelerometer else "not recorded",
             "arms": "head and arm joint angles, true",
         },
         "wheels": list(N.WHEEL_JOINTS),
-        "seed": int(seed),
-        **(extra_meta or {}),
+        "seed": int(o.seed),
     }
-    recorder = RobotMcapRecorder(out, meta) if out is not None else None
-
-    cols: dict[str, list] = collections.defaultdict(list)
-    prev = np.zeros(len(wa))
-    i = 0  # physics steps done
-    fallen: dict[str, Any] | None = None
-    stopped = False
-    steps_per: list[int] = []
-    next_progress = 1.0
-    try:
-        while float(d.time) <= script.duration + 1e-9:
-            t = float(d.time)
-            if stop is not None and stop():
-                stopped = True
-                break
-            if progress is not None and t >= next_progress:
-                progress(t, script.duration)
-                next_progress += 1.0
-            # -- sample the sensors (the state at d.time: mj_forward ran after the last physics step)
-            Rs = d.site_xmat[idx.site_imu].reshape(3, 3)
-            quat = quat_from_mat(Rs @ R_tilt @ small_rotation(draw("quat", noise.quat, 3)))
-            if cols["quat"] and float(np.dot(quat, cols["quat"][-1])) < 0:
-                quat = -quat  # the same rotation, continuous sign
-            gyro = R_tilt.T @ idx.sensor(d, N.SENSOR_GYRO) + bias + draw("gyro", noise.gyro, 3)
-            q = np.array([u(quant.angle(float(d.qpos[a]))) for u, a in zip(unwrap, wq)])
-            qd = np.array([quant.velocity(float(d.qvel[a]) + x) for a, x in zip(wd, draw("qd", noise.qd, len(wd)))])
-            cmd = script.command(t)
-            obs = Observation(
-                t=t,
-                gyro=gyro,
-                imu_quat=quat,
-                v_B=idx.sensor(d, N.SENSOR_B_VEL) + draw("v_B", noise.v_B, 3),
-                p_iphone=idx.sensor(d, N.SENSOR_IPHONE_POS) + draw("p_iphone", noise.p_iphone, 3),
-                com_B=setup.com_B.copy(),
-                command=cmd,
-                goal=np.zeros(3),
-                prev_action=prev.copy(),
-            )
-            u_raw = np.clip(np.asarray(controller.act(obs), float).reshape(len(wa)), lo, hi)
-            u = np.array([quant.torque(float(x)) for x in u_raw])
-            prev = u
-            row = {"t": t, "tau_cmd": u, "q": q, "qd": qd, "gyro": gyro, "quat": quat, "cmd_vel": cmd}
-            if accelerometer:
-                row["acc"] = R_tilt.T @ d.sensordata[acc_adr : acc_adr + 3] + draw("acc", noise.acc, 3)
-            if localisation:
-                row["xy"] = d.xpos[idx.ball][:2] + draw("xy", noise.xy, 2)
-                row["vxy"] = d.qvel[idx.ball_dadr : idx.ball_dadr + 2] + draw("vxy", noise.vxy, 2)
-            arms = {name: float(d.qpos[a]) for name, a in zip(arm_names, idx.arm_qadr)}
-            for key, v in row.items():
-                cols[key].append(np.array(v, float) if key != "t" else v)
-            for name, v in arms.items():
-                cols["arm_" + name].append(v)
-            if recorder is not None:
-                opt = {key: row[key] for key in row if key not in _STEP_POSITIONAL}
-                recorder.step(t, u, q, qd, gyro, arms=arms, **opt)
-            queue.append((i + lat, u))
-            # -- the period until the next sample, in whole physics steps
-            dt_k = period + jitter * float(np.clip(jitter_rng.standard_normal(), -3.0, 3.0)) if jitter > 0 else period
-            n = max(1, int(round(dt_k / timestep)))
-            steps_per.append(n)
-            for _ in range(n):
-                while queue and queue[0][0] <= i:
-                    applied = queue.popleft()[1]
-                d.ctrl[wa] = applied
-                _external(d, idx, effects, script)
-                mujoco.mj_step(mt, d)
-                i += 1
-                d.time = i * timestep  # the clock of whole physics steps, without accumulated rounding
-                if probe is not None:
-                    probe(mt, d)
-            mujoco.mj_forward(mt, d)
-            roll, pitch, _ = euler_zyx(d.xmat[idx.torso].reshape(3, 3))
-            if not np.isfinite(d.qpos).all() or abs(roll) > TILT_LIMIT or abs(pitch) > TILT_LIMIT:
-                fallen = {
-                    "t_s": float(d.time),
-                    "roll_rad": float(roll),
-                    "pitch_rad": float(pitch),
-                    "limit_rad": TILT_LIMIT,
-                    "segment": script.at(float(d.time)).to_json(),
-                }
-                break
-    except BaseException as exc:
-        if recorder is not None:
-            status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
-            recorder.close({"status": status, "message": f"{type(exc).__name__}: {exc}"[:500]})
-        raise
-
-    arr = {key: np.asarray(v, float) for key, v in cols.items()}
-    n_rec = len(cols["t"])
-    periods = np.diff(arr["t"]) if n_rec > 1 else np.zeros(1)
-    status = "aborted" if fallen is not None else "interrupted" if stopped else "complete"
-    run_end: dict[str, Any] = {
-        "status": status,
-        "steps": n_rec,
-        "measured": {
-            "noise_std": draw.realised(),
-            "period_mean_s": float(periods.mean()),
-            "period_std_s": float(periods.std()),
-            "period_min_s": float(periods.min()),
-            "period_max_s": float(periods.max()),
-            "physics_steps_per_period": _counts(steps_per),
-            "duration_s": float(arr["t"][-1]) if n_rec else 0.0,
-            "wall_s": time.perf_counter() - wall0,
-        },
-    }
-    if fallen is not None:
-        run_end["fallen"] = fallen
-        run_end["message"] = _fall_message(fallen, effects)
-    if stopped:
-        run_end["message"] = "stop requested"
-    if recorder is not None:
-        recorder.close(run_end)
-    rec = RobotRecording(
-        t=arr["t"],
-        tau_cmd=arr["tau_cmd"].reshape(n_rec, len(wa)),
-        q=arr["q"].reshape(n_rec, len(wa)),
-        qd=arr["qd"].reshape(n_rec, len(wa)),
-        gyro=arr["gyro"].reshape(n_rec, 3),
-        quat=arr["quat"].reshape(n_rec, 4),
-        acc=arr["acc"].reshape(n_rec, 3) if accelerometer else None,
-        xy=arr["xy"].reshape(n_rec, 2) if localisation else None,
-        vxy=arr["vxy"].reshape(n_rec, 2) if localisation else None,
-        cmd_vel=arr["cmd_vel"].reshape(n_rec, 3),
-        arms={name: arr.get("arm_" + name, np.zeros(0)) for name in arm_names} or None,
-        meta={**meta, "run_end": run_end, **({"fallen": fallen} if fallen is not None else {})},
-        source=str(out) if out is not None else "<rl.twin>",
-    )
-    if fallen is not None:
-        raise TwinFallError(run_end["message"], rec)
-    return rec
 
 
 def _fall_message(fallen: dict[str, Any], effects: ConcealedEffects) -> str:
@@ -478,21 +591,6 @@ def _external(d: mujoco.MjData, idx: RobotIndex, e: ConcealedEffects, script: Ba
     t = float(d.time)
     d.xfrc_applied[idx.torso, 0:3] = script.force(t)
     d.xfrc_applied[idx.torso, 3:6] = e.disturbance_torque(t, d.xmat[idx.torso].reshape(3, 3))
-
-
-def check_run_args(rate_hz: float, jitter: float = 0.0, timestep: float = TWIN_TIMESTEP) -> None:
-    """TwinError (one line) for a control rate, period jitter [s] or physics step [s] the twin cannot run."""
-    for name, v in (("rate_hz", rate_hz), ("jitter", jitter), ("timestep", timestep)):
-        if not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise TwinError(f"{name}={v!r} must be a finite number")
-    if not 1e-4 <= timestep <= 0.005:
-        raise TwinError(f"timestep {timestep:g} s outside 0.0001..0.005 s")
-    if not 10.0 <= rate_hz <= 1000.0:
-        raise TwinError(f"control rate {rate_hz:g} Hz outside 10..1000 Hz")
-    if 1.0 / rate_hz < timestep * (1 - 1e-9):
-        raise TwinError(f"control period {1e3 / rate_hz:g} ms is shorter than the physics step {timestep * 1e3:g} ms")
-    if not 0.0 <= jitter <= 0.3 / rate_hz:
-        raise TwinError(f"jitter {jitter:g} s outside 0..{0.3 / rate_hz:g} s (30 % of the control period)")
 
 
 def tilt_between(q_a: np.ndarray, q_b: np.ndarray) -> float:

@@ -26,6 +26,7 @@ from rl.twin import (
     TwinEffectError,
     TwinError,
     TwinFallError,
+    TwinRunOptions,
     check_run_args,
     nominal_setup,
     parse_effects,
@@ -83,7 +84,11 @@ JITTER = 0.002  # s
 def concealed(setup):
     probe = Probe()
     rec = run_twin(
-        effects=CONCEALED, script=BalanceScript(seed=5, duration=6.0), jitter=JITTER, setup=setup, probe=probe
+        effects=CONCEALED,
+        script=BalanceScript(seed=5, duration=6.0),
+        options=TwinRunOptions(jitter=JITTER),
+        setup=setup,
+        probe=probe,
     )
     return rec, {k: np.asarray(v) for k, v in vars(probe).items()}
 
