@@ -1,4 +1,4 @@
-"""Physical parameter descriptors shared by fitting, simulation and MJCF export."""
+"""The physical parameter descriptor shared by fitting, simulation and MJCF export, of motor and robot effects alike."""
 
 from __future__ import annotations
 
@@ -13,11 +13,16 @@ class Parameter:
     Attributes:
       name: symbol used everywhere (fit reports, MJCF provenance, CLI tables).
       units: SI units as text, e.g. ``"N m"``.
-      nominal: default value, used as the initial guess and in simulations.
+      nominal: default value, used as the initial guess and in simulations (a robot effect whose
+        model carries the value reads it from the model; this is the generated model's).
       lower, upper: physical bounds; the fitter never leaves them.
       description: one line saying what the parameter is.
       mjcf: how the value lands in a MuJoCo model (element/attribute).
-      scale: typical magnitude, used to scale the optimisation variables.
+      scale: typical magnitude (of a robot parameter: of its deviation from nominal), used to scale the
+        optimisation variables.
+      probes: factors of the nominal value a screening also tries, for a parameter far from linear (a
+        contact's time constant, a friction limit the model never reaches), where one Gauss-Newton step
+        from nominal can miss.
     """
 
     name: str
@@ -28,6 +33,7 @@ class Parameter:
     description: str = ""
     mjcf: str = ""
     scale: float = field(default=0.0)
+    probes: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if not (self.lower <= self.nominal <= self.upper):

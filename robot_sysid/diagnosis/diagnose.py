@@ -216,7 +216,7 @@ def _screen(
     for e in candidates:
         nom = e.nominal(rm.m, rm.idx)
         x0 = np.array([nom[p.name] for p in e.params])
-        typ = np.array([p.typical for p in e.params])
+        typ = np.array([p.scale for p in e.params])
         lo = np.array([p.lower for p in e.params])
         hi = np.array([p.upper for p in e.params])
         h = 0.1 * typ

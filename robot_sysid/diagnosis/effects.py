@@ -1,9 +1,10 @@
 """The robot-level vocabulary: physical effects a roller-level robot model can leave out, each with its parameters.
 
-Each effect names its parameters (nominal value read from the model where the model has one,
-bounds, units, a typical size), how it changes a compiled model for the prediction (``on_model``)
-or the command/sensor path (``on_path``), how it lands in the MJCF (``on_spec``, the native element
-in ``mjcf``), and what a recording must contain to test it (``excitation``).
+Each effect names its parameters (:class:`tribology.Parameter`, the descriptor the motor effects
+use too: nominal value, bounds, units, a typical size, where it lands in the MJCF; the nominal is
+read from the model where the model has one), how it changes a compiled model for the prediction
+(``on_model``) or the command/sensor path (``on_path``), how it lands in the MJCF (``on_spec``, the
+native element in ``mjcf``), and what a recording must contain to test it (``excitation``).
 """
 
 from __future__ import annotations
@@ -19,24 +20,11 @@ from model_gen.index import RobotIndex
 from model_gen.rotations import mat_from_quat, quat_from_mat, rot_from_euler_zyx
 from robot_sysid.diagnosis.predict import CommandSensorPath
 from sysid.errors import BallbotError
+from tribology import Parameter
 
 
 class RobotDiagnosisError(BallbotError):
     """A robot diagnosis input cannot be used (model, recording or option)."""
-
-
-@dataclass(frozen=True)
-class RobotParameter:
-    """One fitted parameter: SI units, bounds, and the size a change of it typically has."""
-
-    name: str
-    units: str
-    lower: float
-    upper: float
-    typical: float  # a typical size of the deviation from nominal, for scaling and the effect-size floor
-    # factors of the nominal value screening also tries: for a parameter far from linear (a contact's time
-    # constant, a friction limit the model never reaches) one Gauss-Newton step from nominal can miss
-    probes: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -56,20 +44,26 @@ class Excitation:
 
 @dataclass(frozen=True)
 class RobotEffect:
-    """A named physical effect of the whole robot."""
+    """A named physical effect of the whole robot; ``nominal`` reads the parameters' values from a model (default:
+    the descriptors' nominal values, for an effect the model does not carry)."""
 
     name: str
     physics: str
-    params: tuple[RobotParameter, ...]
+    params: tuple[Parameter, ...]
     mjcf: str
     native: bool
-    nominal: Callable[[mujoco.MjModel, RobotIndex], dict[str, float]]
+    nominal: Callable[[mujoco.MjModel, RobotIndex], dict[str, float]] | None = None
     on_model: Callable[[mujoco.MjModel, RobotIndex, Mapping[str, float]], None] | None = None
     on_path: Callable[[CommandSensorPath, Mapping[str, float]], CommandSensorPath] | None = None
     on_spec: Callable[[mujoco.MjSpec, Mapping[str, float]], list[str]] | None = None
     excitation: Callable[[Excitation], str | None] = lambda e: None  # reason it is not testable, or None
     # a change in one direction the recording cannot show (the effect is still tested the other way), or None
     one_way: Callable[[Excitation], str | None] = lambda e: None
+
+    def __post_init__(self) -> None:
+        if self.nominal is None:
+            values = {p.name: p.nominal for p in self.params}
+            object.__setattr__(self, "nominal", lambda m, idx: dict(values))
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -99,10 +93,6 @@ def _spec_named(items, name: str, kind: str):
 
 
 # --- torso centre of mass ---------------------------------------------------------------------------
-
-
-def _com_nominal(m, idx):
-    return {"dx": 0.0, "dy": 0.0}
 
 
 def _refresh_constants(m: mujoco.MjModel) -> None:
@@ -344,68 +334,129 @@ def _bias_path(path, v):
     return replace(path, gyro_bias=(v["bx"], v["by"], v["bz"]))
 
 
-def _zeros(*keys: str):
-    return lambda m, idx: {k: 0.0 for k in keys}
-
-
-def _ones(*keys: str):
-    return lambda m, idx: {k: 1.0 for k in keys}
-
+_TORSO = f"<body name='{N.TORSO}'>"
+_FLOOR = f"<pair name='{N.BALL_FLOOR_PAIR}'>"
+_ROLLERS = "<pair name='ball_<roller>'>"
 
 ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
     RobotEffect(
         name="torso_com_offset",
         physics="the torso's centre of mass is not where the CAD puts it (horizontal offset)",
-        params=(RobotParameter("dx", "m", -0.06, 0.06, 0.01), RobotParameter("dy", "m", -0.06, 0.06, 0.01)),
-        mjcf=f"<body name='{N.TORSO}'> inertial pos (explicit inertial)",
+        params=tuple(
+            Parameter(
+                name=f"d{axis}",
+                units="m",
+                nominal=0.0,
+                lower=-0.06,
+                upper=0.06,
+                description=f"torso centre-of-mass offset along {axis}",
+                mjcf=f"{_TORSO} inertial pos[{k}]",
+                scale=0.01,
+            )
+            for k, axis in enumerate("xy")
+        ),
+        mjcf=f"{_TORSO} inertial pos (explicit inertial)",
         native=True,
-        nominal=_com_nominal,
         on_model=_com_model,
         on_spec=_com_spec,
     ),
     RobotEffect(
         name="imu_mount_tilt",
         physics="the IMU is mounted tilted against the torso frame",
-        params=(RobotParameter("roll", "rad", -0.1, 0.1, 0.01), RobotParameter("pitch", "rad", -0.1, 0.1, 0.01)),
+        params=tuple(
+            Parameter(
+                name=angle,
+                units="rad",
+                nominal=0.0,
+                lower=-0.1,
+                upper=0.1,
+                description=f"IMU mounting {angle} against the torso frame",
+                mjcf=f"<site name='{N.SITE_IMU}'> quat, rotated by the {angle}",
+                scale=0.01,
+            )
+            for angle in ("roll", "pitch")
+        ),
         mjcf=f"<site name='{N.SITE_IMU}'> quat (the imu sensors' frame)",
         native=True,
-        nominal=_zeros("roll", "pitch"),
         on_path=_tilt_path,
         on_spec=_tilt_spec,
     ),
     RobotEffect(
         name="gyro_bias",
         physics="the gyro reads a constant offset",
-        params=tuple(RobotParameter(k, "rad/s", -0.2, 0.2, 0.01) for k in ("bx", "by", "bz")),
+        params=tuple(
+            Parameter(
+                name=f"b{axis}",
+                units="rad/s",
+                nominal=0.0,
+                lower=-0.2,
+                upper=0.2,
+                description=f"gyro offset about the IMU's {axis}",
+                mjcf="none (MuJoCo sensors have no bias attribute)",
+                scale=0.01,
+            )
+            for axis in "xyz"
+        ),
         mjcf="none: MuJoCo sensors have no bias attribute; subtract it from the gyro before the controller",
         native=False,
-        nominal=_zeros("bx", "by", "bz"),
         on_path=_bias_path,
     ),
     RobotEffect(
         name="actuation_latency",
         physics="the wheel torque acts later than it is commanded (bus, driver and loop delay)",
-        params=(RobotParameter("delay", "s", 0.0, 0.06, 0.01),),
+        params=(
+            Parameter(
+                name="delay",
+                units="s",
+                nominal=0.0,
+                lower=0.0,
+                upper=0.06,
+                description="command-to-torque delay of the wheels",
+                mjcf="<motor> delay (nsample, interp='zoh') of the wheel actuators",
+                scale=0.01,
+            ),
+        ),
         mjcf="<motor> delay, nsample, interp='zoh' on the wheel actuators",
         native=True,
-        nominal=_zeros("delay"),
         on_path=_latency_path,
         on_spec=_latency_spec,
     ),
     RobotEffect(
         name="wheel_torque_scale",
         physics="a wheel delivers a different torque than commanded (torque-constant error, a weak motor)",
-        params=tuple(RobotParameter(f"scale_{i}", "-", 0.4, 1.6, 0.1) for i in range(N.N_WHEELS)),
+        params=tuple(
+            Parameter(
+                name=f"scale_{i}",
+                units="-",
+                nominal=1.0,
+                lower=0.4,
+                upper=1.6,
+                description=f"delivered / commanded torque of wheel {i}",
+                mjcf=f"<motor name='{name}'> gear[0], scaled",
+                scale=0.1,
+            )
+            for i, name in enumerate(N.WHEEL_ACTUATORS)
+        ),
         mjcf="<motor> gear of each wheel actuator",
         native=True,
-        nominal=_ones(*(f"scale_{i}" for i in range(N.N_WHEELS))),
         on_path=_scale_path,
         on_spec=_scale_spec,
     ),
     RobotEffect(
         name="wheel_coulomb_friction",
         physics="the wheel motors' Coulomb friction differs from the model's",
-        params=(RobotParameter("Dc", "N m", 0.0, 0.6, 0.05),),
+        params=(
+            Parameter(
+                name="Dc",
+                units="N m",
+                nominal=0.1,
+                lower=0.0,
+                upper=0.6,
+                description="Coulomb friction torque of the wheel motors",
+                mjcf="<joint> frictionloss of the wheel joints",
+                scale=0.05,
+            ),
+        ),
         mjcf="<joint> frictionloss of the wheel joints",
         native=True,
         nominal=_dc_nominal,
@@ -416,8 +467,20 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
     RobotEffect(
         name="ball_floor_torsional_friction",
         physics="the ball resists spinning on the floor more or less than modelled (torsional friction)",
-        params=(RobotParameter("mu_torsion", "m", 1e-5, 0.2, 0.01, probes=(0.2, 0.5, 2.0, 5.0)),),
-        mjcf=f"<pair name='{N.BALL_FLOOR_PAIR}'> friction[2] (condim 6)",
+        params=(
+            Parameter(
+                name="mu_torsion",
+                units="m",
+                nominal=0.01,
+                lower=1e-5,
+                upper=0.2,
+                description="ball-floor torsional friction coefficient",
+                mjcf=f"{_FLOOR} friction[2]",
+                scale=0.01,
+                probes=(0.2, 0.5, 2.0, 5.0),
+            ),
+        ),
+        mjcf=f"{_FLOOR} friction[2] (condim 6)",
         native=True,
         nominal=_floor_nominal(2, "mu_torsion"),
         on_model=_floor_model((2,), "mu_torsion"),
@@ -428,8 +491,19 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
     RobotEffect(
         name="ball_floor_sliding_friction",
         physics="the ball-floor sliding friction coefficient differs from the model's",
-        params=(RobotParameter("mu_slide", "-", 0.05, 2.0, 0.2),),
-        mjcf=f"<pair name='{N.BALL_FLOOR_PAIR}'> friction[0:2]",
+        params=(
+            Parameter(
+                name="mu_slide",
+                units="-",
+                nominal=1.0,
+                lower=0.05,
+                upper=2.0,
+                description="ball-floor sliding friction coefficient",
+                mjcf=f"{_FLOOR} friction[0:2]",
+                scale=0.2,
+            ),
+        ),
+        mjcf=f"{_FLOOR} friction[0:2]",
         native=True,
         nominal=_floor_nominal(0, "mu_slide"),
         on_model=_floor_model((0, 1), "mu_slide"),
@@ -439,8 +513,19 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
     RobotEffect(
         name="ball_floor_rolling_resistance",
         physics="the ball loses energy rolling on the floor (rolling friction)",
-        params=(RobotParameter("mu_roll", "m", 0.0, 0.02, 0.002),),
-        mjcf=f"<pair name='{N.BALL_FLOOR_PAIR}'> friction[3:5]",
+        params=(
+            Parameter(
+                name="mu_roll",
+                units="m",
+                nominal=1e-4,
+                lower=0.0,
+                upper=0.02,
+                description="ball-floor rolling friction coefficient",
+                mjcf=f"{_FLOOR} friction[3:5]",
+                scale=0.002,
+            ),
+        ),
+        mjcf=f"{_FLOOR} friction[3:5]",
         native=True,
         nominal=_floor_nominal(3, "mu_roll"),
         on_model=_floor_model((3, 4), "mu_roll"),
@@ -450,18 +535,39 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
     RobotEffect(
         name="torso_mass",
         physics="the torso is heavier or lighter than the CAD says (mass and inertia scaled together)",
-        params=(RobotParameter("mass_scale", "-", 0.5, 2.0, 0.1),),
-        mjcf=f"<body name='{N.TORSO}'> inertial mass and diaginertia",
+        params=(
+            Parameter(
+                name="mass_scale",
+                units="-",
+                nominal=1.0,
+                lower=0.5,
+                upper=2.0,
+                description="torso mass and inertia over the model's",
+                mjcf=f"{_TORSO} inertial mass and diaginertia, scaled",
+                scale=0.1,
+            ),
+        ),
+        mjcf=f"{_TORSO} inertial mass and diaginertia",
         native=True,
-        nominal=_ones("mass_scale"),
         on_model=_mass_model,
         on_spec=_mass_spec,
     ),
     RobotEffect(
         name="wheel_ball_friction",
         physics="the rollers grip the ball less or more than modelled (traction, slip under high wheel torque)",
-        params=(RobotParameter("mu_wheel", "-", 0.05, 2.0, 0.2),),
-        mjcf="<pair name='ball_<roller>'> friction[0:2] of the ball-roller pairs",
+        params=(
+            Parameter(
+                name="mu_wheel",
+                units="-",
+                nominal=1.0,
+                lower=0.05,
+                upper=2.0,
+                description="roller-ball sliding friction coefficient",
+                mjcf=f"{_ROLLERS} friction[0:2]",
+                scale=0.2,
+            ),
+        ),
+        mjcf=f"{_ROLLERS} friction[0:2] of the ball-roller pairs",
         native=True,
         nominal=_wheel_mu_nominal,
         on_model=_wheel_mu_model,
@@ -471,8 +577,20 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
     RobotEffect(
         name="wheel_contact_softness",
         physics="the ball's rubber layer is softer or stiffer than modelled (the roller-ball contacts' time constant)",
-        params=(RobotParameter("timeconst", "s", 0.004, 0.2, 0.01, probes=(0.25, 0.5, 2.0, 4.0)),),
-        mjcf="<pair name='ball_<roller>'> solref[0] of the ball-roller pairs",
+        params=(
+            Parameter(
+                name="timeconst",
+                units="s",
+                nominal=0.02,
+                lower=0.004,
+                upper=0.2,
+                description="roller-ball contact time constant",
+                mjcf=f"{_ROLLERS} solref[0]",
+                scale=0.01,
+                probes=(0.25, 0.5, 2.0, 4.0),
+            ),
+        ),
+        mjcf=f"{_ROLLERS} solref[0] of the ball-roller pairs",
         native=True,
         nominal=_soft_nominal,
         on_model=_soft_model,

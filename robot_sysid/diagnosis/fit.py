@@ -112,7 +112,7 @@ def fit_effects(
         x0.extend(float(nom[p.name]) for p in e.params)
     lo = np.array([p.lower for p in params])
     hi = np.array([p.upper for p in params])
-    typ = np.array([p.typical for p in params])
+    typ = np.array([p.scale for p in params])
     # strictly inside the bounds: the trust-region reflective method cannot leave a bound it starts on
     x0 = np.clip(np.array(x0), lo + 0.05 * typ, hi - 0.05 * typ)
     m_base = base[0] if base else rm.m

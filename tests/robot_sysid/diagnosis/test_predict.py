@@ -174,7 +174,7 @@ def test_each_effect_changes_the_model_or_path_and_writes_its_native_element(rob
     spec, m, rm = robot
     e = EFFECT_BY_NAME[effect]
     nom = e.nominal(m, rm.idx)
-    values = {p.name: (nom[p.name] + 0.5 * p.typical) for p in e.params}
+    values = {p.name: (nom[p.name] + 0.5 * p.scale) for p in e.params}
     changed, path = apply_effects(m, rm.idx, (e,), {e.name: values})
     if e.on_model:
         p = floor_pair(m, rm.idx)
