@@ -62,29 +62,7 @@ def _source_columns(columns: list[str], meta: dict[str, Any], where: str) -> tup
 def read_csv(path: str | Path) -> list[Recording]:
     """Load one CSV file; one recording per motor (split on the ``motor`` column)."""
     path = Path(path)
-    lines = read_text(path, "CSV").splitlines()
-    header = [ln for ln in lines if ln.startswith("#")]
-    body_lines = [i + 1 for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]
-    body = "\n".join(lines[i - 1] for i in body_lines)
-    if not body.strip():
-        raise RecordingError(f"{path}: empty file (no header, no samples)")
-    try:
-        df = pd.read_csv(io.StringIO(body), skipinitialspace=True)
-    except (pd.errors.ParserError, ValueError) as exc:
-        raise RecordingError(f"{path}: cannot parse CSV ({str(exc).splitlines()[0]})") from None
-    try:
-        names = [c.strip() for c in next(csv.reader([lines[body_lines[0] - 1]]))]  # pandas renames repeats "qd.1"
-    except csv.Error as exc:
-        raise RecordingError(f"{path}: cannot parse the CSV header ({exc})") from None
-    repeated = sorted({c for c in names if c and names.count(c) > 1})  # empty names: trailing commas
-    if repeated:
-        raise RecordingError(f"{path}: column(s) {', '.join(repeated)} appear more than once in the header")
-    if not isinstance(df.index, pd.RangeIndex):  # the data rows have one field more than the header
-        if lines[body_lines[1] - 1].rstrip().endswith(",") if len(body_lines) > 1 else False:
-            df = pd.read_csv(io.StringIO(body), skipinitialspace=True, index_col=False)  # a trailing comma
-        else:
-            df = df.reset_index(drop=True)  # a leading row counter or time stamp: pandas made it the index
-    df.columns = [str(c).strip() for c in df.columns]
+    df, header, body_lines = _read_table(path)
     meta = parse_header_meta(header)
     source, counts = _source_columns(list(df.columns), meta, str(path))
     needed = [source[c] for c in REQUIRED_COLUMNS if source[c] is not None]
@@ -128,46 +106,87 @@ def read_csv(path: str | Path) -> list[Recording]:
             row = int(np.flatnonzero(df["motor"].isna().to_numpy())[0])
             raise RecordingError(f"{path}: column motor is empty at file line {file_lines[row]} (truncated file?)")
         groups = [(str(m), g) for m, g in df.groupby(df["motor"].astype(str), sort=False)]
-    recordings = []
-    for motor, g in groups:
-        opt = {c: g[c].to_numpy(float) for c in OPTIONAL_COLUMNS if c in g.columns}
-        lines = file_lines[np.asarray(g.index, dtype=int)]
-        where, g_meta = f"{path} (motor {motor})", dict(meta)
+    return [_motor_recording(g, motor, file_lines, source, counts, servo, meta, path, digest) for motor, g in groups]
 
-        def sample(k: int, lines=lines) -> str:
-            return f"sample {k} (file line {int(lines[k])})"
 
-        t = g["t"].to_numpy(float)
-        q = g[source["q"]].to_numpy(float)
-        qd = g[source["qd"]].to_numpy(float) if source["qd"] else None
-        if counts:  # encoder counts -> output-shaft radians, qd derived when the file has none
-            q, qd = counts_to_state(t, q, g_meta, where, sample, qd)
-        extras: dict[str, np.ndarray] = {}
-        if servo:  # tau_cmd: the voltage the firmware applied, rebuilt from goal, q, qd
-            supply = g["supply_v"].to_numpy(float) if "supply_v" in g.columns else None
-            goal, enable = g["goal_position"].to_numpy(float), g["torque_enable"].to_numpy(float)
-            extras = servo_columns(t, q, qd, goal, enable, supply, g_meta, where, sample)
-            tau_cmd, duty = extras.pop("tau_cmd"), None
+def _read_table(path: Path) -> tuple[pd.DataFrame, list[str], list[int]]:
+    """The CSV file's columns (names stripped), its ``#`` metadata lines and the file line of the header and of
+    each data row; raises for an empty file, a file pandas cannot parse and a repeated column name."""
+    lines = read_text(path, "CSV").splitlines()
+    header = [ln for ln in lines if ln.startswith("#")]
+    body_lines = [i + 1 for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]
+    body = "\n".join(lines[i - 1] for i in body_lines)
+    if not body.strip():
+        raise RecordingError(f"{path}: empty file (no header, no samples)")
+    try:
+        df = pd.read_csv(io.StringIO(body), skipinitialspace=True)
+    except (pd.errors.ParserError, ValueError) as exc:
+        raise RecordingError(f"{path}: cannot parse CSV ({str(exc).splitlines()[0]})") from None
+    try:
+        names = [c.strip() for c in next(csv.reader([lines[body_lines[0] - 1]]))]  # pandas renames repeats "qd.1"
+    except csv.Error as exc:
+        raise RecordingError(f"{path}: cannot parse the CSV header ({exc})") from None
+    repeated = sorted({c for c in names if c and names.count(c) > 1})  # empty names: trailing commas
+    if repeated:
+        raise RecordingError(f"{path}: column(s) {', '.join(repeated)} appear more than once in the header")
+    if not isinstance(df.index, pd.RangeIndex):  # the data rows have one field more than the header
+        if lines[body_lines[1] - 1].rstrip().endswith(",") if len(body_lines) > 1 else False:
+            df = pd.read_csv(io.StringIO(body), skipinitialspace=True, index_col=False)  # a trailing comma
         else:
-            tau_cmd, duty = to_volts(g[source["tau_cmd"]].to_numpy(float), g_meta, where, sample)  # volts for duty
-        recordings.append(
-            Recording(
-                t=t,
-                tau_cmd=tau_cmd,
-                q=q,
-                qd=qd,
-                duty=duty,
-                tau_meas=opt.get("tau_meas"),
-                temp_c=opt.get("temp_c"),
-                motor=motor,
-                meta=g_meta,
-                source=str(path),
-                sha256=digest,
-                file_lines=lines,
-                **extras,
-            )
-        )
-    return recordings
+            df = df.reset_index(drop=True)  # a leading row counter or time stamp: pandas made it the index
+    df.columns = [str(c).strip() for c in df.columns]
+    return df, header, body_lines
+
+
+def _motor_recording(
+    g: pd.DataFrame,
+    motor: str,
+    file_lines: np.ndarray,
+    source: dict[str, str | None],
+    counts: bool,
+    servo: bool,
+    meta: dict[str, Any],
+    path: Path,
+    digest: str,
+) -> Recording:
+    """The recording of one motor's rows ``g`` (``file_lines``: the file line of each row of the file; ``source``:
+    the column of each field, ``counts``: q in encoder counts, ``servo``: a servo's goal instead of a command).
+    Counts, a servo's goal and a duty/voltage command are converted to radians and volts."""
+    lines = file_lines[np.asarray(g.index, dtype=int)]
+    opt = {c: g[c].to_numpy(float) for c in OPTIONAL_COLUMNS if c in g.columns}
+    where, g_meta = f"{path} (motor {motor})", dict(meta)
+
+    def sample(k: int) -> str:
+        return f"sample {k} (file line {int(lines[k])})"
+
+    t = g["t"].to_numpy(float)
+    q = g[source["q"]].to_numpy(float)
+    qd = g[source["qd"]].to_numpy(float) if source["qd"] else None
+    if counts:  # encoder counts -> output-shaft radians, qd derived when the file has none
+        q, qd = counts_to_state(t, q, g_meta, where, sample, qd)
+    extras: dict[str, np.ndarray] = {}
+    if servo:  # tau_cmd: the voltage the firmware applied, rebuilt from goal, q, qd
+        supply = g["supply_v"].to_numpy(float) if "supply_v" in g.columns else None
+        goal, enable = g["goal_position"].to_numpy(float), g["torque_enable"].to_numpy(float)
+        extras = servo_columns(t, q, qd, goal, enable, supply, g_meta, where, sample)
+        tau_cmd, duty = extras.pop("tau_cmd"), None
+    else:
+        tau_cmd, duty = to_volts(g[source["tau_cmd"]].to_numpy(float), g_meta, where, sample)  # volts for duty
+    return Recording(
+        t=t,
+        tau_cmd=tau_cmd,
+        q=q,
+        qd=qd,
+        duty=duty,
+        tau_meas=opt.get("tau_meas"),
+        temp_c=opt.get("temp_c"),
+        motor=motor,
+        meta=g_meta,
+        source=str(path),
+        sha256=digest,
+        file_lines=lines,
+        **extras,
+    )
 
 
 def write_csv(path: str | Path, recordings: list[Recording] | Recording, meta: dict[str, Any] | None = None) -> Path:

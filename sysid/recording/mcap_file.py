@@ -345,95 +345,106 @@ def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
     if END_METADATA in raw["metadata"]:
         base_meta["run_end"] = raw["metadata"][END_METADATA]
     base_meta["events"] = raw["messages"].get("/events", [])
-    motor_model = str(base_meta.get("motor_model", "rs05"))
-    base_meta["motor_model"] = motor_model
-
+    base_meta["motor_model"] = str(base_meta.get("motor_model", "rs05"))
     if from_raw:
-        from sysid.can.protocol import ScaleTable
-        from sysid.recording.can_log import frames_to_recordings
-
-        scale_json = base_meta.get("scaling")
-        try:
-            scale = ScaleTable(**scale_json) if isinstance(scale_json, dict) else None
-        except (TypeError, ValueError) as exc:
-            raise RecordingError(f"{path}: metadata 'scaling' is not a RobStride scaling table ({exc})") from None
-        raw_frames = _checked(raw["messages"].get("/can/raw", []), "ballbot.CanFrame", "/can/raw", path)
-        try:
-            frames = [
-                (m["t_host"], m.get("t_device"), m["id"], bytes.fromhex(m["data"]), m["dir"] == "tx")
-                for m in raw_frames
-                if m.get("ext")
-            ]
-        except (TypeError, ValueError) as exc:
-            raise RecordingError(f"{path}: a /can/raw frame's data is not hex bytes ({exc})") from None
-        if not frames:
-            raise RecordingError(f"{path}: no raw CAN frames recorded (logged with raw frames off?)")
-        recs = frames_to_recordings(
-            frames, motor_model, scale=scale, source=str(path), sha256=digest, meta={**base_meta, "decoded_from": "raw"}
-        )
-        if not recs:
-            raise RecordingError(f"{path}: no command/feedback pairs in the raw CAN frames")
-        return recs
-
-    out = []
-    for topic in state_topics:
-        motor = topic.split("/")[2]
-        states = _checked(raw["messages"][topic], "ballbot.MotorState", topic, path)
-        cmd_topic = f"/motor/{motor}/command"
-        commands = _checked(raw["messages"].get(cmd_topic, []), "ballbot.MotorCommand", cmd_topic, path)
-        cmds = {c["seq"]: c["tau"] for c in commands}
-        states = [s for s in states if s["seq"] in cmds]
-        servo_topic = f"/motor/{motor}/servo"
-        servo = None
-        if input_kind(base_meta, str(path)) == "servo":
-            if servo_topic not in raw["messages"]:
-                raise RecordingError(f"{path}: input: servo but no {servo_topic} channel (goal positions)")
-            checked = _checked(raw["messages"][servo_topic], "ballbot.ServoCommand", servo_topic, path)
-            servo = {m["seq"]: m for m in checked}
-            states = [s for s in states if s["seq"] in servo]
-        if not states:
-            continue
-        states.sort(key=lambda s: s["t_host"])
-        col = {k: np.array([s[k] for s in states], dtype=float) for k in ("t_host", "q", "qd", "tau", "temp_c")}
-        t_dev = [s.get("t_device") for s in states]
-        meta = dict(base_meta)
-        meta["motor_id"] = int(motor)
-        meta["faults_seen"] = int(np.bitwise_or.reduce(np.array([s["faults"] for s in states], dtype=np.int64)))
-        tau_cmd, tau_meas, extras = np.array([cmds[s["seq"]] for s in states], dtype=float), col["tau"], {}
-        if servo is not None:  # tau_cmd rebuilt from the goal; a servo reports no torque
-            rows = [servo[s["seq"]] for s in states]
-            supplies = [r.get("supply_v") for r in rows]
-            extras = servo_columns(
-                col["t_host"],
-                col["q"],
-                col["qd"],
-                np.array([r["goal_position"] for r in rows], dtype=float),
-                np.array([r["torque_enable"] for r in rows], dtype=float),
-                None if any(v is None for v in supplies) else np.array(supplies, dtype=float),
-                meta,
-                f"{path} (motor {motor})",
-                lambda k: f"sample {k}",
-            )
-            tau_cmd, tau_meas = extras.pop("tau_cmd"), None
-        out.append(
-            Recording(
-                t=col["t_host"],
-                tau_cmd=tau_cmd,
-                q=col["q"],
-                qd=col["qd"],
-                tau_meas=tau_meas,
-                temp_c=col["temp_c"],
-                t_device=None if any(v is None for v in t_dev) else np.array(t_dev, dtype=float),
-                motor=motor,
-                meta=meta,
-                source=str(path),
-                sha256=digest,
-                **extras,
-            )
-        )
+        return _from_raw_frames(raw, base_meta, path, digest)
+    out = [rec for topic in state_topics if (rec := _motor_recording(raw, topic, base_meta, path, digest)) is not None]
     if not out:
         raise RecordingError(f"{path}: state replies found but no matching commands; nothing to read")
     return out
+
+
+def _from_raw_frames(raw: dict[str, Any], base_meta: dict[str, Any], path: Path, digest: str) -> list[Recording]:
+    """The recordings decoded again from the ``/can/raw`` frames with the recorded scaling table."""
+    from sysid.can.protocol import ScaleTable
+    from sysid.recording.can_log import frames_to_recordings
+
+    scale_json = base_meta.get("scaling")
+    try:
+        scale = ScaleTable(**scale_json) if isinstance(scale_json, dict) else None
+    except (TypeError, ValueError) as exc:
+        raise RecordingError(f"{path}: metadata 'scaling' is not a RobStride scaling table ({exc})") from None
+    raw_frames = _checked(raw["messages"].get("/can/raw", []), "ballbot.CanFrame", "/can/raw", path)
+    try:
+        frames = [
+            (m["t_host"], m.get("t_device"), m["id"], bytes.fromhex(m["data"]), m["dir"] == "tx")
+            for m in raw_frames
+            if m.get("ext")
+        ]
+    except (TypeError, ValueError) as exc:
+        raise RecordingError(f"{path}: a /can/raw frame's data is not hex bytes ({exc})") from None
+    if not frames:
+        raise RecordingError(f"{path}: no raw CAN frames recorded (logged with raw frames off?)")
+    recs = frames_to_recordings(
+        frames,
+        base_meta["motor_model"],
+        scale=scale,
+        source=str(path),
+        sha256=digest,
+        meta={**base_meta, "decoded_from": "raw"},
+    )
+    if not recs:
+        raise RecordingError(f"{path}: no command/feedback pairs in the raw CAN frames")
+    return recs
+
+
+def _motor_recording(
+    raw: dict[str, Any], topic: str, base_meta: dict[str, Any], path: Path, digest: str
+) -> Recording | None:
+    """The recording of the motor whose state replies are on ``topic`` (None when no reply has its command):
+    each reply paired with the command (and, for a servo, the goal) of the same seq, in receive order."""
+    motor = topic.split("/")[2]
+    states = _checked(raw["messages"][topic], "ballbot.MotorState", topic, path)
+    cmd_topic = f"/motor/{motor}/command"
+    commands = _checked(raw["messages"].get(cmd_topic, []), "ballbot.MotorCommand", cmd_topic, path)
+    cmds = {c["seq"]: c["tau"] for c in commands}
+    states = [s for s in states if s["seq"] in cmds]
+    servo_topic = f"/motor/{motor}/servo"
+    servo = None
+    if input_kind(base_meta, str(path)) == "servo":
+        if servo_topic not in raw["messages"]:
+            raise RecordingError(f"{path}: input: servo but no {servo_topic} channel (goal positions)")
+        checked = _checked(raw["messages"][servo_topic], "ballbot.ServoCommand", servo_topic, path)
+        servo = {m["seq"]: m for m in checked}
+        states = [s for s in states if s["seq"] in servo]
+    if not states:
+        return None
+    states.sort(key=lambda s: s["t_host"])
+    col = {k: np.array([s[k] for s in states], dtype=float) for k in ("t_host", "q", "qd", "tau", "temp_c")}
+    t_dev = [s.get("t_device") for s in states]
+    meta = dict(base_meta)
+    meta["motor_id"] = int(motor)
+    meta["faults_seen"] = int(np.bitwise_or.reduce(np.array([s["faults"] for s in states], dtype=np.int64)))
+    tau_cmd, tau_meas, extras = np.array([cmds[s["seq"]] for s in states], dtype=float), col["tau"], {}
+    if servo is not None:  # tau_cmd rebuilt from the goal; a servo reports no torque
+        rows = [servo[s["seq"]] for s in states]
+        supplies = [r.get("supply_v") for r in rows]
+        extras = servo_columns(
+            col["t_host"],
+            col["q"],
+            col["qd"],
+            np.array([r["goal_position"] for r in rows], dtype=float),
+            np.array([r["torque_enable"] for r in rows], dtype=float),
+            None if any(v is None for v in supplies) else np.array(supplies, dtype=float),
+            meta,
+            f"{path} (motor {motor})",
+            lambda k: f"sample {k}",
+        )
+        tau_cmd, tau_meas = extras.pop("tau_cmd"), None
+    return Recording(
+        t=col["t_host"],
+        tau_cmd=tau_cmd,
+        q=col["q"],
+        qd=col["qd"],
+        tau_meas=tau_meas,
+        temp_c=col["temp_c"],
+        t_device=None if any(v is None for v in t_dev) else np.array(t_dev, dtype=float),
+        motor=motor,
+        meta=meta,
+        source=str(path),
+        sha256=digest,
+        **extras,
+    )
 
 
 def write_recording_mcap(path: str | Path, rec: Recording, start_unix_ns: int = 0) -> Path:
