@@ -86,31 +86,52 @@ def _fourier_power(e: np.ndarray, q: np.ndarray, n_max: int) -> np.ndarray:
 
 
 def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
-    """Where the baseline residual departs from noise: time, state, angle, frequency, lagged input."""
-    out: list[dict] = []
+    """Where the baseline residual departs from noise: time, state, angle, frequency, lagged input.
+
+    ``sigma``: the velocity noise [rad/s]; ``dt``: the sample period [s]. One entry per finding, each with
+    its ``kind``, the time ranges it covers and a ``detail`` line.
+    """
     w = res.w
-    fr, os_, tq = res.free_run, res.one_step, res.torque
-    sig_tq = float(np.std(tq[w])) if np.any(w) else 1.0
-    # --- time windows: rolling RMS of the free-run residual
+    sig_tq = float(np.std(res.torque[w])) if np.any(w) else 1.0  # spread of the residual torque [N m]
+    # rolling RMS of the free-run residual over 0.25 s windows, and the windows above 3x the noise
     win = max(int(round(0.25 / dt)), 5)
-    rms = np.sqrt(np.convolve(np.where(w, fr, 0.0) ** 2, np.ones(win) / win, mode="same"))
+    rms = np.sqrt(np.convolve(np.where(w, res.free_run, 0.0) ** 2, np.ones(win) / win, mode="same"))
     big = (rms > 3.0 * sigma) & w
-    if np.any(big):
-        out.append(
-            {
-                "kind": "time",
-                "t_ranges": _ranges(res.t, big),
-                "peak_rms": float(rms[big].max()),
-                "noise": sigma,
-                "detail": "free-run residual RMS over 0.25 s windows above 3x the noise",
-            }
-        )
-    # --- state regimes on the one-step residual torque
-    v = res.v
+    moving = res.moving & (np.abs(res.v) > 3 * sigma)
+    return [
+        *_in_time(res, rms, big, sigma),
+        *_in_regimes(res, moving, sigma, sig_tq, dt),
+        *_by_direction(res, moving, sig_tq),
+        *_time_trend(res, moving),
+        *_in_wheel_angle(res, moving, sigma),
+        *_in_spectrum(res, big, dt),
+        *_input_lag(res, dt),
+    ]
+
+
+def _in_time(res: Residuals, rms: np.ndarray, big: np.ndarray, sigma: float) -> list[dict]:
+    """Time windows whose free-run residual RMS (``rms``, [rad/s]) is above 3x the noise (``big``)."""
+    if not np.any(big):
+        return []
+    return [
+        {
+            "kind": "time",
+            "t_ranges": _ranges(res.t, big),
+            "peak_rms": float(rms[big].max()),
+            "noise": sigma,
+            "detail": "free-run residual RMS over 0.25 s windows above 3x the noise",
+        }
+    ]
+
+
+def _in_regimes(res: Residuals, moving: np.ndarray, sigma: float, sig_tq: float, dt: float) -> list[dict]:
+    """Motion regimes (stuck, near zero velocity, reversals, high speed, acceleration) with a loud free-run
+    residual or a biased one-step residual torque."""
+    out = []
+    w, v, fr, tq = res.w, res.v, res.free_run, res.torque
     vmax = float(np.max(np.abs(v[w]))) if np.any(w) else 0.0
     acc = np.gradient(signal.savgol_filter(v, 31, 3) if v.size > 31 else v, dt)
     sgn = np.sign(signal.savgol_filter(v, 31, 3) if v.size > 31 else v)
-    moving = res.moving & (np.abs(v) > 3 * sigma)
     flips = np.flatnonzero(np.diff(sgn) != 0)
     near_rev = np.zeros(v.size, bool)
     for i in flips:
@@ -137,114 +158,152 @@ def locate(res: Residuals, sigma: float, dt: float) -> list[dict]:
                     "detail": f"free-run residual {ratio:.1f}x noise in this regime",
                 }
             )
-    # --- direction: friction-like residual differing between directions
-    pos, neg = moving & (v > 0), moving & (v < 0)
-    if np.count_nonzero(pos) > 100 and np.count_nonzero(neg) > 100:
-        mp, mn = float(np.mean(tq[pos])), float(np.mean(-tq[neg]))
-        se = sig_tq * math.sqrt(1 / np.count_nonzero(pos) + 1 / np.count_nonzero(neg))
-        if abs(mp - mn) > 6 * se:
-            out.append(
-                {
-                    "kind": "direction",
-                    "t_ranges": _ranges(res.t, pos if abs(mp) > abs(mn) else neg),
-                    "torque_offset": {"pos": mp, "neg": mn},
-                    "detail": "one-step residual torque differs between the two directions",
-                }
-            )
-    # --- time trend of friction-like residual
-    if np.count_nonzero(moving) > 200:
-        f_like = tq[moving] * np.sign(v[moving])
-        tt = res.t[moving]
-        A = np.column_stack([np.ones(tt.size), tt - tt.mean()])
-        coef, *_ = np.linalg.lstsq(A, f_like, rcond=None)
-        se = float(np.std(f_like - A @ coef)) / (math.sqrt(tt.size) * float(np.std(tt)) + 1e-12)
-        if abs(coef[1]) > 6 * se:
-            out.append(
-                {
-                    "kind": "time_trend",
-                    "t_ranges": [[float(tt.min()), float(tt.max())]],
-                    "slope_torque_per_s": float(-coef[1]),
-                    "detail": "friction-like residual changes steadily with time",
-                }
-            )
-    # --- position: periodic in the wheel angle, and localized arcs
-    if np.count_nonzero(moving) > 200:
-        qw = np.mod(res.q[moving], TWO_PI)
-        power = _fourier_power(tq[moving], res.q[moving], 64)
-        n_best = int(np.argmax(power)) + 1
-        if power[n_best - 1] > 30.0:
-            out.append(
-                {
-                    "kind": "position_periodic",
-                    "harmonic": n_best,
-                    "q_range": [0.0, TWO_PI],
-                    "power": float(power[n_best - 1]),
-                    "t_ranges": _ranges(res.t, moving & (np.abs(fr) > 2 * sigma)),
-                    "detail": f"residual torque periodic in the wheel angle, {n_best} cycles/rev",
-                }
-            )
-        f_like = tq[moving] * np.sign(v[moving])
-        bins = 36
-        k = np.minimum((qw / TWO_PI * bins).astype(int), bins - 1)
-        counts = np.bincount(k, minlength=bins)
-        if np.all(counts >= 10):
-            means = np.bincount(k, f_like, bins) / counts
-            se = np.std(f_like) / np.sqrt(counts)
-            hot = np.abs(means - np.median(means)) > 5 * se
-            if np.any(hot) and not np.all(hot):
-                # contiguous runs of hot bins (circular)
-                edges = TWO_PI * np.arange(bins + 1) / bins
-                runs, start = [], None
-                for i in range(bins):
-                    if hot[i] and start is None:
-                        start = i
-                    if start is not None and (not hot[i] or i == bins - 1):
-                        stop = i if not hot[i] else i + 1
-                        runs.append([float(edges[start]), float(edges[stop])])
-                        start = None
-                for lo, hi in runs:
-                    in_arc = moving.copy()
-                    in_arc[moving] = (qw >= lo) & (qw < hi)
-                    out.append(
-                        {
-                            "kind": "position_arc",
-                            "q_range": [round(lo, 4), round(hi, 4)],
-                            "t_ranges": _ranges(res.t, in_arc),
-                            "detail": "friction-like residual localized to this arc of the wheel angle",
-                        }
-                    )
-    # --- frequency: peaks of the free-run residual spectrum
-    if np.count_nonzero(w) > 512:
-        f, pxx = signal.welch(np.where(w, fr, 0.0), fs=1.0 / dt, nperseg=1024)
-        floor = np.median(pxx[1:])
-        peaks, _ = signal.find_peaks(pxx, height=20 * floor)
-        peaks = [p for p in peaks if f[p] > 0.05]
-        for p in sorted(peaks, key=lambda p: -pxx[p])[:3]:
-            out.append(
-                {
-                    "kind": "frequency",
-                    "freq_hz": float(f[p]),
-                    "power_ratio": float(pxx[p] / floor),
-                    "t_ranges": _ranges(res.t, big) if np.any(big) else [],
-                    "detail": "spectral peak of the free-run residual",
-                }
-            )
-    # --- lagged input: residual vs command increments (as MATLAB resid)
-    du = np.diff(res.tau, prepend=res.tau[0])
-    if np.any(du != 0) and np.count_nonzero(w) > 200:
-        max_lag = int(min(0.05 / dt, 50))
-        cc = cross_correlation(np.where(w, os_, 0.0), du, max_lag)
-        band = 2.58 / math.sqrt(np.count_nonzero(w))
-        k = int(np.argmax(np.abs(cc)))
-        if abs(cc[k]) > 2 * band and k > 0:
-            out.append(
-                {
-                    "kind": "input_lag",
-                    "lag_s": k * dt,
-                    "xcorr": float(cc[k]),
-                    "band": band,
-                    "t_ranges": _ranges(res.t, np.abs(du) > np.percentile(np.abs(du), 99)),
-                    "detail": f"one-step residual correlates with the command {k} samples earlier",
-                }
-            )
     return out
+
+
+def _by_direction(res: Residuals, moving: np.ndarray, sig_tq: float) -> list[dict]:
+    """A friction-like one-step residual torque that differs between the two directions of motion."""
+    v, tq = res.v, res.torque
+    pos, neg = moving & (v > 0), moving & (v < 0)
+    if np.count_nonzero(pos) <= 100 or np.count_nonzero(neg) <= 100:
+        return []
+    mp, mn = float(np.mean(tq[pos])), float(np.mean(-tq[neg]))
+    se = sig_tq * math.sqrt(1 / np.count_nonzero(pos) + 1 / np.count_nonzero(neg))
+    if not abs(mp - mn) > 6 * se:
+        return []
+    return [
+        {
+            "kind": "direction",
+            "t_ranges": _ranges(res.t, pos if abs(mp) > abs(mn) else neg),
+            "torque_offset": {"pos": mp, "neg": mn},
+            "detail": "one-step residual torque differs between the two directions",
+        }
+    ]
+
+
+def _time_trend(res: Residuals, moving: np.ndarray) -> list[dict]:
+    """A friction-like residual torque that changes steadily with time (its slope [N m/s])."""
+    if np.count_nonzero(moving) <= 200:
+        return []
+    f_like = res.torque[moving] * np.sign(res.v[moving])
+    tt = res.t[moving]
+    A = np.column_stack([np.ones(tt.size), tt - tt.mean()])
+    coef, *_ = np.linalg.lstsq(A, f_like, rcond=None)
+    se = float(np.std(f_like - A @ coef)) / (math.sqrt(tt.size) * float(np.std(tt)) + 1e-12)
+    if not abs(coef[1]) > 6 * se:
+        return []
+    return [
+        {
+            "kind": "time_trend",
+            "t_ranges": [[float(tt.min()), float(tt.max())]],
+            "slope_torque_per_s": float(-coef[1]),
+            "detail": "friction-like residual changes steadily with time",
+        }
+    ]
+
+
+def _in_wheel_angle(res: Residuals, moving: np.ndarray, sigma: float) -> list[dict]:
+    """A residual torque periodic in the wheel angle (its strongest harmonic), and arcs of the angle where the
+    friction-like residual stands out."""
+    if np.count_nonzero(moving) <= 200:
+        return []
+    out = []
+    tq = res.torque
+    power = _fourier_power(tq[moving], res.q[moving], 64)
+    n_best = int(np.argmax(power)) + 1
+    if power[n_best - 1] > 30.0:
+        out.append(
+            {
+                "kind": "position_periodic",
+                "harmonic": n_best,
+                "q_range": [0.0, TWO_PI],
+                "power": float(power[n_best - 1]),
+                "t_ranges": _ranges(res.t, moving & (np.abs(res.free_run) > 2 * sigma)),
+                "detail": f"residual torque periodic in the wheel angle, {n_best} cycles/rev",
+            }
+        )
+    return out + _arcs(res, moving)
+
+
+def _arcs(res: Residuals, moving: np.ndarray, bins: int = 36) -> list[dict]:
+    """Arcs of the wheel angle (runs of ``bins`` equal bins per turn, circular) where the mean friction-like
+    residual torque departs from the median bin's by more than 5 standard errors."""
+    qw = np.mod(res.q[moving], TWO_PI)
+    f_like = res.torque[moving] * np.sign(res.v[moving])
+    k = np.minimum((qw / TWO_PI * bins).astype(int), bins - 1)
+    counts = np.bincount(k, minlength=bins)
+    if not np.all(counts >= 10):
+        return []
+    means = np.bincount(k, f_like, bins) / counts
+    se = np.std(f_like) / np.sqrt(counts)
+    hot = np.abs(means - np.median(means)) > 5 * se
+    if not np.any(hot) or np.all(hot):
+        return []
+    # contiguous runs of hot bins (circular)
+    edges = TWO_PI * np.arange(bins + 1) / bins
+    runs, start = [], None
+    for i in range(bins):
+        if hot[i] and start is None:
+            start = i
+        if start is not None and (not hot[i] or i == bins - 1):
+            stop = i if not hot[i] else i + 1
+            runs.append([float(edges[start]), float(edges[stop])])
+            start = None
+    out = []
+    for lo, hi in runs:
+        in_arc = moving.copy()
+        in_arc[moving] = (qw >= lo) & (qw < hi)
+        out.append(
+            {
+                "kind": "position_arc",
+                "q_range": [round(lo, 4), round(hi, 4)],
+                "t_ranges": _ranges(res.t, in_arc),
+                "detail": "friction-like residual localized to this arc of the wheel angle",
+            }
+        )
+    return out
+
+
+def _in_spectrum(res: Residuals, big: np.ndarray, dt: float) -> list[dict]:
+    """The three strongest peaks (above 0.05 Hz, 20x the median power) of the free-run residual's spectrum."""
+    w = res.w
+    if np.count_nonzero(w) <= 512:
+        return []
+    f, pxx = signal.welch(np.where(w, res.free_run, 0.0), fs=1.0 / dt, nperseg=1024)
+    floor = np.median(pxx[1:])
+    peaks, _ = signal.find_peaks(pxx, height=20 * floor)
+    peaks = [p for p in peaks if f[p] > 0.05]
+    return [
+        {
+            "kind": "frequency",
+            "freq_hz": float(f[p]),
+            "power_ratio": float(pxx[p] / floor),
+            "t_ranges": _ranges(res.t, big) if np.any(big) else [],
+            "detail": "spectral peak of the free-run residual",
+        }
+        for p in sorted(peaks, key=lambda p: -pxx[p])[:3]
+    ]
+
+
+def _input_lag(res: Residuals, dt: float) -> list[dict]:
+    """The one-step residual correlated with the command increments some samples earlier (as MATLAB resid)."""
+    w = res.w
+    du = np.diff(res.tau, prepend=res.tau[0])
+    if not (np.any(du != 0) and np.count_nonzero(w) > 200):
+        return []
+    max_lag = int(min(0.05 / dt, 50))
+    cc = cross_correlation(np.where(w, res.one_step, 0.0), du, max_lag)
+    band = 2.58 / math.sqrt(np.count_nonzero(w))
+    k = int(np.argmax(np.abs(cc)))
+    if not (abs(cc[k]) > 2 * band and k > 0):
+        return []
+    return [
+        {
+            "kind": "input_lag",
+            "lag_s": k * dt,
+            "xcorr": float(cc[k]),
+            "band": band,
+            "t_ranges": _ranges(res.t, np.abs(du) > np.percentile(np.abs(du), 99)),
+            "detail": f"one-step residual correlates with the command {k} samples earlier",
+        }
+    ]

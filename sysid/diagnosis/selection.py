@@ -44,7 +44,7 @@ from sysid.diagnosis.scoring import (
     time_split,
     worker_pool,
 )
-from sysid.diagnosis.starts import equation_error_data, presliding_evidence, starting_points
+from sysid.diagnosis.starts import EquationErrorData, equation_error_data, presliding_evidence, starting_points
 from sysid.diagnosis.testability import coverage, effect_size, testability
 from sysid.diagnosis.thresholds import (
     BIC_MARGIN,
@@ -64,7 +64,7 @@ from sysid.diagnosis.thresholds import (
 )
 from sysid.errors import FitError
 from sysid.fit.metrics import whiteness
-from sysid.fit.noise import estimate_noise
+from sysid.fit.noise import NoiseModel, estimate_noise
 from sysid.fit.problem import OutputErrorProblem, equation_error_guess, noise_level
 from sysid.recording.base import Recording
 from tribology import (
@@ -275,9 +275,74 @@ def diagnose(
         return _diagnose(recordings, initial, holdout, effects, log, workers)
 
 
+@dataclass
+class _Baseline:
+    """The nominal Coulomb + viscous + inertia model on the time split, and what its residual shows."""
+
+    recordings: list[Recording]  # torque-equivalent (a DC motor's voltage as kt/R*V [N m])
+    electrical: dict | None  # a DC motor's electrical constants, None for a torque-commanded one
+    split: Split
+    dt: float  # median sample period [s]
+    sigma_white: float  # white velocity noise level [rad/s]
+    candidate: Candidate  # the fitted baseline, scored under the noise model
+    values: dict[str, float]  # its J [kg m^2], Dc [N m], Dv [N m s/rad]
+    residual: Residuals  # of the baseline over all data
+    window: int  # samples per noise-statistics window (1 s, at least 200)
+    noise: NoiseModel  # velocity noise model: from the baseline's residual, re-estimated by the selection
+    ee: EquationErrorData  # equation-error regressors of the training part
+    mismatch: list[dict]  # where the baseline residual departs from the noise (:func:`locate`)
+    coverage: dict  # what the recordings excite (:func:`coverage`)
+
+    def large(self, c: Candidate) -> bool:
+        """Is the last effect of ``c`` large enough to be physics (a few percent of a typical size)?"""
+        return effect_size(c.effects[-1], c.values, self.values, self.coverage) >= MIN_EFFECT_SIZE
+
+
 def _diagnose(recordings, initial, holdout, effects, log, workers) -> Diagnosis:
     t_start = time.perf_counter()
     say = log or (lambda msg: None)
+    b = _baseline(recordings, initial, holdout, say)
+    jobs, lugre_job, tested, not_tested = _plan(b, effects, workers)
+    fitted, snrs = _fit_candidates(b, jobs, lugre_job, workers)
+    final, steps = _select(b, fitted, workers, say)
+    tested += [_tested_row(b, cand, snrs[id(cand)], say) for cand in fitted]
+    final_model = candidate_model(final.effects)
+    res1 = residuals(final_model, final.values, b.split.full) if final.effects else b.residual
+    verdict, ex0, ex1, proposals, remaining = _verdict(b, final, res1)
+    findings, partial = _findings(b, steps, final, verdict)
+    base_vals, electrical = b.values, b.electrical
+    report = {
+        "schema": "ballbot-sysid/diagnosis/1",
+        "verdict": verdict,
+        "baseline": {"model": "coulomb_viscous", "params": base_vals, "heldout_nrmse": b.candidate.nrmse_test},
+        "final_model": {"model": final.name, "params": final.values, "heldout_nrmse": final.nrmse_test},
+        "noise_qd": b.noise.sigma,
+        "noise_model": b.noise.to_json(),
+        "excess_variance": {"baseline": ex0, "final": ex1},
+        "mismatch": b.mismatch if verdict != "unexplained" or not final.effects else remaining,
+        "mismatch_baseline": b.mismatch,
+        "findings": findings,
+        "partial": partial,
+        "proposals": proposals,
+        **(
+            {"electrical": {**electrical, "Dv_friction": base_vals["Dv"] - electrical["back_emf_damping"]}}
+            if electrical
+            else {}
+        ),
+        "tested": tested,
+        "not_tested": not_tested,
+        "coverage": b.coverage,
+        "holdout_fraction": holdout,
+        "time_s": time.perf_counter() - t_start,
+    }
+    return Diagnosis(report, b.candidate, final, b.residual, res1, fitted, b.split)
+
+
+def _baseline(
+    recordings: Sequence[Recording], initial: Mapping[str, float] | None, holdout: float, say: Callable[[str], None]
+) -> _Baseline:
+    """The baseline fitted on the training part of the time split (``holdout``: the held-out share), its
+    residual, the noise model estimated from it, and where the residual departs from that noise."""
     recordings = list(recordings)
     if not recordings:
         raise FitError("no recordings to diagnose")
@@ -302,20 +367,27 @@ def _diagnose(recordings, initial, holdout, effects, log, workers) -> Diagnosis:
     ee = equation_error_data(train_slices, sigma_white)
     mismatch = locate(res0, sigma, dt)
     cov = coverage(recordings, sigma)
+    return _Baseline(
+        recordings, electrical, split, dt, sigma_white, baseline, base_vals, res0, window, noise, ee, mismatch, cov
+    )
 
+
+def _plan(b: _Baseline, effects: Sequence[str], workers: int) -> tuple[list[tuple], tuple | None, list, list]:
+    """What the recordings can test (checked in parallel) and the fit of every testable candidate: (fit jobs,
+    the LuGre job or None (it starts from the Stribeck fit), rows of candidates tested without a fit, rows of
+    the candidates not tested)."""
+    base_vals, split, sigma, dt = b.values, b.split, b.noise.sigma, b.dt
     full_base = OutputErrorProblem(CoulombViscous(), split.full, ["J", "Dc", "Dv"], {})
     nominal_jac = full_base.residuals(base_vals)[1]
-    base_sim = res0.sim  # the same free run of the baseline over all data
-    tested, not_tested, fitted = [], [], []
-    by_name: dict[str, Candidate] = {}
-    # plan: testability, then starting points for every testable candidate
+    base_sim = b.residual.sim  # the same free run of the baseline over all data
+    tested, not_tested = [], []
     jobs: list[tuple[Effect, list[dict], int, int, float]] = []
     lugre_job = None
-    candidates = _candidate_effects(effects, recordings)
+    candidates = _candidate_effects(effects, b.recordings)
     if tuple(effects) == EFFECT_NAMES:
         not_tested.append({"effect": "backdrive_asymmetry", "reason": WHEEL_BACKDRIVE})
     checks = parallel_map(
-        _testability_job, [(e, base_vals, split, sigma, cov, nominal_jac, base_sim) for e in candidates], workers
+        _testability_job, [(e, base_vals, split, sigma, b.coverage, nominal_jac, base_sim) for e in candidates], workers
     )
     for effect, (ok, why, snr) in zip(candidates, checks):
         if not ok:
@@ -327,9 +399,9 @@ def _diagnose(recordings, initial, holdout, effects, log, workers) -> Diagnosis:
                 }
             )
             continue
-        starts = starting_points(effect, base_vals, ee)
+        starts = starting_points(effect, base_vals, b.ee)
         if effect.name == "lugre":
-            tstat, sigma0 = presliding_evidence(res0, sigma_white, dt, base_vals["Dc"])
+            tstat, sigma0 = presliding_evidence(b.residual, b.sigma_white, dt, base_vals["Dc"])
             if tstat < 6.0:
                 tested.append(
                     {
@@ -347,92 +419,110 @@ def _diagnose(recordings, initial, holdout, effects, log, workers) -> Diagnosis:
         # nonlinear parameter (harmonic, knot profile); two elsewhere
         single = effect.name in ("position_dependent_friction", "cogging")
         jobs.append((effect, starts, 1 if single else 2, CANDIDATE_ITERATIONS, snr))
+    return jobs, lugre_job, tested, not_tested
 
-    snrs: dict[int, float] = {}
 
-    def record(cand: Candidate, snr: float) -> None:
-        fitted.append(cand)
-        by_name[cand.effects[0].name] = cand
-        snrs[id(cand)] = snr
-
-    for cand, job in zip(run_candidates(jobs, split, workers), jobs):
-        record(cand, job[4])
+def _fit_candidates(
+    b: _Baseline, jobs: list[tuple], lugre_job: tuple | None, workers: int
+) -> tuple[list[Candidate], dict[int, float]]:
+    """Every planned candidate fitted and scored (in parallel), LuGre after the others: (fitted candidates, the
+    signal-to-noise ratio of a typical-size effect by ``id`` of each)."""
+    fitted = list(run_candidates(jobs, b.split, workers))
+    snrs = {id(cand): job[4] for cand, job in zip(fitted, jobs)}
     if lugre_job is not None:  # started from the Stribeck fit, so it runs after the others
         effect, starts, sigma0, snr = lugre_job
+        by_name = {cand.effects[0].name: cand for cand in fitted}
         if "stribeck" in by_name:
             sv = by_name["stribeck"].values
             starts = [
                 {**sv, "Fs": sv["Ds"], "vs": sv["ws"], "sigma0": s0} for s0 in (sigma0, 0.5 * sigma0, 2 * sigma0)
             ] + starts
-        record(score_candidate([effect], starts, split, n_fit=1, max_iter=80, tol=CANDIDATE_TOL), snr)
+        lugre = score_candidate([effect], starts, b.split, n_fit=1, max_iter=80, tol=CANDIDATE_TOL)
+        fitted.append(lugre)
+        snrs[id(lugre)] = snr
+    return fitted, snrs
 
-    # Greedy selection; the noise model is then re-estimated from the selected model's residual (where a
-    # correct model leaves only the noise) and the selection repeated under it, until the model stays.
+
+def _select(
+    b: _Baseline, fitted: list[Candidate], workers: int, say: Callable[[str], None]
+) -> tuple[Candidate, list[tuple[Candidate, Candidate]]]:
+    """Greedy selection; the noise model is then re-estimated from the selected model's residual (where a
+    correct model leaves only the noise) and the selection repeated under it, until the model stays.
+
+    Returns (the selected model, the (before, after) pair of every accepted step); ``b.noise`` ends as the
+    last noise model and every candidate scored under it."""
     combos: dict[tuple[str, ...], Candidate] = {}
-
-    def large(c: Candidate) -> bool:
-        return effect_size(c.effects[-1], c.values, base_vals, cov) >= MIN_EFFECT_SIZE
-
     for _ in range(NOISE_PASSES):
-        current, steps = _greedy(baseline, fitted, split, combos, workers, large)
+        current, steps = _greedy(b.candidate, fitted, b.split, combos, workers, b.large)
         if not current.effects:
             break
-        refined = estimate_noise(current.residual_segments(), window=window)
-        if abs(refined.sigma / noise.sigma - 1.0) < 0.05 and refined.kind == noise.kind:
+        refined = estimate_noise(current.residual_segments(), window=b.window)
+        if abs(refined.sigma / b.noise.sigma - 1.0) < 0.05 and refined.kind == b.noise.kind:
             break
-        noise = split.noise = refined
-        for cand in [baseline, *fitted, *combos.values()]:
+        noise = b.noise = b.split.noise = refined
+        for cand in [b.candidate, *fitted, *combos.values()]:
             cand.rescore(noise)
         say(f"noise re-estimated from {current.name}: {noise.kind} {noise.params or ''} sigma {noise.sigma:.4g} rad/s")
-    sigma = noise.sigma
-    for cand in fitted:
-        effect = cand.effects[0]
-        accepted, d_bic, ho_gain = _accept(cand, baseline)
-        accepted = accepted and large(cand)
-        say(
-            f"  {cand.name:<30} held-out NRMSE {cand.nrmse_test:.4f}  dBIC {d_bic:9.1f}  held-out gain {ho_gain:9.1f}"
-            f"{'  accepted' if accepted else ''}  ({cand.fit_time_s:.1f} s, {cand.iterations} it)"
-        )
-        tested.append(
-            {
-                "effect": effect.name,
-                "accepted": accepted,
-                "heldout_nrmse": cand.nrmse_test,
-                "delta_bic": d_bic,
-                "heldout_gain": ho_gain,
-                "size_vs_typical": effect_size(effect, cand.values, base_vals, cov),
-                "snr_typical": snrs[id(cand)],
-                **({"variant": effect.driver} if hasattr(effect, "driver") else {}),
-            }
-        )
-    final = current
-    final_model = candidate_model(final.effects)
-    res1 = residuals(final_model, final.values, split.full) if final.effects else res0
+    return current, steps
 
-    # verdict
+
+def _tested_row(b: _Baseline, cand: Candidate, snr: float, say: Callable[[str], None]) -> dict:
+    """The report's row of a fitted single-effect candidate against the baseline (and its log line)."""
+    effect = cand.effects[0]
+    accepted, d_bic, ho_gain = _accept(cand, b.candidate)
+    accepted = accepted and b.large(cand)
+    say(
+        f"  {cand.name:<30} held-out NRMSE {cand.nrmse_test:.4f}  dBIC {d_bic:9.1f}  held-out gain {ho_gain:9.1f}"
+        f"{'  accepted' if accepted else ''}  ({cand.fit_time_s:.1f} s, {cand.iterations} it)"
+    )
+    return {
+        "effect": effect.name,
+        "accepted": accepted,
+        "heldout_nrmse": cand.nrmse_test,
+        "delta_bic": d_bic,
+        "heldout_gain": ho_gain,
+        "size_vs_typical": effect_size(effect, cand.values, b.values, b.coverage),
+        "snr_typical": snr,
+        **({"variant": effect.driver} if hasattr(effect, "driver") else {}),
+    }
+
+
+def _verdict(b: _Baseline, final: Candidate, res1: Residuals) -> tuple[str, float, float, list[dict], list[dict]]:
+    """(verdict, excess variance of the baseline and of ``final``, the proposals for the residual ``res1`` of
+    ``final``, where that residual departs from the noise)."""
+    sigma = b.noise.sigma
+    res0 = b.residual
+
     def excess(c: Candidate) -> float:
         return c.rss_test / c.n_test / sigma**2 - 1.0
 
-    ex0, ex1 = excess(baseline), excess(final)
-    wt0 = whiteness(noise.prewhiten(np.where(res0.w, res0.free_run, 0.0), _starts(recordings))[res0.w])
+    ex0, ex1 = excess(b.candidate), excess(final)
+    wt0 = whiteness(b.noise.prewhiten(np.where(res0.w, res0.free_run, 0.0), _starts(b.recordings))[res0.w])
     # a coloured residual counts only with some excess: the noise family approximates a real velocity filter
-    proposals = propose(res1, _train_mask(split, recordings), _temperatures(recordings), dt)
+    proposals = propose(res1, _train_mask(b.split, b.recordings), _temperatures(b.recordings), b.dt)
     predictable = sum(p["heldout_gain"] for p in proposals)  # share of the residual torque named terms predict
     structured0 = (
         ex0 > STRUCTURED_EXCESS
         or (wt0["ljung_box_p"] < 1e-6 and ex0 > STRUCTURED_EXCESS / 3)
         or predictable > PREDICTABLE_RESIDUAL
     )
-    remaining = locate(res1, sigma, dt) if final.effects else mismatch
+    remaining = locate(res1, sigma, b.dt) if final.effects else b.mismatch
     if not final.effects:
         verdict = "unexplained" if structured0 else "no_missing_physics"
     else:
         verdict = "explained" if ex1 < max(EXPLAINED_EXCESS, 0.3 * ex0) else "unexplained"
+    return verdict, ex0, ex1, proposals, remaining
 
+
+def _findings(
+    b: _Baseline, steps: list[tuple[Candidate, Candidate]], final: Candidate, verdict: str
+) -> tuple[list[dict], list[dict]]:
+    """(findings, partial): one entry per accepted step, findings when the verdict is ``explained``."""
     findings, partial = [], []
+    dt = b.dt
     for before, after in steps:
         effect = after.effects[-1]
-        related = [m for m in mismatch if m["kind"] in RELATED.get(effect.name, ())]
+        related = [m for m in b.mismatch if m["kind"] in RELATED.get(effect.name, ())]
         where = "; ".join(f"{m['kind']}: {m.get('detail', '')}" for m in related) or "no single located region"
         _, d_bic, ho_gain = _accept(after, before)
         entry = {
@@ -452,28 +542,4 @@ def _diagnose(recordings, initial, holdout, effects, log, workers) -> Diagnosis:
         if effect.name == "latency" and entry["params"]["delay"] < -TIMING_OFFSET_SAMPLES * dt:
             entry.update(_timing_offset(entry["params"]["delay"], dt))
         (findings if verdict == "explained" else partial).append(entry)
-    report = {
-        "schema": "ballbot-sysid/diagnosis/1",
-        "verdict": verdict,
-        "baseline": {"model": "coulomb_viscous", "params": base_vals, "heldout_nrmse": baseline.nrmse_test},
-        "final_model": {"model": final.name, "params": final.values, "heldout_nrmse": final.nrmse_test},
-        "noise_qd": sigma,
-        "noise_model": noise.to_json(),
-        "excess_variance": {"baseline": ex0, "final": ex1},
-        "mismatch": mismatch if verdict != "unexplained" or not final.effects else remaining,
-        "mismatch_baseline": mismatch,
-        "findings": findings,
-        "partial": partial,
-        "proposals": proposals,
-        **(
-            {"electrical": {**electrical, "Dv_friction": base_vals["Dv"] - electrical["back_emf_damping"]}}
-            if electrical
-            else {}
-        ),
-        "tested": tested,
-        "not_tested": not_tested,
-        "coverage": cov,
-        "holdout_fraction": holdout,
-        "time_s": time.perf_counter() - t_start,
-    }
-    return Diagnosis(report, baseline, final, res0, res1, fitted, split)
+    return findings, partial

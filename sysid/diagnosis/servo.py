@@ -323,17 +323,39 @@ def _finding(
     }
 
 
-def _refine(
-    recordings: Sequence[Recording], best: _Scored, base: _Scored, kw: dict, n_eff: float, floor: float, why: str
-) -> tuple[_Scored, str]:
+@dataclass
+class _Screen:
+    """What every candidate is screened against: the recordings, their hold-out, the baseline, the floor."""
+
+    recordings: list[Recording]
+    holdout: dict  # the hold-out keywords of :func:`servo_heldout_fit` (fraction, by, value)
+    n_eff: float  # independent samples of the baseline's training residual (:func:`effective_samples`)
+    floor: dict  # the measurement floor (:func:`measurement_floor`) [mrad]
+    base: _Scored  # the baseline, Coulomb + viscous + DC motor
+
+    @property
+    def floor_mae(self) -> float:
+        """The measurement floor's mean absolute error [mrad]."""
+        return float(self.floor["mae_mrad"])
+
+    def score(self, effects: tuple[str, ...], start: _Scored) -> _Scored:
+        """``effects`` fitted on the training part (at most SCREEN_EVALUATIONS solver evaluations) from
+        ``start``'s training values, the last effect at its null value, and scored."""
+        values = dict(start.fit.heldout["train_params"])
+        warm = {**values, **effect_by_name(effects[-1]).null(values)}
+        fit = servo_heldout_fit(self.recordings, effects, **self.holdout, warm=warm, max_nfev=SCREEN_EVALUATIONS)
+        return _Scored(fit, bic(fit, self.n_eff))
+
+
+def _refine(sc: _Screen, best: _Scored, why: str) -> tuple[_Scored, str]:
     """A candidate's training fit continued past the screen's evaluation cap (a large delay or a strong law
     converges in more); kept (``refined``) when it fits the training part better and passes every rule."""
     warm = dict(best.fit.heldout["train_params"])
-    fit = servo_heldout_fit(recordings, best.fit.effects, **kw, warm=warm)
+    fit = servo_heldout_fit(sc.recordings, best.fit.effects, **sc.holdout, warm=warm)
     if float(fit.train_residual @ fit.train_residual) >= float(best.fit.train_residual @ best.fit.train_residual):
         return best, why
-    refined = _Scored(fit, bic(fit, n_eff), refined=True)
-    ok, refined_why = _compare(refined, base, floor)
+    refined = _Scored(fit, bic(fit, sc.n_eff), refined=True)
+    ok, refined_why = _compare(refined, sc.base, sc.floor_mae)
     return (refined, refined_why) if ok else (best, why)
 
 
@@ -347,24 +369,16 @@ def diagnose_servo(
 ) -> dict:
     """Diagnose one servo's recordings; the report (module docstring). FitError (one line) for bad input."""
     t0 = time.perf_counter()
-    recordings = list(recordings)
-    if not recordings:
-        raise FitError("no servo recordings to diagnose")
-    if not is_servo(recordings):
-        raise FitError("the servo diagnosis needs servo recordings (metadata input: servo)")
-    for name in effects:
-        if name not in SERVO_EFFECTS:
-            raise FitError(f"effect {name!r} is not a servo candidate; choose from {', '.join(SERVO_EFFECTS)}")
+    recordings = _checked(recordings, effects)
     runs = [servo_run(r) for r in recordings]
     by, value = holdout_choice(runs, holdout_by, holdout_value)
     kw = {"holdout_fraction": holdout_fraction, "holdout_by": by, "holdout_value": value}
     floor = measurement_floor(recordings)
-    fl = floor["mae_mrad"]
     cov = coverage(recordings, runs, training_recordings(recordings, runs, holdout_fraction, by, value))
 
     base_fit = servo_heldout_fit(recordings, (), **kw)
     n_eff = effective_samples(base_fit.train_residual)
-    base = _Scored(base_fit, bic(base_fit, n_eff))
+    sc = _Screen(recordings, kw, n_eff, floor, _Scored(base_fit, bic(base_fit, n_eff)))
     not_tested, testable = [], []
     for name in effects:
         why = untestable_reason(name, cov)
@@ -373,66 +387,119 @@ def diagnose_servo(
         else:
             testable.append(name)
 
-    rows, accepted = [], []
-    base_values = dict(base_fit.heldout["train_params"])
-    for name in testable:
-        warm = {**base_values, **effect_by_name(name).null(base_values)}
-        fit = servo_heldout_fit(recordings, (name,), **kw, warm=warm, max_nfev=SCREEN_EVALUATIONS)
-        s = _Scored(fit, bic(fit, n_eff))
-        ok, why = _compare(s, base, fl)
-        if not ok and not _heldout_failure(s, base, fl):  # held out it helps: the screen may have stopped it short
-            s, why = _refine(recordings, s, base, kw, n_eff, fl, why)
-            ok = s.refined
-        rows.append(_candidate_row(s, base, ok, why))
-        if ok:
-            accepted.append((s, why))
-    chosen: list[tuple[tuple[str, ...], _Scored, _Scored, str]] = []
-    final = base
-    if accepted:
-        best, why = min(accepted, key=lambda a: a[0].mae)
-        close = [s.name for s, _ in accepted if s is not best and s.mae - best.mae <= FLOOR_MARGIN * fl]
-        if not best.refined:
-            best, why = _refine(recordings, best, base, kw, n_eff, fl, why)
-            rows = [_candidate_row(best, base, True, why) if r["effect"] == best.name else r for r in rows]
-        chosen.append(((best.fit.effects[0],), base, best, why))
-        final = best
-        if final.mae > EXPLAINED_FLOOR * fl:
-            pairs = []
-            for name in testable:
-                if name == best.fit.effects[0] or _conflict(best.fit.effects[0], name):
-                    continue
-                pair = (best.fit.effects[0], name)
-                best_values = dict(best.fit.heldout["train_params"])
-                warm = {**best_values, **effect_by_name(name).null(best_values)}
-                fit = servo_heldout_fit(recordings, pair, **kw, warm=warm, max_nfev=SCREEN_EVALUATIONS)
-                s = _Scored(fit, bic(fit, n_eff))
-                ok, why2 = _compare(s, best, fl)
-                rows.append(_candidate_row(s, base, ok, f"against {best.name}: {why2}"))
-                if ok:
-                    pairs.append((s, why2))
-            if pairs:
-                top, why2 = min(pairs, key=lambda a: a[0].mae)
-                chosen.append((top.fit.effects, best, top, why2))
-                final = top
-
+    rows, accepted = _screen_singles(sc, testable)
+    chosen, final, rows, close = _choose(sc, testable, rows, accepted)
+    limit = EXPLAINED_FLOOR * sc.floor_mae
     if not chosen:
-        verdict = "no_missing_physics" if base.mae <= EXPLAINED_FLOOR * fl else "unexplained"
+        verdict = "no_missing_physics" if sc.base.mae <= limit else "unexplained"
     else:
-        verdict = "explained" if final.mae <= EXPLAINED_FLOOR * fl else "unexplained"
+        verdict = "explained" if final.mae <= limit else "unexplained"
     entries = [_finding(effs, recordings, before, after, why) for effs, before, after, why in chosen]
     if entries:
         entries[0]["evidence"]["indistinguishable_from"] = close
-    ho = base_fit.heldout
-    notes = []
-    if cov["free_motion_samples"] == 0:
-        notes.append(
-            "no torque-off phase (free fall) in the logs: back-EMF kt^2/R and viscous Dv are told apart only weakly; "
-            "add a lift_and_drop run"
-        )
+    notes = _notes(cov)
     for message in notes:
         if note:
             note(message)
-    report = {
+    report = _report(sc, cov, verdict, final, entries, rows, not_tested, notes)
+    report["time_s"] = time.perf_counter() - t0
+    return report
+
+
+def _checked(recordings: Sequence[Recording], effects: Sequence[str]) -> list[Recording]:
+    """The recordings as a list; FitError when there are none, they are not servo logs or an effect is not a
+    servo candidate."""
+    recordings = list(recordings)
+    if not recordings:
+        raise FitError("no servo recordings to diagnose")
+    if not is_servo(recordings):
+        raise FitError("the servo diagnosis needs servo recordings (metadata input: servo)")
+    for name in effects:
+        if name not in SERVO_EFFECTS:
+            raise FitError(f"effect {name!r} is not a servo candidate; choose from {', '.join(SERVO_EFFECTS)}")
+    return recordings
+
+
+def _screen_singles(sc: _Screen, testable: Sequence[str]) -> tuple[list[dict], list[tuple[_Scored, str]]]:
+    """Each testable effect alone against the baseline: (candidate rows, the accepted ones with their rule)."""
+    rows, accepted = [], []
+    for name in testable:
+        s = sc.score((name,), sc.base)
+        ok, why = _compare(s, sc.base, sc.floor_mae)
+        # it passes the held-out rules but not the BIC one: the evaluation cap may have stopped its fit short
+        if not ok and not _heldout_failure(s, sc.base, sc.floor_mae):
+            s, why = _refine(sc, s, why)
+            ok = s.refined
+        rows.append(_candidate_row(s, sc.base, ok, why))
+        if ok:
+            accepted.append((s, why))
+    return rows, accepted
+
+
+def _choose(
+    sc: _Screen, testable: Sequence[str], rows: list[dict], accepted: list[tuple[_Scored, str]]
+) -> tuple[list[tuple[tuple[str, ...], _Scored, _Scored, str]], _Scored, list[dict], list[str]]:
+    """The best accepted single effect (refined), then the best accepted pair with it while a structured
+    residual is left: (chosen steps as (effects, before, after, rule), the final model, the candidate rows,
+    the accepted effects as well supported as the first finding)."""
+    if not accepted:
+        return [], sc.base, rows, []
+    best, why = min(accepted, key=lambda a: a[0].mae)
+    close = [s.name for s, _ in accepted if s is not best and s.mae - best.mae <= FLOOR_MARGIN * sc.floor_mae]
+    if not best.refined:
+        best, why = _refine(sc, best, why)
+        rows = [_candidate_row(best, sc.base, True, why) if r["effect"] == best.name else r for r in rows]
+    chosen = [((best.fit.effects[0],), sc.base, best, why)]
+    final = best
+    if final.mae > EXPLAINED_FLOOR * sc.floor_mae:
+        pair_rows, top = _best_pair(sc, best, testable)
+        rows.extend(pair_rows)
+        if top is not None:
+            chosen.append((top[0].fit.effects, best, top[0], top[1]))
+            final = top[0]
+    return chosen, final, rows, close
+
+
+def _best_pair(sc: _Screen, best: _Scored, testable: Sequence[str]) -> tuple[list[dict], tuple[_Scored, str] | None]:
+    """Every composable pair of ``best`` with another testable effect against ``best``: (candidate rows, the
+    accepted pair with the lowest held-out MAE and its rule, or None)."""
+    rows, pairs = [], []
+    first = best.fit.effects[0]
+    for name in testable:
+        if name == first or _conflict(first, name):
+            continue
+        s = sc.score((first, name), best)
+        ok, why = _compare(s, best, sc.floor_mae)
+        rows.append(_candidate_row(s, sc.base, ok, f"against {best.name}: {why}"))
+        if ok:
+            pairs.append((s, why))
+    return rows, (min(pairs, key=lambda a: a[0].mae) if pairs else None)
+
+
+def _notes(cov: dict) -> list[str]:
+    """What the logs lack for a sharper diagnosis (the report's ``notes``)."""
+    if cov["free_motion_samples"] == 0:
+        return [
+            "no torque-off phase (free fall) in the logs: back-EMF kt^2/R and viscous Dv are told apart only weakly; "
+            "add a lift_and_drop run"
+        ]
+    return []
+
+
+def _report(
+    sc: _Screen,
+    cov: dict,
+    verdict: str,
+    final: _Scored,
+    entries: list[dict],
+    rows: list[dict],
+    not_tested: list[dict],
+    notes: list[str],
+) -> dict:
+    """The servo diagnosis report (without its ``time_s``)."""
+    ho = sc.base.fit.heldout
+    recordings = sc.recordings
+    return {
         "schema": SCHEMA,
         "kind": "servo",
         "verdict": verdict,
@@ -440,7 +507,7 @@ def diagnose_servo(
             "model": "coulomb_viscous+dc_motor",
             "params": dict(ho["train_params"]),
             "units": UNITS,
-            "heldout_mae_mrad": base.mae,
+            "heldout_mae_mrad": sc.base.mae,
             "heldout_nrmse": float(ho["nrmse"]),
         },
         "final_model": {
@@ -457,14 +524,14 @@ def diagnose_servo(
             **({"value": ho["value"]} if "value" in ho else {"fraction": ho["fraction"]}),
             "recordings": ho["recordings"],
         },
-        "floor": floor,
+        "floor": sc.floor,
         "rule": {
             "min_heldout_gain": MIN_HELDOUT_GAIN,
             "floor_margin": FLOOR_MARGIN,
             "explained_floor": EXPLAINED_FLOOR,
             "bic_margin": BIC_MARGIN,
-            "effective_samples": n_eff,
-            "training_samples": int(base_fit.train_residual.size),
+            "effective_samples": sc.n_eff,
+            "training_samples": int(sc.base.fit.train_residual.size),
         },
         "coverage": cov,
         "notes": notes,
@@ -474,6 +541,4 @@ def diagnose_servo(
             "trajectories": cov["trajectories"],
             "rig": recordings[0].meta.get("rig", {"kind": "wheel"}),
         },
-        "time_s": time.perf_counter() - t0,
     }
-    return report

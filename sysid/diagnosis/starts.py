@@ -18,7 +18,7 @@ from tribology import (
 
 
 @dataclass
-class _EE:
+class EquationErrorData:
     """Equation-error regressors on the moving training samples (Savitzky-Golay derivatives)."""
 
     qdd: np.ndarray
@@ -30,7 +30,7 @@ class _EE:
     fine_tau: list  # per recording: (t, tau) for delayed commands
 
 
-def equation_error_data(recs: Sequence[Recording], sigma: float) -> _EE:
+def equation_error_data(recs: Sequence[Recording], sigma: float) -> EquationErrorData:
     cols: dict[str, list] = {k: [] for k in ("qdd", "qd", "tau", "q", "t", "temp")}
     fine = []
     for r in recs:
@@ -51,10 +51,10 @@ def equation_error_data(recs: Sequence[Recording], sigma: float) -> _EE:
         ):
             cols[key].append(val[m])
         fine.append((r, m))
-    return _EE(**{k: np.concatenate(v) if v else np.zeros(0) for k, v in cols.items()}, fine_tau=fine)
+    return EquationErrorData(**{k: np.concatenate(v) if v else np.zeros(0) for k, v in cols.items()}, fine_tau=fine)
 
 
-def _delayed_tau(ee: _EE, d: float) -> np.ndarray:
+def _delayed_tau(ee: EquationErrorData, d: float) -> np.ndarray:
     """Mean zero-order-hold command over [t_k - dt/2, t_k + dt/2] delayed by d seconds."""
     out = []
     for r, m in ee.fine_tau:
@@ -72,7 +72,7 @@ def _lstsq(cols: list[np.ndarray], b: np.ndarray) -> tuple[np.ndarray, float]:
     return coef, float(np.sum((A @ coef - b) ** 2))
 
 
-def _load_friction_ee(ee: _EE) -> dict[str, float]:
+def _load_friction_ee(ee: EquationErrorData) -> dict[str, float]:
     """Bounded least squares of tau = J qdd + Dv qd + Dc sign(qd) + Kl |tau| sign(qd) (linear in J, Dv, Dc, Kl).
 
     Where the command pushes along the motion |tau| sign(qd) = tau, so Kl is carried
@@ -87,7 +87,7 @@ def _load_friction_ee(ee: _EE) -> dict[str, float]:
     return {"J": float(x[0]), "Dv": float(x[1]), "Dc": float(x[2]), "Kl": float(x[3])}
 
 
-def _ee_starts(effect: Effect, ee: _EE, base: Mapping[str, float]) -> list[dict]:
+def _ee_starts(effect: Effect, ee: EquationErrorData, base: Mapping[str, float]) -> list[dict]:
     """Starting values from an equation-error regression that includes the effect's linearisable terms."""
     if ee.qd.size < 50:
         return []
@@ -179,7 +179,7 @@ def _ee_starts(effect: Effect, ee: _EE, base: Mapping[str, float]) -> list[dict]
     return out
 
 
-def starting_points(effect: Effect, base: Mapping[str, float], ee: _EE) -> list[dict]:
+def starting_points(effect: Effect, base: Mapping[str, float], ee: EquationErrorData) -> list[dict]:
     """Starting points: the effect-aware equation-error estimate plus a grid around the baseline."""
     Dc = base["Dc"]
     b = dict(base)
