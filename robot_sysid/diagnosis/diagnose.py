@@ -34,18 +34,15 @@ from robot_sysid.diagnosis.effects import (
     floor_pair,
 )
 from robot_sysid.diagnosis.fit import (
-    EffectFit,
     Scales,
     cost,
     fit_effects,
     one_sided_bounds,
     residual_vector,
-    signal_errors,
     window_costs,
 )
-from robot_sysid.diagnosis.floor import consistency_floor, estimate_sensor_noise
+from robot_sysid.diagnosis.floor import SensorNoise, consistency_floor, estimate_sensor_noise
 from robot_sysid.diagnosis.predict import (
-    SIGNAL_UNITS,
     CommandSensorPath,
     Prediction,
     RestModel,
@@ -53,6 +50,7 @@ from robot_sysid.diagnosis.predict import (
     make_windows,
     predict,
 )
+from robot_sysid.diagnosis.report import RobotDiagnosis, Scored, build_report, t_ranges
 from robot_sysid.recording import RobotRecording
 
 HORIZON_S = 0.25  # s, prediction horizon after each restart
@@ -184,25 +182,27 @@ def ball_velocity(rec: RobotRecording, wheel_radius: float) -> np.ndarray:
 
 
 @dataclass
-class Scored:
-    """A model variant scored on the restarts."""
+class _Restarts:
+    """What every model variant is scored on: the model at rest, the recording, its restarts and their split."""
 
-    effects: tuple[RobotEffect, ...]
-    values: dict[str, dict[str, float]]
-    fit: EffectFit | None
-    prediction: Prediction  # on all restarts
-    train_cost: float
-    test_cost: float
+    rm: RestModel
+    rec: RobotRecording
+    windows: Windows  # the restarts, isolated events left out
+    train: Windows  # the training restarts
+    test: np.ndarray  # held-out mask over ``windows``
+    scales: Scales
+    base_path: CommandSensorPath  # the model's own command path
+    nthread: int
 
-
-def _score(rm, rec, windows, scales, test, effects, values, base_path=None) -> Scored:
-    m, path = apply_effects(rm.m, rm.idx, effects, values, base_path)
-    p = predict(rm, [m], [path], rec, windows)[0]
-    return Scored(effects, values, None, p, cost(p, scales, ~test), cost(p, scales, test))
+    def score(self, effects: tuple[RobotEffect, ...], values: dict[str, dict[str, float]]) -> Scored:
+        """The model with ``effects`` at ``values`` predicted on every restart, its training and held-out cost."""
+        m, path = apply_effects(self.rm.m, self.rm.idx, effects, values, self.base_path)
+        p = predict(self.rm, [m], [path], self.rec, self.windows)[0]
+        return Scored(effects, values, None, p, cost(p, self.scales, ~self.test), cost(p, self.scales, self.test))
 
 
 def _screen(
-    rm, rec, wtr, scales, base: Scored, candidates: Sequence[RobotEffect], base_path=None
+    r: _Restarts, base: Scored, candidates: Sequence[RobotEffect]
 ) -> list[tuple[float, RobotEffect, dict[str, float]]]:
     """Train-cost gain of one Gauss-Newton step per candidate (from nominal, on top of ``base``), best first.
 
@@ -211,6 +211,7 @@ def _screen(
     step out of a flat start (a contact that never slipped in the model) overshoots to a bound or
     stalls. Each candidate keeps its best point, the full fit's start.
     """
+    rm, rec, wtr, scales, base_path = r.rm, r.rec, r.train, r.scales, r.base_path
     m_b, path_b = apply_effects(rm.m, rm.idx, base.effects, base.values, base_path)
     models, paths, info = [m_b], [path_b], []
     for e in candidates:
@@ -267,8 +268,8 @@ def _paired_t(before: np.ndarray, after: np.ndarray) -> float:
 
 def diagnose_robot(
     rec: RobotRecording, m: mujoco.MjModel, options: RobotDiagnosisOptions | None = None
-) -> tuple[dict, dict]:
-    """Diagnose ``rec`` against model ``m``: (report, internals for plots and --write-model)."""
+) -> tuple[dict, RobotDiagnosis]:
+    """Diagnose ``rec`` against model ``m``: (report, the result it is built from, for plots and --write-model)."""
     o = options or RobotDiagnosisOptions()
     t_start = time.perf_counter()
     if m.nhistory:
@@ -283,27 +284,87 @@ def diagnose_robot(
             f"the recording gives {len(windows.start)} restarts of {o.horizon_s:g} s; it needs at least 10 "
             f"(record at least {10 * stride + o.horizon_s:.0f} s of balancing)"
         )
-    bp = o.base_path
-    # isolated events (a push, a collision: an external force no model effect predicts) leave the fit and the
-    # scores and are reported on their own
-    first = _nominal(rm, rec, windows, bp)
-    wc_first = window_costs(first, Scales.from_prediction(first))
-    events = wc_first > EVENT_FACTOR * float(np.median(wc_first))
-    event_ranges = _t_ranges(rec, windows, events)
-    windows = windows.subset(~events)
-    test = split_restarts(rec, windows)
-    wtr = windows.subset(~test)
-    scales = Scales.from_prediction(first)  # the recorded signals' spread, events included
-    nominal = _score(rm, rec, windows, scales, test, (), {}, bp)
+    r, events = _restarts(rm, rec, windows, o)
+    nominal = r.score((), {})
     noise = estimate_sensor_noise(rec)
     exc = excitation(rm, rec)
+    tested, not_tested, tested_one_way = _testable(o.effects, exc)
+    final, accepted, screening = _select(r, nominal, tested)
+    bounds = (
+        one_sided_bounds(rm, rec, r.train, r.scales, final.fit, (rm.m, o.base_path), o.nthread) if final.fit else {}
+    )
+    floor, floor_cost, floor_after, excess0, excess1, verdict = _verdict(r, nominal, final, noise, o.seed)
+    floor_w = float(np.median(window_costs(floor, r.scales)))  # the floor's median restart cost
+    result = RobotDiagnosis(
+        rec=rec,
+        rest_model=rm,
+        horizon_s=o.horizon_s,
+        stride_s=stride,
+        turn_onset_restarts=n_onsets,
+        split=f"time blocks of ~{BLOCK_S:g} s, last {HELDOUT_FRACTION:.0%} of each held out",
+        windows=r.windows,
+        test=r.test,
+        scales=r.scales,
+        events=events,
+        excitation=exc,
+        sensor_noise=noise,
+        not_tested=not_tested,
+        tested_one_way=tested_one_way,
+        screening=screening,
+        nominal=nominal,
+        final=final,
+        accepted=accepted,
+        bounds=bounds,
+        floor=floor,
+        floor_cost=floor_cost,
+        floor_cost_after=floor_after,
+        excess_before=excess0,
+        excess_after=excess1,
+        verdict=verdict,
+        regimes=_regimes(rec, r.windows, rm.wheel_radius),
+        flagged=window_costs(nominal.prediction, r.scales) > LOCATE_FACTOR * floor_w,
+    )
+    report = build_report(result)
+    report["wall_s"] = round(time.perf_counter() - t_start, 2)
+    return report, result
 
+
+def _restarts(rm: RestModel, rec: RobotRecording, windows: Windows, o: RobotDiagnosisOptions) -> tuple[_Restarts, dict]:
+    """The restarts the models are scored on, isolated events left out, and the report's entry of those events.
+
+    An isolated event (a push, a collision: an external force no model effect predicts) is a restart whose
+    nominal error exceeds EVENT_FACTOR times the median one; it leaves the fit and the scores and is reported
+    on its own. The signal scales are the recorded signals' spread, events included."""
+    first = _nominal(rm, rec, windows, o.base_path)
+    wc_first = window_costs(first, Scales.from_prediction(first))
+    events = wc_first > EVENT_FACTOR * float(np.median(wc_first))
+    entry = {
+        "t_ranges": t_ranges(rec, windows, events),
+        "restarts": int(events.sum()),
+        "note": f"restarts with more than {EVENT_FACTOR:g}x the median nominal error (an external push or "
+        "collision no effect predicts): left out of the fit and the scores",
+    }
+    windows = windows.subset(~events)
+    test = split_restarts(rec, windows)
+    scales = Scales.from_prediction(first)
+    return _Restarts(rm, rec, windows, windows.subset(~test), test, scales, o.base_path, o.nthread), entry
+
+
+def _testable(effects: Sequence[RobotEffect], exc: Excitation) -> tuple[list[RobotEffect], list[dict], list[dict]]:
+    """(the effects the recording can test, rows of those it cannot, rows of those it tests one way only)."""
     tested, not_tested = [], []
-    for e in o.effects:
+    for e in effects:
         reason = e.excitation(exc)
         (not_tested.append({"effect": e.name, "reason": reason}) if reason else tested.append(e))
     tested_one_way = [{"effect": e.name, "reason": r} for e in tested if (r := e.one_way(exc))]
+    return tested, not_tested, tested_one_way
 
+
+def _select(
+    r: _Restarts, nominal: Scored, tested: Sequence[RobotEffect]
+) -> tuple[Scored, list[dict], list[list[dict]]]:
+    """Forward selection from ``nominal`` (module docstring, step 4): (the final model, the evidence of each
+    accepted effect, each step's screening gains)."""
     current = nominal
     accepted: list[dict] = []
     screened_log = []
@@ -311,113 +372,98 @@ def diagnose_robot(
         pool = [e for e in tested if e not in current.effects]
         if not pool:
             break
-        screened = _screen(rm, rec, wtr, scales, current, pool, bp)
+        screened = _screen(r, current, pool)
         screened_log.append([{"effect": e.name, "train_gain_one_step": round(g, 4)} for g, e, _ in screened])
         if screened[0][0] < 0.5 * MIN_GAIN:
             break
-        fitted = []
-        for g, e, x_screen in screened[:SCREEN_KEEP]:
-            if g <= 0.0:
-                continue
-            effects = (*current.effects, e)
-            start = {**current.values, e.name: x_screen}
-            f = fit_effects(rm, rec, wtr, scales, effects, start=start, base=(rm.m, bp), nthread=o.nthread)
-            s = _score(rm, rec, windows, scales, test, effects, f.values, bp)
-            s.fit = f
-            fitted.append(s)
+        fitted = _fit_screened(r, current, screened)
         if not fitted:
             break
-        fitted.sort(key=lambda s: s.test_cost)
-        best = fitted[0]
-        wc_cur, wc_best = window_costs(current.prediction, scales)[test], window_costs(best.prediction, scales)[test]
-        gain = 1.0 - best.test_cost / current.test_cost
-        t_val = _paired_t(wc_cur, wc_best)
-        if gain < MIN_GAIN or t_val < MIN_T:
+        evidence = _acceptance(r, current, fitted)
+        if evidence is None:
             break
-        alternatives = []
-        for s in fitted[1:]:
-            t_alt = _paired_t(window_costs(s.prediction, scales)[test], wc_best)
-            if t_alt < TIE_T and 1.0 - s.test_cost / current.test_cost >= MIN_GAIN:
-                e = s.effects[-1]
-                alternatives.append(
-                    {
-                        "effect": e.name,
-                        "params": s.values[e.name],
-                        "heldout_cost": s.test_cost,
-                        "paired_t_vs_finding": t_alt,
-                        "tell_apart": TELL_APART.get(frozenset((e.name, best.effects[-1].name)), ""),
-                    }
-                )
-        accepted.append(
-            {
-                "effect": best.effects[-1].name,
-                "heldout_gain": gain,
-                "paired_t": t_val,
-                "indistinguishable_from": alternatives,
-            }
-        )
-        current = best
+        accepted.append(evidence)
+        current = fitted[0]
+    return current, accepted, screened_log
 
-    bounds = one_sided_bounds(rm, rec, wtr, scales, current.fit, (rm.m, bp), o.nthread) if current.fit else {}
-    floor_nom = consistency_floor(rm, rm.m, bp, rec, windows, noise, seed=o.seed)
+
+def _fit_screened(
+    r: _Restarts, current: Scored, screened: list[tuple[float, RobotEffect, dict[str, float]]]
+) -> list[Scored]:
+    """The best SCREEN_KEEP screened candidates with a positive gain, each fitted fully on top of ``current``
+    from its screening point and scored, lowest held-out cost first."""
+    fitted = []
+    for g, e, x_screen in screened[:SCREEN_KEEP]:
+        if g <= 0.0:
+            continue
+        effects = (*current.effects, e)
+        start = {**current.values, e.name: x_screen}
+        f = fit_effects(
+            r.rm, r.rec, r.train, r.scales, effects, start=start, base=(r.rm.m, r.base_path), nthread=r.nthread
+        )
+        s = r.score(effects, f.values)
+        s.fit = f
+        fitted.append(s)
+    fitted.sort(key=lambda s: s.test_cost)
+    return fitted
+
+
+def _acceptance(r: _Restarts, current: Scored, fitted: list[Scored]) -> dict | None:
+    """The evidence for the best of ``fitted`` (held-out gain over ``current``, paired t, the runners-up as
+    good as it), or None when it does not pass MIN_GAIN and MIN_T."""
+    best = fitted[0]
+    wc_cur, wc_best = (
+        window_costs(current.prediction, r.scales)[r.test],
+        window_costs(best.prediction, r.scales)[r.test],
+    )
+    gain = 1.0 - best.test_cost / current.test_cost
+    t_val = _paired_t(wc_cur, wc_best)
+    if gain < MIN_GAIN or t_val < MIN_T:
+        return None
+    alternatives = []
+    for s in fitted[1:]:
+        t_alt = _paired_t(window_costs(s.prediction, r.scales)[r.test], wc_best)
+        if t_alt < TIE_T and 1.0 - s.test_cost / current.test_cost >= MIN_GAIN:
+            e = s.effects[-1]
+            alternatives.append(
+                {
+                    "effect": e.name,
+                    "params": s.values[e.name],
+                    "heldout_cost": s.test_cost,
+                    "paired_t_vs_finding": t_alt,
+                    "tell_apart": TELL_APART.get(frozenset((e.name, best.effects[-1].name)), ""),
+                }
+            )
+    return {
+        "effect": best.effects[-1].name,
+        "heldout_gain": gain,
+        "paired_t": t_val,
+        "indistinguishable_from": alternatives,
+    }
+
+
+def _verdict(
+    r: _Restarts, nominal: Scored, final: Scored, noise: SensorNoise, seed: int
+) -> tuple[Prediction, float, float, float, float, str]:
+    """(the nominal model's floor, its cost, the floor cost the final model is judged against, nominal and
+    final excess over the floor, the verdict)."""
+    floor_nom = consistency_floor(r.rm, r.rm.m, r.base_path, r.rec, r.windows, noise, seed=seed)
     # the excess over the floor on every restart (the floor's restarts are not the held-out ones)
-    floor_cost = cost(floor_nom, scales)
-    excess0 = cost(nominal.prediction, scales) / floor_cost
+    floor_cost = cost(floor_nom, r.scales)
+    excess0 = cost(nominal.prediction, r.scales) / floor_cost
     # a correct improved model is judged against its own floor where that is higher: restarts rebuilt without
     # floor spin cost a model whose ball slips (a low torsional friction) more than the nominal one
     floor_after = floor_cost
-    if current.effects:
-        m_f, path_f = apply_effects(rm.m, rm.idx, current.effects, current.values, bp)
-        floor_improved = cost(consistency_floor(rm, m_f, path_f, rec, windows, noise, seed=o.seed), scales)
+    if final.effects:
+        m_f, path_f = apply_effects(r.rm.m, r.rm.idx, final.effects, final.values, r.base_path)
+        floor_improved = cost(consistency_floor(r.rm, m_f, path_f, r.rec, r.windows, noise, seed=seed), r.scales)
         floor_after = max(floor_cost, floor_improved)
-    excess1 = cost(current.prediction, scales) / floor_after
-    if not current.effects:
+    excess1 = cost(final.prediction, r.scales) / floor_after
+    if not final.effects:
         verdict = "no_missing_physics" if excess0 < EXCESS_LIMIT else "unexplained"
     else:
         verdict = "explained" if excess1 < max(EXPLAINED_EXCESS, 0.3 * excess0) else "unexplained"
-
-    report = _report(
-        rec,
-        rm,
-        o,
-        windows,
-        test,
-        scales,
-        nominal,
-        current,
-        accepted,
-        not_tested,
-        screened_log,
-        floor_nom,
-        floor_cost,
-        excess0,
-        excess1,
-        verdict,
-        exc,
-        noise,
-        bounds,
-    )
-    report["tested_one_way"] = tested_one_way
-    report["improved"]["floor_cost"] = floor_after
-    report["prediction"]["turn_onset_restarts"] = n_onsets
-    report["prediction"]["stride_s"] = stride
-    report["mismatch"]["events"] = {
-        "t_ranges": event_ranges,
-        "restarts": int(events.sum()),
-        "note": f"restarts with more than {EVENT_FACTOR:g}x the median nominal error (an external push or "
-        "collision no effect predicts): left out of the fit and the scores",
-    }
-    report["wall_s"] = round(time.perf_counter() - t_start, 2)
-    internals = {
-        "rest_model": rm,
-        "windows": windows,
-        "test": test,
-        "nominal": nominal,
-        "final": current,
-        "scales": scales,
-        "floor": floor_nom,
-    }
-    return report, internals
+    return floor_nom, floor_cost, floor_after, excess0, excess1, verdict
 
 
 def _nominal(rm: RestModel, rec: RobotRecording, windows: Windows, path: CommandSensorPath) -> Prediction:
@@ -448,129 +494,3 @@ def _regimes(rec: RobotRecording, windows: Windows, wheel_radius: float) -> dict
         "high_tilt": tilt > np.radians(2.0),
         "fast_wheels": qd > 5.0,
     }
-
-
-def _t_ranges(rec: RobotRecording, windows: Windows, mask: np.ndarray) -> list[list[float]]:
-    """Merged [t0, t1] ranges [s, recording time] of the flagged restarts' horizons."""
-    out: list[list[float]] = []
-    for k in windows.start[mask]:
-        a, b = float(rec.t[k]), float(rec.t[k + windows.horizon])
-        if out and a <= out[-1][1] + 1e-9:
-            out[-1][1] = max(out[-1][1], b)
-        else:
-            out.append([a, b])
-    return [[round(a, 3), round(b, 3)] for a, b in out]
-
-
-def _report(
-    rec,
-    rm,
-    o,
-    windows,
-    test,
-    scales,
-    nominal,
-    final,
-    accepted,
-    not_tested,
-    screened_log,
-    floor,
-    floor_cost,
-    excess0,
-    excess1,
-    verdict,
-    exc,
-    noise,
-    bounds,
-) -> dict:
-    from sysid.output import jsonable
-
-    wc_nom = window_costs(nominal.prediction, scales)
-    wc_fin = window_costs(final.prediction, scales)
-    floor_w = float(np.median(window_costs(floor, scales)))
-    flagged = wc_nom > LOCATE_FACTOR * floor_w
-    regimes = _regimes(rec, windows, rm.wheel_radius)
-    regime_rows = {}
-    for name, mask in regimes.items():
-        if mask.any():
-            regime_rows[name] = {
-                "restarts": int(mask.sum()),
-                "excess_before": round(float(np.mean(wc_nom[mask]) / floor_cost), 3),
-                "excess_after": round(float(np.mean(wc_fin[mask]) / floor_cost), 3),
-            }
-    floor_sig = signal_errors(floor, scales)
-    nom_sig = signal_errors(nominal.prediction, scales, test)
-    fin_sig = signal_errors(final.prediction, scales, test)
-    signals = sorted(nom_sig, key=lambda s: -nom_sig[s] / max(floor_sig[s], 1e-12))
-    mismatch = {
-        "signals": [
-            {"signal": s, "units": SIGNAL_UNITS[s], "excess": round(nom_sig[s] / max(floor_sig[s], 1e-12), 3)}
-            for s in signals
-        ],
-        "t_ranges": _t_ranges(rec, windows, flagged),
-        "regimes": regime_rows,
-        "restarts_flagged": int(flagged.sum()),
-    }
-    findings = []
-    for i, e in enumerate(final.effects):
-        vals = final.values[e.name]
-        ci95 = {k: list(v) for k, v in (final.fit.ci95[e.name] if final.fit else {}).items()}
-        one_sided = bounds.get(e.name, {})
-        for p in e.params:  # a value bounded from one side only: from its bound to the parameter's limit
-            if p.name in one_sided:
-                b = one_sided[p.name]
-                ci95[p.name] = [b["value"], p.upper] if b["bound"] == "lower" else [p.lower, b["value"]]
-        findings.append(
-            {
-                "effect": e.name,
-                "physics": e.physics,
-                "params": {k: float(v) for k, v in vals.items()},
-                "units": {p.name: p.units for p in e.params},
-                "nominal": e.nominal(rm.m, rm.idx),
-                "ci95": ci95,
-                "one_sided": one_sided,
-                "heldout_cost_before": nominal.test_cost,
-                "heldout_cost_after": final.test_cost,
-                "heldout_nrmse_before": nom_sig,
-                "heldout_nrmse_after": fin_sig,
-                "evidence": accepted[i] if i < len(accepted) else {},
-                "mjcf": e.mjcf,
-                "native": e.native,
-            }
-        )
-    report = {
-        "kind": "robot",
-        "verdict": verdict,
-        "baseline": {
-            "heldout_cost": nominal.test_cost,
-            "train_cost": nominal.train_cost,
-            "heldout_nrmse": nom_sig,
-            "excess": excess0,
-        },
-        "improved": {
-            "heldout_cost": final.test_cost,
-            "heldout_nrmse": fin_sig,
-            "excess": excess1,
-            "effects": [e.name for e in final.effects],
-        },
-        "noise_floor": {"cost": floor_cost, "nrmse": floor_sig, "sensor_noise": noise.to_json()},
-        "mismatch": mismatch,
-        "findings": findings if verdict == "explained" else [],
-        "partial_findings": findings if verdict != "explained" else [],
-        "not_tested": not_tested,
-        "screening": screened_log,
-        "prediction": {
-            "horizon_s": o.horizon_s,
-            "horizon_samples": windows.horizon,
-            "restarts": int(len(windows.start)),
-            "restarts_heldout": int(test.sum()),
-            "split": f"time blocks of ~{BLOCK_S:g} s, last {HELDOUT_FRACTION:.0%} of each held out",
-        },
-        "excitation": exc.__dict__,
-        "recording": {
-            "duration_s": float(rec.t[-1] - rec.t[0]),
-            "rate_hz": float(1.0 / np.median(np.diff(rec.t))),
-            "timing": getattr(rec, "timing", None),
-        },
-    }
-    return jsonable(report)

@@ -1,26 +1,50 @@
 """The robot model a diagnosis runs against, and the improved model it writes.
 
-The diagnosis predicts with a model without actuator delays (a latency is one of its effects,
-applied on the command path); a model that already carries wheel delays is split into the
-delay-free model and the delays on the path. ``write_improved`` applies the findings to the
-MjSpec (native elements), writes the MJCF with provenance, and :func:`confirm_written` reloads
-the file and scores both models on the same held-out restarts.
+:func:`diagnosis_model` picks the model (an MJCF file, a robot description, a fit report, or the
+generated asRoBallet robot). The diagnosis predicts with a model without actuator delays (a latency
+is one of its effects, applied on the command path); a model that already carries wheel delays is
+split into the delay-free model and the delays on the path. ``write_improved`` applies the findings
+to the MjSpec (native elements), writes the MJCF with provenance, and :func:`confirm_written`
+reloads the file and scores both models on the same held-out restarts.
 """
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 from typing import Any
 
 import mujoco
-import numpy as np
 
 from model_gen import names as N
+from model_gen.identified import generate
 from model_gen.robot import build_robot_spec, read_provenance, set_provenance
+from model_gen.robot_config import read_robot_config
 from robot_sysid.diagnosis.effects import EFFECT_BY_NAME, RobotDiagnosisError, write_effects
-from robot_sysid.diagnosis.fit import Scales, cost, signal_errors
-from robot_sysid.diagnosis.predict import CommandSensorPath, RestModel, Windows, predict
-from robot_sysid.recording import RobotRecording
+from robot_sysid.diagnosis.fit import cost, signal_errors
+from robot_sysid.diagnosis.predict import CommandSensorPath, RestModel, predict
+from robot_sysid.diagnosis.report import RobotDiagnosis
+from sysid.provenance import sha256_file
+
+
+def diagnosis_model(
+    model: str | None = None, robot_config: str | None = None, fit: str | None = None
+) -> tuple[mujoco.MjSpec, dict[str, Any], dict[str, str] | None]:
+    """The robot to diagnose against: generated from a fit report (``fit``), from a robot description
+    (``robot_config``), read from an MJCF file (``model``), else the generated asRoBallet robot.
+
+    Returns (its MjSpec, the report's ``model`` entry, its provenance input or None for the default robot)."""
+    if fit:
+        with tempfile.TemporaryDirectory(prefix="ballbot_diag_") as tmp:
+            path, _info = generate(fit, out=Path(tmp) / "robot.xml", speed_seconds=0.0)
+            spec, _src = load_spec(path)
+        return spec, {"model": "generated from fit report", "fit": fit}, {"fit_report": fit, "sha256": sha256_file(fit)}
+    if robot_config:
+        cfg = read_robot_config(robot_config)
+        spec, src = load_spec(None, cfg.params)
+        return spec, src, {"robot_config": robot_config, "sha256": cfg.sha256}
+    spec, src = load_spec(model)
+    return spec, src, ({"model": model, "sha256": src["sha256"]} if model else None)
 
 
 def load_spec(model: str | Path | None = None, params=None) -> tuple[mujoco.MjSpec, dict[str, Any]]:
@@ -90,16 +114,10 @@ def write_improved(spec: mujoco.MjSpec, report: dict, out: str | Path, provenanc
 
 
 def confirm_written(
-    path: str | Path,
-    nominal_m: mujoco.MjModel,
-    nominal_path: CommandSensorPath,
-    report: dict,
-    rec: RobotRecording,
-    windows: Windows,
-    test: np.ndarray,
-    scales: Scales,
+    path: str | Path, nominal_m: mujoco.MjModel, nominal_path: CommandSensorPath, report: dict, result: RobotDiagnosis
 ) -> dict[str, Any]:
-    """Both models scored on the same held-out restarts: the nominal one and the written file (reloaded)."""
+    """Both models scored on the held-out restarts of ``result``: the nominal one and the written file (reloaded)."""
+    rec, windows, test, scales = result.rec, result.windows, result.test, result.scales
     spec = mujoco.MjSpec.from_file(str(path))
     m1, path1 = split_delays(spec)
     for f in report.get("findings") or []:

@@ -7,17 +7,17 @@ from pathlib import Path
 import numpy as np
 
 from robot_sysid.diagnosis.fit import window_costs
-from robot_sysid.recording import RobotRecording
+from robot_sysid.diagnosis.report import RobotDiagnosis
 from sysid.output import pyplot
 
 
-def robot_diagnosis_plots(report: dict, internals: dict, rec: RobotRecording, out_dir: str | Path) -> list[Path]:
+def robot_diagnosis_plots(report: dict, result: RobotDiagnosis, out_dir: str | Path) -> list[Path]:
     """Write ``robot_predictions.png`` and ``robot_error_in_time.png`` into ``out_dir``; returns their paths."""
     plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    nominal, final, scales = internals["nominal"], internals["final"], internals["scales"]
-    windows, test = internals["windows"], internals["test"]
+    rec, nominal, final, scales = result.rec, result.nominal, result.final, result.scales
+    windows, test = result.windows, result.test
     wc0 = window_costs(nominal.prediction, scales)
     held = np.flatnonzero(test)
     pick = held[np.argsort(-wc0[held])[:3]] if held.size else np.arange(min(3, len(wc0)))
@@ -52,7 +52,7 @@ def robot_diagnosis_plots(report: dict, internals: dict, rec: RobotRecording, ou
     ts = rec.t[windows.start]
     ax.semilogy(ts, wc0, "r.", ms=4, label="nominal")
     ax.semilogy(ts, window_costs(final.prediction, scales), "b.", ms=4, label="improved")
-    floor = np.median(window_costs(internals["floor"], scales))
+    floor = np.median(window_costs(result.floor, scales))
     ax.axhline(floor, color="k", ls=":", label="floor (median)")
     for a, b in report["mismatch"]["t_ranges"]:
         ax.axvspan(a, b, color="orange", alpha=0.15)

@@ -1,0 +1,232 @@
+"""The robot diagnosis's result, its report (JSON) and the report's console text.
+
+:class:`RobotDiagnosis` gathers what the selection in :mod:`robot_sysid.diagnosis.diagnose` produced;
+:func:`build_report` turns it into the report (errors as normalised costs and NRMSE per signal, the floor,
+the located mismatch, findings with their parameters in SI units); :func:`format_report` is the text
+``ballbot diagnose`` prints for a report.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_sysid.diagnosis.effects import Excitation, RobotEffect
+from robot_sysid.diagnosis.fit import EffectFit, Scales, signal_errors, window_costs
+from robot_sysid.diagnosis.floor import SensorNoise
+from robot_sysid.diagnosis.predict import SIGNAL_UNITS, Prediction, RestModel, Windows
+from robot_sysid.recording import RobotRecording
+from sysid.output import jsonable
+
+
+@dataclass
+class Scored:
+    """A model variant scored on the restarts."""
+
+    effects: tuple[RobotEffect, ...]
+    values: dict[str, dict[str, float]]
+    fit: EffectFit | None
+    prediction: Prediction  # on all restarts
+    train_cost: float
+    test_cost: float
+
+
+@dataclass
+class RobotDiagnosis:
+    """What a robot diagnosis produced: its restarts, the models scored on them, the selection and the verdict."""
+
+    rec: RobotRecording
+    rest_model: RestModel  # the model diagnosed against
+    horizon_s: float  # s, prediction horizon after each restart
+    stride_s: float  # s, between the uniform restarts
+    turn_onset_restarts: int  # restarts added just before hard turn starts and stops
+    split: str  # how the held-out restarts are chosen
+    windows: Windows  # the restarts, isolated events left out
+    test: np.ndarray  # held-out mask over ``windows``
+    scales: Scales  # per-signal scales of the costs
+    events: dict  # the isolated events left out of the fit and the scores (the report's entry)
+    excitation: Excitation
+    sensor_noise: SensorNoise
+    not_tested: list[dict]  # effects the recording cannot test, with the reason
+    tested_one_way: list[dict]  # effects it tests in one direction only, with the reason
+    screening: list[list[dict]]  # per selection step, each candidate's one-step training gain
+    nominal: Scored
+    final: Scored  # the nominal model with the accepted effects
+    accepted: list[dict]  # evidence per accepted effect: held-out gain, paired t, indistinguishable alternatives
+    bounds: dict[str, dict]  # per effect, the parameters bounded from one side only
+    floor: Prediction  # the nominal model's model-consistent floor
+    floor_cost: float  # its cost
+    floor_cost_after: float  # the floor the improved model is judged against (the higher of the two)
+    excess_before: float  # nominal cost / floor cost
+    excess_after: float  # improved cost / its floor cost
+    verdict: str  # explained, unexplained or no_missing_physics
+    regimes: dict[str, np.ndarray]  # per regime, the restarts whose horizon is in it
+    flagged: np.ndarray  # restarts whose nominal error stands out
+
+
+def t_ranges(rec: RobotRecording, windows: Windows, mask: np.ndarray) -> list[list[float]]:
+    """Merged [t0, t1] ranges [s, recording time] of the flagged restarts' horizons."""
+    out: list[list[float]] = []
+    for k in windows.start[mask]:
+        a, b = float(rec.t[k]), float(rec.t[k + windows.horizon])
+        if out and a <= out[-1][1] + 1e-9:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
+    return [[round(a, 3), round(b, 3)] for a, b in out]
+
+
+def build_report(r: RobotDiagnosis) -> dict:
+    """The robot diagnosis report (without its ``wall_s``): numbers as Python floats, NaN/inf as None."""
+    nominal, final, scales, test = r.nominal, r.final, r.scales, r.test
+    floor_sig = signal_errors(r.floor, scales)
+    nom_sig = signal_errors(nominal.prediction, scales, test)
+    fin_sig = signal_errors(final.prediction, scales, test)
+    findings = _findings(r, nom_sig, fin_sig)
+    report = {
+        "kind": "robot",
+        "verdict": r.verdict,
+        "baseline": {
+            "heldout_cost": nominal.test_cost,
+            "train_cost": nominal.train_cost,
+            "heldout_nrmse": nom_sig,
+            "excess": r.excess_before,
+        },
+        "improved": {
+            "heldout_cost": final.test_cost,
+            "heldout_nrmse": fin_sig,
+            "excess": r.excess_after,
+            "effects": [e.name for e in final.effects],
+            "floor_cost": r.floor_cost_after,
+        },
+        "noise_floor": {"cost": r.floor_cost, "nrmse": floor_sig, "sensor_noise": r.sensor_noise.to_json()},
+        "mismatch": _mismatch(r, nom_sig, floor_sig),
+        "findings": findings if r.verdict == "explained" else [],
+        "partial_findings": findings if r.verdict != "explained" else [],
+        "not_tested": r.not_tested,
+        "screening": r.screening,
+        "prediction": {
+            "horizon_s": r.horizon_s,
+            "horizon_samples": r.windows.horizon,
+            "restarts": int(len(r.windows.start)),
+            "restarts_heldout": int(test.sum()),
+            "split": r.split,
+            "turn_onset_restarts": r.turn_onset_restarts,
+            "stride_s": r.stride_s,
+        },
+        "excitation": r.excitation.__dict__,
+        "recording": {
+            "duration_s": float(r.rec.t[-1] - r.rec.t[0]),
+            "rate_hz": float(1.0 / np.median(np.diff(r.rec.t))),
+            "timing": getattr(r.rec, "timing", None),
+        },
+        "tested_one_way": r.tested_one_way,
+    }
+    return jsonable(report)
+
+
+def _mismatch(r: RobotDiagnosis, nom_sig: dict[str, float], floor_sig: dict[str, float]) -> dict:
+    """Where the nominal model misses: signals by excess over the floor, time ranges, regimes, events."""
+    wc_nom = window_costs(r.nominal.prediction, r.scales)
+    wc_fin = window_costs(r.final.prediction, r.scales)
+    regime_rows = {}
+    for name, mask in r.regimes.items():
+        if mask.any():
+            regime_rows[name] = {
+                "restarts": int(mask.sum()),
+                "excess_before": round(float(np.mean(wc_nom[mask]) / r.floor_cost), 3),
+                "excess_after": round(float(np.mean(wc_fin[mask]) / r.floor_cost), 3),
+            }
+    signals = sorted(nom_sig, key=lambda s: -nom_sig[s] / max(floor_sig[s], 1e-12))
+    return {
+        "signals": [
+            {"signal": s, "units": SIGNAL_UNITS[s], "excess": round(nom_sig[s] / max(floor_sig[s], 1e-12), 3)}
+            for s in signals
+        ],
+        "t_ranges": t_ranges(r.rec, r.windows, r.flagged),
+        "regimes": regime_rows,
+        "restarts_flagged": int(r.flagged.sum()),
+        "events": r.events,
+    }
+
+
+def _findings(r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, float]) -> list[dict]:
+    """One entry per effect of the final model: values, units, nominal values, 95 % intervals, evidence, MJCF."""
+    final, rm = r.final, r.rest_model
+    findings = []
+    for i, e in enumerate(final.effects):
+        vals = final.values[e.name]
+        ci95 = {k: list(v) for k, v in (final.fit.ci95[e.name] if final.fit else {}).items()}
+        one_sided = r.bounds.get(e.name, {})
+        for p in e.params:  # a value bounded from one side only: from its bound to the parameter's limit
+            if p.name in one_sided:
+                b = one_sided[p.name]
+                ci95[p.name] = [b["value"], p.upper] if b["bound"] == "lower" else [p.lower, b["value"]]
+        findings.append(
+            {
+                "effect": e.name,
+                "physics": e.physics,
+                "params": {k: float(v) for k, v in vals.items()},
+                "units": {p.name: p.units for p in e.params},
+                "nominal": e.nominal(rm.m, rm.idx),
+                "ci95": ci95,
+                "one_sided": one_sided,
+                "heldout_cost_before": r.nominal.test_cost,
+                "heldout_cost_after": final.test_cost,
+                "heldout_nrmse_before": nom_sig,
+                "heldout_nrmse_after": fin_sig,
+                "evidence": r.accepted[i] if i < len(r.accepted) else {},
+                "mjcf": e.mjcf,
+                "native": e.native,
+            }
+        )
+    return findings
+
+
+def format_report(r: dict) -> str:
+    """The console text of a robot diagnosis report (with its ``written_model`` when there is one)."""
+    b, imp = r["baseline"], r["improved"]
+    lines = [f"verdict: {r['verdict']}"]
+    p = r["prediction"]
+    lines.append(
+        f"prediction from measured states: {p['restarts']} restarts ({p['restarts_heldout']} held out), horizon "
+        f"{p['horizon_s']:g} s; error / floor {b['excess']:.2f} nominal -> {imp['excess']:.2f}"
+    )
+    lines.append(
+        "held-out NRMSE per signal (nominal -> improved): "
+        + ", ".join(f"{k} {v:.3f}->{imp['heldout_nrmse'][k]:.3f}" for k, v in b["heldout_nrmse"].items())
+    )
+    for i, f in enumerate(r["findings"], 1):
+        params = ", ".join(f"{k}={v:.4g} {f['units'][k]}" for k, v in f["params"].items())
+        lines.append(
+            f"finding {i}: {f['effect']} ({params})  held-out cost {f['heldout_cost_before']:.4g} -> "
+            f"{f['heldout_cost_after']:.4g}"
+        )
+        lines.append(f"    in MJCF: {f['mjcf']}")
+        for alt in f["evidence"].get("indistinguishable_from", []):
+            t_alt = alt["paired_t_vs_finding"]
+            lines.append(f"    as well explained by {alt['effect']} (paired t {t_alt:.1f}): {alt['tell_apart']}")
+    for f in r.get("partial_findings", []):
+        lines.append(f"partial (does not explain the mismatch): {f['effect']} {f['params']}")
+    mm = r["mismatch"]
+    if r["verdict"] != "no_missing_physics":
+        sig = ", ".join(f"{s['signal']} x{s['excess']:.1f}" for s in mm["signals"][:3])
+        where = ", ".join(f"{a:.1f}-{b:.1f}" for a, b in mm["t_ranges"][:5]) + (
+            " ..." if len(mm["t_ranges"]) > 5 else ""
+        )
+        lines.append(f"mismatch: signals {sig}; t {where or 'none singled out'} s")
+        worst = sorted(mm["regimes"].items(), key=lambda kv: -kv[1]["excess_before"])[:3]
+        lines.append("    regimes: " + ", ".join(f"{k} x{v['excess_before']:.1f}" for k, v in worst))
+    for n in r["not_tested"]:
+        lines.append(f"not tested: {n['effect']}: {n['reason']}")
+    for n in r.get("tested_one_way", []):
+        lines.append(f"tested one way only: {n['effect']}: {n['reason']}")
+    w = r.get("written_model")
+    if w:
+        lines.append(
+            f"written model {w['model']}: held-out cost {w['heldout_cost_nominal']:.4g} nominal -> "
+            f"{w['heldout_cost_improved']:.4g} improved (same {w['restarts_heldout']} restarts)"
+        )
+    lines.append(f"diagnosis took {r['wall_s']:.1f} s")
+    return "\n".join(lines)

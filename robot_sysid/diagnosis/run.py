@@ -1,0 +1,77 @@
+"""One robot recording diagnosed end to end, as ``ballbot diagnose`` runs it.
+
+:func:`diagnose_robot_recording` reads the recording (a foreign log through its column map), picks the
+model to diagnose against (:func:`robot_sysid.diagnosis.model.diagnosis_model`), diagnoses it
+(:func:`robot_sysid.diagnosis.diagnose.diagnose_robot`), adds the provenance and, when asked, writes the
+improved MJCF and scores it on the same held-out restarts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from robot_sysid.diagnosis.diagnose import RobotDiagnosisOptions, diagnose_robot
+from robot_sysid.diagnosis.model import confirm_written, diagnosis_model, split_delays, write_improved
+from robot_sysid.diagnosis.plots import robot_diagnosis_plots
+from robot_sysid.diagnosis.report import RobotDiagnosis, format_report
+from robot_sysid.recording import load_robot_recording
+from sysid.provenance import provenance
+
+
+@dataclass
+class RobotDiagnosisRun:
+    """A robot recording's diagnosis: the report and the result it was built from."""
+
+    report: dict
+    result: RobotDiagnosis
+
+    def text(self) -> str:
+        """The report as the console shows it."""
+        return format_report(self.report)
+
+    def plots(self, out_dir: str | Path) -> list[Path]:
+        """Write the diagnosis plots into ``out_dir``; returns their paths."""
+        return robot_diagnosis_plots(self.report, self.result, out_dir)
+
+
+def diagnose_robot_recording(
+    path: str,
+    columns: str | None = None,
+    model: str | None = None,
+    robot_config: str | None = None,
+    fit: str | None = None,
+    horizon_s: float | None = None,
+    stride_s: float | None = None,
+    write_model: str | None = None,
+    note: Callable[[str], None] | None = None,
+) -> RobotDiagnosisRun:
+    """Diagnose the robot recording at ``path`` (``columns``: the column map of a foreign log).
+
+    ``model`` / ``robot_config`` / ``fit``: the model to diagnose against (at most one; default the generated
+    asRoBallet robot). ``horizon_s``, ``stride_s`` [s]: the prediction horizon and the time between restarts
+    (defaults of :class:`RobotDiagnosisOptions`). ``write_model``: write the improved MJCF there and score it.
+    ``note`` receives each warning about the recording.
+    """
+    rec = load_robot_recording(path, columns=columns)
+    for message in rec.warnings:
+        if note:
+            note(message)
+    inputs = [{"path": rec.source, "sha256": rec.sha256}]
+    spec, src, model_input = diagnosis_model(model, robot_config, fit)
+    if model_input:
+        inputs.append(model_input)
+    m, base_path = split_delays(spec)
+    kw = {"horizon_s": horizon_s} if horizon_s else {}
+    options = RobotDiagnosisOptions(base_path=base_path, stride_s=stride_s, **kw)
+    report, result = diagnose_robot(rec, m, options)
+    report["model"] = src
+    report["warnings"] = list(rec.warnings)
+    params = {"horizon_s": options.horizon_s, "stride_s": report["prediction"]["stride_s"], "columns": columns}
+    report["provenance"] = provenance(inputs, params)
+    if write_model:
+        out, notes = write_improved(spec, report, write_model, {"recording": inputs[0]})
+        report["written_model"] = confirm_written(out, m, base_path, report, result)
+        report["written_model"]["changes"] = notes
+    return RobotDiagnosisRun(report, result)
