@@ -87,24 +87,6 @@ def _overrides(items: list[str]) -> dict[str, object]:
     return out
 
 
-def _add_robot_config(path: Path, info: dict, entry: dict) -> dict:
-    """Put the description file (path, sha256, contents) into the written model's provenance and header comment,
-    as generate() does for fit reports; returns ``info`` with the new file's sha256 and the entry."""
-    import mujoco
-
-    from model_gen.robot import PROVENANCE_TEXT, set_provenance
-    from sysid.provenance import sha256_file
-
-    spec = mujoco.MjSpec.from_file(str(path))
-    prov = json.loads(spec.text(PROVENANCE_TEXT).data)
-    prov["robot_config"] = entry
-    set_provenance(spec, prov)
-    spec.comment = f"{spec.comment}\nrobot config {entry['path']} sha256 {entry['sha256']}"
-    spec.compile()
-    Path(path).write_text(spec.to_xml())
-    return {**info, "sha256": sha256_file(path), "robot_config": {k: v for k, v in entry.items() if k != "contents"}}
-
-
 RIG_OPTIONS = {
     "rig_mass": "mass",
     "rig_length": "length",
@@ -156,8 +138,7 @@ def _params(args: argparse.Namespace):
 
 def _write_twin(args: argparse.Namespace) -> int:
     """The emulated robot twin's MJCF (rl.twin.twin_benchmark_spec), its concealed physics in the provenance."""
-    from model_gen.robot import read_provenance, set_provenance
-    from rl.twin import parse_effects, twin_benchmark_spec
+    from rl.twin.mjcf import write_twin_mjcf
 
     clash = [
         o
@@ -169,23 +150,13 @@ def _write_twin(args: argparse.Namespace) -> int:
             f"--twin-effect writes the free-ball robot twin; it does not combine with {', '.join(clash)}"
         )
     params, config = _params(args)
-    effects = parse_effects(args.twin_effect)
-    spec = twin_benchmark_spec(params, effects)
-    m = spec.compile()
-    info = {**read_provenance(m), "twin": {"effects": list(args.twin_effect), "truth": effects.truth(m)}}
-    if config:
-        info["robot_config"] = config.provenance()
-    set_provenance(spec, info)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(spec.to_xml())
-    print(
-        f"wrote {args.out} (robot twin, timestep {spec.option.timestep:g} s): concealed " + ", ".join(args.twin_effect)
-    )
+    print(write_twin_mjcf(args.out, params, args.twin_effect, config))
     return 0
 
 
 def run(args: argparse.Namespace) -> int:
-    from model_gen.identified import generate
+    from model_gen.identified import generate, info_json
+    from model_gen.summary import add_robot_config, summary_lines
 
     output_file(args.out, "--out")
     output_file(args.json, "--json")
@@ -205,40 +176,9 @@ def run(args: argparse.Namespace) -> int:
         rig=rig,
     )
     if config:
-        info = _add_robot_config(path, info, config.provenance())
-    print(
-        f"wrote {path} ({info['kind']}): nq {info['nq']}, nv {info['nv']}, nu {info['nu']}, "
-        f"{info['n_bodies']} bodies, {info['n_hinges']} hinge joints, mass {info['mass']:.3f} kg"
-    )
-    if rig is not None:
-        line = f"  rig {rig.kind}: adds {rig.inertia:.4g} kg m^2 about the axis"
-        if rig.kind == "pendulum":
-            line += f", gravity torque up to {rig.gravity_moment:.4g} N m (mass {rig.mass:g} kg at {rig.length:g} m)"
-        print(line)
-    if config:
-        print(f"  robot config {config.path} ({config.name or 'no name'}), sha256 {config.sha256[:16]}...")
-    if "steps_per_s" in info:
-        print(
-            f"  speed: {info['steps_per_s']:.0f} physics steps/s on one core "
-            f"({info['realtime_factor']:.1f}x real time, {info['mean_contacts']:.1f} contacts on average)"
-        )
-    for joint, e in info.get("identified", {}).get("wheels", {}).items():
-        v, t = e["values"], e.get("friction_softness")
-        line = (
-            f"  {joint}: J {v['J']:.4g} kg m^2, Dc {v['Dc']:.4g} N m, Dv {v['Dv']:.4g} N m s/rad (motor {e['motor']})"
-        )
-        if t:
-            line += (
-                f"; frictionloss softness solref {t['solreffriction']} solimp {t['solimpfriction'][:2]}: "
-                f"creep {t['creep']:.2g} rad/s (limit {t['creep_limit']:.2g}), breakaway "
-                f"{t['breakaway_pos'] if t['breakaway_pos'] is None else round(t['breakaway_pos'], 4)} N m "
-                f"(fit {t['breakaway_target']:.4f})" + ("" if t["ok"] else "  WARNING: targets not met")
-            )
-        print(line)
-    print(f"  view: python -m mujoco.viewer --mjcf {path}")
+        info = add_robot_config(path, info, config.provenance())
+    print("\n".join(summary_lines(path, info, rig, config)))
     if args.json:
-        from model_gen.identified import info_json
-
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(info_json(info) + "\n")
     return 0

@@ -55,3 +55,16 @@ def output_dir(path: str | None, option: str) -> Path | None:
     else:
         _parent_ready(p, option)
     return p
+
+
+def new_recording(path: str | None, overwrite: bool, placeholder: str) -> Path:
+    """``--out`` of a recording to write: required (``placeholder`` names it in the message, e.g. REC.mcap), an
+    ``.mcap`` name, checked by :func:`output_file` (an existing file only with ``overwrite``); its parent is made."""
+    if not path:
+        raise BallbotError(f"--out {placeholder} is required (or use --dry-run)")
+    out = Path(path)
+    if out.suffix.lower() != ".mcap":
+        raise BallbotError(f"--out {out} should end in .mcap")
+    output_file(path, "--out", overwrite=overwrite, keep_hint="pass --force to overwrite the recording")
+    out.parent.mkdir(parents=True, exist_ok=True)  # as gen --out and fit --json do
+    return out
