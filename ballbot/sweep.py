@@ -1,7 +1,7 @@
 """``ballbot sweep``: several PPO trainings and their benchmark evaluations on Ray, one results table.
 
 The spec's ``[train]`` table takes the options of ``ballbot train`` (``_`` for ``-``); each run's
-options go through the same handling as ``ballbot train`` (:func:`ballbot.train.train_kwargs`).
+options go through the same handling as ``ballbot train`` (:func:`ballbot.train.train_config`).
 The logic (spec, plan, budget, results, Ray) is :mod:`rl.training.sweep`.
 """
 
@@ -11,9 +11,12 @@ import argparse
 import math
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from ballbot.paths import output_dir
+from rl.training.config import PAPER_N_ENVS, TrainConfig
 from sysid.errors import BallbotError
 
 
@@ -68,27 +71,21 @@ def run_namespace(options: dict, out: Path) -> argparse.Namespace:
     return args
 
 
-def run(args: argparse.Namespace) -> int:
-    from ballbot.train import check_options, train_kwargs
-    from rl.training.sweep import (
-        RUNS_DIR,
-        check_budget,
-        check_out,
-        cluster_cpus,
-        estimate,
-        execute,
-        finished_run,
-        fmt_time,
-        local_slots,
-        parse_spec,
-        pending_record,
-        plan,
-        read_spec,
-        write_results,
-    )
+def run_config(spec_path: str, run: Any, out: Path) -> TrainConfig:
+    """The training config of one planned run (``rl.training.sweep.Run``) in ``out``/runs/<its name>, checked
+    by ``ballbot train``'s own option handling; an error names the spec and the run."""
+    from ballbot.train import train_config
+    from rl.training.sweep import RUNS_DIR
 
-    out = output_dir(args.out, "--out")
-    spec = parse_spec(read_spec(args.spec), args.spec, train_options())
+    try:
+        config = train_config(run_namespace(run.options, out / RUNS_DIR / run.name))
+    except BallbotError as exc:
+        raise BallbotError(f"{Path(spec_path).name}: run {run.name}: {exc}") from None
+    return replace(config, env=replace(config.env, friction_ranges=run.friction or None))
+
+
+def _budget(args: argparse.Namespace, spec: Any) -> tuple[float, str]:
+    """(the sweep's budget [h], the option that gave it): --budget-hours, else the spec's budget_hours."""
     if args.budget_hours is not None and not (args.budget_hours > 0 and math.isfinite(args.budget_hours)):
         raise BallbotError(f"--budget-hours must be positive (got {args.budget_hours})")
     budget, where = args.budget_hours, "--budget-hours"
@@ -96,33 +93,47 @@ def run(args: argparse.Namespace) -> int:
         budget, where = spec.budget_hours, "budget_hours"
     if budget is None:
         raise BallbotError("give --budget-hours H or budget_hours in the spec (the whole sweep's wall time)")
+    return budget, where
+
+
+def _slots(address: str | None, envs: int) -> tuple[int, int, str]:
+    """(CPUs per run, parallel runs, where they run) on the Ray cluster at ``address`` or a local Ray."""
+    from rl.training.sweep import cluster_cpus, local_slots
+
+    if address:
+        total, largest = cluster_cpus(address)
+        if largest < 1:
+            raise BallbotError(f"Ray cluster {address}: no node with a CPU")
+        cpus = min(envs, largest)
+        return cpus, max(1, total // cpus), f"Ray cluster {address}, {total} CPUs"
+    ncpu = os.cpu_count() or 1
+    return min(envs, ncpu), local_slots(ncpu, envs), f"local Ray, {ncpu} CPUs"
+
+
+def run(args: argparse.Namespace) -> int:
+    from rl.training.sweep import (
+        RUNS_DIR,
+        check_budget,
+        check_out,
+        estimate,
+        finished_run,
+        fmt_time,
+        parse_spec,
+        pending_record,
+        plan,
+        read_spec,
+    )
+
+    out = output_dir(args.out, "--out")
+    spec = parse_spec(read_spec(args.spec), args.spec, train_options())
+    budget, where = _budget(args, spec)
     runs = plan(spec)
-    jobs = []
-    for r in runs:  # the train option handling of ballbot train, checked for every run before anything starts
-        a = run_namespace(r.options, out / RUNS_DIR / r.name)
-        try:
-            check_options(a)
-            kw = train_kwargs(a)
-        except BallbotError as exc:
-            raise BallbotError(f"{Path(args.spec).name}: run {r.name}: {exc}") from None
-        kw["friction_ranges"] = r.friction or None
-        jobs.append((r, kw))
+    jobs = [(r, run_config(args.spec, r, out)) for r in runs]  # every run checked before anything starts
     prev = check_out(out, spec)
     done_before = {x["name"]: x for x in (prev or {}).get("runs", []) if x.get("status") == "done"}
-    todo = [(r, kw) for r, kw in jobs if not (r.name in done_before and finished_run(Path(kw["out"]), kw["steps"]))]
-
-    envs = int(jobs[0][1]["n_envs"] or 8)
-    if args.address:
-        total, largest = cluster_cpus(args.address)
-        if largest < 1:
-            raise BallbotError(f"Ray cluster {args.address}: no node with a CPU")
-        cpus = min(envs, largest)
-        slots, where_run = max(1, total // cpus), f"Ray cluster {args.address}, {total} CPUs"
-    else:
-        ncpu = os.cpu_count() or 1
-        cpus = min(envs, ncpu)
-        slots, where_run = local_slots(ncpu, envs), f"local Ray, {ncpu} CPUs"
-    est = estimate([kw for _, kw in todo], spec.eval, slots, cpus, spec.throughput)
+    todo = [(r, c) for r, c in jobs if not (r.name in done_before and finished_run(c.out, c.steps))]
+    cpus, slots, where_run = _slots(args.address, jobs[0][1].session.n_envs or PAPER_N_ENVS)
+    est = estimate([c for _, c in todo], spec.eval, slots, cpus, spec.throughput)
     check_budget(est, budget, where)
 
     plural = "s" if len(runs) != 1 else ""
@@ -138,7 +149,6 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         print("dry run: nothing started")
         return 0
-
     records = {r.name: pending_record(r, f"{RUNS_DIR}/{r.name}") for r, _ in jobs}
     for name, rec in done_before.items():
         if name in records and not any(r.name == name for r, _ in todo):
@@ -152,6 +162,14 @@ def run(args: argparse.Namespace) -> int:
         "estimate": est.to_json(),
         "runs": list(records.values()),
     }
+    jobs_in = [{"record": records[r.name], "train": c, "eval": spec.eval, "cpus": cpus} for r, c in todo]
+    return _execute(args, out, results, records, jobs_in)
+
+
+def _execute(args: argparse.Namespace, out: Path, results: dict, records: dict, jobs: list[dict]) -> int:
+    """Run the ``jobs`` (rl.training.sweep.run_one's) on Ray, rewriting ``results`` (results.json and
+    results.md) with ``records`` as each run ends; returns the exit status."""
+    from rl.training.sweep import execute, write_results
 
     def record(rec: dict) -> None:
         records[rec["name"]] = rec
@@ -166,15 +184,15 @@ def run(args: argparse.Namespace) -> int:
         print(line, flush=True)
 
     write_results(out, results)
-    if todo:
-        jobs_in = [{"record": records[r.name], "train": kw, "eval": spec.eval, "cpus": cpus} for r, kw in todo]
+    if jobs:
         try:
-            execute(jobs_in, args.address, record)
+            execute(jobs, args.address, record)
         except KeyboardInterrupt:
             sys.stderr.write(
                 f"ballbot sweep: interrupted; Ray tasks cancelled, finished runs kept in {out}/results.json\n"
             )
             return 130
     failed = [x["name"] for x in results["runs"] if x["status"] != "done"]
-    print(f"wrote {out}/results.json, {out}/results.md ({len(runs) - len(failed)} of {len(runs)} runs done)")
+    n = len(records)
+    print(f"wrote {out}/results.json, {out}/results.md ({n - len(failed)} of {n} runs done)")
     return 1 if failed else 0

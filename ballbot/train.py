@@ -1,29 +1,57 @@
-"""``ballbot train``: PPO (stable-baselines3) for velocity tracking or station keeping, the paper's setup."""
+"""``ballbot train``: PPO (stable-baselines3) for velocity tracking or station keeping, the paper's setup.
+
+The options become one :class:`rl.training.config.TrainConfig` (:func:`train_config`, also each run's
+of ``ballbot sweep``), which :func:`rl.training.ppo.train` trains; this module prints what it returns.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from ballbot.paths import output_dir
-from sysid.errors import BallbotError
-
-# the paper's ablation switches, and two that are not the paper's: "quadratic-reward" (the tracking
-# kernel the benchmark's STD weighs, rl.envs.reward.kernel_value) and "recovery-reward" (quadratic
-# tracking terms added to the paper's, rl.envs.config.RECOVERY_WEIGHTS)
-ABLATIONS = (
-    "arm-obs",
-    "tanh-reward",
-    "exp-reward",
-    "quadratic-reward",
-    "recovery-reward",
-    "w/o-imu-noise",
-    "w/o-friction-randomization",
+from rl.training.config import (
+    ABLATIONS,
+    OPTION_RANGES,
+    WARM_START,
+    WARM_START_LOG_STD,
+    CheckpointOptions,
+    EnvOptions,
+    ModelSource,
+    PPOSettings,
+    SessionOptions,
+    TrainConfig,
+    WarmStartConfig,
+    check_ranges,
+    overrides_for,
 )
+from sysid.errors import BallbotError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    _add_run_arguments(p)
+    _add_env_and_ppo_arguments(p)
+    _add_warm_start_arguments(p)
+    p.add_argument(
+        "--free-ball",
+        action="store_true",
+        help="PPO on the free-ball evaluation model instead of the virtual-joint twin "
+        "(for fine-tuning a --warm-start; not the paper's)",
+    )
+    p.add_argument(
+        "--randomize-from",
+        default=None,
+        metavar="REPORT.json",
+        help="randomization ranges from a robot diagnosis report (ballbot diagnose --json): a found "
+        "wheel Coulomb, floor sliding or torsional friction or actuation latency gets its ci95 (at least +-20 %%), "
+        "the others keep their ranges; a wheel delay needs the motors' delay buffer (--free-ball on a diagnosed "
+        "model); with --warm-start every imitation trial is randomized too (new runs only)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """Task, models, steps, seed and the run directory."""
     p.add_argument("--task", required=True, choices=("velocity", "station"))
     src = p.add_mutually_exclusive_group()
     src.add_argument(
@@ -49,30 +77,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "tb/ logs, checkpoints and validations are removed first",
     )
     p.add_argument("--envs", type=int, default=None, help="parallel environments (default 8, the paper's)")
+
+
+def _add_env_and_ppo_arguments(p: argparse.ArgumentParser) -> None:
+    """Ablations, PPO hyper-parameters, the environment's numbers, checkpoints and the time limit."""
     p.add_argument(
         "--ablation", action="append", default=[], choices=ABLATIONS, help="paper ablation switch (repeatable)"
     )
-    p.add_argument("--sigma", type=float, default=None, help="tracking reward width (track-sigma ablation)")
-    p.add_argument(
-        "--n-steps", type=int, default=None, help="rollout steps per env and update (default 2048, the paper's)"
-    )
-    p.add_argument(
-        "--log-std-init", type=float, default=None, help="initial log std of the Gaussian policy (default 0, SB3's)"
-    )
-    p.add_argument(
-        "--learning-rate",
-        type=float,
-        default=None,
-        help="Adam step size (default 3e-4, the paper's / SB3's; lower for fine-tuning a warm start)",
-    )
-    p.add_argument(
-        "--target-kl",
-        type=float,
-        default=None,
-        help="stop a PPO update's epochs early once the KL divergence to the rollout policy exceeds "
-        "1.5 x this (default: off, the paper's setup)",
-    )
-    p.add_argument("--gamma", type=float, default=None, help="discount factor (default 0.99, the paper's)")
+    for flag, type_, help_ in (
+        ("--sigma", float, "tracking reward width (track-sigma ablation)"),
+        ("--n-steps", int, "rollout steps per env and update (default 2048, the paper's)"),
+        ("--log-std-init", float, "initial log std of the Gaussian policy (default 0, SB3's)"),
+        (
+            "--learning-rate",
+            float,
+            "Adam step size (default 3e-4, the paper's / SB3's; lower for fine-tuning a warm start)",
+        ),
+        (
+            "--target-kl",
+            float,
+            "stop a PPO update's epochs early once the KL divergence to the rollout policy exceeds "
+            "1.5 x this (default: off, the paper's setup)",
+        ),
+        ("--gamma", float, "discount factor (default 0.99, the paper's)"),
+    ):
+        p.add_argument(flag, type=type_, default=None, help=help_)
     p.add_argument(
         "--torque-limit",
         type=float,
@@ -97,190 +126,108 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="stop this session after S seconds of wall time and save (for a fixed time budget)",
     )
+
+
+def _add_warm_start_arguments(p: argparse.ArgumentParser) -> None:
+    """``--warm-start lqr`` and its DAgger options."""
     p.add_argument(
         "--warm-start",
         choices=("lqr",),
         default=None,
         help="first imitate the memoryless LQR of the evaluation model (DAgger), then PPO (not the paper's)",
     )
-    p.add_argument("--warm-start-iterations", type=int, default=None, metavar="N", help="DAgger iterations (default 6)")
-    p.add_argument(
-        "--warm-start-trials",
-        type=int,
-        default=None,
-        metavar="N",
-        help="DAgger trials per level and iteration, full length (default 12)",
-    )
-    p.add_argument(
-        "--warm-start-transient-trials",
-        type=int,
-        default=None,
-        metavar="N",
-        help="more DAgger trials per level and iteration that run only the first 1.5 s, "
-        "the recovery from the initial state (default 36)",
-    )
-    p.add_argument(
-        "--warm-start-epochs", type=int, default=None, metavar="N", help="epochs of each DAgger refit (default 40)"
-    )
-    p.add_argument(
-        "--critic-warmup-rollouts",
-        type=int,
-        default=None,
-        metavar="N",
-        help="with --warm-start: rollouts in which only the critic learns (default 3)",
-    )
-    p.add_argument(
-        "--free-ball",
-        action="store_true",
-        help="PPO on the free-ball evaluation model instead of the virtual-joint twin "
-        "(for fine-tuning a --warm-start; not the paper's)",
-    )
-    p.add_argument(
-        "--randomize-from",
-        default=None,
-        metavar="REPORT.json",
-        help="randomization ranges from a robot diagnosis report (ballbot diagnose --json): a found "
-        "wheel Coulomb, floor sliding or torsional friction or actuation latency gets its ci95 (at least +-20 %%), "
-        "the others keep their ranges; a wheel delay needs the motors' delay buffer (--free-ball on a diagnosed "
-        "model); with --warm-start every imitation trial is randomized too (new runs only)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    for flag, help_ in (
+        ("--warm-start-iterations", "DAgger iterations (default 6)"),
+        ("--warm-start-trials", "DAgger trials per level and iteration, full length (default 12)"),
+        (
+            "--warm-start-transient-trials",
+            "more DAgger trials per level and iteration that run only the first 1.5 s, "
+            "the recovery from the initial state (default 36)",
+        ),
+        ("--warm-start-epochs", "epochs of each DAgger refit (default 40)"),
+        ("--critic-warmup-rollouts", "with --warm-start: rollouts in which only the critic learns (default 3)"),
+    ):
+        p.add_argument(flag, type=int, default=None, metavar="N", help=help_)
 
 
-def overrides_for(task: str, ablations: list[str], sigma: float | None) -> dict:
-    """EnvConfig overrides for the paper's ablation names."""
+def _ppo_settings(args: argparse.Namespace) -> PPOSettings:
+    """PPO settings: the paper's setup, with what these options change (recorded in config.json)."""
     o: dict = {}
-    for a in ablations:
-        if a == "arm-obs":
-            o["arm_obs"] = True
-        elif a == "tanh-reward":
-            o["kernel"] = "tanh"
-        elif a == "exp-reward":
-            o["kernel"] = "exp"
-        elif a == "quadratic-reward":
-            o["kernel"] = "quadratic"
-        elif a == "recovery-reward":
-            from rl.envs.config import RECOVERY_WEIGHTS, REWARD_WEIGHTS
-
-            if task != "velocity":
-                raise BallbotError("--ablation recovery-reward adds velocity-tracking terms (--task velocity)")
-            o["weights"] = {**REWARD_WEIGHTS[task], **RECOVERY_WEIGHTS}
-        elif a == "w/o-imu-noise":
-            o["gyro_noise"] = 0.0
-        elif a == "w/o-friction-randomization":
-            o["friction"] = None
-    if sigma is not None:
-        o["sigma"] = sigma
-    return o
-
-
-def ppo_overrides(args: argparse.Namespace) -> dict:
-    """PPO settings that differ from the paper's setup (recorded in config.json)."""
-    from rl.training.ppo import WARM_START_LOG_STD
-
-    o: dict = {}
-    if getattr(args, "warm_start", None) and args.log_std_init is None:
+    if args.warm_start and args.log_std_init is None:
         o["log_std_init"] = WARM_START_LOG_STD  # std 1 would drown the imitated policy in noise
-    if args.n_steps is not None:
-        o["n_steps"] = args.n_steps
-    if args.log_std_init is not None:
-        o["log_std_init"] = args.log_std_init
-    if args.learning_rate is not None:
-        if not args.learning_rate > 0:
-            raise BallbotError(f"--learning-rate must be positive (got {args.learning_rate})")
-        o["learning_rate"] = args.learning_rate
-    if getattr(args, "target_kl", None) is not None:
-        if not args.target_kl > 0:
-            raise BallbotError(f"--target-kl must be positive (got {args.target_kl})")
-        o["target_kl"] = args.target_kl
-    if getattr(args, "gamma", None) is not None:
-        if not 0 < args.gamma <= 1:
-            raise BallbotError(f"--gamma must be in (0, 1] (got {args.gamma})")
-        o["gamma"] = args.gamma
-    if o and getattr(args, "resume", False) and not getattr(args, "warm_start", None):
+    for name in ("n_steps", "log_std_init", "learning_rate", "target_kl", "gamma"):
+        if getattr(args, name) is not None:
+            o[name] = getattr(args, name)
+    settings = PPOSettings(**o)
+    settings.check()
+    if o and args.resume and not args.warm_start:
         raise BallbotError(
             "--resume continues with the run's own PPO settings; drop "
             + ", ".join("--" + k.replace("_", "-") for k in o)
         )
-    return o
+    return settings
 
 
-def warm_start_options(args: argparse.Namespace) -> dict | None:
+def _warm_start_config(args: argparse.Namespace) -> WarmStartConfig | None:
+    """The DAgger warm start of ``--warm-start lqr`` with these options, or None without one."""
     if not args.warm_start:
-        if args.warm_start_iterations is not None:
-            raise BallbotError("--warm-start-iterations needs --warm-start lqr")
-        for name in ("critic_warmup_rollouts", "warm_start_trials", "warm_start_transient_trials", "warm_start_epochs"):
-            if getattr(args, name, None) is not None:
+        for name in (
+            "warm_start_iterations",
+            "critic_warmup_rollouts",
+            "warm_start_trials",
+            "warm_start_transient_trials",
+            "warm_start_epochs",
+        ):
+            if getattr(args, name) is not None:
                 raise BallbotError(f"--{name.replace('_', '-')} needs --warm-start lqr")
         return None
     if args.resume:
         raise BallbotError("--warm-start starts a new run; it cannot be combined with --resume")
-    o: dict = {"teacher": "lqr-static"}
-    if args.warm_start_iterations is not None:
-        if args.warm_start_iterations < 1:
-            raise BallbotError("--warm-start-iterations must be at least 1")
-        o["iterations"] = args.warm_start_iterations
-    if getattr(args, "critic_warmup_rollouts", None) is not None:
-        if args.critic_warmup_rollouts < 0:
-            raise BallbotError("--critic-warmup-rollouts must be 0 or more")
-        o["critic_warmup_rollouts"] = args.critic_warmup_rollouts
-    for name, key, least in (
-        ("warm_start_trials", "trials_per_level", 1),
-        ("warm_start_transient_trials", "transient_trials_per_level", 0),
-        ("warm_start_epochs", "epochs", 1),
-    ):
-        value = getattr(args, name, None)
-        if value is not None:
-            if value < least:
-                raise BallbotError(f"--{name.replace('_', '-')} must be at least {least} (got {value})")
-            o[key] = value
-    return o
+    return WARM_START.changed(
+        iterations=args.warm_start_iterations,
+        critic_warmup_rollouts=args.critic_warmup_rollouts,
+        trials_per_level=args.warm_start_trials,
+        transient_trials_per_level=args.warm_start_transient_trials,
+        epochs=args.warm_start_epochs,
+    )
 
 
-def check_options(args: argparse.Namespace) -> None:
-    """Refuse out-of-range numbers and contradicting switches in one line, before anything is written."""
-    from rl.training.ppo import OPTION_RANGES, check_ranges
+def train_config(args: argparse.Namespace) -> TrainConfig:
+    """The training config of these options (``ballbot train`` and each run of ``ballbot sweep``).
 
+    Out-of-range numbers and contradicting switches are refused here in one line, before anything is
+    written; :meth:`TrainConfig.check` (in :func:`rl.training.ppo.train`) refuses the rest.
+    """
     output_dir(args.out, "--out")
-    check_ranges(**{name: getattr(args, name, None) for name in OPTION_RANGES})  # train() refuses --resume --force
-
-
-def train_kwargs(args: argparse.Namespace) -> dict:
-    """The keyword arguments of :func:`rl.training.ppo.train` for these options (``ballbot train`` and
-    each run of ``ballbot sweep``); the PPO and warm-start options are checked here, in one line."""
-    return dict(
+    check_ranges(**{name: getattr(args, name) for name in OPTION_RANGES})  # train() refuses --resume --force
+    if not args.resume and not (args.model or args.fit):
+        raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
+    overrides = {
+        **overrides_for(args.task, args.ablation, args.sigma),
+        **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {}),
+        **({"torque_limit": args.torque_limit} if args.torque_limit is not None else {}),
+    }
+    ppo = _ppo_settings(args)
+    return TrainConfig(
         task=args.task,
         out=args.out,
-        model=args.model,
-        fit=args.fit,
         steps=args.steps,
         seed=args.seed,
         resume=args.resume,
-        n_envs=args.envs,
-        progress=not args.no_progress,
-        overrides={
-            **overrides_for(args.task, args.ablation, args.sigma),
-            **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {}),
-            **({"torque_limit": args.torque_limit} if args.torque_limit is not None else {}),
-        },
-        ppo=ppo_overrides(args),
-        checkpoint_every=args.checkpoint_every,
-        free_ball=args.free_ball,
-        time_limit=args.time_limit,
-        warm_start=warm_start_options(args),
-        force=getattr(args, "force", False),
-        checkpoint_minutes=getattr(args, "checkpoint_minutes", 10.0),
-        randomize_from=getattr(args, "randomize_from", None),
+        force=args.force,
+        models=ModelSource(model=args.model, fit=args.fit, free_ball=args.free_ball),
+        env=EnvOptions(overrides=overrides, randomize_from=args.randomize_from),
+        ppo=ppo,
+        warm_start=_warm_start_config(args),
+        checkpoints=CheckpointOptions(args.checkpoint_every, args.checkpoint_minutes),
+        session=SessionOptions(n_envs=args.envs, progress=not args.no_progress, time_limit=args.time_limit),
     )
 
 
 def run(args: argparse.Namespace) -> int:
-    from rl.training.ppo import train
+    from rl.training.ppo import summary, train
 
-    check_options(args)
-    if not args.resume and not (args.model or args.fit):
-        raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
-    cfg = train(**train_kwargs(args))
+    cfg = train(train_config(args))
     if cfg.get("interrupted"):
         it = cfg["interrupted"]
         sys.stderr.write(
@@ -288,19 +235,5 @@ def run(args: argparse.Namespace) -> int:
             f"vecnormalize.pkl and config.json in {args.out} (--resume continues it)\n"
         )
         return int(it["exit_code"])
-    s = cfg["sessions"][-1]
-    print(
-        f"trained {cfg['task']}: {cfg['steps_done']} steps in total, this session {s['steps']} steps in "
-        f"{s['wall_s']:.0f} s ({s['steps'] / max(s['wall_s'], 1e-9):.0f} steps/s, {s['n_envs']} envs), "
-        f"peak RSS {s['peak_rss_gib']:.2f} GiB"
-    )
-    print(f"friction randomization: {cfg['friction_randomization']}")
-    if cfg.get("warm_start"):
-        w = cfg["warm_start"]
-        print(
-            f"warm start: DAgger from the static LQR, {w['env_steps']} env steps in {w['wall_s']:.0f} s; "
-            f"{cfg['env_steps_total']} env steps in total"
-        )
-    print(f"wrote {args.out}/policy.zip, vecnormalize.pkl, config.json, learning_curve.png")
-    print(json.dumps({k: cfg["provenance"][k] for k in ("train_model", "eval_model", "fit_report")}))
+    print(summary(cfg, args.out))
     return 0

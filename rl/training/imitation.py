@@ -28,8 +28,7 @@ from rl.benchmark.trials import make_trials
 from rl.policy.loading import LoadedPolicy, ObservationMap
 from rl.randomization import DomainRandomization, sample_randomization
 from rl.tasks import Calibration, Controller, Observation, TrialSpec
-
-DAGGER_SEED = 7_000_000  # trial seeds of the imitation rollouts (the benchmark's evaluation uses small seeds)
+from rl.training.config import DAggerConfig
 
 
 class DAggerController:
@@ -196,20 +195,13 @@ def dagger(
     model_path: str | Path,
     teacher: Callable[[mujoco.MjModel], Controller],
     tau: float,
-    iterations: int = 3,
-    trials_per_level: int = 12,
-    levels: Sequence[int] = (1, 2, 3, 4),
-    horizon: int | None = None,
-    betas: Sequence[float] | None = None,
-    seed: int = DAGGER_SEED,
+    config: DAggerConfig,
+    *,
     workers: int | None = None,
     progress: bool = False,
-    epochs: int = 40,
     log: Callable[[str], None] | None = None,
     arm_obs: bool = False,
     gyro_noise: float | None = None,
-    transient_trials_per_level: int = 0,
-    transient_horizon: int = 150,
     randomization: DomainRandomization | None = None,
 ) -> WarmStart:
     """DAgger: iteration 0 the teacher drives, later iterations the current student drives
@@ -217,11 +209,12 @@ def dagger(
     the teacher and the student is refitted on all data so far.
 
     Trials follow the benchmark's levels and protocol on ``model_path`` (free ball), with
-    seeds ``seed + iteration``; ``horizon`` shortens them (control steps). ``arm_obs`` and
-    ``gyro_noise`` [rad/s] follow the training env's config (ablations).
+    seeds ``config.seed + iteration``; ``config.horizon`` shortens them (control steps). ``tau``
+    [N m] is the torque of action 1. ``arm_obs`` and ``gyro_noise`` [rad/s] follow the training
+    env's config (ablations); ``workers`` processes run the trials (None: the benchmark's default).
 
-    ``transient_trials_per_level`` more trials per level and iteration run only the first
-    ``transient_horizon`` control steps: the recovery from the random initial state, where
+    ``config.transient_trials_per_level`` more trials per level and iteration run only the first
+    ``config.transient_horizon`` control steps: the recovery from the random initial state, where
     the teacher saturates, is one short stretch of a full trial and otherwise rare in the data.
 
     ``randomization``: every trial runs on the model with friction values drawn from these ranges
@@ -231,73 +224,79 @@ def dagger(
     """
     from rl.benchmark.evaluate import run_trials
 
-    if transient_trials_per_level < 0 or transient_horizon < 1:
+    c = config
+    if c.transient_trials_per_level < 0 or c.transient_horizon < 1:
         raise ValueError(
             f"transient trials need a count >= 0 and a horizon >= 1 step "
-            f"(got {transient_trials_per_level}, {transient_horizon})"
+            f"(got {c.transient_trials_per_level}, {c.transient_horizon})"
         )
     t0 = time.perf_counter()
     m = mujoco.MjModel.from_xml_path(str(model_path))
-    betas = list(betas) if betas is not None else [1.0] + [0.0] * (iterations - 1)
+    betas = list(c.betas) if c.betas is not None else [1.0] + [0.0] * (c.iterations - 1)
     X: list[np.ndarray] = []
     Y: list[np.ndarray] = []
     student: LoadedPolicy | None = None
     history: list[dict[str, Any]] = []
     steps = 0
     ws: WarmStart | None = None
-    for it in range(iterations):
+    for it in range(c.iterations):
         specs = dagger_trials(
-            task, m, seed + it, levels, trials_per_level, horizon, transient_trials_per_level, transient_horizon,
-            gyro_noise, randomization,
+            task, m, c.seed + it, c.levels, c.trials_per_level, c.horizon, c.transient_trials_per_level,
+            c.transient_horizon, gyro_noise, randomization,
         )  # fmt: skip
         beta = betas[min(it, len(betas) - 1)]
-        res = run_trials(
-            model_path,
-            specs,
-            DAggerFactory(teacher, task, tau, student, beta, arm_obs),
-            workers,
-            progress,
-            desc=f"dagger {task} it{it}",
-        )
-        new_x = [r.extra["obs"] for r in res if len(r.extra["obs"])]
-        new_y = [r.extra["action"] for r in res if len(r.extra["action"])]
-        n_new = int(sum(len(x) for x in new_x))
+        factory = DAggerFactory(teacher, task, tau, student, beta, arm_obs)
+        res = run_trials(model_path, specs, factory, workers, progress, desc=f"dagger {task} it{it}")
+        xs = np.concatenate([r.extra["obs"] for r in res if len(r.extra["obs"])])
+        ys = np.concatenate([r.extra["action"] for r in res if len(r.extra["action"])])
         steps += int(sum(r.steps for r in res))
-        xs, ys = np.concatenate(new_x), np.concatenate(new_y)
         pre_mse = float(np.mean((np.array([student.action(x) for x in xs]) - ys) ** 2)) if student else None
         X.append(xs)
         Y.append(ys)
-        layers, mean, var, mse = fit_actor(np.concatenate(X), np.concatenate(Y), epochs=epochs, seed=it)
+        layers, mean, var, mse = fit_actor(np.concatenate(X), np.concatenate(Y), epochs=c.epochs, seed=it)
         ws = WarmStart(layers, mean, var, steps, int(sum(len(x) for x in X)))
         student = ws.as_policy(task, tau)
-        drove = [r for r in res if not r.extra["teacher_drives"]]
-        row = {
-            "iteration": it,
-            "beta": beta,
-            "trials": len(res),
-            "new_samples": n_new,
-            "env_steps": steps,
-            "teacher_success": float(np.mean([r.success for r in res if r.extra["teacher_drives"]]))
-            if len(drove) < len(res)
-            else None,
-            "student_success": float(np.mean([r.success for r in drove])) if drove else None,
-            "transient_trials": int(sum(r.spec.trial >= trials_per_level for r in res)),
-            "student_success_full_trials": float(np.mean([r.success for r in drove if r.spec.trial < trials_per_level]))
-            if any(r.spec.trial < trials_per_level for r in drove)
-            else None,
-            "label_mse_before_refit": pre_mse,
-            "fit_mse": mse,
-        }
+        row = _iteration_row(it, beta, res, len(xs), steps, c.trials_per_level, pre_mse, mse)
         history.append(row)
         if log:
             log(
-                f"dagger it{it}: beta {beta}, {n_new} samples, teacher success {row['teacher_success']}, "
+                f"dagger it{it}: beta {beta}, {len(xs)} samples, teacher success {row['teacher_success']}, "
                 f"student success {row['student_success']}, label mse before refit {pre_mse}, fit mse {mse:.2e}"
             )
     assert ws is not None
     ws.history = history
     ws.wall_s = time.perf_counter() - t0
     return ws
+
+
+def _iteration_row(
+    it: int,
+    beta: float,
+    res: Sequence[Any],
+    n_new: int,
+    steps: int,
+    trials_per_level: int,
+    pre_mse: float | None,
+    mse: float,
+) -> dict[str, Any]:
+    """One DAgger iteration's history row: its trials' successes (who drove), samples and fit errors."""
+    drove = [r for r in res if not r.extra["teacher_drives"]]
+    full = [r for r in drove if r.spec.trial < trials_per_level]
+    return {
+        "iteration": it,
+        "beta": beta,
+        "trials": len(res),
+        "new_samples": n_new,
+        "env_steps": steps,
+        "teacher_success": float(np.mean([r.success for r in res if r.extra["teacher_drives"]]))
+        if len(drove) < len(res)
+        else None,
+        "student_success": float(np.mean([r.success for r in drove])) if drove else None,
+        "transient_trials": int(sum(r.spec.trial >= trials_per_level for r in res)),
+        "student_success_full_trials": float(np.mean([r.success for r in full])) if full else None,
+        "label_mse_before_refit": pre_mse,
+        "fit_mse": mse,
+    }
 
 
 class FrozenRunningMeanStd(RunningMeanStd):

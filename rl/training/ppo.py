@@ -15,7 +15,6 @@ newest checkpoint when the run was killed after it.
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import signal
@@ -23,7 +22,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,35 +50,11 @@ from rl.policy.artefacts import (
     load_normalization,
 )
 from rl.randomization import DomainRandomization, ranges_from_fit, ranges_from_robot_report
-from sysid.errors import BallbotError
+from rl.training.config import PAPER_N_ENVS, TrainConfig, TrainError
 from sysid.provenance import now_utc, sha256_file, tool_version
 from sysid.signals import StopSignals
 
-# The paper's PPO setup (Learning Algorithm & Training Setup); the rest are SB3 defaults.
-PPO_SETUP: dict[str, Any] = {
-    "n_envs": 8,
-    "n_steps": 2048,
-    "batch_size": 512,
-    "n_epochs": 10,
-    "net_arch": [64, 64],
-    "activation": "tanh",
-    "learning_rate": 3e-4,
-    "gamma": 0.99,
-    "gae_lambda": 0.95,
-    "clip_range": 0.2,
-    "ent_coef": 0.0,
-    "log_std_init": 0.0,
-    "norm_reward": True,
-    "target_kl": None,
-}
-
-
-CHECKPOINT_MINUTES = 10.0  # default wall-time interval [min] of the checkpoints (besides the step interval)
 TRAIN_VJ_FILE = "train_vj.xml"  # the virtual-joint training model a run writes under models/ (no wheel delay)
-
-
-class TrainError(BallbotError):
-    """A training run cannot be started or resumed as asked."""
 
 
 # --------------------------------------------------------------------------- run directory
@@ -241,36 +216,6 @@ def _forkserver_ignoring_sigint() -> None:
 
 
 # --------------------------------------------------------------------------- models
-# option -> (kind, bound): "least" integers at least the bound, "positive" finite > 0, "off_or_positive" >= 0
-OPTION_RANGES: dict[str, tuple[str, float]] = {
-    "steps": ("least", 1),
-    "envs": ("least", 1),
-    "n_steps": ("least", 1),
-    "seed": ("least", 0),
-    "settle_steps": ("least", 0),
-    "checkpoint_every": ("least", 1),
-    "torque_limit": ("positive", 0),
-    "sigma": ("positive", 0),
-    "time_limit": ("positive", 0),
-    "checkpoint_minutes": ("off_or_positive", 0),
-}
-
-
-def check_ranges(**values: float | None) -> None:
-    """Refuse an out-of-range training option in one line (TrainError), before anything is written."""
-    for name, value in values.items():
-        if value is None:
-            continue
-        kind, bound = OPTION_RANGES[name]
-        option = "--" + name.replace("_", "-")
-        if kind == "least" and value < bound:
-            raise TrainError(f"{option} must be at least {bound:g} (got {value})")
-        if kind == "positive" and not (value > 0 and math.isfinite(value)):
-            raise TrainError(f"{option} must be positive (got {value})")
-        if kind == "off_or_positive" and not (value >= 0 and math.isfinite(value)):
-            raise TrainError(f"{option} must be 0 (off) or positive (got {value})")
-
-
 def prepare_models(out: Path, model: str | None = None, fit: str | None = None) -> dict[str, Any]:
     """Training model (virtual ball joint) and evaluation model (free ball) plus provenance.
 
@@ -425,17 +370,13 @@ class PeakMemory(threading.Thread):
         return self.peak_kb / 1024**2  # GiB
 
 
-def _callbacks(
-    out: Path,
-    n_envs: int,
-    checkpoint_every: int,
-    progress: bool,
-    time_limit: float | None = None,
-    freeze_actor_rollouts: int = 0,
-    checkpoint_minutes: float | None = None,
-    stop: StopSignals | None = None,
-):
+def _callbacks(config: TrainConfig, freeze_actor_rollouts: int = 0, stop: StopSignals | None = None):
+    """Reward-term logging, the time limit, stop signals and checkpoints of ``config``; the critic warm-up
+    (the actor kept for ``freeze_actor_rollouts`` rollouts) and the progress bar where asked."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ProgressBarCallback
+
+    out, time_limit = config.out, config.session.time_limit
+    checkpoint_every, checkpoint_minutes = config.checkpoints.every, config.checkpoints.minutes
 
     class RewardTerms(BaseCallback):
         """Logs the mean of every named reward term over each rollout (reward_terms/<name>)."""
@@ -511,194 +452,217 @@ def _callbacks(
     cbs = [RewardTerms(), TimeLimit(), Stop(), Checkpoints()]
     if freeze_actor_rollouts > 0:
         cbs.append(CriticWarmup())
-    if progress:
+    if config.session.progress:
         cbs.append(ProgressBarCallback())
     return CallbackList(cbs)
 
 
 # --------------------------------------------------------------------------- training
-def train(
-    task: str,
-    out: str | Path,
-    model: str | None = None,
-    fit: str | None = None,
-    steps: int = 4_000_000,
-    seed: int = 0,
-    resume: bool = False,
-    n_envs: int | None = None,
-    progress: bool = True,
-    overrides: dict[str, Any] | None = None,
-    ppo: dict[str, Any] | None = None,
-    checkpoint_every: int = 200_000,
-    subproc: bool = True,
-    time_limit: float | None = None,
-    warm_start: dict[str, Any] | None = None,
-    free_ball: bool = False,
-    force: bool = False,
-    checkpoint_minutes: float | None = CHECKPOINT_MINUTES,
-    friction_ranges: dict[str, tuple[float, float] | None] | None = None,
-    randomize_from: str | Path | None = None,
-) -> dict[str, Any]:
-    """Train (or resume) PPO on ``task``; returns the saved config dict.
+@dataclass
+class _Run:
+    """What a session trains: the run it continues (resume) or replaces (force), its env config and models."""
 
-    ``randomize_from`` (new runs only): a robot diagnosis report whose confidence intervals set the
-    friction ranges (``rl.randomization.ranges_from_robot_report``, the others keep the run's), for PPO
-    and, with a ``warm_start``, for every imitation trial too.
+    setup: dict[str, Any]  # the PPO settings, config.json's "ppo" (a resumed run's own, n_envs of this session)
+    prev: dict[str, Any] | None = None  # config.json of the run that is resumed
+    held: int | None = None  # steps of the run that --force replaces
+    policy: Path | None = None  # policy and normalization a resume starts from (policy.zip or a newer checkpoint)
+    norm: Path | None = None
+    resumed_from: str | None = None  # the checkpoint resumed from, when it is ahead of policy.zip
+    seed_offset: int = 0  # env seeds of a resumed session start at seed + its first step
+    env_cfg: EnvConfig | None = None
+    models: dict[str, Any] | None = None  # provenance: training and evaluation models and fit report
+    tau_max: float = 0.0  # wheel torque [N m] of action 1
+    warm_start: dict[str, Any] | None = None  # the warm start's record (config.json "warm_start")
 
-    ``friction_ranges`` (new runs only; ``ballbot sweep``): :class:`DomainRandomization` fields
-    (``floor_slide``, ``wheel_coulomb``, ``torsion``) that replace those of the run's ranges (the
-    fit report's or the paper's); the others stay, and the friction source says which were replaced.
+    @property
+    def n_envs(self) -> int:
+        return int(self.setup["n_envs"])
 
-    ``free_ball`` (new runs only): PPO steps the evaluation model (free ball) instead of its
-    virtual-joint twin; meant for fine-tuning a warm start (the paper needs the virtual joint
-    for exploration from a random policy). Recorded as ``train_model_kind`` in the config.
 
-    ``steps`` is the total of PPO steps; ``time_limit`` [s] stops this session early (saved as
-    usual). ``warm_start`` (new runs only, see :data:`WARM_START` for the keys) first imitates
-    the static LQR teacher (rl.imitation); its environment steps are recorded separately.
+def train(config: TrainConfig) -> dict[str, Any]:
+    """Train (or resume) PPO as ``config`` says (see :class:`TrainConfig`); returns the saved config dict.
 
-    A new run refuses a directory that holds one unless ``force`` (the old run is then removed
-    once the inputs are checked). Checkpoints: every ``checkpoint_every`` steps and after
-    ``checkpoint_minutes`` [min] of wall time without one (None or 0: no time checkpoints).
-    SIGINT/SIGTERM during PPO stop at the next step; the run is saved as usual and the config's
-    ``interrupted`` says by which signal (``{"signal", "exit_code", "steps_done"}``, else None).
-    ``resume`` continues from the newest checkpoint when it is ahead of ``policy.zip``.
+    A new run refuses a directory that holds one unless ``config.force`` (the old run is then removed
+    once the inputs are checked). Checkpoints: every ``checkpoints.every`` steps and after
+    ``checkpoints.minutes`` [min] of wall time without one. ``session.time_limit`` [s] stops this
+    session early (saved as usual); SIGINT/SIGTERM during PPO stop at the next step, the run is saved
+    as usual and the config's ``interrupted`` says by which signal (``{"signal", "exit_code",
+    "steps_done"}``, else None). A resume continues from the newest checkpoint when it is ahead of
+    ``policy.zip``. A ``warm_start`` first imitates the static LQR teacher (rl.training.imitation);
+    its environment steps are recorded separately. ``models.free_ball`` is recorded as
+    ``train_model_kind``.
+    """
+    config.check()
+    run = _resumed_run(config) if config.resume else _new_run(config)
+    n_steps = run.setup["n_steps"]
+    if int(n_steps) < 1 or int(n_steps) * run.n_envs < 2:
+        raise TrainError(
+            f"--n-steps must be at least 1 and --n-steps x --envs at least 2 (got {n_steps} x {run.n_envs})"
+        )
+    _prepare_models_and_env(config, run)
+    out = config.out
+    if run.held is None and not config.resume:
+        _clear_unfinished_logs(out)
+    mon = out / MONITOR_DIR
+    mon.mkdir(parents=True, exist_ok=True)
+    venv = make_vec_env(run.env_cfg, run.n_envs, config.seed + run.seed_offset, mon, config.session.subproc)
+    agent, venv = _make_agent(config, run, venv)
+    agent.set_logger(_session_logger(out, int(agent.num_timesteps)))
+    run.warm_start = run.prev.get("warm_start") if run.prev else None
+    if config.warm_start and not config.resume:
+        run.warm_start = _warm_start(agent, venv, config, run)
+    if not config.resume:  # written now so that checkpoints are usable with it before the run ends
+        _write_json(out / CONFIG_FILE, _run_record(config, run, 0, 0.0, []))
+        if run.warm_start:  # the imitation-only policy, evaluable on its own (ballbot eval --controller DIR/warm_start)
+            wdir = out / WARM_START_DIR
+            wdir.mkdir(exist_ok=True)
+            agent.save(str(wdir / POLICY_FILE))
+            venv.save(str(wdir / NORM_FILE))
+            (wdir / CONFIG_FILE).write_text(json.dumps(_run_record(config, run, 0, 0.0, []), indent=2) + "\n")
+    return _learn(config, run, agent, venv)
+
+
+def _resumed_run(config: TrainConfig) -> _Run:
+    """The run in ``config.out`` that ``--resume`` continues, with its own env config, models and PPO setup."""
+    out = config.out
+    cfg_path, policy, norm = out / CONFIG_FILE, out / POLICY_FILE, out / NORM_FILE
+    prev = _read_config(cfg_path) if cfg_path.exists() else None
+    if cfg_path.exists() and prev is None:
+        raise TrainError(f"--resume: {cfg_path} is not a ballbot train config (JSON with schema {RUN_SCHEMA})")
+    ckpt = newest_checkpoint(out)
+    have_policy = policy.exists() and norm.exists()
+    if prev is None or not (have_policy or ckpt):
+        raise TrainError(f"--resume: {out} has no {POLICY_FILE}, {NORM_FILE} and {CONFIG_FILE} to resume from")
+    resumed_from = None
+    if ckpt and (not have_policy or ckpt[0] > int(prev.get("steps_done") or 0)):  # killed after a checkpoint
+        policy, norm = ckpt[1], ckpt[2]
+        resumed_from = f"{CHECKPOINT_DIR}/{ckpt[1].name}"
+    seed_offset = ckpt[0] if resumed_from else int(prev.get("steps_done") or 0)
+    if prev["task"] != config.task:
+        raise TrainError(f"--resume: {out} holds a {prev['task']} policy, not {config.task}")
+    overrides = config.env.overrides
+    if "torque_limit" in overrides and overrides["torque_limit"] != prev["env"].get("torque_limit"):
+        raise TrainError(
+            f"--resume keeps the run's action scale (torque limit {prev['env'].get('torque_limit')}); "
+            "drop --torque-limit"
+        )
+    env_cfg = replace(EnvConfig.from_json(prev["env"]), **overrides).resolved()  # e.g. a sigma curriculum
+    n_envs = config.session.n_envs
+    return _Run(
+        setup={**prev["ppo"], **({"n_envs": n_envs} if n_envs else {})},
+        prev=prev,
+        policy=policy,
+        norm=norm,
+        resumed_from=resumed_from,
+        seed_offset=seed_offset,
+        env_cfg=env_cfg,
+        models=prev["provenance"],
+    )
+
+
+def _new_run(config: TrainConfig) -> _Run:
+    """A new run in ``config.out``: refused where a run is unless ``force`` replaces it."""
+    if not config.models.model and not config.models.fit:
+        raise TrainError("give --model MODEL.xml or --fit FIT.json")
+    held = run_steps(config.out)
+    if held is not None and not config.force:
+        raise TrainError(
+            f"{config.out} holds a run ({held} steps); use --resume to continue it or --force to replace it"
+        )
+    return _Run(setup=config.ppo.to_json(config.session.n_envs or PAPER_N_ENVS), held=held)
+
+
+def _prepare_models_and_env(config: TrainConfig, run: _Run) -> None:
+    """A new run's models and env config, and the torque limit, all checked; then ``--force`` removes the old run.
+
+    With ``--force`` the new models are built beside the old run, which stays intact until all checks pass.
     """
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.vec_env import VecNormalize
 
-    if task not in ENV_IDS:
-        raise TrainError(f"unknown task {task!r} (velocity or station)")
-    check_ranges(
-        steps=steps,
-        envs=n_envs,
-        checkpoint_every=checkpoint_every,
-        checkpoint_minutes=checkpoint_minutes,
-        time_limit=time_limit,
-    )
-    if resume and force:
-        raise TrainError("--resume continues the run in --out and --force replaces it; give one of them")
-    if resume and free_ball:
-        raise TrainError("--free-ball chooses the training model of a new run; --resume keeps the run's own")
-    if resume and (friction_ranges or randomize_from):
-        raise TrainError("friction ranges choose the randomization of a new run; --resume keeps the run's own")
-    if randomize_from is not None and not Path(randomize_from).is_file():
-        raise TrainError(f"--randomize-from {randomize_from}: no such file")
-    unknown = set(friction_ranges or {}) - {"floor_slide", "wheel_coulomb", "torsion"}
-    if unknown:
-        raise TrainError(f"unknown friction range {sorted(unknown)[0]!r} (floor_slide, wheel_coulomb, torsion)")
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise TrainError(f"--out {out} is not a directory")
-    setup = {**PPO_SETUP, **(ppo or {})}
-    if n_envs:
-        setup["n_envs"] = n_envs
-    cfg_path = out / CONFIG_FILE
-    prev: dict[str, Any] | None = None
-    held: int | None = None  # steps of the run that --force replaces
-    policy_path, norm_path, resumed_from = out / POLICY_FILE, out / NORM_FILE, None
-    seed_offset = 0  # env seeds of a resumed session start at seed + its first step
-    if resume:
-        prev = _read_config(cfg_path) if cfg_path.exists() else None
-        if cfg_path.exists() and prev is None:
-            raise TrainError(f"--resume: {cfg_path} is not a ballbot train config (JSON with schema {RUN_SCHEMA})")
-        ckpt = newest_checkpoint(out)
-        have_policy = policy_path.exists() and norm_path.exists()
-        if prev is None or not (have_policy or ckpt):
-            raise TrainError(f"--resume: {out} has no {POLICY_FILE}, {NORM_FILE} and {CONFIG_FILE} to resume from")
-        if ckpt and (not have_policy or ckpt[0] > int(prev.get("steps_done") or 0)):  # killed after a checkpoint
-            policy_path, norm_path = ckpt[1], ckpt[2]
-            resumed_from = f"{CHECKPOINT_DIR}/{ckpt[1].name}"
-        seed_offset = ckpt[0] if resumed_from else int(prev.get("steps_done") or 0)
-        if prev["task"] != task:
-            raise TrainError(f"--resume: {out} holds a {prev['task']} policy, not {task}")
-        if "torque_limit" in (overrides or {}) and overrides["torque_limit"] != prev["env"].get("torque_limit"):
-            raise TrainError(
-                f"--resume keeps the run's action scale (torque limit {prev['env'].get('torque_limit')}); "
-                "drop --torque-limit"
-            )
-        env_cfg = replace(EnvConfig.from_json(prev["env"]), **(overrides or {})).resolved()  # e.g. a sigma curriculum
-        models = prev["provenance"]
-        setup = {**prev["ppo"], **({"n_envs": n_envs} if n_envs else {})}
-    else:
-        if not model and not fit:
-            raise TrainError("give --model MODEL.xml or --fit FIT.json")
-        held = run_steps(out)
-        if held is not None and not force:
-            raise TrainError(f"{out} holds a run ({held} steps); use --resume to continue it or --force to replace it")
-    n = int(setup["n_envs"])
-    if int(setup["n_steps"]) < 1 or int(setup["n_steps"]) * n < 2:
-        raise TrainError(
-            f"--n-steps must be at least 1 and --n-steps x --envs at least 2 (got {setup['n_steps']} x {n})"
-        )
+    out = config.out
     stage: Path | None = None
     try:
-        if not resume:
-            if held is not None:  # --force: build the new models beside the old run, intact until all checks pass
+        if not config.resume:
+            if run.held is not None:
                 out.mkdir(parents=True, exist_ok=True)
                 stage = Path(tempfile.mkdtemp(prefix=".models-staged-", dir=out))
-            info = prepare_models(stage or out, model, fit)  # checks the sources, then writes the models
-            train_model = info["eval_model" if free_ball else "train_model"]["path"]
-            if randomize_from is not None:
-                info["friction"] = ranges_from_robot_report(randomize_from, prior=info["friction"])
-            if friction_ranges:
-                fr = info["friction"]
-                given = ", ".join(f"{k} {list(v) if v else 'off'}" for k, v in friction_ranges.items())
-                info["friction"] = replace(
-                    fr,
-                    **{k: (tuple(float(x) for x in v) if v else None) for k, v in friction_ranges.items()},
-                    source=f"{fr.source}; replaced: {given}",
-                )
-            env_cfg = replace(
-                EnvConfig(task=task, model_path=train_model, friction=info["friction"]), **(overrides or {})
-            ).resolved()
-            models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
-            _check_randomization(env_cfg.friction, {train_model, models["eval_model"]["path"]})
+            run.env_cfg, run.models = _new_env(config, stage or out)  # checks the sources, then writes the models
         torch.set_num_threads(1)
-        tau_max = BallbotEnv(task, env_cfg).tau_max  # a torque limit beyond the motors' fails here, in one line
-        if held is not None:  # --force, the inputs checked: the old run goes before the new one writes anything
-            remove_run(out, keep=(model, fit))
-            env_cfg, models = _adopt_staged_models(stage, out, env_cfg, models, keep=model)
+        run.tau_max = BallbotEnv(config.task, run.env_cfg).tau_max  # a torque limit beyond the motors' fails here
+        if run.held is not None:  # the inputs checked: the old run goes before the new one writes anything
+            model = config.models.model
+            remove_run(out, keep=(model, config.models.fit))
+            run.env_cfg, run.models = _adopt_staged_models(stage, out, run.env_cfg, run.models, keep=model)
     except BaseException:
         if stage is not None:
             shutil.rmtree(stage, ignore_errors=True)
         raise
-    if held is None and not resume:
-        _clear_unfinished_logs(out)
-    mon = out / MONITOR_DIR
-    mon.mkdir(parents=True, exist_ok=True)
-    venv = make_vec_env(env_cfg, n, seed + seed_offset, mon, subproc)
-    if resume:
-        norm = load_normalization(norm_path)  # VecNormalize.load, also for files of earlier releases
-        norm.set_venv(venv)
-        venv = norm
-        venv.training = True
-        agent = PPO.load(str(policy_path), env=venv, device="cpu")
-    else:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=bool(setup["norm_reward"]), gamma=setup["gamma"])
-        agent = PPO(
-            "MlpPolicy",
-            venv,
-            n_steps=setup["n_steps"],
-            batch_size=setup["batch_size"],
-            n_epochs=setup["n_epochs"],
-            learning_rate=setup["learning_rate"],
-            gamma=setup["gamma"],
-            gae_lambda=setup["gae_lambda"],
-            clip_range=setup["clip_range"],
-            ent_coef=setup["ent_coef"],
-            target_kl=setup.get("target_kl"),
-            policy_kwargs=dict(
-                net_arch=dict(pi=list(setup["net_arch"]), vf=list(setup["net_arch"])),
-                activation_fn=torch.nn.Tanh,
-                log_std_init=setup["log_std_init"],
-            ),
-            seed=seed,
-            device="cpu",
-            verbose=0,
+
+
+def _new_env(config: TrainConfig, where: Path) -> tuple[EnvConfig, dict[str, Any]]:
+    """(env config, model provenance) of a new run, its models written under ``where``/models."""
+    info = prepare_models(where, config.models.model, config.models.fit)
+    train_model = info["eval_model" if config.models.free_ball else "train_model"]["path"]
+    env = config.env
+    if env.randomize_from is not None:
+        info["friction"] = ranges_from_robot_report(env.randomize_from, prior=info["friction"])
+    if env.friction_ranges:
+        fr = info["friction"]
+        given = ", ".join(f"{k} {list(v) if v else 'off'}" for k, v in env.friction_ranges.items())
+        info["friction"] = replace(
+            fr,
+            **{k: (tuple(float(x) for x in v) if v else None) for k, v in env.friction_ranges.items()},
+            source=f"{fr.source}; replaced: {given}",
         )
+    env_cfg = replace(
+        EnvConfig(task=config.task, model_path=train_model, friction=info["friction"]), **env.overrides
+    ).resolved()
+    models = {k: info[k] for k in ("train_model", "eval_model", "fit_report")}
+    _check_randomization(env_cfg.friction, {train_model, models["eval_model"]["path"]})
+    return env_cfg, models
+
+
+def _make_agent(config: TrainConfig, run: _Run, venv: Any) -> tuple[Any, Any]:
+    """(PPO agent, VecNormalize): a resumed run's loaded from its policy and statistics, a new one built."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if config.resume:
+        norm = load_normalization(run.norm)  # VecNormalize.load, also for files of earlier releases
+        norm.set_venv(venv)
+        norm.training = True
+        return PPO.load(str(run.policy), env=norm, device="cpu"), norm
+    ppo = config.ppo
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=bool(ppo.norm_reward), gamma=ppo.gamma)
+    agent = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=ppo.n_steps,
+        batch_size=ppo.batch_size,
+        n_epochs=ppo.n_epochs,
+        learning_rate=ppo.learning_rate,
+        gamma=ppo.gamma,
+        gae_lambda=ppo.gae_lambda,
+        clip_range=ppo.clip_range,
+        ent_coef=ppo.ent_coef,
+        target_kl=ppo.target_kl,
+        policy_kwargs=dict(
+            net_arch=dict(pi=list(ppo.net_arch), vf=list(ppo.net_arch)),
+            activation_fn=torch.nn.Tanh,
+            log_std_init=ppo.log_std_init,
+        ),
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+    )
+    return agent, venv
+
+
+def _session_logger(out: Path, start_steps: int) -> Any:
+    """The SB3 logger of this session: CSV, and TensorBoard where it is installed, in a new ``tb/run_*``."""
+    from stable_baselines3.common.logger import configure
+
     fmt = ["csv"]
     try:
         import tensorboard  # noqa: F401
@@ -706,63 +670,54 @@ def train(
         fmt.append("tensorboard")
     except ImportError:
         pass
-    agent.set_logger(configure(str(_new_log_dir(out, int(agent.num_timesteps))), fmt))
-    ws_record = prev.get("warm_start") if prev else None
-    if warm_start and not resume:
-        ws_record = _warm_start(
-            agent,
-            venv,
-            task,
-            models["eval_model"]["path"],
-            tau_max,
-            {**WARM_START, **warm_start, "randomized": randomize_from is not None and env_cfg.friction is not None},
-            progress,
-            env_cfg,
-        )
+    return configure(str(_new_log_dir(out, start_steps)), fmt)
 
-    def make_config(
-        steps_done: int, wall_s: float, sessions: list[dict[str, Any]], interrupted: dict[str, Any] | None = None
-    ) -> dict[str, Any]:
-        return {
-            "schema": RUN_SCHEMA,
-            "task": task,
-            "env_id": ENV_IDS[task],
-            "obs_dim": obs_dim(task, env_cfg.arm_obs),
-            "action_dim": 3,
-            "env": env_cfg.to_json(),
-            "train_model_kind": (
-                "free ball (evaluation model)"
-                if env_cfg.model_path == models["eval_model"]["path"]
-                else "virtual joint"
-            ),
-            "torque_limit": tau_max,
-            "ppo": setup,
-            "seed": seed,
-            "steps_done": steps_done,
-            "wall_s": wall_s,
-            "sessions": sessions,
-            "warm_start": ws_record,
-            "env_steps_total": steps_done + (ws_record["env_steps"] if ws_record else 0),
-            "friction_randomization": env_cfg.friction.source if env_cfg.friction else "off",
-            "provenance": models,
-            "tool": tool_version(),
-            "library_versions": _versions(),
-            "interrupted": interrupted,
-        }
 
-    if not resume:  # written now so that checkpoints are usable with it before the run ends
-        _write_json(cfg_path, make_config(0, 0.0, []))
-        if ws_record:  # the imitation-only policy, evaluable on its own (ballbot eval --controller DIR/warm_start)
-            wdir = out / WARM_START_DIR
-            wdir.mkdir(exist_ok=True)
-            agent.save(str(wdir / POLICY_FILE))
-            venv.save(str(wdir / NORM_FILE))
-            (wdir / CONFIG_FILE).write_text(json.dumps(make_config(0, 0.0, []), indent=2) + "\n")
+def _run_record(
+    config: TrainConfig,
+    run: _Run,
+    steps_done: int,
+    wall_s: float,
+    sessions: list[dict[str, Any]],
+    interrupted: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The run's config.json after ``steps_done`` PPO steps in ``wall_s`` [s] of ``sessions``."""
+    env_cfg, models, ws = run.env_cfg, run.models, run.warm_start
+    return {
+        "schema": RUN_SCHEMA,
+        "task": config.task,
+        "env_id": ENV_IDS[config.task],
+        "obs_dim": obs_dim(config.task, env_cfg.arm_obs),
+        "action_dim": 3,
+        "env": env_cfg.to_json(),
+        "train_model_kind": (
+            "free ball (evaluation model)" if env_cfg.model_path == models["eval_model"]["path"] else "virtual joint"
+        ),
+        "torque_limit": run.tau_max,
+        "ppo": run.setup,
+        "seed": config.seed,
+        "steps_done": steps_done,
+        "wall_s": wall_s,
+        "sessions": sessions,
+        "warm_start": ws,
+        "env_steps_total": steps_done + (ws["env_steps"] if ws else 0),
+        "friction_randomization": env_cfg.friction.source if env_cfg.friction else "off",
+        "provenance": models,
+        "tool": tool_version(),
+        "library_versions": _versions(),
+        "interrupted": interrupted,
+    }
+
+
+def _learn(config: TrainConfig, run: _Run, agent: Any, venv: Any) -> dict[str, Any]:
+    """PPO up to ``config.steps``; a stop signal ends it at the next step, a crash keeps a checkpoint."""
+    import torch
+
     freeze = 0
-    if ws_record and int(agent.num_timesteps) == 0:
-        freeze = int(ws_record.get("critic_warmup_rollouts", 0))
+    if run.warm_start and int(agent.num_timesteps) == 0:
+        freeze = int(run.warm_start.get("critic_warmup_rollouts", 0))
     start_steps = int(agent.num_timesteps)
-    remaining = steps - start_steps
+    remaining = config.steps - start_steps
     mem = PeakMemory()
     mem.start()
     t0 = time.perf_counter()
@@ -771,10 +726,8 @@ def train(
             if remaining > 0:
                 agent.learn(
                     total_timesteps=remaining,
-                    callback=_callbacks(
-                        out, n, checkpoint_every, progress, time_limit, freeze, checkpoint_minutes, stop
-                    ),
-                    reset_num_timesteps=not resume,
+                    callback=_callbacks(config, freeze, stop),
+                    reset_num_timesteps=not config.resume,
                     progress_bar=False,
                 )
         except Exception:
@@ -782,50 +735,78 @@ def train(
                 mem.stop()
                 try:
                     if all(bool(torch.isfinite(q).all()) for q in agent.policy.parameters()):
-                        save_checkpoint(agent, venv, out)
+                        save_checkpoint(agent, venv, config.out)
                 except Exception:  # the error that stopped training is the one to report
                     pass
                 raise
             # a worker ended after the stop signal; the policy and statistics live here, so save them
         wall = time.perf_counter() - t0
-        peak = mem.stop()
-        save_state(agent, venv, out / POLICY_FILE, out / NORM_FILE)
-        done = int(agent.num_timesteps)
-        interrupted = (
-            {"signal": stop.name, "exit_code": 128 + stop.signum, "steps_done": done, "time": now_utc()}
-            if stop.signum is not None
-            else None
+        return _save_session(config, run, agent, venv, stop, start_steps, wall, mem.stop())
+
+
+def _save_session(
+    config: TrainConfig,
+    run: _Run,
+    agent: Any,
+    venv: Any,
+    stop: StopSignals,
+    start_steps: int,
+    wall: float,
+    peak: float,
+) -> dict[str, Any]:
+    """Save the policy, the config with this session's record (``wall`` [s], ``peak`` RSS [GiB]) and the curve."""
+    out = config.out
+    save_state(agent, venv, out / POLICY_FILE, out / NORM_FILE)
+    done = int(agent.num_timesteps)
+    interrupted = (
+        {"signal": stop.name, "exit_code": 128 + stop.signum, "steps_done": done, "time": now_utc()}
+        if stop.signum is not None
+        else None
+    )
+    session = {
+        "time": now_utc(),
+        "steps": done - start_steps,
+        "wall_s": wall,
+        "peak_rss_gib": peak,
+        "time_limit_s": config.session.time_limit,
+        "n_envs": run.n_envs,
+        "cpus": os.cpu_count(),
+        "env_overrides": {
+            k: (v if not hasattr(v, "__dataclass_fields__") else str(v)) for k, v in config.env.overrides.items()
+        },
+        "resumed_from": run.resumed_from or (POLICY_FILE if config.resume else None),
+        "interrupted": stop.name,
+    }
+    prev = run.prev
+    wall_s = (prev["wall_s"] if prev else 0.0) + wall
+    record = _run_record(config, run, done, wall_s, (prev.get("sessions", []) if prev else []) + [session], interrupted)
+    _write_json(out / CONFIG_FILE, record)
+    try:
+        venv.close()
+    except (OSError, EOFError):  # a worker that already ended
+        pass
+    plot_learning_curve(collect_progress(out), out / LEARNING_CURVE_FILE, f"PPO {config.task}")
+    return record
+
+
+def summary(config: dict[str, Any], out: str | Path) -> str:
+    """What ``ballbot train`` prints after a session: steps, speed, memory, randomization, files, models."""
+    s = config["sessions"][-1]
+    lines = [
+        f"trained {config['task']}: {config['steps_done']} steps in total, this session {s['steps']} steps in "
+        f"{s['wall_s']:.0f} s ({s['steps'] / max(s['wall_s'], 1e-9):.0f} steps/s, {s['n_envs']} envs), "
+        f"peak RSS {s['peak_rss_gib']:.2f} GiB",
+        f"friction randomization: {config['friction_randomization']}",
+    ]
+    if config.get("warm_start"):
+        w = config["warm_start"]
+        lines.append(
+            f"warm start: DAgger from the static LQR, {w['env_steps']} env steps in {w['wall_s']:.0f} s; "
+            f"{config['env_steps_total']} env steps in total"
         )
-        config = make_config(
-            done,
-            (prev["wall_s"] if prev else 0.0) + wall,
-            (prev.get("sessions", []) if prev else [])
-            + [
-                {
-                    "time": now_utc(),
-                    "steps": done - start_steps,
-                    "wall_s": wall,
-                    "peak_rss_gib": peak,
-                    "time_limit_s": time_limit,
-                    "n_envs": n,
-                    "cpus": os.cpu_count(),
-                    "env_overrides": {
-                        k: (v if not hasattr(v, "__dataclass_fields__") else str(v))
-                        for k, v in (overrides or {}).items()
-                    },
-                    "resumed_from": resumed_from or (POLICY_FILE if resume else None),
-                    "interrupted": stop.name,
-                }
-            ],
-            interrupted,
-        )
-        _write_json(cfg_path, config)
-        try:
-            venv.close()
-        except (OSError, EOFError):  # a worker that already ended
-            pass
-        plot_learning_curve(collect_progress(out), out / LEARNING_CURVE_FILE, f"PPO {task}")
-    return config
+    lines.append(f"wrote {out}/policy.zip, vecnormalize.pkl, config.json, learning_curve.png")
+    lines.append(json.dumps({k: config["provenance"][k] for k in ("train_model", "eval_model", "fit_report")}))
+    return "\n".join(lines)
 
 
 def _check_randomization(dr: DomainRandomization | None, model_paths: set[str]) -> None:
@@ -843,69 +824,43 @@ def _check_randomization(dr: DomainRandomization | None, model_paths: set[str]) 
             raise TrainError(f"{exc}{hint}") from None
 
 
-# ``--warm-start lqr``: DAgger from the memoryless LQR (rl.imitation) before PPO.
-# The DAgger defaults are those of the shipped policies (docs/rl.md, "Warm start").
-WARM_START: dict[str, Any] = {
-    "teacher": "lqr-static",
-    "iterations": 6,
-    "trials_per_level": 12,
-    "levels": [1, 2, 3, 4],
-    "horizon": 1000,
-    "critic_warmup_rollouts": 3,
-    "transient_trials_per_level": 36,
-    "transient_horizon": 150,
-    "epochs": 40,
-}
-WARM_START_LOG_STD = -2.3  # initial log std after a warm start unless --log-std-init says otherwise (sigma 0.1)
-
-
-def _warm_start(
-    agent: Any,
-    venv: Any,
-    task: str,
-    eval_model: str,
-    tau: float,
-    opts: dict[str, Any],
-    progress: bool,
-    env_cfg: EnvConfig,
-) -> dict[str, Any]:
-    """Imitate the static LQR of ``eval_model`` and load the result into ``agent`` and ``venv``."""
+def _warm_start(agent: Any, venv: Any, config: TrainConfig, run: _Run) -> dict[str, Any]:
+    """Imitate the static LQR of the run's evaluation model (``config.warm_start``, DAgger) and load the
+    result into ``agent`` and ``venv``; returns the warm start's record."""
     import mujoco
 
     from rl.benchmark.evaluate import teacher_factory
     from rl.control.lqr import teacher_q
-    from rl.training.imitation import DAGGER_SEED, dagger, load_into_ppo
+    from rl.training.imitation import dagger, load_into_ppo
 
-    if opts["teacher"] != "lqr-static":
-        raise TrainError(f"unknown warm-start teacher {opts['teacher']!r} (lqr-static)")
+    opts, env_cfg = config.warm_start, run.env_cfg
+    if opts.teacher != "lqr-static":
+        raise TrainError(f"unknown warm-start teacher {opts.teacher!r} (lqr-static)")
+    randomized = config.env.randomize_from is not None and env_cfg.friction is not None
+    eval_model = run.models["eval_model"]["path"]
     m = mujoco.MjModel.from_xml_path(str(eval_model))
-    teacher = teacher_factory(m, task, model_path=eval_model)
-    log = (lambda line: print(line, flush=True)) if progress else None
+    teacher = teacher_factory(m, config.task, model_path=eval_model)
+    progress = config.session.progress
     ws = dagger(
-        task,
+        config.task,
         eval_model,
         teacher,
-        tau,
-        iterations=int(opts["iterations"]),
-        trials_per_level=int(opts["trials_per_level"]),
-        levels=tuple(opts["levels"]),
-        horizon=opts.get("horizon"),
+        run.tau_max,
+        opts.dagger,
         progress=progress,
-        log=log,
+        log=(lambda line: print(line, flush=True)) if progress else None,
         arm_obs=env_cfg.arm_obs,
         gyro_noise=env_cfg.gyro_noise,
-        epochs=int(opts["epochs"]),
-        transient_trials_per_level=int(opts["transient_trials_per_level"]),
-        transient_horizon=int(opts["transient_horizon"]),
-        randomization=env_cfg.friction if opts.get("randomized") else None,
+        randomization=env_cfg.friction if randomized else None,
     )
     load_into_ppo(agent, ws, venv)
     return {
-        **opts,
+        **opts.to_json(),
+        "randomized": randomized,
         **ws.record(),
-        "seed": DAGGER_SEED,
+        "seed": opts.dagger.seed,
         "model": str(eval_model),
-        "teacher_q": teacher_q(task),
+        "teacher_q": teacher_q(config.task),
         "teacher_gains": [list(r) for r in teacher.K],
         "teacher_options": {k: (v.to_json() if hasattr(v, "to_json") else v) for k, v in teacher.options},
     }

@@ -12,8 +12,8 @@ and then evaluates the policy (:func:`rl.benchmark.evaluate.evaluate`); ``DIR/re
 that are done and reruns the failed ones; a DIR that holds another sweep is refused.
 
 The option handling of ``ballbot train`` lives in :mod:`ballbot.train` (a layer above this one):
-the command layer describes the options (:class:`Option`) and builds each run's keyword arguments
-of ``train``; this module validates, plans, estimates, runs and tabulates.
+the command layer describes the options (:class:`Option`) and builds each run's
+:class:`rl.training.config.TrainConfig`; this module validates, plans, estimates, runs and tabulates.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from typing import Any
 
 from rl.benchmark.evaluate import format_cell
 from rl.tasks import HORIZON, LEVEL_NAMES, LEVELS, VELOCITY_RESETS
+from rl.training.config import PAPER_N_ENVS, PPOSettings, TrainConfig, WarmStartConfig
 from sysid.errors import BallbotError
 from sysid.provenance import now_utc
 
@@ -146,6 +147,9 @@ def _number(value: Any) -> bool:
     return _type_ok(value, "float")
 
 
+Fail = Callable[[str], SweepError]  # a spec error naming the spec file
+
+
 def parse_spec(raw: Mapping[str, Any], source: str, options: Mapping[str, Option]) -> Spec:
     """Check every key, type and value of a spec; ``options``: ``ballbot train``'s (see :class:`Option`).
 
@@ -156,6 +160,21 @@ def parse_spec(raw: Mapping[str, Any], source: str, options: Mapping[str, Option
     def fail(msg: str) -> SweepError:
         return SweepError(f"{src}: {msg}")
 
+    budget, tp = _parse_top(raw, fail)
+    train = _parse_train(raw["train"], Path(source).resolve().parent, options, fail)
+    axes = _parse_axes(raw["sweep"], train, options, fail)
+    return Spec(
+        source=str(source),
+        train=train,
+        axes=axes,
+        eval=_parse_eval(raw["eval"], fail),
+        budget_hours=float(budget) if budget is not None else None,
+        throughput=float(tp) if tp is not None else None,
+    )
+
+
+def _parse_top(raw: Mapping[str, Any], fail: Fail) -> tuple[Any, Any]:
+    """The top-level keys and tables; returns (budget_hours, throughput) as given (None when not)."""
     for k in raw:
         if k not in TOP_KEYS:
             raise fail(f"unknown key {k!r} (the spec takes {', '.join(TOP_KEYS)})")
@@ -170,10 +189,13 @@ def parse_spec(raw: Mapping[str, Any], source: str, options: Mapping[str, Option
     tp = raw.get("throughput")
     if tp is not None and not (_number(tp) and tp > 0):
         raise fail(f"throughput must be a positive number of steps/s (got {tp!r})")
+    return budget, tp
 
-    # [train]: the options of ballbot train, with _ for -
+
+def _parse_train(raw: Mapping[str, Any], base: Path, options: Mapping[str, Option], fail: Fail) -> dict[str, Any]:
+    """[train]: the options of ballbot train, with _ for -; file paths made absolute from ``base``."""
     train: dict[str, Any] = {}
-    for k, v in raw["train"].items():
+    for k, v in raw.items():
         if k in NOT_IN_SPEC:
             raise fail(f"train.{k} is not a sweep option ({NOT_IN_SPEC[k]})")
         opt = options.get(k)
@@ -188,7 +210,6 @@ def parse_spec(raw: Mapping[str, Any], source: str, options: Mapping[str, Option
         raise fail("train.task is missing (velocity or station)")
     if bool(train.get("model")) == bool(train.get("fit")):
         raise fail("train needs one of model (a model_gen robot MJCF) or fit (a fit report)")
-    base = Path(source).resolve().parent
     for k in ("model", "fit", "randomize_from"):
         if train.get(k):
             p = Path(train[k]).expanduser()
@@ -202,42 +223,25 @@ def parse_spec(raw: Mapping[str, Any], source: str, options: Mapping[str, Option
             f"train.steps {steps} is over the per-policy budget of {_fmt_steps(MAX_STEPS_PER_POLICY)} steps "
             f"(MAX_STEPS_PER_POLICY)"
         )
-    envs = train.get("envs") or (options.get("envs") or Option("int")).default or 8
-    n_steps = train.get("n_steps") or (options.get("n_steps") or Option("int")).default or 2048
+    envs = train.get("envs") or (options.get("envs") or Option("int")).default or PAPER_N_ENVS
+    n_steps = train.get("n_steps") or (options.get("n_steps") or Option("int")).default or PPOSettings().n_steps
     if isinstance(envs, int) and isinstance(n_steps, int) and 0 < envs and 0 < n_steps and n_steps * envs < 2:
         raise fail(f"train.n_steps x train.envs must be at least 2 (got {n_steps} x {envs})")
+    return train
 
-    # [sweep]: the axes
+
+def _parse_axes(
+    raw: Mapping[str, Any], train: Mapping[str, Any], options: Mapping[str, Option], fail: Fail
+) -> dict[str, list[Any]]:
+    """[sweep]: the axes and their values, in the spec's order."""
     axes: dict[str, list[Any]] = {}
     ablation_names = tuple((options.get("ablation") or Option("list")).choices or ())
-    for k, vals in raw["sweep"].items():
+    for k, vals in raw.items():
         if k not in AXES:
             raise fail(f"unknown axis 'sweep.{k}' (axes: {', '.join(AXES)})")
         if not isinstance(vals, list) or not vals:
             raise fail(f"sweep.{k} must be a non-empty list of values")
-        out: list[Any] = []
-        for v in vals:
-            if k == "seed":
-                if not _type_ok(v, "int") or v < 0:
-                    raise fail(f"sweep.seed values must be integers of 0 or more (got {v!r})")
-                out.append(v)
-            elif k == "ablation":
-                names = [v] if isinstance(v, str) else v
-                if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-                    raise fail(f"sweep.ablation values are names or lists of names (got {v!r})")
-                for n in names:
-                    if n != "none" and n not in ablation_names:
-                        raise fail(f"unknown ablation {n!r} in sweep.ablation (none, {', '.join(ablation_names)})")
-                if "none" in names and len(names) > 1:
-                    raise fail(f"sweep.ablation: 'none' cannot be combined with other names (got {v!r})")
-                out.append(v if isinstance(v, str) else list(v))
-            else:
-                if not (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)):
-                    raise fail(f"sweep.{k} values are [low, high] ranges (got {v!r})")
-                lo, hi = float(v[0]), float(v[1])
-                if not 0 <= lo <= hi:
-                    raise fail(f"sweep.{k} range {v!r} must have 0 <= low <= high")
-                out.append([lo, hi])
+        out = [_axis_value(k, v, ablation_names, fail) for v in vals]
         dup = next((json.dumps(v) for i, v in enumerate(out) if v in out[:i]), None)
         if dup is not None:
             raise fail(f"sweep.{k} lists {dup} twice")
@@ -250,9 +254,36 @@ def parse_spec(raw: Mapping[str, Any], source: str, options: Mapping[str, Option
             "ablation w/o-friction-randomization switches the friction randomization off; "
             "drop it or the friction axes (" + ", ".join(k for k in FRICTION_AXES if k in axes) + ")"
         )
+    return axes
 
-    # [eval]: the benchmark of every run
-    ev = dict(raw["eval"])
+
+def _axis_value(axis: str, v: Any, ablation_names: Sequence[str], fail: Fail) -> Any:
+    """One value of a sweep axis, checked: a seed, an ablation name (or list of names), a [low, high] range."""
+    if axis == "seed":
+        if not _type_ok(v, "int") or v < 0:
+            raise fail(f"sweep.seed values must be integers of 0 or more (got {v!r})")
+        return v
+    if axis == "ablation":
+        names = [v] if isinstance(v, str) else v
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+            raise fail(f"sweep.ablation values are names or lists of names (got {v!r})")
+        for n in names:
+            if n != "none" and n not in ablation_names:
+                raise fail(f"unknown ablation {n!r} in sweep.ablation (none, {', '.join(ablation_names)})")
+        if "none" in names and len(names) > 1:
+            raise fail(f"sweep.ablation: 'none' cannot be combined with other names (got {v!r})")
+        return v if isinstance(v, str) else list(v)
+    if not (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)):
+        raise fail(f"sweep.{axis} values are [low, high] ranges (got {v!r})")
+    lo, hi = float(v[0]), float(v[1])
+    if not 0 <= lo <= hi:
+        raise fail(f"sweep.{axis} range {v!r} must have 0 <= low <= high")
+    return [lo, hi]
+
+
+def _parse_eval(raw: Mapping[str, Any], fail: Fail) -> dict[str, Any]:
+    """[eval]: the benchmark of every run (levels, trials, velocity reset, seed), defaults filled in."""
+    ev = dict(raw)
     for k in ev:
         if k not in EVAL_KEYS:
             raise fail(f"unknown key 'eval.{k}' (eval takes {', '.join(EVAL_KEYS)})")
@@ -274,15 +305,7 @@ def parse_spec(raw: Mapping[str, Any], source: str, options: Mapping[str, Option
     eseed = ev.get("seed", 0)
     if not _type_ok(eseed, "int") or eseed < 0:
         raise fail(f"eval.seed must be an integer of 0 or more (got {eseed!r})")
-    evaluation = {"levels": levels, "trials": ev["trials"], "velocity_reset": reset, "seed": eseed}
-    return Spec(
-        source=str(source),
-        train=train,
-        axes=axes,
-        eval=evaluation,
-        budget_hours=float(budget) if budget is not None else None,
-        throughput=float(tp) if tp is not None else None,
-    )
+    return {"levels": levels, "trials": ev["trials"], "velocity_reset": reset, "seed": eseed}
 
 
 # --------------------------------------------------------------------------- plan
@@ -342,12 +365,12 @@ def local_slots(cpus: int, envs: int) -> int:
     return max(1, cpus // max(1, min(envs, cpus)))
 
 
-def calibrate(kwargs: Mapping[str, Any], steps: int = CALIBRATION_STEPS) -> float:
+def calibrate(config: TrainConfig, steps: int = CALIBRATION_STEPS) -> float:
     """Environment steps/s of a run's env config: ``steps`` vectorised steps of its n_envs envs in this
     process (small N(0, 0.1) actions, resets included, as early in training), after one warm-up step.
 
-    The model is the generated nominal robot of the run's kind (virtual joint unless ``free_ball``);
-    the overrides (ablations, settle steps, torque limit) and friction ranges are the run's.
+    The model is the generated nominal robot of the run's kind (virtual joint unless ``models.free_ball``);
+    the env overrides (ablations, settle steps, torque limit) and friction ranges are the run's.
     """
     from dataclasses import replace
 
@@ -357,16 +380,13 @@ def calibrate(kwargs: Mapping[str, Any], steps: int = CALIBRATION_STEPS) -> floa
     from rl.envs.config import EnvConfig
     from rl.envs.env import default_model_path
     from rl.randomization import DomainRandomization
-    from rl.training.ppo import PPO_SETUP, EnvFactory
+    from rl.training.ppo import EnvFactory
 
-    task = kwargs["task"]
-    fr = kwargs.get("friction_ranges") or {}
+    fr = config.env.friction_ranges or {}
     friction = replace(DomainRandomization(), **{k: tuple(v) for k, v in fr.items()})
-    cfg = replace(
-        EnvConfig(task=task, model_path=default_model_path(not kwargs.get("free_ball")), friction=friction),
-        **(kwargs.get("overrides") or {}),
-    )
-    n = int(kwargs.get("n_envs") or PPO_SETUP["n_envs"])
+    model = default_model_path(not config.models.free_ball)
+    cfg = replace(EnvConfig(task=config.task, model_path=model, friction=friction), **config.env.overrides)
+    n = int(config.session.n_envs or PAPER_N_ENVS)
     venv = DummyVecEnv([EnvFactory(cfg.to_json(), 1000 * k) for k in range(n)])
     rng = np.random.default_rng(0)
     venv.reset()
@@ -379,15 +399,13 @@ def calibrate(kwargs: Mapping[str, Any], steps: int = CALIBRATION_STEPS) -> floa
     return steps * n / dt
 
 
-def warm_start_steps(warm_start: Mapping[str, Any] | None) -> int:
+def warm_start_steps(warm_start: WarmStartConfig | None) -> int:
     """Environment steps of a run's DAgger warm start (0 without one)."""
     if not warm_start:
         return 0
-    from rl.training.ppo import WARM_START
-
-    w = {**WARM_START, **warm_start}
-    per_level = w["trials_per_level"] * w["horizon"] + w["transient_trials_per_level"] * w["transient_horizon"]
-    return int(w["iterations"] * len(w["levels"]) * per_level)
+    w = warm_start.dagger
+    per_level = w.trials_per_level * w.horizon + w.transient_trials_per_level * w.transient_horizon
+    return int(w.iterations * len(w.levels) * per_level)
 
 
 @dataclass(frozen=True)
@@ -419,41 +437,41 @@ class Estimate:
 
 
 def estimate(
-    kwargs: Sequence[Mapping[str, Any]],
+    configs: Sequence[TrainConfig],
     evaluation: Mapping[str, Any],
     slots: int,
     cpus_per_run: int,
     throughput: float | None = None,
-    measure: Callable[[Mapping[str, Any]], float] = calibrate,
+    measure: Callable[[TrainConfig], float] = calibrate,
 ) -> Estimate:
-    """Wall time of the runs (train ``kwargs`` each) on ``slots`` parallel slots.
+    """Wall time of the runs (one training config each) on ``slots`` parallel slots.
 
     A run's PPO throughput is ``throughput`` (steps/s, from the spec) or :data:`PPO_FRACTION` of the
     env steps/s that ``measure`` finds for its env config (measured once per distinct config); its
     trials (evaluation, warm start) step at the env rate on min(trials, ``cpus_per_run``) processes.
     The sweep takes the summed run time over the slots, and at least its longest run.
     """
-    if not kwargs:
+    if not configs:
         return Estimate(0, 0, throughput or 0.0, 0.0, slots, 0.0, 0.0, 0.0, 0.0, "nothing to run")
     rates: dict[str, float] = {}
     per_run, train_s, ws_s, ev_s, tps = [], 0.0, 0.0, 0.0, []
-    for kw in kwargs:
+    for cfg in configs:
         if throughput:
             tp, env_rate = throughput, throughput / PPO_FRACTION
         else:
             key = json.dumps(  # friction ranges and noise levels do not change the speed: not measured again
-                {k: kw.get(k) for k in ("task", "n_envs", "free_ball")}
-                | {"overrides": {k: repr(v) for k, v in (kw.get("overrides") or {}).items() if k != "gyro_noise"}},
+                {"task": cfg.task, "n_envs": cfg.session.n_envs, "free_ball": cfg.models.free_ball}
+                | {"overrides": {k: repr(v) for k, v in cfg.env.overrides.items() if k != "gyro_noise"}},
                 sort_keys=True,
             )
             if key not in rates:
-                rates[key] = measure(kw)
+                rates[key] = measure(cfg)
             env_rate = rates[key]
             tp = PPO_FRACTION * env_rate
-        t = kw["steps"] / tp
-        w = warm_start_steps(kw.get("warm_start")) / env_rate
+        t = cfg.steps / tp
+        w = warm_start_steps(cfg.warm_start) / env_rate
         trials = evaluation["trials"]
-        e = len(evaluation["levels"]) * trials * HORIZON[kw["task"]] / env_rate / max(1, min(trials, cpus_per_run))
+        e = len(evaluation["levels"]) * trials * HORIZON[cfg.task] / env_rate / max(1, min(trials, cpus_per_run))
         per_run.append(t + w + e)
         train_s, ws_s, ev_s = train_s + t, ws_s + w, ev_s + e
         tps.append(tp)
@@ -463,8 +481,8 @@ def estimate(
     else:
         src = f"measured: {min(rates.values()):.0f} env steps/s in this process x {PPO_FRACTION:g} (PPO updates)"
     return Estimate(
-        runs=len(kwargs),
-        steps=int(max(kw["steps"] for kw in kwargs)),
+        runs=len(configs),
+        steps=int(max(cfg.steps for cfg in configs)),
         throughput=min(tps),
         env_rate=min(tps) / PPO_FRACTION,
         slots=slots,
@@ -655,19 +673,21 @@ def _one_line(exc: BaseException) -> str:
 def run_one(job: Mapping[str, Any]) -> dict[str, Any]:
     """Train one run (unless its folder holds the finished training) and evaluate it; never raises.
 
-    ``job``: ``record`` (its pending record), ``train`` (keyword arguments of
-    :func:`rl.training.ppo.train`), ``eval`` (the spec's evaluation) and ``cpus``.
+    ``job``: ``record`` (its pending record), ``train`` (its :class:`TrainConfig`), ``eval`` (the spec's
+    evaluation) and ``cpus``.
     """
+    from dataclasses import replace
+
     from rl.training.ppo import run_steps, train
 
     rec = dict(job["record"])
-    kw = dict(job["train"])
-    run_dir = Path(kw["out"])
+    config: TrainConfig = job["train"]
+    run_dir = config.out
     t0 = time.perf_counter()
     try:
-        cfg = finished_run(run_dir, int(kw["steps"]))
+        cfg = finished_run(run_dir, int(config.steps))
         if cfg is None:  # a new run, or what a failed or cancelled one left: replaced
-            cfg = train(**{**kw, "force": run_steps(run_dir) is not None})
+            cfg = train(replace(config, force=run_steps(run_dir) is not None))
             if cfg.get("interrupted"):
                 it = cfg["interrupted"]
                 raise SweepError(f"training interrupted by {it['signal']} after {it['steps_done']} steps")

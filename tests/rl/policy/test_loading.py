@@ -12,6 +12,7 @@ import pytest
 
 from ballbot.cli import main
 from rl.policy.loading import PolicyError, controller_factory, load_policy
+from rl.training.config import EnvOptions, ModelSource, PPOSettings, SessionOptions, TrainConfig
 from rl.training.ppo import train
 
 EASY = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10)
@@ -22,16 +23,16 @@ def policies(tmp_path_factory, robot_xml):
     root = tmp_path_factory.mktemp("pol")
     for task in ("velocity", "station"):
         train(
-            task,
-            root / task,
-            model=str(robot_xml),
-            steps=128,
-            seed=0,
-            n_envs=1,
-            progress=False,
-            subproc=False,
-            overrides=EASY,
-            ppo=dict(n_steps=128, batch_size=64, n_epochs=1),
+            TrainConfig(
+                task,
+                root / task,
+                steps=128,
+                seed=0,
+                models=ModelSource(model=str(robot_xml)),
+                env=EnvOptions(overrides=EASY),
+                ppo=PPOSettings(n_steps=128, batch_size=64, n_epochs=1),
+                session=SessionOptions(n_envs=1, progress=False, subproc=False),
+            )
         )
     return root
 

@@ -16,11 +16,14 @@ import pytest
 
 from ballbot.cli import main
 from rl.envs.env import BallbotEnv
+from rl.training.config import CheckpointOptions, EnvOptions, ModelSource, PPOSettings, SessionOptions, TrainConfig
 from rl.training.ppo import newest_checkpoint, train
 
 ROOT = Path(__file__).resolve().parents[3]
 TINY = dict(horizon=50, tilt_deg=0.0, random_arms=False, settle_steps=10)
-PPO_TINY = dict(n_steps=64, batch_size=64, n_epochs=1)
+PPO_TINY = PPOSettings(n_steps=64, batch_size=64, n_epochs=1)
+IN_PROCESS = SessionOptions(n_envs=1, progress=False, subproc=False)  # one env, no progress bar, no workers
+IN_PROCESS_AS_RUN = SessionOptions(progress=False, subproc=False)  # a resume: the run's own number of envs
 
 
 def _snapshot(d: Path) -> dict[str, tuple[str, int] | None]:
@@ -45,16 +48,16 @@ def base_run(tmp_path_factory, robot_xml) -> Path:
     """A finished 128-step run with checkpoints at 64 and 128 steps."""
     out = tmp_path_factory.mktemp("base") / "run"
     train(
-        "velocity",
-        out,
-        model=str(robot_xml),
-        steps=128,
-        n_envs=1,
-        progress=False,
-        subproc=False,
-        overrides=TINY,
-        ppo=PPO_TINY,
-        checkpoint_every=64,
+        TrainConfig(
+            "velocity",
+            out,
+            steps=128,
+            models=ModelSource(model=str(robot_xml)),
+            env=EnvOptions(overrides=TINY),
+            ppo=PPO_TINY,
+            checkpoints=CheckpointOptions(every=64),
+            session=IN_PROCESS,
+        )
     )
     return out
 
@@ -197,17 +200,16 @@ def test_signal_saves_a_resumable_run(tmp_path, robot_xml, capsys, sig, code, gr
 def test_time_interval_checkpoints(tmp_path, robot_xml):
     out = tmp_path / "run"
     train(
-        "velocity",
-        out,
-        model=str(robot_xml),
-        steps=512,
-        n_envs=1,
-        progress=False,
-        subproc=False,
-        overrides=TINY,
-        ppo=PPO_TINY,
-        checkpoint_every=1_000_000,
-        checkpoint_minutes=0.001,  # 60 ms
+        TrainConfig(
+            "velocity",
+            out,
+            steps=512,
+            models=ModelSource(model=str(robot_xml)),
+            env=EnvOptions(overrides=TINY),
+            ppo=PPO_TINY,
+            checkpoints=CheckpointOptions(every=1_000_000, minutes=0.001),  # 60 ms
+            session=IN_PROCESS,
+        )
     )
     zips = sorted((out / "checkpoints").glob("ppo_*_steps.zip"))
     assert zips, "no time-interval checkpoint"
@@ -224,7 +226,7 @@ def test_resume_after_a_kill_continues_from_the_newest_checkpoint(run_dir):
         f.unlink()
     cfg = json.loads((run_dir / "config.json").read_text())
     (run_dir / "config.json").write_text(json.dumps({**cfg, "steps_done": 0, "wall_s": 0.0, "sessions": []}))
-    cfg = train("velocity", run_dir, steps=256, resume=True, progress=False, subproc=False)
+    cfg = train(TrainConfig("velocity", run_dir, steps=256, resume=True, session=IN_PROCESS_AS_RUN))
     assert cfg["sessions"][-1]["resumed_from"] == "checkpoints/ppo_64_steps.zip"
     assert cfg["steps_done"] == 256 and cfg["sessions"][-1]["steps"] == 192
     steps = [int(line.split(",")[0]) for line in (run_dir / "progress.csv").read_text().splitlines()[1:]]
@@ -243,11 +245,12 @@ def test_a_crash_keeps_a_checkpoint(run_dir, monkeypatch):
 
     monkeypatch.setattr(BallbotEnv, "step", failing_step)
     with pytest.raises(RuntimeError, match="simulated crash"):
-        train("velocity", run_dir, steps=1024, resume=True, progress=False, subproc=False, checkpoint_every=10**6)
+        every = CheckpointOptions(every=10**6)
+        train(TrainConfig("velocity", run_dir, steps=1024, resume=True, checkpoints=every, session=IN_PROCESS_AS_RUN))
     monkeypatch.undo()
     steps, policy, _ = newest_checkpoint(run_dir)
     assert steps == 128 + 100  # the steps before the failing one
-    cfg = train("velocity", run_dir, steps=320, resume=True, progress=False, subproc=False)
+    cfg = train(TrainConfig("velocity", run_dir, steps=320, resume=True, session=IN_PROCESS_AS_RUN))
     assert cfg["sessions"][-1]["resumed_from"] == f"checkpoints/{policy.name}" and cfg["steps_done"] >= 320
 
 

@@ -15,10 +15,21 @@ from rl.benchmark.evaluate import run_trials, teacher_factory
 from rl.benchmark.trials import calibrate, make_trials, observe, reset_trial
 from rl.control.lqr import balance_tilt
 from rl.policy.loading import load_policy
+from rl.training.config import (
+    WARM_START,
+    DAggerConfig,
+    EnvOptions,
+    ModelSource,
+    PPOSettings,
+    SessionOptions,
+    TrainConfig,
+    WarmStartConfig,
+)
 from rl.training.imitation import DAggerFactory, dagger, fit_actor, load_into_ppo
 from rl.training.ppo import train
 
 TAU = 5.5
+IN_PROCESS = SessionOptions(n_envs=1, progress=False, subproc=False)  # one env, no progress bar, no workers
 
 
 @pytest.fixture(scope="module")
@@ -83,9 +94,8 @@ def test_fit_actor_reproduces_a_smooth_map():
 
 def test_dagger_student_imitates_the_teacher(teacher, robot_xml):
     m, fac = teacher
-    ws = dagger(
-        "station", robot_xml, fac, TAU, iterations=2, trials_per_level=2, levels=(1,), horizon=150, workers=1, epochs=60
-    )
+    schedule = DAggerConfig(iterations=2, trials_per_level=2, levels=(1,), horizon=150, epochs=60)
+    ws = dagger("station", robot_xml, fac, TAU, schedule, workers=1)
     h = ws.history
     assert [r["beta"] for r in h] == [1.0, 0.0] and h[0]["teacher_success"] == 1.0
     assert ws.samples == ws.env_steps == sum(r["new_samples"] for r in h)
@@ -98,60 +108,44 @@ def test_dagger_student_imitates_the_teacher(teacher, robot_xml):
 
 def test_transient_trials_add_the_first_steps_of_more_initial_states(teacher, robot_xml):
     m, fac = teacher
-    ws = dagger(
-        "station",
-        robot_xml,
-        fac,
-        TAU,
+    schedule = DAggerConfig(
         iterations=1,
         trials_per_level=1,
         levels=(1, 3),
         horizon=40,
-        workers=1,
         epochs=1,
         transient_trials_per_level=2,
         transient_horizon=15,
     )
+    ws = dagger("station", robot_xml, fac, TAU, schedule, workers=1)
     # per level: one trial of 40 steps and two of 15 (the teacher survives all of them)
     assert ws.history[0]["trials"] == 6 and ws.env_steps == ws.samples == 2 * (40 + 2 * 15)
     assert ws.history[0]["transient_trials"] == 4
     with pytest.raises(ValueError, match="horizon >= 1"):
-        dagger(
-            "station",
-            robot_xml,
-            fac,
-            TAU,
-            iterations=1,
-            trials_per_level=1,
-            levels=(1,),
-            workers=1,
-            transient_trials_per_level=1,
-            transient_horizon=0,
+        schedule = DAggerConfig(
+            iterations=1, trials_per_level=1, levels=(1,), transient_trials_per_level=1, transient_horizon=0
         )
+        dagger("station", robot_xml, fac, TAU, schedule, workers=1)
 
 
 def test_warm_started_training_keeps_the_actor_during_critic_warmup(tmp_path, robot_xml):
     out = tmp_path / "run"
     easy = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10)
+    schedule = dataclasses.replace(
+        WARM_START.dagger, iterations=1, trials_per_level=1, levels=(1,), horizon=60, transient_trials_per_level=0
+    )
     cfg = train(
-        "velocity",
-        out,
-        model=str(robot_xml),
-        steps=256,
-        seed=0,
-        n_envs=2,
-        progress=False,
-        subproc=False,
-        overrides=easy,
-        ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0),
-        warm_start=dict(
-            iterations=1,
-            trials_per_level=1,
-            levels=[1],
-            horizon=60,
-            critic_warmup_rollouts=1,
-            transient_trials_per_level=0,
-        ),
+        TrainConfig(
+            "velocity",
+            out,
+            steps=256,
+            seed=0,
+            models=ModelSource(model=str(robot_xml)),
+            env=EnvOptions(overrides=easy),
+            ppo=PPOSettings(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0),
+            warm_start=WarmStartConfig(dagger=schedule, critic_warmup_rollouts=1),
+            session=SessionOptions(n_envs=2, progress=False, subproc=False),
+        )
     )
     w = cfg["warm_start"]
     assert cfg["train_model_kind"] == "virtual joint"
@@ -177,9 +171,8 @@ def test_load_into_ppo_matches_the_numpy_student(tmp_path, robot_xml, teacher):
     from rl.envs.env import BallbotEnv
 
     m, fac = teacher
-    ws = dagger(
-        "velocity", robot_xml, fac, TAU, iterations=1, trials_per_level=1, levels=(1,), horizon=50, workers=1, epochs=5
-    )
+    schedule = DAggerConfig(iterations=1, trials_per_level=1, levels=(1,), horizon=50, epochs=5)
+    ws = dagger("velocity", robot_xml, fac, TAU, schedule, workers=1)
     venv = VecNormalize(DummyVecEnv([lambda: BallbotEnv("velocity", EnvConfig(settle_steps=5))]))
     agent = PPO(
         "MlpPolicy",
@@ -249,25 +242,21 @@ def test_turn_lean_tilts_into_the_centripetal_acceleration(teacher):
 def test_actor_is_released_after_the_critic_warmup_and_arm_obs_reaches_the_imitation(tmp_path, robot_xml):
     out = tmp_path / "run"
     easy = dict(horizon=100, tilt_deg=0.0, random_arms=False, settle_steps=10, arm_obs=True)
+    schedule = dataclasses.replace(
+        WARM_START.dagger, iterations=1, trials_per_level=1, levels=(4,), horizon=60, transient_trials_per_level=0
+    )
     cfg = train(
-        "station",
-        out,
-        model=str(robot_xml),
-        steps=512,
-        seed=0,
-        n_envs=2,
-        progress=False,
-        subproc=False,
-        overrides=easy,
-        ppo=dict(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0, target_kl=0.02, gamma=0.995),
-        warm_start=dict(
-            iterations=1,
-            trials_per_level=1,
-            levels=[4],
-            horizon=60,
-            critic_warmup_rollouts=1,
-            transient_trials_per_level=0,
-        ),
+        TrainConfig(
+            "station",
+            out,
+            steps=512,
+            seed=0,
+            models=ModelSource(model=str(robot_xml)),
+            env=EnvOptions(overrides=easy),
+            ppo=PPOSettings(n_steps=128, batch_size=64, n_epochs=2, log_std_init=-2.0, target_kl=0.02, gamma=0.995),
+            warm_start=WarmStartConfig(dagger=schedule, critic_warmup_rollouts=1),
+            session=SessionOptions(n_envs=2, progress=False, subproc=False),
+        )
     )
     assert cfg["obs_dim"] == 24 and cfg["steps_done"] >= 512  # two rollouts: one critic-only, one PPO
     from stable_baselines3 import PPO
@@ -319,17 +308,16 @@ def test_free_ball_training_steps_the_evaluation_model(tmp_path, robot_xml):
     out = tmp_path / "run"
     easy = dict(horizon=50, tilt_deg=0.0, random_arms=False, settle_steps=10)
     cfg = train(
-        "station",
-        out,
-        model=str(robot_xml),
-        steps=64,
-        seed=0,
-        n_envs=1,
-        progress=False,
-        subproc=False,
-        overrides=easy,
-        ppo=dict(n_steps=64, batch_size=32, n_epochs=1),
-        free_ball=True,
+        TrainConfig(
+            "station",
+            out,
+            steps=64,
+            seed=0,
+            models=ModelSource(model=str(robot_xml), free_ball=True),
+            env=EnvOptions(overrides=easy),
+            ppo=PPOSettings(n_steps=64, batch_size=32, n_epochs=1),
+            session=IN_PROCESS,
+        )
     )
     assert cfg["train_model_kind"] == "free ball (evaluation model)"
     assert cfg["env"]["model_path"] == cfg["provenance"]["eval_model"]["path"]
@@ -341,8 +329,9 @@ def test_free_ball_training_steps_the_evaluation_model(tmp_path, robot_xml):
     from rl.training.ppo import TrainError
 
     with pytest.raises(TrainError, match="--resume keeps the run's own"):
-        train("station", out, steps=128, resume=True, n_envs=1, progress=False, subproc=False, free_ball=True)
-    cfg2 = train("station", out, steps=128, resume=True, n_envs=1, progress=False, subproc=False)
+        free_ball = ModelSource(free_ball=True)
+        train(TrainConfig("station", out, steps=128, resume=True, models=free_ball, session=IN_PROCESS))
+    cfg2 = train(TrainConfig("station", out, steps=128, resume=True, session=IN_PROCESS))
     assert cfg2["train_model_kind"] == "free ball (evaluation model)" and cfg2["env"]["model_path"] == m_path
 
 
@@ -373,7 +362,7 @@ def test_resume_refuses_a_new_torque_limit(tmp_path):
         )
     )
     with pytest.raises(TrainError, match="keeps the run's action scale"):
-        train("velocity", run, resume=True, overrides={"torque_limit": 2.2}, steps=10)
+        train(TrainConfig("velocity", run, steps=10, resume=True, env=EnvOptions(overrides={"torque_limit": 2.2})))
 
 
 def test_randomized_dagger_trials_draw_their_own_friction_and_run_on_it(teacher, robot_xml):
@@ -435,19 +424,27 @@ def test_training_randomized_from_a_robot_report_records_its_ranges(tmp_path, ro
     report.write_text(json.dumps({"kind": "robot", "findings": [finding]}))
     out = tmp_path / "run"
     easy = dict(horizon=60, tilt_deg=0.0, random_arms=False, settle_steps=10)
-    ws = dict(iterations=1, trials_per_level=1, levels=[1], horizon=30, critic_warmup_rollouts=1)
-    kw = dict(model=str(robot_xml), seed=0, n_envs=1, progress=False, subproc=False, overrides=easy)
-    ppo = dict(n_steps=64, batch_size=32, n_epochs=1)
-    cfg = train("velocity", out, steps=64, ppo=ppo, warm_start={**ws, "transient_trials_per_level": 0},
-                randomize_from=report, **kw)  # fmt: skip
+    schedule = dataclasses.replace(
+        WARM_START.dagger, iterations=1, trials_per_level=1, levels=(1,), horizon=30, transient_trials_per_level=0
+    )
+    ws = WarmStartConfig(dagger=schedule, critic_warmup_rollouts=1)
+    base = TrainConfig(
+        "velocity", out, steps=64, seed=0, models=ModelSource(model=str(robot_xml)), session=IN_PROCESS
+    )  # fmt: skip
+    randomized = EnvOptions(overrides=easy, randomize_from=report)
+    ppo = PPOSettings(n_steps=64, batch_size=32, n_epochs=1)
+    cfg = train(dataclasses.replace(base, ppo=ppo, warm_start=ws, env=randomized))
     assert cfg["warm_start"]["randomized"] is True
     assert "robot diagnosis robot.json" in cfg["friction_randomization"]
     assert cfg["env"]["friction"]["wheel_coulomb"] == pytest.approx([0.04, 0.06])
     with pytest.raises(TrainError, match="no such file"):
-        train("velocity", tmp_path / "other", steps=64, randomize_from=tmp_path / "missing.json", **kw)
+        missing = EnvOptions(overrides=easy, randomize_from=tmp_path / "missing.json")
+        train(dataclasses.replace(base, out=tmp_path / "other", env=missing))
     with pytest.raises(TrainError, match="--resume keeps the run's own"):
-        train("velocity", out, steps=128, resume=True, randomize_from=report, n_envs=1, progress=False)
+        session = SessionOptions(n_envs=1, progress=False)
+        env = EnvOptions(randomize_from=report)
+        train(TrainConfig("velocity", out, steps=128, resume=True, env=env, session=session))
     late = {"effect": "actuation_latency", "params": {"delay": 0.02}, "ci95": {"delay": [0.019, 0.021]}}
     report.write_text(json.dumps({"kind": "robot", "findings": [late]}))  # the model has no delay buffer
     with pytest.raises(TrainError, match="delay buffers hold 0.0 ms"):
-        train("velocity", tmp_path / "late", steps=64, randomize_from=report, **kw)
+        train(dataclasses.replace(base, out=tmp_path / "late", env=randomized))

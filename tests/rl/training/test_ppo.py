@@ -9,6 +9,7 @@ import numpy as np
 from rl.envs.config import EnvConfig
 from rl.envs.env import BallbotEnv
 from rl.policy.loading import load_policy
+from rl.training.config import EnvOptions, ModelSource, PPOSettings, SessionOptions, TrainConfig
 from rl.training.ppo import train
 
 EASY = dict(horizon=200, tilt_deg=0.0, random_arms=False, settle_steps=20)
@@ -31,16 +32,16 @@ def _mean_return(env: BallbotEnv, act, episodes: int = 6) -> float:
 def test_short_training_improves_over_random_policy(tmp_path, robot_xml):
     out = tmp_path / "run"
     cfg = train(
-        "velocity",
-        out,
-        model=str(robot_xml),
-        steps=6144,
-        seed=0,
-        n_envs=2,
-        progress=False,
-        subproc=False,
-        overrides=EASY,
-        ppo=dict(n_steps=512, batch_size=128, n_epochs=5, learning_rate=1e-3),
+        TrainConfig(
+            "velocity",
+            out,
+            steps=6144,
+            seed=0,
+            models=ModelSource(model=str(robot_xml)),
+            env=EnvOptions(overrides=EASY),
+            ppo=PPOSettings(n_steps=512, batch_size=128, n_epochs=5, learning_rate=1e-3),
+            session=SessionOptions(n_envs=2, progress=False, subproc=False),
+        )
     )
     for f in ("policy.zip", "vecnormalize.pkl", "config.json", "learning_curve.png", "progress.csv"):
         assert (out / f).exists(), f
@@ -60,16 +61,19 @@ def test_short_training_improves_over_random_policy(tmp_path, robot_xml):
 
 def test_resume_continues_to_total_steps(tmp_path, robot_xml):
     out = tmp_path / "run"
-    kw = dict(
-        model=str(robot_xml),
-        seed=1,
-        n_envs=1,
-        progress=False,
-        subproc=False,
-        overrides=EASY,
-        ppo=dict(n_steps=256, batch_size=64, n_epochs=1),
+    session = SessionOptions(n_envs=1, progress=False, subproc=False)
+    train(
+        TrainConfig(
+            "station",
+            out,
+            steps=256,
+            seed=1,
+            models=ModelSource(model=str(robot_xml)),
+            env=EnvOptions(overrides=EASY),
+            ppo=PPOSettings(n_steps=256, batch_size=64, n_epochs=1),
+            session=session,
+        )
     )
-    train("station", out, steps=256, **kw)
-    cfg = train("station", out, steps=512, resume=True, n_envs=1, progress=False, subproc=False)
+    cfg = train(TrainConfig("station", out, steps=512, resume=True, session=session))
     assert cfg["steps_done"] >= 512 and len(cfg["sessions"]) == 2
     assert cfg["env"]["horizon"] == 200  # the saved config is reused on resume
