@@ -20,11 +20,18 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from ballbot.cli import main as ballbot_main
 from ballbot.cli import warn
 from ballbot.paths import output_dir
+
+if TYPE_CHECKING:
+    from sysid.experiment.runner import Limits
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 EMULATED_TRUTH = {"J": 5.5e-4, "Dc": 0.095, "Dv": 0.006}
@@ -49,37 +56,61 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _stage(title: str) -> None:
-    print(f"\n== {title} ==", flush=True)
+@dataclass
+class _Demo:
+    """What the stages share: the output folder, the warning printer, the emulated motors' limits, and what
+    earlier stages made (stage 2's fit report, stage 3's model)."""
+
+    out: Path
+    say: Callable[[str], None]
+    limits: Limits | None = None
+    fit_mcap: Path | None = None
+    model_xml: Path | None = None
 
 
-def run(args: argparse.Namespace) -> int:
-    from sysid.experiment.profiles import RampExperiment
-    from sysid.experiment.runner import EMULATED_WATCHDOG_S, Limits, run_emulated_experiment
+STAGES: list[tuple[str, Callable[[_Demo], int], str | None]] = []  # (title, stage, the option leaving it out)
+
+
+def _stage(title: str, skip: str | None = None) -> Callable[[Callable[[_Demo], int]], Callable[[_Demo], int]]:
+    """Register the decorated function as the next stage: printed under ``title``, left out by option ``skip``;
+    it returns 0, or 1 to end the demo (a command it ran failed)."""
+
+    def register(stage: Callable[[_Demo], int]) -> Callable[[_Demo], int]:
+        STAGES.append((title, stage, skip))
+        return stage
+
+    return register
+
+
+@_stage("1. fit the bundled example recordings (synthetic; truth in data/recordings/README.md)")
+def _fit_examples(demo: _Demo) -> int:
     from sysid.fit.batch import fit_files, tables
     from sysid.fit.plots import fit_plots
     from sysid.fit.report import write_report
-    from tribology import Cogging, ComposedModel, CoulombViscous
+    from tribology import CoulombViscous
 
-    out = output_dir(args.out, "--out")
-    out.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    say = partial(warn, "ballbot demo")
-
-    _stage("1. fit the bundled example recordings (synthetic; truth in data/recordings/README.md)")
+    out = demo.out
     recordings = sorted((DATA / "recordings").glob("ramp_synthetic_*.csv"))
-    results, report = fit_files(recordings, warn=say)
+    results, report = fit_files(recordings, warn=demo.say)
     print(tables(results))
     fit_json = write_report(report, out / "fit_examples.json")
     plots = []
     for motor, (result, _) in results.items():
         plots += fit_plots(result, CoulombViscous(), out / "plots", prefix=f"fit_motor{motor}")
     print(f"fit report: {fit_json}; {len(plots)} plots in {out / 'plots'}")
+    return 0
 
-    _stage("2. emulated ramp experiment over virtual CAN -> MCAP -> fit")
+
+@_stage("2. emulated ramp experiment over virtual CAN -> MCAP -> fit")
+def _emulated_ramp(demo: _Demo) -> int:
+    from sysid.experiment.profiles import RampExperiment
+    from sysid.experiment.runner import EMULATED_WATCHDOG_S, Limits, run_emulated_experiment
+    from sysid.fit.batch import fit_files, tables
+    from sysid.fit.report import write_report
+
     # the emulator shares this process and CPU with the logger (a real bus keeps 20 ms)
-    limits = Limits(watchdog_s=EMULATED_WATCHDOG_S)
-    mcap = out / "emulated_ramp.mcap"
+    demo.limits = Limits(watchdog_s=EMULATED_WATCHDOG_S)
+    mcap = demo.out / "emulated_ramp.mcap"
     t0 = time.perf_counter()
     run_emulated_experiment(
         mcap,
@@ -87,37 +118,47 @@ def run(args: argparse.Namespace) -> int:
         emulate_params=EMULATED_TRUTH,
         experiment=RampExperiment(rate=0.1, peak=0.2, cycles=1),
         seed=1,
-        limits=limits,
+        limits=demo.limits,
     )
     print(f"recorded {mcap} in {time.perf_counter() - t0:.1f} s (emulator truth {EMULATED_TRUTH})")
-    results, report = fit_files([mcap], warn=say)
+    results, report = fit_files([mcap], warn=demo.say)
     print(tables(results))
-    fit_mcap = write_report(report, out / "fit_emulated.json")
+    demo.fit_mcap = write_report(report, demo.out / "fit_emulated.json")
     dc = report["params"]["Dc"]["value"]
     print(
-        f"fit report: {fit_mcap}; Dc {dc:.5f} N m vs emulated {EMULATED_TRUTH['Dc']} "
+        f"fit report: {demo.fit_mcap}; Dc {dc:.5f} N m vs emulated {EMULATED_TRUTH['Dc']} "
         f"({100 * (dc / EMULATED_TRUTH['Dc'] - 1):+.2f} %)"
     )
+    return 0
 
-    _stage("3. regenerate the roller-level robot from the fit")
+
+@_stage("3. regenerate the roller-level robot from the fit")
+def _regenerate(demo: _Demo) -> int:
     from model_gen import generate
 
-    model_xml, info = generate(fit_mcap, kind="robot", out=out / "robot_identified.xml", speed_seconds=1.0)
+    out = demo.out / "robot_identified.xml"
+    demo.model_xml, info = generate(demo.fit_mcap, kind="robot", out=out, speed_seconds=1.0)
     print(
-        f"model {model_xml}: nq {info['nq']}, nv {info['nv']}, nu {info['nu']}, bodies {info['n_bodies']}, "
+        f"model {demo.model_xml}: nq {info['nq']}, nv {info['nv']}, nu {info['nu']}, bodies {info['n_bodies']}, "
         f"hinges {info['n_hinges']}, mass {info['mass']:.2f} kg"
     )
     print(f"physics speed: {info['steps_per_s']:.0f} steps/s on one core = {info['realtime_factor']:.1f}x real time")
+    return 0
 
-    _stage("4. diagnosis: an emulated motor with a concealed effect (the tool is not told which)")
-    from ballbot.diagnose import format_report
+
+@_stage("4. diagnosis: an emulated motor with a concealed effect (the tool is not told which)")
+def _motor_diagnosis(demo: _Demo) -> int:
     from model_gen.confirm import mujoco_confirmation
+    from model_gen.motor_diagnosis import format_report
     from sysid.diagnosis.plots import diagnosis_plots
     from sysid.diagnosis.selection import diagnose
+    from sysid.experiment.profiles import RampExperiment
+    from sysid.experiment.runner import run_emulated_experiment
     from sysid.output import jsonable
     from sysid.recording.load import load_recordings
+    from tribology import Cogging, ComposedModel
 
-    hidden = out / "emulated_concealed.mcap"
+    out, hidden = demo.out, demo.out / "emulated_concealed.mcap"
     run_emulated_experiment(
         hidden,
         motors=(1,),
@@ -125,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
         model=ComposedModel([Cogging()]),
         experiment=RampExperiment(rate=0.05, peak=0.15, cycles=1, rest=0.8),
         seed=2,
-        limits=limits,
+        limits=demo.limits,
     )
     recs = load_recordings([hidden])
     diag = diagnose(recs)
@@ -137,11 +178,12 @@ def run(args: argparse.Namespace) -> int:
         f"(concealed truth: cogging {CONCEALED_COGGING}); report {out / 'diagnosis.json'}; "
         f"plots {', '.join(p.name for p in paths)}"
     )
+    return 0
 
-    _stage("5. robot diagnosis: the emulated robot balancing with a concealed effect (not told which)")
-    from ballbot.cli import main as ballbot_main
 
-    robot_rec = out / "robot_balance.mcap"
+@_stage("5. robot diagnosis: the emulated robot balancing with a concealed effect (not told which)")
+def _robot_diagnosis(demo: _Demo) -> int:
+    out, robot_rec = demo.out, demo.out / "robot_balance.mcap"
     argv = ["log", "--experiment", "balance", "--twin-effect", ROBOT_CONCEALED, "--duration", f"{ROBOT_SECONDS:g}"]
     # the demo folder is the demo's own output: a second run rewrites its recording like every other stage's file
     if ballbot_main([*argv, "--seed", "13", "--out", str(robot_rec), "--force"]) != 0:
@@ -151,41 +193,63 @@ def run(args: argparse.Namespace) -> int:
     if ballbot_main([*argv, "--write-model", str(out / "robot_improved.xml")]) != 0:
         return 1
     print(f"(concealed truth: {ROBOT_CONCEALED}); report {out / 'robot_diagnosis.json'}")
+    return 0
 
-    if not args.skip_lqr:
-        _stage("6. LQR station keeping on the regenerated model (3 trials, level 1)")
-        from rl.benchmark.evaluate import lqr_station_demo
 
-        cell = lqr_station_demo(model_xml, trials=3, seed=0)
-        print(cell["markdown"])
+@_stage("6. LQR station keeping on the regenerated model (3 trials, level 1)", "skip_lqr")
+def _lqr_station(demo: _Demo) -> int:
+    from rl.benchmark.evaluate import lqr_station_demo
 
-        _stage("7. the robot twin as a model: LQR designed on the nominal vs the diagnosed model, on the twin")
-        twin_xml, nominal_xml = out / "robot_twin.xml", out / "robot_nominal.xml"
-        if ballbot_main(["gen", "--twin-effect", ROBOT_CONCEALED, "--out", str(twin_xml)]) != 0:
+    print(lqr_station_demo(demo.model_xml, trials=3, seed=0)["markdown"])
+    return 0
+
+
+@_stage("7. the robot twin as a model: LQR designed on the nominal vs the diagnosed model, on the twin", "skip_lqr")
+def _lqr_on_twin(demo: _Demo) -> int:
+    from rl.benchmark.evaluate import lqr_station_demo
+
+    twin_xml, nominal_xml = demo.out / "robot_twin.xml", demo.out / "robot_nominal.xml"
+    if ballbot_main(["gen", "--twin-effect", ROBOT_CONCEALED, "--out", str(twin_xml)]) != 0:
+        return 1
+    if ballbot_main(["gen", "--out", str(nominal_xml), "--speed-seconds", "0"]) != 0:
+        return 1
+    for design in (nominal_xml, demo.out / "robot_improved.xml"):
+        cell = lqr_station_demo(twin_xml, trials=3, seed=0, design_path=design)
+        print(cell["markdown"].splitlines()[2])
+    return 0
+
+
+@_stage(
+    f"8. policies on a twin with {TRANSFER_TWIN}: trained on the nominal vs on the diagnosed model "
+    f"({TRANSFER_TRIALS} velocity trials, level 1)",
+    "skip_policies",
+)
+def _policies(demo: _Demo) -> int:
+    latency_twin = demo.out / "latency_twin.xml"
+    if ballbot_main(["gen", "--twin-effect", TRANSFER_TWIN, "--out", str(latency_twin)]) != 0:
+        return 1
+    common = ["--task", "velocity", "--level", "1", "--trials", str(TRANSFER_TRIALS), "--seed", "0"]
+    for policy in (DATA / "policies" / "velocity", TRANSFER_POLICY):
+        argv = ["eval", "--controller", str(policy), *common, "--model", str(latency_twin), "--no-progress"]
+        if ballbot_main([*argv, "--json", str(demo.out / f"transfer_{policy.name}.json")]) != 0:
             return 1
-        if ballbot_main(["gen", "--out", str(nominal_xml), "--speed-seconds", "0"]) != 0:
-            return 1
-        for design in (nominal_xml, out / "robot_improved.xml"):
-            cell = lqr_station_demo(twin_xml, trials=3, seed=0, design_path=design)
-            print(cell["markdown"].splitlines()[2])
+    print(
+        f"(the second policy: {TRANSFER_POLICY.relative_to(DATA.parent)}, imitation on the model diagnosed from "
+        "that twin's recording; docs/results.md, 'Transfer to a robot with concealed physics')"
+    )
+    return 0
 
-    if not args.skip_policies:
-        _stage(
-            f"8. policies on a twin with {TRANSFER_TWIN}: trained on the nominal vs on the diagnosed model "
-            f"({TRANSFER_TRIALS} velocity trials, level 1)"
-        )
-        latency_twin = out / "latency_twin.xml"
-        if ballbot_main(["gen", "--twin-effect", TRANSFER_TWIN, "--out", str(latency_twin)]) != 0:
-            return 1
-        common = ["--task", "velocity", "--level", "1", "--trials", str(TRANSFER_TRIALS), "--seed", "0"]
-        for policy in (DATA / "policies" / "velocity", TRANSFER_POLICY):
-            argv = ["eval", "--controller", str(policy), *common, "--model", str(latency_twin), "--no-progress"]
-            if ballbot_main([*argv, "--json", str(out / f"transfer_{policy.name}.json")]) != 0:
-                return 1
-        print(
-            f"(the second policy: {TRANSFER_POLICY.relative_to(DATA.parent)}, imitation on the model diagnosed from "
-            "that twin's recording; docs/results.md, 'Transfer to a robot with concealed physics')"
-        )
 
+def run(args: argparse.Namespace) -> int:
+    out = output_dir(args.out, "--out")
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    demo = _Demo(out, partial(warn, "ballbot demo"))
+    for title, stage, skip in STAGES:
+        if skip is not None and getattr(args, skip):
+            continue
+        print(f"\n== {title} ==", flush=True)
+        if stage(demo) != 0:
+            return 1
     print(f"\ndemo finished in {time.perf_counter() - t_start:.1f} s; outputs in {out}/")
     return 0
