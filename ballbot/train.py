@@ -12,6 +12,7 @@ import sys
 from ballbot.paths import output_dir
 from rl.training.config import (
     ABLATIONS,
+    CHECKPOINT_MINUTES,
     OPTION_RANGES,
     WARM_START,
     WARM_START_LOG_STD,
@@ -115,7 +116,7 @@ def _add_env_and_ppo_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--checkpoint-minutes",
         type=float,
-        default=10.0,
+        default=CHECKPOINT_MINUTES,
         metavar="M",
         help="also checkpoint after M minutes of wall time without a checkpoint (default 10; 0: off)",
     )
@@ -152,18 +153,15 @@ def _add_warm_start_arguments(p: argparse.ArgumentParser) -> None:
 
 def _ppo_settings(args: argparse.Namespace) -> PPOSettings:
     """PPO settings: the paper's setup, with what these options change (recorded in config.json)."""
-    o: dict = {}
-    if args.warm_start and args.log_std_init is None:
-        o["log_std_init"] = WARM_START_LOG_STD  # std 1 would drown the imitated policy in noise
-    for name in ("n_steps", "log_std_init", "learning_rate", "target_kl", "gamma"):
-        if getattr(args, name) is not None:
-            o[name] = getattr(args, name)
-    settings = PPOSettings(**o)
+    names = ("n_steps", "log_std_init", "learning_rate", "target_kl", "gamma")
+    given = {name: getattr(args, name) for name in names if getattr(args, name) is not None}
+    warm = {"log_std_init": WARM_START_LOG_STD} if args.warm_start else {}  # std 1 would drown the imitated policy
+    settings = PPOSettings(**{**warm, **given})
     settings.check()
-    if o and args.resume and not args.warm_start:
+    if given and args.resume and not args.warm_start:
         raise BallbotError(
             "--resume continues with the run's own PPO settings; drop "
-            + ", ".join("--" + k.replace("_", "-") for k in o)
+            + ", ".join("--" + k.replace("_", "-") for k in given)
         )
     return settings
 

@@ -139,7 +139,7 @@ class PPOSettings:
     batch_size: int = 512  # minibatch size [samples]
     n_epochs: int = 10  # passes over each rollout
     net_arch: tuple[int, ...] = (64, 64)  # hidden layer widths of the actor and of the critic
-    activation: str = "tanh"  # hidden-layer activation
+    activation: str = "tanh"  # hidden-layer activation (recorded; the networks are built with tanh)
     learning_rate: float = 3e-4  # Adam step size
     gamma: float = 0.99  # discount factor per control step
     gae_lambda: float = 0.95  # GAE lambda

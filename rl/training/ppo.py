@@ -1,5 +1,7 @@
 """PPO training with the paper's setup (stable-baselines3): models, vec envs, callbacks, provenance.
 
+:func:`train` trains one run as a :class:`rl.training.config.TrainConfig` says.
+
 A run directory holds ``policy.zip`` (SB3 PPO), ``vecnormalize.pkl`` (observation statistics),
 ``config.json`` (task, env config, PPO settings, steps, wall time, peak memory, provenance:
 sha256 of the training and evaluation models and of the fit report), ``progress.csv`` and
