@@ -197,7 +197,7 @@ def _run_motors(args: argparse.Namespace) -> int:
     out = new_recording(args.out, bool(args.force), "REC.mcap")
     plan.check_peak()
     result = S.run_motor_log(plan, out, args.note, " ".join(sys.argv), None if args.quiet else S.RunProgress())
-    stopped = f"{result.message}; motors stopped" if result.reason == "interrupted" else None
+    stopped = f"{result.message}; motors stopped, recording closed" if result.reason == "interrupted" else None
     return _report(S.run_summary(plan, result, out), stopped)
 
 
@@ -218,7 +218,7 @@ def _run_balance(args: argparse.Namespace) -> int:
         return 0
     out = new_recording(args.out, bool(args.force), "ROBOT.mcap")
     rec = B.run_balance_log(plan, out, args.note, " ".join(sys.argv), None if args.quiet else B.TwinProgress())
-    stopped = "stopped by a signal" if rec.meta["run_end"]["status"] == "interrupted" else None
+    stopped = "stopped by a signal; recording closed" if rec.meta["run_end"]["status"] == "interrupted" else None
     return _report(B.balance_summary(plan, rec, out), stopped)
 
 
@@ -231,7 +231,7 @@ def _refuse(options: list[str], where: str) -> None:
 def _report(summary: str, stopped: str | None) -> int:
     """The summary on stdout (exit 0), or after a signal on stderr (exit 130): the recording is closed either way."""
     if stopped is not None:
-        sys.stderr.write(f"ballbot log: {stopped}; recording closed: {summary}\n")
+        sys.stderr.write(f"ballbot log: {stopped}: {summary}\n")
         return 130
     print(f"recorded {summary}")
     return 0
