@@ -30,7 +30,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from model_gen.robot import build_robot_spec
-    from rl.twin import BalanceScript, parse_effects, run_twin
+    from rl.twin import BalanceScript, TwinRunOptions, parse_effects, run_twin
     from robot_sysid.diagnosis import CommandSensorPath, RestModel, diagnose_robot, predict
     from robot_sysid.diagnosis.diagnose import RobotDiagnosisOptions, restart_windows
 
@@ -40,8 +40,7 @@ def main() -> None:
         None,
         parse_effects(effects),
         BalanceScript.named(args.script, seed=args.seed, duration=args.duration),
-        args.rate,
-        seed=args.seed,
+        TwinRunOptions(rate_hz=args.rate, seed=args.seed),
     )
     t_twin = time.perf_counter() - t0
     m = build_robot_spec().compile()

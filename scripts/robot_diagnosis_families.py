@@ -149,7 +149,7 @@ def main() -> None:
         ap.exit(2, f"unknown case families {', '.join(unknown)}; choose from {', '.join(CASES)}\n")
 
     from model_gen.robot import build_robot_spec
-    from rl.twin import BalanceScript, nominal_setup, parse_effects, run_twin
+    from rl.twin import BalanceScript, TwinRunOptions, nominal_setup, parse_effects, run_twin
     from robot_sysid.diagnosis import diagnose_robot
 
     m = build_robot_spec().compile()
@@ -165,8 +165,7 @@ def main() -> None:
                     None,
                     parse_effects(effects),
                     BalanceScript.named(exp.get("script", "mixed"), seed=seed, duration=args.duration),
-                    args.rate,
-                    seed=seed,
+                    TwinRunOptions(rate_hz=args.rate, seed=seed),
                     setup=setup,
                 )
                 t0 = time.perf_counter()

@@ -25,7 +25,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from model_gen import names as N
-    from rl.twin import BalanceScript, parse_effects, run_twin
+    from rl.twin import BalanceScript, TwinRunOptions, parse_effects, run_twin
 
     use, spin = [], []
     force = np.zeros(6)
@@ -41,7 +41,13 @@ def main() -> None:
                 spin.append(abs(d.cvel[m.body(N.BALL).id][2]))  # world angular velocity about z [rad/s]
 
     effects = parse_effects(args.twin_effect)
-    run_twin(None, effects, BalanceScript(seed=args.seed, duration=args.duration), seed=args.seed, probe=probe)
+    run_twin(
+        None,
+        effects,
+        BalanceScript(seed=args.seed, duration=args.duration),
+        TwinRunOptions(seed=args.seed),
+        probe=probe,
+    )
     u, s = np.array(use), np.array(spin)
     print(f"twin {' '.join(args.twin_effect) or 'nominal'}, seed {args.seed}, {args.duration:g} s, {u.size} steps")
     print(

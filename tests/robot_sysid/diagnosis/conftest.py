@@ -15,7 +15,7 @@ import pytest
 
 from ballbot.cli import main
 from model_gen.robot import build_robot_spec
-from rl.twin import BalanceScript, nominal_setup, parse_effects, run_twin
+from rl.twin import BalanceScript, TwinRunOptions, nominal_setup, parse_effects, run_twin
 from robot_sysid.diagnosis import RobotDiagnosisOptions, diagnose_robot
 from robot_sysid.recording import write_robot_mcap
 
@@ -41,7 +41,7 @@ def recordings(request):
     for name in request.module.TWINS:
         fx, seed, _ = CASES[name]
         out[name] = run_twin(
-            None, parse_effects(fx), BalanceScript(seed=seed, duration=DURATION), seed=seed, setup=setup
+            None, parse_effects(fx), BalanceScript(seed=seed, duration=DURATION), TwinRunOptions(seed=seed), setup=setup
         )
     return out
 

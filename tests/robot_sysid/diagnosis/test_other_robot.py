@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from model_gen.robot import build_robot_spec
-from rl.twin import BalanceScript, parse_effects, run_twin
+from rl.twin import BalanceScript, TwinRunOptions, parse_effects, run_twin
 from robot_sysid.diagnosis import RobotDiagnosisOptions, diagnose_robot
 
 STRIDE = 0.3  # s between restarts (64 restarts over the 20 s script)
@@ -18,7 +18,7 @@ def test_another_robot_description_with_a_stiffer_ball_rubber():
 
     params = load_robot_config(Path(__file__).resolve().parents[3] / "data" / "robots" / "small_ballbot.toml")
     script = BalanceScript(seed=15, duration=20.0, push_force=(5.0, 10.0), speed=(0.1, 0.25))  # 64 restarts
-    rec = run_twin(params, parse_effects(["wheel_contact_timeconst=0.005"]), script, seed=15)
+    rec = run_twin(params, parse_effects(["wheel_contact_timeconst=0.005"]), script, TwinRunOptions(seed=15))
     report, _ = diagnose_robot(rec, build_robot_spec(params).compile(), RobotDiagnosisOptions(stride_s=STRIDE))
     assert report["verdict"] == "explained"
     first = report["findings"][0]
