@@ -119,3 +119,16 @@ def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
 def quat_from_axes(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of the rotation whose columns are the body axes x, y, z (in the parent frame)."""
     return quat_from_mat(np.column_stack([x, y, z]))
+
+
+def mat_from_rotation_vector(v: np.ndarray) -> np.ndarray:
+    """Rotation matrix exp([v]x) of a rotation vector ``v`` [rad] (axis times angle)."""
+    q = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(q, v / max(np.linalg.norm(v), 1e-300), float(np.linalg.norm(v)))
+    return mat_from_quat(q)
+
+
+def angle_between_quats(q_a: np.ndarray, q_b: np.ndarray) -> float:
+    """Angle [rad] of the rotation between two orientations (w, x, y, z; need not be normalised)."""
+    c = abs(float(np.dot(q_a, q_b)) / (np.linalg.norm(q_a) * np.linalg.norm(q_b)))
+    return 2.0 * math.acos(min(1.0, c))

@@ -10,8 +10,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from rl.policy.selection import VALIDATION_LEVEL_NAMES as LEVEL_NAMES
-from rl.policy.selection import choose
+from rl.policy.selection import VALIDATION_LEVEL_NAMES, choose
 from rl.training.ppo import collect_progress, plot_learning_curve
 
 
@@ -97,7 +96,7 @@ def main() -> int:
         cfg["selected_checkpoint"] = {
             "steps": 0,
             "file": "warm_start/policy.zip",
-            "how": f"validation seed 1, {LEVEL_NAMES} (scripts/validate.sh): {why} (docs/results.md)",
+            "how": f"validation seed 1, {VALIDATION_LEVEL_NAMES} (scripts/validate.sh): {why} (docs/results.md)",
             "ppo_steps_tried": int(run_cfg.get("steps_done", 0)),
         }
     elif step:
@@ -107,7 +106,7 @@ def main() -> int:
             "steps": int(step),
             "of_run_steps": cfg["steps_done"],
             "file": f"checkpoints/ppo_{step}_steps.zip",
-            "how": f"validation seed 1, {LEVEL_NAMES} (scripts/validate.sh); evaluation seed 0",
+            "how": f"validation seed 1, {VALIDATION_LEVEL_NAMES} (scripts/validate.sh); evaluation seed 0",
         }
         cfg["env_steps_total"] = int(step) + cfg["warm_start"]["env_steps"]
         cfg["steps_done"] = int(step)

@@ -26,7 +26,6 @@ from rl.twin.run import (
     check_run_args,
     nominal_setup,
     run_twin,
-    tilt_between,
 )
 from rl.twin.script import SCRIPTS, BalanceScript, ScriptError, Segment
 
@@ -49,7 +48,6 @@ __all__ = [
     "nominal_setup",
     "parse_effects",
     "run_twin",
-    "tilt_between",
     "twin_benchmark_spec",
     "twin_model",
     "twin_spec",

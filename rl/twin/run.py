@@ -36,7 +36,7 @@ from model_gen import names as N
 from model_gen.index import RobotIndex, com_in_torso
 from model_gen.params import RobotParams
 from model_gen.robot import build_robot_spec
-from model_gen.rotations import euler_zyx, mat_from_quat, quat_from_mat
+from model_gen.rotations import euler_zyx, mat_from_rotation_vector, quat_from_mat
 from model_gen.state import upright_data
 from rl.benchmark.trials import calibrate
 from rl.control.linearize import linearize
@@ -129,13 +129,6 @@ class Quantiser:
             "qd": 2 * self.velocity_max / 65535,
             "tau_cmd": 2 * self.torque_max / 65535,
         }
-
-
-def small_rotation(v: np.ndarray) -> np.ndarray:
-    """Rotation matrix exp([v]x) of a rotation vector ``v`` [rad]."""
-    q = np.zeros(4)
-    mujoco.mju_axisAngle2Quat(q, v / max(np.linalg.norm(v), 1e-300), float(np.linalg.norm(v)))
-    return mat_from_quat(q)
 
 
 @dataclass
@@ -384,7 +377,7 @@ class _TwinLoop:
         [rad] and rates [rad/s] through the motor's u16 fields."""
         d, idx, noise = self.d, self.idx, self.options.noise
         Rs = d.site_xmat[idx.site_imu].reshape(3, 3)
-        quat = quat_from_mat(Rs @ self.R_tilt @ small_rotation(self.draw("quat", noise.quat, 3)))
+        quat = quat_from_mat(Rs @ self.R_tilt @ mat_from_rotation_vector(self.draw("quat", noise.quat, 3)))
         if self.cols["quat"] and float(np.dot(quat, self.cols["quat"][-1])) < 0:
             quat = -quat  # the same rotation, continuous sign
         gyro = self.R_tilt.T @ idx.sensor(d, N.SENSOR_GYRO) + self.bias + self.draw("gyro", noise.gyro, 3)
@@ -591,9 +584,3 @@ def _external(d: mujoco.MjData, idx: RobotIndex, e: ConcealedEffects, script: Ba
     t = float(d.time)
     d.xfrc_applied[idx.torso, 0:3] = script.force(t)
     d.xfrc_applied[idx.torso, 3:6] = e.disturbance_torque(t, d.xmat[idx.torso].reshape(3, 3))
-
-
-def tilt_between(q_a: np.ndarray, q_b: np.ndarray) -> float:
-    """Angle [rad] of the rotation between two orientations (w, x, y, z)."""
-    c = abs(float(np.dot(q_a, q_b)) / (np.linalg.norm(q_a) * np.linalg.norm(q_b)))
-    return 2.0 * math.acos(min(1.0, c))

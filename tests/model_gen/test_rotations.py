@@ -7,14 +7,17 @@ import math
 import numpy as np
 
 from model_gen.rotations import (
+    angle_between_quats,
     euler_zyx,
     euler_zyx_array,
     euler_zyx_from_quats,
     mat_from_quat,
+    mat_from_rotation_vector,
     mats_from_quats,
     quat_from_mat,
     quats_from_euler_zyx,
     rot_from_euler_zyx,
+    rot_z,
     step_rotation_vectors,
     wrap_angle,
 )
@@ -67,3 +70,19 @@ def _exp(v: np.ndarray) -> np.ndarray:
     k = v / angle
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def test_a_rotation_vector_about_z_is_rot_z_and_its_angle_is_its_norm():
+    for angle in (-2.5, -0.3, 1e-9, 0.7, 3.0):
+        R = mat_from_rotation_vector(np.array([0.0, 0.0, angle]))
+        assert np.allclose(R, rot_z(angle), atol=1e-12)
+        q = quat_from_mat(R)
+        assert math.isclose(angle_between_quats(q, np.array([1.0, 0.0, 0.0, 0.0])), abs(angle), abs_tol=1e-7)
+    assert np.allclose(mat_from_rotation_vector(np.zeros(3)), np.eye(3))
+
+
+def test_the_angle_between_two_orientations_ignores_sign_and_scale():
+    qa = quat_from_mat(rot_from_euler_zyx(0.2, -0.4, 1.1))
+    qb = quat_from_mat(rot_from_euler_zyx(0.2, -0.4, 1.1) @ mat_from_rotation_vector(np.array([0.3, 0.0, 0.4])))
+    assert math.isclose(angle_between_quats(qa, qb), 0.5, rel_tol=1e-9)
+    assert math.isclose(angle_between_quats(-2.0 * qa, qb), 0.5, rel_tol=1e-9)

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from ballbot.train import overrides_for
 from rl.envs.config import QUADRATIC_SIGMA, EnvConfig, EnvError
 from rl.envs.reward import QUADRATIC_FLOOR, kernel_value, reward_terms
+from rl.training.config import overrides_for
 
 
 def velocity_state(vx: float, wz: float) -> dict:
