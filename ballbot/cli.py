@@ -2,7 +2,7 @@
 
 Each subcommand module provides ``add_arguments(parser)`` and ``run(args) -> int``
 and is imported only when used, so ``ballbot fit`` does not load torch.
-Errors derived from :class:`sysid.errors.BallbotError` (and bad options) end in
+Errors derived from :class:`tribology.errors.BallbotError` (and bad options) end in
 one line on stderr and a non-zero exit; set ``BALLBOT_DEBUG=1`` for tracebacks.
 """
 
@@ -14,7 +14,7 @@ import importlib.util
 import os
 import sys
 
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 # name -> (module, one-line help). Keep the table in data-flow order.
 COMMANDS: dict[str, tuple[str, str]] = {

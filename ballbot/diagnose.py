@@ -77,9 +77,9 @@ def run(args: argparse.Namespace) -> int:
     """Diagnose a robot recording, servo logs or one motor's recordings; the exit status."""
     if _is_robot(args):
         return run_robot(args)
-    from sysid.errors import FitError
     from sysid.fit.servo import is_servo
     from sysid.recording.load import load_recordings
+    from tribology.errors import FitError
 
     if not 0.1 <= args.holdout <= 0.5:
         raise FitError(f"--holdout must be within [0.1, 0.5], got {args.holdout}")
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
 def run_servo(args: argparse.Namespace, recordings: list) -> int:
     """Diagnose servo logs (already loaded); the exit status."""
     from model_gen.servo_diagnosis import diagnose_servo_logs
-    from sysid.errors import FitError
+    from tribology.errors import FitError
 
     if args.fit:
         raise FitError("--fit does not apply to servo logs (the servo diagnosis is closed loop)")

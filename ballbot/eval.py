@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ballbot.paths import output_file
 from rl.tasks import LEVELS, TASKS, VELOCITY_RESETS
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 MODEL_CONTROLLERS = ("lqr", "lqr-teacher", "mpc")  # controllers designed on the model rather than loaded
 

@@ -50,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sysid.errors import FitError
+    from tribology.errors import FitError
 
     if not 0.0 <= args.holdout < 0.9:
         raise FitError(f"--holdout must be in [0, 0.9), got {args.holdout}")

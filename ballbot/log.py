@@ -16,7 +16,7 @@ import sys
 from typing import Any
 
 from ballbot.paths import new_recording
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ballbot.paths import output_file
 from rl.control.linearize import REDUCED_STATE
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 class OutputPathError(BallbotError):

@@ -17,7 +17,7 @@ from typing import Any
 
 from ballbot.paths import output_dir
 from rl.training.config import PAPER_N_ENVS, TrainConfig
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

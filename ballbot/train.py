@@ -26,7 +26,7 @@ from rl.training.config import (
     check_ranges,
     overrides_for,
 )
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -29,9 +29,9 @@ from model_gen.mjcf_mapping import MappingError, Target, apply_model
 from model_gen.params import ModelGenError, RobotParams
 from model_gen.replay import as_recording, replay_torque
 from model_gen.robot import build_robot_spec, measure_speed, set_provenance, settled_ball_offset, wheel_names
-from sysid.errors import BallbotError, ReportError
 from sysid.fit.report import read_report, report_blocks
 from sysid.provenance import now_utc, sha256_file, tool_version
+from tribology.errors import BallbotError, ReportError
 from tribology.rig import BenchRig
 
 CREEP_TORQUE_FRACTION = 0.8

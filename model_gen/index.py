@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from model_gen import names as N
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 class ModelInterfaceError(BallbotError):

@@ -15,11 +15,11 @@ from pathlib import Path
 from model_gen.confirm import mujoco_confirmation
 from sysid.diagnosis.plots import diagnosis_plots
 from sysid.diagnosis.selection import Diagnosis, diagnose
-from sysid.errors import FitError
 from sysid.fit.batch import group_by_motor
 from sysid.fit.report import read_report
 from sysid.provenance import provenance
 from sysid.recording.base import Recording
+from tribology.errors import FitError
 
 
 @dataclass

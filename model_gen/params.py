@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 class ModelGenError(BallbotError):

@@ -13,9 +13,9 @@ import numpy as np
 
 from model_gen.index import RobotIndex
 from model_gen.names import N_WHEELS
-from sysid.errors import BallbotError
 from sysid.fit.report import read_report
 from sysid.provenance import sha256_file
+from tribology.errors import BallbotError
 
 
 class RandomizationError(BallbotError):

@@ -11,7 +11,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 TASKS = ("velocity", "station")
 

@@ -23,7 +23,7 @@ from rl.benchmark.evaluate import run_trials, teacher_factory
 from rl.benchmark.metrics import task_metrics
 from rl.benchmark.trials import make_trials
 from rl.tasks import VELOCITY_RESETS
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 def main() -> int:

@@ -20,7 +20,7 @@ from rl.benchmark.evaluate import teacher_factory
 from rl.benchmark.metrics import tracking_errors
 from rl.benchmark.trials import make_trials, run_trial
 from rl.policy.loading import controller_factory
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 def main() -> int:

@@ -30,7 +30,7 @@ from model_gen.rotations import euler_zyx
 from rl.benchmark.evaluate import teacher_factory
 from rl.benchmark.trials import calibrate, make_trials, observe, reset_trial, trial_model
 from rl.tasks import CONTROL_DT, TILT_LIMIT
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 def main() -> int:

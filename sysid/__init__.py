@@ -8,5 +8,5 @@ Subpackages in data-flow order (each may import the ones before it, never after)
 * :mod:`sysid.fit` - the output-error fit of inertia and friction, its report and plots.
 * :mod:`sysid.diagnosis` - locating a sim-vs-real mismatch and naming the missing physics.
 
-``sysid.errors`` and ``sysid.provenance`` are shared by every layer above.
+``tribology.errors`` and ``sysid.provenance`` are shared by every layer above.
 """

@@ -20,6 +20,8 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from tribology.errors import ParameterError
+
 GRAVITY = 9.80665  # m/s^2, standard gravity (BAM's value)
 RIG_KINDS = ("wheel", "pendulum")
 
@@ -38,7 +40,7 @@ class BenchRig:
 
     def __post_init__(self) -> None:
         if self.kind not in RIG_KINDS:
-            raise ValueError(f"rig kind {self.kind!r}; expected one of {', '.join(RIG_KINDS)}")
+            raise ParameterError(f"rig kind {self.kind!r}; expected one of {', '.join(RIG_KINDS)}")
         limits = {
             "mass": (0.0, 50.0, "kg"),
             "length": (0.0, 5.0, "m"),
@@ -50,15 +52,15 @@ class BenchRig:
         for name, (lo, hi, units) in limits.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"rig {name} is {v!r}; expected a number in {units}")
+                raise ParameterError(f"rig {name} is {v!r}; expected a number in {units}")
             if not lo <= v <= hi:
                 hint = " (in g or mm?)" if v > hi and name in ("mass", "length", "arm_mass") else ""
-                raise ValueError(f"rig {name} is {v:g} {units}, outside [{lo:g}, {hi:g}] {units}{hint}")
+                raise ParameterError(f"rig {name} is {v:g} {units}, outside [{lo:g}, {hi:g}] {units}{hint}")
         if self.kind == "pendulum":
             if self.length <= 0.0 or self.mass + self.arm_mass <= 0.0:
-                raise ValueError("a pendulum rig needs a positive length [m] and mass [kg] (or arm_mass)")
+                raise ParameterError("a pendulum rig needs a positive length [m] and mass [kg] (or arm_mass)")
         elif self.mass or self.length or self.arm_mass:
-            raise ValueError("a wheel rig has no mass, length or arm_mass (use kind 'pendulum')")
+            raise ParameterError("a wheel rig has no mass, length or arm_mass (use kind 'pendulum')")
 
     @property
     def inertia(self) -> float:
@@ -89,11 +91,11 @@ class BenchRig:
 
     @classmethod
     def from_json(cls, data: Any) -> BenchRig:
-        """A rig from :meth:`to_json` output; ValueError naming an unknown or bad key."""
+        """A rig from :meth:`to_json` output; ParameterError (a ValueError) naming an unknown or bad key."""
         if not isinstance(data, dict):
-            raise ValueError(f"rig is {data!r}; expected an object with kind, mass [kg], length [m], ...")
+            raise ParameterError(f"rig is {data!r}; expected an object with kind, mass [kg], length [m], ...")
         known = set(cls.__dataclass_fields__)
         extra = sorted(set(data) - known)
         if extra:
-            raise ValueError(f"rig has unknown key(s) {', '.join(extra)}; known: {', '.join(sorted(known))}")
+            raise ParameterError(f"rig has unknown key(s) {', '.join(extra)}; known: {', '.join(sorted(known))}")
         return cls(**data)

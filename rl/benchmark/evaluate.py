@@ -23,7 +23,7 @@ import numpy as np
 from rl.benchmark.metrics import task_metrics
 from rl.benchmark.trials import KnownCom, TrialResult, make_trials, run_trial
 from rl.tasks import LEVEL_NAMES, Controller, TrialSpec
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 # The paper's Table tab:Results_Benchmark (simulation, 50 trials each).
 PAPER = {

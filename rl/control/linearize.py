@@ -47,7 +47,7 @@ from model_gen.state import (  # noqa: F401 - re-exported: the linearization's u
     upright_data,
 )
 from rl.tasks import physics_steps
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 REDUCED_STATE = ("px", "py", "roll", "pitch", "yaw", "vx", "vy", "wx", "wy", "wz")
 

@@ -50,7 +50,7 @@ from rl.control.linearize import (
     linearize,
 )
 from rl.tasks import Calibration, Observation, TrialSpec
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 GRAVITY = 9.81  # m/s^2
 

@@ -7,7 +7,7 @@ from typing import Any
 
 from rl.randomization import DomainRandomization
 from rl.tasks import GYRO_NOISE_STD, HORIZON, TASKS
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 FRAME_SKIP = 5
 

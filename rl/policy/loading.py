@@ -25,7 +25,7 @@ from model_gen.rotations import euler_zyx, mat_from_quat, wrap_angle
 from rl.envs.observation import OBS_DIM, build_obs, obs_dim
 from rl.policy.artefacts import CONFIG_FILE, NORM_FILE, POLICY_FILE, load_normalization
 from rl.tasks import Calibration, Observation, TrialSpec
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 class PolicyError(BallbotError):

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 PAPER_N_ENVS = 8  # the paper's parallel environments (Learning Algorithm & Training Setup)
 CHECKPOINT_MINUTES = 10.0  # default wall-time interval [min] of the checkpoints (besides the step interval)

@@ -32,8 +32,8 @@ from typing import Any
 from rl.benchmark.evaluate import format_cell
 from rl.tasks import HORIZON, LEVEL_NAMES, LEVELS, VELOCITY_RESETS
 from rl.training.config import PAPER_N_ENVS, PPOSettings, TrainConfig, WarmStartConfig
-from sysid.errors import BallbotError
 from sysid.provenance import now_utc
+from tribology.errors import BallbotError
 
 MAX_STEPS_PER_POLICY = 4_000_000  # the per-policy budget: the paper's 4e6 PPO steps
 SWEEP_SCHEMA = "ballbot-sysid/sweep/1"

@@ -20,8 +20,8 @@ from model_gen.robot_config import RobotConfig, read_robot_config
 from rl.twin.effects import ConcealedEffects, parse_effects
 from rl.twin.run import TwinFallError, TwinRunOptions, run_twin
 from rl.twin.script import BalanceScript
-from sysid.errors import BallbotError
 from sysid.signals import StopSignals
+from tribology.errors import BallbotError
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from model_gen.mjcf_mapping import delay_nsample
 from model_gen.params import RobotParams
 from model_gen.robot import build_robot_spec
 from model_gen.rotations import rot_from_euler_zyx
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 TWIN_TIMESTEP = 0.001  # s, physics step of the twin (the generator's default is 0.002 s)
 

@@ -45,7 +45,7 @@ from rl.tasks import TILT_LIMIT, Observation, TrialSpec, physics_steps
 from rl.twin.effects import TWIN_TIMESTEP, ConcealedEffects, twin_model
 from rl.twin.script import BalanceScript
 from sysid.can.protocol import AngleUnwrapper, float_to_u16, scale_for, u16_to_float, wrap_angle
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 SCHEMA = "ballbot-sysid/twin/1"
 

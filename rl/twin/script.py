@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sysid.errors import BallbotError
+from tribology.errors import BallbotError
 
 
 class ScriptError(BallbotError):

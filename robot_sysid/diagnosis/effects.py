@@ -19,8 +19,8 @@ from model_gen import names as N
 from model_gen.index import RobotIndex
 from model_gen.rotations import mat_from_quat, quat_from_mat, rot_from_euler_zyx
 from robot_sysid.diagnosis.predict import CommandSensorPath
-from sysid.errors import BallbotError
 from tribology import Parameter
+from tribology.errors import BallbotError
 
 
 class RobotDiagnosisError(BallbotError):

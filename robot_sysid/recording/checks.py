@@ -3,7 +3,7 @@
 A reader hands :func:`build_recording` a :class:`Table` (its columns under the file's names) and a
 :class:`~robot_sysid.recording.columns.ColumnMap`; what cannot be a robot recording (a missing
 column, a non-finite value, time going backwards, degrees read as radians, g read as m/s^2) is one
-:class:`~sysid.errors.RecordingError` naming the column and the sample; what is only suspicious comes
+:class:`~tribology.errors.RecordingError` naming the column and the sample; what is only suspicious comes
 back as the recording's warnings. SI units, radians.
 """
 
@@ -19,8 +19,8 @@ import numpy as np
 from model_gen.rotations import quats_from_euler_zyx, step_rotation_vectors
 from robot_sysid.recording.columns import ARM_PREFIX, VECTOR_GROUPS, WHEEL_GROUPS, ColumnMap, wheel_columns, wheel_field
 from robot_sysid.recording.recording import JITTER_WARN, RobotRecording, timing
-from sysid.errors import RecordingError
 from sysid.recording.sanity import check_time_order
+from tribology.errors import RecordingError
 
 MIN_ROBOT_SAMPLES = 200
 PERIOD_RANGE_S = (0.5e-3, 0.1)  # median control period: 2 kHz .. 10 Hz

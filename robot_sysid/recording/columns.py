@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.text_file import read_json
+from tribology.errors import RecordingError
 
 WHEEL_GROUPS = ("tau_cmd", "q", "qd", "tau_meas")  # one column per wheel: <group>_<k>
 # fixed-size groups: RobotRecording attribute (MCAP message key) -> its columns

@@ -19,10 +19,10 @@ import pandas as pd
 from robot_sysid.recording.checks import Table, build_recording
 from robot_sysid.recording.columns import ColumnMap, as_column_map
 from robot_sysid.recording.recording import RobotRecording, columns_of, writable_meta
-from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.csv_file import parse_header_meta
 from sysid.recording.text_file import read_text
+from tribology.errors import RecordingError
 
 __all__ = ["read_robot_csv", "write_robot_csv"]
 

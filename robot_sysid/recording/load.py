@@ -13,7 +13,7 @@ from robot_sysid.recording.columns import ColumnMap
 from robot_sysid.recording.csv_file import read_robot_csv
 from robot_sysid.recording.mcap_file import ROBOT_METADATA, ROBOT_SCHEMA, read_robot_mcap
 from robot_sysid.recording.recording import RobotRecording
-from sysid.errors import RecordingError
+from tribology.errors import RecordingError
 
 __all__ = ["is_robot_recording", "load_robot_recording"]
 

@@ -26,9 +26,9 @@ from robot_sysid.recording.columns import (
     wheel_columns,
 )
 from robot_sysid.recording.recording import RobotRecording, writable_meta
-from sysid.errors import RecordingError
 from sysid.provenance import sha256_file, tool_version
 from sysid.recording.mcap_io import JsonMcapWriter, read_mcap_raw
+from tribology.errors import RecordingError
 
 __all__ = ["ROBOT_SCHEMA", "ROBOT_TOPIC", "RobotMcapRecorder", "read_robot_mcap", "write_robot_mcap"]
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from model_gen.rotations import euler_zyx_from_quats
 from robot_sysid.recording.columns import ARM_PREFIX, VECTOR_GROUPS, wheel_columns
-from sysid.errors import RecordingError
+from tribology.errors import RecordingError
 
 __all__ = ["RobotRecording", "columns_of", "timing", "writable_meta"]
 

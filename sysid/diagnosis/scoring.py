@@ -18,7 +18,6 @@ from sysid.diagnosis.thresholds import (
     MAX_SPLIT_BLOCKS,
     SPLIT_BLOCK_S,
 )
-from sysid.errors import FitError
 from sysid.fit.metrics import nrmse
 from sysid.fit.noise import NoiseModel
 from sysid.fit.problem import OutputErrorProblem, Segment, noise_level
@@ -30,6 +29,7 @@ from tribology import (
     Latency,
     RotorModel,
 )
+from tribology.errors import FitError
 
 
 @dataclass

@@ -62,7 +62,6 @@ from sysid.diagnosis.thresholds import (
     TIMING_OFFSET_SAMPLES,
     TWO_PI,
 )
-from sysid.errors import FitError
 from sysid.fit.metrics import whiteness
 from sysid.fit.noise import NoiseModel, estimate_noise
 from sysid.fit.problem import OutputErrorProblem, equation_error_guess, noise_level
@@ -73,6 +72,7 @@ from tribology import (
     Effect,
     effect_by_name,
 )
+from tribology.errors import FitError
 
 
 @dataclass

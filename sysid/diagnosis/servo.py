@@ -49,7 +49,6 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from sysid.diagnosis.thresholds import BIC_MARGIN
-from sysid.errors import FitError
 from sysid.fit.servo import (
     COGGING_HARMONICS,
     KNOT_MIN_SAMPLES,
@@ -66,6 +65,7 @@ from sysid.fit.servo import (
 from sysid.fit.servo_sim import ServoRun, servo_run
 from sysid.recording.base import Recording
 from tribology import PositionDependentFriction, effect_by_name
+from tribology.errors import FitError
 from tribology.servo import servo_family
 
 SCHEMA = "ballbot-sysid/servo-diagnosis/1"

@@ -31,10 +31,10 @@ import can
 import numpy as np
 
 from sysid.can import protocol as P
-from sysid.errors import BallbotError, HardwareError
 from sysid.provenance import tool_version
 from sysid.recording.mcap_file import McapRecorder
 from sysid.signals import StopSignals
+from tribology.errors import BallbotError, HardwareError
 
 INTERFACES = ("virtual", "socketcan", "slcan", "pcan", "gs_usb")
 REAL_BUS_WATCHDOG_S = 0.02  # s: a real bus at 500 Hz answers within a few ms

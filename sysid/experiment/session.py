@@ -17,7 +17,6 @@ import numpy as np
 import tribology
 from sysid.can import protocol as P
 from sysid.can.emulator import EmulatorConfig, FaultInjection
-from sysid.errors import BallbotError
 from sysid.experiment.profiles import make_experiment
 from sysid.experiment.runner import (
     EMULATED_WATCHDOG_S,
@@ -29,6 +28,7 @@ from sysid.experiment.runner import (
     parse_motors,
     run_emulated,
 )
+from tribology.errors import BallbotError
 
 ACK_FLAG = "--i-understand-motors-will-move"
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from sysid.errors import FitError
 from sysid.fit.breakaway import detect_breakaway
 from sysid.fit.electrical import breakaway_torque, electrical_line, electrical_setup, electrical_summary
 from sysid.fit.problem import MIN_FIT_SAMPLES, FitResult, fit_recordings
@@ -15,6 +14,7 @@ from sysid.recording.base import Recording
 from sysid.recording.load import load_recordings
 from sysid.recording.sanity import fit_warnings
 from tribology import CoulombViscous
+from tribology.errors import FitError
 
 
 def group_by_motor(recordings: Sequence[Recording]) -> dict[str, list[Recording]]:

@@ -15,9 +15,9 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import nnls
 
-from sysid.errors import FitError
 from sysid.fit.problem import noise_level
 from sysid.recording.base import Recording
+from tribology.errors import FitError
 
 REST_S = 0.1  # no sustained motion for this long before an onset counts as a breakaway
 

@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from sysid.errors import FitError
 from sysid.fit.problem import FitResult, equation_error_coefficients
 from sysid.recording.base import Recording
 from sysid.recording.servo import closed_loop_reason
 from sysid.recording.voltage import KNOWN_VALUES, input_kind, known_values, supply_voltage
 from tribology import ComposedModel, CoulombViscous, DCMotor, RotorModel
+from tribology.errors import FitError
 
 STRUCTURAL = ("kt", "R", "J")  # two of these must be known
 METADATA_KEY = {name: key for key, (name, _) in KNOWN_VALUES.items()}

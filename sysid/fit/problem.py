@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 from scipy.signal import savgol_filter
 
-from sysid.errors import FitError, SolverError
 from sysid.fit.metrics import fit_percent, nrmse, whiteness
 from sysid.recording.base import Recording
 from sysid.recording.sanity import MIN_SAMPLES
 from tribology import CASADI, CoulombViscous, RotorModel
+from tribology.errors import FitError, SolverError
 
 Segment = tuple[Recording, int, int]  # recording, first sample, one past the last sample
 

@@ -9,12 +9,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sysid.errors import ReportError
 from sysid.fit.problem import FitResult
 from sysid.output import jsonable
 from sysid.provenance import provenance, sha256_file
 from sysid.recording.base import Recording
 from tribology import CoulombViscous
+from tribology.errors import ReportError
 
 SCHEMA = "ballbot-sysid/fit/1"
 FIT_PARAMS = ("J", "Dc", "Dv")

@@ -26,7 +26,6 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
-from sysid.errors import FitError, SolverError
 from sysid.fit.electrical import ElectricalSetup, electrical_summary
 from sysid.fit.metrics import fit_percent, nrmse, whiteness
 from sysid.fit.problem import FitResult, ParamEstimate, robust_covariance
@@ -42,6 +41,7 @@ from tribology import (
     RotorModel,
     effect_by_name,
 )
+from tribology.errors import FitError, SolverError
 from tribology.servo import servo_family
 
 HOLDOUT_BY = ("kp", "trajectory")

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from sysid.errors import FitError
 from sysid.fit.problem import FitResult
 from sysid.fit.servo import servo_models
 from sysid.fit.servo_sim import servo_run, simulate_batch
 from sysid.output import pyplot
 from sysid.recording.base import Recording
+from tribology.errors import FitError
 
 BASELINE_MODEL = "coulomb_viscous+dc_motor"  # the reported model every servo model starts with
 

@@ -28,10 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sysid.errors import FitError
 from sysid.recording.base import Recording
 from sysid.recording.servo import rig_from_meta, servo_input
 from tribology import NUMPY, RotorModel
+from tribology.errors import FitError
 from tribology.servo import current_flows, firmware_voltage
 
 DEFAULT_FIRMWARE_HZ = 1000.0  # Hz, when the recording does not state its firmware rate

@@ -24,12 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.base import Recording
 from sysid.recording.encoder import derive_velocity, velocity_window
 from sysid.recording.servo import rig_from_meta, servo_columns, servo_input
 from sysid.recording.text_file import read_json
+from tribology.errors import RecordingError
 from tribology.servo import servo_family
 
 REQUIRED_META = ("mass", "length", "kp", "motor", "entries")

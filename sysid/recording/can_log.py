@@ -18,9 +18,9 @@ import can
 import numpy as np
 
 from sysid.can import protocol as P
-from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.base import Recording
+from tribology.errors import RecordingError
 
 # (host time [s], device time [s] or None, arbitration id, payload)
 Frame = tuple[float, "float | None", int, bytes]

@@ -19,13 +19,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.base import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, Recording
 from sysid.recording.encoder import counts_to_state
 from sysid.recording.servo import servo_columns
 from sysid.recording.text_file import read_text
 from sysid.recording.voltage import command_column, input_kind, to_volts
+from tribology.errors import RecordingError
 
 
 def parse_header_meta(lines: list[str]) -> dict[str, Any]:

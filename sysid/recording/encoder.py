@@ -41,8 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from sysid.errors import RecordingError
 from sysid.recording.sanity import time_holes
+from tribology.errors import RecordingError
 
 DEFAULT_WINDOW_S = 0.05
 DEFAULT_WINDOW_PERIODS = 6.0

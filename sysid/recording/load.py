@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sysid.errors import RecordingError
 from sysid.recording.base import Recording
 from sysid.recording.sanity import MIN_SAMPLES, time_holes
+from tribology.errors import RecordingError
 
 CAN_LOG_SUFFIXES = (".asc", ".blf", ".log", ".trc")
 

@@ -28,12 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from sysid.errors import RecordingError
 from sysid.provenance import sha256_file
 from sysid.recording.base import Recording
 from sysid.recording.mcap_io import JsonMcapWriter, read_mcap_raw
 from sysid.recording.servo import servo_columns
 from sysid.recording.voltage import input_kind
+from tribology.errors import RecordingError
 
 SCHEMAS: dict[str, dict[str, Any]] = {
     "ballbot.MotorCommand": {

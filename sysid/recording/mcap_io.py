@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from sysid.errors import RecordingError
+from tribology.errors import RecordingError
 
 _DUMPS = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 

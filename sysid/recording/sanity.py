@@ -3,7 +3,7 @@
 Every reader's recordings pass through :func:`check_samples` (via ``Recording.validate``):
 a value no RobStride reply can carry (a velocity beyond full scale, a torque beyond the
 limit, an angle that jumps), a time base in the wrong unit or with a hole in it, or
-metadata of the wrong type ends in one :class:`~sysid.errors.RecordingError` naming the
+metadata of the wrong type ends in one :class:`~tribology.errors.RecordingError` naming the
 column, the sample and the likely cause. What is only suspicious (saturated samples, time
 gaps, jitter, a partial recording) comes back as warnings that the reports carry.
 All quantities SI: s, rad, rad/s, N m, degC.
@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from sysid.errors import RecordingError
 from sysid.recording.voltage import check_voltage, input_kind, is_voltage_input, voltage_warnings
+from tribology.errors import RecordingError
 
 RAD_PER_DEG = math.pi / 180.0
 MIN_SAMPLES = 200  # per recording, for the fit and the diagnosis alike

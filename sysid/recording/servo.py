@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from sysid.errors import RecordingError
+from tribology.errors import RecordingError
 from tribology.rig import BenchRig
 from tribology.servo import ServoInput, servo_family
 

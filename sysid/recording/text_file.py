@@ -1,7 +1,7 @@
 """Reading a recording's text or JSON file with one-line errors: missing, a directory, not UTF-8, not JSON.
 
 A byte-order mark is dropped (it is not part of the first line). Every error is a
-:class:`~sysid.errors.RecordingError` that starts with the path.
+:class:`~tribology.errors.RecordingError` that starts with the path.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from sysid.errors import RecordingError
+from tribology.errors import RecordingError
 
 
 def read_text(path: Path, kind: str) -> str:

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from sysid.errors import RecordingError
+from tribology.errors import RecordingError
 
 INPUTS = ("torque", "duty", "voltage", "servo")
 VOLTAGE_INPUTS = ("duty", "voltage", "servo")  # tau_cmd holds volts (servo: rebuilt, sysid.recording.servo)

@@ -58,7 +58,7 @@ def test_read_report_checks_fields(fitted, tmp_path):
     bad = json.loads((d / "fit.json").read_text())
     del bad["params"]["Dv"]["value"]
     (tmp_path / "bad.json").write_text(json.dumps(bad))
-    from sysid.errors import ReportError
+    from tribology.errors import ReportError
 
     with pytest.raises(ReportError, match="params.Dv.value"):
         read_report(tmp_path / "bad.json")

@@ -80,3 +80,11 @@ def test_load_dependent_friction_sees_the_drive_torque_not_gravity():
         sim.reset(q0=0.5)
         sim.advance(1.5)
     assert loaded.q == pytest.approx(plain.q, abs=1e-12)
+
+
+def test_a_rig_out_of_range_is_a_one_line_ballbot_error_and_still_a_value_error():
+    from tribology.errors import BallbotError
+
+    with pytest.raises(BallbotError, match=r"rig length is 300 m, outside \[0, 5\] m \(in g or mm\?\)") as info:
+        BenchRig(kind="pendulum", mass=0.5, length=300.0)
+    assert isinstance(info.value, ValueError) and info.value.exit_code == 2

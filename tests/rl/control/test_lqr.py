@@ -99,7 +99,7 @@ def test_weights_parsing():
     w = parse_weights("px=5,roll=7", ("px", "roll"), {"px": 1.0, "roll": 0.5})
     assert w == pytest.approx([5.0, 7.0])
     assert parse_weights(None, ("a", "b"), 0.5) == pytest.approx([4.0, 4.0])
-    from sysid.errors import BallbotError
+    from tribology.errors import BallbotError
 
     with pytest.raises(BallbotError, match="unknown weight"):
         parse_weights("zz=1", ("px",), 1.0)

@@ -60,7 +60,7 @@ def test_recovery_reward_adds_quadratic_terms_to_the_papers_sharp_ones():
 
 
 def test_recovery_reward_is_refused_for_station_keeping():
-    from sysid.errors import BallbotError
+    from tribology.errors import BallbotError
 
     with pytest.raises(BallbotError, match="velocity"):
         overrides_for("station", ["recovery-reward"], None)

@@ -25,11 +25,11 @@ from robot_sysid.recording.csv_file import read_robot_csv, write_robot_csv
 from robot_sysid.recording.load import is_robot_recording, load_robot_recording
 from robot_sysid.recording.mcap_file import ROBOT_SCHEMA, RobotMcapRecorder, read_robot_mcap, write_robot_mcap
 from robot_sysid.recording.recording import RobotRecording, columns_of
-from sysid.errors import BallbotError, RecordingError
 from sysid.recording.base import Recording
 from sysid.recording.csv_file import write_csv
 from sysid.recording.mcap_file import McapRecorder
 from sysid.recording.mcap_io import read_mcap_raw
+from tribology.errors import BallbotError, RecordingError
 
 DEG = 0.017453292519943295
 COUNT = 0.0015339807878856412  # rad per count, 4096 counts/rev

@@ -17,7 +17,6 @@ import pytest
 
 from sysid.can import protocol as P
 from sysid.can.emulator import EmulatorConfig, FaultInjection, MotorEmulator
-from sysid.errors import BallbotError, HardwareError
 from sysid.experiment.profiles import HoldExperiment, RampExperiment
 from sysid.experiment.runner import (
     EMULATED_WATCHDOG_S,
@@ -31,6 +30,7 @@ from sysid.fit.problem import fit_recordings
 from sysid.recording.load import load_recordings
 from sysid.recording.mcap_file import read_mcap
 from sysid.recording.mcap_io import read_mcap_raw
+from tribology.errors import BallbotError, HardwareError
 
 SHORT = RampExperiment(rate=0.4, peak=0.2, rest=0.3, lead=0.2)  # ~2.5 s, breaks away both ways
 RATE = 500.0

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from ballbot.cli import main
-from sysid.errors import FitError
 from sysid.experiment.profiles import RampExperiment
 from sysid.experiment.synthetic import synthetic_voltage_recording
 from sysid.fit.batch import fit_motor_recordings
 from sysid.recording.csv_file import write_csv
 from tribology import BenchSimulator, ComposedModel, DCMotor, SensorSpec
+from tribology.errors import FitError
 
 TRUTH = dict(J=2e-3, Dc=0.03, Dv=0.002, kt=0.3, R=3.0)  # 12 V gear motor at the output shaft; J*R/kt^2 = 62 ms
 RATE = 250.0

@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 
 from ballbot.cli import main
-from sysid.errors import FitError
 from sysid.experiment.servo import emulated_servo_log
 from sysid.fit.report import read_report
 from sysid.fit.servo import fit_servo_recordings, holdout_split
 from sysid.fit.servo_sim import servo_run, simulate_batch
 from sysid.recording.bam_json import write_bam_json
 from tribology import ComposedModel, effect_by_name
+from tribology.errors import FitError
 
 FRICTION = {"J": 0.004, "Dc": 0.08, "Dv": 0.02}  # kg m^2, N m, N m s/rad: away from the family's starting values
 MOTOR = {"kt": 1.3, "R": 2.4}  # N m/A, ohm

@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from sysid.diagnosis.servo import diagnose_servo
-from sysid.errors import FitError
 from sysid.experiment.servo import emulated_servo_log
 from sysid.fit.servo import fit_servo_recordings
 from sysid.fit.servo_plots import (
@@ -24,6 +23,7 @@ from sysid.fit.servo_plots import (
     servo_fit_plots,
     torque_off_spans,
 )
+from tribology.errors import FitError
 
 FRICTION = {"J": 0.004, "Dc": 0.08, "Dv": 0.02}  # kg m^2, N m, N m s/rad
 MOTOR = {"kt": 1.3, "R": 2.4}  # N m/A, ohm

@@ -6,12 +6,12 @@ import can
 import numpy as np
 import pytest
 
-from sysid.errors import RecordingError
 from sysid.experiment.profiles import RampExperiment
 from sysid.experiment.runner import run_emulated
 from sysid.recording.load import load_recordings
 from sysid.recording.mcap_file import read_mcap
 from sysid.recording.mcap_io import read_mcap_raw
+from tribology.errors import RecordingError
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sysid.errors import RecordingError
 from sysid.recording.csv_file import read_csv, write_csv
 from sysid.recording.encoder import counts_to_state, derive_velocity, timing_jitter
+from tribology.errors import RecordingError
 
 CPR, GEAR = 48, 30  # a 12-line quadrature encoder on a 30:1 gear motor: 1440 counts per output revolution
 STEP = 2 * math.pi / (CPR * GEAR)  # 4.36 mrad per count

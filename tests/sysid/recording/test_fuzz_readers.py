@@ -22,7 +22,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ballbot.cli import main
-from sysid.errors import BallbotError
 from sysid.experiment.profiles import RampExperiment
 from sysid.experiment.runner import run_emulated
 from sysid.experiment.synthetic import synthetic_recording
@@ -30,6 +29,7 @@ from sysid.fit.report import read_report
 from sysid.recording.csv_file import write_csv
 from sysid.recording.load import load_recordings
 from sysid.recording.mcap_io import read_mcap_raw
+from tribology.errors import BallbotError
 
 EXAMPLES = int(os.environ.get("BALLBOT_FUZZ_EXAMPLES", "200"))
 FUZZ = settings(

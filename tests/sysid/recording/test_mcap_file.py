@@ -11,10 +11,10 @@ import pytest
 
 from ballbot.cli import main
 from sysid.can import protocol as P
-from sysid.errors import RecordingError
 from sysid.recording.load import load_recordings
 from sysid.recording.mcap_file import McapRecorder, read_mcap
 from sysid.recording.mcap_io import read_mcap_raw
+from tribology.errors import RecordingError
 
 RS05 = P.SCALES["rs05"]
 

@@ -80,7 +80,7 @@ def test_a_hole_in_the_time_base_splits_the_recording(tmp_path, capsys, clean, w
 
 
 def test_a_recording_built_in_code_with_a_hole_is_refused(clean):
-    from sysid.errors import RecordingError
+    from tribology.errors import RecordingError
 
     t = clean.t.copy()
     t[clean.n // 2 :] += 1000.0

@@ -13,13 +13,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ballbot.cli import main
-from sysid.errors import BallbotError
 from sysid.experiment.servo import TRAJECTORIES, emulated_servo_log
 from sysid.recording.bam_json import bam_log, read_bam_json, write_bam_json
 from sysid.recording.csv_file import write_csv
 from sysid.recording.load import load_recordings
 from sysid.recording.mcap_file import write_recording_mcap
 from sysid.recording.servo import rig_from_meta
+from tribology.errors import BallbotError
 from tribology.rig import BenchRig
 from tribology.servo import ServoInput
 

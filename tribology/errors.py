@@ -1,10 +1,18 @@
-"""Errors that the command line turns into one-line messages and a non-zero exit."""
+"""Errors that the command line turns into one-line messages and a non-zero exit.
+
+They sit in the lowest layer so that every package raises the same types: tribology for physical
+descriptions out of range, sysid for recordings, fits and hardware, and every layer above.
+"""
 
 
 class BallbotError(Exception):
     """Base class: the message is shown to the user as one line, without a traceback."""
 
     exit_code = 2
+
+
+class ParameterError(BallbotError, ValueError):
+    """A physical description (a bench rig, a parameter value) is out of its range; also a ValueError."""
 
 
 class RecordingError(BallbotError):
