@@ -20,6 +20,8 @@ from rl.benchmark.trials import make_trials, reset_trial, run_trial, trial_model
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
 import _trajopt as trajopt  # noqa: E402
 
+pytestmark = pytest.mark.slow  # minutes of CPU: left out of the quick run (-m 'not slow')
+
 HORIZON = 30  # control periods (0.3 s)
 LIMIT = 2.2  # N m
 

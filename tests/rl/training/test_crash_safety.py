@@ -127,7 +127,10 @@ def _wait_for_rollout(proc: subprocess.Popen, out: Path, timeout: float = 180.0)
     raise AssertionError("training did not start stepping")
 
 
-@pytest.mark.parametrize("sig, code, group, envs", [(signal.SIGINT, 130, True, "2"), (signal.SIGTERM, 143, False, "1")])
+@pytest.mark.parametrize(
+    "sig, code, group, envs",
+    [pytest.param(signal.SIGINT, 130, True, "2", marks=pytest.mark.slow), (signal.SIGTERM, 143, False, "1")],
+)
 def test_signal_saves_a_resumable_run(tmp_path, robot_xml, capsys, sig, code, group, envs):
     """Ctrl-C reaches the whole process group (trainer and SubprocVecEnv workers); SIGTERM the trainer.
 

@@ -81,6 +81,7 @@ def test_dagger_labels_are_the_teachers_torques(teacher, robot_xml):
         np.testing.assert_allclose(r.extra["action"] * TAU, r.torque, atol=1e-5)  # teacher drove: applied = label
 
 
+@pytest.mark.slow
 def test_fit_actor_reproduces_a_smooth_map():
     rng = np.random.default_rng(0)
     X = rng.normal(size=(4000, 6)) * [1, 2, 0.5, 3, 1, 1] + [0, 1, 0, -2, 0, 0]

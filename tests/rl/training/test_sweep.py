@@ -134,7 +134,6 @@ def test_dry_run_prints_the_plan_and_the_measured_estimate(tmp_path, base, capsy
     assert not out.exists()
 
 
-@pytest.mark.slow
 def test_tiny_sweep_on_local_ray_then_rerun_skips_it(tmp_path, base, capsys):
     spec = write_spec(
         tmp_path / "s.toml",

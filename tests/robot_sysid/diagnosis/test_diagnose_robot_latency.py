@@ -9,6 +9,8 @@ import json
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # minutes of CPU: left out of the quick run (-m 'not slow')
+
 TWINS = ("latency",)
 
 

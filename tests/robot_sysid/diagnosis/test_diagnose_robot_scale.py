@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
+
+pytestmark = pytest.mark.slow  # minutes of CPU: left out of the quick run (-m 'not slow')
+
 TWINS = ("scale",)
 
 

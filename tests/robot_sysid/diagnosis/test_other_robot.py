@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import pytest
+
 from model_gen.robot import build_robot_spec
 from rl.twin import BalanceScript, TwinRunOptions, parse_effects, run_twin
 from robot_sysid.diagnosis import RobotDiagnosisOptions, diagnose_robot
+
+pytestmark = pytest.mark.slow  # minutes of CPU: left out of the quick run (-m 'not slow')
 
 STRIDE = 0.3  # s between restarts (64 restarts over the 20 s script)
 

@@ -33,7 +33,7 @@ def _recording(seed: int, width_volts: float = 0.0) -> Recording:
     )
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [pytest.param(1, marks=pytest.mark.slow), 2])
 def test_clean_dc_motor_reads_no_missing_physics_and_splits_the_damping(seed):
     r = diagnose([_recording(seed)], effects=EFFECTS).report
     assert r["verdict"] == "no_missing_physics" and r["findings"] == []
@@ -44,6 +44,7 @@ def test_clean_dc_motor_reads_no_missing_physics_and_splits_the_damping(seed):
     assert r["baseline"]["params"]["Dc"] == pytest.approx(TRUTH["Dc"], rel=0.05)
 
 
+@pytest.mark.slow
 def test_dead_band_on_the_duty_is_found_in_newton_metres():
     width_volts = 0.4  # 0.033 duty, 0.04 N m at the shaft
     r = diagnose([_recording(3, width_volts)], effects=EFFECTS).report

@@ -103,7 +103,7 @@ def finding(report, effect):
     return f["params"]
 
 
-@pytest.mark.parametrize("name", ["clean_ramp", "clean_chirp"])
+@pytest.mark.parametrize("name", [pytest.param("clean_ramp", marks=pytest.mark.slow), "clean_chirp"])
 def test_clean_recording_has_no_finding(name):
     r = run(name)
     assert r["verdict"] == "no_missing_physics"
@@ -112,12 +112,14 @@ def test_clean_recording_has_no_finding(name):
     assert set(r["baseline"]["params"]) == {"J", "Dc", "Dv"}
 
 
+@pytest.mark.slow
 def test_stribeck():
     p = finding(run("stribeck"), "stribeck")
     assert p["Ds"] == pytest.approx(0.125, rel=0.01)  # measured 0.12477
     assert p["ws"] == pytest.approx(0.6, rel=0.08)  # measured 0.612
 
 
+@pytest.mark.slow
 def test_coulomb_asymmetry():
     p = finding(run("asymmetry"), "coulomb_asymmetry")
     assert p["Dc_pos"] == pytest.approx(0.115, rel=0.01)
@@ -125,6 +127,7 @@ def test_coulomb_asymmetry():
     assert any(m["kind"] == "direction" for m in run("asymmetry")["mismatch"])
 
 
+@pytest.mark.slow
 def test_cogging():
     r = run("cogging")
     p = finding(r, "cogging")
@@ -135,21 +138,25 @@ def test_cogging():
     assert periodic and periodic[0]["harmonic"] == 8 and periodic[0]["q_range"] == [0.0, 2 * math.pi]
 
 
+@pytest.mark.slow
 def test_latency():
     p = finding(run("latency"), "latency")
     assert abs(p["delay"] - 0.008) < 0.0005  # measured 0.00799
 
 
+@pytest.mark.slow
 def test_deadzone():
     p = finding(run("deadzone"), "deadzone")
     assert abs(p["width"] - 0.025) < 0.002  # measured 0.02503
 
 
+@pytest.mark.slow
 def test_friction_drift():
     p = finding(run("drift"), "friction_drift")
     assert p["Dc_rate"] == pytest.approx(0.0012, rel=0.02)
 
 
+@pytest.mark.slow
 def test_lugre():
     p = finding(run("lugre"), "lugre")
     assert p["Fs"] == pytest.approx(0.12, rel=0.03)  # measured 0.1188
@@ -157,6 +164,7 @@ def test_lugre():
     assert p["sigma0"] == pytest.approx(4.0, rel=0.4)  # measured 4.68: the bristle stiffness is the weakest
 
 
+@pytest.mark.slow
 def test_position_dependent_friction_localized():
     r = run("arc")
     finding(r, "position_dependent_friction")
@@ -164,6 +172,7 @@ def test_position_dependent_friction_localized():
     assert any(lo < 1.6 and hi > 1.0 for lo, hi in arcs), arcs
 
 
+@pytest.mark.slow
 def test_effect_outside_the_candidates_is_unexplained_and_located():
     r = run("outside")
     assert r["verdict"] == "unexplained"
@@ -189,6 +198,7 @@ def test_ramp_cannot_test_a_dead_band_or_cogging_without_coverage():
     assert "position_dependent_friction" in untested
 
 
+@pytest.mark.slow
 def test_cli_report_plots_and_mujoco_confirmation(tmp_path, capsys):
     rec = concealed(*CASES["cogging"][:3], seed=7)
     csv = write_csv(tmp_path / "rec.csv", rec)

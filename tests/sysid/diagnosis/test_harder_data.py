@@ -33,6 +33,7 @@ def _only(report: dict) -> dict:
 
 
 # two delays of the 10-50 ms family in the suite (the others: scripts/diagnosis_families.py)
+@pytest.mark.slow
 @pytest.mark.parametrize(("delay", "seed"), [(0.010, 11), (0.035, 13)])
 def test_latency_found_within_3_ms(delay, seed):
     r = diagnose([_recording(seed, {"delay": delay})], effects=COMMAND_PATH).report
@@ -42,7 +43,7 @@ def test_latency_found_within_3_ms(delay, seed):
     assert f["heldout_nrmse_after"] < 0.5 * f["heldout_nrmse_before"]
 
 
-@pytest.mark.parametrize("seed", [21, 22])
+@pytest.mark.parametrize("seed", [21, pytest.param(22, marks=pytest.mark.slow)])
 def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed):
     r = diagnose([_recording(seed, sample_offset=1)], effects=COMMAND_PATH).report
     f = _only(r)
@@ -51,6 +52,7 @@ def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed):
     assert "pairs each command with the reply it caused" in f["fix"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("width", "seed"), [(0.03, 31), (0.05, 33)])
 def test_dead_band_found_not_absorbed_into_coulomb(width, seed):
     r = diagnose([_recording(seed, {"width": width}, opposing=True)], effects=COMMAND_PATH).report
@@ -60,6 +62,7 @@ def test_dead_band_found_not_absorbed_into_coulomb(width, seed):
     assert f["nominal_params"]["Dc"] == pytest.approx(NOM["Dc"], abs=0.015)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("noise", "seed"),
     [
@@ -88,6 +91,7 @@ PAIR_EFFECTS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "seed"), [("stribeck+latency", 51), ("deadband+drift", 52)])
 def test_two_effects_both_found_neither_absorbs_the_other(name, seed):
     """The forward selection fits every candidate jointly with the first effect, so a masked one still enters."""

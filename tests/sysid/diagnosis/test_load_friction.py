@@ -24,6 +24,7 @@ def _recording(model, extra, experiment, seed):
     return rec
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed, Kl", [(21, 0.22), (22, 0.27), (23, 0.3)])
 def test_load_dependent_friction_is_found(seed, Kl):
     r = diagnose([_recording(ComposedModel([LoadFriction()]), {"Kl": Kl}, CHIRP, seed)]).report
@@ -35,6 +36,7 @@ def test_load_dependent_friction_is_found(seed, Kl):
     assert f["nominal_params"]["Dc"] == pytest.approx(NOM["Dc"], rel=0.10)
 
 
+@pytest.mark.slow
 def test_clean_chirp_does_not_report_it():
     r = diagnose([_recording(CoulombViscous(), {}, CHIRP, 24)]).report
     assert r["verdict"] == "no_missing_physics"

@@ -140,6 +140,7 @@ def test_the_held_out_recordings_replay_in_mujoco_as_in_the_reference_simulator(
     assert spec.actuator("wheel_0_motor").gaintype == mujoco.mjtGain.mjGAIN_DCMOTOR
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("effect", list(CONCEALED))
 def test_the_concealed_effect_is_named_first_with_its_value(reports, effect):
     r = reports[effect]
@@ -167,6 +168,7 @@ def more_reports(more_families):
     return {name: diagnose_servo(recs, effects=MORE_CONCEALED[name][1]) for name, recs in more_families.items()}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("effect", list(MORE_CONCEALED))
 def test_friction_with_a_state_an_angle_or_a_time_course_is_named_with_its_values(more_reports, more_families, effect):
     r = more_reports[effect]
@@ -192,6 +194,7 @@ def test_friction_with_a_state_an_angle_or_a_time_course_is_named_with_its_value
         assert lo <= found[name] <= hi
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("effect", ["lugre", "cogging"])
 def test_native_friction_findings_replay_in_mujoco(more_families, more_reports, effect):
     """LuGre and cogging are the dcmotor's own elements: the MuJoCo rig with them beats the baseline's."""
@@ -201,6 +204,7 @@ def test_native_friction_findings_replay_in_mujoco(more_families, more_reports, 
     assert final["heldout_mae_mrad_mujoco"] < 0.5 * base["heldout_mae_mrad_mujoco"], replay
 
 
+@pytest.mark.slow
 def test_a_latency_finding_replays_in_mujoco_as_the_actuator_delay(families, reports):
     """The delay is native (actuator delay on the voltage-input dcmotor): MuJoCo tracks the reference with it."""
     replay = mujoco_replay(families["latency"], reports["latency"])

@@ -84,6 +84,7 @@ def test_coulomb_viscous_truth_recovered_with_held_out_mae_at_the_noise(cv_logs)
     assert setup.free == ["J", "Dc", "Dv", "kt", "R"]
 
 
+@pytest.mark.slow
 def test_concealed_stribeck_makes_the_baseline_clearly_worse_held_out(stribeck_logs):
     base, _ = fit_servo_recordings(stribeck_logs, holdout_by="kp")
     truth_structured, _ = fit_servo_recordings(stribeck_logs, effects=("stribeck",), holdout_by="kp")
