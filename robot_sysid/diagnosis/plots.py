@@ -8,7 +8,7 @@ import numpy as np
 
 from robot_sysid.diagnosis.fit import window_costs
 from robot_sysid.diagnosis.report import RobotDiagnosis
-from sysid.output import pyplot
+from sysid.output import pyplot, save_figure
 
 
 def robot_diagnosis_plots(report: dict, result: RobotDiagnosis, out_dir: str | Path) -> list[Path]:
@@ -43,10 +43,7 @@ def robot_diagnosis_plots(report: dict, result: RobotDiagnosis, out_dir: str | P
     axes[0, 0].legend(loc="best", fontsize=8)
     names = ", ".join(report["improved"]["effects"]) or "no effect"
     fig.suptitle(f"prediction from measured states, worst held-out restarts (improved: {names})")
-    fig.tight_layout()
-    p1 = out / "robot_predictions.png"
-    fig.savefig(p1, dpi=110)
-    plt.close(fig)
+    p1 = save_figure(fig, out / "robot_predictions.png")
 
     fig, ax = plt.subplots(figsize=(10, 4))
     ts = rec.t[windows.start]
@@ -60,8 +57,5 @@ def robot_diagnosis_plots(report: dict, result: RobotDiagnosis, out_dir: str | P
     ax.set_ylabel("normalised squared error")
     ax.set_title(f"where the prediction misses (verdict: {report['verdict']})")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    p2 = out / "robot_error_in_time.png"
-    fig.savefig(p2, dpi=110)
-    plt.close(fig)
+    p2 = save_figure(fig, out / "robot_error_in_time.png")
     return [p1, p2]

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
-from sysid.output import pyplot
+from sysid.output import pyplot, save_figure
 
 
 def _binned(x: np.ndarray, y: np.ndarray, bins: int = 48) -> tuple[np.ndarray, np.ndarray]:
@@ -51,10 +51,7 @@ def diagnosis_plots(diag, out_dir: str | Path, dt: float) -> list[Path]:
         axis.legend(fontsize=8)
         spread = np.percentile(np.abs(r0.torque[mask]), 99) if np.any(mask) else 1.0
         axis.set_ylim(-1.2 * spread, 1.2 * spread)
-    fig.tight_layout()
-    paths.append(out / "diagnose_residuals.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "diagnose_residuals.png"))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     for r, lab, c in ((r0, label0, "C0"), (r1, label1, "C3")):
@@ -63,10 +60,7 @@ def diagnosis_plots(diag, out_dir: str | Path, dt: float) -> list[Path]:
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("residual PSD [(rad/s)^2/Hz]")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "diagnose_spectrum.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "diagnose_spectrum.png"))
 
     fig, ax = plt.subplots(figsize=(10, 4))
     ax.plot(r0.t[w], r0.v[w], ".", ms=1, color="0.5", label="measured")
@@ -79,8 +73,5 @@ def diagnosis_plots(diag, out_dir: str | Path, dt: float) -> list[Path]:
     ax.set_xlabel("t [s]")
     ax.set_ylabel("qd [rad/s]")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "diagnose_overlay.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "diagnose_overlay.png"))
     return paths

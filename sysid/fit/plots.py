@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from sysid.fit.problem import FitResult
-from sysid.output import pyplot
+from sysid.output import pyplot, save_figure
 
 
 def fit_plots(result: FitResult, model, out_dir: str | Path, prefix: str = "fit") -> list[Path]:
@@ -25,10 +25,7 @@ def fit_plots(result: FitResult, model, out_dir: str | Path, prefix: str = "fit"
         ax.set_ylabel("qd [rad/s]")
         ax.set_title(Path(str(tr["recording"].source)).name, fontsize=9)
         ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    paths.append(out / f"{prefix}_velocity.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / f"{prefix}_velocity.png"))
 
     fig, axes = plt.subplots(len(traces), 1, figsize=(10, 2.6 * len(traces)), squeeze=False)
     for ax, tr in zip(axes[:, 0], traces):
@@ -36,10 +33,7 @@ def fit_plots(result: FitResult, model, out_dir: str | Path, prefix: str = "fit"
         ax.axhline(0, color="k", lw=0.5)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("residual [rad/s]")
-    fig.tight_layout()
-    paths.append(out / f"{prefix}_residual.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / f"{prefix}_residual.png"))
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     values = result.values()
@@ -61,8 +55,5 @@ def fit_plots(result: FitResult, model, out_dir: str | Path, prefix: str = "fit"
     ax.set_ylabel("friction torque tau - J qdd [N m]")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    paths.append(out / f"{prefix}_friction_curve.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / f"{prefix}_friction_curve.png"))
     return paths

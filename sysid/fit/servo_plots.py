@@ -15,7 +15,7 @@ import numpy as np
 from sysid.fit.problem import FitResult
 from sysid.fit.servo import servo_models
 from sysid.fit.servo_sim import servo_run, simulate_batch
-from sysid.output import pyplot
+from sysid.output import pyplot, save_figure
 from sysid.recording.base import Recording
 from tribology.errors import FitError
 
@@ -80,10 +80,7 @@ def servo_fit_plots(result: FitResult, out_dir: str | Path, prefix: str = "fit")
         ax.set_ylabel("q [rad]")
         ax.set_title(_title(rec), fontsize=9)
         ax.legend(loc="best", fontsize=8, framealpha=0.7)
-    fig.tight_layout()
-    paths.append(out / f"{prefix}_position.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / f"{prefix}_position.png"))
 
     fig, axes = plt.subplots(len(traces), 1, figsize=(10, 2.6 * len(traces)), squeeze=False)
     for ax, tr in zip(axes[:, 0], traces):
@@ -96,10 +93,7 @@ def servo_fit_plots(result: FitResult, out_dir: str | Path, prefix: str = "fit")
         ax.set_ylabel("error [mrad]")
         ax.set_title(_title(rec), fontsize=9)
         ax.legend(loc="best", fontsize=8, framealpha=0.7)
-    fig.tight_layout()
-    paths.append(out / f"{prefix}_position_error.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / f"{prefix}_position_error.png"))
     return paths
 
 
@@ -198,10 +192,7 @@ def servo_diagnosis_plots(report: dict, recordings: Sequence[Recording], out_dir
             ax.plot(tr["t"], tr["q_final"], "-", lw=1.0, color="C0", label=f"final ({final_model})")
         ax.set_ylabel("q [rad]")
         ax.legend(loc="best", fontsize=8, framealpha=0.7)
-    fig.tight_layout()
-    paths.append(out / "servo_diagnosis_position.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "servo_diagnosis_position.png"))
 
     fig, axes = plt.subplots(len(traces), 1, figsize=(10, 2.6 * len(traces)), squeeze=False)
     for ax, tr in zip(axes[:, 0], traces):
@@ -225,8 +216,5 @@ def servo_diagnosis_plots(report: dict, recordings: Sequence[Recording], out_dir
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel("q_sim - q [mrad]")
         ax.legend(loc="best", fontsize=8, framealpha=0.7)
-    fig.tight_layout()
-    paths.append(out / "servo_diagnosis_position_error.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "servo_diagnosis_position_error.png"))
     return paths
