@@ -28,13 +28,12 @@ def set_rigid_pose(m: mujoco.MjModel, q: np.ndarray, idx: RobotIndex, dp: np.nda
     return q
 
 
-def match_passive_rates(
-    m: mujoco.MjModel, d: mujoco.MjData, ball: int, ball_geoms, passive_dofs, qvel: np.ndarray
-) -> np.ndarray:
-    """``qvel`` with the passive (wheel/roller) joint rates set, by least squares, so that the
-    relative velocity is zero at every contact between the ball and the robot (no slip)."""
-    qv = np.array(qvel, dtype=float)
-    pas = list(passive_dofs)
+def ball_contact_jacobians(
+    m: mujoco.MjModel, d: mujoco.MjData, ball: int, ball_geoms, with_floor: bool
+) -> list[np.ndarray]:
+    """Per contact between a ball geom and another geom, the (3, nv) Jacobian of the other body's
+    point velocity minus the ball's at the contact point [m/s per unit qvel]; contacts with the
+    floor (the world body) only when ``with_floor``."""
     bg = set(ball_geoms)
     rows = []
     for i in range(d.ncon):
@@ -43,12 +42,23 @@ def match_passive_rates(
         if (g1 in bg) == (g2 in bg):
             continue
         other = g2 if g1 in bg else g1
-        if m.geom_bodyid[other] == 0:  # the floor
+        if not with_floor and m.geom_bodyid[other] == 0:
             continue
         ja, jb = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         mujoco.mj_jac(m, d, ja, None, c.pos, ball)
         mujoco.mj_jac(m, d, jb, None, c.pos, int(m.geom_bodyid[other]))
         rows.append(jb - ja)
+    return rows
+
+
+def match_passive_rates(
+    m: mujoco.MjModel, d: mujoco.MjData, ball: int, ball_geoms, passive_dofs, qvel: np.ndarray
+) -> np.ndarray:
+    """``qvel`` with the passive (wheel/roller) joint rates set, by least squares, so that the
+    relative velocity is zero at every contact between the ball and the robot (no slip)."""
+    qv = np.array(qvel, dtype=float)
+    pas = list(passive_dofs)
+    rows = ball_contact_jacobians(m, d, ball, ball_geoms, with_floor=False)
     if not rows or not pas:
         return qv
     Jrel = np.vstack(rows)

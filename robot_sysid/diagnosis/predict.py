@@ -35,7 +35,7 @@ from model_gen.rotations import (
     rot_from_euler_zyx,
     wrap_angle,
 )
-from model_gen.state import set_rigid_pose, upright_data
+from model_gen.state import ball_contact_jacobians, set_rigid_pose, upright_data
 from robot_sysid.recording import RobotRecording
 
 SIGNALS = ("tilt", "yaw", "gyro", "wheel_rate", "position")
@@ -200,18 +200,7 @@ def no_slip_velocity(
         G[idx.torso_dadr : idx.torso_dadr + 3, i] = lin
     for j, dof in enumerate(rollers):
         G[dof, 3 + j] = 1.0
-    rows = []
-    bg = set(idx.ball_geoms)
-    for i in range(d.ncon):
-        con = d.contact[i]
-        g1, g2 = int(con.geom[0]), int(con.geom[1])
-        if (g1 in bg) == (g2 in bg):
-            continue
-        other = g2 if g1 in bg else g1
-        ja, jb = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        mujoco.mj_jac(m, d, ja, None, con.pos, idx.ball)
-        mujoco.mj_jac(m, d, jb, None, con.pos, int(m.geom_bodyid[other]))
-        rows.append(jb - ja)
+    rows = ball_contact_jacobians(m, d, idx.ball, idx.ball_geoms, with_floor=True)
     if not rows:
         # no contact (the ball in the air): roll without slip on the floor, no spin, rollers at rest
         return qv
