@@ -13,6 +13,16 @@ from sysid.experiment.synthetic import synthetic_recording
 from tribology import SensorSpec
 
 TRUTH = {"J": 6.0e-4, "Dc": 0.10, "Dv": 0.005}
+FIT_REPORT = {  # a fit report (JSON) of TRUTH's values, without recordings
+    "schema": "ballbot-sysid/fit/1",
+    "motor": "1",
+    "model": "coulomb_viscous",
+    "params": {
+        "J": {"value": 6e-4, "units": "kg m^2"},
+        "Dc": {"value": 0.1, "units": "N m"},
+        "Dv": {"value": 0.005, "units": "N m s/rad"},
+    },
+}
 MAX_WORKERS = 4  # pytest-xdist workers at most (a many-core machine would run out of memory on the robot tests)
 
 

@@ -7,21 +7,11 @@ import json
 import pytest
 
 from ballbot.cli import main
-
-GOOD = {
-    "schema": "ballbot-sysid/fit/1",
-    "motor": "1",
-    "model": "coulomb_viscous",
-    "params": {
-        "J": {"value": 6e-4, "units": "kg m^2"},
-        "Dc": {"value": 0.1, "units": "N m"},
-        "Dv": {"value": 0.005, "units": "N m s/rad"},
-    },
-}
+from tests.conftest import FIT_REPORT
 
 
 def _report(tmp_path, mutate):
-    rep = json.loads(json.dumps(GOOD))
+    rep = json.loads(json.dumps(FIT_REPORT))
     mutate(rep)
     path = tmp_path / "fit.json"
     path.write_text(json.dumps(rep) if not isinstance(rep, str) else rep)

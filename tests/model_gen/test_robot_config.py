@@ -19,6 +19,7 @@ from ballbot.cli import main
 from model_gen import RobotParams, build_robot_spec, generate, read_provenance
 from model_gen.params import ModelGenError, with_overrides
 from model_gen.robot_config import GROUPS, load_robot_config, read_robot_config, robot_params_from_dict
+from tests.conftest import FIT_REPORT
 
 try:
     import tomllib
@@ -35,17 +36,6 @@ SMALL_BALL_RADIUS = 0.07
 SMALL_ZENITH_DEG = 50.0
 SMALL_TOTAL_MASS = 5.5
 SMALL_TORQUE_LIMIT = 0.5
-
-FIT = {  # a fit report without recordings (tests/model_gen/test_errors.py)
-    "schema": "ballbot-sysid/fit/1",
-    "motor": "1",
-    "model": "coulomb_viscous",
-    "params": {
-        "J": {"value": 6e-4, "units": "kg m^2"},
-        "Dc": {"value": 0.1, "units": "N m"},
-        "Dv": {"value": 0.005, "units": "N m s/rad"},
-    },
-}
 
 
 def _write(tmp_path: Path, name: str, text: str) -> Path:
@@ -237,7 +227,7 @@ def test_small_robot_lqr_keeps_station(small_model, tmp_path):
 # --- the command line -------------------------------------------------------------------------------------------------
 def test_cli_with_fit_and_set_matches_generate(tmp_path, capsys):
     """--robot-config with --fit and --set: the model equals generate() of the same parameters, plus the provenance."""
-    fit = _write(tmp_path, "fit.json", json.dumps(FIT))
+    fit = _write(tmp_path, "fit.json", json.dumps(FIT_REPORT))
     out = tmp_path / "m.xml"
     argv = ["gen", "--robot-config", str(SMALL), "--fit", str(fit), "--set", "ball.mass=0.6", "--speed-seconds", "0"]
     assert main([*argv, "--out", str(out)]) == 0
