@@ -14,12 +14,11 @@ and prints the text, plots and JSON report it returns.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Protocol
 
 from ballbot.cli import warn
-from ballbot.paths import output_dir, output_file
+from ballbot.paths import distinct_outputs, output_dir, output_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -154,10 +153,20 @@ def _is_robot(args: argparse.Namespace) -> bool:
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
-    """Refuse output paths that cannot be written before any work starts."""
+    """Refuse output paths that cannot be written, or that name an input or another output, before any work."""
     output_file(args.json, "--json")
     output_dir(args.plots, "--plots")
     output_file(args.write_model, "--write-model")
+    distinct_outputs(
+        (("--json", args.json), ("--plots", args.plots), ("--write-model", args.write_model)),
+        (
+            ("input recording", args.recordings),
+            ("--fit report", args.fit),
+            ("--model", args.model),
+            ("--robot-config", args.robot_config),
+            ("--columns map", args.columns),
+        ),
+    )
 
 
 def _note(message: str) -> None:
@@ -171,9 +180,8 @@ def _show(diagnosis: _Diagnosis, args: argparse.Namespace) -> int:
         paths = diagnosis.plots(args.plots)
         print("plots: " + ", ".join(str(p) for p in paths))
     if args.json:
-        from sysid.output import jsonable
+        from sysid.output import write_json
 
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(jsonable(diagnosis.report), indent=2) + "\n")
+        write_json(args.json, diagnosis.report)
         print(f"diagnosis report: {args.json}")
     return 0

@@ -6,7 +6,7 @@ import argparse
 from functools import partial
 
 from ballbot.cli import warn
-from ballbot.paths import output_dir, output_file
+from ballbot.paths import distinct_outputs, output_dir, output_file
 from sysid.fit.batch import fit_files, tables
 from sysid.fit.report import write_report
 
@@ -59,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     effects = [e.strip() for e in args.effects.split(",") if e.strip()]
     output_file(args.json, "--json")
     output_dir(args.plots, "--plots")
+    distinct_outputs((("--json", args.json), ("--plots", args.plots)), (("input recording", args.recordings),))
     results, report = fit_files(
         args.recordings,
         args.motor,

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from ballbot.paths import output_file
+from ballbot.paths import distinct_outputs, output_file
 from model_gen.params import ModelGenError, RobotParams, with_overrides
+from sysid.output import write_atomic
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -160,6 +160,10 @@ def run(args: argparse.Namespace) -> int:
 
     output_file(args.out, "--out")
     output_file(args.json, "--json")
+    distinct_outputs(
+        (("--out", args.out), ("--json", args.json)),
+        (("--fit report", args.fit), ("--robot-config", args.robot_config), ("--rig-from recording", args.rig_from)),
+    )
     rig = _rig(args)
     if args.twin_effect:
         return _write_twin(args)
@@ -179,6 +183,5 @@ def run(args: argparse.Namespace) -> int:
         info = add_robot_config(path, info, config.provenance())
     print("\n".join(summary_lines(path, info, rig, config)))
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(info_json(info) + "\n")
+        write_atomic(args.json, info_json(info) + "\n")
     return 0

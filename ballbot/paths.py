@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from tribology.errors import BallbotError
@@ -21,6 +22,52 @@ def _parent_ready(path: Path, option: str) -> None:
         raise OutputPathError(f"{option} {path}: {existing} is a file, not a directory")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise OutputPathError(f"{option} {path}: {existing} is not writable")
+
+
+PathArg = str | os.PathLike | Sequence[str | os.PathLike] | None  # one path, several (a positional list), or none
+
+
+def _named(items: Iterable[tuple[str, PathArg]]) -> list[tuple[str, Path]]:
+    """``(what, path)`` pairs, one per given path (a list gives one pair each; None and "" give none)."""
+    out = []
+    for what, value in items:
+        values = value if isinstance(value, (list, tuple)) else [value]
+        out.extend((what, Path(v)) for v in values if v)
+    return out
+
+
+def same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file: the same resolved path (symbolic links followed), or, when both
+    exist, the same device and inode (hard links)."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        sa, sb = a.stat(), b.stat()
+    except OSError:
+        return False
+    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+
+
+def distinct_outputs(outputs: Iterable[tuple[str, PathArg]], inputs: Iterable[tuple[str, PathArg]] = ()) -> None:
+    """Refuse, before any work, an output that is one of the inputs or another output of the same command.
+
+    ``outputs``: ``(option, path)`` of every file or folder the command writes (e.g. ``("--json", args.json)``);
+    ``inputs``: ``(what, path)`` of every file it reads (e.g. ``("input recording", args.recordings)``).
+    Paths are compared by :func:`same_file`; the first clash is one line naming both (OutputPathError).
+    """
+    outs, ins = _named(outputs), _named(inputs)
+    for i, (option, path) in enumerate(outs):
+        for what, other in ins:
+            if same_file(path, other):
+                shown = "" if str(other) == str(path) else f" {other}"
+                raise OutputPathError(
+                    f"{option} {path} is the {what}{shown}; it would be overwritten - write to another file"
+                )
+        for other_option, other in outs[:i]:
+            if same_file(path, other):
+                raise OutputPathError(
+                    f"{option} {path} is also {other_option} {other}; give each output its own file name"
+                )
 
 
 def output_file(path: str | None, option: str, overwrite: bool = True, keep_hint: str = "") -> Path | None:

@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ballbot.paths import output_dir
+from ballbot.paths import distinct_outputs, output_dir
 from rl.training.config import PAPER_N_ENVS, TrainConfig
 from tribology.errors import BallbotError
 
@@ -125,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     out = output_dir(args.out, "--out")
+    distinct_outputs((("--out", args.out),), (("sweep spec", args.spec),))
     spec = parse_spec(read_spec(args.spec), args.spec, train_options())
     budget, where = _budget(args, spec)
     runs = plan(spec)

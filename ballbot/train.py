@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ballbot.paths import output_dir
+from ballbot.paths import distinct_outputs, output_dir
 from rl.training.config import (
     ABLATIONS,
     CHECKPOINT_MINUTES,
@@ -197,6 +197,10 @@ def train_config(args: argparse.Namespace) -> TrainConfig:
     written; :meth:`TrainConfig.check` (in :func:`rl.training.ppo.train`) refuses the rest.
     """
     output_dir(args.out, "--out")
+    distinct_outputs(
+        (("--out", args.out),),
+        (("--model", args.model), ("--fit report", args.fit), ("--randomize-from report", args.randomize_from)),
+    )
     check_ranges(**{name: getattr(args, name) for name in OPTION_RANGES})  # train() refuses --resume --force
     if not args.resume and not (args.model or args.fit):
         raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")

@@ -30,6 +30,7 @@ from model_gen.params import ModelGenError, RobotParams
 from model_gen.replay import as_recording, replay_torque
 from model_gen.robot import build_robot_spec, measure_speed, set_provenance, settled_ball_offset, wheel_names
 from sysid.fit.report import read_report, report_blocks
+from sysid.output import write_atomic
 from sysid.provenance import now_utc, sha256_file, tool_version
 from tribology.errors import BallbotError, ReportError
 from tribology.rig import BenchRig
@@ -366,8 +367,7 @@ def generate(
     spec.comment = "\n".join(lines)
     model = spec.compile()
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(spec.to_xml())
+    write_atomic(out, spec.to_xml())
     n_hinge = int(np.sum(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE))
     speed = measure_speed(model, seconds=speed_seconds) if speed_seconds > 0 else {}
     info = {

@@ -34,6 +34,7 @@ from model_gen import names as N
 from model_gen.bench_rig import build_pendulum_spec
 from model_gen.mjcf_mapping import EFFECTS, Target, apply_model
 from sysid.fit.servo_sim import ServoRun, servo_run, simulate_batch
+from sysid.output import write_atomic
 from sysid.recording.base import Recording
 from sysid.recording.servo import rig_from_meta
 from tribology import ComposedModel, effect_by_name
@@ -167,8 +168,7 @@ def mujoco_replay(
             "notes": notes,
         }
         if key == "final" and out is not None:
-            Path(out).parent.mkdir(parents=True, exist_ok=True)
-            Path(out).write_text(spec.to_xml())
+            write_atomic(out, spec.to_xml())
             written = str(out)
     return {
         **rows,

@@ -11,6 +11,7 @@ import mujoco
 
 from model_gen.robot import PROVENANCE_TEXT, set_provenance
 from model_gen.robot_config import RobotConfig
+from sysid.output import write_atomic
 from sysid.provenance import sha256_file
 from tribology.rig import BenchRig
 
@@ -24,7 +25,7 @@ def add_robot_config(path: Path, info: dict[str, Any], entry: dict[str, Any]) ->
     set_provenance(spec, prov)
     spec.comment = f"{spec.comment}\nrobot config {entry['path']} sha256 {entry['sha256']}"
     spec.compile()
-    Path(path).write_text(spec.to_xml())
+    write_atomic(path, spec.to_xml())
     return {**info, "sha256": sha256_file(path), "robot_config": {k: v for k, v in entry.items() if k != "contents"}}
 
 

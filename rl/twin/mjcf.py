@@ -4,12 +4,12 @@ physics and the robot description in its provenance, the model ``ballbot eval --
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 
 from model_gen.params import RobotParams
 from model_gen.robot import read_provenance, set_provenance
 from model_gen.robot_config import RobotConfig
 from rl.twin.effects import parse_effects, twin_benchmark_spec
+from sysid.output import write_atomic
 
 
 def write_twin_mjcf(out: str, params: RobotParams, effects: Sequence[str], config: RobotConfig | None) -> str:
@@ -22,6 +22,5 @@ def write_twin_mjcf(out: str, params: RobotParams, effects: Sequence[str], confi
     if config:
         info["robot_config"] = config.provenance()
     set_provenance(spec, info)
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
-    Path(out).write_text(spec.to_xml())
+    write_atomic(out, spec.to_xml())
     return f"wrote {out} (robot twin, timestep {spec.option.timestep:g} s): concealed " + ", ".join(effects)

@@ -24,6 +24,7 @@ from robot_sysid.diagnosis.effects import EFFECT_BY_NAME, RobotDiagnosisError, w
 from robot_sysid.diagnosis.fit import cost, signal_errors
 from robot_sysid.diagnosis.predict import CommandSensorPath, RestModel, predict
 from robot_sysid.diagnosis.report import RobotDiagnosis
+from sysid.output import write_atomic
 from sysid.provenance import sha256_file
 
 
@@ -107,7 +108,7 @@ def write_improved(spec: mujoco.MjSpec, report: dict, out: str | Path, provenanc
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         s.compile()
-        out.write_text(s.to_xml())
+        write_atomic(out, s.to_xml())
     except ValueError as exc:
         raise RobotDiagnosisError(f"--write-model: the improved model does not compile ({exc})") from None
     return out, notes

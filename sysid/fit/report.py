@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from sysid.fit.problem import FitResult
-from sysid.output import jsonable
+from sysid.output import jsonable, write_atomic
 from sysid.provenance import provenance, sha256_file
 from sysid.recording.base import Recording
 from tribology import CoulombViscous
@@ -63,10 +63,7 @@ def build_report(results: dict[str, tuple[FitResult, dict]], recordings: Sequenc
 
 
 def write_report(report: dict, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(report, indent=2, sort_keys=False) + "\n")
-    return path
+    return write_atomic(path, json.dumps(report, indent=2, sort_keys=False) + "\n")
 
 
 def read_report(path: str | Path) -> dict:
