@@ -30,6 +30,11 @@ TILT_DEGREES = 1.6  # rad: |roll| or |pitch| above this in many samples is degre
 RATIO_DEG = (40.0, 80.0)  # a rate ratio in this band is a degrees/radians mix-up (57.3)
 RATIO_BLOCK = 50  # samples per block of the rate comparisons
 ACC_IN_G = (0.5, 2.0)  # median |acc| in this band is g, not m/s^2
+QUAT_NORM_TOL = 0.25  # |norm - 1| above this (and over MIN_QUAT_NORM): not a rounding error, refused
+ORDER_AGREE = (0.8, 0.95)  # gyro/orientation direction agreement: below as read, above reordered: x, y, z, w order
+UPRIGHT_COS = 0.7  # cos(tilt) above this (~45 deg): upright (the order check when nothing moves)
+ABSURD_DEFAULT = 1e6  # |value| [SI] beyond any real robot and any unit mix-up: a corrupt sample
+ABSURD = {"t": 1e19, "q": 1e12}  # field group -> its bound: unix time in ns; long runs' unwrapped angles
 
 
 @dataclass
@@ -54,6 +59,7 @@ def build_recording(
     val = _values(table, cmap, fields)
     t = val["t"]
     warnings = list(warnings) + _check_step_times(t, cmap.describe("t"), where, table.sample)
+    warnings += _check_signals(val, fields, cmap, where)
 
     def stack(g: str) -> np.ndarray | None:
         cols = groups[g]
@@ -164,6 +170,15 @@ def _values(table: Table, cmap: ColumnMap, fields: list[str]) -> dict[str, np.nd
                 f"{where}: {cmap.describe(f)} overflows after scaling at {table.sample(int(over[0]))} "
                 "(scale too large?)"
             )
+    for f, a in val.items():
+        bound = ABSURD.get(wheel_field(f)[0] if wheel_field(f) else f, ABSURD_DEFAULT)
+        big = np.flatnonzero(np.abs(a) > bound)
+        if big.size:
+            k = int(big[0])
+            raise RecordingError(
+                f"{where}: {cmap.describe(f)} is {a[k]:.6g} at {table.sample(k)} ({big.size} sample(s) beyond "
+                f"+-{bound:g}, absurd for a robot in SI units): a corrupt sample or a wrong scale"
+            )
     return val
 
 
@@ -182,6 +197,8 @@ def _orientation(
     notes: list[str] = []
     if quat is not None:
         quat, notes = _unit_quaternions(quat, where, sample)
+        if rpy is None:  # with Euler angles too, _check_agree names a wrong order
+            _check_quat_order(t, quat, gyro, where)
     quat_rpy = quats_from_euler_zyx(rpy) if rpy is not None else None
     orientation = quat if quat is not None else quat_rpy
     ratio = _rate_ratio(t, orientation, gyro)
@@ -252,6 +269,14 @@ def _unit_quaternions(quat: np.ndarray, where: str, sample: Callable[[int], str]
             f"{where}: quaternion norm is {norm[k]:.3g} at {sample(k)} ({bad.size} sample(s) under "
             f"{MIN_QUAT_NORM:g}): a zero or unset orientation; expected unit quaternions w, x, y, z"
         )
+    far = np.flatnonzero(np.abs(norm - 1.0) > QUAT_NORM_TOL)
+    if far.size:
+        k = int(far[0])
+        raise RecordingError(
+            f"{where}: quaternion norm is {norm[k]:.4g} at {sample(k)} ({far.size} sample(s) off 1 by more than "
+            f"{QUAT_NORM_TOL:g}; norm {norm.min():.3g}..{norm.max():.3g}): not a unit quaternion w, x, y, z "
+            "(components in degrees or scaled?); record unit quaternions, or roll, pitch, yaw in rad instead"
+        )
     off = np.abs(norm - 1.0) > 1e-9  # rows already unit are kept bit for bit (exact round trips)
     out = quat.copy()
     out[off] /= norm[off, None]
@@ -261,6 +286,73 @@ def _unit_quaternions(quat: np.ndarray, where: str, sample: Callable[[int], str]
             f"{where}: quaternions normalised (norm {norm.min():.3g}..{norm.max():.3g} in the file; expected 1)"
         )
     return out, notes
+
+
+def _direction_agreement(t: np.ndarray, quat: np.ndarray, gyro: np.ndarray) -> float | None:
+    """Median over moving blocks of RATIO_BLOCK steps of the cosine between the orientation's summed step
+    rotations and the summed gyro integral (1: they turn about the same axes); None when fewer than 3 blocks move."""
+    travel = step_rotation_vectors(quat)
+    expected = 0.5 * (gyro[1:] + gyro[:-1]) * np.diff(t)[:, None]
+    nb = travel.shape[0] // RATIO_BLOCK
+    a = travel[: nb * RATIO_BLOCK].reshape(nb, RATIO_BLOCK, 3).sum(axis=1)
+    b = expected[: nb * RATIO_BLOCK].reshape(nb, RATIO_BLOCK, 3).sum(axis=1)
+    na, nb_ = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+    moving = (na > 0.02) & (nb_ > 0.02)
+    if np.count_nonzero(moving) < 3:
+        return None
+    return float(np.median(np.sum(a[moving] * b[moving], axis=1) / (na[moving] * nb_[moving])))
+
+
+def _check_quat_order(t: np.ndarray, quat: np.ndarray, gyro: np.ndarray, where: str) -> None:
+    """Quaternion columns in x, y, z, w order: read as w, x, y, z the orientation turns about other axes than the
+    gyro while the reordered one agrees; when nothing moves, read as is it is far from upright and reordered upright."""
+    reordered = quat[:, [3, 0, 1, 2]]  # the columns quat_w..quat_z hold x, y, z, w
+    as_read = _direction_agreement(t, quat, gyro)
+    if as_read is not None:
+        other = _direction_agreement(t, reordered, gyro)
+        wrong = as_read < ORDER_AGREE[0] and other is not None and other > ORDER_AGREE[1]
+        evidence = (
+            f"read as w, x, y, z they turn about other axes than the gyro (agreement {as_read:.2f}; "
+            f"{other:.2f} as x, y, z, w)"
+            if wrong
+            else ""
+        )
+    else:
+
+        def upright(q: np.ndarray) -> float:
+            return float(np.mean(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2) > UPRIGHT_COS))
+
+        up, up_other = upright(quat), upright(reordered)
+        wrong = up < 0.5 and up_other > 0.95
+        evidence = (
+            f"read as w, x, y, z the robot is upright in {up:.0%} of the samples, as x, y, z, w in {up_other:.0%}"
+        )
+    if wrong:
+        raise RecordingError(
+            f"{where}: quaternion columns look like x, y, z, w order ({evidence}); map them with --columns "
+            "(quat_w: the 4th quaternion column, quat_x..quat_z: the 1st..3rd)"
+        )
+
+
+def _check_signals(val: dict[str, np.ndarray], fields: list[str], cmap: ColumnMap, where: str) -> list[str]:
+    """Refuse a recording in which no signal moves (torques, wheel angles and rates, gyro all constant);
+    warnings for a torque or gyro group that is zero in every sample."""
+    groups = {g: [f for f in fields if (wheel_field(f) or ("",))[0] == g] for g in ("tau_cmd", "q", "qd")}
+    groups["gyro"] = [f for f in fields if f in VECTOR_GROUPS["gyro"]]
+    zero = {g: all(not np.any(val[f]) for f in fs) for g, fs in groups.items()}
+    constant = all(np.all(val[f] == val[f][0]) for fs in groups.values() for f in fs)
+    if constant:
+        what = "zero" if all(zero.values()) else "constant"
+        raise RecordingError(
+            f"{where}: every signal is {what} (tau_cmd, q, qd and gyro in all {val['t'].size} samples): nothing was "
+            "recorded; check the logger's inputs"
+        )
+    out = []
+    for g, label in (("tau_cmd", "wheel torque commands"), ("gyro", "gyro rates")):
+        if zero[g]:
+            cols = ", ".join(cmap.describe(f) for f in groups[g])
+            out.append(f"{where}: the {label} are zero in every sample ({cols}): not logged?")
+    return out
 
 
 def _block_ratio(travel: np.ndarray, expected: np.ndarray, motion: float) -> float | None:

@@ -44,6 +44,7 @@ _WHEEL_RE = re.compile(r"^(tau_cmd|q|qd|tau_meas)_(0|[1-9][0-9]*)$")
 _FIXED = frozenset(SCALAR_FIELDS) | frozenset(c for cols in VECTOR_GROUPS.values() for c in cols)
 _SPEC_KEYS = ("column", "scale", "sign", "offset")
 _MAP_KEYS = ("fields", "meta", "comment", "description")
+SCALE_RANGE = (1e-10, 1e6)  # |scale|: ns -> s and high-resolution encoder counts .. any plausible unit change
 
 
 def wheel_field(name: str) -> tuple[str, int] | None:
@@ -136,6 +137,15 @@ class ColumnMap:
         if not isinstance(meta, Mapping):
             raise RecordingError(f"{where}: 'meta' is a {type(meta).__name__}; expected an object")
         fields = {str(name): _field_source(name, spec, where) for name, spec in raw_fields.items()}
+        by_column: dict[str, list[str]] = {}
+        for name, spec in fields.items():
+            by_column.setdefault(spec.column, []).append(name)
+        shared = {c: names for c, names in by_column.items() if len(names) > 1}
+        if shared:
+            c, names = next(iter(shared.items()))
+            raise RecordingError(
+                f"{where}: fields {', '.join(names)} all map to column {c}; each field needs its own column"
+            )
         return cls(fields, meta, source, sha256)
 
     def column(self, field: str) -> str:
@@ -149,8 +159,16 @@ class ColumnMap:
         return f"column {col}" if col == field else f"column {col} (field {field})"
 
     def resolve(self, file_columns: list[str]) -> list[str]:
-        """The fields this map and the file's columns provide (mapped fields first, in map order)."""
+        """The fields this map and the file's columns provide (mapped fields first, in map order); raises when a
+        mapped column is also read under its own name (two fields from one column)."""
         out = list(self.fields)
+        for name, spec in self.fields.items():
+            native = spec.column in file_columns and is_field(spec.column) and spec.column not in self.fields
+            if spec.column != name and native:
+                raise RecordingError(
+                    f"{self.source}: columns map: field {name} maps to column {spec.column}, which is also read as "
+                    f"field {spec.column}; each field needs its own column (map {spec.column} elsewhere too)"
+                )
         out += [c for c in file_columns if is_field(c) and c not in self.fields]
         return out
 
@@ -189,6 +207,12 @@ def _field_source(name: Any, spec: Any, where: str) -> FieldSource:
         raise RecordingError(f"{where}: field {name}: scale is {scale!r}; expected a finite number")
     if scale == 0:
         raise RecordingError(f"{where}: field {name}: scale is 0; that erases the signal")
+    lo, hi = SCALE_RANGE
+    if not lo <= abs(scale) <= hi:
+        raise RecordingError(
+            f"{where}: field {name}: scale is {scale:g}, outside the plausible {lo:g}..{hi:g} (in size) for a unit "
+            "change; a typo? (use sign -1 to flip a signal)"
+        )
     sign = spec.get("sign", 1)
     if isinstance(sign, bool) or sign not in (1, -1):
         raise RecordingError(f"{where}: field {name}: sign is {sign!r}; expected +1 or -1")
