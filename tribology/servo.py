@@ -22,6 +22,7 @@ Every function takes a backend ``xp`` (numpy, scalar math or CasADi), like the e
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -30,6 +31,9 @@ from tribology._backend import MATH
 from tribology.dc_motor import DCMotor
 
 TORQUE_OFF = ("coast", "brake")
+XL330_COUNTS_PER_REV = 4096  # BAM bam/dynamixel/actuator.py l.80
+XL330_KP_DIVISOR = 256.0  # BAM l.81: PWM counts = kp * error counts / 256 ("manual mentions 128")
+XL330_PWM_LIMIT = 885.0  # BAM l.82: Present PWM limit [counts] for duty 1
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,11 @@ class ServoFamily:
 #   xm430: XM430_BAM_Guide.md, error_gain 1/128 derived from the control table (Kp = KPP/128), marked there as an
 #     initial approximation not yet measured with an oscilloscope; max duty 1.0, vin 12 V, kp 800 (factory default).
 #   xc330m288t: bam/actuator.py (older layout) XC330M288T, error_gain 0.00575504, max_pwm 1.0, vin 5.1 V, kp 1100.
+#   xl330: bam/dynamixel/actuator.py XL330Actuator at BAM HEAD 1b5a1ce (l.80-82: 4096 counts/rev, kp divisor 256
+#     "Empirically observed for XL330 (manual mentions 128)", PWM limit 885; l.85-97: error_gain
+#     = (4096/(2 pi))/(256*885), max_pwm 1.0); supply 7.4 V as the 16 pendulum logs record it (bam/xl330/record.py
+#     --vin default at af22604, l.26; the actuator's own default is 7.5 V); kp 400 (XL330Actuator's default);
+#     nominal kt, R, armature are BAM's fitted m1 values (bam/params/xl330/m1.json at 1b5a1ce), not its start values.
 #   nominal: BAM's initial parameter values for its optimiser (kt, R, armature), not datasheet values.
 SERVO_FAMILIES: dict[str, ServoFamily] = {
     "mx64": ServoFamily(
@@ -81,6 +90,11 @@ SERVO_FAMILIES: dict[str, ServoFamily] = {
     "xc330m288t": ServoFamily(
         "xc330m288t", 0.00575504, 1.0, 5.1, 1100.0, 4096, "BAM bam/actuator.py XC330M288T",
     ),
+    "xl330": ServoFamily(
+        "xl330", XL330_COUNTS_PER_REV / (2.0 * math.pi) / (XL330_KP_DIVISOR * XL330_PWM_LIMIT), 1.0, 7.4, 400.0,
+        XL330_COUNTS_PER_REV, "BAM bam/dynamixel/actuator.py XL330Actuator (kp divisor 256 observed by BAM)",
+        nominal=(("kt", 0.3866957639281311), ("R", 4.017129222290597), ("J", 0.0018141672784458866)),
+    ),
 }  # fmt: skip
 
 
@@ -88,7 +102,11 @@ def servo_family(name: str) -> ServoFamily:
     """The family ``name`` (case and ``-``/``_`` ignored: ``MX-64`` is ``mx64``); ValueError listing the known ones."""
     key = str(name).strip().lower().replace("-", "").replace("_", "")
     if key not in SERVO_FAMILIES:
-        raise ValueError(f"unknown servo family {name!r}; known: {', '.join(SERVO_FAMILIES)}")
+        raise ValueError(
+            f"unknown servo family {name!r}; known: {', '.join(SERVO_FAMILIES)} (a new family is an entry of "
+            "tribology.servo.SERVO_FAMILIES: error_gain [duty/rad per kp unit], max_duty, supply [V], default kp, "
+            "encoder counts/rev, optionally nominal kt, R, J; document where each was read in docs/servo-gains.md)"
+        )
     return SERVO_FAMILIES[key]
 
 

@@ -3,7 +3,8 @@
 One JSON object per run: metadata ``mass`` [kg], ``length`` [m] (the pendulum: a point mass at
 that length; ``arm_mass`` [kg] optional, a uniform rod; this project adds ``arm_inertia`` and
 ``added_inertia`` [kg m^2] when the rig has them, :class:`tribology.rig.BenchRig`), ``kp``
-(firmware P gain), ``vin`` [V] (supply), ``motor`` (servo family: mx64, mx106, xl320, sts3215, xm430, xc330m288t),
+(firmware P gain), ``vin`` [V] (supply), ``motor`` (servo family: mx64, mx106, xl320, sts3215, xm430, xc330m288t,
+xl330: :data:`tribology.servo.SERVO_FAMILIES`),
 ``trajectory`` (name), any other keys (``id``, ``baudrate``, ``dt``, ...) kept in
 ``meta["bam"]``; and ``entries``, one per host loop iteration: ``timestamp`` [s], ``position``
 [rad] (wrapped to one turn, 0 = arm hanging down), ``goal_position`` [rad], ``torque_enable``
@@ -17,8 +18,10 @@ The reader gives one :class:`~sysid.recording.Recording` with ``input: servo`` (
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -60,13 +63,51 @@ def _column(entries: list, key: str, where: str, flag: bool = False) -> np.ndarr
     return out
 
 
+def _log_data(path: Path) -> Any:
+    """The parsed JSON of a ``.json`` or gzip-compressed ``.json.gz`` servo log; one-line RecordingError."""
+    not_json = "not valid JSON ({msg} at line {lineno} column {colno})"
+    if not path.name.lower().endswith(".gz"):
+        return read_json(path, "not a UTF-8 JSON file", not_json)
+    try:
+        raw = gzip.decompress(path.read_bytes())
+    except (OSError, EOFError, zlib.error) as exc:
+        raise RecordingError(f"{path}: not a readable gzip file ({exc})") from None
+    try:
+        return json.loads(raw.decode("utf-8-sig"))
+    except UnicodeDecodeError:
+        raise RecordingError(f"{path}: not a UTF-8 JSON file once decompressed") from None
+    except json.JSONDecodeError as exc:
+        raise RecordingError(f"{path}: " + not_json.format(msg=exc.msg, lineno=exc.lineno, colno=exc.colno)) from None
+
+
+MOVING_SPAN = 0.05  # rad: an angle span under torque beyond which the servo is driven (29 counts of 4096)
+
+
+def _check_metadata_against_samples(meta: dict[str, Any], q: np.ndarray, enable: np.ndarray, where: str) -> None:
+    """One-line RecordingError where ``kp`` or ``vin`` contradicts the samples (no drive, yet the servo moves)."""
+    driven = enable > 0.5
+    span = float(np.ptp(q[driven])) if driven.any() else 0.0
+    vin = float(meta["supply_voltage"])
+    if not vin > 0.0:
+        raise RecordingError(
+            f"{where}: vin is {vin:g} V, but a servo needs its supply voltage (the arm spans {span:.3g} rad under "
+            "torque); give the supply in V"
+        )
+    kp = float(meta["servo"]["kp"])
+    if kp == 0.0 and span > MOVING_SPAN:
+        raise RecordingError(
+            f"{where}: kp is 0, but the arm spans {span:.3g} rad with torque enabled: a zero P gain applies no "
+            "duty; give the firmware P gain the log was recorded with (the register value)"
+        )
+
+
 def read_bam_json(path: str | Path) -> list[Recording]:
-    """The servo recording of one BAM JSON log; one-line RecordingError for anything malformed."""
+    """The servo recording of one BAM JSON log (``.json`` or ``.json.gz``); one-line RecordingError if malformed."""
     path = Path(path)
     where = str(path)
     if path.is_dir():
         raise RecordingError(f"{where}: is a directory, expected a JSON servo log")
-    data = read_json(path, "not a UTF-8 JSON file", "not valid JSON ({msg} at line {lineno} column {colno})")
+    data = _log_data(path)
     if not isinstance(data, dict):
         raise RecordingError(f"{where}: expected a JSON object with the servo log's metadata and entries")
     missing = [k for k in REQUIRED_META if k not in data]
@@ -113,6 +154,7 @@ def read_bam_json(path: str | Path) -> list[Recording]:
     if np.any(q != position):
         meta["unwrapped"] = True  # positions crossed +-pi: unwrapped to a continuous angle
     cols = {"goal": _column(entries, "goal_position", where), "enable": _column(entries, "torque_enable", where, True)}
+    _check_metadata_against_samples(meta, q, cols["enable"], where)
     opt = {}
     for key, name in OPTIONAL_ENTRY.items():
         present = [key in e for e in entries]

@@ -65,7 +65,7 @@ def _read_one(path: Path) -> list[Recording]:
         from sysid.recording.mcap_file import read_mcap
 
         return [r.prefer_device_time() for r in read_mcap(path)]
-    if suffix == ".json":
+    if suffix == ".json" or path.name.lower().endswith(".json.gz"):  # a servo log, plain or gzip-compressed
         from sysid.recording.bam_json import read_bam_json
 
         return read_bam_json(path)
@@ -74,6 +74,6 @@ def _read_one(path: Path) -> list[Recording]:
 
         return [r.prefer_device_time() for r in import_can_log(path)]
     raise RecordingError(
-        f"{path}: unknown recording type {suffix or '(no suffix)'}; expected .csv, .mcap, .json (servo log) or "
+        f"{path}: unknown recording type {suffix or '(no suffix)'}; expected .csv, .mcap, .json(.gz) (servo log) or "
         + ", ".join(CAN_LOG_SUFFIXES)
     )

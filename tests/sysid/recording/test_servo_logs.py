@@ -151,6 +151,12 @@ BAD = {
     "supply in 0.1 V": (_entry(11, "input_volts", 0.0), ["supply_v is 0 at entry 11", "in V"]),
     "speed on some entries": (_drop_entry_key(4, "speed"), ["entry 4 lacks speed"]),
     "not an object": (lambda d: (d.clear(), d.update({"x": []})), ["lacks key(s) mass, length, kp, motor, entries"]),
+    "unknown family says how to add one": (
+        _set("motor", "xl430"),
+        ["unknown servo family 'xl430'", "xl330", "SERVO_FAMILIES", "error_gain", "docs/servo-gains.md"],
+    ),
+    "kp 0 with motion": (_set("kp", 0), ["kp is 0, but the arm spans", "torque enabled"]),
+    "vin 0": (_set("vin", 0.0), ["vin is 0 V", "supply voltage"]),
 }
 
 
