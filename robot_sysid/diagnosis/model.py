@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
+import numpy as np
 
 from model_gen import names as N
 from model_gen.identified import generate
@@ -24,6 +25,7 @@ from robot_sysid.diagnosis.effects import EFFECT_BY_NAME, RobotDiagnosisError, w
 from robot_sysid.diagnosis.fit import cost, signal_errors
 from robot_sysid.diagnosis.predict import CommandSensorPath, RestModel, predict
 from robot_sysid.diagnosis.report import RobotDiagnosis
+from robot_sysid.recording import RobotRecording
 from sysid.output import write_atomic
 from sysid.provenance import sha256_file
 
@@ -87,6 +89,63 @@ def split_delays(spec: mujoco.MjSpec) -> tuple[mujoco.MjModel, CommandSensorPath
             "the diagnosis takes one wheel latency"
         )
     return m, CommandSensorPath(latency=delays[0] if delays else 0.0)
+
+
+TORQUE_REFUSE = 20.0  # 99th percentile |torque| / the model's wheel torque limit above this: a unit mix-up
+
+
+def check_recording_model(rec: RobotRecording, m: mujoco.MjModel) -> list[str]:
+    """The recording fits the model: one torque per model wheel, torques within reach of the wheel actuators'
+    limits [N m] (far beyond them: a unit mix-up, refused; beyond them: a warning). Returns the warnings."""
+    wheels = [a for a in range(m.nu) if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) in N.WHEEL_ACTUATORS]
+    if rec.n_wheels != len(wheels):
+        raise RobotDiagnosisError(
+            f"{rec.source}: the recording has {rec.n_wheels} wheel(s) (tau_cmd_0..tau_cmd_{rec.n_wheels - 1}), the "
+            f"model {len(wheels)}; record every wheel of this robot, or diagnose against a model with "
+            f"{rec.n_wheels} wheels"
+        )
+    limits = [_torque_limit(m, a) for a in wheels]
+    if not limits or None in limits:
+        return []
+    limit = min(limits)
+    notes = []
+    for name in ("tau_cmd", "tau_meas"):
+        tau = getattr(rec, name)
+        if tau is None:
+            continue
+        peak = float(np.percentile(np.abs(tau), 99))
+        ratio = peak / limit
+        if ratio > TORQUE_REFUSE:
+            unit = _likely_unit(ratio)
+            raise RobotDiagnosisError(
+                f"{rec.source}: {name} reaches {peak:.4g} (99th percentile of |{name}|), {ratio:.0f}x the model's "
+                f"wheel torque limit {limit:.4g} N m: {unit} (a --columns map converts to N m)"
+            )
+        if name == "tau_cmd" and ratio > 1.0 + 1e-9:
+            notes.append(
+                f"{rec.source}: tau_cmd exceeds the model's wheel torque limit {limit:.4g} N m ({peak:.4g} at the "
+                "99th percentile); the model clips it"
+            )
+    return notes
+
+
+def _likely_unit(ratio: float) -> str:
+    """The torque unit a ratio of the recorded peak to the actuator limit suggests (N cm: 0.01 N m)."""
+    if ratio <= 100.0:
+        return "torques in N cm (scale 0.01) or mN m (scale 0.001)?"
+    if ratio <= 2000.0:
+        return "torques in mN m (scale 0.001)?"
+    return "a wrong unit or scale?"
+
+
+def _torque_limit(m: mujoco.MjModel, a: int) -> float | None:
+    """The actuator's torque bound [N m] (its control range times its gear, or its force range), None if unlimited."""
+    bounds = []
+    if m.actuator_ctrllimited[a]:
+        bounds.append(float(np.max(np.abs(m.actuator_ctrlrange[a]))) * abs(float(m.actuator_gear[a, 0])))
+    if m.actuator_forcelimited[a]:
+        bounds.append(float(np.max(np.abs(m.actuator_forcerange[a]))))
+    return min(bounds) if bounds and min(bounds) > 0 else None
 
 
 def write_improved(spec: mujoco.MjSpec, report: dict, out: str | Path, provenance: dict) -> tuple[Path, list[str]]:

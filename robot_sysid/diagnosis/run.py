@@ -13,7 +13,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from robot_sysid.diagnosis.diagnose import RobotDiagnosisOptions, diagnose_robot
-from robot_sysid.diagnosis.model import confirm_written, diagnosis_model, split_delays, write_improved
+from robot_sysid.diagnosis.model import (
+    check_recording_model,
+    confirm_written,
+    diagnosis_model,
+    split_delays,
+    write_improved,
+)
 from robot_sysid.diagnosis.plots import robot_diagnosis_plots
 from robot_sysid.diagnosis.report import RobotDiagnosis, format_report
 from robot_sysid.recording import load_robot_recording
@@ -63,11 +69,18 @@ def diagnose_robot_recording(
     if model_input:
         inputs.append(model_input)
     m, base_path = split_delays(spec)
+    for message in check_recording_model(rec, m):  # before any work: the wheel count, the torque unit
+        rec.warnings.append(message)
+        if note:
+            note(message)
     kw = {"horizon_s": horizon_s} if horizon_s else {}
     options = RobotDiagnosisOptions(base_path=base_path, stride_s=stride_s, **kw)
     report, result = diagnose_robot(rec, m, options)
     report["model"] = src
     report["warnings"] = list(rec.warnings)
+    report["recording"]["partial"] = bool(rec.meta.get("truncated"))  # a cut-off MCAP, read up to its last chunk
+    if report["recording"]["partial"]:
+        report["recording"]["partial_reason"] = str(rec.meta.get("truncated_reason", ""))
     params = {"horizon_s": options.horizon_s, "stride_s": report["prediction"]["stride_s"], "columns": columns}
     report["provenance"] = provenance(inputs, params)
     if write_model:
