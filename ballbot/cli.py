@@ -4,15 +4,22 @@ Each subcommand module provides ``add_arguments(parser)`` and ``run(args) -> int
 and is imported only when used, so ``ballbot fit`` does not load torch.
 Errors derived from :class:`tribology.errors.BallbotError` (and bad options) end in
 one line on stderr and a non-zero exit; set ``BALLBOT_DEBUG=1`` for tracebacks.
+SIGTERM ends a command like SIGINT (one line, exit 143), unless the command handles it itself
+(:class:`sysid.signals.StopSignals`: a motor experiment, a training).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import os
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from typing import Any
 
 from tribology.errors import BallbotError
 
@@ -57,6 +64,29 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: raised where the command runs, handled like the KeyboardInterrupt of SIGINT."""
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block SIGTERM raises :class:`Terminated` (once; a repeated SIGTERM is ignored while the
+    command unwinds). Main thread only; the previous handler is restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Terminated()
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def warn(prog: str, message: str) -> None:
     sys.stderr.write(f"{prog}: warning: {message}\n")
 
@@ -76,13 +106,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     prog = f"ballbot {args.command}"
     try:
-        module = importlib.import_module(COMMANDS[args.command][0])
-        return int(module.run(args) or 0)
+        with _sigterm_as_interrupt():
+            module = importlib.import_module(COMMANDS[args.command][0])
+            return int(module.run(args) or 0)
     except BallbotError as exc:
         if os.environ.get("BALLBOT_DEBUG"):
             raise
         sys.stderr.write(f"{prog}: error: {exc}\n")
         return exc.exit_code
+    except Terminated:
+        sys.stderr.write(f"{prog}: interrupted by SIGTERM\n")
+        return 143
     except KeyboardInterrupt:
         sys.stderr.write(f"{prog}: interrupted\n")
         return 130

@@ -130,10 +130,16 @@ def _params(args: argparse.Namespace):
         if "]]>" in config.contents:  # the provenance is an XML CDATA section, which this would end
             raise ModelGenError(f"robot config {args.robot_config}: contains ']]>', which the model cannot store")
     base = config.params if config else RobotParams()
+    if not args.set:
+        return base, config
+    from model_gen.robot_config import check_physics
+
     try:
-        return (with_overrides(base, _overrides(args.set)) if args.set else base), config
+        params = with_overrides(base, _overrides(args.set))
     except (TypeError, ValueError) as exc:
         raise ModelGenError(f"--set: {exc}") from None
+    check_physics(params, "--set")  # the robot as a whole, as for a description file
+    return params, config
 
 
 def _write_twin(args: argparse.Namespace) -> int:

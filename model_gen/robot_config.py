@@ -35,9 +35,17 @@ Motors: ``type = "rs05"`` or ``"rs01"`` starts from :func:`model_gen.params.robs
 velocity_limit, damping, frictionloss, armature), so no friction value is silently zero.
 Without the group the wheel motor is a RobStride 05 and the servo motor a RobStride 01.
 
+A UTF-8 byte-order mark at the start of the file is skipped (as for CSV recordings). After the
+ranges of params.py, :func:`check_physics` checks the robot as a whole: the wheel smaller than the
+ball and the three wheels clear of each other on it, the heights and positions within 30 ball radii
+(a value 1000x too large is named as millimetres), the neck above the shoulders and both above the
+ball, the hub no wider than the wheel, unique link names, positive solver iterations and frame skip,
+non-negative floor friction.
+
 Every problem (missing file, TOML/JSON syntax, unknown group or key, wrong type, a value outside
-the physical ranges of params.py) raises :class:`ModelGenError` with one line that starts with
-``robot config FILE:`` and names the key, which the CLI prints as is (exit 2).
+the physical ranges of params.py or the checks of :func:`check_physics`) raises
+:class:`ModelGenError` with one line that starts with ``robot config FILE:`` and names the key,
+which the CLI prints as is (exit 2).
 
 TOML needs :mod:`tomllib` (Python 3.11+) or the ``tomli`` backport; without either a TOML file
 is refused in one line (the JSON form needs nothing).
@@ -142,6 +150,7 @@ def read_robot_config(path: str | Path) -> RobotConfig:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ModelGenError(f"{source}: not UTF-8 text (byte {exc.start})") from None
+    text = text.removeprefix("\ufeff")  # a byte-order mark (Windows editors), skipped as for CSV recordings
     data = _parse_toml(text, source) if fmt == "TOML" else _parse_json(text, source)
     params = robot_params_from_dict(data, source=source)
     name, notes = data.get("name"), data.get("notes")
@@ -214,9 +223,89 @@ def robot_params_from_dict(d: Mapping[str, Any], source: str = "robot config") -
     if "virtual_joint_damping" in d:
         kw["virtual_joint_damping"] = _number(d["virtual_joint_damping"], "virtual_joint_damping", source)
     try:
-        return replace(base, **kw)
+        params = replace(base, **kw)
     except ModelGenError as exc:
         raise _in_file(exc, "", source) from None
+    check_physics(params, source)
+    return params
+
+
+# --- the robot as a whole -------------------------------------------------------------------------------------------
+HEIGHT_RADII = 30.0
+"""Heights and positions above the ball centre are at most this many ball radii (asRoBallet: 8.3, the neck)."""
+
+POSITIONS = ("torso_com_height", "shoulder_height", "shoulder_offset", "neck_height", "imu_pos", "iphone_pos")
+"""The ``body`` lengths [m] measured from the ball centre (or the torso axis) that :func:`check_physics` bounds."""
+
+
+def check_physics(p: RobotParams, source: str = "robot config") -> None:
+    """Refuse a robot the field ranges of params.py let through but physics does not (one line naming the key).
+
+    The wheel must be smaller than the ball, the three wheels clear of each other where they touch it, the
+    body lengths within :data:`HEIGHT_RADII` ball radii (1000x too large: "in mm?"), the neck above the
+    shoulders and both above the ball, the hub no wider than the wheel, link names unique, solver iterations
+    and the frame skip positive, the floor's torsional and rolling friction non-negative.
+    """
+    R, r = p.ball.radius, p.wheel.radius
+
+    def fail(msg: str) -> ModelGenError:
+        return ModelGenError(f"{source}: {msg}")
+
+    if r >= R:
+        raise fail(f"wheel.radius = {r:g} m is not smaller than ball.radius = {R:g} m; the wheels stand on the ball")
+    spacing = math.sqrt(3.0) * (R + r) * math.sin(p.wheel.zenith)  # between two wheel centres, 120 deg apart
+    if spacing <= 2.0 * r:
+        raise fail(
+            f"wheel.radius = {r:g} m: at wheel.zenith {math.degrees(p.wheel.zenith):g} deg on a {R:g} m ball the "
+            f"three wheels overlap ({spacing:.3g} m between centres, at least {2 * r:.3g} m needed)"
+        )
+    if p.wheel.hub_halfwidth > r:
+        raise fail(
+            f"wheel.hub_halfwidth = {p.wheel.hub_halfwidth:g} m: the hub ({2 * p.wheel.hub_halfwidth:g} m wide) is "
+            f"wider than the wheel ({2 * r:g} m across)"
+        )
+    _check_body(p, fail)
+    _check_solver(p, fail)
+
+
+def _check_body(p: RobotParams, fail: Any) -> None:
+    """Body lengths against the ball's size, the neck above the shoulders, unique link names."""
+    R, b = p.ball.radius, p.body
+    most = HEIGHT_RADII * R
+    for key in POSITIONS:
+        value = getattr(b, key)
+        for i, v in enumerate(value if isinstance(value, tuple) else (value,)):
+            name = f"body.{key}" + (f"[{i}]" if isinstance(value, tuple) else "")
+            if abs(v) > most:
+                mm = f"; in mm? {v / 1000:g} m" if abs(v) / 1000 <= most else ""
+                raise fail(
+                    f"{name} = {v:g} m is implausible for a {R:g} m ball (at most {HEIGHT_RADII:g} x ball.radius "
+                    f"= {most:g} m){mm}"
+                )
+    for key in ("shoulder_height", "neck_height"):
+        if getattr(b, key) <= R:
+            raise fail(f"body.{key} = {getattr(b, key):g} m is not above the ball (ball.radius = {R:g} m)")
+    if b.neck_height <= b.shoulder_height:
+        raise fail(
+            f"body.neck_height = {b.neck_height:g} m is not above body.shoulder_height = {b.shoulder_height:g} m; "
+            "the head sits on the shoulders"
+        )
+    names = [link.name for link in (*b.head, *b.arm)]
+    dup = next((n for i, n in enumerate(names) if n in names[:i]), None)
+    if dup is not None:
+        raise fail(f"body link name {dup!r} is used twice (body.head, body.arm); give each link its own name")
+
+
+def _check_solver(p: RobotParams, fail: Any) -> None:
+    """Solver iterations and the frame skip positive, the floor friction's torsion and rolling not negative."""
+    s = p.solver
+    for key, least in (("frame_skip", 1), ("iterations", 1), ("ls_iterations", 1), ("noslip_iterations", 0)):
+        if getattr(s, key) < least:
+            raise fail(f"solver.{key} = {getattr(s, key)} must be at least {least}")
+    for i, what in ((1, "torsional"), (2, "rolling")):
+        v = s.floor_friction[i]
+        if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+            raise fail(f"solver.floor_friction[{i}] = {v:g} m ({what} friction) must be within [0, 1] m")
 
 
 # --- one group ------------------------------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ WARM_START_LOG_STD = -2.3  # initial log std after a warm start unless --log-std
 FRICTION_RANGE_FIELDS = ("floor_slide", "wheel_coulomb", "torsion")  # DomainRandomization ranges a run may replace
 
 # option -> (kind, bound): "least" integers at least the bound, "positive" finite > 0, "off_or_positive" >= 0
+SEED_MAX = 2**32 - 1  # stable-baselines3 seeds numpy's legacy generator, whose seeds are 0 .. 2**32 - 1
 OPTION_RANGES: dict[str, tuple[str, float]] = {
     "steps": ("least", 1),
     "envs": ("least", 1),
@@ -73,6 +74,8 @@ def check_ranges(**values: float | None) -> None:
         option = "--" + name.replace("_", "-")
         if kind == "least" and value < bound:
             raise TrainError(f"{option} must be at least {bound:g} (got {value})")
+        if name == "seed" and value > SEED_MAX:
+            raise TrainError(f"{option} must be at most 2**32 - 1 = {SEED_MAX} (got {value})")
         if kind == "positive" and not (value > 0 and math.isfinite(value)):
             raise TrainError(f"{option} must be positive (got {value})")
         if kind == "off_or_positive" and not (value >= 0 and math.isfinite(value)):

@@ -31,7 +31,7 @@ from typing import Any
 
 from rl.benchmark.evaluate import format_cell
 from rl.tasks import HORIZON, LEVEL_NAMES, LEVELS, VELOCITY_RESETS
-from rl.training.config import PAPER_N_ENVS, PPOSettings, TrainConfig, WarmStartConfig
+from rl.training.config import PAPER_N_ENVS, SEED_MAX, PPOSettings, TrainConfig, WarmStartConfig
 from sysid.provenance import now_utc
 from tribology.errors import BallbotError
 
@@ -245,6 +245,8 @@ def _parse_axes(
         dup = next((json.dumps(v) for i, v in enumerate(out) if v in out[:i]), None)
         if dup is not None:
             raise fail(f"sweep.{k} lists {dup} twice")
+        if k == "ablation":
+            _same_ablations(out, fail)
         axes[k] = out
     if "seed" in axes and "seed" in train:
         raise fail("seed is given in [train] and as the sweep axis sweep.seed; give one of them")
@@ -257,11 +259,26 @@ def _parse_axes(
     return axes
 
 
+def _same_ablations(values: Sequence[str | list[str]], fail: Fail) -> None:
+    """Refuse two sweep.ablation values that switch on the same set of ablations (one training twice)."""
+    seen: dict[frozenset[str], str | list[str]] = {}
+    for v in values:
+        key = frozenset(_ablations(v))
+        if key in seen:
+            raise fail(
+                f"sweep.ablation lists {json.dumps(seen[key])} and {json.dumps(v)}: the same ablations "
+                "(their order does not matter), so one training twice; give them once"
+            )
+        seen[key] = v
+
+
 def _axis_value(axis: str, v: Any, ablation_names: Sequence[str], fail: Fail) -> Any:
     """One value of a sweep axis, checked: a seed, an ablation name (or list of names), a [low, high] range."""
     if axis == "seed":
         if not _type_ok(v, "int") or v < 0:
             raise fail(f"sweep.seed values must be integers of 0 or more (got {v!r})")
+        if v > SEED_MAX:
+            raise fail(f"sweep.seed values must be at most 2**32 - 1 = {SEED_MAX}, the trainer's range (got {v})")
         return v
     if axis == "ablation":
         names = [v] if isinstance(v, str) else v
@@ -272,6 +289,8 @@ def _axis_value(axis: str, v: Any, ablation_names: Sequence[str], fail: Fail) ->
                 raise fail(f"unknown ablation {n!r} in sweep.ablation (none, {', '.join(ablation_names)})")
         if "none" in names and len(names) > 1:
             raise fail(f"sweep.ablation: 'none' cannot be combined with other names (got {v!r})")
+        if len(set(names)) != len(names):
+            raise fail(f"sweep.ablation: {v!r} names an ablation twice")
         return v if isinstance(v, str) else list(v)
     if not (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)):
         raise fail(f"sweep.{axis} values are [low, high] ranges (got {v!r})")
@@ -343,7 +362,22 @@ def plan(spec: Spec) -> list[Run]:
         options["ablation"] = _ablations(values.get("ablation", "none"))
         friction = {k: list(values[k]) for k in FRICTION_AXES if k in values}
         runs.append(Run(run_name(values), values, options, friction))
+    _unique_names(runs, Path(spec.source).name)
     return runs
+
+
+def _unique_names(runs: Sequence[Run], src: str) -> None:
+    """Refuse a plan in which two runs would share a name, so one folder (e.g. ranges equal to 6 digits)."""
+    seen: dict[str, Run] = {}
+    for r in runs:
+        if r.name in seen:
+            a, b = seen[r.name].values, r.values
+            diff = ", ".join(f"{k} {json.dumps(a[k])} and {json.dumps(b[k])}" for k in a if a[k] != b[k])
+            raise SweepError(
+                f"{src}: two runs would both be named {r.name} ({diff}); make the values differ in their first 6 "
+                "significant digits"
+            )
+        seen[r.name] = r
 
 
 # --------------------------------------------------------------------------- budget

@@ -24,12 +24,12 @@ ROBOT_TOML = ROOT / "data" / "robots" / "small_ballbot.toml"
 
 @pytest.fixture(scope="module")
 def robot_mcap(tmp_path_factory) -> Path:
-    """A 1 s robot recording of the emulated twin (MCAP)."""
+    """A 3 s robot recording of the emulated twin (MCAP)."""
     from rl.twin import BalanceScript, TwinRunOptions, nominal_setup, parse_effects, run_twin
     from robot_sysid.recording import write_robot_mcap
 
     rec = run_twin(
-        None, parse_effects([]), BalanceScript(seed=1, duration=1.0), TwinRunOptions(seed=1), setup=nominal_setup(None)
+        None, parse_effects([]), BalanceScript(seed=1, duration=3.0), TwinRunOptions(seed=1), setup=nominal_setup(None)
     )
     path = tmp_path_factory.mktemp("robot") / "rec.mcap"
     write_robot_mcap(rec, path)

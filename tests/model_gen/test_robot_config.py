@@ -142,6 +142,71 @@ def test_bad_description_is_one_line_naming_the_key(tmp_path, monkeypatch, label
     assert key in msg, msg
 
 
+PHYSICS = [  # (id, TOML text, what the one-line error must say): the robot as a whole, after the field ranges
+    ("wheel larger than the ball", "[ball]\nradius = 0.04\n[wheel]\nradius = 0.05\n", "wheel.radius = 0.05 m is not"),
+    (
+        "wheels overlap on a small ball",
+        "[ball]\nradius = 0.05\n[wheel]\nradius = 0.045\nzenith_deg = 10\n",
+        "the three wheels overlap",
+    ),
+    ("shoulder height in mm", "[body]\nshoulder_height = 300\n", "body.shoulder_height = 300 m is implausible"),
+    ("imu position in mm", "[body]\nimu_pos = [0, 0, 150]\n", "body.imu_pos[2] = 150 m"),
+    ("neck below the shoulders", "[body]\nneck_height = 0.5\n", "body.neck_height = 0.5 m is not above"),
+    ("shoulders inside the ball", "[body]\nshoulder_height = 0.05\nneck_height = 0.9\n", "body.shoulder_height"),
+    ("hub wider than the wheel", "[wheel]\nhub_halfwidth = 0.08\n", "wheel.hub_halfwidth = 0.08 m"),
+    (
+        "duplicate link names",
+        '[[body.arm]]\nname = "a"\n[[body.arm]]\nname = "a"\n[[body.arm]]\n[[body.arm]]\n',
+        "body link name 'a' is used twice",
+    ),
+    ("solver iterations 0", "[solver]\niterations = 0\n", "solver.iterations = 0 must be at least 1"),
+    ("frame_skip 0", "[solver]\nframe_skip = 0\n", "solver.frame_skip = 0 must be at least 1"),
+    ("frame_skip negative", "[solver]\nframe_skip = -5\n", "solver.frame_skip = -5"),
+    ("negative torsional friction", "[solver]\nfloor_friction = [1.0, -0.01, 1e-4]\n", "floor_friction[1] = -0.01"),
+]
+
+
+@pytest.mark.parametrize("label,text,words", PHYSICS, ids=[c[0] for c in PHYSICS])
+def test_implausible_robot_is_one_line_naming_the_key(tmp_path, monkeypatch, label, text, words):
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path, "r.toml", text)
+    with pytest.raises(ModelGenError) as exc:
+        load_robot_config("r.toml")
+    msg = str(exc.value)
+    assert len(msg.splitlines()) == 1 and msg.startswith("robot config r.toml: ") and words in msg, msg
+
+
+def test_mm_heights_are_named_as_mm(tmp_path):
+    path = _write(tmp_path, "r.toml", "[body]\nshoulder_height = 300\n")
+    with pytest.raises(ModelGenError, match=r"shoulder_height = 300 m .*; in mm\? 0\.3 m"):
+        load_robot_config(path)
+
+
+def test_cli_frame_skip_zero_and_set_are_one_line(tmp_path, capsys):
+    path = _write(tmp_path, "r.toml", "[solver]\nframe_skip = 0\n")
+    out = tmp_path / "m.xml"
+    for argv in (
+        ["gen", "--robot-config", str(path), "--out", str(out), "--speed-seconds", "0"],
+        ["gen", "--set", "solver.frame_skip=-1", "--out", str(out), "--speed-seconds", "0"],
+        ["gen", "--set", "body.neck_height=0.5", "--out", str(out), "--speed-seconds", "0"],
+    ):
+        rc = main(argv)
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and len(err.splitlines()) == 1 and "internal error" not in err, err
+        assert "solver.frame_skip" in err or "body.neck_height" in err, err
+    assert not out.exists()
+
+
+def test_byte_order_mark_is_skipped(tmp_path):
+    text = SMALL.read_text()
+    bom = tmp_path / "small.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert load_robot_config(bom) == load_robot_config(SMALL)
+    js = tmp_path / "r.json"
+    js.write_bytes(b"\xef\xbb\xbf" + b'{"ball": {"radius": 0.08}}')
+    assert load_robot_config(js).ball.radius == 0.08
+
+
 def test_toml_without_tomllib_is_one_line(tmp_path, monkeypatch):
     path = _write(tmp_path, "r.toml", "[ball]\nradius = 0.08\n")
     monkeypatch.setitem(sys.modules, "tomllib", None)  # as on Python 3.10 without the tomli backport

@@ -58,6 +58,16 @@ def base(robot_xml) -> dict:
         ({"train": {"n_steps": 0}}, "run seed0: --n-steps must be at least 1"),
         ({"sweep": {"ablation": ["none", "more-noise"]}}, "unknown ablation 'more-noise' in sweep.ablation"),
         ({"sweep": {"seed": [0, 0]}}, "sweep.seed lists 0 twice"),
+        ({"sweep": {"seed": [0, 2**32]}}, "sweep.seed values must be at most 2**32 - 1 = 4294967295"),
+        (
+            {"sweep": {"floor_slide": [[0.6, 1.2], [0.6000001, 1.2]]}},
+            "two runs would both be named seed0_floor0.6-1.2 (floor_slide [0.6, 1.2] and [0.6000001, 1.2])",
+        ),
+        (
+            {"sweep": {"ablation": [["arm-obs", "tanh-reward"], "none", ["tanh-reward", "arm-obs"]]}},
+            'sweep.ablation lists ["arm-obs", "tanh-reward"] and ["tanh-reward", "arm-obs"]: the same ablations',
+        ),
+        ({"sweep": {"ablation": [["arm-obs", "arm-obs"]]}}, "names an ablation twice"),
         ({"sweep": {"floor_slide": [[1.2, 0.6]]}}, "sweep.floor_slide range [1.2, 0.6] must have 0 <= low <= high"),
         ({"sweep": {"wheel_coulomb": [0.1]}}, "sweep.wheel_coulomb values are [low, high] ranges"),
         ({"sweep": {"speed": [1]}}, "unknown axis 'sweep.speed'"),
@@ -76,6 +86,12 @@ def test_bad_spec_is_one_line_and_exit_2(tmp_path, base, one_line_error, change,
     err = one_line_error(["sweep", str(spec), "--out", str(tmp_path / "out"), "--budget-hours", "1", "--dry-run"])
     assert expected in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_train_seed_out_of_the_trainers_range_is_refused_in_the_dry_run(tmp_path, base, one_line_error):
+    spec = write_spec(tmp_path / "s.toml", {**base, "seed": 2**32}, {"ablation": ["none"]}, {"levels": 1, "trials": 1})
+    err = one_line_error(["sweep", str(spec), "--out", str(tmp_path / "out"), "--budget-hours", "1", "--dry-run"])
+    assert "run none: --seed must be at most 2**32 - 1 = 4294967295 (got 4294967296)" in err, err
 
 
 def test_no_budget_is_refused(tmp_path, base, one_line_error):
