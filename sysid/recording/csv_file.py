@@ -70,6 +70,11 @@ def read_csv(path: str | Path) -> list[Recording]:
     if servo:
         needed.insert(2, "torque_enable")
     missing = [c for c in needed if c not in df.columns]
+    if missing and "tau_cmd_0" in df.columns:  # robot_sysid's column names: one torque per wheel
+        raise RecordingError(
+            f"{path} is a robot recording (tau_cmd_k, q_k, qd_k per wheel), not a motor recording: diagnose it alone "
+            f"with ballbot diagnose {path}"
+        )
     if missing:
         raise RecordingError(
             f"{path}: missing column(s) {', '.join(missing)}; need {', '.join(needed)} "

@@ -332,6 +332,10 @@ def read_mcap(path: str | Path, from_raw: bool = False) -> list[Recording]:
     if meta0 is None:
         if raw["truncated"] and not raw["messages"]:
             raise RecordingError(f"{path}: truncated MCAP with no complete data ({raw['truncated_reason']})")
+        if "ballbot.robot_recording" in raw["metadata"]:  # robot_sysid's robot MCAP
+            raise RecordingError(
+                f"{path} is a robot recording, not a motor recording: diagnose it alone with ballbot diagnose {path}"
+            )
         raise RecordingError(f"{path}: MCAP has no '{RECORDING_METADATA}' metadata; not a ballbot log recording")
     state_topics = sorted(t for t in raw["messages"] if t.startswith("/motor/") and t.endswith("/state"))
     if not state_topics:
