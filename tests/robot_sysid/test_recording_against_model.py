@@ -32,8 +32,8 @@ def _one_line_exit_2(capsys, argv: list[str], *needles: str) -> str:
 @pytest.mark.parametrize("wheels", [2, 4])
 @pytest.mark.parametrize("write", [write_robot_csv, write_robot_mcap], ids=["csv", "mcap"])
 def test_a_wheel_count_other_than_the_models_is_one_line(tmp_path, capsys, wheels, write):
-    path = write(make_robot(80 + wheels, n=600, wheels=wheels, optional=False), tmp_path / f"w{wheels}.rec")
-    path = path.rename(path.with_suffix(".csv" if write is write_robot_csv else ".mcap"))
+    suffix = ".csv" if write is write_robot_csv else ".mcap"
+    path = write(make_robot(80 + wheels, n=600, wheels=wheels, optional=False), tmp_path / f"w{wheels}{suffix}")
     _one_line_exit_2(capsys, ["diagnose", str(path)], f"the recording has {wheels} wheel(s)", "the model 3", "error: ")
 
 
