@@ -7,7 +7,7 @@ import importlib.util
 import time
 from pathlib import Path
 
-from ballbot.paths import output_file
+from ballbot.paths import distinct_outputs, output_file
 from rl.tasks import LEVELS, TASKS, VELOCITY_RESETS
 from tribology.errors import BallbotError
 
@@ -122,8 +122,12 @@ def run(args: argparse.Namespace) -> int:
 
     if args.trials < 1:
         raise BallbotError(f"--trials must be at least 1 (got {args.trials})")
-    for value, option in ((args.json, "--json"), (args.markdown, "--markdown"), (args.plot, "--plot")):
+    outputs = (("--json", args.json), ("--markdown", args.markdown), ("--plot", args.plot))
+    for option, value in outputs:
         output_file(value, option)
+    inputs = (("--model", args.model), ("--design-model", args.design_model), ("--known-model", args.known_model))
+    policy = args.controller if Path(args.controller).is_file() else None  # a file, not lqr/mpc/...
+    distinct_outputs(outputs, (*inputs, ("--controller policy", policy)))
     if args.controller not in MODEL_CONTROLLERS and not Path(args.controller).exists():
         raise BallbotError(
             f"--controller {args.controller}: neither {', '.join(repr(c) for c in MODEL_CONTROLLERS)} "

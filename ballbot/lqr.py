@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ballbot.paths import output_file
+from ballbot.paths import distinct_outputs, output_file
 from rl.control.linearize import REDUCED_STATE
 from tribology.errors import BallbotError
 
@@ -41,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from rl.control.lqr import design, format_design, write_json
 
     output_file(args.json, "--json")
+    distinct_outputs((("--json", args.json),), (("--model", args.model),))
     path = Path(args.model)
     if not path.exists():
         raise BallbotError(f"{path}: no such model file")

@@ -23,6 +23,7 @@ import numpy as np
 from rl.benchmark.metrics import task_metrics
 from rl.benchmark.trials import KnownCom, TrialResult, make_trials, run_trial
 from rl.tasks import LEVEL_NAMES, Controller, TrialSpec
+from sysid.output import write_atomic
 from tribology.errors import BallbotError
 
 # The paper's Table tab:Results_Benchmark (simulation, 50 trials each).
@@ -385,8 +386,7 @@ def write_outputs(
     results = table.pop("_results", {})
     md = markdown_table(table, paper_rows)
     if json_path:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps({**table, "markdown": md}, indent=2) + "\n")
+        write_atomic(json_path, json.dumps({**table, "markdown": md}, indent=2) + "\n")
     if md_path:
         Path(md_path).parent.mkdir(parents=True, exist_ok=True)
         Path(md_path).write_text(md + "\n")

@@ -50,6 +50,7 @@ from rl.control.linearize import (
     linearize,
 )
 from rl.tasks import Calibration, Observation, TrialSpec
+from sysid.output import write_atomic
 from tribology.errors import BallbotError
 
 GRAVITY = 9.81  # m/s^2
@@ -705,7 +706,4 @@ def format_delay(d: LQRDesign) -> list[str]:
 
 
 def write_json(d: LQRDesign, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(d.to_json(), indent=2) + "\n")
-    return path
+    return write_atomic(path, json.dumps(d.to_json(), indent=2) + "\n")

@@ -32,6 +32,7 @@ from typing import Any
 from rl.benchmark.evaluate import format_cell
 from rl.tasks import HORIZON, LEVEL_NAMES, LEVELS, VELOCITY_RESETS
 from rl.training.config import PAPER_N_ENVS, SEED_MAX, PPOSettings, TrainConfig, WarmStartConfig
+from sysid.output import write_atomic
 from sysid.provenance import now_utc
 from tribology.errors import BallbotError
 
@@ -535,14 +536,6 @@ def check_budget(est: Estimate, budget_hours: float, where: str) -> None:
 
 
 # --------------------------------------------------------------------------- results
-def _write_atomically(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(text)
-    with tmp.open("rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def read_results(out: Path) -> dict[str, Any] | None:
     """DIR/results.json of an earlier sweep, or None; SweepError when it is not a sweep's."""
     p = Path(out) / RESULTS_JSON
@@ -660,8 +653,8 @@ def write_results(out: Path, results: dict[str, Any]) -> None:
     """DIR/results.json and DIR/results.md, each written to a temp file and renamed."""
     out.mkdir(parents=True, exist_ok=True)
     results["updated"] = now_utc()
-    _write_atomically(out / RESULTS_JSON, json.dumps(results, indent=2) + "\n")
-    _write_atomically(out / RESULTS_MD, markdown_table(results))
+    write_atomic(out / RESULTS_JSON, json.dumps(results, indent=2) + "\n")
+    write_atomic(out / RESULTS_MD, markdown_table(results))
 
 
 # --------------------------------------------------------------------------- one run (a Ray task)

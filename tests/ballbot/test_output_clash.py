@@ -61,6 +61,17 @@ CASES = [  # argv with {name} for a file of _files, the file that must stay unto
     (["fit", "{csv}", "--json", "{link}"], "csv", "input recording"),  # a hard link to the input
     (["fit", "{csv}", "--plots", "{csv}"], "csv", "--plots"),
     (["diagnose", "{mcap}", "--robot-config", "{toml}", "--json", "{toml}"], "toml", "--robot-config"),
+    (["lqr", "--model", "{toml}", "--json", "{toml}"], "toml", "--model"),  # checked before the model is read
+    (
+        ["eval", "--controller", "lqr", "--task", "station", "--level", "1", "--model", "{toml}", "--plot", "{toml}"],
+        "toml",
+        "--model",
+    ),
+    (
+        ["eval", "--controller", "lqr", "--task", "station", "--level", "1", "--json", "{out}", "--markdown", "{out}"],
+        None,
+        "is also --json",
+    ),
 ]
 
 
