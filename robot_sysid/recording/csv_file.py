@@ -10,6 +10,7 @@ import csv
 import io
 import json
 import re
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -47,7 +48,13 @@ def read_robot_csv(path: str | Path, columns: str | Path | ColumnMap | Mapping |
         raise RecordingError(f"{path}: header only, no samples")
     body = "\n".join(lines[i - 1] for i in body_lines)
     try:
-        df = pd.read_csv(io.StringIO(body), skipinitialspace=True, index_col=False, dtype=str, keep_default_na=False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)  # pandas drops the cells past the header's
+            df = pd.read_csv(
+                io.StringIO(body), skipinitialspace=True, index_col=False, dtype=str, keep_default_na=False
+            )
+    except pd.errors.ParserWarning:
+        raise RecordingError(f"{path}: {_longer_row(lines, body_lines, len(names))}") from None
     except (pd.errors.ParserError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
 
@@ -82,6 +89,18 @@ def read_robot_csv(path: str | Path, columns: str | Path | ColumnMap | Mapping |
     table = Table(str(path), [c for c in df.columns if c], len(df), get, sample)
     meta = {**header_meta, **cmap.meta}
     return build_recording(table, cmap, meta, str(path), sha256_file(path), [])
+
+
+def _longer_row(lines: list[str], body_lines: list[int], width: int) -> str:
+    """Name the first data line with more cells than the header's ``width`` (pandas would drop them)."""
+    for i in body_lines[1:]:
+        try:
+            cells = next(csv.reader([lines[i - 1]]))
+        except (csv.Error, StopIteration):
+            continue
+        if len(cells) > width:
+            return f"file line {i} has {len(cells)} cells, the header {width}; a row longer than the header"
+    return f"a row is longer than the header ({width} columns)"
 
 
 def write_robot_csv(rec: RobotRecording, path: str | Path) -> Path:
