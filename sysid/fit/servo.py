@@ -343,7 +343,8 @@ def _condition(run: ServoRun, by: str) -> str:
 def holdout_split(runs: Sequence[ServoRun], by: str, value: str | None = None) -> tuple[str, list[int], list[int]]:
     """(held-out condition, training run indices, held-out run indices); FitError for a split that cannot be made.
 
-    Without ``value`` the last condition in sorted order is held out (the highest kp).
+    Without ``value`` the last condition in sorted order is held out (the highest kp); ``value`` may join
+    several conditions with ``,`` (``"400,800"``: fit on the other gains, predict those two).
     """
     if by not in HOLDOUT_BY:
         raise FitError(f"--holdout-by is {by!r}; choose from {', '.join(HOLDOUT_BY)}")
@@ -353,18 +354,20 @@ def holdout_split(runs: Sequence[ServoRun], by: str, value: str | None = None) -
         raise FitError(
             f"--holdout-by {by} needs recordings at two or more {by} values; all {len(runs)} share {by} {distinct[0]}"
         )
-    if value is None:
-        value = distinct[-1]
-    elif by == "kp":
+    values = [distinct[-1]] if value is None else [v.strip() for v in str(value).split(",")]
+    if by == "kp":
         try:
-            value = f"{float(value):g}"
+            values = [f"{float(v):g}" for v in values]
         except ValueError:
-            raise FitError(f"--holdout-value {value!r} is not a kp value (number)") from None
-    if value not in distinct:
-        raise FitError(f"--holdout-value {value} is not among the recordings' {by} values ({', '.join(distinct)})")
-    test = [i for i, c in enumerate(conds) if c == value]
-    train = [i for i, c in enumerate(conds) if c != value]
-    return value, train, test
+            raise FitError(f"--holdout-value {value!r} is not a kp value (number, or several joined by ',')") from None
+    for v in values:
+        if v not in distinct:
+            raise FitError(f"--holdout-value {v} is not among the recordings' {by} values ({', '.join(distinct)})")
+    if set(values) >= set(distinct):
+        raise FitError(f"--holdout-value {value} holds out every {by} value; nothing is left to train on")
+    test = [i for i, c in enumerate(conds) if c in values]
+    train = [i for i, c in enumerate(conds) if c not in values]
+    return ",".join(values), train, test
 
 
 def _score(sims: Sequence[np.ndarray], runs: Sequence[ServoRun], masks: Sequence[np.ndarray]) -> dict:
