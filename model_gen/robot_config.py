@@ -276,6 +276,8 @@ def _check_body(p: RobotParams, fail: Any) -> None:
         value = getattr(b, key)
         for i, v in enumerate(value if isinstance(value, tuple) else (value,)):
             name = f"body.{key}" + (f"[{i}]" if isinstance(value, tuple) else "")
+            if not math.isfinite(v):
+                raise fail(f"{name} = {v} must be a finite length [m]")
             if abs(v) > most:
                 mm = f"; in mm? {v / 1000:g} m" if abs(v) / 1000 <= most else ""
                 raise fail(

@@ -162,6 +162,7 @@ PHYSICS = [  # (id, TOML text, what the one-line error must say): the robot as a
     ("solver iterations 0", "[solver]\niterations = 0\n", "solver.iterations = 0 must be at least 1"),
     ("frame_skip 0", "[solver]\nframe_skip = 0\n", "solver.frame_skip = 0 must be at least 1"),
     ("frame_skip negative", "[solver]\nframe_skip = -5\n", "solver.frame_skip = -5"),
+    ("shoulder height not a number", "[body]\nshoulder_height = nan\n", "shoulder_height = nan must be a finite"),
     ("negative torsional friction", "[solver]\nfloor_friction = [1.0, -0.01, 1e-4]\n", "floor_friction[1] = -0.01"),
 ]
 
@@ -334,3 +335,50 @@ def test_docs_table_names_every_key():
     for group, cls in GROUPS.items():
         for f in fields(cls):
             assert re.search(rf"\b{group}\b.*`{f.name}(_deg)?`", section), f"{group}.{f.name} not in the docs table"
+
+
+# --- any description ends in parameters or one ModelGenError ---------------------------------------------------------
+def _description_strategy():
+    from hypothesis import strategies as st
+
+    value = st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True, width=64),
+        st.integers(min_value=-(10**20), max_value=10**20),
+        st.booleans(),
+        st.text(max_size=5),
+        st.lists(st.floats(-1e6, 1e6), max_size=4),
+    )
+    base = tomllib.loads(SMALL.read_text())
+    keys = [(g, k) for g, table in base.items() if isinstance(table, dict) for k in table if k not in ("head", "arm")]
+    return st.dictionaries(st.sampled_from(keys), value, max_size=4).map(
+        lambda changes: {
+            **base,
+            **{g: {**base[g], **{k: v for (gg, k), v in changes.items() if gg == g}} for g in {g for g, _ in changes}},
+        }
+    )
+
+
+def test_any_changed_description_is_params_or_one_line_error():
+    from hypothesis import given, settings
+
+    @settings(max_examples=150, deadline=1000, derandomize=True)
+    @given(_description_strategy())
+    def check(d):
+        try:
+            p = robot_params_from_dict(d, source="robot config r.toml")
+        except ModelGenError as exc:
+            assert len(str(exc).splitlines()) == 1 and str(exc).startswith("robot config r.toml: "), str(exc)
+            return
+        assert isinstance(p, RobotParams)
+        numbers = _numbers(p.to_json())
+        assert all(math.isfinite(x) for x in numbers), numbers  # no NaN or inf accepted anywhere
+
+    check()
+
+
+def _numbers(x) -> list[float]:
+    if isinstance(x, dict):
+        return [n for v in x.values() for n in _numbers(v)]
+    if isinstance(x, list):
+        return [n for v in x for n in _numbers(v)]
+    return [float(x)] if isinstance(x, (int, float)) and not isinstance(x, bool) else []
