@@ -11,7 +11,7 @@ import io
 import json
 import re
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -48,13 +48,7 @@ def read_robot_csv(path: str | Path, columns: str | Path | ColumnMap | Mapping |
         raise RecordingError(f"{path}: header only, no samples")
     body = "\n".join(lines[i - 1] for i in body_lines)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", pd.errors.ParserWarning)  # pandas drops the cells past the header's
-            df = pd.read_csv(
-                io.StringIO(body), skipinitialspace=True, index_col=False, dtype=str, keep_default_na=False
-            )
-    except pd.errors.ParserWarning:
-        raise RecordingError(f"{path}: {_longer_row(lines, body_lines, len(names))}") from None
+        df = _parse(body, lambda: _longer_row(lines, body_lines, len(names)), path)
     except (pd.errors.ParserError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
 
@@ -91,16 +85,40 @@ def read_robot_csv(path: str | Path, columns: str | Path | ColumnMap | Mapping |
     return build_recording(table, cmap, meta, str(path), sha256_file(path), [])
 
 
-def _longer_row(lines: list[str], body_lines: list[int], width: int) -> str:
-    """Name the first data line with more cells than the header's ``width`` (pandas would drop them)."""
-    for i in body_lines[1:]:
+def _parse(body: str, longer: Callable[[], str | None], path: Path) -> pd.DataFrame:
+    """The table of ``body`` as strings; a row with non-empty cells past the header's (which pandas drops with a
+    ParserWarning when index_col=False) is refused, as ``longer()`` names it."""
+
+    def read() -> pd.DataFrame:
+        return pd.read_csv(io.StringIO(body), skipinitialspace=True, index_col=False, dtype=str, keep_default_na=False)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", pd.errors.ParserWarning)
         try:
-            cells = next(csv.reader([lines[i - 1]]))
-        except (csv.Error, StopIteration):
+            return read()
+        except pd.errors.ParserWarning:
+            message = longer()
+    if message:
+        raise RecordingError(f"{path}: {message}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pd.errors.ParserWarning)  # only empty trailing cells: no data dropped
+        return read()
+
+
+def _longer_row(lines: list[str], body_lines: list[int], width: int) -> str | None:
+    """The first data line with non-empty cells past the header's ``width``, named (pandas would drop them with
+    index_col=False, or fail naming a line it counts itself), else None (trailing empty cells are no data)."""
+    for i in body_lines[1:]:
+        line = lines[i - 1]
+        if line.count(",") < width:  # fast path: at most width cells
             continue
-        if len(cells) > width:
+        try:
+            cells = next(csv.reader([line]))
+        except csv.Error:
+            continue  # pandas names the line
+        if len(cells) > width and any(c.strip() for c in cells[width:]):
             return f"file line {i} has {len(cells)} cells, the header {width}; a row longer than the header"
-    return f"a row is longer than the header ({width} columns)"
+    return None
 
 
 def write_robot_csv(rec: RobotRecording, path: str | Path) -> Path:

@@ -162,3 +162,18 @@ def test_a_cut_off_mcap_is_read_up_to_its_last_chunk_with_a_warning(tmp_path):
     assert 200 <= back.n < rec.n and back.meta["truncated"]
     np.testing.assert_array_equal(back.q, rec.q[: back.n])
     assert any("truncated recording" in w for w in back.warnings)
+
+
+def test_a_row_longer_than_the_header_is_refused_naming_its_line(tmp_path):
+    """pandas would drop the cells past the header's (index_col=False) with only a warning."""
+    cols = _cols(make_robot(72, n=300, optional=False))
+    path = _write_columns(tmp_path / "long.csv", cols)
+    lines = path.read_text().splitlines()
+    lines[1] += ",0.5"  # the first data row, file line 2
+    path.write_text("\n".join(lines) + "\n")
+    _refused(path, f"file line 2 has {len(cols) + 1} cells, the header {len(cols)}; a row longer than the header")
+    lines[1] = lines[1][: -len("0.5")]  # an empty trailing cell is no data: read as before
+    path.write_text("\n".join(lines) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_robot_csv(path).n == 300
