@@ -123,7 +123,13 @@ def test_mutated_csv_values(sources, cells, group):
 
 
 JSON = st.recursive(
-    st.one_of(st.none(), st.booleans(), st.floats(), st.integers(-(2**70), 2**70), st.text(max_size=6)),
+    st.one_of(  # JSON has no NaN/inf (the MCAP writer refuses them; a null is the recorder's non-finite value)
+        st.none(),
+        st.booleans(),
+        st.floats(allow_nan=False, allow_infinity=False),
+        st.integers(-(2**70), 2**70),
+        st.text(max_size=6),
+    ),
     lambda inner: st.one_of(st.lists(inner, max_size=5), st.dictionaries(st.text(max_size=6), inner, max_size=4)),
     max_leaves=12,
 )
