@@ -97,10 +97,11 @@ TORQUE_REFUSE = 20.0  # 99th percentile |torque| / the model's wheel torque limi
 def check_recording_model(rec: RobotRecording, m: mujoco.MjModel) -> list[str]:
     """The recording fits the model: one torque per model wheel, torques within reach of the wheel actuators'
     limits [N m] (far beyond them: a unit mix-up, refused; beyond them: a warning). Returns the warnings."""
+    where = rec.source or "the recording"
     wheels = [a for a in range(m.nu) if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) in N.WHEEL_ACTUATORS]
     if rec.n_wheels != len(wheels):
         raise RobotDiagnosisError(
-            f"{rec.source}: the recording has {rec.n_wheels} wheel(s) (tau_cmd_0..tau_cmd_{rec.n_wheels - 1}), the "
+            f"{where}: the recording has {rec.n_wheels} wheel(s) (tau_cmd_0..tau_cmd_{rec.n_wheels - 1}), the "
             f"model {len(wheels)}; record every wheel of this robot, or diagnose against a model with "
             f"{rec.n_wheels} wheels"
         )
@@ -118,12 +119,12 @@ def check_recording_model(rec: RobotRecording, m: mujoco.MjModel) -> list[str]:
         if ratio > TORQUE_REFUSE:
             unit = _likely_unit(ratio)
             raise RobotDiagnosisError(
-                f"{rec.source}: {name} reaches {peak:.4g} (99th percentile of |{name}|), {ratio:.0f}x the model's "
+                f"{where}: {name} reaches {peak:.4g} (99th percentile of |{name}|), {ratio:.0f}x the model's "
                 f"wheel torque limit {limit:.4g} N m: {unit} (a --columns map converts to N m)"
             )
         if name == "tau_cmd" and ratio > 1.0 + 1e-9:
             notes.append(
-                f"{rec.source}: tau_cmd exceeds the model's wheel torque limit {limit:.4g} N m ({peak:.4g} at the "
+                f"{where}: tau_cmd exceeds the model's wheel torque limit {limit:.4g} N m ({peak:.4g} at the "
                 "99th percentile); the model clips it"
             )
     return notes
