@@ -44,8 +44,8 @@ TRAJECTORIES = ("lift_and_drop", "sin_sin", "sin_time_square", "up_and_down")
 
 def splits(only: Sequence[str] = ()) -> list[tuple[str, str, str]]:
     """(name, holdout_by, holdout_value) of every split, or of those named in ``only``."""
-    out = [(f"kp {k} out", "kp", k) for k in KPS]
-    out.append(("kp 100/200 -> 400/800", "kp", "400,800"))
+    out = [("kp 100/200 -> 400/800", "kp", "400,800")]
+    out += [(f"kp {k} out", "kp", k) for k in KPS]
     out += [(f"{t} out", "trajectory", t) for t in TRAJECTORIES]
     return [s for s in out if not only or s[0] in only or s[2] in only]
 
@@ -106,33 +106,41 @@ def _bam(bam_src: Path, args: list[str]) -> None:
         sys.exit(f"bam_xl330_benchmark: python -m {args[0]} failed: {done.stderr.strip().splitlines()[-1:]}")
 
 
-def bam_mae(bam_src: Path, processed: Path, test: Sequence[str], out: Path) -> dict[str, float]:
-    """BAM's ``bam.mae`` of its six XL330 models on the held-out logs alone: mean MAE [mrad] per model."""
-    logdir = out / f"test_{abs(hash(tuple(test)))}"
+def bam_mae(
+    bam_src: Path, processed: Path, test: Sequence[str], out: Path, params: Path | None = None, prefix: str = "bam_"
+) -> dict[str, float]:
+    """BAM's ``bam.mae`` of the models in ``params`` (default BAM's shipped ``bam/params/xl330``) on the held-out
+    logs alone: mean over the logs of each log's MAE [mrad], keyed ``prefix`` + model name."""
+    logdir = out / f"test_{len(list(out.glob('test_*')))}"
     logdir.mkdir()
     for name in test:
         (logdir / name.removesuffix(".gz")).symlink_to(processed / name.removesuffix(".gz"))
-    params = [str(bam_src / "bam" / "params" / "xl330" / f"{m}.json") for m in BAM_MODELS]
+    files = sorted((params or bam_src / "bam" / "params" / "xl330").glob("*.json"))
     result = out / f"{logdir.name}.json"
-    _bam(bam_src, ["bam.mae", "--params", *params, "--logdir", str(logdir), "--json", str(result)])
+    _bam(bam_src, ["bam.mae", "--params", *map(str, files), "--logdir", str(logdir), "--json", str(result)])
     scores = json.loads(result.read_text())
-    return {f"bam_{m}": 1000.0 * float(scores[m]["mean"]) for m in BAM_MODELS}
+    return {f"{prefix}{m}": 1000.0 * float(v["mean"]) for m, v in scores.items()}
 
 
 def markdown(results: list[dict], effects: Sequence[str], with_bam: bool) -> str:
     """The table: one row per split, held-out MAE [mrad] per model; the diagnosis's final model against BAM's best."""
-    cols = ["baseline", *effects, "final"] + ([f"bam_{m}" for m in BAM_MODELS] if with_bam else [])
-    head = "| split | " + " | ".join(cols) + " | final model | final vs BAM's best |"
-    lines = [head, "|---" * (len(cols) + 3) + "|"]
+    ours_cols = ["baseline", *effects, "final"] if "final" in results[0]["mae_mrad"] else []
+    bam_cols = [k for k in results[0]["mae_mrad"] if k.startswith("bam_")]
+    cols = ours_cols + bam_cols
+    head = "| split | " + " | ".join(cols) + (" | final model | final vs BAM's best |" if ours_cols else " |")
+    lines = [head, "|---" * (len(cols) + (3 if ours_cols else 1)) + "|"]
     for r in results:
         m = r["mae_mrad"]
         cells = [f"{m[c]:.1f}" if c in m else "-" for c in cols]
-        verdict = ""
-        if with_bam:
-            best = min(BAM_MODELS, key=lambda x: m[f"bam_{x}"])
-            lower = "ours" if m["final"] < m[f"bam_{best}"] else "BAM"
-            verdict = f"{m['final']:.1f} vs {m[f'bam_{best}']:.1f} ({best}): {lower} lower"
-        lines.append(f"| {r['split']} | " + " | ".join(cells) + f" | {r['final_model']} | {verdict} |")
+        tail = ""
+        if ours_cols:
+            tail = f" | {r['final_model']} |"
+            shipped = [k for k in bam_cols if k in {f"bam_{x}" for x in BAM_MODELS}]
+            if with_bam and shipped:
+                best = min(shipped, key=lambda k: m[k])
+                lower = "ours" if m["final"] < m[best] else "BAM"
+                tail += f" {m['final']:.1f} vs {m[best]:.1f} ({best[4:]}): {lower} lower |"
+        lines.append(f"| {r['split']} | " + " | ".join(cells) + (tail or " |"))
     return "\n".join(lines)
 
 
@@ -143,6 +151,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--splits", default="", help="only these splits (names or held-out values, ';' between: 'kp 100 out;400,800')"
     )
+    ap.add_argument("--bam-params", type=Path, help="also score this BAM parameter directory (*.json), as bam_alt_*")
+    ap.add_argument("--bam-only", action="store_true", help="score only BAM's models (no fit of ours)")
     ap.add_argument("--effects", default=",".join(SERVO_EFFECTS), help="the single effects tried")
     ap.add_argument("--json", type=Path, help="write the results here")
     ap.add_argument("--markdown", type=Path, help="write the table here")
@@ -150,6 +160,8 @@ def main(argv: list[str] | None = None) -> None:
     logs = sorted(args.data.glob("*.json.gz"))
     if not logs:
         sys.exit(f"bam_xl330_benchmark: no *.json.gz logs in {args.data}")
+    if args.bam_only and not args.bam_src:
+        sys.exit("bam_xl330_benchmark: --bam-only needs --bam-src")
     recs = [r for p in logs for r in load_recordings(p)]
     effects = [e for e in args.effects.split(",") if e]
     chosen = splits([s for s in args.splits.split(";") if s])
@@ -157,17 +169,21 @@ def main(argv: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         processed = bam_processed(args.bam_src, logs, Path(tmp)) if args.bam_src else None
         for name, by, value in chosen:
-            r = {"split": name, "by": by, "value": value, **ours(recs, by, value, effects)}
+            test = [Path(x.source).name for x in held_out(recs, by, value)]
+            mine = {"mae_mrad": {}, "test": test} if args.bam_only else ours(recs, by, value, effects)
+            r = {"split": name, "by": by, "value": value, **mine}
             if processed is not None:
-                r["mae_mrad"].update(bam_mae(args.bam_src, processed, r["test"], Path(tmp)))
+                r["mae_mrad"].update(bam_mae(args.bam_src, processed, test, Path(tmp)))
+                if args.bam_params:
+                    r["mae_mrad"].update(bam_mae(args.bam_src, processed, test, Path(tmp), args.bam_params, "bam_alt_"))
             results.append(r)
             print(f"{name}: " + ", ".join(f"{k} {v:.1f}" for k, v in r["mae_mrad"].items()), flush=True)
-    table = markdown(results, effects, processed is not None)
+            table = markdown(results, effects, processed is not None)  # written after every split
+            if args.json:
+                args.json.write_text(json.dumps(results, indent=1) + "\n")
+            if args.markdown:
+                args.markdown.write_text(table + "\n")
     print(table)
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=1) + "\n")
-    if args.markdown:
-        args.markdown.write_text(table + "\n")
 
 
 if __name__ == "__main__":
