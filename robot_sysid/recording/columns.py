@@ -211,7 +211,7 @@ def _field_source(name: Any, spec: Any, where: str) -> FieldSource:
     if not lo <= abs(scale) <= hi:
         raise RecordingError(
             f"{where}: field {name}: scale is {scale:g}, outside the plausible {lo:g}..{hi:g} (in size) for a unit "
-            "change; a typo? (use sign -1 to flip a signal)"
+            "change (ns -> s is 1e-9); a typo in the map?"
         )
     sign = spec.get("sign", 1)
     if isinstance(sign, bool) or sign not in (1, -1):
