@@ -26,4 +26,5 @@ def test_the_diagnosis_on_a_real_split_names_only_effects_that_pass_held_out():
     for row in report["candidates"]:
         if row["accepted"]:
             assert row["heldout_mae_mrad"] <= (1.0 - MIN_HELDOUT_GAIN) * row["baseline_heldout_mae_mrad"], row
-    assert report["baseline"]["heldout_mae_mrad"] < 150.0  # measured in the benchmark's splits: 30-110 mrad
+    # the baseline is tests/sysid/fit/test_servo_real_logs.py's fit: 36.3 mrad measured; the bound about 4x that
+    assert report["baseline"]["heldout_mae_mrad"] < 150.0
