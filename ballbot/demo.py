@@ -1,19 +1,6 @@
-"""``ballbot demo``: the whole pipeline on bundled and emulated data, start to finish.
-
-1. fit the bundled synthetic example recordings (CSV);
-2. run the paper's ramp experiment on an emulated RobStride 05 over python-can's
-   virtual bus, record it to MCAP and fit it;
-3. regenerate the roller-level robot MJCF from that fit (size and speed);
-4. diagnose an emulated motor with a concealed effect (held-out fit before/after,
-   MuJoCo confirmation, plots);
-5. the emulated robot balancing with a concealed effect (a weak wheel motor), logged to MCAP by
-   ``ballbot log --experiment balance``, diagnosed by ``ballbot diagnose`` against the nominal robot,
-   and the improved model shown to predict the held-out restarts better;
-6. a short LQR station-keeping run on the regenerated model;
-7. the LQR designed on the nominal vs the diagnosed model, on the twin of stage 5;
-8. a policy trained on the nominal model vs one trained on the model diagnosed from a twin with 25 ms
-   actuation latency, both on that twin.
-"""
+"""``ballbot demo``: the whole pipeline on bundled and emulated data, start to finish, as eight stages
+(fit, CAN log and fit, model generation, motor diagnosis, robot log and diagnosis, LQR, LQR on the twin,
+policies on a latency twin; README.md "What ``ballbot demo`` does" describes each)."""
 
 from __future__ import annotations
 
