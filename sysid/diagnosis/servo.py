@@ -64,6 +64,7 @@ from sysid.fit.servo import (
 )
 from sysid.fit.servo_sim import ServoRun, servo_run
 from sysid.recording.base import Recording
+from sysid.recording.sanity import validate_all
 from tribology import PositionDependentFriction, effect_by_name
 from tribology.errors import FitError
 from tribology.servo import servo_family
@@ -369,7 +370,7 @@ def diagnose_servo(
 ) -> dict:
     """Diagnose one servo's recordings; the report (module docstring). FitError (one line) for bad input."""
     t0 = time.perf_counter()
-    recordings = _checked(recordings, effects)
+    recordings = _checked(recordings, effects, note)
     runs = [servo_run(r) for r in recordings]
     by, value = holdout_choice(runs, holdout_by, holdout_value)
     kw = {"holdout_fraction": holdout_fraction, "holdout_by": by, "holdout_value": value}
@@ -406,9 +407,12 @@ def diagnose_servo(
     return report
 
 
-def _checked(recordings: Sequence[Recording], effects: Sequence[str]) -> list[Recording]:
-    """The recordings as a list; FitError when there are none, they are not servo logs or an effect is not a
-    servo candidate."""
+def _checked(
+    recordings: Sequence[Recording], effects: Sequence[str], note: Callable[[str], None] | None = None
+) -> list[Recording]:
+    """The recordings as a list, through the units sanity layer ``ballbot fit`` applies
+    (:func:`sysid.recording.sanity.validate_all`, warnings to ``note``); FitError when there are none, they are
+    not servo logs or an effect is not a servo candidate, RecordingError for data in the wrong units."""
     recordings = list(recordings)
     if not recordings:
         raise FitError("no servo recordings to diagnose")
@@ -417,6 +421,7 @@ def _checked(recordings: Sequence[Recording], effects: Sequence[str]) -> list[Re
     for name in effects:
         if name not in SERVO_EFFECTS:
             raise FitError(f"effect {name!r} is not a servo candidate; choose from {', '.join(SERVO_EFFECTS)}")
+    validate_all(recordings, note)
     return recordings
 
 

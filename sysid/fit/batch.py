@@ -12,7 +12,7 @@ from sysid.fit.report import build_report, format_table
 from sysid.fit.servo import fit_servo_recordings, is_servo, servo_breakaway, servo_summary, servo_table
 from sysid.recording.base import Recording
 from sysid.recording.load import load_recordings
-from sysid.recording.sanity import fit_warnings
+from sysid.recording.sanity import fit_warnings, validate_all
 from tribology import CoulombViscous
 from tribology.errors import FitError
 
@@ -56,9 +56,7 @@ def fit_motor_recordings(
             raise FitError(f"no recording of motor {motor!r} (found {', '.join(groups)})")
         groups = {motor: groups[motor]}
     for recs in groups.values():  # only the motors fitted: another motor's short log is no reason to refuse
-        for rec in recs:
-            for message in rec.validate(min_samples=MIN_FIT_SAMPLES):
-                note(message)
+        validate_all(recs, note, MIN_FIT_SAMPLES)
     servo_groups = {m: is_servo(recs) for m, recs in groups.items()}
     if not all(servo_groups.values()) and (holdout_by or effects):
         option = "--holdout-by" if holdout_by else "--effects"

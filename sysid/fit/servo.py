@@ -489,6 +489,9 @@ def fit_servo_recordings(
         traces=traces,
     )
     supplies = [float(np.median(r.supply)) for r in runs]
+    for message in family_warnings(result.values(), recordings[0].meta["servo"]["family"], max(supplies)):
+        if note:
+            note(message)
     setup = ElectricalSetup(
         model=reported,
         free=free,
@@ -684,6 +687,34 @@ def servo_breakaway(result: FitResult, effects: Sequence[str] = ()) -> dict:
         d: {"tau": tau, "tau_spread": None, "n_events": 0, "events": [], "source": "fitted model (servo closed loop)"}
         for d, tau in (("pos", pos), ("neg", neg))
     }
+
+
+FAMILY_FACTOR = 3.0  # a fitted stall torque or R beyond this factor of the family's nominal (either way) is warned
+
+
+def family_warnings(values: Mapping[str, float], family: str, supply: float) -> list[str]:
+    """Warnings where the fitted motor is implausible for its servo family: stall torque kt*supply/R [N m] or
+    R [ohm] more than :data:`FAMILY_FACTOR` times (or under 1/FAMILY_FACTOR of) the family's nominal
+    (:data:`tribology.servo.SERVO_FAMILIES`); none for a family without nominal values. ``supply`` [V]."""
+    spec = servo_family(family)
+    nominal = dict(spec.nominal)
+    kt, R = values.get("kt"), values.get("R")
+    if "kt" not in nominal or "R" not in nominal or kt is None or R is None or not R > 0:
+        return []
+    checks = (
+        ("stall torque kt*vin/R", kt * supply / R, nominal["kt"] * supply / nominal["R"], "N m"),
+        ("R", R, nominal["R"], "ohm"),
+    )
+    out = []
+    for what, v, ref, unit in checks:
+        ratio = v / ref
+        if not 1.0 / FAMILY_FACTOR <= ratio <= FAMILY_FACTOR:
+            out.append(
+                f"servo fit: fitted {what} = {v:.4g} {unit} (at {supply:g} V) is {ratio:.3g}x the {spec.name}'s "
+                f"nominal {ref:.4g} {unit} (kt {nominal['kt']:.4g} N m/A, R {nominal['R']:.4g} ohm): check the log's "
+                "units (speed in rad/s, positions and goals in rad) and the servo family"
+            )
+    return out
 
 
 def servo_summary(result: FitResult, setup: ElectricalSetup, recordings: Sequence[Recording]) -> dict:

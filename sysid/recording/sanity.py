@@ -12,7 +12,7 @@ All quantities SI: s, rad, rad/s, N m, degC.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -114,6 +114,8 @@ def check_samples(
         k = int(big[0])
         raise RecordingError(f"{where}: |q| is {abs(q[k]):g} rad at {sample(k)}: a corrupt reading")
     _check_radians(t, q, qd, where)  # degrees first: they also make q "jump"
+    if input_kind(meta, where) == "servo":
+        check_servo_units(t, q, qd, optional.get("goal_position"), optional.get("torque_enable"), meta, where)
     _check_angle(t, q, qd, limits, where, sample)
     temp = columns.get("temp_c")
     if temp is not None:
@@ -239,24 +241,32 @@ def _check_angle(t: np.ndarray, q: np.ndarray, qd: np.ndarray, limits: Mapping[s
         )
 
 
+def travel_ratio(t: np.ndarray, q: np.ndarray, qd: np.ndarray, block: int = 50) -> float | None:
+    """Median over blocks of ``block`` samples of the angle travelled by ``q`` over ``qd``'s integral (1 when
+    both are in the same unit); None with under three blocks of clear motion (0.05 in either unit)."""
+    dt = np.diff(t)
+    travelled = np.abs(np.diff(q))
+    expected = 0.5 * np.abs(qd[1:] + qd[:-1]) * dt
+    n = travelled.size // block
+    if n == 0:
+        return None
+    trav = travelled[: n * block].reshape(n, block).sum(axis=1)
+    expc = expected[: n * block].reshape(n, block).sum(axis=1)
+    moving = (expc > 0.05) & (trav > 0.05)  # blocks where both show a clear motion (0.05 rad or deg)
+    if np.count_nonzero(moving) < 3:
+        return None
+    return float(np.median(trav[moving] / np.maximum(expc[moving], 1e-12)))
+
+
 def _check_radians(t: np.ndarray, q: np.ndarray, qd: np.ndarray, where: str, block: int = 50) -> None:
     """Compare the angle travelled with qd's integral, block by block: a median ratio of 57.3 means degrees.
 
     The median over blocks of ``block`` samples with motion is not moved by a few corrupt samples
     (the jump check names those).
     """
-    dt = np.diff(t)
-    travelled = np.abs(np.diff(q))
-    expected = 0.5 * np.abs(qd[1:] + qd[:-1]) * dt
-    n = travelled.size // block
-    if n == 0:
-        return
-    trav = travelled[: n * block].reshape(n, block).sum(axis=1)
-    expc = expected[: n * block].reshape(n, block).sum(axis=1)
-    moving = (expc > 0.05) & (trav > 0.05)  # blocks where both show a clear motion (0.05 rad or deg)
-    if np.count_nonzero(moving) < 3:
+    ratio = travel_ratio(t, q, qd, block)
+    if ratio is None:
         return  # too little motion to tell
-    ratio = float(np.median(trav[moving] / np.maximum(expc[moving], 1e-12)))
     if 40.0 < ratio < 80.0:
         raise RecordingError(
             f"{where}: q changes {ratio:.0f}x faster than the integral of qd; q looks like degrees, convert to rad"
@@ -265,6 +275,68 @@ def _check_radians(t: np.ndarray, q: np.ndarray, qd: np.ndarray, where: str, blo
         raise RecordingError(
             f"{where}: q changes {1 / ratio:.0f}x slower than the integral of qd; qd looks like deg/s, convert to rad/s"
         )
+
+
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)  # 9.55: a speed in rpm is this many times its value in rad/s
+DEG_PER_RPM_S = 6.0  # an angle in deg travels 6x the integral of its speed in rpm (360 deg/rev / 60 s/min)
+GOAL_OVER_POSITIONS = 20.0  # goal span / position span beyond which (and beyond a turn) the goals are not rad
+TURN = 2.0 * math.pi
+
+
+def _near(ratio: float, value: float, tol: float = 0.25) -> bool:
+    """True when ``ratio`` is within ``tol`` (relative, in log terms) of ``value``."""
+    return abs(math.log(ratio / value)) < math.log1p(tol)
+
+
+def check_servo_units(
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    goal: np.ndarray | None,
+    enable: np.ndarray | None,
+    meta: Mapping[str, Any],
+    where: str,
+) -> None:
+    """Servo logs: the speed against the positions' derivative (rpm), the goals' span against the positions'
+    (goals in degrees) and a pendulum's swing (positions in degrees); one-line RecordingError naming the column
+    and the likely unit. Angles [rad], speeds [rad/s]."""
+    from sysid.recording.servo import rig_from_meta
+
+    ratio = travel_ratio(t, q, qd)  # q's travel over qd's integral: 1 in rad and rad/s
+    if ratio is not None and _near(ratio, 1.0 / RPM_PER_RAD_S):
+        raise RecordingError(
+            f"{where}: speed (qd) is {1 / ratio:.3g}x the derivative of the positions: speed looks like rpm, "
+            "convert to rad/s (x 2 pi / 60)"
+        )
+    if ratio is not None and _near(ratio, DEG_PER_RPM_S):
+        raise RecordingError(
+            f"{where}: the positions change {ratio:.3g}x faster than the integral of the speed: positions in "
+            "degrees with speed in rpm? convert to rad and rad/s"
+        )
+    on = enable > 0.5 if enable is not None else np.ones(q.size, bool)
+    q_span = float(np.ptp(q[on])) if on.any() else 0.0
+    if goal is not None and on.any():
+        goal_span = float(np.ptp(goal[on]))
+        if goal_span > TURN and goal_span > GOAL_OVER_POSITIONS * max(q_span, 1e-3):
+            raise RecordingError(
+                f"{where}: goal_position spans {goal_span:.4g} while the positions span {q_span:.3g} rad "
+                f"({goal_span / max(q_span, 1e-3):.0f}x): goal_position looks like degrees, convert to rad"
+            )
+    swing = float(np.ptp(q))
+    if rig_from_meta(meta, where).kind == "pendulum" and swing > TURN:
+        raise RecordingError(
+            f"{where}: position (q) swings {swing:.4g} rad on a pendulum, more than a turn (2 pi): positions look "
+            "like degrees, convert to rad"
+        )
+
+
+def validate_all(recordings: Sequence[Any], note: Callable[[str], None] | None, min_samples: int = MIN_SAMPLES) -> None:
+    """Run the units sanity layer (``Recording.validate``) on every recording before any fit or diagnosis; each
+    warning goes to ``note``. RecordingError (one line) for the first recording that fails."""
+    for rec in recordings:
+        for message in rec.validate(min_samples=min_samples):
+            if note:
+                note(message)
 
 
 def _saturation(columns, limits: Mapping[str, float], where: str) -> list[str]:
