@@ -55,7 +55,8 @@ def test_the_firmware_voltage_uses_bam_s_xl330_gain():
 
 @pytest.mark.parametrize(
     "content, needle",
-    [(b"\x1f\x8b\x08\x00garbage", "not a readable gzip file"), (gzip.compress(b"{oops"), "not valid JSON")],
+    [(b"\x1f\x8b\x08\x00garbage", "not a readable gzip file"), (gzip.compress(b"{oops", mtime=0), "not valid JSON")],
+    ids=["truncated-gzip", "gzip-of-bad-json"],
 )
 def test_a_broken_gzip_log_is_one_line(capsys, tmp_path, content, needle):
     path = tmp_path / "bad.json.gz"
