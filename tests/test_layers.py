@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("tribology", "sysid", "model_gen", "robot_sysid", "rl", "ballbot")
 SUBLAYERS = {
-    "sysid": ("provenance", "output", "signals", "can", "recording", "experiment", "fit", "diagnosis"),
+    "sysid": ("provenance", "output", "report", "signals", "can", "recording", "experiment", "fit", "diagnosis"),
     "robot_sysid": ("recording", "diagnosis"),
     "rl": ("tasks", "randomization", "control", "benchmark", "envs", "policy", "training", "twin"),
 }
