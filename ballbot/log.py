@@ -146,7 +146,9 @@ def _twin_arguments(g: argparse._ArgumentGroup) -> None:
         "--twin-effect",
         "NAME=VALUE",
         "concealed physics of the twin, e.g. com_offset_x=0.02, latency=0.015, torsion_scale=5, imu_pitch_deg=1.5, "
-        "wheel_torque_scale_1=0.8 (repeatable; names: rl.twin.EFFECT_OPTIONS)",
+        "wheel_torque_scale_1=0.8, or a structural difference from the model: integrator=rk4, timestep_ms=0.5, "
+        "ball_radius_scale=1.01, wheel_zenith_offset_deg=0.5, n_rollers=8, torso_inertia_ixz=0.02, arm_offset_x=0.03 "
+        "(repeatable; names: rl.twin.EFFECT_OPTIONS)",
     )
     g.add_argument("--jitter", type=float, help="balance: std of the control period [s] (default 0)")
     g.add_argument("--seed", type=int, help="balance: seed of the command script and the sensor noise (default 0)")

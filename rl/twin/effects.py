@@ -10,7 +10,10 @@ wheel joints' Coulomb friction (``frictionloss``) and the wheel-ball contact pai
 (``solref``/``solimp``). In the loop: the IMU mounting tilt and the gyro bias (applied when the
 sensors are sampled; the model's ``imu`` site stays nominal), the actuation latency (a command
 queue at physics-step resolution, not MuJoCo's actuator ``delay``) and a periodic disturbance
-torque on the torso (``xfrc_applied``), the one effect outside the diagnosis vocabulary.
+torque on the torso (``xfrc_applied``), the one effect outside the diagnosis vocabulary besides the
+structural differences of :mod:`rl.twin.structure` (another integrator, physics step or solver setting, rollers
+of another shape or count, radii and wheel angles off, the ball-floor contact's softness, rolling friction at the
+rollers, an off-diagonal torso inertia, the arms mounted off their place).
 """
 
 from __future__ import annotations
@@ -27,6 +30,16 @@ from model_gen.mjcf_mapping import delay_nsample
 from model_gen.params import RobotParams
 from model_gen.robot import build_robot_spec
 from model_gen.rotations import rot_from_euler_zyx
+from rl.twin.structure import (
+    CHOICES,
+    INTEGER_FIELDS,
+    STRUCTURAL,
+    StructureError,
+    apply_structure,
+    check_structure,
+    structural_params,
+    structure_values,
+)
 from tribology.errors import BallbotError
 
 TWIN_TIMESTEP = 0.001  # s, physics step of the twin (the generator's default is 0.002 s)
@@ -55,6 +68,17 @@ class ConcealedEffects:
     solref / solimp (None = nominal). disturbance_amplitude [N m], disturbance_frequency [Hz],
     disturbance_axis [rad]: a torque A sin(2 pi f t) on the torso about the horizontal torso axis at
     that azimuth (0 = torso x); a sloshing payload, outside the diagnosis vocabulary.
+
+    Structural differences (outside the vocabulary; :mod:`rl.twin.structure`): integrator (euler, implicit,
+    implicitfast, rk4; None = the model's implicitfast), timestep [s] (the twin's physics step; None = the run's,
+    0.001 s), solver_iterations, solver_tolerance, noslip_iterations (None = the model's), roller_primitive
+    (ellipsoid, capsule, sphere), n_rollers per wheel (even), roller_radius_scale, wheel_radius_scale,
+    ball_radius_scale (factors on the generator's radii), wheel_zenith_offset [rad] added to every wheel's
+    zenith angle, wheel_azimuth_offset [rad] per wheel added to its azimuth (not 120 deg apart),
+    floor_contact_timeconst [s], floor_contact_dampratio, floor_contact_dmin, floor_contact_dmax,
+    floor_contact_width [m]: the ball-floor pair's solref / solimp, wheel_rolling_friction [m]: rolling friction
+    at every roller-ball contact (condim 6), torso_inertia_offdiag (ixy, ixz, iyz) [kg m^2] in the torso's
+    inertia tensor about its CoM, arm_offset [m]: both arms' shoulders moved in the torso frame.
     """
 
     com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -77,15 +101,39 @@ class ConcealedEffects:
     disturbance_amplitude: float = 0.0
     disturbance_frequency: float = 0.0
     disturbance_axis: float = 0.0
+    integrator: str | None = None
+    timestep: float | None = None
+    solver_iterations: int | None = None
+    solver_tolerance: float | None = None
+    noslip_iterations: int | None = None
+    roller_primitive: str | None = None
+    n_rollers: int | None = None
+    roller_radius_scale: float = 1.0
+    wheel_radius_scale: float = 1.0
+    ball_radius_scale: float = 1.0
+    wheel_zenith_offset: float = 0.0
+    wheel_azimuth_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    floor_contact_timeconst: float | None = None
+    floor_contact_dampratio: float | None = None
+    floor_contact_dmin: float | None = None
+    floor_contact_dmax: float | None = None
+    floor_contact_width: float | None = None
+    wheel_rolling_friction: float | None = None
+    torso_inertia_offdiag: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    arm_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if v is None:
                 continue
+            if f.name in CHOICES:
+                object.__setattr__(self, f.name, _choice(f.name, v))
+                continue
             vals = (v,) if np.isscalar(v) else tuple(v)
             want = {"com_offset": 3, "imu_tilt": 2, "gyro_bias": 3, "wheel_torque_scale": N.N_WHEELS}
-            want.update(wheel_coulomb_scale=N.N_WHEELS, wheel_coulomb=N.N_WHEELS)
+            want.update(wheel_coulomb_scale=N.N_WHEELS, wheel_coulomb=N.N_WHEELS, wheel_azimuth_offset=N.N_WHEELS)
+            want.update(torso_inertia_offdiag=3, arm_offset=3)
             if f.name in want and len(vals) != want[f.name]:
                 raise TwinEffectError(f"{f.name} needs {want[f.name]} values (got {len(vals)})")
             try:
@@ -94,6 +142,10 @@ class ConcealedEffects:
                 raise TwinEffectError(f"{f.name}={v!r} is not a number") from None
             if not all(math.isfinite(x) for x in vals):
                 raise TwinEffectError(f"{f.name}={v!r} must be finite")
+            if f.name in INTEGER_FIELDS:
+                if vals[0] != int(vals[0]):
+                    raise TwinEffectError(f"{f.name}={v!r} must be a whole number")
+                vals = (int(vals[0]),)
             object.__setattr__(self, f.name, vals if f.name in want else vals[0])
         positive = ("torso_mass_scale", "wheel_contact_timeconst", "wheel_contact_dampratio", "wheel_contact_width")
         for name in positive:
@@ -123,12 +175,20 @@ class ConcealedEffects:
             raise TwinEffectError(f"com_offset={self.com_offset} m: more than 0.3 m (is it in mm?)")
         if self.latency > 0.2:
             raise TwinEffectError(f"latency={self.latency:g} s: more than 0.2 s (is it in ms?)")
+        try:
+            check_structure(self)
+        except StructureError as exc:
+            raise TwinEffectError(str(exc)) from None
 
     # -- what is not nominal ----------------------------------------------------------------------------------
     def active(self) -> list[str]:
         """Names of the fields that are not at their nominal value."""
         nominal = ConcealedEffects()
         return [f.name for f in fields(self) if getattr(self, f.name) != getattr(nominal, f.name)]
+
+    def structural(self) -> list[str]:
+        """Names of the active structural differences (outside the diagnosis vocabulary)."""
+        return [n for n in self.active() if n in STRUCTURAL]
 
     @property
     def imu_rotation(self) -> np.ndarray:
@@ -165,7 +225,8 @@ class ConcealedEffects:
             "units": dict(UNITS),
             "imu_tilt_deg": [math.degrees(a) for a in self.imu_tilt],
             "latency_outside_model": "command queue in the twin's loop at physics-step resolution",
-            "in_vocabulary": {n: n not in OUTSIDE_VOCABULARY for n in self.active()},
+            "in_vocabulary": {n: n not in OUTSIDE_VOCABULARY and n not in STRUCTURAL for n in self.active()},
+            "structural": self.structural(),
         }
         if m is not None:
             out["model"] = model_values(m)
@@ -195,6 +256,26 @@ UNITS = {
     "disturbance_amplitude": "N m",
     "disturbance_frequency": "Hz",
     "disturbance_axis": "rad (azimuth in the torso frame)",
+    "integrator": "MuJoCo integrator name",
+    "timestep": "s",
+    "solver_iterations": "1",
+    "solver_tolerance": "1",
+    "noslip_iterations": "1",
+    "roller_primitive": "roller collision primitive name",
+    "n_rollers": "1 (per wheel)",
+    "roller_radius_scale": "1",
+    "wheel_radius_scale": "1",
+    "ball_radius_scale": "1",
+    "wheel_zenith_offset": "rad",
+    "wheel_azimuth_offset": "rad (per wheel)",
+    "floor_contact_timeconst": "s",
+    "floor_contact_dampratio": "1",
+    "floor_contact_dmin": "1",
+    "floor_contact_dmax": "1",
+    "floor_contact_width": "m",
+    "wheel_rolling_friction": "m",
+    "torso_inertia_offdiag": "kg m^2 (ixy, ixz, iyz)",
+    "arm_offset": "m (torso frame)",
 }
 OUTSIDE_VOCABULARY = ("disturbance_amplitude", "disturbance_frequency", "disturbance_axis")
 
@@ -230,14 +311,46 @@ EFFECT_OPTIONS: dict[str, tuple[str, int | None, float]] = {
     "disturbance_frequency": ("disturbance_frequency", None, 1.0),
     "disturbance_axis": ("disturbance_axis", None, 1.0),
     "disturbance_axis_deg": ("disturbance_axis", None, math.pi / 180.0),
+    "integrator": ("integrator", None, 1.0),
+    "timestep": ("timestep", None, 1.0),
+    "timestep_ms": ("timestep", None, 1e-3),
+    "solver_iterations": ("solver_iterations", None, 1.0),
+    "solver_tolerance": ("solver_tolerance", None, 1.0),
+    "noslip_iterations": ("noslip_iterations", None, 1.0),
+    "roller_primitive": ("roller_primitive", None, 1.0),
+    "n_rollers": ("n_rollers", None, 1.0),
+    "roller_radius_scale": ("roller_radius_scale", None, 1.0),
+    "wheel_radius_scale": ("wheel_radius_scale", None, 1.0),
+    "ball_radius_scale": ("ball_radius_scale", None, 1.0),
+    "wheel_zenith_offset": ("wheel_zenith_offset", None, 1.0),
+    "wheel_zenith_offset_deg": ("wheel_zenith_offset", None, math.pi / 180.0),
+    **{f"wheel_azimuth_offset_{i}": ("wheel_azimuth_offset", i, 1.0) for i in range(N.N_WHEELS)},
+    **{f"wheel_azimuth_offset_{i}_deg": ("wheel_azimuth_offset", i, math.pi / 180.0) for i in range(N.N_WHEELS)},
+    "floor_contact_timeconst": ("floor_contact_timeconst", None, 1.0),
+    "floor_contact_dampratio": ("floor_contact_dampratio", None, 1.0),
+    "floor_contact_dmin": ("floor_contact_dmin", None, 1.0),
+    "floor_contact_dmax": ("floor_contact_dmax", None, 1.0),
+    "floor_contact_width": ("floor_contact_width", None, 1.0),
+    "wheel_rolling_friction": ("wheel_rolling_friction", None, 1.0),
+    **{f"torso_inertia_{k}": ("torso_inertia_offdiag", i, 1.0) for i, k in enumerate(("ixy", "ixz", "iyz"))},
+    **{f"arm_offset_{a}": ("arm_offset", i, 1.0) for a, i in _AXES.items()},
 }
+
+
+def _choice(name: str, value: Any) -> str:
+    """A string-valued field (``CHOICES``), lower case; TwinEffectError naming the choices."""
+    text = str(value).strip().lower()
+    if text not in CHOICES[name]:
+        raise TwinEffectError(f"{name}={value!r}: choose from {', '.join(CHOICES[name])}")
+    return text
 
 
 def parse_effects(items: list[str] | tuple[str, ...], base: ConcealedEffects | None = None) -> ConcealedEffects:
     """ConcealedEffects from ``NAME=VALUE`` items (``ballbot log --twin-effect``); TwinEffectError names a bad one.
 
     A name with a suffix (``_x``, ``_1``) sets one component, without it every component (e.g.
-    ``wheel_coulomb_scale=2`` for the three wheels); ``_deg`` and ``_ms`` names take degrees and ms.
+    ``wheel_coulomb_scale=2`` for the three wheels); ``_deg`` and ``_ms`` names take degrees and ms;
+    ``integrator`` and ``roller_primitive`` take a name (``integrator=rk4``).
     """
     values: dict[str, Any] = {}
     base = base or ConcealedEffects()
@@ -247,13 +360,16 @@ def parse_effects(items: list[str] | tuple[str, ...], base: ConcealedEffects | N
             raise TwinEffectError(f"bad --twin-effect {item!r}; expected NAME=VALUE, e.g. latency=0.015")
         if name not in EFFECT_OPTIONS:
             raise TwinEffectError(f"unknown --twin-effect {name!r}; choose from {', '.join(EFFECT_OPTIONS)}")
+        field_, comp, factor = EFFECT_OPTIONS[name]
+        if field_ in CHOICES:
+            values[field_] = text
+            continue
         try:
             x = float(text)
         except ValueError:
             raise TwinEffectError(f"bad --twin-effect {item!r}: {text!r} is not a number") from None
         if not math.isfinite(x):
             raise TwinEffectError(f"bad --twin-effect {item!r}: the value must be finite")
-        field_, comp, factor = EFFECT_OPTIONS[name]
         x *= factor
         current = values.get(field_, getattr(base, field_))
         if comp is None:
@@ -288,15 +404,23 @@ def wheel_ball_pairs(spec_or_model: mujoco.MjSpec | mujoco.MjModel) -> list[str]
 def twin_spec(
     params: RobotParams | None = None, effects: ConcealedEffects | None = None, timestep: float = TWIN_TIMESTEP
 ) -> mujoco.MjSpec:
-    """The generated robot (free ball, no virtual joint) with the concealed model changes, at ``timestep`` [s]."""
+    """The generated robot (free ball, no virtual joint) with the concealed model changes, at ``timestep`` [s]
+    (the structural ``effects.timestep`` instead when set)."""
     e = effects or ConcealedEffects()
-    spec = build_robot_spec(params or RobotParams(), virtual_joint=False)
-    spec.option.timestep = float(timestep)
+    try:
+        p = structural_params(params or RobotParams(), e)
+        spec = build_robot_spec(p, virtual_joint=False, primitive=e.roller_primitive or "ellipsoid")
+        spec.option.timestep = float(timestep)
+        apply_structure(spec, e)
+    except StructureError as exc:
+        raise TwinEffectError(str(exc)) from None
     torso = spec.body(N.TORSO)
     torso.ipos = list(np.asarray(torso.ipos, float) + np.asarray(e.com_offset, float))
     if e.torso_mass_scale != 1.0:
         torso.mass = float(torso.mass) * e.torso_mass_scale
         torso.inertia = list(np.asarray(torso.inertia, float) * e.torso_mass_scale)
+        if not math.isnan(float(torso.fullinertia[0])):  # the structural off-diagonal tensor
+            torso.fullinertia = list(np.asarray(torso.fullinertia, float) * e.torso_mass_scale)
     floor = spec.pair(N.BALL_FLOOR_PAIR)
     if floor is None:
         raise TwinEffectError(f"the generated robot has no '{N.BALL_FLOOR_PAIR}' contact pair")
@@ -404,4 +528,4 @@ def model_values(m: mujoco.MjModel) -> dict[str, Any]:
         out["wheel_ball_friction"] = [float(x) for x in m.pair_friction[wb[0]]]
         out["wheel_ball_solref"] = [float(x) for x in m.pair_solref[wb[0]]]
         out["wheel_ball_solimp"] = [float(x) for x in m.pair_solimp[wb[0]]]
-    return out
+    return {**out, **structure_values(m)}

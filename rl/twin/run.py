@@ -1,7 +1,8 @@
 """The twin's closed loop: the project's LQR (designed on the nominal model) balances the concealed twin
 through a command script, its sensors sampled like the real robot's, into a ``RobotRecording``.
 
-Physics at ``timestep`` (0.001 s by default, not the generator's 0.002 s); control at ``rate_hz``,
+Physics at ``timestep`` (0.001 s by default, not the generator's 0.002 s; a concealed ``effects.timestep``
+replaces it); control at ``rate_hz``,
 each period drawn around 1 / rate_hz with standard deviation ``jitter`` [s] and realised in whole
 physics steps (a software-timed loop: the recorded ``t`` are the real sample times). At every
 control step the sensors are sampled, the controller sees observations built from them, and its
@@ -253,6 +254,11 @@ def run_twin(
         raise TwinError(f"options must be a TwinRunOptions (got {type(options).__name__})")
     params = params or RobotParams()
     effects = effects or ConcealedEffects()
+    if effects.timestep is not None:  # a structural twin integrated at its own physics step
+        try:
+            options = dataclasses.replace(options, timestep=effects.timestep)
+        except TwinError as exc:
+            raise TwinError(f"the concealed timestep: {exc}") from None
     script = script or BalanceScript(seed=options.seed)
     wall0 = time.perf_counter()
     setup = setup or nominal_setup(params, options.rate_hz)
