@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from ballbot.paths import distinct_outputs, output_file
 from model_gen.params import ModelGenError, RobotParams, with_overrides
@@ -25,7 +26,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--virtual-joint", action="store_true", help="low-damped ball joint between torso and ball (training only)"
     )
-    parser.add_argument("--out", required=True, metavar="MODEL.xml", help="MJCF file to write")
+    parser.add_argument("--out", metavar="MODEL.xml", help="MJCF file to write (required unless --check)")
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="check the robot: it settles held upright, the wheel-ball and ball-floor normal forces carry its "
+        "weight, the LQR around upright is controllable and balances it for 3 s; one line per result, exit 2 "
+        "naming what fails (without --out the model is built in a temporary folder)",
+    )
     parser.add_argument(
         "--robot-config",
         metavar="FILE",
@@ -161,6 +169,49 @@ def _write_twin(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.out is None and not args.check:
+        raise ModelGenError("--out MODEL.xml is required (or --check to check the robot without writing it)")
+    if args.check:
+        return _run_checked(args)
+    return _generate(args)
+
+
+def _run_checked(args: argparse.Namespace) -> int:
+    """``--check``: generate (into a temporary folder without --out), then check the written robot model."""
+    import tempfile
+    from pathlib import Path
+
+    import mujoco
+
+    clash = [
+        o
+        for o, on in (
+            ("--bench", args.kind == "bench"),
+            ("--virtual-joint", args.virtual_joint),
+            ("--twin-effect", args.twin_effect),
+        )
+        if on
+    ]
+    if clash:
+        raise ModelGenError(f"--check checks the free-ball robot; it does not combine with {', '.join(clash)}")
+    from rl.benchmark.robot_check import check_robot, format_check
+
+    with tempfile.TemporaryDirectory(prefix="ballbot_check_") as tmp:
+        written = args.out is not None
+        if not written:
+            args.out = str(Path(tmp) / "robot.xml")
+            args.speed_seconds = 0.0
+        _generate(args, summary=written)
+        items = check_robot(mujoco.MjModel.from_xml_path(args.out))
+    lines = format_check(items)
+    print("\n".join(lines[:-1]))
+    ok = all(it.ok for it in items)
+    print(lines[-1], file=sys.stdout if ok else sys.stderr)
+    return 0 if ok else 2
+
+
+def _generate(args: argparse.Namespace, summary: bool = True) -> int:
+    """Write the model of ``args`` to ``--out`` (and ``--json``); print its summary when ``summary``."""
     from model_gen.identified import generate, info_json
     from model_gen.summary import add_robot_config, summary_lines
 
@@ -187,7 +238,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if config:
         info = add_robot_config(path, info, config.provenance())
-    print("\n".join(summary_lines(path, info, rig, config)))
+    if summary:
+        print("\n".join(summary_lines(path, info, rig, config)))
     if args.json:
         write_atomic(args.json, info_json(info) + "\n")
     return 0

@@ -191,10 +191,11 @@ HEAD_RANGES: tuple[tuple[float, float], ...] = ((-3.14, 3.14), (-1.5, 1.5))
 
 @dataclass(frozen=True)
 class BodyParams:
-    """Torso/T-frame, 2-DoF head and two 4-DoF arms.
+    """Torso/T-frame, 2-DoF head and two 4-DoF arms (each optional: no links, no joints, no servos).
 
     The torso mass is whatever is left of ``total_mass`` after ball, wheels,
-    head and arms, so the compiled model weighs ``total_mass``.
+    head and arms, so the compiled model weighs ``total_mass``. ``head = ()`` builds no head and
+    ``arm = ()`` no arms (a robot that is torso, wheels and ball only).
     """
 
     total_mass: float = 16.4  # kg, whole robot including the ball
@@ -221,8 +222,10 @@ class BodyParams:
         _positive("body", "torso_com_height", self.torso_com_height, 0.01, 3.0, "m")
         for i, v in enumerate(self.torso_inertia):
             _positive("body", f"torso_inertia[{i}]", v, 1e-5, 100.0, "kg m^2")
-        if len(self.head) != 2 or len(self.arm) != 4:
-            raise ModelGenError("body.head needs 2 links and body.arm 4 links (2-DoF head, 4-DoF arms)")
+        if len(self.head) not in (0, 2) or len(self.arm) not in (0, 4):
+            raise ModelGenError(
+                "body.head needs 2 links and body.arm 4 links (2-DoF head, 4-DoF arms), or none (no head, no arms)"
+            )
 
 
 @dataclass(frozen=True)

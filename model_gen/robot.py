@@ -44,8 +44,12 @@ def wheel_names() -> list[str]:
     return list(N.WHEEL_JOINTS)
 
 
-def servo_joint_names() -> list[str]:
-    return list(N.ARM_JOINTS)
+def servo_joint_names(p: RobotParams | None = None) -> list[str]:
+    """The head and arm servo joints the robot ``p`` has (all of them for the default robot)."""
+    p = p or RobotParams()
+    head = list(N.HEAD_JOINTS) if p.body.head else []
+    arms = [n for n in N.ARM_JOINTS if n not in N.HEAD_JOINTS] if p.body.arm else []
+    return head + arms
 
 
 def wheel_geometry(p: RobotParams) -> list[dict[str, np.ndarray]]:
@@ -255,7 +259,9 @@ def _add_omniwheels(torso: mujoco.MjsBody, p: RobotParams, primitive: str, smoot
 
 
 def _add_head(torso: mujoco.MjsBody, p: RobotParams) -> None:
-    """The 2-DoF head on the neck: yaw (z), then pitch (y)."""
+    """The 2-DoF head on the neck: yaw (z), then pitch (y); nothing when the robot has no head."""
+    if not p.body.head:
+        return
     head_yaw, head_pitch = N.HEAD_JOINTS
     h1 = torso.add_body(name=head_yaw, pos=[0, 0, p.body.neck_height])
     _add_servo_joint(h1, head_yaw, [0, 0, 1], (-3.14, 3.14), p)
@@ -266,8 +272,11 @@ def _add_head(torso: mujoco.MjsBody, p: RobotParams) -> None:
 
 
 def _add_arms(torso: mujoco.MjsBody, p: RobotParams) -> None:
-    """The two 4-DoF arms on the T-bar: shoulder pitch (y), roll (x), yaw (z), elbow (y); the left roll mirrored."""
+    """The two 4-DoF arms on the T-bar: shoulder pitch (y), roll (x), yaw (z), elbow (y); the left roll mirrored;
+    nothing when the robot has no arms."""
     body = p.body
+    if not body.arm:
+        return
     axes = [[0, 1, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]]
     for side in N.ARM_SIDES:
         sy = 1.0 if side == "left" else -1.0
@@ -377,7 +386,7 @@ def _add_wheel_motors(spec: mujoco.MjSpec, p: RobotParams) -> None:
 def _add_servo_actuators(spec: mujoco.MjSpec, p: RobotParams) -> None:
     """One position servo per head and arm joint: its range as control range, +-torque_limit [N m] of force."""
     sm = p.servo_motor
-    for name in servo_joint_names():
+    for name in servo_joint_names(p):
         j = spec.joint(name)
         a = spec.add_actuator(name=N.servo_actuator(name), target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         a.set_to_position(kp=p.servo.kp, dampratio=p.servo.dampratio)

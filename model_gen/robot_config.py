@@ -28,6 +28,8 @@ empty file is the default robot. Units are SI; the angle fields (``wheel.zenith`
 a number is never taken for degrees because it looks large (the range check of params.py says
 "angles are in radians"). ``body.head`` (2 links) and ``body.arm`` (4 links) are lists of tables
 with ``name``, ``mass``, ``length`` and ``radius``; a key left out of a link keeps the default link's value.
+``head = []`` / ``arm = []`` is a robot without a head / without arms (no links, joints or servos), and the
+top-level ``head_and_arms = false`` one without either: torso, wheels and ball only.
 
 Motors: ``type = "rs05"`` or ``"rs01"`` starts from :func:`model_gen.params.robstride05` /
 :func:`~model_gen.params.robstride01` and the other fields override those values; without a
@@ -89,7 +91,7 @@ GROUPS: dict[str, type] = {
 }
 """Group name -> the dataclass of model_gen/params.py it fills (the RobotParams field of the same name)."""
 
-TOP_LEVEL = ("name", "notes", "virtual_joint_damping")
+TOP_LEVEL = ("name", "notes", "virtual_joint_damping", "head_and_arms")
 """Keys allowed outside the groups."""
 
 ANGLES: dict[str, tuple[str, ...]] = {"wheel": ("zenith", "azimuth0")}
@@ -198,6 +200,8 @@ def robot_params_from_dict(d: Mapping[str, Any], source: str = "robot config") -
                 )
         elif key == "name" and not isinstance(value, str):
             raise ModelGenError(f"{source}: name must be a string (got {_kind(value)} {_show(value)})")
+        elif key == "head_and_arms" and not isinstance(value, bool):
+            raise ModelGenError(f"{source}: head_and_arms must be true or false (got {_kind(value)} {_show(value)})")
         elif key == "notes" and not (
             isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str) for v in value))
         ):
@@ -222,12 +226,22 @@ def robot_params_from_dict(d: Mapping[str, Any], source: str = "robot config") -
             raise _in_file(exc, group, source) from None
     if "virtual_joint_damping" in d:
         kw["virtual_joint_damping"] = _number(d["virtual_joint_damping"], "virtual_joint_damping", source)
+    if d.get("head_and_arms") is False:
+        kw["body"] = _without_head_and_arms(kw.get("body", base.body), d.get("body", {}), source)
     try:
         params = replace(base, **kw)
     except ModelGenError as exc:
         raise _in_file(exc, "", source) from None
     check_physics(params, source)
     return params
+
+
+def _without_head_and_arms(body: BodyParams, table: Mapping[str, Any], source: str) -> BodyParams:
+    """``head_and_arms = false``: the body without head and arm links (refused with links given in the file)."""
+    given = [k for k in ("head", "arm") if table.get(k)]
+    if given:
+        raise ModelGenError(f"{source}: head_and_arms = false and body.{given[0]} lists links; leave out one of them")
+    return replace(body, head=(), arm=())
 
 
 # --- the robot as a whole -------------------------------------------------------------------------------------------
@@ -284,10 +298,11 @@ def _check_body(p: RobotParams, fail: Any) -> None:
                     f"{name} = {v:g} m is implausible for a {R:g} m ball (at most {HEIGHT_RADII:g} x ball.radius "
                     f"= {most:g} m){mm}"
                 )
-    for key in ("shoulder_height", "neck_height"):
+    present = (("shoulder_height", bool(b.arm)), ("neck_height", bool(b.head)))
+    for key in (k for k, has in present if has):
         if getattr(b, key) <= R:
             raise fail(f"body.{key} = {getattr(b, key):g} m is not above the ball (ball.radius = {R:g} m)")
-    if b.neck_height <= b.shoulder_height:
+    if b.head and b.arm and b.neck_height <= b.shoulder_height:
         raise fail(
             f"body.neck_height = {b.neck_height:g} m is not above body.shoulder_height = {b.shoulder_height:g} m; "
             "the head sits on the shoulders"
@@ -439,11 +454,12 @@ def _typed(value: Any, default: Any, key: str, source: str) -> Any:
 
 
 def _links(value: Any, default: tuple[LinkParams, ...], key: str, source: str) -> tuple[LinkParams, ...]:
-    """``body.head`` / ``body.arm``: a list of link tables, each key left out kept from the default link."""
-    if not isinstance(value, (list, tuple)) or len(value) != len(default):
+    """``body.head`` / ``body.arm``: a list of link tables, each key left out kept from the default link; an empty
+    list is a robot without that part."""
+    if not isinstance(value, (list, tuple)) or len(value) not in (0, len(default)):
         raise ModelGenError(
-            f"{source}: {key} must be a list of {len(default)} link tables ({', '.join(LINK_FIELDS)}) "
-            f"(got {_kind(value)}{f' of {len(value)}' if isinstance(value, (list, tuple)) else ''})"
+            f"{source}: {key} must be a list of {len(default)} link tables ({', '.join(LINK_FIELDS)}), or [] for "
+            f"none (got {_kind(value)}{f' of {len(value)}' if isinstance(value, (list, tuple)) else ''})"
         )
     out = []
     for i, (table, base) in enumerate(zip(value, default)):
