@@ -17,8 +17,17 @@ from typing import Any
 import numpy as np
 
 from model_gen.rotations import quats_from_euler_zyx, step_rotation_vectors
-from robot_sysid.recording.columns import ARM_PREFIX, VECTOR_GROUPS, WHEEL_GROUPS, ColumnMap, wheel_columns, wheel_field
-from robot_sysid.recording.recording import JITTER_WARN, RobotRecording, timing
+from robot_sysid.recording.columns import (
+    ARM_PREFIX,
+    ORIENTATION,
+    VECTOR_GROUPS,
+    WHEEL_GROUPS,
+    ColumnMap,
+    wheel_columns,
+    wheel_field,
+)
+from robot_sysid.recording.derive import HOW_GYRO, angle_rates, body_rates, how_rate
+from robot_sysid.recording.recording import DERIVED_KEY, JITTER_WARN, RobotRecording, timing
 from sysid.recording.sanity import check_time_order
 from tribology.errors import RecordingError
 
@@ -47,6 +56,7 @@ class Table:
     n: int
     get: Callable[[str, str], np.ndarray]
     sample: Callable[[int], str]
+    hint: str = ""  # what the reader suspects when columns are missing (a wrong separator)
 
 
 def build_recording(
@@ -59,23 +69,38 @@ def build_recording(
     val = _values(table, cmap, fields)
     t = val["t"]
     warnings = list(warnings) + _check_step_times(t, cmap.describe("t"), where, table.sample)
-    warnings += _check_signals(val, fields, cmap, where)
+    meta = dict(meta)
+    derived = _file_derived(meta.pop(DERIVED_KEY, None))
+    consts = {f: spec.constant for f, spec in cmap.fields.items() if spec.constant is not None}
+    derived.update({f: f"constant {c:g} (column map)" for f, c in consts.items()})
 
     def stack(g: str) -> np.ndarray | None:
         cols = groups[g]
         return np.stack([val[c] for c in cols], axis=1) if cols[0] in have else None
 
-    gyro = stack("gyro")
+    gyro_derived = [f for f in VECTOR_GROUPS["gyro"] if cmap.fields.get(f) and cmap.fields[f].derive]
+    gyro = None if gyro_derived else stack("gyro")
     orientation, quat_recorded, notes = _orientation(t, stack("quat"), stack("rpy"), gyro, cmap, table)
     warnings += notes
+    if gyro_derived:
+        rates = body_rates(t, orientation)
+        for f in gyro_derived:
+            val[f] = rates[:, VECTOR_GROUPS["gyro"].index(f)]
+            derived[f] = HOW_GYRO
+        gyro = stack("gyro")
+    for f, spec in cmap.fields.items():
+        if spec.derive is not None and spec.derive != ORIENTATION:
+            val[f] = angle_rates(t, val[spec.derive])
+            derived[f] = how_rate(spec.derive)
+    warnings += _check_signals(val, fields, cmap, where)
     q, qd = stack("q"), stack("qd")
     for k in range(n_wheels):
-        _check_wheel(t, q[:, k], qd[:, k], cmap.describe(f"q_{k}"), cmap.describe(f"qd_{k}"), where, table.sample)
+        if f"qd_{k}" not in derived:  # a rate derived from its angle agrees with it by construction
+            _check_wheel(t, q[:, k], qd[:, k], cmap.describe(f"q_{k}"), cmap.describe(f"qd_{k}"), where, table.sample)
     acc = stack("acc")
     if acc is not None:
         _check_acc(acc, where)
     arms = {f[len(ARM_PREFIX) :]: val[f] for f in fields if f.startswith(ARM_PREFIX)}
-    meta = dict(meta)
     meta["orientation_source"] = "quat" if quat_recorded else "rpy"
     if cmap.fields:
         meta["column_map"] = cmap.to_json()
@@ -96,7 +121,21 @@ def build_recording(
         source=source,
         sha256=sha256,
         warnings=warnings,
+        derived=derived,
     )
+
+
+def _file_derived(value: Any) -> dict[str, str]:
+    """The derived fields a file's metadata names (written from an earlier derivation), else none."""
+    if isinstance(value, dict) and all(isinstance(k, str) and isinstance(v, str) for k, v in value.items()):
+        return dict(value)
+    return {}
+
+
+def _file_has(table: Table) -> str:
+    """The file's columns for a message (the first 16), with the reader's separator hint if any."""
+    found = ", ".join(table.columns[:16]) + (", ..." if len(table.columns) > 16 else "")
+    return f"the file has {found or 'no columns'}" + (f"; {table.hint}" if table.hint else "")
 
 
 def _fields(table: Table, cmap: ColumnMap) -> tuple[list[str], int, dict[str, list[str]]]:
@@ -104,21 +143,25 @@ def _fields(table: Table, cmap: ColumnMap) -> tuple[list[str], int, dict[str, li
     mapped column the file lacks, a missing required column, a gap in the wheel numbering or a partial group."""
     where = table.where
     present = set(table.columns)
-    for f, spec in cmap.fields.items():
+    for f, spec in cmap.read_fields().items():
         if spec.column not in present:
-            raise RecordingError(f"{where}: field {f} maps to column {spec.column}, which the file does not have")
+            raise RecordingError(
+                f"{where}: field {f} maps to column {spec.column}, which the file does not have ({_file_has(table)})"
+            )
     fields = cmap.resolve(table.columns)
     have = set(fields)
+    for f, spec in cmap.fields.items():
+        if spec.derive is not None and spec.derive != ORIENTATION and spec.derive not in have:
+            raise RecordingError(f"{where}: field {f} is derived from {spec.derive}, which the file does not provide")
     n_wheels = 0
     while f"tau_cmd_{n_wheels}" in have:
         n_wheels += 1
     required = ["t", *[c for k in range(max(n_wheels, 1)) for c in (f"tau_cmd_{k}", f"q_{k}", f"qd_{k}")]]
     missing = [f for f in required if f not in have]
     if missing:
-        found = ", ".join(table.columns[:16]) + (", ..." if len(table.columns) > 16 else "")
         raise RecordingError(
             f"{where}: missing column(s) {', '.join(missing)}; a robot recording needs t and tau_cmd_k, q_k, qd_k "
-            f"per wheel k = 0, 1, ... (found {found or 'none'})"
+            f"per wheel k = 0, 1, ... ({_file_has(table)})"
             + ("; a motor recording (tau_cmd, q, qd)? use ballbot fit" if {"tau_cmd", "q", "qd"} <= present else "")
         )
     for f in fields:
@@ -131,10 +174,15 @@ def _fields(table: Table, cmap: ColumnMap) -> tuple[list[str], int, dict[str, li
     groups: dict[str, list[str]] = {g: wheel_columns(g, n_wheels) for g in WHEEL_GROUPS}
     groups.update(VECTOR_GROUPS)
     if not any(c in have for c in VECTOR_GROUPS["gyro"]):
-        raise RecordingError(f"{where}: no gyro: need columns gyro_x, gyro_y, gyro_z (IMU rates, rad/s, IMU frame)")
+        raise RecordingError(
+            f"{where}: no gyro: need columns gyro_x, gyro_y, gyro_z (IMU rates, rad/s, IMU frame), or a column map "
+            'deriving them from the orientation ("gyro_x": {"derive": "orientation"}, ...) '
+            f"({_file_has(table)})"
+        )
     if not any(c in have for c in (*VECTOR_GROUPS["quat"], *VECTOR_GROUPS["rpy"])):
         raise RecordingError(
-            f"{where}: no orientation: need columns quat_w, quat_x, quat_y, quat_z or roll, pitch, yaw (rad, ZYX)"
+            f"{where}: no orientation: need columns quat_w, quat_x, quat_y, quat_z or roll, pitch, yaw (rad, ZYX) "
+            f"({_file_has(table)})"
         )
     for g, cols in groups.items():
         got = [c for c in cols if c in have]
@@ -151,7 +199,8 @@ def _values(table: Table, cmap: ColumnMap, fields: list[str]) -> dict[str, np.nd
     """Each field's values in SI units (the map's scale, sign and offset applied); raises for a NaN, inf or empty
     cell, too few samples, or a value the scale carries beyond float range."""
     where = table.where
-    raw = {f: table.get(cmap.column(f), cmap.describe(f)) for f in fields}
+    spec = cmap.fields
+    raw = {f: table.get(cmap.column(f), cmap.describe(f)) for f in fields if f not in spec or spec[f].column}
     for f, a in raw.items():
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
@@ -162,7 +211,8 @@ def _values(table: Table, cmap: ColumnMap, fields: list[str]) -> dict[str, np.nd
             )
     if table.n < MIN_ROBOT_SAMPLES:
         raise RecordingError(f"{where}: only {table.n} samples; a robot recording needs at least {MIN_ROBOT_SAMPLES}")
-    val = {f: (cmap.fields[f].apply(a) if f in cmap.fields else a) for f, a in raw.items()}
+    val = {f: (spec[f].apply(a) if f in spec else a) for f, a in raw.items()}
+    val.update({f: np.full(table.n, s.constant) for f, s in spec.items() if s.constant is not None})
     for f, a in val.items():
         over = np.flatnonzero(~np.isfinite(a))
         if over.size:  # finite in the file, beyond float range after the map's scale
@@ -186,13 +236,14 @@ def _orientation(
     t: np.ndarray,
     quat: np.ndarray | None,
     rpy: np.ndarray | None,
-    gyro: np.ndarray,
+    gyro: np.ndarray | None,
     cmap: ColumnMap,
     table: Table,
 ) -> tuple[np.ndarray, bool, list[str]]:
     """The (n, 4) orientation (the recorded quaternions, normalised, else those of roll/pitch/yaw), whether the
     file recorded quaternions, and notes; raises for degrees, deg/s and a quaternion that disagrees with the
-    gyro or with the file's Euler angles."""
+    gyro or with the file's Euler angles. ``gyro`` None (to be derived from the orientation): the checks against
+    the gyro are skipped."""
     where, sample = table.where, table.sample
     notes: list[str] = []
     if quat is not None:
@@ -201,14 +252,14 @@ def _orientation(
             _check_quat_order(t, quat, gyro, where)
     quat_rpy = quats_from_euler_zyx(rpy) if rpy is not None else None
     orientation = quat if quat is not None else quat_rpy
-    ratio = _rate_ratio(t, orientation, gyro)
+    ratio = _rate_ratio(t, orientation, gyro) if gyro is not None else None
     if ratio is not None and 1 / RATIO_DEG[1] < ratio < 1 / RATIO_DEG[0]:
         raise RecordingError(
             f"{where}: gyro rates are {1 / ratio:.0f}x the rotation rate of the recorded orientation: the gyro "
             "looks like deg/s, convert to rad/s (scale 0.017453292519943295)"
         )
     if rpy is not None:
-        ratio_rpy = ratio if quat is None else _rate_ratio(t, quat_rpy, gyro)
+        ratio_rpy = ratio if quat is None or gyro is None else _rate_ratio(t, quat_rpy, gyro)
         _check_euler(rpy, ratio_rpy, cmap, where)
         if quat is not None:
             _check_agree(quat, quat_rpy, where, sample)
@@ -303,11 +354,11 @@ def _direction_agreement(t: np.ndarray, quat: np.ndarray, gyro: np.ndarray) -> f
     return float(np.median(np.sum(a[moving] * b[moving], axis=1) / (na[moving] * nb_[moving])))
 
 
-def _check_quat_order(t: np.ndarray, quat: np.ndarray, gyro: np.ndarray, where: str) -> None:
+def _check_quat_order(t: np.ndarray, quat: np.ndarray, gyro: np.ndarray | None, where: str) -> None:
     """Quaternion columns in x, y, z, w order: read as w, x, y, z the orientation turns about other axes than the
     gyro while the reordered one agrees; when nothing moves, read as is it is far from upright and reordered upright."""
     reordered = quat[:, [3, 0, 1, 2]]  # the columns quat_w..quat_z hold x, y, z, w
-    as_read = _direction_agreement(t, quat, gyro)
+    as_read = _direction_agreement(t, quat, gyro) if gyro is not None else None
     if as_read is not None:
         other = _direction_agreement(t, reordered, gyro)
         wrong = as_read < ORDER_AGREE[0] and other is not None and other > ORDER_AGREE[1]

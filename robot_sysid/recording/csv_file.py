@@ -1,5 +1,8 @@
 """Robot recordings as CSV: ``# key: value`` metadata lines, a header of column names, one row per control step.
 
+The same reader takes other text logs (``.txt``): the column map's ``sep`` names their separator
+(``whitespace``, ``tab``, ``semicolon``, ...; default comma).
+
 Column names: :mod:`robot_sysid.recording.columns`; a foreign log is read through a column map.
 Format: docs/recording-format.md, "Robot recordings". SI units, radians.
 """
@@ -37,8 +40,10 @@ def read_robot_csv(path: str | Path, columns: str | Path | ColumnMap | Mapping |
     body_lines = [i + 1 for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]
     if not body_lines:
         raise RecordingError(f"{path}: empty file (no header, no samples)")
+    delimiter = cmap.delimiter
+    header = lines[body_lines[0] - 1]
     try:
-        names = [c.strip() for c in next(csv.reader([lines[body_lines[0] - 1]]))]
+        names = _cells(header, delimiter)
     except csv.Error as exc:
         raise RecordingError(f"{path}: cannot parse the CSV header ({exc})") from None
     repeated = sorted({c for c in names if c and names.count(c) > 1})
@@ -48,7 +53,7 @@ def read_robot_csv(path: str | Path, columns: str | Path | ColumnMap | Mapping |
         raise RecordingError(f"{path}: header only, no samples")
     body = "\n".join(lines[i - 1] for i in body_lines)
     try:
-        df = _parse(body, lambda: _longer_row(lines, body_lines, len(names)), path)
+        df = _parse(body, lambda: _longer_row(lines, body_lines, len(names), delimiter), path, delimiter)
     except (pd.errors.ParserError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
 
@@ -80,17 +85,45 @@ def read_robot_csv(path: str | Path, columns: str | Path | ColumnMap | Mapping |
                     raise RecordingError(f"{path}: {label} at {sample(k)} is not a number ({str(cell)!r})") from None
             raise  # pragma: no cover - numpy and float() agree
 
-    table = Table(str(path), [c for c in df.columns if c], len(df), get, sample)
+    hint = _separator_hint(header, names, cmap.sep)
+    table = Table(str(path), [c for c in df.columns if c], len(df), get, sample, hint)
     meta = {**header_meta, **cmap.meta}
     return build_recording(table, cmap, meta, str(path), sha256_file(path), [])
 
 
-def _parse(body: str, longer: Callable[[], str | None], path: Path) -> pd.DataFrame:
+def _cells(line: str, delimiter: str | None) -> list[str]:
+    """The stripped cells of one line; ``delimiter`` None: split at runs of whitespace."""
+    if delimiter is None:
+        return line.split()
+    return [c.strip() for c in next(csv.reader([line], delimiter=delimiter))]
+
+
+_SEP_GUESS = (("tab", "\t"), ("semicolon", ";"), ("comma", ","), ("|", "|"), ("whitespace", None))
+
+
+def _separator_hint(header: str, names: list[str], sep: str) -> str:
+    """When the header read with ``sep`` gives one column that another separator splits into several, the hint
+    naming that separator (for the missing-column message); else empty."""
+    if len(names) > 1:
+        return ""
+    for name, delimiter in _SEP_GUESS:
+        if name != sep and len(_cells(header, delimiter)) >= 3:
+            return (
+                f"the header reads as one column with sep {sep}: the file looks {name}-separated; set "
+                f'"sep": "{name}" in the column map (--columns)'
+            )
+    return ""
+
+
+def _parse(body: str, longer: Callable[[], str | None], path: Path, delimiter: str | None = ",") -> pd.DataFrame:
     """The table of ``body`` as strings; a row with non-empty cells past the header's (which pandas drops with a
-    ParserWarning when index_col=False) is refused, as ``longer()`` names it."""
+    ParserWarning when index_col=False) is refused, as ``longer()`` names it. ``delimiter`` None: whitespace."""
 
     def read() -> pd.DataFrame:
-        return pd.read_csv(io.StringIO(body), skipinitialspace=True, index_col=False, dtype=str, keep_default_na=False)
+        sep = r"\s+" if delimiter is None else delimiter
+        return pd.read_csv(
+            io.StringIO(body), sep=sep, skipinitialspace=True, index_col=False, dtype=str, keep_default_na=False
+        )
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", pd.errors.ParserWarning)
@@ -105,15 +138,15 @@ def _parse(body: str, longer: Callable[[], str | None], path: Path) -> pd.DataFr
         return read()
 
 
-def _longer_row(lines: list[str], body_lines: list[int], width: int) -> str | None:
+def _longer_row(lines: list[str], body_lines: list[int], width: int, delimiter: str | None = ",") -> str | None:
     """The first data line with non-empty cells past the header's ``width``, named (pandas would drop them with
     index_col=False, or fail naming a line it counts itself), else None (trailing empty cells are no data)."""
     for i in body_lines[1:]:
         line = lines[i - 1]
-        if line.count(",") < width:  # fast path: at most width cells
+        if delimiter is not None and line.count(delimiter) < width:  # fast path: at most width cells
             continue
         try:
-            cells = next(csv.reader([line]))
+            cells = line.split() if delimiter is None else next(csv.reader([line], delimiter=delimiter))
         except csv.Error:
             continue  # pandas names the line
         if len(cells) > width and any(c.strip() for c in cells[width:]):
@@ -128,7 +161,7 @@ def write_robot_csv(rec: RobotRecording, path: str | Path) -> Path:
     names = list(cols)
     data = np.stack([cols[c] for c in names], axis=1).tolist()
     with open(path, "w", newline="") as f:
-        for key, value in writable_meta(rec.meta).items():
+        for key, value in writable_meta(rec.meta, rec.derived).items():
             f.write(f"# {key}: {json.dumps(value, sort_keys=True)}\n")
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(names)

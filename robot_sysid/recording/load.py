@@ -17,18 +17,22 @@ from tribology.errors import RecordingError
 
 __all__ = ["is_robot_recording", "load_robot_recording"]
 
+TEXT_SUFFIXES = (".csv", ".txt")  # text logs: one header row, one row per control step
+
 
 def load_robot_recording(path: str | Path, columns: str | Path | ColumnMap | Mapping | None = None) -> RobotRecording:
-    """Read a robot recording by suffix (``.csv``, ``.mcap``), through the column map ``columns`` if given."""
+    """Read a robot recording by suffix (``.csv``, or a ``.txt`` text log, whose separator the map's ``sep`` names;
+    ``.mcap``), through the column map ``columns`` if given."""
     path = Path(path)
     suffix = path.suffix.lower()
-    if suffix == ".csv":
+    if suffix in TEXT_SUFFIXES:
         return read_robot_csv(path, columns)
     if suffix == ".mcap":
         return read_robot_mcap(path, columns)
     if not path.exists():
         raise RecordingError(f"{path}: no such file")
-    raise RecordingError(f"{path}: unknown robot recording type {suffix or '(no suffix)'}; expected .csv or .mcap")
+    kind = suffix or "(no suffix)"
+    raise RecordingError(f"{path}: unknown robot recording type {kind}; expected .csv, .txt or .mcap")
 
 
 def is_robot_recording(path: str | Path) -> bool:

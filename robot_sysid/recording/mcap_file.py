@@ -184,7 +184,7 @@ class RobotMcapRecorder(JsonMcapWriter):
 
 def write_robot_mcap(rec: RobotRecording, path: str | Path) -> Path:
     """Write ``rec`` as a robot MCAP (one message per sample; floats exact, orientation as quaternions)."""
-    meta = writable_meta(rec.meta)
+    meta = writable_meta(rec.meta, rec.derived)
     start = meta.pop("start_unix_ns", None)
     meta.pop("format", None)
     end = rec.meta.get("run_end")

@@ -23,7 +23,8 @@ __all__ = ["RobotRecording", "columns_of", "timing", "writable_meta"]
 
 JITTER_WARN = 0.15  # interval std / median above which the time stamps are called jittered
 # metadata keys a reader derives (not written back into a file's own metadata)
-_DERIVED_META = ("column_map", "orientation_source", "run_end", "truncated", "truncated_reason")
+DERIVED_KEY = "derived"  # file metadata key of the derived fields (field -> how)
+_DERIVED_META = (DERIVED_KEY, "column_map", "orientation_source", "run_end", "truncated", "truncated_reason")
 
 
 @dataclass
@@ -40,7 +41,10 @@ class RobotRecording:
       acc: (n, 3) IMU specific force [m/s^2]; tau_meas: (n, W) [N m]; xy, vxy: (n, 2) ball centre
         position [m] and velocity [m/s] in the world; cmd_vel: (n, 3) commanded vx, vy [m/s], yaw
         rate [rad/s]; arms: joint name -> (n,) [rad]. All optional.
-      meta: metadata; source: the file; sha256: its hash; warnings: what the reader found suspicious.
+      meta: metadata; source: the file; sha256: its hash; warnings: what the reader found suspicious;
+      derived: field name -> how it was made when the log did not record it (``gyro_x`` -> "derivative of the
+        orientation (...)", ``gyro_z`` -> "constant 0 (column map)"); empty for a recording that measured
+        every field.
     """
 
     t: np.ndarray
@@ -59,6 +63,7 @@ class RobotRecording:
     source: str = ""
     sha256: str = ""
     warnings: list[str] = field(default_factory=list)
+    derived: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         def array(name: str, value: Any) -> np.ndarray:
@@ -98,6 +103,11 @@ class RobotRecording:
                     raise RecordingError(f"RobotRecording: arms[{name!r}] has shape {a.shape}, expected ({n},)")
                 arms[name] = a
             self.arms = arms
+        if not isinstance(self.derived, Mapping) or not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in self.derived.items()
+        ):
+            raise RecordingError("RobotRecording: derived is not a dict of field name -> how it was derived")
+        self.derived = dict(self.derived)
 
     # -- properties ---------------------------------------------------------------------------
     @property
@@ -152,6 +162,7 @@ class RobotRecording:
             source=self.source,
             sha256=self.sha256,
             warnings=list(self.warnings),
+            derived=dict(self.derived),
         )
 
 
@@ -184,6 +195,10 @@ def columns_of(rec: RobotRecording) -> dict[str, np.ndarray]:
     return cols
 
 
-def writable_meta(meta: Mapping[str, Any]) -> dict[str, Any]:
-    """``meta`` without the keys a reader derives (they are not written back into a file)."""
-    return {k: v for k, v in meta.items() if k not in _DERIVED_META}
+def writable_meta(meta: Mapping[str, Any], derived: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """``meta`` without the keys a reader derives (they are not written back into a file), plus ``derived`` (the
+    recording's derived fields, read back into :attr:`RobotRecording.derived`) when there are any."""
+    out = {k: v for k, v in meta.items() if k not in _DERIVED_META}
+    if derived:
+        out[DERIVED_KEY] = dict(derived)
+    return out

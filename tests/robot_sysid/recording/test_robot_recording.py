@@ -557,7 +557,7 @@ def test_missing_files_and_unknown_suffixes(tmp_path):
             load_robot_recording(path)
     other = tmp_path / "r.parquet"
     other.write_text("x")
-    with pytest.raises(RecordingError, match="unknown robot recording type .parquet; expected .csv or .mcap"):
+    with pytest.raises(RecordingError, match="unknown robot recording type .parquet; expected .csv, .txt or .mcap"):
         load_robot_recording(other)
 
 
