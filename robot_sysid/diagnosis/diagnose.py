@@ -8,11 +8,14 @@
 4. Candidates (:data:`ROBOT_EFFECTS`) that the recording can test are screened by one
    Gauss-Newton step on the training restarts; the best few are fitted fully; the one with the
    largest held-out gain is accepted if the gain is at least MIN_GAIN of the current error and
-   consistent across restarts (paired t over held-out restarts >= MIN_T). Forward selection
-   repeats with the accepted effects refitted jointly, up to MAX_EFFECTS.
-5. Verdict: ``explained`` when the effects bring the held-out error to the floor,
-   ``no_missing_physics`` when there was no excess and no effect was accepted, ``unexplained``
-   otherwise (the mismatch stays located; accepted effects are listed as partial).
+   consistent across restarts (paired t over held-out restarts >= MIN_T), and only if it lowers the
+   held-out error of the signal groups that carry its physics (:data:`PHYSICAL_GROUPS`, informative
+   components only) by MIN_PHYSICAL_GAIN. Forward selection repeats with the accepted effects refitted
+   jointly, up to MAX_EFFECTS.
+5. Verdict (:func:`robot_sysid.diagnosis.verdict.robot_verdict`): ``explained`` when the effects bring the
+   error to the floor and lower the excess over the nominal model's floor too, with at least one finding
+   not pinned at a bound; ``no_missing_physics`` when there was no excess and no effect was accepted,
+   ``unexplained`` otherwise (the mismatch stays located; accepted effects are listed as partial).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from robot_sysid.diagnosis.fit import (
     Scales,
     cost,
     fit_effects,
+    group_cost,
     one_sided_bounds,
     residual_vector,
     window_costs,
@@ -51,6 +55,7 @@ from robot_sysid.diagnosis.predict import (
     predict,
 )
 from robot_sysid.diagnosis.report import RobotDiagnosis, Scored, build_report, t_ranges
+from robot_sysid.diagnosis.verdict import Verdict, VerdictCosts, robot_verdict
 from robot_sysid.recording import RobotRecording
 
 HORIZON_S = 0.25  # s, prediction horizon after each restart
@@ -64,8 +69,25 @@ MIN_GAIN = 0.08  # held-out error reduction an effect must bring, share of the c
 MIN_T = 3.0  # paired t of the log error ratio over held-out restarts
 TIE_T = 2.0  # a runner-up closer than this to the accepted effect is reported as indistinguishable
 MAX_EFFECTS = 3
-EXCESS_LIMIT = 1.6  # nominal error / floor above which the prediction misses
-EXPLAINED_EXCESS = 1.6  # error / floor after the findings for ``explained``
+# the signal groups that carry each effect's physics: a finding is accepted only if the held-out prediction of
+# these improves (a torque scale must predict tilt or wheel rates better, not only a degenerate gyro column)
+PHYSICAL_GROUPS: dict[str, tuple[str, ...]] = {
+    "torso_com_offset": ("tilt", "wheel_rate", "position"),
+    "imu_mount_tilt": ("tilt", "gyro", "wheel_rate"),
+    "gyro_bias": ("gyro", "tilt"),
+    "actuation_latency": ("tilt", "gyro", "wheel_rate"),
+    "wheel_torque_scale": ("tilt", "wheel_rate"),
+    "wheel_coulomb_friction": ("wheel_rate", "tilt", "position"),
+    "ball_floor_torsional_friction": ("yaw", "gyro"),
+    "ball_floor_sliding_friction": ("position", "wheel_rate", "tilt"),
+    "ball_floor_rolling_resistance": ("wheel_rate", "position", "tilt"),
+    "torso_mass": ("tilt", "wheel_rate"),
+    "wheel_ball_friction": ("wheel_rate", "tilt", "yaw"),
+    "wheel_contact_softness": ("wheel_rate", "tilt", "gyro"),
+}
+DRIVE_GROUPS = ("tilt", "wheel_rate")  # an effect not in PHYSICAL_GROUPS acts through the drive
+MIN_PHYSICAL_GAIN = 0.02  # held-out error reduction on an effect's own groups, share of the current error
+AT_BOUND = 0.01  # a fitted value within this share of its parameter's range from a bound is pinned there
 TELL_APART = {
     frozenset(("torso_com_offset", "imu_mount_tilt")): (
         "in balancing both shift the measured equilibrium tilt alike (CoM offset ~ CoM height x IMU tilt) and the "
@@ -289,11 +311,13 @@ def diagnose_robot(
     noise = estimate_sensor_noise(rec)
     exc = excitation(rm, rec)
     tested, not_tested, tested_one_way = _testable(o.effects, exc)
-    final, accepted, screening = _select(r, nominal, tested)
+    final, accepted, screening, rejected = _select(r, nominal, tested)
     bounds = (
         one_sided_bounds(rm, rec, r.train, r.scales, final.fit, (rm.m, o.base_path), o.nthread) if final.fit else {}
     )
-    floor, floor_cost, floor_after, excess0, excess1, verdict = _verdict(r, nominal, final, noise, o.seed)
+    pinned = at_bound(final)
+    floor, v = _verdict(r, nominal, final, noise, o.seed, pinned)
+    floor_cost = cost(floor, r.scales)
     floor_w = float(np.median(window_costs(floor, r.scales)))  # the floor's median restart cost
     result = RobotDiagnosis(
         rec=rec,
@@ -317,12 +341,17 @@ def diagnose_robot(
         bounds=bounds,
         floor=floor,
         floor_cost=floor_cost,
-        floor_cost_after=floor_after,
-        excess_before=excess0,
-        excess_after=excess1,
-        verdict=verdict,
+        floor_cost_after=v.floor_after,
+        excess_before=v.excess_before,
+        excess_after=v.excess_after,
+        verdict=v.verdict,
         regimes=_regimes(rec, r.windows, rm.wheel_radius),
         flagged=window_costs(nominal.prediction, r.scales) > LOCATE_FACTOR * floor_w,
+        excess_after_nominal_floor=v.excess_after_nominal_floor,
+        verdict_reason=v.reason,
+        warnings=list(v.warnings),
+        at_bound=pinned,
+        rejected=rejected,
     )
     report = build_report(result)
     report["wall_s"] = round(time.perf_counter() - t_start, 2)
@@ -362,12 +391,14 @@ def _testable(effects: Sequence[RobotEffect], exc: Excitation) -> tuple[list[Rob
 
 def _select(
     r: _Restarts, nominal: Scored, tested: Sequence[RobotEffect]
-) -> tuple[Scored, list[dict], list[list[dict]]]:
+) -> tuple[Scored, list[dict], list[list[dict]], list[dict]]:
     """Forward selection from ``nominal`` (module docstring, step 4): (the final model, the evidence of each
-    accepted effect, each step's screening gains)."""
+    accepted effect, each step's screening gains, the fitted candidates rejected for not improving their own
+    signal groups)."""
     current = nominal
     accepted: list[dict] = []
     screened_log = []
+    rejected: list[dict] = []
     while len(current.effects) < MAX_EFFECTS:
         pool = [e for e in tested if e not in current.effects]
         if not pool:
@@ -379,12 +410,48 @@ def _select(
         fitted = _fit_screened(r, current, screened)
         if not fitted:
             break
-        evidence = _acceptance(r, current, fitted)
+        kept = []
+        for s in fitted:
+            row = physical_check(r, current, s)
+            (kept.append((s, row)) if row["physical_gain"] >= MIN_PHYSICAL_GAIN else rejected.append(row))
+        evidence = _acceptance(r, current, [s for s, _ in kept]) if kept else None
         if evidence is None:
             break
+        evidence.update({k: kept[0][1][k] for k in ("physical_groups", "physical_gain")})
         accepted.append(evidence)
-        current = fitted[0]
-    return current, accepted, screened_log
+        current = kept[0][0]
+    return current, accepted, screened_log, rejected
+
+
+def physical_check(r: _Restarts, current: Scored, candidate: Scored) -> dict:
+    """How much ``candidate`` lowers the held-out error of the signal groups that carry its newest effect's
+    physics (:data:`PHYSICAL_GROUPS`, informative components only) against ``current``: a report row."""
+    e = candidate.effects[-1]
+    groups = PHYSICAL_GROUPS.get(e.name, DRIVE_GROUPS)
+    before = group_cost(current.prediction, r.scales, groups, r.test)
+    after = group_cost(candidate.prediction, r.scales, groups, r.test)
+    gain = 1.0 - after / before if np.isfinite(before) and np.isfinite(after) and before > 0 else -np.inf
+    return {
+        "effect": e.name,
+        "params": candidate.values[e.name],
+        "heldout_gain": 1.0 - candidate.test_cost / current.test_cost,
+        "physical_groups": list(groups),
+        "physical_gain": float(gain),
+        "reason": f"its own signal groups ({', '.join(groups)}) predict held-out data {gain:+.1%} better, "
+        f"under the {MIN_PHYSICAL_GAIN:.0%} an effect must bring there",
+    }
+
+
+def at_bound(final: Scored) -> dict[str, list[str]]:
+    """Per effect of ``final``, the parameters whose fitted value is pinned at a bound (within AT_BOUND of the
+    parameter's range)."""
+    out: dict[str, list[str]] = {}
+    for e in final.effects:
+        for p in e.params:
+            x, margin = final.values[e.name][p.name], AT_BOUND * (p.upper - p.lower)
+            if x <= p.lower + margin or x >= p.upper - margin:
+                out.setdefault(e.name, []).append(p.name)
+    return out
 
 
 def _fit_screened(
@@ -443,27 +510,27 @@ def _acceptance(r: _Restarts, current: Scored, fitted: list[Scored]) -> dict | N
 
 
 def _verdict(
-    r: _Restarts, nominal: Scored, final: Scored, noise: SensorNoise, seed: int
-) -> tuple[Prediction, float, float, float, float, str]:
-    """(the nominal model's floor, its cost, the floor cost the final model is judged against, nominal and
-    final excess over the floor, the verdict)."""
+    r: _Restarts, nominal: Scored, final: Scored, noise: SensorNoise, seed: int, pinned: dict[str, list[str]]
+) -> tuple[Prediction, Verdict]:
+    """(the nominal model's floor, the verdict of :func:`robot_sysid.diagnosis.verdict.robot_verdict`).
+
+    The costs are over every restart (the floor's restarts are not the held-out ones). A correct improved model
+    is judged against its own floor where that is higher (restarts rebuilt without floor spin cost a model whose
+    ball slips, a low torsional friction, more than the nominal one), and over the nominal floor too."""
     floor_nom = consistency_floor(r.rm, r.rm.m, r.base_path, r.rec, r.windows, noise, seed=seed)
-    # the excess over the floor on every restart (the floor's restarts are not the held-out ones)
-    floor_cost = cost(floor_nom, r.scales)
-    excess0 = cost(nominal.prediction, r.scales) / floor_cost
-    # a correct improved model is judged against its own floor where that is higher: restarts rebuilt without
-    # floor spin cost a model whose ball slips (a low torsional friction) more than the nominal one
-    floor_after = floor_cost
+    floor_improved = None
     if final.effects:
         m_f, path_f = apply_effects(r.rm.m, r.rm.idx, final.effects, final.values, r.base_path)
         floor_improved = cost(consistency_floor(r.rm, m_f, path_f, r.rec, r.windows, noise, seed=seed), r.scales)
-        floor_after = max(floor_cost, floor_improved)
-    excess1 = cost(final.prediction, r.scales) / floor_after
-    if not final.effects:
-        verdict = "no_missing_physics" if excess0 < EXCESS_LIMIT else "unexplained"
-    else:
-        verdict = "explained" if excess1 < max(EXPLAINED_EXCESS, 0.3 * excess0) else "unexplained"
-    return floor_nom, floor_cost, floor_after, excess0, excess1, verdict
+    costs = VerdictCosts(
+        nominal=cost(nominal.prediction, r.scales),
+        final=cost(final.prediction, r.scales),
+        floor=cost(floor_nom, r.scales),
+        floor_improved=floor_improved,
+        effects=len(final.effects),
+        at_bound=sum(1 for e in final.effects if e.name in pinned),
+    )
+    return floor_nom, robot_verdict(costs)
 
 
 def _nominal(rm: RestModel, rec: RobotRecording, windows: Windows, path: CommandSensorPath) -> Prediction:

@@ -32,17 +32,20 @@ SCALE_FLOORS = {"tilt": 2e-3, "yaw": 5e-3, "gyro": 5e-3, "wheel_rate": 0.05, "po
 
 @dataclass(frozen=True)
 class Scales:
-    """Per-signal component scale [signal units]: the spread of each recorded component (floored)."""
+    """Per-signal component scale [signal units]: the spread of each recorded component (floored), and whether
+    the component is informative (its recorded spread above the floor: not a constant or dead column)."""
 
     values: dict[str, np.ndarray]
+    informative: dict[str, np.ndarray] | None = None
 
     @classmethod
     def from_prediction(cls, p: Prediction) -> Scales:
-        out = {}
+        out, informative = {}, {}
         for s, x in p.measured.items():
-            flat = x.reshape(-1, x.shape[-1])
-            out[s] = np.maximum(np.std(flat, axis=0), SCALE_FLOORS[s])
-        return cls(out)
+            spread = np.std(x.reshape(-1, x.shape[-1]), axis=0)
+            out[s] = np.maximum(spread, SCALE_FLOORS[s])
+            informative[s] = spread > SCALE_FLOORS[s]
+        return cls(out, informative)
 
 
 def signal_errors(p: Prediction, scales: Scales, mask: np.ndarray | None = None) -> dict[str, float]:
@@ -58,6 +61,20 @@ def cost(p: Prediction, scales: Scales, mask: np.ndarray | None = None) -> float
     """The mean over signal groups of NRMSE^2 [-] (the fit's objective per sample)."""
     e = signal_errors(p, scales, mask)
     return float(np.mean([v**2 for v in e.values()]))
+
+
+def group_cost(p: Prediction, scales: Scales, groups: Sequence[str], mask: np.ndarray | None = None) -> float:
+    """The mean over ``groups`` (those the prediction has) of NRMSE^2 [-] over their informative components
+    only (a component at its scale floor, a constant column, is left out); NaN when none is informative."""
+    parts = []
+    for s in groups:
+        if s not in p.residual:
+            continue
+        keep = np.ones(p.residual[s].shape[-1], bool) if scales.informative is None else scales.informative[s]
+        rr = p.residual[s] if mask is None else p.residual[s][np.asarray(mask, bool)]
+        if keep.any() and rr.size:
+            parts.append(float(np.mean((rr[..., keep] / scales.values[s][keep]) ** 2)))
+    return float(np.mean(parts)) if parts else float("nan")
 
 
 def window_costs(p: Prediction, scales: Scales) -> np.ndarray:

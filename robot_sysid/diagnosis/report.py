@@ -8,7 +8,7 @@ the located mismatch, findings with their parameters in SI units); :func:`format
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -63,6 +63,11 @@ class RobotDiagnosis:
     verdict: str  # explained, unexplained or no_missing_physics
     regimes: dict[str, np.ndarray]  # per regime, the restarts whose horizon is in it
     flagged: np.ndarray  # restarts whose nominal error stands out
+    excess_after_nominal_floor: float = float("nan")  # improved cost / the nominal model's floor cost
+    verdict_reason: str = ""  # why the verdict is what it is
+    warnings: list[str] = field(default_factory=list)  # what the verdict rule found off (low excess, floor)
+    at_bound: dict[str, list[str]] = field(default_factory=dict)  # per effect, the parameters pinned at a bound
+    rejected: list[dict] = field(default_factory=list)  # fitted candidates whose own signal groups did not improve
 
 
 def t_ranges(rec: RobotRecording, windows: Windows, mask: np.ndarray) -> list[list[float]]:
@@ -87,6 +92,8 @@ def build_report(r: RobotDiagnosis) -> dict:
     report = {
         "kind": "robot",
         "verdict": r.verdict,
+        "verdict_reason": r.verdict_reason,
+        "warnings": list(r.warnings),
         "baseline": {
             "heldout_cost": nominal.test_cost,
             "train_cost": nominal.train_cost,
@@ -97,6 +104,7 @@ def build_report(r: RobotDiagnosis) -> dict:
             "heldout_cost": final.test_cost,
             "heldout_nrmse": fin_sig,
             "excess": r.excess_after,
+            "excess_nominal_floor": r.excess_after_nominal_floor,
             "effects": [e.name for e in final.effects],
             "floor_cost": r.floor_cost_after,
         },
@@ -104,6 +112,7 @@ def build_report(r: RobotDiagnosis) -> dict:
         "mismatch": _mismatch(r, nom_sig, floor_sig),
         "findings": findings if r.verdict == "explained" else [],
         "partial_findings": findings if r.verdict != "explained" else [],
+        "rejected": r.rejected,
         "not_tested": r.not_tested,
         "screening": r.screening,
         "prediction": {
@@ -172,6 +181,8 @@ def _findings(r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, f
                 "nominal": e.nominal(rm.m, rm.idx),
                 "ci95": ci95,
                 "one_sided": one_sided,
+                "at_bound": e.name in r.at_bound,
+                "at_bound_params": list(r.at_bound.get(e.name, [])),
                 "heldout_cost_before": r.nominal.test_cost,
                 "heldout_cost_after": final.test_cost,
                 "heldout_nrmse_before": nom_sig,
@@ -187,7 +198,7 @@ def _findings(r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, f
 def format_report(r: dict) -> str:
     """The console text of a robot diagnosis report (with its ``written_model`` when there is one)."""
     b, imp = r["baseline"], r["improved"]
-    lines = [f"verdict: {r['verdict']}"]
+    lines = [f"verdict: {r['verdict']}" + (f" ({r['verdict_reason']})" if r.get("verdict_reason") else "")]
     p = r["prediction"]
     lines.append(
         f"prediction from measured states: {p['restarts']} restarts ({p['restarts_heldout']} held out), horizon "
@@ -208,7 +219,10 @@ def format_report(r: dict) -> str:
             t_alt = alt["paired_t_vs_finding"]
             lines.append(f"    as well explained by {alt['effect']} (paired t {t_alt:.1f}): {alt['tell_apart']}")
     for f in r.get("partial_findings", []):
-        lines.append(f"partial (does not explain the mismatch): {f['effect']} {f['params']}")
+        pinned = f" (pinned at a bound: {', '.join(f['at_bound_params'])})" if f.get("at_bound") else ""
+        lines.append(f"partial (does not explain the mismatch): {f['effect']} {f['params']}{pinned}")
+    for f in r.get("rejected", []):
+        lines.append(f"rejected: {f['effect']}: {f['reason']}")
     mm = r["mismatch"]
     if r["verdict"] != "no_missing_physics":
         sig = ", ".join(f"{s['signal']} x{s['excess']:.1f}" for s in mm["signals"][:3])
@@ -228,5 +242,7 @@ def format_report(r: dict) -> str:
             f"written model {w['model']}: held-out cost {w['heldout_cost_nominal']:.4g} nominal -> "
             f"{w['heldout_cost_improved']:.4g} improved (same {w['restarts_heldout']} restarts)"
         )
+    for w in r.get("warnings", []):
+        lines.append(f"warning: {w}")
     lines.append(f"diagnosis took {r['wall_s']:.1f} s")
     return "\n".join(lines)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from robot_sysid.diagnosis.diagnose import RobotDiagnosisOptions, diagnose_robot
+from robot_sysid.diagnosis.effects import RobotDiagnosisError
 from robot_sysid.diagnosis.model import (
     check_recording_model,
     confirm_written,
@@ -24,6 +25,16 @@ from robot_sysid.diagnosis.plots import robot_diagnosis_plots
 from robot_sysid.diagnosis.report import RobotDiagnosis, format_report
 from robot_sysid.recording import load_robot_recording
 from sysid.provenance import provenance
+
+
+class RobotWarningsError(RobotDiagnosisError):
+    """``strict``: the recording or the diagnosis raised warnings (one line: how many, and each)."""
+
+
+def strict_error(warnings: list[str]) -> RobotWarningsError:
+    """The one-line error of ``strict`` for ``warnings``."""
+    flat = " | ".join(" ".join(w.split()) for w in warnings)
+    return RobotWarningsError(f"--strict: {len(warnings)} warning(s): {flat}")
 
 
 @dataclass
@@ -52,13 +63,16 @@ def diagnose_robot_recording(
     stride_s: float | None = None,
     write_model: str | None = None,
     note: Callable[[str], None] | None = None,
+    strict: bool = False,
 ) -> RobotDiagnosisRun:
     """Diagnose the robot recording at ``path`` (``columns``: the column map of a foreign log).
 
     ``model`` / ``robot_config`` / ``fit``: the model to diagnose against (at most one; default the generated
     asRoBallet robot). ``horizon_s``, ``stride_s`` [s]: the prediction horizon and the time between restarts
     (defaults of :class:`RobotDiagnosisOptions`). ``write_model``: write the improved MJCF there and score it.
-    ``note`` receives each warning about the recording.
+    ``note`` receives each warning about the recording and the verdict (the report's ``warnings``).
+    ``strict``: any warning is an error instead (:class:`RobotWarningsError`, one line), raised before the
+    diagnosis for the recording's warnings and after it for the verdict's.
     """
     rec = load_robot_recording(path, columns=columns)
     for message in rec.warnings:
@@ -73,11 +87,18 @@ def diagnose_robot_recording(
         rec.warnings.append(message)
         if note:
             note(message)
+    if strict and rec.warnings:
+        raise strict_error(rec.warnings)
     kw = {"horizon_s": horizon_s} if horizon_s else {}
     options = RobotDiagnosisOptions(base_path=base_path, stride_s=stride_s, **kw)
     report, result = diagnose_robot(rec, m, options)
     report["model"] = src
-    report["warnings"] = list(rec.warnings)
+    for message in report["warnings"]:
+        if note:
+            note(message)
+    report["warnings"] = [*rec.warnings, *report["warnings"]]
+    if strict and report["warnings"]:
+        raise strict_error(report["warnings"])
     report["recording"]["partial"] = bool(rec.meta.get("truncated"))  # a cut-off MCAP, read up to its last chunk
     if report["recording"]["partial"]:
         report["recording"]["partial_reason"] = str(rec.meta.get("truncated_reason", ""))

@@ -1,0 +1,103 @@
+"""The robot diagnosis's verdict rule, on costs and floors alone (no simulation).
+
+The excess is a model's prediction cost over the model-consistent floor (:mod:`robot_sysid.diagnosis.floor`).
+
+- No accepted effect: ``no_missing_physics`` when the nominal excess is below EXCESS_LIMIT, else
+  ``unexplained``.
+- Accepted effects: ``explained`` only when all of these hold, else ``unexplained``:
+  1. the excess after the findings, over the higher of the nominal model's floor and the improved model's
+     own, is below max(EXPLAINED_EXCESS, EXPLAINED_SHARE x the nominal excess);
+  2. the excess over the *nominal* model's floor falls too, by at least MIN_FALL of the nominal excess
+     (an improved model whose own floor is high is otherwise judged against that floor only);
+  3. at least one finding is not pinned at a bound of its parameters (a value at a bound says the fit ran
+     out of range, not that it found the physics).
+- Warnings: an excess below LOW_EXCESS (before or after the findings) says the floor or the data is off
+  (the model predicts better than a correct model would), and an improved floor more than FLOOR_RATIO_WARN
+  times the nominal one says the findings change what the restarts can rebuild.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+EXCESS_LIMIT = 1.6  # nominal error / floor above which the prediction misses
+EXPLAINED_EXCESS = 1.6  # error / floor after the findings for ``explained``
+EXPLAINED_SHARE = 0.3  # ... or this share of the nominal excess, when that is higher
+MIN_FALL = 0.08  # the excess over the nominal floor must fall by this share of the nominal excess
+# an excess below this says the floor or the data is off; correct models on the twins measured 0.71-1.06
+# (docs/results/robot_diagnosis/families_seed0.json: nominal twins 0.75-0.96, after a right finding 0.71-1.36)
+LOW_EXCESS = 0.65
+FLOOR_RATIO_WARN = 2.0  # improved floor / nominal floor above which the floor itself is in question
+
+
+@dataclass(frozen=True)
+class VerdictCosts:
+    """What the verdict is decided on: costs (mean over signal groups of NRMSE^2 [-]) on the same restarts."""
+
+    nominal: float  # the nominal model's prediction cost
+    final: float  # the model with the accepted effects
+    floor: float  # the nominal model's floor cost
+    floor_improved: float | None = None  # the improved model's own floor cost (None without effects)
+    effects: int = 0  # accepted effects
+    at_bound: int = 0  # of them, the findings pinned at a bound of a parameter
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The verdict with the excesses it was decided on and the warnings it raises."""
+
+    verdict: str  # explained, unexplained or no_missing_physics
+    excess_before: float  # nominal cost / nominal floor
+    excess_after: float  # final cost / the higher of the two floors
+    excess_after_nominal_floor: float  # final cost / nominal floor
+    floor_after: float  # the floor the final model is judged against
+    reason: str  # why the verdict is what it is (one sentence)
+    warnings: tuple[str, ...] = ()
+
+
+def robot_verdict(c: VerdictCosts) -> Verdict:
+    """The verdict of a robot diagnosis from its costs (module docstring)."""
+    floor = max(c.floor, 1e-300)
+    ex0 = c.nominal / floor
+    floor_after = max(floor, c.floor_improved) if c.effects and c.floor_improved is not None else floor
+    ex1 = c.final / floor_after
+    ex1_nom = c.final / floor
+    warnings = _warnings(c, ex0, ex1, ex1_nom, floor, floor_after)
+    if not c.effects:
+        if ex0 < EXCESS_LIMIT:
+            return Verdict("no_missing_physics", ex0, ex0, ex0, floor, f"excess {ex0:.2f} < {EXCESS_LIMIT:g}", warnings)
+        reason = f"excess {ex0:.2f} >= {EXCESS_LIMIT:g} and no effect of the vocabulary was accepted"
+        return Verdict("unexplained", ex0, ex0, ex0, floor, reason, warnings)
+    limit = max(EXPLAINED_EXCESS, EXPLAINED_SHARE * ex0)
+    if ex1 >= limit:
+        reason = f"excess after the findings {ex1:.2f} >= {limit:.2f}"
+    elif ex1_nom > (1.0 - MIN_FALL) * ex0:
+        reason = (
+            f"the excess over the nominal model's floor does not fall ({ex0:.2f} -> {ex1_nom:.2f}); it falls only "
+            "over the improved model's own floor"
+        )
+    elif c.at_bound >= c.effects:
+        reason = "every finding is pinned at a bound of its parameters"
+    else:
+        return Verdict("explained", ex0, ex1, ex1_nom, floor_after, f"excess {ex0:.2f} -> {ex1:.2f}", warnings)
+    return Verdict("unexplained", ex0, ex1, ex1_nom, floor_after, reason, warnings)
+
+
+def _warnings(c: VerdictCosts, ex0: float, ex1: float, ex1_nom: float, floor: float, floor_after: float) -> tuple:
+    out = []
+    low = [("nominal", ex0)] if ex0 < LOW_EXCESS else []
+    if c.effects and ex1 < LOW_EXCESS:
+        low.append(("after the findings", ex1))
+    elif c.effects and ex1_nom < LOW_EXCESS:
+        low.append(("after the findings over the nominal floor", ex1_nom))
+    for name, v in low:
+        out.append(
+            f"excess {name} {v:.2f} is below {LOW_EXCESS:g}: the model predicts better than a correct model "
+            "would, so the floor (the sensor noise estimated from the recording) or the data is off; not a success"
+        )
+    if c.effects and floor_after > FLOOR_RATIO_WARN * floor:
+        out.append(
+            f"the improved model's floor is {floor_after / floor:.1f}x the nominal one: the findings change what the "
+            "restarts can rebuild from the sensors, so its excess is judged over the nominal floor too"
+        )
+    return tuple(out)
