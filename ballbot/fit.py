@@ -1,4 +1,4 @@
-"""``ballbot fit RECORDING... [--json OUT] [--plots DIR]``."""
+"""``ballbot fit RECORDING... [--json OUT] [--report OUT.html] [--plots DIR]``."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from functools import partial
 
 from ballbot.cli import warn
 from ballbot.paths import distinct_outputs, output_dir, output_file
+from ballbot.report import report_file
 from sysid.fit.batch import fit_files, tables
 from sysid.fit.report import write_report
 
@@ -16,6 +17,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "recordings", nargs="+", metavar="RECORDING", help="CSV, MCAP or BAM JSON recording(s), one or more motors"
     )
     p.add_argument("--json", metavar="OUT", help="write the fit report (JSON) here")
+    p.add_argument(
+        "--report",
+        metavar="OUT.html",
+        help="write one self-contained HTML page here (parameters, scores, interactive plots; opens offline)",
+    )
     p.add_argument(
         "--plots",
         metavar="DIR",
@@ -58,8 +64,12 @@ def run(args: argparse.Namespace) -> int:
         raise FitError("--holdout-value needs --holdout-by kp or --holdout-by trajectory")
     effects = [e.strip() for e in args.effects.split(",") if e.strip()]
     output_file(args.json, "--json")
+    report_file(args.report)
     output_dir(args.plots, "--plots")
-    distinct_outputs((("--json", args.json), ("--plots", args.plots)), (("input recording", args.recordings),))
+    distinct_outputs(
+        (("--json", args.json), ("--report", args.report), ("--plots", args.plots)),
+        (("input recording", args.recordings),),
+    )
     results, report = fit_files(
         args.recordings,
         args.motor,
@@ -73,6 +83,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         path = write_report(report, args.json)
         print(f"fit report: {path}")
+    if args.report:
+        from ballbot.report import write_fit_page
+
+        print(f"HTML report: {write_fit_page(args.report, report, results)}")
     if args.plots:
         from sysid.fit.electrical import model_for
         from sysid.fit.plots import fit_plots
