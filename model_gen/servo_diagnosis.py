@@ -44,8 +44,9 @@ def diagnose_servo_logs(
 ) -> ServoDiagnosisRun:
     """Diagnose one servo's logs, held out by ``holdout_by`` (kp or trajectory) at ``holdout_value`` (defaults:
     :func:`sysid.diagnosis.servo.holdout_choice`); ``write_model``: write the final model's pendulum rig MJCF
-    there. ``note`` receives the units sanity layer's warnings (the same checks as ``ballbot fit``, run first by
-    :func:`sysid.diagnosis.servo.diagnose_servo`) and what the logs lack for a sharper diagnosis. FitError or
+    there. ``note`` receives each line of the report's ``warnings``: the units sanity layer's (the same checks
+    as ``ballbot fit``, run first by :func:`sysid.diagnosis.servo.diagnose_servo`), a fitted motor implausible
+    for its family, and what the logs lack for a sharper diagnosis. FitError or
     RecordingError (one line) for bad input."""
     recordings = list(recordings)
     report = diagnose_servo(recordings, holdout_by, holdout_value, note=note)

@@ -31,6 +31,9 @@ Built on the closed-loop servo fit (:mod:`sysid.fit.servo`). Pipeline (:func:`di
    accepted, ``explained`` when the findings bring the held-out MAE to the floor, ``unexplained``
    otherwise (accepted effects then listed as ``partial``). Findings are refitted on all the data
    for their values and 95 % intervals (:func:`sysid.fit.servo.fit_servo_recordings`).
+6. Warnings (the report's ``warnings``, each also given to ``note``): the units sanity layer's, a fitted
+   motor implausible for its family (:func:`sysid.fit.servo.family_warnings`, on the baseline's training
+   fit and each finding's all-data fit) and the ``notes`` on what the logs lack.
 
 The floor is the position measurement's own error: the encoder quantisation (step/4 mean absolute
 error for a uniform rounding error) or the high-frequency scatter of the measured angle (about a
@@ -55,6 +58,7 @@ from sysid.fit.servo import (
     SERVO_EFFECTS,
     HeldoutFit,
     cogging_harmonics,
+    family_warnings,
     fit_servo_recordings,
     is_servo,
     knot_samples,
@@ -370,7 +374,14 @@ def diagnose_servo(
 ) -> dict:
     """Diagnose one servo's recordings; the report (module docstring). FitError (one line) for bad input."""
     t0 = time.perf_counter()
-    recordings = _checked(recordings, effects, note)
+    warnings: list[str] = []  # every line given to ``note``, kept for the report
+
+    def warn(message: str) -> None:
+        warnings.append(message)
+        if note:
+            note(message)
+
+    recordings = _checked(recordings, effects, warn)
     runs = [servo_run(r) for r in recordings]
     by, value = holdout_choice(runs, holdout_by, holdout_value)
     kw = {"holdout_fraction": holdout_fraction, "holdout_by": by, "holdout_value": value}
@@ -378,6 +389,10 @@ def diagnose_servo(
     cov = coverage(recordings, runs, training_recordings(recordings, runs, holdout_fraction, by, value))
 
     base_fit = servo_heldout_fit(recordings, (), **kw)
+    supply = max(float(np.median(r.supply)) for r in runs)
+    family = recordings[0].meta["servo"]["family"]
+    for message in family_warnings(base_fit.heldout["train_params"], family, supply, "servo diagnosis baseline"):
+        warn(message)
     n_eff = effective_samples(base_fit.train_residual)
     sc = _Screen(recordings, kw, n_eff, floor, _Scored(base_fit, bic(base_fit, n_eff)))
     not_tested, testable = [], []
@@ -396,13 +411,17 @@ def diagnose_servo(
     else:
         verdict = "explained" if final.mae <= limit else "unexplained"
     entries = [_finding(effs, recordings, before, after, why) for effs, before, after, why in chosen]
+    for entry in entries:  # the all-data refit of each finding, checked as the baseline was
+        who = f"servo diagnosis {entry['evidence']['model']}"
+        for message in family_warnings(entry["evidence"]["all_params"], family, supply, who):
+            warn(message)
     if entries:
         entries[0]["evidence"]["indistinguishable_from"] = close
     notes = _notes(cov)
     for message in notes:
-        if note:
-            note(message)
+        warn(message)
     report = _report(sc, cov, verdict, final, entries, rows, not_tested, notes)
+    report["warnings"] = warnings
     report["time_s"] = time.perf_counter() - t0
     return report
 

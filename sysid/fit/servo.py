@@ -692,10 +692,11 @@ def servo_breakaway(result: FitResult, effects: Sequence[str] = ()) -> dict:
 FAMILY_FACTOR = 3.0  # a fitted stall torque or R beyond this factor of the family's nominal (either way) is warned
 
 
-def family_warnings(values: Mapping[str, float], family: str, supply: float) -> list[str]:
+def family_warnings(values: Mapping[str, float], family: str, supply: float, who: str = "servo fit") -> list[str]:
     """Warnings where the fitted motor is implausible for its servo family: stall torque kt*supply/R [N m] or
     R [ohm] more than :data:`FAMILY_FACTOR` times (or under 1/FAMILY_FACTOR of) the family's nominal
-    (:data:`tribology.servo.SERVO_FAMILIES`); none for a family without nominal values. ``supply`` [V]."""
+    (:data:`tribology.servo.SERVO_FAMILIES`); none for a family without nominal values. ``supply`` [V]; ``who``
+    starts each line (the fit that was made)."""
     spec = servo_family(family)
     nominal = dict(spec.nominal)
     kt, R = values.get("kt"), values.get("R")
@@ -710,7 +711,7 @@ def family_warnings(values: Mapping[str, float], family: str, supply: float) -> 
         ratio = v / ref
         if not 1.0 / FAMILY_FACTOR <= ratio <= FAMILY_FACTOR:
             out.append(
-                f"servo fit: fitted {what} = {v:.4g} {unit} (at {supply:g} V) is {ratio:.3g}x the {spec.name}'s "
+                f"{who}: fitted {what} = {v:.4g} {unit} (at {supply:g} V) is {ratio:.3g}x the {spec.name}'s "
                 f"nominal {ref:.4g} {unit} (kt {nominal['kt']:.4g} N m/A, R {nominal['R']:.4g} ohm): check the log's "
                 "units (speed in rad/s, positions and goals in rad) and the servo family"
             )

@@ -118,6 +118,7 @@ def test_no_concealed_effect_is_no_missing_physics_from_the_command_line(cli_run
     assert code == 0
     assert REPORT_KEYS <= set(r), REPORT_KEYS - set(r)
     assert r["verdict"] == "no_missing_physics" and r["findings"] == [] and r["partial"] == []
+    assert r["warnings"] == []  # emulated logs in SI units of a plausible motor, with a torque-off phase
     assert {c["effect"] for c in r["candidates"]} == set(SERVO_EFFECTS)
     assert not any(c["accepted"] for c in r["candidates"])
     assert r["holdout"] == {"by": "kp", "value": "8", "recordings": r["holdout"]["recordings"]}

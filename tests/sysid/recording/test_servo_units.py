@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from ballbot.cli import main
+from sysid.diagnosis.servo import diagnose_servo
 from sysid.experiment.servo import emulated_servo_log
 from sysid.fit.servo import family_warnings
 from sysid.recording.bam_json import bam_log
@@ -120,3 +121,22 @@ def test_the_fit_warns_when_the_motor_is_implausible(capsys, tmp_path):
     assert fitted_r < 2.0 / 3.0  # the fit finds the low R (the log does not pin its exact value)
     assert f"fitted R = {fitted_r:.4g} ohm" in warned[1] and "x the mx64's nominal 2 ohm" in warned[1]
     assert all(w in err for w in warned)
+
+
+@pytest.mark.slow
+def test_the_diagnosis_reports_its_warnings_in_the_json_and_on_note():
+    """A truncated log of a servo whose R is a fifth of the family's, without a torque-off phase: the units layer's
+    line, the two family lines and the free-fall note, each in ``warnings`` and given to ``note``, in that order."""
+    rec, _ = emulated_servo_log("mx64", 32, "sin_sin", motor={"R": 0.4}, duration=3.0)
+    rec.meta["truncated"] = True
+    noted: list[str] = []
+    report = diagnose_servo([rec], effects=(), note=noted.append)
+    warnings = report["warnings"]
+    assert warnings == noted and all(isinstance(w, str) and "\n" not in w for w in warnings)
+    assert "truncated recording" in warnings[0]
+    family = [w for w in warnings if w.startswith("servo diagnosis baseline: fitted")]
+    assert len(family) == 2 and "x the mx64's nominal 2 ohm" in family[1], warnings
+    fitted_r = report["baseline"]["params"]["R"]
+    assert fitted_r < 2.0 / 3.0 and f"fitted R = {fitted_r:.4g} ohm" in family[1]
+    assert warnings[-1] == report["notes"][0] and "no torque-off phase" in warnings[-1]
+    assert len(warnings) == 4
