@@ -37,6 +37,10 @@ SENSOR_DIMS = {
     SENSOR_IPHONE_QUAT: 4,
 }
 
+# duty-driven geared DC wheels: <numeric> with (kt [N m/A], R [ohm], supply [V], gear, rotor_inertia [kg m^2])
+WHEEL_DC_MOTOR = "wheel_dc_motor"
+WHEEL_DC_MOTOR_FIELDS = ("kt", "R", "supply", "gear", "rotor_inertia")
+
 # head and arm servos
 HEAD_JOINTS = ("head_yaw", "head_pitch")
 ARM_SIDES = ("left", "right")

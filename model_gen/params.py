@@ -143,6 +143,53 @@ class MotorParams:
         _check("motor", "armature", self.armature, 0.0, 10.0, "kg m^2")
 
 
+@dataclass(frozen=True)
+class DutyDrive:
+    """A geared brushed DC wheel motor on a PWM driver: the wheel command is the duty d in [-1, 1].
+
+    The terminal voltage is V = supply * d; with the quasi-static electrical model (inductance
+    neglected, ke = kt in SI) the torque at the wheel is gear * kt / R * (V - kt * gear * qd): a stall
+    torque ``gear kt supply d / R`` and a back-EMF damping ``(gear kt)^2 / R`` [N m s/rad] at the wheel;
+    the free-running speed is ``supply d / (kt gear)``. The rotor's inertia appears at the wheel as
+    ``gear^2 rotor_inertia``. kt, R and rotor_inertia are the motor's own (motor shaft), gear is motor turns per
+    wheel turn; a fit at the wheel (``ballbot fit`` of a duty sweep) gives gear * kt and the reflected inertia
+    (docs/model-gen.md, "Duty-driven geared DC wheels").
+    """
+
+    kt: float  # N m/A (= V s/rad), motor shaft
+    R: float  # ohm, winding + driver
+    supply: float  # V, the driver's supply (duty 1)
+    gear: float = 1.0  # motor turns per wheel turn
+    rotor_inertia: float = 0.0  # kg m^2, about the motor shaft
+
+    def __post_init__(self) -> None:
+        _positive("wheel_motor", "kt", self.kt, 1e-5, 20.0, "N m/A")
+        _positive("wheel_motor", "R", self.R, 1e-3, 500.0, "ohm")
+        _positive("wheel_motor", "supply", self.supply, 0.5, 1000.0, "V")
+        _positive("wheel_motor", "gear", self.gear, 1.0, 5000.0, "")
+        _check("wheel_motor", "rotor_inertia", self.rotor_inertia, 0.0, 0.1, "kg m^2")
+
+    @property
+    def stall_torque(self) -> float:
+        """Torque at the wheel at duty 1 and rest [N m]: gear kt supply / R."""
+        return self.gear * self.kt * self.supply / self.R
+
+    @property
+    def free_speed(self) -> float:
+        """Wheel speed at duty 1 without load or friction [rad/s]: supply / (kt gear)."""
+        return self.supply / (self.kt * self.gear)
+
+    @property
+    def back_emf_damping(self) -> float:
+        """Viscous damping of the back-EMF at the wheel [N m s/rad]: (gear kt)^2 / R."""
+        return (self.gear * self.kt) ** 2 / self.R
+
+    @property
+    def reflected_inertia(self) -> float:
+        """The rotor's inertia about the wheel axis [kg m^2]: gear^2 rotor_inertia."""
+        return self.gear**2 * self.rotor_inertia
+
+
 def robstride05(**kw: float) -> MotorParams:
     """Wheel motor: RobStride 05, +-5.5 N m, +-50 rad/s; friction defaults = public model (Dv 0.007, Dc 0.1)."""
     return MotorParams(
@@ -270,6 +317,8 @@ class RobotParams:
     servo: ServoParams = field(default_factory=ServoParams)
     solver: SolverParams = field(default_factory=SolverParams)
     virtual_joint_damping: float = 0.01  # N m s/rad, training-only ball joint (public model)
+    # duty-driven geared DC wheels (ctrl = PWM duty); None: torque-commanded wheel motors (wheel_motor)
+    wheel_drive: DutyDrive | None = None
 
     def __post_init__(self) -> None:
         if self.roller.fat_radius >= self.wheel.radius or self.roller.thin_radius >= self.wheel.radius:
@@ -289,7 +338,10 @@ class RobotParams:
                 return [conv(v) for v in obj]
             return obj
 
-        return conv(self)
+        out = conv(self)
+        if self.wheel_drive is None:  # torque-commanded wheels: the record stays what it was before duty drives
+            del out["wheel_drive"]
+        return out
 
 
 def with_overrides(params: RobotParams, overrides: dict[str, Any]) -> RobotParams:

@@ -24,7 +24,7 @@ import numpy as np
 from model_gen import names as N
 from model_gen.index import RobotIndex
 from model_gen.omniwheel import add_omniwheel, roller_geom_names
-from model_gen.params import ARM_RANGES, ModelGenError, RobotParams
+from model_gen.params import ARM_RANGES, DutyDrive, ModelGenError, RobotParams
 from model_gen.rotations import quat_from_axes
 from model_gen.settle import Hold, settle_held
 
@@ -367,7 +367,8 @@ def _add_contact_pairs(spec: mujoco.MjSpec, p: RobotParams, smooth_wheels: bool)
 
 
 def _add_wheel_motors(spec: mujoco.MjSpec, p: RobotParams) -> None:
-    """The wheel joints' damping, frictionloss and armature, and one torque motor per wheel (+-torque_limit [N m])."""
+    """The wheel joints' damping, frictionloss and armature, and one torque motor per wheel (+-torque_limit [N m]),
+    or with ``p.wheel_drive`` one duty-driven geared DC motor per wheel (:func:`set_duty_dcmotor`)."""
     wm = p.wheel_motor
     for k, name in enumerate(N.WHEEL_JOINTS):
         j = spec.joint(name)
@@ -375,12 +376,42 @@ def _add_wheel_motors(spec: mujoco.MjSpec, p: RobotParams) -> None:
         j.frictionloss = wm.frictionloss
         j.armature = wm.armature
         a = spec.add_actuator(name=N.wheel_actuator(k), target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        if p.wheel_drive is not None:
+            j.armature = wm.armature + p.wheel_drive.reflected_inertia
+            set_duty_dcmotor(a, p.wheel_drive)
+            continue
         a.set_to_motor()
         a.gear[0] = 1.0
         a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.ctrlrange = [-wm.torque_limit, wm.torque_limit]
         a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.forcerange = [-wm.torque_limit, wm.torque_limit]
+    if p.wheel_drive is not None:
+        dd = p.wheel_drive
+        values = [float(getattr(dd, f)) for f in N.WHEEL_DC_MOTOR_FIELDS]
+        spec.add_numeric(name=N.WHEEL_DC_MOTOR, data=values, size=len(values))
+
+
+def set_duty_dcmotor(a: mujoco.MjsActuator, dd: DutyDrive) -> None:
+    """Make ``a`` MuJoCo's native ``dcmotor`` driven by the PWM duty (ctrl in [-1, 1], clipped there).
+
+    The dcmotor with ``input="voltage"`` gives the actuator force K/R' (u - K gear qd) at the motor, times
+    ``gear`` at the wheel, with K = sqrt(motorconst[0] motorconst[1]). Written per unit of supply,
+    motorconst = kt/supply and resistance R' = R/supply^2, the command u is the duty: the wheel torque is
+    gear kt/R (supply u - kt gear qd), the drive's (:class:`~model_gen.params.DutyDrive`) stall torque and
+    back-EMF damping (gear kt)^2/R exactly. The duty limit +-1 is the driver's voltage limit (ctrlrange); the
+    force is not limited (the motor's torque falls with speed by itself).
+    """
+    s = dd.supply
+    a.set_to_dcmotor(
+        motorconst=[dd.kt / s, dd.kt / s],
+        resistance=dd.R / s**2,
+        ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_VOLTAGE),
+    )
+    a.gear[0] = dd.gear
+    a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    a.ctrlrange = [-1.0, 1.0]
+    a.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
 
 def _add_servo_actuators(spec: mujoco.MjSpec, p: RobotParams) -> None:

@@ -67,6 +67,7 @@ from typing import Any
 from model_gen.params import (
     BallParams,
     BodyParams,
+    DutyDrive,
     LinkParams,
     ModelGenError,
     MotorParams,
@@ -218,7 +219,9 @@ def robot_params_from_dict(d: Mapping[str, Any], source: str = "robot config") -
         if group not in d:
             continue
         try:
-            if cls is MotorParams:
+            if group == "wheel_motor" and _input(d[group], source) == "duty":
+                kw[group], kw["wheel_drive"] = _duty_motor(d[group], group, source)
+            elif cls is MotorParams:
                 kw[group] = _motor(d[group], group, source)
             else:
                 kw[group] = _group(d[group], group, getattr(base, group), source)
@@ -382,6 +385,8 @@ def _group(table: Mapping[str, Any], group: str, default: Any, source: str) -> A
 
 def _motor(table: Mapping[str, Any], group: str, source: str) -> MotorParams:
     table = dict(table)
+    if group == "wheel_motor":
+        table.pop("input", None)  # "torque" (the default), checked by _input
     kind = table.pop("type", "custom")
     if not isinstance(kind, str) or kind not in (*MOTOR_TYPES, "custom"):
         raise ModelGenError(
@@ -398,6 +403,67 @@ def _motor(table: Mapping[str, Any], group: str, source: str) -> MotorParams:
             )
         return MotorParams(**kw)
     return MOTOR_TYPES[kind](**kw)
+
+
+WHEEL_INPUTS = ("torque", "duty")
+"""``wheel_motor.input``: the wheel command is a torque [N m] (the default) or a PWM duty in [-1, 1]."""
+
+DUTY_FIELDS = ("kt", "R", "supply", "gear", "rotor_inertia")
+"""``wheel_motor`` keys of a duty-driven geared DC motor (:class:`model_gen.params.DutyDrive`); kt, R, supply needed."""
+
+DUTY_MOTOR_FIELDS = ("damping", "frictionloss", "armature")
+"""``wheel_motor`` keys that keep their torque-motor meaning with ``input = "duty"`` (default 0): the wheel joint's
+viscous friction [N m s/rad] besides the back-EMF, Coulomb friction [N m], inertia besides the rotor's [kg m^2]."""
+
+
+def _input(table: Any, source: str) -> str:
+    """``wheel_motor.input`` (default torque), or a one-line error."""
+    kind = table.get("input", "torque") if isinstance(table, Mapping) else "torque"
+    if not isinstance(kind, str) or kind not in WHEEL_INPUTS:
+        raise ModelGenError(
+            f"{source}: wheel_motor.input={_show(kind)} is not a wheel input (inputs: {', '.join(WHEEL_INPUTS)})"
+        )
+    return kind
+
+
+def _duty_motor(table: Mapping[str, Any], group: str, source: str) -> tuple[MotorParams, DutyDrive]:
+    """``input = "duty"``: the DutyDrive and the wheel joint's MotorParams (limits: stall torque, free speed)."""
+    table = {k: v for k, v in table.items() if k != "input"}
+    names = (*DUTY_FIELDS, *DUTY_MOTOR_FIELDS)
+    for key in table:
+        if key not in names:
+            hint = ' (with input = "duty" they follow from kt, R, supply and gear)' if key in MOTOR_FIELDS else ""
+            raise ModelGenError(
+                f"{source}: {group}.{key} is not a duty-driven motor field{_did_you_mean(key, names)}{hint} "
+                f"(fields: input, {', '.join(names)})"
+            )
+    kw = {k: _number(v, f"{group}.{k}", source) for k, v in table.items()}
+    missing = [f for f in ("kt", "R", "supply") if f not in kw]
+    if missing:
+        raise ModelGenError(
+            f'{source}: {group}: input = "duty" needs {", ".join(f"{group}.{f}" for f in missing)} '
+            "(torque constant [N m/A] and resistance [ohm] of the motor, the driver's supply [V])"
+        )
+    try:
+        drive = DutyDrive(**{k: kw[k] for k in DUTY_FIELDS if k in kw})
+    except ModelGenError as exc:
+        raise _in_file(exc, group, source) from None
+    limits = (
+        ("stall torque gear kt supply / R", drive.stall_torque, 0.01, 500.0, "N m"),
+        ("free speed supply / (kt gear)", drive.free_speed, 0.1, 1000.0, "rad/s"),
+    )
+    for what, v, lo, hi, units in limits:
+        if not lo <= v <= hi:
+            raise ModelGenError(
+                f"{source}: {group}: the {what} = {v:.4g} {units} is outside [{lo:g}, {hi:g}] {units}; "
+                "check kt (N m/A at the motor shaft), R (ohm), supply (V) and gear"
+            )
+    motor = MotorParams(
+        torque_limit=drive.stall_torque,
+        velocity_limit=drive.free_speed,
+        **{k: kw.get(k, 0.0) for k in DUTY_MOTOR_FIELDS},
+    )
+    return motor, drive
 
 
 # --- values ---------------------------------------------------------------------------------------------------------
