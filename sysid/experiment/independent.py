@@ -20,7 +20,24 @@ drift         ``Dc_rate`` [N m/s]                        ``Dc(t) = Dc + Dc_rate*
 load          ``Kl`` [-]                                 ``F = Dc + Kl*|tau_applied|``
 bump          ``bump_dF``, ``bump_q0``, ``bump_q1``      ``+bump_dF`` on the arc ``q mod 2pi`` in [q0, q1)
 vibration     ``vib_amp`` [N m], ``vib_hz`` [Hz]         ``drive += vib_amp*sin(2*pi*vib_hz*t)``
+lugre         ``sigma0`` [N m/rad], ``Fs`` [N m],         bristles ``dz/dt = v - sigma0*|v|*z/g(v)``,
+              ``vs`` [rad/s], ``sigma1`` [N m s/rad]      ``g = Dc + (Fs-Dc)*exp(-(v/vs)^2)``, friction
+              (optional: 2*sqrt(J*sigma0), critical)     ``sigma0*z + sigma1*dz/dt`` (replaces the stick rule)
+dc motor      ``kt`` [N m/A], ``R`` [ohm]                the command is a PWM duty: terminal voltage
+                                                         ``V = duty*supply``, current ``i = (V - kt*v)/R``,
+                                                         drive ``kt*i`` (back-EMF ``kt*v``, inductance 0)
 ============  =========================================  ==========================================
+
+The LuGre bristle state is advanced with the exact solution of its linear equation over each fine
+step at the step's velocity; LuGre replaces the dry-friction rule, so it cannot be combined with
+the other friction keys (Stribeck, asymmetry, drift, load, bump). For a DC motor the dead band
+``width`` is in volts (it acts on the driver's voltage) and the current is solved implicitly with
+the new velocity; the recording then has the duty (quantised to ``PWM_LEVELS`` steps per unit),
+``tau_cmd`` = duty * supply [V] and no torque reply.
+
+``encoder_cpr`` (counts per revolution) reports the angle as whole encoder counts (floor) instead
+of the u16 field; with ``velocity_from_counts`` the velocity is the count difference over each
+sample period (what a logger computes from an incremental encoder), without added noise.
 
 Sampling follows the project's CSV convention: row k reports the state at ``t[k]``, then
 ``tau_cmd[k]`` is sent and held until ``t[k+1]``.
@@ -49,10 +66,12 @@ TEMP_RISE = 2.0  # degC: asymptotic winding temperature rise, time constant TEMP
 TEMP_TAU = 600.0  # s
 MAX_DELAY = 0.06  # s
 NOISE_KINDS = ("white", "ar1", "ma", "lowpass")
+PWM_LEVELS = 1000  # duty steps per unit duty (0.1 % PWM resolution)
 TRUTH_KEYS = frozenset(
     "J Dc Dv Ds ws Dc_pos Dc_neg amplitude harmonic phase delay width Dc_rate Kl "
-    "bump_dF bump_q0 bump_q1 vib_amp vib_hz".split()
+    "bump_dF bump_q0 bump_q1 vib_amp vib_hz sigma0 Fs vs sigma1 kt R".split()
 )
+LUGRE_EXCLUDES = ("Ds", "Dc_pos", "Dc_neg", "Dc_rate", "Kl", "bump_dF")  # friction laws the bristle law replaces
 TWO_PI = 2.0 * math.pi
 
 
@@ -143,6 +162,12 @@ def u16_quantise(x: np.ndarray, limit: float, wrap: bool = False) -> np.ndarray:
     return u * step - limit
 
 
+def encoder_counts(q: np.ndarray, cpr: int) -> np.ndarray:
+    """Angle [rad] as an incremental encoder of ``cpr`` counts per revolution reports it (whole counts, floor)."""
+    step = TWO_PI / cpr
+    return np.floor(np.asarray(q, dtype=float) / step + 1e-9) * step
+
+
 # -- excitation ------------------------------------------------------------------------------
 
 
@@ -229,6 +254,18 @@ class _Physics:
     bump_arc: float  # arc length [rad] from bump_q0
     vib_amp: float
     vib_hz: float
+    sigma0: float  # LuGre bristle stiffness [N m/rad], 0 without LuGre
+    sigma1: float  # bristle damping [N m s/rad]
+    Fs: float  # LuGre static friction [N m]
+    vs: float  # LuGre Stribeck velocity [rad/s]
+    Dc: float  # LuGre kinetic friction [N m]
+    kt: float  # DC motor torque constant [N m/A], 0 for a torque-commanded motor
+    R: float  # DC motor terminal resistance [ohm]
+
+    @property
+    def emf_damping(self) -> float:
+        """Back-EMF damping kt^2/R [N m s/rad] of a DC motor (0 for a torque-commanded one)."""
+        return self.kt * self.kt / self.R if self.kt else 0.0
 
 
 def _need_all(truth: Mapping[str, float], keys: tuple[str, ...]) -> bool:
@@ -261,6 +298,18 @@ def _physics(truth: Mapping[str, float]) -> _Physics:
         raise ValueError("friction bump needs 0 < bump_q1 - bump_q0 <= 2*pi")
     if not 0.0 <= delay <= MAX_DELAY:
         raise ValueError(f"delay {delay} s outside 0..{MAX_DELAY} s")
+    lugre = _need_all(g, ("sigma0", "Fs", "vs"))
+    if lugre and not (g["sigma0"] > 0.0 and g["vs"] > 0.0 and g["Fs"] >= g["Dc"] and g.get("sigma1", 0.0) >= 0.0):
+        raise ValueError("LuGre needs sigma0 > 0, vs > 0, Fs >= Dc and sigma1 >= 0")
+    if lugre and any(k in g for k in LUGRE_EXCLUDES):
+        raise ValueError(f"LuGre replaces the dry-friction law: leave out {[k for k in LUGRE_EXCLUDES if k in g]}")
+    if "sigma1" in g and not lugre:
+        raise ValueError("sigma1 is the LuGre bristle damping: give sigma0, Fs and vs with it")
+    motor = _need_all(g, ("kt", "R"))
+    if motor and not (g["kt"] > 0.0 and g["R"] > 0.0):
+        raise ValueError("DC motor needs kt > 0 and R > 0")
+    if motor and "Kl" in g:
+        raise ValueError("load-dependent friction Kl is not modelled for a DC motor")
     return _Physics(
         J=g["J"],
         Dv=g["Dv"],
@@ -280,6 +329,13 @@ def _physics(truth: Mapping[str, float]) -> _Physics:
         bump_arc=g["bump_q1"] - g["bump_q0"] if bump else 0.0,
         vib_amp=g["vib_amp"] if vibration else 0.0,
         vib_hz=g["vib_hz"] if vibration else 0.0,
+        sigma0=g["sigma0"] if lugre else 0.0,
+        sigma1=g.get("sigma1", 2.0 * math.sqrt(g["J"] * g["sigma0"])) if lugre else 0.0,
+        Fs=g["Fs"] if lugre else 0.0,
+        vs=g["vs"] if lugre else 1.0,
+        Dc=g["Dc"],
+        kt=g["kt"] if motor else 0.0,
+        R=g["R"] if motor else 1.0,
     )
 
 
@@ -344,13 +400,14 @@ def _integrate(
 
     Semi-implicit Euler per fine step ``h``: the velocity first, with the drive and the dry
     friction at the old state and the viscous term implicit, ``v+ = (v + h/J*(f - F)) /
-    (1 + h*Dv/J)``, then ``q+ = q + h*v+``. Karnopp stick band ``|v| < V_STICK``: the rotor is
-    held at rest (``v = 0``) while the drive lies within the static friction of its direction,
-    otherwise it breaks away against the static level. A sliding step that would reverse the
+    (1 + h*Dv/J)``, then ``q+ = q + h*v+`` (a DC motor's drive is ``kt/R*V`` and its back-EMF torque
+    ``kt^2/R*v`` joins ``Dv``: the current ``(V - kt*v+)/R`` at the new velocity). Karnopp stick band
+    ``|v| < V_STICK``: the rotor is held at rest (``v = 0``) while the drive lies within the static
+    friction of its direction, otherwise it breaks away against the static level. A sliding step that would reverse the
     velocity stops the rotor instead (it came to rest inside the step). ``filter_gains``: the
     per-step gain of a one-pole velocity observer whose output is reported instead of ``v``.
     """
-    inv_j, dv, excess = 1.0 / phys.J, phys.Dv, phys.excess
+    inv_j, dv, excess = 1.0 / phys.J, phys.Dv + phys.emf_damping, phys.excess
     stribeck, inv_ws2 = excess != 0.0, 1.0 / (phys.ws * phys.ws)
     cogging, c_amp, c_harm, c_phase = phys.cog_amp != 0.0, phys.cog_amp, phys.cog_harmonic, phys.cog_phase
     bump, b_df, b_q0, b_arc = phys.bump_dF != 0.0, phys.bump_dF, phys.bump_q0, phys.bump_arc
@@ -392,11 +449,64 @@ def _integrate(
     return qs, vs
 
 
+def _integrate_lugre(
+    phys: _Physics,
+    drive: list[float],
+    counts: list[int],
+    steps: list[float],
+    filter_gains: list[float] | None,
+) -> tuple[list[float], list[float]]:
+    """Angle [rad] and reported velocity [rad/s] at every sample instant with LuGre bristle friction.
+
+    Per fine step ``h``: the velocity from ``J*dv/dt = f - sigma0*z - sigma1*(v - a*z) - Dv*v``
+    (``a = sigma0*|v|/g(v)``) with the damping terms in ``v`` implicit and the bristle terms at the
+    old ``z``; then ``z`` from the exact solution of ``dz/dt = v - a*z`` over ``h`` with ``v`` held at
+    the new value (``z -> v/a``, i.e. ``g(v)*sign(v)/sigma0``, while sliding); then ``q += h*v``.
+    No stick rule: at rest the bristles deflect by ``tau/sigma0`` (pre-sliding motion).
+    """
+    inv_j, dv, s0, s1 = 1.0 / phys.J, phys.Dv + phys.emf_damping, phys.sigma0, phys.sigma1
+    fc, excess, inv_vs2 = phys.Dc, phys.Fs - phys.Dc, 1.0 / (phys.vs * phys.vs)
+    cogging, c_amp, c_harm, c_phase = phys.cog_amp != 0.0, phys.cog_amp, phys.cog_harmonic, phys.cog_phase
+    observe = filter_gains is not None
+    sin, exp = math.sin, math.exp
+    q = v = vf = z = 0.0
+    qs, vs = [0.0] * (len(counts) + 1), [0.0] * (len(counts) + 1)
+    start = 0
+    for j, n in enumerate(counts):
+        qs[j], vs[j] = q, (vf if observe else v)
+        h = steps[j]
+        hj = h * inv_j
+        den = 1.0 + hj * (s1 + dv)
+        gain = filter_gains[j] if observe else 0.0
+        for i in range(start, start + n):
+            f = drive[i]
+            if cogging:
+                f += c_amp * sin(c_harm * q + c_phase)
+            a = s0 * abs(v) / max(fc + excess * exp(-v * v * inv_vs2), 1e-9)
+            v = (v + hj * (f - s0 * z + s1 * a * z)) / den
+            a = s0 * abs(v) / max(fc + excess * exp(-v * v * inv_vs2), 1e-9)
+            if a * h > 1e-12:
+                zs = v / a
+                z = zs + (z - zs) * exp(-a * h)
+            else:
+                z += h * v
+            q += h * v
+            if observe:
+                vf += gain * (v - vf)
+        start += n
+    qs[-1], vs[-1] = q, (vf if observe else v)
+    return qs, vs
+
+
 # -- the recording --------------------------------------------------------------------------
 
 
-def _check_options(rate_hz: float, fine_hz: float, jitter: float, qd_range: float, vf_hz: float | None) -> None:
-    """Refuse sampling options no poll loop has (rates in Hz, ranges in rad/s)."""
+def _check_options(
+    rate_hz: float, fine_hz: float, jitter: float, qd_range: float, vf_hz: float | None, cpr: int | None
+) -> None:
+    """Refuse sampling options no poll loop has (rates in Hz, ranges in rad/s, encoder counts per revolution)."""
+    if cpr is not None and not (isinstance(cpr, int) and cpr >= 4):
+        raise ValueError("encoder_cpr must be an integer >= 4 (counts per revolution) or None")
     if not rate_hz > 0.0 or not fine_hz >= rate_hz:
         raise ValueError("need rate_hz > 0 and fine_hz >= rate_hz")
     if not 0.0 <= jitter <= 1.0:
@@ -419,13 +529,18 @@ def _simulate(
     counts, edges = _fine_grid(times, fine_hz)
     applied = _applied_torque(cmd, times, counts, edges, phys)
     mid = 0.5 * (edges[:-1] + edges[1:])
+    if phys.kt:  # the driver's voltage drives the current kt/R*V (the back-EMF part is in the integrator)
+        applied = phys.kt / phys.R * applied
     drive = applied + (phys.vib_amp * np.sin(TWO_PI * phys.vib_hz * mid) if phys.vib_amp else 0.0)
-    f_pos, f_neg = _friction_levels(applied, mid, phys)
     steps = np.diff(times) / counts
     gains = None
     if velocity_filter_hz is not None:
         gains = (-np.expm1(-TWO_PI * velocity_filter_hz * steps)).tolist()
-    q, v = _integrate(phys, drive.tolist(), f_pos.tolist(), f_neg.tolist(), counts.tolist(), steps.tolist(), gains)
+    if phys.sigma0:
+        q, v = _integrate_lugre(phys, drive.tolist(), counts.tolist(), steps.tolist(), gains)
+    else:
+        f_pos, f_neg = _friction_levels(applied, mid, phys)
+        q, v = _integrate(phys, drive.tolist(), f_pos.tolist(), f_neg.tolist(), counts.tolist(), steps.tolist(), gains)
     last = np.cumsum(counts) - 1  # fine step that ends at each instant after the first
     torque = np.concatenate([[0.0], applied[last]])
     return np.asarray(q), np.asarray(v), torque
@@ -444,6 +559,9 @@ def independent_recording(
     qd_range: float = 50.0,
     velocity_filter_hz: float | None = None,
     motor: str = "1",
+    encoder_cpr: int | None = None,
+    velocity_from_counts: bool = False,
+    supply_voltage: float = 12.0,
 ) -> Recording:
     """Simulate a torque command on one rotor and report it like a RobStride 05 polled at ``rate_hz``.
 
@@ -457,14 +575,31 @@ def independent_recording(
     one-pole observer output) plus ``noise``, u16 over +-``qd_range`` rad/s. Angle: u16 over
     +-4*pi, unwrapped; ``tau_meas``: the applied motor torque + white noise, u16 over +-5.5 N m;
     ``temp_c``: 25 degC with a slow rise, 0.1 degC steps. ``seed`` draws the jitter and noise.
+
+    A DC motor (``kt``, ``R`` in ``truth``): ``tau_cmd`` is the PWM duty in [-1, 1] (rounded to
+    ``PWM_LEVELS`` steps), the terminal voltage ``duty*supply_voltage`` [V]; the recording holds
+    ``duty``, ``tau_cmd`` in volts, metadata ``input: duty`` and ``supply_voltage``, no ``tau_meas``.
+    ``encoder_cpr``: the angle in whole counts of an incremental encoder (``velocity_from_counts``:
+    the velocity from the counts too, see the module docstring).
     """
     phys = _physics(truth)
-    _check_options(rate_hz, fine_hz, jitter, qd_range, velocity_filter_hz)
+    _check_options(rate_hz, fine_hz, jitter, qd_range, velocity_filter_hz, encoder_cpr)
+    if velocity_from_counts and encoder_cpr is None:
+        raise ValueError("velocity_from_counts needs encoder_cpr")
+    if phys.kt and not supply_voltage > 0.0:
+        raise ValueError("supply_voltage must be positive")
     given = tau_cmd is not None
     cmd = np.asarray(ramp_chirp(rate_hz) if tau_cmd is None else tau_cmd, dtype=float)
     if cmd.ndim != 1 or cmd.size < 2 or not np.all(np.isfinite(cmd)):
         raise ValueError("tau_cmd must be a finite 1-D array of at least 2 samples")
-    cmd = u16_quantise(cmd, TAU_RANGE)
+    duty = None
+    if phys.kt:
+        if np.max(np.abs(cmd)) > 1.0:
+            raise ValueError("a DC motor's command is a PWM duty in [-1, 1]")
+        duty = np.round(cmd * PWM_LEVELS) / PWM_LEVELS
+        cmd = duty * supply_voltage
+    else:
+        cmd = u16_quantise(cmd, TAU_RANGE)
     n, shift = cmd.size, int(sample_offset)
     lead, size = max(-shift, 0), cmd.size + abs(shift)  # rows start at instant `lead`; instants simulated
     applied_cmd = np.zeros(size - 1)
@@ -474,6 +609,12 @@ def independent_recording(
     q, v, torque = _simulate(phys, applied_cmd, times, fine_hz, velocity_filter_hz)
     qd = u16_quantise(v + velocity_noise(noise, size, rate_hz, qd_rng), qd_range)
     tau_meas = u16_quantise(torque + TAU_MEAS_NOISE * tau_rng.standard_normal(size), TAU_RANGE)
+    if encoder_cpr is None:
+        q = u16_quantise(q, Q_RANGE, wrap=True)
+    else:
+        q = encoder_counts(q, encoder_cpr)
+        if velocity_from_counts:
+            qd = np.concatenate([[0.0], np.diff(q) / np.diff(times)])
     temp = np.round((TEMP_START - TEMP_RISE * np.expm1(-times / TEMP_TAU)) * 10.0) / 10.0
     rows, states = slice(lead, lead + n), slice(lead + shift, lead + shift + n)
     meta = {
@@ -490,14 +631,19 @@ def independent_recording(
         "excitation": "given" if given else "ramp_chirp",
         "motor_model": "rs05",
         "qd_range": float(qd_range),
+        "encoder_cpr": encoder_cpr,
+        "velocity_from_counts": bool(velocity_from_counts),
     }
+    if duty is not None:
+        meta.update({"motor_model": "dc_motor", "input": "duty", "supply_voltage": float(supply_voltage)})
     return Recording(
         t=times[rows] - times[lead],
         tau_cmd=cmd,
-        q=u16_quantise(q[states], Q_RANGE, wrap=True),
+        q=q[states],
         qd=qd[states],
-        tau_meas=tau_meas[states],
+        tau_meas=None if duty is not None else tau_meas[states],
         temp_c=temp[states],
+        duty=duty,
         motor=motor,
         meta=meta,
         source=f"<independent seed={seed}>",

@@ -247,9 +247,71 @@ def test_every_effect_at_once_passes_the_sanity_layer():
     assert np.max(np.abs(rec.q - plain.q)) > 0.1
 
 
+MOTOR = {"J": 2e-3, "Dc": 0.03, "Dv": 0.002, "kt": 0.3, "R": 3.0}  # 0.1 N m/V, back-EMF damping 0.03 N m s/rad
+LUGRE = {"J": 5.2e-4, "Dc": 0.09, "Dv": 0.006, "sigma0": 4.0, "Fs": 0.12, "vs": 0.8}
+
+
+@pytest.mark.parametrize("duty", [0.5, -0.3, 0.2])
+def test_dc_motor_steady_speed_includes_the_back_emf(duty):
+    rec = independent_recording(MOTOR, np.full(2000, duty), noise=QUIET, supply_voltage=12.0)
+    drive, damping = 12.0 * duty * 0.3 / 3.0, 0.002 + 0.3**2 / 3.0
+    expected = math.copysign(abs(drive) - 0.03, drive) / damping
+    assert np.mean(rec.qd[-100:]) == pytest.approx(expected, rel=1e-3)
+    np.testing.assert_array_equal(rec.tau_cmd, 12.0 * rec.duty)
+    assert rec.tau_meas is None and rec.meta["input"] == "duty" and rec.meta["supply_voltage"] == 12.0
+
+
+def test_dc_motor_time_constant_is_j_over_total_damping():
+    rec = independent_recording(MOTOR, _step(0.5, 100, 1000), noise=QUIET)
+    T = MOTOR["J"] / (MOTOR["Dv"] + MOTOR["kt"] ** 2 / MOTOR["R"])  # 62.5 ms; 1 s without the back-EMF
+    vinf = (0.6 - 0.03) / (MOTOR["Dv"] + 0.03)
+    t = rec.t[100:] - rec.t[100]
+    np.testing.assert_allclose(rec.qd[100:], vinf * -np.expm1(-t / T), atol=0.002 * vinf)
+    below = independent_recording(MOTOR, np.full(500, 0.024), noise=QUIET)  # 0.0288 N m < Dc
+    assert np.ptp(below.q) == 0.0 and below.duty[0] == 0.024
+
+
+def test_dc_motor_dead_band_is_in_volts():
+    rec = independent_recording({**MOTOR, "width": 1.0}, np.full(2000, 0.5), noise=QUIET)
+    assert np.mean(rec.qd[-100:]) == pytest.approx(((6.0 - 1.0) * 0.1 - 0.03) / 0.032, rel=1e-3)
+
+
+@pytest.mark.parametrize("tau", [0.03, 0.06, -0.09])
+def test_lugre_presliding_deflection_below_static_friction(tau):
+    rec = independent_recording(LUGRE, np.concatenate([np.linspace(0.0, tau, 2000), np.full(500, tau)]), noise=QUIET)
+    # a slow ramp creeps (g = Fs): dz/dq = 1 - sigma0*|z|/Fs, and the rotor rests where sigma0*z = tau
+    fs, s0 = LUGRE["Fs"], LUGRE["sigma0"]
+    expected = math.copysign(fs / s0 * math.log1p(-abs(tau) / fs), tau)
+    assert rec.q[-1] == pytest.approx(expected, abs=2.5e-4)  # measured within 1.1e-4 rad; the u16 step is 1.9e-4
+    assert abs(rec.qd[-1]) < 1e-3
+
+
+@pytest.mark.parametrize("tau", [0.15, 0.3, -0.2])
+def test_lugre_sliding_speed_balances_the_stribeck_curve(tau):
+    rec = independent_recording(LUGRE, np.full(3000, tau), noise=QUIET)
+    v = float(np.mean(rec.qd[-100:]))
+    g = LUGRE["Dc"] + (LUGRE["Fs"] - LUGRE["Dc"]) * math.exp(-((v / LUGRE["vs"]) ** 2))
+    assert math.copysign(g, v) + LUGRE["Dv"] * v == pytest.approx(tau, abs=2e-4)
+
+
+def test_encoder_counts_quantise_the_angle_and_the_count_velocity():
+    cpr = 4096
+    rec = independent_recording(TRUTH, _step(0.3, 100, 1500), noise=QUIET, encoder_cpr=cpr, velocity_from_counts=True)
+    counts = rec.q / (2 * math.pi / cpr)
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)
+    assert np.min(np.diff(np.unique(rec.q))) == pytest.approx(2 * math.pi / cpr, rel=1e-6)
+    true = independent_recording(TRUTH, _step(0.3, 100, 1500), noise=QUIET)
+    assert np.max(np.abs(rec.q - true.q)) < 2 * math.pi / cpr + 2e-4  # one count plus the u16 step
+    resolution = 2 * math.pi / cpr * RATE  # 0.77 rad/s: one count per sample period
+    assert np.ptp(rec.qd[-500:]) == pytest.approx(resolution, rel=1e-6)
+    assert np.mean(rec.qd[-500:]) == pytest.approx(np.mean(true.qd[-500:]), abs=resolution / 500 * 2)
+
+
 @pytest.mark.parametrize(
     "truth",
-    [{"J": 1.0, "Dc": 0.1}, {**TRUTH, "Ds": 0.2}, {**TRUTH, "delay": 0.1}, {**TRUTH, "mu": 1.0}],
+    [{"J": 1.0, "Dc": 0.1}, {**TRUTH, "Ds": 0.2}, {**TRUTH, "delay": 0.1}, {**TRUTH, "mu": 1.0}]
+    + [{**LUGRE, "Dc_pos": 0.1, "Dc_neg": 0.1}, {**LUGRE, "Fs": 0.05}, {**TRUTH, "sigma1": 0.1}]
+    + [{**TRUTH, "kt": 0.3}, {**MOTOR, "Kl": 0.1}, {**MOTOR, "R": 0.0}],
 )
 def test_bad_truth_is_refused(truth):
     with pytest.raises(ValueError):
