@@ -297,10 +297,7 @@ def _check_step_times(t: np.ndarray, label: str, where: str, sample: Callable[[i
         )
     out = []
     if tm["jittered"]:
-        out.append(
-            f"{where}: jittered time stamps: {1 / period:.4g} Hz median rate ({period * 1e3:.3g} ms), interval std "
-            f"{tm['jitter']:.0%} of the median (above {JITTER_WARN:.0%}: a software-timed loop?)"
-        )
+        out.append(jitter_warning(tm, where))
     gaps = np.flatnonzero(dt > GAP_WARN * period)
     if gaps.size:
         i = int(np.argmax(dt))
@@ -309,6 +306,15 @@ def _check_step_times(t: np.ndarray, label: str, where: str, sample: Callable[[i
             f"at t={t[i]:.9g} s (steps lost?)"
         )
     return out
+
+
+def jitter_warning(tm: dict[str, Any], where: str) -> str:
+    """The warning for a jittered time base (``tm``: :func:`~robot_sysid.recording.recording.timing`)."""
+    period = tm["median_dt"]
+    return (
+        f"{where}: jittered time stamps: {1 / period:.4g} Hz median rate ({period * 1e3:.3g} ms), interval std "
+        f"{tm['jitter']:.0%} of the median (above {JITTER_WARN:.0%}: a software-timed loop?)"
+    )
 
 
 def _unit_quaternions(quat: np.ndarray, where: str, sample: Callable[[int], str]) -> tuple[np.ndarray, list[str]]:
