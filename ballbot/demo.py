@@ -71,6 +71,7 @@ def _stage(title: str, skip: str | None = None) -> Callable[[Callable[[_Demo], i
 
 @_stage("1. fit the bundled example recordings (synthetic; truth in data/recordings/README.md)")
 def _fit_examples(demo: _Demo) -> int:
+    from ballbot.report import write_fit_page
     from sysid.fit.batch import fit_files, tables
     from sysid.fit.plots import fit_plots
     from sysid.fit.report import write_report
@@ -85,11 +86,13 @@ def _fit_examples(demo: _Demo) -> int:
     for motor, (result, _) in results.items():
         plots += fit_plots(result, CoulombViscous(), out / "plots", prefix=f"fit_motor{motor}")
     print(f"fit report: {fit_json}; {len(plots)} plots in {out / 'plots'}")
+    print(f"HTML report: {write_fit_page(out / 'fit_examples.html', report, results)}")
     return 0
 
 
 @_stage("2. emulated ramp experiment over virtual CAN -> MCAP -> fit")
 def _emulated_ramp(demo: _Demo) -> int:
+    from ballbot.report import write_fit_page
     from sysid.experiment.profiles import RampExperiment
     from sysid.experiment.runner import EMULATED_WATCHDOG_S, Limits, run_emulated_experiment
     from sysid.fit.batch import fit_files, tables
@@ -116,6 +119,7 @@ def _emulated_ramp(demo: _Demo) -> int:
         f"fit report: {demo.fit_mcap}; Dc {dc:.5f} N m vs emulated {EMULATED_TRUTH['Dc']} "
         f"({100 * (dc / EMULATED_TRUTH['Dc'] - 1):+.2f} %)"
     )
+    print(f"HTML report: {write_fit_page(demo.out / 'fit_emulated.html', report, results)}")
     return 0
 
 
@@ -137,6 +141,7 @@ def _regenerate(demo: _Demo) -> int:
 def _motor_diagnosis(demo: _Demo) -> int:
     from model_gen.confirm import mujoco_confirmation
     from model_gen.motor_diagnosis import format_report
+    from sysid.diagnosis.html import motor_diagnosis_page
     from sysid.diagnosis.plots import diagnosis_plots
     from sysid.diagnosis.selection import diagnose
     from sysid.experiment.profiles import RampExperiment
@@ -165,6 +170,8 @@ def _motor_diagnosis(demo: _Demo) -> int:
         f"(concealed truth: cogging {CONCEALED_COGGING}); report {out / 'diagnosis.json'}; "
         f"plots {', '.join(p.name for p in paths)}"
     )
+    page = motor_diagnosis_page(jsonable(diag.report), diag, recs[0].dt).write(out / "diagnosis.html")
+    print(f"HTML report: {page}")
     return 0
 
 
@@ -176,7 +183,7 @@ def _robot_diagnosis(demo: _Demo) -> int:
     if ballbot_main([*argv, "--seed", "13", "--out", str(robot_rec), "--force"]) != 0:
         return 1
     argv = ["diagnose", str(robot_rec), "--stride", "0.3", "--json", str(out / "robot_diagnosis.json")]
-    argv += ["--plots", str(out / "plots")]
+    argv += ["--plots", str(out / "plots"), "--report", str(out / "robot_diagnosis.html")]
     if ballbot_main([*argv, "--write-model", str(out / "robot_improved.xml")]) != 0:
         return 1
     print(f"(concealed truth: {ROBOT_CONCEALED}); report {out / 'robot_diagnosis.json'}")

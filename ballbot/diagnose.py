@@ -1,4 +1,5 @@
-"""``ballbot diagnose RECORDING [--fit FIT.json] [--json REPORT] [--plots DIR] [--write-model OUT.xml]``.
+"""``ballbot diagnose RECORDING [--fit FIT.json] [--json REPORT] [--report OUT.html] [--plots DIR]
+[--write-model OUT.xml]``.
 
 A motor recording (one motor on a bench) goes to the motor diagnosis (:mod:`model_gen.motor_diagnosis`,
 confirmed on the MuJoCo bench rig with ``--write-model``); a robot recording (the whole robot balancing:
@@ -8,7 +9,7 @@ from ``--robot-config`` / ``--fit``, default the asRoBallet robot). Servo logs (
 or CSV/MCAP with the servo columns) go to the closed-loop servo diagnosis (:mod:`model_gen.servo_diagnosis`,
 ``--holdout-by``/``--holdout-value``), with the held-out recordings replayed on the MuJoCo pendulum rig
 (``--write-model`` writes that rig). This module checks the options, picks the kind, calls its entry point
-and prints the text, plots and JSON report it returns.
+and prints the text, plots, JSON report and HTML page (:mod:`ballbot.report`) it returns.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Protocol
 
 from ballbot.cli import warn
 from ballbot.paths import distinct_outputs, output_dir, output_file
+from ballbot.report import report_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,6 +32,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--fit", metavar="FIT.json", help="fit report whose J, Dc, Dv start the baseline")
     p.add_argument("--json", metavar="REPORT", help="write the diagnosis report (JSON) here")
+    p.add_argument(
+        "--report",
+        metavar="OUT.html",
+        help="write one self-contained HTML page here (verdict, tables, interactive plots; opens offline)",
+    )
     p.add_argument("--plots", metavar="DIR", help="write PNG plots here")
     p.add_argument(
         "--write-model",
@@ -155,10 +162,16 @@ def _is_robot(args: argparse.Namespace) -> bool:
 def _check_outputs(args: argparse.Namespace) -> None:
     """Refuse output paths that cannot be written, or that name an input or another output, before any work."""
     output_file(args.json, "--json")
+    report_file(args.report)
     output_dir(args.plots, "--plots")
     output_file(args.write_model, "--write-model")
     distinct_outputs(
-        (("--json", args.json), ("--plots", args.plots), ("--write-model", args.write_model)),
+        (
+            ("--json", args.json),
+            ("--report", args.report),
+            ("--plots", args.plots),
+            ("--write-model", args.write_model),
+        ),
         (
             ("input recording", args.recordings),
             ("--fit report", args.fit),
@@ -174,7 +187,8 @@ def _note(message: str) -> None:
 
 
 def _show(diagnosis: _Diagnosis, args: argparse.Namespace) -> int:
-    """Print a diagnosis (``text()``), write its plots (``plots(dir)``) and its JSON ``report`` when asked."""
+    """Print a diagnosis (``text()``), write its plots (``plots(dir)``), its JSON ``report`` and its HTML page
+    when asked."""
     print(diagnosis.text())
     if args.plots:
         paths = diagnosis.plots(args.plots)
@@ -184,4 +198,8 @@ def _show(diagnosis: _Diagnosis, args: argparse.Namespace) -> int:
 
         write_json(args.json, diagnosis.report)
         print(f"diagnosis report: {args.json}")
+    if args.report:
+        from ballbot.report import write_diagnosis_page
+
+        print(f"HTML report: {write_diagnosis_page(args.report, diagnosis)}")
     return 0

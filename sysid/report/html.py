@@ -68,7 +68,7 @@ def fmt_value(v: Any) -> str:
 def _cell(x: Any) -> str:
     """HTML of one table cell's content: a :class:`Num` (tagged with its pointer), a list, or text."""
     if isinstance(x, Num):
-        if isinstance(x.value, list) and all(not isinstance(v, (dict, list)) for v in x.value):
+        if isinstance(x.value, list) and all(not isinstance(v, Mapping) for v in x.value):  # inline
             return "[" + ", ".join(_cell(Num(v, f"{x.path}/{i}")) for i, v in enumerate(x.value)) + "]"
         if isinstance(x.value, Mapping):  # one line per key
             return "<br>".join(
