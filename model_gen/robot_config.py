@@ -36,6 +36,10 @@ Motors: ``type = "rs05"`` or ``"rs01"`` starts from :func:`model_gen.params.robs
 ``type`` (or ``type = "custom"``) the motor must give all of its fields (torque_limit,
 velocity_limit, damping, frictionloss, armature), so no friction value is silently zero.
 Without the group the wheel motor is a RobStride 05 and the servo motor a RobStride 01.
+``wheel_motor.input = "duty"`` describes duty-driven geared DC wheels instead (:data:`DUTY_FIELDS`: kt, R and
+supply required, gear and rotor_inertia optional; damping, frictionloss and armature at the wheel default to 0;
+the torque and velocity limits follow as the stall torque and the free-running speed), read into
+:class:`~model_gen.params.DutyDrive` (``RobotParams.wheel_drive``).
 
 A UTF-8 byte-order mark at the start of the file is skipped (as for CSV recordings). After the
 ranges of params.py, :func:`check_physics` checks the robot as a whole: the wheel smaller than the

@@ -57,6 +57,8 @@ class RobotEffect:
     on_path: Callable[[CommandSensorPath, Mapping[str, float]], CommandSensorPath] | None = None
     on_spec: Callable[[mujoco.MjSpec, Mapping[str, float]], list[str]] | None = None
     excitation: Callable[[Excitation], str | None] = lambda e: None  # reason it is not testable, or None
+    # reason the effect does not apply to this model (e.g. a duty drive's limit on a torque-driven robot), or None
+    applies: Callable[[mujoco.MjModel, RobotIndex], str | None] = lambda m, idx: None
     # a change in one direction the recording cannot show (the effect is still tested the other way), or None
     one_way: Callable[[Excitation], str | None] = lambda e: None
 
@@ -282,11 +284,90 @@ def _scale_spec(spec, v):
     notes = []
     for i, name in enumerate(N.WHEEL_ACTUATORS):
         a = _spec_named(spec.actuators, name, "actuator")
+        s = v[f"scale_{i}"]
+        if a.gaintype == mujoco.mjtGain.mjGAIN_DCMOTOR:
+            notes.append(_scale_dcmotor(a, name, s))
+            continue
         g = list(a.gear)
-        g[0] *= v[f"scale_{i}"]
+        g[0] *= s
         a.gear = g
-        notes.append(f"actuator {name}: gear x {v[f'scale_{i}']:.4g}")
+        notes.append(f"actuator {name}: gear x {s:.4g}")
     return notes
+
+
+def _scale_dcmotor(a: mujoco.MjsActuator, name: str, s: float) -> str:
+    """A voltage- or duty-driven dcmotor whose command acts ``s`` times as strongly, its back-EMF unchanged (the
+    path's torque scale multiplies its ctrl): motorconst K/s and resistance R/s^2 give (g K/R)(s u - K g qd)."""
+    prm = list(a.gainprm)
+    prm[0] /= s * s  # resistance
+    prm[1] /= s  # sqrt(kt ke)
+    a.gainprm = prm
+    return f"actuator {name}: dcmotor command gain x {s:.4g} (motorconst / {s:.4g}, resistance / {s * s:.4g})"
+
+
+# --- geared DC wheels: damping, rotor inertia, the driver's voltage limit -------------------------------
+
+
+def _wheel_dofs_mean(field: str, key: str):
+    def nominal(m, idx):
+        return {key: float(np.mean(getattr(m, field)[list(idx.wheel_dofs)]))}
+
+    return nominal
+
+
+def _damping_model(m, idx, v):
+    m.dof_damping[list(idx.wheel_dofs)] = v["Dv"]
+
+
+def _damping_spec(spec, v):
+    for name in N.WHEEL_JOINTS:
+        j = _spec_named(spec.joints, name, "joint")
+        d = list(j.damping)
+        d[0] = v["Dv"]
+        j.damping = d
+    return [f"joints {', '.join(N.WHEEL_JOINTS)}: damping = {v['Dv']:.4g} N m s/rad"]
+
+
+def _armature_model(m, idx, v):
+    m.dof_armature[list(idx.wheel_dofs)] = v["armature"]
+    _refresh_constants(m)
+
+
+def _armature_spec(spec, v):
+    for name in N.WHEEL_JOINTS:
+        _spec_named(spec.joints, name, "joint").armature = v["armature"]
+    return [f"joints {', '.join(N.WHEEL_JOINTS)}: armature = {v['armature']:.4g} kg m^2"]
+
+
+def _limit_path(path, v):
+    return replace(path, limit_scale=v["limit_scale"])
+
+
+def _limit_spec(spec, v):
+    notes = []
+    for name in N.WHEEL_ACTUATORS:
+        a = _spec_named(spec.actuators, name, "actuator")
+        a.ctrlrange = [v["limit_scale"] * float(c) for c in a.ctrlrange]
+        notes.append(
+            f"actuator {name}: ctrlrange x {v['limit_scale']:.4g} = [{a.ctrlrange[0]:.4g}, {a.ctrlrange[1]:.4g}]"
+        )
+    return notes
+
+
+def is_duty_driven(m: mujoco.MjModel, idx: RobotIndex) -> bool:
+    """Whether every wheel actuator is a duty-driven dcmotor (a voltage input limited to +-1: PWM duty)."""
+    wa = list(idx.wheel_actuators)
+    return bool(
+        np.all(m.actuator_gaintype[wa] == mujoco.mjtGain.mjGAIN_DCMOTOR)
+        and np.all(m.actuator_ctrllimited[wa] > 0)
+        and np.allclose(m.actuator_ctrlrange[wa], [-1.0, 1.0])
+    )
+
+
+def _needs_duty_drive(m: mujoco.MjModel, idx: RobotIndex) -> str | None:
+    if not is_duty_driven(m, idx):
+        return 'the wheel actuators are not duty-driven dcmotors (wheel_motor.input = "duty")'
+    return None
 
 
 # the written delay buffer holds this multiple of the found delay: room for a randomized delay around it
@@ -596,9 +677,88 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
         on_model=_soft_model,
         on_spec=_soft_spec,
     ),
+    RobotEffect(
+        name="wheel_viscous_damping",
+        physics="the wheels' torque falls with their speed more or less than modelled: a drive's back-EMF "
+        "(kt^2/R, times gear^2 at the wheel) that a torque model leaves out, or gear and bearing friction on top "
+        "of the back-EMF a duty-driven dcmotor has",
+        params=(
+            Parameter(
+                name="Dv",
+                units="N m s/rad",
+                nominal=0.007,
+                lower=0.0,
+                upper=0.5,
+                description="viscous damping of the wheel joints (besides a dcmotor actuator's back-EMF)",
+                mjcf="<joint> damping of the wheel joints",
+                scale=0.02,
+            ),
+        ),
+        mjcf="<joint> damping of the wheel joints",
+        native=True,
+        nominal=_wheel_dofs_mean("dof_damping", "Dv"),
+        on_model=_damping_model,
+        on_spec=_damping_spec,
+        excitation=_needs_moving,
+    ),
+    RobotEffect(
+        name="wheel_rotor_inertia",
+        physics="the wheel drives are heavier or lighter to spin up than modelled: the rotor's inertia times "
+        "gear^2 at the wheel (a geared motor's dominates the wheel's own)",
+        params=(
+            Parameter(
+                name="armature",
+                units="kg m^2",
+                nominal=3.0e-4,
+                lower=0.0,
+                upper=0.02,
+                description="rotor inertia reflected to each wheel joint (joint armature)",
+                mjcf="<joint> armature of the wheel joints",
+                scale=3.0e-4,
+                probes=(0.25, 0.5, 2.0, 4.0),
+            ),
+        ),
+        mjcf="<joint> armature of the wheel joints",
+        native=True,
+        nominal=_wheel_dofs_mean("dof_armature", "armature"),
+        on_model=_armature_model,
+        on_spec=_armature_spec,
+    ),
 )
 
-EFFECT_BY_NAME: dict[str, RobotEffect] = {e.name: e for e in ROBOT_EFFECTS}
+DUTY_EFFECTS: tuple[RobotEffect, ...] = (
+    RobotEffect(
+        name="driver_voltage_limit",
+        physics="the PWM driver saturates below full duty (its output stage drops voltage, or the supply sags): at "
+        "speed the back-EMF eats the little voltage left and the wheel torque falls short sooner than modelled",
+        params=(
+            Parameter(
+                name="limit_scale",
+                units="-",
+                nominal=1.0,
+                lower=0.2,
+                upper=1.0,
+                description="largest duty the driver delivers over the model's duty limit (1): V_max / supply",
+                mjcf="<general dyntype='dcmotor'> ctrlrange of the wheel actuators, scaled",
+                scale=0.1,
+            ),
+        ),
+        mjcf="ctrlrange of the wheel dcmotor actuators (the duty limit)",
+        native=True,
+        on_path=_limit_path,
+        on_spec=_limit_spec,
+        applies=_needs_duty_drive,
+    ),
+)
+"""Effects of duty-driven geared DC wheels only (``applies`` says why not on other robots)."""
+
+EFFECT_BY_NAME: dict[str, RobotEffect] = {e.name: e for e in (*ROBOT_EFFECTS, *DUTY_EFFECTS)}
+
+
+def effects_for_model(m: mujoco.MjModel, idx: RobotIndex | None = None) -> tuple[RobotEffect, ...]:
+    """The vocabulary for ``m``: :data:`ROBOT_EFFECTS`, plus :data:`DUTY_EFFECTS` when its wheels are duty-driven."""
+    idx = idx or RobotIndex.from_model(m)
+    return tuple(e for e in (*ROBOT_EFFECTS, *DUTY_EFFECTS) if e.applies(m, idx) is None)
 
 
 def apply_effects(

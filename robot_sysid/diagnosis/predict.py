@@ -55,13 +55,17 @@ class CommandSensorPath:
 
     imu_tilt: (roll, pitch) [rad] of the IMU relative to the model's ``imu`` site; gyro_bias
     [rad/s, IMU frame]; latency [s] from the recorded command to the motor torque;
-    torque_scale: per-wheel ratio of the delivered to the commanded torque.
+    torque_scale: per-wheel ratio of the delivered to the commanded torque (of a duty-driven wheel: to the
+    commanded duty, the voltage it puts on the motor); limit_scale: the largest command the driver delivers
+    over the wheel actuator's own limit (its ctrlrange: a duty-driven wheel's voltage limit), the recorded
+    commands clipped there before the torque scale.
     """
 
     imu_tilt: tuple[float, float] = (0.0, 0.0)
     gyro_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
     latency: float = 0.0
     torque_scale: tuple[float, ...] = (1.0, 1.0, 1.0)
+    limit_scale: float = 1.0
 
     def imu_rotation(self) -> np.ndarray:
         """Rotation from the mounted IMU frame to the model's imu site frame."""
@@ -236,12 +240,13 @@ def command_controls(
     rm: RestModel, rec: RobotRecording, windows: Windows, path: CommandSensorPath, timestep: float
 ) -> tuple[np.ndarray, int]:
     """Per window the controls (nw, nstep, nu) and the step count: each physics step's wheel torque is the
-    recorded zero-order-hold command delayed by ``path.latency``, averaged over the step, times the
-    wheel's torque scale; arm and head servos hold their rest targets."""
+    recorded zero-order-hold command (clipped at ``path.limit_scale`` of the actuator's range)
+    delayed by ``path.latency``, averaged over the step, times the wheel's torque scale; arm and head
+    servos hold their rest targets."""
     t = rec.t
     span = t[windows.start + windows.horizon] - t[windows.start]
     nstep = int(math.ceil(float(span.max()) / timestep - 1e-9)) + 1
-    tau = rec.tau_cmd
+    tau = clipped_commands(rm, rec.tau_cmd, path.limit_scale)
     # integral of the ZOH command at each sample time: F(t_k) = sum_{j<k} tau_j (t_{j+1} - t_j)
     F = np.vstack([np.zeros((1, tau.shape[1])), np.cumsum(tau[:-1] * np.diff(t)[:, None], axis=0)])
 
@@ -258,6 +263,16 @@ def command_controls(
     ctrl = np.tile(rm.rest_ctrl, (len(windows.start), nstep, 1))
     ctrl[:, :, list(rm.idx.wheel_actuators)] = u
     return ctrl, nstep
+
+
+def clipped_commands(rm: RestModel, tau: np.ndarray, limit_scale: float) -> np.ndarray:
+    """The recorded wheel commands (n, 3) clipped to ``limit_scale`` times each wheel actuator's control range
+    (unchanged at 1: the model's own ctrlrange clips them anyway, and unlimited actuators are never clipped)."""
+    if limit_scale >= 1.0:
+        return tau
+    m, wa = rm.m, list(rm.idx.wheel_actuators)
+    lim = np.where(m.actuator_ctrllimited[wa] > 0, np.abs(m.actuator_ctrlrange[wa]).max(axis=1), np.inf)
+    return np.clip(tau, -limit_scale * lim, limit_scale * lim)
 
 
 @dataclass

@@ -12,9 +12,18 @@ import pytest
 from model_gen import names as N
 from model_gen.names import FREE_ANG, FREE_QUAT, at
 from model_gen.robot import build_robot_spec
+from model_gen.robot_config import robot_params_from_dict
 from model_gen.rotations import mat_from_quat, quat_from_mat, rot_from_euler_zyx
 from model_gen.state import lift_velocity, set_rigid_pose
-from robot_sysid.diagnosis.effects import EFFECT_BY_NAME, ROBOT_EFFECTS, apply_effects, floor_pair, write_effects
+from robot_sysid.diagnosis.effects import (
+    DUTY_EFFECTS,
+    EFFECT_BY_NAME,
+    ROBOT_EFFECTS,
+    apply_effects,
+    effects_for_model,
+    floor_pair,
+    write_effects,
+)
 from robot_sysid.diagnosis.fit import Scales, cost
 from robot_sysid.diagnosis.model import split_delays
 from robot_sysid.diagnosis.predict import (
@@ -166,6 +175,8 @@ MODEL_FIELDS = (
     "pair_friction",
     "pair_solref",
     "dof_frictionloss",
+    "dof_damping",
+    "dof_armature",
 )
 
 
@@ -204,6 +215,67 @@ def test_each_effect_changes_the_model_or_path_and_writes_its_native_element(rob
                 assert np.allclose(getattr(m2, f), getattr(changed, f))
     else:
         assert not e.native
+
+
+DUTY_ROBOT = {
+    "head_and_arms": False,
+    "wheel_motor": {"input": "duty", "kt": 0.0063, "R": 2.2, "supply": 12.0, "gear": 70.0, "rotor_inertia": 1e-7},
+}
+
+
+@pytest.fixture(scope="module")
+def duty_robot():
+    spec = build_robot_spec(robot_params_from_dict(DUTY_ROBOT))
+    m = spec.compile()
+    return spec, m, RestModel.build(m)
+
+
+def test_duty_effects_apply_to_duty_driven_robots_only(robot, duty_robot):
+    names = lambda m, rm: {e.name for e in effects_for_model(m, rm.idx)}  # noqa: E731
+    duty = {e.name for e in DUTY_EFFECTS}
+    assert names(robot[1], robot[2]) == {e.name for e in ROBOT_EFFECTS}
+    assert names(duty_robot[1], duty_robot[2]) == {e.name for e in ROBOT_EFFECTS} | duty
+    reason = EFFECT_BY_NAME["driver_voltage_limit"].applies(robot[1], robot[2].idx)
+    assert reason and "duty" in reason
+
+
+def test_driver_voltage_limit_clips_the_duty_on_the_path_as_in_the_written_ctrlrange(duty_robot):
+    """The limit on the command path predicts what the MJCF with the scaled ctrlrange simulates."""
+    spec, m, rm = duty_robot
+    t = np.arange(0.0, 0.5, 0.01)
+    tau = np.tile(0.9 * np.sin(2 * np.pi * 2.0 * t)[:, None], (1, 3))
+    rec = _fake_recording(t, tau)
+    w = Windows(start=np.array([0]), horizon=40, horizon_s=0.4)
+    e = EFFECT_BY_NAME["driver_voltage_limit"]
+    _, path = apply_effects(m, rm.idx, (e,), {e.name: {"limit_scale": 0.5}})
+    ctrl, _ = command_controls(rm, rec, w, path, float(m.opt.timestep))
+    wheels = ctrl[0][:, list(rm.idx.wheel_actuators)]
+    assert np.abs(wheels).max() == pytest.approx(0.5) and np.abs(tau).max() > 0.85
+    s = spec.copy()
+    write_effects(s, (e,), {e.name: {"limit_scale": 0.5}})
+    m2 = s.compile()
+    assert np.allclose(m2.actuator_ctrlrange[list(rm.idx.wheel_actuators)], [-0.5, 0.5])
+    on_path = predict(rm, [m], [path], rec, w)[0].predicted["wheel_rate"]
+    written = predict(RestModel.build(m2), [m2], [CommandSensorPath()], rec, w)[0].predicted["wheel_rate"]
+    unclipped = predict(rm, [m], [CommandSensorPath()], rec, w)[0].predicted["wheel_rate"]
+    assert np.abs(on_path - written).max() < 1e-6 * np.abs(written).max()
+    assert np.abs(unclipped - written).max() > 0.05 * np.abs(written).max()
+
+
+def test_torque_scale_of_a_dcmotor_scales_its_command_not_its_back_emf(duty_robot):
+    """Written into the MJCF (motorconst / s, resistance / s^2), a torque scale acts as the path's ctrl x s: the
+    stall torque scales by s and the back-EMF damping (gear K)^2/R stays."""
+    spec, m, rm = duty_robot
+    s = spec.copy()
+    write_effects(
+        s,
+        (EFFECT_BY_NAME["wheel_torque_scale"],),
+        {"wheel_torque_scale": {"scale_0": 0.8, "scale_1": 1.0, "scale_2": 1.0}},
+    )
+    m2 = s.compile()
+    a = rm.idx.wheel_actuators[0]
+    (R0, K0), (R2, K2) = m.actuator_gainprm[a, :2], m2.actuator_gainprm[a, :2]
+    assert K2 / R2 == pytest.approx(0.8 * K0 / R0) and K2**2 / R2 == pytest.approx(K0**2 / R0)
 
 
 def _yaw_ramps(rm, seed, demand, n_turns=6, rate=100.0):
