@@ -9,6 +9,7 @@ from typing import Any
 
 import mujoco
 
+from model_gen.params import DutyDrive
 from model_gen.robot import PROVENANCE_TEXT, set_provenance
 from model_gen.robot_config import RobotConfig
 from sysid.output import write_atomic
@@ -43,6 +44,8 @@ def summary_lines(path: Path, info: dict[str, Any], rig: BenchRig | None, config
         lines.append(line)
     if config:
         lines.append(f"  robot config {config.path} ({config.name or 'no name'}), sha256 {config.sha256[:16]}...")
+        if config.params.wheel_drive is not None:
+            lines.append(_duty_line(config.params.wheel_drive))
     if "steps_per_s" in info:
         lines.append(
             f"  speed: {info['steps_per_s']:.0f} physics steps/s on one core "
@@ -52,6 +55,15 @@ def summary_lines(path: Path, info: dict[str, Any], rig: BenchRig | None, config
         lines.append(_wheel_line(joint, e))
     lines.append(f"  view: python -m mujoco.viewer --mjcf {path}")
     return lines
+
+
+def _duty_line(dd: DutyDrive) -> str:
+    """The duty-driven wheels: motor constants, and at the wheel the stall torque, free speed and back-EMF damping."""
+    return (
+        f"  wheels: duty-driven dcmotors (ctrl = duty in [-1, 1]): kt {dd.kt:.4g} N m/A, R {dd.R:.4g} ohm, supply "
+        f"{dd.supply:.4g} V, gear {dd.gear:g}; at the wheel stall {dd.stall_torque:.4g} N m, free-running "
+        f"{dd.free_speed:.4g} rad/s, back-EMF damping {dd.back_emf_damping:.4g} N m s/rad"
+    )
 
 
 def _wheel_line(joint: str, e: dict[str, Any]) -> str:
