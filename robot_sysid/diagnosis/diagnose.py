@@ -57,6 +57,7 @@ from robot_sysid.diagnosis.predict import (
 from robot_sysid.diagnosis.report import RobotDiagnosis, Scored, build_report, t_ranges
 from robot_sysid.diagnosis.verdict import Verdict, VerdictCosts, robot_verdict
 from robot_sysid.recording import RobotRecording
+from robot_sysid.recording.sanity import excluded_spans
 
 HORIZON_S = 0.25  # s, prediction horizon after each restart
 MAX_RESTARTS = 160  # restarts per recording (the stride grows with the duration)
@@ -165,6 +166,19 @@ def restart_windows(rm: RestModel, rec: RobotRecording, o: RobotDiagnosisOptions
         return uniform, 0, stride
     start = np.union1d(uniform.start, turn_onsets(rec, spin_demand(rm, rec), uniform.horizon))
     return replace(uniform, start=start), len(start) - len(uniform.start), stride
+
+
+def leave_out_spans(rec: RobotRecording, windows: Windows, spans: Sequence[tuple[float, float]]) -> Windows:
+    """``windows`` without the restarts whose horizon [t[start], t[start + H]] overlaps one of ``spans`` [s]
+    (falls and aborts, IMU re-zero jumps, held-still stretches: :func:`robot_sysid.recording.sanity.excluded_spans`)."""
+    if not spans:
+        return windows
+    a = rec.t[windows.start]
+    b = rec.t[np.minimum(windows.start + windows.horizon, len(rec.t) - 1)]
+    hit = np.zeros(len(a), bool)
+    for t0, t1 in spans:
+        hit |= (a <= t1) & (b >= t0)
+    return windows.subset(~hit)
 
 
 def excitation(rm: RestModel, rec: RobotRecording) -> Excitation:
@@ -301,10 +315,14 @@ def diagnose_robot(
         )
     rm = RestModel.build(m, o.nthread)
     windows, n_onsets, stride = restart_windows(rm, rec, o)
+    spans = excluded_spans(rec)
+    n_all = len(windows.start)
+    windows = leave_out_spans(rec, windows, spans)
     if len(windows.start) < 10:
         raise RobotDiagnosisError(
-            f"the recording gives {len(windows.start)} restarts of {o.horizon_s:g} s; it needs at least 10 "
-            f"(record at least {10 * stride + o.horizon_s:.0f} s of balancing)"
+            f"the recording gives {len(windows.start)} restarts of {o.horizon_s:g} s"
+            + (f" ({n_all - len(windows.start)} left out in falls, IMU jumps or held-still spans)" if spans else "")
+            + f"; it needs at least 10 (record at least {10 * stride + o.horizon_s:.0f} s of balancing)"
         )
     r, events = _restarts(rm, rec, windows, o)
     nominal = r.score((), {})
@@ -325,6 +343,7 @@ def diagnose_robot(
         horizon_s=o.horizon_s,
         stride_s=stride,
         turn_onset_restarts=n_onsets,
+        excluded={"spans": [[round(a, 3), round(b, 3)] for a, b in spans], "restarts": n_all - len(windows.start)},
         split=f"time blocks of ~{BLOCK_S:g} s, last {HELDOUT_FRACTION:.0%} of each held out",
         windows=r.windows,
         test=r.test,

@@ -130,6 +130,13 @@ def check_recording_model(rec: RobotRecording, m: mujoco.MjModel) -> list[str]:
     return notes
 
 
+def wheel_torque_limits(m: mujoco.MjModel) -> list[float] | None:
+    """The wheel actuators' torque bounds [N m], in wheel order; None when one is unlimited."""
+    wheels = [a for a in range(m.nu) if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) in N.WHEEL_ACTUATORS]
+    limits = [_torque_limit(m, a) for a in wheels]
+    return None if not limits or None in limits else [float(v) for v in limits]
+
+
 def _likely_unit(ratio: float) -> str:
     """The torque unit a ratio of the recorded peak to the actuator limit suggests (N cm: 0.01 N m)."""
     if ratio <= 100.0:

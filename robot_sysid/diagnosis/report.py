@@ -41,6 +41,7 @@ class RobotDiagnosis:
     horizon_s: float  # s, prediction horizon after each restart
     stride_s: float  # s, between the uniform restarts
     turn_onset_restarts: int  # restarts added just before hard turn starts and stops
+    excluded: dict  # spans left out of the restarts (falls, IMU jumps, held still) and how many restarts they took
     split: str  # how the held-out restarts are chosen
     windows: Windows  # the restarts, isolated events left out
     test: np.ndarray  # held-out mask over ``windows``
@@ -122,7 +123,11 @@ def build_report(r: RobotDiagnosis) -> dict:
             "restarts_heldout": int(test.sum()),
             "split": r.split,
             "turn_onset_restarts": r.turn_onset_restarts,
+            "excluded_spans": r.excluded["spans"],
+            "restarts_excluded": r.excluded["restarts"],
             "stride_s": r.stride_s,
+            # fields the log did not record, and how they were made (a gyro from the orientation, a constant)
+            "derived": dict(getattr(r.rec, "derived", None) or {}),
         },
         "excitation": r.excitation.__dict__,
         "recording": {

@@ -19,11 +19,13 @@ from robot_sysid.diagnosis.model import (
     confirm_written,
     diagnosis_model,
     split_delays,
+    wheel_torque_limits,
     write_improved,
 )
 from robot_sysid.diagnosis.plots import robot_diagnosis_plots
 from robot_sysid.diagnosis.report import RobotDiagnosis, format_report
 from robot_sysid.recording import load_robot_recording
+from robot_sysid.recording.sanity import robot_log_warnings
 from sysid.provenance import provenance
 
 
@@ -83,7 +85,8 @@ def diagnose_robot_recording(
     if model_input:
         inputs.append(model_input)
     m, base_path = split_delays(spec)
-    for message in check_recording_model(rec, m):  # before any work: the wheel count, the torque unit
+    # before any work: the wheel count, the torque unit, then what is off in the log (sanity)
+    for message in [*check_recording_model(rec, m), *robot_log_warnings(rec, wheel_torque_limits(m))]:
         rec.warnings.append(message)
         if note:
             note(message)

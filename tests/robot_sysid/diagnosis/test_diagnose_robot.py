@@ -73,3 +73,30 @@ def test_ballbot_diagnose_bad_robot_options_are_one_line_exit_2(recordings, tmp_
     err = capsys.readouterr().err.strip()
     assert rc == 2
     assert len(err.splitlines()) == 1 and needle in err
+
+
+def test_strict_makes_a_recording_warning_a_one_line_error_before_the_diagnosis(recordings, model, tmp_path):
+    import dataclasses
+
+    import numpy as np
+
+    from robot_sysid.diagnosis.model import wheel_torque_limits
+    from robot_sysid.diagnosis.run import RobotWarningsError, diagnose_robot_recording
+    from robot_sysid.recording import write_robot_csv
+    from robot_sysid.recording.sanity import robot_log_warnings
+    from tribology.errors import BallbotError
+
+    clean = recordings["nominal"].slice(0, 400)
+    limits = wheel_torque_limits(model)
+    assert not [w for w in robot_log_warnings(clean, limits) if "gyro" in w]
+    gyro = np.array(clean.gyro, float, copy=True)
+    gyro[:, 2] = 0.0  # a dead yaw gyro column
+    dead = dataclasses.replace(clean, gyro=gyro)
+    assert [w for w in robot_log_warnings(dead, limits) if "gyro_z" in w]
+    rec_path = tmp_path / "robot.csv"
+    write_robot_csv(dead, rec_path)
+    with pytest.raises(RobotWarningsError) as exc:
+        diagnose_robot_recording(str(rec_path), strict=True)
+    assert isinstance(exc.value, BallbotError)
+    text = str(exc.value)
+    assert len(text.splitlines()) == 1 and text.startswith("--strict: ") and "gyro_z" in text
