@@ -177,7 +177,7 @@ class Page:
         """Provenance: the report's block (inputs with their SHA-256, tool version, time, parameters) and the
         command line that made the page."""
         rows = flat_rows(prov or {}, path)
-        argv = list(command) if command is not None else sys.argv
+        argv = list(command) if command is not None else [Path(sys.argv[0]).name, *sys.argv[1:]]
         rows.append(["command line", shlex.join(str(a) for a in argv)])
         rows.append(["page written", now_utc()])
         self.table("Provenance", ["item", "value"], rows)
@@ -290,6 +290,17 @@ def _scatter(tr: Trace, show_legend: bool):
     )
 
 
+def merged(spans: Sequence[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The union of (start, end) spans as sorted, non-overlapping spans (shading drawn once per instant)."""
+    out: list[tuple[float, float]] = []
+    for a, b in sorted((float(min(a, b)), float(max(a, b))) for a, b in spans):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
 def time_figure(
     panels: Sequence[Panel],
     xlabel: str = "t [s]",
@@ -315,6 +326,7 @@ def time_figure(
             seen.add(tr.name)
         fig.update_yaxes(title_text=panel.ylabel, row=row, col=1)
     for spans, fill, label in ((shade, MISMATCH_FILL, shade_label), (grey, "rgba(128,128,128,0.18)", grey_label)):
+        spans = merged(spans)
         for a, b in spans:
             fig.add_vrect(x0=a, x1=b, fillcolor=fill, line_width=0, layer="below", row="all", col=1)
         if spans and label:  # a legend entry for the shading

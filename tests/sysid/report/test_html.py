@@ -19,6 +19,7 @@ from sysid.report.html import (
     Trace,
     flat_rows,
     fmt_value,
+    merged,
     param_rows,
     pointer,
     resolve,
@@ -108,3 +109,7 @@ def test_flat_rows_reach_every_leaf():
     rows = flat_rows({"a": {"b": [1, 2], "c": [{"d": 3.5}]}}, "/x")
     assert [(k, n.path) for k, n in rows] == [("a.b", "/x/a/b"), ("a.c[0].d", "/x/a/c/0/d")]
     assert all(isinstance(n, Num) for _, n in rows)
+
+
+def test_overlapping_shading_is_merged():
+    assert merged([(3.0, 4.0), (1.0, 2.0), (1.5, 2.5), (4.0, 5.0)]) == [(1.0, 2.5), (3.0, 5.0)]
