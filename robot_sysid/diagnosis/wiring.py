@@ -92,7 +92,8 @@ def wiring_check(
 
     Returns ``consistent`` (bool), ``best`` and ``as_recorded`` (mapping and ``score``: the mean over the signal
     groups of the squared prediction error over the recorded mapping's; 1 as recorded), ``runner_up`` (the best
-    mapping other than ``best``), ``gain`` (as recorded over best), ``restarts``, ``horizon_s``, ``candidates``,
+    mapping other than ``best``), ``gain`` (as recorded over best), ``per_wheel`` (each model wheel's rms
+    wheel-rate error [rad/s] as recorded and under ``best``), ``restarts``, ``horizon_s``, ``candidates``,
     ``message`` (one line) and ``suggested_columns`` (a ``--columns`` map reading the log the best way; None
     when consistent)."""
     path = path or CommandSensorPath()
@@ -102,6 +103,7 @@ def wiring_check(
     if windows.start.size < 3:
         return _untestable(rec, n, windows, horizon_s)
     errors: dict[Mapping, dict[str, float]] = {}
+    wheel_rms: dict[Mapping, list[float]] = {}  # per model wheel: the rms wheel-rate error [rad/s]
     cached = set(rm.restarts)
     alive = []  # the mapped recordings stay alive: the restart cache is keyed by the recording's id
 
@@ -110,6 +112,7 @@ def wiring_check(
             alive.append(c.apply(rec))
             p = predict(rm, [rm.m], [path], alive[-1], windows)[0]
             errors[c] = {s: float(np.mean(p.residual[s] ** 2)) for s in SIGNALS if s in p.residual}
+            wheel_rms[c] = np.sqrt(np.mean(p.residual["wheel_rate"] ** 2, axis=(0, 1))).tolist()
         ref = errors.get(Mapping.identity(n)) or errors[c]
         return float(np.mean([errors[c][s] / max(ref[s], 1e-300) for s in signals if s in ref]))
 
@@ -147,6 +150,10 @@ def wiring_check(
         "as_recorded": {**ident.to_json(), "score": score(ident)},
         "runner_up": {**runner.to_json(), "score": score(runner)},
         "gain": gain,
+        "per_wheel": [
+            {"wheel": k, "wheel_rate_rms_as_recorded": wheel_rms[ident][k], "wheel_rate_rms_best": wheel_rms[best][k]}
+            for k in range(n)
+        ],
         "restarts": int(windows.start.size),
         "horizon_s": float(horizon_s),
         "candidates": len(errors),
@@ -179,6 +186,7 @@ def _untestable(rec: RobotRecording, n: int, windows: Windows, horizon_s: float)
         "as_recorded": {**ident, "score": 1.0},
         "runner_up": None,
         "gain": 1.0,
+        "per_wheel": [],
         "restarts": int(windows.start.size),
         "horizon_s": float(horizon_s),
         "candidates": 0,

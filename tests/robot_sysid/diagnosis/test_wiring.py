@@ -100,6 +100,18 @@ def test_a_wrong_wiring_is_found_and_undone(balance, model, tmp_path, order, tor
     assert mapping_from_json(report["best"]) == undo
     assert report["gain"] > 2.0  # 3.2-3.9x for a swap or a flip alone
     assert report["message"].startswith("wiring contradicts the model") and "--columns" in report["message"]
+    wrong_rms = sum(w["wheel_rate_rms_as_recorded"] for w in report["per_wheel"])
+    assert wrong_rms > 1.5 * sum(w["wheel_rate_rms_best"] for w in report["per_wheel"])
     fixed = read_robot_csv(wrong, report["suggested_columns"])
     for g in WHEEL:
         np.testing.assert_array_equal(getattr(fixed, g), getattr(rec, g))
+
+
+def test_a_log_held_still_throughout_is_not_checked(model):
+    """Nothing moves outside the left-out spans: no restarts to score, said so, never a suggestion."""
+    rec = make_robot(41, n=400, optional=False)
+    rec.q[:] = rec.q[0]
+    rec.quat[:] = rec.quat[0]
+    report = wiring_check(rec, model)
+    assert report["consistent"] and report["suggested_columns"] is None and report["candidates"] == 0
+    assert report["message"].startswith("wiring not checked: 0 restart(s)")
