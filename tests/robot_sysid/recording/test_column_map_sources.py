@@ -12,7 +12,7 @@ from robot_sysid.recording.columns import ColumnMap
 from robot_sysid.recording.csv_file import read_robot_csv, write_robot_csv
 from robot_sysid.recording.derive import HOW_GYRO, body_rates, centred_average, smooth_samples
 from robot_sysid.recording.load import load_robot_recording
-from robot_sysid.recording.recording import columns_of
+from robot_sysid.recording.recording import RobotRecording, columns_of
 from tests.robot_sysid.recording.test_robot_recording import _motion, make_robot
 from tribology.errors import RecordingError
 
@@ -179,3 +179,19 @@ def test_quaternion_log_without_gyro(tmp_path):
     _write_text(path, cols)
     back = read_robot_csv(path, {"fields": GYRO_DERIVED})
     assert np.median(np.abs(back.gyro - gyro)) < 3e-3
+
+
+def test_derived_survives_mcap_and_slice(tmp_path):
+    from robot_sysid.recording.mcap_file import read_robot_mcap, write_robot_mcap
+
+    rec = make_robot(10, n=300, optional=False)
+    rec.derived = {"gyro_z": "constant 0 (column map)"}
+    back = read_robot_mcap(write_robot_mcap(rec, tmp_path / "r.mcap"))
+    assert back.derived == rec.derived and "derived" not in back.meta
+    assert back.slice(10, 250).derived == rec.derived
+    with pytest.raises(RecordingError, match="derived is not a dict"):
+        RobotRecording(**_fields(rec), derived={"gyro_z": 0})
+
+
+def _fields(rec):
+    return {k: getattr(rec, k) for k in ("t", "tau_cmd", "q", "qd", "gyro", "quat")}
