@@ -88,11 +88,6 @@ def robot_diagnosis_page(report: dict, result: RobotDiagnosis, command: Sequence
         f"{pred.get('restarts_heldout', '?')} of {pred.get('restarts', '?')} restarts held out "
         f"({pred.get('split', '')}).",
     )
-    for key in ("baseline", "improved", "noise_floor"):
-        page.table(f"{key}: every score", ["item", "value"], flat_rows(report.get(key, {}), pointer(key)))
-    page.table(
-        "Located mismatch of the nominal model", ["item", "value"], flat_rows(report.get("mismatch", {}), "/mismatch")
-    )
     _figures(page, report, result)
     for key in FINDINGS:
         if report.get(key):
@@ -106,6 +101,10 @@ def robot_diagnosis_page(report: dict, result: RobotDiagnosis, command: Sequence
                 f"{key.replace('_', ' ').capitalize()}", report[key], pointer(key), ("effect", "params", "mjcf")
             )
     diagnosis_sections(page, report, SHOWN + FINDINGS)
+    mismatch = flat_rows(report.get("mismatch", {}), "/mismatch")
+    page.table("Located mismatch of the nominal model", ["item", "value"], mismatch)
+    for key in ("baseline", "improved", "noise_floor"):
+        page.table(f"{key}: every score", ["item", "value"], flat_rows(report.get(key, {}), pointer(key)))
     if "written_model" in report:
         page.table(
             "Improved MJCF, scored on the same restarts",

@@ -44,11 +44,13 @@ def verdict_line(report: dict, scores: str) -> tuple[str, str]:
 
 def diagnosis_sections(page: Page, report: dict, shown: Iterable[str] = ()) -> None:
     """Add the shared sections of ``report`` to ``page``: the lists of :data:`LISTS` it has, then a table of
-    every other top-level key not in ``shown`` (keys added to the report later appear there)."""
+    every other top-level key; keys in ``shown`` (the page's own sections) are left out of both. Keys added to
+    the report later appear in that last table."""
+    shown = set(shown)
     for key, title, first, note in LISTS:
-        if key in report:
+        if key in report and key not in shown:
             page.records(title, report[key], pointer(key), first, note)
-    skip = set(COMMON) | set(shown)
+    skip = set(COMMON) | shown
     rest = flat_rows({k: v for k, v in report.items() if k not in skip})
     if rest:
         page.table("Further results", ["item", "value"], rest)
