@@ -166,6 +166,44 @@ def coverage(
     }
 
 
+REGIMES = {"torque-off (free swing)": False, "moving under torque": True}  # regime -> torque enabled
+
+
+def time_holdout_gap(recordings: Sequence[Recording], fraction: float) -> str:
+    """Why the time hold-out (the last ``fraction`` of each recording) cannot test a model, or "": a regime (the
+    torque-off free swing, motion under torque) the held-out tails hold in :data:`MIN_MOVING_UNDER_TORQUE`
+    samples or more while the training heads hold fewer than that or than the tails, so the score would
+    measure an extrapolation of motion the fit saw too little of, not missing physics. The message says how
+    long the recordings must be (with the regime lasting from its first sample to the end of the run)."""
+    for regime, on in REGIMES.items():
+        train = test = 0
+        needed = 0.0  # s, the recording length at which every head would hold enough of the regime
+        for rec in recordings:
+            t = np.asarray(rec.t, float) - float(rec.t[0])
+            inside = (np.abs(moving_speed(rec)) > MOVING_SPEED) & ((np.asarray(rec.torque_enable) > 0.5) == on)
+            head = t < (1.0 - fraction) * t[-1]
+            train += int(np.sum(inside & head))
+            test += int(np.sum(inside & ~head))
+            if np.any(inside):
+                start, dt = float(t[np.argmax(inside)]), float(np.median(np.diff(t)))
+                needed = max(
+                    needed, start / (1.0 - 2.0 * fraction), (start + MIN_MOVING_UNDER_TORQUE * dt) / (1.0 - fraction)
+                )
+        if test >= MIN_MOVING_UNDER_TORQUE and train < max(test, MIN_MOVING_UNDER_TORQUE):
+            how = (
+                f"record at least {math.ceil(10.0 * needed) / 10.0:.1f} s per run, or logs"
+                if fraction < 0.5
+                else "logs"
+            )
+            return (
+                f"the time hold-out (the last {fraction:.0%} of each recording) holds {test} {regime} samples but the "
+                f"first {1.0 - fraction:.0%} only {train} (need as many, and {MIN_MOVING_UNDER_TORQUE} or more): the "
+                f"fit would be scored on an extrapolation of motion it saw too little of; {how} at two or more kp "
+                "or trajectories to hold out by condition (--holdout-by)"
+            )
+    return ""
+
+
 def untestable_reason(effect: str, cov: dict) -> str:
     """Why the logs cannot test ``effect`` and what excitation would (empty when they can)."""
     if effect in ("stribeck", "lugre") and cov["reversals_under_torque"] < MIN_REVERSALS:
@@ -385,6 +423,9 @@ def diagnose_servo(
     runs = [servo_run(r) for r in recordings]
     by, value = holdout_choice(runs, holdout_by, holdout_value)
     kw = {"holdout_fraction": holdout_fraction, "holdout_by": by, "holdout_value": value}
+    gap = time_holdout_gap(recordings, holdout_fraction) if by is None else ""
+    if gap:
+        raise FitError(gap)
     floor = measurement_floor(recordings)
     cov = coverage(recordings, runs, training_recordings(recordings, runs, holdout_fraction, by, value))
 

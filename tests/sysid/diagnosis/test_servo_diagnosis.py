@@ -20,7 +20,7 @@ import pytest
 
 from ballbot.cli import main
 from model_gen.servo_replay import mujoco_replay
-from sysid.diagnosis.servo import coverage, diagnose_servo, effective_samples, untestable_reason
+from sysid.diagnosis.servo import coverage, diagnose_servo, effective_samples, time_holdout_gap, untestable_reason
 from sysid.experiment.servo import emulated_servo_log
 from sysid.fit.servo import KNOT_MIN_SAMPLES, SERVO_EFFECTS, cogging_harmonics, knot_samples
 from sysid.fit.servo_sim import servo_run
@@ -258,3 +258,19 @@ def test_bad_servo_diagnosis_input_is_one_line_exit_2(one_line_error, cli_run, t
     ]
     for argv, needle in cases:
         assert needle in one_line_error(argv), argv
+
+
+def test_a_log_too_short_for_the_time_hold_out_is_refused_with_the_length_it_needs(one_line_error, tmp_path):
+    """One clean lift_and_drop log of 3 s: the last 30 % is the free swing the first 70 % barely holds (the torque
+    goes off at 2 s), so a held-out score would measure an extrapolation, not missing physics (it was
+    `unexplained`, 58.5 mrad against a floor of 0.38; at 3.6 s, 102 free-swing samples to train on and 215 held
+    out, still 1.12 mrad): one line, exit 2, naming the length that would do; from 5 s on the log is diagnosed."""
+    rec, load = emulated_servo_log("mx64", 32.0, "lift_and_drop", duration=3.0)
+    path = write_bam_json(tmp_path / "short.json", rec, load)
+    message = one_line_error(["diagnose", str(path)])
+    assert "holds 178 torque-off (free swing) samples but the first 70% only 20 (need as many" in message, message
+    assert "record at least 5.1 s per run" in message, message
+    runs = {d: emulated_servo_log("mx64", 32.0, "lift_and_drop", duration=d)[0] for d in (3.6, 5.0)}
+    assert "holds 215 torque-off (free swing) samples but the first 70% only 102" in time_holdout_gap([runs[3.6]], 0.3)
+    assert time_holdout_gap([runs[5.0]], 0.3) == ""
+    assert time_holdout_gap([emulated_servo_log("mx64", 32.0, "sin_sin", duration=3.0)[0]], 0.3) == ""

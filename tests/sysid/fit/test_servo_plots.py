@@ -135,7 +135,7 @@ def test_diagnosis_plots_are_written(latency_diagnosis, tmp_path):
 
 
 def test_a_time_hold_out_scores_the_tails_as_the_report_does(tmp_path):
-    logs = _logs(kps=((32.0, 0),))  # one kp, one trajectory: the last 30 % of the recording held out
+    logs = _logs("sin_sin", kps=((32.0, 0),))  # one kp, one trajectory: the last 30 % of the recording held out
     report = diagnose_servo(logs, effects=())
     assert report["holdout"]["by"] == "time" and report["final_model"]["model"] == "coulomb_viscous+dc_motor"
     (tr,) = servo_diagnosis_traces(report, logs)
@@ -143,7 +143,9 @@ def test_a_time_hold_out_scores_the_tails_as_the_report_does(tmp_path):
     assert not tr["heldout"][: tr["t"].size // 2].any() and tr["heldout"][-1]
     assert pooled_mae_mrad([tr], "baseline") == pytest.approx(report["baseline"]["heldout_mae_mrad"], rel=1e-6)
     whole = 1000.0 * float(np.mean(np.abs(tr["q_baseline"] - tr["q"])))
-    assert whole != pytest.approx(tr["mae_baseline_mrad"], rel=0.05)  # the tail is not the whole recording
+    tail = 1000.0 * float(np.mean(np.abs(tr["q_baseline"] - tr["q"])[tr["heldout"]]))
+    assert tr["mae_baseline_mrad"] == pytest.approx(tail, rel=1e-9)
+    assert whole != pytest.approx(tail, rel=1e-3)  # the tail is not the whole recording (0.390 against 0.392 mrad)
     paths = servo_diagnosis_plots(report, logs, tmp_path)
     assert all(png_size(p) == (WIDTH_IN * DPI, round(row_in * DPI)) for p, row_in in zip(paths, (3.2, 2.6)))
 
