@@ -14,6 +14,7 @@ from robot_sysid.recording.csv_file import read_robot_csv, write_robot_csv
 from tests.robot_sysid.recording.test_robot_recording import make_robot
 
 WHEEL = ("tau_cmd", "q", "qd")
+RESTARTS = 12  # of the default 20: the suite's time (scripts/robot_wiring_cases.py runs the default)
 
 
 def _rewire(src, dst, order, torque_sign, state_sign) -> None:
@@ -78,10 +79,10 @@ def model():
 @pytest.mark.slow
 def test_the_recorded_wiring_is_consistent(balance, model):
     rec, path = balance
-    report = wiring_check(read_robot_csv(path), model)
+    report = wiring_check(read_robot_csv(path), model, max_restarts=RESTARTS)
     assert report["consistent"] and report["suggested_columns"] is None
     assert mapping_from_json(report["best"]).is_identity and report["best"]["score"] == 1.0
-    assert report["runner_up"]["score"] > 2.0  # the next best mapping predicts clearly worse (3.1 at 30 restarts)
+    assert report["runner_up"]["score"] > 2.0  # the next best mapping predicts clearly worse
     assert report["message"].startswith("wiring consistent with the model")
 
 
@@ -94,11 +95,11 @@ def test_a_wrong_wiring_is_found_and_undone(balance, model, tmp_path, order, tor
     rec, path = balance
     wrong = tmp_path / "rewired.csv"
     _rewire(path, wrong, order, torque_sign, state_sign)
-    report = wiring_check(read_robot_csv(wrong), model)
+    report = wiring_check(read_robot_csv(wrong), model, max_restarts=RESTARTS)
     undo = Mapping(order, torque_sign, state_sign).inverse()
     assert not report["consistent"]
     assert mapping_from_json(report["best"]) == undo
-    assert report["gain"] > 2.0  # 3.2-3.9x for a swap or a flip alone
+    assert report["gain"] > 2.0
     assert report["message"].startswith("wiring contradicts the model") and "--columns" in report["message"]
     wrong_rms = sum(w["wheel_rate_rms_as_recorded"] for w in report["per_wheel"])
     assert wrong_rms > 1.5 * sum(w["wheel_rate_rms_best"] for w in report["per_wheel"])
@@ -115,3 +116,24 @@ def test_a_log_held_still_throughout_is_not_checked(model):
     report = wiring_check(rec, model)
     assert report["consistent"] and report["suggested_columns"] is None and report["candidates"] == 0
     assert report["message"].startswith("wiring not checked: 0 restart(s)")
+
+
+@pytest.mark.slow
+def test_a_wrong_wheel_placement_is_a_wheel_order(model):
+    """The twin's wheels at azimuth 240 deg, the model's at 0 deg: the robot's wheel 1 sits where the model's wheel 0
+    does; the check names that order (and the message the placement), not missing physics."""
+    import dataclasses
+    import math
+
+    from model_gen.params import RobotParams
+    from rl.twin import BalanceScript, TwinRunOptions, nominal_setup, parse_effects, run_twin
+
+    p0 = RobotParams()
+    p = dataclasses.replace(p0, wheel=dataclasses.replace(p0.wheel, azimuth0=math.radians(240.0)))
+    rec = run_twin(
+        p, parse_effects([]), BalanceScript(seed=21, duration=20.0), TwinRunOptions(seed=21), setup=nominal_setup(p)
+    )
+    report = wiring_check(rec, model, max_restarts=RESTARTS)
+    assert not report["consistent"] and mapping_from_json(report["best"]) == Mapping((1, 2, 0), (1, 1, 1), (1, 1, 1))
+    assert report["gain"] > 1.8  # 2.5 (mujoco 4.2.0)
+    assert "check the model's wheel placement" in report["message"]
