@@ -262,8 +262,16 @@ def _soft_spec(spec, v):
 # --- wheel motors -----------------------------------------------------------------------------------
 
 
-def _dc_nominal(m, idx):
-    return {"Dc": float(np.mean(m.dof_frictionloss[list(idx.wheel_dofs)]))}
+def _wheel_dofs_mean(field: str, key: str):
+    """A nominal that reads ``key`` as the mean of the model's ``field`` over the wheel dofs."""
+
+    def nominal(m, idx):
+        return {key: float(np.mean(getattr(m, field)[list(idx.wheel_dofs)]))}
+
+    return nominal
+
+
+_dc_nominal = _wheel_dofs_mean("dof_frictionloss", "Dc")
 
 
 def _dc_model(m, idx, v):
@@ -306,13 +314,6 @@ def _scale_dcmotor(a: mujoco.MjsActuator, name: str, s: float) -> str:
 
 
 # --- geared DC wheels: damping, rotor inertia, the driver's voltage limit -------------------------------
-
-
-def _wheel_dofs_mean(field: str, key: str):
-    def nominal(m, idx):
-        return {key: float(np.mean(getattr(m, field)[list(idx.wheel_dofs)]))}
-
-    return nominal
 
 
 def _damping_model(m, idx, v):
