@@ -44,6 +44,12 @@ def fit_page(report: dict, results: dict[str, tuple[FitResult, dict]], command: 
         page.table(
             f"Motor {m}: parameters ({blk['model']})", PARAM_COLUMNS, param_rows(blk["params"], base + "/params")
         )
+        if m in results:
+            result = results[m][0]
+            ho = blk.get("metrics", {}).get("heldout", {})
+            frac = float(ho.get("fraction") or 0.0) if ho.get("by", "time") == "time" else 0.0
+            for tr in result.traces:
+                page.figure(f"Motor {m}: {Path(str(tr['recording'].source)).name}", _trace_figure(tr, result, frac))
         page.table(
             f"Motor {m}: scores (whole recording, held-out part, residual whiteness)",
             ["score", "value"],
@@ -56,12 +62,6 @@ def fit_page(report: dict, results: dict[str, tuple[FitResult, dict]], command: 
         rest = flat_rows({k: v for k, v in blk.items() if k not in SHOWN}, base)
         if rest:
             page.table(f"Motor {m}: further results", ["item", "value"], rest)
-        if m in results:
-            result = results[m][0]
-            ho = blk.get("metrics", {}).get("heldout", {})
-            frac = float(ho.get("fraction") or 0.0) if ho.get("by", "time") == "time" else 0.0
-            for tr in result.traces:
-                page.figure(f"Motor {m}: {Path(str(tr['recording'].source)).name}", _trace_figure(tr, result, frac))
     page.table(
         "Warnings", ["warning"], [[Num(w, pointer("warnings", i))] for i, w in enumerate(report.get("warnings", []))]
     )
