@@ -1,0 +1,91 @@
+"""The robot wiring check on twin balance logs: as recorded, mis-wired, and against a wrongly placed model.
+
+Validation harness behind docs/diagnosis.md, "Wiring check and log sanity (robot)". Each case is a twin
+balance log (the nominal robot, or one with a concealed effect, or wheels placed at another azimuth)
+read through a wrong wheel mapping (or none) and checked against the generated robot; a row says what
+the check found against what it should find (the mapping that undoes the mis-wiring, or the wheel order
+a rotated placement amounts to).
+
+    python scripts/robot_wiring_cases.py [--duration 20] [--json docs/results/robot_wiring_cases.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+
+from model_gen.params import RobotParams
+from model_gen.robot import build_robot_spec
+from rl.twin import BalanceScript, TwinRunOptions, nominal_setup, parse_effects, run_twin
+from robot_sysid.diagnosis.wiring import Mapping, mapping_from_json, wiring_check
+
+IDENT = Mapping.identity(3)
+# name, twin effects, seed, wheel azimuth0 [deg] of the twin, the mis-wiring applied to the log
+CASES = [
+    ("nominal", [], 11, 0.0, IDENT),
+    ("latency 15 ms", ["latency=0.015"], 12, 0.0, IDENT),
+    ("wheel 1 torque x0.8", ["wheel_torque_scale_1=0.8"], 13, 0.0, IDENT),
+    ("1 N m torso disturbance", ["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14, 0.0, IDENT),
+    ("wheels 0, 1 swapped", [], 11, 0.0, Mapping((1, 0, 2), (1, 1, 1), (1, 1, 1))),
+    ("wheel 2 mirrored", [], 11, 0.0, Mapping((0, 1, 2), (1, 1, -1), (1, 1, -1))),
+    ("wheel 1 torque negated", [], 11, 0.0, Mapping((0, 1, 2), (1, -1, 1), (1, 1, 1))),
+    ("cyclic order", [], 11, 0.0, Mapping((2, 0, 1), (1, 1, 1), (1, 1, 1))),
+    ("cyclic order, a torque negated", [], 11, 0.0, Mapping((2, 0, 1), (-1, 1, 1), (1, 1, 1))),
+    ("twin wheels at 240 deg", [], 21, 240.0, IDENT),
+]
+# the twin at azimuth0 = 240 deg has its wheel 1 where the model's wheel 0 is, wheel 2 at the model's wheel 1
+PLACED = {240.0: Mapping((1, 2, 0), (1, 1, 1), (1, 1, 1))}
+
+
+def run(duration: float) -> list[dict]:
+    m = build_robot_spec().compile()
+    rows, logs = [], {}
+    for name, effects, seed, azimuth, wiring in CASES:
+        key = (tuple(effects), seed, azimuth)
+        if key not in logs:
+            p0 = RobotParams()
+            p = dataclasses.replace(p0, wheel=dataclasses.replace(p0.wheel, azimuth0=math.radians(azimuth)))
+            setup = nominal_setup(p, 100.0)
+            script = BalanceScript(seed=seed, duration=duration)
+            logs[key] = run_twin(p, parse_effects(effects), script, TwinRunOptions(seed=seed), setup=setup)
+        expect = PLACED.get(azimuth, wiring.inverse())
+        t0 = time.time()
+        r = wiring_check(wiring.apply(logs[key]), m)
+        best = mapping_from_json(r["best"])
+        rows.append(
+            {
+                "case": name,
+                "seed": seed,
+                "expected": expect.to_json(),
+                "found": best.to_json(),
+                "correct": best == expect and r["consistent"] == expect.is_identity,
+                "consistent": r["consistent"],
+                "gain": r["gain"],
+                "runner_up_score": r["runner_up"]["score"] if r["runner_up"] else None,
+                "restarts": r["restarts"],
+                "candidates": r["candidates"],
+                "seconds": round(time.time() - t0, 1),
+            }
+        )
+        print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="s of balance script per twin log")
+    ap.add_argument("--json", help="write the rows here")
+    args = ap.parse_args()
+    rows = run(args.duration)
+    print(f"{sum(r['correct'] for r in rows)} of {len(rows)} correct")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"duration_s": args.duration, "rows": rows}, f, indent=1)
+            f.write("\n")
+
+
+if __name__ == "__main__":
+    main()
