@@ -397,8 +397,10 @@ def fit_servo_recordings(
 
     Parameters and 95 % intervals use every sample; the hold-out refits on the training part
     (time split by ``holdout_fraction``, or ``holdout_by`` a condition) and scores the simulated
-    angle on the rest: ``heldout.mae_mrad`` [mrad], ``nrmse``. ``warm`` (e.g. a training-part fit's
-    values) is a further start; the solver starts from whichever start costs least.
+    angle on the rest: ``heldout.mae_mrad`` [mrad], ``nrmse``. The refit is :func:`servo_heldout_fit`,
+    started from the training part alone (never from the all-data values, which saw the held-out
+    samples). ``warm`` (e.g. a training-part fit's values) is a further start of the all-data fit; the
+    solver starts from whichever start costs least.
     """
     recordings = list(recordings)
     if not recordings:
@@ -449,20 +451,9 @@ def fit_servo_recordings(
         v = float(values[name])
         params[name] = ParamEstimate(name, v, std, (v - 1.96 * std, v + 1.96 * std), prm.units)
 
-    train = training_recordings(recordings, runs, holdout_fraction, holdout_by, holdout_value)
-    _, train_fixed, train_free, train_scale = _parameters(friction, reported, train, known, effects, warm)
-    heldout = _heldout_fit(
-        friction,
-        runs,
-        train_free,
-        train_fixed,
-        train_scale,
-        substeps,
-        {**values, **train_fixed},
-        holdout_fraction,
-        holdout_by,
-        holdout_value,
-    )[0]
+    heldout = {"fraction": holdout_fraction}  # no hold-out
+    if holdout_by is not None or 0.0 < holdout_fraction < 1.0:  # refitted on the training part alone
+        heldout = servo_heldout_fit(recordings, effects, holdout_fraction, holdout_by, holdout_value, substeps).heldout
     score = _score(sims, runs, every)
     metrics = {
         "n_samples": score["n_samples"],

@@ -6,6 +6,7 @@ firmware rate and 4 s per run, so the whole file stays within a few tens of seco
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -173,3 +174,16 @@ def test_bad_servo_fit_options_are_one_line_exit_2(one_line_error, log_files):
     ]
     for argv, needle in cases:
         assert needle in one_line_error(argv), argv
+
+
+@pytest.mark.slow
+def test_the_held_out_refit_never_sees_the_held_out_samples(cv_logs):
+    """``fit --holdout-by``: the held-out logs' measured angles move the all-data fit but not the held-out refit
+    (started from the training logs alone), so its training values are the same to the last bit."""
+    logs = [r for r in cv_logs[::2] if r.meta["trajectory"] == "sin_sin"]  # kp 8 and kp 32, seed 0
+    shifted = [dataclasses.replace(r, q=r.q + 0.02) if r.meta["servo"]["kp"] == 8.0 else r for r in logs]
+    a, _ = fit_servo_recordings(logs, holdout_by="kp", holdout_value="8")
+    b, _ = fit_servo_recordings(shifted, holdout_by="kp", holdout_value="8")
+    assert a.values() != b.values()  # the all-data fit sees the held-out logs
+    assert a.heldout["train_params"] == b.heldout["train_params"]
+    assert b.heldout["mae_mrad"] > a.heldout["mae_mrad"] + 15.0  # scored against the shifted angles (20 mrad)
