@@ -225,10 +225,13 @@ def _not_measured(rec: RobotRecording, where: str) -> list[str]:
     gyro = [f for f in VECTOR_GROUPS["gyro"] if f in rec.derived]
     if not gyro:
         return []
-    hows = sorted({rec.derived[f] for f in gyro})
+    hows = {f: rec.derived[f] for f in gyro}
+    parts = [f"{', '.join(f for f in gyro if hows[f] == h)}: {h}" for h in dict.fromkeys(hows.values())]
+    const = any(h.startswith("constant") for h in hows.values())
     return [
-        f"{where}: no gyro in the log for {', '.join(gyro)}: {'; '.join(hows)}; the gyro signal group repeats the "
-        "orientation (a constant: nothing) and is no evidence of its own"
+        f"{where}: no gyro in the log ({'; '.join(parts)}): the gyro signal group "
+        + ("carries nothing for a constant and " if const else "")
+        + "repeats the orientation, no evidence of its own"
     ]
 
 

@@ -165,9 +165,10 @@ def test_a_log_without_gyro_says_so(tmp_path):
     fields = {"gyro_x": {"derive": "orientation"}, "gyro_y": {"derive": "orientation"}, "gyro_z": {"constant": 0}}
     back = read_robot_csv(path, {"fields": fields})
     lines = robot_log_warnings(back)
-    assert any(
-        "no gyro in the log for gyro_x, gyro_y, gyro_z: constant 0 (column map); derivative of the orientation" in w
-        for w in lines
+    assert lines[0] == (
+        f"{path}: no gyro in the log (gyro_x, gyro_y: derivative of the orientation (central difference, centred "
+        "moving average over 0.04 s); gyro_z: constant 0 (column map)): the gyro signal group carries nothing for a "
+        "constant and repeats the orientation, no evidence of its own"
     )
     # the constant gyro_z against a turning orientation: the confident-wrong-answer setup is named too
     assert any("field gyro_z" in w or "gyro_z constant while the orientation turns" in w for w in lines)
