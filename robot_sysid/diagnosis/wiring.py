@@ -31,10 +31,11 @@ MAX_RESTARTS = 20  # evenly spread over the log: the check's cost is (candidates
 CLEAR_GAIN = 1.5  # the recorded mapping's score over the best other's above this: the wiring contradicts the model
 SIGNALS = ("tilt", "yaw", "gyro", "wheel_rate")
 WHEEL_FIELDS = ("tau_cmd", "q", "qd", "tau_meas")
+MAX_WHEELS = 4  # n! x 2^n mappings: 384 for 4 wheels; more are not checked
 
 
 @dataclass(frozen=True)
-class Mapping:
+class WheelMapping:
     """Model wheel k reads logged wheel ``order[k]``: its torque times ``torque_sign[k]``, its angle and rate
     times ``state_sign[k]``."""
 
@@ -43,12 +44,12 @@ class Mapping:
     state_sign: tuple[int, ...]
 
     @classmethod
-    def identity(cls, n: int) -> Mapping:
+    def identity(cls, n: int) -> WheelMapping:
         return cls(tuple(range(n)), (1,) * n, (1,) * n)
 
     @property
     def is_identity(self) -> bool:
-        return self == Mapping.identity(len(self.order))
+        return self == WheelMapping.identity(len(self.order))
 
     def apply(self, rec: RobotRecording) -> RobotRecording:
         """``rec`` with its wheel columns read through this mapping."""
@@ -61,10 +62,10 @@ class Mapping:
             out.tau_meas = rec.tau_meas[:, p] * st
         return out
 
-    def inverse(self) -> Mapping:
+    def inverse(self) -> WheelMapping:
         """The mapping that undoes this one: ``c.inverse().apply(c.apply(rec))`` is ``rec``."""
         inv = tuple(int(i) for i in np.argsort(self.order))
-        return Mapping(inv, tuple(self.torque_sign[j] for j in inv), tuple(self.state_sign[j] for j in inv))
+        return WheelMapping(inv, tuple(self.torque_sign[j] for j in inv), tuple(self.state_sign[j] for j in inv))
 
     def to_json(self) -> dict[str, list[int]]:
         return {"order": list(self.order), "torque_sign": list(self.torque_sign), "state_sign": list(self.state_sign)}
@@ -100,41 +101,41 @@ def wiring_check(
     rm = rm or RestModel.build(m)
     n = rec.n_wheels
     windows = _windows(rec, horizon_s, max_restarts)
-    if windows.start.size < 3:
+    if windows.start.size < 3 or n > MAX_WHEELS:
         return _untestable(rec, n, windows, horizon_s)
-    errors: dict[Mapping, dict[str, float]] = {}
-    wheel_rms: dict[Mapping, list[float]] = {}  # per model wheel: the rms wheel-rate error [rad/s]
+    errors: dict[WheelMapping, dict[str, float]] = {}
+    wheel_rms: dict[WheelMapping, list[float]] = {}  # per model wheel: the rms wheel-rate error [rad/s]
     cached = set(rm.restarts)
     alive = []  # the mapped recordings stay alive: the restart cache is keyed by the recording's id
 
-    def score(c: Mapping, signals: Sequence[str] = SIGNALS) -> float:
+    def score(c: WheelMapping, signals: Sequence[str] = SIGNALS) -> float:
         if c not in errors:
             alive.append(c.apply(rec))
             p = predict(rm, [rm.m], [path], alive[-1], windows)[0]
             errors[c] = {s: float(np.mean(p.residual[s] ** 2)) for s in SIGNALS if s in p.residual}
             wheel_rms[c] = np.sqrt(np.mean(p.residual["wheel_rate"] ** 2, axis=(0, 1))).tolist()
-        ref = errors.get(Mapping.identity(n)) or errors[c]
+        ref = errors.get(WheelMapping.identity(n)) or errors[c]
         return float(np.mean([errors[c][s] / max(ref[s], 1e-300) for s in signals if s in ref]))
 
-    ident = Mapping.identity(n)
+    ident = WheelMapping.identity(n)
     score(ident)
     # each logged motor's torque sign against its own encoder (a wheel's torque turns that wheel first, whatever its
     # place), by the wheel rates alone
     rel = min(
-        (Mapping(ident.order, signs, ident.state_sign) for signs in itertools.product((1, -1), repeat=n)),
+        (WheelMapping(ident.order, signs, ident.state_sign) for signs in itertools.product((1, -1), repeat=n)),
         key=lambda c: score(c, ("wheel_rate",)),
     ).torque_sign
     for order in itertools.permutations(range(n)):  # then the motors' places and mounting signs
         for signs in itertools.product((1, -1), repeat=n):
-            score(Mapping(order, tuple(signs[k] * rel[j] for k, j in enumerate(order)), signs))
+            score(WheelMapping(order, tuple(signs[k] * rel[j] for k, j in enumerate(order)), signs))
     best = min(errors, key=score)
     for _ in range(2):  # the torque signs and the encoder signs apart, from the best joint mapping
         start = best
         for signs in itertools.product((1, -1), repeat=n):
-            score(Mapping(best.order, signs, best.state_sign))
+            score(WheelMapping(best.order, signs, best.state_sign))
         best = min(errors, key=score)
         for signs in itertools.product((1, -1), repeat=n):
-            score(Mapping(best.order, best.torque_sign, signs))
+            score(WheelMapping(best.order, best.torque_sign, signs))
         best = min(errors, key=score)
         if best == start:
             break
@@ -179,7 +180,7 @@ def _windows(rec: RobotRecording, horizon_s: float, max_restarts: int) -> Window
 
 
 def _untestable(rec: RobotRecording, n: int, windows: Windows, horizon_s: float) -> dict[str, Any]:
-    ident = Mapping.identity(n).to_json()
+    ident = WheelMapping.identity(n).to_json()
     return {
         "consistent": True,
         "best": {**ident, "score": 1.0},
@@ -191,12 +192,14 @@ def _untestable(rec: RobotRecording, n: int, windows: Windows, horizon_s: float)
         "horizon_s": float(horizon_s),
         "candidates": 0,
         "suggested_columns": None,
-        "message": f"wiring not checked: {windows.start.size} restart(s) outside falls and held-still stretches "
+        "message": f"wiring not checked: {n} wheels (at most {MAX_WHEELS})"
+        if n > MAX_WHEELS
+        else f"wiring not checked: {windows.start.size} restart(s) outside falls and held-still stretches "
         "(at least 3 needed)",
     }
 
 
-def _message(out: dict[str, Any], best: Mapping, runner: Mapping, score) -> str:
+def _message(out: dict[str, Any], best: WheelMapping, runner: WheelMapping, score) -> str:
     h = f"{out['horizon_s']:g} s"
     if out["consistent"] and best.is_identity:
         return (
@@ -216,7 +219,7 @@ def _message(out: dict[str, Any], best: Mapping, runner: Mapping, score) -> str:
     )
 
 
-def suggested_columns(rec: RobotRecording, c: Mapping) -> dict[str, Any]:
+def suggested_columns(rec: RobotRecording, c: WheelMapping) -> dict[str, Any]:
     """The column map (``--columns`` JSON) that reads the log of ``rec`` through the mapping ``c``: the log's own map
     (``rec.meta["column_map"]``, if it was read through one) with its wheel fields re-pointed and signed."""
     old = rec.meta.get("column_map") or {}
@@ -252,6 +255,6 @@ def _signed(spec: dict[str, Any], sign: int, k: int) -> dict[str, Any]:
     return spec
 
 
-def mapping_from_json(d: dict[str, Sequence[int]]) -> Mapping:
-    """A :class:`Mapping` from its ``to_json`` form (``order``, ``torque_sign``, ``state_sign``)."""
-    return Mapping(tuple(d["order"]), tuple(d["torque_sign"]), tuple(d["state_sign"]))
+def mapping_from_json(d: dict[str, Sequence[int]]) -> WheelMapping:
+    """A :class:`WheelMapping` from its ``to_json`` form (``order``, ``torque_sign``, ``state_sign``)."""
+    return WheelMapping(tuple(d["order"]), tuple(d["torque_sign"]), tuple(d["state_sign"]))

@@ -9,7 +9,7 @@ import csv
 import numpy as np
 import pytest
 
-from robot_sysid.diagnosis.wiring import Mapping, mapping_from_json, suggested_columns, wiring_check
+from robot_sysid.diagnosis.wiring import WheelMapping, mapping_from_json, suggested_columns, wiring_check
 from robot_sysid.recording.csv_file import read_robot_csv, write_robot_csv
 from tests.robot_sysid.recording.test_robot_recording import make_robot
 
@@ -40,7 +40,7 @@ def test_mapping_inverse_and_suggested_columns_read_back(tmp_path):
     of a foreign log's own map (scales, signs, offsets composed)."""
     rec = make_robot(40, n=300, optional=False)
     path = write_robot_csv(rec, tmp_path / "r.csv")
-    c = Mapping((2, 0, 1), (1, -1, 1), (-1, -1, 1))
+    c = WheelMapping((2, 0, 1), (1, -1, 1), (-1, -1, 1))
     inv = c.inverse()
     back = inv.apply(c.apply(rec))
     for g in WHEEL:
@@ -96,7 +96,7 @@ def test_a_wrong_wiring_is_found_and_undone(balance, model, tmp_path, order, tor
     wrong = tmp_path / "rewired.csv"
     _rewire(path, wrong, order, torque_sign, state_sign)
     report = wiring_check(read_robot_csv(wrong), model, max_restarts=RESTARTS)
-    undo = Mapping(order, torque_sign, state_sign).inverse()
+    undo = WheelMapping(order, torque_sign, state_sign).inverse()
     assert not report["consistent"]
     assert mapping_from_json(report["best"]) == undo
     assert report["gain"] > 2.0
@@ -134,6 +134,7 @@ def test_a_wrong_wheel_placement_is_a_wheel_order(model):
         p, parse_effects([]), BalanceScript(seed=21, duration=20.0), TwinRunOptions(seed=21), setup=nominal_setup(p)
     )
     report = wiring_check(rec, model, max_restarts=RESTARTS)
-    assert not report["consistent"] and mapping_from_json(report["best"]) == Mapping((1, 2, 0), (1, 1, 1), (1, 1, 1))
+    assert not report["consistent"]
+    assert mapping_from_json(report["best"]) == WheelMapping((1, 2, 0), (1, 1, 1), (1, 1, 1))
     assert report["gain"] > 1.8  # 2.5 (mujoco 4.2.0)
     assert "check the model's wheel placement" in report["message"]
