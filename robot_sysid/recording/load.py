@@ -36,17 +36,19 @@ def load_robot_recording(path: str | Path, columns: str | Path | ColumnMap | Map
 
 
 def is_robot_recording(path: str | Path) -> bool:
-    """True for a robot recording (CSV header with ``tau_cmd_0``; MCAP with the robot schema or metadata), False
+    """True for a robot recording (CSV or ``.txt`` header with ``tau_cmd_0``, a ``.txt`` one also separated by
+    whitespace; MCAP with the robot schema or metadata), False
     for a motor recording and for anything unreadable. Reads only the start of the file."""
     path = Path(path)
     try:
         suffix = path.suffix.lower()
-        if suffix == ".csv":
+        if suffix in TEXT_SUFFIXES:
             with open(path, "rb") as f:
                 head = f.read(1 << 20).decode("utf-8-sig", errors="replace")
             for line in head.splitlines():
                 if line.strip() and not line.startswith("#"):
-                    return "tau_cmd_0" in [c.strip() for c in next(csv.reader([line]))]
+                    cells = [c.strip() for c in next(csv.reader([line]))]
+                    return "tau_cmd_0" in cells or (suffix == ".txt" and "tau_cmd_0" in line.split())
             return False
         if suffix == ".mcap":
             from mcap.records import Channel, Message, Metadata, Schema

@@ -11,7 +11,7 @@ import pytest
 from robot_sysid.recording.columns import ColumnMap
 from robot_sysid.recording.csv_file import read_robot_csv, write_robot_csv
 from robot_sysid.recording.derive import HOW_GYRO, body_rates, centred_average, smooth_samples
-from robot_sysid.recording.load import load_robot_recording
+from robot_sysid.recording.load import is_robot_recording, load_robot_recording
 from robot_sysid.recording.recording import RobotRecording, columns_of
 from tests.robot_sysid.recording.test_robot_recording import _motion, make_robot
 from tribology.errors import RecordingError
@@ -100,6 +100,7 @@ def test_other_separators(tmp_path, sep, name):
     _write_text(path, columns_of(rec), sep)
     back = load_robot_recording(path, {"sep": name, "fields": {}})
     np.testing.assert_array_equal(back.qd, rec.qd)
+    assert is_robot_recording(path) == (name == "tab")  # a .txt header split by whitespace or commas only
     with pytest.raises(RecordingError, match=f"the file looks {name}-separated"):
         load_robot_recording(path)
 

@@ -618,7 +618,9 @@ def test_is_robot_recording_tells_robot_from_motor_files(tmp_path):
     (tmp_path / "junk.csv").write_bytes(b"\xff\xfe\xfa")
     (tmp_path / "empty.csv").write_text("")
     (tmp_path / "robot.txt").write_text(robot_csv.read_text())
-    for name in ("junk.mcap", "junk.csv", "empty.csv", "robot.txt", "absent.csv", "absent.mcap"):
+    assert is_robot_recording(tmp_path / "robot.txt")  # a text log: read like a CSV
+    (tmp_path / "robot.dat").write_text(robot_csv.read_text())
+    for name in ("junk.mcap", "junk.csv", "empty.csv", "robot.dat", "absent.csv", "absent.mcap"):
         assert is_robot_recording(tmp_path / name) is False
     assert is_robot_recording(tmp_path) is False  # a directory
 
