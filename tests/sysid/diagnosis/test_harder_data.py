@@ -35,31 +35,36 @@ def _only(report: dict) -> dict:
 # two delays of the 10-50 ms family in the suite (the others: scripts/diagnosis_families.py)
 @pytest.mark.slow
 @pytest.mark.parametrize(("delay", "seed"), [(0.010, 11), (0.035, 13)])
-def test_latency_found_within_3_ms(delay, seed):
+def test_latency_found_within_40_us(delay, seed, record_property):
     r = diagnose([_recording(seed, {"delay": delay})], effects=COMMAND_PATH).report
     f = _only(r)
     assert f["effect"] == "latency"
-    assert abs(f["params"]["delay"] - delay) < 0.003
+    record_property("error_delay", abs(f["params"]["delay"] - delay))
+    assert abs(f["params"]["delay"] - delay) < 4e-5  # measured 5.3e-6 s (seed 11), 9.8e-6 s (seed 13)
     assert f["heldout_nrmse_after"] < 0.5 * f["heldout_nrmse_before"]
 
 
 @pytest.mark.parametrize("seed", [21, pytest.param(22, marks=pytest.mark.slow)])
-def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed):
+def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed, record_property):
     r = diagnose([_recording(seed, sample_offset=1)], effects=COMMAND_PATH).report
     f = _only(r)
     assert f["effect"] == "timing_offset"
-    assert f["params"]["samples"] == pytest.approx(-1.0, abs=0.25)
+    record_property("error_delay", abs(f["params"]["delay"] + 0.002))
+    assert f["params"]["delay"] == pytest.approx(-0.002, abs=3e-5)  # one 2 ms sample; measured 8.0e-6 s, 4.0e-6 s
+    assert f["params"]["samples"] == -1.0  # rounded to 0.01 sample
     assert "pairs each command with the reply it caused" in f["fix"]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("width", "seed"), [(0.03, 31), (0.05, 33)])
-def test_dead_band_found_not_absorbed_into_coulomb(width, seed):
+def test_dead_band_found_not_absorbed_into_coulomb(width, seed, record_property):
     r = diagnose([_recording(seed, {"width": width}, opposing=True)], effects=COMMAND_PATH).report
     f = _only(r)
     assert f["effect"] == "deadzone"
-    assert abs(f["params"]["width"] - width) < 0.015
-    assert f["nominal_params"]["Dc"] == pytest.approx(NOM["Dc"], abs=0.015)
+    record_property("error_width", abs(f["params"]["width"] - width))
+    record_property("error_Dc", abs(f["nominal_params"]["Dc"] - NOM["Dc"]))
+    assert abs(f["params"]["width"] - width) < 3.5e-4  # measured 2.6e-5 N m (seed 31), 9.3e-5 N m (seed 33)
+    assert f["nominal_params"]["Dc"] == pytest.approx(NOM["Dc"], abs=4e-4)  # measured 3.1e-5, 1.07e-4 N m
 
 
 @pytest.mark.slow
@@ -73,17 +78,20 @@ def test_dead_band_found_not_absorbed_into_coulomb(width, seed):
     ],
     ids=["ar1-0.2", "ar1-0.8", "ma-4", "butterworth-60Hz"],
 )
-def test_clean_recording_with_coloured_noise_has_no_finding(noise, seed):
+def test_clean_recording_with_coloured_noise_has_no_finding(noise, seed, record_property):
     r = diagnose([_recording(seed, noise=noise)]).report
     assert r["verdict"] == "no_missing_physics", (r["excess_variance"], [t["effect"] for t in r["tested"]])
     assert r["findings"] == [] and r["partial"] == []
-    assert r["noise_qd"] == pytest.approx(noise.std, rel=0.15)
+    record_property("error_noise_qd_rel", abs(r["noise_qd"] / noise.std - 1.0))
+    # measured rel 2.1e-3 (ar1-0.2), 1.7e-5 (ar1-0.8), 5.5e-3 (ma-4), 1.46e-2 (butterworth-60Hz)
+    assert r["noise_qd"] == pytest.approx(noise.std, rel=0.05)
     assert r["noise_model"]["kind"] != "white"  # the colour is stated
 
 
+# tolerances 3-5x the measured errors: Ds 1.3e-4 N m, delay 2.3e-5 s; width 2.4e-4 N m, Dc_rate 4.4e-8 N m/s
 PAIRS = {
-    "stribeck+latency": ({"Ds": 0.125, "ws": 0.6, "delay": 0.015}, False, {"Ds": 0.025, "delay": 0.003}),
-    "deadband+drift": ({"width": 0.04, "Dc_rate": 0.0008}, True, {"width": 0.015, "Dc_rate": 0.0002}),
+    "stribeck+latency": ({"Ds": 0.125, "ws": 0.6, "delay": 0.015}, False, {"Ds": 5e-4, "delay": 1e-4}),
+    "deadband+drift": ({"width": 0.04, "Dc_rate": 0.0008}, True, {"width": 1e-3, "Dc_rate": 1.5e-7}),
 }
 PAIR_EFFECTS = {
     "stribeck+latency": ("stribeck", "latency"),
@@ -93,7 +101,7 @@ PAIR_EFFECTS = {
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("name", "seed"), [("stribeck+latency", 51), ("deadband+drift", 52)])
-def test_two_effects_both_found_neither_absorbs_the_other(name, seed):
+def test_two_effects_both_found_neither_absorbs_the_other(name, seed, record_property):
     """The forward selection fits every candidate jointly with the first effect, so a masked one still enters."""
     truth, opposing, tolerance = PAIRS[name]
     report = diagnose([_recording(seed, truth, opposing=opposing)], effects=(*COMMAND_PATH, "friction_drift")).report
@@ -101,6 +109,7 @@ def test_two_effects_both_found_neither_absorbs_the_other(name, seed):
     assert report["verdict"] == "explained" and set(found) == set(PAIR_EFFECTS[name]), (found, report["partial"])
     params = {k: v for p in found.values() for k, v in p.items()}
     for key, tol in tolerance.items():
+        record_property(f"error_{key}", abs(params[key] - truth[key]))
         assert abs(params[key] - truth[key]) < tol, (key, params[key])
     alone = [t["heldout_nrmse"] for t in report["tested"] if t["effect"] in PAIR_EFFECTS[name]]
     assert report["final_model"]["heldout_nrmse"] < min(alone)
