@@ -20,24 +20,29 @@ import time
 from model_gen.params import RobotParams
 from model_gen.robot import build_robot_spec
 from rl.twin import BalanceScript, TwinRunOptions, nominal_setup, parse_effects, run_twin
-from robot_sysid.diagnosis.wiring import Mapping, mapping_from_json, wiring_check
+from robot_sysid.diagnosis.wiring import WheelMapping, mapping_from_json, wiring_check
+from robot_sysid.recording.derive import HOW_GYRO, body_rates
 
-IDENT = Mapping.identity(3)
-# name, twin effects, seed, wheel azimuth0 [deg] of the twin, the mis-wiring applied to the log
+IDENT = WheelMapping.identity(3)
+SWAP_MIRROR = WheelMapping((1, 0, 2), (1, 1, -1), (1, 1, -1))
+# name, twin effects, seed, wheel azimuth0 [deg] of the twin, the mis-wiring applied to the log; a name starting
+# "no gyro" has the gyro replaced by the derivative of the orientation (as a column map's derive makes it)
 CASES = [
     ("nominal", [], 11, 0.0, IDENT),
     ("latency 15 ms", ["latency=0.015"], 12, 0.0, IDENT),
     ("wheel 1 torque x0.8", ["wheel_torque_scale_1=0.8"], 13, 0.0, IDENT),
     ("1 N m torso disturbance", ["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14, 0.0, IDENT),
-    ("wheels 0, 1 swapped", [], 11, 0.0, Mapping((1, 0, 2), (1, 1, 1), (1, 1, 1))),
-    ("wheel 2 mirrored", [], 11, 0.0, Mapping((0, 1, 2), (1, 1, -1), (1, 1, -1))),
-    ("wheel 1 torque negated", [], 11, 0.0, Mapping((0, 1, 2), (1, -1, 1), (1, 1, 1))),
-    ("cyclic order", [], 11, 0.0, Mapping((2, 0, 1), (1, 1, 1), (1, 1, 1))),
-    ("cyclic order, a torque negated", [], 11, 0.0, Mapping((2, 0, 1), (-1, 1, 1), (1, 1, 1))),
+    ("wheels 0, 1 swapped", [], 11, 0.0, WheelMapping((1, 0, 2), (1, 1, 1), (1, 1, 1))),
+    ("wheel 2 mirrored", [], 11, 0.0, WheelMapping((0, 1, 2), (1, 1, -1), (1, 1, -1))),
+    ("wheel 1 torque negated", [], 11, 0.0, WheelMapping((0, 1, 2), (1, -1, 1), (1, 1, 1))),
+    ("cyclic order", [], 11, 0.0, WheelMapping((2, 0, 1), (1, 1, 1), (1, 1, 1))),
+    ("cyclic order, a torque negated", [], 11, 0.0, WheelMapping((2, 0, 1), (-1, 1, 1), (1, 1, 1))),
     ("twin wheels at 240 deg", [], 21, 240.0, IDENT),
+    ("no gyro, as recorded", [], 11, 0.0, IDENT),
+    ("no gyro, wheels 0, 1 swapped and wheel 2 mirrored", [], 11, 0.0, SWAP_MIRROR),
 ]
 # the twin at azimuth0 = 240 deg has its wheel 1 where the model's wheel 0 is, wheel 2 at the model's wheel 1
-PLACED = {240.0: Mapping((1, 2, 0), (1, 1, 1), (1, 1, 1))}
+PLACED = {240.0: WheelMapping((1, 2, 0), (1, 1, 1), (1, 1, 1))}
 
 
 def run(duration: float) -> list[dict]:
@@ -52,8 +57,12 @@ def run(duration: float) -> list[dict]:
             script = BalanceScript(seed=seed, duration=duration)
             logs[key] = run_twin(p, parse_effects(effects), script, TwinRunOptions(seed=seed), setup=setup)
         expect = PLACED.get(azimuth, wiring.inverse())
+        rec = wiring.apply(logs[key])
+        if name.startswith("no gyro"):
+            rec.gyro = body_rates(rec.t, rec.quat)
+            rec.derived = {f"gyro_{a}": HOW_GYRO for a in "xyz"}
         t0 = time.time()
-        r = wiring_check(wiring.apply(logs[key]), m)
+        r = wiring_check(rec, m)
         best = mapping_from_json(r["best"])
         rows.append(
             {
