@@ -97,9 +97,10 @@ def finding(report, effect):
     assert f["heldout_nrmse_after"] < f["heldout_nrmse_before"]
     final = report["final_model"]["params"]  # the nominal parameters are recovered once the effect is in
     if effect != "position_dependent_friction":  # a 12-knot profile only approximates a sharp arc of friction
-        assert final["J"] == pytest.approx(NOM["J"], rel=0.02) and final["Dv"] == pytest.approx(NOM["Dv"], rel=0.03)
+        # worst measured over the cases: J rel 1.8e-3 (lugre), Dv rel 2.9e-4 (lugre), Dc rel 3.7e-4 (deadzone)
+        assert final["J"] == pytest.approx(NOM["J"], rel=7e-3) and final["Dv"] == pytest.approx(NOM["Dv"], rel=1.2e-3)
         if "Dc" in final:
-            assert final["Dc"] == pytest.approx(NOM["Dc"], rel=0.01)
+            assert final["Dc"] == pytest.approx(NOM["Dc"], rel=1.5e-3)
     return f["params"]
 
 
@@ -113,55 +114,66 @@ def test_clean_recording_has_no_finding(name):
 
 
 @pytest.mark.slow
-def test_stribeck():
+def test_stribeck(record_property):
     p = finding(run("stribeck"), "stribeck")
-    assert p["Ds"] == pytest.approx(0.125, rel=0.01)  # measured 0.12477
-    assert p["ws"] == pytest.approx(0.6, rel=0.08)  # measured 0.612
+    record_property("error_Ds", abs(p["Ds"] - 0.125))
+    record_property("error_ws", abs(p["ws"] - 0.6))
+    assert p["Ds"] == pytest.approx(0.125, rel=0.007)  # measured 0.124773 (rel 1.8e-3)
+    assert p["ws"] == pytest.approx(0.6, rel=0.08)  # measured 0.61187 (rel 0.020)
 
 
 @pytest.mark.slow
-def test_coulomb_asymmetry():
+def test_coulomb_asymmetry(record_property):
     p = finding(run("asymmetry"), "coulomb_asymmetry")
-    assert p["Dc_pos"] == pytest.approx(0.115, rel=0.01)
-    assert p["Dc_neg"] == pytest.approx(0.095, rel=0.01)
+    record_property("error_Dc_pos", abs(p["Dc_pos"] - 0.115))
+    record_property("error_Dc_neg", abs(p["Dc_neg"] - 0.095))
+    assert p["Dc_pos"] == pytest.approx(0.115, rel=1.5e-4)  # measured 0.1150045 (rel 3.9e-5)
+    assert p["Dc_neg"] == pytest.approx(0.095, rel=8e-5)  # measured 0.0949980 (rel 2.1e-5)
     assert any(m["kind"] == "direction" for m in run("asymmetry")["mismatch"])
 
 
 @pytest.mark.slow
-def test_cogging():
+def test_cogging(record_property):
     r = run("cogging")
     p = finding(r, "cogging")
     assert p["harmonic"] == 8
-    assert p["amplitude"] == pytest.approx(0.015, rel=0.02)  # measured 0.01499
-    assert p["phase"] == pytest.approx(-1.0, abs=0.02)
+    record_property("error_amplitude", abs(p["amplitude"] - 0.015))
+    record_property("error_phase", abs(p["phase"] + 1.0))
+    assert p["amplitude"] == pytest.approx(0.015, rel=1.3e-3)  # measured 0.0149948 (rel 3.4e-4)
+    assert p["phase"] == pytest.approx(-1.0, abs=2.5e-3)  # measured -0.99936
     periodic = [m for m in r["mismatch"] if m["kind"] == "position_periodic"]
     assert periodic and periodic[0]["harmonic"] == 8 and periodic[0]["q_range"] == [0.0, 2 * math.pi]
 
 
 @pytest.mark.slow
-def test_latency():
+def test_latency(record_property):
     p = finding(run("latency"), "latency")
-    assert abs(p["delay"] - 0.008) < 0.0005  # measured 0.00799
+    record_property("error_delay", abs(p["delay"] - 0.008))
+    assert abs(p["delay"] - 0.008) < 5e-5  # measured 0.0079861 (1.4e-5 s)
 
 
 @pytest.mark.slow
-def test_deadzone():
+def test_deadzone(record_property):
     p = finding(run("deadzone"), "deadzone")
-    assert abs(p["width"] - 0.025) < 0.002  # measured 0.02503
+    record_property("error_width", abs(p["width"] - 0.025))
+    assert abs(p["width"] - 0.025) < 1.2e-4  # measured 0.0250323 (3.2e-5 N m)
 
 
 @pytest.mark.slow
-def test_friction_drift():
+def test_friction_drift(record_property):
     p = finding(run("drift"), "friction_drift")
-    assert p["Dc_rate"] == pytest.approx(0.0012, rel=0.02)
+    record_property("error_Dc_rate", abs(p["Dc_rate"] - 0.0012))
+    assert p["Dc_rate"] == pytest.approx(0.0012, rel=2.5e-4)  # measured 0.00120008 (rel 6.7e-5)
 
 
 @pytest.mark.slow
-def test_lugre():
+def test_lugre(record_property):
     p = finding(run("lugre"), "lugre")
-    assert p["Fs"] == pytest.approx(0.12, rel=0.03)  # measured 0.1188
-    assert p["vs"] == pytest.approx(0.8, rel=0.1)  # measured 0.826
-    assert p["sigma0"] == pytest.approx(4.0, rel=0.4)  # measured 4.68: the bristle stiffness is the weakest
+    for key, truth in (("Fs", 0.12), ("vs", 0.8), ("sigma0", 4.0)):
+        record_property(f"error_{key}", abs(p[key] - truth))
+    assert p["Fs"] == pytest.approx(0.12, rel=0.035)  # measured 0.11884 (rel 9.7e-3)
+    assert p["vs"] == pytest.approx(0.8, rel=0.12)  # measured 0.8260 (rel 0.033)
+    assert p["sigma0"] == pytest.approx(4.0, rel=0.6)  # measured 4.680 (rel 0.17): the bristle stiffness is the weakest
 
 
 @pytest.mark.slow
@@ -178,7 +190,7 @@ def test_effect_outside_the_candidates_is_unexplained_and_located():
     assert r["verdict"] == "unexplained"
     assert r["findings"] == []
     peaks = [m["freq_hz"] for m in r["mismatch"] if m["kind"] == "frequency"]
-    assert any(abs(f - 7.0) < 0.6 for f in peaks), peaks
+    assert any(abs(f - 7.0) < 0.6 for f in peaks), peaks  # measured 6.836 Hz (0.16 Hz; the Welch bin is 0.49 Hz)
 
 
 def test_recording_that_cannot_decide_says_what_it_could_not_test():
