@@ -225,6 +225,11 @@ def _generate(args: argparse.Namespace, summary: bool = True) -> int:
     if args.twin_effect:
         return _write_twin(args)
     params, config = _params(args)
+    if args.fit and params.wheel_drive is not None:
+        raise ModelGenError(
+            '--fit with wheel_motor.input = "duty": the description already gives the wheel drive; put the fit '
+            "report's kt, R, J, Dv and Dc into its wheel_motor keys (docs/model-gen.md, 'Duty-driven geared DC wheels')"
+        )
     path, info = generate(
         args.fit or None,
         kind=args.kind,

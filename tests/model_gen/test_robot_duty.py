@@ -93,3 +93,20 @@ def test_torque_robots_unchanged_and_duty_keys_checked():
     ):
         with pytest.raises(ModelGenError, match=words):
             robot_params_from_dict({"wheel_motor": table}, source="robot config r.toml")
+
+
+def test_fit_on_a_duty_robot_is_refused_in_one_line(tmp_path, capsys):
+    """A fit report's dc_motor row would write output-shaft kt behind the drive's gear: the keys go into the file."""
+    import json
+
+    from ballbot.cli import main
+    from tests.conftest import FIT_REPORT
+
+    fit = tmp_path / "fit.json"
+    fit.write_text(json.dumps(FIT_REPORT))
+    cfg = tmp_path / "duty.toml"
+    cfg.write_text('[wheel_motor]\ninput = "duty"\nkt = 0.0063\nR = 2.2\nsupply = 12.0\ngear = 70\n')
+    rc = main(["gen", "--robot-config", str(cfg), "--fit", str(fit), "--out", str(tmp_path / "m.xml")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "wheel_motor keys" in err[0]
+    assert not (tmp_path / "m.xml").exists()
