@@ -120,7 +120,8 @@ def test_page_numbers_are_the_json_reports(pages, kind):
     if kind.endswith("fit"):
         assert any(p.endswith("/ci95/0") for p in paths)  # parameters with their 95 % intervals
     else:
-        assert f"verdict: {report['verdict']}" in html and any(p.startswith("/not_tested/") for p in paths)
+        assert f"verdict: {report['verdict']}" in html and "Not tested: what the recording cannot show" in html
+        assert any(p.startswith("/not_tested/") for p in paths) == bool(report["not_tested"])
     if kind == "robot-diagnosis":
         assert any(p.startswith("/tested_one_way/") for p in paths) and "Predictions from the held-out" in html
     assert page.stat().st_size < 6e6  # plotly's bundle is 4.7 MB of it
