@@ -53,7 +53,7 @@ STRUCTURES: dict[str, list[str]] = {
 CONCEALED: dict[str, tuple[list[str], dict]] = {
     # name: (vocabulary effect on top, the families' expectation)
     "none": ([], {}),
-    "latency": (["latency=0.015"], {"effect": "actuation_latency", "param": ("delay", 0.015), "tol": 0.003}),
+    "latency": (["latency=0.02"], {"effect": "actuation_latency", "param": ("delay", 0.02), "tol": 0.003}),
     "scale": (
         ["wheel_torque_scale_1=0.8"],
         {"effect": "wheel_torque_scale", "param": ("scale_1", 0.8), "tol": 0.16},
@@ -161,7 +161,8 @@ def main() -> int:
     if bad:
         ap.exit(2, f"unknown {', '.join(bad)}; structures {', '.join(STRUCTURES)}, concealed {', '.join(CONCEALED)}\n")
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    here = Path(__file__).resolve().parent
+    sys.path[:0] = [str(here.parent), str(here)]  # the project and the robot families' judge
     from robot_diagnosis_families import judge
 
     from model_gen.robot import build_robot_spec
