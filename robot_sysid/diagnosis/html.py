@@ -116,6 +116,13 @@ def robot_diagnosis_page(report: dict, result: RobotDiagnosis, command: Sequence
     return page
 
 
+def segments(t: np.ndarray, y: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The restarts ``mask`` selects of ``t`` and ``y`` (each restarts x horizon samples) as one trace, each
+    restart's segment followed by a NaN so the line breaks between restarts."""
+    gap = np.full((int(mask.sum()), 1), np.nan)
+    return np.concatenate([t[mask], gap], axis=1).ravel(), np.concatenate([y[mask], gap], axis=1).ravel()
+
+
 def _figures(page: Page, report: dict, result: RobotDiagnosis) -> None:
     rec, windows, test = result.rec, result.windows, np.asarray(result.test, bool)
     ts = rec.t[windows.start]
@@ -138,18 +145,11 @@ def _figures(page: Page, report: dict, result: RobotDiagnosis) -> None:
         if sig not in result.nominal.prediction.measured:
             continue
         panels = []
+        everyone = np.ones(len(windows.start), bool)
         for c, comp in enumerate(comps):
-
-            def seg(a: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-                """Restart segments of ``a`` (nw, H) on ``mask``, joined by NaN gaps."""
-                t = np.concatenate([rec.t[k[mask]], np.full((mask.sum(), 1), np.nan)], axis=1).ravel()
-                y = np.concatenate([a[mask], np.full((mask.sum(), 1), np.nan)], axis=1).ravel()
-                return t, y
-
-            everyone = np.ones(len(windows.start), bool)
-            meas = seg(result.nominal.prediction.measured[sig][:, :, c], everyone)
-            nom = seg(result.nominal.prediction.predicted[sig][:, :, c], test)
-            fin = seg(result.final.prediction.predicted[sig][:, :, c], test)
+            meas = segments(rec.t[k], result.nominal.prediction.measured[sig][:, :, c], everyone)
+            nom = segments(rec.t[k], result.nominal.prediction.predicted[sig][:, :, c], test)
+            fin = segments(rec.t[k], result.final.prediction.predicted[sig][:, :, c], test)
             panels.append(
                 Panel(
                     f"{comp} [{SIGNAL_UNITS[sig]}]",
