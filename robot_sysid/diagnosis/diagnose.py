@@ -85,6 +85,9 @@ PHYSICAL_GROUPS: dict[str, tuple[str, ...]] = {
     "torso_mass": ("tilt", "wheel_rate"),
     "wheel_ball_friction": ("wheel_rate", "tilt", "yaw"),
     "wheel_contact_softness": ("wheel_rate", "tilt", "gyro"),
+    "wheel_viscous_damping": ("wheel_rate", "tilt"),
+    "wheel_rotor_inertia": ("wheel_rate", "tilt"),
+    "driver_voltage_limit": ("wheel_rate", "tilt"),
 }
 DRIVE_GROUPS = ("tilt", "wheel_rate")  # an effect not in PHYSICAL_GROUPS acts through the drive
 MIN_PHYSICAL_GAIN = 0.02  # held-out error reduction on an effect's own groups, share of the current error

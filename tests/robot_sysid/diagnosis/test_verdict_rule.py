@@ -141,8 +141,8 @@ def test_group_cost_leaves_out_a_constant_column():
 def test_every_effect_names_the_groups_that_carry_its_physics():
     groups = {"tilt", "yaw", "gyro", "wheel_rate", "position"}
     for e in ROBOT_EFFECTS:
-        if e.name in PHYSICAL_GROUPS:
-            assert set(PHYSICAL_GROUPS[e.name]) <= groups and PHYSICAL_GROUPS[e.name]
+        assert e.name in PHYSICAL_GROUPS, e.name  # each effect of the vocabulary says which groups it must improve
+        assert set(PHYSICAL_GROUPS[e.name]) <= groups and PHYSICAL_GROUPS[e.name]
     # a torque scale must predict tilt or wheel rates better, not only the gyro
     assert "gyro" not in PHYSICAL_GROUPS["wheel_torque_scale"]
     assert set(PHYSICAL_GROUPS["wheel_torque_scale"]) == {"tilt", "wheel_rate"}
