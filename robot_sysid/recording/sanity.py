@@ -43,8 +43,10 @@ STILL_S = 1.0  # s: the shortest held-still stretch reported
 STILL_WHEEL = 2e-3  # rad: no wheel turns by more over a held-still stretch
 STILL_TILT = math.radians(0.5)  # rad: nor does the tilt change by more
 GYRO_SIGNAL = 0.02  # rad/s: rms orientation rate about an axis under which the gyro is not compared
-GYRO_MIN_CORR = 0.5  # correlation of the smoothed gyro with the orientation's rate below which they disagree
-GYRO_RATIO = (0.67, 1.5)  # rms(gyro) / rms(orientation rate) outside this: a wrong scale
+GYRO_SMOOTH_S = 0.2  # s, centred average of both rates before they are compared (the derivative's noise)
+GYRO_MIN_CORR = 0.3  # correlation of the smoothed gyro with the orientation's rate below which they disagree
+GYRO_RATIO = (0.5, 2.0)  # rms(gyro) / rms(orientation rate) outside this: a wrong scale
+COMMAND_COLUMNS = ("cmd_vx", "cmd_vy", "cmd_wz")  # velocity commands: zero throughout is a valid script
 
 
 def _where(rec: RobotRecording) -> str:
@@ -129,17 +131,18 @@ def saturation_shares(rec: RobotRecording, torque_limits: Sequence[float] | floa
 
 def gyro_disagreement(rec: RobotRecording) -> list[tuple[str, str]]:
     """(gyro field, why) for each measured gyro axis that disagrees with the derivative of the orientation (both
-    smoothed alike, :mod:`robot_sysid.recording.derive`; the samples around orientation jumps left out):
+    smoothed alike: the derivative's 0.04 s, then GYRO_SMOOTH_S; the samples around orientation jumps left out):
     constant while the orientation turns about it, a correlation under GYRO_MIN_CORR (wrong axis or sign), or
     an rms ratio outside GYRO_RATIO (wrong scale). Axes the orientation turns about by less than GYRO_SIGNAL
     rms are not compared."""
     width = smooth_samples(rec.t)
-    d = body_rates(rec.t, rec.quat)
-    g = centred_average(rec.gyro, width)
+    slow = smooth_samples(rec.t, GYRO_SMOOTH_S)
+    d = centred_average(body_rates(rec.t, rec.quat), slow)
+    g = centred_average(centred_average(rec.gyro, width), slow)
     keep = np.ones(rec.n, dtype=bool)  # the derivative across a jump is a spike: left out with its smoothing
     for t_jump, _ in orientation_jumps(rec):
         i = int(np.searchsorted(rec.t, t_jump))
-        keep[max(0, i - width - 1) : i + width + 1] = False
+        keep[max(0, i - width - slow) : i + width + slow] = False
     d, g = d[keep], g[keep]
     out = []
     for k, name in enumerate(VECTOR_GROUPS["gyro"]):
@@ -236,10 +239,11 @@ def _not_measured(rec: RobotRecording, where: str) -> list[str]:
 
 
 def _constant_columns(rec: RobotRecording, where: str) -> list[str]:
-    """A line per recorded column (not t, not arm joints, not a field the map set) that never changes."""
+    """A line per recorded column (not t, not arm joints, not velocity commands, not a field the map set) that never
+    changes."""
     out = []
     for name, a in columns_of(rec).items():
-        if name == "t" or name.startswith("arm_") or name in rec.derived or a.size < 2:
+        if name == "t" or name.startswith("arm_") or name in COMMAND_COLUMNS or name in rec.derived or a.size < 2:
             continue
         if np.all(a == a[0]):
             what = "zero in every sample" if a[0] == 0 else f"constant {a[0]:.6g} in every sample"

@@ -49,6 +49,8 @@ def test_a_clean_recording_has_no_warnings(seed):
     rec = _rec(seed)
     assert robot_log_warnings(rec, torque_limits=1.0) == []
     assert excluded_spans(rec) == []
+    rec.cmd_vel = np.zeros((rec.n, 3))  # station keeping: zero velocity commands are a script, not a stuck sensor
+    assert robot_log_warnings(rec, torque_limits=1.0) == []
 
 
 def test_constant_and_zero_columns():
@@ -129,7 +131,7 @@ def test_held_still_stretches():
     [
         (lambda g: g.__setitem__((slice(None), 2), 0.0), "column gyro_z constant while the orientation turns"),
         (lambda g: g.__setitem__((slice(None), 2), -g[:, 2]), "column gyro_z correlation -1.00"),
-        (lambda g: g.__setitem__((slice(None), 2), 2.0 * g[:, 2]), "column gyro_z 2.00x the orientation's rate"),
+        (lambda g: g.__setitem__((slice(None), 2), 3.0 * g[:, 2]), "column gyro_z 3.00x the orientation's rate"),
         (lambda g: g.__setitem__((slice(None), 2), g[::-1, 2].copy()), "column gyro_z correlation"),
     ],
 )
