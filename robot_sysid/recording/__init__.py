@@ -2,8 +2,9 @@
 
 ``recording`` is the in-memory type (:class:`RobotRecording`); ``checks`` turns a file's columns into a
 checked recording; ``csv_file`` and ``mcap_file`` are the two formats, ``load`` reads either by suffix;
-``columns`` maps a foreign log's columns, units and frames onto it (:class:`ColumnMap`). Imported on
-first use: the readers load pandas and the MCAP reader.
+``columns`` maps a foreign log's columns, units and frames onto it (:class:`ColumnMap`), ``derive`` makes
+the fields a log lacks (the gyro from the orientation), ``sanity`` says what is off in a log that reads
+fine. Imported on first use: the readers load pandas and the MCAP reader.
 """
 
 _EXPORTS = {
