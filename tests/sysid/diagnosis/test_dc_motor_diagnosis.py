@@ -34,19 +34,25 @@ def _recording(seed: int, width_volts: float = 0.0) -> Recording:
 
 
 @pytest.mark.parametrize("seed", [pytest.param(1, marks=pytest.mark.slow), 2])
-def test_clean_dc_motor_reads_no_missing_physics_and_splits_the_damping(seed):
+def test_clean_dc_motor_reads_no_missing_physics_and_splits_the_damping(seed, record_property):
     r = diagnose([_recording(seed)], effects=EFFECTS).report
     assert r["verdict"] == "no_missing_physics" and r["findings"] == []
     el = r["electrical"]
-    assert el["torque_per_volt"] == pytest.approx(0.1, rel=0.02)
-    assert el["back_emf_damping"] == pytest.approx(0.03, rel=0.02)
-    assert el["Dv_friction"] == pytest.approx(TRUTH["Dv"], abs=0.001)
-    assert r["baseline"]["params"]["Dc"] == pytest.approx(TRUTH["Dc"], rel=0.05)
+    # kt and R come from the metadata: the conversion is exact (the R fit is tested on independent data,
+    # tests/sysid/diagnosis/test_independent_effects.py)
+    assert el["fixed_from_metadata"] == {"kt": TRUTH["kt"], "R": TRUTH["R"]}
+    assert el["torque_per_volt"] == pytest.approx(TRUTH["kt"] / TRUTH["R"], rel=1e-12)
+    assert el["back_emf_damping"] == pytest.approx(TRUTH["kt"] ** 2 / TRUTH["R"], rel=1e-12)
+    record_property("error_Dv_friction", abs(el["Dv_friction"] - TRUTH["Dv"]))
+    record_property("error_Dc", abs(r["baseline"]["params"]["Dc"] - TRUTH["Dc"]))
+    assert el["Dv_friction"] == pytest.approx(TRUTH["Dv"], abs=2e-5)  # measured 4.6e-6, 4.8e-6 N m s/rad (seeds 1, 2)
+    assert r["baseline"]["params"]["Dc"] == pytest.approx(TRUTH["Dc"], rel=1.7e-3)  # measured rel 4.1e-4, 4.4e-4
 
 
 @pytest.mark.slow
-def test_dead_band_on_the_duty_is_found_in_newton_metres():
+def test_dead_band_on_the_duty_is_found_in_newton_metres(record_property):
     width_volts = 0.4  # 0.033 duty, 0.04 N m at the shaft
     r = diagnose([_recording(3, width_volts)], effects=EFFECTS).report
     assert [f["effect"] for f in r["findings"]] == ["deadzone"], (r["verdict"], r["partial"])
-    assert r["findings"][0]["params"]["width"] == pytest.approx(0.1 * width_volts, abs=0.015)
+    record_property("error_width", abs(r["findings"][0]["params"]["width"] - 0.1 * width_volts))
+    assert r["findings"][0]["params"]["width"] == pytest.approx(0.1 * width_volts, abs=4e-4)  # measured 1.0e-4 N m
