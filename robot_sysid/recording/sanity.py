@@ -15,6 +15,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from model_gen.rotations import step_rotation_vectors
 from robot_sysid.recording.checks import jitter_warning
@@ -111,9 +112,8 @@ def still_spans(rec: RobotRecording, min_s: float = STILL_S) -> list[tuple[float
     L = int(math.ceil(min_s / rec.timing["median_dt"])) + 1 if rec.n > 1 else 0
     if L < 2 or rec.n < L:
         return []
-    win = np.lib.stride_tricks.sliding_window_view
-    q_range = np.ptp(win(rec.q, L, axis=0), axis=-1).max(axis=1)
-    tilt_range = np.ptp(win(tilt_angles(rec), L), axis=-1)
+    q_range = _window_ranges(rec.q, L).max(axis=1)
+    tilt_range = _window_ranges(tilt_angles(rec), L)
     still = (q_range <= STILL_WHEEL) & (tilt_range < STILL_TILT) & (t[L - 1 :] - t[: rec.n - L + 1] >= min_s - 1e-9)
     covered = np.zeros(rec.n + 1, dtype=int)
     starts = np.flatnonzero(still)
@@ -121,6 +121,14 @@ def still_spans(rec: RobotRecording, min_s: float = STILL_S) -> list[tuple[float
     np.add.at(covered, starts + L, -1)
     mask = np.cumsum(covered)[: rec.n] > 0
     return [(float(t[i0]), float(t[i1 - 1])) for i0, i1 in _runs(mask)]
+
+
+def _window_ranges(x: np.ndarray, L: int) -> np.ndarray:
+    """max - min of ``x`` (n, ...) over each window of ``L`` samples starting at 0 .. n - L, along axis 0 (O(n))."""
+    mx = maximum_filter1d(x, size=L, axis=0, mode="nearest")
+    mn = minimum_filter1d(x, size=L, axis=0, mode="nearest")
+    c = np.arange(x.shape[0] - L + 1) + L // 2  # the centre scipy gives the window [i, i + L)
+    return mx[c] - mn[c]
 
 
 def saturation_shares(rec: RobotRecording, torque_limits: Sequence[float] | float) -> np.ndarray:
