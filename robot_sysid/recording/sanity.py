@@ -185,7 +185,8 @@ def robot_log_warnings(
     rec: RobotRecording, torque_limits: Sequence[float] | float | None = None, tilt_limit: float = TILT_LIMIT
 ) -> list[str]:
     """One line per thing that is off in ``rec`` (each starting with its source). ``torque_limits``: the model's
-    wheel torque bounds [N m] (one, or one per wheel), None to skip the saturation check; ``tilt_limit`` [rad]:
+    wheel command bounds [N m; duty for a duty-driven wheel] (one, or one per wheel), None to skip the saturation
+    check; ``tilt_limit`` [rad]:
     past it the robot has fallen. The reader's own warnings (``rec.warnings``) are not repeated."""
     where = _where(rec)
     out = _not_measured(rec, where) + _constant_columns(rec, where)
@@ -194,9 +195,9 @@ def robot_log_warnings(
             if share > SATURATION_WARN:
                 lim = np.broadcast_to(np.asarray(torque_limits, dtype=float), (rec.n_wheels,))[k]
                 out.append(
-                    f"{where}: saturated commands: {_column_name(rec, f'tau_cmd_{k}')} is at the wheel torque limit "
-                    f"{lim:.4g} N m in {share:.0%} of the samples; the model delivers the limit there, a duty-driven "
-                    "motor less at speed (its back-EMF)"
+                    f"{where}: saturated commands: {_column_name(rec, f'tau_cmd_{k}')} is at the model's wheel "
+                    f"command limit {lim:.4g} (N m, or duty for a duty-driven wheel) in {share:.0%} of the samples; "
+                    "what the wheel delivers there depends on the driver and, for a DC motor, its back-EMF at speed"
                 )
     falls = fall_spans(rec, tilt_limit)
     if falls:

@@ -76,7 +76,7 @@ def test_saturated_commands_share_at_the_limit():
     expected = np.mean(np.abs(rec.tau_cmd[:, 0]) >= 0.3 * (1 - 1e-3))
     assert shares[0] == pytest.approx(expected) and 0.6 < shares[0] < 0.9 and shares[1] < 0.05
     line = _only(robot_log_warnings(rec, torque_limits=[0.3, 1.0, 1.0]), "saturated commands")
-    assert f"{shares[0]:.0%}" in line and "tau_cmd_0" in line and "0.3 N m" in line
+    assert f"{shares[0]:.0%}" in line and "tau_cmd_0" in line and "command limit 0.3 (N m, or duty" in line
     assert robot_log_warnings(rec) == []  # without the model's limits, no saturation check
 
 
