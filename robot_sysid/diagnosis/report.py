@@ -247,7 +247,5 @@ def format_report(r: dict) -> str:
             f"written model {w['model']}: held-out cost {w['heldout_cost_nominal']:.4g} nominal -> "
             f"{w['heldout_cost_improved']:.4g} improved (same {w['restarts_heldout']} restarts)"
         )
-    for w in r.get("warnings", []):
-        lines.append(f"warning: {w}")
     lines.append(f"diagnosis took {r['wall_s']:.1f} s")
     return "\n".join(lines)
