@@ -83,7 +83,7 @@ class Rendered:
     screenshot: Path
 
 
-def render_in_browser(page: str | Path, browser: str, out_dir: str | Path, timeout_s: float = 120.0) -> Rendered:
+def render_in_browser(page: str | Path, browser: str, out_dir: str | Path, timeout_s: float = 300.0) -> Rendered:
     """Load ``page`` in headless ``browser`` (a 1280 x 2000 window, 3 s of virtual time for the scripts);
     the screenshot goes into ``out_dir``. Console messages are the browser log's ``CONSOLE`` lines."""
     out = Path(out_dir)
