@@ -233,18 +233,27 @@ def robot_log_warnings(
 
 
 def _not_measured(rec: RobotRecording, where: str) -> list[str]:
-    """A line for the gyro fields the log did not record (derived from the orientation, or a constant)."""
+    """A line for the gyro fields the log did not record (derived from the orientation, or a constant), one for the
+    other fields it did not record (a wheel rate derived from its angle, a constant)."""
+    out = []
     gyro = [f for f in VECTOR_GROUPS["gyro"] if f in rec.derived]
-    if not gyro:
-        return []
-    hows = {f: rec.derived[f] for f in gyro}
-    parts = [f"{', '.join(f for f in gyro if hows[f] == h)}: {h}" for h in dict.fromkeys(hows.values())]
-    const = any(h.startswith("constant") for h in hows.values())
-    return [
-        f"{where}: no gyro in the log ({'; '.join(parts)}): the gyro signal group "
-        + ("carries nothing for a constant and " if const else "")
-        + "repeats the orientation, no evidence of its own"
-    ]
+    if gyro:
+        hows = {f: rec.derived[f] for f in gyro}
+        parts = [f"{', '.join(f for f in gyro if hows[f] == h)}: {h}" for h in dict.fromkeys(hows.values())]
+        const = any(h.startswith("constant") for h in hows.values())
+        out.append(
+            f"{where}: no gyro in the log ({'; '.join(parts)}): the gyro signal group "
+            + ("carries nothing for a constant and " if const else "")
+            + "repeats the orientation, no evidence of its own"
+        )
+    others = [f for f in rec.derived if f not in gyro]
+    if others:
+        out.append(
+            f"{where}: not measured: "
+            + "; ".join(f"{f}: {rec.derived[f]}" for f in others)
+            + " (a derived wheel rate repeats its angle; a constant carries nothing)"
+        )
+    return out
 
 
 def _constant_columns(rec: RobotRecording, where: str) -> list[str]:

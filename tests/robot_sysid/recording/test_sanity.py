@@ -174,3 +174,14 @@ def test_a_log_without_gyro_says_so(tmp_path):
     )
     # the constant gyro_z against a turning orientation: the confident-wrong-answer setup is named too
     assert any("field gyro_z" in w or "gyro_z constant while the orientation turns" in w for w in lines)
+
+
+def test_a_derived_wheel_rate_is_named(tmp_path):
+    rec = _rec()
+    path = write_robot_csv(rec, tmp_path / "r.csv")
+    back = read_robot_csv(path, {"fields": {"qd_1": {"derive": "q_1"}}})
+    (line,) = robot_log_warnings(back)
+    assert line == (
+        f"{path}: not measured: qd_1: derivative of q_1 (central difference, centred moving average over 0.04 s) "
+        "(a derived wheel rate repeats its angle; a constant carries nothing)"
+    )
