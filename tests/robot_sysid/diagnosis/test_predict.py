@@ -258,7 +258,7 @@ def test_driver_voltage_limit_clips_the_duty_on_the_path_as_in_the_written_ctrlr
     on_path = predict(rm, [m], [path], rec, w)[0].predicted["wheel_rate"]
     written = predict(RestModel.build(m2), [m2], [CommandSensorPath()], rec, w)[0].predicted["wheel_rate"]
     unclipped = predict(rm, [m], [CommandSensorPath()], rec, w)[0].predicted["wheel_rate"]
-    assert np.abs(on_path - written).max() < 1e-6 * np.abs(written).max()
+    assert np.abs(on_path - written).max() < 1e-9 * np.abs(written).max()  # measured 1.6e-12
     assert np.abs(unclipped - written).max() > 0.05 * np.abs(written).max()
 
 
