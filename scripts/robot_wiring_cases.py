@@ -1,8 +1,9 @@
 """The robot wiring check on twin balance logs: as recorded, mis-wired, and against a wrongly placed model.
 
 Validation harness behind docs/diagnosis.md, "Wiring check and log sanity (robot)". Each case is a twin
-balance log (the nominal robot, or one with a concealed effect, or wheels placed at another azimuth)
-read through a wrong wheel mapping (or none) and checked against the generated robot; a row says what
+balance log (the nominal robot, or one with a concealed effect, or wheels placed at another azimuth, or
+the small duty-driven robot of data/robots/duty_ballbot.toml) read through a wrong wheel mapping (or
+none) and checked against the generated robot (its own model for the duty robot); a row says what
 the check found against what it should find (the mapping that undoes the mis-wiring, or the wheel order
 a rotated placement amounts to).
 
@@ -19,7 +20,9 @@ import time
 
 from model_gen.params import RobotParams
 from model_gen.robot import build_robot_spec
+from model_gen.robot_config import load_robot_config
 from rl.twin import BalanceScript, TwinRunOptions, nominal_setup, parse_effects, run_twin
+from robot_sysid.diagnosis.model import split_delays
 from robot_sysid.diagnosis.wiring import WheelMapping, mapping_from_json, wiring_check
 from robot_sysid.recording.derive import HOW_GYRO, body_rates
 
@@ -41,45 +44,58 @@ CASES = [
     ("no gyro, as recorded", [], 11, 0.0, IDENT),
     ("no gyro, wheels 0, 1 swapped and wheel 2 mirrored", [], 11, 0.0, SWAP_MIRROR),
 ]
+# the small duty-driven robot (tau_cmd is the PWM duty), its pushes scaled to its 3 kg, against its own model
+DUTY = "data/robots/duty_ballbot.toml"
+DUTY_CASES = [
+    ("duty robot, as recorded", [], 5, 0.0, IDENT),
+    ("duty robot, wheels 0, 1 swapped and wheel 2 mirrored", [], 5, 0.0, SWAP_MIRROR),
+    ("duty robot, wheel 1 duty negated", [], 5, 0.0, WheelMapping((0, 1, 2), (1, -1, 1), (1, 1, 1))),
+]
 # the twin at azimuth0 = 240 deg has its wheel 1 where the model's wheel 0 is, wheel 2 at the model's wheel 1
 PLACED = {240.0: WheelMapping((1, 2, 0), (1, 1, 1), (1, 1, 1))}
 
 
 def run(duration: float) -> list[dict]:
-    m = build_robot_spec().compile()
     rows, logs = [], {}
-    for name, effects, seed, azimuth, wiring in CASES:
-        key = (tuple(effects), seed, azimuth)
-        if key not in logs:
-            p0 = RobotParams()
-            p = dataclasses.replace(p0, wheel=dataclasses.replace(p0.wheel, azimuth0=math.radians(azimuth)))
-            setup = nominal_setup(p, 100.0)
-            script = BalanceScript(seed=seed, duration=duration)
-            logs[key] = run_twin(p, parse_effects(effects), script, TwinRunOptions(seed=seed), setup=setup)
-        expect = PLACED.get(azimuth, wiring.inverse())
-        rec = wiring.apply(logs[key])
-        if name.startswith("no gyro"):
-            rec.gyro = body_rates(rec.t, rec.quat)
-            rec.derived = {f"gyro_{a}": HOW_GYRO for a in "xyz"}
-        t0 = time.time()
-        r = wiring_check(rec, m)
-        best = mapping_from_json(r["best"])
-        rows.append(
-            {
-                "case": name,
-                "seed": seed,
-                "expected": expect.to_json(),
-                "found": best.to_json(),
-                "correct": best == expect and r["consistent"] == expect.is_identity,
-                "consistent": r["consistent"],
-                "gain": r["gain"],
-                "runner_up_score": r["runner_up"]["score"] if r["runner_up"] else None,
-                "restarts": r["restarts"],
-                "candidates": r["candidates"],
-                "seconds": round(time.time() - t0, 1),
-            }
-        )
-        print(json.dumps(rows[-1]), flush=True)
+    models = {None: split_delays(build_robot_spec())}
+    for robot, cases in ((None, CASES), (DUTY, DUTY_CASES)):
+        base = load_robot_config(robot) if robot else RobotParams()
+        if robot not in models:
+            models[robot] = split_delays(build_robot_spec(base))
+        m, path = models[robot]
+        for name, effects, seed, azimuth, wiring in cases:
+            key = (robot, tuple(effects), seed, azimuth)
+            if key not in logs:
+                p = dataclasses.replace(base, wheel=dataclasses.replace(base.wheel, azimuth0=math.radians(azimuth)))
+                pushes = {"push_force": (4.0, 7.0)} if robot else {}
+                script = BalanceScript(seed=seed, duration=duration, **pushes)
+                setup = nominal_setup(p, 100.0)
+                logs[key] = run_twin(p, parse_effects(effects), script, TwinRunOptions(seed=seed), setup=setup)
+            expect = PLACED.get(azimuth, wiring.inverse())
+            rec = wiring.apply(logs[key])
+            if name.startswith("no gyro"):
+                rec.gyro = body_rates(rec.t, rec.quat)
+                rec.derived = {f"gyro_{a}": HOW_GYRO for a in "xyz"}
+            t0 = time.time()
+            r = wiring_check(rec, m, path)
+            best = mapping_from_json(r["best"])
+            rows.append(
+                {
+                    "case": name,
+                    "robot": robot or "generated asRoBallet",
+                    "seed": seed,
+                    "expected": expect.to_json(),
+                    "found": best.to_json(),
+                    "correct": best == expect and r["consistent"] == expect.is_identity,
+                    "consistent": r["consistent"],
+                    "gain": r["gain"],
+                    "runner_up_score": r["runner_up"]["score"] if r["runner_up"] else None,
+                    "restarts": r["restarts"],
+                    "candidates": r["candidates"],
+                    "seconds": round(time.time() - t0, 1),
+                }
+            )
+            print(json.dumps(rows[-1]), flush=True)
     return rows
 
 
