@@ -77,6 +77,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="time between restarts [s] (default: duration / 160, at least 0.2); larger is faster",
     )
+    r.add_argument(
+        "--strict",
+        action="store_true",
+        help="warnings about the recording or the verdict are errors (one line, exit 2)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -136,6 +141,7 @@ def run_robot(args: argparse.Namespace) -> int:
         args.stride,
         args.write_model,
         note=_note,
+        strict=args.strict,
     )
     return _show(diagnosis, args)
 
