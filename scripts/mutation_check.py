@@ -108,7 +108,7 @@ MUTATIONS = (
         "        alpha = 1.0 / (1.0 + h * s0 * xp.fabs(v) / g)\n",
         "        alpha = 1.0 / (1.0 + h * xp.fabs(v) / g)\n",
         (f"{INDEPENDENT}::test_lugre",),
-        "the bristle stiffness left out of the bristle relaxation dz/dt = v - sigma0*|v|*z/g",
+        "the bristle stiffness left out of the bristle relaxation dz/dt = v - sigma0*abs(v)*z/g",
     ),
     Mutation(
         "back_emf_dropped",
@@ -132,7 +132,7 @@ MUTATIONS = (
         '        load = p["Kl"] * xp.fabs(tau)\n',
         '        load = p["Kl"] * tau\n',
         (f"{INDEPENDENT}::test_load_dependent_friction",),
-        "load-dependent friction from the signed torque instead of |tau| (it falls while driving backwards)",
+        "load-dependent friction from the signed torque instead of abs(tau) (it falls while driving backwards)",
     ),
     Mutation(
         "deadzone_one_sided",
@@ -245,7 +245,8 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         m = r["mutation"]
         test = r["test"].split("::", 1)[-1] if r["result"] == "caught" else r["test"]
-        lines.append(f"| `{m.name}` | `{m.path}` | {m.what} | {r['result']} | `{test}` | {r['seconds']:.0f} |")
+        what = m.what.replace("|", "/")  # a pipe would end the Markdown cell
+        lines.append(f"| `{m.name}` | `{m.path}` | {what} | {r['result']} | `{test}` | {r['seconds']:.0f} |")
     return "\n".join(lines)
 
 
