@@ -1,12 +1,21 @@
-"""The robot diagnosis names a weak wheel motor with its torque scale (twins: conftest.py)."""
+"""The robot diagnosis names a weak wheel motor with its torque scale, and the same recording with a dead yaw gyro
+column is never a confident wrong answer (twins: conftest.py)."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 import pytest
+
+from model_gen.rotations import euler_zyx_from_quats
+from robot_sysid.diagnosis import RobotDiagnosisOptions, diagnose_robot
+from robot_sysid.diagnosis.diagnose import MIN_PHYSICAL_GAIN, PHYSICAL_GROUPS
 
 pytestmark = pytest.mark.slow  # minutes of CPU: left out of the quick run (-m 'not slow')
 
 TWINS = ("scale",)
+DEAD_GYRO_STRIDE = 0.5  # s between restarts (60 over the 30 s script): the verdict is what is checked
 
 
 def test_a_weak_wheel_is_named_with_its_torque_scale(reports, record_property):
@@ -31,3 +40,43 @@ def test_a_weak_wheel_is_named_with_its_torque_scale(reports, record_property):
 def test_untestable_effects_are_listed_with_the_excitation_they_need(reports, untestable_listed):
     for r in reports.values():
         untestable_listed(r)
+
+
+@pytest.fixture(scope="module")
+def dead_yaw_gyro(recordings, model):
+    """The weak-wheel recording with its gyro_z column a constant zero while the robot turns (a log without a yaw
+    gyro, the column map filling the gap). A fit can bring that column's error down (a robot that turns less),
+    all of it at the column's scale floor, while tilt and wheel rates get worse."""
+    rec = recordings["scale"]
+    gyro = np.array(rec.gyro, float, copy=True)
+    gyro[:, 2] = 0.0
+    rec = dataclasses.replace(rec, gyro=gyro)
+    return rec, diagnose_robot(rec, model, RobotDiagnosisOptions(stride_s=DEAD_GYRO_STRIDE))[0]
+
+
+def test_a_dead_yaw_gyro_is_never_explained(dead_yaw_gyro, record_property):
+    rec, r = dead_yaw_gyro
+    record_property("verdict", r["verdict"])
+    record_property("excess", [r["baseline"]["excess"], r["improved"]["excess"]])
+    print(
+        f"dead yaw gyro: {r['verdict']} ({r['verdict_reason']}), effects {r['improved']['effects']}, rejected "
+        f"{[(x['effect'], round(x['physical_gain'], 3)) for x in r['rejected']]}"
+    )
+    assert np.degrees(np.ptp(np.unwrap(euler_zyx_from_quats(rec.quat)[:, 2]))) > 30.0  # the robot turns
+    assert r["verdict"] != "explained" and r["findings"] == []
+    assert r["baseline"]["excess"] > 1.6  # the wrong data shows as a mismatch
+
+
+def test_every_finding_predicts_its_own_signal_groups_better(dead_yaw_gyro):
+    """Not only the dead column: a finding lowers the held-out error of the groups that carry its physics (a
+    torque scale: tilt and wheel rates). Measured on this case (commit 97f5d44): wheel_coulomb_friction,
+    wheel_viscous_damping and wheel_torque_scale fitted, held-out gains on the whole cost, but their own groups
+    4.6x, 6.0x and 4.9x worse in mean square: all three rejected."""
+    _, r = dead_yaw_gyro
+    for f in r["partial_findings"] + r["findings"]:
+        groups = PHYSICAL_GROUPS[f["effect"]]
+        before, after = f["heldout_nrmse_before"], f["heldout_nrmse_after"]
+        assert sum(after[g] ** 2 for g in groups) < sum(before[g] ** 2 for g in groups), f["effect"]
+        assert f["evidence"]["physical_gain"] >= MIN_PHYSICAL_GAIN
+    for row in r["rejected"]:
+        assert row["physical_gain"] < MIN_PHYSICAL_GAIN
