@@ -185,8 +185,8 @@ def copy_tree(dest: Path, worktree: bool) -> None:
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
 
 
-def run_tests(tree: Path, tests: tuple[str, ...], workers: int, timeout: float) -> tuple[str, str, float]:
-    """(outcome, first failing test, seconds) of ``pytest -x -q`` on ``tests`` in ``tree``.
+def run_tests(tree: Path, tests: tuple[str, ...], workers: int, timeout: float) -> tuple[str, str, float, str]:
+    """(outcome, first failing test, seconds, its first ``E`` line) of ``pytest -x -q`` on ``tests`` in ``tree``.
 
     outcome: ``passed``, ``failed`` (a test failed or did not collect: the mutation is caught),
     ``timeout``; a run whose tests were not found is ``error``.
@@ -198,15 +198,16 @@ def run_tests(tree: Path, tests: tuple[str, ...], workers: int, timeout: float) 
     try:
         proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        return "timeout", "", time.perf_counter() - start
+        return "timeout", "", time.perf_counter() - start, ""
     seconds = time.perf_counter() - start
     out = proc.stdout + proc.stderr
     failing = re.findall(r"^(?:FAILED|ERROR) (\S+)", out, flags=re.M)
+    detail = next(iter(re.findall(r"^E +(.+)$", out, flags=re.M)), "")[:200]
     if proc.returncode == 0:
-        return "passed", "", seconds
+        return "passed", "", seconds, ""
     if proc.returncode in (1, 2) and (failing or "error" in out.lower()):
-        return "failed", failing[0] if failing else out.strip().splitlines()[-1][:80], seconds
-    return "error", out.strip().splitlines()[-1][:120] if out.strip() else f"exit {proc.returncode}", seconds
+        return "failed", failing[0] if failing else out.strip().splitlines()[-1][:80], seconds, detail
+    return "error", out.strip().splitlines()[-1][:120] if out.strip() else f"exit {proc.returncode}", seconds, detail
 
 
 def check(mutations, worktree: bool, workers: int, timeout: float, baseline: bool) -> list[dict]:
@@ -218,7 +219,7 @@ def check(mutations, worktree: bool, workers: int, timeout: float, baseline: boo
         missing = stale(tree, mutations)
         if baseline:
             tests = tuple(dict.fromkeys(t for m in mutations if m.name not in missing for t in m.tests))
-            outcome, failing, seconds = run_tests(tree, tests, workers, timeout * 2)
+            outcome, failing, seconds, _ = run_tests(tree, tests, workers, timeout * 2)
             print(f"baseline (no mutation): {outcome} in {seconds:.0f} s {failing}", flush=True)
             if outcome != "passed":
                 raise SystemExit(f"mutation_check: the tests fail without a mutation ({failing}); fix them first")
@@ -230,12 +231,12 @@ def check(mutations, worktree: bool, workers: int, timeout: float, baseline: boo
             original = path.read_text()
             path.write_text(original.replace(m.old, m.new, 1))
             try:
-                outcome, failing, seconds = run_tests(tree, m.tests, workers, timeout)
+                outcome, failing, seconds, detail = run_tests(tree, m.tests, workers, timeout)
             finally:
                 path.write_text(original)
             result = {"failed": "caught", "passed": "missed"}.get(outcome, outcome)
             rows.append({"mutation": m, "result": result, "test": failing, "seconds": seconds})
-            print(f"{m.name}: {result} in {seconds:.0f} s {failing}", flush=True)
+            print(f"{m.name}: {result} in {seconds:.0f} s {failing}\n    {detail}", flush=True)
     return rows
 
 
