@@ -32,12 +32,12 @@ def _ramp_chirp(seed: int, duration: float = 20.0, opposing: bool = False, ampli
 
 
 def _slow_ramps(seed: int) -> np.ndarray:
-    """Slow ramps both ways (0.04 N m/s to 0.14 N m): seconds of slow sliding over several revolutions."""
+    """Slow ramps both ways (0.04 N m/s to 0.14 N m), 15 s: seconds of slow sliding over several revolutions."""
     return RampExperiment(rate=0.04, peak=0.14, rest=0.5, lead=0.3).profile(RATE)
 
 
 def _repeated_ramps(seed: int) -> np.ndarray:
-    """Three ramp cycles both ways (0.1 N m/s to 0.2 N m), 18 s: the same motion early and late."""
+    """Three ramp cycles both ways (0.1 N m/s to 0.2 N m), 27 s: the same motion early and late."""
     return RampExperiment(rate=0.1, peak=0.2, rest=0.5, cycles=3, lead=0.3).profile(RATE)
 
 
