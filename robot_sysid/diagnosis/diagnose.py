@@ -91,7 +91,9 @@ PHYSICAL_GROUPS: dict[str, tuple[str, ...]] = {
 }
 DRIVE_GROUPS = ("tilt", "wheel_rate")  # an effect not in PHYSICAL_GROUPS acts through the drive
 MIN_PHYSICAL_GAIN = 0.02  # held-out error reduction on an effect's own groups, share of the current error
-AT_BOUND = 0.01  # a fitted value within this share of its parameter's range from a bound is pinned there
+# a fitted value within this share of its parameter's typical size (``scale``) from a bound is pinned there (the
+# share of the range would not do: a contact time constant of 5 ms for 4-200 ms is a finding, not a bound)
+AT_BOUND = 0.01
 TELL_APART = {
     frozenset(("torso_com_offset", "imu_mount_tilt")): (
         "in balancing both shift the measured equilibrium tilt alike (CoM offset ~ CoM height x IMU tilt) and the "
@@ -466,11 +468,11 @@ def physical_check(r: _Restarts, current: Scored, candidate: Scored) -> dict:
 
 def at_bound(final: Scored) -> dict[str, list[str]]:
     """Per effect of ``final``, the parameters whose fitted value is pinned at a bound (within AT_BOUND of the
-    parameter's range)."""
+    parameter's typical size)."""
     out: dict[str, list[str]] = {}
     for e in final.effects:
         for p in e.params:
-            x, margin = final.values[e.name][p.name], AT_BOUND * (p.upper - p.lower)
+            x, margin = final.values[e.name][p.name], AT_BOUND * p.scale
             if x <= p.lower + margin or x >= p.upper - margin:
                 out.setdefault(e.name, []).append(p.name)
     return out

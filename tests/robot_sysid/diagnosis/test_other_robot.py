@@ -13,7 +13,7 @@ pytestmark = pytest.mark.slow  # minutes of CPU: left out of the quick run (-m '
 STRIDE = 0.3  # s between restarts (64 restarts over the 20 s script)
 
 
-def test_another_robot_description_with_a_stiffer_ball_rubber():
+def test_another_robot_description_with_a_stiffer_ball_rubber(record_property):
     """A smaller robot (data/robots/small_ballbot.toml: 0.07 m ball, 5.5 kg) whose ball rubber is 4x stiffer
     than modelled (contact time constant 0.005 s for 0.02 s): named with its time constant."""
     from pathlib import Path
@@ -28,6 +28,10 @@ def test_another_robot_description_with_a_stiffer_ball_rubber():
     first = report["findings"][0]
     assert first["effect"] == "wheel_contact_softness"
     truth = rec.meta["truth"]["model"]["wheel_ball_solref"][0]
-    assert abs(first["params"]["timeconst"] - truth) < 0.2 * truth
+    error = abs(first["params"]["timeconst"] - truth) / truth
+    record_property("timeconst_relative_error", round(error, 4))
+    print(f"small robot, stiffer rubber: timeconst {first['params']['timeconst'] * 1e3:.3f} ms for {truth * 1e3:g} ms")
+    assert error < 0.15  # 4.4x the measured 0.034 (5.172 ms for 5 ms; commit d6e11cc, mujoco 4.2.0)
+    assert first["at_bound"] is False  # 5 ms is inside the parameter's 4-200 ms, not pinned at its bound
     assert first["nominal"]["timeconst"] > 3 * truth  # the model's rubber is the softer one
     assert first["heldout_cost_after"] < 0.5 * first["heldout_cost_before"]

@@ -151,13 +151,19 @@ def test_every_effect_names_the_groups_that_carry_its_physics():
 def test_at_bound_flags_a_value_pinned_at_its_parameter_bound():
     by_name = {e.name: e for e in ROBOT_EFFECTS}
     scale, latency = by_name["wheel_torque_scale"], by_name["actuation_latency"]
-    lo, hi = scale.params[1].lower, scale.params[1].upper
+    lo, typ = scale.params[1].lower, scale.params[1].scale
     values = {
-        scale.name: {"scale_0": 1.0, "scale_1": lo + 0.5 * AT_BOUND * (hi - lo), "scale_2": 0.9},
+        scale.name: {"scale_0": 1.0, "scale_1": lo + 0.5 * AT_BOUND * typ, "scale_2": 0.9},
         latency.name: {"delay": 0.015},
     }
     p = _prediction({"tilt": np.zeros((3, 4, 2))}, {"tilt": np.zeros((3, 4, 2))})
     s = Scored((scale, latency), values, None, p, 0.0, 0.0)
     assert at_bound(s) == {"wheel_torque_scale": ["scale_1"]}
-    values[scale.name]["scale_1"] = lo + 2 * AT_BOUND * (hi - lo)
+    values[scale.name]["scale_1"] = lo + 2 * AT_BOUND * typ
     assert at_bound(s) == {}
+    # a contact time constant of 5 ms (range 4-200 ms, typical size 10 ms) is a finding, not a bound
+    soft = by_name["wheel_contact_softness"]
+    s = Scored((soft,), {soft.name: {"timeconst": 0.005}}, None, p, 0.0, 0.0)
+    assert at_bound(s) == {}
+    s.values[soft.name]["timeconst"] = soft.params[0].lower
+    assert at_bound(s) == {"wheel_contact_softness": ["timeconst"]}
