@@ -82,6 +82,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="warnings about the recording or the verdict are errors (one line, exit 2)",
     )
+    r.add_argument(
+        "--no-wiring-check",
+        action="store_true",
+        help="skip the check of the log's wheel order and signs against the model (run before any fit)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -142,6 +147,7 @@ def run_robot(args: argparse.Namespace) -> int:
         args.write_model,
         note=_note,
         strict=args.strict,
+        wiring=not args.no_wiring_check,
     )
     return _show(diagnosis, args)
 

@@ -209,6 +209,8 @@ def format_report(r: dict) -> str:
         f"prediction from measured states: {p['restarts']} restarts ({p['restarts_heldout']} held out), horizon "
         f"{p['horizon_s']:g} s; error / floor {b['excess']:.2f} nominal -> {imp['excess']:.2f}"
     )
+    if r.get("wiring"):
+        lines.append(r["wiring"]["message"])
     lines.append(
         "held-out NRMSE per signal (nominal -> improved): "
         + ", ".join(f"{k} {v:.3f}->{imp['heldout_nrmse'][k]:.3f}" for k, v in b["heldout_nrmse"].items())

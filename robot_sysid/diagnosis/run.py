@@ -8,6 +8,7 @@ improved MJCF and scores it on the same held-out restarts.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,9 +25,20 @@ from robot_sysid.diagnosis.model import (
 )
 from robot_sysid.diagnosis.plots import robot_diagnosis_plots
 from robot_sysid.diagnosis.report import RobotDiagnosis, format_report
+from robot_sysid.diagnosis.wiring import wiring_check
 from robot_sysid.recording import load_robot_recording
 from robot_sysid.recording.sanity import robot_log_warnings
 from sysid.provenance import provenance
+
+
+class WiringError(RobotDiagnosisError):
+    """The log's wheel order or signs contradict the model: one line with the ``--columns`` map that fits."""
+
+
+def wiring_error(wiring: dict) -> WiringError:
+    """The one-line refusal of a wiring that contradicts the model, with the column map that reads it right."""
+    suggested = json.dumps(wiring["suggested_columns"], separators=(",", ":"))
+    return WiringError(f"{wiring['message']}; the column map that fits: {suggested}")
 
 
 class RobotWarningsError(RobotDiagnosisError):
@@ -66,6 +78,7 @@ def diagnose_robot_recording(
     write_model: str | None = None,
     note: Callable[[str], None] | None = None,
     strict: bool = False,
+    wiring: bool = True,
 ) -> RobotDiagnosisRun:
     """Diagnose the robot recording at ``path`` (``columns``: the column map of a foreign log).
 
@@ -75,6 +88,9 @@ def diagnose_robot_recording(
     ``note`` receives each warning about the recording and the verdict (the report's ``warnings``).
     ``strict``: any warning is an error instead (:class:`RobotWarningsError`, one line), raised before the
     diagnosis for the recording's warnings and after it for the verdict's.
+    ``wiring``: check the log's wheel order and signs against the model before any fit
+    (:func:`robot_sysid.diagnosis.wiring.wiring_check`, a few seconds); a wiring that contradicts the model is
+    refused (:class:`WiringError`, one line with the ``--columns`` map that fits), not diagnosed as physics.
     """
     rec = load_robot_recording(path, columns=columns)
     for message in rec.warnings:
@@ -92,10 +108,14 @@ def diagnose_robot_recording(
             note(message)
     if strict and rec.warnings:
         raise strict_error(rec.warnings)
+    wiring_result = wiring_check(rec, m, base_path) if wiring else None
+    if wiring_result is not None and not wiring_result["consistent"]:
+        raise wiring_error(wiring_result)
     kw = {"horizon_s": horizon_s} if horizon_s else {}
     options = RobotDiagnosisOptions(base_path=base_path, stride_s=stride_s, **kw)
     report, result = diagnose_robot(rec, m, options)
     report["model"] = src
+    report["wiring"] = wiring_result
     for message in report["warnings"]:
         if note:
             note(message)

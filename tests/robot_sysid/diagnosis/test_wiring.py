@@ -138,3 +138,24 @@ def test_a_wrong_wheel_placement_is_a_wheel_order(model):
     assert mapping_from_json(report["best"]) == WheelMapping((1, 2, 0), (1, 1, 1), (1, 1, 1))
     assert report["gain"] > 1.8  # 2.5 (mujoco 4.2.0)
     assert "check the model's wheel placement" in report["message"]
+
+
+@pytest.mark.slow
+def test_ballbot_diagnose_refuses_a_wrong_wiring_with_the_map_that_fits(balance, tmp_path, capsys):
+    """Through the command line: a log with two motors swapped is one line, exit 2, before any fit; the map it
+    prints reads the log back as recorded."""
+    import json
+
+    from ballbot.cli import main
+
+    rec, path = balance
+    wrong = tmp_path / "rewired.csv"
+    _rewire(path, wrong, (1, 0, 2), (1, 1, 1), (1, 1, 1))
+    code = main(["diagnose", str(wrong), "--robot", "--json", str(tmp_path / "report.json")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "wiring contradicts the model" in err[0], err
+    assert not (tmp_path / "report.json").exists()
+    suggested = json.loads(err[0].split("the column map that fits: ", 1)[1])
+    fixed = read_robot_csv(wrong, suggested)
+    for g in WHEEL:
+        np.testing.assert_array_equal(getattr(fixed, g), getattr(rec, g))
