@@ -15,7 +15,9 @@
 5. Verdict (:func:`robot_sysid.diagnosis.verdict.robot_verdict`): ``explained`` when the effects bring the
    error to the floor and lower the excess over the nominal model's floor too, with at least one finding
    not pinned at a bound; ``no_missing_physics`` when there was no excess and no effect was accepted,
-   ``unexplained`` otherwise (the mismatch stays located; accepted effects are listed as partial).
+   ``unexplained`` otherwise (the mismatch stays located; accepted effects are listed as partial, and as
+   ``effective`` when they predict much better but leave more than a correct model leaves: they then stand in
+   for a structural difference, ``structure_differs`` in the report).
 """
 
 from __future__ import annotations
@@ -373,6 +375,7 @@ def diagnose_robot(
         flagged=window_costs(nominal.prediction, r.scales) > LOCATE_FACTOR * floor_w,
         excess_after_nominal_floor=v.excess_after_nominal_floor,
         verdict_reason=v.reason,
+        effective=v.effective,
         warnings=list(v.warnings),
         at_bound=pinned,
         rejected=rejected,

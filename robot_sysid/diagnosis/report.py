@@ -69,6 +69,7 @@ class RobotDiagnosis:
     warnings: list[str] = field(default_factory=list)  # what the verdict rule found off (low excess, floor)
     at_bound: dict[str, list[str]] = field(default_factory=dict)  # per effect, the parameters pinned at a bound
     rejected: list[dict] = field(default_factory=list)  # fitted candidates whose own signal groups did not improve
+    effective: bool = False  # the findings stand in for a structural difference (verdict rule 1): effective values
 
 
 def t_ranges(rec: RobotRecording, windows: Windows, mask: np.ndarray) -> list[list[float]]:
@@ -94,6 +95,7 @@ def build_report(r: RobotDiagnosis) -> dict:
         "kind": "robot",
         "verdict": r.verdict,
         "verdict_reason": r.verdict_reason,
+        "structure_differs": r.effective,
         "warnings": list(r.warnings),
         "baseline": {
             "heldout_cost": nominal.test_cost,
@@ -165,6 +167,12 @@ def _mismatch(r: RobotDiagnosis, nom_sig: dict[str, float], floor_sig: dict[str,
     }
 
 
+STANDS_IN_FOR = (
+    "a difference of the model's structure that the vocabulary does not name (geometry, contact, mass distribution "
+    "or numerics): the value is an effective one that predicts held-out data better, not a measured physical value"
+)
+
+
 def _findings(r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, float]) -> list[dict]:
     """One entry per effect of the final model: values, units, nominal values, 95 % intervals, evidence, MJCF."""
     final, rm = r.final, r.rest_model
@@ -195,6 +203,8 @@ def _findings(r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, f
                 "evidence": r.accepted[i] if i < len(r.accepted) else {},
                 "mjcf": e.mjcf,
                 "native": e.native,
+                "effective": r.effective,
+                **({"stands_in_for": STANDS_IN_FOR} if r.effective else {}),
             }
         )
     return findings
@@ -227,7 +237,8 @@ def format_report(r: dict) -> str:
             lines.append(f"    as well explained by {alt['effect']} (paired t {t_alt:.1f}): {alt['tell_apart']}")
     for f in r.get("partial_findings", []):
         pinned = f" (pinned at a bound: {', '.join(f['at_bound_params'])})" if f.get("at_bound") else ""
-        lines.append(f"partial (does not explain the mismatch): {f['effect']} {f['params']}{pinned}")
+        kind = "effective (stands in for a structural difference)" if f.get("effective") else "partial"
+        lines.append(f"{kind} (does not explain the mismatch): {f['effect']} {f['params']}{pinned}")
     for f in r.get("rejected", []):
         lines.append(f"rejected: {f['effect']}: {f['reason']}")
     mm = r["mismatch"]

@@ -6,7 +6,10 @@ The excess is a model's prediction cost over the model-consistent floor (:mod:`r
   ``unexplained``.
 - Accepted effects: ``explained`` only when all of these hold, else ``unexplained``:
   1. the excess after the findings, over the higher of the nominal model's floor and the improved model's
-     own, is below max(EXPLAINED_EXCESS, EXPLAINED_SHARE x the nominal excess);
+     own, is below EXPLAINED_EXCESS. Below max(EXPLAINED_EXCESS, EXPLAINED_SHARE x the nominal excess) but
+     not below EXPLAINED_EXCESS, the findings predict held-out data much better yet leave more than a correct
+     model leaves: they stand in for a difference of the model's structure the vocabulary does not name
+     (``effective``: the values are effective ones, not the physics), and the verdict is ``unexplained``;
   2. the excess over the *nominal* model's floor falls too, by at least MIN_FALL of the nominal excess
      (an improved model whose own floor is high is otherwise judged against that floor only);
   3. at least one finding is not pinned at a bound of its parameters (a value at a bound says the fit ran
@@ -53,6 +56,7 @@ class Verdict:
     floor_after: float  # the floor the final model is judged against
     reason: str  # why the verdict is what it is (one sentence)
     warnings: tuple[str, ...] = ()
+    effective: bool = False  # the findings stand in for a structural difference (rule 1): effective values
 
 
 def robot_verdict(c: VerdictCosts) -> Verdict:
@@ -78,6 +82,13 @@ def robot_verdict(c: VerdictCosts) -> Verdict:
         )
     elif c.at_bound >= c.effects:
         reason = "every finding is pinned at a bound of its parameters"
+    elif ex1 >= EXPLAINED_EXCESS:
+        reason = (
+            f"the findings lower the excess {ex0:.2f} -> {ex1:.2f} but leave more than a correct model leaves "
+            f"(>= {EXPLAINED_EXCESS:g}): they stand in for a difference of the model's structure that the vocabulary "
+            "does not name; their values are effective, not physical"
+        )
+        return Verdict("unexplained", ex0, ex1, ex1_nom, floor_after, reason, warnings, effective=True)
     else:
         return Verdict("explained", ex0, ex1, ex1_nom, floor_after, f"excess {ex0:.2f} -> {ex1:.2f}", warnings)
     return Verdict("unexplained", ex0, ex1, ex1_nom, floor_after, reason, warnings)

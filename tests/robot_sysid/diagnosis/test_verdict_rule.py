@@ -42,20 +42,24 @@ def test_no_effect_with_an_excess_is_unexplained(excess):
 
 
 @pytest.mark.parametrize(
-    ("ex0", "ex1", "verdict"),
+    ("ex0", "ex1", "verdict", "effective"),
     [
-        (3.0, 1.55, "explained"),  # below 1.6 (0.3 x 3 = 0.9 is lower)
-        (3.0, 1.65, "unexplained"),  # above 1.6
-        (10.0, 2.9, "explained"),  # below 0.3 x 10 = 3 (higher than 1.6)
-        (10.0, 3.1, "unexplained"),
-        (40.0, 11.9, "explained"),
-        (40.0, 12.1, "unexplained"),
+        (3.0, 1.55, "explained", False),  # below 1.6 (0.3 x 3 = 0.9 is lower)
+        (3.0, 1.65, "unexplained", False),  # above 1.6
+        (10.0, 1.59, "explained", False),
+        (10.0, 1.61, "unexplained", True),  # below 0.3 x 10 = 3, not below 1.6: effective
+        (10.0, 2.9, "unexplained", True),
+        (10.0, 3.1, "unexplained", False),  # above 0.3 x 10: the findings do not stand in for anything
+        (40.0, 11.9, "unexplained", True),
+        (40.0, 12.1, "unexplained", False),
     ],
 )
-def test_effects_are_explained_below_the_higher_of_1_6_and_0_3_of_the_nominal_excess(ex0, ex1, verdict):
+def test_effects_are_explained_below_1_6_and_effective_below_0_3_of_the_nominal_excess(ex0, ex1, verdict, effective):
     v = robot_verdict(VerdictCosts(nominal=ex0, final=ex1, floor=1.0, floor_improved=1.0, effects=1))
-    assert v.verdict == verdict
+    assert (v.verdict, v.effective) == (verdict, effective)
     assert v.excess_before == pytest.approx(ex0) and v.excess_after == pytest.approx(ex1)
+    if effective:
+        assert "structure" in v.reason and "effective" in v.reason
 
 
 def test_the_excess_after_is_taken_over_the_higher_floor():
