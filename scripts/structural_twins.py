@@ -12,7 +12,9 @@ Judged per case:
   the mismatch stays located), pass; a finding (``explained`` or partial) is a physical claim about a twin
   that differs only in its structure, ``claim`` (the report has no "effective" kind of finding yet);
 - a concealed effect: the families' rule (``scripts/robot_diagnosis_families.py``'s ``judge``: the right
-  effect first, its parameter within the families' tolerance, latency 3 ms, torque scale 0.16).
+  effect first, its parameter within the families' tolerance, latency 3 ms, torque scale 0.16; ``tie`` when it
+  is the first finding's indistinguishable alternative); the table adds how many findings of an ``explained``
+  report name another effect (claims the twin does not bear out).
 
 Rows are written after every case (``--json``), and the Markdown table at the end (``--md``).
 
@@ -124,6 +126,16 @@ def run_case(kind: str, concealed: str, seed: int, args: argparse.Namespace, set
     }
 
 
+def _wrong_claims(row: dict) -> str:
+    """With a concealed effect and the verdict ``explained``: how many findings name another effect (physical
+    claims the twin does not bear out), as text for the status column."""
+    exp = CONCEALED[row["concealed"]][1]
+    if not exp or row["verdict"] != "explained":
+        return ""
+    n = sum(f["effect"] != exp["effect"] for f in row["findings"])
+    return f", {n} other finding{'s' if n != 1 else ''}" if n else ""
+
+
 def table(rows: list[dict]) -> str:
     """Markdown: one line per case."""
     lines = [
@@ -137,9 +149,12 @@ def table(rows: list[dict]) -> str:
         named = "; ".join(
             f"`{f['effect']}` " + ", ".join(f"{k} {v:.4g}" for k, v in f["params"].items()) for f in r["findings"]
         )
+        if named and r["verdict"] != "explained":
+            named = "partial: " + named
         sig = ", ".join(f"{k} x{v:.1f}" for k, v in r["mismatch_signals"].items())
+        status = r["status"] + _wrong_claims(r)
         lines.append(
-            f"| {r['structure']} | {r['concealed']} | {r['seed']} | {r['status']} | `{r['verdict']}` | {named or '-'} "
+            f"| {r['structure']} | {r['concealed']} | {r['seed']} | {status} | `{r['verdict']}` | {named or '-'} "
             f"| {r['excess'][0]:.2f} -> {r['excess'][1]:.2f} | {sig} |"
         )
     return "\n".join(lines) + "\n"
