@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -24,8 +24,7 @@ from model_gen import names as N
 from model_gen.omniwheel import PRIMITIVES
 from model_gen.params import ModelGenError, RobotParams
 
-if TYPE_CHECKING:
-    from rl.twin.effects import ConcealedEffects
+Effects = Any  # rl.twin.effects.ConcealedEffects (which imports this module): the fields named in STRUCTURAL
 
 INTEGRATORS = ("euler", "implicit", "implicitfast", "rk4")  # MuJoCo's, as model_gen's SolverParams names them
 CHOICES: dict[str, tuple[str, ...]] = {"integrator": INTEGRATORS, "roller_primitive": PRIMITIVES}
@@ -61,7 +60,7 @@ class StructureError(ValueError):
     """A structural value out of range (the effects module turns it into a TwinEffectError)."""
 
 
-def check_structure(e: ConcealedEffects) -> None:
+def check_structure(e: Effects) -> None:
     """ValueError (one line) for a structural field out of its range; the units guards (degrees for radians,
     ms for s, mm for m)."""
     if e.timestep is not None and not 1e-4 <= e.timestep <= 0.005:
@@ -101,7 +100,7 @@ def check_structure(e: ConcealedEffects) -> None:
             raise StructureError(f"{name}={v:g} must be in (0, 1)")
 
 
-def structural_params(params: RobotParams, e: ConcealedEffects) -> RobotParams:
+def structural_params(params: RobotParams, e: Effects) -> RobotParams:
     """``params`` with the structural differences the generator has a parameter for (solver, rollers, radii,
     zenith); ValueError (one line) when the generator refuses the result."""
     s, w, r, b = params.solver, params.wheel, params.roller, params.ball
@@ -134,7 +133,7 @@ def structural_params(params: RobotParams, e: ConcealedEffects) -> RobotParams:
         raise StructureError(f"the generator refuses the structural twin: {exc}") from None
 
 
-def apply_structure(spec: mujoco.MjSpec, e: ConcealedEffects) -> None:
+def apply_structure(spec: mujoco.MjSpec, e: Effects) -> None:
     """The structural differences the generator has no parameter for, written on ``spec`` (the rebuilt robot)."""
     if e.timestep is not None:
         spec.option.timestep = float(e.timestep)
@@ -183,7 +182,7 @@ def _turn_about_torso_z(body: mujoco.MjsBody, angle: float) -> None:
     body.quat = list(q)
 
 
-def _floor_softness(spec: mujoco.MjSpec, e: ConcealedEffects) -> None:
+def _floor_softness(spec: mujoco.MjSpec, e: Effects) -> None:
     """The ball-floor pair's solref (time constant, damping ratio) and solimp (dmin, dmax, width)."""
     soft = (
         e.floor_contact_timeconst,
