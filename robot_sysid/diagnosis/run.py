@@ -94,7 +94,7 @@ def diagnose_robot_recording(
     """
     rec = load_robot_recording(path, columns=columns)
     for message in rec.warnings:
-        if note:
+        if note and not strict:  # under strict the one error line carries them all
             note(message)
     inputs = [{"path": rec.source, "sha256": rec.sha256}]
     spec, src, model_input = diagnosis_model(model, robot_config, fit)
@@ -104,7 +104,7 @@ def diagnose_robot_recording(
     # before any work: the wheel count, the torque unit, then what is off in the log (sanity)
     for message in [*check_recording_model(rec, m), *robot_log_warnings(rec, wheel_torque_limits(m))]:
         rec.warnings.append(message)
-        if note:
+        if note and not strict:  # under strict the one error line carries them all
             note(message)
     if strict and rec.warnings:
         raise strict_error(rec.warnings)
@@ -117,7 +117,7 @@ def diagnose_robot_recording(
     report["model"] = src
     report["wiring"] = wiring_result
     for message in report["warnings"]:
-        if note:
+        if note and not strict:  # under strict the one error line carries them all
             note(message)
     report["warnings"] = [*rec.warnings, *report["warnings"]]
     if strict and report["warnings"]:

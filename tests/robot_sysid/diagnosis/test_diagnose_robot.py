@@ -100,3 +100,23 @@ def test_strict_makes_a_recording_warning_a_one_line_error_before_the_diagnosis(
     assert isinstance(exc.value, BallbotError)
     text = str(exc.value)
     assert len(text.splitlines()) == 1 and text.startswith("--strict: ") and "gyro_z" in text
+
+
+def test_ballbot_diagnose_strict_refuses_a_dead_gyro_column_in_one_line(recordings, tmp_path, capsys):
+    """``--strict`` through the command line: the sanity warning is the one stderr line, exit 2, no report."""
+    import dataclasses
+
+    import numpy as np
+
+    from robot_sysid.recording import write_robot_csv
+
+    clean = recordings["nominal"].slice(0, 400)
+    gyro = np.array(clean.gyro, float, copy=True)
+    gyro[:, 2] = 0.0
+    rec_path = tmp_path / "robot.csv"
+    write_robot_csv(dataclasses.replace(clean, gyro=gyro), rec_path)
+    out_json = tmp_path / "report.json"
+    rc = main(["diagnose", str(rec_path), "--robot", "--strict", "--json", str(out_json)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "error: --strict: " in err[0] and "gyro_z" in err[0], err
+    assert not out_json.exists()
