@@ -9,8 +9,10 @@ nominal LQR through the seeded mixed script, and diagnoses the recording against
 
 Judged per case:
 - no concealed effect: ``no_missing_physics`` with no finding, or ``unexplained`` with no finding (honest:
-  the mismatch stays located), pass; a finding (``explained`` or partial) is a physical claim about a twin
-  that differs only in its structure, ``claim`` (the report has no "effective" kind of finding yet);
+  the mismatch stays located), pass; findings of an ``unexplained`` report that the report marks
+  ``effective`` (standing in for a structural difference), ``effective`` (honest); other partial findings of an
+  ``unexplained`` report, ``partial``; a finding of an ``explained`` report is a physical claim about a twin that
+  differs only in its structure, ``claim``;
 - a concealed effect: the families' rule (``scripts/robot_diagnosis_families.py``'s ``judge``: the right
   effect first, its parameter within the families' tolerance, latency 3 ms, torque scale 0.16; ``tie`` when it
   is the first finding's indistinguishable alternative); the table adds how many findings of an ``explained``
@@ -65,13 +67,15 @@ CONCEALED: dict[str, tuple[list[str], dict]] = {
 
 
 def judge_structural(report: dict) -> tuple[str, str]:
-    """No concealed effect: ('pass' | 'claim', detail)."""
+    """No concealed effect: ('pass' | 'effective' | 'partial' | 'claim', detail)."""
     named = [f["effect"] for f in report["findings"]]
     partial = [f["effect"] for f in report.get("partial_findings", [])]
     if named:
         return "claim", f"explained by {named}"
+    if partial and all(f.get("effective") for f in report["partial_findings"]):
+        return "effective", f"{report['verdict']}, effective {partial} (standing in for the structure)"
     if partial:
-        return "claim", f"{report['verdict']}, partial {partial}"
+        return "partial", f"{report['verdict']}, partial {partial}"
     return "pass", report["verdict"]
 
 
@@ -84,6 +88,7 @@ def _findings(report: dict) -> list[dict]:
                 "params": {k: round(float(v), 6) for k, v in f["params"].items()},
                 "heldout_gain": f["evidence"].get("heldout_gain"),
                 "paired_t": f["evidence"].get("paired_t"),
+                "effective": bool(f.get("effective")),
             }
         )
     return out
