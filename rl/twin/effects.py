@@ -37,6 +37,7 @@ from rl.twin.structure import (
     StructureError,
     apply_structure,
     check_structure,
+    set_softness,
     structural_params,
     structure_values,
 )
@@ -452,14 +453,7 @@ def twin_spec(
             p.friction = [e.wheel_ball_friction, e.wheel_ball_friction, *list(p.friction)[2:]]
     if any(v is not None for v in soft):
         for name in wheel_ball_pairs(spec):
-            p = spec.pair(name)
-            solref, solimp = np.asarray(p.solref, float).copy(), np.asarray(p.solimp, float).copy()
-            for arr, i, v in ((solref, 0, soft[0]), (solref, 1, soft[1]), (solimp, 0, soft[2]), (solimp, 1, soft[3])):
-                if v is not None:
-                    arr[i] = v
-            if soft[4] is not None:
-                solimp[2] = soft[4]
-            p.solref, p.solimp = list(solref), list(solimp)
+            set_softness(spec.pair(name), soft)
     return spec
 
 

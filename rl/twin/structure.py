@@ -193,14 +193,19 @@ def _floor_softness(spec: mujoco.MjSpec, e: Effects) -> None:
     )
     if all(v is None for v in soft):
         return
-    p = spec.pair(N.BALL_FLOOR_PAIR)
-    solref, solimp = np.asarray(p.solref, float).copy(), np.asarray(p.solimp, float).copy()
+    set_softness(spec.pair(N.BALL_FLOOR_PAIR), soft)
+
+
+def set_softness(pair, soft: tuple[float | None, ...]) -> None:
+    """Override a contact pair's solref (time constant [s], damping ratio) and solimp (dmin, dmax, width [m]),
+    ``soft`` in that order; None keeps the pair's value."""
+    solref, solimp = np.asarray(pair.solref, float).copy(), np.asarray(pair.solimp, float).copy()
     for arr, i, v in ((solref, 0, soft[0]), (solref, 1, soft[1]), (solimp, 0, soft[2]), (solimp, 1, soft[3])):
         if v is not None:
             arr[i] = v
     if soft[4] is not None:
         solimp[2] = soft[4]
-    p.solref, p.solimp = list(solref), list(solimp)
+    pair.solref, pair.solimp = list(solref), list(solimp)
 
 
 def _wheel_ball_pair_names(spec: mujoco.MjSpec) -> list[str]:
