@@ -219,7 +219,8 @@ def markdown(rows: list[dict]) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        warns = "; ".join(w[:90] for w in r["warnings"]) or (r["stderr"][:160] if r["stderr"] else "-")
+        warns = "; ".join(w.split(".txt: ", 1)[-1][:100] for w in r["warnings"])
+        warns = warns or (r["stderr"][:160] if r["stderr"] else "-")
         cells = [r["case"], r["seed"], r["expected"], r["verdict"] or "(refused)", ", ".join(r["findings"]) or "-"]
         cells += [warns.replace("|", "/"), r["exit_code"], "yes" if r["held"] else "**no**"]
         cells += ["yes" if r["never_wrong_explained"] else "**no**"]
