@@ -93,6 +93,9 @@ PHYSICAL_GROUPS: dict[str, tuple[str, ...]] = {
 }
 DRIVE_GROUPS = ("tilt", "wheel_rate")  # an effect not in PHYSICAL_GROUPS acts through the drive
 MIN_PHYSICAL_GAIN = 0.02  # held-out error reduction on an effect's own groups, share of the current error
+# a finding that makes one of its own groups' held-out error (NRMSE^2) this many times worse is refused, whatever
+# the others gain (a latency that predicts tilt 4 % better and wheel rates 8x worse explains nothing)
+MAX_GROUP_WORSENING = 4.0
 # a fitted value within this share of its parameter's typical size (``scale``) from a bound is pinned there (the
 # share of the range would not do: a contact time constant of 5 ms for 4-200 ms is a finding, not a bound)
 AT_BOUND = 0.01
@@ -454,19 +457,34 @@ def physical_check(r: _Restarts, current: Scored, candidate: Scored) -> dict:
     """How much ``candidate`` lowers the held-out error of the signal groups that carry its newest effect's
     physics (:data:`PHYSICAL_GROUPS`, informative components only) against ``current``: a report row."""
     e = candidate.effects[-1]
-    groups = PHYSICAL_GROUPS.get(e.name, DRIVE_GROUPS)
+    groups = tuple(g for g in PHYSICAL_GROUPS.get(e.name, DRIVE_GROUPS) if g not in derived_groups(r.rec))
     before = group_cost(current.prediction, r.scales, groups, r.test)
     after = group_cost(candidate.prediction, r.scales, groups, r.test)
     gain = 1.0 - after / before if np.isfinite(before) and np.isfinite(after) and before > 0 else -np.inf
+    reason = (
+        f"its own signal groups ({', '.join(groups)}) predict held-out data {gain:+.1%} better, "
+        f"under the {MIN_PHYSICAL_GAIN:.0%} an effect must bring there"
+    )
+    for g in groups:  # one of its own groups much worse: refused, whatever the others gain
+        b, a = (group_cost(s.prediction, r.scales, (g,), r.test) for s in (current, candidate))
+        if np.isfinite(b) and np.isfinite(a) and a > MAX_GROUP_WORSENING * max(b, 1e-300):
+            gain = -np.inf
+            reason = f"its own signal group {g} predicts held-out data {a / b:.1f}x worse (NRMSE^2)"
+            break
     return {
         "effect": e.name,
         "params": candidate.values[e.name],
         "heldout_gain": 1.0 - candidate.test_cost / current.test_cost,
         "physical_groups": list(groups),
         "physical_gain": float(gain),
-        "reason": f"its own signal groups ({', '.join(groups)}) predict held-out data {gain:+.1%} better, "
-        f"under the {MIN_PHYSICAL_GAIN:.0%} an effect must bring there",
+        "reason": reason,
     }
+
+
+def derived_groups(rec: RobotRecording) -> set[str]:
+    """Signal groups the log did not measure: the gyro when its rates were derived from the orientation or set
+    constant by the column map (it repeats the tilt and yaw, or carries nothing)."""
+    return {"gyro"} if any(k.startswith("gyro") for k in getattr(rec, "derived", {})) else set()
 
 
 def at_bound(final: Scored) -> dict[str, list[str]]:

@@ -131,7 +131,8 @@ def check_recording_model(rec: RobotRecording, m: mujoco.MjModel) -> list[str]:
 
 
 def wheel_torque_limits(m: mujoco.MjModel) -> list[float] | None:
-    """The wheel actuators' torque bounds [N m], in wheel order; None when one is unlimited."""
+    """The wheel actuators' command bounds in ``tau_cmd``'s units (N m; the duty for duty-driven dcmotor wheels),
+    in wheel order; None when one is unlimited."""
     wheels = [a for a in range(m.nu) if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) in N.WHEEL_ACTUATORS]
     limits = [_torque_limit(m, a) for a in wheels]
     return None if not limits or None in limits else [float(v) for v in limits]
@@ -147,11 +148,15 @@ def _likely_unit(ratio: float) -> str:
 
 
 def _torque_limit(m: mujoco.MjModel, a: int) -> float | None:
-    """The actuator's torque bound [N m] (its control range times its gear, or its force range), None if unlimited."""
+    """The actuator's bound on what a recording's ``tau_cmd`` holds for it: a torque motor's torque [N m] (its
+    control range times its gear, or its force range); a dcmotor's control range itself (its ctrl is the duty
+    or voltage the log records, not a torque). None if unlimited."""
     bounds = []
+    dc = m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_DCMOTOR
     if m.actuator_ctrllimited[a]:
-        bounds.append(float(np.max(np.abs(m.actuator_ctrlrange[a]))) * abs(float(m.actuator_gear[a, 0])))
-    if m.actuator_forcelimited[a]:
+        gear = 1.0 if dc else abs(float(m.actuator_gear[a, 0]))
+        bounds.append(float(np.max(np.abs(m.actuator_ctrlrange[a]))) * gear)
+    if m.actuator_forcelimited[a] and not dc:
         bounds.append(float(np.max(np.abs(m.actuator_forcerange[a]))))
     return min(bounds) if bounds and min(bounds) > 0 else None
 
