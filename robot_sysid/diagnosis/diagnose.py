@@ -443,7 +443,8 @@ def _select(
         kept = []
         for s in fitted:
             row = physical_check(r, current, s)
-            (kept.append((s, row)) if row["physical_gain"] >= MIN_PHYSICAL_GAIN else rejected.append(row))
+            ok = row["physical_gain"] >= MIN_PHYSICAL_GAIN and row["worsened_group"] is None
+            (kept.append((s, row)) if ok else rejected.append(row))
         evidence = _acceptance(r, current, [s for s, _ in kept]) if kept else None
         if evidence is None:
             break
@@ -465,10 +466,11 @@ def physical_check(r: _Restarts, current: Scored, candidate: Scored) -> dict:
         f"its own signal groups ({', '.join(groups)}) predict held-out data {gain:+.1%} better, "
         f"under the {MIN_PHYSICAL_GAIN:.0%} an effect must bring there"
     )
+    worsened = None
     for g in groups:  # one of its own groups much worse: refused, whatever the others gain
         b, a = (group_cost(s.prediction, r.scales, (g,), r.test) for s in (current, candidate))
         if np.isfinite(b) and np.isfinite(a) and a > MAX_GROUP_WORSENING * max(b, 1e-300):
-            gain = -np.inf
+            worsened = g
             reason = f"its own signal group {g} predicts held-out data {a / b:.1f}x worse (NRMSE^2)"
             break
     return {
@@ -477,6 +479,7 @@ def physical_check(r: _Restarts, current: Scored, candidate: Scored) -> dict:
         "heldout_gain": 1.0 - candidate.test_cost / current.test_cost,
         "physical_groups": list(groups),
         "physical_gain": float(gain),
+        "worsened_group": worsened,
         "reason": reason,
     }
 

@@ -79,4 +79,4 @@ def test_every_finding_predicts_its_own_signal_groups_better(dead_yaw_gyro):
         assert sum(after[g] ** 2 for g in groups) < sum(before[g] ** 2 for g in groups), f["effect"]
         assert f["evidence"]["physical_gain"] >= MIN_PHYSICAL_GAIN
     for row in r["rejected"]:
-        assert row["physical_gain"] < MIN_PHYSICAL_GAIN
+        assert row["physical_gain"] < MIN_PHYSICAL_GAIN or row["worsened_group"] is not None
