@@ -487,7 +487,7 @@ def physical_check(r: _Restarts, current: Scored, candidate: Scored) -> dict:
 def derived_groups(rec: RobotRecording) -> set[str]:
     """Signal groups the log did not measure: the gyro when its rates were derived from the orientation or set
     constant by the column map (it repeats the tilt and yaw, or carries nothing)."""
-    return {"gyro"} if any(k.startswith("gyro") for k in getattr(rec, "derived", {})) else set()
+    return {"gyro"} if any(k.startswith("gyro") for k in rec.derived) else set()
 
 
 def at_bound(final: Scored) -> dict[str, list[str]]:
