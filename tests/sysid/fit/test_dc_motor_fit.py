@@ -38,23 +38,49 @@ def recording(seed: int = 0, known=("kt", "R"), **meta):
     return rec
 
 
+# Relative-error tolerance per (known, seed) and fitted quantity ("emf": kt^2/R), about 4x the error measured on
+# that case (2026-12-25, `pytest -n 0 tests/sysid/fit/test_dc_motor_fit.py -k two_known`; the fit is deterministic):
+# kt+R  seed 0: J 5.1e-5, Dc 5.1e-4, Dv 2.6e-3; seed 1: J 7.2e-4, Dc 4.0e-4, Dv 9.9e-4; seed 2: J 8.4e-4, Dc 1.7e-3,
+#       Dv 4.5e-4
+# kt+J  seed 0: R 5.1e-5, Dc 5.6e-4, Dv 2.5e-3; seed 1: R 7.2e-4, Dc 1.1e-3, Dv 1.7e-3; seed 2: R 8.4e-4, Dc 2.5e-3,
+#       Dv 1.3e-3 (emf as R)
+# R+J   seed 0: kt 5.1e-5, Dc 5.6e-4, Dv 3.3e-3, emf 1.0e-4; seed 1: kt 7.2e-4, Dc 1.1e-3, Dv 9.1e-3, emf 1.4e-3;
+#       seed 2: kt 8.4e-4, Dc 2.5e-3, Dv 1.1e-2, emf 1.7e-3
+TOL_FREE = {
+    ("kt+R", 0): {"J": 2e-4, "Dc": 2e-3, "Dv": 0.01},
+    ("kt+R", 1): {"J": 3e-3, "Dc": 2e-3, "Dv": 4e-3},
+    ("kt+R", 2): {"J": 3e-3, "Dc": 7e-3, "Dv": 2e-3},
+    ("kt+J", 0): {"R": 2e-4, "Dc": 2e-3, "Dv": 0.01, "emf": 2e-4},
+    ("kt+J", 1): {"R": 3e-3, "Dc": 5e-3, "Dv": 7e-3, "emf": 3e-3},
+    ("kt+J", 2): {"R": 3e-3, "Dc": 0.01, "Dv": 5e-3, "emf": 3e-3},
+    ("R+J", 0): {"kt": 2e-4, "Dc": 2e-3, "Dv": 0.01, "emf": 4e-4},
+    ("R+J", 1): {"kt": 3e-3, "Dc": 5e-3, "Dv": 0.04, "emf": 6e-3},
+    ("R+J", 2): {"kt": 3e-3, "Dc": 0.01, "Dv": 0.05, "emf": 7e-3},
+}
+
+
 @pytest.mark.parametrize("known", [("kt", "R"), ("kt", "J"), ("R", "J")], ids=lambda k: "+".join(k))
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_fit_recovers_the_free_parameters_with_two_known(known, seed):
+def test_fit_recovers_the_free_parameters_with_two_known(known, seed, record_property):
     results, report = fit_motor_recordings([recording(seed, known)], holdout_fraction=0.0)
     result = results["1"][0]
     assert result.model == "coulomb_viscous+dc_motor"
     for name in known:
         assert result.params[name].value == TRUTH[name] and result.params[name].std == 0.0
     free = [n for n in TRUTH if n not in known]
-    errors = {n: result.params[n].value / TRUTH[n] - 1.0 for n in free}
-    assert all(abs(e) < 0.03 for e in errors.values()), errors
+    errors = {n: abs(result.params[n].value / TRUTH[n] - 1.0) for n in free}
     e = report["electrical"]
+    errors["emf"] = abs(e["back_emf_damping"] / (TRUTH["kt"] ** 2 / TRUTH["R"]) - 1.0)
+    for n, err in errors.items():
+        record_property(f"{n}_relative_error", err)
+    tol = TOL_FREE["+".join(known), seed]
+    if "emf" not in tol:  # kt and R both known: kt^2/R is computed from the metadata, exact
+        assert errors.pop("emf") < 1e-12
+    assert all(errors[n] <= tol[n] for n in errors), (errors, tol)
     assert e["fixed_from_metadata"] == {KEYS[n]: TRUTH[n] for n in known} and sorted(e["fitted"]) == sorted(free)
-    assert e["back_emf_damping"] == pytest.approx(TRUTH["kt"] ** 2 / TRUTH["R"], rel=0.03)
 
 
-def test_ballbot_fit_on_a_duty_csv_reports_the_electrical_model(tmp_path, capsys):
+def test_ballbot_fit_on_a_duty_csv_reports_the_electrical_model(tmp_path, capsys, record_property):
     rec = recording(0)
     path = write_csv(tmp_path / "duty.csv", rec)
     assert "duty" in path.read_text().splitlines()[len(rec.meta) + 1]  # the duty column as recorded
@@ -66,10 +92,14 @@ def test_ballbot_fit_on_a_duty_csv_reports_the_electrical_model(tmp_path, capsys
         report["model"] == "coulomb_viscous+dc_motor" and report["provenance"]["parameters"]["model"] == report["model"]
     )
     assert report["electrical"]["input"] == "duty" and report["electrical"]["supply_voltage"] == 12.0
-    assert report["params"]["J"]["value"] == pytest.approx(TRUTH["J"], rel=0.03)
-    # breakaway read off the voltage ramp, reported in N m (kt/R*V at rest)
     b = report["breakaway"]["pos"]
-    assert b["tau"] == pytest.approx(TRUTH["Dc"], rel=0.2) and b["voltage"] == pytest.approx(b["tau"] * 10.0)
+    j_err, b_err = abs(report["params"]["J"]["value"] / TRUTH["J"] - 1.0), abs(b["tau"] / TRUTH["Dc"] - 1.0)
+    record_property("J_relative_error", j_err)
+    record_property("breakaway_relative_error", b_err)
+    assert j_err < 2e-4  # measured 5.1e-5 on this case (2026-12-25); tolerance 4x
+    # breakaway read off the voltage ramp, reported in N m (kt/R*V at rest)
+    assert b_err < 0.15  # measured 0.044 on this case (2026-12-25); tolerance 3.4x
+    assert b["voltage"] == pytest.approx(b["tau"] * 10.0)
 
 
 def _loop_recording(rate: float, jitter: float, seed: int) -> dict:
@@ -90,8 +120,8 @@ def _loop_recording(rate: float, jitter: float, seed: int) -> dict:
     return {"t": t, "duty": duty, "counts": np.floor(q / (2 * math.pi / (48 * 30)))}
 
 
-def test_ballbot_fit_on_encoder_counts_from_a_jittered_loop(tmp_path, capsys):
-    """150 Hz, 20 % period jitter, 1440 counts/rev: J within 3 % (the 50 ms smoothing biases it by about +1.3 %)."""
+def test_ballbot_fit_on_encoder_counts_from_a_jittered_loop(tmp_path, capsys, record_property):
+    """150 Hz, 20 % period jitter, 1440 counts/rev: J within 5 % (the 50 ms smoothing biases it by about +1.3 %)."""
     data = _loop_recording(150.0, 0.2, 0)
     path = tmp_path / "enc.csv"
     with open(path, "w") as f:
@@ -104,8 +134,11 @@ def test_ballbot_fit_on_encoder_counts_from_a_jittered_loop(tmp_path, capsys):
     assert "velocity derived from encoder counts" in err and "jitter std 20" in err
     report = json.loads((tmp_path / "fit.json").read_text())
     assert any("jitter std" in w for w in report["warnings"])
-    for name, tol in (("J", 0.03), ("Dc", 0.03), ("Dv", 0.05)):
-        assert report["params"][name]["value"] == pytest.approx(TRUTH[name], rel=tol), name
+    # measured relative errors 1.34e-2, 2.8e-3, 6.8e-3 (2026-12-25); tolerances 3.7x, 3.5x, 3.7x
+    for name, tol in (("J", 0.05), ("Dc", 0.01), ("Dv", 0.025)):
+        err = abs(report["params"][name]["value"] / TRUTH[name] - 1.0)
+        record_property(f"{name}_relative_error", err)
+        assert err < tol, (name, err)
 
 
 def test_one_known_value_is_not_enough():
