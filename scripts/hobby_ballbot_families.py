@@ -234,13 +234,16 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0, help="s of balance script per log (20-30)")
     ap.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES), help="cases to run")
     ap.add_argument("--out", default="docs/results/hobby_ballbot_families", help="rows go to OUT.json and OUT.md")
+    ap.add_argument("--keep", default=None, help="folder that keeps each case's log, column map and report")
     args = ap.parse_args()
     out = Path(args.out)
     rows: list[dict] = []
     with tempfile.TemporaryDirectory() as d:
+        where = Path(args.keep or d)
+        where.mkdir(parents=True, exist_ok=True)
         for seed in args.seeds:
             for case in args.cases:
-                rows.append(row(case, seed, args.duration, Path(d)))
+                rows.append(row(case, seed, args.duration, where))
                 print(json.dumps(rows[-1]), flush=True)
                 meta = {"robot": DUTY, "duration_s": args.duration, "columns": COLUMNS, "rows": rows}
                 out.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")

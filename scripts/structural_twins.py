@@ -11,8 +11,10 @@ Judged per case:
 - no concealed effect: ``no_missing_physics`` with no finding, or ``unexplained`` with no finding (honest:
   the mismatch stays located), pass; findings of an ``unexplained`` report that the report marks
   ``effective`` (standing in for a structural difference), ``effective`` (honest); other partial findings of an
-  ``unexplained`` report, ``partial``; a finding of an ``explained`` report is a physical claim about a twin that
-  differs only in its structure, ``claim``;
+  ``unexplained`` report, ``partial``; findings of an ``explained`` report whose effects are all aggregates that
+  the report says they stand for (``aggregate_of``, ``stands_in_for``: the CoM offset is the first moment of all
+  the mass above the ball), ``aggregate`` (honest); any other finding of an ``explained`` report is a physical
+  claim about a twin that differs only in its structure, ``claim``;
 - a concealed effect: the families' rule (``scripts/robot_diagnosis_families.py``'s ``judge``: the right
   effect first, its parameter within the families' tolerance, latency 3 ms, torque scale 0.16; ``tie`` when it
   is the first finding's indistinguishable alternative); the table adds how many findings of an ``explained``
@@ -70,6 +72,8 @@ def judge_structural(report: dict) -> tuple[str, str]:
     """No concealed effect: ('pass' | 'effective' | 'partial' | 'claim', detail)."""
     named = [f["effect"] for f in report["findings"]]
     partial = [f["effect"] for f in report.get("partial_findings", [])]
+    if named and all(f.get("aggregate_of") for f in report["findings"]):
+        return "aggregate", f"explained by {named}, each said to be an aggregate (stands_in_for)"
     if named:
         return "claim", f"explained by {named}"
     if partial and all(f.get("effective") for f in report["partial_findings"]):
@@ -89,6 +93,7 @@ def _findings(report: dict) -> list[dict]:
                 "heldout_gain": f["evidence"].get("heldout_gain"),
                 "paired_t": f["evidence"].get("paired_t"),
                 "effective": bool(f.get("effective")),
+                "aggregate_of": list(f.get("aggregate_of", [])),
             }
         )
     return out
@@ -113,8 +118,17 @@ def run_case(kind: str, concealed: str, seed: int, args: argparse.Namespace, set
         return {**row, "status": "fell", "detail": str(exc)[:200]}
     row["twin_wall_s"] = round(time.perf_counter() - t0, 1)
     t1 = time.perf_counter()
-    report, _ = diagnose_robot(rec, model, RobotDiagnosisOptions(stride_s=args.stride))
+    effects = () if args.mismatch_only else RobotDiagnosisOptions().effects
+    report, _ = diagnose_robot(rec, model, RobotDiagnosisOptions(stride_s=args.stride, effects=effects))
     row["diagnosis_wall_s"] = round(time.perf_counter() - t1, 1)
+    mm = report["mismatch"]
+    located = {
+        "signals_all": {s["signal"]: s["excess"] for s in mm["signals"]},
+        "regimes": {k: v["excess_before"] for k, v in mm["regimes"].items()},
+        "structure": mm.get("structure"),
+    }
+    if args.mismatch_only:
+        return {**row, "status": "located", "excess": [report["baseline"]["excess"]], **located}
     exp = CONCEALED[concealed][1]
     status, detail = judge(report, exp) if exp else judge_structural(report)
     sig = report["mismatch"]["signals"]
@@ -128,6 +142,7 @@ def run_case(kind: str, concealed: str, seed: int, args: argparse.Namespace, set
         "mismatch_signals": {s["signal"]: s["excess"] for s in sig[:3]},
         "restarts_flagged": report["mismatch"]["restarts_flagged"],
         "restarts": report["prediction"]["restarts"],
+        **located,
     }
 
 
@@ -165,6 +180,23 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def located_table(rows: list[dict]) -> str:
+    """Markdown for ``--mismatch-only`` rows: every signal group's excess over its floor (NRMSE ratio)."""
+    groups = ("tilt", "gyro", "wheel_rate", "yaw", "position")
+    lines = [
+        "| structure | concealed | seed | excess nominal | " + " | ".join(groups) + " | structure signature |",
+        "|---|---|---|---|" + "---|" * len(groups) + "---|",
+    ]
+    for r in rows:
+        if r["status"] == "fell":
+            lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | fell |" + " - |" * (len(groups) + 1))
+            continue
+        sig = " | ".join(f"{r['signals_all'].get(g, float('nan')):.2f}" for g in groups)
+        st = (r.get("structure") or {}).get("signature", "-")
+        lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | {r['excess'][0]:.2f} | {sig} | {st} |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--structures", default=",".join(STRUCTURES), help="comma-separated kinds of STRUCTURES")
@@ -175,6 +207,11 @@ def main() -> int:
     ap.add_argument("--stride", type=float, default=0.3, help="s between the diagnosis's restarts")
     ap.add_argument("--json", default=None, help="rows (rewritten after every case; existing rows are kept)")
     ap.add_argument("--md", default=None, help="Markdown table of all rows")
+    ap.add_argument(
+        "--mismatch-only",
+        action="store_true",
+        help="no effect screened: only the nominal model's located mismatch (every signal's excess, the regimes)",
+    )
     args = ap.parse_args()
     kinds, conc = args.structures.split(","), args.concealed.split(",")
     bad = [k for k in kinds if k not in STRUCTURES] + [c for c in conc if c not in CONCEALED]
@@ -206,7 +243,7 @@ def main() -> int:
         if args.json:
             Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
         if args.md:
-            Path(args.md).write_text(table(rows))
+            Path(args.md).write_text(located_table(rows) if args.mismatch_only else table(rows))
     n_ok = sum(r["status"] in ("pass", "tie") for r in rows)
     walls = [r["diagnosis_wall_s"] for r in rows if "diagnosis_wall_s" in r]
     print(f"{n_ok}/{len(rows)} pass or tie; median {np.median(walls) if walls else 0:.0f} s per diagnosis")

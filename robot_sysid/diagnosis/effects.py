@@ -61,6 +61,9 @@ class RobotEffect:
     applies: Callable[[mujoco.MjModel, RobotIndex], str | None] = lambda m, idx: None
     # a change in one direction the recording cannot show (the effect is still tested the other way), or None
     one_way: Callable[[Excitation], str | None] = lambda e: None
+    # the physical differences the parameter lumps together (an aggregate: the CoM offset is the first moment of
+    # all the mass above the ball); a finding of it stands for any of them, and the report says so
+    aggregate_of: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.nominal is None:
@@ -423,7 +426,8 @@ _ROLLERS = "<pair name='ball_<roller>'>"
 ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
     RobotEffect(
         name="torso_com_offset",
-        physics="the torso's centre of mass is not where the CAD puts it (horizontal offset)",
+        physics="the centre of mass of everything above the ball (torso, arms, head, a payload) is not where the "
+        "CAD puts it (horizontal offset, expressed as the torso's)",
         params=tuple(
             Parameter(
                 name=f"d{axis}",
@@ -441,6 +445,12 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
         native=True,
         on_model=_com_model,
         on_spec=_com_spec,
+        aggregate_of=(
+            "the torso's own centre of mass",
+            "the arms' or head's rest position",
+            "a payload's position",
+            "a tilted IMU mounting (in balance a CoM offset ~ CoM height x IMU tilt)",
+        ),
     ),
     RobotEffect(
         name="imu_mount_tilt",
@@ -462,6 +472,10 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
         native=True,
         on_path=_tilt_path,
         on_spec=_tilt_spec,
+        aggregate_of=(
+            "the IMU's mounting",
+            "a horizontal offset of the centre of mass above the ball (in balance ~ CoM height x tilt)",
+        ),
     ),
     RobotEffect(
         name="gyro_bias",
@@ -633,6 +647,10 @@ ROBOT_EFFECTS: tuple[RobotEffect, ...] = (
         native=True,
         on_model=_mass_model,
         on_spec=_mass_spec,
+        aggregate_of=(
+            "the torso's mass",
+            "a payload's or the arms' mass (taken as the torso's, inertia in proportion)",
+        ),
     ),
     RobotEffect(
         name="wheel_ball_friction",

@@ -173,6 +173,18 @@ STANDS_IN_FOR = (
 )
 
 
+def stands_in_for(e: RobotEffect, effective: bool) -> str:
+    """What a finding of ``e`` stands for: a structural difference (``effective``) and, for an effect whose
+    parameter is an aggregate (``aggregate_of``), every physical difference it lumps together."""
+    parts = [STANDS_IN_FOR] if effective else []
+    if e.aggregate_of:
+        parts.append(
+            f"an aggregate: the value is the lumped difference of {'; '.join(e.aggregate_of)}; the finding says "
+            "by how much the aggregate differs, not which of these does"
+        )
+    return ". ".join(parts)
+
+
 def _findings(r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, float]) -> list[dict]:
     """One entry per effect of the final model: values, units, nominal values, 95 % intervals, evidence, MJCF."""
     final, rm = r.final, r.rest_model
@@ -204,7 +216,8 @@ def _findings(r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, f
                 "mjcf": e.mjcf,
                 "native": e.native,
                 "effective": r.effective,
-                **({"stands_in_for": STANDS_IN_FOR} if r.effective else {}),
+                "aggregate_of": list(e.aggregate_of),
+                **({"stands_in_for": stands_in_for(e, r.effective)} if r.effective or e.aggregate_of else {}),
             }
         )
     return findings
@@ -232,6 +245,8 @@ def format_report(r: dict) -> str:
             f"{f['heldout_cost_after']:.4g}"
         )
         lines.append(f"    in MJCF: {f['mjcf']}")
+        if f.get("stands_in_for"):
+            lines.append(f"    stands for: {f['stands_in_for']}")
         for alt in f["evidence"].get("indistinguishable_from", []):
             t_alt = alt["paired_t_vs_finding"]
             lines.append(f"    as well explained by {alt['effect']} (paired t {t_alt:.1f}): {alt['tell_apart']}")
@@ -239,6 +254,8 @@ def format_report(r: dict) -> str:
         pinned = f" (pinned at a bound: {', '.join(f['at_bound_params'])})" if f.get("at_bound") else ""
         kind = "effective (stands in for a structural difference)" if f.get("effective") else "partial"
         lines.append(f"{kind} (does not explain the mismatch): {f['effect']} {f['params']}{pinned}")
+        if f.get("aggregate_of"):
+            lines.append(f"    an aggregate of: {'; '.join(f['aggregate_of'])}")
     for f in r.get("rejected", []):
         lines.append(f"rejected: {f['effect']}: {f['reason']}")
     mm = r["mismatch"]

@@ -1,0 +1,67 @@
+"""What a robot finding stands for, and the located mismatch's structural signature, on made-up reports and
+excesses (no simulation).
+
+An effect whose parameter is an aggregate (the CoM offset is the first moment of all the mass above the ball; in
+balance an IMU tilt reads as a CoM offset) says so in every finding of it; the structural signature names the
+signal pattern that points to the model's structure when the findings leave the excess over the floor."""
+
+from __future__ import annotations
+
+from robot_sysid.diagnosis.effects import ROBOT_EFFECTS
+from robot_sysid.diagnosis.report import STANDS_IN_FOR, format_report, stands_in_for
+
+BY_NAME = {e.name: e for e in ROBOT_EFFECTS}
+
+
+def test_the_com_offset_and_the_imu_tilt_say_what_they_aggregate():
+    com, tilt = BY_NAME["torso_com_offset"].aggregate_of, BY_NAME["imu_mount_tilt"].aggregate_of
+    assert any("arms" in a for a in com) and any("payload" in a for a in com)
+    assert any("IMU" in a for a in com)  # in balance a tilted IMU reads as a CoM offset ...
+    assert any("centre of mass" in a for a in tilt)  # ... and the other way round
+    assert "above the ball" in BY_NAME["torso_com_offset"].physics
+    # a latency or a friction is one physical thing, not a sum of several
+    assert not BY_NAME["actuation_latency"].aggregate_of and not BY_NAME["wheel_coulomb_friction"].aggregate_of
+
+
+def test_stands_in_for_names_the_aggregate_and_the_structure_when_effective():
+    com, latency = BY_NAME["torso_com_offset"], BY_NAME["actuation_latency"]
+    text = stands_in_for(com, effective=False)
+    assert "aggregate" in text and "arms" in text and STANDS_IN_FOR not in text
+    both = stands_in_for(com, effective=True)
+    assert both.startswith(STANDS_IN_FOR) and "arms" in both
+    assert stands_in_for(latency, effective=True) == STANDS_IN_FOR
+    assert stands_in_for(latency, effective=False) == ""
+
+
+def _report(findings: list[dict], partial: list[dict], verdict: str) -> dict:
+    nrmse = {"tilt": 0.1, "gyro": 0.1, "wheel_rate": 0.1, "yaw": 0.1, "position": 0.1}
+    return {
+        "verdict": verdict,
+        "baseline": {"excess": 9.9, "heldout_nrmse": nrmse},
+        "improved": {"excess": 1.34, "heldout_nrmse": nrmse},
+        "prediction": {"restarts": 100, "restarts_heldout": 30, "horizon_s": 0.25},
+        "findings": findings,
+        "partial_findings": partial,
+        "mismatch": {"signals": [{"signal": "gyro", "excess": 2.9}], "t_ranges": [], "regimes": {}},
+        "not_tested": [],
+        "wall_s": 1.0,
+    }
+
+
+def test_the_text_report_prints_what_a_finding_stands_for():
+    com = BY_NAME["torso_com_offset"]
+    f = {
+        "effect": com.name,
+        "params": {"dx": 0.013, "dy": 0.0},
+        "units": {"dx": "m", "dy": "m"},
+        "heldout_cost_before": 1.0,
+        "heldout_cost_after": 0.2,
+        "mjcf": com.mjcf,
+        "evidence": {},
+        "aggregate_of": list(com.aggregate_of),
+        "stands_in_for": stands_in_for(com, False),
+    }
+    text = format_report(_report([f], [], "explained"))
+    assert "stands for: an aggregate" in text and "arms" in text
+    text = format_report(_report([], [{**f, "effective": True}], "unexplained"))
+    assert "an aggregate of: the torso's own centre of mass" in text
