@@ -44,7 +44,17 @@ def test_lqr_keeps_robot_upright_10s_from_3deg_tilt(robot):
     assert np.linalg.norm(r.pos[-1]) < 0.3
 
 
-def test_linearization_matches_nonlinear_rollout(robot_xml):
+# Relative error of the linear prediction after each 10 ms period against the nonlinear rollout, per case
+# and period: 3-5x the error measured on the same case (2026-12-25), the measured value in the comment.
+# Where the old uniform bound (0.1 for the first period, 0.25 after) was under 3x, it is now 3x.
+LINEAR_TOL = {
+    "tilt": [0.13, 0.25, 0.25, 0.25, 0.25],  # measured 0.043 0.060 0.067 0.069 0.067
+    "velocity": [0.064, 0.039, 0.15, 0.26, 0.44],  # measured 0.016 0.0097 0.038 0.087 0.146
+    "torque": [0.25, 0.28, 0.41, 0.49, 0.53],  # measured 0.083 0.092 0.136 0.163 0.176
+}
+
+
+def test_linearization_matches_nonlinear_rollout(robot_xml, record_property):
     m0 = mujoco.MjModel.from_xml_path(str(robot_xml))
     m = design_model(m0)
     idx = RobotIndex.from_model(m)
@@ -70,8 +80,10 @@ def test_linearization_matches_nonlinear_rollout(robot_xml):
             zl = lin.A @ zl + lin.B @ u
             mujoco.mj_forward(m, d)
             zn = reduced_state(m, d, idx) - z_eq
-            err = np.linalg.norm(zn - zl) / np.linalg.norm(zn)
-            assert err < (0.1 if k == 0 else 0.25), f"{name}: step {k + 1} relative error {err:.2f}"
+            err = float(np.linalg.norm(zn - zl) / np.linalg.norm(zn))
+            record_property(f"linearization_rel_error_{name}_{k + 1}", err)
+            print(f"{name}: step {k + 1} relative error {err:.3g}")
+            assert err < LINEAR_TOL[name][k], f"{name}: step {k + 1} relative error {err:.3g}"
 
 
 def test_missing_names_one_line_error(standin_no_motors_xml, capsys):

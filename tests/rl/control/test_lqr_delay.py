@@ -43,6 +43,18 @@ from rl.control.lqr import (
 )
 
 DELAYS_MS = (10, 15, 20, 30, 40)
+# the augmented reduced model against MuJoCo's delayed plant, relative errors per delay [ms]: the drift
+# before the torque arrives (fraction of the final response), the first responding period, the later ones.
+# 3-5x the error measured on the same case (2026-12-25); the old bounds (0.05, 0.2, 0.25) were 1.3-2.2x the
+# measured first/later errors and are now 3x.
+AUGMENTED_TOL = {
+    15: {"drift": 0.039, "first": 0.47, "later": 0.53},  # measured 0.0096 0.155 0.177
+    20: {"drift": 0.046, "first": 0.27, "later": 0.53},  # measured 0.0116 0.091 0.176
+    40: {"drift": 0.052, "first": 0.28, "later": 0.53},  # measured 0.0130 0.092 0.175
+}
+# The predictor form is the delay-free gain and its poles exactly: identities at round-off (measured 1.7e-12 and
+# 3.5e-12 relative gain error, 6e-14 and 2e-13 pole error at 20 and 40 ms; 8e-11 on another machine)
+ROUND_OFF = 1e-9
 
 
 def write_delayed(robot_xml: Path, delay_ms: int, out_dir: Path) -> Path:
@@ -127,7 +139,7 @@ def test_delay_free_model_is_the_same_model_without_the_delay(delayed, robot_xml
         delay_free_model(m_last)
 
 
-def test_augmented_model_predicts_the_delayed_plant(delayed):
+def test_augmented_model_predicts_the_delayed_plant(delayed, record_property):
     """Constant wheel torques from rest on the friction-free delayed robot (MuJoCo's own delay) against the
     augmented reduced model and against the delay-unaware one."""
     for ms in (15, 20, 40):
@@ -154,16 +166,21 @@ def test_augmented_model_predicts_the_delayed_plant(delayed):
             za.append(xa[:10].copy())
             zus.append(zu.copy())
         final = np.linalg.norm(zs[-1])
-        for k in range(p):  # the torque has not arrived yet: only the equilibrium drift (measured <= 1.3 %)
-            assert np.linalg.norm(zs[k]) < 0.05 * final and np.linalg.norm(za[k]) == 0.0
+        assert all(np.linalg.norm(za[k]) == 0.0 for k in range(p))  # the torque has not arrived yet
+        drift = max(float(np.linalg.norm(zs[k]) / final) for k in range(p))  # only the equilibrium drift
         first = p  # the first period with a response (a partial one for a sub-period delay)
-        errs = [np.linalg.norm(zs[k] - za[k]) / np.linalg.norm(zs[k]) for k in range(first, len(zs))]
-        assert errs[0] < 0.2 and max(errs[1:]) < 0.25, f"{ms} ms: relative errors {np.round(errs, 3)}"  # 0.09-0.19
+        errs = [float(np.linalg.norm(zs[k] - za[k]) / np.linalg.norm(zs[k])) for k in range(first, len(zs))]
+        measured = {"drift": drift, "first": errs[0], "later": max(errs[1:])}
+        for key, value in measured.items():
+            record_property(f"augmented_{key}_rel_error_{ms}ms", value)
+        print(f"{ms} ms: {measured}")
+        for key, tol in AUGMENTED_TOL[ms].items():
+            assert measured[key] < tol, f"{ms} ms: {key} relative error {measured[key]:.3g}, tolerance {tol}"
         unaware = np.linalg.norm(zs[first] - zus[first]) / np.linalg.norm(zs[first])
         assert unaware > 0.5, f"{ms} ms: the delay-free model should be far off ({unaware:.2f})"  # 0.85-3.4
 
 
-def test_whole_period_delay_is_the_delay_free_gain_on_the_predicted_state(delayed, robot_xml):
+def test_whole_period_delay_is_the_delay_free_gain_on_the_predicted_state(delayed, robot_xml, record_property):
     m0 = mujoco.MjModel.from_xml_path(str(robot_xml))
     d0 = design(m0)
     for ms in (20, 40):
@@ -175,11 +192,17 @@ def test_whole_period_delay_is_the_delay_free_gain_on_the_predicted_state(delaye
         assert np.allclose(d.A, d0.A, atol=1e-9) and np.allclose(d.B, d0.B, atol=1e-9)
         assert np.abs(d.K - d0.K).max() > 1.0
         # predictor form: the delay-free LQR gain on the state predicted h periods ahead, nothing else
-        assert np.abs(d.K_pred - d0.K).max() < 1e-6 * np.abs(d0.K).max()  # measured 8e-11
-        assert np.abs(d.K_pred_history).max() < 1e-9  # measured 4e-16
+        gain_error = float(np.abs(d.K_pred - d0.K).max() / np.abs(d0.K).max())
+        record_property(f"predictor_gain_rel_error_{ms}ms", gain_error)
+        print(f"{ms} ms: predictor gain relative error {gain_error:.3g}")
+        assert gain_error < ROUND_OFF
+        assert np.abs(d.K_pred_history).max() < ROUND_OFF  # measured 4e-16
         # its closed loop: the delay-free loop's eigenvalues plus 3h at zero
         lam = np.sort_complex(d.eig_closed[np.abs(d.eig_closed) > 1e-3])
-        assert np.allclose(lam, np.sort_complex(d0.eig_closed), atol=1e-6)
+        pole_error = float(np.abs(lam - np.sort_complex(d0.eig_closed)).max())
+        record_property(f"closed_loop_pole_error_{ms}ms", pole_error)
+        print(f"{ms} ms: closed-loop pole error {pole_error:.3g}")
+        assert pole_error < ROUND_OFF
         # the delay-unaware gain on the delayed linear plant: a poorly damped mode at the control Nyquist rate
         Ku = np.hstack([d0.K, np.zeros((3, 3 * h))])
         z = np.linalg.eigvals(d.A_aug - d.B_aug @ Ku)

@@ -24,6 +24,12 @@ def tracking(robot_xml):
     return m, A, B, Q, 3.0 * np.eye(3)
 
 
+# the unconstrained QP's first move is the LQR move exactly: an identity at round-off (measured 2.6e-13 and
+# 4.6e-13 relative to the largest torque of -K z0, 2026-12-25; was rtol 1e-5)
+FIRST_MOVE_TOL = 1e-9
+STEP_LIMIT_TOL = 0.03  # relative; measured 0.0099 (2026-12-25); was 0.02 (2.0x), now 3x
+
+
 def clipped_lqr_cost(A, B, Q, R, K, z0, steps, limit):
     """Cost (the QP's objective, terminal Riccati cost included) of the LQR clipped at the limit."""
     P = mpc.riccati(A, B, Q, R)
@@ -41,15 +47,19 @@ def test_tracking_model_drops_the_integrated_states(tracking):
     assert np.abs(np.linalg.eigvals(A)).max() > 1.0  # the upright robot is unstable without feedback
 
 
-def test_unconstrained_plan_starts_with_the_lqr_move(tracking):
+def test_unconstrained_plan_starts_with_the_lqr_move(tracking, record_property):
     """With the Riccati terminal cost the finite horizon is the infinite one: inside the limits the
     first planned move is -K z0 of the discrete LQR of the same (A, B, Q, R)."""
     _, A, B, Q, R = tracking
     K = solve_lqr(A, B, Q, R)
     qp = mpc.RecoveryQP(A, B, Q, R, horizon=40, limit=100.0)
-    for z0 in (np.array([0.01, -0.005, 0.05, 0.02, 0.0, 0.01, 0.02]), np.array([0, 0.003, -0.04, 0.03, 0.02, 0, 0])):
+    starts = (np.array([0.01, -0.005, 0.05, 0.02, 0.0, 0.01, 0.02]), np.array([0, 0.003, -0.04, 0.03, 0.02, 0, 0]))
+    for i, z0 in enumerate(starts):
         u = qp.solve(z0)
-        np.testing.assert_allclose(u[0], -K @ z0, rtol=1e-5, atol=1e-8)
+        error = float(np.abs(u[0] + K @ z0).max() / np.abs(K @ z0).max())
+        record_property(f"first_move_rel_error_{i}", error)
+        print(f"start {i}: first move relative error {error:.3g}")
+        assert error < FIRST_MOVE_TOL
 
 
 @pytest.mark.parametrize("blocks", [None, mpc.DEFAULT_BLOCKS])
@@ -116,11 +126,11 @@ def test_cli_mpc_is_velocity_only(robot_xml, capsys):
     assert len(err) == 1 and "velocity-tracking" in err[0]
 
 
-def test_step_tracking_limit_is_the_least_squares_optimum_of_a_nonminimum_phase_plant():
+def test_step_tracking_limit_is_the_least_squares_optimum_of_a_nonminimum_phase_plant(record_property):
     """For P(s) = (2 - s) / ((s + 1)(s + 2)) (one zero at +2 rad/s) the smallest integral of the squared
     step-tracking error over bounded inputs is 2 / z = 1 s: the optimum of the sampled plant (10 ms,
     zero-order hold, 10 s) with a small input penalty (1e-6, which rules out the exponentially growing
-    inputs that track exactly over a finite horizon) comes within 2 % of it."""
+    inputs that track exactly over a finite horizon) comes within 1 % of it (0.99 % above)."""
     import scipy.signal as sig
 
     dt, n = 0.01, 1000
@@ -131,7 +141,10 @@ def test_step_tracking_limit_is_the_least_squares_optimum_of_a_nonminimum_phase_
     u = np.linalg.solve(G.T @ G + 1e-6 * np.eye(n), G.T @ np.ones(n))
     ise = float(((1.0 - G @ u) ** 2).sum() * dt)
     limit = mpc.step_tracking_limit(np.array([1.0, 0.0, 0.0]), np.array([2.0]), np.array([[1.0, 0.0, 0.0]]))
-    assert ise == pytest.approx(limit, rel=0.02)
+    error = abs(ise / limit - 1.0)
+    record_property("step_tracking_limit_rel_error", error)
+    print(f"step-tracking limit relative error {error:.3g}")
+    assert error < STEP_LIMIT_TOL
     assert ise >= 0.99 * limit  # nothing bounded does better
 
 

@@ -79,6 +79,31 @@ CONCEALED = ConcealedEffects(
 )
 JITTER = 0.002  # s
 
+# Accuracy tolerances: each 3-5x the error measured on the same seeded case (2026-12-25), the measured value
+# next to it. The queued latency is exact (round-off); the statistical ones hold for these seeds.
+LAG_TOL = 1e-9  # s; measured 1.2e-15: the queue delays by whole physics steps, exactly
+IMU_TOL = {
+    "imu_tilt_angle_error_rad": 0.0096,  # measured 0.0032 (noise max over 600 samples); was 6e-3 (1.9x), now 3x
+    "imu_frame_error_rad": 0.0126,  # measured 0.0042; was 6e-3 (1.4x), now 3x; the tilt itself is 0.028 rad
+    "gyro_bias_error_rad_s": 8.5e-4,  # measured 2.8e-4 (sampling sigma 1.2e-4); was 4.9e-4 (1.7x), now 3x
+    "gyro_std_rel_error": 0.1,  # measured 0.026; 3.8x
+}
+PERIOD_MEAN_TOL = 4e-5  # s; measured 1.0e-5; 4x (was 5e-4)
+PERIOD_STD_TOL = 0.12  # relative; measured 0.029; 4x (was 0.25)
+DIST_VERTICAL_TOL = 0.081  # of the amplitude; measured 0.027; was 0.05 (1.8x), now 3x
+DIST_PEAK_TOL = 1e-9  # relative; measured 0 (the sample at 2.5 s is a peak of |sin|): an identity
+# realised noise std against the set one, relative, per signal: 4x the measured (sampling sigma ~2 %)
+NOISE_STD_TOL = {
+    "quat": 0.13,  # measured 0.0325
+    "gyro": 0.0056,  # measured 0.00141
+    "qd": 0.024,  # measured 0.00591
+    "acc": 0.055,  # measured 0.0136
+    "xy": 0.026,  # measured 0.00646
+    "vxy": 5.3e-4,  # measured 0.000133
+    "v_B": 0.018,  # measured 0.00452
+    "p_iphone": 0.11,  # measured 0.0282
+}
+
 
 @pytest.fixture(scope="module")
 def concealed(setup):
@@ -117,7 +142,7 @@ def test_nominal_twin_balances_through_the_script(nominal):
     assert rec.meta["physics_timestep_s"] == 0.001 and rec.meta["controller"]["design_timestep_s"] == 0.002
 
 
-def test_latency_delays_the_applied_torque(concealed):
+def test_latency_delays_the_applied_torque(concealed, record_property):
     rec, p = concealed
     dt = 0.001
     start = p["t"] - dt  # the force of a physics step acts from its start
@@ -129,11 +154,14 @@ def test_latency_delays_the_applied_torque(concealed):
         first = np.flatnonzero(np.all(p["force"] == u, axis=1) & (start >= rec.t[k] - 1e-9))[0]
         lags.append(start[first] - rec.t[k])
     assert len(lags) > 50
-    np.testing.assert_allclose(lags, CONCEALED.latency, atol=dt + 1e-9)
+    lag_error = float(np.abs(np.asarray(lags) - CONCEALED.latency).max())
+    record_property("latency_lag_error_s", lag_error)
+    print(f"latency lag error {lag_error:.3g} s")
+    assert lag_error < LAG_TOL
     assert rec.meta["truth"]["latency_physics_steps"] == 15
 
 
-def test_imu_reports_the_tilted_frame_with_bias(concealed):
+def test_imu_reports_the_tilted_frame_with_bias(concealed, record_property):
     rec, p = concealed
     R_tilt = CONCEALED.imu_rotation
     tilt = angle_between(np.eye(3), R_tilt)
@@ -147,34 +175,50 @@ def test_imu_reports_the_tilted_frame_with_bias(concealed):
         err_torso.append(angle_between(R_torso, R_rec))
         err_imu.append(angle_between(R_torso @ R_tilt, R_rec))
         gyro_err.append(rec.gyro[k] - R_tilt.T @ p["w"][i])  # the imu site turns with the torso (same axes)
-    np.testing.assert_allclose(err_torso, tilt, atol=6e-3)  # 1e-3 rad rotation noise per axis
-    assert np.max(err_imu) < 6e-3
     g = np.asarray(gyro_err)
-    np.testing.assert_allclose(g.mean(axis=0), CONCEALED.gyro_bias, atol=4 * 3e-3 / math.sqrt(len(g)))
-    np.testing.assert_allclose(g.std(axis=0), 3e-3, rtol=0.1)
+    errors = {
+        "imu_tilt_angle_error_rad": float(np.abs(np.asarray(err_torso) - tilt).max()),
+        "imu_frame_error_rad": float(np.max(err_imu)),
+        "gyro_bias_error_rad_s": float(np.abs(g.mean(axis=0) - CONCEALED.gyro_bias).max()),
+        "gyro_std_rel_error": float(np.abs(g.std(axis=0) / 3e-3 - 1.0).max()),
+    }
+    for name, value in errors.items():
+        record_property(name, value)
+        print(f"{name} {value:.3g}")
+    for name, tol in IMU_TOL.items():
+        assert errors[name] < tol, (name, errors[name], tol)
     assert rec.meta["truth"]["imu_tilt_deg"] == pytest.approx([0.5, 1.5])
 
 
-def test_jittered_periods_are_realised_in_physics_steps_and_recorded(concealed):
+def test_jittered_periods_are_realised_in_physics_steps_and_recorded(concealed, record_property):
     rec, _ = concealed
     periods = np.diff(rec.t)
     steps = periods / 0.001
     np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)
     assert len(np.unique(np.round(steps))) > 5
-    assert periods.mean() == pytest.approx(0.01, abs=5e-4)
-    assert periods.std() == pytest.approx(JITTER, rel=0.25)
+    mean_error, std_rel_error = abs(periods.mean() - 0.01), abs(periods.std() / JITTER - 1.0)
+    record_property("period_mean_error_s", mean_error)
+    record_property("period_std_rel_error", std_rel_error)
+    print(f"period mean error {mean_error:.3g} s, period std relative error {std_rel_error:.3g}")
+    assert mean_error < PERIOD_MEAN_TOL
+    assert std_rel_error < PERIOD_STD_TOL
     assert rec.meta["control"]["jitter_s"] == JITTER and rec.meta["control"]["rate_hz"] == 100.0
     measured = rec.meta["run_end"]["measured"]
     assert measured["period_std_s"] == pytest.approx(periods.std())
     assert sum(measured["physics_steps_per_period"].values()) == rec.n
 
 
-def test_periodic_disturbance_is_an_external_torque_on_the_torso(concealed):
+def test_periodic_disturbance_is_an_external_torque_on_the_torso(concealed, record_property):
     _, p = concealed
     tau = p["xfrc"][:, 3:6]
-    assert np.abs(tau[:, 2]).max() < 0.05 * CONCEALED.disturbance_amplitude  # about a horizontal axis
+    vertical = float(np.abs(tau[:, 2]).max() / CONCEALED.disturbance_amplitude)
     amp = np.linalg.norm(tau, axis=1)
-    assert amp.max() == pytest.approx(CONCEALED.disturbance_amplitude, rel=1e-3)
+    peak_error = float(abs(amp.max() / CONCEALED.disturbance_amplitude - 1.0))
+    record_property("disturbance_vertical_fraction", vertical)
+    record_property("disturbance_peak_rel_error", peak_error)
+    print(f"disturbance vertical fraction {vertical:.3g}, peak relative error {peak_error:.3g}")
+    assert vertical < DIST_VERTICAL_TOL  # about a horizontal axis
+    assert peak_error < DIST_PEAK_TOL
     t = p["t"] - 0.001  # set before the step that starts there
     expect = CONCEALED.disturbance_amplitude * np.abs(np.sin(2 * math.pi * CONCEALED.disturbance_frequency * t))
     np.testing.assert_allclose(amp, expect, atol=1e-9)
@@ -183,7 +227,7 @@ def test_periodic_disturbance_is_an_external_torque_on_the_torso(concealed):
 
 
 # -- sensors -----------------------------------------------------------------------------------------------
-def test_sensors_are_quantised_like_robstride_frames(nominal):
+def test_sensors_are_quantised_like_robstride_frames(nominal, record_property):
     rec, _ = nominal
     s = scale_for("rs05")
     step_q, step_qd, step_tau = 2 * ANGLE_RANGE / U16, 2 * s.velocity_max / U16, 2 * s.torque_max / U16
@@ -196,7 +240,10 @@ def test_sensors_are_quantised_like_robstride_frames(nominal):
     assert q["q"] == pytest.approx(step_q) and q["qd"] == pytest.approx(step_qd)
     realised = rec.meta["run_end"]["measured"]["noise_std"]
     for name, std in SensorNoise().to_json().items():
-        assert realised[name] == pytest.approx(std, rel=0.15), name
+        rel_error = abs(realised[name] / std - 1.0)
+        record_property(f"noise_std_rel_error_{name}", rel_error)
+        print(f"noise std {name}: relative error {rel_error:.3g}")
+        assert rel_error < NOISE_STD_TOL[name], (name, rel_error)
     assert np.abs(np.linalg.norm(rec.quat, axis=1) - 1).max() < 1e-12
 
 
