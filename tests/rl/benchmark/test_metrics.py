@@ -60,7 +60,7 @@ def test_xy_range_is_the_diameter():
     assert xy_range(np.array([[0.0, 0.0], [0.0, 0.1], [0.0, 0.05]])) == pytest.approx(0.1)  # collinear
 
 
-def test_station_range_and_speed_in_window():
+def test_station_range_and_speed_in_window(record_property):
     t = np.arange(2000) * 0.01
     pos = np.zeros((2000, 2))
     pos[:1000, 0] = 0.5  # far away in the first half: outside the window
@@ -72,5 +72,8 @@ def test_station_range_and_speed_in_window():
     fell = SimpleNamespace(success=False, pos=pos[:10] + 3, vel=vel[:10] + 3, spec=ok.spec)
     out = station_metrics([ok, fell], window_s=10.0, dt=0.01)
     assert out["success_rate"] == 50.0
-    assert out["range_cm"] == pytest.approx(4.0, abs=0.01)
+    range_error = abs(out["range_cm"] - 4.0)
+    record_property("range_error_cm", range_error)
+    print(f"range error {range_error:.3g} cm")
+    assert range_error < 1e-9  # measured 0 (2026-12-25): the peaks are samples, an identity (was 0.01)
     assert out["speed_cm_s"] == pytest.approx(5.0)

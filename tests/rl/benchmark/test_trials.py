@@ -20,6 +20,14 @@ from rl.benchmark.trials import (
 from rl.randomization import DomainRandomization, ball_floor_geoms, domain_randomize
 from rl.tasks import HORIZON, ScenarioError, TrialSpec
 
+# Accuracy tolerances, 3-5x the error measured on the same seeded case (2026-12-25), the measured value next
+# to each; those measured at round-off are identities checked at 1e-9.
+ZERO_FRACTION_TOL = 0.05  # measured 0.0115 (4000 draws, seed 0); 4.3x
+HELD_FRACTION_TOL = 0.04  # measured 0.0099 against 5/8; 4x (was only "> 0.5")
+RESET_TOL = {"rpy": 1e-9, "xy": 1e-9}  # rad, m; measured 0 and 0: the reset sets them exactly (was 1e-6)
+COM_SHIFT_TOL = 1e-9  # relative; measured 1e-15: the mass-weighted shift is exact (was 0.02)
+OWN_COM_TOL = 5e-5  # m; measured 1.25e-5 (the MJCF's printed precision); 4x (was 2e-4)
+
 
 class _Zero:
     name = "zero"
@@ -46,13 +54,18 @@ def test_masked_update_rule_matches_formula():
         x = nxt
 
 
-def test_command_sequence_statistics():
+def test_command_sequence_statistics(record_property):
     c = command_sequence(4000, np.random.default_rng(0))
     assert np.all(np.abs(c) <= 0.5)
     zero = np.mean(c == 0.0, axis=0)
-    assert np.all(np.abs(zero - 0.5) < 0.05)  # stationary P(zero) = 1/2
+    # held (w = 0) half of the time, plus zero -> zero: P(held) = 1/2 + 1/2 * 1/2 * P(zero) = 5/8
     held = np.mean(c[1:] == c[:-1], axis=0)
-    assert np.all(held > 0.5)  # held (w = 0) half of the time, plus zero -> zero
+    zero_error, held_error = float(np.abs(zero - 0.5).max()), float(np.abs(held - 0.625).max())
+    record_property("zero_fraction_error", zero_error)
+    record_property("held_fraction_error", held_error)
+    print(f"zero fraction error {zero_error:.3g}, held fraction error {held_error:.3g}")
+    assert zero_error < ZERO_FRACTION_TOL  # stationary P(zero) = 1/2
+    assert held_error < HELD_FRACTION_TOL
 
 
 def test_trials_are_deterministic_and_within_ranges(robot_xml):
@@ -102,7 +115,7 @@ def test_domain_randomization_is_pure(robot_xml):
         assert 0.01 <= c.pair_friction[pairs[0], 2] <= 0.5
 
 
-def test_reset_realizes_the_spec(robot_xml):
+def test_reset_realizes_the_spec(robot_xml, record_property):
     m = mujoco.MjModel.from_xml_path(str(robot_xml))
     idx = RobotIndex.from_model(m)
     s = TrialSpec(
@@ -123,9 +136,15 @@ def test_reset_realizes_the_spec(robot_xml):
         horizon=10,
     )
     d = reset_trial(m, s, idx)
-    roll, pitch, yaw = euler_zyx(d.xmat[idx.torso].reshape(3, 3))
-    assert (roll, pitch, yaw) == pytest.approx((s.roll, s.pitch, s.yaw), abs=1e-6)
-    assert d.xpos[idx.ball][:2] == pytest.approx(s.xy, abs=1e-6)
+    rpy = np.array(euler_zyx(d.xmat[idx.torso].reshape(3, 3)))
+    errors = {
+        "rpy": float(np.abs(rpy - (s.roll, s.pitch, s.yaw)).max()),
+        "xy": float(np.abs(d.xpos[idx.ball][:2] - s.xy).max()),
+    }
+    for name, value in errors.items():
+        record_property(f"reset_{name}_error", value)
+        print(f"reset {name} error {value:.3g}")
+        assert value < RESET_TOL[name], (name, value)
     assert d.qvel[idx.ball_dadr : idx.ball_dadr + 2] == pytest.approx(s.v, abs=1e-9)
     assert d.ncon >= 4  # ball on the floor and on every wheel
 
@@ -176,9 +195,9 @@ def test_torso_reset_moves_only_the_torso_and_rolling_rolls_the_ball(robot_xml):
     assert np.abs(d.qvel[list(idx.wheel_dofs)]).max() > 0.1
 
 
-def test_known_com_is_the_controllers_model_not_the_simulated_twin(robot_xml, tmp_path):
+def test_known_com_is_the_controllers_model_not_the_simulated_twin(robot_xml, tmp_path, record_property):
     """On a twin with a concealed 3 cm torso CoM shift, the simulated x_COM moves the torso-frame x by
-    about m_torso / m_robot * 3 cm; the x_COM the controller gets from its own (nominal) model stays the
+    m_torso / m_robot * 3 cm; the x_COM the controller gets from its own (nominal) model stays the
     nominal one at the same joint angles, to rounding."""
     from model_gen.index import com_in_torso
     from rl.benchmark.trials import KnownCom, observe
@@ -194,8 +213,13 @@ def test_known_com_is_the_controllers_model_not_the_simulated_twin(robot_xml, tm
     i_torso = idx.torso
     shift = 0.03 * twin.body_mass[i_torso] / twin.body_subtreemass[i_torso]
     true_com, own_com = com_in_torso(twin, d_twin, idx), known(d_twin)
-    assert true_com[0] - own_com[0] == pytest.approx(shift, rel=0.02)
-    np.testing.assert_allclose(own_com, com_in_torso(nominal, d_nom, RobotIndex.from_model(nominal)), atol=2e-4)
+    shift_error = float(abs((true_com[0] - own_com[0]) / shift - 1.0))
+    own_error = float(np.abs(own_com - com_in_torso(nominal, d_nom, RobotIndex.from_model(nominal))).max())
+    record_property("com_shift_rel_error", shift_error)
+    record_property("own_com_error_m", own_error)
+    print(f"CoM shift relative error {shift_error:.3g}, own x_COM error {own_error:.3g} m")
+    assert shift_error < COM_SHIFT_TOL
+    assert own_error < OWN_COM_TOL
     obs = observe(twin, d_twin, idx, spec, np.random.default_rng(0), np.zeros(3), known)
     np.testing.assert_array_equal(obs.com_B, own_com)
 

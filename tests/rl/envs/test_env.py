@@ -47,11 +47,14 @@ def test_registered_env_resets_and_steps(task, vj_xml):
     env.close()
 
 
-def test_arm_obs_ablation_shape(vj_xml):
+def test_arm_obs_ablation_shape(vj_xml, record_property):
     env = BallbotEnv("station", EnvConfig(task="station", model_path=vj_xml, arm_obs=True))
     obs, _ = env.reset(seed=0)
     assert obs.shape == (24,)
-    assert obs[8:18] == pytest.approx(env.data.qpos[list(env.n.arm_qadr)], abs=1e-5)  # joints replace x_COM
+    error = float(np.abs(obs[8:18] - env.data.qpos[list(env.n.arm_qadr)]).max())  # joints replace x_COM
+    record_property("arm_obs_error_rad", error)
+    print(f"arm obs error {error:.3g} rad")
+    assert error < 2.5e-7  # float32 rounding: measured 5.7e-8 rad (2026-12-25); 4x (was 1e-5)
 
 
 def test_velocity_reward_terms_match_paper():
@@ -155,14 +158,19 @@ def test_reset_distribution_and_masked_commands(vj_xml):
     assert kinds == {"hold", "zero", "replace"}
 
 
-def test_reset_velocity_rolls_without_slip(vj_xml):
+def test_reset_velocity_rolls_without_slip(vj_xml, record_property):
     env = BallbotEnv("station", EnvConfig(task="station", model_path=vj_xml))
     m = env.model
     d = reset_state(m, env.n, np.zeros(10), np.array([0.2, -0.1]), (0.0, 0.0, 0.3), np.array([0.3, -0.2]), np.zeros(3))
     v6 = np.zeros(6)
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, env.n.ball, v6, 0)
-    assert v6[3:5] == pytest.approx([0.3, -0.2], abs=1e-6)
-    assert d.xpos[env.n.ball][:2] == pytest.approx([0.2, -0.1], abs=1e-6)
+    v_error = float(np.abs(v6[3:5] - [0.3, -0.2]).max())
+    xy_error = float(np.abs(d.xpos[env.n.ball][:2] - [0.2, -0.1]).max())
+    record_property("reset_ball_velocity_error_m_s", v_error)
+    record_property("reset_ball_xy_error_m", xy_error)
+    print(f"reset ball velocity error {v_error:.3g} m/s, position error {xy_error:.3g} m")
+    assert v_error < 1e-9  # measured 5.6e-17 m/s (2026-12-25): an identity (was 1e-6)
+    assert xy_error < 1e-9  # measured 0 m: an identity (was 1e-6)
 
 
 def test_domain_randomize_is_pure_and_in_range(vj_xml):
@@ -185,7 +193,7 @@ def test_domain_randomize_is_pure_and_in_range(vj_xml):
     assert np.array_equal(off.dof_frictionloss, m.dof_frictionloss)
 
 
-def test_friction_range_from_fit_report():
+def test_friction_range_from_fit_report(record_property):
     from pathlib import Path
 
     rep = Path(__file__).resolve().parents[3] / "data" / "policies" / "velocity" / "fit_report.json"
@@ -193,13 +201,24 @@ def test_friction_range_from_fit_report():
         pytest.skip("no shipped fit report")
     fr = ranges_from_fit(rep)
     lo, hi = fr.wheel_coulomb
-    assert lo < 0.1 < hi and hi - lo == pytest.approx(0.04, rel=0.05)  # ci95 is tiny: widened to +-20 %
+    assert lo < 0.1 < hi  # ci95 is tiny: widened to +-20 %
+    width_error = abs((hi - lo) / 0.04 - 1.0)
+    record_property("widened_range_rel_error", width_error)
+    print(f"widened range relative error {width_error:.3g}")
+    assert width_error < 5.4e-5  # the fitted Dc's distance from 0.1: measured 1.34e-5 (2026-12-25); 4x (was 0.05)
     assert "widened" in fr.source and "sha256" in fr.source
     strict = ranges_from_fit(rep, floor_frac=0.0)
-    assert strict.wheel_coulomb[1] - strict.wheel_coulomb[0] < 1e-4 and "widened" not in strict.source
+    width = strict.wheel_coulomb[1] - strict.wheel_coulomb[0]
+    record_property("strict_ci95_width", width)
+    assert width < 5.7e-5 and "widened" not in strict.source  # measured 1.42e-5; 4x (was 1e-4)
 
 
-def test_observation_map_matches_benchmark_sensors(robot_xml):
+# the env's observation against the PolicyController's, largest abs difference (normalised units), per task:
+# velocity measured 0 (an identity), station 2.2e-4 (2026-12-25); 4.6x
+OBS_MAP_TOL = {"velocity": 1e-9, "station": 1e-3}
+
+
+def test_observation_map_matches_benchmark_sensors(robot_xml, record_property):
     """The env's observation and the PolicyController's (built from the benchmark's sensors) agree."""
     from model_gen.index import RobotIndex
     from rl.benchmark.trials import calibrate, make_trials, observe, reset_trial
@@ -222,7 +241,10 @@ def test_observation_map_matches_benchmark_sensors(robot_xml):
         env = BallbotEnv(task, EnvConfig(task=task, model_path=str(robot_xml), gyro_noise=0.0))
         env.data, env.command, env.prev_a = d, np.asarray(spec.command), prev / 5.5
         expect = env._obs(env._state(np.zeros(3)))
-        assert pc.observation(o) == pytest.approx(expect, abs=1e-3)
+        error = float(np.abs(pc.observation(o) - expect).max())
+        record_property(f"observation_map_error_{task}", error)
+        print(f"{task}: observation map error {error:.3g}")
+        assert error < OBS_MAP_TOL[task]
 
 
 def test_torque_limit_scales_actions_and_is_bounded_by_the_motors(vj_xml):
