@@ -40,16 +40,19 @@ def bench(fitted, tmp_path_factory):
     return mujoco.MjModel.from_xml_path(str(path)), info
 
 
-def test_bench_replay_matches_reference_simulator(fitted, bench):
+def test_bench_replay_matches_reference_simulator(fitted, bench, record_property):
     _, _, rec = fitted
     model, info = bench
     fit = load_fits([fitted[1]])[0].values
     ref = BenchSimulator(CoulombViscous(), fit).simulate(rec.tau_cmd, 0)
     sim = replay_torque(model, ref.t, rec.tau_cmd)
     e = nrmse(ref.qd_true, sim.qd)
-    assert e < 0.02, f"velocity NRMSE {e:.4f}"
+    record_property("velocity_nrmse_vs_reference", e)
+    assert e < 6e-3, f"velocity NRMSE {e:.4f}"  # measured 1.52e-3 on this case (2026-12-25); tolerance 3.9x
     # and against the recording itself (noise included)
-    assert nrmse(rec.qd, replay_recording(model, rec).qd) < 0.05
+    e_rec = nrmse(rec.qd, replay_recording(model, rec).qd)
+    record_property("velocity_nrmse_vs_recording", e_rec)
+    assert e_rec < 0.012  # measured 3.20e-3 (2026-12-25); tolerance 3.75x
 
 
 def test_wrong_mapping_would_fail(fitted):
@@ -71,7 +74,7 @@ def test_armature_is_J_minus_wheel_inertia(bench):
     assert abs(model.dof_armature[dof] + own - J) < 1e-5 * J  # MJCF text keeps about 6 significant digits
 
 
-def test_tuned_softness_shows_fitted_breakaway_and_no_more_creep(fitted, bench):
+def test_tuned_softness_shows_fitted_breakaway_and_no_more_creep(fitted, bench, record_property):
     model, info = bench
     t = info["identified"]["wheels"]["wheel_0"]["friction_softness"]
     assert t["ok"]
@@ -79,8 +82,11 @@ def test_tuned_softness_shows_fitted_breakaway_and_no_more_creep(fitted, bench):
     limit = recording_creep([fitted[2]], t["breakaway_target"])
     assert creep <= max(limit["creep"], limit["resolution"])
     b = measure_breakaway(model, peak=0.2)
-    assert abs(b["pos"] - t["breakaway_target"]) <= 0.05 * t["breakaway_target"]
-    assert abs(b["neg"] - t["breakaway_target"]) <= 0.05 * t["breakaway_target"]
+    for side in ("pos", "neg"):
+        record_property(f"breakaway_{side}_rel_error", abs(b[side] / t["breakaway_target"] - 1.0))
+    # measured rel 8.64e-3 on both sides (2026-12-25); tolerance 4.05x
+    assert abs(b["pos"] - t["breakaway_target"]) <= 0.035 * t["breakaway_target"]
+    assert abs(b["neg"] - t["breakaway_target"]) <= 0.035 * t["breakaway_target"]
 
 
 def test_creep_measurement_detects_soft_frictionloss():

@@ -40,7 +40,7 @@ def fitted(tmp_path_factory):
     return rec, report, mujoco.MjModel.from_xml_path(str(path)), info
 
 
-def test_generated_rig_driven_with_the_voltage_reproduces_the_bench_simulator(fitted):
+def test_generated_rig_driven_with_the_voltage_reproduces_the_bench_simulator(fitted, record_property):
     rec, report, model, info = fitted
     fit = load_fits([report])[0]
     assert fit.model == "coulomb_viscous+dc_motor"
@@ -50,8 +50,11 @@ def test_generated_rig_driven_with_the_voltage_reproduces_the_bench_simulator(fi
     ref = BenchSimulator(ComposedModel([DCMotor()]), fit.values, sensor=SensorSpec(rate_hz=RATE)).simulate(rec.tau_cmd)
     sim = replay_torque(model, ref.t, rec.tau_cmd)  # ctrl = the same voltage sequence [V]
     e = nrmse(ref.qd_true, sim.qd)
-    assert e < 0.01, f"velocity NRMSE {e:.4f}"
-    assert nrmse(rec.qd, sim.qd) < 0.02
+    record_property("velocity_nrmse_vs_reference", e)
+    assert e < 0.01, f"velocity NRMSE {e:.4f}"  # measured 2.44e-3 on this case (2026-12-25); tolerance 4.1x
+    e_rec = nrmse(rec.qd, sim.qd)
+    record_property("velocity_nrmse_vs_recording", e_rec)
+    assert e_rec < 0.02  # measured 4.79e-3 (2026-12-25); tolerance 4.2x
     assert info["identified"]["wheels"]["wheel_0"]["friction_softness"]["ok"]
 
 

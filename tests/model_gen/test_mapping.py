@@ -65,10 +65,11 @@ def test_latency_row_delays_the_command():
     onset = None
     for k in range(20):
         d.ctrl[aid] = 0.5
-        mujoco.mj_step(m, d)
+        mujoco.mj_step(m, d)  # actuator_force is the one computed at the start of this step, time k * timestep
         if onset is None and abs(d.actuator_force[aid]) > 0.25:
-            onset = (k + 1) * m.opt.timestep
-    assert onset is not None and 0.009 <= onset <= 0.013, onset
+            onset = k * m.opt.timestep
+    # measured: the step acts from 0.010 s exactly (5 steps of 2 ms; 2026-12-25): the delay is held to the step
+    assert onset is not None and onset == pytest.approx(0.01, abs=1e-12), onset
 
 
 @pytest.mark.parametrize("delay, headroom", [(0.01, 1.0), (0.0075, 1.0), (0.026, 1.5), (0.002, 2.0)])
@@ -158,16 +159,20 @@ def _steady_velocity(model_name: str, values: dict, tau: float, v0: float) -> fl
         ("coulomb_viscous+lugre", {"sigma0": 20.0, "Fs": 0.14, "vs": 0.8}),
     ],
 )
-def test_native_rows_slide_on_the_tribology_friction_curve(model_name, extra):
+def test_native_rows_slide_on_the_tribology_friction_curve(model_name, extra, record_property):
     """Hold the torque the tribology model needs to slide at v: MuJoCo's wheel must settle at that v."""
     from tribology import ComposedModel, CoulombViscous, effect_by_name
 
     values = {**SLIDING, **extra}
     tm = CoulombViscous() if "+" not in model_name else ComposedModel([effect_by_name(model_name.split("+")[1])])
     p = tm.nominal(**values)
+    errors = []
     for v in (0.8, 1.0, 1.5, 2.0, -1.2):  # the Stribeck hump contributes 1-20 % of the torque here
         tau = float(tm.friction_torque(p, v))
-        assert _steady_velocity(model_name, values, tau, v) == pytest.approx(v, abs=2e-3), (model_name, v)
+        errors.append(abs(_steady_velocity(model_name, values, tau, v) - v))
+    record_property("steady_velocity_error", max(errors))
+    # measured 0, 3.3e-15, 2.2e-15 rad/s (coulomb_viscous, +stribeck, +lugre; 2026-12-25): v is kept exactly
+    assert max(errors) < 1e-9, (model_name, errors)
     if extra:  # the comparison tells the curves apart: without the hump the wheel runs faster
         v = 1.0
         tau = float(tm.friction_torque(p, v))

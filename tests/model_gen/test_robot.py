@@ -58,12 +58,15 @@ def test_actuators_and_limits(model):
         assert a.biastype == mujoco.mjtBias.mjBIAS_AFFINE and a.gainprm[0] > 0  # position servo
 
 
-def test_total_mass(model):
+def test_total_mass(model, record_property):
     m, _ = model
-    assert abs(m.body("world").subtreemass[0] - RobotParams().body.total_mass) <= 0.05 * RobotParams().body.total_mass
+    record_property("total_mass_rel_error", abs(m.body("world").subtreemass[0] / RobotParams().body.total_mass - 1.0))
+    # measured rel 0 and 3.6e-15 kg (2026-12-25): the masses add up exactly
+    assert abs(m.body("world").subtreemass[0] - RobotParams().body.total_mass) <= 1e-9 * RobotParams().body.total_mass
     assert abs(m.body("ball").mass[0] - 3.02) < 1e-9
     heavier = build_robot_spec(RobotParams(body=RobotParams().body.__class__(total_mass=20.0))).compile()
-    assert abs(heavier.body("world").subtreemass[0] - 20.0) < 1.0
+    record_property("heavier_mass_error", abs(heavier.body("world").subtreemass[0] - 20.0))
+    assert abs(heavier.body("world").subtreemass[0] - 20.0) < 1e-9
 
 
 def test_sensors_and_sites(model):
@@ -140,7 +143,7 @@ def test_no_lookup_by_index():
             assert not pattern.search(line), f"{f.name}:{n}: {line.strip()}"
 
 
-def test_virtual_joint_twin_presses_the_wheels_on_the_ball_like_the_free_robot(tmp_path):
+def test_virtual_joint_twin_presses_the_wheels_on_the_ball_like_the_free_robot(tmp_path, record_property):
     """The training twin carries the free robot's wheel-ball normal force (traction), not just the preload."""
     from model_gen.robot import wheel_ball_normal_force
 
@@ -162,12 +165,15 @@ def test_virtual_joint_twin_presses_the_wheels_on_the_ball_like_the_free_robot(t
     f_free = wheel_ball_normal_force(free, d)
     # the torso's weight share on the wheels, along the 45 deg contact normals
     m_torso = float(free.body("torso").subtreemass[0])
-    assert f_free == pytest.approx(m_torso * 9.81 / np.cos(np.radians(45)), rel=0.1)
+    record_property("free_normal_force_rel_error", abs(f_free / (m_torso * 9.81 / np.cos(np.radians(45))) - 1.0))
+    # measured rel 1.11e-2 (free robot vs m g / cos 45 deg), 5.5e-3 (twin vs free robot) (2026-12-25); 4.0x, 3.6x
+    assert f_free == pytest.approx(m_torso * 9.81 / np.cos(np.radians(45)), rel=0.045)
     path, _ = generate(None, kind="robot", virtual_joint=True, out=tmp_path / "vj.xml", speed_seconds=0.0)
     vj = mujoco.MjModel.from_xml_path(str(path))
     dv = mujoco.MjData(vj)
     mujoco.mj_forward(vj, dv)
-    assert wheel_ball_normal_force(vj, dv) == pytest.approx(f_free, rel=0.05)
+    record_property("twin_normal_force_rel_error", abs(wheel_ball_normal_force(vj, dv) / f_free - 1.0))
+    assert wheel_ball_normal_force(vj, dv) == pytest.approx(f_free, rel=0.02)
     nominal = build_robot_spec(RobotParams(), virtual_joint=True).compile()  # the old twin: preload only
     dn = mujoco.MjData(nominal)
     mujoco.mj_forward(nominal, dn)

@@ -232,7 +232,7 @@ def test_shipped_descriptions_load_and_compile(path):
     assert m.nu == 13 and m.body("world").subtreemass[0] == pytest.approx(cfg.params.body.total_mass, rel=1e-9)
 
 
-def test_small_robot_has_the_described_geometry_and_mass(small_model):
+def test_small_robot_has_the_described_geometry_and_mass(small_model, record_property):
     rc, path, _ = small_model
     assert rc == 0
     m = mujoco.MjModel.from_xml_path(str(path))
@@ -249,13 +249,14 @@ def test_small_robot_has_the_described_geometry_and_mass(small_model):
             v = c.pos - centre
             zeniths.append(math.degrees(math.acos(v[2] / np.linalg.norm(v))))
     assert len(zeniths) >= 3
-    np.testing.assert_allclose(zeniths, SMALL_ZENITH_DEG, atol=0.01)
+    record_property("zenith_error_deg", float(np.abs(np.array(zeniths) - SMALL_ZENITH_DEG).max()))
+    np.testing.assert_allclose(zeniths, SMALL_ZENITH_DEG, atol=1.5e-4)  # measured 3.9e-5 deg; 3.9x
     for k in range(3):
         a = m.actuator(f"wheel_{k}_motor")
         np.testing.assert_allclose(a.ctrlrange, [-SMALL_TORQUE_LIMIT, SMALL_TORQUE_LIMIT])
 
 
-def test_small_robot_settles_on_its_ball(small_model):
+def test_small_robot_settles_on_its_ball(small_model, record_property):
     """Held upright with zero wheel torque, the wheels carry the weight of all but the ball along the 50 deg normals."""
     from model_gen.robot import wheel_ball_normal_force
     from model_gen.state import upright_data
@@ -263,8 +264,11 @@ def test_small_robot_settles_on_its_ball(small_model):
     m = mujoco.MjModel.from_xml_path(str(small_model[1]))
     d = upright_data(m, settle_steps=600)
     expected = m.body("torso").subtreemass[0] * 9.81 / math.cos(math.radians(SMALL_ZENITH_DEG))
-    assert wheel_ball_normal_force(m, d) == pytest.approx(expected, rel=0.05)
-    assert d.xpos[m.body("ball").id][2] == pytest.approx(SMALL_BALL_RADIUS, abs=0.003)  # on the floor, ~2 mm in
+    record_property("normal_force_rel_error", abs(wheel_ball_normal_force(m, d) / expected - 1.0))
+    record_property("ball_height_error", abs(d.xpos[m.body("ball").id][2] - SMALL_BALL_RADIUS))
+    # measured rel 2.86e-2 and 1.97e-3 m (the ball ~2 mm into the floor; 2026-12-25); 3.5x (were 1.7x, 1.5x)
+    assert wheel_ball_normal_force(m, d) == pytest.approx(expected, rel=0.1)
+    assert d.xpos[m.body("ball").id][2] == pytest.approx(SMALL_BALL_RADIUS, abs=0.007)
 
 
 def test_provenance_keeps_the_description_file(small_model):

@@ -49,7 +49,7 @@ def test_duty_wheels_are_native_dcmotors_carrying_kt_r_and_the_supply():
 
 
 @pytest.mark.parametrize("duty", [0.5, -0.8])
-def test_free_running_speed_and_stall_torque_follow_from_kt_r_supply_and_gear(duty):
+def test_free_running_speed_and_stall_torque_follow_from_kt_r_supply_and_gear(duty, record_property):
     m, dofs = _wheels_in_the_air()
     d = mujoco.MjData(m)
     d.ctrl[: N.N_WHEELS] = duty
@@ -58,12 +58,15 @@ def test_free_running_speed_and_stall_torque_follow_from_kt_r_supply_and_gear(du
     # at rest: the stall torque on the wheel joint and in its torque sensor (measured relative error 0)
     assert np.allclose(d.qfrc_actuator[dofs], stall, rtol=1e-9)
     assert d.sensor(N.joint_sensors(N.wheel_joint(0))[2]).data[0] == pytest.approx(stall, rel=1e-9)
-    # spun up for 6 s (many time constants J R/(gear kt)^2): the free-running speed (measured relative error 4.4e-9)
+    # spun up for 6 s (many time constants J R/(gear kt)^2): the free-running speed
     d = _run(m, duty, 6.0)
-    assert np.allclose(d.qvel[dofs], SUPPLY * duty / (KT * GEAR), rtol=1e-6)
+    free = SUPPLY * duty / (KT * GEAR)
+    record_property("free_speed_rel_error", float(np.abs(d.qvel[dofs] / free - 1.0).max()))
+    # measured rel 4.19e-9 (duty 0.5), 4.40e-9 (duty -0.8) (2026-12-25); tolerance 3.6-3.8x
+    assert np.allclose(d.qvel[dofs], free, rtol=1.6e-8, atol=0.0)
 
 
-def test_torque_falls_with_back_emf_and_duty_saturates_at_the_limit():
+def test_torque_falls_with_back_emf_and_duty_saturates_at_the_limit(record_property):
     m, dofs = _wheels_in_the_air({"damping": 0.01})
     d = _run(m, 0.6, 0.05)  # on the way up: the torque is gear kt/R (supply duty - kt gear qd)
     mujoco.mj_forward(m, d)
@@ -72,10 +75,12 @@ def test_torque_falls_with_back_emf_and_duty_saturates_at_the_limit():
     assert 0.2 < w[0] / (SUPPLY * 0.6 / (KT * GEAR)) < 0.9
     # with viscous friction Dv the wheel settles where the motor torque meets it: the back-EMF adds (gear kt)^2/R
     b = (GEAR * KT) ** 2 / R
-    d = _run(m, 0.6, 6.0)
-    assert np.allclose(d.qvel[dofs], GEAR * KT / R * SUPPLY * 0.6 / (b + 0.01), rtol=1e-6)
-    d = _run(m, 1.7, 6.0)  # the driver's voltage limit: duty clipped to 1
-    assert np.allclose(d.qvel[dofs], GEAR * KT / R * SUPPLY / (b + 0.01), rtol=1e-6)
+    # measured rel 3.81e-9 (duty 0.6), 3.98e-9 (duty 1.7 clipped to 1) (2026-12-25); tolerance 3.8-3.9x
+    for duty, applied in ((0.6, 0.6), (1.7, 1.0)):  # 1.7: the driver's voltage limit, duty clipped to 1
+        d = _run(m, duty, 6.0)
+        settled = GEAR * KT / R * SUPPLY * applied / (b + 0.01)
+        record_property(f"settled_speed_rel_error_duty_{duty}", float(np.abs(d.qvel[dofs] / settled - 1.0).max()))
+        assert np.allclose(d.qvel[dofs], settled, rtol=1.5e-8, atol=0.0)
 
 
 def test_torque_robots_unchanged_and_duty_keys_checked():

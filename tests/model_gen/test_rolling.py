@@ -78,7 +78,7 @@ def test_contact_kept_through_every_handover(spin):
     assert np.all(force.min(axis=0) > 0.0)
 
 
-def test_roller_passing_frequency_in_normal_force(spin):
+def test_roller_passing_frequency_in_normal_force(spin, record_property):
     h, force, count, q, _ = spin
     f_wheel = np.abs(q[-1] - q[0]) / (2 * math.pi) / (h * (len(q) - 1))  # measured revolutions per second
     for w in range(3):
@@ -88,16 +88,20 @@ def test_roller_passing_frequency_in_normal_force(spin):
         f_pass = N * f_wheel[w]
         band = (f > 1.0) & (f < 4 * f_pass)
         peak = f[band][np.argmax(amp[band])]
-        assert abs(peak - f_pass) <= 1.5 * (f[1] - f[0]), (w, peak, f_pass)
+        record_property(f"passing_frequency_error_bins_wheel_{w}", abs(peak - f_pass) / (f[1] - f[0]))
+        # measured 0.024, 0.026, 0.022 of a bin (wheels 0-2) (2026-12-25); tolerance 3.9x the worst
+        assert abs(peak - f_pass) <= 0.1 * (f[1] - f[0]), (w, peak, f_pass)
         at = amp[np.argmin(np.abs(f - f_pass))]
         assert at > 10.0 * np.median(amp[band]), (w, at, np.median(amp[band]))
 
 
-def test_inverse_kinematics_gives_commanded_ball_velocity():
+def test_inverse_kinematics_gives_commanded_ball_velocity(record_property):
     v_cmd = np.array([0.10, 0.05])
     rates = wheel_rates_for_ball_velocity(P, *v_cmd)
     h, _, count, q, pos = _simulate(True, rates, duration=1.6)
     k = int(0.5 / h)
     v = (pos[-1, :2] - pos[-k, :2]) / (h * (k - 1))
+    record_property("ball_velocity_rel_error", float(np.linalg.norm(v - v_cmd) / np.linalg.norm(v_cmd)))
+    # measured rel 2.73e-2 (2026-12-25); tolerance 3.7x
     assert np.linalg.norm(v - v_cmd) <= 0.10 * np.linalg.norm(v_cmd), (v, v_cmd)
     assert count.min() >= 1

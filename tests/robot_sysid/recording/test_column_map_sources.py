@@ -50,7 +50,7 @@ def test_body_rates_of_a_known_rotation_are_exact_inside():
     np.testing.assert_allclose(body_rates(t, quat), np.tile(w, (300, 1)), atol=1e-12)
 
 
-def test_smoothing_window_and_attenuation():
+def test_smoothing_window_and_attenuation(record_property):
     assert smooth_samples(np.arange(10) * 0.01) == 5  # 0.04 s at 100 Hz
     assert smooth_samples(np.arange(10) * 0.002) == 21  # 20 samples -> the odd 21 at 500 Hz
     assert smooth_samples(np.arange(10) * 0.05) == 1
@@ -58,17 +58,22 @@ def test_smoothing_window_and_attenuation():
     x = np.sin(2 * np.pi * 3.0 * t)
     y = centred_average(x, 5)
     gain = np.std(y[10:-10]) / np.std(x[10:-10])
-    assert gain == pytest.approx(np.sin(5 * np.pi * 0.03) / (5 * np.sin(np.pi * 0.03)), rel=1e-3)  # 0.9645 at 3 Hz
+    expected = np.sin(5 * np.pi * 0.03) / (5 * np.sin(np.pi * 0.03))  # 0.9645 at 3 Hz
+    record_property("gain_rel_error", abs(gain / expected - 1.0))
+    assert gain == pytest.approx(expected, rel=1e-12)  # measured rel 2.2e-16 (2026-12-25): whole periods, exact
     assert np.argmax(np.correlate(y, x, "full")) == x.size - 1  # centred: no lag
 
 
-def test_a_log_without_gyro_derives_it_from_the_orientation(tmp_path):
+def test_a_log_without_gyro_derives_it_from_the_orientation(tmp_path, record_property):
     path, rec = _no_gyro_log(tmp_path)
     with pytest.raises(RecordingError, match=r"no gyro: .*derive.*orientation.*the file has t, tau_cmd_0"):
         read_robot_csv(path)
     back = read_robot_csv(path, {"fields": GYRO_DERIVED})
     assert back.derived == {f: HOW_GYRO for f in GYRO_DERIVED}
     err = np.abs(back.gyro - rec.gyro)[5:-5]  # the truth's rates (with 1e-3 rad/s noise) at 100 Hz, 0.3-0.6 rad/s yaw
+    record_property("gyro_median_error", float(np.median(err)))
+    record_property("gyro_max_error", float(err.max()))
+    # measured 9.6e-4 and 5.1e-3 rad/s (2026-12-25); tolerances 3.1x, 4.0x
     assert np.median(err) < 3e-3 and err.max() < 0.02
     # the derivation survives a round trip through the native file
     again = read_robot_csv(write_robot_csv(back, tmp_path / "native.csv"))
@@ -76,12 +81,13 @@ def test_a_log_without_gyro_derives_it_from_the_orientation(tmp_path):
     np.testing.assert_array_equal(again.gyro, back.gyro)
 
 
-def test_euler_degrees_in_a_whitespace_txt_log(tmp_path):
+def test_euler_degrees_in_a_whitespace_txt_log(tmp_path, record_property):
     path, rec = _no_gyro_log(tmp_path, seed=4, deg=True, sep="  ")
     deg = {name: {"column": name, "scale": np.pi / 180} for name in ("roll", "pitch", "yaw")}
     back = load_robot_recording(path, {"sep": "whitespace", "fields": {**deg, **GYRO_DERIVED}})
     np.testing.assert_allclose(back.rpy()[:, :2], rec.rpy()[:, :2], atol=1e-12)
-    assert np.median(np.abs(back.gyro - rec.gyro)) < 3e-3
+    record_property("gyro_median_error", float(np.median(np.abs(back.gyro - rec.gyro))))
+    assert np.median(np.abs(back.gyro - rec.gyro)) < 5e-3  # measured 1.35e-3 rad/s (2026-12-25); tolerance 3.7x
     assert back.meta["column_map"]["sep"] == "whitespace"
     # read with the default comma, the header is one column: the error names the separator and the file's column
     with pytest.raises(RecordingError) as info:
@@ -118,7 +124,7 @@ def test_a_constant_is_recorded_as_not_measured(tmp_path):
     np.testing.assert_array_equal(back.gyro[:, :2], rec.gyro[:, :2])
 
 
-def test_a_wheel_rate_derived_from_its_angle(tmp_path):
+def test_a_wheel_rate_derived_from_its_angle(tmp_path, record_property):
     rec = make_robot(7, n=600, optional=False)
     cols = columns_of(rec)
     del cols["qd_1"]
@@ -126,7 +132,10 @@ def test_a_wheel_rate_derived_from_its_angle(tmp_path):
     _write_text(path, cols)
     back = read_robot_csv(path, {"fields": {"qd_1": {"derive": "q_1"}}})
     assert "derivative of q_1" in back.derived["qd_1"]
-    assert np.median(np.abs(back.qd[:, 1] - rec.qd[:, 1])) < 0.02 * np.std(rec.qd[:, 1])
+    error = np.median(np.abs(back.qd[:, 1] - rec.qd[:, 1]))
+    record_property("qd_median_error_rel_std", float(error / np.std(rec.qd[:, 1])))
+    # measured 2.54e-3 of the rate's std (2026-12-25); tolerance 3.9x
+    assert np.median(np.abs(back.qd[:, 1] - rec.qd[:, 1])) < 0.01 * np.std(rec.qd[:, 1])
 
 
 def test_reordered_and_negated_fields(tmp_path):
@@ -171,7 +180,7 @@ def test_a_bad_separator_is_named():
     assert ColumnMap.from_dict({"fields": {}, "sep": "\t"}).sep == "tab"
 
 
-def test_quaternion_log_without_gyro(tmp_path):
+def test_quaternion_log_without_gyro(tmp_path, record_property):
     """Quaternion columns and no gyro: the body rates of the quaternion (the order check falls back to upright)."""
     rng, t, rpy, gyro, q, qd = _motion(9, 600, rate=100.0)
     rec = make_robot(9, n=600, optional=False, rate=100.0)
@@ -179,7 +188,8 @@ def test_quaternion_log_without_gyro(tmp_path):
     path = tmp_path / "q.csv"
     _write_text(path, cols)
     back = read_robot_csv(path, {"fields": GYRO_DERIVED})
-    assert np.median(np.abs(back.gyro - gyro)) < 3e-3
+    record_property("gyro_median_error", float(np.median(np.abs(back.gyro - gyro))))
+    assert np.median(np.abs(back.gyro - gyro)) < 4e-3  # measured 1.10e-3 rad/s (2026-12-25); tolerance 3.6x
 
 
 def test_derived_survives_mcap_and_slice(tmp_path):

@@ -398,11 +398,14 @@ def test_a_mapped_column_the_file_lacks_is_named(tmp_path):
 
 # -- time base: jitter and gaps are warnings --------------------------------------------------------
 @pytest.mark.parametrize("seed, rate, jitter", [(30, 100.0, 0.35), (31, 200.0, 0.3), (32, 150.0, 0.45)])
-def test_jittered_time_is_accepted_and_reported(tmp_path, seed, rate, jitter):
+def test_jittered_time_is_accepted_and_reported(tmp_path, seed, rate, jitter, record_property):
     rec = make_robot(seed, n=800, rate=rate, jitter=jitter)
     back = read_robot_csv(write_robot_csv(rec, tmp_path / "j.csv"))
     _same(rec, back)
     tm = back.timing
+    record_property("median_dt_rel_error", abs(tm["median_dt"] * rate - 1.0))
+    record_property("rate_rel_error", abs(back.rate_hz / rate - 1.0))
+    # measured rel 1.13e-2, 1.06e-2, 1.05e-2 (median dt), 1.12e-2, 1.05e-2, 1.07e-2 (rate) (2026-12-25); 4.4-4.8x
     assert tm["jittered"] and tm["jitter"] > 0.15 and tm["median_dt"] == pytest.approx(1 / rate, rel=0.05)
     assert back.rate_hz == pytest.approx(rate, rel=0.05)
     (warning,) = back.warnings
@@ -411,13 +414,14 @@ def test_jittered_time_is_accepted_and_reported(tmp_path, seed, rate, jitter):
     )
 
 
-def test_time_gaps_are_warnings(tmp_path):
+def test_time_gaps_are_warnings(tmp_path, record_property):
     rec = make_robot(33, n=600)
     keep = np.ones(rec.n, bool)
     keep[300:320] = False  # 20 steps lost
     cols = {k: [v for v, kept in zip(a, keep) if kept] for k, a in _cols(rec).items()}
     back = read_robot_csv(_write_columns(tmp_path / "gap.csv", cols))
-    assert back.n == 580 and back.timing["max_gap"] == pytest.approx(0.105, rel=0.01)
+    record_property("max_gap_rel_error", abs(back.timing["max_gap"] / 0.105 - 1.0))
+    assert back.n == 580 and back.timing["max_gap"] == pytest.approx(0.105, rel=1e-9)  # measured rel 2.1e-14
     assert any("1 time gap(s) longer than 5 median periods" in w for w in back.warnings)
 
 

@@ -80,7 +80,7 @@ def test_saturated_commands_share_at_the_limit():
     assert robot_log_warnings(rec) == []  # without the model's limits, no saturation check
 
 
-def test_a_fall_is_warned_and_left_out():
+def test_a_fall_is_warned_and_left_out(record_property):
     def edit(d):  # at t0 + 6 s the robot tips over to 80 deg in 0.5 s, lies there 2 s, is stood up
         t = d["t"] - d["t"][0]
         ramp = np.clip((t - 6.0) / 0.5, 0, 1) * np.clip((8.5 - t) / 0.2, 0, 1)
@@ -91,26 +91,30 @@ def test_a_fall_is_warned_and_left_out():
     (span,) = fall_spans(rec)
     t0 = rec.t[0]
     crossing_in = 6.0 + 0.5 * 20 / 80  # tilt passes 20 deg (plus the motion's few degrees)
-    assert span[0] - t0 == pytest.approx(crossing_in - FALL_PAD_S, abs=0.08)
-    assert span[1] - t0 == pytest.approx(8.5 - 0.2 * 20 / 80 + FALL_PAD_S, abs=0.08)
+    record_property("fall_start_error", abs(span[0] - t0 - (crossing_in - FALL_PAD_S)))
+    record_property("fall_end_error", abs(span[1] - t0 - (8.5 - 0.2 * 20 / 80 + FALL_PAD_S)))
+    # measured 5.0e-3 s (half a 10 ms sample), 1.4e-13 s (the crossing lands on a sample) (2026-12-25); 4x, exact
+    assert span[0] - t0 == pytest.approx(crossing_in - FALL_PAD_S, abs=0.02)
+    assert span[1] - t0 == pytest.approx(8.5 - 0.2 * 20 / 80 + FALL_PAD_S, abs=1e-9)
     line = _only(robot_log_warnings(rec), "1 fall(s) or abort(s): tilt past 20 deg")
     assert "left out of the restarts" in line
     assert excluded_spans(rec) == [span]
 
 
-def test_an_imu_re_zero_is_a_jump():
+def test_an_imu_re_zero_is_a_jump(record_property):
     def edit(d):  # the IMU re-zeroes its yaw by 83 deg between two samples; the gyro sees nothing
         d["rpy"][900:, 2] -= math.radians(83)
 
     rec = _rec(edit=edit)
     ((t, angle),) = orientation_jumps(rec)
-    assert t == rec.t[900] and math.degrees(angle) == pytest.approx(83, abs=0.5)
+    record_property("jump_angle_error_deg", abs(math.degrees(angle) - 83))
+    assert t == rec.t[900] and math.degrees(angle) == pytest.approx(83, abs=0.4)  # measured 0.097 deg; 4.1x
     line = _only(robot_log_warnings(rec), "the orientation jumps in one sample 1 time(s), the largest by 83 deg")
     assert f"t={rec.t[900]:.3f} s" in line
     assert excluded_spans(rec) == [(pytest.approx(t - FALL_PAD_S), pytest.approx(t + FALL_PAD_S))]
 
 
-def test_held_still_stretches():
+def test_held_still_stretches(record_property):
     def edit(d):  # held for 2.5 s from t0 + 4 s: the wheels and the orientation stop, then go on from there
         k0, k1 = 400, 650
         for name in ("q", "rpy", "qd", "gyro"):
@@ -120,7 +124,9 @@ def test_held_still_stretches():
 
     rec = _rec(edit=edit)
     ((a, b),) = still_spans(rec)
-    assert a == rec.t[400] and b == pytest.approx(rec.t[649], abs=0.02)
+    record_property("still_end_error", abs(b - rec.t[649]))
+    # measured 0.010 s (one sample) (2026-12-25); tolerance 3x (was 2x)
+    assert a == rec.t[400] and b == pytest.approx(rec.t[649], abs=0.03)
     line = _only(robot_log_warnings(rec), "held still for 2.5 s in 1 stretch(es)")
     assert "left out of the restarts" in line
     assert still_spans(_rec(edit=lambda d: d["q"].__setitem__(slice(400, 480), d["q"][400]))) == []  # 0.8 s: too short
