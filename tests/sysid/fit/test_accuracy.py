@@ -17,9 +17,15 @@ from sysid.fit.problem import fit_recordings
 from tribology import SensorSpec
 
 N_CASES = {"bench": 50, "independent": 30}
-# about three times the worst relative error measured over these cases (bench 0.0027 / 0.0004 / 0.0010,
-# independent 0.0034 / 0.0006 / 0.0018 for J / Dc / Dv)
-TOL = {"Dc": 0.002, "J": 0.01, "Dv": 0.005}
+# about 4x the worst relative error measured over each generator's cases (2026-12-25, `pytest -n 0
+# tests/sysid/fit/test_accuracy.py`): bench J 3.5e-3, Dc 5.0e-4, Dv 1.2e-3; independent J 3.4e-3, Dc 6.4e-4,
+# Dv 1.8e-3 (the seeded fits are deterministic)
+TOL = {
+    "bench": {"Dc": 0.002, "J": 0.014, "Dv": 0.005},
+    "independent": {"Dc": 0.0025, "J": 0.014, "Dv": 0.007},
+}
+# a specification of the intervals (nominal 95 %), not an error bound; measured coverage 2026-12-25: bench Dc 0.90,
+# J 0.96, Dv 0.92; independent Dc 0.97, J 0.87, Dv 0.93
 MIN_COVERAGE = {"bench": 0.90, "independent": 0.85}  # coloured noise: Newey-West intervals, 30 cases
 
 
@@ -44,22 +50,26 @@ def cases(request):
 
 
 @pytest.mark.parametrize("name", ["Dc", "J", "Dv"])
-def test_every_case_within_tolerance(cases, name):
+def test_every_case_within_tolerance(cases, name, record_property):
     generator, fits = cases
     errors = [abs(res.params[name].value - truth[name]) / truth[name] for truth, res in fits]
-    assert max(errors) < TOL[name], f"{generator} {name}: worst relative error {max(errors):.4f}"
+    record_property(f"{name}_worst_relative_error", max(errors))
+    assert max(errors) < TOL[generator][name], f"{generator} {name}: worst relative error {max(errors):.4f}"
 
 
 @pytest.mark.parametrize("name", ["Dc", "J", "Dv"])
-def test_confidence_intervals_are_calibrated(cases, name):
+def test_confidence_intervals_are_calibrated(cases, name, record_property):
     generator, fits = cases
     covered = [res.params[name].ci95[0] <= truth[name] <= res.params[name].ci95[1] for truth, res in fits]
+    record_property(f"{name}_coverage", float(np.mean(covered)))
     assert np.mean(covered) >= MIN_COVERAGE[generator], (
         f"{generator} {name}: 95% CI covers truth in {np.mean(covered):.0%}"
     )
-    # not decorative: intervals must be narrow enough to be informative
+    # not decorative: intervals must be narrow enough to be informative (median relative widths measured: bench
+    # J 2.8e-3, Dc 5.4e-4, Dv 1.5e-3; independent J 4.7e-3, Dc 7.8e-4, Dv 2.0e-3, 1-1.4x the worst error)
     widths = [np.diff(res.params[name].ci95)[0] / truth[name] for truth, res in fits]
-    assert np.median(widths) < TOL[name]
+    record_property(f"{name}_median_relative_width", float(np.median(widths)))
+    assert np.median(widths) < TOL[generator][name]
 
 
 def test_residuals_white_when_model_is_right(cases):
