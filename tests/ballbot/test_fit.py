@@ -12,6 +12,9 @@ from sysid.provenance import sha256_file
 from sysid.recording.csv_file import write_csv
 from tests.conftest import TRUTH
 
+# relative error tolerances, 4.0x the measured 1.77e-4 (J), 5.05e-5 (Dc), 1.25e-4 (Dv) on this recording (2026-12-25)
+VALUE_TOL = {"J": 7e-4, "Dc": 2e-4, "Dv": 5e-4}
+
 
 @pytest.fixture(scope="module")
 def fitted(tmp_path_factory, ramp_recording):
@@ -22,22 +25,29 @@ def fitted(tmp_path_factory, ramp_recording):
     return d, csv
 
 
-def test_report_contents(fitted):
+def test_report_contents(fitted, record_property):
     d, csv = fitted
     report = json.loads((d / "fit.json").read_text())
     assert report["schema"] == "ballbot-sysid/fit/1"
     for name, units in (("J", "kg m^2"), ("Dc", "N m"), ("Dv", "N m s/rad")):
         p = report["params"][name]
+        record_property(f"{name}_rel_error", abs(p["value"] / TRUTH[name] - 1.0))
+        record_property(f"{name}_ci95_width_rel", (p["ci95"][1] - p["ci95"][0]) / TRUTH[name])
         assert p["units"] == units
         assert p["ci95"][0] <= TRUTH[name] <= p["ci95"][1]  # the interval covers the truth
-        assert p["ci95"][1] - p["ci95"][0] < 0.05 * TRUTH[name]  # and is informative
-        assert abs(p["value"] - TRUTH[name]) / TRUTH[name] < 0.03
+        # and is informative: half-width within the value tolerance (measured widths 9.6e-4, 2.1e-4, 3.7e-4 rel)
+        assert p["ci95"][1] - p["ci95"][0] < 2 * VALUE_TOL[name] * TRUTH[name]
+        assert abs(p["value"] - TRUTH[name]) / TRUTH[name] < VALUE_TOL[name]
     br = report["breakaway"]
-    assert br["pos"]["tau"] == pytest.approx(TRUTH["Dc"], rel=0.05)
-    assert br["neg"]["tau"] == pytest.approx(TRUTH["Dc"], rel=0.05)
+    for side in ("pos", "neg"):
+        record_property(f"breakaway_{side}_rel_error", abs(br[side]["tau"] / TRUTH["Dc"] - 1.0))
+    # measured rel 5.29e-3 (pos), 5.03e-3 (neg) (2026-12-25); tolerance 3.8x, 4.0x
+    assert br["pos"]["tau"] == pytest.approx(TRUTH["Dc"], rel=0.02)
+    assert br["neg"]["tau"] == pytest.approx(TRUTH["Dc"], rel=0.02)
     assert br["pos"]["n_events"] == 2 and br["neg"]["n_events"] == 2
     ho = report["metrics"]["heldout"]
-    assert 0 < ho["nrmse"] < 0.05 and ho["fit_percent"] == pytest.approx(100 * (1 - ho["nrmse"]))
+    record_property("heldout_nrmse", ho["nrmse"])  # measured 5.33e-3 (2026-12-25); tolerance 3.75x
+    assert 0 < ho["nrmse"] < 0.02 and ho["fit_percent"] == pytest.approx(100 * (1 - ho["nrmse"]))
     assert report["metrics"]["whiteness"]["white"] is True
     prov = report["provenance"]
     assert prov["inputs"][0]["sha256"] == sha256_file(csv)

@@ -57,9 +57,23 @@ def _fake_recording(t, tau):
     )
 
 
+# the error is the 400-sub-sample reference's where a command changes inside a step; per case, 3.4-4.0x the measured
+# 3.85e-4, 8.96e-4, 1.68e-4, 2.69e-4 (seed 0), 3.5e-15, 3.4e-15, 2.52e-4, 1.92e-4 (seed 1) of the peak (2026-12-25)
+COMMAND_TOL = {
+    (0, 0.0): 1.5e-3,
+    (0, 0.0037): 3.5e-3,
+    (0, 0.0137): 6.5e-4,
+    (0, 0.021): 1e-3,
+    (1, 0.0): 1e-12,  # no command change inside the checked steps: exact
+    (1, 0.0037): 1e-12,
+    (1, 0.0137): 1e-3,
+    (1, 0.021): 7.5e-4,
+}
+
+
 @pytest.mark.parametrize("latency", [0.0, 0.0037, 0.0137, 0.021])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_commands_are_the_delayed_zero_order_hold_averaged_per_step(robot, latency, seed):
+def test_commands_are_the_delayed_zero_order_hold_averaged_per_step(robot, latency, seed, record_property):
     _, m, rm = robot
     rng = np.random.default_rng(seed)
     t = np.cumsum(rng.uniform(0.006, 0.014, size=200))  # a jittered ~100 Hz loop
@@ -70,13 +84,16 @@ def test_commands_are_the_delayed_zero_order_hold_averaged_per_step(robot, laten
     scale = (1.0, 0.8, 1.2)
     ctrl, nstep = command_controls(rm, rec, w, CommandSensorPath(latency=latency, torque_scale=scale), h)
     fine = 400  # sub-samples per physics step
+    worst = 0.0
     for i, k in enumerate(w.start):
         for s in (0, 3, nstep - 1):
             ts = t[k] + h * (s + (np.arange(fine) + 0.5) / fine) - latency
             j = np.searchsorted(t, ts, side="right") - 1
             expect = np.where((j >= 0)[:, None], tau[np.clip(j, 0, None)], 0.0).mean(axis=0) * np.array(scale)
             got = ctrl[i, s, list(rm.idx.wheel_actuators)]
-            assert np.allclose(got, expect, atol=3e-3 * np.abs(tau).max())
+            worst = max(worst, float(np.abs(got - expect).max() / np.abs(tau).max()))
+            assert np.allclose(got, expect, rtol=0.0, atol=COMMAND_TOL[seed, latency] * np.abs(tau).max())
+    record_property("command_error_rel_peak", worst)
 
 
 def _sensors(m, d, idx, S):
@@ -95,7 +112,7 @@ def _sensors(m, d, idx, S):
     ("v", "w", "tilt"),
     [((0.3, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0)), ((-0.2, 0.25), (0.05, -0.04, 0.6), (0.03, -0.02))],
 )
-def test_restart_rebuilds_the_ball_and_torso_motion_from_sensors(robot, v, w, tilt):
+def test_restart_rebuilds_the_ball_and_torso_motion_from_sensors(robot, v, w, tilt, record_property):
     """A state the model reached is rebuilt from its own sensors: ball velocity and torso rate agree."""
     _, m, rm = robot
     idx = rm.idx
@@ -116,11 +133,16 @@ def test_restart_rebuilds_the_ball_and_torso_motion_from_sensors(robot, v, w, ti
     )
     state = restart_state(rm, m, rec, 0, CommandSensorPath(), mujoco.MjData(m))
     qpos, qvel = state[1 : 1 + m.nq], state[1 + m.nq : 1 + m.nq + m.nv]
+    ball = slice(idx.ball_dadr, idx.ball_dadr + 2)
+    record_property("ball_velocity_error", float(np.abs(qvel[ball] - d.qvel[ball]).max()))
     assert np.allclose(qvel[at(idx.torso_dadr, FREE_ANG)], d.qvel[at(idx.torso_dadr, FREE_ANG)], atol=1e-9)
-    assert np.allclose(qvel[idx.ball_dadr : idx.ball_dadr + 2], d.qvel[idx.ball_dadr : idx.ball_dadr + 2], atol=0.01)
+    # measured 6.5e-3, 6.1e-3 m/s (2026-12-25); tolerance 3.1x, 3.3x (was 1.6x)
+    assert np.allclose(qvel[ball], d.qvel[ball], rtol=0.0, atol=0.02)
     Rt_true = d.xmat[idx.torso].reshape(3, 3)
     Rt = mat_from_quat(qpos[at(idx.torso_qadr, FREE_QUAT)])
-    assert np.degrees(np.arccos(np.clip((np.trace(Rt.T @ Rt_true) - 1) / 2, -1, 1))) < 1e-4
+    angle = np.degrees(np.arccos(np.clip((np.trace(Rt.T @ Rt_true) - 1) / 2, -1, 1)))
+    record_property("torso_orientation_error_deg", float(angle))
+    assert angle < 1e-4  # measured 0 (2026-12-25): the quaternion round trip, at round-off
 
 
 def _self_recording(m, idx, rm, seconds=4.0, seed=0):
@@ -150,14 +172,16 @@ def _self_recording(m, idx, rm, seconds=4.0, seed=0):
     )
 
 
-def test_the_model_predicts_its_own_recording_and_a_changed_model_does_not(robot):
+def test_the_model_predicts_its_own_recording_and_a_changed_model_does_not(robot, record_property):
     """Prediction of the model's own (noise-free) recording is near exact; a 2 cm CoM shift is far off."""
     _, m, rm = robot
     rec = _self_recording(m, rm.idx, rm, seconds=0.65)
     w = make_windows(rec, 0.15, 0.1)
     p0 = predict(rm, [m], [CommandSensorPath()], rec, w)[0]
     tilt_err = np.sqrt(np.mean(p0.residual["tilt"] ** 2))
-    assert tilt_err < 3e-4  # rad over 0.15 s (measured 2.0e-4): what the rebuilt roller rates and contacts cost
+    record_property("tilt_rms_error", float(tilt_err))
+    # rad over 0.15 s, what the rebuilt roller rates and contacts cost: measured 2.0e-4 (2026-12-25); 3.5x (was 1.5x)
+    assert tilt_err < 7e-4
     sc = Scales.from_prediction(p0)
     changed, path = apply_effects(
         m, rm.idx, (EFFECT_BY_NAME["torso_com_offset"],), {"torso_com_offset": {"dx": 0.02, "dy": 0.0}}
