@@ -17,6 +17,8 @@ cogging       ``amplitude``, ``harmonic``, ``phase``     ``drive += amplitude*si
 latency       ``delay`` [s], 0..0.06                     applied command = command ``delay`` s earlier
 deadband      ``width`` [N m]                            ``applied = sign(c)*max(|c| - width, 0)``
 drift         ``Dc_rate`` [N m/s]                        ``Dc(t) = Dc + Dc_rate*t``
+thermal       ``Dc_temp`` [N m/K], ``temp_tau`` [s],      ``Dc(T) = Dc + Dc_temp*(T - 25 degC)``, winding
+              ``temp_gain`` [K/(N m)^2]                  ``dT/dt = (25 + temp_gain*tau_applied^2 - T)/temp_tau``
 load          ``Kl`` [-]                                 ``F = Dc + Kl*|tau_applied|``
 bump          ``bump_dF``, ``bump_q0``, ``bump_q1``      ``+bump_dF`` on the arc ``q mod 2pi`` in [q0, q1)
 vibration     ``vib_amp`` [N m], ``vib_hz`` [Hz]         ``drive += vib_amp*sin(2*pi*vib_hz*t)``
@@ -34,6 +36,13 @@ the other friction keys (Stribeck, asymmetry, drift, load, bump). For a DC motor
 ``width`` is in volts (it acts on the driver's voltage) and the current is solved implicitly with
 the new velocity; the recording then has the duty (quantised to ``PWM_LEVELS`` steps per unit),
 ``tau_cmd`` = duty * supply [V] and no torque reply.
+
+The thermal law is the copper loss ``I^2 R`` (``I = tau/kt``) through a thermal resistance to a 25 degC
+ambient, lumped into ``temp_gain`` (steady rise per squared torque) and the winding's time constant
+``temp_tau``; it is solved exactly over each fine step with that step's applied torque, the friction of a
+step uses the temperature at its start, and ``temp_c`` logs the winding temperature at each sample
+instant in 0.1 degC steps (without the thermal keys ``temp_c`` is a slow 2 K rise that no friction follows).
+Not combined with a DC motor (its current depends on the velocity) or with LuGre.
 
 ``encoder_cpr`` (counts per revolution) reports the angle as whole encoder counts (floor) instead
 of the u16 field; with ``velocity_from_counts`` the velocity is the count difference over each
@@ -69,9 +78,10 @@ NOISE_KINDS = ("white", "ar1", "ma", "lowpass")
 PWM_LEVELS = 1000  # duty steps per unit duty (0.1 % PWM resolution)
 TRUTH_KEYS = frozenset(
     "J Dc Dv Ds ws Dc_pos Dc_neg amplitude harmonic phase delay width Dc_rate Kl "
-    "bump_dF bump_q0 bump_q1 vib_amp vib_hz sigma0 Fs vs sigma1 kt R".split()
+    "bump_dF bump_q0 bump_q1 vib_amp vib_hz sigma0 Fs vs sigma1 kt R Dc_temp temp_tau temp_gain".split()
 )
-LUGRE_EXCLUDES = ("Ds", "Dc_pos", "Dc_neg", "Dc_rate", "Kl", "bump_dF")  # friction laws the bristle law replaces
+# friction laws the bristle law replaces
+LUGRE_EXCLUDES = ("Ds", "Dc_pos", "Dc_neg", "Dc_rate", "Kl", "bump_dF", "Dc_temp")
 TWO_PI = 2.0 * math.pi
 
 
@@ -261,6 +271,9 @@ class _Physics:
     Dc: float  # LuGre kinetic friction [N m]
     kt: float  # DC motor torque constant [N m/A], 0 for a torque-commanded motor
     R: float  # DC motor terminal resistance [ohm]
+    Dc_temp: float = 0.0  # Coulomb change per kelvin of winding temperature above 25 degC [N m/K]
+    temp_tau: float = 0.0  # winding thermal time constant [s], 0 without the thermal law
+    temp_gain: float = 0.0  # steady temperature rise per squared applied torque [K/(N m)^2]
 
     @property
     def emf_damping(self) -> float:
@@ -310,6 +323,7 @@ def _physics(truth: Mapping[str, float]) -> _Physics:
         raise ValueError("DC motor needs kt > 0 and R > 0")
     if motor and "Kl" in g:
         raise ValueError("load-dependent friction Kl is not modelled for a DC motor")
+    thermal = _thermal(g, motor)
     return _Physics(
         J=g["J"],
         Dv=g["Dv"],
@@ -336,7 +350,21 @@ def _physics(truth: Mapping[str, float]) -> _Physics:
         Dc=g["Dc"],
         kt=g["kt"] if motor else 0.0,
         R=g["R"] if motor else 1.0,
+        Dc_temp=g["Dc_temp"] if thermal else 0.0,
+        temp_tau=g["temp_tau"] if thermal else 0.0,
+        temp_gain=g["temp_gain"] if thermal else 0.0,
     )
+
+
+def _thermal(g: Mapping[str, float], motor: bool) -> bool:
+    """True when the truth has the temperature-driven friction (all three keys, in range)."""
+    if not _need_all(g, ("Dc_temp", "temp_tau", "temp_gain")):
+        return False
+    if not (g["temp_tau"] > 0.0 and g["temp_gain"] >= 0.0):
+        raise ValueError("thermal drift needs temp_tau > 0 s and temp_gain >= 0 K/(N m)^2")
+    if motor:
+        raise ValueError("temperature-driven friction is not modelled for a DC motor (its current needs the velocity)")
+    return True
 
 
 # -- time base and drive --------------------------------------------------------------------
@@ -377,10 +405,31 @@ def _applied_torque(
     return np.diff(at) / np.diff(edges)
 
 
-def _friction_levels(applied: np.ndarray, mid: np.ndarray, phys: _Physics) -> tuple[np.ndarray, np.ndarray]:
+def winding_temperature(applied: np.ndarray, steps: np.ndarray, gain: float, tau: float) -> np.ndarray:
+    """Winding temperature [degC] at every fine-step boundary, from 25 degC at the first.
+
+    ``dT/dt = (25 + gain*u^2 - T)/tau`` with ``u`` [N m] held over each step of length ``steps`` [s]:
+    ``T+ = T_ss + (T - T_ss)*exp(-h/tau)``, exact for the held torque.
+    """
+    decay = np.exp(-np.asarray(steps, dtype=float) / tau).tolist()
+    steady = (TEMP_START + gain * np.asarray(applied, dtype=float) ** 2).tolist()
+    temps = [TEMP_START] * (len(decay) + 1)
+    T = TEMP_START
+    for i, (a, ss) in enumerate(zip(decay, steady)):
+        T = ss + (T - ss) * a
+        temps[i + 1] = T
+    return np.asarray(temps)
+
+
+def _friction_levels(
+    applied: np.ndarray, mid: np.ndarray, phys: _Physics, temp: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Kinetic Coulomb level [N m] opposing positive and negative motion in each fine step:
-    per-direction ``Dc``, its drift ``Dc_rate*t`` and the load term ``Kl*|tau_applied|`` (never below 0)."""
+    per-direction ``Dc``, its drift ``Dc_rate*t``, the load term ``Kl*|tau_applied|`` and, with ``temp``
+    (degC at each step's start), ``Dc_temp*(temp - 25)`` (never below 0)."""
     common = phys.Dc_rate * mid + phys.Kl * np.abs(applied)
+    if temp is not None:
+        common = common + phys.Dc_temp * (temp - TEMP_START)
     return np.maximum(phys.Dc_pos + common, 0.0), np.maximum(phys.Dc_neg + common, 0.0)
 
 
@@ -524,8 +573,8 @@ def _simulate(
     fine_hz: float,
     velocity_filter_hz: float | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(q, reported velocity before noise, applied torque) at each instant of ``times``; ``cmd[j]``
-    is held over [times[j], times[j+1])."""
+    """(q, reported velocity before noise, applied torque, winding temperature or None) at each instant of
+    ``times``; ``cmd[j]`` is held over [times[j], times[j+1])."""
     counts, edges = _fine_grid(times, fine_hz)
     applied = _applied_torque(cmd, times, counts, edges, phys)
     mid = 0.5 * (edges[:-1] + edges[1:])
@@ -536,14 +585,17 @@ def _simulate(
     gains = None
     if velocity_filter_hz is not None:
         gains = (-np.expm1(-TWO_PI * velocity_filter_hz * steps)).tolist()
+    fine_steps = np.diff(edges)
+    temp = winding_temperature(applied, fine_steps, phys.temp_gain, phys.temp_tau) if phys.temp_tau else None
     if phys.sigma0:
         q, v = _integrate_lugre(phys, drive.tolist(), counts.tolist(), steps.tolist(), gains)
     else:
-        f_pos, f_neg = _friction_levels(applied, mid, phys)
+        f_pos, f_neg = _friction_levels(applied, mid, phys, None if temp is None else temp[:-1])
         q, v = _integrate(phys, drive.tolist(), f_pos.tolist(), f_neg.tolist(), counts.tolist(), steps.tolist(), gains)
     last = np.cumsum(counts) - 1  # fine step that ends at each instant after the first
     torque = np.concatenate([[0.0], applied[last]])
-    return np.asarray(q), np.asarray(v), torque
+    at_samples = None if temp is None else temp[np.concatenate([[0], last + 1])]
+    return np.asarray(q), np.asarray(v), torque, at_samples
 
 
 def independent_recording(
@@ -574,7 +626,8 @@ def independent_recording(
     each command with the reply after it). Velocity: true (or, with ``velocity_filter_hz``,
     one-pole observer output) plus ``noise``, u16 over +-``qd_range`` rad/s. Angle: u16 over
     +-4*pi, unwrapped; ``tau_meas``: the applied motor torque + white noise, u16 over +-5.5 N m;
-    ``temp_c``: 25 degC with a slow rise, 0.1 degC steps. ``seed`` draws the jitter and noise.
+    ``temp_c``: the winding temperature with the thermal keys, else 25 degC with a slow rise, 0.1 degC
+    steps. ``seed`` draws the jitter and noise.
 
     A DC motor (``kt``, ``R`` in ``truth``): ``tau_cmd`` is the PWM duty in [-1, 1] (rounded to
     ``PWM_LEVELS`` steps), the terminal voltage ``duty*supply_voltage`` [V]; the recording holds
@@ -606,7 +659,7 @@ def independent_recording(
     applied_cmd[lead : lead + min(n, size - 1 - lead)] = cmd[: size - 1 - lead]
     jitter_rng, qd_rng, tau_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
     times = _sample_times(size - 1, rate_hz, jitter, jitter_rng)
-    q, v, torque = _simulate(phys, applied_cmd, times, fine_hz, velocity_filter_hz)
+    q, v, torque, winding = _simulate(phys, applied_cmd, times, fine_hz, velocity_filter_hz)
     qd = u16_quantise(v + velocity_noise(noise, size, rate_hz, qd_rng), qd_range)
     tau_meas = u16_quantise(torque + TAU_MEAS_NOISE * tau_rng.standard_normal(size), TAU_RANGE)
     if encoder_cpr is None:
@@ -615,7 +668,9 @@ def independent_recording(
         q = encoder_counts(q, encoder_cpr)
         if velocity_from_counts:
             qd = np.concatenate([[0.0], np.diff(q) / np.diff(times)])
-    temp = np.round((TEMP_START - TEMP_RISE * np.expm1(-times / TEMP_TAU)) * 10.0) / 10.0
+    if winding is None:
+        winding = TEMP_START - TEMP_RISE * np.expm1(-times / TEMP_TAU)
+    temp = np.round(winding * 10.0) / 10.0  # logged in 0.1 degC steps
     rows, states = slice(lead, lead + n), slice(lead + shift, lead + shift + n)
     meta = {
         "synthetic": True,

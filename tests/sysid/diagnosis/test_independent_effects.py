@@ -41,6 +41,13 @@ def _repeated_ramps(seed: int) -> np.ndarray:
     return RampExperiment(rate=0.1, peak=0.2, rest=0.5, cycles=3, lead=0.3).profile(RATE)
 
 
+def _heat_then_cool(seed: int) -> np.ndarray:
+    """Two fast ramp cycles to 0.3 N m (the winding heats), then two slow ones to 0.15 N m (it cools), 24 s."""
+    hot = RampExperiment(rate=0.3, peak=0.3, rest=0.3, cycles=2, lead=0.3).profile(RATE)
+    cool = RampExperiment(rate=0.1, peak=0.15, rest=0.5, cycles=2, lead=0.3).profile(RATE)
+    return np.concatenate([hot, cool])
+
+
 @dataclass(frozen=True)
 class Case:
     """A concealed effect: the truth it adds to NOM, the excitation, the candidates offered, generator options."""
@@ -79,6 +86,14 @@ CASES = {
     # seed 5 (20 s) reads `unexplained`: the dead band goes into Dc (0.115) and is not accepted; 25 s finds it
     "deadzone": Case({"width": 0.025}, lambda s: _ramp_chirp(s, opposing=True), ("deadzone", "latency"), 31),
     "drift": Case({"Dc_rate": 0.0012}, _repeated_ramps, ("friction_drift", "coulomb_asymmetry"), 6),
+    # friction falling 2 mN m/K as the winding warms (I^2 R heating, 8 s time constant): temp_c rises 25 -> 28.8 degC
+    # and falls back to 26.6, which no linear time trend follows
+    "thermal_drift": Case(
+        {"Dc_temp": -0.002, "temp_tau": 8.0, "temp_gain": 200.0},
+        _heat_then_cool,
+        ("friction_drift", "coulomb_asymmetry"),
+        12,
+    ),
     "lugre": Case({"sigma0": 4.0, "Fs": 0.12, "vs": 0.8}, _slow_ramps, ("lugre", "stribeck"), 7),
     "arc": Case(
         {"bump_dF": 0.03, "bump_q0": 1.0, "bump_q1": 2.6}, _slow_ramps, ("position_dependent_friction", "cogging"), 8
@@ -170,6 +185,13 @@ def test_deadzone(record_property):
 def test_friction_drift(record_property):
     p = named(run("drift"), "friction_drift")
     close(record_property, "Dc_rate", p["Dc_rate"], 0.0012, 5e-7)  # measured 1.5e-7 N m/s
+
+
+def test_temperature_driven_friction_drift(record_property):
+    """The drift effect's temperature form (Dc_temp against the logged temp_c), not its time form, is named."""
+    p = named(run("thermal_drift"), "friction_drift")
+    assert set(p) == {"Dc_temp"}, p
+    close(record_property, "Dc_temp", p["Dc_temp"], -0.002, 4e-6)  # measured 1.1e-6 N m/K (seed 13: 1.5e-6); 3.7x
 
 
 def test_lugre(record_property):
