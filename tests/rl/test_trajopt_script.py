@@ -23,6 +23,12 @@ import _trajopt as trajopt  # noqa: E402
 pytestmark = pytest.mark.slow  # minutes of CPU: left out of the quick run (-m 'not slow')
 
 HORIZON = 30  # control periods (0.3 s)
+# relative error of A dx for a torso velocity change, by the dof's offset in the torso's free joint: 4x the
+# error measured on the same case (2026-12-25; was 0.05 for all, 5.0x for the first)
+STATE_DERIVATIVE_TOL = {0: 0.04, 3: 0.0076, 5: 0.007}  # measured 0.0100, 0.0019, 0.00175
+# the box QP against L-BFGS-B (ftol 1e-15): the reference's own convergence error, 0 to 9.5e-11 for seeds 1-7
+# (round-off: 1e-9) and 2.9e-9 for seed 0 (4x; was 1e-6 for all), measured 2026-12-25
+BOX_QP_TOL = {0: 1.2e-8}
 LIMIT = 2.2  # N m
 
 
@@ -36,9 +42,9 @@ def rolling(robot_xml):
     return m, spec, mt, idx, reset_trial(mt, spec, idx)
 
 
-def test_period_derivatives_predict_one_control_period(rolling):
+def test_period_derivatives_predict_one_control_period(rolling, record_property):
     """B times a torque change, and A times a torso velocity change, match the simulated period to within
-    1 % and 5 % of the change (chained mjd_transitionFD over the substeps against a direct rollout)."""
+    0.12 % and 0.7-4 % of the change (chained mjd_transitionFD over the substeps against a direct rollout)."""
     _, _, mt, idx, d0 = rolling
     period = trajopt.ControlPeriod(mt, d0, idx)
     s, u = period.x0, np.array([0.3, -0.2, 0.1])
@@ -48,19 +54,25 @@ def test_period_derivatives_predict_one_control_period(rolling):
     du = np.array([0.05, -0.05, 0.02])
     moved = period.tangent(period.step(s, u + du), ref)
     predicted = B @ du
-    assert np.linalg.norm(moved - predicted) < 0.01 * np.linalg.norm(moved)
+    b_error = float(np.linalg.norm(moved - predicted) / np.linalg.norm(moved))
+    record_property("torque_derivative_rel_error", b_error)
+    print(f"B du relative error {b_error:.3g}")
+    assert b_error < 1.2e-3  # measured 3.1e-4 (2026-12-25); 4x (was 0.01)
     for dof in (idx.torso_dadr, idx.torso_dadr + 3, idx.torso_dadr + 5):
         period.set_state(s)
         period.d.qvel[dof] += 0.01
         moved = period.tangent(period.step(period.get_state(period.d), u), ref)
         dx = np.zeros(2 * mt.nv)
         dx[mt.nv + dof] = 0.01
-        assert np.linalg.norm(moved - A @ dx) < 0.05 * np.linalg.norm(moved)
+        a_error = float(np.linalg.norm(moved - A @ dx) / np.linalg.norm(moved))
+        record_property(f"state_derivative_rel_error_dof{dof}", a_error)
+        print(f"A dx relative error (dof {dof}) {a_error:.3g}")
+        assert a_error < STATE_DERIVATIVE_TOL[dof - idx.torso_dadr]
     # the rolling ball's state changes too: B is not zero on the ball's velocity
     assert np.abs(B[mt.nv + idx.ball_dadr : mt.nv + idx.ball_dadr + 3]).max() > 1e-4
 
 
-def test_output_jacobian_predicts_the_signals(rolling):
+def test_output_jacobian_predicts_the_signals(rolling, record_property):
     """J dx predicts the change of (vx, vy, wz, wx, wy, roll, pitch) for a torso perturbation, and a
     perturbation of the ball alone (not the torso) leaves them unchanged (why J has torso columns only)."""
     _, _, mt, idx, d0 = rolling
@@ -78,7 +90,10 @@ def test_output_jacobian_predicts_the_signals(rolling):
     period.d.qpos[:] = qpos
     period.d.qvel[:] += dv
     y1 = period.outputs(period.get_state(period.d))
-    np.testing.assert_allclose(y1 - y0, J @ np.concatenate([dq, dv]), atol=2e-4)
+    j_error = float(np.abs(y1 - y0 - J @ np.concatenate([dq, dv])).max())
+    record_property("output_jacobian_error", j_error)
+    print(f"output Jacobian error {j_error:.3g}")
+    assert j_error < 3.7e-5  # measured 9.2e-6 (2026-12-25); 4x (was 2e-4)
     period.set_state(s)
     period.d.qvel[idx.ball_dadr : idx.ball_dadr + 3] += [0.05, -0.05, 0.0]  # the ball alone rolls faster
     np.testing.assert_allclose(period.outputs(period.get_state(period.d)), y0, atol=1e-12)
@@ -103,7 +118,7 @@ def test_ilqr_lowers_the_cost_within_the_limit(recovery):
     assert plan.cost_history[-1] < 0.97 * plan.cost_history[0]
 
 
-def test_the_trial_loop_replays_the_plan(recovery):
+def test_the_trial_loop_replays_the_plan(recovery, record_property):
     """Through rl.benchmark.trials.run_trial the plan's torques are sent as planned and the recorded
     velocities are the planned ones (the loop records the velocimeter one substep earlier)."""
     m, spec, fac, _, _, plan = recovery
@@ -111,13 +126,18 @@ def test_the_trial_loop_replays_the_plan(recovery):
     np.testing.assert_allclose(replay.torque[:HORIZON], plan.torques, atol=1e-12)
     e_replay = tracking_errors(replay.v_body, replay.wz_body, spec.command)[:HORIZON, :2]
     e_plan = 100.0 * (plan.outputs[1:, :2] - np.asarray(spec.command[:2]))
-    assert np.abs(e_replay - e_plan).max() < 5.0  # cm/s, one substep of the recovery's acceleration
-    assert abs((e_replay**2).sum() / (e_plan**2).sum() - 1.0) < 0.05
+    step_error = float(np.abs(e_replay - e_plan).max())
+    square_error = float(abs((e_replay**2).sum() / (e_plan**2).sum() - 1.0))
+    record_property("replay_velocity_error_cm_s", step_error)
+    record_property("replay_square_error_rel", square_error)
+    print(f"replay velocity error {step_error:.3g} cm/s, squared-error ratio off by {square_error:.3g}")
+    assert step_error < 6.3  # cm/s, one substep of the recovery's acceleration: measured 2.09; was 5.0 (2.4x), now 3x
+    assert square_error < 0.025  # measured 0.0062 (2026-12-25); 4x (was 0.05)
     assert replay.success
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_box_qp_is_the_bounded_minimum(seed):
+def test_box_qp_is_the_bounded_minimum(seed, record_property):
     """The control-limited step: the box QP's answer matches L-BFGS-B's bounded minimum, and the
     components it reports free are the ones off their bounds."""
     from scipy.optimize import minimize
@@ -137,7 +157,10 @@ def test_box_qp_is_the_bounded_minimum(seed):
         method="L-BFGS-B",
         options={"ftol": 1e-15, "gtol": 1e-12},
     )
-    np.testing.assert_allclose(x, ref.x, atol=1e-6)
+    qp_error = float(np.abs(x - ref.x).max())
+    record_property("box_qp_error", qp_error)
+    print(f"seed {seed}: box QP against L-BFGS-B {qp_error:.3g}")
+    assert qp_error < BOX_QP_TOL.get(seed, 1e-9)
     on_bound = np.isclose(x, lo, atol=1e-9) | np.isclose(x, hi, atol=1e-9)
     assert np.array_equal(free, ~on_bound)
 

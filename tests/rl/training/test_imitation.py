@@ -60,35 +60,44 @@ def test_static_lqr_is_a_function_of_the_current_sensors(teacher):
         assert np.abs(ramped.act(obs) - r1).max() > 1e-6  # the benchmark LQR has memory
 
 
-def test_balance_tilt_from_com_is_the_linearization_equilibrium(teacher):
+def test_balance_tilt_from_com_is_the_linearization_equilibrium(teacher, record_property):
     m, fac = teacher
     spec = dataclasses.replace(make_trials("velocity", 1, 1, 0, m)[0], yaw=0.0, roll=0.0, pitch=0.0)
     d = reset_trial(m, spec)
     roll, pitch = balance_tilt(com_in_torso(m, d, RobotIndex.from_model(m)))
-    assert roll == pytest.approx(fac.tilt_ref[0], abs=2e-4) and pitch == pytest.approx(fac.tilt_ref[1], abs=2e-4)
+    error = float(max(abs(roll - fac.tilt_ref[0]), abs(pitch - fac.tilt_ref[1])))
+    record_property("balance_tilt_error_rad", error)
+    print(f"balance tilt error {error:.3g} rad")
+    assert error < 3.4e-6  # measured 8.6e-7 rad (2026-12-25); 4x (was 2e-4)
     assert abs(fac.tilt_ref[1]) > 1e-3  # the nominal CoM is off the axis, so this is not 0 == 0
     # a CoM 1 cm forward of the axis at 0.5 m height needs the torso pitched back by ~1.15 deg
     assert balance_tilt(np.array([0.01, 0.0, 0.5]))[1] == pytest.approx(-np.arctan(0.02), rel=1e-9)
 
 
-def test_dagger_labels_are_the_teachers_torques(teacher, robot_xml):
+def test_dagger_labels_are_the_teachers_torques(teacher, robot_xml, record_property):
     m, fac = teacher
     specs = [dataclasses.replace(s, horizon=40) for s in make_trials("velocity", 1, 2, 11, m)]
     res = run_trials(robot_xml, specs, DAggerFactory(fac, "velocity", TAU, None, 1.0), workers=1, progress=False)
     for r in res:
         assert r.extra["teacher_drives"]
         assert r.extra["obs"].shape == (r.steps, 16) and r.extra["action"].shape == (r.steps, 3)
-        np.testing.assert_allclose(r.extra["action"] * TAU, r.torque, atol=1e-5)  # teacher drove: applied = label
+        error = float(np.abs(r.extra["action"] * TAU - r.torque).max())  # teacher drove: applied = label
+        record_property(f"dagger_label_error_Nm_{r.spec.trial}", error)
+        print(f"dagger label error {error:.3g} N m")
+        assert error < 2.5e-7  # float32 labels: measured 6.2e-8 N m (2026-12-25); 4x (was 1e-5)
 
 
 @pytest.mark.slow
-def test_fit_actor_reproduces_a_smooth_map():
+def test_fit_actor_reproduces_a_smooth_map(record_property):
     rng = np.random.default_rng(0)
     X = rng.normal(size=(4000, 6)) * [1, 2, 0.5, 3, 1, 1] + [0, 1, 0, -2, 0, 0]
     Wt = rng.normal(size=(3, 6)) * 0.2
     Y = np.tanh(((X - [0, 1, 0, -2, 0, 0]) / [1, 2, 0.5, 3, 1, 1]) @ Wt.T)
     layers, mean, var, mse = fit_actor(X, Y, epochs=60, seed=0)
-    assert mse < 0.02 * float(np.var(Y)), mse  # within 2 % of the target variance
+    rel_mse = mse / float(np.var(Y))
+    record_property("fit_actor_rel_mse", rel_mse)
+    print(f"fit actor mse / target variance {rel_mse:.3g}")
+    assert rel_mse < 0.02, mse  # within 2 % of the target variance: measured 0.0047 (2026-12-25); 4.3x
     np.testing.assert_allclose(mean, X.mean(0))
     assert len(layers) == 3 and layers[0][0].shape == (64, 6) and layers[-1][0].shape == (3, 64)
 
@@ -163,7 +172,7 @@ def test_warm_started_training_keeps_the_actor_during_critic_warmup(tmp_path, ro
         np.testing.assert_array_equal(b0, b1)
 
 
-def test_load_into_ppo_matches_the_numpy_student(tmp_path, robot_xml, teacher):
+def test_load_into_ppo_matches_the_numpy_student(tmp_path, robot_xml, teacher, record_property):
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -186,14 +195,18 @@ def test_load_into_ppo_matches_the_numpy_student(tmp_path, robot_xml, teacher):
     load_into_ppo(agent, ws, venv, log_std=-1.5)
     student = ws.as_policy("velocity", TAU)
     rng = np.random.default_rng(1)
+    errors = []
     for _ in range(5):
         x = (ws.obs_mean + np.sqrt(ws.obs_var) * rng.normal(size=16)).astype(np.float32)
         a_sb3, _ = agent.predict(venv.normalize_obs(x[None]), deterministic=True)
-        np.testing.assert_allclose(np.clip(a_sb3[0], -1, 1), student.action(x), atol=1e-5)
+        errors.append(float(np.abs(np.clip(a_sb3[0], -1, 1) - student.action(x)).max()))
+    record_property("sb3_vs_numpy_action_error", max(errors))
+    print(f"sb3 vs numpy action error {max(errors):.3g}")
+    assert max(errors) < 1.6e-7  # float32 torch vs numpy: measured 3.9e-8 (2026-12-25); 4x (was 1e-5)
     assert float(agent.policy.log_std.detach().mean()) == pytest.approx(-1.5)
 
 
-def test_friction_feedforward_uses_the_wheel_rates_of_the_measured_motion(teacher):
+def test_friction_feedforward_uses_the_wheel_rates_of_the_measured_motion(teacher, record_property):
     m, fac = teacher
     from rl.control.lqr import friction_feedforward
 
@@ -203,8 +216,13 @@ def test_friction_feedforward_uses_the_wheel_rates_of_the_measured_motion(teache
     dofs = list(idx.wheel_dofs)
     np.testing.assert_allclose(ff.coulomb, m.dof_frictionloss[dofs])
     # three wheels at 120 deg: a pure yaw turns them equally, a translation not at all on average
-    assert np.ptp(J[:, 4]) < 1e-3 * np.abs(J[:, 4]).max() and np.abs(J[:, 4]).min() > 0.5
-    assert abs(J[:, 0].sum()) < 1e-3 * np.abs(J[:, 0]).max() and abs(J[:, 1].sum()) < 1e-3 * np.abs(J[:, 1]).max()
+    yaw_spread = float(np.ptp(J[:, 4]) / np.abs(J[:, 4]).max())
+    translation_sum = float(max(abs(J[:, i].sum()) / np.abs(J[:, i]).max() for i in (0, 1)))
+    record_property("yaw_rate_map_spread", yaw_spread)
+    record_property("translation_rate_map_sum", translation_sum)
+    print(f"yaw rate-map spread {yaw_spread:.3g}, translation rate-map sum {translation_sum:.3g}")
+    assert yaw_spread < 1.2e-6 and np.abs(J[:, 4]).min() > 0.5  # measured 3.0e-7 (2026-12-25); 4x (was 1e-3)
+    assert translation_sum < 1.3e-5  # measured 3.2e-6; 4x (was 1e-3)
     spec = dataclasses.replace(
         make_trials("velocity", 1, 1, 5, m)[0],
         yaw=0.4,
@@ -221,7 +239,10 @@ def test_friction_feedforward_uses_the_wheel_rates_of_the_measured_motion(teache
     rate = d.qvel[dofs]  # the simulator's wheel rates for this rolling, turning state
     dc, dv = np.asarray(ff.coulomb), np.asarray(ff.viscous)
     want = dc * np.tanh(rate / ctrl.ff_eps) + dv * rate
-    np.testing.assert_allclose(ctrl.wheel_friction(obs), want, atol=0.01 * dc.max())
+    ff_error = float(np.abs(ctrl.wheel_friction(obs) - want).max() / dc.max())
+    record_property("friction_ff_rel_error", ff_error)
+    print(f"friction feed-forward error {ff_error:.3g} of the largest Coulomb level")
+    assert ff_error < 1e-9  # measured 8e-15 (2026-12-25): the same law, an identity (was 0.01)
 
 
 def test_turn_lean_tilts_into_the_centripetal_acceleration(teacher):
