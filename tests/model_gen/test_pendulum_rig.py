@@ -30,7 +30,7 @@ def pendulum_model(model_name: str = "coulomb_viscous+dc_motor") -> mujoco.MjMod
     return spec.compile()
 
 
-def test_free_swing_period_matches_the_small_angle_formula():
+def test_free_swing_period_matches_the_small_angle_formula(record_property):
     m = pendulum_model("coulomb_viscous")
     d = mujoco.MjData(m)
     d.qpos[0] = 0.05
@@ -40,13 +40,15 @@ def test_free_swing_period_matches_the_small_angle_formula():
         mujoco.mj_step(m, d)
     z = np.flatnonzero((q[:-1] < 0) & (q[1:] >= 0))
     tz = (z - q[z] / (q[z + 1] - q[z])) * m.opt.timestep
-    assert np.mean(np.diff(tz)) == pytest.approx(RIG.small_angle_period(VALUES["J"]), rel=0.005)
+    error = abs(np.mean(np.diff(tz)) / RIG.small_angle_period(VALUES["J"]) - 1.0)
+    record_property("period_relative_error", error)
+    assert error < 0.001  # measured 2.5e-4 on this case (2026-12-25); tolerance 4x
     full = np.zeros((1, 1))
     mujoco.mj_fullM(m, d, full)
     assert full[0, 0] == pytest.approx(RIG.inertia + VALUES["J"], rel=1e-9)
 
 
-def test_servo_loop_on_the_mujoco_rig_settles_where_the_bench_simulator_does():
+def test_servo_loop_on_the_mujoco_rig_settles_where_the_bench_simulator_does(record_property):
     """ctrl = the firmware's voltage from MuJoCo's angle: the dcmotor actuator gives the same gravity sag."""
     m = pendulum_model()
     d = mujoco.MjData(m)
@@ -59,7 +61,9 @@ def test_servo_loop_on_the_mujoco_rig_settles_where_the_bench_simulator_does():
     friction = {k: VALUES[k] for k in ("J", "Dc", "Dv")}
     bench = ServoBench(CoulombViscous(), friction, VALUES, servo, RIG, supply_voltage=15.0)
     tr = bench.run(lambda t: (goal, True), 1.5, rng=0, q0=0.0)
-    assert d.qpos[0] == pytest.approx(float(np.mean(tr.q_true[-50:])), abs=step)
+    error = abs(d.qpos[0] - float(np.mean(tr.q_true[-50:])))  # rad
+    record_property("settled_angle_error", error)
+    assert error < 1.3e-5  # measured 3.2e-6 rad (2026-12-25, deterministic); tolerance 4x (the step is 1.5e-3)
     assert goal - d.qpos[0] > 10 * step  # gravity sag well above the encoder step
 
 
@@ -93,7 +97,7 @@ def test_bad_rig_options_are_one_line(capsys, tmp_path, argv, needle):
     assert len(err.splitlines()) == 1 and needle in err, err
 
 
-def test_a_free_wheel_fit_puts_its_rotor_on_the_pendulum(tmp_path, capsys):
+def test_a_free_wheel_fit_puts_its_rotor_on_the_pendulum(tmp_path, capsys, record_property):
     fit = tmp_path / "fit.json"
     assert main(["fit", "data/recordings/ramp_synthetic_a.csv", "--json", str(fit)]) == 0
     out = tmp_path / "p.xml"
@@ -102,5 +106,9 @@ def test_a_free_wheel_fit_puts_its_rotor_on_the_pendulum(tmp_path, capsys):
     m = mujoco.MjModel.from_xml_path(str(out))
     J = json.loads(fit.read_text())["params"]["J"]["value"]
     wheel = wheel_own_inertia(build_bench_spec())
-    assert m.dof_armature[0] == pytest.approx(J - wheel, rel=1e-4)  # the wheel is off, the arm is on
-    assert m.dof_frictionloss[0] == pytest.approx(json.loads(fit.read_text())["params"]["Dc"]["value"], rel=1e-4)
+    armature_error = abs(m.dof_armature[0] / (J - wheel) - 1.0)  # the wheel is off, the arm is on
+    friction_error = abs(m.dof_frictionloss[0] / json.loads(fit.read_text())["params"]["Dc"]["value"] - 1.0)
+    record_property("armature_relative_error", armature_error)
+    record_property("frictionloss_relative_error", friction_error)
+    # the MJCF's 6 significant digits: measured 3.3e-7 and 4.8e-7 (2026-12-25); tolerance 4x the larger
+    assert armature_error < 2e-6 and friction_error < 2e-6

@@ -54,6 +54,19 @@ class TorqueFriction(CoulombViscous):
         return friction_step(v, tau, h, p["J"], p["Dv"], friction, friction, xp)
 
 
+# Relative errors of the proposed coefficients (and the frequency's error [Hz]) measured on each case, 2026-12-25,
+# `python3 -m pytest -q -n 0 tests/sysid/diagnosis/test_proposals.py` (seeded synthetic recordings: one run each);
+# each tolerance is about 4x its own case's error
+DRAG_TOLERANCE = {  # measured 0.0137, 0.0232 (ramp), 0.0439, 0.0342 (chirp)
+    ("ramp", 31): 0.055,
+    ("ramp", 32): 0.09,
+    ("chirp", 31): 0.18,
+    ("chirp", 32): 0.14,
+}
+VIBRATION_TOLERANCE = {33: 0.044, 34: 0.063}  # measured 0.0110, 0.0158
+FREQ_TOLERANCE_HZ = 0.006  # measured 0.0015 Hz (seeds 33, 34 and the 25000-sample case), 4x
+LOAD_TOLERANCE = {35: 0.3, 36: 0.15}  # measured 0.0856 (3.5x), 0.0371 (4x)
+
 MODELS = {"clean": CoulombViscous(), "drag": QuadraticDrag(), "vibration": TimeVibration(), "load": TorqueFriction()}
 EXPERIMENTS = {"ramp": RAMP, "chirp": CHIRP, "braking": BRAKING}
 
@@ -86,35 +99,44 @@ def top(model: str, experiment: str, seed: int) -> dict:
 
 @pytest.mark.parametrize("experiment", ["ramp", "chirp"])
 @pytest.mark.parametrize("seed", [31, 32])
-def test_quadratic_drag(experiment, seed):
+def test_quadratic_drag(experiment, seed, record_property):
     p = top("drag", experiment, seed)
     assert p["term"] == "qd*|qd|"
-    assert p["coefficient"] == pytest.approx(-0.002, rel=0.3)  # a torque added to the drive: negative
+    error = abs(p["coefficient"] / -0.002 - 1.0)  # a torque added to the drive: negative
+    record_property("coefficient_relative_error", error)
+    assert error < DRAG_TOLERANCE[experiment, seed], error
     assert p["heldout_gain"] > 0.3
 
 
 @pytest.mark.parametrize("seed", [33, 34])
-def test_time_vibration(seed):
+def test_time_vibration(seed, record_property):
     p = top("vibration", "ramp", seed)
-    assert "t+phase" in p["term"] and p["freq_hz"] == pytest.approx(7.0, abs=0.05)
-    assert p["coefficient"] == pytest.approx(0.02, rel=0.3)
+    freq_error, error = abs(p["freq_hz"] - 7.0), abs(p["coefficient"] / 0.02 - 1.0)
+    record_property("freq_hz_error", freq_error)
+    record_property("coefficient_relative_error", error)
+    assert "t+phase" in p["term"] and freq_error < FREQ_TOLERANCE_HZ, freq_error
+    assert error < VIBRATION_TOLERANCE[seed], error
     assert p["heldout_gain"] > 0.5
 
 
 @pytest.mark.parametrize("seed", [35, 36])
-def test_load_dependent_friction(seed):
+def test_load_dependent_friction(seed, record_property):
     """Only a command opposing the motion separates |tau|*sign(qd) from tau (elsewhere they are equal)."""
     p = top("load", "braking", seed)
     assert p["term"] == "|tau|*sign(qd)"
-    assert p["coefficient"] == pytest.approx(-0.15, rel=0.3)
+    error = abs(p["coefficient"] / -0.15 - 1.0)
+    record_property("coefficient_relative_error", error)
+    assert error < LOAD_TOLERANCE[seed], error
     assert p["heldout_gain"] > 0.1
 
 
 @pytest.mark.parametrize("experiment", ["ramp", "chirp", "braking"])
 @pytest.mark.parametrize("seed", [37, 38])
-def test_clean_recording_has_no_real_proposal(experiment, seed):
+def test_clean_recording_has_no_real_proposal(experiment, seed, record_property):
     res, train = baseline_residuals("clean", experiment, seed)
-    assert all(p["heldout_gain"] < 0.01 for p in propose(res, train))
+    gains = [p["heldout_gain"] for p in propose(res, train)]
+    record_property("max_heldout_gain", max(gains, default=0.0))
+    assert all(g < 0.01 for g in gains)
 
 
 def test_coefficients_come_from_training_samples_only():
@@ -126,12 +148,16 @@ def test_coefficients_come_from_training_samples_only():
     assert p["heldout_energy_after"] > base["heldout_energy_after"]
 
 
-def test_fast_on_25000_samples_of_several_recordings():
+def test_fast_on_25000_samples_of_several_recordings(record_property):
     res, train = baseline_residuals("vibration", "chirp", 39)
     n = 3  # three recordings back to back (time restarts at each)
     big = Residuals(**{f.name: np.concatenate([getattr(res, f.name)] * n) for f in dataclasses.fields(Residuals)})
     assert big.t.size >= 25_000
     t0 = time.perf_counter()
     out = propose(big, np.concatenate([train] * n))
-    assert time.perf_counter() - t0 < 2.0
-    assert out and out[0]["freq_hz"] == pytest.approx(7.0, abs=0.05)
+    elapsed = time.perf_counter() - t0
+    assert out
+    record_property("freq_hz_error", abs(out[0]["freq_hz"] - 7.0))
+    record_property("elapsed_s", elapsed)
+    assert abs(out[0]["freq_hz"] - 7.0) < FREQ_TOLERANCE_HZ
+    assert elapsed < 2.0

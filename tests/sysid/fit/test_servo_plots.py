@@ -86,11 +86,13 @@ def servo_fit():
     return fit_servo_recordings(logs, holdout_fraction=0.3)[0], logs
 
 
-def test_servo_fit_plots_draw_every_recording_with_its_torque_off_span(servo_fit, tmp_path):
+def test_servo_fit_plots_draw_every_recording_with_its_torque_off_span(servo_fit, tmp_path, record_property):
     result, logs = servo_fit
-    for tr in result.traces:  # lift_and_drop: torque off from 2 s, the arm swings freely
+    for i, tr in enumerate(result.traces):  # lift_and_drop: torque off from 2 s, the arm swings freely
         (start, end), *rest = torque_off_spans(tr["t"], tr["recording"].torque_enable)
-        assert not rest and start == pytest.approx(2.0, abs=0.02) and end == pytest.approx(tr["t"][-1])
+        record_property(f"torque_off_start_error_s_{i}", start - 2.0)
+        # the first torque-off sample is at 2 s exactly (measured 0.0 on both logs, 2026-12-25): round-off only
+        assert not rest and start == pytest.approx(2.0, abs=1e-9) and end == pytest.approx(tr["t"][-1])
     paths = servo_fit_plots(result, tmp_path / "plots", prefix="fit_motor1")
     assert [p.name for p in paths] == ["fit_motor1_position.png", "fit_motor1_position_error.png"]
     for path, row_in in zip(paths, (3.2, 2.6)):  # one row per recording
@@ -112,7 +114,7 @@ def latency_diagnosis():
     return diagnose_servo(logs, effects=("latency",)), logs
 
 
-def test_diagnosis_traces_reproduce_the_reports_held_out_errors(latency_diagnosis):
+def test_diagnosis_traces_reproduce_the_reports_held_out_errors(latency_diagnosis, record_property):
     report, logs = latency_diagnosis
     assert report["holdout"]["by"] == "kp" and report["final_model"]["model"] == "coulomb_viscous+dc_motor+latency"
     traces = servo_diagnosis_traces(report, logs)
@@ -121,6 +123,7 @@ def test_diagnosis_traces_reproduce_the_reports_held_out_errors(latency_diagnosi
     base, final = pooled_mae_mrad(traces, "baseline"), pooled_mae_mrad(traces, "final")
     assert base == pytest.approx(report["baseline"]["heldout_mae_mrad"], rel=1e-6)
     assert final == pytest.approx(report["final_model"]["heldout_mae_mrad"], rel=1e-6)
+    record_property("final_over_baseline", final / base)
     assert final < 0.7 * base  # the delay explains the baseline's error (measured 0.39 against 0.76 mrad)
 
 
@@ -134,12 +137,14 @@ def test_diagnosis_plots_are_written(latency_diagnosis, tmp_path):
         assert path.stat().st_size > 10_000 and _drawn(path) > 0.02, path
 
 
-def test_a_time_hold_out_scores_the_tails_as_the_report_does(tmp_path):
+def test_a_time_hold_out_scores_the_tails_as_the_report_does(tmp_path, record_property):
     logs = _logs("sin_sin", kps=((32.0, 0),))  # one kp, one trajectory: the last 30 % of the recording held out
     report = diagnose_servo(logs, effects=())
     assert report["holdout"]["by"] == "time" and report["final_model"]["model"] == "coulomb_viscous+dc_motor"
     (tr,) = servo_diagnosis_traces(report, logs)
-    assert tr["heldout"].mean() == pytest.approx(report["holdout"]["fraction"], abs=0.01)
+    record_property("heldout_fraction_error", tr["heldout"].mean() - report["holdout"]["fraction"])
+    # measured 1.8e-3 (2026-12-25, a seeded log: one run); tolerance 4x
+    assert tr["heldout"].mean() == pytest.approx(report["holdout"]["fraction"], abs=0.007)
     assert not tr["heldout"][: tr["t"].size // 2].any() and tr["heldout"][-1]
     assert pooled_mae_mrad([tr], "baseline") == pytest.approx(report["baseline"]["heldout_mae_mrad"], rel=1e-6)
     whole = 1000.0 * float(np.mean(np.abs(tr["q_baseline"] - tr["q"])))
