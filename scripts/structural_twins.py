@@ -125,7 +125,7 @@ def run_case(kind: str, concealed: str, seed: int, args: argparse.Namespace, set
     located = {
         "signals_all": {s["signal"]: s["excess"] for s in mm["signals"]},
         "regimes": {k: v["excess_before"] for k, v in mm["regimes"].items()},
-        "structure": mm.get("structure"),
+        "structure_signature": mm.get("structure"),
     }
     if args.mismatch_only:
         return {**row, "status": "located", "excess": [report["baseline"]["excess"]], **located}
@@ -192,7 +192,7 @@ def located_table(rows: list[dict]) -> str:
             lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | fell |" + " - |" * (len(groups) + 1))
             continue
         sig = " | ".join(f"{r['signals_all'].get(g, float('nan')):.2f}" for g in groups)
-        st = (r.get("structure") or {}).get("signature", "-")
+        st = (r.get("structure_signature") or {}).get("signature", "-")
         lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | {r['excess'][0]:.2f} | {sig} | {st} |")
     return "\n".join(lines) + "\n"
 

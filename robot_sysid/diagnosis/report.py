@@ -16,6 +16,7 @@ from robot_sysid.diagnosis.effects import Excitation, RobotEffect
 from robot_sysid.diagnosis.fit import EffectFit, Scales, signal_errors, window_costs
 from robot_sysid.diagnosis.floor import SensorNoise
 from robot_sysid.diagnosis.predict import SIGNAL_UNITS, Prediction, RestModel, Windows
+from robot_sysid.diagnosis.verdict import structure_signature
 from robot_sysid.recording import RobotRecording
 from sysid.output import jsonable
 
@@ -155,11 +156,11 @@ def _mismatch(r: RobotDiagnosis, nom_sig: dict[str, float], floor_sig: dict[str,
                 "excess_after": round(float(np.mean(wc_fin[mask]) / r.floor_cost), 3),
             }
     signals = sorted(nom_sig, key=lambda s: -nom_sig[s] / max(floor_sig[s], 1e-12))
+    ratio = {s: round(nom_sig[s] / max(floor_sig[s], 1e-12), 3) for s in signals}
     return {
-        "signals": [
-            {"signal": s, "units": SIGNAL_UNITS[s], "excess": round(nom_sig[s] / max(floor_sig[s], 1e-12), 3)}
-            for s in signals
-        ],
+        "signals": [{"signal": s, "units": SIGNAL_UNITS[s], "excess": ratio[s]} for s in signals],
+        # the pattern that points to the model's structure when no effect removes a large excess (or None)
+        "structure": structure_signature(ratio, r.excess_before, r.excess_after),
         "t_ranges": t_ranges(r.rec, r.windows, r.flagged),
         "regimes": regime_rows,
         "restarts_flagged": int(r.flagged.sum()),
@@ -267,6 +268,9 @@ def format_report(r: dict) -> str:
         lines.append(f"mismatch: signals {sig}; t {where or 'none singled out'} s")
         worst = sorted(mm["regimes"].items(), key=lambda kv: -kv[1]["excess_before"])[:3]
         lines.append("    regimes: " + ", ".join(f"{k} x{v['excess_before']:.1f}" for k, v in worst))
+        st = mm.get("structure")
+        if st:
+            lines.append(f"    structure ({st['signature']}): {st['pattern']}; {st['reason']}")
     for n in r["not_tested"]:
         lines.append(f"not tested: {n['effect']}: {n['reason']}")
     for n in r.get("tested_one_way", []):

@@ -112,3 +112,52 @@ def _warnings(c: VerdictCosts, ex0: float, ex1: float, ex1_nom: float, floor: fl
             "restarts can rebuild from the sensors, so its excess is judged over the nominal floor too"
         )
     return tuple(out)
+
+
+# The located mismatch's structural signature: with a large nominal excess the findings do not remove, the pattern
+# of the signal groups' excesses (held-out NRMSE over the floor's) says which part of the model's structure differs.
+# Measured on the structural twins (docs/results/structural_twins.json, located rows): rollers of another shape and
+# count give yaw 11.1, wheel rate 8.1, tilt 3.8; softer contacts with rolling friction at the rollers give gyro
+# 11.4, wheel rate 10.3, tilt 6.5, yaw 2.3; the torso inertia off-diagonal with the arms moved gyro 2.9, wheel rate
+# 2.9, tilt 1.7, yaw 1.2.
+STRUCTURE_EXCESS = 5.0  # nominal excess (cost over floor) from which a mismatch left over is read for structure
+KINEMATIC_RATIO = 2.0  # yaw over tilt (and wheel rate over tilt, at 0.75 of it) for the wheel-ball map
+ALIKE_SHARE = 0.5  # a group within this share of the largest excess misses "alike"
+
+
+def structure_signature(signals: dict[str, float], excess_before: float, excess_after: float) -> dict | None:
+    """The pattern of the signal groups' excesses ``signals`` (NRMSE over the floor's, per group) that points to the
+    model's structure, when the nominal excess is at least STRUCTURE_EXCESS and the findings leave at least
+    EXPLAINED_EXCESS (no effect of the vocabulary removes it); None otherwise.
+
+    ``wheel_ball_map``: the yaw and the wheel rates miss far more than the tilt (the map between the wheels and the
+    ball differs: roller shape and count, wheel and roller radii, wheel angles); ``balance_dynamics``: the tilt, the
+    gyro and the wheel rates miss alike and the yaw far less (the balance dynamics differ: mass distribution and
+    inertia, contact compliance, rolling resistance at a contact); ``unlocated`` otherwise."""
+    if excess_before < STRUCTURE_EXCESS or excess_after < EXPLAINED_EXCESS or not signals:
+        return None
+    r = {g: float(v) for g, v in signals.items()}
+    top = max(r.values())
+    alike = sorted((g for g, v in r.items() if v >= ALIKE_SHARE * top), key=lambda g: -r[g])
+    tilt, yaw, wheel = r.get("tilt", 0.0), r.get("yaw", 0.0), r.get("wheel_rate", 0.0)
+    if tilt > 0 and yaw >= KINEMATIC_RATIO * tilt and wheel >= 0.75 * KINEMATIC_RATIO * tilt:
+        name = "wheel_ball_map"
+        pattern = (
+            f"yaw x{yaw:.1f} and wheel rate x{wheel:.1f} over their floors, tilt x{tilt:.1f}: the map between the "
+            "wheels and the ball differs (roller shape and count, wheel and roller radii, wheel angles)"
+        )
+    elif {"tilt", "gyro", "wheel_rate"} <= set(alike) and "yaw" not in alike:
+        name = "balance_dynamics"
+        pattern = (
+            f"tilt x{tilt:.1f}, gyro x{r.get('gyro', 0.0):.1f} and wheel rate x{wheel:.1f} miss alike, yaw "
+            f"x{yaw:.1f}: the balance dynamics differ (mass distribution and inertia, contact compliance, rolling "
+            "resistance at a contact)"
+        )
+    else:
+        name = "unlocated"
+        pattern = "the largest excesses: " + ", ".join(f"{g} x{r[g]:.1f}" for g in alike)
+    reason = (
+        f"nominal excess {excess_before:.1f}; after the findings {excess_after:.2f} (>= {EXPLAINED_EXCESS:g}): no "
+        "effect of the vocabulary removes it, so the model's structure, not a parameter, differs"
+    )
+    return {"signature": name, "groups": alike, "pattern": pattern, "reason": reason}

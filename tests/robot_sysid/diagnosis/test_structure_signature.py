@@ -7,8 +7,11 @@ signal pattern that points to the model's structure when the findings leave the 
 
 from __future__ import annotations
 
+import pytest
+
 from robot_sysid.diagnosis.effects import ROBOT_EFFECTS
 from robot_sysid.diagnosis.report import STANDS_IN_FOR, format_report, stands_in_for
+from robot_sysid.diagnosis.verdict import EXPLAINED_EXCESS, STRUCTURE_EXCESS, structure_signature
 
 BY_NAME = {e.name: e for e in ROBOT_EFFECTS}
 
@@ -65,3 +68,45 @@ def test_the_text_report_prints_what_a_finding_stands_for():
     assert "stands for: an aggregate" in text and "arms" in text
     text = format_report(_report([], [{**f, "effective": True}], "unexplained"))
     assert "an aggregate of: the torso's own centre of mass" in text
+
+
+# per-group excesses shaped like the structural twins' (scripts/structural_twins.py --mismatch-only, seed 0)
+ROLLERS = {"tilt": 3.8, "gyro": 7.0, "wheel_rate": 8.1, "yaw": 11.1, "position": 2.2}
+CONTACT = {"tilt": 6.5, "gyro": 11.4, "wheel_rate": 10.3, "yaw": 2.3, "position": 3.7}
+
+
+@pytest.mark.parametrize(
+    ("signals", "signature", "first"),
+    [(ROLLERS, "wheel_ball_map", "yaw"), (CONTACT, "balance_dynamics", "gyro")],
+)
+def test_the_signature_names_the_pattern_of_the_groups(signals, signature, first):
+    st = structure_signature(signals, excess_before=40.0, excess_after=40.0)
+    assert st["signature"] == signature and st["groups"][0] == first
+    assert "structure" in st["reason"]
+
+
+def test_the_wheel_ball_map_needs_yaw_and_wheel_rates_over_the_tilt():
+    # yaw twice the tilt and the wheel rates 1.5x: the map; the wheel rates at the tilt's level: not the map
+    assert structure_signature({"tilt": 2.0, "yaw": 4.0, "wheel_rate": 3.0}, 10, 10)["signature"] == "wheel_ball_map"
+    assert structure_signature({"tilt": 2.0, "yaw": 3.9, "wheel_rate": 3.0}, 10, 10)["signature"] != "wheel_ball_map"
+    assert structure_signature({"tilt": 2.0, "yaw": 4.0, "wheel_rate": 2.9}, 10, 10)["signature"] != "wheel_ball_map"
+
+
+def test_balance_dynamics_needs_tilt_gyro_and_wheel_rates_alike_and_the_yaw_apart():
+    alike = {"tilt": 5.0, "gyro": 9.0, "wheel_rate": 10.0, "yaw": 4.9, "position": 1.0}
+    assert structure_signature(alike, 10, 10)["signature"] == "balance_dynamics"
+    assert structure_signature({**alike, "tilt": 4.9}, 10, 10)["signature"] == "unlocated"  # tilt under half
+    st = structure_signature({**alike, "yaw": 5.1}, 10, 10)  # yaw alike too: neither pattern
+    assert st["signature"] == "unlocated" and st["groups"] == ["wheel_rate", "gyro", "yaw", "tilt"]
+
+
+def test_no_signature_when_the_excess_is_small_or_a_finding_removes_it():
+    assert structure_signature(ROLLERS, STRUCTURE_EXCESS - 0.01, 40.0) is None
+    assert structure_signature(ROLLERS, 40.0, EXPLAINED_EXCESS - 0.01) is None  # a finding brings it under 1.6
+    assert structure_signature(ROLLERS, STRUCTURE_EXCESS, EXPLAINED_EXCESS) is not None
+
+
+def test_the_text_report_prints_the_signature():
+    r = _report([], [], "unexplained")
+    r["mismatch"]["structure"] = structure_signature(ROLLERS, 37.8, 37.8)
+    assert "structure (wheel_ball_map): yaw x11.1" in format_report(r)
