@@ -17,7 +17,8 @@ from sysid.recording.load import load_recordings
 
 TRUTH = {"kt": 1.4, "R": 2.4, "J": 0.004, "Dc": 0.06, "Dv": 0.015}  # N m/A, ohm, kg m^2, N m, N m s/rad
 STRIBECK = {"Ds": 0.13, "ws": 0.35}  # N m, rad/s
-DS_TOLERANCE, WS_TOLERANCE = 0.025, 0.05  # relative, about 4x the errors measured: 0.60 % (Ds), 1.26 % (ws)
+# relative, 4.2x and 4.0x the errors measured: 0.60 % (Ds), 1.26 % (ws) (again on 2026-12-25, a seeded family: one run)
+DS_TOLERANCE, WS_TOLERANCE = 0.025, 0.05
 
 
 def _family(tmp_path, truth: dict) -> list:
