@@ -25,6 +25,13 @@ MODEL = ComposedModel([LoadFriction()])
 CLEAN = SensorSpec(qd_noise=0.0, tau_noise=0.0)
 
 
+def _close(record_property, key: str, value: float, expected: float, tol: float, rel: bool = True) -> None:
+    """``value`` within ``tol`` of ``expected`` (relative unless ``rel`` is False), the error recorded as ``key``."""
+    error = abs(value / expected - 1.0) if rel else abs(value - expected)
+    record_property(f"{key}_error", float(error))
+    assert error <= tol, (key, value, expected, error, tol)
+
+
 def _sim(model, params, tau_cmd, seed=0):
     return BenchSimulator(model, params, sensor=CLEAN).simulate(np.asarray(tau_cmd, float), seed)
 
@@ -39,7 +46,7 @@ def test_registered():
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
-def test_breakaway_on_slow_ramp(sign):
+def test_breakaway_on_slow_ramp(sign, record_property):
     """A 0.05 N m/s ramp from rest: the wheel starts moving at Dc/(1 - Kl), not at Dc."""
     p = {**P, "Kl": KL}
     t = np.arange(0.0, 4.0, 0.002)
@@ -47,19 +54,21 @@ def test_breakaway_on_slow_ramp(sign):
     k = int(np.argmax(np.abs(tr.qd_true) > 0))
     assert k > 0
     expected = P["Dc"] / (1 - KL)
-    assert abs(tr.tau_cmd[k - 1]) == pytest.approx(expected, abs=2e-4)  # the command acting over the first move
+    # the command acting over the first move: measured 4.3e-5 N m off (2026-12-25); tolerance 4.7x
+    _close(record_property, "breakaway", abs(tr.tau_cmd[k - 1]), expected, 2e-4, rel=False)
     assert MODEL.breakaway(p) == pytest.approx((expected, expected), rel=1e-12)
 
 
 @pytest.mark.parametrize("tau", [0.25, 0.4, -0.3])
-def test_steady_sliding_velocity(tau):
+def test_steady_sliding_velocity(tau, record_property):
     """Under a held torque the wheel settles at v = (|tau|*(1 - Kl) - Dc)/Dv, on the friction_torque curve."""
     p = {**P, "Kl": KL}
     tr = _sim(MODEL, p, np.full(1500, tau))  # 3 s, 25 time constants J/Dv
     expected = np.sign(tau) * (abs(tau) * (1 - KL) - P["Dc"]) / P["Dv"]
-    assert tr.qd_true[-1] == pytest.approx(expected, rel=0.01)
+    # after 25 time constants the transient left is e^-25: measured 1.4e-11 (velocity), 6.0e-12..9.0e-12 (torque)
+    _close(record_property, "velocity", tr.qd_true[-1], expected, 5e-11)
     # the steady sliding curve (Dc + Dv*|v|)/(1 - Kl)*sign(v) gives back the held torque
-    assert float(MODEL.friction_torque(p, tr.qd_true[-1])) == pytest.approx(tau, rel=1e-3)
+    _close(record_property, "held_torque", float(MODEL.friction_torque(p, tr.qd_true[-1])), tau, 3e-11)
     v = np.array([-2.0, -0.5, 0.0, 0.5, 2.0])
     np.testing.assert_allclose(
         MODEL.friction_torque(p, v), (P["Dc"] + P["Dv"] * np.abs(v)) / (1 - KL) * np.sign(v), rtol=1e-14
@@ -75,7 +84,7 @@ def test_friction_acts_on_the_torque_after_the_dead_band():
     assert m.step(p, 0.0, 0.0, m.applied_torque(p, above), 0.002, xp=MATH) > 0.0
 
 
-def test_numpy_math_and_casadi_agree():
+def test_numpy_math_and_casadi_agree(record_property):
     """Sticking, breaking away, driving and braking (the torque opposing the motion): one step, three backends."""
     p = {**P, "Kl": KL}
     v = np.array([0.0, 0.0, 0.0, 3.0, 3.0, -3.0, 0.05, -0.05])
@@ -90,7 +99,8 @@ def test_numpy_math_and_casadi_agree():
     assert out_np[0] == 0.0 and out_np[1] > 0.0  # 0.12 < Dc/(1 - Kl) = 0.143 < 0.16
     # braking at -0.3 N m removes (1 + Kl)*0.3 of drive, driving at +0.3 adds only (1 - Kl)*0.3
     base = MODEL.step({**p, "Kl": 0.0}, 3.0, 0.0, 0.0, 0.002, xp=MATH)
-    assert base - out_np[4] == pytest.approx((1 + KL) / (1 - KL) * (out_np[3] - base), rel=1e-3)
+    ratio = (1 + KL) / (1 - KL) * (out_np[3] - base)
+    _close(record_property, "braking_ratio", base - out_np[4], ratio, 1e-12)  # exact (measured 0)
 
 
 def test_kl_zero_is_coulomb_viscous_exactly():
@@ -119,7 +129,7 @@ def test_models_without_the_torque_keyword_keep_working():
     assert float(m.friction_torque(P, 1.0)) == pytest.approx(0.105)
 
 
-def test_mjcf_row_is_not_native_and_its_approximation_drives_like_the_model():
+def test_mjcf_row_is_not_native_and_its_approximation_drives_like_the_model(record_property):
     """No MuJoCo element scales friction with torque; gear x (1 - Kl) is exact while the torque drives."""
     from model_gen import EFFECTS, MappingError, RobotParams, apply_model, build_bench_spec, wheel_own_inertia
     from model_gen.mjcf_mapping import Target
@@ -144,4 +154,11 @@ def test_mjcf_row_is_not_native_and_its_approximation_drives_like_the_model():
     p = MODEL.nominal(**values)
     for v in (1.0, -1.5):
         tau = float(MODEL.friction_torque(p, v))  # the torque that slides the tribology model at v
-        assert replay_torque(m, tt, np.full(tt.size, tau), 0.0, v).qd[-1] == pytest.approx(v, abs=2e-3)
+        _close(
+            record_property,
+            f"replay_{v:+g}",
+            replay_torque(m, tt, np.full(tt.size, tau), 0.0, v).qd[-1],
+            v,
+            1e-9,  # the approximation holds the speed exactly (measured 0)
+            rel=False,
+        )
