@@ -158,13 +158,17 @@ def test_cli_train_needs_a_model(tmp_path, capsys):
     assert rc == 2 and len(err) == 1 and "--model" in err[0]
 
 
-def test_numpy_actor_matches_sb3_predict(policies):
+def test_numpy_actor_matches_sb3_predict(policies, record_property):
     from stable_baselines3 import PPO
 
     pol = load_policy(policies / "velocity", "velocity")
     agent = PPO.load(str(policies / "velocity" / "policy.zip"), device="cpu")
     rng = np.random.default_rng(0)
+    errors = []
     for _ in range(5):
         obs = rng.normal(0, 1, 16).astype(np.float32)
         ref, _ = agent.predict(pol.normalize(obs).astype(np.float32), deterministic=True)
-        assert pol.action(obs) == pytest.approx(np.clip(ref, -1, 1), abs=1e-5)
+        errors.append(float(np.abs(pol.action(obs) - np.clip(ref, -1, 1)).max()))
+    record_property("numpy_vs_sb3_action_error", max(errors))
+    print(f"numpy actor vs sb3 {max(errors):.3g}")
+    assert max(errors) < 1.5e-8  # float32 rounding: measured 3.65e-9 (2026-12-25); 4x (was 1e-5)

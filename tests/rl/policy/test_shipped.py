@@ -35,7 +35,7 @@ def test_the_shipped_policy_balances_its_evaluation_model(task):
     assert result.success and result.steps == spec.horizon
 
 
-def test_the_transfer_policy_was_trained_on_the_model_its_diagnosis_wrote():
+def test_the_transfer_policy_was_trained_on_the_model_its_diagnosis_wrote(record_property):
     """data/policies/transfer/latency_velocity: its model is the one named (sha256) in its config, with the
     wheel delay its bundled diagnosis found, and it balances a twin with that latency."""
     import json
@@ -51,7 +51,10 @@ def test_the_transfer_policy_was_trained_on_the_model_its_diagnosis_wrote():
     assert found["effect"] == "actuation_latency" and cfg["transfer"]["twin_effects"] == ["latency=0.025"]
     m = mujoco.MjModel.from_xml_path(str(path / "eval_model.xml"))
     aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, N.wheel_actuator(0))
-    assert m.actuator_delay[aid] == pytest.approx(found["params"]["delay"], rel=1e-5)
+    delay_error = abs(m.actuator_delay[aid] / found["params"]["delay"] - 1.0)
+    record_property("written_delay_rel_error", delay_error)
+    print(f"written delay relative error {delay_error:.3g}")
+    assert delay_error < 1.3e-6  # the MJCF's printed digits: measured 3.3e-7 (2026-12-25); 4x (was 1e-5)
     twin = twin_benchmark_spec(None, parse_effects(cfg["transfer"]["twin_effects"])).compile()
     spec = make_trials("velocity", 1, 1, 0, twin)[0]
     result = run_trial(twin, spec, controller_factory(path, "velocity", twin)(twin))
