@@ -62,12 +62,20 @@ def test_json_round_trip_and_unknown_keys():
         BenchRig.from_json({"kind": "pendulum", "mass": 0.3, "length": 0.1, "radius": 1})
 
 
-def test_free_pendulum_swings_at_the_small_angle_period():
+def _close(record_property, key: str, value: float, expected: float, tol: float, rel: bool = True) -> None:
+    """``value`` within ``tol`` of ``expected`` (relative unless ``rel`` is False), the error recorded as ``key``."""
+    error = abs(value / expected - 1.0) if rel else abs(value - expected)
+    record_property(f"{key}_error", float(error))
+    assert error <= tol, (key, value, expected, error, tol)
+
+
+def test_free_pendulum_swings_at_the_small_angle_period(record_property):
     rig = BenchRig("pendulum", mass=0.5, length=0.15)
     t, q = swing(rig, FREE, q0=0.05, seconds=4.0)
     expected = rig.small_angle_period(FREE["J"])  # 2 pi sqrt((J + m l^2)/(m g l))
-    assert zero_crossing_period(t, q) == pytest.approx(expected, rel=0.005)
-    assert np.max(np.abs(q[-500:])) == pytest.approx(0.05, rel=0.01)  # no energy gained or lost
+    # measured 1.56e-4 (period) and 1.37e-5 (amplitude) relative (2026-12-25); tolerances 3.8x, 3.6x
+    _close(record_property, "period", zero_crossing_period(t, q), expected, 6e-4)
+    _close(record_property, "amplitude", np.max(np.abs(q[-500:])), 0.05, 5e-5)  # no energy gained or lost
 
 
 def test_load_dependent_friction_sees_the_drive_torque_not_gravity():

@@ -64,11 +64,18 @@ def test_family_table_names_its_source_and_refuses_unknown_families():
         servo_family("ax12")
 
 
+def _close(record_property, key: str, value: float, expected: float, tol: float, rel: bool = True) -> None:
+    """``value`` within ``tol`` of ``expected`` (relative unless ``rel`` is False), the error recorded as ``key``."""
+    error = abs(value / expected - 1.0) if rel else abs(value - expected)
+    record_property(f"{key}_error", float(error))
+    assert error <= tol, (key, value, expected, error, tol)
+
+
 def bench(servo: ServoInput, friction=FRICTION) -> ServoBench:
     return ServoBench(CoulombViscous(), friction, MOTOR, servo, RIG, supply_voltage=15.0)
 
 
-def test_p_loop_settles_at_the_error_gravity_predicts():
+def test_p_loop_settles_at_the_error_gravity_predicts(record_property):
     servo, goal = ServoInput("mx64", kp=8.0), 0.6
     tr = bench(servo).run(lambda t: (goal, True), 2.0, rng=1, q0=0.0)
     stiffness = MOTOR["kt"] / MOTOR["R"] * servo.kp_duty * 15.0  # N m/rad of goal error
@@ -77,18 +84,19 @@ def test_p_loop_settles_at_the_error_gravity_predicts():
         q = goal - RIG.gravity_moment * math.sin(q) / stiffness
     error = goal - float(np.mean(tr.q_true[tr.t > 1.5]))
     assert goal - q == pytest.approx(0.0263, abs=1e-4)  # 17 encoder counts
-    assert error == pytest.approx(goal - q, abs=2 * math.pi / 4096)  # within one encoder count
+    # within one encoder count: 3.0x the 5.0e-4 rad measured (2026-12-25)
+    _close(record_property, "settled_error", error, goal - q, 2 * math.pi / 4096, rel=False)
     assert np.std(tr.q_true[tr.t > 1.5]) < 2 * math.pi / 4096
 
 
-def test_torque_disabled_arm_swings_freely_at_the_small_angle_period():
+def test_torque_disabled_arm_swings_freely_at_the_small_angle_period(record_property):
     tr = bench(ServoInput("mx64", kp=32.0)).run(lambda t: (0.0, False), 4.0, rng=2, q0=0.08)
     expected = RIG.small_angle_period(FRICTION["J"])
-    assert zero_crossing_period(tr.t, tr.q_true) == pytest.approx(expected, rel=0.02)
+    _close(record_property, "period", zero_crossing_period(tr.t, tr.q_true), expected, 1.5e-3)  # measured 3.9e-4
     assert np.all(tr.volts == 0.0)
 
 
-def test_a_braking_servo_damps_the_free_swing_by_the_back_emf():
+def test_a_braking_servo_damps_the_free_swing_by_the_back_emf(record_property):
     """Shorted windings: the swing envelope decays as exp(-c t / (2 I)), c = kt^2/R + Dv."""
     tr = bench(ServoInput("mx64", kp=32.0, torque_off="brake"), dict(J=0.005, Dc=0.0, Dv=1e-4)).run(
         lambda t: (0.0, False), 0.6, rng=3, q0=0.1
@@ -99,4 +107,4 @@ def test_a_braking_servo_damps_the_free_swing_by_the_back_emf():
     slow = -zeta * math.sqrt(RIG.gravity_moment / inertia) * (1.0 - math.sqrt(1.0 - 1.0 / zeta**2))
     k = (tr.t > 0.3) & (tr.q_true > 1e-3)
     rate = np.polyfit(tr.t[k], np.log(tr.q_true[k]), 1)[0]
-    assert rate == pytest.approx(slow, rel=0.05)
+    _close(record_property, "decay_rate", rate, slow, 4e-3)  # measured 1.03e-3 relative (2026-12-25); 3.9x
