@@ -35,20 +35,25 @@ def test_generator_imports_nothing_of_the_fit_or_the_emulator():
 SLOW = pytest.mark.slow
 
 
-@pytest.mark.parametrize("amplitude", [pytest.param(0.05, marks=SLOW), 1.0, pytest.param(2.5, marks=SLOW)])  # rad
-def test_a_free_frictionless_swing_has_the_pendulums_exact_period(amplitude):
+# period relative error measured 1.6e-10, 2.9e-10, 1.35e-10 (2026-12-25; RK4 at 0.1 ms); tolerances about 4x
+@pytest.mark.parametrize(
+    "amplitude, tol", [pytest.param(0.05, 6e-10, marks=SLOW), (1.0, 1.2e-9), pytest.param(2.5, 5e-10, marks=SLOW)]
+)  # rad
+def test_a_free_frictionless_swing_has_the_pendulums_exact_period(amplitude, tol, record_property):
     """T = 4*sqrt(I/(m g l))*K(sin^2(a/2)) (complete elliptic integral of the first kind), at any amplitude a."""
     p = Pendulum(Dc=0.0, Dv=0.0)
     tr = simulate(p, FAMILIES["mx64"], 32.0, FREE, 4.0, q0=amplitude)
     period = float(np.mean(np.diff(_crossings(tr.t, tr.q))))
     exact = 4.0 * math.sqrt(p.inertia / p.mgl) * ellipk(math.sin(amplitude / 2.0) ** 2)
-    assert period == pytest.approx(exact, rel=2e-5)
     energy = 0.5 * p.inertia * tr.w**2 + p.mgl * (1.0 - np.cos(tr.q))
-    assert np.ptp(energy) < 1e-7 * energy[0]  # RK4 at 0.1 ms conserves it
+    record_property("period_relative_error", abs(period / exact - 1.0))
+    record_property("energy_drift_relative", float(np.ptp(energy) / energy[0]))
+    assert period == pytest.approx(exact, rel=tol)
+    assert np.ptp(energy) < 1e-12 * energy[0]  # RK4 at 0.1 ms conserves it to round-off (measured <= 1.2e-13)
 
 
 @SLOW
-def test_viscous_friction_takes_the_energy_it_dissipates():
+def test_viscous_friction_takes_the_energy_it_dissipates(record_property):
     """dE/dt = -Dv*w^2 with the bridge open (no back-EMF): the energy lost equals the integral of Dv*w^2, and
     small swings decay as exp(-Dv*t/(2*I))."""
     p = Pendulum(Dc=0.0, Dv=0.004)
@@ -56,15 +61,17 @@ def test_viscous_friction_takes_the_energy_it_dissipates():
     energy = 0.5 * p.inertia * tr.w**2 + p.mgl * (1.0 - np.cos(tr.q))
     dissipated = np.concatenate([[0.0], np.cumsum(0.5 * (tr.w[1:] ** 2 + tr.w[:-1] ** 2) * np.diff(tr.t))]) * p.Dv
     assert np.all(np.diff(energy) <= 1e-12)
-    assert energy[0] - energy[-1] == pytest.approx(dissipated[-1], rel=1e-4)
+    record_property("dissipated_relative_error", abs((energy[0] - energy[-1]) / dissipated[-1] - 1.0))
+    assert energy[0] - energy[-1] == pytest.approx(dissipated[-1], rel=3e-7)  # measured 7.1e-8 (2026-12-25); 4.2x
     peaks = [i for i in range(1, tr.q.size - 1) if tr.q[i - 1] < tr.q[i] >= tr.q[i + 1]]
     ratio = tr.q[peaks[-1]] / tr.q[peaks[0]]
     elapsed = tr.t[peaks[-1]] - tr.t[peaks[0]]
-    assert ratio == pytest.approx(math.exp(-p.Dv * elapsed / (2.0 * p.inertia)), rel=1e-3)
+    record_property("decay_relative_error", abs(ratio / math.exp(-p.Dv * elapsed / (2.0 * p.inertia)) - 1.0))
+    assert ratio == pytest.approx(math.exp(-p.Dv * elapsed / (2.0 * p.inertia)), rel=1.2e-4)  # measured 3.1e-5
 
 
 @SLOW
-def test_coulomb_friction_shrinks_a_small_swing_linearly_and_sticks_it_in_the_band():
+def test_coulomb_friction_shrinks_a_small_swing_linearly_and_sticks_it_in_the_band(record_property):
     """Linearised (k = m g l), Coulomb friction takes 2*Dc/k off the amplitude each half swing; the arm stops
     at rest (speed exactly 0) inside the band |sin q| <= Dc/(m g l)."""
     p = Pendulum(Dc=0.004, Dv=0.0)
@@ -73,7 +80,8 @@ def test_coulomb_friction_shrinks_a_small_swing_linearly_and_sticks_it_in_the_ba
     turns = [i for i in range(1, q.size - 1) if abs(q[i]) > 0.003 and (q[i] - q[i - 1]) * (q[i + 1] - q[i]) < 0.0]
     amplitudes = np.abs(tr.q[turns])
     drops = -np.diff(amplitudes)
-    assert drops == pytest.approx(2.0 * p.Dc / p.mgl, rel=0.02)
+    record_property("drop_relative_error", float(np.max(np.abs(drops / (2.0 * p.Dc / p.mgl) - 1.0))))
+    assert drops == pytest.approx(2.0 * p.Dc / p.mgl, rel=8e-4)  # worst drop measured 1.95e-4 (2026-12-25); 4.1x
     assert tr.w[-1] == 0.0 and np.all(tr.q[-200:] == tr.q[-1])
     assert abs(math.sin(tr.q[-1])) <= p.Dc / p.mgl
 
@@ -98,7 +106,7 @@ def _hold_band(p: Pendulum, kp: float, goal: float, dry: float, k_load: float = 
     [({}, 0.05, 0.0), ({"Ds": 0.12, "ws": 0.3}, 0.12, 0.0), ({"Kl": 0.2}, 0.05, 0.2)],
     ids=["coulomb", "stribeck", "load"],
 )
-def test_the_position_loop_rests_where_the_friction_at_rest_holds_it(extra, dry, k_load):
+def test_the_position_loop_rests_where_the_friction_at_rest_holds_it(extra, dry, k_load, record_property):
     """A held goal (kp 4, 0.8 rad): the arm ends at rest, inside the closed-form band (static friction Dc, Ds,
     or Dc + Kl*|drive| for load-dependent friction) and below the frictionless equilibrium, as it is reached from
     below; without friction it settles at that equilibrium."""
@@ -110,7 +118,8 @@ def test_the_position_loop_rests_where_the_friction_at_rest_holds_it(extra, dry,
     assert abs(tr.w[-1]) < 1e-6  # at rest (an overdamped approach to the band's edge ends there asymptotically)
     assert lo - 1e-6 <= tr.q[-1] <= hi + 1e-6 and tr.q[-1] < eq
     frictionless = simulate(Pendulum(Dc=0.0, Dv=0.01), FAMILIES["mx64"], kp, lambda t: (goal, True), 3.0)
-    assert frictionless.q[-1] == pytest.approx(eq, abs=1e-5)
+    record_property("equilibrium_error", abs(frictionless.q[-1] - eq))
+    assert frictionless.q[-1] == pytest.approx(eq, abs=3e-9)  # measured 7.5e-10 rad (2026-12-25); 4x
 
 
 def test_the_firmware_duty_is_the_clipped_proportional_law():
