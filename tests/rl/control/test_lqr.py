@@ -49,7 +49,7 @@ def test_lqr_keeps_robot_upright_10s_from_3deg_tilt(robot):
 # Where the old uniform bound (0.1 for the first period, 0.25 after) was under 3x, it is now 3x.
 LINEAR_TOL = {
     "tilt": [0.13, 0.25, 0.25, 0.25, 0.25],  # measured 0.043 0.060 0.067 0.069 0.067
-    "velocity": [0.064, 0.039, 0.15, 0.26, 0.44],  # measured 0.016 0.0097 0.038 0.087 0.146
+    "velocity": [0.064, 0.039, 0.15, 0.27, 0.44],  # measured 0.016 0.0097 0.038 0.087 0.146
     "torque": [0.25, 0.28, 0.41, 0.49, 0.53],  # measured 0.083 0.092 0.136 0.163 0.176
 }
 

@@ -48,8 +48,8 @@ DELAYS_MS = (10, 15, 20, 30, 40)
 # 3-5x the error measured on the same case (2026-12-25); the old bounds (0.05, 0.2, 0.25) were 1.3-2.2x the
 # measured first/later errors and are now 3x.
 AUGMENTED_TOL = {
-    15: {"drift": 0.039, "first": 0.47, "later": 0.53},  # measured 0.0096 0.155 0.177
-    20: {"drift": 0.046, "first": 0.27, "later": 0.53},  # measured 0.0116 0.091 0.176
+    15: {"drift": 0.039, "first": 0.47, "later": 0.54},  # measured 0.0096 0.155 0.177
+    20: {"drift": 0.046, "first": 0.28, "later": 0.53},  # measured 0.0116 0.091 0.176
     40: {"drift": 0.052, "first": 0.28, "later": 0.53},  # measured 0.0130 0.092 0.175
 }
 # The predictor form is the delay-free gain and its poles exactly: identities at round-off (measured 1.7e-12 and

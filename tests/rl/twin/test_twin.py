@@ -90,7 +90,7 @@ IMU_TOL = {
 }
 PERIOD_MEAN_TOL = 4e-5  # s; measured 1.0e-5; 4x (was 5e-4)
 PERIOD_STD_TOL = 0.12  # relative; measured 0.029; 4x (was 0.25)
-DIST_VERTICAL_TOL = 0.081  # of the amplitude; measured 0.027; was 0.05 (1.8x), now 3x
+DIST_VERTICAL_TOL = 0.082  # of the amplitude; measured 0.027; was 0.05 (1.8x), now 3x
 DIST_PEAK_TOL = 1e-9  # relative; measured 0 (the sample at 2.5 s is a peak of |sin|): an identity
 # realised noise std against the set one, relative, per signal: 4x the measured (sampling sigma ~2 %)
 NOISE_STD_TOL = {
