@@ -59,7 +59,7 @@ def _spin(bus, motor, tau, seconds, rate=500.0, scale=RS05):
     return out
 
 
-def test_state_machine_enable_params_and_disabled_torque(emulated):
+def test_state_machine_enable_params_and_disabled_torque(emulated, record_property):
     emu, bus = emulated(EmulatorConfig(params={"J": 6e-4, "Dc": 0.05, "Dv": 0.005}), motors=(1, 2))
     # before enable: reset mode, commands ignored (no motion)
     fb = P.decode_feedback(_ask(bus, P.encode_operation_control(1, RS05, 0.5)), RS05)
@@ -79,7 +79,10 @@ def test_state_machine_enable_params_and_disabled_torque(emulated):
     # the motor clamps to its limit_torque: 2 N m asked, 0.3 applied -> (0.3 - Dc)/Dv = 50 rad/s would be
     # reached only slowly; check the applied torque reported instead
     states = _spin(bus, 1, 2.0, 0.2)
-    assert states[-1].torque == pytest.approx(0.3, abs=0.03)
+    record_property("clamped_torque_error", abs(states[-1].torque - 0.3))
+    # one reading with the emulator's 5 mN m torque noise: measured 3.8e-3 N m in 3 runs at load ~35 (2026-12-25);
+    # 0.015 is 3.9x that and 3 sigma of the noise
+    assert states[-1].torque == pytest.approx(0.3, abs=0.015)
     # stop: back to reset, torque off
     fb = P.decode_feedback(_ask(bus, P.encode_stop(1)), RS05)
     assert fb.mode == P.Mode.RESET
