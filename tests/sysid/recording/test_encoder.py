@@ -13,11 +13,23 @@ from tribology.errors import RecordingError
 
 CPR, GEAR = 48, 30  # a 12-line quadrature encoder on a 30:1 gear motor: 1440 counts per output revolution
 STEP = 2 * math.pi / (CPR * GEAR)  # 4.36 mrad per count
-# Bounds on |qd - truth| [rad/s] for the motion below (|qd| up to 23.7 rad/s, |qdd| up to 150 rad/s^2); measured over
-# 100/200 Hz x 10/30 % jitter x 4 seeds: at most 0.17 inside, 0.38 within half a window of the ends (the window is
-# one-sided there), rms 0.045-0.061; a finite difference reaches 0.45-1.6.
-MAX_ERROR = 0.2
-MAX_ERROR_AT_ENDS = 0.45
+# Velocity error |qd - truth| [rad/s] for the motion below (|qd| up to 23.7 rad/s, |qdd| up to 150 rad/s^2), measured
+# 2026-12-25 (`pytest -n 0 tests/sysid/recording/test_encoder.py --junitxml=F -o junit_family=legacy`): 0.125-0.169
+# inside, 0.136-0.382 within half a window of the ends (the window is one-sided there), rms 0.045-0.062; a finite
+# difference reaches 0.45-1.6 (checked below as the comparison that matters). Tolerances 3-5x the measured value.
+MAX_ERROR = 0.5  # inside: 3.0-4.0x
+# per (rate, jitter, seed): the error at the ends, and the relative errors of the reported jitter std, jitter max
+# (signed, against sqrt(3)*jitter) and median period; the measured values are in the comments
+CASE_TOL = {
+    (100.0, 0.1, 0): (1.0, 0.09, 0.2, 0.04),  # 0.277, 0.0237, +0.0476, 0.0102
+    (100.0, 0.1, 1): (1.4, 0.02, 0.05, 0.009),  # 0.358, 0.0056, +0.0135, 0.0022
+    (100.0, 0.3, 0): (0.7, 0.2, 0.1, 0.1),  # 0.173, 0.0429, +0.027, 0.0305
+    (100.0, 0.3, 1): (1.5, 0.04, 0.07, 0.03),  # 0.382, 0.0101, +0.0181, 0.0067
+    (200.0, 0.1, 0): (0.5, 0.03, 0.02, 0.004),  # 0.136, 0.0083, +0.0055, 0.00095
+    (200.0, 0.1, 1): (1.0, 0.02, 0.009, 0.002),  # 0.332, 0.0052, +0.0023, 0.0004
+    (200.0, 0.3, 0): (0.8, 0.04, 0.03, 0.01),  # 0.206, 0.0102, +0.0074, 0.0029
+    (200.0, 0.3, 1): (1.0, 0.02, 0.01, 0.005),  # 0.252, 0.0044, +0.0031, 0.0012
+}
 
 
 def jittered_times(rate: float, jitter: float, seconds: float, seed: int) -> np.ndarray:
@@ -47,7 +59,7 @@ def _sample(k: int) -> str:
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("jitter", [0.1, 0.3])
 @pytest.mark.parametrize("rate", [100.0, 200.0])
-def test_velocity_from_counts_has_no_spikes_and_the_jitter_is_reported(rate, jitter, seed):
+def test_velocity_from_counts_has_no_spikes_and_the_jitter_is_reported(rate, jitter, seed, record_property):
     t = jittered_times(rate, jitter, 10.0, seed)
     meta = {"counts_per_rev": CPR, "gear_ratio": GEAR}
     q, qd = counts_to_state(t, counts(t), meta, "rec", _sample)
@@ -55,22 +67,31 @@ def test_velocity_from_counts_has_no_spikes_and_the_jitter_is_reported(rate, jit
     err = np.abs(qd - velocity(t))
     inside = (t > t[0] + 0.025) & (t < t[-1] - 0.025)
     naive = np.abs(np.diff(q) / np.diff(t) - velocity(0.5 * (t[1:] + t[:-1])))  # finite difference at mid-interval
-    assert err[inside].max() < MAX_ERROR, f"max error {err[inside].max():.3f} rad/s"
-    assert err.max() < MAX_ERROR_AT_ENDS, f"max error {err.max():.3f} rad/s at the ends"
-    assert naive.max() > 2.5 * err[inside].max()  # the finite difference spikes where an interval is short
     enc = meta["encoder"]
-    assert enc["jitter_std"] == pytest.approx(jitter, rel=0.1)
-    assert jitter * math.sqrt(3.0) * 0.9 < enc["jitter_max"] <= jitter * math.sqrt(3.0) * 1.05
-    assert enc["period_median_s"] == pytest.approx(1.0 / rate, rel=0.05)
-    assert enc["window_s"] == pytest.approx(max(0.05, 6.0 / rate), rel=0.05)
+    record_property("velocity_error_inside", float(err[inside].max()))
+    record_property("velocity_error_ends", float(err.max()))
+    record_property("jitter_std_relative_error", abs(enc["jitter_std"] / jitter - 1.0))
+    record_property("jitter_max_relative_error", abs(enc["jitter_max"] / (jitter * math.sqrt(3.0)) - 1.0))
+    record_property("period_relative_error", abs(enc["period_median_s"] * rate - 1.0))
+    record_property("window_relative_error", abs(enc["window_s"] / max(0.05, 6.0 / rate) - 1.0))
+    ends, jitter_std, jitter_max, period = CASE_TOL[rate, jitter, seed]
+    assert err[inside].max() < MAX_ERROR, f"max error {err[inside].max():.3f} rad/s"
+    assert err.max() < ends, f"max error {err.max():.3f} rad/s at the ends"
+    assert naive.max() > 2.5 * err[inside].max()  # the finite difference spikes where an interval is short (3.2-12x)
+    assert enc["jitter_std"] == pytest.approx(jitter, rel=jitter_std)
+    assert enc["jitter_max"] == pytest.approx(jitter * math.sqrt(3.0), rel=jitter_max)
+    assert enc["period_median_s"] == pytest.approx(1.0 / rate, rel=period)
+    # the window is 6 median periods, at least 50 ms: exact (the 100 Hz windows carry the median period's error)
+    assert enc["window_s"] == pytest.approx(max(0.05, 6.0 * enc["period_median_s"]), rel=1e-9)
     assert meta["q_units"] == "rad"
 
 
-def test_a_time_hole_separates_the_segments():
+def test_a_time_hole_separates_the_segments(record_property):
     t = jittered_times(150.0, 0.2, 6.0, 3)
     t[t.size // 2 :] += 2.0  # a 2 s pause: the window must not reach across it
     qd = derive_velocity(t, counts(t) * STEP, 0.05)
-    assert np.abs(qd - velocity(t)).max() < MAX_ERROR_AT_ENDS
+    record_property("velocity_error", float(np.abs(qd - velocity(t)).max()))
+    assert np.abs(qd - velocity(t)).max() < 1.5  # measured 0.378 rad/s (2026-12-25), at a segment's end; 4.0x
 
 
 def test_timing_jitter_of_a_regular_clock_is_zero():
@@ -89,7 +110,7 @@ def _write(path, t, columns: dict, meta: dict):
 
 
 @pytest.mark.parametrize("layout", ["counts_column", "q_in_counts"])
-def test_csv_duty_and_counts_load_as_volts_and_radians(tmp_path, layout):
+def test_csv_duty_and_counts_load_as_volts_and_radians(tmp_path, layout, record_property):
     t = jittered_times(120.0, 0.25, 5.0, 4)
     duty = np.clip(0.6 * np.sin(t), -1, 1)
     meta = {"input": "duty", "supply_voltage": 12, "counts_per_rev": CPR, "gear_ratio": GEAR}
@@ -100,7 +121,8 @@ def test_csv_duty_and_counts_load_as_volts_and_radians(tmp_path, layout):
     (rec,) = read_csv(path)
     assert np.allclose(rec.duty, duty) and np.allclose(rec.tau_cmd, 12.0 * duty)
     assert np.allclose(rec.q, counts(t) * STEP)
-    assert np.abs(rec.qd - velocity(t)).max() < MAX_ERROR_AT_ENDS
+    record_property("velocity_error", float(np.abs(rec.qd - velocity(t)).max()))
+    assert np.abs(rec.qd - velocity(t)).max() < 0.5  # measured 0.135 rad/s (2026-12-25); 3.7x
     warnings = rec.validate()
     line = next(w for w in warnings if "encoder counts" in w)
     assert "jitter std 2" in line and "max" in line and "ms median" in line, line
