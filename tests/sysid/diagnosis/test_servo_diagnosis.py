@@ -57,6 +57,24 @@ SEEDS = {
     "friction_drift": (14, 15),
     "position_dependent_friction": (16, 17),
 }
+# name: (tolerance on the relative error (absolute [rad] for the phase), tolerance on |estimate - truth| in the
+# finding's ci95 half-widths), each about 4x the value measured on its family here (2026-12-25, one run each: the logs
+# are seeded and the emulator reads no clock; /tmp measurement with this module's families, as the tests call them).
+# The 95 % intervals are too narrow: the truth lies outside them for Ds, delay, the LuGre values, cogging's amplitude
+# and phase and Dc_rate (up to 4.9 half-widths, LuGre's Fs), so the check is the truth within 4x the measured miss.
+TRUTH_TOLERANCE = {
+    "Ds": (0.042, 5.3),  # measured 1.05e-2, 1.32 half-widths
+    "ws": (0.065, 3.8),  # 1.64e-2, 0.94
+    "Kl": (0.052, 3.4),  # 1.31e-2, 0.85
+    "Db": (0.064, 2.9),  # 1.59e-2, 0.71
+    "delay": (0.078, 6.7),  # 1.95e-2, 1.67
+    "sigma0": (0.096, 5.6),  # 2.39e-2, 1.40
+    "Fs": (0.24, 20.0),  # 5.93e-2, 4.89
+    "vs": (0.17, 11.0),  # 4.24e-2, 2.69
+    "amplitude": (0.044, 8.7),  # 1.11e-2, 2.18
+    "phase": (0.065, 11.4),  # 0.0164 rad, 2.85
+    "Dc_rate": (0.14, 6.8),  # 3.40e-2, 1.69
+}
 REPORT_KEYS = {"verdict", "baseline", "findings", "candidates", "not_tested", "provenance", "holdout", "floor"}
 
 
@@ -80,6 +98,23 @@ def _family(effect: str | None, rig: BenchRig | None = None, trajectories=("lift
         for kp, seed in zip((8.0, 32.0), SEEDS[effect])
         for tr in trajectories
     ]
+
+
+def check_against_truth(name: str, found: float, truth: float, ci95, record_property) -> None:
+    """The finding's value within its tolerance of the truth, and its ci95 not wider than that tolerance and within
+    the measured number of half-widths of the truth (TRUTH_TOLERANCE)."""
+    tolerance, miss_tolerance = TRUTH_TOLERANCE[name]
+    if name == "phase":  # rad, modulo a turn
+        error, scale = abs(math.remainder(found - truth, 2.0 * math.pi)), 1.0
+    else:
+        error, scale = abs(found / truth - 1.0), abs(truth)
+    lo, hi = ci95
+    half = (hi - lo) / 2.0
+    record_property(f"{name}_error", error)
+    record_property(f"{name}_ci95_miss_half_widths", error * scale / half if half > 0.0 else math.inf)
+    assert error < tolerance, (name, found, truth)
+    assert 0.0 < half <= tolerance * scale, (name, ci95)  # not absurdly wide
+    assert error * scale < miss_tolerance * half, (name, found, truth, ci95)
 
 
 @pytest.fixture(scope="module")
@@ -113,8 +148,10 @@ def reports(families):
     }
 
 
-def test_no_concealed_effect_is_no_missing_physics_from_the_command_line(cli_run, capsys):
+def test_no_concealed_effect_is_no_missing_physics_from_the_command_line(cli_run, capsys, record_property):
     code, paths, r, _ = cli_run
+    record_property("baseline_heldout_over_floor", r["baseline"]["heldout_mae_mrad"] / r["floor"]["mae_mrad"])
+    record_property("Dc_relative_error", abs(r["baseline"]["params"]["Dc"] / FRICTION["Dc"] - 1.0))
     assert code == 0
     assert REPORT_KEYS <= set(r), REPORT_KEYS - set(r)
     assert r["verdict"] == "no_missing_physics" and r["findings"] == [] and r["partial"] == []
@@ -124,35 +161,38 @@ def test_no_concealed_effect_is_no_missing_physics_from_the_command_line(cli_run
     assert r["holdout"] == {"by": "kp", "value": "8", "recordings": r["holdout"]["recordings"]}
     assert len(r["holdout"]["recordings"]) == 2 and all("kp8" in p for p in r["holdout"]["recordings"])
     assert r["baseline"]["heldout_mae_mrad"] < 1.5 * r["floor"]["mae_mrad"]
-    assert r["baseline"]["params"]["Dc"] == pytest.approx(FRICTION["Dc"], rel=0.2)
+    assert r["baseline"]["params"]["Dc"] == pytest.approx(FRICTION["Dc"], rel=0.009)  # measured 2.2e-3 (2026-12-25); 4x
     hashes = {i["path"]: i["sha256"] for i in r["provenance"]["inputs"]}
     assert hashes == {p: sha256_file(p) for p in paths}
     assert r["provenance"]["parameters"]["holdout_by"] == "kp" and r["provenance"]["version"]
 
 
-def test_the_held_out_recordings_replay_in_mujoco_as_in_the_reference_simulator(cli_run):
+def test_the_held_out_recordings_replay_in_mujoco_as_in_the_reference_simulator(cli_run, record_property):
     _, _, r, model = cli_run
     mj = r["mujoco_replay"]
+    record_property("mujoco_heldout_mae_mrad", mj["baseline"]["heldout_mae_mrad_mujoco"])
+    record_property("reference_heldout_mae_mrad", mj["baseline"]["heldout_mae_mrad_reference"])
+    record_property("floor_mae_mrad", r["floor"]["mae_mrad"])
     assert mj["recordings"] == r["holdout"]["recordings"] and mj["model_path"] == str(model)
     base = mj["baseline"]
     assert base["heldout_mae_mrad_reference"] == pytest.approx(r["baseline"]["heldout_mae_mrad"], rel=1e-6)
-    assert base["heldout_mae_mrad_mujoco"] < 1.5 * r["floor"]["mae_mrad"], base
+    # measured 0.414 mrad, 0.031 over the floor 0.383 (reference simulator 0.392; 2026-12-25): floor + 0.12, 3.9x
+    assert base["heldout_mae_mrad_mujoco"] < r["floor"]["mae_mrad"] + 0.12, base
     spec = mujoco.MjSpec.from_file(str(model))
     assert spec.actuator("wheel_0_motor").gaintype == mujoco.mjtGain.mjGAIN_DCMOTOR
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("effect", list(CONCEALED))
-def test_the_concealed_effect_is_named_first_with_its_value(reports, effect):
+def test_the_concealed_effect_is_named_first_with_its_value(reports, effect, record_property):
     r = reports[effect]
+    record_property("final_heldout_over_floor", r["final_model"]["heldout_mae_mrad"] / r["floor"]["mae_mrad"])
     assert r["verdict"] == "explained", [(c["effect"], c["reason"]) for c in r["candidates"]]
     first = r["findings"][0]
     assert first["effect"] == effect, [f["effect"] for f in r["findings"]]
     assert first["heldout_mae_mrad_after"] < 0.85 * first["heldout_mae_mrad_before"]
     for name, truth in CONCEALED[effect].items():
-        assert first["params"][name] == pytest.approx(truth, rel=0.2), name
-        lo, hi = first["ci95"][name]
-        assert lo < first["params"][name] < hi
+        check_against_truth(name, first["params"][name], truth, first["ci95"][name], record_property)
     table = {c["effect"]: c for c in r["candidates"]}
     assert set(CONCEALED) <= set(table)  # the held-out MAE of every candidate against the baseline
     assert table[effect]["heldout_mae_mrad"] == min(c["heldout_mae_mrad"] for c in r["candidates"])
@@ -171,8 +211,11 @@ def more_reports(more_families):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("effect", list(MORE_CONCEALED))
-def test_friction_with_a_state_an_angle_or_a_time_course_is_named_with_its_values(more_reports, more_families, effect):
+def test_friction_with_a_state_an_angle_or_a_time_course_is_named_with_its_values(
+    more_reports, more_families, effect, record_property
+):
     r = more_reports[effect]
+    record_property("final_heldout_over_floor", r["final_model"]["heldout_mae_mrad"] / r["floor"]["mae_mrad"])
     assert r["verdict"] == "explained", [(c["effect"], c["reason"]) for c in r["candidates"]]
     first, truth = r["findings"][0], MORE_CONCEALED[effect][0]
     assert first["effect"] == effect, [f["effect"] for f in r["findings"]]
@@ -184,15 +227,15 @@ def test_friction_with_a_state_an_angle_or_a_time_course_is_named_with_its_value
         keys = [f"dDc_{i}" for i in range(12) if reached[i]]
         assert 4 <= len(keys) < 12 and [k for k in found if found[k] == 0.0 and k in keys]
         diff = [found[k] - truth[k] for k in keys]
-        assert np.std(diff) < 0.2 * np.std([truth[k] for k in keys]), (found, truth)
+        spread = np.std(diff) / np.std([truth[k] for k in keys])
+        record_property("profile_spread_relative", spread)
+        assert spread < 0.2, (found, truth)  # measured 0.052 over 8 knots reached (2026-12-25); tolerance 3.9x
         return
     for name, value in truth.items():
-        if name == "phase":
-            assert math.remainder(found[name] - value, 2.0 * math.pi) == pytest.approx(0.0, abs=0.1)
+        if name == "harmonic":  # an integer the fit picks, not a fitted value
+            assert found[name] == value
         else:
-            assert found[name] == pytest.approx(value, rel=0.15), name
-        lo, hi = first["ci95"][name]
-        assert lo <= found[name] <= hi
+            check_against_truth(name, found[name], value, first["ci95"][name], record_property)
 
 
 @pytest.mark.slow
@@ -206,12 +249,16 @@ def test_native_friction_findings_replay_in_mujoco(more_families, more_reports, 
 
 
 @pytest.mark.slow
-def test_a_latency_finding_replays_in_mujoco_as_the_actuator_delay(families, reports):
+def test_a_latency_finding_replays_in_mujoco_as_the_actuator_delay(families, reports, record_property):
     """The delay is native (actuator delay on the voltage-input dcmotor): MuJoCo tracks the reference with it."""
     replay = mujoco_replay(families["latency"], reports["latency"])
     final, floor = replay["final"], reports["latency"]["floor"]["mae_mrad"]
+    record_property("mujoco_heldout_mae_mrad", final["heldout_mae_mrad_mujoco"])
     assert final["mjcf_model"] == "coulomb_viscous+dc_motor+latency" and final["not_native"] == []
-    assert final["heldout_mae_mrad_mujoco"] < 1.5 * floor < replay["baseline"]["heldout_mae_mrad_mujoco"], replay
+    # measured 0.482 mrad, 0.098 over the floor 0.383 (2026-12-25): floor + 0.3 (3.1x; 1.5x the floor was 2x); the
+    # baseline's 1.93 mrad stays above the explained limit (1.5x the floor)
+    assert final["heldout_mae_mrad_mujoco"] < floor + 0.3, replay
+    assert replay["baseline"]["heldout_mae_mrad_mujoco"] > 1.5 * floor, replay
 
 
 def test_a_free_wheel_cannot_test_the_load_laws_and_a_hold_cannot_test_stribeck():
@@ -236,12 +283,17 @@ def test_a_recording_without_motion_cannot_test_cogging_or_the_knots():
         assert untestable_reason(name, cov), name
 
 
-def test_effective_samples_shrink_for_a_smooth_residual():
+def test_effective_samples_shrink_for_a_smooth_residual(record_property):
     rng = np.random.default_rng(0)
     white = rng.normal(size=4000)
     smooth = np.convolve(white, np.ones(50) / 50, mode="same")
-    assert effective_samples(white) > 2000
-    assert effective_samples(smooth) < 200
+    record_property("white_effective_samples", effective_samples(white))
+    record_property("smooth_effective_samples", effective_samples(smooth))
+    # white: n exactly on this seed (its lag-1 autocorrelation is negative); 5 %, 3x the estimator's scatter 1/sqrt(n).
+    # A 50-sample moving average has an integrated autocorrelation time of 50: measured 69.9 against n/50 = 80 (-12.7 %,
+    # the sum stops at the first zero of the estimated autocorrelation); tolerance 4x
+    assert effective_samples(white) == pytest.approx(white.size, rel=0.05)
+    assert effective_samples(smooth) == pytest.approx(white.size / 50, rel=0.5)
 
 
 def test_bad_servo_diagnosis_input_is_one_line_exit_2(one_line_error, cli_run, tmp_path):
