@@ -121,8 +121,11 @@ def test_diagnosis_traces_reproduce_the_reports_held_out_errors(latency_diagnosi
     assert [tr["recording"].label for tr in traces] == report["holdout"]["recordings"] == [logs[0].label]
     assert all(tr["heldout"].all() for tr in traces)  # a condition hold-out scores whole recordings
     base, final = pooled_mae_mrad(traces, "baseline"), pooled_mae_mrad(traces, "final")
-    assert base == pytest.approx(report["baseline"]["heldout_mae_mrad"], rel=1e-6)
-    assert final == pytest.approx(report["final_model"]["heldout_mae_mrad"], rel=1e-6)
+    record_property("baseline_mae_relative_difference", abs(base / report["baseline"]["heldout_mae_mrad"] - 1.0))
+    record_property("final_mae_relative_difference", abs(final / report["final_model"]["heldout_mae_mrad"] - 1.0))
+    # the same simulation as the report's: measured 0.0 difference (2026-12-25), an identity at round-off
+    assert base == pytest.approx(report["baseline"]["heldout_mae_mrad"], rel=1e-9)
+    assert final == pytest.approx(report["final_model"]["heldout_mae_mrad"], rel=1e-9)
     record_property("final_over_baseline", final / base)
     assert final < 0.7 * base  # the delay explains the baseline's error (measured 0.39 against 0.76 mrad)
 
@@ -146,7 +149,9 @@ def test_a_time_hold_out_scores_the_tails_as_the_report_does(tmp_path, record_pr
     # measured 1.8e-3 (2026-12-25, a seeded log: one run); tolerance 4x
     assert tr["heldout"].mean() == pytest.approx(report["holdout"]["fraction"], abs=0.007)
     assert not tr["heldout"][: tr["t"].size // 2].any() and tr["heldout"][-1]
-    assert pooled_mae_mrad([tr], "baseline") == pytest.approx(report["baseline"]["heldout_mae_mrad"], rel=1e-6)
+    pooled = pooled_mae_mrad([tr], "baseline")
+    record_property("baseline_mae_relative_difference", abs(pooled / report["baseline"]["heldout_mae_mrad"] - 1.0))
+    assert pooled == pytest.approx(report["baseline"]["heldout_mae_mrad"], rel=1e-9)
     whole = 1000.0 * float(np.mean(np.abs(tr["q_baseline"] - tr["q"])))
     tail = 1000.0 * float(np.mean(np.abs(tr["q_baseline"] - tr["q"])[tr["heldout"]]))
     assert tr["mae_baseline_mrad"] == pytest.approx(tail, rel=1e-9)
