@@ -21,8 +21,13 @@ def logged(tmp_path_factory):
     return path
 
 
+# worst |period difference| to the MCAP measured per format (2026-12-25): 1.06e-6, 2.3e-7, 1.15e-6, 1.15e-6 s (the
+# formats keep about 1 us); tolerances 3.8-4.3x
+PERIOD_TOL = {".asc": 4e-6, ".blf": 1e-6, ".log": 4.5e-6, ".trc": 4.5e-6}
+
+
 @pytest.mark.parametrize("suffix", [".asc", ".blf", ".log", ".trc"])
-def test_python_can_logs_import_like_the_mcap(tmp_path, logged, suffix):
+def test_python_can_logs_import_like_the_mcap(tmp_path, logged, suffix, record_property):
     frames = read_mcap_raw(logged)["messages"]["/can/raw"]
     t0 = 1_700_000_000.0
     out = tmp_path / f"capture{suffix}"
@@ -46,7 +51,8 @@ def test_python_can_logs_import_like_the_mcap(tmp_path, logged, suffix):
         assert np.array_equal(a.qd, b.qd) and np.array_equal(a.tau_cmd, b.tau_cmd)
         assert np.allclose(a.q, b.q, atol=1e-9)
         dt_a, dt_b = np.diff(a.t), np.diff(b.t)
-        assert np.allclose(dt_a, dt_b, atol=2e-4)  # log formats keep 1..10 us (TRC: 0.1 ms)
+        record_property(f"period_error_{a.motor}", float(np.max(np.abs(dt_a - dt_b))))
+        assert np.allclose(dt_a, dt_b, rtol=0.0, atol=PERIOD_TOL[suffix])
         assert a.meta["imported_from"] == suffix[1:] and a.sha256
         a.validate()
 

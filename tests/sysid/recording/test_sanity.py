@@ -64,7 +64,7 @@ def test_degrees_in_both_angle_columns_are_refused(tmp_path, capsys, clean):
 
 
 @pytest.mark.parametrize("where", ["last", "middle", "pause"])
-def test_a_hole_in_the_time_base_splits_the_recording(tmp_path, capsys, clean, where):
+def test_a_hole_in_the_time_base_splits_the_recording(tmp_path, capsys, clean, where, record_property):
     """A corrupt stamp, a 1000 s hole or a 2 s pause: the pieces are fitted jointly, the split is reported."""
     t = clean.t.copy()
     if where == "last":
@@ -74,8 +74,11 @@ def test_a_hole_in_the_time_base_splits_the_recording(tmp_path, capsys, clean, w
     rc, err, fit = _fit(tmp_path, _variant(clean, t=t), capsys)
     report = json.loads(fit.read_text())
     assert rc == 0 and any("time hole" in w for w in report["warnings"]) and "split" in err
-    assert report["params"]["Dc"]["value"] == pytest.approx(TRUTH["Dc"], rel=0.02)
-    assert report["params"]["J"]["value"] == pytest.approx(TRUTH["J"], rel=0.05)
+    for name in ("Dc", "J"):
+        record_property(f"{name}_relative_error", abs(report["params"][name]["value"] / TRUTH[name] - 1.0))
+    # measured 1.46e-5 (Dc) and 4.96e-5 (J) relative in all three cases (2026-12-25); tolerances 4.1x, 4.0x
+    assert report["params"]["Dc"]["value"] == pytest.approx(TRUTH["Dc"], rel=6e-5)
+    assert report["params"]["J"]["value"] == pytest.approx(TRUTH["J"], rel=2e-4)
     assert all(np.isfinite(report["params"][k]["ci95"]).all() for k in ("J", "Dc", "Dv"))
 
 
@@ -112,11 +115,13 @@ def test_bad_metadata_is_named(tmp_path, capsys, clean, meta, word):
     assert rc == 2 and word in line
 
 
-def test_an_unknown_motor_with_its_ranges_is_accepted(tmp_path, capsys, clean):
+def test_an_unknown_motor_with_its_ranges_is_accepted(tmp_path, capsys, clean, record_property):
     meta = {**clean.meta, "motor_model": "custom", "qd_range": 60.0, "tau_range": 8.0}
     rc, err, fit = _fit(tmp_path, clean, capsys, meta=meta)
     assert rc == 0, err
-    assert json.loads(fit.read_text())["params"]["Dc"]["value"] == pytest.approx(TRUTH["Dc"], rel=0.02)
+    dc = json.loads(fit.read_text())["params"]["Dc"]["value"]
+    record_property("Dc_relative_error", abs(dc / TRUTH["Dc"] - 1.0))
+    assert dc == pytest.approx(TRUTH["Dc"], rel=6e-5)  # measured 1.46e-5 (2026-12-25); 4.1x
 
 
 def test_a_temperature_in_kelvin_is_refused(tmp_path, capsys, clean):
@@ -241,13 +246,15 @@ def test_an_angle_jump_is_named(tmp_path, capsys, clean, jump):
     assert rc == 2 and "q jumps" in line and f"sample {k} " in line
 
 
-def test_an_optimum_ipopt_cannot_polish_is_accepted_as_settled(tmp_path, capsys):
+def test_an_optimum_ipopt_cannot_polish_is_accepted_as_settled(tmp_path, capsys, record_property):
     """Non-smooth stick friction can keep Ipopt below its tolerance at the optimum (a short recording here)."""
     rec = synthetic_recording(TRUTH, RampExperiment(rate=1.0, peak=0.2, rest=0.2, lead=0.1, cycles=1), seed=1)
     rc, err, fit = _fit(tmp_path, rec.slice(0, 600), capsys)
     report = json.loads(fit.read_text())
     assert rc == 0 and report["solver"]["status"].startswith("settled (Maximum_Iterations_Exceeded")
-    for name, rel in (("J", 0.02), ("Dc", 0.01), ("Dv", 0.05)):
+    # measured 2.8e-4, 7.4e-4, 1.9e-3 relative (2026-12-25); tolerances 4.2x, 4.1x, 4.1x
+    for name, rel in (("J", 1.2e-3), ("Dc", 3e-3), ("Dv", 8e-3)):
+        record_property(f"{name}_relative_error", abs(report["params"][name]["value"] / TRUTH[name] - 1.0))
         assert report["params"][name]["value"] == pytest.approx(TRUTH[name], rel=rel)
 
 

@@ -53,10 +53,12 @@ def test_bam_layout_has_the_recorder_keys(bam):
     assert isinstance(e["torque_enable"], bool)
 
 
-def test_lift_and_drop_keeps_the_free_fall(servo_log):
+def test_lift_and_drop_keeps_the_free_fall(servo_log, record_property):
     rec, _ = servo_log
     off = rec.torque_enable == 0.0
-    assert rec.t[off].min() == pytest.approx(2.0, abs=0.01) and rec.t[-1] > 5.9  # simulated, not cut out
+    record_property("release_time_error", abs(rec.t[off].min() - 2.0))
+    # released at the first sample after 2 s: measured 1.0e-3 s late (2026-12-25); tolerance 4x
+    assert rec.t[off].min() == pytest.approx(2.0, abs=0.004) and rec.t[-1] > 5.9  # simulated, not cut out
     assert np.all(rec.tau_cmd[off] == 0.0)
     assert np.ptp(rec.q[off]) > 2.0  # released at -pi/2, the arm swings through the bottom
     assert TRAJECTORIES["lift_and_drop"](1.0) == (pytest.approx(-math.pi / 4), True)
@@ -96,7 +98,7 @@ def test_csv_and_mcap_carry_the_servo_fields(tmp_path, servo_log, suffix):
     assert back.validate() == []
 
 
-def test_a_bam_log_without_speed_gets_a_derived_velocity(tmp_path, bam, servo_log):
+def test_a_bam_log_without_speed_gets_a_derived_velocity(tmp_path, bam, servo_log, record_property):
     data = copy.deepcopy(bam)
     for e in data["entries"]:
         del e["speed"]
@@ -105,7 +107,9 @@ def test_a_bam_log_without_speed_gets_a_derived_velocity(tmp_path, bam, servo_lo
     rec = read_bam_json(path)[0]
     moving = servo_log[0].t < 1.8
     assert rec.meta["velocity_from"] == "position"
-    assert np.max(np.abs(rec.qd[moving] - servo_log[0].qd[moving])) < 0.1
+    record_property("velocity_error", float(np.max(np.abs(rec.qd[moving] - servo_log[0].qd[moving]))))
+    # measured 0.053 rad/s (2026-12-25); loosened from 0.1 (1.9x) to 3.8x
+    assert np.max(np.abs(rec.qd[moving] - servo_log[0].qd[moving])) < 0.2
 
 
 # -- bad input: one line, exit 2, through the command line ------------------------------------------------------------

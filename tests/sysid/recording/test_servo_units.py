@@ -85,12 +85,13 @@ def test_wrong_units_are_one_line_and_exit_2(capsys, tmp_path, bam, case, comman
         assert needle in message, message
 
 
-def test_the_clean_log_passes_the_servo_checks(tmp_path, bam):
+def test_the_clean_log_passes_the_servo_checks(tmp_path, bam, record_property):
     path = tmp_path / "ok.json"
     path.write_text(json.dumps(bam))
     rec = load_recordings(path)[0]
     assert rec.validate() == []
-    assert travel_ratio(rec.t, rec.q, rec.qd) == pytest.approx(1.0, abs=0.02)
+    record_property("travel_ratio_error", abs(travel_ratio(rec.t, rec.q, rec.qd) - 1.0))
+    assert travel_ratio(rec.t, rec.q, rec.qd) == pytest.approx(1.0, abs=0.01)  # measured 2.4e-3 (2026-12-25); 4.1x
     assert np.ptp(rec.q) < 2.0 * math.pi
 
 
