@@ -34,57 +34,60 @@ def _only(report: dict) -> dict:
 
 # two delays of the 10-50 ms family in the suite (the others: scripts/diagnosis_families.py)
 @pytest.mark.slow
-@pytest.mark.parametrize(("delay", "seed"), [(0.010, 11), (0.035, 13)])
-def test_latency_found_within_40_us(delay, seed, record_property):
+# tolerance per case, 3.8x and 4.1x the measured 5.3e-6 s (seed 11) and 9.8e-6 s (seed 13)
+@pytest.mark.parametrize(("delay", "seed", "tol"), [(0.010, 11, 2e-5), (0.035, 13, 4e-5)])
+def test_latency_found_within_40_us(delay, seed, tol, record_property):
     r = diagnose([_recording(seed, {"delay": delay})], effects=COMMAND_PATH).report
     f = _only(r)
     assert f["effect"] == "latency"
     record_property("error_delay", abs(f["params"]["delay"] - delay))
-    assert abs(f["params"]["delay"] - delay) < 4e-5  # measured 5.3e-6 s (seed 11), 9.8e-6 s (seed 13)
+    assert abs(f["params"]["delay"] - delay) < tol
     assert f["heldout_nrmse_after"] < 0.5 * f["heldout_nrmse_before"]
 
 
-@pytest.mark.parametrize("seed", [21, pytest.param(22, marks=pytest.mark.slow)])
-def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed, record_property):
+# tolerance per case, 3.75x and 4x the measured 8.0e-6 s (seed 21) and 4.0e-6 s (seed 22)
+@pytest.mark.parametrize(("seed", "tol"), [(21, 3e-5), pytest.param(22, 1.6e-5, marks=pytest.mark.slow)])
+def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed, tol, record_property):
     r = diagnose([_recording(seed, sample_offset=1)], effects=COMMAND_PATH).report
     f = _only(r)
     assert f["effect"] == "timing_offset"
     record_property("error_delay", abs(f["params"]["delay"] + 0.002))
-    assert f["params"]["delay"] == pytest.approx(-0.002, abs=3e-5)  # one 2 ms sample; measured 8.0e-6 s, 4.0e-6 s
+    assert f["params"]["delay"] == pytest.approx(-0.002, abs=tol)  # one 2 ms sample
     assert f["params"]["samples"] == -1.0  # rounded to 0.01 sample
     assert "pairs each command with the reply it caused" in f["fix"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("width", "seed"), [(0.03, 31), (0.05, 33)])
-def test_dead_band_found_not_absorbed_into_coulomb(width, seed, record_property):
+# tolerances per case: width 3.8x the measured 2.6e-5 N m (seed 31), 3.8x 9.3e-5 N m (seed 33);
+# Dc 3.9x the measured 3.1e-5 N m, 3.7x 1.07e-4 N m
+@pytest.mark.parametrize(("width", "seed", "tol_width", "tol_Dc"), [(0.03, 31, 1e-4, 1.2e-4), (0.05, 33, 3.5e-4, 4e-4)])
+def test_dead_band_found_not_absorbed_into_coulomb(width, seed, tol_width, tol_Dc, record_property):
     r = diagnose([_recording(seed, {"width": width}, opposing=True)], effects=COMMAND_PATH).report
     f = _only(r)
     assert f["effect"] == "deadzone"
     record_property("error_width", abs(f["params"]["width"] - width))
     record_property("error_Dc", abs(f["nominal_params"]["Dc"] - NOM["Dc"]))
-    assert abs(f["params"]["width"] - width) < 3.5e-4  # measured 2.6e-5 N m (seed 31), 9.3e-5 N m (seed 33)
-    assert f["nominal_params"]["Dc"] == pytest.approx(NOM["Dc"], abs=4e-4)  # measured 3.1e-5, 1.07e-4 N m
+    assert abs(f["params"]["width"] - width) < tol_width
+    assert f["nominal_params"]["Dc"] == pytest.approx(NOM["Dc"], abs=tol_Dc)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("noise", "seed"),
-    [
-        (NoiseSpec("ar1", std=0.02, phi=0.2), 41),
-        (NoiseSpec("ar1", std=0.02, phi=0.8), 43),
-        (NoiseSpec("ma", std=0.02, m=4), 44),
-        (NoiseSpec("lowpass", std=0.02, cutoff_hz=60.0, order=2), 45),
+    ("noise", "seed", "tol"),
+    [  # tolerance per case, 3.4-4.1x the measured rel 2.1e-3, 1.7e-5, 5.5e-3, 1.46e-2 of the noise std
+        (NoiseSpec("ar1", std=0.02, phi=0.2), 41, 8e-3),
+        (NoiseSpec("ar1", std=0.02, phi=0.8), 43, 7e-5),
+        (NoiseSpec("ma", std=0.02, m=4), 44, 0.022),
+        (NoiseSpec("lowpass", std=0.02, cutoff_hz=60.0, order=2), 45, 0.05),
     ],
     ids=["ar1-0.2", "ar1-0.8", "ma-4", "butterworth-60Hz"],
 )
-def test_clean_recording_with_coloured_noise_has_no_finding(noise, seed, record_property):
+def test_clean_recording_with_coloured_noise_has_no_finding(noise, seed, tol, record_property):
     r = diagnose([_recording(seed, noise=noise)]).report
     assert r["verdict"] == "no_missing_physics", (r["excess_variance"], [t["effect"] for t in r["tested"]])
     assert r["findings"] == [] and r["partial"] == []
     record_property("error_noise_qd_rel", abs(r["noise_qd"] / noise.std - 1.0))
-    # measured rel 2.1e-3 (ar1-0.2), 1.7e-5 (ar1-0.8), 5.5e-3 (ma-4), 1.46e-2 (butterworth-60Hz)
-    assert r["noise_qd"] == pytest.approx(noise.std, rel=0.05)
+    assert r["noise_qd"] == pytest.approx(noise.std, rel=tol)
     assert r["noise_model"]["kind"] != "white"  # the colour is stated
 
 
