@@ -53,15 +53,18 @@ def _write(path, n=2000, chunk_size=4096, close=True):
     return truth
 
 
-def test_round_trip_schemas_and_metadata(tmp_path):
+def test_round_trip_schemas_and_metadata(tmp_path, record_property):
     path = tmp_path / "r.mcap"
     truth = _write(path)
     recs = read_mcap(path)
     assert [r.motor for r in recs] == ["1", "2"]
     for r in recs:
         t, tau, qd = map(np.array, zip(*truth[int(r.motor)]))
-        assert np.allclose(r.t, t) and np.array_equal(r.tau_cmd, tau) and np.array_equal(r.qd, qd)
-        assert np.allclose(r.t_device, t - 3e-4 + 100.0)
+        record_property(f"t_error_{r.motor}", float(np.max(np.abs(r.t - t))))
+        record_property(f"t_device_error_{r.motor}", float(np.max(np.abs(r.t_device - (t - 3e-4 + 100.0)))))
+        # the stamps come back exactly (measured 0, 2026-12-25): round-off tolerances
+        assert np.allclose(r.t, t, rtol=0.0, atol=1e-12) and np.array_equal(r.tau_cmd, tau) and np.array_equal(r.qd, qd)
+        assert np.allclose(r.t_device, t - 3e-4 + 100.0, rtol=0.0, atol=1e-9)
         assert r.meta["note"] == "unit test" and not r.meta["truncated"] and r.meta["run_end"]["reason"] == "completed"
         assert r.sha256 and r.source == str(path)
     raw = read_mcap_raw(path)
