@@ -71,6 +71,10 @@ SCREEN_FRACTIONS = (1.0, 0.5, 0.2)  # shares of the Gauss-Newton step tried in s
 MIN_GAIN = 0.08  # held-out error reduction an effect must bring, share of the current error
 MIN_T = 3.0  # paired t of the log error ratio over held-out restarts
 TIE_T = 2.0  # a runner-up closer than this to the accepted effect is reported as indistinguishable
+# ... and so is a fitted runner-up whose one-step screening gain is within this share of the accepted effect's: to
+# first order the training data cannot tell them apart (a duty drive's hidden wheel damping screened 0.344 against
+# the torque scale's 0.380, 9.5 % apart, and the full fits then favoured the wrong one)
+SCREEN_TIE = 0.1
 MAX_EFFECTS = 3
 # the signal groups that carry each effect's physics: a finding is accepted only if the held-out prediction of
 # these improves (a torque scale must predict tilt or wheel rates better, not only a degenerate gyro column)
@@ -108,6 +112,11 @@ TELL_APART = {
     ),
     frozenset(("torso_com_offset", "gyro_bias")): "a stand-still reading of the gyro measures its bias directly",
     frozenset(("imu_mount_tilt", "gyro_bias")): "a stand-still reading of the gyro measures its bias directly",
+    frozenset(("wheel_torque_scale", "wheel_viscous_damping")): (
+        "in balancing the wheel command and the wheel speed move together, so a weaker drive (torque in proportion "
+        "to the command) and a viscous loss (in proportion to the speed) predict alike; fast wheel spins at a "
+        "steady command, the ball held off the floor, tell them apart"
+    ),
 }
 ONSET_DEMAND = 0.5  # spin demand (share of the model's torsional friction limit) whose onsets get a restart
 ONSET_LEAD_S = 0.03  # s, a turn-onset restart this long before the demand rises past ONSET_DEMAND
@@ -445,7 +454,8 @@ def _select(
             row = physical_check(r, current, s)
             ok = row["physical_gain"] >= MIN_PHYSICAL_GAIN and row["worsened_group"] is None
             (kept.append((s, row)) if ok else rejected.append(row))
-        evidence = _acceptance(r, current, [s for s, _ in kept]) if kept else None
+        gains = {e.name: g for g, e, _ in screened}
+        evidence = _acceptance(r, current, [s for s, _ in kept], gains) if kept else None
         if evidence is None:
             break
         evidence.update({k: kept[0][1][k] for k in ("physical_groups", "physical_gain")})
@@ -523,9 +533,12 @@ def _fit_screened(
     return fitted
 
 
-def _acceptance(r: _Restarts, current: Scored, fitted: list[Scored]) -> dict | None:
+def _acceptance(
+    r: _Restarts, current: Scored, fitted: list[Scored], screen_gains: dict[str, float] | None = None
+) -> dict | None:
     """The evidence for the best of ``fitted`` (held-out gain over ``current``, paired t, the runners-up as
-    good as it), or None when it does not pass MIN_GAIN and MIN_T."""
+    good as it: a paired t under TIE_T, or a one-step screening gain in ``screen_gains`` within SCREEN_TIE of the
+    best's), or None when it does not pass MIN_GAIN and MIN_T."""
     best = fitted[0]
     wc_cur, wc_best = (
         window_costs(current.prediction, r.scales)[r.test],
@@ -536,16 +549,20 @@ def _acceptance(r: _Restarts, current: Scored, fitted: list[Scored]) -> dict | N
     if gain < MIN_GAIN or t_val < MIN_T:
         return None
     alternatives = []
+    g_best = (screen_gains or {}).get(best.effects[-1].name)
     for s in fitted[1:]:
+        e = s.effects[-1]
         t_alt = _paired_t(window_costs(s.prediction, r.scales)[r.test], wc_best)
-        if t_alt < TIE_T and 1.0 - s.test_cost / current.test_cost >= MIN_GAIN:
-            e = s.effects[-1]
+        g_alt = (screen_gains or {}).get(e.name)
+        screened_alike = g_best is not None and g_alt is not None and g_alt >= (1.0 - SCREEN_TIE) * g_best > 0
+        if (t_alt < TIE_T or screened_alike) and 1.0 - s.test_cost / current.test_cost >= MIN_GAIN:
             alternatives.append(
                 {
                     "effect": e.name,
                     "params": s.values[e.name],
                     "heldout_cost": s.test_cost,
                     "paired_t_vs_finding": t_alt,
+                    "by": "held-out paired t" if t_alt < TIE_T else "screening gain",
                     "tell_apart": TELL_APART.get(frozenset((e.name, best.effects[-1].name)), ""),
                 }
             )

@@ -3,14 +3,21 @@ excesses (no simulation).
 
 An effect whose parameter is an aggregate (the CoM offset is the first moment of all the mass above the ball; in
 balance an IMU tilt reads as a CoM offset) says so in every finding of it; the structural signature names the
-signal pattern that points to the model's structure when the findings leave the excess over the floor."""
+signal pattern that points to the model's structure when the findings leave the excess over the floor; two effects
+the screening cannot tell apart are listed as indistinguishable."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
+import numpy as np
 import pytest
 
+from robot_sysid.diagnosis.diagnose import SCREEN_TIE, TIE_T, _acceptance
 from robot_sysid.diagnosis.effects import ROBOT_EFFECTS
-from robot_sysid.diagnosis.report import STANDS_IN_FOR, format_report, stands_in_for
+from robot_sysid.diagnosis.fit import Scales, cost
+from robot_sysid.diagnosis.predict import Prediction, Windows
+from robot_sysid.diagnosis.report import STANDS_IN_FOR, Scored, format_report, stands_in_for
 from robot_sysid.diagnosis.verdict import EXPLAINED_EXCESS, STRUCTURE_EXCESS, structure_signature
 
 BY_NAME = {e.name: e for e in ROBOT_EFFECTS}
@@ -110,3 +117,43 @@ def test_the_text_report_prints_the_signature():
     r = _report([], [], "unexplained")
     r["mismatch"]["structure"] = structure_signature(ROLLERS, 37.8, 37.8)
     assert "structure (wheel_ball_map): yaw x11.1" in format_report(r)
+
+
+def _scored(name: str, residual_factor: np.ndarray, measured: dict, scales: Scales) -> Scored:
+    p = Prediction(
+        {"tilt": residual_factor[:, None, None] * measured["tilt"]},
+        Windows(np.arange(len(residual_factor)), 4, 0.04),
+        measured,
+        measured,
+    )
+    effects = (BY_NAME[name],) if name else ()
+    values = {name: {"x": 1.0}} if name else {}
+    return Scored(effects, values, None, p, cost(p, scales), cost(p, scales))
+
+
+@pytest.mark.parametrize(
+    ("alt_gain", "alt_factor", "listed"),
+    [
+        (0.344, 0.75, "screening gain"),  # the duty robot's damping against the torque scale's 0.380: 9.5 % apart
+        (0.33, 0.75, None),  # 13 % apart, and the held-out restarts tell them apart: not listed
+        (0.10, 0.70, "held-out paired t"),  # screened far apart, held out alike
+    ],
+)
+def test_a_runner_up_screened_alike_is_listed_as_indistinguishable(alt_gain, alt_factor, listed):
+    rng = np.random.default_rng(1)
+    nw = 30
+    measured = {"tilt": rng.normal(0.0, 0.05, (nw, 4, 2))}
+    scales = Scales.from_prediction(Prediction(measured, Windows(np.arange(nw), 4, 0.04), measured, measured))
+    r = SimpleNamespace(scales=scales, test=np.ones(nw, bool))
+    current = _scored("", np.ones(nw), measured, scales)
+    best = _scored("wheel_torque_scale", np.full(nw, 0.7) + 0.02 * rng.normal(size=nw), measured, scales)
+    # the runner-up predicts every held-out restart worse than the finding (paired t far over TIE_T) unless alike
+    alt_res = np.full(nw, alt_factor) + (0.02 * rng.normal(size=nw) if alt_factor == 0.70 else 0.0)
+    alt = _scored("wheel_viscous_damping", alt_res, measured, scales)
+    ev = _acceptance(r, current, [best, alt], {"wheel_torque_scale": 0.380, "wheel_viscous_damping": alt_gain})
+    assert ev["effect"] == "wheel_torque_scale"
+    by = [a["by"] for a in ev["indistinguishable_from"]]
+    assert by == ([listed] if listed else [])
+    if listed:
+        assert "steady command" in ev["indistinguishable_from"][0]["tell_apart"]
+    assert TIE_T == 2.0 and SCREEN_TIE == 0.1
