@@ -250,7 +250,8 @@ def format_report(r: dict) -> str:
             lines.append(f"    stands for: {f['stands_in_for']}")
         for alt in f["evidence"].get("indistinguishable_from", []):
             t_alt = alt["paired_t_vs_finding"]
-            lines.append(f"    as well explained by {alt['effect']} (paired t {t_alt:.1f}): {alt['tell_apart']}")
+            how = "screened alike, held-out" if alt.get("by") == "screening gain" else "as well explained by"
+            lines.append(f"    {how} {alt['effect']} (paired t {t_alt:.1f}): {alt['tell_apart']}")
     for f in r.get("partial_findings", []):
         pinned = f" (pinned at a bound: {', '.join(f['at_bound_params'])})" if f.get("at_bound") else ""
         kind = "effective (stands in for a structural difference)" if f.get("effective") else "partial"
