@@ -127,7 +127,8 @@ def run_case(kind: str, concealed: str, seed: int, args: argparse.Namespace, set
         "regimes": {k: v["excess_before"] for k, v in mm["regimes"].items()},
         "structure_signature": mm.get("structure"),
     }
-    if args.mismatch_only:
+    if args.mismatch_only:  # no effect screened: the structural signature (which needs the findings' excess) is not
+        located.pop("structure_signature")
         return {**row, "status": "located", "excess": [report["baseline"]["excess"]], **located}
     exp = CONCEALED[concealed][1]
     status, detail = judge(report, exp) if exp else judge_structural(report)
@@ -159,12 +160,13 @@ def _wrong_claims(row: dict) -> str:
 def table(rows: list[dict]) -> str:
     """Markdown: one line per case."""
     lines = [
-        "| structure | concealed | seed | status | verdict | named (fitted) | excess nominal -> after | top signals |",
-        "|---|---|---|---|---|---|---|---|",
+        "| structure | concealed | seed | status | verdict | named (fitted) | excess nominal -> after | top signals "
+        "| structure signature |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if r["status"] == "fell":
-            lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | fell | - | - | - | - |")
+            lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | fell | - | - | - | - | - |")
             continue
         named = "; ".join(
             f"`{f['effect']}` " + ", ".join(f"{k} {v:.4g}" for k, v in f["params"].items()) for f in r["findings"]
@@ -175,7 +177,8 @@ def table(rows: list[dict]) -> str:
         status = r["status"] + _wrong_claims(r)
         lines.append(
             f"| {r['structure']} | {r['concealed']} | {r['seed']} | {status} | `{r['verdict']}` | {named or '-'} "
-            f"| {r['excess'][0]:.2f} -> {r['excess'][1]:.2f} | {sig} |"
+            f"| {r['excess'][0]:.2f} -> {r['excess'][1]:.2f} | {sig} "
+            f"| {(r.get('structure_signature') or {}).get('signature', '-')} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -184,17 +187,55 @@ def located_table(rows: list[dict]) -> str:
     """Markdown for ``--mismatch-only`` rows: every signal group's excess over its floor (NRMSE ratio)."""
     groups = ("tilt", "gyro", "wheel_rate", "yaw", "position")
     lines = [
-        "| structure | concealed | seed | excess nominal | " + " | ".join(groups) + " | structure signature |",
-        "|---|---|---|---|" + "---|" * len(groups) + "---|",
+        "| structure | concealed | seed | excess nominal | " + " | ".join(groups) + " |",
+        "|---|---|---|---|" + "---|" * len(groups),
     ]
     for r in rows:
         if r["status"] == "fell":
-            lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | fell |" + " - |" * (len(groups) + 1))
+            lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | fell |" + " - |" * len(groups))
             continue
         sig = " | ".join(f"{r['signals_all'].get(g, float('nan')):.2f}" for g in groups)
-        st = (r.get("structure_signature") or {}).get("signature", "-")
-        lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | {r['excess'][0]:.2f} | {sig} | {st} |")
+        lines.append(f"| {r['structure']} | {r['concealed']} | {r['seed']} | {r['excess'][0]:.2f} | {sig} |")
     return "\n".join(lines) + "\n"
+
+
+def rejudge(rows: list[dict], located: list[dict]) -> list[dict]:
+    """The rows with nothing concealed judged again by :func:`judge_structural` with the effects' ``aggregate_of``
+    (rows made before the report carried it; the diagnosis's numbers do not change with it), and the structural
+    signature (:func:`robot_sysid.diagnosis.verdict.structure_signature`) of every row that has a located row of
+    the same twin (``--mismatch-only``: every signal's excess, the same nominal excess) from this row's excesses.
+    A changed status keeps the old one as ``status_at_run``."""
+    from robot_sysid.diagnosis.effects import ROBOT_EFFECTS
+    from robot_sysid.diagnosis.verdict import structure_signature
+
+    aggregate = {e.name: list(e.aggregate_of) for e in ROBOT_EFFECTS}
+    where = {(r["structure"], r["concealed"], r["seed"], r["duration_s"]): r for r in located if "signals_all" in r}
+    out = []
+    for r in rows:
+        r = dict(r)
+        loc = where.get((r["structure"], r["concealed"], r["seed"], r["duration_s"]))
+        if r["status"] == "fell":
+            out.append(r)
+            continue
+        if loc is not None and abs(loc["excess"][0] - r["excess"][0]) <= 1e-9 * r["excess"][0]:
+            r["signals_all"] = loc["signals_all"]
+            r["structure_signature"] = structure_signature(loc["signals_all"], *r["excess"])
+        if r["concealed"] == "none":
+            found = [
+                {**f, "aggregate_of": f.get("aggregate_of") or aggregate.get(f["effect"], [])} for f in r["findings"]
+            ]
+            explained = r["verdict"] == "explained"
+            status, detail = judge_structural(
+                {
+                    "verdict": r["verdict"],
+                    "findings": found if explained else [],
+                    "partial_findings": [] if explained else found,
+                }
+            )
+            if status != r["status"]:
+                r.update(status_at_run=r["status"], status=status, detail=detail, findings=found)
+        out.append(r)
+    return out
 
 
 def main() -> int:
@@ -212,7 +253,22 @@ def main() -> int:
         action="store_true",
         help="no effect screened: only the nominal model's located mismatch (every signal's excess, the regimes)",
     )
+    ap.add_argument(
+        "--rejudge",
+        default=None,
+        metavar="LOCATED_JSON",
+        help="run no twin: judge the --json rows again and add the structural signature from these located rows",
+    )
     args = ap.parse_args()
+    if args.rejudge:
+        if not (args.json and Path(args.json).exists() and Path(args.rejudge).exists()):
+            ap.exit(2, "--rejudge needs an existing --json file of rows and an existing located-rows file\n")
+        sys.path[:0] = [str(Path(__file__).resolve().parent.parent)]
+        rows = rejudge(json.loads(Path(args.json).read_text()), json.loads(Path(args.rejudge).read_text()))
+        Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
+        if args.md:
+            Path(args.md).write_text(table(rows))
+        return 0
     kinds, conc = args.structures.split(","), args.concealed.split(",")
     bad = [k for k in kinds if k not in STRUCTURES] + [c for c in conc if c not in CONCEALED]
     if bad:
