@@ -142,9 +142,9 @@ def test_fault_bits_appear_after_onset_and_clear_with_stop(emulated, kind, bit):
 
 def test_dropped_and_delayed_replies(emulated):
     emu, bus = emulated(EmulatorConfig(faults=(FaultInjection("drop", 0.1, 0.1), FaultInjection("latency", 0.3, 0.03))))
+    t0 = emu.motors[1].last_wall  # the emulator's clock starts here (faults are timed from it), not at the first ask
     _ask(bus, P.encode_enable(1))
     got = []
-    t0 = time.perf_counter()
     while time.perf_counter() - t0 < 0.28:
         sent = time.perf_counter()
         r = _ask(bus, P.encode_operation_control(1, RS05, 0.0), timeout=0.01)
