@@ -158,6 +158,14 @@ MUTATIONS = (
         (f"{INDEPENDENT}::test_latency",),
         "the fit's delayed zero-order hold looks ahead by the delay instead of back",
     ),
+    Mutation(
+        "friction_drift_temperature_sign",
+        "tribology/effects.py",
+        'p["Dc_temp"] * (temp - 25.0)',
+        'p["Dc_temp"] * (25.0 - temp)',
+        (f"{INDEPENDENT}::test_temperature_driven_friction_drift",),
+        "the temperature form of the friction drift with its sign flipped",
+    ),
 )
 
 
