@@ -89,18 +89,31 @@ def run(name):
     return _cache[name]
 
 
-def finding(report, effect):
+# the nominal parameters once the effect is in, relative tolerances per case, 3.8-4.1x the measured (2026-12-25)
+FINAL_TOL = {
+    "stribeck": {"J": 4.5e-3, "Dv": 8.5e-5, "Dc": 1.9e-4},  # measured 1.19e-3, 2.18e-5, 4.84e-5
+    "coulomb_asymmetry": {"J": 2e-3, "Dv": 8e-4},  # measured 5.19e-4, 1.98e-4 (Dc_pos, Dc_neg: their own test)
+    "cogging": {"J": 3e-4, "Dv": 3.2e-4, "Dc": 8e-5},  # measured 7.67e-5, 8.25e-5, 2.09e-5
+    "latency": {"J": 7.5e-4, "Dv": 5.5e-5, "Dc": 2.5e-4},  # measured 1.93e-4, 1.41e-5, 6.42e-5
+    "deadzone": {"J": 8.5e-4, "Dv": 6.5e-5, "Dc": 1.5e-3},  # measured 2.18e-4, 1.66e-5, 3.68e-4
+    "friction_drift": {"J": 6.5e-4, "Dv": 2e-4, "Dc": 2.8e-4},  # measured 1.72e-4, 5.3e-5, 7.14e-5
+    "lugre": {"J": 7e-3, "Dv": 1.2e-3, "Dc": 8.5e-4},  # measured 1.78e-3, 2.93e-4, 2.22e-4
+}
+
+
+def finding(report, effect, record_property=None):
     hits = [f for f in report["findings"] if f["effect"] == effect]
     assert hits, f"expected {effect}, got {[f['effect'] for f in report['findings']]} ({report['verdict']})"
     assert report["findings"][0]["effect"] == effect, "the concealed effect must rank first"
     f = hits[0]
     assert f["heldout_nrmse_after"] < f["heldout_nrmse_before"]
     final = report["final_model"]["params"]  # the nominal parameters are recovered once the effect is in
-    if effect != "position_dependent_friction":  # a 12-knot profile only approximates a sharp arc of friction
-        # worst measured over the cases: J rel 1.8e-3 (lugre), Dv rel 2.9e-4 (lugre), Dc rel 3.7e-4 (deadzone)
-        assert final["J"] == pytest.approx(NOM["J"], rel=7e-3) and final["Dv"] == pytest.approx(NOM["Dv"], rel=1.2e-3)
-        if "Dc" in final:
-            assert final["Dc"] == pytest.approx(NOM["Dc"], rel=1.5e-3)
+    # (not for position_dependent_friction: a 12-knot profile only approximates a sharp arc of friction)
+    for key, tol in FINAL_TOL.get(effect, {}).items():
+        error = abs(final[key] / NOM[key] - 1.0)
+        if record_property is not None:
+            record_property(f"error_final_{key}_rel", error)
+        assert error < tol, (key, final[key])
     return f["params"]
 
 
@@ -115,7 +128,7 @@ def test_clean_recording_has_no_finding(name):
 
 @pytest.mark.slow
 def test_stribeck(record_property):
-    p = finding(run("stribeck"), "stribeck")
+    p = finding(run("stribeck"), "stribeck", record_property)
     record_property("error_Ds", abs(p["Ds"] - 0.125))
     record_property("error_ws", abs(p["ws"] - 0.6))
     assert p["Ds"] == pytest.approx(0.125, rel=0.007)  # measured 0.124773 (rel 1.8e-3)
@@ -124,7 +137,7 @@ def test_stribeck(record_property):
 
 @pytest.mark.slow
 def test_coulomb_asymmetry(record_property):
-    p = finding(run("asymmetry"), "coulomb_asymmetry")
+    p = finding(run("asymmetry"), "coulomb_asymmetry", record_property)
     record_property("error_Dc_pos", abs(p["Dc_pos"] - 0.115))
     record_property("error_Dc_neg", abs(p["Dc_neg"] - 0.095))
     assert p["Dc_pos"] == pytest.approx(0.115, rel=1.5e-4)  # measured 0.1150045 (rel 3.9e-5)
@@ -135,7 +148,7 @@ def test_coulomb_asymmetry(record_property):
 @pytest.mark.slow
 def test_cogging(record_property):
     r = run("cogging")
-    p = finding(r, "cogging")
+    p = finding(r, "cogging", record_property)
     assert p["harmonic"] == 8
     record_property("error_amplitude", abs(p["amplitude"] - 0.015))
     record_property("error_phase", abs(p["phase"] + 1.0))
@@ -147,28 +160,28 @@ def test_cogging(record_property):
 
 @pytest.mark.slow
 def test_latency(record_property):
-    p = finding(run("latency"), "latency")
+    p = finding(run("latency"), "latency", record_property)
     record_property("error_delay", abs(p["delay"] - 0.008))
     assert abs(p["delay"] - 0.008) < 5e-5  # measured 0.0079861 (1.4e-5 s)
 
 
 @pytest.mark.slow
 def test_deadzone(record_property):
-    p = finding(run("deadzone"), "deadzone")
+    p = finding(run("deadzone"), "deadzone", record_property)
     record_property("error_width", abs(p["width"] - 0.025))
     assert abs(p["width"] - 0.025) < 1.2e-4  # measured 0.0250323 (3.2e-5 N m)
 
 
 @pytest.mark.slow
 def test_friction_drift(record_property):
-    p = finding(run("drift"), "friction_drift")
+    p = finding(run("drift"), "friction_drift", record_property)
     record_property("error_Dc_rate", abs(p["Dc_rate"] - 0.0012))
     assert p["Dc_rate"] == pytest.approx(0.0012, rel=2.5e-4)  # measured 0.00120008 (rel 6.7e-5)
 
 
 @pytest.mark.slow
 def test_lugre(record_property):
-    p = finding(run("lugre"), "lugre")
+    p = finding(run("lugre"), "lugre", record_property)
     for key, truth in (("Fs", 0.12), ("vs", 0.8), ("sigma0", 4.0)):
         record_property(f"error_{key}", abs(p[key] - truth))
     assert p["Fs"] == pytest.approx(0.12, rel=0.035)  # measured 0.11884 (rel 9.7e-3)
@@ -185,12 +198,14 @@ def test_position_dependent_friction_localized():
 
 
 @pytest.mark.slow
-def test_effect_outside_the_candidates_is_unexplained_and_located():
+def test_effect_outside_the_candidates_is_unexplained_and_located(record_property):
     r = run("outside")
     assert r["verdict"] == "unexplained"
     assert r["findings"] == []
     peaks = [m["freq_hz"] for m in r["mismatch"] if m["kind"] == "frequency"]
-    assert any(abs(f - 7.0) < 0.6 for f in peaks), peaks  # measured 6.836 Hz (0.16 Hz; the Welch bin is 0.49 Hz)
+    record_property("error_freq_hz", min((abs(f - 7.0) for f in peaks), default=float("inf")))
+    # measured 6.836 Hz (0.164 Hz; the Welch bin is 0.49 Hz; 2026-12-25); tolerance 3.7x
+    assert any(abs(f - 7.0) < 0.6 for f in peaks), peaks
 
 
 def test_recording_that_cannot_decide_says_what_it_could_not_test():
