@@ -1,13 +1,18 @@
-"""``ballbot gen``: generate the roller-level robot or bench-rig MJCF, optionally from fit reports."""
+"""``ballbot gen``: generate the roller-level robot or bench-rig MJCF, optionally from fit reports.
+
+The robot parameters and the bench rig the options describe are :mod:`model_gen.gen_options`'s; the model is
+:func:`model_gen.identified.generate`'s, the twin :func:`rl.twin.mjcf.write_twin_mjcf`'s and the check
+:func:`rl.benchmark.robot_check.check_robot`'s.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from ballbot.paths import distinct_outputs, output_file
-from model_gen.params import ModelGenError, RobotParams, with_overrides
+from model_gen.gen_options import bench_rig, robot_params
+from model_gen.params import ModelGenError
 from sysid.output import write_atomic
 
 
@@ -82,74 +87,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _overrides(items: list[str]) -> dict[str, object]:
-    out: dict[str, object] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ModelGenError(f"--set {item!r} must look like group.field=value")
-        try:
-            out[key.strip()] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key.strip()] = value
-    return out
-
-
-RIG_OPTIONS = {
-    "rig_mass": "mass",
-    "rig_length": "length",
-    "rig_arm_mass": "arm_mass",
-    "rig_arm_inertia": "arm_inertia",
-    "rig_added_inertia": "added_inertia",
-}
-
-
-def _rig(args: argparse.Namespace):
-    """The bench rig from --rig/--rig-* or --rig-from (None when no rig option is given)."""
-    from tribology.rig import BenchRig
-
-    given = {field: getattr(args, opt) for opt, field in RIG_OPTIONS.items() if getattr(args, opt) is not None}
-    if args.rig is None and not given and not args.rig_from:
-        return None
-    if args.kind != "bench":
-        raise ModelGenError("--rig options describe the bench rig; add --bench")
-    if args.rig_from:
-        if args.rig is not None or given:
-            raise ModelGenError("--rig-from takes the whole rig from the recording; leave out --rig and --rig-*")
-        from sysid.recording.load import load_recordings
-        from sysid.recording.servo import rig_from_meta
-
-        rec = load_recordings(args.rig_from)[0]
-        return rig_from_meta(rec.meta, rec.label)
-    kind = args.rig or ("pendulum" if "mass" in given or "length" in given else "wheel")
-    try:
-        return BenchRig(kind, **given)
-    except ValueError as exc:
-        raise ModelGenError(f"--rig {kind}: {exc}") from None
-
-
-def _params(args: argparse.Namespace):
-    """(RobotParams from --robot-config and --set, the config or None)."""
-    config = None
-    if args.robot_config:
-        from model_gen.robot_config import read_robot_config
-
-        config = read_robot_config(args.robot_config)
-        if "]]>" in config.contents:  # the provenance is an XML CDATA section, which this would end
-            raise ModelGenError(f"robot config {args.robot_config}: contains ']]>', which the model cannot store")
-    base = config.params if config else RobotParams()
-    if not args.set:
-        return base, config
-    from model_gen.robot_config import check_physics
-
-    try:
-        params = with_overrides(base, _overrides(args.set))
-    except (TypeError, ValueError) as exc:
-        raise ModelGenError(f"--set: {exc}") from None
-    check_physics(params, "--set")  # the robot as a whole, as for a description file
-    return params, config
-
-
 def _write_twin(args: argparse.Namespace) -> int:
     """The emulated robot twin's MJCF (rl.twin.twin_benchmark_spec), its concealed physics in the provenance."""
     from rl.twin.mjcf import write_twin_mjcf
@@ -163,7 +100,7 @@ def _write_twin(args: argparse.Namespace) -> int:
         raise ModelGenError(
             f"--twin-effect writes the free-ball robot twin; it does not combine with {', '.join(clash)}"
         )
-    params, config = _params(args)
+    params, config = robot_params(args.robot_config, args.set)
     print(write_twin_mjcf(args.out, params, args.twin_effect, config))
     return 0
 
@@ -221,10 +158,10 @@ def _generate(args: argparse.Namespace, summary: bool = True) -> int:
         (("--out", args.out), ("--json", args.json)),
         (("--fit report", args.fit), ("--robot-config", args.robot_config), ("--rig-from recording", args.rig_from)),
     )
-    rig = _rig(args)
+    rig = bench_rig(vars(args))
     if args.twin_effect:
         return _write_twin(args)
-    params, config = _params(args)
+    params, config = robot_params(args.robot_config, args.set)
     if args.fit and params.wheel_drive is not None:
         raise ModelGenError(
             '--fit with wheel_motor.input = "duty": the description already gives the wheel drive; put the fit '
