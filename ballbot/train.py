@@ -1,7 +1,8 @@
 """``ballbot train``: PPO (stable-baselines3) for velocity tracking or station keeping, the paper's setup.
 
 The options become one :class:`rl.training.config.TrainConfig` (:func:`train_config`, also each run's
-of ``ballbot sweep``), which :func:`rl.training.ppo.train` trains; this module prints what it returns.
+of ``ballbot sweep``; :mod:`rl.training.options`), which :func:`rl.training.ppo.train` trains; this module
+prints what it returns.
 """
 
 from __future__ import annotations
@@ -10,23 +11,8 @@ import argparse
 import sys
 
 from ballbot.paths import distinct_outputs, output_dir
-from rl.training.config import (
-    ABLATIONS,
-    CHECKPOINT_MINUTES,
-    OPTION_RANGES,
-    WARM_START,
-    WARM_START_LOG_STD,
-    CheckpointOptions,
-    EnvOptions,
-    ModelSource,
-    PPOSettings,
-    SessionOptions,
-    TrainConfig,
-    WarmStartConfig,
-    check_ranges,
-    overrides_for,
-)
-from tribology.errors import BallbotError
+from rl.training.config import ABLATIONS, CHECKPOINT_MINUTES, TrainConfig
+from rl.training.options import config_from_options
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -151,79 +137,15 @@ def _add_warm_start_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument(flag, type=int, default=None, metavar="N", help=help_)
 
 
-def _ppo_settings(args: argparse.Namespace) -> PPOSettings:
-    """PPO settings: the paper's setup, with what these options change (recorded in config.json)."""
-    names = ("n_steps", "log_std_init", "learning_rate", "target_kl", "gamma")
-    given = {name: getattr(args, name) for name in names if getattr(args, name) is not None}
-    warm = {"log_std_init": WARM_START_LOG_STD} if args.warm_start else {}  # std 1 would drown the imitated policy
-    settings = PPOSettings(**{**warm, **given})
-    settings.check()
-    if given and args.resume and not args.warm_start:
-        raise BallbotError(
-            "--resume continues with the run's own PPO settings; drop "
-            + ", ".join("--" + k.replace("_", "-") for k in given)
-        )
-    return settings
-
-
-def _warm_start_config(args: argparse.Namespace) -> WarmStartConfig | None:
-    """The DAgger warm start of ``--warm-start lqr`` with these options, or None without one."""
-    if not args.warm_start:
-        for name in (
-            "warm_start_iterations",
-            "critic_warmup_rollouts",
-            "warm_start_trials",
-            "warm_start_transient_trials",
-            "warm_start_epochs",
-        ):
-            if getattr(args, name) is not None:
-                raise BallbotError(f"--{name.replace('_', '-')} needs --warm-start lqr")
-        return None
-    if args.resume:
-        raise BallbotError("--warm-start starts a new run; it cannot be combined with --resume")
-    return WARM_START.changed(
-        iterations=args.warm_start_iterations,
-        critic_warmup_rollouts=args.critic_warmup_rollouts,
-        trials_per_level=args.warm_start_trials,
-        transient_trials_per_level=args.warm_start_transient_trials,
-        epochs=args.warm_start_epochs,
-    )
-
-
 def train_config(args: argparse.Namespace) -> TrainConfig:
-    """The training config of these options (``ballbot train`` and each run of ``ballbot sweep``).
-
-    Out-of-range numbers and contradicting switches are refused here in one line, before anything is
-    written; :meth:`TrainConfig.check` (in :func:`rl.training.ppo.train`) refuses the rest.
-    """
+    """The training config of these options (``ballbot train`` and each run of ``ballbot sweep``): the output
+    paths checked here, the rest by :func:`rl.training.options.config_from_options`."""
     output_dir(args.out, "--out")
     distinct_outputs(
         (("--out", args.out),),
         (("--model", args.model), ("--fit report", args.fit), ("--randomize-from report", args.randomize_from)),
     )
-    check_ranges(**{name: getattr(args, name) for name in OPTION_RANGES})  # train() refuses --resume --force
-    if not args.resume and not (args.model or args.fit):
-        raise BallbotError("give --model MODEL.xml or --fit FIT.json (or --resume)")
-    overrides = {
-        **overrides_for(args.task, args.ablation, args.sigma),
-        **({"settle_steps": args.settle_steps} if args.settle_steps is not None else {}),
-        **({"torque_limit": args.torque_limit} if args.torque_limit is not None else {}),
-    }
-    ppo = _ppo_settings(args)
-    return TrainConfig(
-        task=args.task,
-        out=args.out,
-        steps=args.steps,
-        seed=args.seed,
-        resume=args.resume,
-        force=args.force,
-        models=ModelSource(model=args.model, fit=args.fit, free_ball=args.free_ball),
-        env=EnvOptions(overrides=overrides, randomize_from=args.randomize_from),
-        ppo=ppo,
-        warm_start=_warm_start_config(args),
-        checkpoints=CheckpointOptions(args.checkpoint_every, args.checkpoint_minutes),
-        session=SessionOptions(n_envs=args.envs, progress=not args.no_progress, time_limit=args.time_limit),
-    )
+    return config_from_options(vars(args))
 
 
 def run(args: argparse.Namespace) -> int:
