@@ -9,18 +9,16 @@ from ``--robot-config`` / ``--fit``, default the asRoBallet robot). Servo logs (
 or CSV/MCAP with the servo columns) go to the closed-loop servo diagnosis (:mod:`model_gen.servo_diagnosis`,
 ``--holdout-by``/``--holdout-value``), with the held-out recordings replayed on the MuJoCo pendulum rig
 (``--write-model`` writes that rig). This module checks the options, picks the kind, calls its entry point
-and prints the text, plots, JSON report and HTML page (:mod:`ballbot.report`) it returns.
+and prints the text, plots, JSON report and HTML page it returns (:func:`ballbot.report.show_diagnosis`).
 """
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
-from typing import Protocol
 
 from ballbot.cli import warn
 from ballbot.paths import distinct_outputs, output_dir, output_file
-from ballbot.report import report_file
+from ballbot.report import report_file, show_diagnosis
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -108,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     from model_gen.motor_diagnosis import diagnose_motor
 
     diagnosis = diagnose_motor(recordings, args.motor, args.fit, args.holdout, args.write_model, note=_note)
-    return _show(diagnosis, args)
+    return show_diagnosis(diagnosis, args.plots, args.json, args.report)
 
 
 def run_servo(args: argparse.Namespace, recordings: list) -> int:
@@ -119,7 +117,7 @@ def run_servo(args: argparse.Namespace, recordings: list) -> int:
     if args.fit:
         raise FitError("--fit does not apply to servo logs (the servo diagnosis is closed loop)")
     diagnosis = diagnose_servo_logs(recordings, args.holdout_by, args.holdout_value, args.write_model, note=_note)
-    return _show(diagnosis, args)
+    return show_diagnosis(diagnosis, args.plots, args.json, args.report)
 
 
 def run_robot(args: argparse.Namespace) -> int:
@@ -149,18 +147,7 @@ def run_robot(args: argparse.Namespace) -> int:
         strict=args.strict,
         wiring=not args.no_wiring_check,
     )
-    return _show(diagnosis, args)
-
-
-class _Diagnosis(Protocol):
-    """What each kind's diagnosis gives the command: the report, its console text, its plots."""
-
-    @property
-    def report(self) -> dict: ...
-
-    def text(self) -> str: ...
-
-    def plots(self, out_dir: str) -> list[Path]: ...
+    return show_diagnosis(diagnosis, args.plots, args.json, args.report)
 
 
 def _is_robot(args: argparse.Namespace) -> bool:
@@ -196,22 +183,3 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 def _note(message: str) -> None:
     warn("ballbot diagnose", message)
-
-
-def _show(diagnosis: _Diagnosis, args: argparse.Namespace) -> int:
-    """Print a diagnosis (``text()``), write its plots (``plots(dir)``), its JSON ``report`` and its HTML page
-    when asked."""
-    print(diagnosis.text())
-    if args.plots:
-        paths = diagnosis.plots(args.plots)
-        print("plots: " + ", ".join(str(p) for p in paths))
-    if args.json:
-        from sysid.output import write_json
-
-        write_json(args.json, diagnosis.report)
-        print(f"diagnosis report: {args.json}")
-    if args.report:
-        from ballbot.report import write_diagnosis_page
-
-        print(f"HTML report: {write_diagnosis_page(args.report, diagnosis)}")
-    return 0

@@ -1,4 +1,5 @@
-"""``--report OUT.html``: the option's check (before any work) and the page of each fit or diagnosis kind.
+"""``--report OUT.html``: the option's check (before any work) and the page of each fit or diagnosis kind; what
+``ballbot diagnose`` shows of a diagnosis (text, plots, JSON report, page).
 
 The page is built from the same JSON-safe report dict the command writes with ``--json`` (so the numbers on
 the page are the report's), plus the traces the fit or diagnosis computed; :mod:`sysid.report.html` is the
@@ -9,7 +10,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from ballbot.paths import OutputPathError, output_file
 from sysid.output import jsonable
@@ -63,3 +64,31 @@ def write_diagnosis_page(path: str | Path, diagnosis: Any) -> Path:
     else:
         raise TypeError(f"no HTML page for {type(diagnosis).__name__}")
     return page.write(path)
+
+
+class Diagnosis(Protocol):
+    """What each kind's diagnosis gives the command: the report, its console text, its plots."""
+
+    @property
+    def report(self) -> dict: ...
+
+    def text(self) -> str: ...
+
+    def plots(self, out_dir: str) -> list[Path]: ...
+
+
+def show_diagnosis(diagnosis: Diagnosis, plots_dir: str | None, json_path: str | None, page: str | None) -> int:
+    """Print a diagnosis (``text()``), write its plots (``plots(dir)``) into ``plots_dir``, its JSON ``report`` to
+    ``json_path`` and its HTML page to ``page`` when given; the exit status (0)."""
+    print(diagnosis.text())
+    if plots_dir:
+        paths = diagnosis.plots(plots_dir)
+        print("plots: " + ", ".join(str(p) for p in paths))
+    if json_path:
+        from sysid.output import write_json
+
+        write_json(json_path, diagnosis.report)
+        print(f"diagnosis report: {json_path}")
+    if page:
+        print(f"HTML report: {write_diagnosis_page(page, diagnosis)}")
+    return 0
