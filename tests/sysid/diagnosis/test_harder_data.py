@@ -35,7 +35,7 @@ def _only(report: dict) -> dict:
 # two delays of the 10-50 ms family in the suite (the others: scripts/diagnosis_families.py)
 @pytest.mark.slow
 # tolerance per case, 3.8x and 4.1x the measured 5.3e-6 s (seed 11) and 9.8e-6 s (seed 13)
-@pytest.mark.parametrize(("delay", "seed", "tol"), [(0.010, 11, 2e-5), (0.035, 13, 4e-5)])
+@pytest.mark.parametrize(("delay", "seed", "tol"), [(0.010, 11, 2e-5), (0.035, 13, 4e-5)], ids=["0.01-11", "0.035-13"])
 def test_latency_found_within_40_us(delay, seed, tol, record_property):
     r = diagnose([_recording(seed, {"delay": delay})], effects=COMMAND_PATH).report
     f = _only(r)
@@ -46,7 +46,9 @@ def test_latency_found_within_40_us(delay, seed, tol, record_property):
 
 
 # tolerance per case, 3.75x and 4x the measured 8.0e-6 s (seed 21) and 4.0e-6 s (seed 22)
-@pytest.mark.parametrize(("seed", "tol"), [(21, 3e-5), pytest.param(22, 1.6e-5, marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    ("seed", "tol"), [pytest.param(21, 3e-5, id="21"), pytest.param(22, 1.6e-5, marks=pytest.mark.slow, id="22")]
+)
 def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed, tol, record_property):
     r = diagnose([_recording(seed, sample_offset=1)], effects=COMMAND_PATH).report
     f = _only(r)
@@ -60,7 +62,11 @@ def test_states_one_sample_ahead_are_a_timing_offset_not_friction(seed, tol, rec
 @pytest.mark.slow
 # tolerances per case: width 3.8x the measured 2.6e-5 N m (seed 31), 3.8x 9.3e-5 N m (seed 33);
 # Dc 3.9x the measured 3.1e-5 N m, 3.7x 1.07e-4 N m
-@pytest.mark.parametrize(("width", "seed", "tol_width", "tol_Dc"), [(0.03, 31, 1e-4, 1.2e-4), (0.05, 33, 3.5e-4, 4e-4)])
+@pytest.mark.parametrize(
+    ("width", "seed", "tol_width", "tol_Dc"),
+    [(0.03, 31, 1e-4, 1.2e-4), (0.05, 33, 3.5e-4, 4e-4)],
+    ids=["0.03-31", "0.05-33"],
+)
 def test_dead_band_found_not_absorbed_into_coulomb(width, seed, tol_width, tol_Dc, record_property):
     r = diagnose([_recording(seed, {"width": width}, opposing=True)], effects=COMMAND_PATH).report
     f = _only(r)

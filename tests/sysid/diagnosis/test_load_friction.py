@@ -28,7 +28,9 @@ def _recording(model, extra, experiment, seed):
 # tolerances per case: Kl rel 4.1x, 4.1x, 4.3x the measured 4.9e-3, 1.1e-5, 2.8e-3 (seeds 21-23);
 # Dc rel 3.8x, 4.1x, 4.5x the measured 1.3e-3, 3.4e-5, 1.1e-3
 @pytest.mark.parametrize(
-    "seed, Kl, tol_Kl, tol_Dc", [(21, 0.22, 0.02, 5e-3), (22, 0.27, 4.5e-5, 1.4e-4), (23, 0.3, 1.2e-2, 5e-3)]
+    "seed, Kl, tol_Kl, tol_Dc",
+    [(21, 0.22, 0.02, 5e-3), (22, 0.27, 4.5e-5, 1.4e-4), (23, 0.3, 1.2e-2, 5e-3)],
+    ids=["21-0.22", "22-0.27", "23-0.3"],
 )
 def test_load_dependent_friction_is_found(seed, Kl, tol_Kl, tol_Dc, record_property):
     r = diagnose([_recording(ComposedModel([LoadFriction()]), {"Kl": Kl}, CHIRP, seed)]).report
