@@ -1,8 +1,9 @@
 """Emulated robots with one concealed effect each (rl.twin), shared by the robot-diagnosis test files.
 
-Short recordings (30 s of the seeded balance script) keep the suite fast; the 60 s families over several
-seeds and magnitudes are ``scripts/robot_diagnosis_families.py`` (table in docs/diagnosis.md). A test file
-names the twins it needs in ``TWINS``; the fixtures build those only (the files run on separate workers).
+Short recordings (20-30 s of the seeded balance script) and wide restart strides keep the suite fast; the 60 s
+families over several seeds and magnitudes are ``scripts/robot_diagnosis_families.py`` (table in
+docs/diagnosis.md). A test file names the twins it needs in ``TWINS``; the fixtures build those only (the files run
+on separate workers).
 """
 
 from __future__ import annotations
@@ -19,13 +20,13 @@ from rl.twin import BalanceScript, TwinRunOptions, nominal_setup, parse_effects,
 from robot_sysid.diagnosis import RobotDiagnosisOptions, diagnose_robot
 from robot_sysid.recording import write_robot_mcap
 
-DURATION = 30.0
-STRIDE = 0.3  # s between restarts (100 restarts; the default 0.2 gives 150): the suite's time
-CASES = {  # twin effects, seed, restart stride [s] (the verdict-only cases need fewer restarts)
-    "nominal": ([], 11, 0.5),
-    "latency": (["latency=0.015"], 12, None),  # through the command line at the default stride
-    "scale": (["wheel_torque_scale_1=0.8"], 13, STRIDE),
-    "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14, 0.5),
+VERDICT_STRIDE = 0.5  # s between restarts for the verdict-only cases (40 over their 20 s script)
+CASES = {  # twin effects, seed, restart stride [s], script duration [s]
+    "nominal": ([], 11, VERDICT_STRIDE, 20.0),
+    "latency": (["latency=0.015"], 12, None, 30.0),  # through the command line at the default stride
+    # 100 restarts: at 0.5 s (60) the weak wheel's scale comes out 0.037 off instead of 0.0002 (2026-12-25)
+    "scale": (["wheel_torque_scale_1=0.8"], 13, 0.3, 30.0),
+    "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14, VERDICT_STRIDE, 20.0),
 }
 
 
@@ -39,9 +40,9 @@ def recordings(request):
     setup = nominal_setup(None, 100.0)
     out = {}
     for name in request.module.TWINS:
-        fx, seed, _ = CASES[name]
+        fx, seed, _, duration = CASES[name]
         out[name] = run_twin(
-            None, parse_effects(fx), BalanceScript(seed=seed, duration=DURATION), TwinRunOptions(seed=seed), setup=setup
+            None, parse_effects(fx), BalanceScript(seed=seed, duration=duration), TwinRunOptions(seed=seed), setup=setup
         )
     return out
 
