@@ -1,17 +1,19 @@
-"""``ballbot eval``: the paper's benchmark protocol on the LQR baseline or a trained policy."""
+"""``ballbot eval``: the paper's benchmark protocol on the LQR baseline or a trained policy.
+
+The controller a name stands for is :mod:`rl.policy.controllers`'s; the trials and tables
+:mod:`rl.benchmark.evaluate`'s.
+"""
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import time
 from pathlib import Path
 
 from ballbot.paths import distinct_outputs, output_file
+from rl.policy.controllers import MODEL_CONTROLLERS, choose_controller, known_model_path, load_model
 from rl.tasks import LEVELS, TASKS, VELOCITY_RESETS
 from tribology.errors import BallbotError
-
-MODEL_CONTROLLERS = ("lqr", "lqr-teacher", "mpc")  # controllers designed on the model rather than loaded
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -78,47 +80,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def policy_factory(path: Path, task: str, model):
-    """Controller factory for a trained policy (needs the ``rl`` extra: gymnasium, stable-baselines3, torch)."""
-    if importlib.util.find_spec("stable_baselines3") is None:
-        raise BallbotError("policy evaluation needs the RL extra: pip install -e '.[rl]'")
-    from rl.policy.loading import controller_factory
-
-    return controller_factory(path, task, model)
-
-
-def _load_model(path: Path, option: str):
-    """The compiled MJCF at ``path``; a one-line BallbotError when MuJoCo cannot load it."""
-    import mujoco
-
-    try:
-        return mujoco.MjModel.from_xml_path(str(path))
-    except ValueError as exc:
-        raise BallbotError(f"{option} {path}: not a MuJoCo model ({str(exc).splitlines()[0]})") from None
-
-
-def _known_model(args: argparse.Namespace, model_path: Path, design_path: Path, m) -> Path:
-    """The model whose masses give the controller's x_COM (``--known-model``, see its help); checked to
-    load and to have the simulated robot's joints."""
-    from rl.benchmark.trials import KnownCom
-
-    if args.known_model is not None:
-        path = Path(args.known_model)
-        if not path.is_file():
-            raise BallbotError(f"--known-model {path}: no such file")
-    elif args.controller in MODEL_CONTROLLERS:
-        path = design_path
-    else:
-        from rl.policy.loading import policy_model_path
-
-        path = policy_model_path(args.controller) or model_path
-    if path != model_path:
-        KnownCom(_load_model(path, "--known-model"), m)
-    return path
-
-
 def run(args: argparse.Namespace) -> int:
-    from rl.benchmark.evaluate import default_model, evaluate, lqr_factory, write_outputs
+    from rl.benchmark.evaluate import default_model, evaluate, write_outputs
 
     if args.trials < 1:
         raise BallbotError(f"--trials must be at least 1 (got {args.trials})")
@@ -135,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         )
     t0 = time.perf_counter()
     model_path = default_model(args.model)
-    m = _load_model(model_path, "--model")
+    m = load_model(model_path, "--model")
     design_path, design_m = model_path, m
     if args.design_model is not None:
         if args.controller not in MODEL_CONTROLLERS:
@@ -145,25 +108,11 @@ def run(args: argparse.Namespace) -> int:
         if not Path(args.design_model).is_file():
             raise BallbotError(f"--design-model {args.design_model}: no such file")
         design_path = Path(args.design_model)
-        design_m = _load_model(design_path, "--design-model")
-    if args.controller == "lqr":
-        factory, name, paper = lqr_factory(design_m, args.q, args.r, design_path), "lqr", "lqr"
-    elif args.controller == "lqr-teacher":
-        from rl.benchmark.evaluate import teacher_factory
-
-        factory = teacher_factory(design_m, args.task, args.q, args.r, design_path)
-        name, paper = "lqr-teacher", "lqr"
-    elif args.controller == "mpc":
-        from rl.benchmark.evaluate import mpc_factory
-
-        if args.task != "velocity":
-            raise BallbotError("--controller mpc is a velocity-tracking controller (--task velocity)")
-        factory, name, paper = mpc_factory(design_m, args.task, design_path), "mpc", "rl"
-    else:
-        factory, name, paper = policy_factory(Path(args.controller), args.task, m), Path(args.controller).name, "rl"
+        design_m = load_model(design_path, "--design-model")
+    factory, name, paper = choose_controller(args.controller, args.task, args.q, args.r, m, design_m, design_path)
     if design_path != model_path:
         name = f"{name} designed on {design_path.name}"
-    known_path = _known_model(args, model_path, design_path, m)
+    known_path = known_model_path(args.known_model, args.controller, model_path, design_path, m)
     table = evaluate(
         model_path,
         factory,
