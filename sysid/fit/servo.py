@@ -28,7 +28,8 @@ from scipy.signal import savgol_filter
 
 from sysid.fit.electrical import ElectricalSetup, electrical_summary
 from sysid.fit.metrics import fit_percent, nrmse, whiteness
-from sysid.fit.problem import FitResult, ParamEstimate, robust_covariance
+from sysid.fit.problem import FitResult, ParamEstimate
+from sysid.fit.servo_covariance import servo_covariance
 from sysid.fit.servo_sim import ServoRun, servo_run, simulate_batch
 from sysid.recording.base import Recording
 from sysid.recording.voltage import input_kind, known_values
@@ -395,7 +396,8 @@ def fit_servo_recordings(
 ) -> tuple[FitResult, ElectricalSetup]:
     """Fit kt, R, J, Dc, Dv (and the ``effects``' parameters) to servo recordings jointly.
 
-    Parameters and 95 % intervals use every sample; the hold-out refits on the training part
+    Parameters and 95 % intervals (:func:`sysid.fit.servo_covariance.servo_covariance`) use every sample; the
+    hold-out refits on the training part
     (time split by ``holdout_fraction``, or ``holdout_by`` a condition) and scores the simulated
     angle on the rest: ``heldout.mae_mrad`` [mrad], ``nrmse``. The refit is :func:`servo_heldout_fit`,
     started from the training part alone (never from the all-data values, which saw the held-out
@@ -433,7 +435,8 @@ def fit_servo_recordings(
         raise SolverError("the servo fit diverged (non-finite parameters); check the recordings' units")
     r_full = full.residual(np.array([values[n] for n in free]) / scale)
     J = full.jacobian(np.array([values[n] for n in free]) / scale, np.full(len(free), np.inf))
-    cov, sigma = robust_covariance(r_full, J)
+    step = 2.0 * math.pi / servo_family(recordings[0].meta["servo"]["family"]).counts_per_rev  # rad per count
+    cov, sigma, z95 = servo_covariance(r_full, J, [run.q for run in runs], [run.t for run in runs], step)
     cov = np.diag(scale) @ cov @ np.diag(scale)
     if not np.all(np.isfinite(cov)):
         raise SolverError("the servo fit's covariance is not finite; the excitation does not identify the parameters")
@@ -449,7 +452,7 @@ def fit_servo_recordings(
         else:
             std = 0.0
         v = float(values[name])
-        params[name] = ParamEstimate(name, v, std, (v - 1.96 * std, v + 1.96 * std), prm.units)
+        params[name] = ParamEstimate(name, v, std, (v - z95 * std, v + z95 * std), prm.units)
 
     heldout = {"fraction": holdout_fraction}  # no hold-out
     if holdout_by is not None or 0.0 < holdout_fraction < 1.0:  # refitted on the training part alone

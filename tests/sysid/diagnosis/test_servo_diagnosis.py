@@ -57,24 +57,27 @@ SEEDS = {
     "friction_drift": (14, 15),
     "position_dependent_friction": (16, 17),
 }
-# name: (tolerance on the relative error (absolute [rad] for the phase), tolerance on |estimate - truth| in the
-# finding's ci95 half-widths), each about 4x the value measured on its family here (2026-12-25, one run each: the logs
-# are seeded and the emulator reads no clock; /tmp measurement with this module's families, as the tests call them).
-# The 95 % intervals are too narrow: the truth lies outside them for Ds, delay, the LuGre values, cogging's amplitude
-# and phase and Dc_rate (up to 4.9 half-widths, LuGre's Fs), so the check is the truth within 4x the measured miss.
+# name: tolerance on the relative error (absolute [rad] for the phase), with the measured error and |estimate - truth|
+# in ci95 half-widths: the tolerance about 4x the error measured on its family here (2026-12-25, one run each: the
+# logs are seeded and the emulator reads no clock; `python3 -m pytest -n 0 <this file> -m slow`, record_property).
+# Each truth lies inside its 95 % interval (sysid.fit.servo_covariance: quantisation by dwell plus a jackknife over
+# 1 s blocks for these four-recording families), checked as such; the half-widths are 1.15 to 7.4 times the error
+# measured on these cases (a 95 % half-width is about 2x the typical error; one case scatters), bounded at
+# CI_WIDTH_OVER_TOLERANCE times the tolerance (10x the measured error): not absurdly wide.
 TRUTH_TOLERANCE = {
-    "Ds": (0.042, 5.3),  # measured 1.05e-2, 1.32 half-widths
-    "ws": (0.065, 3.8),  # 1.64e-2, 0.94
-    "Kl": (0.052, 3.4),  # 1.31e-2, 0.85
-    "Db": (0.064, 2.9),  # 1.59e-2, 0.71
-    "delay": (0.078, 6.7),  # 1.95e-2, 1.67
-    "sigma0": (0.096, 5.6),  # 2.39e-2, 1.40
-    "Fs": (0.24, 20.0),  # 5.93e-2, 4.89
-    "vs": (0.17, 11.0),  # 4.24e-2, 2.69
-    "amplitude": (0.044, 8.7),  # 1.11e-2, 2.18
-    "phase": (0.065, 11.4),  # 0.0164 rad, 2.85
-    "Dc_rate": (0.14, 6.8),  # 3.40e-2, 1.69
+    "Ds": 0.042,  # measured 1.05e-2, 0.13 half-widths
+    "ws": 0.065,  # 1.64e-2, 0.18
+    "Kl": 0.052,  # 1.31e-2, 0.37
+    "Db": 0.064,  # 1.59e-2, 0.37
+    "delay": 0.078,  # 1.95e-2, 0.62
+    "sigma0": 0.096,  # 2.39e-2, 0.39
+    "Fs": 0.24,  # 5.93e-2, 0.53
+    "vs": 0.17,  # 4.24e-2, 0.30
+    "amplitude": 0.044,  # 1.11e-2, 0.28
+    "phase": 0.065,  # 0.0164 rad, 0.42
+    "Dc_rate": 0.14,  # 3.40e-2, 0.87
 }
+CI_WIDTH_OVER_TOLERANCE = 2.5
 REPORT_KEYS = {"verdict", "baseline", "findings", "candidates", "not_tested", "provenance", "holdout", "floor"}
 
 
@@ -101,9 +104,9 @@ def _family(effect: str | None, rig: BenchRig | None = None, trajectories=("lift
 
 
 def check_against_truth(name: str, found: float, truth: float, ci95, record_property) -> None:
-    """The finding's value within its tolerance of the truth, and its ci95 not wider than that tolerance and within
-    the measured number of half-widths of the truth (TRUTH_TOLERANCE)."""
-    tolerance, miss_tolerance = TRUTH_TOLERANCE[name]
+    """The finding's value within its tolerance of the truth (TRUTH_TOLERANCE), the truth inside its ci95, and the
+    ci95's half-width at most CI_WIDTH_OVER_TOLERANCE times that tolerance."""
+    tolerance = TRUTH_TOLERANCE[name]
     if name == "phase":  # rad, modulo a turn
         error, scale = abs(math.remainder(found - truth, 2.0 * math.pi)), 1.0
     else:
@@ -112,9 +115,10 @@ def check_against_truth(name: str, found: float, truth: float, ci95, record_prop
     half = (hi - lo) / 2.0
     record_property(f"{name}_error", error)
     record_property(f"{name}_ci95_miss_half_widths", error * scale / half if half > 0.0 else math.inf)
+    record_property(f"{name}_ci95_half_width_over_error", half / (error * scale) if error > 0.0 else math.inf)
     assert error < tolerance, (name, found, truth)
-    assert 0.0 < half <= tolerance * scale, (name, ci95)  # not absurdly wide
-    assert error * scale < miss_tolerance * half, (name, found, truth, ci95)
+    assert 0.0 < half <= CI_WIDTH_OVER_TOLERANCE * tolerance * scale, (name, ci95)  # not absurdly wide
+    assert error * scale < half, (name, found, truth, ci95)  # the truth inside the 95 % interval
 
 
 @pytest.fixture(scope="module")

@@ -35,10 +35,13 @@ AT_FLOOR_MRAD = QUANT_MAE_MRAD + 4.0 * FLOOR_SCATTER_MRAD  # 0.414 mrad
 # relative errors of the fitted values on the Coulomb + viscous family (measured 5.5e-4, 9.8e-4, 5.0e-4, 1.4e-4,
 # 4.2e-4, 5.6e-4); tolerance about 4x each
 CV_TOLERANCE = {"J": 0.0022, "Dc": 0.004, "Dv": 0.002, "kt": 0.0006, "R": 0.0017, "kt/R": 0.0022}
-# |estimate - truth| in ci95 half-widths, about 4x the measured J 2.50, Dc 2.38, Dv 1.10, kt 0.47, R 0.99: the truth
-# lies OUTSIDE the 95 % interval for J, Dc and Dv (the interval is too narrow for these closed-loop residuals)
-CI_MISS_HALF_WIDTHS = {"J": 10.0, "Dc": 9.5, "Dv": 4.4, "kt": 1.9, "R": 4.0}
-CI_HALF_WIDTH_BOUND = 0.002  # relative half-width of each ci95 (measured 2.2e-4 to 4.5e-4): not absurdly wide, 4.4x
+# The 95 % intervals (sysid.fit.servo_covariance: the encoder's quantisation by dwell plus a delete-one-recording
+# jackknife) on 40 seeds of this family (/work/handoff/servo-ci-coverage.py, 2026-12-25) hold the truth for J, Dc,
+# Dv, kt, R in 88, 100, 95, 98, 100 % of the fits; the RMS relative errors there are 6.3e-4, 1.1e-3, 9.0e-4,
+# 2.1e-4, 3.5e-4. On this case the truth lies 0.79, 0.60, 0.35, 0.14, 0.43 half-widths away (inside), and each
+# half-width is 1.1 to 4.7 times the family's RMS error (a 95 % half-width is about 2x it): bounded at 6x.
+CV_RMS_ERROR = {"J": 6.3e-4, "Dc": 1.1e-3, "Dv": 9.0e-4, "kt": 2.1e-4, "R": 3.5e-4}
+CI_WIDTH_OVER_RMS_ERROR = 6.0
 
 
 def _family(effects=None, kps=(8.0, 32.0), trajectories=("lift_and_drop", "sin_sin"), seeds=(0, 1)):
@@ -117,8 +120,8 @@ def test_coulomb_viscous_truth_recovered_with_held_out_mae_at_the_noise(cv_logs,
     for name in ("J", "Dc", "Dv", "kt", "R"):
         lo, hi = result.params[name].ci95
         half = (hi - lo) / 2.0
-        assert 0.0 < half < CI_HALF_WIDTH_BOUND * truth[name], name
-        assert abs(values[name] - truth[name]) < CI_MISS_HALF_WIDTHS[name] * half, (name, lo, hi, truth[name])
+        assert 0.0 < half < CI_WIDTH_OVER_RMS_ERROR * CV_RMS_ERROR[name] * truth[name], (name, lo, hi)
+        assert lo < truth[name] < hi, (name, lo, hi, truth[name])  # the truth inside the 95 % interval
     ho = result.heldout
     assert ho["by"] == "kp" and ho["value"] == "32"
     assert len(ho["recordings"]) == 4 and all("kp=32" in r for r in ho["recordings"])
