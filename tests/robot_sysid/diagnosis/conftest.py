@@ -23,7 +23,7 @@ from robot_sysid.recording import write_robot_mcap
 VERDICT_STRIDE = 0.5  # s between restarts for the verdict-only cases (40 over their 20 s script)
 CASES = {  # twin effects, seed, restart stride [s], script duration [s]
     "nominal": ([], 11, VERDICT_STRIDE, 20.0),
-    "latency": (["latency=0.015"], 12, None, 30.0),  # through the command line at the default stride
+    "latency": (["latency=0.015"], 12, None, 20.0),  # through the command line at the default stride (100 restarts)
     # 100 restarts: at 0.5 s (60) the weak wheel's scale comes out 0.037 off instead of 0.0002 (2026-12-25)
     "scale": (["wheel_torque_scale_1=0.8"], 13, 0.3, 30.0),
     "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14, VERDICT_STRIDE, 20.0),
@@ -56,8 +56,8 @@ def cli_run(recordings, tmp_path_factory):
     out_json, out_xml = tmp / "report.json", tmp / "improved.xml"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        # the default restart stride, as a user runs it: the fitted delay's closed-loop bias (+1-3 ms) grows
-        # with fewer restarts (18.4 ms for 15 ms at 0.3 s, 17.4 ms at the default 0.2 s; mujoco 4.2.0)
+        # the default restart stride, as a user runs it: the fitted delay is long by the closed-loop bias (+1-3 ms;
+        # 17.28 ms for 15 ms on this 20 s case at the default 0.2 s, 17.40 ms on 30 s; 18.4 ms on 30 s at 0.3 s)
         rc = main(["diagnose", str(rec_path), "--json", str(out_json), "--write-model", str(out_xml)])
     return {"rc": rc, "stdout": buf.getvalue(), "rec_path": rec_path, "json": out_json, "xml": out_xml}
 

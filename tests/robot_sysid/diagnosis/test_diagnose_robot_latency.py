@@ -15,9 +15,9 @@ TWINS = ("latency",)
 # the closed-loop bias docs/diagnosis.md (Limits, robot) states: the controller acts on the same noisy samples a
 # restart is built from, so a fitted latency comes out 1-3 ms long on the twin; the middle of that range
 CLOSED_LOOP_BIAS_S = 0.002
-# 3.75x the fit's distance from applied + bias on this case: 17.402 ms fitted for 15 ms, 0.402 ms from 17 ms
-# (seed 12, 30 s, the default stride 0.2 s; commit 44662ea, mujoco 4.2.0)
-LATENCY_TOL_S = 0.0015
+# 4x the fit's distance from applied + bias measured on this case: 17.277 ms fitted for 15 ms, 0.277 ms from 17 ms
+# (seed 12, 20 s, the default stride 0.2 s: 100 restarts; 2026-12-25, mujoco 4.2.0)
+LATENCY_TOL_S = 0.0011
 
 
 def test_latency_is_named_first_long_by_the_closed_loop_bias_and_improves(reports, recordings, record_property):
@@ -29,7 +29,7 @@ def test_latency_is_named_first_long_by_the_closed_loop_bias_and_improves(report
     error = first["params"]["delay"] - applied
     record_property("delay_error_s", round(error, 6))
     print(f"latency: fitted {first['params']['delay'] * 1e3:.3f} ms for {applied * 1e3:.3f} ms")
-    assert abs(error - CLOSED_LOOP_BIAS_S) < LATENCY_TOL_S  # long by the bias: 15.5-18.5 ms for 15 ms
+    assert abs(error - CLOSED_LOOP_BIAS_S) < LATENCY_TOL_S  # long by the bias: 15.9-18.1 ms for 15 ms
     assert first["at_bound"] is False
     assert first["heldout_cost_after"] < 0.8 * first["heldout_cost_before"]
     lo, hi = first["ci95"]["delay"]
