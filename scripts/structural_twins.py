@@ -10,7 +10,9 @@ nominal LQR through the seeded mixed script, and diagnoses the recording against
 Judged per case:
 - no concealed effect: ``no_missing_physics`` with no finding, or ``unexplained`` with no finding (honest:
   the mismatch stays located), pass; findings of an ``unexplained`` report that the report marks
-  ``effective`` (standing in for a structural difference), ``effective`` (honest); other partial findings of an
+  ``effective`` (standing in for a structural difference), ``effective`` (honest); partial findings of an
+  ``unexplained`` report whose located mismatch has a structural signature (``mismatch.structure``: the findings
+  stand in for the difference it points to), ``structure`` (honest); other partial findings of an
   ``unexplained`` report, ``partial``; findings of an ``explained`` report whose effects are all aggregates that
   the report says they stand for (``aggregate_of``, ``stands_in_for``: the CoM offset is the first moment of all
   the mass above the ball), ``aggregate`` (honest); any other finding of an ``explained`` report is a physical
@@ -76,8 +78,11 @@ def judge_structural(report: dict) -> tuple[str, str]:
         return "aggregate", f"explained by {named}, each said to be an aggregate (stands_in_for)"
     if named:
         return "claim", f"explained by {named}"
+    structure = (report.get("mismatch") or {}).get("structure")
     if partial and all(f.get("effective") for f in report["partial_findings"]):
         return "effective", f"{report['verdict']}, effective {partial} (standing in for the structure)"
+    if partial and structure:
+        return "structure", f"{report['verdict']}, {partial} standing in for the {structure['signature']} signature"
     if partial:
         return "partial", f"{report['verdict']}, partial {partial}"
     return "pass", report["verdict"]
@@ -230,6 +235,7 @@ def rejudge(rows: list[dict], located: list[dict]) -> list[dict]:
                     "verdict": r["verdict"],
                     "findings": found if explained else [],
                     "partial_findings": [] if explained else found,
+                    "mismatch": {"structure": r.get("structure_signature")},
                 }
             )
             if status != r["status"]:

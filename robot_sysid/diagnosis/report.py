@@ -91,7 +91,8 @@ def build_report(r: RobotDiagnosis) -> dict:
     floor_sig = signal_errors(r.floor, scales)
     nom_sig = signal_errors(nominal.prediction, scales, test)
     fin_sig = signal_errors(final.prediction, scales, test)
-    findings = _findings(r, nom_sig, fin_sig)
+    mismatch = _mismatch(r, nom_sig, floor_sig)
+    findings = _findings(r, nom_sig, fin_sig, mismatch["structure"])
     report = {
         "kind": "robot",
         "verdict": r.verdict,
@@ -113,7 +114,7 @@ def build_report(r: RobotDiagnosis) -> dict:
             "floor_cost": r.floor_cost_after,
         },
         "noise_floor": {"cost": r.floor_cost, "nrmse": floor_sig, "sensor_noise": r.sensor_noise.to_json()},
-        "mismatch": _mismatch(r, nom_sig, floor_sig),
+        "mismatch": mismatch,
         "findings": findings if r.verdict == "explained" else [],
         "partial_findings": findings if r.verdict != "explained" else [],
         "rejected": r.rejected,
@@ -174,10 +175,13 @@ STANDS_IN_FOR = (
 )
 
 
-def stands_in_for(e: RobotEffect, effective: bool) -> str:
-    """What a finding of ``e`` stands for: a structural difference (``effective``) and, for an effect whose
-    parameter is an aggregate (``aggregate_of``), every physical difference it lumps together."""
+def stands_in_for(e: RobotEffect, effective: bool, structure: dict | None = None) -> str:
+    """What a finding of ``e`` stands for: a structural difference (``effective``, or the one the located
+    mismatch's ``structure`` signature points to) and, for an effect whose parameter is an aggregate
+    (``aggregate_of``), every physical difference it lumps together."""
     parts = [STANDS_IN_FOR] if effective else []
+    if structure and not effective:
+        parts.append(f"the difference of the model's structure the located mismatch points to: {structure['pattern']}")
     if e.aggregate_of:
         parts.append(
             f"an aggregate: the value is the lumped difference of {'; '.join(e.aggregate_of)}; the finding says "
@@ -186,7 +190,9 @@ def stands_in_for(e: RobotEffect, effective: bool) -> str:
     return ". ".join(parts)
 
 
-def _findings(r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, float]) -> list[dict]:
+def _findings(
+    r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, float], structure: dict | None = None
+) -> list[dict]:
     """One entry per effect of the final model: values, units, nominal values, 95 % intervals, evidence, MJCF."""
     final, rm = r.final, r.rest_model
     findings = []
@@ -218,7 +224,11 @@ def _findings(r: RobotDiagnosis, nom_sig: dict[str, float], fin_sig: dict[str, f
                 "native": e.native,
                 "effective": r.effective,
                 "aggregate_of": list(e.aggregate_of),
-                **({"stands_in_for": stands_in_for(e, r.effective)} if r.effective or e.aggregate_of else {}),
+                **(
+                    {"stands_in_for": stands_in_for(e, r.effective, structure)}
+                    if r.effective or e.aggregate_of or structure
+                    else {}
+                ),
             }
         )
     return findings
@@ -256,8 +266,8 @@ def format_report(r: dict) -> str:
         pinned = f" (pinned at a bound: {', '.join(f['at_bound_params'])})" if f.get("at_bound") else ""
         kind = "effective (stands in for a structural difference)" if f.get("effective") else "partial"
         lines.append(f"{kind} (does not explain the mismatch): {f['effect']} {f['params']}{pinned}")
-        if f.get("aggregate_of"):
-            lines.append(f"    an aggregate of: {'; '.join(f['aggregate_of'])}")
+        if f.get("stands_in_for"):
+            lines.append(f"    stands for: {f['stands_in_for']}")
     for f in r.get("rejected", []):
         lines.append(f"rejected: {f['effect']}: {f['reason']}")
     mm = r["mismatch"]

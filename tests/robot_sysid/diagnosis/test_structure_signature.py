@@ -41,6 +41,10 @@ def test_stands_in_for_names_the_aggregate_and_the_structure_when_effective():
     assert both.startswith(STANDS_IN_FOR) and "arms" in both
     assert stands_in_for(latency, effective=True) == STANDS_IN_FOR
     assert stands_in_for(latency, effective=False) == ""
+    # the located mismatch points to the structure: a partial finding stands in for that difference
+    st = structure_signature(ROLLERS, 25.9, 8.96)
+    assert st["pattern"] in stands_in_for(latency, effective=False, structure=st)
+    assert stands_in_for(latency, effective=True, structure=st) == STANDS_IN_FOR
 
 
 def _report(findings: list[dict], partial: list[dict], verdict: str) -> dict:
@@ -74,7 +78,7 @@ def test_the_text_report_prints_what_a_finding_stands_for():
     text = format_report(_report([f], [], "explained"))
     assert "stands for: an aggregate" in text and "arms" in text
     text = format_report(_report([], [{**f, "effective": True}], "unexplained"))
-    assert "an aggregate of: the torso's own centre of mass" in text
+    assert "stands for: " in text and "the torso's own centre of mass" in text
 
 
 # per-group excesses shaped like the structural twins' (scripts/structural_twins.py --mismatch-only, seed 0)
