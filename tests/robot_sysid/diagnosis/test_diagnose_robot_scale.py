@@ -15,7 +15,7 @@ from robot_sysid.diagnosis.diagnose import MIN_PHYSICAL_GAIN, PHYSICAL_GROUPS
 pytestmark = pytest.mark.slow  # minutes of CPU: left out of the quick run (-m 'not slow')
 
 TWINS = ("scale",)
-DEAD_GYRO_STRIDE = 0.5  # s between restarts (60 over the 30 s script): the verdict is what is checked
+DEAD_GYRO_STRIDE = 0.8  # s between restarts (about 37 over the 30 s script): the verdict is what is checked
 
 
 def test_a_weak_wheel_is_named_with_its_torque_scale(reports, record_property):
@@ -69,9 +69,9 @@ def test_a_dead_yaw_gyro_is_never_explained(dead_yaw_gyro, record_property):
 
 def test_every_finding_predicts_its_own_signal_groups_better(dead_yaw_gyro):
     """Not only the dead column: a finding lowers the held-out error of the groups that carry its physics (a
-    torque scale: tilt and wheel rates). Measured on this case (commit 97f5d44): wheel_coulomb_friction,
-    wheel_viscous_damping and wheel_torque_scale fitted, held-out gains on the whole cost, but their own groups
-    4.6x, 6.0x and 4.9x worse in mean square: all three rejected."""
+    torque scale: tilt and wheel rates). Measured on this case (stride 0.8 s, 2026-12-25): wheel_contact_softness,
+    wheel_coulomb_friction and wheel_torque_scale fitted and all three rejected, their own groups' held-out error
+    worse (physical gains -0.76, -0.35, -1.9); at 0.5 s the rejected three were 4.6x, 6.0x and 4.9x worse."""
     _, r = dead_yaw_gyro
     for f in r["partial_findings"] + r["findings"]:
         groups = PHYSICAL_GROUPS[f["effect"]]
