@@ -1,28 +1,26 @@
 """``ballbot demo``: the whole pipeline on bundled and emulated data, start to finish, as eight stages
 (fit, CAN log and fit, model generation, motor diagnosis, robot log and diagnosis, LQR, LQR on the twin,
-policies on a latency twin; README.md "What ``ballbot demo`` does" describes each)."""
+policies on a latency twin; README.md "What ``ballbot demo`` does" describes each).
+
+The motor stages (1-4) are :mod:`model_gen.motor_demo`'s; the robot stages run ``ballbot`` subcommands and
+:func:`rl.benchmark.evaluate.lqr_station_demo`.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from ballbot.cli import main as ballbot_main
 from ballbot.cli import warn
 from ballbot.paths import output_dir
+from model_gen import motor_demo as M
+from model_gen.motor_demo import CONCEALED_COGGING, DATA, EMULATED_TRUTH  # noqa: F401 - the demo's truths, named here
 
-if TYPE_CHECKING:
-    from sysid.experiment.runner import Limits
-
-DATA = Path(__file__).resolve().parents[1] / "data"
-EMULATED_TRUTH = {"J": 5.5e-4, "Dc": 0.095, "Dv": 0.006}
-CONCEALED_COGGING = {"amplitude": 0.015, "harmonic": 12.0, "phase": 0.7}
 ROBOT_CONCEALED = "wheel_torque_scale_1=0.8"  # wheel 1 delivers 80 % of the commanded torque
 ROBOT_SECONDS = 30.0
 TRANSFER_TWIN = "latency=0.025"  # the closing stage's twin: 25 ms wheel actuation latency
@@ -45,14 +43,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 @dataclass
 class _Demo:
-    """What the stages share: the output folder, the warning printer, the emulated motors' limits, and what
-    earlier stages made (stage 2's fit report, stage 3's model)."""
+    """What the stages share: the output folder (the files earlier stages made are in it) and the warning
+    printer."""
 
     out: Path
     say: Callable[[str], None]
-    limits: Limits | None = None
-    fit_mcap: Path | None = None
-    model_xml: Path | None = None
 
 
 STAGES: list[tuple[str, Callable[[_Demo], int], str | None]] = []  # (title, stage, the option leaving it out)
@@ -69,110 +64,31 @@ def _stage(title: str, skip: str | None = None) -> Callable[[Callable[[_Demo], i
     return register
 
 
+def _show(lines: Iterable[str]) -> int:
+    """Print a library stage's lines as they come; 0."""
+    for line in lines:
+        print(line)
+    return 0
+
+
 @_stage("1. fit the bundled example recordings (synthetic; truth in data/recordings/README.md)")
 def _fit_examples(demo: _Demo) -> int:
-    from ballbot.report import write_fit_page
-    from sysid.fit.batch import fit_files, tables
-    from sysid.fit.plots import fit_plots
-    from sysid.fit.report import write_report
-    from tribology import CoulombViscous
-
-    out = demo.out
-    recordings = sorted((DATA / "recordings").glob("ramp_synthetic_*.csv"))
-    results, report = fit_files(recordings, warn=demo.say)
-    print(tables(results))
-    fit_json = write_report(report, out / "fit_examples.json")
-    plots = []
-    for motor, (result, _) in results.items():
-        plots += fit_plots(result, CoulombViscous(), out / "plots", prefix=f"fit_motor{motor}")
-    print(f"fit report: {fit_json}; {len(plots)} plots in {out / 'plots'}")
-    print(f"HTML report: {write_fit_page(out / 'fit_examples.html', report, results)}")
-    return 0
+    return _show(M.fit_examples(demo.out, demo.say))
 
 
 @_stage("2. emulated ramp experiment over virtual CAN -> MCAP -> fit")
 def _emulated_ramp(demo: _Demo) -> int:
-    from ballbot.report import write_fit_page
-    from sysid.experiment.profiles import RampExperiment
-    from sysid.experiment.runner import EMULATED_WATCHDOG_S, Limits, run_emulated_experiment
-    from sysid.fit.batch import fit_files, tables
-    from sysid.fit.report import write_report
-
-    # the emulator shares this process and CPU with the logger (a real bus keeps 20 ms)
-    demo.limits = Limits(watchdog_s=EMULATED_WATCHDOG_S)
-    mcap = demo.out / "emulated_ramp.mcap"
-    t0 = time.perf_counter()
-    run_emulated_experiment(
-        mcap,
-        motors=(1,),
-        emulate_params=EMULATED_TRUTH,
-        experiment=RampExperiment(rate=0.1, peak=0.2, cycles=1),
-        seed=1,
-        limits=demo.limits,
-    )
-    print(f"recorded {mcap} in {time.perf_counter() - t0:.1f} s (emulator truth {EMULATED_TRUTH})")
-    results, report = fit_files([mcap], warn=demo.say)
-    print(tables(results))
-    demo.fit_mcap = write_report(report, demo.out / "fit_emulated.json")
-    dc = report["params"]["Dc"]["value"]
-    print(
-        f"fit report: {demo.fit_mcap}; Dc {dc:.5f} N m vs emulated {EMULATED_TRUTH['Dc']} "
-        f"({100 * (dc / EMULATED_TRUTH['Dc'] - 1):+.2f} %)"
-    )
-    print(f"HTML report: {write_fit_page(demo.out / 'fit_emulated.html', report, results)}")
-    return 0
+    return _show(M.emulated_ramp(demo.out, demo.say))
 
 
 @_stage("3. regenerate the roller-level robot from the fit")
 def _regenerate(demo: _Demo) -> int:
-    from model_gen import generate
-
-    out = demo.out / "robot_identified.xml"
-    demo.model_xml, info = generate(demo.fit_mcap, kind="robot", out=out, speed_seconds=1.0)
-    print(
-        f"model {demo.model_xml}: nq {info['nq']}, nv {info['nv']}, nu {info['nu']}, bodies {info['n_bodies']}, "
-        f"hinges {info['n_hinges']}, mass {info['mass']:.2f} kg"
-    )
-    print(f"physics speed: {info['steps_per_s']:.0f} steps/s on one core = {info['realtime_factor']:.1f}x real time")
-    return 0
+    return _show(M.regenerate(demo.out))
 
 
 @_stage("4. diagnosis: an emulated motor with a concealed effect (the tool is not told which)")
 def _motor_diagnosis(demo: _Demo) -> int:
-    from model_gen.confirm import mujoco_confirmation
-    from model_gen.motor_diagnosis import format_report
-    from sysid.diagnosis.html import motor_diagnosis_page
-    from sysid.diagnosis.plots import diagnosis_plots
-    from sysid.diagnosis.selection import diagnose
-    from sysid.experiment.profiles import RampExperiment
-    from sysid.experiment.runner import run_emulated_experiment
-    from sysid.output import jsonable
-    from sysid.recording.load import load_recordings
-    from tribology import Cogging, ComposedModel
-
-    out, hidden = demo.out, demo.out / "emulated_concealed.mcap"
-    run_emulated_experiment(
-        hidden,
-        motors=(1,),
-        emulate_params={**EMULATED_TRUTH, **CONCEALED_COGGING},
-        model=ComposedModel([Cogging()]),
-        experiment=RampExperiment(rate=0.05, peak=0.15, cycles=1, rest=0.8),
-        seed=2,
-        limits=demo.limits,
-    )
-    recs = load_recordings([hidden])
-    diag = diagnose(recs)
-    diag.report["mujoco"] = mujoco_confirmation(diag, recs, out / "bench_improved.xml")
-    print(format_report(diag.report))
-    (out / "diagnosis.json").write_text(json.dumps(jsonable(diag.report), indent=2) + "\n")
-    paths = diagnosis_plots(diag, out / "plots", recs[0].dt)
-    print(
-        f"(concealed truth: cogging {CONCEALED_COGGING}); report {out / 'diagnosis.json'}; "
-        f"plots {', '.join(p.name for p in paths)}"
-    )
-    page = motor_diagnosis_page(jsonable(diag.report), diag, recs[0].dt).write(out / "diagnosis.html")
-    print(f"HTML report: {page}")
-    return 0
+    return _show(M.motor_diagnosis(demo.out))
 
 
 @_stage("5. robot diagnosis: the emulated robot balancing with a concealed effect (not told which)")
@@ -194,7 +110,7 @@ def _robot_diagnosis(demo: _Demo) -> int:
 def _lqr_station(demo: _Demo) -> int:
     from rl.benchmark.evaluate import lqr_station_demo
 
-    print(lqr_station_demo(demo.model_xml, trials=3, seed=0)["markdown"])
+    print(lqr_station_demo(demo.out / M.ROBOT_IDENTIFIED, trials=3, seed=0)["markdown"])
     return 0
 
 
