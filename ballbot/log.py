@@ -55,6 +55,11 @@ def _options(cls: type, args: argparse.Namespace, prefix: str = "", **nested: An
     return cls(**{n: tuple(v) if isinstance(v, list) else v for n, v in values.items()}, **nested)
 
 
+def _given(value: Any) -> bool:
+    """Whether an option was given: 0 and 0.0 count (``0 == False`` in Python), None, False and [] do not."""
+    return value is not None and value is not False and value != []
+
+
 def run(args: argparse.Namespace) -> int:
     return _run_balance(args) if args.experiment == "balance" else _run_motors(args)
 
@@ -63,7 +68,7 @@ def _run_motors(args: argparse.Namespace) -> int:
     from sysid.experiment import session as S
 
     _refuse(
-        [o for o in _TWIN_ONLY if getattr(args, o[2:].replace("-", "_")) not in (None, False, [])],
+        [o for o in _TWIN_ONLY if _given(getattr(args, o[2:].replace("-", "_")))],
         "only to --experiment balance",
     )
     profile, emulator = _options(S.ProfileOptions, args), _options(S.EmulatorOptions, args, "emulate_")

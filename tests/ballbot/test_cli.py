@@ -80,3 +80,13 @@ def test_fit_and_diagnose_plots_of_servo_logs(tmp_path, capsys, monkeypatch):
         for name in names:
             data = (out / name).read_bytes()
             assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+
+
+@pytest.mark.parametrize(
+    "option", [["--seed", "0"], ["--jitter", "0"], ["--seed", "3"]], ids=["seed0", "jitter0", "seed3"]
+)
+def test_twin_options_with_a_motor_experiment_are_refused_even_when_zero(option, capsys):
+    """``--seed 0`` and ``--jitter 0`` are given options too (0 == False must not let them through)."""
+    rc = main(["log", "--experiment", "ramp", "--dry-run", *option])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and f"{option[0]} applies only to --experiment balance" in err[0]
