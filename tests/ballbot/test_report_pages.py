@@ -2,8 +2,8 @@
 page are the JSON report's, plotly is inline, and headless Chromium (Debian's ``chromium``, installed by
 ``.ci/run`` where missing) draws every plot without a console message into a screenshot that is not blank.
 
-The recordings are short (a 10 s robot twin, four 3 s emulated servo logs) to keep the suite's time; the page
-of a 60 s robot recording and its size are in docs/reports.md.
+The recordings are short (a 10 s robot twin, four 3 s emulated servo logs for the fit and two of them for the
+diagnosis) to keep the suite's time; the page of a 60 s robot recording and its size are in docs/reports.md.
 """
 
 from __future__ import annotations
@@ -24,14 +24,14 @@ ROOT = Path(__file__).resolve().parents[2]
 CSV = ROOT / "data" / "recordings" / "ramp_synthetic_a.csv"
 
 
-def _servo_logs(tmp: Path) -> list[Path]:
-    """Emulated servo + pendulum logs (BAM JSON): two trajectories at firmware kp 8 and 32, 3 s each at 250 Hz."""
+def _servo_logs(tmp: Path, trajectories: tuple[str, ...] = ("lift_and_drop", "sin_sin")) -> list[Path]:
+    """Emulated servo + pendulum logs (BAM JSON): ``trajectories`` at firmware kp 8 and 32, 3 s each at 250 Hz."""
     from sysid.experiment.servo import emulated_servo_log
     from sysid.recording.bam_json import write_bam_json
 
     paths = []
     for kp, seed in ((8.0, 0), (32.0, 1)):
-        for trajectory in ("lift_and_drop", "sin_sin"):
+        for trajectory in trajectories:
             friction, motor = {"J": 0.004, "Dc": 0.08, "Dv": 0.02}, {"kt": 1.3, "R": 2.4}
             rec, load = emulated_servo_log(
                 "mx64", kp, trajectory, friction=friction, motor=motor, seed=seed, firmware_hz=250.0, duration=3.0
@@ -87,7 +87,8 @@ CASES = {  # kind -> (command, inputs maker, extra options)
     "dc-motor-fit": ("fit", lambda tmp: [_dc_csv(tmp)], []),
     "servo-fit": ("fit", lambda tmp: _servo_logs(tmp), ["--holdout-by", "kp"]),
     "motor-diagnosis": ("diagnose", lambda tmp: [_motor_csv(tmp)], []),
-    "servo-diagnosis": ("diagnose", lambda tmp: _servo_logs(tmp), []),
+    # the free fall at both gains: 3.8 s instead of 15.8 s with the sin_sin logs too, and a not-tested section
+    "servo-diagnosis": ("diagnose", lambda tmp: _servo_logs(tmp, ("lift_and_drop",)), []),
     "robot-diagnosis": ("diagnose", lambda tmp: [_robot_mcap(tmp)], ["--stride", "0.5"]),
 }
 BROWSER_CASES = ("motor-fit", "motor-diagnosis", "servo-diagnosis", "robot-diagnosis")  # one per page builder
