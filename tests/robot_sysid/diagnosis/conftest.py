@@ -23,7 +23,8 @@ from robot_sysid.recording import write_robot_mcap
 VERDICT_STRIDE = 0.5  # s between restarts for the verdict-only cases (40 over their 20 s script)
 CASES = {  # twin effects, seed, restart stride [s], script duration [s]
     "nominal": ([], 11, VERDICT_STRIDE, 20.0),
-    "latency": (["latency=0.015"], 12, None, 20.0),  # through the command line at the default stride (100 restarts)
+    # through the command line at the default stride (100 restarts); at 15 s (75) the delay is not found
+    "latency": (["latency=0.015"], 12, None, 20.0),
     # 100 restarts: at 0.5 s (60) the weak wheel's scale comes out 0.037 off instead of 0.0002 (2026-12-25)
     "scale": (["wheel_torque_scale_1=0.8"], 13, 0.3, 30.0),
     "outside": (["disturbance_amplitude=1.0", "disturbance_frequency=1.5"], 14, VERDICT_STRIDE, 20.0),
