@@ -33,7 +33,12 @@ def test_latency_is_named_first_long_by_the_closed_loop_bias_and_improves(report
     assert first["at_bound"] is False
     assert first["heldout_cost_after"] < 0.8 * first["heldout_cost_before"]
     lo, hi = first["ci95"]["delay"]
-    assert lo <= first["params"]["delay"] <= hi
+    record_property("delay_ci95_s", [round(lo, 6), round(hi, 6)])
+    print(f"latency ci95: {lo * 1e3:.3f} .. {hi * 1e3:.3f} ms")
+    # against the truth, not the estimate: the interval holds applied + bias (measured 16.471 .. 18.082 ms for
+    # 17 ms, 2026-12-25) and is not wide (half-width measured 0.81 ms; bound 4x)
+    assert lo <= applied + CLOSED_LOOP_BIAS_S <= hi
+    assert (hi - lo) / 2.0 < 0.0032
     assert first["one_sided"] == {}  # a longer delay predicts worse: bounded on both sides
 
 

@@ -32,7 +32,7 @@ def test_a_weak_wheel_is_named_with_its_torque_scale(reports, record_property):
     # 5x the errors measured on this case (seed 13, 30 s, stride 0.3; commit 44662ea, mujoco 4.2.0)
     assert errors["scale_1"] < 1e-3  # measured 0.0002
     assert errors["scale_0"] < 0.07  # measured 0.0140
-    assert errors["scale_2"] < 0.06  # measured 0.0115
+    assert errors["scale_2"] < 0.055  # measured 0.0115 (4.8x)
     assert first["one_sided"] == {}
     assert first["at_bound"] is False
 
