@@ -31,6 +31,30 @@ def pytest_xdist_auto_num_workers(config) -> int:
     return max(1, min(os.cpu_count() or 1, MAX_WORKERS))
 
 
+def _plain(value):
+    """``value`` as built-in Python types: numpy scalars and arrays, tuples and dicts within it included."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    return value
+
+
+@pytest.fixture()
+def record_property(request):
+    """pytest's ``record_property`` with the value made of built-in types: xdist sends the recorded properties
+    from its workers and cannot serialise numpy types (an INTERNALERROR ends the whole run)."""
+
+    def record(name: str, value) -> None:
+        request.node.user_properties.append((name, _plain(value)))
+
+    return record
+
+
 @pytest.fixture(scope="session")
 def ramp_recording():
     """A clean 2-cycle synthetic ramp recording with known parameters."""
