@@ -70,18 +70,24 @@ CONCEALED: dict[str, tuple[list[str], dict]] = {
 }
 
 
-def judge_structural(report: dict) -> tuple[str, str]:
-    """No concealed effect: ('pass' | 'effective' | 'partial' | 'claim', detail)."""
+# the structure kinds whose difference an aggregate effect (a CoM offset, an IMU tilt, the torso's mass) can honestly
+# lump: an aggregate finding on any other kind is graded a claim
+AGGREGATE_KINDS = ("mass",)
+
+
+def judge_structural(report: dict, kind: str) -> tuple[str, str]:
+    """No concealed effect on a twin of structure ``kind``: ('pass' | 'aggregate' | 'effective' | 'structure' |
+    'partial' | 'claim', detail)."""
     named = [f["effect"] for f in report["findings"]]
     partial = [f["effect"] for f in report.get("partial_findings", [])]
-    if named and all(f.get("aggregate_of") for f in report["findings"]):
+    if named and kind in AGGREGATE_KINDS and all(f.get("aggregate_of") for f in report["findings"]):
         return "aggregate", f"explained by {named}, each said to be an aggregate (stands_in_for)"
     if named:
         return "claim", f"explained by {named}"
     structure = (report.get("mismatch") or {}).get("structure")
     if partial and all(f.get("effective") for f in report["partial_findings"]):
         return "effective", f"{report['verdict']}, effective {partial} (standing in for the structure)"
-    if partial and structure:
+    if partial and structure and structure.get("signature") != "unlocated":
         return "structure", f"{report['verdict']}, {partial} standing in for the {structure['signature']} signature"
     if partial:
         return "partial", f"{report['verdict']}, partial {partial}"
@@ -136,7 +142,7 @@ def run_case(kind: str, concealed: str, seed: int, args: argparse.Namespace, set
         located.pop("structure_signature")
         return {**row, "status": "located", "excess": [report["baseline"]["excess"]], **located}
     exp = CONCEALED[concealed][1]
-    status, detail = judge(report, exp) if exp else judge_structural(report)
+    status, detail = judge(report, exp) if exp else judge_structural(report, kind)
     sig = report["mismatch"]["signals"]
     return {
         **row,
@@ -236,7 +242,8 @@ def rejudge(rows: list[dict], located: list[dict]) -> list[dict]:
                     "findings": found if explained else [],
                     "partial_findings": [] if explained else found,
                     "mismatch": {"structure": r.get("structure_signature")},
-                }
+                },
+                r["structure"],
             )
             if status != r["status"]:
                 r.update(status_at_run=r["status"], status=status, detail=detail, findings=found)

@@ -554,7 +554,9 @@ def _acceptance(
         e = s.effects[-1]
         t_alt = _paired_t(window_costs(s.prediction, r.scales)[r.test], wc_best)
         g_alt = (screen_gains or {}).get(e.name)
-        screened_alike = g_best is not None and g_alt is not None and g_alt >= (1.0 - SCREEN_TIE) * g_best > 0
+        screened_alike = (
+            g_best is not None and g_alt is not None and g_best > 0 and abs(g_alt - g_best) <= SCREEN_TIE * g_best
+        )
         if (t_alt < TIE_T or screened_alike) and 1.0 - s.test_cost / current.test_cost >= MIN_GAIN:
             alternatives.append(
                 {

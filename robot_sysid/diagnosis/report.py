@@ -180,7 +180,7 @@ def stands_in_for(e: RobotEffect, effective: bool, structure: dict | None = None
     mismatch's ``structure`` signature points to) and, for an effect whose parameter is an aggregate
     (``aggregate_of``), every physical difference it lumps together."""
     parts = [STANDS_IN_FOR] if effective else []
-    if structure and not effective:
+    if structure and structure.get("signature") != "unlocated" and not effective:
         parts.append(f"the difference of the model's structure the located mismatch points to: {structure['pattern']}")
     if e.aggregate_of:
         parts.append(

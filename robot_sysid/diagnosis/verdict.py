@@ -158,6 +158,7 @@ def structure_signature(signals: dict[str, float], excess_before: float, excess_
         pattern = "the largest excesses: " + ", ".join(f"{g} x{r[g]:.1f}" for g in alike)
     reason = (
         f"nominal excess {excess_before:.1f}; after the findings {excess_after:.2f} (>= {EXPLAINED_EXCESS:g}): no "
-        "effect of the vocabulary removes it, so the model's structure, not a parameter, differs"
+        "effect of the vocabulary removes it: a difference the vocabulary does not name (the model's structure, or "
+        "an effect outside the vocabulary)"
     )
     return {"signature": name, "groups": alike, "pattern": pattern, "reason": reason}

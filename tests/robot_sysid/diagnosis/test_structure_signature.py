@@ -45,6 +45,11 @@ def test_stands_in_for_names_the_aggregate_and_the_structure_when_effective():
     st = structure_signature(ROLLERS, 25.9, 8.96)
     assert st["pattern"] in stands_in_for(latency, effective=False, structure=st)
     assert stands_in_for(latency, effective=True, structure=st) == STANDS_IN_FOR
+    # an unlocated mismatch points to nothing: a partial finding is not said to stand in for it
+    unlocated = {"signature": "unlocated", "pattern": "the largest excesses: yaw x3.0"}
+    assert stands_in_for(latency, effective=False, structure=unlocated) == ""
+    # the reason does not claim structure alone: an effect outside the vocabulary leaves an excess too
+    assert "outside the vocabulary" in st["reason"]
 
 
 def _report(findings: list[dict], partial: list[dict], verdict: str) -> dict:
@@ -141,6 +146,7 @@ def _scored(name: str, residual_factor: np.ndarray, measured: dict, scales: Scal
         (0.344, 0.75, "screening gain"),  # the duty robot's damping against the torque scale's 0.380: 9.5 % apart
         (0.33, 0.75, None),  # 13 % apart, and the held-out restarts tell them apart: not listed
         (0.10, 0.70, "held-out paired t"),  # screened far apart, held out alike
+        (0.60, 0.75, None),  # screened far HIGHER (58 %) and held out worse: not "screened alike" either
     ],
 )
 def test_a_runner_up_screened_alike_is_listed_as_indistinguishable(alt_gain, alt_factor, listed):
