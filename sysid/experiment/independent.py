@@ -572,7 +572,7 @@ def _simulate(
     times: np.ndarray,
     fine_hz: float,
     velocity_filter_hz: float | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """(q, reported velocity before noise, applied torque, winding temperature or None) at each instant of
     ``times``; ``cmd[j]`` is held over [times[j], times[j+1])."""
     counts, edges = _fine_grid(times, fine_hz)

@@ -25,7 +25,7 @@ TOL = {
     "independent": {"Dc": 0.0025, "J": 0.014, "Dv": 0.007},
 }
 # a specification of the intervals (nominal 95 %), not an error bound; measured coverage 2026-12-25: bench Dc 0.90,
-# J 0.96, Dv 0.92; independent Dc 0.97, J 0.87, Dv 0.93
+# J 0.96, Dv 0.92; independent Dc 0.97, J 0.87, Dv 0.93 (bench Dc sits at its minimum: one more miss of 50 fails)
 MIN_COVERAGE = {"bench": 0.90, "independent": 0.85}  # coloured noise: Newey-West intervals, 30 cases
 
 

@@ -38,9 +38,9 @@ def test_the_jackknife_matches_the_least_squares_covariance_on_white_noise(recor
     ols = float(r @ r) / (n - 2) * np.linalg.inv(J.T @ J)
     ratio = np.sqrt(np.diag(cov) / np.diag(ols))
     record_property("jackknife_std_over_ols", ratio.tolist())
-    # measured 0.969 and 1.000 (2026-12-25); a 40-group variance estimate scatters by sqrt(2/39) = 23 % of the
-    # variance, 11 % of the std: bound 3x that
-    assert np.all(np.abs(ratio - 1.0) < 0.34), ratio
+    # measured 0.969 and 1.000 on this seeded case (2026-12-25): |ratio - 1| at most 0.031, bound 4x (a 40-group
+    # std scatters by 11 % across seeds; this case's seed is fixed)
+    assert np.all(np.abs(ratio - 1.0) < 0.12), ratio
 
 
 def test_dwells_and_blocks_split_where_the_count_changes_and_per_recording():

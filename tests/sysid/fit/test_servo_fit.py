@@ -36,8 +36,8 @@ AT_FLOOR_MRAD = QUANT_MAE_MRAD + 4.0 * FLOOR_SCATTER_MRAD  # 0.414 mrad
 # 4.2e-4, 5.6e-4); tolerance about 4x each
 CV_TOLERANCE = {"J": 0.0022, "Dc": 0.004, "Dv": 0.002, "kt": 0.0006, "R": 0.0017, "kt/R": 0.0022}
 # The 95 % intervals (sysid.fit.servo_covariance: the encoder's quantisation by dwell plus a delete-one-recording
-# jackknife) on 40 seeds of this family (/work/handoff/servo-ci-coverage.py, 2026-12-25) hold the truth for J, Dc,
-# Dv, kt, R in 88, 100, 95, 98, 100 % of the fits; the RMS relative errors there are 6.3e-4, 1.1e-3, 9.0e-4,
+# jackknife) on 40 seeds of this family (`python3 scripts/servo_ci_coverage.py 40`, 2026-12-25) hold the truth for J,
+# Dc, Dv, kt, R in 88, 100, 95, 98, 100 % of the fits; the RMS relative errors there are 6.3e-4, 1.1e-3, 9.0e-4,
 # 2.1e-4, 3.5e-4. On this case the truth lies 0.79, 0.60, 0.35, 0.14, 0.43 half-widths away (inside), and each
 # half-width is 1.1 to 4.7 times the family's RMS error (a 95 % half-width is about 2x it): bounded at 6x.
 CV_RMS_ERROR = {"J": 6.3e-4, "Dc": 1.1e-3, "Dv": 9.0e-4, "kt": 2.1e-4, "R": 3.5e-4}
