@@ -93,7 +93,7 @@ def _run_balance(args: argparse.Namespace) -> int:
             f"--experiment balance runs the emulated robot twin only (--interface virtual); a real robot on "
             f"{args.interface} is out of scope"
         )
-    given = [o for o in _MOTOR_ONLY if getattr(args, o) is not None] + [o for o in _MOTOR_LISTS if getattr(args, o)]
+    given = [o for o in _MOTOR_ONLY + _MOTOR_LISTS if _given(getattr(args, o))]
     _refuse(["--" + o.replace("_", "-") for o in given], "to the motor experiments, not balance")
     plan = B.plan_balance_log(_options(B.BalanceLogOptions, args))
     if args.dry_run:

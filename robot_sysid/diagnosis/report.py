@@ -204,6 +204,7 @@ def _findings(
             if p.name in one_sided:
                 b = one_sided[p.name]
                 ci95[p.name] = [b["value"], p.upper] if b["bound"] == "lower" else [p.lower, b["value"]]
+        stands_for = stands_in_for(e, r.effective, structure)
         findings.append(
             {
                 "effect": e.name,
@@ -224,11 +225,7 @@ def _findings(
                 "native": e.native,
                 "effective": r.effective,
                 "aggregate_of": list(e.aggregate_of),
-                **(
-                    {"stands_in_for": stands_in_for(e, r.effective, structure)}
-                    if r.effective or e.aggregate_of or structure
-                    else {}
-                ),
+                **({"stands_in_for": stands_for} if stands_for else {}),
             }
         )
     return findings

@@ -90,3 +90,13 @@ def test_twin_options_with_a_motor_experiment_are_refused_even_when_zero(option,
     rc = main(["log", "--experiment", "ramp", "--dry-run", *option])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and f"{option[0]} applies only to --experiment balance" in err[0]
+
+
+@pytest.mark.parametrize(
+    "option", [["--peak", "0.3"], ["--cycles", "0"], ["--emulate-param", "Ds=0.1"]], ids=["peak", "cycles0", "param"]
+)
+def test_motor_options_with_the_balance_twin_are_refused(option, capsys):
+    """A motor-profile option (a number, 0 included, or a repeatable one) with ``--experiment balance``: one line."""
+    rc = main(["log", "--experiment", "balance", "--dry-run", *option])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and f"{option[0]} applies to the motor experiments, not balance" in err[0]
