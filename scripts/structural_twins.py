@@ -276,8 +276,13 @@ def main() -> int:
     if args.rejudge:
         if not (args.json and Path(args.json).exists() and Path(args.rejudge).exists()):
             ap.exit(2, "--rejudge needs an existing --json file of rows and an existing located-rows file\n")
+        if args.md and Path(args.md).resolve() in (Path(args.json).resolve(), Path(args.rejudge).resolve()):
+            ap.exit(2, f"--md {args.md} would overwrite an input of --rejudge\n")
         sys.path[:0] = [str(Path(__file__).resolve().parent.parent)]
-        rows = rejudge(json.loads(Path(args.json).read_text()), json.loads(Path(args.rejudge).read_text()))
+        try:
+            rows = rejudge(json.loads(Path(args.json).read_text()), json.loads(Path(args.rejudge).read_text()))
+        except (json.JSONDecodeError, KeyError, TypeError, IndexError) as exc:
+            ap.exit(2, f"--rejudge: {args.json} or {args.rejudge} is not a file of rows this script wrote ({exc!r})\n")
         Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
         if args.md:
             Path(args.md).write_text(table(rows))
