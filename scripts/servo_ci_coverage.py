@@ -50,5 +50,9 @@ def main(n: int) -> None:
 if __name__ == "__main__":
     arg = sys.argv[1] if len(sys.argv) > 1 else "10"
     if not arg.isdigit() or int(arg) < 1:
-        sys.exit(f"servo_ci_coverage.py: the number of families must be a positive whole number, not {arg!r}")
+        print(
+            f"servo_ci_coverage.py: the number of families must be a positive whole number, not {arg!r}",
+            file=sys.stderr,
+        )
+        sys.exit(2)
     main(int(arg))
